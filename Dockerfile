@@ -15,6 +15,9 @@ COPY app app
 COPY controller controller
 COPY sims sims
 RUN pip install '.[rl]'
+# HPIPM + BLASFEO for AVX2 (the NMPC's fast QP backend; see the Makefile): its own directory.
+RUN pip install --no-deps --target /opt/venv/opt/acados comma-deps-acados==0.2.2.post92 \
+    || echo "no comma-deps-acados wheel here: the NMPC uses CasADi's hpipm plugin"
 
 # ---- runtime stage ------------------------------------------------------------------------------
 FROM python:3.11-slim

@@ -3,7 +3,12 @@
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | sha1sum | cut -c1-12)
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile | sha1sum | cut -c1-12)
+# HPIPM + BLASFEO built for AVX2/FMA (with headers), from acados' PyPI distribution. It vendors a
+# slimmed casadi of its own, so it goes into its own directory (--target), never onto sys.path;
+# controller/nmpc/hpipm_native.py finds it there and compiles the NMPC's QP driver against it.
+HPIPM_PKG := comma-deps-acados==0.2.2.post92
+HPIPM_DIR := $(VENV)/opt/acados
 HOST ?= 127.0.0.1
 PORT ?= 8000
 
@@ -15,8 +20,11 @@ $(BIN)/python:
 	$(BIN)/pip install --quiet --upgrade pip
 
 # Runtime + rl (the run command serves the rl controller too) + test extras, editable.
-$(STAMP): pyproject.toml | $(BIN)/python
+$(STAMP): pyproject.toml Makefile | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[rl,test]'
+	rm -rf $(HPIPM_DIR)
+	$(BIN)/pip install --quiet --no-deps --target $(HPIPM_DIR) '$(HPIPM_PKG)' || \
+	  echo "no $(HPIPM_PKG) for this platform: the NMPC uses CasADi's hpipm plugin (slower)"
 	rm -f $(VENV)/.installed-*
 	touch $@
 

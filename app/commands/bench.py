@@ -5,8 +5,9 @@ its solve times (the controller's whole step, every control tick), the same OCPs
 convergence by IPOPT with the exact Hessian on a sample of the ticks (CasADi's SX virtual machine,
 not compiled; ``rti_uncompiled_ms_p50`` is the RTI step evaluated the same way, for a like-for-like
 figure; ``rti_vs_ipopt_first_jerk_max`` how far the RTI's first jerk is from IPOPT's optimum), and
-every scenario's runner metrics. ``bench transport`` runs the transports with ``nmpc`` and
-``baseline`` side by side.
+every scenario's runner metrics; ``qp_backend`` says which QP backend ran (``native-hpipm`` or
+``casadi-hpipm``, see :mod:`controller.nmpc.solver`). ``bench transport`` runs the transports
+with ``nmpc`` and ``baseline`` side by side.
 
 The NMPC is given the contact friction the twin really has (``cup.friction * twin.tray_friction``)
 through its ``contact_friction`` setting: the controller's model of the tray is an explicit
@@ -169,7 +170,7 @@ def run_mpc(args: argparse.Namespace) -> int:
         if key not in nlps:
             vm = RtiSolver(c.model, c.path_constraints,
                            c.config.model_copy(update={"solver": c.config.solver.model_copy(
-                               update={"codegen": False})}))
+                               update={"codegen": False, "hpipm_backend": "casadi"})}))
             nlps[key] = (vm.build_ipopt(), vm)
         nlp, vm = nlps[key]
         b = vm.ipopt_bounds(x0)
@@ -194,6 +195,7 @@ def run_mpc(args: argparse.Namespace) -> int:
         "horizon_steps": ctrl.N if ctrl else None,
         "dt_s": ctrl.config.dt_s if ctrl else None,
         "qp_solver": ctrl.config.solver.qp_solver if ctrl else None,
+        "qp_backend": ctrl.solver.backend if ctrl else None,
         "compiled": bool(ctrl and ctrl.solver.compiled),
         "control_ticks": len(solve_ms),
         "ipopt_ms_p50": ip50,

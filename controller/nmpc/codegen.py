@@ -76,31 +76,43 @@ def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0]) -> 
     return h.hexdigest()[:20]
 
 
-def compile_cached(fn: ca.Function, cache_dir: Path | None = None) -> tuple[ca.Function, bool]:
-    """The compiled version of ``fn`` (built and cached when missing).
+def compile_library(fn: ca.Function, cache_dir: Path | None = None) -> Path | None:
+    """The shared object of ``fn`` compiled to C (built and cached when missing).
 
     Returns:
-        ``(function, compiled)``; ``compiled`` is False when the fallback (``fn`` itself) is used.
+        Its path, or ``None`` without a compiler or when every build failed (logged).
     """
     cc = compiler()
     if cc is None:
         log.warning("no C compiler found: NMPC runs on CasADi's virtual machine (slower)")
-        return fn, False
+        return None
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     name = fn.name()
     detail = ""
     for opt in OPT_FLAGS:
         so = cache / f"{name}_{function_key(fn, opt)}.so"
         if so.exists():
-            return ca.external(name, str(so)), True
+            return so
         try:
             _build(fn, cc, opt, cache, so)
-            return ca.external(name, str(so)), True
+            return so
         except (OSError, subprocess.CalledProcessError) as exc:
             detail = getattr(exc, "stderr", "") or str(exc)
             log.info("compiling %s with %s failed: %s", name, " ".join(opt), detail[:200])
     log.warning("compiling %s failed (%s): using the SX function", name, detail[:200])
-    return fn, False
+    return None
+
+
+def compile_cached(fn: ca.Function, cache_dir: Path | None = None) -> tuple[ca.Function, bool]:
+    """The compiled version of ``fn`` (built and cached when missing).
+
+    Returns:
+        ``(function, compiled)``; ``compiled`` is False when the fallback (``fn`` itself) is used.
+    """
+    so = compile_library(fn, cache_dir)
+    if so is None:
+        return fn, False
+    return ca.external(fn.name(), str(so)), True
 
 
 def _build(fn: ca.Function, cc: str, opt: tuple[str, ...], cache: Path, so: Path) -> None:

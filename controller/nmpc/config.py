@@ -8,6 +8,7 @@ order with one more and two more time derivatives.
 from __future__ import annotations
 
 from math import radians
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
 
@@ -126,7 +127,20 @@ class SolverConfig(_Strict):
     """How the OCP is solved each control tick."""
 
     qp_solver: str = Field("hpipm", description="CasADi conic plugin: hpipm | osqp | qrqp")
-    qp_max_iter: PositiveInt = Field(8, description="interior-point iterations per RTI QP")
+    hpipm_backend: Literal["auto", "native", "casadi"] = Field(
+        "auto",
+        description="with qp_solver hpipm: 'native' builds and solves the QP in C on the AVX2 "
+        "HPIPM/BLASFEO build (controller.nmpc.hpipm_native, ~3x faster); 'casadi' uses CasADi's "
+        "hpipm plugin; 'auto' takes native where it is installed and this CPU runs it",
+    )
+    hpipm_mode: Literal["speed_abs", "speed", "balance", "robust"] = Field(
+        "speed_abs", description="HPIPM's interior-point mode"
+    )
+    qp_max_iter: PositiveInt = Field(
+        20,
+        description="interior-point iterations per RTI QP (a cap: HPIPM stops at its tolerance, "
+        "typically after 5-9; the cap binds on a few ticks of sharp turns)",
+    )
     qp_mu_tol: PositiveFloat = Field(
         1e-8,
         description="HPIPM stops once the duality measure mu is below this (its res_m_max; 1e-8 "

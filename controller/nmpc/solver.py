@@ -10,9 +10,18 @@ from the shifted previous solution (Diehl's real-time iteration): the QP
          lbw - w <= dw <= ubw - w,  dx_0 = x0 - x_0                   (boxes; the measured state)
 
 with ``H = blockdiag(J_k^T J_k)`` (Gauss-Newton, ``J_k`` the residual Jacobian of stage k) is
-solved by HPIPM's Riccati-based interior point method through :func:`casadi.conic`, given the
-stage structure (N, nx, nu, ng) so it never sees a large sparse matrix. Per-stage functions (model
-step and its Jacobians, residuals, constraints) are generated to C and cached (``codegen``).
+solved by HPIPM's Riccati-based interior point method. Two backends build and solve it:
+
+- ``native-hpipm`` (default where installed, :mod:`controller.nmpc.hpipm_native`): a C driver
+  evaluates the compiled stage functions node by node and loads HPIPM's OCP QP directly (the
+  measured state eliminated, infinite bound sides masked, the workspace kept), on an AVX2 build of
+  HPIPM/BLASFEO; no sparse matrix is ever formed.
+- ``casadi-hpipm``: the QP is assembled as sparse matrices by a CasADi function and handed to
+  :func:`casadi.conic` with the stage structure (N, nx, nu, ng); CasADi's bundled BLASFEO is
+  built for a generic x86-64 target, so this is ~3x slower (also ``osqp`` or ``qrqp``).
+
+Per-stage functions (model step and its Jacobians, residuals, constraints) are generated to C and
+cached (``codegen``).
 
 :meth:`RtiSolver.solve_ipopt` solves the same NLP to convergence with IPOPT and its exact Hessian,
 the reference the benchmark compares with.
@@ -20,13 +29,14 @@ the reference the benchmark compares with.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from controller.nmpc import codegen
+from controller.nmpc import codegen, hpipm_native
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import (
     N_SLACK,
@@ -47,6 +57,8 @@ from controller.nmpc.dynamics import (
     world_tray_pose,
 )
 from controller.nmpc.errors import SolverFailedError
+
+log = logging.getLogger(__name__)
 
 NU = 8 + N_SLACK  # jerk + slacks per stage
 NZ = NX + NU
@@ -99,9 +111,20 @@ class OcpLayout:
         return np.concatenate([head, X[-1]])
 
 
+@dataclass(frozen=True)
+class StageFunctions:
+    """The SX functions of one stage (see :func:`build_stage_functions`)."""
+
+    stage: ca.Function
+    terminal: ca.Function
+    terms: ca.Function
+    qp_stage: ca.Function
+    qp_terminal: ca.Function
+
+
 def build_stage_functions(
     model: PredictionModel, constraints: PathConstraints, dt: float, tick: float
-) -> tuple[ca.Function, ca.Function, ca.Function]:
+) -> StageFunctions:
     """SX functions of one stage, the terminal node and the plain NLP terms.
 
     The tray pose of the cost and the path constraints of stage k are evaluated ``tick`` seconds
@@ -114,7 +137,10 @@ def build_stage_functions(
         Jacobian w.r.t. ``z = (x, u)``, the path constraints and their Jacobian, the Gauss-Newton
         Hessian ``J^T J`` and gradient ``J^T r + c`` of the stage cost;
         ``terminal(x, p) -> (H, grad)``;
-        ``terms(x, u, x_next, p) -> (b, g, cost, cost_terminal)`` for the exact NLP.
+        ``terms(x, u, x_next, p) -> (b, g, cost, cost_terminal)`` for the exact NLP;
+        ``qp_stage(x, u, x_next, p) -> (A, B, b, Q, S, R, q, r, C, D, g)`` and
+        ``qp_terminal(x, p) -> (Q, q)``: the same blocks dense and split the way HPIPM takes
+        them (cost ``1/2 x'Qx + u'Sx + 1/2 u'Ru + q'x + r'u``), for the native driver.
     """
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
@@ -132,10 +158,12 @@ def build_stage_functions(
     H = Jr.T @ Jr
     grad = Jr.T @ r + ca.gradient(slack_cost(slack, p), z)
     g = constraints.expression(xp, slack, motion, p[P_MU])
+    AB = ca.jacobian(F, z)
+    CD = ca.jacobian(g, z)
     stage = ca.Function(
         "nmpc_stage",
         [x, u, xn, p],
-        [b, ca.jacobian(F, z), g, ca.jacobian(g, z), H, grad],
+        [b, AB, g, CD, H, grad],
         ["x", "u", "xn", "p"],
         ["b", "AB", "g", "CD", "H", "grad"],
     )
@@ -154,7 +182,19 @@ def build_stage_functions(
         ["x", "u", "xn", "p"],
         ["b", "g", "cost", "cost_terminal"],
     )
-    return stage, terminal, terms
+    d = ca.densify
+    qp_stage = ca.Function(
+        "nmpc_qp_stage",
+        [x, u, xn, p],
+        [d(AB[:, :NX]), d(AB[:, NX:]), d(b), d(H[:NX, :NX]), d(H[NX:, :NX]), d(H[NX:, NX:]),
+         d(grad[:NX]), d(grad[NX:]), d(CD[:, :NX]), d(CD[:, NX:]), d(g)],
+        ["x", "u", "xn", "p"],
+        ["A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "g"],
+    )
+    qp_terminal = ca.Function(
+        "nmpc_qp_terminal", [x, p], [d(J_N.T @ J_N), d(J_N.T @ r_N)], ["x", "p"], ["Q", "q"]
+    )
+    return StageFunctions(stage, terminal, terms, qp_stage, qp_terminal)
 
 
 class RtiSolver:
@@ -172,10 +212,24 @@ class RtiSolver:
         self.config = config
         self.N = N = config.horizon_steps
         self.layout = OcpLayout(N)
-        stage, terminal, terms = build_stage_functions(
-            model, constraints, config.dt_s, config.control_period_s
+        fns = build_stage_functions(model, constraints, config.dt_s, config.control_period_s)
+        self.terms = fns.terms
+        self.lg_row, self.ug_row = constraints.bounds()
+        xlo, xhi = state_bounds(config)
+        ulo, uhi = input_bounds(config)
+        X_lo = np.tile(xlo, (N + 1, 1))
+        X_hi = np.tile(xhi, (N + 1, 1))
+        self.lbw = self.layout.join(X_lo, np.tile(ulo, (N, 1)))
+        self.ubw = self.layout.join(X_hi, np.tile(uhi, (N, 1)))
+        self.native: hpipm_native.NativeRti | None = self._make_native(
+            fns, (xlo, xhi), (ulo, uhi)
         )
-        self.terms = terms
+        #: Which QP backend runs: ``native-hpipm`` (the C driver) or ``casadi-<plugin>``.
+        self.backend = "native-hpipm" if self.native else f"casadi-{config.solver.qp_solver}"
+        if self.native:
+            self.compiled = True
+            return
+        stage, terminal = fns.stage, fns.terminal
         self.compiled = False
         if config.solver.codegen:
             cache = config.solver.cache_dir
@@ -184,14 +238,40 @@ class RtiSolver:
             self.compiled = c1 and c2
         self.stage = stage
         self.terminal = terminal
-        self.lg_row, self.ug_row = constraints.bounds()
-        xlo, xhi = state_bounds(config)
-        ulo, uhi = input_bounds(config)
-        X_lo = np.tile(xlo, (N + 1, 1))
-        X_hi = np.tile(xhi, (N + 1, 1))
-        self.lbw = self.layout.join(X_lo, np.tile(ulo, (N, 1)))
-        self.ubw = self.layout.join(X_hi, np.tile(uhi, (N, 1)))
         self._build_qp()
+
+    def _make_native(
+        self,
+        fns: StageFunctions,
+        x_bounds: tuple[np.ndarray, np.ndarray],
+        u_bounds: tuple[np.ndarray, np.ndarray],
+    ) -> hpipm_native.NativeRti | None:
+        """The native HPIPM driver, or ``None`` where the configuration or the machine says no.
+
+        Raises:
+            hpipm_native.NativeUnavailableError: ``hpipm_backend: native`` and it cannot run.
+        """
+        s = self.config.solver
+        if s.qp_solver != "hpipm" or s.hpipm_backend == "casadi":
+            return None
+        try:
+            if not s.codegen:
+                raise hpipm_native.NativeUnavailableError("the native backend needs codegen: true")
+            libs = [codegen.compile_library(f, s.cache_dir) for f in (fns.qp_stage,
+                                                                      fns.qp_terminal)]
+            if None in libs:
+                raise hpipm_native.NativeUnavailableError("the stage functions did not compile")
+            return hpipm_native.NativeRti(
+                libs[0], fns.qp_stage.name(), libs[1], fns.qp_terminal.name(),
+                N=self.N, nx=NX, nu=NU, ng=NG, n_p=NP, x_bounds=x_bounds, u_bounds=u_bounds,
+                g_bounds=(self.lg_row, self.ug_row), mode=s.hpipm_mode, iter_max=s.qp_max_iter,
+                tol_comp=s.qp_mu_tol, cache_dir=s.cache_dir,
+            )
+        except hpipm_native.NativeUnavailableError as exc:
+            if s.hpipm_backend == "native":
+                raise
+            log.warning("native HPIPM unavailable (%s): using CasADi's hpipm plugin", exc)
+            return None
 
     # ------------------------------------------------------------------ QP assembly
     def _build_qp(self) -> None:
@@ -255,7 +335,7 @@ class RtiSolver:
                 "nu": [NU] * N + [0],
                 "ng": [NG] * N + [0],
                 "hpipm": {
-                    "mode": "speed_abs", "iter_max": s.qp_max_iter, "res_m_max": s.qp_mu_tol,
+                    "mode": s.hpipm_mode, "iter_max": s.qp_max_iter, "res_m_max": s.qp_mu_tol,
                 },
             }
         elif s.qp_solver == "osqp":
@@ -280,15 +360,23 @@ class RtiSolver:
             SolverFailedError: the QP failed or produced a non-finite step.
         """
         t0 = time.perf_counter()
-        data = self.qp_data(w, x0, P, self.lbw, self.ubw)
-        t1 = time.perf_counter()
-        sol = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4], lbx=data[5],
-                      ubx=data[6])
-        t2 = time.perf_counter()
-        st = self.qp.stats()
-        iters = int(st.get("iter_count", -1))
-        status = st.get("return_status", "")
-        dw = np.asarray(sol["x"]).reshape(-1)
+        if self.native is not None:
+            try:
+                step = self.native.solve(w, x0, P)
+            except RuntimeError as exc:  # a stage function failed (non-finite input, ...)
+                raise SolverFailedError("stage_eval", -1, (time.perf_counter() - t0) * 1e3) from exc
+            dw, status, iters = step.dw, step.status, step.iterations
+            prepare_ms, qp_ms = step.prepare_ms, step.qp_ms
+        else:
+            data = self.qp_data(w, x0, P, self.lbw, self.ubw)
+            t1 = time.perf_counter()
+            sol = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4],
+                          lbx=data[5], ubx=data[6])
+            prepare_ms, qp_ms = (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
+            st = self.qp.stats()
+            iters = int(st.get("iter_count", -1))
+            status = st.get("return_status", "")
+            dw = np.asarray(sol["x"]).reshape(-1)
         total_ms = (time.perf_counter() - t0) * 1e3
         ok = bool(np.all(np.isfinite(dw)))
         if self.config.solver.qp_solver == "hpipm":
@@ -305,8 +393,8 @@ class RtiSolver:
         stats = RtiStats(
             status=status_s,
             qp_iterations=iters,
-            prepare_ms=(t1 - t0) * 1e3,
-            qp_ms=(t2 - t1) * 1e3,
+            prepare_ms=prepare_ms,
+            qp_ms=qp_ms,
             total_ms=total_ms,
             max_slack=float(np.max(U[:, 8:])) if U.size else 0.0,
         )

@@ -1,0 +1,135 @@
+"""The native HPIPM backend solves the QP of CasADi's hpipm plugin, and says why when it cannot run.
+
+Both backends are built in one process (the native driver lives in its own link-map namespace).
+The QPs are the RTI's own, at the iterates of a few Gauss-Newton steps from a moving start; each
+native step is checked in CasADi's QP matrices (``RtiSolver.qp_data`` of the CasADi backend):
+feasible, and at least as good as the plugin's step.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from controller.nmpc import hpipm_native
+from controller.nmpc.config import NmpcConfig
+from controller.nmpc.constraints import PathConstraints
+from controller.nmpc.costs import horizon_params
+from controller.nmpc.dynamics import initial_state
+from controller.nmpc.errors import SolverFailedError
+from controller.nmpc.solver import NU, RtiSolver
+
+
+def _native_available() -> str | None:
+    try:
+        hpipm_native.check_cpu(hpipm_native.find_install())
+    except hpipm_native.NativeUnavailableError as exc:
+        return str(exc)
+    return None
+
+
+needs_native = pytest.mark.skipif(
+    _native_available() is not None, reason=f"native HPIPM unavailable: {_native_available()}"
+)
+
+CONVERGED = {"qp_max_iter": 60, "qp_mu_tol": 1e-10}
+
+
+def _cfg(**solver) -> NmpcConfig:
+    return NmpcConfig(horizon_s=0.4, solver=solver)
+
+
+def _problem(robot, cup, cfg, solver, home_q):
+    n = solver.N + 1
+    x0 = initial_state(np.zeros(3), home_q, nu=np.array([0.4, 0.2, 0.1, 0, 0.2, 0, 0, 0]))
+    p_tray, _ = robot.frame_pose([0, 0, 0], home_q)
+    P = horizon_params(
+        cfg, np.tile(p_tray + [0.25, 0.05, -0.02], (n, 1)), np.full(n, 0.2),
+        np.tile([0.1, 0.0, 0.1], (n, 1)), home_q, np.full(n, 0.5), cup.friction,
+    )
+    # the guess starts elsewhere than the measurement (as a shifted plan does): dx_0 != 0
+    guess = x0 + np.linspace(-0.03, 0.03, x0.size)
+    w = solver.layout.join(np.tile(guess, (n, 1)), np.zeros((solver.N, NU)))
+    return x0, P, w
+
+
+def _objective_and_violation(casadi_solver: RtiSolver, w, x0, P, dw) -> tuple[float, float]:
+    H, g, A, lba, uba, lbx, ubx = casadi_solver.qp_data(
+        w, x0, P, casadi_solver.lbw, casadi_solver.ubw
+    )
+    H, A = np.asarray(ca.DM(H).full()), np.asarray(ca.DM(A).full())
+    g, lba, uba, lbx, ubx = (np.asarray(v).ravel() for v in (g, lba, uba, lbx, ubx))
+    Ax = A @ dw
+    viol = max(np.max(lba - Ax), np.max(Ax - uba), np.max(lbx - dw), np.max(dw - ubx), 0.0)
+    return float(0.5 * dw @ H @ dw + g @ dw), float(viol)
+
+
+@needs_native
+def test_native_step_is_the_qp_solution(robot, cup, model, home_q):
+    native = RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg(**CONVERGED))
+    plugin = RtiSolver(model, PathConstraints(robot, cup, _cfg()),
+                       _cfg(hpipm_backend="casadi", **CONVERGED))
+    assert native.backend == "native-hpipm" and native.native is not None
+    assert plugin.backend == "casadi-hpipm"
+    x0, P, w = _problem(robot, cup, native.config, native, home_q)
+    for _ in range(4):  # the QPs at the first Gauss-Newton iterates
+        w_n, st = native.solve(w, x0, P)
+        w_c, _ = plugin.solve(w, x0, P)
+        f_n, viol_n = _objective_and_violation(plugin, w, x0, P, w_n - w)
+        f_c, viol_c = _objective_and_violation(plugin, w, x0, P, w_c - w)
+        assert st.status == "ok" and st.qp_iterations < CONVERGED["qp_max_iter"]
+        assert viol_n < 1e-7 and viol_c < 1e-7
+        # the same optimum, to the interior-point tolerance (HPIPM stops at ~1e-8 residuals)
+        assert f_n <= f_c + 1e-7 + 1e-4 * abs(f_c)
+        # the measured state is eliminated exactly, and the first command agrees
+        np.testing.assert_allclose(w_n[: len(x0)], x0, atol=1e-12)
+        X_n, U_n = native.layout.split(w_n)
+        _, U_c = plugin.layout.split(w_c)
+        np.testing.assert_allclose(U_n[0, :8], U_c[0, :8], atol=1e-4 * (1 + np.abs(U_c).max()))
+        w = w_n
+    assert np.isfinite(X_n).all()
+
+
+@needs_native
+def test_native_nan_fails_cleanly_and_recovers(robot, cup, model, home_q):
+    solver = RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg())
+    x0, P, w = _problem(robot, cup, solver.config, solver, home_q)
+    bad = w.copy()
+    bad[3 * 29 + 5] = np.nan
+    with pytest.raises(SolverFailedError):
+        solver.solve(bad, x0, P)
+    w_new, st = solver.solve(w, x0, P)  # the workspace is not poisoned
+    assert st.status in ("ok", "max_iter") and np.isfinite(w_new).all()
+
+
+def test_missing_install_is_named_and_auto_falls_back(robot, cup, model, tmp_path, monkeypatch,
+                                                     caplog):
+    monkeypatch.setenv(hpipm_native.ENV_DIR, str(tmp_path))
+    with pytest.raises(hpipm_native.NativeUnavailableError, match=str(tmp_path)):
+        RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg(hpipm_backend="native"))
+    with caplog.at_level(logging.WARNING, logger="controller.nmpc.solver"):
+        solver = RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg())
+    assert solver.backend == "casadi-hpipm" and solver.native is None
+    assert "native HPIPM unavailable" in caplog.text
+
+
+def test_find_install_names_the_missing_file(tmp_path):
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "libhpipm.so").write_bytes(b"")
+    with pytest.raises(hpipm_native.NativeUnavailableError, match="libblasfeo.so"):
+        hpipm_native.find_install(tmp_path)
+
+
+def test_cpu_check_names_the_missing_feature(tmp_path):
+    install = hpipm_native.HpipmInstall(tmp_path, tmp_path, (), ("NOSUCHFEATURE",))
+    with pytest.raises(hpipm_native.NativeUnavailableError, match="lacks NOSUCHFEATURE"):
+        hpipm_native.check_cpu(install)
+
+
+def test_native_needs_codegen(robot, cup, model):
+    with pytest.raises(hpipm_native.NativeUnavailableError, match="codegen"):
+        RtiSolver(model, PathConstraints(robot, cup, _cfg()),
+                  _cfg(hpipm_backend="native", codegen=False))
