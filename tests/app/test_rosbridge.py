@@ -53,7 +53,9 @@ def test_connect_advertises_then_subscribes(peer: RosbridgePeer,
         {"op": "subscribe", "topic": "/odometry/filtered", "type": "nav_msgs/Odometry",
          "queue_length": 1},
     ]
-    assert bridge.status().connected and bridge.status().ok
+    assert bridge.status().connected
+    # ok once the peer's first joint state and odometry have arrived (it publishes at 100 Hz)
+    wait_for(lambda: bridge.status().ok, timeout=5.0)
 
 
 def test_send_publishes_twist_and_joint_velocity_in_deg_per_s(peer: RosbridgePeer,
