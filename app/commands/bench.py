@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(mpc)
     mpc.add_argument("--ipopt-samples", type=int, default=12, metavar="N",
                      help="ticks (spread over all runs) re-solved with IPOPT (default 12; 0: skip)")
+    mpc.add_argument("--qp-backend", choices=("auto", "native", "casadi"), default=None,
+                     help="the NMPC's HPIPM backend (solver.hpipm_backend; default: the "
+                     "scenario's, else auto)")
     mpc.set_defaults(func=run_mpc)
     tr = bench_sub.add_parser(
         "transport", help="nmpc vs baseline on the transports: time, spill, acceleration",
@@ -76,11 +79,13 @@ def _load(names: str | None):
     return out
 
 
-def _nmpc_for(scenario, robot):
+def _nmpc_for(scenario, robot, qp_backend: str | None = None):
     from controller.nmpc import NmpcConfig, NmpcController
 
     cfg = dict(scenario.controller_config or {}) if scenario.controller == "nmpc" else {}
     cfg.setdefault("contact_friction", scenario.cup.friction * scenario.twin.tray_friction)
+    if qp_backend:
+        cfg["solver"] = {**cfg.get("solver", {}), "hpipm_backend": qp_backend}
     return NmpcController(robot, scenario.cup, NmpcConfig.model_validate(cfg))
 
 
@@ -120,6 +125,7 @@ class _Recorder:
 
 def run_mpc(args: argparse.Namespace) -> int:
     from controller.kinematics import default_model
+    from controller.nmpc.hpipm_native import NativeUnavailableError
     from controller.nmpc.solver import RtiSolver
     from sims.runner import run_scenario
 
@@ -132,7 +138,10 @@ def run_mpc(args: argparse.Namespace) -> int:
     robot = default_model()
     per, solve_ms, recs, failures, ctrl = [], [], [], 0, None
     for sc in scenarios:
-        ctrl = _nmpc_for(sc, robot)
+        try:
+            ctrl = _nmpc_for(sc, robot, args.qp_backend)
+        except NativeUnavailableError as exc:
+            return _error("mpc", f"--qp-backend native: {exc}")
         rec = _Recorder(ctrl.solver, RECORD_EVERY if args.ipopt_samples else 10**9)
         ctrl.solver.solve = rec
         times: list[float] = []

@@ -32,3 +32,12 @@ def test_bench_mpc_prints_the_figures(capsys):
     assert out["ipopt_samples"] == 0 and out["ipopt_ms_p50"] is None
     assert out["control_ticks"] == run["control_steps"] > 0
     assert 0 < out["solve_ms_p50"] <= out["solve_ms_p99"] <= out["solve_ms_max"]
+    assert out["qp_backend"] in ("native-hpipm", "casadi-hpipm")
+
+
+def test_native_backend_missing_is_a_clear_error(capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("SLOSHLESS_HPIPM_DIR", str(tmp_path))
+    assert main(["bench", "mpc", "--no-progress", "--scenarios", "straight-2m",
+                 "--ipopt-samples", "0", "--qp-backend", "native"]) == 2
+    err = capsys.readouterr().err
+    assert "--qp-backend native" in err and str(tmp_path) in err and "Traceback" not in err
