@@ -49,6 +49,7 @@ class NmpcInfo(ControllerInfo):
         failures: solver failures since the controller was built.
         horizon_steps: N.
         dt_s: shooting interval, s.
+        qp_backend: the QP backend (``native-hpipm`` or ``casadi-<plugin>``).
     """
 
     qp_iterations: int = 0
@@ -59,6 +60,7 @@ class NmpcInfo(ControllerInfo):
     failures: int = 0
     horizon_steps: int = 0
     dt_s: float = 0.0
+    qp_backend: str = ""
 
 
 def _finite(name: str, value, size: int) -> np.ndarray:
@@ -119,7 +121,8 @@ class NmpcController:
             self._tray_path, _ = codegen.compile_cached(self._tray_path, config.solver.cache_dir)
         self._goal: Goal | None = None
         self._guidance: Guidance | None = None
-        self._info = NmpcInfo(horizon_steps=self.N, dt_s=config.dt_s)
+        self._info = NmpcInfo(horizon_steps=self.N, dt_s=config.dt_s,
+                              qp_backend=self.solver.backend)
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -323,6 +326,7 @@ class NmpcController:
             failures=self._failures,
             horizon_steps=self.N,
             dt_s=self.config.dt_s,
+            qp_backend=self.solver.backend,
             **base_info,
         )
         return Command(float(nu[0]), float(nu[1]), nu[2:].copy())
