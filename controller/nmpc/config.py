@@ -171,11 +171,11 @@ class GuidanceConfig(_Strict):
     turn_rate: PositiveFloat = Field(3.0, description="turn-in-place rate, rad/s")
     turn_acceleration: PositiveFloat = Field(6.0, description="rad/s^2")
     overlap: float = Field(
-        0.0,
+        0.8,
         ge=0.0,
         description="s by which the drive starts before the first turn ends (and the last turn "
-        "before the drive ends), at most half the shorter segment; > 0 makes the reference "
-        "slide sideways briefly (not nonholonomic; the MPC rounds the corner): experimental",
+        "before the drive ends), at most half the shorter segment; > 0 turns those stretches "
+        "into arcs (the path stays nonholonomic and still ends on the placement)",
     )
     direct_radius: PositiveFloat = Field(
         0.25, description="placement within this distance (m) of the base: no base path"

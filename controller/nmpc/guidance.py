@@ -5,10 +5,12 @@ the arm's comfortable reach, then stabilise the tray pose. The placement puts th
 the nominal arm posture, exactly on the goal (position in the plane and heading); when the goal
 lies nearly on the base's current heading line, the base stays on that line and the arm takes up
 the small lateral offset (``lateral_reach``), so the base need not turn twice for a few
-centimetres. A nonholonomic path takes the base there: turn in place towards the placement, drive
+centimetres. A nonholonomic path takes the base there: turn towards the placement, drive
 straight, turn to the final heading; each segment has a smooth trapezoidal speed profile (raised-
 cosine ramps, so speed and acceleration stay continuous) within the guidance's speed and
-acceleration limits.
+acceleration limits. The segments overlap by ``GuidanceConfig.overlap`` (the drive starts while
+the first turn ends, the last turn starts while the drive ends), so the corners become arcs; the
+position is integrated along the path's heading, so the reference stays a unicycle's.
 
 The reference handed to the MPC is the tray where the nominal posture would carry it along that
 path (its height blending from the start to the goal), the path's base pose, and a phase (0 while
@@ -104,9 +106,22 @@ class SmoothRamp:
         return sign * s
 
 
+#: Time step (s) of the unicycle integration of an overlapped path.
+TRACK_STEP = 0.002
+#: Re-aims of an overlapped path at its placement (each cuts the miss by about 10x).
+TRACK_ITERATIONS = 6
+
+
 @dataclass(frozen=True)
 class BasePath:
-    """Turn, drive, turn from ``start`` (x, y, yaw) to ``end``.
+    """Turn, drive, turn from ``start`` (x, y, yaw) to ``end``; nonholonomic throughout.
+
+    Without overlap the three segments follow each other: turn in place, drive straight along
+    ``heading``, turn in place. With ``GuidanceConfig.overlap`` the drive starts before the first
+    turn ends and the last turn before the drive ends: the heading still turns while the base
+    drives, so those stretches are arcs. The position is then the unicycle's, integrated along
+    the path's own heading (``track``), and the straight segment is re-aimed until the path ends
+    on the placement (within 1e-6 m).
 
     Attributes:
         start: initial base pose, m, m, rad.
@@ -114,6 +129,7 @@ class BasePath:
         heading: heading of the straight segment, rad.
         segments: the three profiles (turn, drive, turn).
         starts: when each segment starts, s.
+        track: ``(t, x, y)`` of the integrated position where segments overlap, else ``None``.
     """
 
     start: tuple[float, float, float]
@@ -121,11 +137,29 @@ class BasePath:
     heading: float
     segments: tuple[SmoothRamp, SmoothRamp, SmoothRamp]
     starts: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    track: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def plan(cls, start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig) -> BasePath:
         """The path between two base poses."""
-        dx, dy = end[0] - start[0], end[1] - start[1]
+        start, end = np.asarray(start, float), np.asarray(end, float)
+        aim = end[:2].copy()
+        path = cls._aimed(start, end, aim, cfg)
+        for _ in range(TRACK_ITERATIONS):
+            if path.track is None:
+                break
+            miss = end[:2] - path.sample(path.duration)[:2]
+            if np.hypot(*miss) < 1e-6:
+                break
+            aim = aim + miss
+            path = cls._aimed(start, end, aim, cfg)
+        return path
+
+    @classmethod
+    def _aimed(cls, start: np.ndarray, end: np.ndarray, aim: np.ndarray, cfg: GuidanceConfig
+               ) -> BasePath:
+        """The path whose straight segment heads for ``aim`` (x, y) and ends at ``end``'s yaw."""
+        dx, dy = aim[0] - start[0], aim[1] - start[1]
         dist = math.hypot(dx, dy)
         heading = math.atan2(dy, dx) if dist > 1e-6 else float(start[2])
         rate, acc = cfg.turn_rate, cfg.turn_acceleration
@@ -136,33 +170,40 @@ class BasePath:
         o2 = min(cfg.overlap, 0.5 * min(turn2.duration, drive.duration))
         t_drive = turn1.duration - o1
         starts = (0.0, t_drive, max(t_drive, t_drive + drive.duration - o2))
-        return cls(tuple(start), tuple(end), heading, (turn1, drive, turn2), starts)
+        path = cls(tuple(start), tuple(end), heading, (turn1, drive, turn2), starts)
+        if o1 <= 0.0 and o2 <= 0.0:
+            return path
+        # integrate the unicycle: each step moves ds along the heading at the step's midpoint
+        t = np.arange(0.0, path.duration + TRACK_STEP, TRACK_STEP)
+        ds = np.diff(drive.sample_many(t - starts[1]))
+        yaw_mid = path._yaw(0.5 * (t[:-1] + t[1:]))
+        x = start[0] + np.concatenate([[0.0], np.cumsum(ds * np.cos(yaw_mid))])
+        y = start[1] + np.concatenate([[0.0], np.cumsum(ds * np.sin(yaw_mid))])
+        return cls(tuple(start), tuple(end), heading, (turn1, drive, turn2), starts, (t, x, y))
 
     @property
     def duration(self) -> float:
         """Total time, s."""
         return self.starts[2] + self.segments[2].duration
 
-    def sample(self, t: float) -> np.ndarray:
-        """Base pose ``(x, y, yaw)`` at time ``t`` (clamped).
+    def _yaw(self, t: np.ndarray) -> np.ndarray:
+        turn1, _, turn2 = self.segments
+        return (self.start[2] + turn1.sample_many(np.asarray(t) - self.starts[0])
+                + turn2.sample_many(np.asarray(t) - self.starts[2]))
 
-        The segments start at ``starts`` (s); where they overlap (``GuidanceConfig.overlap``)
-        the heading still turns while the drive has begun, so this short stretch of the
-        reference is not exactly nonholonomic: the MPC, which obeys the unicycle model, rounds
-        the corner."""
-        turn1, drive, turn2 = self.segments
-        x0, y0, yaw0 = self.start
-        yaw = yaw0 + turn1.sample(t - self.starts[0])[0] + turn2.sample(t - self.starts[2])[0]
-        s, _ = drive.sample(t - self.starts[1])
-        return np.array([x0 + s * math.cos(self.heading), y0 + s * math.sin(self.heading), yaw])
+    def sample(self, t: float) -> np.ndarray:
+        """Base pose ``(x, y, yaw)`` at time ``t`` (s, clamped to the path)."""
+        return self.sample_many(np.array([t]))[0]
 
     def sample_many(self, t: np.ndarray) -> np.ndarray:
-        """Base poses ``(len(t), 3)`` at the times ``t`` (:meth:`sample`, vectorised)."""
-        turn1, drive, turn2 = self.segments
-        x0, y0, yaw0 = self.start
+        """Base poses ``(len(t), 3)`` at the times ``t`` (s, clamped to the path)."""
         t = np.asarray(t, dtype=float)
-        yaw = yaw0 + turn1.sample_many(t - self.starts[0]) + turn2.sample_many(t - self.starts[2])
-        s = drive.sample_many(t - self.starts[1])
+        yaw = self._yaw(t)
+        if self.track is not None:
+            tt, xx, yy = self.track
+            return np.column_stack([np.interp(t, tt, xx), np.interp(t, tt, yy), yaw])
+        s = self.segments[1].sample_many(t - self.starts[1])
+        x0, y0, _ = self.start
         return np.column_stack(
             [x0 + s * math.cos(self.heading), y0 + s * math.sin(self.heading), yaw]
         )

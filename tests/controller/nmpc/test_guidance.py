@@ -22,7 +22,7 @@ def test_smooth_ramp_respects_limits_and_arrives():
 
 
 def test_path_turns_drives_turns_to_the_placement():
-    cfg = GuidanceConfig()
+    cfg = GuidanceConfig(overlap=0.0)
     start, end = np.array([0.0, 0.0, 0.0]), np.array([-2.0, 0.5, math.pi])
     path = BasePath.plan(start, end, cfg)
     assert np.allclose(path.sample(0.0), start)
@@ -76,3 +76,24 @@ def test_vectorised_samples_equal_the_scalar_ones():
         t = np.linspace(-0.2, path.duration + 0.2, 701)
         expected = np.array([path.sample(x) for x in t])
         assert np.allclose(path.sample_many(t), expected, rtol=0, atol=1e-12)
+
+
+def test_overlapped_path_is_nonholonomic_shorter_and_ends_on_the_placement():
+    start, end = np.array([0.2, -0.1, 0.4]), np.array([-2.0, 0.5, math.pi])
+    plain = BasePath.plan(start, end, GuidanceConfig(overlap=0.0))
+    path = BasePath.plan(start, end, GuidanceConfig(overlap=0.4))
+    assert path.track is not None and path.duration < plain.duration - 0.5
+    assert np.allclose(path.sample(0.0), start)
+    final = path.sample(path.duration)
+    assert np.hypot(*(final[:2] - end[:2])) < 1e-5
+    assert math.isclose(math.cos(final[2] - end[2]), 1.0)
+    # the base moves along its heading (at each step's midpoint) and really curves meanwhile
+    t = np.linspace(0, path.duration, 3000)
+    poses = path.sample_many(t)
+    d = np.diff(poses[:, :2], axis=0)
+    yaw_mid = path.sample_many(0.5 * (t[:-1] + t[1:]))[:, 2]
+    lateral = -np.sin(yaw_mid) * d[:, 0] + np.cos(yaw_mid) * d[:, 1]
+    assert np.abs(lateral).max() < 1e-3 * np.abs(d).max() + 1e-9
+    moving = np.hypot(*d.T) > 1e-4
+    turning = np.abs(np.diff(poses[:, 2])) > 1e-4
+    assert np.any(moving & turning)
