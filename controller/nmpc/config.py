@@ -96,7 +96,9 @@ class WeightsConfig(_Strict):
         0.0, ge=0.0, description="base pose vs its placement at the goal, 1/m and 1/rad"
     )
     posture: float = Field(
-        0.3, ge=0.0, description="arm joints vs the nominal posture, 1/rad (30 % of it at the goal)"
+        0.3, ge=0.0,
+        description="arm joints vs the nominal posture while transporting, 1/rad (fades to 0 at "
+        "the goal, where the tray pose fixes the arm)",
     )
     velocity: Vec8 = Field(_v8((0.05, 0.05), (0.1,) * 6), description="s/m, s/rad")
     velocity_goal_scale: PositiveFloat = Field(
