@@ -34,6 +34,7 @@ from controller.cup import GRAVITY, CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel
 from controller.slosh import SloshParams
+from controller.validation import finite_vector
 from sims import bullet
 from sims.actuators import ActuatorLimits, Actuators, integrate_unicycle
 from sims.bullet import cross3
@@ -48,15 +49,6 @@ _MOTOR_FORCE = 1e6  # N m: arm velocity motors far stronger than any contact loa
 
 def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
     return math.degrees(math.acos(float(np.clip(np.dot(u, v), -1.0, 1.0))))
-
-
-def _as_vector(value, n: int, name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (n,):
-        raise ValueError(f"{name}: expected {n} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: values must be finite")
-    return arr
 
 
 class Twin:
@@ -198,8 +190,8 @@ class Twin:
         Raises:
             ValueError: a wrong-sized, non-finite or out-of-limit value (nothing changes).
         """
-        pose = _as_vector(base_pose, 3, "base_pose")
-        q = _as_vector(q, 6, "q")
+        pose = finite_vector(base_pose, 3, "base_pose")
+        q = finite_vector(q, 6, "q")
         lim = self._act.limits
         for i in range(6):
             if not lim.q_lower[i] - 1e-9 <= q[i] <= lim.q_upper[i] + 1e-9:

@@ -32,6 +32,7 @@ from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.safe_stop import SafeStop
 from controller.nmpc.solver import NU, RtiSolver
+from controller.validation import finite_vector
 
 _CONTINUOUS = np.array([j.kind == "continuous" for j in ARM_CHAIN[:6]])
 
@@ -61,15 +62,6 @@ class NmpcInfo(ControllerInfo):
     horizon_steps: int = 0
     dt_s: float = 0.0
     qp_backend: str = ""
-
-
-def _finite(name: str, value, size: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.shape != (size,):
-        raise ValueError(f"{name} must have {size} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite")
-    return arr
 
 
 def _unwrap_to(angle: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -154,11 +146,11 @@ class NmpcController:
             self._goal, self._guidance, self._w = None, None, None
             return
         try:
-            p = _finite("goal.position", goal.position, 3)
+            p = finite_vector(goal.position, 3, "goal.position")
             if not math.isfinite(float(goal.yaw)):
                 raise ValueError("goal.yaw must be finite")
-            base = _finite("state.base_pose", state.base_pose, 3)
-            q = _finite("state.q", state.q, 6)
+            base = finite_vector(state.base_pose, 3, "state.base_pose")
+            q = finite_vector(state.q, 6, "state.q")
         except (TypeError, ValueError) as exc:
             raise InfeasibleGoalError(str(exc)) from None
         p_tray, _ = self.robot.frame_pose(base, q, TRAY_FRAME)
@@ -173,10 +165,11 @@ class NmpcController:
         t0 = time.perf_counter()
         tau = self.config.control_period_s
         try:
-            base = _finite("state.base_pose", state.base_pose, 3)
-            q = _finite("state.q", state.q, 6)
+            base = finite_vector(state.base_pose, 3, "state.base_pose")
+            q = finite_vector(state.q, 6, "state.q")
             nu_meas = np.concatenate(
-                [_finite("state.base_twist", state.base_twist, 2), _finite("state.dq", state.dq, 6)]
+                [finite_vector(state.base_twist, 2, "state.base_twist"),
+                 finite_vector(state.dq, 6, "state.dq")]
             )
             t = float(state.t)
         except (TypeError, ValueError) as exc:
