@@ -451,8 +451,9 @@ class Runtime:
         dist = float(np.linalg.norm(tele.tray_position - np.asarray(g.position)))
         self.goals.set_distance(rec.id, dist)
         yaw_err = abs(_wrap(yaw_of(tele.R_world_tray) - g.yaw))
-        if dist <= tol.position_tol_m and yaw_err <= tol.yaw_tol_rad and \
-                tele.tray_speed <= tol.settle_speed_mps:
+        # a controller that does not control the tray's yaw (rl) is judged on position
+        yaw_ok = yaw_err <= tol.yaw_tol_rad or not getattr(self._ctrl, "controls_yaw", True)
+        if dist <= tol.position_tol_m and yaw_ok and tele.tray_speed <= tol.settle_speed_mps:
             if self._settled_since is None:
                 self._settled_since = self._t
             if self._t - self._settled_since >= tol.settle_s:

@@ -84,7 +84,11 @@ class ControllerInfo:
 
 
 class Controller(Protocol):
-    """A controller of the whole robot. Constructed as ``Cls(robot, cup, config=None)``."""
+    """A controller of the whole robot. Constructed as ``Cls(robot, cup, config=None)``.
+
+    A controller that places the tray but does not control its yaw sets a class attribute
+    ``controls_yaw = False`` (absent: True); the runner then judges its goals on position.
+    """
 
     name: str
 

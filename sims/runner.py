@@ -1,7 +1,9 @@
 """The headless scenario runner: twin state -> controller -> twin, at the control rate.
 
 A goal counts as *reached* when the tray frame origin is within :data:`REACH_POS_TOL_M` of it,
-its yaw within :data:`REACH_YAW_TOL_DEG`, and the robot nearly at rest: tray speed below
+its yaw within :data:`REACH_YAW_TOL_DEG` (only for controllers that control the tray's yaw: one
+whose ``controls_yaw`` is False, like ``rl``, is judged on position; the yaw error is still
+reported), and the robot nearly at rest: tray speed below
 :data:`REST_SPEED_MPS`, base speed below it too, base yaw rate and every joint rate below
 :data:`REST_RATE_RADPS`. Then the next goal is given. A goal not reached within its ``timeout``
 (s from when it was given) is abandoned and the next one given. The run ends when every goal
@@ -259,6 +261,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         dt = scenario.twin.control_dt
         n_steps = int(math.ceil(scenario.duration / dt - 1e-9))
         gi, given_t, done_t = 0, 0.0, None
+        yaw_checked = bool(getattr(ctrl, "controls_yaw", True))
         ctrl.set_goal(goals[0].to_goal(), twin.state())
         bar = tqdm(total=round(scenario.duration, 2), unit="sim s", file=sys.stderr,
                    disable=not progress, leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total} "
@@ -272,7 +275,8 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             if gi < len(goals):
                 g = goals[gi]
                 pos_err, yaw_err = goal_errors(tel, g.position, g.yaw)
-                reached = (pos_err < REACH_POS_TOL_M and yaw_err < REACH_YAW_TOL_DEG
+                reached = (pos_err < REACH_POS_TOL_M
+                           and (yaw_err < REACH_YAW_TOL_DEG or not yaw_checked)
                            and at_rest(tel))
                 if reached or tel.t - given_t >= g.timeout - 1e-9:
                     results[gi] = GoalResult(index=gi, position=g.position, yaw=g.yaw,

@@ -16,6 +16,10 @@ FAKE = "tests.app.fakes:ResolvedRateController"
 @pytest.fixture(autouse=True)
 def _fake_controller(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(registry.CONTROLLERS, "fake", FAKE)
+    monkeypatch.setitem(registry.CONTROLLERS, "fake-position",
+                        "tests.app.fakes:PositionOnlyController")
+    monkeypatch.setitem(registry.CONTROLLERS, "fake-position-yaw",
+                        "tests.app.fakes:PositionOnlyClaimingYaw")
 
 
 @pytest.fixture

@@ -120,3 +120,33 @@ class ResolvedRateController:
     @property
     def info(self) -> ControllerInfo:
         return self._info
+
+
+class PositionOnlyController(ResolvedRateController):
+    """Drives the tray's position and holds its orientation: the goal's yaw is not controlled
+    (``controls_yaw = False``, like the rl policy)."""
+
+    name = "fake-position"
+    controls_yaw = False
+
+    def step(self, state: RobotState) -> Command:
+        if self.goal is None:
+            self._info = ControllerInfo(status="idle")
+            return Command.zero()
+        p, _ = self.robot.frame_pose(state.base_pose, state.q, TRAY_FRAME)
+        v_des = self.gain * (np.asarray(self.goal.position) - p)
+        n = np.linalg.norm(v_des)
+        if n > self.max_speed:
+            v_des *= self.max_speed / n
+        twist = np.concatenate([v_des, np.zeros(3)])
+        J = self.robot.whole_body_jacobian(state.base_pose, state.q, TRAY_FRAME)
+        u = J.T @ np.linalg.solve(J @ J.T + 1e-3 * np.eye(6), twist)
+        self._info = ControllerInfo(status="ok", solve_ms=0.1)
+        return Command(float(u[0]), float(u[1]), u[2:])
+
+
+class PositionOnlyClaimingYaw(PositionOnlyController):
+    """The same motion, but claiming to control the yaw: its goals' yaw is judged."""
+
+    name = "fake-position-yaw"
+    controls_yaw = True

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from fastapi.testclient import TestClient
 
 from tests.app.helpers import near_goal, wait_for
@@ -74,3 +76,16 @@ def test_list_goals_oldest_first(client: TestClient) -> None:
     ids = [client.post("/api/goals", json={"position": near_goal(0.05 * k), "queue": True})
            .json()["id"] for k in range(1, 4)]
     assert [g["id"] for g in client.get("/api/goals").json()] == ids
+
+
+def test_yaw_is_judged_only_for_controllers_that_control_it(client: TestClient) -> None:
+    """A position-only controller's goal is reached with its yaw 0.6 rad off; the same motion
+    under a controller that claims the yaw is not."""
+    yaw_off = {"position": near_goal(0.1), "yaw": 0.6}
+    judged = client.post("/api/goals", json={**yaw_off, "controller": "fake-position-yaw"}).json()
+    wait_for(lambda: (client.get(f"/api/goals/{judged['id']}").json()["distance_m"] or 1) < 0.005)
+    time.sleep(1.0)  # five times the settle time (0.2 s) at the goal's position
+    assert _status(client, judged["id"]) == "active"
+    client.delete(f"/api/goals/{judged['id']}")
+    free = client.post("/api/goals", json={**yaw_off, "controller": "fake-position"}).json()
+    assert wait_for(lambda: _status(client, free["id"]) == "reached")

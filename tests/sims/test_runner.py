@@ -142,3 +142,44 @@ def test_shipped_scenarios_dir_is_packaged() -> None:
     import sims.scenario as sc
 
     assert Path(sc.scenarios_dir()).is_dir() and len(sc.shipped_scenarios()) >= 8
+
+
+class _Hold:
+    """Commands rest; the tray stays where it starts (a goal there is reached but for its yaw)."""
+
+    name = "hold"
+
+    def __init__(self, controls_yaw: bool) -> None:
+        from controller.interface import ControllerInfo
+
+        self.controls_yaw = controls_yaw
+        self._info = ControllerInfo(status="ok")
+
+    def set_goal(self, goal, state) -> None:
+        pass
+
+    def step(self, state):
+        import numpy as np
+
+        from controller.interface import Command
+
+        return Command(0.0, 0.0, np.zeros(6))
+
+    @property
+    def info(self):
+        return self._info
+
+
+@pytest.mark.parametrize("controls_yaw", [True, False])
+def test_yaw_is_judged_only_for_controllers_that_control_it(controls_yaw: bool) -> None:
+    from controller.kinematics import TRAY_FRAME, default_model
+    from controller.kinova_j2n6s300 import HOME_Q
+
+    p, _ = default_model().frame_pose([0.0, 0.0, 0.0], HOME_Q, TRAY_FRAME)
+    text = SHORT.replace("[1.0, -0.14, 0.78], yaw: 0.0, timeout: 10.0",
+                         f"[{p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}], yaw: 0.5, timeout: 1.0")
+    text = text.replace("duration: 12.0", "duration: 2.0")
+    result = run_scenario(parse_scenario(yaml.safe_load(text)), controller=_Hold(controls_yaw))
+    (goal,) = result.goals
+    assert goal.pos_err_m < 1e-3 and goal.yaw_err_deg > 20.0  # the yaw error is reported
+    assert goal.reached is (not controls_yaw)
