@@ -284,7 +284,7 @@ class NmpcController:
         if base is None or q is None:
             base = np.zeros(3) if self._yaw_prev is None else np.array([0, 0, self._yaw_prev])
             q = self._q_prev if self._q_prev is not None else self.q_nominal
-        nu_next, acc_next, jerk = self.safe_stop.step(base, q, nu, self._acc, tau)
+        nu_next, acc_next, jerk = self.safe_stop.step(base, q, nu, self._acc, tau, level=True)
         if x0 is not None:
             x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
             xs = x_next[SLOSH]

@@ -4,10 +4,19 @@ Used when the NMPC cannot give a trustworthy command (solver failure, a late tic
 Every generalized velocity ``(v, omega, dq1..dq6)`` is braked in proportion, so that all stop
 together and the tray decelerates along its own velocity at ``|v_tray| / T``, with ``T`` the least
 stopping time for which that stays within what friction and tipping allow the cup on the tray as
-it is tilted now (with the configured margins) and every axis within its acceleration limit. Each
-axis follows its braking acceleration through a jerk-limited servo towards
-``-sign(nu) min(|nu| / T, sqrt(2 J |nu|))``; the square-root branch lands speed and acceleration
-on zero together. The result never contains NaN:
+it is tilted now (with the configured margins) and every axis within its acceleration limit.
+
+The NMPC tilts the tray into its acceleration like a waiter; braking reverses the acceleration,
+so that tilt turns adverse, and at rest a tilt steeper than the friction angle slides the cup by
+itself (10 degrees with friction 0.15). So, with ``level=True`` (the NMPC's fallback), the arm
+joints brake towards a *levelling* velocity instead of zero: the joint rates that rotate the tray
+about its own origin towards level (no translation of the tray, so the proportional braking of
+the translation is unchanged), at most :data:`LEVEL_RATE_MAX`; it vanishes once the tray is
+level, and as the tray levels the braking budget grows.
+
+Each axis follows its braking acceleration through a jerk-limited servo towards
+``-sign(e) min(|e| / T, sqrt(2 J |e|))``, ``e`` the velocity still to remove; the square-root
+branch lands speed and acceleration on the target together. The result never contains NaN:
 non-finite inputs brake from zero acceleration.
 """
 
@@ -23,6 +32,11 @@ from controller.nmpc.config import NmpcConfig
 
 #: Least braking acceleration, as a fraction of each axis's acceleration limit.
 MIN_RATE_FRACTION = 0.02
+#: Levelling: tray rotation rate per radian of tilt (1/s), its cap (rad/s) and the tilt below
+#: which the tray counts as level (rad).
+LEVEL_GAIN = 3.0
+LEVEL_RATE_MAX = 0.6
+LEVEL_TOL = math.radians(0.3)
 
 
 class SafeStop:
@@ -49,29 +63,63 @@ class SafeStop:
         budget = (limit * GRAVITY * cos_tilt - GRAVITY * sin_tilt) / (1.0 + limit * sin_tilt)
         return max(0.2, 0.5 * budget)
 
+    def leveling_velocity(self, base_pose: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Generalized velocity (8) that rotates the tray about its origin towards level.
+
+        Base still; the arm's rates from the damped inverse of its 6x6 tray Jacobian for the
+        twist ``(0, omega)``, ``omega`` about ``z_tray x e_z`` at ``LEVEL_GAIN`` times the tilt
+        (capped at ``LEVEL_RATE_MAX``), within each joint's velocity limit. Zero when level.
+        """
+        out = np.zeros(8)
+        try:
+            _, R = self.robot.frame_pose(base_pose, q, TRAY_FRAME)
+            z = np.asarray(R)[:, 2]
+            axis = np.cross(z, [0.0, 0.0, 1.0])
+            s = float(np.linalg.norm(axis))
+            tilt = math.atan2(s, float(z[2]))
+            if tilt < LEVEL_TOL or s < 1e-12:
+                return out
+            omega = axis / s * min(LEVEL_GAIN * tilt, LEVEL_RATE_MAX)
+            J = self.robot.whole_body_jacobian(base_pose, q, TRAY_FRAME)[:, 2:]
+            twist = np.concatenate([np.zeros(3), omega])
+            dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), twist)
+        except (ValueError, np.linalg.LinAlgError):
+            return out
+        if not np.all(np.isfinite(dq)):
+            return out
+        vmax = np.asarray(self.config.limits.velocity, dtype=float)[2:]
+        scale = float(np.max(np.abs(dq) / vmax))
+        out[2:] = dq / max(1.0, scale)
+        return out
+
     def braking_rates(
-        self, base_pose: np.ndarray, q: np.ndarray, nu: np.ndarray
+        self, base_pose: np.ndarray, q: np.ndarray, nu: np.ndarray,
+        remaining: np.ndarray | None = None,
     ) -> np.ndarray:
         """Per-axis braking accelerations (8): every axis stops at the same time ``T``.
 
         Braking every generalized velocity in proportion decelerates the tray along its own
         velocity, at ``|v_tray| / T``; ``T`` is the least time for which that stays within the
-        cup's budget and each axis within its acceleration limit.
+        cup's budget and each axis within its acceleration limit. ``remaining`` is the velocity
+        each axis still has to lose (default ``nu``; with levelling, ``nu`` minus the levelling
+        velocity, which does not move the tray's origin).
         """
+        e = np.abs(nu if remaining is None else remaining)
         try:
             J = self.robot.whole_body_jacobian(base_pose, q, TRAY_FRAME)[:3]
             tray_speed = float(np.linalg.norm(J @ nu))
             budget = self.tray_acceleration_budget(base_pose, q)
         except (ValueError, np.linalg.LinAlgError):
             tray_speed, budget = 0.0, 0.2
-        T = max(tray_speed / budget, float(np.max(np.abs(nu) / self.acc_limit)), 1e-3)
+        T = max(tray_speed / budget, float(np.max(e / self.acc_limit)), 1e-3)
         # a floor keeps the last millimetres per second from decaying exponentially
-        return np.maximum(np.abs(nu) / T, MIN_RATE_FRACTION * self.acc_limit)
+        return np.maximum(e / T, MIN_RATE_FRACTION * self.acc_limit)
 
     def jerk(
         self, nu: np.ndarray, acc: np.ndarray, dt: float, rates: np.ndarray
     ) -> np.ndarray:
-        """Jerk (8) of the braking servo for one control period ``dt`` (s)."""
+        """Jerk (8) of the braking servo for one control period ``dt`` (s); ``nu`` is the
+        velocity still to remove (the velocity minus its target)."""
         J = self.jerk_limit
         # where the speed will be once the current acceleration has been ramped out
         nu_ahead = nu + acc * np.abs(acc) / (2 * J)
@@ -89,6 +137,7 @@ class SafeStop:
         nu: np.ndarray,
         acc: np.ndarray,
         dt: float,
+        level: bool = False,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Brake for one period.
 
@@ -98,6 +147,8 @@ class SafeStop:
             nu: current commanded generalized velocity (8).
             acc: its current acceleration (8).
             dt: control period, s.
+            level: level the tray while braking (:meth:`leveling_velocity`); the arm's rates
+                may then change sign.
 
         Returns:
             ``(nu_next, acc_next, jerk)``: the velocity to command, the new acceleration and the
@@ -105,16 +156,19 @@ class SafeStop:
         """
         nu = np.where(np.isfinite(nu), nu, 0.0)
         acc = np.where(np.isfinite(acc), acc, 0.0)
-        rates = self.braking_rates(np.asarray(base_pose, float), np.asarray(q, float), nu)
-        j = self.jerk(nu, acc, dt, rates)
+        base_pose, q = np.asarray(base_pose, float), np.asarray(q, float)
+        target = self.leveling_velocity(base_pose, q) if level else np.zeros(8)
+        e = nu - target
+        rates = self.braking_rates(base_pose, q, nu, e)
+        j = self.jerk(e, acc, dt, rates)
         acc_next = acc + j * dt
         nu_next = nu + acc * dt + 0.5 * j * dt * dt
-        # deadband: what is left is below one period's jerk, so land on rest exactly
+        # deadband: what is left is below one period's jerk, so land on the target exactly
         J = self.jerk_limit
-        land = (np.abs(nu) <= 0.25 * J * dt * dt) & (np.abs(acc) <= 0.25 * J * dt)
+        land = (np.abs(e) <= 0.25 * J * dt * dt) & (np.abs(acc) <= 0.25 * J * dt)
         j = np.where(land, -acc / dt, j)
         acc_next = np.where(land, 0.0, acc_next)
-        nu_next = np.where(land, 0.0, nu_next)
+        nu_next = np.where(land, target, nu_next)
         return nu_next, acc_next, j
 
     @staticmethod

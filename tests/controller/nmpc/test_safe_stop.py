@@ -67,3 +67,30 @@ def test_braking_keeps_the_cup_on_the_tray(robot, cup, model, home_q, nu0):
         q = q + 0.01 * V[k + 1][2:]
     assert margins[0] > 0  # a state the cup survives ...
     assert min(margins) > 0  # ... and so does the braking from it
+
+
+def test_leveling_velocity_turns_the_tray_level_about_its_origin(robot, cup, home_q):
+    ss = SafeStop(robot, cup, NmpcConfig())
+    assert np.all(ss.leveling_velocity(np.zeros(3), home_q) == 0)  # home: the tray is level
+    q = home_q.copy()
+    q[3] += 0.15
+    q[4] -= 0.1  # a tilted tray
+    nu = ss.leveling_velocity(np.zeros(3), q)
+    assert np.all(nu[:2] == 0) and np.any(nu[2:] != 0)  # the arm alone
+    J = robot.whole_body_jacobian(np.zeros(3), q)
+    twist = J @ nu
+    # (almost) no translation: under 1 cm/s per rad/s (the inverse is damped)
+    assert np.linalg.norm(twist[:3]) < 1e-2 * np.linalg.norm(twist[3:])
+    _, R = robot.frame_pose(np.zeros(3), q)
+    n = R[:, 2]
+    dn = np.cross(twist[3:], n)
+    assert dn[2] > 0  # the normal rises towards vertical: the tilt shrinks
+    # braking with levelling from rest ends at rest with the tray level
+    V = [np.zeros(8)]
+    acc = np.zeros(8)
+    for _ in range(400):
+        nu_next, acc, _ = ss.step(np.zeros(3), q, V[-1], acc, 0.01, level=True)
+        q = q + 0.01 * nu_next[2:]
+        V.append(nu_next)
+    _, R = robot.frame_pose(np.zeros(3), q)
+    assert np.degrees(np.arccos(R[2, 2])) < 0.5 and np.abs(V[-1]).max() < 1e-3

@@ -54,3 +54,33 @@ def test_failure_mid_transport_on_the_twin(robot, cup, home_q, monkeypatch):
         assert np.linalg.norm(tels[-1].p_world_tray - goal.position) < 0.01
         m = twin.metrics()
         assert not m.cup_fell and m.max_cup_slip_m < 0.005 and not m.spilled
+
+
+def test_failure_on_a_slippery_tray_levels_it_and_keeps_the_cup(robot, monkeypatch):
+    """low-friction (contact friction 0.15): the NMPC tilts the tray ~10 degrees into the turn,
+    steeper than the friction angle, so braking with the tray frozen at that tilt slid the cup
+    off even at 0.3 m/s. The fallback levels the tray while it brakes."""
+    from sims.runner import controller_config_for
+    from sims.scenario import load_scenario, scenarios_dir
+
+    sc = load_scenario(scenarios_dir() / "low-friction.yaml")
+    cfg = dict(controller_config_for(sc, "nmpc"))
+    cfg["solver"] = {"time_budget_ms": None}
+    ctrl = NmpcController(robot, sc.cup, cfg)
+    with Twin(robot, sc.cup, sc.twin) as twin:
+        b = sc.robot.base
+        twin.reset((b.x, b.y, b.yaw), sc.robot.q)
+        ctrl.set_goal(sc.goals[0].to_goal(), twin.state())
+        _loop(twin, ctrl, 2.0)
+
+        def broken(*args, **kwargs):
+            raise SolverFailedError("injected", 0, 0.0)
+
+        monkeypatch.setattr(ctrl.solver, "solve", broken)
+        tels = _loop(twin, ctrl, 3.0)
+        last = tels[-1]
+        assert ctrl.info.status == "fallback"
+        assert abs(last.base_v) < 0.01 and float(np.max(np.abs(last.dq))) < 0.02  # stopped
+        assert last.tray_tilt_deg < 1.0  # level
+        m = twin.metrics()
+        assert not m.cup_fell and m.max_cup_slip_m < 0.005 and not m.spilled
