@@ -48,6 +48,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     _common(tr)
     tr.set_defaults(func=run_transport)
+    fb = bench_sub.add_parser(
+        "fallback", help="solver failures injected mid-transport: does the safe stop keep the cup",
+        description="For each scenario and failure time, run nmpc on the twin, make every solve "
+        "fail from then on and report how the safe stop ended (spill, slip, fall, stop time).",
+    )
+    _common(fb)
+    fb.add_argument("--at", default="0.5,1.0,1.5,2.0", metavar="SECONDS",
+                    help="comma-separated failure times after the goal is given (default "
+                    "0.5,1.0,1.5,2.0)")
+    fb.set_defaults(func=run_fallback)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -273,6 +283,44 @@ def run_transport(args: argparse.Namespace) -> int:
     print(json.dumps({
         "scenarios": rows,
         "time_ratio_mean": float(np.mean(ratios)) if ratios else None,
+        "machine": _machine(),
+    }))
+    return 0
+
+
+def _finite_or_none(v: Any) -> Any:
+    return v if not isinstance(v, float) or np.isfinite(v) else None
+
+
+def run_fallback(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
+    from controller.kinematics import default_model
+    from sims.fault_injection import inject_solver_failure
+
+    try:
+        scenarios = _load(args.scenarios)
+        times = [float(t) for t in args.at.split(",") if t.strip()]
+    except ValueError as exc:
+        return _error("fallback", str(exc) if "--" in str(exc) else f"--at: {exc}")
+    if not times or any(not np.isfinite(t) or t < 0 for t in times):
+        return _error("fallback", "--at: give failure times >= 0 s, e.g. 0.5,1.0")
+    robot = default_model()
+    runs = []
+    for sc in scenarios:
+        for t in times:
+            r = inject_solver_failure(sc, t, robot=robot)
+            d = {k: _finite_or_none(v) for k, v in asdict(r).items()}
+            d["safe"] = r.safe
+            runs.append(d)
+            if not args.no_progress and sys.stderr.isatty():
+                print(f"{sc.name} @ {t:.2f} s: {'safe' if r.safe else 'UNSAFE'}", file=sys.stderr)
+    print(json.dumps({
+        "runs": runs,
+        "runs_total": len(runs),
+        "unsafe": sum(not r["safe"] for r in runs),
+        "spilled": sum(r["spilled"] for r in runs),
+        "cup_fell": sum(r["cup_fell"] for r in runs),
         "machine": _machine(),
     }))
     return 0

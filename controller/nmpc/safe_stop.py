@@ -37,6 +37,8 @@ MIN_RATE_FRACTION = 0.02
 LEVEL_GAIN = 3.0
 LEVEL_RATE_MAX = 0.6
 LEVEL_TOL = math.radians(0.3)
+#: Least rate (rad/s^2) at which an arm joint moves towards its levelling velocity.
+LEVEL_ACC = 1.0
 
 
 class SafeStop:
@@ -160,6 +162,8 @@ class SafeStop:
         target = self.leveling_velocity(base_pose, q) if level else np.zeros(8)
         e = nu - target
         rates = self.braking_rates(base_pose, q, nu, e)
+        if level:  # the levelling itself is not held back by a slow translational stop
+            rates = np.where(target != 0.0, np.maximum(rates, LEVEL_ACC), rates)
         j = self.jerk(e, acc, dt, rates)
         acc_next = acc + j * dt
         nu_next = nu + acc * dt + 0.5 * j * dt * dt

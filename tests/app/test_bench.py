@@ -41,3 +41,23 @@ def test_native_backend_missing_is_a_clear_error(capsys, tmp_path, monkeypatch):
                  "--ipopt-samples", "0", "--qp-backend", "native"]) == 2
     err = capsys.readouterr().err
     assert "--qp-backend native" in err and str(tmp_path) in err and "Traceback" not in err
+
+
+def test_bench_fallback_bad_times_are_a_clear_error(capsys):
+    assert main(["bench", "fallback", "--scenarios", "straight-2m", "--at", "soon"]) == 2
+    err = capsys.readouterr().err
+    assert "--at" in err and "Traceback" not in err
+    assert main(["bench", "fallback", "--scenarios", "straight-2m", "--at", "-1"]) == 2
+    assert "--at" in capsys.readouterr().err
+
+
+def test_bench_fallback_reports_the_safe_stop(capsys):
+    """A failure at 1.5 s of straight-2m (slowing down near the goal): stopped, cup kept."""
+    assert main(["bench", "fallback", "--json", "--no-progress", "--scenarios", "straight-2m",
+                 "--at", "1.5"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["runs_total"] == 1 and out["unsafe"] == 0
+    (run,) = out["runs"]
+    assert run["scenario"] == "straight-2m" and run["fail_at_s"] == 1.5
+    assert run["stopped"] and run["safe"] and not run["spilled"] and not run["cup_fell"]
+    assert 0 < run["stop_time_s"] < 4.0 and run["tray_speed_mps"] > 0.05
