@@ -100,6 +100,11 @@ class NmpcController:
         self.path_constraints = PathConstraints(robot, cup, config)
         self.solver = RtiSolver(self.model, self.path_constraints, config)
         self.safe_stop = SafeStop(robot, cup, config)
+        # how many failed ticks in a row follow the last plan before the safe stop brakes
+        follow = config.solver.max_consecutive_failures
+        self._follow_ticks = follow if follow is not None else max(
+            1, int((config.horizon_s - config.dt_s) / config.control_period_s + 1e-9)
+        )
         self.friction = float(config.contact_friction or cup.friction)
         self._step_fn = self.model.step
         if config.solver.codegen:
@@ -259,7 +264,7 @@ class NmpcController:
         if (
             not self._fallback
             and self._w is not None
-            and self._fails_in_row < self.config.solver.max_consecutive_failures
+            and self._fails_in_row < self._follow_ticks
         ):
             # follow the last good plan for a moment
             self._w = self._shifted_guess(x0)
