@@ -61,9 +61,11 @@ def test_connect_advertises_then_subscribes(peer: RosbridgePeer,
 def test_send_publishes_twist_and_joint_velocity_in_deg_per_s(peer: RosbridgePeer,
                                                               bridge: RosbridgeBridge) -> None:
     dq = [0.1, -0.2, 0.3, -0.4, 0.5, math.pi / 4]
-    bridge.send(Command(0.3, -0.25, np.array(dq)))
-    twist = wait_for(lambda: [m for m in peer.ops("publish", "/cmd_vel")
-                              if m["msg"]["linear"]["x"] == 0.3])[0]
+    cmd = Command(0.3, -0.25, np.array(dq))
+    # sent every poll, like the control loop: the watchdog rightly zeroes a command while the
+    # peer's state is late (before its first message, or a gap > 100 ms on a loaded machine)
+    twist = wait_for(lambda: (bridge.send(cmd), [m for m in peer.ops("publish", "/cmd_vel")
+                                                 if m["msg"]["linear"]["x"] == 0.3])[1])[0]
     assert twist == {"op": "publish", "topic": "/cmd_vel",
                      "msg": {"linear": {"x": 0.3, "y": 0.0, "z": 0.0},
                              "angular": {"x": 0.0, "y": 0.0, "z": -0.25}}}
