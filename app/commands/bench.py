@@ -295,15 +295,16 @@ def _finite_or_none(v: Any) -> Any:
 def run_fallback(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
+    from app.commands._args import finite_number
     from controller.kinematics import default_model
     from sims.fault_injection import inject_solver_failure
 
     try:
         scenarios = _load(args.scenarios)
-        times = [float(t) for t in args.at.split(",") if t.strip()]
+        times = [finite_number(t.strip(), "--at") for t in args.at.split(",") if t.strip()]
     except ValueError as exc:
-        return _error("fallback", str(exc) if "--" in str(exc) else f"--at: {exc}")
-    if not times or any(not np.isfinite(t) or t < 0 for t in times):
+        return _error("fallback", str(exc))
+    if not times or any(t < 0 for t in times):
         return _error("fallback", "--at: give failure times >= 0 s, e.g. 0.5,1.0")
     robot = default_model()
     runs = []
