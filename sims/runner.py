@@ -197,10 +197,14 @@ def at_rest(tel: TwinTelemetry) -> bool:
 
 
 def controller_config_for(scenario: Scenario, name: str) -> Any | None:
-    """``scenario.controller_config``, for controllers that model the cup-tray contact with the
-    friction the twin really has, ``cup.friction * twin.tray_friction`` (pybullet multiplies the
-    two bodies' coefficients) unless the scenario sets ``contact_friction`` itself."""
-    cfg = scenario.controller_config
+    """The config for controller ``name`` on ``scenario``.
+
+    ``scenario.controller_config`` belongs to the scenario's own controller: another one (a
+    ``--controller`` override, the baseline beside the NMPC in ``bench transport``) gets none.
+    Controllers that model the cup-tray contact get the friction the twin really has,
+    ``cup.friction * twin.tray_friction`` (pybullet multiplies the two bodies' coefficients),
+    unless the config sets ``contact_friction`` itself."""
+    cfg = scenario.controller_config if name == scenario.controller else None
     if name not in CONTACT_FRICTION_CONTROLLERS:
         return cfg
     cfg = dict(cfg or {})

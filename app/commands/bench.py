@@ -91,9 +91,9 @@ def _load(names: str | None):
 
 def _nmpc_for(scenario, robot, qp_backend: str | None = None):
     from controller.nmpc import NmpcConfig, NmpcController
+    from sims.runner import controller_config_for
 
-    cfg = dict(scenario.controller_config or {}) if scenario.controller == "nmpc" else {}
-    cfg.setdefault("contact_friction", scenario.cup.friction * scenario.twin.tray_friction)
+    cfg = dict(controller_config_for(scenario, "nmpc"))
     if qp_backend:
         cfg["solver"] = {**cfg.get("solver", {}), "hpipm_backend": qp_backend}
     return NmpcController(robot, scenario.cup, NmpcConfig.model_validate(cfg))

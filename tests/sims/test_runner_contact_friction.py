@@ -22,6 +22,13 @@ def test_baseline_config_is_untouched(low_friction):
     assert runner.controller_config_for(low_friction, "baseline") == low_friction.controller_config
 
 
+def test_the_scenarios_config_goes_to_its_own_controller_only(low_friction):
+    sc = low_friction.model_copy(update={"controller_config": {"horizon_s": 1.5}})
+    assert runner.controller_config_for(sc, "nmpc") == {"horizon_s": 1.5,
+                                                        "contact_friction": pytest.approx(0.15)}
+    assert runner.controller_config_for(sc, "baseline") is None
+
+
 def test_an_explicit_contact_friction_wins(low_friction):
     sc = low_friction.model_copy(update={"controller_config": {"contact_friction": 0.1}})
     assert runner.controller_config_for(sc, "nmpc") == {"contact_friction": 0.1}
