@@ -21,6 +21,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -65,6 +66,15 @@ def cpu_id() -> str:
     return "\n".join(parts)
 
 
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags (``avx2``, ``fma``, ...; from :func:`cpu_id`), empty if unknown."""
+    for line in cpu_id().splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() in ("flags", "Features"):
+            return frozenset(value.split())
+    return frozenset()
+
+
 def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0]) -> str:
     """Hash of a function's graph, the CasADi version, the compiler flags and the CPU."""
     h = hashlib.sha256()
@@ -94,7 +104,7 @@ def compile_library(fn: ca.Function, cache_dir: Path | None = None) -> Path | No
         if so.exists():
             return so
         try:
-            _build(fn, cc, opt, cache, so)
+            _build(fn, cc, opt, so)
             return so
         except (OSError, subprocess.CalledProcessError) as exc:
             detail = getattr(exc, "stderr", "") or str(exc)
@@ -115,20 +125,42 @@ def compile_cached(fn: ca.Function, cache_dir: Path | None = None) -> tuple[ca.F
     return ca.external(fn.name(), str(so)), True
 
 
-def _build(fn: ca.Function, cc: str, opt: tuple[str, ...], cache: Path, so: Path) -> None:
-    """Generate ``fn`` to C and compile it into ``so`` (atomically)."""
-    name = fn.name()
-    cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=cache) as tmp:
-        c_file = f"{name}.c"
-        gen = ca.CodeGenerator(c_file, {"with_header": False})
-        gen.add(fn)
-        gen.generate(str(Path(tmp)) + os.sep)  # into tmp: no chdir (threads)
+def compile_atomically(cc: str, args: list[str], so: Path,
+                       write_sources: Callable[[Path], list[Path]] | None = None) -> None:
+    """Compile into ``so`` through a temporary file beside it, then rename (atomic: concurrent
+    builders never see half a file).
+
+    Args:
+        cc: the compiler.
+        args: its arguments, with ``{out}`` standing for the output file.
+        so: where the shared object goes.
+        write_sources: writes generated sources into the temporary directory it is given and
+            returns their paths (put before ``args``).
+
+    Raises:
+        OSError, subprocess.CalledProcessError: the build failed.
+    """
+    so.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=so.parent) as tmp:
         out = Path(tmp) / so.name
+        sources = [str(p) for p in write_sources(Path(tmp))] if write_sources else []
         subprocess.run(
-            [cc, *opt, *BASE_FLAGS, str(Path(tmp) / c_file), "-o", str(out), "-lm"],
+            [cc, *sources, *(a.replace("{out}", str(out)) for a in args)],
             check=True,
             capture_output=True,
             text=True,
         )
-        os.replace(out, so)  # atomic: concurrent builders never see half a file
+        os.replace(out, so)
+
+
+def _build(fn: ca.Function, cc: str, opt: tuple[str, ...], so: Path) -> None:
+    """Generate ``fn`` to C and compile it into ``so`` (atomically)."""
+    name = fn.name()
+
+    def generate(tmp: Path) -> list[Path]:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        gen.add(fn)
+        gen.generate(str(tmp) + os.sep)  # into tmp: no chdir (threads)
+        return [tmp / f"{name}.c"]
+
+    compile_atomically(cc, [*opt, *BASE_FLAGS, "-o", "{out}", "-lm"], so, generate)

@@ -27,7 +27,6 @@ import os
 import re
 import subprocess
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,21 +97,9 @@ def find_install(root: Path | None = None) -> HpipmInstall:
     return HpipmInstall(root, lib_dir, incs, features)
 
 
-@functools.cache
-def _cpu_flags() -> frozenset[str]:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.split(":", 1)[0].strip() in ("flags", "Features"):
-                    return frozenset(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return frozenset()
-
-
 def check_cpu(install: HpipmInstall) -> None:
     """Raise :class:`NativeUnavailableError` when this CPU lacks a feature BLASFEO was built for."""
-    flags = _cpu_flags()
+    flags = codegen.cpu_flags()
     lacking = [f for f in install.target_features if _CPU_FLAG.get(f, f.lower()) not in flags]
     if lacking:
         raise NativeUnavailableError(
@@ -145,18 +132,11 @@ def build_driver(install: HpipmInstall, cache_dir: Path | None = None) -> Path:
     so = cache / f"rti_hpipm_{h.hexdigest()[:20]}.so"
     if so.exists():
         return so
-    cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=cache) as tmp:
-        out = Path(tmp) / so.name
-        try:
-            subprocess.run([cc, *flags, str(SOURCE), "-o", str(out), *libs],
-                           check=True, capture_output=True, text=True)
-        except (OSError, subprocess.CalledProcessError) as exc:
-            detail = getattr(exc, "stderr", "") or str(exc)
-            raise NativeUnavailableError(
-                f"building the HPIPM driver failed: {detail[:300]}"
-            ) from exc
-        os.replace(out, so)
+    try:
+        codegen.compile_atomically(cc, [*flags, str(SOURCE), "-o", "{out}", *libs], so)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", "") or str(exc)
+        raise NativeUnavailableError(f"building the HPIPM driver failed: {detail[:300]}") from exc
     return so
 
 
@@ -264,7 +244,7 @@ class NativeRti:
         if mode not in MODES:
             raise ValueError(f"HPIPM mode must be one of {sorted(MODES)}, got {mode!r}")
         self._handle = self._lib.create(N, nx, nu, ng, n_p, *ptr, *b, MODES[mode],
-                                               int(iter_max), float(tol_comp))
+                                        int(iter_max), float(tol_comp))
         if not self._handle:
             raise MemoryError("the HPIPM driver could not allocate its workspace")
         self._dw = np.zeros(self.n_w)
