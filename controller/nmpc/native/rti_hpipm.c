@@ -234,6 +234,15 @@ static void box_bounds(int nb, const int *idx, const double *lo, const double *h
     }
 }
 
+/* the state box of node k (k >= 1) around the linearisation point xk */
+static void set_state_box(sl_rti *s, int k, const double *xk) {
+    box_bounds(s->nbx, s->idxbx, s->xlo, s->xhi, s->lbm_x, s->ubm_x, xk, s->lb, s->ub);
+    d_ocp_qp_set_lbx(k, s->lb, &s->qp);
+    d_ocp_qp_set_ubx(k, s->ub, &s->qp);
+    d_ocp_qp_set_lbx_mask(k, s->lbm_x, &s->qp);
+    d_ocp_qp_set_ubx_mask(k, s->ubm_x, &s->qp);
+}
+
 /*
  * One RTI QP: linearise at w (n_w = N*(nx+nu) + nx) for the measured state x0 and stage
  * parameters P (np x (N+1), column-major: the parameters of node k are contiguous), solve and
@@ -269,11 +278,7 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
             d_ocp_qp_set_S(k, s->S, &s->qp);
             d_ocp_qp_set_q(k, s->q, &s->qp);
             if (ng > 0) d_ocp_qp_set_C(k, s->C, &s->qp);
-            box_bounds(s->nbx, s->idxbx, s->xlo, s->xhi, s->lbm_x, s->ubm_x, xk, s->lb, s->ub);
-            d_ocp_qp_set_lbx(k, s->lb, &s->qp);
-            d_ocp_qp_set_ubx(k, s->ub, &s->qp);
-            d_ocp_qp_set_lbx_mask(k, s->lbm_x, &s->qp);
-            d_ocp_qp_set_ubx_mask(k, s->ubm_x, &s->qp);
+            set_state_box(s, k, xk);
         }
         d_ocp_qp_set_B(k, s->B, &s->qp);
         d_ocp_qp_set_b(k, s->b, &s->qp);
@@ -305,11 +310,7 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
     if (s->terminal(s->arg, s->res, s->iw, s->cw, 0)) return -1;
     d_ocp_qp_set_Q(N, s->Q, &s->qp);
     d_ocp_qp_set_q(N, s->q, &s->qp);
-    box_bounds(s->nbx, s->idxbx, s->xlo, s->xhi, s->lbm_x, s->ubm_x, xN, s->lb, s->ub);
-    d_ocp_qp_set_lbx(N, s->lb, &s->qp);
-    d_ocp_qp_set_ubx(N, s->ub, &s->qp);
-    d_ocp_qp_set_lbx_mask(N, s->lbm_x, &s->qp);
-    d_ocp_qp_set_ubx_mask(N, s->ubm_x, &s->qp);
+    set_state_box(s, N, xN);
 
     const double t1 = now_ms();
     d_ocp_qp_ipm_solve(&s->qp, &s->sol, &s->ipm_arg, &s->ws);
