@@ -102,20 +102,24 @@ class ResolvedRateController:
             self._info = ControllerInfo(status="idle")
             return Command.zero()
         p, R = self.robot.frame_pose(state.base_pose, state.q, TRAY_FRAME)
-        c, s = math.cos(self.goal.yaw), math.sin(self.goal.yaw)
-        R_des = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-        E = R_des @ R.T
-        e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
         v_des = self.gain * (np.asarray(self.goal.position) - p)
         n = np.linalg.norm(v_des)
         if n > self.max_speed:
             v_des *= self.max_speed / n
-        twist = np.concatenate([v_des, self.gain * e_rot])
+        twist = np.concatenate([v_des, self.angular_velocity(R)])
         J = self.robot.whole_body_jacobian(state.base_pose, state.q, TRAY_FRAME)
         u = J.T @ np.linalg.solve(J @ J.T + 1e-3 * np.eye(6), twist)
         path = p + np.outer(np.linspace(0, 1, 5), np.asarray(self.goal.position) - p)
         self._info = ControllerInfo(status="ok", solve_ms=0.1, predicted_tray_path=path)
         return Command(float(u[0]), float(u[1]), u[2:])
+
+    def angular_velocity(self, R: np.ndarray) -> np.ndarray:
+        """Tray angular velocity towards level with the goal's heading, rad/s."""
+        c, s = math.cos(self.goal.yaw), math.sin(self.goal.yaw)
+        R_des = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+        E = R_des @ R.T
+        e_rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+        return self.gain * e_rot
 
     @property
     def info(self) -> ControllerInfo:
@@ -129,20 +133,8 @@ class PositionOnlyController(ResolvedRateController):
     name = "fake-position"
     controls_yaw = False
 
-    def step(self, state: RobotState) -> Command:
-        if self.goal is None:
-            self._info = ControllerInfo(status="idle")
-            return Command.zero()
-        p, _ = self.robot.frame_pose(state.base_pose, state.q, TRAY_FRAME)
-        v_des = self.gain * (np.asarray(self.goal.position) - p)
-        n = np.linalg.norm(v_des)
-        if n > self.max_speed:
-            v_des *= self.max_speed / n
-        twist = np.concatenate([v_des, np.zeros(3)])
-        J = self.robot.whole_body_jacobian(state.base_pose, state.q, TRAY_FRAME)
-        u = J.T @ np.linalg.solve(J @ J.T + 1e-3 * np.eye(6), twist)
-        self._info = ControllerInfo(status="ok", solve_ms=0.1)
-        return Command(float(u[0]), float(u[1]), u[2:])
+    def angular_velocity(self, R: np.ndarray) -> np.ndarray:
+        return np.zeros(3)  # the orientation is held as it is
 
 
 class PositionOnlyClaimingYaw(PositionOnlyController):
