@@ -161,3 +161,89 @@ def tipping_angle(cup: CupConfig) -> float:
 def sliding_angle(cup: CupConfig) -> float:
     """Static tilt at which the cup starts to slide, ``atan(mu)``, rad."""
     return float(np.arctan(cup.friction))
+
+
+def support_margins(
+    f_com: Any,
+    contact: Any,
+    lib: ModuleType = np,
+    mu_margin: float = 0.0,
+    alpha_tray: Any | None = None,
+    *,
+    omega_tray: Any | None = None,
+    fz_min: float = 0.0,
+    com_offset: Any | None = None,
+    tip_keep: float = 1.0,
+    friction: Any | None = None,
+    smooth: bool = False,
+) -> tuple[Any, Any, tuple[Any, ...]]:
+    """Lift, slip and tip margins of one support contact of a payload
+    (:class:`controller.payload.Contact`: an object and all stacked on it, as one rigid body).
+
+    The same derivation as :func:`contact_margins` (module docstring), with the assembly's full
+    inertia ``I`` about its centre of mass ``c``, a contact plane through the object's base centre
+    ``b`` (``d = c - b``, ``h = d_z``) and a circular or rectangular footprint. The centre of
+    pressure relative to ``b`` is ``(z_x, z_y) / f_z`` with ``z_x = f_z d_x - h f_x - dH_y / M`` and
+    ``z_y = f_z d_y - h f_y + dH_x / M``; no tip: inside the disc ``r f_z >= |z|``, or the rectangle
+    ``a_x f_z >= |z_x|``, ``a_y f_z >= |z_y|``.
+
+    Args:
+        f_com: specific force of the assembly's centre of mass, tray axes, m/s^2 (3,).
+        contact: the contact.
+        lib: ``numpy`` or ``casadi``.
+        mu_margin: fraction of the friction coefficient held back.
+        alpha_tray: tray angular acceleration, tray axes, rad/s^2.
+        omega_tray: tray angular velocity, tray axes, rad/s.
+        fz_min: least normal specific force, m/s^2.
+        com_offset: extra horizontal shift of the centre of mass (e.g. the slosh bobs'), m.
+        tip_keep: the footprint is shrunk to this fraction of itself (a tipping margin).
+        friction: the coefficient to use instead of ``contact.friction`` (e.g. a symbol).
+        smooth: squared (smooth) slip and tip forms.
+
+    Returns:
+        ``(normal, slip, tips)``: ``tips`` has one entry for a disc and two for a rectangle, each
+        >= 0 when it holds (m/s^2; squared forms in m^2/s^4 and m^4/s^4).
+    """
+    if not 0.0 <= mu_margin < 1.0:
+        raise ValueError(f"mu_margin must be in [0, 1), got {mu_margin}")
+    if lib is np:
+        f_com = np.asarray(f_com, dtype=float)
+    fx, fy, fz = f_com[0], f_com[1], f_com[2]
+    M = contact.mass
+    d = np.asarray(contact.com, float) - np.asarray(contact.base, float)
+    dx, dy, h = float(d[0]), float(d[1]), float(d[2])
+    mu = (1.0 - mu_margin) * (contact.friction if friction is None else friction)
+    inertia = np.asarray(contact.inertia, dtype=float)
+    dH = [0.0, 0.0, 0.0]
+    if alpha_tray is not None:
+        dH = [sum(inertia[r, k] * alpha_tray[k] for k in range(3) if inertia[r, k] != 0.0)
+              for r in range(3)]
+    if omega_tray is not None:
+        Iw = [sum(inertia[r, k] * omega_tray[k] for k in range(3) if inertia[r, k] != 0.0)
+              for r in range(3)]
+        w = omega_tray
+        gyro = (w[1] * Iw[2] - w[2] * Iw[1], w[2] * Iw[0] - w[0] * Iw[2],
+                w[0] * Iw[1] - w[1] * Iw[0])
+        dH = [dH[k] + gyro[k] for k in range(3)]
+    if com_offset is not None:
+        dx, dy = dx + com_offset[0], dy + com_offset[1]
+    zx = fz * dx - h * fx - dH[1] / M
+    zy = fz * dy - h * fy + dH[0] / M
+    spin = dH[2] / (M * contact.torsion_radius)
+    load_sq = fx * fx + fy * fy + spin * spin
+    normal = fz - fz_min
+    shape = contact.footprint
+    if shape[0] == "circle":
+        r = tip_keep * shape[1]
+        if smooth:
+            tips: tuple[Any, ...] = (r * r * fz * fz - zx * zx - zy * zy,)
+        else:
+            tips = (r * fz - lib.sqrt(zx * zx + zy * zy),)
+    else:
+        ax, ay = tip_keep * shape[1], tip_keep * shape[2]
+        if smooth:
+            tips = (ax * ax * fz * fz - zx * zx, ay * ay * fz * fz - zy * zy)
+        else:
+            tips = (ax * fz - lib.fabs(zx), ay * fz - lib.fabs(zy))
+    slip = mu * mu * fz * fz - load_sq if smooth else mu * fz - lib.sqrt(load_sq)
+    return normal, slip, tips

@@ -12,6 +12,27 @@ Example (``sims/scenarios/straight-2m.yaml``)::
       - {position: [2.0, 0.0, 0.75], yaw: 0.0, timeout: 20.0}
     duration: 30.0                             # s of simulated time at most
 
+Instead of ``cup`` a scenario may list a ``payload`` (:class:`controller.payload.Payload`): the
+objects on the tray, cups of water, a bottle, a stack (``on: other``)::
+
+    payload:
+      - {name: left, radius: 0.035, height: 0.10, mass: 0.05, friction: 0.5,
+         position: [-0.09, 0.06], fill_height: 0.07}
+      - {name: saucer, radius: 0.065, height: 0.012, mass: 0.15, friction: 0.4,
+         position: [0.065, 0.0]}
+      - {name: espresso, radius: 0.03, height: 0.07, mass: 0.08, friction: 0.35, on: saucer,
+         position: [0.0, 0.0], fill_height: 0.045}
+
+``cup:`` is the one-object payload of that cup, named ``cup``, at the tray origin. One scene feeds
+the twin (the truth) and the controllers (their model): :meth:`Scenario.model_payload` is what the
+controllers plan with, the payload with the friction of the tray contacts scaled by
+``twin.tray_friction`` exactly as the twin has it, or ``model.payload`` where the model should
+differ from the truth (mismatch studies).
+
+The loader reads YAML with only ``true``/``false`` as booleans (YAML 1.2), so a key written ``on``
+stays the string ``"on"`` (PyYAML's YAML 1.1 would make it ``True``); pydantic still takes
+``yes``/``no``/``on``/``off`` for a boolean field.
+
 Optional: ``description``, ``twin`` (a :class:`sims.config.TwinConfig`: rates, tray friction,
 cup spot, ...), ``arena`` (the base must stay inside; the run stops when it leaves) and
 ``controller_config`` (passed to the controller as its config).
@@ -24,6 +45,7 @@ refuses files over :data:`MAX_SCENARIO_BYTES`.
 from __future__ import annotations
 
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -42,6 +64,7 @@ from pydantic import (
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Goal
+from controller.payload import Payload
 from sims.config import TwinConfig
 
 MAX_SCENARIO_BYTES = 256 * 1024
@@ -130,13 +153,23 @@ class Arena(_Strict):
         return self.x[0] <= x <= self.x[1] and self.y[0] <= y <= self.y[1]
 
 
+class ModelOverride(_Strict):
+    """Where the controllers' model of the scene differs from the truth (the twin)."""
+
+    payload: Payload | None = Field(
+        None, description="the payload the controllers plan with instead of the scene's"
+    )
+
+
 class Scenario(_Strict):
-    """One run: start, cup, controller, goals, time limit."""
+    """One run: start, payload, controller, goals, time limit."""
 
     name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")
     description: str = Field("", max_length=2000)
     robot: RobotStart = RobotStart()
-    cup: CupConfig = CupConfig()
+    cup: CupConfig | None = Field(None, description="one cup at the tray origin (or payload)")
+    payload: Payload | None = Field(None, description="the objects on the tray")
+    model: ModelOverride = ModelOverride()
     controller: ControllerName = "nmpc"
     controller_config: dict[str, Any] | None = Field(
         None, description="passed to the controller as its config"
@@ -150,7 +183,16 @@ class Scenario(_Strict):
     def _start_in_arena(self) -> Scenario:
         if not self.arena.contains(self.robot.base.x, self.robot.base.y):
             raise ValueError("robot.base must start inside the arena")
+        if self.cup is not None and self.payload is not None:
+            raise ValueError("give either cup or payload, not both")
+        if self.payload is None:  # frozen: fill the derived field once, here
+            object.__setattr__(self, "payload", Payload.from_cup(self.cup or CupConfig()))
         return self
+
+    def model_payload(self) -> Payload:
+        """The payload the controllers plan with: ``model.payload`` or the scene's, with the
+        friction of every contact with the tray scaled by ``twin.tray_friction`` as in the twin."""
+        return (self.model.payload or self.payload).with_tray_friction(self.twin.tray_friction)
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -180,9 +222,23 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+# YAML 1.2 booleans only: ``on`` / ``off`` / ``yes`` / ``no`` stay strings (``on:`` is a key).
+_StrictLoader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:bool"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:bool", re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"),
+    list("tTfF"))
+
+
 def _field_path(loc: tuple[Any, ...]) -> str:
-    out = ""
+    out, prev = "", None
     for part in loc:
+        if part == "objects" and prev == "payload":  # Payload takes a plain list
+            prev = part
+            continue
+        prev = part
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
     return out or "(top level)"
 
@@ -196,6 +252,9 @@ def format_validation_error(exc: ValidationError) -> str:
     if first["type"] == "extra_forbidden":
         msg = "unknown field"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    if msg.startswith(loc.rsplit(".", 1)[-1] + "["):  # the message names the object itself
+        loc = loc.rsplit(".", 1)[0] if "." in loc else ""
+        return f"{loc + ': ' if loc else ''}{msg}{more}"
     return f"{loc}: {msg}{more}"
 
 
