@@ -12,7 +12,8 @@ slosh pendulum. A cylinder without water is a solid cylinder, a box a solid box;
 its centre-of-mass height ``com_height`` (above its base) if it is not at half its height.
 
 ``friction`` is the Coulomb coefficient of the object's contact with its support. A scene may
-scale the friction of every contact with the tray (a slippery tray, :meth:`Payload.with_tray_friction`).
+scale the friction of every contact with the tray (a slippery tray,
+:meth:`Payload.with_tray_friction`).
 
 Everything the controllers and the twin need follows from here, once:
 
@@ -160,7 +161,8 @@ class PayloadObject(BaseModel):
         hc, m = self.com_height_total, self.mass
         if self.shape == "box":
             x, y, z = self.size
-            ixx, iyy, izz = m * (y * y + z * z) / 12, m * (x * x + z * z) / 12, m * (x * x + y * y) / 12
+            ixx, iyy = m * (y * y + z * z) / 12, m * (x * x + z * z) / 12
+            izz = m * (x * x + y * y) / 12
             d = self.own_com_height - hc
             return np.diag([ixx + m * d * d, iyy + m * d * d, izz])
         R, H = float(self.radius), float(self.height)
@@ -178,8 +180,9 @@ class PayloadObject(BaseModel):
         """The container as a :class:`CupConfig` (for the slosh model). Cylinders only."""
         if self.shape != "cylinder":
             raise PayloadError(f"payload object {self.name!r}: a box is not a cup")
-        return CupConfig(radius=self.radius, height=self.height, fill_height=self.fill_height or 0.0,
-                         mass=self.mass, friction=self.friction, damping_ratio=self.damping_ratio)
+        return CupConfig(radius=self.radius, height=self.height,
+                         fill_height=self.fill_height or 0.0, mass=self.mass,
+                         friction=self.friction, damping_ratio=self.damping_ratio)
 
     def footprint_contains(self, other: PayloadObject, offset: tuple[float, float]) -> bool:
         """Whether ``other``'s footprint, centred at ``offset`` from this object's centre, lies
