@@ -33,6 +33,7 @@ import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
 from controller import kinova_j2n6s300 as kin
+from controller.angles import wrap_angle
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
@@ -119,11 +120,6 @@ def turn_duration(angle: float, radius: float, v_max: float, a_max: float, j_max
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if within(mid) else (mid, hi)
     return hi
-
-
-def wrap_angle(a: float) -> float:
-    """``a`` wrapped to (-pi, pi]."""
-    return math.atan2(math.sin(a), math.cos(a))
 
 
 def yaw_of(R: np.ndarray) -> float:

@@ -29,14 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.angles import wrap_angle
 from controller.interface import Goal
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.config import GuidanceConfig
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 @dataclass(frozen=True)
