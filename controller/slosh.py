@@ -579,11 +579,6 @@ class SloshSimulator:
         return self._margin
 
     @property
-    def p_cup_bob(self) -> np.ndarray:
-        """Bob position in the cup frame, m."""
-        return bob_position(self.x, self.params)
-
-    @property
     def surface_normal(self) -> np.ndarray:
         """Upward unit normal of the free surface in the cup frame."""
         return surface_normal(self.x)

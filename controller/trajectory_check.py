@@ -38,7 +38,7 @@ from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from controller.nonprehensile import contact_margins
-from controller.slosh import SloshParams, SloshSimulator, bob_offset
+from controller.slosh import SloshParams, bob_offset
 from controller.trajectory_schema import (
     CheckOptions,
     CheckResult,
@@ -46,6 +46,7 @@ from controller.trajectory_schema import (
     TrajectoryCheckRequest,
     Violation,
 )
+from controller.water_drive import WaterDrive, container_drive
 
 G_UP = np.array([0.0, 0.0, GRAVITY])  # -g_world, m/s^2
 SPILL_MARGIN_FLOOR = -1000.0  # reported instead of -inf once the surface has passed vertical
@@ -284,19 +285,18 @@ def check_trajectory(
 
     a_w, w_w, al_w, v_w = extend("a"), extend("w"), extend("alpha"), extend("v")
     Rt = np.transpose(R, (0, 2, 1))
-    f_cup = np.einsum("sij,sj->si", Rt, a_w + G_UP)
-    w_cup = np.einsum("sij,sj->si", Rt, w_w)
-    al_cup = np.einsum("sij,sj->si", Rt, al_w)
+    f_cup, w_cup, al_cup = container_drive(R, a_w, w_w, al_w)
 
     # 4. Water: one RK4 step per sample interval, inputs averaged over its ends.
-    sim = SloshSimulator(params)
+    drive = WaterDrive(params)
+    sim = drive.sim
     S = t_all.size
     xs = np.zeros((S, 4))
     margin, angle = np.zeros(S), np.zeros(S)
     margin[0], angle[0] = sim.spill_margin, sim.angle_deg
     for k in range(S - 1):
-        sim.step(step[k], 0.5 * (f_cup[k] + f_cup[k + 1]), 0.5 * (w_cup[k] + w_cup[k + 1]),
-                 0.5 * (al_cup[k] + al_cup[k + 1]))
+        drive.step(step[k], 0.5 * (f_cup[k] + f_cup[k + 1]), 0.5 * (w_cup[k] + w_cup[k + 1]),
+                   0.5 * (al_cup[k] + al_cup[k + 1]), t_all[k + 1])
         xs[k + 1], margin[k + 1], angle[k + 1] = sim.x, sim.spill_margin, sim.angle_deg
     margin = np.maximum(margin, SPILL_MARGIN_FLOOR)
 

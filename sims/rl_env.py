@@ -97,8 +97,9 @@ class KinovaReachEnv(gym.Env):
     ``reset(options=...)`` accepts ``{"goal": (x, y, z)}`` (tray goal in the arm base frame, m)
     and ``{"q": six angles}`` (start posture, rad) to replay fixed evaluation episodes.
 
-    With ``tilt_source="water"`` a slosh model of ``cup`` (:class:`controller.slosh.SloshSimulator`,
-    a cup standing at the tray origin, no cup body) rides along, driven at every servo update by
+    With ``tilt_source="water"`` a slosh model of ``cup``
+    (:class:`controller.water_drive.WaterDrive`, a cup standing at the tray origin, no cup body)
+    rides along, driven at every servo update by
     the tray's motion (pinocchio kinematics); the goals' tilt slot is then its slosh angle
     relative to the cup axis and ``info`` adds ``spilled``, ``spill_margin`` and ``slosh_deg``.
     """
@@ -121,9 +122,10 @@ class KinovaReachEnv(gym.Env):
         self.cup = cup if isinstance(cup, CupConfig) else CupConfig.model_validate(cup or {})
         self._water = None
         if self.task.tilt_source == "water" and type(self) is KinovaReachEnv:
-            from controller.slosh import SloshSimulator
+            from controller.slosh import SloshParams
+            from controller.water_drive import WaterDrive
 
-            self._water = SloshSimulator.from_cup(self.cup)
+            self._water = WaterDrive(SloshParams.from_cup(self.cup))
         self.robot = robot or default_model()
         self.servo = JointServo(self.task)
         self.workspace = Workspace(self.task.workspace, self.robot)
@@ -240,7 +242,7 @@ class KinovaReachEnv(gym.Env):
     def _achieved(self) -> np.ndarray:
         p, R = self.tray_pose()
         if self._water is not None:
-            return goal_vector(p, np.radians(self._water.angle_deg))
+            return goal_vector(p, np.radians(self._water.sim.angle_deg))
         return goal_vector(p, self._tilt(R))
 
     # ------------------------------------------------------------------ water (reach env)
@@ -251,29 +253,21 @@ class KinovaReachEnv(gym.Env):
         return R, J[:3] @ dq, J[3:] @ dq
 
     def _reset_water(self) -> None:
-        from sims.water import equilibrium_state
-
         R, v, w = self._tray_motion(self._q, self._dq)
-        self._water.reset(equilibrium_state(R.T @ np.array([0.0, 0.0, 9.81])))
-        self._water_prev = (v, w)
+        self._water.reset(R, v, w)
         self._water_lost = False
 
     def _step_water(self, q: np.ndarray, dq: np.ndarray, h: float) -> None:
-        """Advance the water by ``h`` s given the servo's new ``(q, dq)`` (held over ``h``)."""
+        """Advance the water by ``h`` s given the servo's new ``(q, dq)`` (held over ``h``); the
+        cup stands at the tray origin (:class:`controller.water_drive.WaterDrive`)."""
         R, v, w = self._tray_motion(q, dq)
-        v0, w0 = self._water_prev
-        self._water_prev = (v, w)
-        a = (v - v0) / h
-        f_cup = R.T @ (a + np.array([0.0, 0.0, 9.81]))
         try:
-            self._water.step(h, f_cup, R.T @ w, R.T @ ((w - w0) / h))
+            self._water.update(self._steps * self.task.dt, h, R, v, w)
         except ValueError:
             # The pendulum left its chart (the water is long spilled, far past 90 deg): what is
             # left of it settles; the spill stays recorded.
-            from sims.water import equilibrium_state
-
             self._water_lost = True
-            self._water.reset(equilibrium_state(f_cup))
+            self._water.reset(R, v, w)
 
     def _obs(self, achieved: np.ndarray) -> dict[str, np.ndarray]:
         return {
@@ -362,9 +356,9 @@ class KinovaReachEnv(gym.Env):
     def _extra_info(self, info: dict[str, Any]) -> None:
         """Add the water's state to ``info`` (water source; subclasses add more)."""
         if self._water is not None:
-            info.update(spilled=bool(self._water.spilled or self._water_lost),
-                        spill_margin=float(self._water.spill_margin),
-                        slosh_deg=float(self._water.angle_deg))
+            sim = self._water.sim
+            info.update(spilled=bool(sim.spilled or self._water_lost),
+                        spill_margin=float(sim.spill_margin), slosh_deg=float(sim.angle_deg))
 
     def _failed(self, info: dict[str, Any]) -> bool:
         """Hook for subclasses: whether the episode ended in failure."""

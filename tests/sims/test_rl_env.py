@@ -264,7 +264,7 @@ def test_water_tilt_source_tracks_the_slosh_model() -> None:
             a = np.array([1, -1, 1, 1, 1, 1], dtype=np.float32) * (1 if k % 2 == 0 else -1)
             obs, r, *_, info = env.step(a)
             spilled = spilled or info["spilled"]
-        assert spilled and u._water.max_angle_deg > 40.0
+        assert spilled and u._water.sim.max_angle_deg > 40.0
         assert r == pytest.approx(env.unwrapped.compute_reward(
             obs["achieved_goal"], obs["desired_goal"], info))
     finally:
