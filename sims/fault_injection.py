@@ -1,10 +1,11 @@
 """Solver failures injected into NMPC transports on the twin: does the safe stop keep the cup?
 
-:func:`inject_solver_failure` runs a scenario's first goal with ``nmpc`` on the twin, makes every
-solve fail from ``fail_at_s`` on (the controller follows its last plan for a few ticks, then its
-safe stop takes over) and watches the robot stop: whether the water spilled, the cup slid or fell,
-and whether the robot came to rest within ``watch_s``. ``sloshless bench fallback`` sweeps the
-failure time over the shipped scenarios.
+:func:`inject_solver_failure` runs a scenario's first goal with ``nmpc`` on the twin through the
+runner's closed loop (:func:`sims.runner.run_scenario`, a loop hook injecting the fault), makes
+every solve fail from ``fail_at_s`` on (the controller follows its last plan for a few ticks, then
+its safe stop takes over) and watches the robot stop: whether the water spilled, an object slid
+or fell, and whether the robot came to rest within ``watch_s``. ``sloshless bench fallback``
+sweeps the failure time over the shipped scenarios.
 """
 
 from __future__ import annotations
@@ -14,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.kinematics import RobotModel, default_model
-from controller.nmpc import NmpcController, SolverFailedError
-from sims.runner import at_rest, controller_config_for
+from controller.nmpc import SolverFailedError
+from sims.loop import ReachCriteria, Scene, TrayObservation, at_rest, build_controller
+from sims.runner import run_scenario
 from sims.scenario import Scenario
-from sims.twin import Twin
 
 
 @dataclass(frozen=True)
@@ -61,9 +62,34 @@ def _fail(*args, **kwargs):
     raise SolverFailedError("injected", 0, 0.0)
 
 
+class _InjectFailure:
+    """Loop hook: from ``fail_at_s`` on every solve fails; then watches the robot come to rest."""
+
+    def __init__(self, fail_at_s: float, criteria: ReachCriteria) -> None:
+        self.fail_at_s = fail_at_s
+        self.criteria = criteria
+        self.t_fail: float | None = None
+        self.speed = self.tilt = self.final_tilt = 0.0
+        self.stop_time: float | None = None
+
+    def __call__(self, obs: TrayObservation, controller, twin) -> None:
+        if self.t_fail is None:
+            if obs.t < self.fail_at_s - 1e-9:
+                return
+            tel = twin.telemetry()
+            self.speed, self.tilt = float(tel.tray_speed_mps), float(tel.tray_tilt_deg)
+            controller.solver.solve = _fail
+            self.t_fail = obs.t
+            return
+        if self.stop_time is None and at_rest(obs, self.criteria):
+            self.stop_time = obs.t - self.t_fail
+        self.final_tilt = float(np.degrees(np.arccos(np.clip(obs.R_world_tray[2, 2], -1, 1))))
+
+
 def inject_solver_failure(scenario: Scenario, fail_at_s: float, *, watch_s: float = 4.0,
                           robot: RobotModel | None = None) -> FallbackResult:
-    """Run ``scenario``'s first goal with ``nmpc``; every solve fails from ``fail_at_s`` (s).
+    """Run ``scenario``'s first goal with ``nmpc`` through the runner's loop; every solve fails
+    from ``fail_at_s`` (s) on, and the robot is watched for ``watch_s`` (s) more.
 
     Raises:
         ValueError: ``fail_at_s`` or ``watch_s`` negative or not finite, or a scenario the twin
@@ -72,34 +98,21 @@ def inject_solver_failure(scenario: Scenario, fail_at_s: float, *, watch_s: floa
     if not (np.isfinite(fail_at_s) and fail_at_s >= 0 and np.isfinite(watch_s) and watch_s > 0):
         raise ValueError("fail_at_s must be >= 0 and watch_s > 0 (finite, seconds)")
     robot = robot or default_model()
-    cfg = dict(controller_config_for(scenario, "nmpc") or {})
+    duration = float(fail_at_s + watch_s)
+    goal = scenario.goals[0].model_copy(update={"timeout": duration + 1.0})
+    run = scenario.model_copy(update={"goals": [goal], "duration": duration,
+                                      "controller": "nmpc"})
+    scene = Scene.from_scenario(scenario)
+    cfg = dict(scene.config_for("nmpc") or {})
     cfg["solver"] = {**cfg.get("solver", {}), "time_budget_ms": None}  # only the injected fault
-    ctrl = NmpcController(robot, scenario.cup, cfg)
-    with Twin(robot, scenario.cup, scenario.twin) as twin:
-        b = scenario.robot.base
-        twin.reset((b.x, b.y, b.yaw), scenario.robot.q)
-        ctrl.set_goal(scenario.goals[0].to_goal(), twin.state())
-        dt = twin.config.control_dt
-        for _ in range(int(round(fail_at_s / dt))):
-            twin.apply(ctrl.step(twin.state()))
-            twin.step()
-        tel = twin.telemetry()
-        speed, tilt = float(tel.tray_speed_mps), float(tel.tray_tilt_deg)
-        ctrl.solver.solve = _fail
-        stop_time = None
-        for k in range(int(round(watch_s / dt))):
-            twin.apply(ctrl.step(twin.state()))
-            twin.step()
-            tel = twin.telemetry()
-            if stop_time is None and at_rest(tel):
-                stop_time = (k + 1) * dt
-            if tel.cup_fell:
-                break
-        m = twin.metrics()
-        return FallbackResult(
-            scenario=scenario.name, fail_at_s=float(fail_at_s), tray_speed_mps=speed,
-            tray_tilt_deg=tilt, stopped=stop_time is not None, stop_time_s=stop_time,
-            spilled=bool(m.spilled), cup_fell=bool(m.cup_fell),
-            max_cup_slip_m=float(m.max_cup_slip_m), min_spill_margin=float(m.min_spill_margin),
-            final_tilt_deg=float(tel.tray_tilt_deg),
-        )
+    ctrl = build_controller("nmpc", robot, scene, cfg)
+    criteria = ReachCriteria()
+    hook = _InjectFailure(float(fail_at_s), criteria)
+    res = run_scenario(run, "nmpc", robot=robot, controller=ctrl, criteria=criteria,
+                       hooks=[hook])
+    return FallbackResult(
+        scenario=scenario.name, fail_at_s=float(fail_at_s), tray_speed_mps=hook.speed,
+        tray_tilt_deg=hook.tilt, stopped=hook.stop_time is not None, stop_time_s=hook.stop_time,
+        spilled=res.spilled, cup_fell=res.cup_fell, max_cup_slip_m=res.max_cup_slip_m,
+        min_spill_margin=res.min_spill_margin, final_tilt_deg=hook.final_tilt,
+    )

@@ -1,15 +1,14 @@
 """The headless scenario runner: twin state -> controller -> twin, at the control rate.
 
-A goal counts as *reached* when the tray frame origin is within :data:`REACH_POS_TOL_M` of it,
-its yaw within :data:`REACH_YAW_TOL_DEG` (only for controllers that control the tray's yaw: one
-whose ``controls_yaw`` is False, like ``rl``, is judged on position; the yaw error is still
-reported), and the robot nearly at rest: tray speed below
-:data:`REST_SPEED_MPS`, base speed below it too, base yaw rate and every joint rate below
-:data:`REST_RATE_RADPS`. Then the next goal is given. A goal not reached within its ``timeout``
-(s from when it was given) is abandoned and the next one given. The run ends when every goal
-has been dealt with (after :data:`HOLD_AFTER_S` more of holding still, so that water still
-sloshing on arrival is watched too), at the scenario's ``duration``, when the cup falls, or when
-the base leaves the arena.
+The loop is :mod:`sims.loop`'s: the controller is built from the scene with
+:func:`sims.loop.build_controller` (planning with the scenario's model payload) and every goal is
+judged by :class:`sims.loop.GoalSupervisor` (what *reached* means, :class:`ReachCriteria`), as in
+the service. When a goal is reached the next one is given; a goal not reached within its
+``timeout`` (s from when it was given) is abandoned and the next one given. The run ends when every
+goal has been dealt with (after :data:`HOLD_AFTER_S` more of holding still, so that water still
+sloshing on arrival is watched too), at the scenario's ``duration``, when an object falls, or when
+the base leaves the arena. ``hooks`` are called every tick before the controller steps (the fault
+bench injects solver failures through one).
 """
 
 from __future__ import annotations
@@ -17,8 +16,9 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -26,22 +26,50 @@ from tqdm import tqdm
 
 from controller.interface import Command, Controller
 from controller.kinematics import RobotModel, default_model
-from controller.registry import make_controller
+from sims.loop import (
+    MPC_CONTROLLERS,
+    GoalSupervisor,
+    ReachCriteria,
+    Scene,
+    TrayObservation,
+    build_controller,
+    observe,
+)
 from sims.scenario import Scenario
 from sims.telemetry import TwinTelemetry
 from sims.twin import Twin
 
-REACH_POS_TOL_M = 0.01
-REACH_YAW_TOL_DEG = 2.0
-REST_SPEED_MPS = 0.01
-REST_RATE_RADPS = 0.02
 HOLD_AFTER_S = 1.0
 
-#: Controllers whose ``solve_ms`` is an optimiser's solve time.
-MPC_CONTROLLERS = frozenset({"nmpc"})
 
-#: Controllers whose config takes ``contact_friction`` (the cup-tray friction of their model).
-CONTACT_FRICTION_CONTROLLERS = frozenset({"nmpc"})
+class LoopHook(Protocol):
+    """Called every tick before the controller steps."""
+
+    def __call__(self, obs: TrayObservation, controller: Controller, twin: Twin) -> None: ...
+
+
+class ObjectResult(BaseModel):
+    """How one payload object fared over the run.
+
+    Attributes:
+        name: the object's name.
+        spilled: its water spilled (False for objects without water).
+        min_spill_margin: its lowest spill margin (1 for objects without water).
+        max_slosh_deg: its largest slosh angle, deg.
+        max_slip_m: its largest slide on its support, m.
+        max_tilt_deg: its largest tilt on its support, deg.
+        fell: it fell over or off.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str
+    spilled: bool
+    min_spill_margin: float
+    max_slosh_deg: float
+    max_slip_m: float
+    max_tilt_deg: float
+    fell: bool
 
 
 class GoalResult(BaseModel):
@@ -81,12 +109,13 @@ class RunResult(BaseModel):
         spilled: water spilled at some point.
         spill_count: separate spills.
         first_spill_t: time of the first spill, s, or ``None``.
-        min_spill_margin: smallest ``1 - rise / freeboard``.
-        max_slosh_deg: largest slosh angle, deg.
-        max_wall_rise_m: largest rise of the water at the wall, m.
-        max_cup_slip_m: largest slip of the cup on the tray, m.
-        max_cup_tilt_deg: largest tilt of the cup on the tray, deg.
-        cup_fell: the cup fell over or off.
+        min_spill_margin: smallest ``1 - rise / freeboard`` over every liquid.
+        max_slosh_deg: largest slosh angle, deg (any liquid).
+        max_wall_rise_m: largest rise of the water at the wall, m (any liquid).
+        max_cup_slip_m: largest slip of any object on its support, m.
+        max_cup_tilt_deg: largest tilt of any object on its support, deg.
+        cup_fell: any object fell over or off.
+        objects: per object, in payload order.
         max_ee_speed_mps: largest end-effector speed, m/s.
         max_ee_acc_mps2: largest end-effector acceleration, m/s^2.
         max_tray_speed_mps: largest tray speed, m/s.
@@ -119,6 +148,7 @@ class RunResult(BaseModel):
     max_cup_slip_m: float
     max_cup_tilt_deg: float
     cup_fell: bool
+    objects: list[ObjectResult]
     max_ee_speed_mps: float
     max_ee_acc_mps2: float
     max_tray_speed_mps: float
@@ -175,50 +205,15 @@ class RunTrace:
         self.cup_slip.append(tel.cup_slip_m)
 
 
-def tray_yaw(quat_wxyz: np.ndarray) -> float:
-    """Heading of the tray's x axis about world z from its quaternion ``[w, x, y, z]``, rad."""
-    w, x, y, z = (float(c) for c in quat_wxyz)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def goal_errors(tel: TwinTelemetry, position: tuple[float, float, float], yaw: float
-                ) -> tuple[float, float]:
-    """``(position error m, yaw error deg)`` of the tray against a goal."""
-    pos_err = float(np.linalg.norm(tel.p_world_tray - np.asarray(position)))
-    d = tray_yaw(tel.quat_world_tray_wxyz) - yaw
-    return pos_err, abs(math.degrees(math.atan2(math.sin(d), math.cos(d))))
-
-
-def at_rest(tel: TwinTelemetry) -> bool:
-    """The robot is nearly at rest (thresholds in the module docstring)."""
-    return (tel.tray_speed_mps < REST_SPEED_MPS and abs(tel.base_v) < REST_SPEED_MPS
-            and abs(tel.base_omega) < REST_RATE_RADPS
-            and float(np.max(np.abs(tel.dq))) < REST_RATE_RADPS)
-
-
-def controller_config_for(scenario: Scenario, name: str) -> Any | None:
-    """The config for controller ``name`` on ``scenario``.
-
-    ``scenario.controller_config`` belongs to the scenario's own controller: another one (a
-    ``--controller`` override, the baseline beside the NMPC in ``bench transport``) gets none.
-    Controllers that model the cup-tray contact get the friction the twin really has,
-    ``cup.friction * twin.tray_friction`` (pybullet multiplies the two bodies' coefficients),
-    unless the config sets ``contact_friction`` itself."""
-    cfg = scenario.controller_config if name == scenario.controller else None
-    if name not in CONTACT_FRICTION_CONTROLLERS:
-        return cfg
-    cfg = dict(cfg or {})
-    cfg.setdefault("contact_friction", scenario.cup.friction * scenario.twin.tray_friction)
-    return cfg
-
-
 def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else 0.0
 
 
 def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                  robot: RobotModel | None = None, controller: Controller | None = None,
-                 progress: bool = False, trace: RunTrace | None = None) -> RunResult:
+                 progress: bool = False, trace: RunTrace | None = None,
+                 criteria: ReachCriteria | None = None,
+                 hooks: Sequence[LoopHook] = ()) -> RunResult:
     """Run ``scenario`` closed-loop on the twin, as fast as it computes.
 
     Args:
@@ -228,23 +223,22 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         controller: an already-built controller to use instead of making one by name.
         progress: show a tqdm progress bar on stderr.
         trace: filled with the run's time series when given.
+        criteria: when a goal is reached (default :class:`ReachCriteria`).
+        hooks: called every tick before the controller steps.
 
     Returns:
         The run's metrics.
 
     Raises:
         ValueError: an unknown controller name or a bad ``controller_config`` (the message
-            starts ``controller 'name':``), or a start the twin refuses, e.g. a cup that does not
-            fit on the tray (``scenario 'name':``).
+            starts ``controller 'name':``), or a start the twin refuses, e.g. a payload that does
+            not fit on the tray (``scenario 'name':``).
         ImportError: the controller's module is not available.
     """
     robot = robot or default_model()
     name = controller_name or scenario.controller
-    try:
-        ctrl = controller or make_controller(name, robot, scenario.cup,
-                                             controller_config_for(scenario, name))
-    except ValueError as exc:
-        raise ValueError(f"controller {name!r}: {exc}") from None
+    scene = Scene.from_scenario(scenario)
+    ctrl = controller or build_controller(name, robot, scene)
     goals = scenario.goals
     results: list[GoalResult | None] = [None] * len(goals)
     if trace is not None:
@@ -253,8 +247,10 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
     fallbacks = 0
     stop_reason = "duration"
     base = scenario.robot.base
+    supervisor = GoalSupervisor(criteria)
+    controls_yaw = bool(getattr(ctrl, "controls_yaw", True))
     try:
-        twin = Twin(robot, scenario.cup, scenario.twin)
+        twin = Twin(robot, scene.payload, scenario.twin)
     except ValueError as exc:
         raise ValueError(f"scenario {scenario.name!r}: {exc}") from None
     try:
@@ -264,9 +260,10 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             raise ValueError(f"scenario {scenario.name!r}: robot: {exc}") from None
         dt = scenario.twin.control_dt
         n_steps = int(math.ceil(scenario.duration / dt - 1e-9))
-        gi, given_t, done_t = 0, 0.0, None
-        yaw_checked = bool(getattr(ctrl, "controls_yaw", True))
-        ctrl.set_goal(goals[0].to_goal(), twin.state())
+        gi, done_t = 0, None
+        state = twin.state()
+        ctrl.set_goal(goals[0].to_goal(), state)
+        supervisor.start(goals[0].to_goal(), state.t, goals[0].timeout, controls_yaw)
         bar = tqdm(total=round(scenario.duration, 2), unit="sim s", file=sys.stderr,
                    disable=not progress, leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total} "
                    "sim s [{elapsed}<{remaining}]")
@@ -274,25 +271,28 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         steps = 0
         for _ in range(n_steps):
             tel = twin.telemetry()
+            state = twin.state()
+            obs = observe(robot, state)
             if trace is not None:
                 trace.record(tel)
             if gi < len(goals):
                 g = goals[gi]
-                pos_err, yaw_err = goal_errors(tel, g.position, g.yaw)
-                reached = (pos_err < REACH_POS_TOL_M
-                           and (yaw_err < REACH_YAW_TOL_DEG or not yaw_checked)
-                           and at_rest(tel))
-                if reached or tel.t - given_t >= g.timeout - 1e-9:
+                check = supervisor.check(obs)
+                if check.verdict is not None:
+                    reached = check.verdict == "reached"
                     results[gi] = GoalResult(index=gi, position=g.position, yaw=g.yaw,
-                                             reached=reached, time_s=tel.t - given_t,
-                                             pos_err_m=pos_err, yaw_err_deg=yaw_err)
+                                             reached=reached, time_s=check.elapsed_s,
+                                             pos_err_m=check.pos_err_m,
+                                             yaw_err_deg=check.yaw_err_deg)
                     if reached and trace is not None:
                         trace.reached_t.append(tel.t)
                     gi += 1
-                    given_t = tel.t
                     if gi < len(goals):
-                        ctrl.set_goal(goals[gi].to_goal(), twin.state())
+                        nxt = goals[gi]
+                        ctrl.set_goal(nxt.to_goal(), state)
+                        supervisor.start(nxt.to_goal(), obs.t, nxt.timeout, controls_yaw)
                     else:
+                        supervisor.clear()
                         done_t = tel.t
             if done_t is not None and tel.t - done_t >= HOLD_AFTER_S - 1e-9:
                 stop_reason = "goals done"
@@ -303,7 +303,9 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             if not scenario.arena.contains(tel.base_x, tel.base_y):
                 stop_reason = "left arena"
                 break
-            cmd = ctrl.step(twin.state())
+            for hook in hooks:
+                hook(obs, ctrl, twin)
+            cmd = ctrl.step(state)
             info = ctrl.info
             solve_ms.append(float(info.solve_ms))
             if info.status in ("fallback", "failed"):
@@ -322,24 +324,30 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                 trace.record(tel)
         wall = time.perf_counter() - wall0
         bar.close()
+        obs = observe(robot, twin.state())
         for i, g in enumerate(goals):
             if results[i] is None:
                 given = i == gi
-                pos_err, yaw_err = goal_errors(tel, g.position, g.yaw) if given else (None, None)
-                results[i] = GoalResult(index=i, position=g.position, yaw=g.yaw, reached=False,
-                                        time_s=tel.t - given_t if given else None,
-                                        pos_err_m=pos_err, yaw_err_deg=yaw_err)
+                check = supervisor.check(obs) if given else None
+                results[i] = GoalResult(
+                    index=i, position=g.position, yaw=g.yaw, reached=False,
+                    time_s=check.elapsed_s if check else None,
+                    pos_err_m=check.pos_err_m if check else None,
+                    yaw_err_deg=check.yaw_err_deg if check else None)
         m = twin.metrics()
     finally:
         twin.close()
     sim_time = tel.t
+    objects = [ObjectResult(name=o.name, spilled=o.spilled, min_spill_margin=o.min_spill_margin,
+                            max_slosh_deg=o.max_slosh_deg, max_slip_m=o.max_slip_m,
+                            max_tilt_deg=o.max_tilt_deg, fell=o.fell) for o in m.objects]
     return RunResult(
         scenario=scenario.name, controller=name, goals=results,
         all_reached=all(r.reached for r in results), stop_reason=stop_reason,
         spilled=m.spilled, spill_count=m.spill_count, first_spill_t=m.first_spill_t,
         min_spill_margin=m.min_spill_margin, max_slosh_deg=m.max_slosh_deg,
         max_wall_rise_m=m.max_wall_rise_m, max_cup_slip_m=m.max_cup_slip_m,
-        max_cup_tilt_deg=m.max_cup_tilt_deg, cup_fell=m.cup_fell,
+        max_cup_tilt_deg=m.max_cup_tilt_deg, cup_fell=m.cup_fell, objects=objects,
         max_ee_speed_mps=m.max_ee_speed_mps, max_ee_acc_mps2=m.max_ee_acc_mps2,
         max_tray_speed_mps=m.max_tray_speed_mps, max_tray_acc_mps2=m.max_tray_acc_mps2,
         max_tray_tilt_deg=m.max_tray_tilt_deg, sim_time_s=sim_time, wall_time_s=wall,

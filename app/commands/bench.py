@@ -90,13 +90,14 @@ def _load(names: str | None):
 
 
 def _nmpc_for(scenario, robot, qp_backend: str | None = None):
-    from controller.nmpc import NmpcConfig, NmpcController
-    from sims.runner import controller_config_for
+    """The NMPC for ``scenario``, built as the runner and the service build it."""
+    from sims.loop import Scene, build_controller
 
-    cfg = dict(controller_config_for(scenario, "nmpc"))
+    scene = Scene.from_scenario(scenario)
+    cfg = dict(scene.config_for("nmpc") or {})
     if qp_backend:
         cfg["solver"] = {**cfg.get("solver", {}), "hpipm_backend": qp_backend}
-    return NmpcController(robot, scenario.cup, NmpcConfig.model_validate(cfg))
+    return build_controller("nmpc", robot, scene, cfg)
 
 
 def _machine() -> dict[str, Any]:

@@ -60,14 +60,13 @@ def test_failure_on_a_slippery_tray_levels_it_and_keeps_the_cup(robot, monkeypat
     """low-friction (contact friction 0.15): the NMPC tilts the tray ~10 degrees into the turn,
     steeper than the friction angle, so braking with the tray frozen at that tilt slid the cup
     off even at 0.3 m/s. The fallback levels the tray while it brakes."""
-    from sims.runner import controller_config_for
+    from sims.loop import Scene, build_controller
     from sims.scenario import load_scenario, scenarios_dir
 
     sc = load_scenario(scenarios_dir() / "low-friction.yaml")
-    cfg = dict(controller_config_for(sc, "nmpc"))
-    cfg["solver"] = {"time_budget_ms": None}
-    ctrl = NmpcController(robot, sc.cup, cfg)
-    with Twin(robot, sc.cup, sc.twin) as twin:
+    scene = Scene.from_scenario(sc)
+    ctrl = build_controller("nmpc", robot, scene, {"solver": {"time_budget_ms": None}})
+    with Twin(robot, sc.payload, sc.twin) as twin:
         b = sc.robot.base
         twin.reset((b.x, b.y, b.yaw), sc.robot.q)
         ctrl.set_goal(sc.goals[0].to_goal(), twin.state())

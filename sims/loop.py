@@ -1,0 +1,258 @@
+"""The one closed loop: controllers built from the scene, goal supervision, what "reached" means.
+
+The headless runner (:mod:`sims.runner`), the fault bench (:mod:`sims.fault_injection`) and the
+service's runtime (``app.runtime``) all build their controllers with :func:`build_controller`
+from a :class:`Scene` and judge goals with :class:`GoalSupervisor` on the measured robot state, so
+a figure measured headless holds in the service: it is the same code.
+
+A goal is *reached* when the tray frame origin is within ``position_tol_m`` of it, its yaw within
+``yaw_tol_deg`` (only for controllers that control the tray's yaw: one whose ``controls_yaw`` is
+False, like ``rl``, is judged on position), and the robot is nearly at rest: tray speed and base
+speed below ``rest_speed_mps``, yaw rate and every joint rate below ``rest_rate_radps``, all of it
+for ``settle_s`` (:class:`ReachCriteria`). The tray's pose and speed come from the kinematics of
+the measured state (:func:`observe`), the same for the twin and a real robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
+
+from controller.angles import wrap_angle
+from controller.cup import CupConfig
+from controller.interface import Controller, Goal, RobotState
+from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.payload import Payload
+from controller.registry import make_controller
+
+
+class ReachCriteria(BaseModel):
+    """When a goal counts as reached (module docstring). Settings of the runner and the service."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    position_tol_m: PositiveFloat = Field(0.01, le=1.0, description="tray origin to goal, m")
+    yaw_tol_deg: PositiveFloat = Field(2.0, le=180.0, description="tray heading error, deg")
+    rest_speed_mps: PositiveFloat = Field(
+        0.01, le=1.0, description="tray and base speed below which the robot is at rest, m/s")
+    rest_rate_radps: PositiveFloat = Field(
+        0.02, le=1.0, description="base yaw rate and joint rates below which it is at rest, rad/s")
+    settle_s: float = Field(
+        0.0, ge=0.0, le=10.0, description="how long all of it must hold before it counts, s")
+
+
+#: Controllers whose ``solve_ms`` is an optimiser's solve time.
+MPC_CONTROLLERS = frozenset({"nmpc"})
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What the loop takes from a scenario: the payload on the tray (the truth, which the twin
+    simulates), the payload the controllers plan with, and the scenario's own controller config.
+
+    Attributes:
+        payload: the objects on the tray.
+        model: the controllers' payload (friction of tray contacts scaled by ``tray_friction``,
+            or the scenario's explicit ``model.payload``).
+        tray_friction: the scene's tray friction scale (``twin.tray_friction``).
+        controller: the scenario's controller; ``controller_config`` belongs to it only.
+        controller_config: passed to ``controller`` as its config.
+        model_override: the explicit model payload, if the scenario gave one.
+    """
+
+    payload: Payload
+    model: Payload
+    tray_friction: float = 1.0
+    controller: str | None = None
+    controller_config: dict[str, Any] | None = None
+    model_override: Payload | None = None
+
+    @classmethod
+    def from_scenario(cls, scenario: Any) -> Scene:
+        """The scene of a :class:`sims.scenario.Scenario`."""
+        return cls(payload=scenario.payload, model=scenario.model_payload(),
+                   tray_friction=float(scenario.twin.tray_friction),
+                   controller=scenario.controller,
+                   controller_config=scenario.controller_config,
+                   model_override=scenario.model.payload)
+
+    @classmethod
+    def of(cls, payload: Payload | CupConfig | None = None, tray_friction: float = 1.0) -> Scene:
+        """A scene of just a payload (a cup, or the default cup) on a tray."""
+        if payload is None:
+            payload = CupConfig()
+        if isinstance(payload, CupConfig):
+            payload = Payload.from_cup(payload)
+        return cls(payload=payload, model=payload.with_tray_friction(tray_friction),
+                   tray_friction=tray_friction)
+
+    def with_payload(self, payload: Payload) -> Scene:
+        """The same scene with another payload on the tray (truth and model alike)."""
+        return Scene(payload=payload, model=payload.with_tray_friction(self.tray_friction),
+                     tray_friction=self.tray_friction, controller=self.controller,
+                     controller_config=self.controller_config)
+
+    def config_for(self, name: str) -> Any | None:
+        """The config of controller ``name``: the scenario's ``controller_config`` goes to the
+        scenario's own controller only (a ``--controller`` override, the baseline beside the
+        NMPC in a bench, get the defaults)."""
+        return self.controller_config if name == self.controller else None
+
+
+def build_controller(name: str, robot: RobotModel, scene: Scene,
+                     config: Any | None = None) -> Controller:
+    """The controller ``name`` for ``scene``: planned with ``scene.model``, configured with
+    ``config`` or :meth:`Scene.config_for`.
+
+    Raises:
+        ValueError: unknown name or bad config; the message starts ``controller 'name':``.
+        ImportError: the controller's module is not available.
+    """
+    try:
+        return make_controller(name, robot, scene.model,
+                               config if config is not None else scene.config_for(name))
+    except ValueError as exc:
+        raise ValueError(f"controller {name!r}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class TrayObservation:
+    """The tray and the robot's motion at one instant, from the measured state (world frame).
+
+    Attributes:
+        t: time, s.
+        p_world_tray: tray frame origin, m.
+        R_world_tray: tray orientation.
+        v_world_tray: velocity of the tray origin, m/s.
+        omega_world_tray: angular velocity of the tray, rad/s.
+        base_v: forward speed, m/s.
+        base_omega: yaw rate, rad/s.
+        dq: joint rates, rad/s.
+    """
+
+    t: float
+    p_world_tray: np.ndarray
+    R_world_tray: np.ndarray
+    v_world_tray: np.ndarray
+    omega_world_tray: np.ndarray
+    base_v: float
+    base_omega: float
+    dq: np.ndarray
+
+    @property
+    def tray_speed(self) -> float:
+        """m/s."""
+        return float(np.linalg.norm(self.v_world_tray))
+
+    @property
+    def tray_yaw(self) -> float:
+        """Heading of the tray's x axis about world z, rad."""
+        R = self.R_world_tray
+        return math.atan2(float(R[1, 0]), float(R[0, 0]))
+
+
+def observe(robot: RobotModel, state: RobotState) -> TrayObservation:
+    """The tray's pose and motion from the kinematics of ``state``."""
+    base = np.asarray(state.base_pose, float)
+    q = np.asarray(state.q, float)
+    p, R = robot.frame_pose(base, q, TRAY_FRAME)
+    J = robot.whole_body_jacobian(base, q, TRAY_FRAME)
+    nu = np.concatenate([np.asarray(state.base_twist, float), np.asarray(state.dq, float)])
+    twist = J @ nu
+    return TrayObservation(t=float(state.t), p_world_tray=p, R_world_tray=R,
+                           v_world_tray=twist[:3], omega_world_tray=twist[3:],
+                           base_v=float(nu[0]), base_omega=float(nu[1]),
+                           dq=np.asarray(state.dq, float))
+
+
+def at_rest(obs: TrayObservation, criteria: ReachCriteria) -> bool:
+    """The robot is nearly at rest (tray, base and joints; :class:`ReachCriteria`)."""
+    return (obs.tray_speed < criteria.rest_speed_mps
+            and abs(obs.base_v) < criteria.rest_speed_mps
+            and abs(obs.base_omega) < criteria.rest_rate_radps
+            and float(np.max(np.abs(obs.dq), initial=0.0)) < criteria.rest_rate_radps)
+
+
+def goal_errors(obs: TrayObservation, goal: Goal) -> tuple[float, float]:
+    """``(position error m, yaw error deg)`` of the tray against ``goal``."""
+    pos_err = float(np.linalg.norm(obs.p_world_tray - np.asarray(goal.position, float)))
+    return pos_err, abs(math.degrees(wrap_angle(obs.tray_yaw - float(goal.yaw))))
+
+
+Verdict = Literal["reached", "timeout"]
+
+
+@dataclass
+class GoalCheck:
+    """One supervision step.
+
+    Attributes:
+        verdict: ``reached``, ``timeout`` or ``None`` (still going).
+        pos_err_m: tray distance to the goal, m.
+        yaw_err_deg: tray yaw error, deg.
+        elapsed_s: time since the goal was given, s.
+    """
+
+    verdict: Verdict | None
+    pos_err_m: float
+    yaw_err_deg: float
+    elapsed_s: float
+
+
+class GoalSupervisor:
+    """Judges one goal at a time: reached (:class:`ReachCriteria`) or timed out.
+
+    Args:
+        criteria: the thresholds.
+    """
+
+    def __init__(self, criteria: ReachCriteria | None = None) -> None:
+        self.criteria = criteria or ReachCriteria()
+        self.goal: Goal | None = None
+        self._given_t = 0.0
+        self._timeout = math.inf
+        self._yaw_checked = True
+        self._settled_since: float | None = None
+
+    def start(self, goal: Goal, t: float, timeout_s: float, controls_yaw: bool = True) -> None:
+        """Judge ``goal`` from time ``t`` (s), for at most ``timeout_s`` s; its yaw only if the
+        controller controls it."""
+        self.goal = goal
+        self._given_t = float(t)
+        self._timeout = float(timeout_s)
+        self._yaw_checked = bool(controls_yaw)
+        self._settled_since = None
+
+    def clear(self) -> None:
+        """No goal."""
+        self.goal = None
+        self._settled_since = None
+
+    def check(self, obs: TrayObservation) -> GoalCheck:
+        """The verdict on the current goal at ``obs`` (call once per tick).
+
+        Raises:
+            RuntimeError: no goal was started.
+        """
+        if self.goal is None:
+            raise RuntimeError("no goal to supervise")
+        c = self.criteria
+        pos_err, yaw_err = goal_errors(obs, self.goal)
+        elapsed = obs.t - self._given_t
+        within = (pos_err < c.position_tol_m
+                  and (yaw_err < c.yaw_tol_deg or not self._yaw_checked)
+                  and at_rest(obs, c))
+        if within:
+            if self._settled_since is None:
+                self._settled_since = obs.t
+            if obs.t - self._settled_since >= c.settle_s - 1e-9:
+                return GoalCheck("reached", pos_err, yaw_err, elapsed)
+        else:
+            self._settled_since = None
+        if elapsed >= self._timeout - 1e-9:
+            return GoalCheck("timeout", pos_err, yaw_err, elapsed)
+        return GoalCheck(None, pos_err, yaw_err, elapsed)
