@@ -63,16 +63,20 @@ class LimitsConfig(_Strict):
 
 
 class MarginsConfig(_Strict):
-    """Safety margins of the cup and water constraints (dimensionless unless stated)."""
+    """Safety margins of the contact and water constraints, the same for every object and liquid
+    of the payload (dimensionless unless stated). The friction coefficients themselves are the
+    payload's (``Scenario.model_payload()``: the tray's friction already applied)."""
 
     normal_min: float = Field(
-        3.0, ge=0.0, description="least normal specific force of the cup on the tray, m/s^2"
+        3.0, ge=0.0, description="least normal specific force of each object on its support, "
+        "m/s^2"
     )
     friction_margin: float = Field(
         0.25, ge=0.0, lt=1.0, description="use mu*(1-margin) in the friction cone"
     )
     tip_margin: float = Field(
-        0.3, ge=0.0, lt=1.0, description="keep the resultant within (1-margin) of the cup radius"
+        0.3, ge=0.0, lt=1.0,
+        description="keep the resultant within (1-margin) of each footprint's radius/half extent"
     )
     spill_margin_min: float = Field(
         0.45, ge=0.0, lt=1.0, description="least spill margin (1 - wall rise / freeboard)"
@@ -222,12 +226,6 @@ class NmpcConfig(_Strict):
         4, le=32, description="RK4 substeps per interval for the base pose and the water"
     )
     control_period_s: PositiveFloat = Field(0.01, description="control tick, s (100 Hz)")
-    contact_friction: PositiveFloat | None = Field(
-        None,
-        le=2.0,
-        description="cup-tray friction coefficient of the controller's model; None: cup.friction "
-        "(set it where the tray's surface differs, e.g. a slippery tray)",
-    )
     limits: LimitsConfig = LimitsConfig()
     margins: MarginsConfig = MarginsConfig()
     weights: WeightsConfig = WeightsConfig()

@@ -1,23 +1,31 @@
 """Constraints of the NMPC: box limits (hard) and the path constraints (soft, exact L1 slacks).
 
 Hard box bounds on every node: arm joints 2 and 3 within their limits, the generalized velocity
-and acceleration within the planning limits; on every input: the jerk limits. The path
-constraints are nonlinear; each row is ``lower <= g(x) + D s <= upper`` with a slack ``s >= 0``
-penalised in the cost, so a QP linearised far from feasibility still has a solution and the
-optimum is the hard-constrained one whenever that exists (exact penalty):
+and acceleration within the planning limits, every liquid's pendulum angles off the chart's
+singularity; on every input: the jerk limits. The path constraints are nonlinear; each row is
+``lower <= g(x) + D s <= upper`` with a slack ``s >= 0`` penalised in the cost, so a QP
+linearised far from feasibility still has a solution and the optimum is the hard-constrained one
+whenever that exists (exact penalty). The rows are generated from the payload
+(:class:`ConstraintLayout`); there are three slack groups whatever the payload:
 
-Group 0, the cup on the tray (:func:`controller.nonprehensile.contact_margins`, smooth forms,
-normalised to about one): normal specific force ``>= normal_min``; friction cone with
-``mu (1 - friction_margin)``; the resultant inside ``(1 - tip_margin)`` of the base radius. They
-use the specific force of the cup's centre of mass (water at rest plus the slosh bob's offset),
-the tray's angular velocity and acceleration, all in tray axes.
+Group 0, every support contact of the payload (:meth:`controller.payload.Payload.contacts`: each
+object, with everything stacked on it, on its support; :func:`controller.nonprehensile.
+support_margins`, smooth forms): normal specific force ``>= normal_min``; friction cone with
+``scale mu (1 - friction_margin)`` (``scale`` the stage parameter ``P_MU``, 1.0: the payload's
+coefficients), normalised by ``(scale mu g)^2``; the resultant inside ``(1 - tip_margin)`` of the
+footprint (one row for a disc, two for a rectangle), normalised by ``(keep a g)^2``, ``a`` the
+footprint's radius or half extent and ``keep = 1 - tip_margin``. Each uses the specific force of
+its assembly's centre of mass (water at rest; a point fixed in the tray, so
+``f_tray + alpha x c + omega x (omega x c)``), shifted by the slosh bobs of the liquids in the
+assembly (``m1 / M bob_offset``), and the tray's angular velocity and acceleration, tray axes.
 
-Group 1, the water (:mod:`controller.slosh`): a bound on the peak slosh angle the current motion
-can reach, phase independent (the shooting nodes are 0.1 s apart, a third of a slosh period):
-with ``e = -(f_x, f_y) / f_z`` the quasi-static surface tilt, ``d = (a, b) - e`` the oscillation
-about it and ``w`` the natural frequency, the peak is at most ``|e| + sqrt(|d|^2 + |d_dot|^2/w^2)``;
-its smooth bound ``2 (|e|^2 + |d|^2 + |d_dot|^2 / w^2) <= theta_max^2`` is imposed, ``theta_max``
-the angle whose wall rise is ``(1 - spill_margin_min)`` of the freeboard.
+Group 1, the water (:mod:`controller.slosh`), one row per liquid: a bound on the peak slosh angle
+the current motion can reach, phase independent (the shooting nodes are 0.1 s apart, a third of a
+slosh period): with ``e = -(f_x, f_y) / f_z`` the quasi-static surface tilt under the specific
+force at the container's base, ``d = (a, b) - e`` the oscillation about it and ``w`` the natural
+frequency, the peak is at most ``|e| + sqrt(|d|^2 + |d_dot|^2/w^2)``; its smooth bound
+``2 (|e|^2 + |d|^2 + |d_dot|^2 / w^2) <= theta_max^2`` is imposed, ``theta_max`` the angle whose
+wall rise is ``(1 - spill_margin_min)`` of that container's freeboard.
 
 Group 2, the arm: the tray origin inside a box in ``base_link`` (EE workspace, seed eq. 2) and
 the singularity measure ``det(J J^T) > epsilon`` (seed eq. 7e), normalised by its home value.
@@ -26,6 +34,7 @@ the singularity measure ``det(J J^T) > epsilon`` (seed eq. 7e), normalised by it
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -35,15 +44,85 @@ from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import EE_FRAME, RobotModel
 from controller.kinova_j2n6s300 import ARM_CHAIN, ARM_JOINTS, HOME_Q
 from controller.nmpc.config import NmpcConfig
-from controller.nmpc.dynamics import ACC, ARM, NUV, NX, SLOSH
+from controller.nmpc.dynamics import (
+    ACC,
+    ARM,
+    NUV,
+    ModelLayout,
+    as_payload,
+    point_specific_force,
+)
+from controller.payload import Payload
 
 N_SLACK = 3
-NG = 11
-ROW_NORMAL, ROW_SLIP, ROW_TIP, ROW_SLOSH = 0, 1, 2, 3
-ROWS_WS_UPPER = slice(4, 7)
-ROWS_WS_LOWER = slice(7, 10)
-ROW_MANIP = 10
+SLACK_CONTACT, SLACK_WATER, SLACK_ARM = 0, 1, 2
 SLACK_BIG = 1e3
+
+
+@dataclass(frozen=True)
+class ContactRows:
+    """The rows of one support contact.
+
+    Attributes:
+        name: the object whose base is the contact.
+        support: what it stands on (an object's name or ``"tray"``).
+        normal: row of the normal specific force.
+        slip: row of the friction cone.
+        tips: rows of the tipping condition (one for a disc, two for a rectangle).
+    """
+
+    name: str
+    support: str
+    normal: int
+    slip: int
+    tips: slice
+
+
+@dataclass(frozen=True)
+class ConstraintLayout:
+    """Row layout of the path constraints of one payload: contacts, water, arm (in that order).
+
+    Attributes:
+        contacts: one :class:`ContactRows` per contact (:meth:`Payload.contacts` order).
+        water: the water row of each liquid (:meth:`Payload.liquids` order).
+        ws_upper, ws_lower: the workspace box rows (3 each).
+        manip: the manipulability row.
+        ng: number of rows.
+    """
+
+    contacts: tuple[ContactRows, ...]
+    water: tuple[int, ...]
+    ws_upper: slice
+    ws_lower: slice
+    manip: int
+    ng: int
+
+    @classmethod
+    def from_payload(cls, payload: Payload) -> ConstraintLayout:
+        rows, k = [], 0
+        for c in payload.contacts():
+            n_tip = 1 if c.footprint[0] == "circle" else 2
+            rows.append(ContactRows(c.name, c.support, k, k + 1, slice(k + 2, k + 2 + n_tip)))
+            k += 2 + n_tip
+        water = tuple(range(k, k + len(payload.liquids())))
+        k += len(water)
+        return cls(tuple(rows), water, slice(k, k + 3), slice(k + 3, k + 6), k + 6, k + 7)
+
+    def contact(self, name: str) -> ContactRows:
+        """The rows of the contact of object ``name``.
+
+        Raises:
+            KeyError: no such contact.
+        """
+        for c in self.contacts:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+    @property
+    def contact_rows(self) -> slice:
+        """Every contact row (slack group 0)."""
+        return slice(0, self.water[0] if self.water else self.ws_upper.start)
 
 
 def slosh_limit_angle(cup: CupConfig, spill_margin_min: float) -> float:
@@ -51,97 +130,89 @@ def slosh_limit_angle(cup: CupConfig, spill_margin_min: float) -> float:
     return math.atan((1.0 - spill_margin_min) * cup.freeboard / cup.radius)
 
 
-def com_specific_force(f_tray, omega, alpha, r_com):
-    """Specific force of a point ``r_com`` fixed in the tray (tray axes) from that of the origin."""
-    return f_tray + ca.cross(alpha, r_com) + ca.cross(omega, ca.cross(omega, r_com))
-
-
-class _CupWithFriction:
-    """``cup`` with its friction coefficient replaced (e.g. by a symbol)."""
-
-    def __init__(self, cup: CupConfig, friction) -> None:
-        self._cup = cup
-        self.friction = friction
-
-    def __getattr__(self, name: str):
-        return getattr(self._cup, name)
-
-
 class PathConstraints:
-    """Builds ``g(x, s)`` and its constant bounds for one robot, cup and configuration."""
+    """Builds ``g(x, s)`` and its constant bounds for one robot, payload and configuration.
 
-    def __init__(self, robot: RobotModel, cup: CupConfig, config: NmpcConfig) -> None:
+    Args:
+        robot: the kinematic model.
+        payload: the objects on the tray (a :class:`CupConfig` is a one-cup payload); their
+            friction coefficients are the contacts' (scaled by the stage parameter ``P_MU``).
+        config: the NMPC configuration (margins and limits).
+    """
+
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
+                 config: NmpcConfig) -> None:
         self.robot = robot
-        self.cup = cup
+        self.payload = as_payload(payload)
         self.config = config
-        self.params = slosh.SloshParams.from_cup(cup)
+        self.model_layout = ModelLayout.from_payload(self.payload)
+        self.layout = ConstraintLayout.from_payload(self.payload)
+        self.ng = self.layout.ng
+        self.contacts = self.payload.contacts()
+        self.liquids = self.payload.liquids()
+        self.params = [slosh.SloshParams.from_cup(lq.cup) for lq in self.liquids]
         self.manip = robot.casadi_manipulability(EE_FRAME)
         self.manip_ref = float(robot.manipulability(HOME_Q, EE_FRAME))
-        self.theta_max = slosh_limit_angle(cup, config.margins.spill_margin_min)
+        spill = config.margins.spill_margin_min
+        self.theta_max = [slosh_limit_angle(lq.cup, spill) for lq in self.liquids]
 
-    def expression(self, x: ca.SX, slack: ca.SX, motion: tuple, friction: ca.SX) -> ca.SX:
-        """``g(x, s)`` (:data:`NG` rows) given the tray motion at ``x``.
+    def expression(self, x: ca.SX, slack: ca.SX, motion: tuple, friction_scale: ca.SX) -> ca.SX:
+        """``g(x, s)`` (:attr:`ng` rows, :class:`ConstraintLayout`) given the tray motion at ``x``.
 
         Args:
-            x: the state (29).
+            x: the state (:class:`ModelLayout`).
             slack: the slacks (3), one per group.
             motion: ``(p_base_tray, R_base_tray, f_tray, omega_tray, alpha_tray)`` at ``x``.
-            friction: the cup-tray friction coefficient (a parameter, so one compiled function
-                serves every tray).
+            friction_scale: factor on every contact's friction coefficient (a parameter, so one
+                compiled function serves nominal, robust and worst-case friction).
         """
-        cup, m = _CupWithFriction(self.cup, friction), self.config.margins
+        m = self.config.margins
         p_b, _R_b, f_o, w, al = motion
-        xs = x[SLOSH]
-        sp = self.params
-        # Contact: centre of mass of cup + water at rest, shifted by the slosh bob.
-        r_com = ca.vertcat(0, 0, cup.com_height)
-        f_com = com_specific_force(f_o, w, al, r_com)
-        bob = slosh.bob_offset(xs, sp, lib=ca)
-        com_xy = sp.slosh_mass / cup.total_mass * bob[0:2]
+        ml = self.model_layout
+        s0, s1, s2 = slack[SLACK_CONTACT], slack[SLACK_WATER], slack[SLACK_ARM]
+        bobs = [slosh.bob_offset(x[ml.slosh(i)], sp, lib=ca) for i, sp in enumerate(self.params)]
         keep = 1.0 - m.tip_margin
-        margins = nonprehensile.contact_margins(
-            f_com,
-            cup,
-            lib=ca,
-            mu_margin=m.friction_margin,
-            alpha_tray=al,
-            omega_tray=w,
-            com_offset=com_xy / keep,
-            com_height=cup.com_height / keep,
-            smooth=True,
-        )
-        mu_g = friction * GRAVITY
-        r_g = cup.radius * GRAVITY
-        s0, s1, s2 = slack[0], slack[1], slack[2]
-        # Water: phase-independent bound of the peak slosh angle.
-        fz = ca.fmax(f_o[2], 1.0)
-        e = -f_o[0:2] / fz
-        d = xs[0:2] - e
-        osc = ca.sumsqr(d) + ca.sumsqr(xs[2:4]) / sp.omega_n**2
-        slosh_row = 1.0 - 2.0 * (ca.sumsqr(e) + osc) / self.theta_max**2
+        rows = []
+        for c in self.contacts:
+            f_com = point_specific_force(f_o, w, al, ca.DM(np.asarray(c.com, dtype=float)))
+            shift = None
+            for i in c.liquids:
+                d = self.params[i].slosh_mass / c.mass * bobs[i][0:2]
+                shift = d if shift is None else shift + d
+            mu = friction_scale * c.friction
+            normal, slip, tips = nonprehensile.support_margins(
+                f_com, c, lib=ca, mu_margin=m.friction_margin, alpha_tray=al, omega_tray=w,
+                com_offset=shift, tip_keep=keep, friction=mu, smooth=True,
+            )
+            rows += [normal + s0, slip / (mu * GRAVITY) ** 2 + s0]
+            sizes = c.footprint[1:]
+            rows += [t / (keep * a * GRAVITY) ** 2 + s0 for t, a in zip(tips, sizes, strict=False)]
+        for i, (lq, sp) in enumerate(zip(self.liquids, self.params, strict=True)):
+            # Water: phase-independent bound of the peak slosh angle, driven at the base.
+            xs = x[ml.slosh(i)]
+            f_l = point_specific_force(f_o, w, al, ca.DM(np.asarray(lq.base, dtype=float)))
+            fz = ca.fmax(f_l[2], 1.0)
+            e = -f_l[0:2] / fz
+            d = xs[0:2] - e
+            osc = ca.sumsqr(d) + ca.sumsqr(xs[2:4]) / sp.omega_n**2
+            rows.append(1.0 - 2.0 * (ca.sumsqr(e) + osc) / self.theta_max[i] ** 2 + s1)
         manip = self.manip(x[ARM]) / self.manip_ref
-        return ca.vertcat(
-            margins.normal + s0,
-            margins.slip / mu_g**2 + s0,
-            margins.tip / r_g**2 + s0,
-            slosh_row + s1,
-            p_b - s2,
-            p_b + s2,
-            manip + s2,
-        )
+        rows += [p_b - s2, p_b + s2, manip + s2]
+        return ca.vertcat(*rows)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Constant ``(lower, upper)`` of the :data:`NG` rows."""
-        lim, m = self.config.limits, self.config.margins
-        lo = np.full(NG, -np.inf)
-        hi = np.full(NG, np.inf)
-        lo[ROW_NORMAL] = m.normal_min
-        lo[ROW_SLIP] = 0.0
-        lo[ROW_TIP] = 0.0
-        lo[ROW_SLOSH] = 0.0
-        hi[ROWS_WS_UPPER] = lim.workspace_upper
-        lo[ROWS_WS_LOWER] = lim.workspace_lower
-        lo[ROW_MANIP] = lim.manipulability_min / self.manip_ref
+        """Constant ``(lower, upper)`` of the :attr:`ng` rows."""
+        lim, m, L = self.config.limits, self.config.margins, self.layout
+        lo = np.full(L.ng, -np.inf)
+        hi = np.full(L.ng, np.inf)
+        for c in L.contacts:
+            lo[c.normal] = m.normal_min
+            lo[c.slip] = 0.0
+            lo[c.tips] = 0.0
+        lo[list(L.water)] = 0.0
+        hi[L.ws_upper] = lim.workspace_upper
+        lo[L.ws_lower] = lim.workspace_lower
+        lo[L.manip] = lim.manipulability_min / self.manip_ref
         return lo, hi
 
 
@@ -154,16 +225,19 @@ def joint_position_limits() -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def state_bounds(config: NmpcConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Box bounds of a node's state (29): joint limits, velocity and acceleration limits."""
+def state_bounds(config: NmpcConfig, layout: ModelLayout) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds of a node's state (``layout.nx``): joint limits, velocity and acceleration
+    limits, every liquid's pendulum angles within 1.2 rad (off the chart's singularity)."""
     lim = config.limits
-    lo = np.full(NX, -np.inf)
-    hi = np.full(NX, np.inf)
+    lo = np.full(layout.nx, -np.inf)
+    hi = np.full(layout.nx, np.inf)
     qlo, qhi = joint_position_limits()
     lo[ARM], hi[ARM] = qlo, qhi
     lo[NUV], hi[NUV] = -np.asarray(lim.velocity), np.asarray(lim.velocity)
     lo[ACC], hi[ACC] = -np.asarray(lim.acceleration), np.asarray(lim.acceleration)
-    lo[SLOSH][:2], hi[SLOSH][:2] = -1.2, 1.2  # off the chart's singularity at 90 deg
+    for i in range(layout.n_liquids):
+        sl = layout.slosh(i)
+        lo[sl.start : sl.start + 2], hi[sl.start : sl.start + 2] = -1.2, 1.2
     return lo, hi
 
 

@@ -1,13 +1,14 @@
 """``NmpcController``: the whole-body NMPC as a :class:`controller.interface.Controller`.
 
 Each :meth:`NmpcController.step` (one control tick, 100 Hz by default) builds the current state
-``x0 = [base pose, q, nu, acc, slosh]`` from the measurement (pose and joints) and the command
-chain it keeps itself (the velocity it commanded, the acceleration of the jerk-integrated profile
-and the water state predicted by its own model), shifts the previous plan by one tick as the warm
-start, takes one real-time-iteration SQP step (:class:`RtiSolver`) and sends the velocity the plan
-reaches at the end of the tick. When the solve fails, is non-finite or exceeds the time budget,
-the previous plan is followed for a few ticks and then the safe stop (jerk-limited braking within
-the cup's limits) takes over until the solver works again; ``info`` says so.
+``x0 = [base pose, q, nu, acc, slosh of every liquid]`` from the measurement (pose and joints)
+and the command chain it keeps itself (the velocity it commanded, the acceleration of the
+jerk-integrated profile and each liquid's water state predicted by its own model), shifts the
+previous plan by one tick as the warm start, takes one real-time-iteration SQP step
+(:class:`RtiSolver`) and sends the velocity the plan reaches at the end of the tick. When the
+solve fails, is non-finite or exceeds the time budget, the previous plan is followed for a few
+ticks and then the safe stop (jerk-limited braking within every contact's limits) takes over
+until the solver works again; ``info`` says so.
 """
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ from controller.nmpc import codegen
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
 from controller.nmpc.costs import horizon_params
-from controller.nmpc.dynamics import NX, SLOSH, PredictionModel
+from controller.nmpc.dynamics import PredictionModel, as_payload
 from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.safe_stop import SafeStop
 from controller.nmpc.solver import NU, RtiSolver
+from controller.payload import Payload
 from controller.validation import finite_vector
 
 _CONTINUOUS = np.array([j.kind == "continuous" for j in ARM_CHAIN[:6]])
@@ -73,18 +75,25 @@ def _unwrap_to(angle: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarr
 
 
 class NmpcController:
-    """Whole-body NMPC carrying a free cup of water on the tray.
+    """Whole-body NMPC carrying objects standing free on the tray (cups of water, stacks).
 
     Args:
         robot: the robot's kinematics.
-        cup: the cup and water on the tray.
+        payload: the objects on the tray as the controller models them (their friction
+            coefficients are the contacts': ``Scenario.model_payload()``); a :class:`CupConfig`
+            is a one-cup payload at the tray origin.
         config: an :class:`NmpcConfig`, a dict of its fields, or ``None`` for the defaults.
+
+    Raises:
+        TypeError: ``payload`` or ``config`` of the wrong type.
+        ValueError: an invalid config (the message names the field).
     """
 
     name = "nmpc"
 
     def __init__(
-        self, robot: RobotModel, cup: CupConfig, config: NmpcConfig | dict | None = None
+        self, robot: RobotModel, payload: Payload | CupConfig,
+        config: NmpcConfig | dict | None = None,
     ) -> None:
         if config is None:
             config = NmpcConfig()
@@ -93,25 +102,27 @@ class NmpcController:
         elif not isinstance(config, NmpcConfig):
             raise TypeError(f"config must be an NmpcConfig or a dict, got {type(config).__name__}")
         self.robot = robot
-        self.cup = cup
+        self.payload = as_payload(payload)
         self.config = config
         self.N = config.horizon_steps
-        self.model = PredictionModel(robot, cup, config.substeps)
-        self.path_constraints = PathConstraints(robot, cup, config)
+        self.model = PredictionModel(robot, self.payload, config.substeps)
+        self.layout = self.model.layout
+        self.path_constraints = PathConstraints(robot, self.payload, config)
         self.solver = RtiSolver(self.model, self.path_constraints, config)
-        self.safe_stop = SafeStop(robot, cup, config)
+        self.safe_stop = SafeStop(robot, self.payload, config)
         # how many failed ticks in a row follow the last plan before the safe stop brakes
         follow = config.solver.max_consecutive_failures
         self._follow_ticks = follow if follow is not None else max(
             1, int((config.horizon_s - config.dt_s) / config.control_period_s + 1e-9)
         )
-        self.friction = float(config.contact_friction or cup.friction)
+        #: factor on every contact's friction coefficient (the stage parameter P_MU)
+        self.friction_scale = 1.0
         self._step_fn = self.model.step
         if config.solver.codegen:
             self._step_fn, _ = codegen.compile_cached(self.model.step, config.solver.cache_dir)
         self.q_nominal = np.array(HOME_Q, dtype=float)
         fk = robot.casadi_world_fk(TRAY_FRAME)
-        X = ca.SX.sym("X", NX, self.N + 1)
+        X = ca.SX.sym("X", self.model.nx, self.N + 1)
         pos = fk.map(self.N + 1)(X[0:3, :], X[3:9, :])[0]
         self._tray_path = ca.Function("nmpc_tray_path", [X], [pos.T])
         if config.solver.codegen:
@@ -133,7 +144,7 @@ class NmpcController:
         self._w: np.ndarray | None = None
         self._nu: np.ndarray | None = None
         self._acc = np.zeros(8)
-        self._slosh = np.zeros(4)
+        self._slosh = np.zeros(self.layout.slosh_all.stop - self.layout.slosh_all.start)
         self._q_prev: np.ndarray | None = None
         self._yaw_prev: float | None = None
         self._t_prev: float | None = None
@@ -227,7 +238,8 @@ class NmpcController:
 
     def _params(self) -> np.ndarray:
         p, yaw, base, phase = self._guidance.horizon_arrays(self.N, self.config.dt_s)
-        return horizon_params(self.config, p, yaw, base, self.q_nominal, phase, self.friction)
+        return horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
+                              self.friction_scale)
 
     def _shifted_guess(self, x0: np.ndarray) -> np.ndarray:
         layout = self.solver.layout
@@ -251,9 +263,13 @@ class NmpcController:
         self._nu = np.clip(nu, -np.asarray(lim.velocity), np.asarray(lim.velocity))
         self._acc = np.clip(acc, -np.asarray(lim.acceleration), np.asarray(lim.acceleration))
         x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
-        xs = x_next[SLOSH]
-        self._slosh = xs if np.all(np.isfinite(xs)) else np.zeros(4)
+        self._keep_slosh(x_next)
         return {}
+
+    def _keep_slosh(self, x_next: np.ndarray) -> None:
+        """Take the predicted water states of ``x_next`` (zero where not finite)."""
+        xs = x_next[self.layout.slosh_all]
+        self._slosh = xs if np.all(np.isfinite(xs)) else np.zeros_like(xs)
 
     def _on_failure(
         self, exc: SolverFailedError, base: np.ndarray, q: np.ndarray, x0: np.ndarray, t0: float
@@ -292,8 +308,7 @@ class NmpcController:
         nu_next, acc_next, jerk = self.safe_stop.step(base, q, nu, self._acc, tau, level=True)
         if x0 is not None:
             x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
-            xs = x_next[SLOSH]
-            self._slosh = xs if np.all(np.isfinite(xs)) else np.zeros(4)
+            self._keep_slosh(x_next)
         self._nu, self._acc = nu_next, acc_next
         if idle:
             self._fallback = False

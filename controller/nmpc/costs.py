@@ -13,10 +13,13 @@ Residuals, all in world axes unless stated:
   weighted by ``w_tilt``; its first two columns also see the heading, weighted by ``w_yaw``.
   ``||E||^2 = 2 (3 - tr(R^T R_ref))`` is zero exactly at the goal orientation;
 - ``w_base`` times the base pose against the guidance (x, y and heading as (cos, sin));
-- ``w_posture (q - q_nominal)``; velocity, acceleration, jerk and slosh-state regularisation.
+- ``w_posture (q - q_nominal)``; velocity, acceleration, jerk and slosh-state regularisation
+  (every liquid's).
 
 Stage parameters ``p`` (:data:`NP` numbers) carry the moving reference and the weights, so one
-compiled function serves every phase of a motion and every weight setting.
+compiled function serves every phase of a motion and every weight setting; ``p[P_MU]`` scales the
+friction coefficient of every contact (1.0: the payload's own), so the same compiled function
+also serves robust (< 1) or worst-case studies.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from controller.nmpc.config import NmpcConfig
-from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, SLOSH
+from controller.nmpc.dynamics import ACC, ARM, N_RIGID, NUV, POSE
 
 P_REF = slice(0, 3)
 P_YAW = slice(3, 5)
@@ -78,7 +81,7 @@ def stage_residual(
         p[P_W_VEL] * x[NUV],
         p[P_W_ACC] * x[ACC],
         p[P_W_JERK] * jerk,
-        p[P_W_SLOSH] * x[SLOSH],
+        p[P_W_SLOSH] * x[N_RIGID:],
         ca.sqrt(p[P_L2]) * slack,
     )
 
@@ -105,7 +108,7 @@ def stage_params(
     q_nominal: np.ndarray,
     phase: float,
     terminal: bool = False,
-    friction: float = 0.5,
+    friction_scale: float = 1.0,
 ) -> np.ndarray:
     """One stage's parameter vector.
 
@@ -117,7 +120,7 @@ def stage_params(
         q_nominal: preferred arm posture, rad.
         phase: 0 while transporting, 1 at the goal (weights blend linearly).
         terminal: scale for the terminal node (``S = terminal_scale * Q``, ending at rest).
-        friction: the cup-tray friction coefficient the contact constraints use.
+        friction_scale: factor on every contact's friction coefficient (1.0: the payload's).
     """
     w = config.weights
     a = float(np.clip(phase, 0.0, 1.0))
@@ -146,7 +149,7 @@ def stage_params(
     p[P_W_SLOSH] = w.slosh * (3.0 if terminal else 1.0)
     p[P_RHO] = w.slack_l1
     p[P_L2] = w.slack_l2
-    p[P_MU] = friction
+    p[P_MU] = friction_scale
     return p
 
 
@@ -157,7 +160,7 @@ def horizon_params(
     base_ref: np.ndarray,
     q_nominal: np.ndarray,
     phase: np.ndarray,
-    friction: float,
+    friction_scale: float = 1.0,
 ) -> np.ndarray:
     """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
 
@@ -189,5 +192,5 @@ def horizon_params(
     P[P_W_SLOSH, -1] = 3.0 * w.slosh
     P[P_RHO] = w.slack_l1
     P[P_L2] = w.slack_l2
-    P[P_MU] = friction
+    P[P_MU] = friction_scale
     return P

@@ -1,20 +1,25 @@
-"""The NMPC's prediction model: nonholonomic base + six arm joints as a triple integrator, and the
-water's slosh pendulum driven by the tray's motion.
+"""The NMPC's prediction model: nonholonomic base + six arm joints as a triple integrator, and one
+slosh pendulum per liquid container, each driven by its own container's motion.
 
-State ``x`` (29): ``[pose (x, y, yaw), q (6), nu (8), acc (8), slosh (4)]`` where the pose is
-``base_link`` in the world (m, m, rad), ``q`` the arm joint angles (rad), ``nu = (v, omega,
-dq1..dq6)`` the generalized velocity (m/s, rad/s, rad/s), ``acc`` its time derivative and
-``slosh`` the water model's pendulum state (:mod:`controller.slosh`). Input ``u`` (8): the jerk of
-``nu``. The base moves only along its heading: ``d(x, y)/dt = v (cos yaw, sin yaw)``.
+State ``x`` (:class:`ModelLayout`, ``25 + 4 n_liquids``): ``[pose (x, y, yaw), q (6), nu (8),
+acc (8), slosh (4) x n_liquids]`` where the pose is ``base_link`` in the world (m, m, rad), ``q``
+the arm joint angles (rad), ``nu = (v, omega, dq1..dq6)`` the generalized velocity (m/s, rad/s,
+rad/s), ``acc`` its time derivative and ``slosh`` each liquid's pendulum state
+(:mod:`controller.slosh`), in the order of :meth:`controller.payload.Payload.liquids`. Input ``u``
+(8): the jerk of ``nu``. The base moves only along its heading: ``d(x, y)/dt = v (cos yaw, sin
+yaw)``.
 
 Discretisation over one interval ``h`` with piecewise-constant jerk: ``nu``, ``acc``, ``q`` and
-``yaw`` are integrated exactly (they are polynomials of time); ``(x, y)`` and the slosh state with
-RK4 substeps. The slosh pendulum is driven by the specific force, angular velocity and angular
-acceleration of the cup frame (= tray frame, origin at the centre of the tray's top surface),
-computed symbolically from :meth:`RobotModel.casadi_world_fk` by the chain rule along the state;
-within an interval the drive is interpolated quadratically between its values at ``0, h/2, h``.
+``yaw`` are integrated exactly (they are polynomials of time); ``(x, y)`` and the slosh states with
+RK4 substeps. The tray's drive (specific force of its origin, angular velocity and acceleration,
+tray axes; the tray frame's origin is the centre of its top surface) is computed symbolically from
+:meth:`RobotModel.casadi_world_fk` by the chain rule along the state; within an interval it is
+interpolated quadratically between its values at ``0, h/2, h``. A container whose base is at ``r``
+in the tray frame (container axes = tray axes) feels the specific force
+``f_tray + alpha x r + omega x (omega x r)`` (:func:`point_specific_force`) and the tray's
+``omega``, ``alpha``.
 
-The cup-frame drive does not depend on the base's position or heading (gravity is along world z),
+The tray's drive does not depend on the base's position or heading (gravity is along world z),
 so it is computed once with the base at the origin.
 """
 
@@ -28,43 +33,75 @@ import numpy as np
 from controller import slosh
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.payload import Payload
 
 N_POSE, N_ARM, N_NU, N_SLOSH = 3, 6, 8, 4
-NX = N_POSE + N_ARM + 2 * N_NU + N_SLOSH
+#: Entries of the state before the slosh states (pose, q, nu, acc).
+N_RIGID = N_POSE + N_ARM + 2 * N_NU
 NU = N_NU
 
 POSE = slice(0, 3)
 ARM = slice(3, 9)
 NUV = slice(9, 17)
 ACC = slice(17, 25)
-SLOSH = slice(25, 29)
 
 
 @dataclass(frozen=True)
-class StateView:
-    """Named parts of a numeric state vector (views, not copies)."""
+class ModelLayout:
+    """Where things are in the state vector of a payload with ``n_liquids`` liquids.
 
-    x: np.ndarray
+    Attributes:
+        n_liquids: number of slosh pendulums (one per container of water).
+    """
 
-    @property
-    def pose(self) -> np.ndarray:
-        return self.x[POSE]
+    n_liquids: int
 
-    @property
-    def q(self) -> np.ndarray:
-        return self.x[ARM]
+    def __post_init__(self) -> None:
+        if self.n_liquids < 0:
+            raise ValueError(f"n_liquids must be >= 0, got {self.n_liquids}")
 
-    @property
-    def nu(self) -> np.ndarray:
-        return self.x[NUV]
-
-    @property
-    def acc(self) -> np.ndarray:
-        return self.x[ACC]
+    @classmethod
+    def from_payload(cls, payload: Payload) -> ModelLayout:
+        return cls(len(payload.liquids()))
 
     @property
-    def slosh(self) -> np.ndarray:
-        return self.x[SLOSH]
+    def nx(self) -> int:
+        """State size."""
+        return N_RIGID + N_SLOSH * self.n_liquids
+
+    @property
+    def slosh_all(self) -> slice:
+        """Every liquid's slosh state, stacked (``4 n_liquids``)."""
+        return slice(N_RIGID, self.nx)
+
+    def slosh(self, i: int) -> slice:
+        """Slosh state ``(a, b, da, db)`` of liquid ``i``.
+
+        Raises:
+            IndexError: no liquid ``i``.
+        """
+        if not 0 <= i < self.n_liquids:
+            raise IndexError(f"liquid {i} of {self.n_liquids}")
+        return slice(N_RIGID + N_SLOSH * i, N_RIGID + N_SLOSH * (i + 1))
+
+
+def as_payload(payload: Payload | CupConfig) -> Payload:
+    """``payload`` itself, or the one-object payload of a :class:`CupConfig`.
+
+    Raises:
+        TypeError: neither.
+    """
+    if isinstance(payload, Payload):
+        return payload
+    if isinstance(payload, CupConfig):
+        return Payload.from_cup(payload)
+    raise TypeError(f"payload must be a Payload or a CupConfig, got {type(payload).__name__}")
+
+
+def point_specific_force(f_tray, omega, alpha, r):
+    """Specific force (tray axes) of a point fixed in the tray at ``r`` (tray frame, m), from that
+    of the tray origin ``f_tray`` and the tray's ``omega`` (rad/s), ``alpha`` (rad/s^2)."""
+    return f_tray + ca.cross(alpha, r) + ca.cross(omega, ca.cross(omega, r))
 
 
 def _vee(S: ca.SX) -> ca.SX:
@@ -117,7 +154,7 @@ def advance_short(x: ca.SX, u: ca.SX, tau: float) -> ca.SX:
     ``q``, ``nu``, ``acc`` and the heading are exact; ``(x, y)`` take a midpoint step; the slosh
     state is held. Used to constrain what the first control tick does.
     """
-    pose, q, nu, acc, xs = x[POSE], x[ARM], x[NUV], x[ACC], x[SLOSH]
+    pose, q, nu, acc, xs = x[POSE], x[ARM], x[NUV], x[ACC], x[N_RIGID:]
     v_mid = nu[0] + acc[0] * tau / 2 + u[0] * tau**2 / 8
     yaw_mid = pose[2] + nu[1] * tau / 2 + acc[1] * tau**2 / 8 + u[1] * tau**3 / 48
     yaw = pose[2] + nu[1] * tau + acc[1] * tau**2 / 2 + u[1] * tau**3 / 6
@@ -141,42 +178,79 @@ def world_tray_pose(pose: ca.SX, p_base_tray: ca.SX, R_base_tray: ca.SX) -> tupl
 
 
 class PredictionModel:
-    """Symbolic prediction model for one robot and cup.
+    """Symbolic prediction model for one robot and payload.
+
+    Args:
+        robot: the kinematic model.
+        payload: the objects on the tray (a :class:`CupConfig` is a one-cup payload).
+        substeps: RK4 substeps per interval.
 
     Attributes:
         robot: the kinematic model.
-        cup: the cup and water.
-        slosh_params: the water model's parameters for ``cup``.
+        payload: the payload.
+        layout: the state layout (:class:`ModelLayout`).
+        nx: state size.
+        liquids: the payload's liquids (:meth:`Payload.liquids`).
+        slosh_params: each liquid's water-model parameters.
         substeps: RK4 substeps per interval.
         motion: :func:`tray_motion_function` of ``robot``.
-        step: ``(x (29), u (8), h) -> x_next (29)``, CasADi function, ``h`` in s.
+        step: ``(x (nx), u (8), h) -> x_next (nx)``, CasADi function, ``h`` in s.
     """
 
-    def __init__(self, robot: RobotModel, cup: CupConfig, substeps: int = 4) -> None:
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig, substeps: int = 4) -> None:
         self.robot = robot
-        self.cup = cup
-        self.slosh_params = slosh.SloshParams.from_cup(cup)
+        self.payload = as_payload(payload)
+        self.layout = ModelLayout.from_payload(self.payload)
+        self.nx = self.layout.nx
+        self.liquids = self.payload.liquids()
+        self.slosh_params = [slosh.SloshParams.from_cup(lq.cup) for lq in self.liquids]
         self.substeps = int(substeps)
         self.motion = tray_motion_function(robot)
-        self.slosh_rhs = self._build_slosh_rhs()
+        self.slosh_rhs = [self._build_slosh_rhs(sp, i) for i, sp in enumerate(self.slosh_params)]
         self.step = self._build_step()
 
-    def _build_slosh_rhs(self) -> ca.Function:
+    @staticmethod
+    def _build_slosh_rhs(params: slosh.SloshParams, i: int) -> ca.Function:
         xs = ca.SX.sym("xs", N_SLOSH)
         f, w, a = ca.SX.sym("f", 3), ca.SX.sym("w", 3), ca.SX.sym("a", 3)
-        dx = slosh.slosh_rhs(xs, f, w, a, self.slosh_params, lib=ca)
-        return ca.Function("slosh_rhs", [xs, f, w, a], [ca.vertcat(*ca.vertsplit(dx))])
+        dx = slosh.slosh_rhs(xs, f, w, a, params, lib=ca)
+        return ca.Function(f"slosh_rhs_{i}", [xs, f, w, a], [ca.vertcat(*ca.vertsplit(dx))])
 
     def drive(self, q: ca.SX, nu: ca.SX, acc: ca.SX) -> ca.SX:
-        """Stacked ``(f_tray, omega_tray, alpha_tray)`` (9) of the cup frame."""
+        """Stacked ``(f_tray, omega_tray, alpha_tray)`` (9) of the tray frame (tray axes)."""
         _, _, f, w, a = self.motion(q, nu, acc)
         return ca.vertcat(f, w, a)
 
+    def liquid_drive(self, d: ca.SX, i: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """``(f, omega, alpha)`` of liquid ``i``'s container frame from the tray's drive ``d``
+        (9): the specific force at its base point, the tray's rotation (tray axes)."""
+        r = ca.DM(np.asarray(self.liquids[i].base, dtype=float))
+        return point_specific_force(d[0:3], d[3:6], d[6:9], r), d[3:6], d[6:9]
+
+    def slosh_rates(self, xs: ca.SX, d: ca.SX) -> ca.SX:
+        """Time derivative of the stacked slosh states ``xs`` (4 n_liquids) under the tray
+        drive ``d`` (9)."""
+        out = []
+        for i, rhs in enumerate(self.slosh_rhs):
+            f, w, a = self.liquid_drive(d, i)
+            out.append(rhs(xs[N_SLOSH * i : N_SLOSH * (i + 1)], f, w, a))
+        return ca.vertcat(*out) if out else ca.SX(0, 1)
+
+    def liquid_drives_function(self) -> ca.Function:
+        """``(q, nu, acc) -> (D)``: every liquid's ``(f, omega, alpha)`` stacked as the columns of
+        a (9, n_liquids) matrix (numeric checks)."""
+        q, nu, acc = ca.SX.sym("q", 6), ca.SX.sym("nu", 8), ca.SX.sym("acc", 8)
+        d = self.drive(q, nu, acc)
+        cols = [ca.vertcat(*self.liquid_drive(d, i)) for i in range(len(self.liquids))]
+        D = ca.horzcat(*cols) if cols else ca.SX(9, 0)
+        return ca.Function("nmpc_liquid_drives", [q, nu, acc], [D], ["q", "nu", "acc"], ["D"])
+
     def _build_step(self) -> ca.Function:
-        x = ca.SX.sym("x", NX)
+        x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", NU)
         h = ca.SX.sym("h")
-        pose, q, nu, acc, xs = x[POSE], x[ARM], x[NUV], x[ACC], x[SLOSH]
+        pose, q, nu, acc = x[POSE], x[ARM], x[NUV], x[ACC]
+        xs = x[self.layout.slosh_all]
 
         def at(t):
             """Exact nu, acc, q, yaw at time t into the interval."""
@@ -186,12 +260,13 @@ class PredictionModel:
             yaw_t = pose[2] + nu[1] * t + acc[1] * t**2 / 2 + u[1] * t**3 / 6
             return nu_t, acc_t, q_t, yaw_t
 
-        # Water drive at 0, h/2, h and its quadratic interpolant.
-        d0 = self.drive(q, nu, acc)
-        nu_m, acc_m, q_m, _ = at(h / 2)
-        dm = self.drive(q_m, nu_m, acc_m)
         nu_1, acc_1, q_1, yaw_1 = at(h)
-        d1 = self.drive(q_1, nu_1, acc_1)
+        # Water drive at 0, h/2, h and its quadratic interpolant (only with water).
+        if self.liquids:
+            d0 = self.drive(q, nu, acc)
+            nu_m, acc_m, q_m, _ = at(h / 2)
+            dm = self.drive(q_m, nu_m, acc_m)
+            d1 = self.drive(q_1, nu_1, acc_1)
 
         def drive_at(t):
             s = t / h
@@ -199,8 +274,7 @@ class PredictionModel:
 
         def rhs(t, y):
             nu_t, _, _, yaw_t = at(t)
-            d = drive_at(t)
-            dxs = self.slosh_rhs(y[2:], d[0:3], d[3:6], d[6:9])
+            dxs = self.slosh_rates(y[2:], drive_at(t)) if self.liquids else ca.SX(0, 1)
             return ca.vertcat(nu_t[0] * ca.cos(yaw_t), nu_t[0] * ca.sin(yaw_t), dxs)
 
         y = ca.vertcat(pose[0], pose[1], xs)
@@ -217,11 +291,11 @@ class PredictionModel:
 
     def continuous_rhs(self) -> ca.Function:
         """``(x, u) -> dx/dt``: the continuous-time model (to check the discretisation)."""
-        x = ca.SX.sym("x", NX)
+        x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", NU)
-        pose, q, nu, acc, xs = x[POSE], x[ARM], x[NUV], x[ACC], x[SLOSH]
-        d = self.drive(q, nu, acc)
-        dxs = self.slosh_rhs(xs, d[0:3], d[3:6], d[6:9])
+        pose, q, nu, acc = x[POSE], x[ARM], x[NUV], x[ACC]
+        xs = x[self.layout.slosh_all]
+        dxs = self.slosh_rates(xs, self.drive(q, nu, acc)) if self.liquids else ca.SX(0, 1)
         dx = ca.vertcat(
             nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[2:], acc, u, dxs
         )
@@ -234,9 +308,21 @@ def initial_state(
     nu: np.ndarray | None = None,
     acc: np.ndarray | None = None,
     slosh_state: np.ndarray | None = None,
+    n_liquids: int = 1,
 ) -> np.ndarray:
-    """Stack a numeric state vector (29) from its parts (missing parts are zero)."""
-    x = np.zeros(NX)
+    """Stack a numeric state vector from its parts (missing parts are zero).
+
+    Args:
+        slosh_state: every liquid's slosh state, stacked (4 n_liquids); its size sets the number
+            of liquids, else ``n_liquids`` does.
+    """
+    if slosh_state is not None:
+        slosh_state = np.asarray(slosh_state, dtype=float).reshape(-1)
+        if slosh_state.size % N_SLOSH:
+            raise ValueError(f"slosh_state must have 4 entries per liquid, got {slosh_state.size}")
+        n_liquids = slosh_state.size // N_SLOSH
+    layout = ModelLayout(n_liquids)
+    x = np.zeros(layout.nx)
     x[POSE] = base_pose
     x[ARM] = q
     if nu is not None:
@@ -244,5 +330,5 @@ def initial_state(
     if acc is not None:
         x[ACC] = acc
     if slosh_state is not None:
-        x[SLOSH] = slosh_state
+        x[layout.slosh_all] = slosh_state
     return x

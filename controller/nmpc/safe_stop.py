@@ -1,10 +1,12 @@
-"""The safe stop: jerk-limited braking that keeps the cup on the tray.
+"""The safe stop: jerk-limited braking that keeps every object of the payload in place.
 
 Used when the NMPC cannot give a trustworthy command (solver failure, a late tick, a bad state).
 Every generalized velocity ``(v, omega, dq1..dq6)`` is braked in proportion, so that all stop
 together and the tray decelerates along its own velocity at ``|v_tray| / T``, with ``T`` the least
 stopping time for which that stays within what friction and tipping allow the cup on the tray as
-it is tilted now (with the configured margins) and every axis within its acceleration limit.
+it is tilted now (with the configured margins) for EVERY support contact of the payload (each
+object with what is stacked on it, on its support: its friction and its tipping) and every axis
+within its acceleration limit.
 
 The NMPC tilts the tray into its acceleration like a waiter; braking reverses the acceleration,
 so that tilt turns adverse, and at rest a tilt steeper than the friction angle slides the cup by
@@ -29,6 +31,8 @@ import numpy as np
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.config import NmpcConfig
+from controller.nmpc.dynamics import as_payload
+from controller.payload import Payload
 
 #: Least braking acceleration, as a fraction of each axis's acceleration limit.
 MIN_RATE_FRACTION = 0.02
@@ -42,25 +46,46 @@ LEVEL_ACC = 1.0
 
 
 class SafeStop:
-    """Jerk-limited braking for one robot, cup and configuration."""
+    """Jerk-limited braking for one robot, payload and configuration.
 
-    def __init__(self, robot: RobotModel, cup: CupConfig, config: NmpcConfig) -> None:
+    Args:
+        robot: the kinematic model.
+        payload: the objects on the tray (a :class:`CupConfig` is a one-cup payload); their
+            friction coefficients are the contacts'.
+        config: the NMPC configuration (margins and limits).
+    """
+
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
+                 config: NmpcConfig) -> None:
         self.robot = robot
-        self.cup = cup
+        self.payload = as_payload(payload)
         self.config = config
+        self.limit_ratio = self._limit_ratio()
         self.acc_limit = np.asarray(config.limits.acceleration, dtype=float)
         self.jerk_limit = np.asarray(config.limits.jerk, dtype=float)
 
+    def _limit_ratio(self) -> float:
+        """Least tangential-to-normal specific force ratio over every contact: friction
+        ``mu (1 - friction_margin)`` and tipping ``((1 - tip_margin) a - |d_xy|) / h`` (``a`` the
+        footprint's radius or smaller half extent, ``d`` the assembly's centre of mass from its
+        base centre, ``h`` its height), dimensionless."""
+        m = self.config.margins
+        keep = 1.0 - m.tip_margin
+        out = math.inf
+        for c in self.payload.contacts():
+            d = np.asarray(c.com, float) - np.asarray(c.base, float)
+            a = min(c.footprint[1:])
+            tip = max(0.0, keep * a - float(np.hypot(d[0], d[1]))) / max(float(d[2]), 1e-6)
+            out = min(out, c.friction * (1.0 - m.friction_margin), tip)
+        return out
+
     def tray_acceleration_budget(self, base_pose: np.ndarray, q: np.ndarray) -> float:
-        """Tangential acceleration (m/s^2) the cup can take on the tray as it is tilted now."""
+        """Tangential acceleration (m/s^2) every object can take on the tray as it is tilted
+        now (the least over the payload's contacts)."""
         _, R = self.robot.frame_pose(base_pose, q, TRAY_FRAME)
         cos_tilt = float(np.clip(R[2, 2], -1.0, 1.0))
         sin_tilt = math.sqrt(max(0.0, 1.0 - cos_tilt**2))
-        m = self.config.margins
-        friction = self.config.contact_friction or self.cup.friction
-        mu = friction * (1.0 - m.friction_margin)
-        tip = (1.0 - m.tip_margin) * self.cup.radius / self.cup.com_height
-        limit = min(mu, tip)
+        limit = self.limit_ratio
         # tangential load g sin(tilt) + a must stay below limit * (g cos(tilt) - a sin(tilt))
         budget = (limit * GRAVITY * cos_tilt - GRAVITY * sin_tilt) / (1.0 + limit * sin_tilt)
         return max(0.2, 0.5 * budget)
@@ -102,7 +127,7 @@ class SafeStop:
 
         Braking every generalized velocity in proportion decelerates the tray along its own
         velocity, at ``|v_tray| / T``; ``T`` is the least time for which that stays within the
-        cup's budget and each axis within its acceleration limit. ``remaining`` is the velocity
+        payload's budget and each axis within its acceleration limit. ``remaining`` is the velocity
         each axis still has to lose (default ``nu``; with levelling, ``nu`` minus the levelling
         velocity, which does not move the tray's origin).
         """

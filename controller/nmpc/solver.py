@@ -1,8 +1,10 @@
 """The multiple-shooting NLP of the NMPC and its real-time iteration (RTI) solver.
 
-Decision vector ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with ``x_k`` the state (29) and ``u_k``
-the jerk (8) plus the soft-constraint slacks (3). Each control tick takes ONE Gauss-Newton SQP step
-from the shifted previous solution (Diehl's real-time iteration): the QP
+Decision vector ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with ``x_k`` the state (``nx``, from the
+payload: :class:`controller.nmpc.dynamics.ModelLayout`) and ``u_k`` the jerk (8) plus the
+soft-constraint slacks (3); ``ng`` path-constraint rows per stage
+(:class:`controller.nmpc.constraints.ConstraintLayout`). Each control tick takes ONE Gauss-Newton
+SQP step from the shifted previous solution (Diehl's real-time iteration): the QP
 
     min  1/2 dw^T H dw + g^T dw
     s.t. x_{k+1} + dx_{k+1} = F(x_k, u_k) + A_k dx_k + B_k du_k      (gaps closed to first order)
@@ -21,7 +23,7 @@ solved by HPIPM's Riccati-based interior point method. Two backends build and so
   built for a generic x86-64 target, so this is ~3x slower (also ``osqp`` or ``qrqp``).
 
 Per-stage functions (model step and its Jacobians, residuals, constraints) are generated to C and
-cached (``codegen``).
+cached (``codegen``, keyed on the generated function: another payload is another library).
 
 :meth:`RtiSolver.solve_ipopt` solves the same NLP to convergence with IPOPT and its exact Hessian,
 the reference the benchmark compares with.
@@ -40,7 +42,6 @@ from controller.nmpc import codegen, hpipm_native
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import (
     N_SLACK,
-    NG,
     PathConstraints,
     input_bounds,
     state_bounds,
@@ -50,7 +51,6 @@ from controller.nmpc.dynamics import (
     ACC,
     ARM,
     NUV,
-    NX,
     POSE,
     PredictionModel,
     advance_short,
@@ -61,7 +61,6 @@ from controller.nmpc.errors import SolverFailedError
 log = logging.getLogger(__name__)
 
 NU = 8 + N_SLACK  # jerk + slacks per stage
-NZ = NX + NU
 
 
 @dataclass
@@ -86,27 +85,23 @@ class RtiStats:
 
 
 class OcpLayout:
-    """Index helpers for ``w``."""
+    """Index helpers for ``w`` (horizon ``N``, state size ``nx``, :data:`NU` inputs per stage)."""
 
-    def __init__(self, N: int) -> None:
+    def __init__(self, N: int, nx: int) -> None:
         self.N = N
-        self.n_w = (N + 1) * NX + N * NU
-
-    def x_slice(self, k: int) -> slice:
-        return slice(k * NZ, k * NZ + NX)
-
-    def u_slice(self, k: int) -> slice:
-        return slice(k * NZ + NX, (k + 1) * NZ)
+        self.nx = nx
+        self.nz = nx + NU
+        self.n_w = (N + 1) * nx + N * NU
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(X (N+1, 29), U (N, 11))`` views of a numeric ``w``."""
-        N = self.N
-        head = w[: N * NZ].reshape(N, NZ)
-        X = np.vstack([head[:, :NX], w[N * NZ :][None, :]])
-        return X, head[:, NX:]
+        """``(X (N+1, nx), U (N, 11))`` views of a numeric ``w``."""
+        N, nx, nz = self.N, self.nx, self.nz
+        head = w[: N * nz].reshape(N, nz)
+        X = np.vstack([head[:, :nx], w[N * nz :][None, :]])
+        return X, head[:, nx:]
 
     def join(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """``w`` from ``X (N+1, 29)`` and ``U (N, 11)``."""
+        """``w`` from ``X (N+1, nx)`` and ``U (N, 11)``."""
         head = np.hstack([X[:-1], U]).reshape(-1)
         return np.concatenate([head, X[-1]])
 
@@ -142,6 +137,7 @@ def build_stage_functions(
         ``qp_terminal(x, p) -> (Q, q)``: the same blocks dense and split the way HPIPM takes
         them (cost ``1/2 x'Qx + u'Sx + 1/2 u'Ru + q'x + r'u``), for the native driver.
     """
+    NX = model.nx
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
     xn = ca.SX.sym("xn", NX)
@@ -211,11 +207,13 @@ class RtiSolver:
     ) -> None:
         self.config = config
         self.N = N = config.horizon_steps
-        self.layout = OcpLayout(N)
+        self.nx = model.nx
+        self.ng = constraints.ng
+        self.layout = OcpLayout(N, self.nx)
         fns = build_stage_functions(model, constraints, config.dt_s, config.control_period_s)
         self.terms = fns.terms
         self.lg_row, self.ug_row = constraints.bounds()
-        xlo, xhi = state_bounds(config)
+        xlo, xhi = state_bounds(config, model.layout)
         ulo, uhi = input_bounds(config)
         X_lo = np.tile(xlo, (N + 1, 1))
         X_hi = np.tile(xhi, (N + 1, 1))
@@ -263,7 +261,8 @@ class RtiSolver:
                 raise hpipm_native.NativeUnavailableError("the stage functions did not compile")
             return hpipm_native.NativeRti(
                 libs[0], fns.qp_stage.name(), libs[1], fns.qp_terminal.name(),
-                N=self.N, nx=NX, nu=NU, ng=NG, n_p=NP, x_bounds=x_bounds, u_bounds=u_bounds,
+                N=self.N, nx=self.nx, nu=NU, ng=self.ng, n_p=NP, x_bounds=x_bounds,
+                u_bounds=u_bounds,
                 g_bounds=(self.lg_row, self.ug_row), mode=s.hpipm_mode, iter_max=s.qp_max_iter,
                 tol_comp=s.qp_mu_tol, cache_dir=s.cache_dir,
             )
@@ -275,7 +274,8 @@ class RtiSolver:
 
     # ------------------------------------------------------------------ QP assembly
     def _build_qp(self) -> None:
-        N = self.N
+        N, NX, NG = self.N, self.nx, self.ng
+        NZ = NX + NU
         w = ca.MX.sym("w", self.layout.n_w)
         x0 = ca.MX.sym("x0", NX)
         P = ca.MX.sym("P", NP, N + 1)
@@ -325,7 +325,7 @@ class RtiSolver:
 
     def _make_qp_solver(self) -> ca.Function:
         s = self.config.solver
-        N = self.N
+        N, NX, NG = self.N, self.nx, self.ng
         common = {"error_on_fail": False, "print_problem": False}
         if s.qp_solver == "hpipm":
             opts = {
@@ -350,8 +350,8 @@ class RtiSolver:
 
         Args:
             w: the linearisation point / warm start (n_w,).
-            x0: the current state (29).
-            P: stage parameters (47, N+1), see :mod:`controller.nmpc.costs`.
+            x0: the current state (nx).
+            P: stage parameters (NP, N+1), see :mod:`controller.nmpc.costs`.
 
         Returns:
             The new plan ``w`` and the step's statistics.
@@ -408,7 +408,8 @@ class RtiSolver:
             options: extra IPOPT options.
             expand: expand the graph to SX (faster evaluation, slower to build).
         """
-        N = self.N
+        N, NX = self.N, self.nx
+        NZ = NX + NU
         w = ca.MX.sym("w", self.layout.n_w)
         P = ca.MX.sym("P", NP, N + 1)
         head = ca.reshape(w[: N * NZ], NZ, N)
@@ -430,7 +431,7 @@ class RtiSolver:
 
     def ipopt_bounds(self, x0: np.ndarray) -> dict:
         """Bounds of :meth:`build_ipopt`'s NLP for the initial state ``x0``."""
-        N = self.N
+        N, NX = self.N, self.nx
         lbw, ubw = self.lbw.copy(), self.ubw.copy()
         lbw[:NX] = x0
         ubw[:NX] = x0

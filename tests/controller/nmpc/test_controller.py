@@ -13,7 +13,7 @@ from controller import nonprehensile, slosh
 from controller.interface import Goal, RobotState
 from controller.nmpc import InfeasibleGoalError, NmpcController, SolverFailedError
 from controller.nmpc.constraints import input_bounds, state_bounds
-from controller.nmpc.dynamics import ACC, ARM, NUV, SLOSH
+from controller.nmpc.dynamics import ACC, ARM, NUV
 
 from .plant import KinematicPlant, run
 
@@ -61,7 +61,7 @@ def test_plan_respects_the_constraints(fresh, robot, cup, model, home_q):
     fresh.set_goal(_goal_ahead(robot, home_q, 1.5, 0.3), plant.state())
     run(fresh, plant, 1.0)  # mid-acceleration
     X, U = fresh.solver.layout.split(fresh._w)
-    xlo, xhi = state_bounds(fresh.config)
+    xlo, xhi = state_bounds(fresh.config, fresh.layout)
     ulo, uhi = input_bounds(fresh.config)
     tol = 1e-6
     assert np.all(X[1:] >= xlo - tol) and np.all(X[1:] <= xhi + tol)
@@ -77,7 +77,7 @@ def test_plan_respects_the_constraints(fresh, robot, cup, model, home_q):
         mu_margin = 0.5 * fresh.config.margins.friction_margin
         m = nonprehensile.contact_margins(f_com, cup, mu_margin=mu_margin)
         assert min(m) > 0
-        assert slosh.spill_margin(x[SLOSH], params) > 0.3
+        assert slosh.spill_margin(x[fresh.layout.slosh(0)], params) > 0.3
         p_b = p_b.ravel()
         assert np.all(p_b >= np.array(lim.workspace_lower) - 1e-3)
         assert np.all(p_b <= np.array(lim.workspace_upper) + 1e-3)

@@ -58,7 +58,7 @@ def test_horizon_params_equal_stage_params():
     assert P.shape == (NP, n)
     for k in range(n):
         ref = stage_params(cfg, p[k], yaw[k], base[k], q, phase[k], terminal=k == n - 1,
-                           friction=0.4)
+                           friction_scale=0.4)
         assert np.allclose(P[:, k], ref)
     # transport weights light on the tilt, goal weights heavy
     assert P[P_W_TILT, 0] < P[P_W_TILT, n - 2]

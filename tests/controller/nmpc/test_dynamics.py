@@ -6,7 +6,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from controller.cup import GRAVITY
-from controller.nmpc.dynamics import ACC, ARM, NUV, NX, POSE, SLOSH, initial_state
+from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, initial_state
+
+SLOSH = slice(25, 29)  # the one cup's pendulum
 
 
 def _fk_world(robot, x):
@@ -79,7 +81,7 @@ def test_discrete_step_equals_fine_integration(model, home_q):
     # water: RK4 on a quadratically interpolated drive (angles rad, rates rad/s)
     assert err[SLOSH][:2].max() < 1e-3
     assert err[SLOSH][2:].max() < 1e-2
-    assert x_step.shape == (NX,)
+    assert x_step.shape == (model.nx,) == (29,)
 
 
 def test_prediction_over_a_horizon_tracks_fine_integration(model, home_q):

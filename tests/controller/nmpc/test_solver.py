@@ -10,7 +10,7 @@ import numpy as np
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
 from controller.nmpc.costs import horizon_params
-from controller.nmpc.dynamics import NX, initial_state
+from controller.nmpc.dynamics import initial_state
 from controller.nmpc.solver import NU, RtiSolver
 
 
@@ -23,7 +23,7 @@ def test_iterated_rti_reaches_the_ipopt_optimum(robot, cup, model, home_q):
     n = N + 1
     P = horizon_params(
         cfg, np.tile(p_tray + [0.15, 0.05, -0.02], (n, 1)), np.full(n, 0.1),
-        np.tile([0.1, 0.0, 0.1], (n, 1)), home_q, np.full(n, 0.5), cup.friction,
+        np.tile([0.1, 0.0, 0.1], (n, 1)), home_q, np.full(n, 0.5), 1.0,
     )
     w = solver.layout.join(np.tile(x0, (n, 1)), np.zeros((N, NU)))
     for _ in range(25):
@@ -40,4 +40,4 @@ def test_iterated_rti_reaches_the_ipopt_optimum(robot, cup, model, home_q):
     Xi, Ui = solver.layout.split(w_ipopt)
     assert np.abs(X - Xi).max() < 2e-3
     assert np.abs(U[:, :8] - Ui[:, :8]).max() < 0.05 * np.max(np.abs(Ui[:, :8])) + 1e-3
-    assert X.shape == (n, NX)
+    assert X.shape == (n, model.nx)

@@ -22,7 +22,6 @@ MU = 0.2
 
 def test_tilting_takes_what_a_level_tray_cannot(robot, cup, home_q):
     cfg = {
-        "contact_friction": MU,
         "guidance": {"direct_radius": 3.0, "direct_yaw": 1.0},
         "limits": {
             "velocity": [2.0, 1.5, 0.63, 0.63, 0.63, 0.84, 0.84, 0.84],
@@ -31,7 +30,7 @@ def test_tilting_takes_what_a_level_tray_cannot(robot, cup, home_q):
         },
         "solver": {"time_budget_ms": None},
     }
-    c = NmpcController(robot, cup, cfg)
+    c = NmpcController(robot, cup.model_copy(update={"friction": MU}), cfg)
     plant = KinematicPlant(robot, cup, c.model, [0, 0, 0], home_q, friction=MU)
     p0, _ = robot.frame_pose([0, 0, 0], home_q)
     goal = Goal((p0[0] + 1.0, p0[1], p0[2]), 0.0)
