@@ -1,7 +1,8 @@
 """The controllers the service can use: which are available here, and one instance of each.
 
 Controllers are built on first use (in the request's thread, never in the control loop, since the
-NMPC compiles its problem) and rebuilt when the cup changes. Each gets its own
+NMPC compiles its problem) with :func:`sims.loop.build_controller` from the scene, exactly as the
+headless runner builds them, and rebuilt when the payload changes. Each gets its own
 :class:`RobotModel`, so it never shares pinocchio data with the control loop's telemetry.
 """
 
@@ -13,11 +14,11 @@ import threading
 
 from app.errors import ControllerUnavailableError, UnavailableError
 from app.schemas import ControllerAvailability
-from controller.cup import CupConfig
 from controller.interface import Controller
 from controller.kinematics import RobotModel
-from controller.registry import CONTROLLERS, make_controller
+from controller.registry import CONTROLLERS
 from controller.robot_config import RobotConfig
+from sims.loop import Scene, build_controller
 
 log = logging.getLogger(__name__)
 
@@ -29,16 +30,16 @@ INSTALL_HINTS: dict[str, str] = {
 
 
 class ControllerPool:
-    """One instance per controller name, for one cup.
+    """One instance per controller name, for one scene.
 
     Args:
         robot_config: the robot every controller models.
-        cup: the cup they carry.
+        scene: what they carry and plan with.
     """
 
-    def __init__(self, robot_config: RobotConfig, cup: CupConfig) -> None:
+    def __init__(self, robot_config: RobotConfig, scene: Scene) -> None:
         self._robot_config = robot_config
-        self._cup = cup
+        self._scene = scene
         self._lock = threading.Lock()
         self._build_locks = {name: threading.Lock() for name in CONTROLLERS}
         self._instances: dict[str, Controller] = {}
@@ -94,17 +95,17 @@ class ControllerPool:
         with self._build_locks[name]:
             with self._lock:
                 inst = self._instances.get(name)
-                cup = self._cup
+                scene = self._scene
             if inst is not None:
                 return inst
             try:
-                inst = make_controller(name, RobotModel(self._robot_config), cup)
+                inst = build_controller(name, RobotModel(self._robot_config), scene)
             except Exception as exc:
                 log.exception("building controller %s", name)
                 raise UnavailableError(f"controller {name!r} failed to start: {exc}",
                                   field="controller") from None
             with self._lock:
-                if self._cup == cup:
+                if self._scene is scene:
                     self._instances[name] = inst
             return inst
 
@@ -113,8 +114,8 @@ class ControllerPool:
         with self._lock:
             return self._instances.get(name)
 
-    def set_cup(self, cup: CupConfig) -> None:
-        """Use ``cup`` from now on: forget the instances built for the old one."""
+    def set_scene(self, scene: Scene) -> None:
+        """Use ``scene`` from now on: forget the instances built for the old one."""
         with self._lock:
-            self._cup = cup
+            self._scene = scene
             self._instances.clear()

@@ -38,7 +38,7 @@ def build_runtime(settings: Settings, bridge_factory: BridgeFactory = make_bridg
     start = resolve_start(settings)
     robot = RobotModel()
     bridge = bridge_factory(settings, robot, start)
-    return Runtime(settings, bridge, cup=start.cup, robot_config=robot.config)
+    return Runtime(settings, bridge, scene=start.scene, robot_config=robot.config)
 
 
 def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory = make_bridge,

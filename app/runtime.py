@@ -10,6 +10,11 @@ queue a request. Lateness of every tick is measured (:class:`LoopStats`).
 
 Thread model: only the loop thread touches the bridge and the controller instances after start;
 routes call the public methods from any thread.
+
+The loop is :mod:`sims.loop`'s, as in the headless runner: controllers are built from the
+:class:`sims.loop.Scene` (planning with its model payload: the contact friction the twin has),
+and goals are judged by :class:`sims.loop.GoalSupervisor` on the kinematics of the measured
+state with ``settings.goals`` (:class:`sims.loop.ReachCriteria`, the runner's thresholds).
 """
 
 from __future__ import annotations
@@ -48,16 +53,18 @@ from app.schemas import (
     WaterFrame,
 )
 from app.settings import Settings
-from app.telemetry import TelemetryBuilder, yaw_of
+from app.telemetry import TelemetryBuilder
 from app.workspace import Workspace
 from controller.cup import CupConfig
 from controller.interface import Command, Controller, ControllerInfo, Goal, RobotState
 from controller.kinematics import RobotModel
 from controller.nmpc.config import LimitsConfig, NmpcConfig
 from controller.nmpc.safe_stop import SafeStop
+from controller.payload import Payload
 from controller.robot_config import RobotConfig, default_robot_config
 from controller.trajectory_check import check_trajectory
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+from sims.loop import GoalSupervisor, Scene, observe
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -72,32 +79,31 @@ def _nu(cmd: Command) -> np.ndarray:
     return np.array([cmd.v, cmd.omega, *np.asarray(cmd.dq, float)], dtype=float)
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 class Runtime:
     """Owns the bridge and the control loop.
 
     Args:
         settings: deployment settings.
         bridge: the robot (not yet connected).
-        cup: the cup the robot carries at start.
+        scene: the payload on the tray and what the controllers plan with (default: the default
+            cup on a plain tray).
         robot_config: the robot's description (default: the shipped one).
+        cup: shorthand for ``Scene.of(cup)``.
     """
 
-    def __init__(self, settings: Settings, bridge: RobotBridge, cup: CupConfig | None = None,
-                 robot_config: RobotConfig | None = None) -> None:
+    def __init__(self, settings: Settings, bridge: RobotBridge, scene: Scene | None = None,
+                 robot_config: RobotConfig | None = None, cup: CupConfig | None = None) -> None:
         self.settings = settings
         self.bridge = bridge
-        self.cup = cup or CupConfig()
+        self.scene = scene or Scene.of(cup)
         self.robot = RobotModel(robot_config or default_robot_config())
         self.workspace = Workspace.for_robot(self.robot, settings.arena)
         self.goals = GoalBook(settings.goals.history)
-        self.controllers = ControllerPool(self.robot.config, self.cup)
+        self.controllers = ControllerPool(self.robot.config, self.scene)
         self.stats = LoopStats(settings.control_period_s)
         self.viewer_health: Callable[[], ViewerHealth] | None = None
-        self._telemetry = TelemetryBuilder(self.robot, self.cup)
+        self._telemetry = TelemetryBuilder(self.robot, self.payload)
+        self._supervisor = GoalSupervisor(settings.goals)
         self._lock = threading.Lock()
         self._requests: SimpleQueue[tuple[Callable[[], Any], Future]] = SimpleQueue()
         self._stop = threading.Event()
@@ -108,15 +114,24 @@ class Runtime:
         self._t = 0.0
         self._last_cmd = Command.zero()
         self._last_acc = np.zeros(8)  # rate of change of the commanded (v, omega, dq), per s
-        self._safe_stop = self._make_safe_stop(self.cup)
+        self._safe_stop = self._make_safe_stop(self.scene.model)
         self._ctrl: Controller | None = None
         self._ctrl_name: str | None = None
         self._active_id: str | None = None
-        self._settled_since: float | None = None
         self._info = ControllerInfo()
         self._fault = ""
         self._check_lock = threading.Lock()
         self._check_model: RobotModel | None = None
+
+    @property
+    def payload(self) -> Payload:
+        """The objects on the tray now (the truth the twin simulates)."""
+        return self.scene.payload
+
+    @property
+    def cup(self) -> CupConfig:
+        """The first object as a cup (the one-cup view of ``/api/cup``)."""
+        return self.scene.payload.first_cup()
 
     # ----------------------------------------------------------------- lifecycle
     @property
@@ -245,25 +260,46 @@ class Runtime:
                              q=[float(v) for v in state.q], canceled=canceled)
 
     def set_cup(self, cup: CupConfig) -> CupResponse:
-        """Use a new cup in the twin and the controllers.
+        """Carry one cup (a one-object payload at the tray origin): :meth:`set_payload`.
 
         Raises:
             ConflictError: a goal is pending or active.
+            InvalidInputError: the cup does not fit on the tray.
         """
-        self._require_running()
-        if self.goals.has_unfinished():
-            raise ConflictError("cannot change the cup while a goal is pending or active")
-        applied = self._in_loop(lambda: self._do_set_cup(cup))
+        applied = self.set_payload(Payload.from_cup(cup))
         return CupResponse(cup=cup, water_mass_kg=cup.water_mass, freeboard_m=cup.freeboard,
                            applied_to=applied)
 
-    def _do_set_cup(self, cup: CupConfig) -> list[str]:
-        self.bridge.set_cup(cup)
-        self.controllers.set_cup(cup)
-        self._safe_stop = self._make_safe_stop(cup)
-        self._telemetry.set_cup(cup)
+    def set_payload(self, payload: Payload) -> list[str]:
+        """Carry ``payload`` from now on: the twin (sim bridge), the controllers (rebuilt on the
+        next goal, planning with the scene's model of it), the safe stop and the telemetry.
+        Nothing changes on an error.
+
+        Returns:
+            What it was applied to.
+
+        Raises:
+            ConflictError: a goal is pending or active.
+            InvalidInputError: the payload does not fit on this robot's tray.
+        """
+        self._require_running()
+        if self.goals.has_unfinished():
+            raise ConflictError("cannot change the payload while a goal is pending or active")
+        tray = self.robot.config.tray.size
+        try:
+            payload.check((tray[0], tray[1]))
+        except ValueError as exc:
+            raise InvalidInputError(str(exc), field="objects") from None
+        return self._in_loop(lambda: self._do_set_payload(payload))
+
+    def _do_set_payload(self, payload: Payload) -> list[str]:
+        scene = self.scene.with_payload(payload)
+        self.bridge.set_payload(payload)
+        self.controllers.set_scene(scene)
+        self._safe_stop = self._make_safe_stop(scene.model)
+        self._telemetry.set_payload(payload)
         self._drop_controller()
-        self.cup = cup
+        self.scene = scene
         return (["bridge"] if self.bridge.simulated else []) + ["controllers", "telemetry"]
 
     def check_trajectory(self, req: TrajectoryCheckRequest) -> CheckResult:
@@ -277,7 +313,8 @@ class Runtime:
             if self._check_model is None:
                 self._check_model = RobotModel(self.robot.config)
             try:
-                return check_trajectory(req, robot=self._check_model, cup=req.cup or self.cup)
+                return check_trajectory(req, robot=self._check_model,
+                                        payload=req.payload or req.cup or self.scene.model)
             except ValueError as exc:
                 raise InvalidInputError(str(exc), field="cup" if "cup" in str(exc) else "body") \
                     from None
@@ -442,32 +479,22 @@ class Runtime:
             self.goals.finish(rec.id, "failed", reason, f"{type(exc).__name__}: {exc}", self._t)
             return None
         self._ctrl, self._ctrl_name, self._active_id = ctrl, rec.controller, rec.id
-        self._settled_since = None
+        self._supervisor.start(rec.goal, rec.started_t if rec.started_t is not None else self._t,
+                               rec.timeout_s, bool(getattr(ctrl, "controls_yaw", True)))
         return rec
 
     def _supervise(self, rec: GoalRecord, state: RobotState) -> None:
-        g, tol = rec.goal, self.settings.goals
-        tele = self._telemetry
-        dist = float(np.linalg.norm(tele.tray_position - np.asarray(g.position)))
-        self.goals.set_distance(rec.id, dist)
-        yaw_err = abs(_wrap(yaw_of(tele.R_world_tray) - g.yaw))
-        # a controller that does not control the tray's yaw (rl) is judged on position
-        yaw_ok = yaw_err <= tol.yaw_tol_rad or not getattr(self._ctrl, "controls_yaw", True)
-        if dist <= tol.position_tol_m and yaw_ok and tele.tray_speed <= tol.settle_speed_mps:
-            if self._settled_since is None:
-                self._settled_since = self._t
-            if self._t - self._settled_since >= tol.settle_s:
-                self.goals.finish(rec.id, "reached", None,
-                                  f"within {dist * 100:.1f} cm and {math.degrees(yaw_err):.1f} deg",
-                                  self._t)
-                self._hold(state)
-                return
-        else:
-            self._settled_since = None
-        if rec.started_t is not None and self._t - rec.started_t > rec.timeout_s:
+        check = self._supervisor.check(observe(self.robot, state))
+        self.goals.set_distance(rec.id, check.pos_err_m)
+        if check.verdict == "reached":
+            self.goals.finish(rec.id, "reached", None,
+                              f"within {check.pos_err_m * 100:.1f} cm and "
+                              f"{check.yaw_err_deg:.1f} deg, at rest", self._t)
+            self._hold(state)
+        elif check.verdict == "timeout":
             self.goals.finish(rec.id, "failed", "timeout",
-                              f"not reached within {rec.timeout_s:g} s ({dist:.3f} m away)",
-                              self._t)
+                              f"not reached within {rec.timeout_s:g} s "
+                              f"({check.pos_err_m:.3f} m away)", self._t)
             self._hold(state)
 
     def _fail_active(self, reason: FailReason, message: str) -> None:
@@ -500,7 +527,7 @@ class Runtime:
     def _last_state(self) -> RobotState:
         return self.bridge.read().state
 
-    def _make_safe_stop(self, cup: CupConfig) -> SafeStop:
+    def _make_safe_stop(self, payload: Payload) -> SafeStop:
         """The e-stop's braking: every axis stops together, the tray decelerating along its own
         velocity within what friction and tipping allow the cup (``SafeStop``), each axis also
         within the deceleration the deployment allows (``settings.brake``)."""
@@ -509,7 +536,7 @@ class Runtime:
         acc = np.minimum(base.acceleration,
                          [b.base_linear_mps2, b.base_angular_radps2, *([b.arm_radps2] * 6)])
         limits = base.model_copy(update={"acceleration": tuple(float(a) for a in acc)})
-        return SafeStop(self.robot, cup, NmpcConfig(limits=limits))
+        return SafeStop(self.robot, payload, NmpcConfig(limits=limits))
 
     def _brake(self, state: RobotState) -> Command:
         """One period of cup-safe, jerk-limited braking from the last command toward rest."""

@@ -35,6 +35,8 @@ from pydantic_settings import (
     YamlConfigSettingsSource,
 )
 
+from sims.loop import ReachCriteria
+
 ENV_PREFIX = "SLOSHLESS_"
 CONFIG_FILE_ENV = "SLOSHLESS_CONFIG_FILE"
 HEALTH_PATH = "/api/health"
@@ -104,14 +106,10 @@ class BrakeLimits(_Strict):
     arm_radps2: PositiveFloat = Field(2.0, description="rad/s^2, each joint")
 
 
-class GoalSettings(_Strict):
-    """When a goal counts as reached, and how long it may take."""
+class GoalSettings(ReachCriteria):
+    """When a goal counts as reached (:class:`sims.loop.ReachCriteria`: the runner's definition,
+    the same thresholds by default), and how long it may take."""
 
-    position_tol_m: PositiveFloat = Field(0.03, description="tray origin distance to goal, m")
-    yaw_tol_rad: PositiveFloat = Field(0.1, description="tray heading error, rad")
-    settle_speed_mps: PositiveFloat = Field(0.03, description="tray speed below which it is at "
-                                            "rest, m/s")
-    settle_s: float = Field(0.2, ge=0.0, description="how long it must stay within tolerance, s")
     timeout_s: PositiveFloat = Field(60.0, description="default time limit of a goal, s")
     history: int = Field(200, ge=1, description="finished goals kept for GET /api/goals")
 
