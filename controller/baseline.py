@@ -37,6 +37,7 @@ from controller.angles import wrap_angle
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.payload import Payload
 
 # Peak |ds/dtau|, |d2s/dtau2|, |d3s/dtau3| of the quintic time scaling.
 QUINTIC_PEAK_VEL = 1.875
@@ -161,16 +162,17 @@ class BaselineController:
 
     Args:
         robot: the robot's kinematics.
-        cup: the cup (unused by the plan: the limits are fixed, as a user would fix them).
+        payload: the objects on the tray (a :class:`CupConfig` is a one-cup payload); unused by
+            the plan: the limits are fixed, as a user would fix them.
         config: a :class:`BaselineConfig` (or a dict of its fields); default limits otherwise.
     """
 
     name = "baseline"
 
-    def __init__(self, robot: RobotModel, cup: CupConfig, config: BaselineConfig | dict | None
-                 = None) -> None:
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
+                 config: BaselineConfig | dict | None = None) -> None:
         self.robot = robot
-        self.cup = cup
+        self.payload = payload if isinstance(payload, Payload) else Payload.from_cup(payload)
         if isinstance(config, dict):
             config = BaselineConfig.model_validate(config)
         self.config = config or BaselineConfig()

@@ -9,8 +9,9 @@ from typing import Any
 from controller.cup import CupConfig
 from controller.interface import Controller
 from controller.kinematics import RobotModel
+from controller.payload import Payload
 
-#: name -> "module:Class"; each class is constructed as ``Cls(robot, cup, config=None)``.
+#: name -> "module:Class"; each class is constructed as ``Cls(robot, payload, config=None)``.
 CONTROLLERS: dict[str, str] = {
     "nmpc": "controller.nmpc:NmpcController",
     "baseline": "controller.baseline:BaselineController",
@@ -23,11 +24,22 @@ class UnknownControllerError(ValueError):
 
 
 def make_controller(
-    name: str, robot: RobotModel, cup: CupConfig, config: Any | None = None
+    name: str, robot: RobotModel, payload: Payload | CupConfig, config: Any | None = None
 ) -> Controller:
-    """Construct the controller called ``name``."""
+    """Construct the controller called ``name`` for ``payload`` (what it plans with: the model
+    payload, friction coefficients the contacts'; a :class:`CupConfig` is converted with
+    :meth:`Payload.from_cup`).
+
+    Raises:
+        UnknownControllerError: no controller of that name.
+        TypeError: ``payload`` is neither a Payload nor a CupConfig.
+    """
     if name not in CONTROLLERS:
         choices = ", ".join(sorted(CONTROLLERS))
         raise UnknownControllerError(f"unknown controller {name!r}; choose one of: {choices}")
+    if isinstance(payload, CupConfig):
+        payload = Payload.from_cup(payload)
+    elif not isinstance(payload, Payload):
+        raise TypeError(f"payload must be a Payload or a CupConfig, got {type(payload).__name__}")
     module, cls = CONTROLLERS[name].split(":")
-    return getattr(importlib.import_module(module), cls)(robot, cup, config)
+    return getattr(importlib.import_module(module), cls)(robot, payload, config)

@@ -33,6 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
+from controller.payload import Payload
 from controller.rl.config import ReachTaskConfig
 from controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
 from controller.rl.servo import JointServo
@@ -129,7 +130,8 @@ class _RlController:
 
     Args:
         robot: the robot's kinematics.
-        cup: the cup (the policy does not use it; kept for the controller protocol).
+        payload: the objects on the tray (a :class:`CupConfig` is a one-cup payload); the
+            policy does not use it (kept for the controller protocol).
         config: :class:`RlControllerConfig` or its dict.
     """
 
@@ -137,13 +139,14 @@ class _RlController:
     #: The policy places the tray origin; the goal's yaw is not controlled.
     controls_yaw = False
 
-    def __init__(self, robot: RobotModel, cup: CupConfig, config: Any | None = None) -> None:
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
+                 config: Any | None = None) -> None:
         if isinstance(config, RlControllerConfig):
             self.config = config
         else:
             self.config = RlControllerConfig.model_validate(config or {})
         self.robot = robot
-        self.cup = cup
+        self.payload = payload if isinstance(payload, Payload) else Payload.from_cup(payload)
         path = self.config.policy_path or str(shipped_policy_path())
         self.model, self.task = _cached_policy(str(Path(path).resolve()))
         self.servo = JointServo(self.task)

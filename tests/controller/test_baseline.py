@@ -174,3 +174,20 @@ def test_idle_without_goal_and_bad_goals(robot) -> None:
         BaselineController(robot, CupConfig(), {"max_tray_speed": -1.0})
     with pytest.raises(ValueError, match="extra|Extra"):
         BaselineController(robot, CupConfig(), {"turbo": True})
+
+
+def test_takes_a_payload_or_a_cup(robot) -> None:
+    """``make_controller`` hands the baseline a Payload; a CupConfig becomes a one-cup payload."""
+    from controller.payload import Payload
+
+    two = Payload.model_validate([
+        {"name": "a", "radius": 0.03, "height": 0.1, "mass": 0.05, "friction": 0.5,
+         "position": [-0.06, 0.0], "fill_height": 0.06},
+        {"name": "b", "radius": 0.03, "height": 0.1, "mass": 0.05, "friction": 0.5,
+         "position": [0.06, 0.0]},
+    ])
+    assert make_controller("baseline", robot, two).payload is two
+    one = make_controller("baseline", robot, CupConfig()).payload
+    assert one.names == ["cup"] and one.objects[0].position == (0.0, 0.0)
+    with pytest.raises(TypeError, match="Payload or a CupConfig"):
+        make_controller("baseline", robot, {"radius": 0.03})
