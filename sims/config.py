@@ -14,11 +14,13 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validato
 
 
 class TwinConfig(BaseModel):
-    """How the twin simulates the robot, the cup and the water.
+    """How the twin simulates the robot, the payload and the water.
+
+    Where the objects stand comes from the payload (:class:`controller.payload.Payload`).
 
     Rates: physics at ``physics_hz``; one :meth:`sims.twin.Twin.step` advances one control
     period ``1 / control_hz``; the water model is stepped every ``physics_hz / water_hz``
-    physics steps with the cup's motion averaged over that interval.
+    physics steps with each container's motion over that interval.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -51,13 +53,11 @@ class TwinConfig(BaseModel):
     tray_friction: PositiveFloat = Field(
         1.0, le=2.0,
         description=(
-            "lateral friction coefficient given to the tray link; pybullet multiplies the two "
-            "bodies' coefficients, so the cup-tray contact has mu = cup.friction * tray_friction"
+            "lateral friction coefficient given to the tray link; it scales every object "
+            "standing on the tray: such a contact has mu = obj.friction * tray_friction "
+            "(pybullet multiplies the two bodies' coefficients); object-on-object contacts "
+            "keep obj.friction"
         ),
-    )
-    cup_spot: tuple[float, float] = Field(
-        (0.0, 0.0),
-        description="where the cup stands: (x, y) of its bottom centre in the tray frame, m",
     )
     water: bool = Field(True, description="simulate the slosh model (False: the water is rigid)")
     robot_mass_scale: PositiveFloat = Field(
@@ -71,17 +71,17 @@ class TwinConfig(BaseModel):
     solver_iterations: int = Field(100, ge=10, le=1000, description="pybullet solver iterations")
     fell_tilt_deg: float = Field(
         60.0, gt=0.0, lt=180.0,
-        description="cup tilt on the tray beyond which it has fallen over, deg",
+        description="an object's tilt on its support beyond which it has fallen over, deg",
     )
     fell_gap_m: PositiveFloat = Field(
-        0.02, description="cup bottom this far off the tray plane: it has left the tray, m"
+        0.02, description="an object's base this far off its support's plane: it has left it, m"
     )
     paced: bool = Field(
         False, description="step() sleeps so that simulated time follows the wall clock"
     )
     settle_s: float = Field(
         0.05, ge=0.0, le=2.0,
-        description="physics time the cup settles on the still tray at reset (before t = 0), s",
+        description="physics time the payload settles on the still tray at reset (before t = 0), s",
     )
 
     @model_validator(mode="after")

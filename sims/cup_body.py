@@ -1,11 +1,16 @@
-"""The cup as a free pybullet rigid body, and its mass properties.
+"""Payload objects as free pybullet rigid bodies, and their mass properties.
 
-Frames: the cup frame has its origin at the centre of the cup's bottom, z along its axis (SI
-units). The body carries the cup and *all* of its water: the sloshing mass ``m1`` of the water
-model is included rigidly at its calm position, and :mod:`sims.water` applies, on top, only the
-difference between the pendulum's true force and that rigid share (an added-mass split: the
-explicit coupling then never feeds the cup's own acceleration back with a full step of lag,
-which would be unstable for a light cup with much sloshing water).
+Frames: an object's frame has its origin at the centre of its base, z along its axis, x and y
+along the tray's when it was spawned (SI units). A body carries the object and *all* of its
+water: the sloshing mass ``m1`` of the water model is included rigidly at its calm position, and
+:mod:`sims.water` applies, on top, only the difference between the pendulum's true force and that
+rigid share (an added-mass split: the explicit coupling then never feeds the container's own
+acceleration back with a full step of lag, which would be unstable for a light cup with much
+sloshing water).
+
+Shapes: a cylinder (cup, glass, bottle, saucer; a container of water is a thin wall of the
+object's mass plus its water) or a box, each a solid of the object's own mass at its
+``com_height`` otherwise (:meth:`controller.payload.PayloadObject.inertia`).
 """
 
 from __future__ import annotations
@@ -15,17 +20,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.cup import CupConfig
+from controller.payload import PayloadObject
 from controller.slosh import SloshParams
 from sims.bullet import BulletClient, cross3, quat_xyzw_from_rotation, rotation_from_quat_xyzw
 
 
 @dataclass(frozen=True)
 class CupMassProperties:
-    """Rigid-body mass properties of cup + water (water at rest), cup frame.
+    """Rigid-body mass properties of an object (+ water at rest), object frame.
 
     Attributes:
-        mass: cup plus all water, kg.
-        com_height: centre of mass above the cup bottom, on the axis, m.
+        mass: object plus all water, kg.
+        com_height: centre of mass above the base, on the axis, m.
         inertia_diag: principal inertia about the centre of mass (Ixx, Iyy, Izz), kg m^2.
     """
 
@@ -34,18 +40,21 @@ class CupMassProperties:
     inertia_diag: tuple[float, float, float]
 
 
-def mass_properties(cup: CupConfig, slosh: SloshParams | None) -> CupMassProperties:
-    """Mass properties of the cup body.
+def mass_properties(cup: CupConfig, slosh: SloshParams | None,
+                    wall_com_height: float | None = None) -> CupMassProperties:
+    """Mass properties of a container body.
 
-    The cup is a thin cylindrical wall (radius R, height H). With a slosh model the rigid water
+    The container is a thin cylindrical wall (radius R, height H; its centre of mass at
+    ``wall_com_height``, default H / 2). With a slosh model the rigid water
     (``slosh.rigid_mass``, at ``slosh.rigid_com_height``) is a solid cylinder of the fill height
     and the sloshing mass a point at its calm position; without one all the water is a solid
-    cylinder centred at half the fill height. Either way the centre of mass is that of the cup
-    and calm water, ``cup.com_height``.
+    cylinder centred at half the fill height. Either way the centre of mass is that of the
+    container and calm water.
     """
     R, H, h = cup.radius, cup.height, cup.fill_height
+    zc = H / 2 if wall_com_height is None else wall_com_height
     parts: list[tuple[float, float, float, float]] = [  # (mass, z, Ixx_own, Izz_own)
-        (cup.mass, H / 2, cup.mass * (R**2 / 2 + H**2 / 12), cup.mass * R**2)
+        (cup.mass, zc, cup.mass * (R**2 / 2 + H**2 / 12), cup.mass * R**2)
     ]
     if slosh is not None:
         m0 = slosh.rigid_mass
@@ -61,60 +70,93 @@ def mass_properties(cup: CupConfig, slosh: SloshParams | None) -> CupMassPropert
     return CupMassProperties(mass, z_com, (ixx, ixx, izz))
 
 
-class CupBody:
-    """The cup in one pybullet world.
+def object_mass_properties(obj: PayloadObject, slosh: SloshParams | None) -> CupMassProperties:
+    """Mass properties of a payload object's body (water included; see module notes)."""
+    if obj.fill_height is not None:  # a container (of water, or empty)
+        return mass_properties(obj.as_cup(), slosh, obj.own_com_height)
+    inertia = obj.inertia()
+    return CupMassProperties(obj.total_mass, obj.com_height_total,
+                             (float(inertia[0, 0]), float(inertia[1, 1]), float(inertia[2, 2])))
+
+
+class ObjectBody:
+    """One payload object in one pybullet world.
 
     Args:
         client: the pybullet client.
-        cup: geometry, mass, friction.
-        props: its mass properties (:func:`mass_properties`).
-        p_world_cup: position of the cup frame origin (bottom centre), m.
-        R_world_cup: orientation of the cup frame.
+        obj: the object (shape, size).
+        props: its mass properties (:func:`object_mass_properties`).
+        friction: the body's lateral friction coefficient (pybullet multiplies the two bodies'
+            coefficients at a contact; see :class:`sims.twin.Twin`).
+        p_world_obj: position of the object frame origin (base centre), m.
+        R_world_obj: orientation of the object frame.
     """
 
-    def __init__(self, client: BulletClient, cup: CupConfig, props: CupMassProperties,
-                 p_world_cup: np.ndarray, R_world_cup: np.ndarray) -> None:
+    def __init__(self, client: BulletClient, obj: PayloadObject, props: CupMassProperties,
+                 friction: float, p_world_obj: np.ndarray, R_world_obj: np.ndarray) -> None:
         self.client = client
-        self.cup = cup
+        self.obj = obj
         self.props = props
-        self.p_cup_com = np.array([0.0, 0.0, props.com_height])
-        shape = client.createCollisionShape(
-            client.GEOM_CYLINDER, radius=cup.radius, height=cup.height,
-            collisionFramePosition=[0.0, 0.0, cup.height / 2],
-        )
+        self.height = obj.height_m
+        self.p_obj_com = np.array([0.0, 0.0, props.com_height])
+        if obj.shape == "cylinder":
+            shape = client.createCollisionShape(
+                client.GEOM_CYLINDER, radius=obj.radius, height=obj.height,
+                collisionFramePosition=[0.0, 0.0, obj.height / 2],
+            )
+        else:
+            sx, sy, sz = obj.size
+            shape = client.createCollisionShape(
+                client.GEOM_BOX, halfExtents=[sx / 2, sy / 2, sz / 2],
+                collisionFramePosition=[0.0, 0.0, sz / 2],
+            )
         # createMultiBody takes the *link* frame pose; getBasePositionAndOrientation reports the
         # inertial frame (the centre of mass).
         self.body = client.createMultiBody(
             baseMass=props.mass, baseCollisionShapeIndex=shape, baseVisualShapeIndex=-1,
-            basePosition=list(map(float, p_world_cup)),
-            baseOrientation=quat_xyzw_from_rotation(R_world_cup),
-            baseInertialFramePosition=self.p_cup_com.tolist(),
+            basePosition=list(map(float, p_world_obj)),
+            baseOrientation=quat_xyzw_from_rotation(R_world_obj),
+            baseInertialFramePosition=self.p_obj_com.tolist(),
         )
         client.changeDynamics(
-            self.body, -1, lateralFriction=cup.friction, spinningFriction=0.0,
+            self.body, -1, lateralFriction=float(friction), spinningFriction=0.0,
             rollingFriction=0.0, restitution=0.0, localInertiaDiagonal=list(props.inertia_diag),
             linearDamping=0.0, angularDamping=0.0, frictionAnchor=1,
         )
+        self._weight = [0.0, 0.0, -props.mass * 9.81]
 
     def remove(self) -> None:
-        """Take the cup out of the world."""
+        """Take the object out of the world."""
         self.client.removeBody(self.body)
 
     def pose(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(p_world_cup, R_world_cup, p_world_com)``: cup frame origin (m), orientation, and
+        """``(p_world_obj, R_world_obj, p_world_com)``: object frame origin (m), orientation, and
         centre of mass (m)."""
         p_com, quat_xyzw = self.client.getBasePositionAndOrientation(self.body)
         R = rotation_from_quat_xyzw(quat_xyzw)
         p_com = np.asarray(p_com, dtype=float)
-        return p_com - R @ self.p_cup_com, R, p_com
+        return p_com - R @ self.p_obj_com, R, p_com
 
-    def velocity(self, R_world_cup: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(v_world_cup, omega_world)``: velocity of the cup frame origin (m/s) and angular
+    def velocity(self, R_world_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(v_world_obj, omega_world)``: velocity of the object frame origin (m/s) and angular
         velocity (rad/s), world axes."""
         v_com, omega = self.client.getBaseVelocity(self.body)
         omega = np.asarray(omega, dtype=float)
-        v = np.asarray(v_com, dtype=float) + cross3(omega, -(R_world_cup @ self.p_cup_com))
+        v = np.asarray(v_com, dtype=float) + cross3(omega, -(R_world_obj @ self.p_obj_com))
         return v, omega
+
+    def set_velocity(self, v_world_obj: np.ndarray, omega_world: np.ndarray,
+                     R_world_obj: np.ndarray) -> None:
+        """Set the velocity of the object frame origin (m/s) and the angular velocity (rad/s)."""
+        v_com = v_world_obj + cross3(omega_world, R_world_obj @ self.p_obj_com)
+        self.client.resetBaseVelocity(self.body, list(map(float, v_com)),
+                                      list(map(float, omega_world)))
+
+    def apply_weight(self, p_world_com: np.ndarray, gravity: float) -> None:
+        """Apply the body's weight (``mass * gravity`` down, N) at its centre of mass, this step."""
+        self._weight[2] = -self.props.mass * gravity
+        self.client.applyExternalForce(self.body, -1, self._weight, list(map(float, p_world_com)),
+                                       self.client.WORLD_FRAME)
 
     def apply_force(self, F_world: np.ndarray, p_world: np.ndarray) -> None:
         """Apply ``F_world`` (N, world axes) at the world point ``p_world`` (m), this step."""

@@ -1,5 +1,5 @@
-"""The pybullet twin: the robot moved exactly by its velocity commands, a free cup on its tray,
-and the water in the cup.
+"""The pybullet twin: the robot moved exactly by its velocity commands, the payload standing
+free on its tray, and the water in each container.
 
 How it simulates (all in one headless pybullet world, gravity applied by hand):
 
@@ -7,18 +7,33 @@ How it simulates (all in one headless pybullet world, gravity applied by hand):
   set from the exact integration of the commanded velocities (unicycle arc for the Jackal, which
   cannot move sideways; linear for the joints) together with the step's velocities, so every
   link - the tray above all - has the right pose *and* the right velocity in pybullet's contact
-  solver, and the cup riding on the tray by friction sees the true tray motion. Arm joints also
-  hold their rate with velocity motors, and the robot's masses are scaled up
-  (``TwinConfig.robot_mass_scale``) so the cup cannot push it within a step.
-- World gravity is zero; the cup gets its weight by hand each step (so the kinematically moved
-  robot does not sag between steps). The cup is a free cylinder (mass: cup + water) with
-  friction ``cup.friction * TwinConfig.tray_friction`` on the tray (pybullet multiplies the
-  two bodies' coefficients); it can slide, tip and fall off, onto a floor at z = 0.
-- The water is :class:`controller.slosh.SloshSimulator` driven by the cup body's actual motion;
-  its force acts back on the cup (:mod:`sims.water`).
+  solver, and the objects riding on the tray by friction see the true tray motion. Arm joints
+  also hold their rate with velocity motors, and the robot's masses are scaled up
+  (``TwinConfig.robot_mass_scale``) so the payload cannot push it within a step.
+- Every payload object (:class:`controller.payload.Payload`) is its own free pybullet body, a
+  cylinder or a box (:mod:`sims.cup_body`), spawned at its place: on the tray, or on top of the
+  object it stands ``on`` (a stack is real contacts). World gravity is zero; every body gets its
+  weight by hand each step (so the kinematically moved robot does not sag between steps). The
+  payload settles for ``settle_s`` at reset. Bodies can slide, tip and fall off, onto a floor at
+  z = 0.
+- Friction: pybullet multiplies the two bodies' ``lateralFriction`` at a contact. The tray link
+  gets ``TwinConfig.tray_friction``; the body coefficients are solved down the support tree so
+  that each object's contact with its support has exactly ``obj.friction * tray_friction`` on the
+  tray and ``obj.friction`` on another object: ``mu_body = obj.friction`` for an object on the
+  tray, ``mu_body = obj.friction / mu_body(support)`` for one on a support (:func:`body_friction`).
+  Contacts the payload does not describe (two objects side by side, the floor) get the product
+  of whatever the two bodies have.
+- The water of each container is a :class:`controller.water_drive.WaterDrive` driven by that
+  container body's own motion; its force acts back on that body (:mod:`sims.water`). A container
+  that falls pours out (its water counts as spilled).
+- Per object: slip (its base's travel in its support's frame since the reset), tilt (against its
+  support's normal), fell (tilt beyond ``fell_tilt_deg``, its base off its support's plane by
+  ``fell_gap_m`` or off its support's top / the tray, or its support fell), spill; reported by
+  name (:class:`sims.telemetry.ObjectTelemetry`, :class:`sims.telemetry.ObjectMetrics`).
 
 Public API: :class:`Twin` (``reset``, ``apply``, ``step``, ``state``, ``telemetry``,
-``metrics``, ``set_cup``, ``close``). Frames and units as in :mod:`sims.telemetry`.
+``metrics``, ``set_payload``, ``set_cup``, ``close``). Frames and units as in
+:mod:`sims.telemetry`.
 """
 
 from __future__ import annotations
@@ -26,48 +41,123 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from pydantic import ValidationError
 
 from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY, CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel
+from controller.payload import Payload, PayloadObject
 from controller.slosh import SloshParams
 from controller.validation import finite_vector
 from sims import bullet
 from sims.actuators import ActuatorLimits, Actuators, integrate_unicycle
 from sims.bullet import cross3
 from sims.config import TwinConfig
-from sims.cup_body import CupBody, mass_properties
+from sims.cup_body import ObjectBody, object_mass_properties
 from sims.pacing import RealtimePacer
-from sims.telemetry import TwinMetrics, TwinTelemetry
+from sims.telemetry import ObjectMetrics, ObjectTelemetry, TwinMetrics, TwinTelemetry
 from sims.water import CupWater
 
 _MOTOR_FORCE = 1e6  # N m: arm velocity motors far stronger than any contact load
 
 
+_Z = np.array([0.0, 0.0, 1.0])
+
+
 def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
-    return math.degrees(math.acos(float(np.clip(np.dot(u, v), -1.0, 1.0))))
+    d = float(u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
+    return math.degrees(math.acos(min(1.0, max(-1.0, d))))
+
+
+def as_payload(payload: Payload | CupConfig | list) -> Payload:
+    """A :class:`Payload` from a payload, a :class:`CupConfig` (``Payload.from_cup``) or a list
+    of objects.
+
+    Raises:
+        ValueError: an invalid payload (one line naming the object and the field).
+    """
+    if isinstance(payload, Payload):
+        return payload
+    try:
+        if isinstance(payload, CupConfig):
+            return Payload.from_cup(payload)
+        return Payload.model_validate(payload)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        msg = str(err["msg"]).removeprefix("Value error, ")
+        loc = ".".join(str(x) for x in err["loc"])
+        raise ValueError(f"{loc}: {msg}" if loc and not msg.startswith("payload[") else msg
+                         ) from None
+
+
+def body_friction(payload: Payload) -> list[float]:
+    """Each object's pybullet ``lateralFriction`` so that, with pybullet's product rule, its
+    contact with its support has ``obj.friction`` (times the tray link's own coefficient for an
+    object on the tray): ``obj.friction`` on the tray, ``obj.friction / mu(support)`` on a
+    support."""
+    out: list[float | None] = [None] * len(payload.objects)
+    by_name = {o.name: i for i, o in enumerate(payload.objects)}
+
+    def mu(i: int) -> float:
+        if out[i] is None:
+            o = payload.objects[i]
+            out[i] = o.friction if o.on is None else o.friction / mu(by_name[o.on])
+        return out[i]
+
+    return [mu(i) for i in range(len(payload.objects))]
+
+
+@dataclass
+class _Item:
+    """One payload object in the twin (its body, water, support and running state)."""
+
+    index: int
+    obj: PayloadObject
+    body: ObjectBody
+    support: int | None  # index of the supporting object, None: the tray
+    water: CupWater | None
+    metrics: ObjectMetrics
+    water_active: bool = False
+    ref_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    p: np.ndarray = field(default_factory=lambda: np.zeros(3))  # base centre, world
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))
+    p_com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    p_tray: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    slip: float = 0.0
+    tilt: float = 0.0
+    spill_count: int = 0
+    first_spill_t: float | None = None
+
+    def refresh_pose(self) -> None:
+        self.p, self.R, self.p_com = self.body.pose()
 
 
 class Twin:
-    """A simulated robot with a cup of water on its tray.
+    """A simulated robot with its payload (cups of water, a bottle, a stack) on its tray.
 
     Args:
         robot: the robot's kinematics (its URDF is what pybullet loads).
-        cup: the cup and its water.
+        payload: the objects on the tray (a :class:`CupConfig` is the one-cup payload,
+            ``Payload.from_cup``); checked against this robot's tray (``Payload.check``).
         config: simulation settings; default :class:`TwinConfig`.
 
-    After construction the robot stands at the origin in its home posture with the cup on the
-    tray; call :meth:`reset` to start elsewhere.
+    After construction the robot stands at the origin in its home posture with the payload on
+    the tray; call :meth:`reset` to start elsewhere.
+
+    Raises:
+        ValueError: the payload is invalid or does not fit on the robot's tray.
     """
 
-    def __init__(self, robot: RobotModel, cup: CupConfig, config: TwinConfig | None = None
-                 ) -> None:
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
+                 config: TwinConfig | None = None) -> None:
         self.robot = robot
         self.config = config or TwinConfig()
-        self._cupcfg = cup
+        self._tray_size = robot.config.tray.size
+        self._payload = self._checked(payload)
         self._dt = self.config.physics_dt
         self._client = bullet.connect()
         c = self._client
@@ -89,7 +179,6 @@ class Twin:
         self._arm = [joints[n] for n in kin.ARM_JOINTS]
         self._tray = links[TRAY_FRAME]
         self._ee = links[EE_FRAME]
-        self._tray_size = robot.config.tray.size
         self._setup_robot_dynamics()
         self._act = Actuators(self._limits(), self.config.substeps
                               if self.config.actuation == "ramp" else 1)
@@ -98,10 +187,8 @@ class Twin:
         for link in range(-1, c.getNumJoints(self._robot)):
             c.setCollisionFilterPair(self._floor, self._robot, -1, link, 0)
         self._pacer = RealtimePacer(self.config.control_dt) if self.config.paced else None
-        self._cup: CupBody | None = None
-        self._water: CupWater | None = None
+        self._items: list[_Item] = []
         try:
-            self._check_cup_fits(cup)
             self.reset((0.0, 0.0, 0.0), kin.HOME_Q)
         except Exception:
             self.close()
@@ -150,9 +237,14 @@ class Twin:
         return self._act.limits
 
     @property
+    def payload(self) -> Payload:
+        """The payload now on the tray."""
+        return self._payload
+
+    @property
     def cup(self) -> CupConfig:
-        """The cup now on the tray."""
-        return self._cupcfg
+        """The payload's first object as a cup (``Payload.first_cup``)."""
+        return self._payload.first_cup()
 
     # ------------------------------------------------------------------ robot pose in pybullet
     def _set_robot(self, pose: np.ndarray, q: np.ndarray, u: np.ndarray) -> None:
@@ -179,16 +271,18 @@ class Twin:
         return p_frame, np.asarray(s[5]), v_frame, omega
 
     # ------------------------------------------------------------------ public API
-    def reset(self, base_pose, q, cup: CupConfig | None = None) -> None:
-        """Stand the robot still at ``base_pose`` in posture ``q`` with a calm cup on the tray.
+    def reset(self, base_pose, q, payload: Payload | CupConfig | None = None) -> None:
+        """Stand the robot still at ``base_pose`` in posture ``q`` with the payload calm on the
+        tray (settled for ``config.settle_s``).
 
         Args:
             base_pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
             q: six arm joint angles, rad (within the URDF limits).
-            cup: a new cup, or ``None`` to keep the current one.
+            payload: a new payload (or cup), or ``None`` to keep the current one.
 
         Raises:
-            ValueError: a wrong-sized, non-finite or out-of-limit value (nothing changes).
+            ValueError: a wrong-sized, non-finite or out-of-limit value, or a payload that does
+                not fit on the tray (nothing changes).
         """
         pose = finite_vector(base_pose, 3, "base_pose")
         q = finite_vector(q, 6, "q")
@@ -199,35 +293,43 @@ class Twin:
                     f"q[{i}] = {q[i]:.4f} rad is outside the joint limits "
                     f"[{lim.q_lower[i]:.4f}, {lim.q_upper[i]:.4f}]"
                 )
-        if cup is not None:
-            self._check_cup_fits(cup)
-            self._cupcfg = cup
+        if payload is not None:
+            self._payload = self._checked(payload)
         self._pose, self._q = pose, q.copy()
         self._act.reset()
         self._t = 0.0
         self._k = 0
         self._metrics = TwinMetrics()
         self._set_robot(self._pose, self._q, np.zeros(8))
-        self._spawn_cup()
+        self._spawn_payload()
         for _ in range(round(self.config.settle_s / self._dt)):
             self._set_robot(self._pose, self._q, np.zeros(8))
-            self._apply_cup_forces()
+            self._apply_payload_forces()
             self._client.stepSimulation()
+            for it in self._items:
+                it.refresh_pose()
         self._zero_references()
         if self._pacer is not None:
             self._pacer.reset()
 
-    def set_cup(self, cup: CupConfig) -> None:
-        """Replace the cup (geometry, fill, friction): a new calm cup stands on the tray at the
-        configured spot, moving with it; slip and spill records start afresh.
+    def set_payload(self, payload: Payload | CupConfig) -> None:
+        """Replace the payload: new calm objects stand on the tray at their places, moving with
+        it; slip, fall and spill records start afresh.
 
         Raises:
-            ValueError: the cup does not fit on the tray at ``config.cup_spot`` (nothing changes).
+            ValueError: the payload is invalid or does not fit on the tray (nothing changes).
         """
-        self._check_cup_fits(cup)
-        self._cupcfg = cup
-        self._spawn_cup()
+        self._payload = self._checked(payload)
+        self._spawn_payload()
         self._zero_references()
+
+    def set_cup(self, cup: CupConfig) -> None:
+        """Replace the payload by the one cup ``cup`` at the tray origin (:meth:`set_payload`).
+
+        Raises:
+            ValueError: the cup does not fit on the tray (nothing changes).
+        """
+        self.set_payload(cup)
 
     def apply(self, cmd: Command) -> None:
         """Hold ``cmd`` from now on (clamped to the limits; see :class:`TwinConfig`).
@@ -253,13 +355,16 @@ class Twin:
         )
 
     def metrics(self) -> TwinMetrics:
-        """Extremes since the last :meth:`reset` (a copy)."""
-        return TwinMetrics(**self._metrics.__dict__)
+        """Extremes since the last :meth:`reset` over the whole payload, and per object (a
+        copy)."""
+        return replace(self._metrics, objects=[replace(it.metrics) for it in self._items])
 
     def telemetry(self) -> TwinTelemetry:
-        """A snapshot of robot, tray, cup and water now."""
-        w = self._water
-        margin = w.sim.spill_margin if w else 1.0
+        """A snapshot of robot, tray, payload and water now (the ``cup_*`` and water fields
+        are the first object's; ``objects`` has every one)."""
+        objects = [self._object_telemetry(it) for it in self._items]
+        first = objects[0]
+        m = self._metrics
         return TwinTelemetry(
             t=self._t, base_x=float(self._pose[0]), base_y=float(self._pose[1]),
             base_yaw=float(self._pose[2]), base_v=float(self._act.twist[0]),
@@ -268,17 +373,26 @@ class Twin:
             quat_world_tray_wxyz=bullet.quat_xyzw_to_wxyz(self._quat_tray_xyzw),
             tray_tilt_deg=self._tray_tilt_deg, tray_speed_mps=self._tray_speed,
             tray_acc_mps2=self._tray_acc, ee_speed_mps=self._ee_speed, ee_acc_mps2=self._ee_acc,
-            p_world_cup=self._p_cup.copy(),
-            quat_world_cup_wxyz=bullet.quat_xyzw_to_wxyz(
-                bullet.quat_xyzw_from_rotation(self._R_cup)),
-            p_tray_cup=self._p_tray_cup.copy(), cup_slip_m=self._slip, cup_tilt_deg=self._tilt,
-            cup_fell=self._metrics.cup_fell,
+            p_world_cup=first.p_world.copy(), quat_world_cup_wxyz=first.quat_world_wxyz.copy(),
+            p_tray_cup=first.p_tray.copy(), cup_slip_m=first.slip_m, cup_tilt_deg=first.tilt_deg,
+            cup_fell=first.fell, slosh_deg=first.slosh_deg, wall_rise_m=first.wall_rise_m,
+            spill_margin=first.spill_margin, spilled=m.spilled, spill_count=m.spill_count,
+            first_spill_t=m.first_spill_t, water_normal_cup=first.water_normal.copy(),
+            water_rise_azimuth_deg=first.rise_azimuth_deg, objects=objects,
+        )
+
+    def _object_telemetry(self, it: _Item) -> ObjectTelemetry:
+        w = it.water
+        return ObjectTelemetry(
+            name=it.obj.name, p_world=it.p.copy(),
+            quat_world_wxyz=bullet.quat_xyzw_to_wxyz(bullet.quat_xyzw_from_rotation(it.R)),
+            p_tray=it.p_tray.copy(), slip_m=it.slip, tilt_deg=it.tilt, fell=it.metrics.fell,
+            liquid=it.obj.liquid,
             slosh_deg=w.sim.angle_deg if w else 0.0,
             wall_rise_m=w.sim.wall_rise_m if w else 0.0,
-            spill_margin=margin, spilled=self._metrics.spilled,
-            spill_count=self._metrics.spill_count, first_spill_t=self._metrics.first_spill_t,
-            water_normal_cup=w.surface_normal_cup if w else np.array([0.0, 0.0, 1.0]),
-            water_rise_azimuth_deg=w.rise_azimuth_deg if w else 0.0,
+            spill_margin=w.sim.spill_margin if w else 1.0, spilled=it.metrics.spilled,
+            water_normal=w.surface_normal_cup if w else _Z.copy(),
+            rise_azimuth_deg=w.rise_azimuth_deg if w else 0.0,
         )
 
     @property
@@ -301,58 +415,73 @@ class Twin:
         self.close()
 
     # ------------------------------------------------------------------ internals
-    def _check_cup_fits(self, cup: CupConfig) -> None:
-        sx, sy = self.config.cup_spot
-        half_l, half_w = self._tray_size[0] / 2, self._tray_size[1] / 2
-        if abs(sx) + cup.radius > half_l or abs(sy) + cup.radius > half_w:
-            raise ValueError(
-                f"cup_spot ({sx}, {sy}) m with cup radius {cup.radius} m does not fit on the "
-                f"{2 * half_l:.3f} x {2 * half_w:.3f} m tray"
-            )
+    def _checked(self, payload: Payload | CupConfig) -> Payload:
+        payload = as_payload(payload)
+        payload.check((self._tray_size[0], self._tray_size[1]))
+        return payload
 
-    def _spawn_cup(self) -> None:
-        if self._cup is not None:
-            self._cup.remove()
-        cup = self._cupcfg
-        use_water = self.config.water and cup.fill_height > 0
-        params = SloshParams.from_cup(cup) if use_water else None
+    def _spawn_payload(self) -> None:
+        """Remove the old bodies; spawn every object at its place on the tray (stacks on top
+        of their supports), moving with the tray, its water calm."""
+        for it in self._items:
+            it.body.remove()
+        self._items = []
+        pl = self._payload
         p_tray, quat_tray_xyzw, v_tray, omega_tray = self._link_motion(self._tray)
         R_tray = bullet.rotation_from_quat_xyzw(quat_tray_xyzw)
-        sx, sy = self.config.cup_spot
-        p_cup = p_tray + R_tray @ np.array([sx, sy, 0.0])
-        self._cup = CupBody(self._client, cup, mass_properties(cup, params), p_cup, R_tray)
-        v_cup = v_tray + cross3(omega_tray, p_cup - p_tray)
-        self._client.resetBaseVelocity(self._cup.body, v_cup.tolist(), omega_tray.tolist())
-        self._water = CupWater(params) if params is not None else None
-        self._water_active = self._water is not None
-        if self._water is not None:
-            self._water.reset(R_tray)
+        friction = body_friction(pl)
+        by_name = {o.name: i for i, o in enumerate(pl.objects)}
+        for i, (o, base) in enumerate(zip(pl.objects, pl.placements(), strict=True)):
+            params = SloshParams.from_cup(o.as_cup()) if self.config.water and o.liquid else None
+            r = R_tray @ base
+            body = ObjectBody(self._client, o, object_mass_properties(o, params), friction[i],
+                              p_tray + r, R_tray)
+            body.set_velocity(v_tray + cross3(omega_tray, r), omega_tray, R_tray)
+            water = CupWater(params) if params is not None else None
+            if water is not None:
+                water.reset(R_tray)
+            it = _Item(index=i, obj=o, body=body, support=by_name.get(o.on) if o.on else None,
+                       water=water, metrics=ObjectMetrics(name=o.name),
+                       water_active=water is not None)
+            it.refresh_pose()
+            self._items.append(it)
 
-    def _apply_cup_forces(self) -> None:
-        cup = self._cup
-        p_cup, R_cup, p_com = cup.pose()
-        cup.apply_force(np.array([0.0, 0.0, -cup.props.mass * GRAVITY]), p_com)
-        if self._water_active:
-            pivot, r0 = self._water.points_world(p_cup, R_cup)
-            cup.apply_force(self._water.F_world_pivot, pivot)
-            cup.apply_force(self._water.F_world_r0, r0)
+    def _apply_payload_forces(self) -> None:
+        """Weights and water forces of every body this step (poses from the last step)."""
+        for it in self._items:
+            it.body.apply_weight(it.p_com, GRAVITY)
+            if it.water_active:
+                pivot, r0 = it.water.points_world(it.p, it.R)
+                it.body.apply_force(it.water.F_world_pivot, pivot)
+                it.body.apply_force(it.water.F_world_r0, r0)
 
     def _zero_references(self) -> None:
-        """Take the cup's current place on the tray as the slip reference; reset the water."""
+        """Take each object's current place on its support as its slip reference; calm water."""
         self._v_tray_prev = None
         self._v_ee_prev = None
         self._update_links(np.concatenate([self._act.twist, self._act.dq]))
-        p_cup, R_cup, _ = self._cup.pose()
         R_tray = bullet.rotation_from_quat_xyzw(self._quat_tray_xyzw)
-        self._cup_ref = (R_tray.T @ (p_cup - self._p_tray))[:2]
-        if self._water is not None:
-            self._water.reset(R_cup)
-            self._water_active = True
         m = self._metrics
         m.spilled, m.spill_count, m.first_spill_t = False, 0, None
         m.cup_fell, m.fell_t = False, None
-        self._update_cup(p_cup, R_cup)
+        for it in self._items:
+            it.refresh_pose()
+            p_s, R_s = self._support_frame(it, R_tray)
+            it.ref_xy = (R_s.T @ (it.p - p_s))[:2]
+            if it.water is not None:
+                it.water.reset(it.R)
+                it.water_active = True
+            it.metrics = ObjectMetrics(name=it.obj.name)
+            it.spill_count, it.first_spill_t = 0, None
+        self._update_payload(R_tray)
 
+    def _support_frame(self, it: _Item, R_tray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Origin (m) and orientation of the frame ``it`` stands in: the tray frame, or the
+        centre of its support's top face."""
+        if it.support is None:
+            return self._p_tray, R_tray
+        sup = self._items[it.support]
+        return sup.p + sup.R[:, 2] * sup.body.height, sup.R
     def _update_links(self, u: np.ndarray) -> None:
         """Tray and end-effector motion at the start of a physics step (robot already set)."""
         p, quat_xyzw, v_tray, _ = self._link_motion(self._tray)
@@ -375,61 +504,93 @@ class Twin:
         m.max_ee_acc_mps2 = max(m.max_ee_acc_mps2, self._ee_acc)
         m.max_tray_tilt_deg = max(m.max_tray_tilt_deg, self._tray_tilt_deg)
 
-    def _update_cup(self, p_cup: np.ndarray, R_cup: np.ndarray) -> None:
-        """Cup-on-tray metrics from the cup's pose and the tray's (both at the same instant)."""
-        R_tray = bullet.rotation_from_quat_xyzw(self._quat_tray_xyzw)
-        self._p_cup, self._R_cup = p_cup, R_cup
-        self._p_tray_cup = R_tray.T @ (p_cup - self._p_tray)
-        self._slip = float(np.linalg.norm(self._p_tray_cup[:2] - self._cup_ref))
-        self._tilt = _angle_deg(R_cup[:, 2], R_tray[:, 2])
+    def _update_payload(self, R_tray: np.ndarray) -> None:
+        """Per-object slip, tilt, fall and water records from the poses of this instant (the
+        tray's and every body's), and their aggregates."""
         cfg, m = self.config, self._metrics
-        x, y, z = self._p_tray_cup
-        off = (abs(z) > cfg.fell_gap_m or abs(x) > self._tray_size[0] / 2
-               or abs(y) > self._tray_size[1] / 2)
-        if not m.cup_fell and (off or self._tilt > cfg.fell_tilt_deg):
-            m.cup_fell, m.fell_t = True, self._t
-            self._pour_out()
-        m.max_cup_slip_m = max(m.max_cup_slip_m, self._slip)
-        m.max_cup_tilt_deg = max(m.max_cup_tilt_deg, self._tilt)
-        w = self._water
-        if w is not None and self._water_active:
-            sim = w.sim
-            m.max_slosh_deg = max(m.max_slosh_deg, sim.angle_deg)
-            m.min_spill_margin = min(m.min_spill_margin, sim.spill_margin)
-            m.max_wall_rise_m = max(m.max_wall_rise_m, sim.wall_rise_m)
-            m.spilled = m.spilled or sim.spilled
-            m.spill_count = sim.spill_count
-            m.first_spill_t = w.first_spill_t
+        half_l, half_w = self._tray_size[0] / 2, self._tray_size[1] / 2
+        for it in self._items:
+            p_s, R_s = self._support_frame(it, R_tray)
+            rel = R_s.T @ (it.p - p_s)
+            it.p_tray = R_tray.T @ (it.p - self._p_tray)
+            dx, dy = rel[0] - it.ref_xy[0], rel[1] - it.ref_xy[1]
+            it.slip = math.sqrt(dx * dx + dy * dy)
+            it.tilt = _angle_deg(it.R[:, 2], R_s[:, 2])
+            om = it.metrics
+            if not om.fell:
+                if it.support is None:
+                    off_top = abs(rel[0]) > half_l or abs(rel[1]) > half_w
+                    support_fell = False
+                else:
+                    sup = self._items[it.support]
+                    off_top = not _on_top(sup.obj, rel[0], rel[1])
+                    support_fell = sup.metrics.fell
+                if (abs(rel[2]) > cfg.fell_gap_m or off_top or support_fell
+                        or it.tilt > cfg.fell_tilt_deg):
+                    om.fell = True
+                    if not m.cup_fell:
+                        m.cup_fell, m.fell_t = True, self._t
+                    self._pour_out(it)
+            om.max_slip_m = max(om.max_slip_m, it.slip)
+            om.max_tilt_deg = max(om.max_tilt_deg, it.tilt)
+            m.max_cup_slip_m = max(m.max_cup_slip_m, it.slip)
+            m.max_cup_tilt_deg = max(m.max_cup_tilt_deg, it.tilt)
+            w = it.water
+            if w is not None and it.water_active:
+                sim = w.sim
+                om.max_slosh_deg = max(om.max_slosh_deg, sim.angle_deg)
+                om.min_spill_margin = min(om.min_spill_margin, sim.spill_margin)
+                m.max_slosh_deg = max(m.max_slosh_deg, sim.angle_deg)
+                m.min_spill_margin = min(m.min_spill_margin, sim.spill_margin)
+                m.max_wall_rise_m = max(m.max_wall_rise_m, sim.wall_rise_m)
+                if sim.spilled:
+                    om.spilled = True
+                    it.spill_count = sim.spill_count
+                    it.first_spill_t = w.first_spill_t
+        m.spilled = any(it.metrics.spilled for it in self._items)
+        m.spill_count = sum(it.spill_count for it in self._items)
+        times = [it.first_spill_t for it in self._items if it.first_spill_t is not None]
+        m.first_spill_t = min(times) if times else None
 
-    def _pour_out(self) -> None:
-        """The cup fell (or its water model broke down): the water counts as spilled from now
-        on; the slosh model stops, its last state stays in the telemetry."""
-        m = self._metrics
-        if self._cupcfg.fill_height > 0 and not m.spilled:
-            m.spilled, m.spill_count, m.first_spill_t = True, m.spill_count + 1, self._t
-        self._water_active = False
+    def _pour_out(self, it: _Item) -> None:
+        """Object ``it`` fell (or its water model broke down): a container of water counts as
+        spilled from now on; its slosh model stops, its last state stays in the telemetry."""
+        if it.obj.liquid and not it.metrics.spilled:
+            it.metrics.spilled = True
+            it.spill_count += 1
+            it.first_spill_t = self._t
+        it.water_active = False
 
     def _physics_step(self) -> None:
         dt = self._dt
         u = self._act.advance(dt, self._q)
         self._set_robot(self._pose, self._q, u)
         self._update_links(u)
-        self._apply_cup_forces()
+        self._apply_payload_forces()
         self._client.stepSimulation()
         self._pose = integrate_unicycle(self._pose, u[0], u[1], dt)
         self._q = self._q + u[2:] * dt
         self._k += 1
         self._t = self._k * dt
-        # tray pose at the end of the step (pybullet moved the robot along with the cup; it is
-        # within ~1e-6 m of the exact pose set at the next step), for the cup-on-tray metrics
+        # tray pose at the end of the step (pybullet moved the robot along with the payload; it
+        # is within ~1e-6 m of the exact pose set at the next step), for the payload metrics
         p_tray, quat_xyzw, _, _ = self._link_motion(self._tray)
         self._p_tray, self._quat_tray_xyzw = p_tray, quat_xyzw
-        p_cup, R_cup, _ = self._cup.pose()
-        w = self._water
-        if self._water_active and self._k % self.config.water_every == 0:
-            v_cup, omega_cup = self._cup.velocity(R_cup)
-            try:
-                w.update(self._t, dt * self.config.water_every, R_cup, v_cup, omega_cup)
-            except ValueError:  # the pendulum left its chart (a violent impact): water is lost
-                self._pour_out()
-        self._update_cup(p_cup, R_cup)
+        water_step = self._k % self.config.water_every == 0
+        for it in self._items:
+            it.refresh_pose()
+            if it.water_active and water_step:
+                v, omega = it.body.velocity(it.R)
+                try:
+                    it.water.update(self._t, dt * self.config.water_every, it.R, v, omega)
+                except ValueError:  # the pendulum left its chart (a violent impact)
+                    self._pour_out(it)
+        self._update_payload(bullet.rotation_from_quat_xyzw(quat_xyzw))
+
+
+def _on_top(support: PayloadObject, x: float, y: float) -> bool:
+    """Whether the point ``(x, y)`` (m, the support's top-face frame) lies on its top face."""
+    if support.shape == "cylinder":
+        return x * x + y * y <= support.radius * support.radius
+    hx, hy = support.half_extents
+    return abs(x) <= hx and abs(y) <= hy

@@ -120,7 +120,7 @@ def test_cup_tips_when_the_tray_tilts_past_its_tipping_angle(robot) -> None:
 
 def test_cup_is_respawned_by_set_cup(robot) -> None:
     with Twin(robot, CupConfig()) as twin:
-        with pytest.raises(ValueError, match="cup_spot"):
+        with pytest.raises(ValueError, match=r"\(cup\): position: off the tray"):
             twin.set_cup(CupConfig(radius=0.15))  # wider than the 0.22 m tray
         assert twin.cup.radius == 0.035
         accelerate(twin, 1.0, 20)
