@@ -13,7 +13,7 @@ conversion here maps joints by name, never by index.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import cached_property, lru_cache
+from functools import lru_cache
 from importlib import resources
 from pathlib import Path
 
@@ -44,13 +44,6 @@ def _as_q(q: Sequence[float] | np.ndarray) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError("arm joint angles must be finite")
     return arr
-
-
-def planar_transform(base_pose: Sequence[float]) -> np.ndarray:
-    """``T_world_base`` (4x4) of a planar base pose ``(x, y, yaw)``."""
-    x, y, yaw = (float(v) for v in base_pose)
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1.0]])
 
 
 class RobotModel:
@@ -168,11 +161,6 @@ class RobotModel:
         return J[:, cols]
 
     # ----------------------------------------------------------------- symbolic kinematics
-    @cached_property
-    def arm_chain(self):
-        """URDF joints from ``j2n6s300_link_base`` to the tray (last two are fixed)."""
-        return chain(self.urdf, ARM_BASE_FRAME, TRAY_FRAME)
-
     def casadi_arm_fk(self, frame: str = EE_FRAME) -> ca.Function:
         """CasADi function ``q (6) -> (p (3), R (3x3))`` of ``frame`` in ``j2n6s300_link_base``."""
         q = ca.SX.sym("q", 6)

@@ -35,11 +35,6 @@ class BaseConfig(_Strict):
     wheelbase: PositiveFloat = Field(0.262, description="front-to-rear axle distance, m")
     track: PositiveFloat = Field(0.376, description="left-to-right wheel centre distance, m")
 
-    @property
-    def top_z(self) -> float:
-        """Height of the top plate above ground, m."""
-        return self.chassis_bottom_z + self.chassis_size[2]
-
 
 class ArmMount(_Strict):
     """Where ``j2n6s300_link_base`` sits in ``base_link``."""
