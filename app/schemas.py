@@ -14,11 +14,13 @@ defined with the checker in :mod:`controller.trajectory_schema` and re-exported 
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+import re
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from controller.cup import CupConfig
+from controller.payload import MAX_OBJECTS, Payload, PayloadError, PayloadObject
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
 Num = Annotated[float, Field(strict=True, allow_inf_nan=False)]
@@ -129,6 +131,155 @@ class CupResponse(Response):
     applied_to: list[str] = Field(description="what took the new cup: bridge, controllers")
 
 
+#: The waiter payload: a cup of water, a bottle, an espresso cup of water on a saucer (the
+#: example of ``PUT /api/payload``). Positions in the support's top-face frame, m.
+WAITER_PAYLOAD: list[dict[str, Any]] = [
+    {"name": "left", "shape": "cylinder", "radius": 0.035, "height": 0.10, "mass": 0.05,
+     "friction": 0.5, "position": [-0.09, 0.06], "fill_height": 0.07},
+    {"name": "bottle", "shape": "cylinder", "radius": 0.035, "height": 0.255, "mass": 0.827,
+     "friction": 0.26, "position": [-0.09, -0.06]},
+    {"name": "saucer", "shape": "cylinder", "radius": 0.065, "height": 0.012, "mass": 0.15,
+     "friction": 0.4, "position": [0.065, 0.0]},
+    {"name": "espresso", "shape": "cylinder", "radius": 0.03, "height": 0.07, "mass": 0.08,
+     "friction": 0.35, "on": "saucer", "position": [0.0, 0.0], "fill_height": 0.045},
+]
+
+_NUMBER_FIELDS = ("radius", "height", "mass", "com_height", "friction", "fill_height",
+                  "damping_ratio")
+_CHECK_MESSAGE = re.compile(r"^payload\[(\d+)\] \(([^)]*)\): (\w+): (.*)$", re.S)
+_FIELD_MESSAGE = re.compile(r"^(\w+): (.*)$", re.S)
+
+
+class PayloadObjectRequest(PayloadObject):
+    """One object of ``PUT /api/payload`` (see :class:`controller.payload.PayloadObject`).
+
+    Strict like every request: numbers must be JSON numbers (``"0.04"`` and ``true`` are
+    errors), ``position`` two of them, ``size`` three.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              populate_by_name=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _json_numbers(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        for key in _NUMBER_FIELDS:
+            v = data.get(key)
+            if isinstance(v, bool | str):
+                raise ValueError(f"{key}: must be a JSON number, not {type(v).__name__}")
+        for key in ("position", "size"):
+            v = data.get(key)
+            if v is not None and not isinstance(v, list):
+                raise ValueError(f"{key}: must be an array of numbers")
+            if isinstance(v, list) and any(isinstance(x, bool | str) or x is None for x in v):
+                raise ValueError(f"{key}: must be an array of JSON numbers")
+        return data
+
+
+def _named(objects: list[Any], i: int) -> str:
+    """``'name'`` of the ``i``-th raw object, if it has one."""
+    o = objects[i] if 0 <= i < len(objects) else None
+    name = o.get("name") if isinstance(o, dict) else getattr(o, "name", None)
+    return f"{name!r}" if isinstance(name, str) and name else f"#{i}"
+
+
+def payload_error_field(message: str, objects: list[Any]) -> tuple[str, str]:
+    """``(field, reason)`` of a payload-wide check's message (``payload[i] (name): field: why``):
+    field ``objects.<i>.<field>``, reason ``object 'name': why``."""
+    m = _CHECK_MESSAGE.match(message)
+    if m is None:
+        return "objects", message
+    i, name, field, why = int(m[1]), m[2], m[3], m[4]
+    return f"objects.{i}.{field}", f"object {name!r}: {why}"
+
+
+def object_error_field(loc: list[Any], reason: str, objects: list[Any]) -> tuple[str, str]:
+    """``(field, reason)`` of a validation error inside ``objects.<i>``: the reason names the
+    object, and an object-level message ``field: why`` moves the field into the path."""
+    i = loc[1] if len(loc) > 1 and isinstance(loc[1], int) else None
+    if i is None:
+        return ".".join(str(p) for p in loc), reason
+    path = [str(p) for p in loc]
+    if len(loc) == 2:
+        m = _FIELD_MESSAGE.match(reason)
+        if m is not None and m[1] in PayloadObject.model_fields:
+            path.append(m[1])
+            reason = m[2]
+    return ".".join(path), f"object {_named(objects, i)}: {reason}"
+
+
+class PayloadRequest(Request):
+    """``PUT /api/payload``: the objects on the tray, replacing the whole payload.
+
+    The same validation as a scenario's ``payload:`` (:class:`controller.payload.Payload`):
+    each object's fields, then the payload as a whole (unique names, ``on`` naming an object
+    that exists and is no container of water, no cycles, every base within its support's top,
+    on the tray, no overlaps). A plain list of objects is accepted too.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False,
+                              json_schema_extra={"examples": [{"objects": WAITER_PAYLOAD}]})
+
+    objects: list[PayloadObjectRequest] = Field(min_length=1, max_length=MAX_OBJECTS,
+                                                description="the objects, bottom of a stack "
+                                                "first or not: ``on`` names the support")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_list(cls, data: Any) -> Any:
+        return {"objects": data} if isinstance(data, list) else data
+
+    def to_payload(self) -> Payload:
+        """The payload, validated as a whole.
+
+        Raises:
+            PayloadError: ``"objects.<i>.<field>: object 'name': why"``, the first problem.
+        """
+        try:
+            return Payload(objects=tuple(PayloadObject.model_validate(o.model_dump())
+                                         for o in self.objects))
+        except ValidationError as exc:
+            err = exc.errors(include_url=False)[0]
+            msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
+            raise PayloadError(msg) from None
+
+
+class ObjectInfo(Response):
+    """One object of the payload with where it stands and what it holds."""
+
+    name: str
+    shape: Literal["cylinder", "box"]
+    support: str = Field(description="what it stands on: 'tray' or another object's name")
+    base_tray: list[float] = Field(description="base centre in the tray frame, m")
+    liquid: bool = Field(description="holds water")
+    water_mass_kg: float
+    freeboard_m: float | None = Field(None, description="rim above the calm water, m (liquids)")
+
+
+class PayloadResponse(Response):
+    """``GET`` / ``PUT /api/payload``: the payload now in use."""
+
+    objects: list[PayloadObject]
+    placements: list[ObjectInfo]
+    total_mass_kg: float = Field(description="all objects and water, kg")
+    applied_to: list[str] = Field(default_factory=list,
+                                  description="what took the new payload (PUT): bridge, "
+                                  "controllers, telemetry")
+
+    @classmethod
+    def of(cls, payload: Payload, applied_to: list[str] | None = None) -> PayloadResponse:
+        places = payload.placements()
+        info = [ObjectInfo(name=o.name, shape=o.shape, support=o.on or "tray",
+                           base_tray=[float(v) for v in places[i]], liquid=o.liquid,
+                           water_mass_kg=o.water_mass,
+                           freeboard_m=o.freeboard if o.liquid else None)
+                for i, o in enumerate(payload.objects)]
+        return cls(objects=list(payload.objects), placements=info,
+                   total_mass_kg=payload.total_mass, applied_to=applied_to or [])
+
+
 # ----------------------------------------------------------------------------- health
 class LoopHealth(Response):
     """The fixed-rate control loop."""
@@ -220,6 +371,34 @@ class WaterFrame(Response):
     surface_normal: list[float] = Field(description="free-surface normal in the world")
 
 
+class ObjectWaterFrame(Response):
+    """The water in one container."""
+
+    slosh_deg: float = Field(description="free-surface tilt relative to the container, deg")
+    spill_margin: float = Field(description="1 - rise / freeboard: 1 calm, <= 0 spilled")
+    wall_rise_m: float = Field(description="rise of the surface at the wall, m")
+    normal: list[float] = Field(description="free-surface upward normal, world frame")
+    rise_azimuth_deg: float = Field(description="where the surface is highest at the wall: deg "
+                                    "from the container's x axis (the tray's), counter-clockwise")
+    spilled: bool = Field(description="has spilled since reset")
+
+
+class ObjectFrame(Response):
+    """One object on the tray. Observed on the twin; on a real robot (``observed`` false) it is
+    drawn where it should stand and ``slip_m``, ``tilt_deg`` and ``fell`` are unknown (null),
+    its water estimated from the container's motion."""
+
+    name: str
+    shape: Literal["cylinder", "box"]
+    observed: bool = Field(True, description="measured (the twin), not inferred")
+    position: list[float] = Field(description="base centre in the world, m")
+    quat_wxyz: Quat = Field(description="R_world_object as [w, x, y, z]")
+    slip_m: float | None = Field(description="distance slid on its support since reset, m")
+    tilt_deg: float | None = Field(description="its axis relative to the tray normal, deg")
+    fell: bool | None
+    water: ObjectWaterFrame | None = Field(None, description="liquids only")
+
+
 class ControllerFrame(Response):
     name: str | None
     status: str = Field(description="ok, fallback, idle, failed")
@@ -240,8 +419,9 @@ class LoopFrame(Response):
 class TelemetryFrame(Response):
     """One telemetry frame (``GET /api/state`` and each ``/ws/telemetry`` message).
 
-    ``cup`` and ``water`` are null when the bridge cannot observe them (a real robot without a cup
-    tracker).
+    ``objects`` has every object of the payload, in payload order; ``cup`` and ``water`` describe
+    the first object (``cup`` null when the bridge cannot observe it: a real robot without a cup
+    tracker; ``water`` null when the first object holds none).
     """
 
     type: Literal["telemetry"] = "telemetry"
@@ -252,6 +432,8 @@ class TelemetryFrame(Response):
     tray: TrayFrame
     cup: CupFrame | None
     water: WaterFrame | None
+    objects: list[ObjectFrame] = Field(default_factory=list, description="every object, in "
+                                       "payload order")
     controller: ControllerFrame
     goal: GoalRef | None
     estop: bool
@@ -264,5 +446,6 @@ class TelemetryFrame(Response):
 #: Every message type, for the round-trip schema test and the docs.
 MESSAGES: tuple[type[BaseModel], ...] = (
     ErrorResponse, GoalRequest, GoalResponse, EstopResponse, ResetResponse, CupRequest,
-    CupResponse, HealthResponse, TelemetryFrame, TrajectoryCheckRequest, CheckResult,
+    CupResponse, PayloadRequest, PayloadResponse, HealthResponse, TelemetryFrame,
+    TrajectoryCheckRequest, CheckResult,
 )

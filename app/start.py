@@ -11,25 +11,35 @@ from app.settings import Settings
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.kinematics import RobotModel
+from controller.payload import Payload
 
 
 @dataclass(frozen=True)
 class Start:
-    """Start of the twin and the cup it carries.
+    """Start of the twin and the payload it carries.
 
     Attributes:
         base_pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
         q: arm joint angles, rad.
-        cup: the cup.
+        payload: the objects on the tray (the twin's truth).
         source: the scenario it came from.
         twin: the scenario's twin settings (``sims.config.TwinConfig``), or None.
+        scene: the scenario's ``sims.loop.Scene`` (the payload and what the controllers plan
+            with: the tray contacts' friction scaled as the twin has it), what the runtime
+            builds from.
     """
 
     base_pose: tuple[float, float, float]
     q: tuple[float, ...]
-    cup: CupConfig
+    payload: Payload
     source: str
     twin: object | None = None
+    scene: object | None = None
+
+    @property
+    def cup(self) -> CupConfig:
+        """The first object as a cup (the one-cup view)."""
+        return self.payload.first_cup()
 
 
 def scenario_path(name: str) -> Path:
@@ -42,19 +52,21 @@ def scenario_path(name: str) -> Path:
 
 
 def resolve_start(settings: Settings) -> Start:
-    """The start the settings ask for: the scenario's robot start and cup, with
+    """The start the settings ask for: the scenario's robot start and payload, with
     ``settings.start_pose`` overriding the base pose.
 
     Raises:
         ValueError: the scenario cannot be loaded (the message names the file and field).
     """
+    from sims.loop import Scene
     from sims.scenario import load_scenario
 
     sc = load_scenario(scenario_path(settings.scenario))
     base = sc.robot.base
     pose = settings.start_pose or (base.x, base.y, base.yaw)
     q = kin.HOME_Q if sc.robot.arm == "home" else tuple(sc.robot.arm)
-    return Start(base_pose=tuple(pose), q=tuple(q), cup=sc.cup, source=sc.name, twin=sc.twin)
+    return Start(base_pose=tuple(pose), q=tuple(q), payload=sc.payload, source=sc.name,
+                 twin=sc.twin, scene=Scene.from_scenario(sc))
 
 
 def make_bridge(settings: Settings, robot: RobotModel, start: Start) -> RobotBridge:
@@ -65,5 +77,5 @@ def make_bridge(settings: Settings, robot: RobotModel, start: Start) -> RobotBri
         return RosbridgeBridge(settings.rosbridge)
     from app.bridges.sim import SimBridge
 
-    return SimBridge(robot, start.cup, start.base_pose, start.q, settings.control_hz,
+    return SimBridge(robot, start.payload, start.base_pose, start.q, settings.control_hz,
                      twin_config=start.twin)

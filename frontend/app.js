@@ -143,10 +143,16 @@ function render() {
   $("t-cup").textContent = f.cup ? `${fmt(f.cup.slip_m * 1000, 1)} mm, ${fmt(f.cup.tilt_deg, 2)}°` : "not observed";
   $("t-ctrl").textContent = `${f.controller.name || "idle"} · ${f.controller.status} · ${fmt(f.controller.solve_ms, 1)} ms`;
   $("t-late").textContent = `${fmt(f.loop.late_ms, 1)} ms`;
+  const objects = f.objects || [];
+  renderObjects(objects);
   const alerts = [];
   if (f.estop) alerts.push("E-STOP ENGAGED");
-  if (f.water && f.water.spilled) alerts.push("WATER SPILLED");
-  if (f.cup && f.cup.fell) alerts.push("CUP FELL");
+  const spilled = objects.filter((o) => o.water && o.water.spilled).map((o) => o.name);
+  const fell = objects.filter((o) => o.fell).map((o) => o.name);
+  if (!objects.length && f.water && f.water.spilled) spilled.push("cup");
+  if (!objects.length && f.cup && f.cup.fell) fell.push("cup");
+  if (spilled.length) alerts.push("SPILLED: " + spilled.join(", "));
+  if (fell.length) alerts.push("FELL: " + fell.join(", "));
   if (!f.bridge.ok) alerts.push("ROBOT: " + (f.bridge.message || "bridge not ok"));
   showBanner(alerts.join(" · "));
   $("estop").classList.toggle("engaged", f.estop);
@@ -154,6 +160,60 @@ function render() {
     const g = state.goals.find((x) => x.id === f.goal.id);
     if (g && g.status !== f.goal.status) refreshGoals();
   }
+}
+
+// ------------------------------------------------------------------ objects
+// Spill-margin bar colour: calm blue at 1, yellow at 0.5, red at 0 (as the 3D view's water).
+function marginColor(m) {
+  const stops = [[1.0, [40, 120, 255]], [0.5, [255, 200, 0]], [0.0, [230, 30, 30]]];
+  const x = Math.min(1, Math.max(0, m));
+  for (let i = 0; i + 1 < stops.length; i++) {
+    const [hi, ch] = stops[i], [lo, cl] = stops[i + 1];
+    if (x >= lo) {
+      const s = (x - lo) / (hi - lo);
+      return `rgb(${cl.map((c, k) => Math.round(c + s * (ch[k] - c))).join(",")})`;
+    }
+  }
+  return "rgb(230,30,30)";
+}
+
+// One row per object (rebuilt only when the names change), its cells updated every frame.
+function renderObjects(objects) {
+  const body = $("objects").querySelector("tbody");
+  const names = objects.map((o) => o.name).join("\u0000");
+  if (body.dataset.names !== names) {
+    body.dataset.names = names;
+    body.replaceChildren(...objects.map((o) => {
+      const tr = document.createElement("tr");
+      tr.dataset.object = o.name;
+      tr.innerHTML = `<td class="o-name">${escapeHtml(o.name)} <small class="muted">${o.shape}</small></td>` +
+        `<td class="o-slip"></td><td class="o-tilt"></td>` +
+        `<td><div class="o-margin"><div class="bar"><div class="fill"></div></div><span class="o-mtext"></span></div></td>`;
+      return tr;
+    }));
+  }
+  objects.forEach((o, i) => {
+    const tr = body.children[i];
+    const unobserved = o.observed === false;
+    tr.querySelector(".o-slip").textContent = o.slip_m === null ? "–" : `${fmt(o.slip_m * 1000, 1)} mm`;
+    tr.querySelector(".o-tilt").textContent = o.tilt_deg === null ? "–" : `${fmt(o.tilt_deg, 1)}°`;
+    tr.title = unobserved ? "not observed on this robot: drawn where it should stand, water estimated" : "";
+    const bar = tr.querySelector(".bar"), fill = tr.querySelector(".fill"), text = tr.querySelector(".o-mtext");
+    if (o.water) {
+      const m = o.water.spill_margin;
+      bar.hidden = false;
+      fill.style.width = `${Math.round(Math.min(1, Math.max(0, m)) * 100)}%`;
+      fill.style.background = marginColor(m);
+      text.textContent = fmt(m, 2) + (o.water.spilled ? " spilled" : "") + (unobserved ? " (est.)" : "");
+      tr.dataset.margin = String(m);
+    } else {
+      bar.hidden = true;
+      text.textContent = "no water";
+      delete tr.dataset.margin;
+    }
+    tr.classList.toggle("alert", Boolean(o.fell || (o.water && o.water.spilled)));
+    if (o.fell) text.textContent += " · fell";
+  });
 }
 
 // ------------------------------------------------------------------ goals

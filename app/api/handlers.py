@@ -15,7 +15,7 @@ from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.errors import ServiceError
-from app.schemas import ErrorResponse, FieldError
+from app.schemas import ErrorResponse, FieldError, object_error_field
 
 log = logging.getLogger(__name__)
 
@@ -29,9 +29,18 @@ def error_response(status: int, detail: str, errors: list[FieldError] | None = N
     return JSONResponse(body.model_dump(), status_code=status, headers=headers)
 
 
-def validation_errors(errors: list[dict]) -> list[FieldError]:
-    """Pydantic error dicts as ``field: reason`` pairs."""
+def _payload_objects(body: object) -> list | None:
+    """The raw list of payload objects of a request body (``{"objects": [...]}`` or a list)."""
+    if isinstance(body, dict) and isinstance(body.get("objects"), list):
+        return body["objects"]
+    return body if isinstance(body, list) else None
+
+
+def validation_errors(errors: list[dict], body: object = None) -> list[FieldError]:
+    """Pydantic error dicts as ``field: reason`` pairs. An error inside a payload's
+    ``objects.<i>`` names the object (from the raw ``body``) in its reason."""
     out = []
+    objects = _payload_objects(body)
     for err in errors:
         loc = list(err.get("loc", ()))
         if loc and loc[0] in _LOC_PREFIXES:
@@ -40,6 +49,8 @@ def validation_errors(errors: list[dict]) -> list[FieldError]:
         reason = str(err.get("msg", "invalid")).removeprefix("Value error, ")
         if err.get("type") == "json_invalid":
             field, reason = "body", f"invalid JSON: {err.get('ctx', {}).get('error', reason)}"
+        elif objects is not None and len(loc) >= 2 and loc[0] == "objects":
+            field, reason = object_error_field(loc, reason, objects)
         out.append(FieldError(field=field, reason=reason))
     return out
 
@@ -56,7 +67,7 @@ async def _service_error(request: Request, exc: ServiceError) -> JSONResponse:
 
 
 async def _request_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-    errors = validation_errors(list(exc.errors()))
+    errors = validation_errors(list(exc.errors()), getattr(exc, "body", None))
     return error_response(422, _summary(errors), errors)
 
 

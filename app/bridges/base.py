@@ -13,9 +13,10 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
-from app.schemas import CupFrame, TrayFrame, WaterFrame
+from app.schemas import CupFrame, ObjectFrame, TrayFrame, WaterFrame
 from controller.cup import CupConfig
 from controller.interface import Command, RobotState
+from controller.payload import Payload
 
 
 @dataclass
@@ -26,14 +27,17 @@ class BridgeReading:
         state: the robot's joint-space state.
         tray: the tray's pose and motion, if the bridge observes it (else the runtime computes it
             from the kinematics).
-        cup: the cup on the tray, if observed.
-        water: the water in the cup, if observed.
+        cup: the first object on the tray, if observed.
+        water: the water in the first object, if observed.
+        objects: every object of the payload, in payload order, if observed (else the
+            telemetry places them from the kinematics and estimates their water).
     """
 
     state: RobotState
     tray: TrayFrame | None = None
     cup: CupFrame | None = None
     water: WaterFrame | None = None
+    objects: list[ObjectFrame] | None = None
 
 
 @dataclass
@@ -57,7 +61,7 @@ class RobotBridge(ABC):
 
     #: Bridge name, as the ``bridge`` setting spells it.
     name: str = ""
-    #: Whether :meth:`reset` and :meth:`set_cup` change the robot (twin only).
+    #: Whether :meth:`reset` and :meth:`set_payload` change the robot (twin only).
     simulated: bool = False
 
     @abstractmethod
@@ -91,5 +95,9 @@ class RobotBridge(ABC):
         """Put the robot back at its start (twin only)."""
         raise NotImplementedError(f"the {self.name} bridge cannot reset the robot")
 
-    def set_cup(self, cup: CupConfig) -> None:  # noqa: B027 - real cups are not configured
-        """Use ``cup`` from now on (twin only; a real robot carries whatever cup it carries)."""
+    def set_payload(self, payload: Payload) -> None:  # noqa: B027 - a real tray is not set
+        """Carry ``payload`` from now on (twin only; a real robot carries what it carries)."""
+
+    def set_cup(self, cup: CupConfig) -> None:
+        """One cup at the tray's centre as the whole payload (:meth:`set_payload`)."""
+        self.set_payload(Payload.from_cup(cup))

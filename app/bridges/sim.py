@@ -8,25 +8,49 @@ everything: tray, cup and water come straight from its telemetry.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
 from app.errors import BridgeError
-from app.schemas import CupFrame, TrayFrame, WaterFrame
+from app.schemas import CupFrame, ObjectFrame, ObjectWaterFrame, TrayFrame, WaterFrame
 from app.telemetry import quat_wxyz_to_rotation
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import RobotModel
+from controller.payload import Payload
 from sims.config import TwinConfig
 from sims.telemetry import TwinTelemetry
 from sims.twin import Twin
 
 
-def reading_from_twin(state: RobotState, tel: TwinTelemetry) -> BridgeReading:
-    """A bridge reading of the twin's state and telemetry (world frame, wxyz quaternions)."""
+def object_frame(obj: Any, shape: str) -> ObjectFrame:
+    """One object of the twin's telemetry (``sims.telemetry.ObjectTelemetry``) as a frame: world
+    pose, slip and tilt, and for a liquid its water (surface normal turned into the world)."""
+    water = None
+    if obj.liquid:
+        R = quat_wxyz_to_rotation(obj.quat_world_wxyz)
+        water = ObjectWaterFrame(
+            slosh_deg=float(obj.slosh_deg), spill_margin=float(obj.spill_margin),
+            wall_rise_m=float(obj.wall_rise_m),
+            normal=(R @ np.asarray(obj.water_normal, float)).tolist(),
+            rise_azimuth_deg=float(obj.rise_azimuth_deg), spilled=bool(obj.spilled))
+    return ObjectFrame(name=obj.name, shape=shape, position=np.asarray(obj.p_world).tolist(),
+                       quat_wxyz=np.asarray(obj.quat_world_wxyz).tolist(),
+                       slip_m=float(obj.slip_m), tilt_deg=float(obj.tilt_deg),
+                       fell=bool(obj.fell), water=water)
+
+
+def reading_from_twin(state: RobotState, tel: TwinTelemetry,
+                      payload: Payload | None = None) -> BridgeReading:
+    """A bridge reading of the twin's state and telemetry (world frame, wxyz quaternions); the
+    per-object telemetry with each object's shape from ``payload`` (cylinder when not given)."""
     R_world_cup = quat_wxyz_to_rotation(tel.quat_world_cup_wxyz)
+    shapes = {o.name: o.shape for o in payload.objects} if payload is not None else {}
+    objects = [object_frame(o, shapes.get(o.name, "cylinder"))
+               for o in getattr(tel, "objects", None) or []]
     return BridgeReading(
         state=state,
         tray=TrayFrame(position=tel.p_world_tray.tolist(),
@@ -39,6 +63,7 @@ def reading_from_twin(state: RobotState, tel: TwinTelemetry) -> BridgeReading:
         water=WaterFrame(slosh_deg=tel.slosh_deg, wall_rise_m=tel.wall_rise_m,
                          spill_margin=tel.spill_margin, spilled=bool(tel.spilled),
                          surface_normal=(R_world_cup @ tel.water_normal_cup).tolist()),
+        objects=objects or None,
     )
 
 
@@ -47,7 +72,7 @@ class SimBridge(RobotBridge):
 
     Args:
         robot: the robot model the twin loads.
-        cup: the cup on the tray.
+        payload: the objects on the tray (a :class:`CupConfig`: that cup alone, at the centre).
         start_pose: base ``(x, y, yaw)`` the twin starts and resets at, m, m, rad.
         start_q: arm posture at start, rad (default: Kinova's home).
         control_hz: the control loop's rate (one :meth:`advance` = one period).
@@ -57,12 +82,12 @@ class SimBridge(RobotBridge):
     name = "sim"
     simulated = True
 
-    def __init__(self, robot: RobotModel, cup: CupConfig,
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
                  start_pose: Sequence[float] = (0.0, 0.0, 0.0),
                  start_q: Sequence[float] = kin.HOME_Q, control_hz: float = 100.0,
                  twin_config: TwinConfig | None = None) -> None:
         self._robot = robot
-        self._cup = cup
+        self._payload = payload if isinstance(payload, Payload) else Payload.from_cup(payload)
         self._start_pose = tuple(float(v) for v in start_pose)
         self._start_q = tuple(float(v) for v in start_q)
         base = twin_config or TwinConfig()
@@ -72,7 +97,7 @@ class SimBridge(RobotBridge):
 
     def connect(self) -> None:
         try:
-            self._twin = Twin(self._robot, self._cup, self._config)
+            self._twin = Twin(self._robot, self._payload, self._config)
             self._twin.reset(self._start_pose, self._start_q)
         except Exception as exc:
             self.close()
@@ -85,7 +110,7 @@ class SimBridge(RobotBridge):
         return self._twin
 
     def read(self) -> BridgeReading:
-        return reading_from_twin(self.twin.state(), self.twin.telemetry())
+        return reading_from_twin(self.twin.state(), self.twin.telemetry(), self._payload)
 
     def send(self, command: Command) -> None:
         self.twin.apply(command)
@@ -113,6 +138,6 @@ class SimBridge(RobotBridge):
         self.twin.reset(self._start_pose, self._start_q)
         return self.twin.state()
 
-    def set_cup(self, cup: CupConfig) -> None:
-        self.twin.set_cup(cup)
-        self._cup = cup
+    def set_payload(self, payload: Payload) -> None:
+        self.twin.set_payload(payload)
+        self._payload = payload

@@ -11,8 +11,8 @@ from app.schemas import TelemetryFrame
 
 #: Plotted signals: key -> (label, unit).
 SIGNALS: dict[str, tuple[str, str]] = {
-    "slosh_deg": ("slosh angle", "deg"),
-    "spill_margin": ("spill margin", "1"),
+    "slosh_deg": ("largest slosh angle", "deg"),
+    "spill_margin": ("smallest spill margin", "1"),
     "tray_speed": ("tray speed", "m/s"),
     "solve_ms": ("solve time", "ms"),
 }
@@ -27,10 +27,12 @@ class History:
         self.values: dict[str, deque[float]] = {k: deque(maxlen=length) for k in SIGNALS}
 
     def add(self, frame: TelemetryFrame) -> None:
-        water = frame.water
+        waters = [o.water for o in frame.objects if o.water is not None]
+        if not waters and frame.water is not None:
+            waters = [frame.water]
         sample = {
-            "slosh_deg": water.slosh_deg if water else float("nan"),
-            "spill_margin": water.spill_margin if water else float("nan"),
+            "slosh_deg": max((w.slosh_deg for w in waters), default=float("nan")),
+            "spill_margin": min((w.spill_margin for w in waters), default=float("nan")),
             "tray_speed": frame.tray.speed_mps,
             "solve_ms": frame.controller.solve_ms,
         }

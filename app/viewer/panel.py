@@ -1,6 +1,6 @@
-"""One browser tab's control panel in the viser view: goal inputs, cup fill, e-stop, reset, live
-plots. Each client gets its own panel (its own inputs and, when the service has a token, its own
-unlock), built when it connects.
+"""One browser tab's control panel in the viser view: goal inputs, the fill of each liquid, e-stop,
+reset, live plots. Each client gets its own panel (its own inputs and, when the service has a
+token, its own unlock), built when it connects.
 
 Actions go through the runtime's public methods, so they are validated exactly like REST calls;
 a rejected action shows a notification with the reason and changes nothing.
@@ -15,12 +15,13 @@ from typing import TYPE_CHECKING
 
 import viser
 import viser.uplot
+from pydantic import ValidationError
 
 from app.api.deps import token_matches
-from app.errors import ServiceError, UnauthorizedError
+from app.errors import InvalidInputError, ServiceError, UnauthorizedError
 from app.schemas import GoalRequest, TelemetryFrame
 from app.viewer.history import SIGNALS, History
-from controller.cup import CupConfig
+from controller.payload import Payload
 
 if TYPE_CHECKING:
     from app.viewer.server import Viewer
@@ -62,11 +63,18 @@ class ClientPanel:
             self.click_to_goal = gui.add_checkbox("Click floor sets goal", True)
             send = gui.add_button("Send gizmo goal", icon=viser.Icon.TARGET,
                                   hint="drag the gizmo, then send its position and yaw")
-        with gui.add_folder("Cup"):
-            cup = runtime.cup
-            self.fill = gui.add_slider("Fill (m)", min=0.0, max=round(cup.height - 0.005, 3),
-                                       step=0.005, initial_value=cup.fill_height)
-            apply_cup = gui.add_button("Apply fill")
+        with gui.add_folder("Water"):
+            liquids = [o for o in viewer.payload.objects if o.fill_height is not None]
+            names = [o.name for o in liquids] or ["(no container)"]
+            self.container = gui.add_dropdown("Container", names, initial_value=names[0],
+                                              disabled=not liquids)
+            top = max((o.height_m for o in liquids), default=0.1)
+            first = liquids[0] if liquids else None
+            self.fill = gui.add_slider(
+                "Fill (m)", min=0.0, max=round(top - 0.005, 3), step=0.005,
+                initial_value=float(first.fill_height) if first else 0.0, disabled=not liquids)
+            apply_cup = gui.add_button("Apply fill", disabled=not liquids)
+            self.container.on_update(lambda _: self._show_fill())
         with gui.add_folder("Robot"):
             estop = gui.add_button("E-STOP", color="red", icon=viser.Icon.HAND_STOP)
             release = gui.add_button("Release e-stop")
@@ -81,7 +89,7 @@ class ClientPanel:
                 for key, (label, unit) in SIGNALS.items()
             }
         send.on_click(lambda _: self._act("goal", self._send_gizmo_goal))
-        apply_cup.on_click(lambda _: self._act("cup", self._apply_fill))
+        apply_cup.on_click(lambda _: self._act("fill", self._apply_fill))
         estop.on_click(lambda _: self._act("e-stop", runtime.estop, locked=False))
         release.on_click(lambda _: self._act("release", runtime.release_estop))
         reset.on_click(lambda _: self._act("reset", runtime.reset))
@@ -123,22 +131,51 @@ class ClientPanel:
                           queue=bool(self.queue.value))
         self.viewer.runtime.submit_goal(req)
 
+    def _show_fill(self) -> None:
+        """Show the selected container's fill on the slider."""
+        payload = self.viewer.payload
+        try:
+            obj = payload.objects[payload.index(self.container.value)]
+        except KeyError:
+            return
+        self.fill.value = float(obj.fill_height or 0.0)
+
     def _apply_fill(self) -> None:
-        cup = self.viewer.runtime.cup
-        new = CupConfig.model_validate({**cup.model_dump(), "fill_height": float(self.fill.value)})
-        self.viewer.runtime.set_cup(new)
+        """The selected container with the slider's fill, the rest of the payload unchanged
+        (validated as the REST API does: water above the rim is refused)."""
+        payload = self.viewer.payload
+        name = self.container.value
+        try:
+            i = payload.index(name)
+        except KeyError:
+            raise InvalidInputError(f"no object named {name!r} on the tray now") from None
+        objs = [o.model_dump() for o in payload.objects]
+        objs[i]["fill_height"] = float(self.fill.value)
+        try:
+            new = Payload.model_validate({"objects": objs})
+        except ValidationError as exc:
+            msg = str(exc.errors(include_url=False)[0]["msg"]).removeprefix("Value error, ")
+            raise InvalidInputError(f"{name}: {msg}") from None
+        self.viewer.runtime.set_payload(new)
 
     # ----------------------------------------------------------------- updates
     def update_status(self, frame: TelemetryFrame) -> None:
         parts = []
         if frame.estop:
             parts.append("**E-STOP engaged**")
-        if frame.water is not None and frame.water.spilled:
+        if not frame.objects and frame.water is not None and frame.water.spilled:
             parts.append("**WATER SPILLED**")
-        if frame.cup is not None and frame.cup.fell:
-            parts.append("**CUP FELL**")
+        spilled = [o.name for o in frame.objects if o.water is not None and o.water.spilled]
+        if spilled:
+            parts.append("**SPILLED: " + ", ".join(spilled) + "**")
+        fell = [o.name for o in frame.objects if o.fell]
+        if fell or (not frame.objects and frame.cup is not None and frame.cup.fell):
+            parts.append("**FELL: " + (", ".join(fell) or "cup") + "**")
         goal = f"goal {frame.goal.id}: {frame.goal.status}" if frame.goal else "no goal"
-        margin = f"{frame.water.spill_margin:.2f}" if frame.water else "n/a"
+        margins = [o.water.spill_margin for o in frame.objects if o.water is not None]
+        if not margins and frame.water is not None:
+            margins = [frame.water.spill_margin]
+        margin = f"{min(margins):.2f}" if margins else "n/a"
         parts.append(f"{goal} · t {frame.t:.1f} s · margin {margin} · "
                      f"{frame.controller.name or 'idle'} {frame.controller.solve_ms:.1f} ms")
         text = "  \n".join(parts)

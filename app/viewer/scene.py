@@ -1,9 +1,13 @@
-"""The shared 3D scene: robot from the URDF, cup, water surface, goal marker, predicted tray path.
+"""The shared 3D scene: robot from the URDF, every object of the payload, every water surface,
+goal marker, predicted tray path.
 
 Everything is placed from telemetry frames in the world frame (z up). The robot is the shipped
 URDF through ``viser.extras.ViserUrdf`` (yourdfpy), under a node that carries the base pose; its
-joints are set by name. The water surface is a thin disc at the calm fill height, tilted to the
-water's surface normal and coloured by the spill margin.
+joints are set by name. Each object is a node at its base centre (cylinder or box, a container
+drawn translucent with its water inside), placed from the frame's ``objects`` (or, for an object
+the frame lacks, where the payload puts it on the tray: stacked ones on their support). Each
+liquid's surface is a thin disc at the calm fill height, tilted to its own surface normal and
+coloured by its own spill margin.
 """
 
 from __future__ import annotations
@@ -18,11 +22,72 @@ from viser.extras import ViserUrdf
 from app.schemas import TelemetryFrame
 from app.viewer.geometry import margin_color, quat_rotate, quat_z_to, yaw_quat
 from controller import kinova_j2n6s300 as kin
-from controller.cup import CupConfig
 from controller.kinematics import RobotModel
+from controller.payload import Payload, PayloadObject
 
 PATH_COLOR = (255, 120, 0)
 GOAL_COLOR = (20, 200, 90)
+CONTAINER_COLOR = (200, 205, 215)
+#: Colours of the solid objects, in payload order.
+SOLID_COLORS = ((60, 140, 90), (170, 110, 60), (120, 120, 200), (200, 160, 60), (150, 80, 150))
+
+
+class ObjectNodes:
+    """The scene nodes of one object: its frame (at the base centre) with its body, and for a
+    liquid the water surface (a node of its own, tilted in the world).
+
+    Args:
+        scene: the viser scene.
+        obj: the object.
+        index: its index in the payload (picks a colour).
+    """
+
+    def __init__(self, scene: viser.SceneApi, obj: PayloadObject, index: int) -> None:
+        self.obj = obj
+        root = f"/objects/{obj.name}"
+        self.frame = scene.add_frame(root, show_axes=False)
+        self.handles: list = []
+        h = obj.height_m
+        if obj.shape == "box":
+            self.handles.append(scene.add_box(
+                f"{root}/body", color=SOLID_COLORS[index % len(SOLID_COLORS)],
+                dimensions=tuple(float(v) for v in obj.size), position=(0.0, 0.0, h / 2)))
+        elif obj.fill_height is not None:  # an open container, maybe empty
+            self.handles.append(scene.add_cylinder(
+                f"{root}/body", radius=obj.radius * 1.06, height=h, color=CONTAINER_COLOR,
+                opacity=0.25, side="double", position=(0.0, 0.0, h / 2)))
+        else:
+            self.handles.append(scene.add_cylinder(
+                f"{root}/body", radius=obj.radius, height=h,
+                color=SOLID_COLORS[index % len(SOLID_COLORS)], opacity=0.85,
+                position=(0.0, 0.0, h / 2)))
+        self.surface = None
+        if obj.liquid:
+            fill = float(obj.fill_height)
+            self.handles.append(scene.add_cylinder(
+                f"{root}/water", radius=obj.radius, height=fill, color=(150, 190, 255),
+                opacity=0.3, position=(0.0, 0.0, fill / 2)))
+            self.surface = scene.add_cylinder(f"/water_surface/{obj.name}",
+                                              radius=obj.radius * 1.02, height=0.003,
+                                              color=margin_color(1.0), side="double")
+
+    def place(self, position: np.ndarray, wxyz: list[float] | tuple[float, ...],
+              normal: list[float] | None, margin: float | None) -> None:
+        """Base centre (world, m), orientation, and the water's surface normal (world) and
+        spill margin (None: calm, drawn along the object's axis)."""
+        self.frame.position = tuple(float(v) for v in position)
+        self.frame.wxyz = tuple(float(v) for v in wxyz)
+        if self.surface is not None:
+            up = quat_rotate(wxyz, np.array([0.0, 0.0, float(self.obj.fill_height)]))
+            self.surface.position = tuple(float(v) for v in np.asarray(position) + up)
+            self.surface.wxyz = quat_z_to(np.asarray(normal)) if normal is not None \
+                else tuple(float(v) for v in wxyz)
+            self.surface.color = margin_color(1.0 if margin is None else margin)
+
+    def remove(self) -> None:
+        for h in [*self.handles, self.surface, self.frame]:
+            if h is not None:
+                h.remove()
 
 
 class RobotScene:
@@ -31,10 +96,10 @@ class RobotScene:
     Args:
         server: the viser server.
         robot: the robot whose URDF is drawn.
-        cup: the cup on the tray.
+        payload: the objects on the tray.
     """
 
-    def __init__(self, server: viser.ViserServer, robot: RobotModel, cup: CupConfig) -> None:
+    def __init__(self, server: viser.ViserServer, robot: RobotModel, payload: Payload) -> None:
         self.server = server
         scene = server.scene
         scene.set_up_direction("+z")
@@ -52,21 +117,17 @@ class RobotScene:
         self._path = scene.add_line_segments(
             "/predicted_tray_path", points=np.zeros((1, 2, 3), np.float32), colors=PATH_COLOR,
             thickness=3.0, thickness_units="screen", visible=False)
-        self.set_cup(cup)
+        self.objects: list[ObjectNodes] = []
+        self.set_payload(payload)
 
-    def set_cup(self, cup: CupConfig) -> None:
-        """(Re)build the cup and water nodes for ``cup``."""
-        self.cup = cup
-        scene = self.server.scene
-        self._cup = scene.add_frame("/cup", show_axes=False)
-        scene.add_cylinder("/cup/body", radius=cup.radius * 1.06, height=cup.height,
-                           color=(200, 205, 215), opacity=0.25, side="double",
-                           position=(0.0, 0.0, cup.height / 2))
-        scene.add_cylinder("/cup/water", radius=cup.radius, height=max(cup.fill_height, 1e-4),
-                           color=(150, 190, 255), opacity=0.3,
-                           position=(0.0, 0.0, cup.fill_height / 2))
-        self._water = scene.add_cylinder("/water_surface", radius=cup.radius * 1.02,
-                                         height=0.003, color=margin_color(1.0), side="double")
+    def set_payload(self, payload: Payload) -> None:
+        """(Re)build the object and water nodes for ``payload``."""
+        for nodes in self.objects:
+            nodes.remove()
+        self.payload = payload
+        self._places = payload.placements()
+        self.objects = [ObjectNodes(self.server.scene, o, i)
+                        for i, o in enumerate(payload.objects)]
 
     def update(self, frame: TelemetryFrame, goal_position: list[float] | None,
                goal_yaw: float) -> None:
@@ -76,19 +137,7 @@ class RobotScene:
         self._base.wxyz = yaw_quat(b.yaw)
         self._cfg[self._arm_index] = frame.arm.q
         self._urdf.update_cfg(self._cfg)
-        if frame.cup is not None:
-            p_cup, q_cup = np.asarray(frame.cup.position), frame.cup.quaternion
-        else:  # not observed: drawn standing at the tray's centre
-            p_cup, q_cup = np.asarray(frame.tray.position), frame.tray.quaternion
-        self._cup.position = tuple(p_cup)
-        self._cup.wxyz = tuple(q_cup)
-        p_surface = p_cup + quat_rotate(q_cup, np.array([0.0, 0.0, self.cup.fill_height]))
-        self._water.position = tuple(p_surface)
-        if frame.water is not None:
-            self._water.wxyz = quat_z_to(np.asarray(frame.water.surface_normal))
-            self._water.color = margin_color(frame.water.spill_margin)
-        else:
-            self._water.wxyz = tuple(q_cup)
+        self._place_objects(frame)
         if goal_position is not None:
             self._goal.position = tuple(goal_position)
             self._goal.wxyz = yaw_quat(goal_yaw)
@@ -99,3 +148,17 @@ class RobotScene:
             self._path.visible = True
         else:
             self._path.visible = False
+
+    def _place_objects(self, frame: TelemetryFrame) -> None:
+        """Each object where the frame says, else at its place on the tray."""
+        seen = {o.name: o for o in frame.objects}
+        p_tray, q_tray = np.asarray(frame.tray.position, float), frame.tray.quaternion
+        for i, nodes in enumerate(self.objects):
+            of = seen.get(nodes.obj.name)
+            if of is not None:
+                w = of.water
+                nodes.place(np.asarray(of.position, float), of.quat_wxyz,
+                            w.normal if w is not None else None,
+                            w.spill_margin if w is not None else None)
+            else:
+                nodes.place(p_tray + quat_rotate(q_tray, self._places[i]), q_tray, None, None)

@@ -27,6 +27,7 @@ from app.viewer.panel import ClientPanel
 from app.viewer.scene import RobotScene
 from controller import kinova_j2n6s300 as kin
 from controller.kinematics import TRAY_FRAME
+from controller.payload import Payload
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +55,7 @@ class Viewer:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._updates: deque[float] = deque(maxlen=1000)
-        self._cup = runtime.cup
+        self.payload: Payload = runtime.payload
         p, _ = runtime.robot.frame_pose((0.0, 0.0, 0.0), kin.HOME_Q, TRAY_FRAME)
         self.home_tray_z = round(float(p[2]), 3)
 
@@ -68,7 +69,8 @@ class Viewer:
         self.server = viser.ViserServer(host=s.host, port=s.viser_port, label="sloshless",
                                         verbose=False)
         self.server.gui.configure_theme(control_width="medium", dark_mode=False)
-        self.scene = RobotScene(self.server, self.runtime.robot, self.runtime.cup)
+        self.payload = self.runtime.payload
+        self.scene = RobotScene(self.server, self.runtime.robot, self.payload)
         p, _ = self.runtime.robot.frame_pose((0.0, 0.0, 0.0), kin.HOME_Q, TRAY_FRAME)
         self.gizmo = self.server.scene.add_transform_controls(
             "/goal_gizmo", scale=0.25, position=tuple(p + np.array([1.0, 0.0, 0.0])),
@@ -141,9 +143,10 @@ class Viewer:
     def _update(self, frame: TelemetryFrame, k: int, plot_every: int, status_every: int) -> None:
         assert self.server is not None and self.scene is not None
         self.history.add(frame)
-        if self.runtime.cup is not self._cup:
-            self._cup = self.runtime.cup
-            self.scene.set_cup(self._cup)
+        if self.runtime.payload is not self.payload:
+            self.payload = self.runtime.payload
+            with self.server.atomic():
+                self.scene.set_payload(self.payload)
         goal_p, goal_yaw = None, 0.0
         if frame.goal is not None and frame.goal.status in ("pending", "active"):
             try:

@@ -16,6 +16,7 @@ from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.payload import Payload
 
 
 class FakeBridge(RobotBridge):
@@ -31,7 +32,7 @@ class FakeBridge(RobotBridge):
         self.closed = False
         self.sent: list[Command] = []
         self.stops = 0
-        self.cups: list[CupConfig] = []
+        self.payloads: list[Payload] = []
         self.ok = True
         self._reset_state()
 
@@ -77,8 +78,13 @@ class FakeBridge(RobotBridge):
         self._reset_state()
         return self.read().state
 
-    def set_cup(self, cup: CupConfig) -> None:
-        self.cups.append(cup)
+    def set_payload(self, payload: Payload) -> None:
+        self.payloads.append(payload)
+
+    @property
+    def cups(self) -> list[CupConfig]:
+        """The first object of each payload set, as a cup."""
+        return [p.first_cup() for p in self.payloads]
 
 
 class ResolvedRateController:
@@ -89,7 +95,7 @@ class ResolvedRateController:
     gain = 2.0
     max_speed = 0.5
 
-    def __init__(self, robot: RobotModel, cup: CupConfig, config=None) -> None:
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig, config=None) -> None:
         self.robot = robot
         self.goal: Goal | None = None
         self._info = ControllerInfo()

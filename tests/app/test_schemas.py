@@ -9,6 +9,7 @@ from pydantic import BaseModel, ValidationError
 
 from app import schemas as s
 from controller.cup import CupConfig
+from controller.payload import Payload
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
 
@@ -23,6 +24,16 @@ def _frame() -> s.TelemetryFrame:
                        tilt_deg=0.2, fell=False),
         water=s.WaterFrame(slosh_deg=2.0, wall_rise_m=0.001, spill_margin=0.97, spilled=False,
                            surface_normal=[0.0, 0.03, 0.9995]),
+        objects=[s.ObjectFrame(name="left", shape="cylinder", position=[0.4, 0.06, 0.8],
+                               quat_wxyz=[1.0, 0.0, 0.0, 0.0], slip_m=0.001, tilt_deg=0.2,
+                               fell=False,
+                               water=s.ObjectWaterFrame(slosh_deg=2.0, spill_margin=0.97,
+                                                        wall_rise_m=0.001,
+                                                        normal=[0.0, 0.03, 0.9995],
+                                                        rise_azimuth_deg=-90.0, spilled=False)),
+                 s.ObjectFrame(name="bottle", shape="cylinder", observed=False,
+                               position=[0.4, -0.06, 0.8], quat_wxyz=[1.0, 0.0, 0.0, 0.0],
+                               slip_m=None, tilt_deg=None, fell=None)],
         controller=s.ControllerFrame(name="nmpc", status="ok", solve_ms=3.2),
         goal=s.GoalRef(id="g1", status="active"), estop=False,
         bridge=s.BridgeHealth(name="sim", connected=True, ok=True),
@@ -55,6 +66,9 @@ EXAMPLES: dict[type[BaseModel], BaseModel] = {
         default_controller="nmpc",
         controllers=[s.ControllerAvailability(name="rl", available=False, reason="no torch")],
         auth=True),
+    s.PayloadRequest: s.PayloadRequest.model_validate(s.WAITER_PAYLOAD),
+    s.PayloadResponse: s.PayloadResponse.of(Payload.model_validate(s.WAITER_PAYLOAD),
+                                            ["bridge", "controllers"]),
     s.TelemetryFrame: _frame(),
 }
 
@@ -113,3 +127,31 @@ def test_cup_request_rejects_nan_and_unknown_fields() -> None:
         s.CupRequest.model_validate({"colour": "red"})
     with pytest.raises(ValidationError):
         s.CupRequest.model_validate({"height": 0.1, "fill_height": 0.1})
+
+
+def test_payload_request_is_strict_and_names_the_object() -> None:
+    bad = [dict(o) for o in s.WAITER_PAYLOAD]
+    bad[2]["mass"] = "0.15"
+    with pytest.raises(ValidationError):
+        s.PayloadRequest.model_validate(bad)
+    bad[2]["mass"] = True
+    with pytest.raises(ValidationError):
+        s.PayloadRequest.model_validate(bad)
+    bad = [dict(o) for o in s.WAITER_PAYLOAD]
+    bad[3]["on"] = "plate"
+    with pytest.raises(s.PayloadError) as info:
+        s.PayloadRequest.model_validate({"objects": bad}).to_payload()
+    assert s.payload_error_field(str(info.value), bad) == (
+        "objects.3.on", "object 'espresso': no object named 'plate'")
+    assert s.object_error_field(["objects", 0], "fill_height: above the rim", bad) == (
+        "objects.0.fill_height", "object 'left': above the rim")
+    assert s.object_error_field(["objects", 1, "mass"], "must be > 0", bad) == (
+        "objects.1.mass", "object 'bottle': must be > 0")
+
+
+def test_payload_response_places_the_stack_on_its_support() -> None:
+    r = s.PayloadResponse.of(Payload.model_validate(s.WAITER_PAYLOAD))
+    by = {p.name: p for p in r.placements}
+    assert by["espresso"].support == "saucer" and by["espresso"].liquid
+    assert by["espresso"].base_tray == pytest.approx([0.065, 0.0, 0.012])
+    assert by["bottle"].freeboard_m is None and by["left"].freeboard_m == pytest.approx(0.03)
