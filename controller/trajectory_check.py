@@ -1,5 +1,5 @@
 """Replay a time-stamped base + arm joint trajectory and judge it: does the water spill, does the
-cup slide, tip or lift, does the robot leave its limits?
+payload slide, tip or lift, does the robot leave its limits? Per object too.
 
 The seed checks each MoveIt plan this way and re-plans when it spills. Steps:
 
@@ -12,13 +12,18 @@ The seed checks each MoveIt plan this way and re-plans when it spills. Steps:
 3. Tray motion through the robot model (pinocchio: ``forwardKinematics`` with q, v, a, then the
    tray frame's velocity and classical acceleration), the base entering through its planar root
    joint.
-4. The cup stands at the tray frame origin, its axis along the tray normal (cup frame = tray
-   frame). The water (:class:`controller.slosh.SloshSimulator`) is driven by the tray's specific
-   force, angular velocity and acceleration, and then, for ``options.settle_s``, by the robot
-   standing still at the last point (the slosh keeps going after a hard stop).
-5. Contact margins (:func:`controller.nonprehensile.contact_margins`) at the cup's centre of
-   mass, with the slosh bob's shift of that centre; joint position and rate limits of the
-   j2n6s300, Jackal speed limits and its nonholonomic constraint (no sideways motion).
+4. Every liquid's container stands at its place on the tray (``Payload.liquids``), its axis along
+   the tray normal. Its water (:class:`controller.water_drive.WaterDrive`) is driven by its own
+   container's specific force (the tray's acceleration plus ``alpha x r + omega x (omega x r)``
+   at the container's offset ``r``), angular velocity and acceleration, and then, for
+   ``options.settle_s``, by the robot standing still at the last point (the slosh keeps going
+   after a hard stop).
+5. Contact margins (:func:`controller.nonprehensile.support_margins`) of every contact
+   (``Payload.contacts``: each object with all stacked on it, on its support) at the assembly's
+   centre of mass, with the horizontal shift of that centre by its liquids' slosh bobs (their
+   vertical shift, second order in the slosh angle, is left out); joint position and rate
+   limits of the j2n6s300, Jackal speed limits and its nonholonomic constraint (no sideways
+   motion).
 
 The file format is in :mod:`controller.trajectory_schema`.
 """
@@ -37,12 +42,14 @@ from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
 from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel, default_model
-from controller.nonprehensile import contact_margins
+from controller.nonprehensile import support_margins
+from controller.payload import Payload
 from controller.slosh import SloshParams, bob_offset
 from controller.trajectory_schema import (
     CheckOptions,
     CheckResult,
     JointTrajectory,
+    ObjectVerdict,
     TrajectoryCheckRequest,
     Violation,
 )
@@ -180,14 +187,16 @@ def tray_motion(robot: RobotModel, base: np.ndarray, dbase: np.ndarray, ddbase: 
 
 # ------------------------------------------------------------------------------ verdict
 def _violation(kind: str, mask: np.ndarray, t: np.ndarray, dt: float, values: np.ndarray,
-               worst: str, limit: float, unit: str, detail: str = "") -> Violation | None:
+               worst: str, limit: float, unit: str, detail: str = "",
+               obj: str | None = None) -> Violation | None:
     """One :class:`Violation` from a per-sample mask, or None when the mask is all false."""
     if not np.any(mask):
         return None
     starts = np.count_nonzero(mask[1:] & ~mask[:-1]) + int(mask[0])
     picked = values[mask]
     value = float(picked.min() if worst == "min" else picked.max())
-    return Violation(kind=kind, detail=detail, first_time_s=round(float(t[np.argmax(mask)]), 6),
+    return Violation(kind=kind, detail=detail, object=obj,
+                     first_time_s=round(float(t[np.argmax(mask)]), 6),
                      count=int(starts), duration_s=round(float(np.count_nonzero(mask) * dt), 6),
                      worst=value, limit=float(limit), unit=unit)
 
@@ -228,29 +237,38 @@ def check_trajectory(
     robot: RobotModel | None = None,
     cup: CupConfig | None = None,
     options: CheckOptions | None = None,
+    payload: Payload | CupConfig | list | None = None,
 ) -> CheckResult:
-    """Replay ``traj`` through the kinematics, the water and the cup's contact conditions.
+    """Replay ``traj`` through the kinematics, the water of every liquid and every contact.
 
     Args:
         traj: a validated file (:class:`TrajectoryCheckRequest`) or a bare trajectory.
         robot: the robot model; default :func:`controller.kinematics.default_model`.
-        cup: the cup; default the file's ``cup``, else :class:`CupConfig` defaults.
+        cup: one cup at the tray origin (the old argument; ``payload`` wins).
         options: replay options; default the file's ``options``.
+        payload: the objects on the tray (a :class:`Payload`, a list of objects or a
+            :class:`CupConfig`); default the file's ``payload``, else its ``cup``, else
+            :class:`CupConfig` defaults. Each object's ``friction`` is its contact's coefficient.
 
     Returns:
-        The verdict (:class:`CheckResult`). Times are ``time_from_start`` seconds.
+        The verdict (:class:`CheckResult`), per object in ``objects``. Times are
+        ``time_from_start`` seconds.
 
     Raises:
-        ValueError: the cup holds no water, or the tray's acceleration exceeds
-            :data:`MAX_TRAY_ACC_MPS2` (times or units wrong).
+        ValueError: a payload that is invalid or off the robot's tray, or a tray acceleration
+            beyond :data:`MAX_TRAY_ACC_MPS2` (times or units wrong).
     """
     if isinstance(traj, JointTrajectory):
         traj = TrajectoryCheckRequest(joint_trajectory=traj)
     robot = robot or default_model()
-    cup = cup or traj.cup or CupConfig()
+    pl = _payload(payload if payload is not None else
+                  cup if cup is not None else traj.payload or traj.cup or CupConfig())
+    size = robot.config.tray.size
+    pl.check((size[0], size[1]))
+    liquids = pl.liquids()
     opts = options or traj.options
     jt = traj.joint_trajectory
-    params = SloshParams.from_cup(cup)
+    params = [SloshParams.from_cup(lq.cup) for lq in liquids]
 
     # 1-2. Interpolate and sample; then hold the last point for the settling time.
     t0, t1 = jt.points[0].t, jt.points[-1].t
@@ -284,42 +302,62 @@ def check_trajectory(
         return np.concatenate([mot[key], np.zeros((n_settle, 3))])
 
     a_w, w_w, al_w, v_w = extend("a"), extend("w"), extend("alpha"), extend("v")
-    Rt = np.transpose(R, (0, 2, 1))
-    f_cup, w_cup, al_cup = container_drive(R, a_w, w_w, al_w)
+    w_cup = np.einsum("sji,sj->si", R, w_w)  # tray axes (= every container's axes)
+    al_cup = np.einsum("sji,sj->si", R, al_w)
 
-    # 4. Water: one RK4 step per sample interval, inputs averaged over its ends.
-    drive = WaterDrive(params)
-    sim = drive.sim
+    # 4. Water of each liquid, driven by its own container's motion: one RK4 step per sample
+    # interval, inputs averaged over its ends.
     S = t_all.size
-    xs = np.zeros((S, 4))
-    margin, angle = np.zeros(S), np.zeros(S)
-    margin[0], angle[0] = sim.spill_margin, sim.angle_deg
-    for k in range(S - 1):
-        drive.step(step[k], 0.5 * (f_cup[k] + f_cup[k + 1]), 0.5 * (w_cup[k] + w_cup[k + 1]),
-                   0.5 * (al_cup[k] + al_cup[k + 1]), t_all[k + 1])
-        xs[k + 1], margin[k + 1], angle[k + 1] = sim.x, sim.spill_margin, sim.angle_deg
-    margin = np.maximum(margin, SPILL_MARGIN_FLOOR)
+    margins, angles, bob_shift, spilled = [], [], [], []
+    for lq, par in zip(liquids, params, strict=True):
+        f_cup, _, _ = container_drive(R, a_w, w_w, al_w, lq.base)
+        drive = WaterDrive(par)
+        sim = drive.sim
+        xs = np.zeros((S, 4))
+        margin, angle = np.zeros(S), np.zeros(S)
+        margin[0], angle[0] = sim.spill_margin, sim.angle_deg
+        for k in range(S - 1):
+            drive.step(step[k], 0.5 * (f_cup[k] + f_cup[k + 1]),
+                       0.5 * (w_cup[k] + w_cup[k + 1]), 0.5 * (al_cup[k] + al_cup[k + 1]),
+                       t_all[k + 1])
+            xs[k + 1], margin[k + 1], angle[k + 1] = sim.x, sim.spill_margin, sim.angle_deg
+        margins.append(np.maximum(margin, SPILL_MARGIN_FLOOR))
+        angles.append(angle)
+        bob_shift.append(par.slosh_mass * bob_offset(xs.T, par))  # kg m, (3, S), tray axes
+        spilled.append(bool(sim.spilled))
 
-    # 5. Contact at the cup's centre of mass (bob shift included).
-    share = params.slosh_mass / cup.total_mass
-    shift = share * bob_offset(xs.T, params)  # (3, S), tray frame
-    h_com = cup.com_height + shift[2]
-    r_w = R[:, :, 2] * h_com[:, None]  # centre of mass from the tray origin, world
-    a_com = a_w + np.cross(al_w, r_w) + np.cross(w_w, np.cross(w_w, r_w))
-    f_tray = np.einsum("sij,sj->si", Rt, a_com + G_UP)
-    cm = contact_margins(f_tray.T, cup, mu_margin=opts.mu_margin, alpha_tray=al_cup.T,
-                         omega_tray=w_cup.T, com_offset=shift[:2], com_height=h_com)
+    # 5. Every contact at its assembly's centre of mass (its liquids' bob shift included).
+    contacts = pl.contacts()
+    cms = []
+    for ct in contacts:
+        shift = sum((bob_shift[i] for i in ct.liquids), np.zeros((3, S))) / ct.mass
+        com = ct.com[:, None] + shift  # (3, S), tray frame
+        r_w = np.einsum("sij,js->si", R, com)
+        a_com = a_w + np.cross(al_w, r_w) + np.cross(w_w, np.cross(w_w, r_w))
+        f_com = np.einsum("sji,sj->si", R, a_com + G_UP)
+        normal, slip, tips = support_margins(f_com.T, ct, mu_margin=opts.mu_margin,
+                                             alpha_tray=al_cup.T, omega_tray=w_cup.T,
+                                             com_offset=shift[:2])
+        tip = np.minimum.reduce([np.broadcast_to(t_, (S,)) for t_ in tips])
+        cms.append((np.broadcast_to(normal, (S,)), np.broadcast_to(slip, (S,)), tip))
 
-    violations = [
-        _violation("spill", margin <= 0.0, t_all, dt, margin, "min", 0.0, "1",
-                   "the free surface reached the rim"),
-        _violation("slip", cm.slip < 0.0, t_all, dt, cm.slip, "min", 0.0, "m/s^2",
-                   "the cup slides on the tray"),
-        _violation("tip", cm.tip < 0.0, t_all, dt, cm.tip, "min", 0.0, "m^2/s^2",
-                   "the cup tips over its base rim"),
-        _violation("lift", cm.normal <= 0.0, t_all, dt, cm.normal, "min", 0.0, "m/s^2",
-                   "the cup leaves the tray"),
-    ]
+    single = len(pl.objects) == 1
+    violations: list[Violation | None] = []
+    for lq, margin in zip(liquids, margins, strict=True):
+        violations.append(_violation("spill", margin <= 0.0, t_all, dt, margin, "min", 0.0, "1",
+                                     _named(lq.name, "the free surface reached the rim", single),
+                                     lq.name))
+    for ct, (normal, slip, tip) in zip(contacts, cms, strict=True):
+        on = "the tray" if ct.support == "tray" else repr(ct.support)
+        what = "the cup" if single else "it"
+        violations += [
+            _violation("slip", slip < 0.0, t_all, dt, slip, "min", 0.0, "m/s^2",
+                       _named(ct.name, f"{what} slides on {on}", single), ct.name),
+            _violation("tip", tip < 0.0, t_all, dt, tip, "min", 0.0, "m^2/s^2",
+                       _named(ct.name, f"{what} tips over its base rim", single), ct.name),
+            _violation("lift", normal <= 0.0, t_all, dt, normal, "min", 0.0, "m/s^2",
+                       _named(ct.name, f"{what} leaves {on}", single), ct.name),
+        ]
     c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
     base_v = c * dbase[:, 0] + s * dbase[:, 1]
     base_lat = -s * dbase[:, 0] + c * dbase[:, 1]
@@ -327,20 +365,51 @@ def check_trajectory(
     found = sorted((v for v in violations if v is not None), key=lambda v: v.first_time_s)
 
     tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
+    liquid_of = {lq.object_index: i for i, lq in enumerate(liquids)}
+    objects = []
+    for j, (o, (normal, slip, tip)) in enumerate(zip(pl.objects, cms, strict=True)):
+        li = liquid_of.get(j)
+        own = [v for v in found if v is not None and v.object == o.name]
+        objects.append(ObjectVerdict(
+            name=o.name, liquid=li is not None, ok=not own,
+            water_spilled=spilled[li] if li is not None else False,
+            min_spill_margin=float(margins[li].min()) if li is not None else 1.0,
+            max_slosh_deg=float(angles[li].max()) if li is not None else 0.0,
+            min_slip_margin=float(slip.min()), min_tip_margin=float(tip.min()),
+            min_normal_mps2=float(normal.min()),
+            violations=sorted({v.kind for v in own})))
     return CheckResult(
         spills=bool(found),
-        water_spilled=bool(sim.spilled),
-        min_spill_margin=float(margin.min()),
-        max_slosh_deg=float(angle.max()),
+        water_spilled=any(spilled),
+        min_spill_margin=float(min((m.min() for m in margins), default=1.0)),
+        max_slosh_deg=float(max((a.max() for a in angles), default=0.0)),
         violations=found,
         duration_s=float(t1 - t0),
         checked_s=float(t_all[-1] - t0),
         samples=int(S),
-        min_slip_margin=float(cm.slip.min()),
-        min_tip_margin=float(cm.tip.min()),
-        min_normal_mps2=float(cm.normal.min()),
+        min_slip_margin=float(min(c[1].min() for c in cms)),
+        min_tip_margin=float(min(c[2].min() for c in cms)),
+        min_normal_mps2=float(min(c[0].min() for c in cms)),
         max_tray_speed_mps=float(np.linalg.norm(v_w, axis=1).max()),
         max_tray_acc_mps2=float(np.linalg.norm(a_w, axis=1).max()),
         max_tray_tilt_deg=float(tilt.max()),
-        cup=cup,
+        cup=pl.first_cup(),
+        objects=objects,
     )
+
+
+def _named(name: str, text: str, single: bool) -> str:
+    """A violation's detail: ``text``, prefixed by the object's name in a payload of several."""
+    return text if single else f"{name}: {text}"
+
+
+def _payload(payload: Payload | CupConfig | list) -> Payload:
+    """A :class:`Payload` from what the caller gave (one-line :class:`ValueError` if invalid)."""
+    if isinstance(payload, Payload):
+        return payload
+    try:
+        if isinstance(payload, CupConfig):
+            return Payload.from_cup(payload)
+        return Payload.model_validate(payload)
+    except ValidationError as exc:
+        raise ValueError(f"payload: {format_validation_error(exc)}") from None

@@ -1,7 +1,7 @@
 """The trajectory-check file and verdict: pydantic models (the CLI's file, the REST body).
 
 A file is a MoveIt ``trajectory_msgs/JointTrajectory`` as JSON, optionally wrapped the way
-``moveit_msgs/RobotTrajectory`` wraps it, plus an optional cup and check options::
+``moveit_msgs/RobotTrajectory`` wraps it, plus an optional payload (or one cup) and check options::
 
     {"joint_names": ["base_x", "base_y", "base_yaw", "j2n6s300_joint_1", ..., "j2n6s300_joint_6"],
      "points": [{"positions": [...], "time_from_start": 0.0},
@@ -11,6 +11,10 @@ A file is a MoveIt ``trajectory_msgs/JointTrajectory`` as JSON, optionally wrapp
      "options": {"sample_rate_hz": 500, "settle_s": 2.0}}
 
 or ``{"joint_trajectory": {"joint_names": ..., "points": ...}, "cup": ..., "options": ...}``.
+Instead of ``cup`` a ``payload`` lists the objects on the tray (:mod:`controller.payload`)::
+
+    "payload": [{"name": "left", "radius": 0.035, "height": 0.10, "mass": 0.05,
+                 "friction": 0.5, "position": [0.0, 0.07], "fill_height": 0.07}, ...]
 
 Joints are mapped by name. Required: the six arm joints ``j2n6s300_joint_1`` .. ``_6`` (Kinova's
 physical angles, rad, unwrapped). Optional base joints: ``base_x``, ``base_y`` (m) and
@@ -37,6 +41,7 @@ from pydantic import (
 
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
+from controller.payload import Payload
 
 BASE_JOINTS: tuple[str, str, str] = ("base_x", "base_y", "base_yaw")
 #: MoveIt planar joint variable suffixes, in the order of :data:`BASE_JOINTS`.
@@ -201,13 +206,23 @@ class CheckOptions(_Strict):
 
 
 class TrajectoryCheckRequest(_Strict):
-    """The whole file (or REST body): trajectory, optional cup, options."""
+    """The whole file (or REST body): trajectory, optional payload (or the old one cup),
+    options."""
 
     joint_trajectory: JointTrajectory
     multi_dof_joint_trajectory: dict[str, Any] | None = Field(
         None, description="accepted only when empty; give the base as joints")
-    cup: CupConfig | None = None
+    payload: Payload | None = Field(
+        None, description="the objects on the tray (a list; controller.payload.PayloadObject); "
+        "each friction is its contact's coefficient")
+    cup: CupConfig | None = Field(None, description="one cup at the tray origin (or payload)")
     options: CheckOptions = CheckOptions()
+
+    @model_validator(mode="after")
+    def _payload_or_cup(self) -> TrajectoryCheckRequest:
+        if self.payload is not None and self.cup is not None:
+            raise ValueError("give either payload or cup, not both")
+        return self
 
     @model_validator(mode="before")
     @classmethod
@@ -232,7 +247,9 @@ class Violation(_Strict):
 
     Attributes:
         kind: what was violated.
-        detail: the joint (limits) or a short explanation.
+        detail: the joint (limits) or a short explanation (prefixed ``name:`` for an object of
+            a payload of several).
+        object: the payload object (spill, slip, tip, lift), else None.
         first_time_s: first violating instant, s from the first point's ``time_from_start``
             origin (``time_from_start`` itself).
         count: number of separate violating intervals.
@@ -244,12 +261,41 @@ class Violation(_Strict):
 
     kind: ViolationKind
     detail: str = ""
+    object: str | None = None
     first_time_s: float
     count: int
     duration_s: float
     worst: float
     limit: float
     unit: str
+
+
+class ObjectVerdict(_Strict):
+    """The verdict for one payload object (its water and its contact with its support).
+
+    Attributes:
+        name: the object's name.
+        liquid: it holds water.
+        ok: none of its conditions was violated.
+        water_spilled: its water reached the rim.
+        min_spill_margin: smallest ``1 - rise / freeboard`` (1 without water).
+        max_slosh_deg: largest slosh angle, deg (0 without water).
+        min_slip_margin: smallest no-slip margin of its contact, m/s^2.
+        min_tip_margin: smallest no-tip margin, m^2/s^2.
+        min_normal_mps2: smallest normal specific force on its support, m/s^2.
+        violations: the kinds violated (spill, slip, tip, lift).
+    """
+
+    name: str
+    liquid: bool
+    ok: bool
+    water_spilled: bool
+    min_spill_margin: float
+    max_slosh_deg: float
+    min_slip_margin: float
+    min_tip_margin: float
+    min_normal_mps2: float
+    violations: list[ViolationKind]
 
 
 class CheckResult(_Strict):
@@ -270,7 +316,10 @@ class CheckResult(_Strict):
         max_tray_speed_mps: largest tray speed, m/s.
         max_tray_acc_mps2: largest tray acceleration (gravity excluded), m/s^2.
         max_tray_tilt_deg: largest tilt of the tray normal from the vertical, deg.
-        cup: the cup the check used.
+        cup: the first object as a cup (the payload's ``first_cup``).
+        objects: the verdict of each payload object, in payload order.
+
+    The water and contact fields are over the whole payload (any spill, smallest margins).
     """
 
     spills: bool
@@ -288,3 +337,4 @@ class CheckResult(_Strict):
     max_tray_acc_mps2: float
     max_tray_tilt_deg: float
     cup: CupConfig
+    objects: list[ObjectVerdict] = Field(default_factory=list)
