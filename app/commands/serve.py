@@ -134,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
                       + f"{settings.control_hz:g} Hz control loop", flush=True)
                 for line in urls(settings, port, viewer.port if viewer else None):
                     print("  " + line, flush=True)
+                print("  payload        " + ", ".join(runtime.payload.names), flush=True)
 
         def handle_exit(self, sig: int, frame: FrameType | None) -> None:
             rt = getattr(app.state, "runtime", None)

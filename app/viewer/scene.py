@@ -59,8 +59,7 @@ class ObjectNodes:
         else:
             self.handles.append(scene.add_cylinder(
                 f"{root}/body", radius=obj.radius, height=h,
-                color=SOLID_COLORS[index % len(SOLID_COLORS)], opacity=0.85,
-                position=(0.0, 0.0, h / 2)))
+                color=SOLID_COLORS[index % len(SOLID_COLORS)], position=(0.0, 0.0, h / 2)))
         self.surface = None
         if obj.liquid:
             fill = float(obj.fill_height)
