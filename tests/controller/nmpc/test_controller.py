@@ -155,3 +155,44 @@ def test_bad_config_names_the_field(robot, cup):
         NmpcController(robot, cup, {"dt_s": -1.0})
     with pytest.raises(ValueError, match="horizon_s"):
         NmpcController(robot, cup, {"horizon_s": 2.05})
+
+
+def test_waiter_payload_plans_within_every_contact_and_liquid(ctrl, robot, model, home_q):
+    """Four objects (two with water, a stack) in the same process as the one-cup controller
+    (each payload its own compiled library): the plan mid-acceleration keeps every contact's
+    margins (the espresso on the saucer too) and both liquids' water."""
+    from controller.payload import Payload
+
+    from .test_payload_layout import WAITER
+
+    waiter = Payload.model_validate(WAITER)
+    c = NmpcController(robot, waiter, NO_BUDGET)
+    assert c.solver.nx == 33 and c.solver.ng == 21
+    lq = waiter.liquids()[0].cup
+    plant = KinematicPlant(robot, lq, model, [0, 0, 0], home_q)  # integrates the commands
+    c.set_goal(_goal_ahead(robot, home_q, 1.2, 0.2), plant.state())
+    infos = run(c, plant, 1.0)
+    assert all(i.status == "ok" for i in infos)
+    assert abs(plant.nu[0]) > 0.1  # under way
+    X, U = c.solver.layout.split(c._w)
+    assert U[:, 8:].max() < 1e-3
+    mu_margin = 0.5 * c.config.margins.friction_margin
+    params = [slosh.SloshParams.from_cup(q.cup) for q in waiter.liquids()]
+    for k in range(1, c.N):
+        x = X[k]
+        _, _, f, w, al = (np.asarray(v).ravel() for v in c.model.motion(x[ARM], x[NUV], x[ACC]))
+        for contact in waiter.contacts():
+            r = np.asarray(contact.com)
+            f_com = f + np.cross(al, r) + np.cross(w, np.cross(w, r))
+            normal, slip, tips = nonprehensile.support_margins(
+                f_com, contact, mu_margin=mu_margin, alpha_tray=al, omega_tray=w)
+            assert min(normal, slip, *tips) > 0, (k, contact.name)
+        for i, p in enumerate(params):
+            assert slosh.spill_margin(x[c.layout.slosh(i)], p) > 0.3
+    # the one-cup controller built before still solves with its own functions
+    ctrl.reset()
+    ctrl.set_goal(None, None)
+    st = RobotState(0.0, np.zeros(3), np.zeros(2), home_q, np.zeros(6))
+    ctrl.set_goal(_goal_ahead(robot, home_q, 0.3), st)
+    ctrl.step(st)
+    assert ctrl.info.status == "ok"
