@@ -179,6 +179,17 @@ class Scenario(_Strict):
     twin: TwinConfig = TwinConfig()
     arena: Arena = Arena()
 
+    @field_validator("cup")
+    @classmethod
+    def _cup_fits(cls, v: CupConfig | None) -> CupConfig | None:
+        if v is not None:
+            try:
+                Payload.from_cup(v)
+            except ValidationError as exc:
+                msg = exc.errors(include_url=False)[0]["msg"].removeprefix("Value error, ")
+                raise ValueError(msg.removeprefix("payload[0] (cup): position: ")) from None
+        return v
+
     @model_validator(mode="after")
     def _start_in_arena(self) -> Scenario:
         if not self.arena.contains(self.robot.base.x, self.robot.base.y):

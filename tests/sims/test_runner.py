@@ -29,7 +29,7 @@ REQUIRED_KEYS = {
     "scenario", "controller", "goals", "all_reached", "spilled", "min_spill_margin",
     "max_slosh_deg", "max_cup_slip_m", "max_cup_tilt_deg", "cup_fell", "max_ee_speed_mps",
     "max_ee_acc_mps2", "sim_time_s", "wall_time_s", "realtime_factor", "solve_ms_p50",
-    "solve_ms_p99",
+    "solve_ms_p99", "objects",
 }
 GOAL_KEYS = {"reached", "time_s", "pos_err_m", "yaw_err_deg"}
 
@@ -73,14 +73,13 @@ def test_bad_scenario_file_exits_2_with_one_line_and_no_traceback(tmp_path) -> N
     assert "speed: unknown field" in lines[0] and lines[0].startswith("sloshless sim run: error:")
 
 
-def test_a_start_the_twin_refuses_names_the_scenario_not_the_controller(tmp_path, capsys
-                                                                         ) -> None:
+def test_a_cup_off_the_tray_and_a_bad_config_are_named(tmp_path, capsys) -> None:
     wide = tmp_path / "wide.yaml"
     wide.write_text(SHORT.replace("radius: 0.035", "radius: 0.15"))  # wider than the tray
     assert main(["sim", "run", str(wide), "--json", "--no-progress"]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert captured.err.startswith("sloshless sim run: error: scenario 'short-hop': cup_spot")
+    assert captured.err.startswith(f"sloshless sim run: error: {wide}: cup: off the tray")
     bad = tmp_path / "bad-config.yaml"
     bad.write_text(SHORT + "controller_config: {max_tray_speed: -1}\n")
     assert main(["sim", "run", str(bad), "--json", "--no-progress"]) == 2
