@@ -51,6 +51,7 @@ from app.schemas import (
     TrayFrame,
     ViewerHealth,
     WaterFrame,
+    payload_error_field,
 )
 from app.settings import Settings
 from app.telemetry import TelemetryBuilder
@@ -289,7 +290,8 @@ class Runtime:
         try:
             payload.check((tray[0], tray[1]))
         except ValueError as exc:
-            raise InvalidInputError(str(exc), field="objects") from None
+            field, reason = payload_error_field(str(exc), list(payload.objects))
+            raise InvalidInputError(reason, field=field) from None
         return self._in_loop(lambda: self._do_set_payload(payload))
 
     def _do_set_payload(self, payload: Payload) -> list[str]:
