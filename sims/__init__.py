@@ -4,7 +4,10 @@ Public API (imported lazily, so ``import sims.scenario`` does not load pybullet)
 
 - :class:`~sims.twin.Twin`, :class:`~sims.config.TwinConfig`,
   :class:`~sims.telemetry.TwinTelemetry`, :class:`~sims.telemetry.TwinMetrics`,
+  :class:`~sims.telemetry.ObjectTelemetry`, :class:`~sims.telemetry.ObjectMetrics`,
   :class:`~sims.pacing.RealtimePacer`;
+- the one loop: :class:`~sims.loop.Scene`, :func:`~sims.loop.build_controller`,
+  :class:`~sims.loop.GoalSupervisor`, :class:`~sims.loop.ReachCriteria`;
 - :class:`~sims.scenario.Scenario`, :func:`~sims.scenario.load_scenario`,
   :class:`~sims.scenario.ScenarioError`, :func:`~sims.scenario.shipped_scenarios`;
 - :func:`~sims.runner.run_scenario`, :class:`~sims.runner.RunResult`,
@@ -21,6 +24,12 @@ _EXPORTS = {
     "TwinConfig": "sims.config",
     "TwinTelemetry": "sims.telemetry",
     "TwinMetrics": "sims.telemetry",
+    "ObjectTelemetry": "sims.telemetry",
+    "ObjectMetrics": "sims.telemetry",
+    "Scene": "sims.loop",
+    "build_controller": "sims.loop",
+    "GoalSupervisor": "sims.loop",
+    "ReachCriteria": "sims.loop",
     "RealtimePacer": "sims.pacing",
     "Scenario": "sims.scenario",
     "ScenarioError": "sims.scenario",
