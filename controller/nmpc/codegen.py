@@ -1,14 +1,14 @@
 """Compile CasADi functions to C once and cache the shared objects.
 
-A function is generated with :meth:`casadi.Function.generate`, compiled with the system C
-compiler (``gcc``/``cc``, ``-O2 -march=native -ffp-contract=off``: on this machine's AVX2 core
-the NMPC stage function runs in about 1.0 ms for N=20 instead of 1.4 ms at ``-O1``, for about 30 s
-of one-off build time; no fused multiply-adds, so the numbers stay bit-identical to ``-O1`` and
-the closed loop is unchanged) and loaded back with :func:`casadi.external`. The cache key is a
-hash of the function's serialized graph (so any change of the model, cup, robot or horizon makes
-a new entry), the CasADi version, the compiler flags and the CPU (``-march=native`` code is built
-for this CPU). When the native build fails the portable flags are tried; without a compiler, or
-when both builds fail, the SX function is used as it is (slower, same numbers).
+A function is generated with :meth:`casadi.Function.generate`, compiled with the system C compiler
+(``gcc``/``cc``, ``-O2 -march=native -ffp-contract=off``: on this machine's AVX2 core the NMPC stage
+function runs in about 1.0 ms for N=20 instead of 1.4 ms at ``-O1``, for about 30 s of one-off build
+time; no fused multiply-adds, so the numbers stay bit-identical to ``-O1`` and the closed loop is
+unchanged) and loaded back with :func:`casadi.external`. The cache key is a hash of the function's
+serialized graph (so any change of the model, payload, robot or horizon makes a new entry: another
+payload is another library), the CasADi version, the compiler flags and the CPU (``-march=native``
+code is built for this CPU). When the native build fails the portable flags are tried; without a
+compiler, or when both builds fail, the SX function is used as it is (slower, same numbers).
 """
 
 from __future__ import annotations

@@ -25,6 +25,7 @@ so it is computed once with the base at the origin.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -249,24 +250,40 @@ class PredictionModel:
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", NU)
         h = ca.SX.sym("h")
+        x_next = self.step_expression(x, u, h)
+        return ca.Function("nmpc_step", [x, u, h], [x_next], ["x", "u", "h"], ["x_next"])
+
+    @staticmethod
+    def _at(x: ca.SX, u: ca.SX, t):
+        """Exact nu, acc, q, yaw at time ``t`` into an interval with jerk ``u`` from ``x``."""
         pose, q, nu, acc = x[POSE], x[ARM], x[NUV], x[ACC]
-        xs = x[self.layout.slosh_all]
+        acc_t = acc + u * t
+        nu_t = nu + acc * t + u * t**2 / 2
+        q_t = q + nu[2:] * t + acc[2:] * t**2 / 2 + u[2:] * t**3 / 6
+        yaw_t = pose[2] + nu[1] * t + acc[1] * t**2 / 2 + u[1] * t**3 / 6
+        return nu_t, acc_t, q_t, yaw_t
 
-        def at(t):
-            """Exact nu, acc, q, yaw at time t into the interval."""
-            acc_t = acc + u * t
-            nu_t = nu + acc * t + u * t**2 / 2
-            q_t = q + nu[2:] * t + acc[2:] * t**2 / 2 + u[2:] * t**3 / 6
-            yaw_t = pose[2] + nu[1] * t + acc[1] * t**2 / 2 + u[1] * t**3 / 6
-            return nu_t, acc_t, q_t, yaw_t
+    def drive_nodes(self, x: ca.SX, u: ca.SX, h) -> ca.SX:
+        """The tray's drive (9) at ``0, h/2, h`` into the interval, stacked (27): what the water
+        integration of :meth:`step_expression` interpolates."""
+        nu_m, acc_m, q_m, _ = self._at(x, u, h / 2)
+        nu_1, acc_1, q_1, _ = self._at(x, u, h)
+        return ca.vertcat(self.drive(x[ARM], x[NUV], x[ACC]), self.drive(q_m, nu_m, acc_m),
+                          self.drive(q_1, nu_1, acc_1))
 
+    def step_expression(self, x: ca.SX, u: ca.SX, h, drives: ca.SX | None = None) -> ca.SX:
+        """The state after an interval ``h`` with jerk ``u`` from ``x``.
+
+        Args:
+            drives: the tray's drive at ``0, h/2, h`` (27, :meth:`drive_nodes`); given as
+                symbols, the water integration is expressed in them (for a chain-rule Jacobian).
+        """
+        pose, xs = x[POSE], x[self.layout.slosh_all]
+        at = functools.partial(self._at, x, u)
         nu_1, acc_1, q_1, yaw_1 = at(h)
-        # Water drive at 0, h/2, h and its quadratic interpolant (only with water).
         if self.liquids:
-            d0 = self.drive(q, nu, acc)
-            nu_m, acc_m, q_m, _ = at(h / 2)
-            dm = self.drive(q_m, nu_m, acc_m)
-            d1 = self.drive(q_1, nu_1, acc_1)
+            D = self.drive_nodes(x, u, h) if drives is None else drives
+            d0, dm, d1 = D[0:9], D[9:18], D[18:27]
 
         def drive_at(t):
             s = t / h
@@ -286,8 +303,7 @@ class PredictionModel:
             k3 = rhs(t + dt / 2, y + dt / 2 * k2)
             k4 = rhs(t + dt, y + dt * k3)
             y = y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        x_next = ca.vertcat(y[0], y[1], yaw_1, q_1, nu_1, acc_1, y[2:])
-        return ca.Function("nmpc_step", [x, u, h], [x_next], ["x", "u", "h"], ["x_next"])
+        return ca.vertcat(y[0], y[1], yaw_1, q_1, nu_1, acc_1, y[2:])
 
     def continuous_rhs(self) -> ca.Function:
         """``(x, u) -> dx/dt``: the continuous-time model (to check the discretisation)."""

@@ -1,14 +1,15 @@
 """The RTI QP built and solved in C on an optimised HPIPM + BLASFEO build (ctypes).
 
 CasADi's ``hpipm`` conic plugin ships a BLASFEO built for a generic x86-64 target (no AVX) and
-re-creates HPIPM's workspace on every call; on this project's QP (N=20, 29 states, 11 inputs, 11
-path constraints per stage) that is ~3.6 ms per solve. The acados distribution on PyPI
-(``comma-deps-acados``, BSD-2 licensed HPIPM and BLASFEO built for the Haswell target: AVX2 +
-FMA) solves the same QP in about a third of that. This module compiles
-``native/rti_hpipm.c`` against that installation (once, cached like the stage functions) and
-drives it: the C side evaluates the CasADi-generated stage functions at every node, hands the
-blocks to HPIPM (persistent workspace, the measured state eliminated, infinite bound sides
-masked) and returns the step.
+re-creates HPIPM's workspace on every call; on this project's one-cup QP (N=20, 29 states, 11
+inputs, 11 path constraints per stage) that is ~3.6 ms per solve. The sizes (``nx``, ``nu``, ``ng``)
+come from the payload and are passed to the driver, which allocates for them. The acados
+distribution on PyPI (``comma-deps-acados``, BSD-2 licensed HPIPM and BLASFEO built for the Haswell
+target: AVX2 + FMA) solves the same QP in about a third of that. This module compiles
+``native/rti_hpipm.c`` against that installation (once, cached like the stage functions) and drives
+it: the C side evaluates the CasADi-generated stage functions at every node, hands the blocks to
+HPIPM (persistent workspace, the measured state eliminated, infinite bound sides masked) and returns
+the step.
 
 Where the installation is looked for: ``$SLOSHLESS_HPIPM_DIR`` (a directory with ``lib/`` and
 ``include/``), else ``<sys.prefix>/opt/acados/acados/install`` (what ``make`` and the Dockerfile

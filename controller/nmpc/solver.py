@@ -144,7 +144,7 @@ def build_stage_functions(
     p = ca.SX.sym("p", NP)
     jerk, slack = u[:8], u[8:]
     z = ca.vertcat(x, u)
-    F = model.step(x, jerk, dt)
+    F = model.step_expression(x, jerk, dt)
     b = F - xn
     xp = advance_short(x, jerk, tick)
     motion = model.motion(xp[ARM], xp[NUV], xp[ACC])
@@ -156,6 +156,20 @@ def build_stage_functions(
     g = constraints.expression(xp, slack, motion, p[P_MU])
     AB = ca.jacobian(F, z)
     CD = ca.jacobian(g, z)
+    args = [x, u, p]
+    if model.liquids:  # the water's drive: through the tray motion at the three drive nodes
+        D_s = ca.SX.sym("D", 27)
+        D_e = model.drive_nodes(x, jerk, dt)
+        F_s = model.step_expression(x, jerk, dt, drives=D_s)
+        AB_chain = _row_jacobian(F_s, z) + _row_jacobian(F_s, D_s) @ _row_jacobian(D_e, z)
+        AB = _cheapest(args, AB, ca.substitute(AB_chain, D_s, D_e))
+    # the path constraints: through the tray motion at the tick (p_base_tray, f, omega, alpha)
+    M_s = ca.SX.sym("M", 12)
+    M_e = ca.vertcat(motion[0], motion[2], motion[3], motion[4])
+    g_s = constraints.expression(xp, slack, (M_s[0:3], motion[1], M_s[3:6], M_s[6:9],
+                                             M_s[9:12]), p[P_MU])
+    CD_chain = _row_jacobian(g_s, z) + _row_jacobian(g_s, M_s) @ _row_jacobian(M_e, z)
+    CD = _cheapest(args, CD, ca.substitute(CD_chain, M_s, M_e))
     stage = ca.Function(
         "nmpc_stage",
         [x, u, xn, p],
@@ -191,6 +205,22 @@ def build_stage_functions(
         "nmpc_qp_terminal", [x, p], [d(J_N.T @ J_N), d(J_N.T @ r_N)], ["x", "p"], ["Q", "q"]
     )
     return StageFunctions(stage, terminal, terms, qp_stage, qp_terminal)
+
+
+def _row_jacobian(e: ca.SX, z: ca.SX) -> ca.SX:
+    """``d e / d z`` one row at a time (each row a reverse sweep over its own graph only)."""
+    rows = [ca.jacobian(e[i], z) for i in range(e.shape[0])]
+    return ca.vertcat(*rows) if rows else ca.SX(0, z.shape[0])
+
+
+def _cheapest(args: list[ca.SX], *candidates: ca.SX) -> ca.SX:
+    """Of equal expressions (the same Jacobian formed two ways), the one with the fewest
+    operations. CasADi's one-shot Jacobian of a block of rows that all depend on the tray motion
+    sweeps the whole motion graph once per row or column; formed by the chain rule through the
+    few motion outputs (:func:`_row_jacobian` of each factor), it grows only by the small outer
+    factor as objects and liquids are added."""
+    sizes = [ca.Function("nmpc_jac_size", args, [c]).n_instructions() for c in candidates]
+    return candidates[int(np.argmin(sizes))]
 
 
 class RtiSolver:
