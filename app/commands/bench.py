@@ -9,9 +9,15 @@ every scenario's runner metrics; ``qp_backend`` says which QP backend ran (``nat
 ``casadi-hpipm``, see :mod:`controller.nmpc.solver`). ``bench transport`` runs the transports
 with ``nmpc`` and ``baseline`` side by side.
 
-The NMPC is given the contact friction the twin really has (``cup.friction * twin.tray_friction``)
-through its ``contact_friction`` setting: the controller's model of the tray is an explicit
-override, as STYLE.md asks.
+``bench mpc --payload NAME_OR_FILE`` runs the scenarios with another payload on the tray (the
+twin's and the model's): a YAML file whose ``payload:`` is the list of objects (a scenario file
+works), or a built-in benchmark payload (:data:`BENCH_PAYLOADS`: ``cup``, ``waiter``, ``seven``);
+each scenario's row says how many objects, liquids, states and constraint rows its NMPC had and
+its own solve-time percentiles.
+
+The NMPC plans with the scenario's model payload (``Scenario.model_payload()``): the friction the
+twin really has (the objects' times ``twin.tray_friction`` on the tray), an explicit override
+where the scenario gives one (``model:``), as STYLE.md asks.
 """
 
 from __future__ import annotations
@@ -26,6 +32,39 @@ from typing import Any
 
 import numpy as np
 
+#: Built-in payloads of ``bench mpc --payload`` (tray 0.28 x 0.22 m): one cup; the waiter's tray
+#: (4 objects, 2 liquids, a cup on a saucer); seven objects (3 liquids, 2 stacks, a box).
+BENCH_PAYLOADS: dict[str, list[dict[str, Any]]] = {
+    "cup": [{"name": "cup", "radius": 0.035, "height": 0.10, "mass": 0.05, "friction": 0.5,
+             "fill_height": 0.07}],
+    "waiter": [
+        {"name": "left", "radius": 0.035, "height": 0.10, "mass": 0.05, "friction": 0.5,
+         "position": [-0.09, 0.06], "fill_height": 0.07},
+        {"name": "bottle", "radius": 0.035, "height": 0.255, "mass": 0.827, "friction": 0.26,
+         "position": [-0.09, -0.06]},
+        {"name": "saucer", "radius": 0.065, "height": 0.012, "mass": 0.15, "friction": 0.4,
+         "position": [0.065, 0.0]},
+        {"name": "espresso", "radius": 0.03, "height": 0.07, "mass": 0.08, "friction": 0.35,
+         "on": "saucer", "position": [0.0, 0.0], "fill_height": 0.045},
+    ],
+    "seven": [
+        {"name": "glass_a", "radius": 0.03, "height": 0.10, "mass": 0.05, "friction": 0.5,
+         "position": [-0.10, 0.07], "fill_height": 0.07},
+        {"name": "glass_b", "radius": 0.03, "height": 0.10, "mass": 0.05, "friction": 0.5,
+         "position": [-0.10, -0.07], "fill_height": 0.07},
+        {"name": "bottle", "radius": 0.03, "height": 0.20, "mass": 0.5, "friction": 0.3,
+         "position": [-0.03, 0.0]},
+        {"name": "saucer", "radius": 0.055, "height": 0.012, "mass": 0.12, "friction": 0.4,
+         "position": [0.075, 0.045]},
+        {"name": "espresso", "radius": 0.028, "height": 0.065, "mass": 0.08, "friction": 0.35,
+         "on": "saucer", "fill_height": 0.04},
+        {"name": "napkins", "shape": "box", "size": [0.06, 0.04, 0.03], "mass": 0.1,
+         "friction": 0.5, "position": [0.08, -0.07]},
+        {"name": "sugar", "radius": 0.015, "height": 0.03, "mass": 0.02, "friction": 0.4,
+         "on": "napkins"},
+    ],
+}
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmark figures as JSON (mpc, transport)")
@@ -38,6 +77,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(mpc)
     mpc.add_argument("--ipopt-samples", type=int, default=12, metavar="N",
                      help="ticks (spread over all runs) re-solved with IPOPT (default 12; 0: skip)")
+    mpc.add_argument("--payload", metavar="NAME_OR_FILE",
+                     help="run the scenarios with this payload instead of their own: "
+                     f"{', '.join(BENCH_PAYLOADS)}, or a YAML file with a payload: list")
     mpc.add_argument("--qp-backend", choices=("auto", "native", "casadi"), default=None,
                      help="the NMPC's HPIPM backend (solver.hpipm_backend; default: the "
                      "scenario's, else auto)")
@@ -87,6 +129,45 @@ def _load(names: str | None):
     if not out:
         raise ValueError("--scenarios: no scenario named")
     return out
+
+
+def _bench_payload(spec: str):
+    """The payload named ``spec`` (:data:`BENCH_PAYLOADS`) or read from the YAML file ``spec``.
+
+    Raises:
+        ValueError: no such payload or file, bad YAML, or a payload that does not validate (the
+            message names the object and the field).
+    """
+    from pydantic import ValidationError
+
+    from controller.payload import Payload
+
+    if spec in BENCH_PAYLOADS:
+        data: Any = BENCH_PAYLOADS[spec]
+    else:
+        import yaml
+
+        from sims.scenario import _StrictLoader  # YAML 1.2 booleans: on: stays a key
+
+        if not os.path.isfile(spec):
+            raise ValueError(f"--payload: {spec!r} is neither a file nor one of "
+                             f"{', '.join(BENCH_PAYLOADS)}")
+        try:
+            with open(spec, encoding="utf-8") as f:
+                data = yaml.load(f.read(1 << 20), Loader=_StrictLoader)
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise ValueError(f"--payload: {spec}: {str(exc).splitlines()[0]}") from None
+        if isinstance(data, dict):
+            data = data.get("payload")
+        if not isinstance(data, list):
+            raise ValueError(f"--payload: {spec}: expected a payload: list of objects")
+    try:
+        return Payload.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        msg = str(err["msg"]).removeprefix("Value error, ")
+        where = ".".join(str(p) for p in err["loc"])
+        raise ValueError(f"--payload: {where + ': ' if where else ''}{msg}") from None
 
 
 def _nmpc_for(scenario, robot, qp_backend: str | None = None):
@@ -142,10 +223,16 @@ def run_mpc(args: argparse.Namespace) -> int:
 
     try:
         scenarios = _load(args.scenarios)
+        payload = _bench_payload(args.payload) if args.payload else None
     except ValueError as exc:
         return _error("mpc", str(exc))
     if args.ipopt_samples < 0:
         return _error("mpc", "--ipopt-samples must be >= 0")
+    if payload is not None:
+        from sims.scenario import ModelOverride
+
+        scenarios = [sc.model_copy(update={"cup": None, "payload": payload,
+                                           "model": ModelOverride()}) for sc in scenarios]
     robot = default_model()
     per, solve_ms, recs, failures, ctrl = [], [], [], 0, None
     for sc in scenarios:
@@ -172,13 +259,17 @@ def run_mpc(args: argparse.Namespace) -> int:
         qp = [s.qp_ms for s in rec.stats]
         prep = [s.prepare_ms for s in rec.stats]
         d = result.model_dump(mode="json")
-        d.update({"qp_ms_p50": _pct(qp, 50), "prepare_ms_p50": _pct(prep, 50),
+        d.update({"n_objects": len(ctrl.payload.objects),
+                  "n_liquids": len(ctrl.payload.liquids()),
+                  "nx": ctrl.solver.nx, "ng": ctrl.solver.ng,
+                  "solve_ms_p50": _pct(times, 50), "solve_ms_p99": _pct(times, 99),
+                  "qp_ms_p50": _pct(qp, 50), "prepare_ms_p50": _pct(prep, 50),
                   "qp_iterations_mean": float(np.mean([s.qp_iterations for s in rec.stats]))
                   if rec.stats else 0.0,
                   "solver_failures": ctrl.info.failures})
         per.append(d)
     ipopt_ms, ipopt_iters, ipopt_ok, rti_vm_ms, jerk_gap = [], [], 0, [], []
-    nlps: dict[str, Any] = {}  # one IPOPT problem per (cup, config): friction is a parameter
+    nlps: dict[str, Any] = {}  # one IPOPT problem per (payload, config)
     pool = [(c, s) for c, r in recs for s in r.samples]
     if pool and args.ipopt_samples:  # evenly spread over every run's recorded ticks
         idx = np.unique(np.linspace(0, len(pool) - 1, min(args.ipopt_samples, len(pool))).round())
@@ -186,7 +277,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     else:
         samples = []
     for c, (w, x0, P) in samples:
-        key = c.cup.model_dump_json() + c.config.model_dump_json(exclude={"contact_friction"})
+        key = c.payload.model_dump_json() + c.config.model_dump_json()
         if key not in nlps:
             vm = RtiSolver(c.model, c.path_constraints,
                            c.config.model_copy(update={"solver": c.config.solver.model_copy(
