@@ -169,3 +169,29 @@ def test_safe_stop_budget_is_the_least_over_every_contact(robot, cup, waiter):
     one = SafeStop(robot, cup, cfg)
     assert one.limit_ratio == pytest.approx(min(cup.friction * (1 - m.friction_margin),
                                                 (1 - m.tip_margin) * cup.radius / cup.com_height))
+
+
+def test_a_payload_without_water_has_no_slosh_state_and_solves(robot, home_q):
+    """A bottle and a box: 25 states, no water rows; the (uncompiled) RTI step solves."""
+    from controller.nmpc.costs import horizon_params
+    from controller.nmpc.solver import NU, RtiSolver
+
+    dry = Payload.model_validate([
+        {"name": "bottle", "radius": 0.035, "height": 0.255, "mass": 0.827, "friction": 0.26,
+         "position": [-0.09, 0.0]},
+        {"name": "box", "shape": "box", "size": [0.08, 0.06, 0.05], "mass": 0.3,
+         "friction": 0.4, "position": [0.06, 0.0]},
+    ])
+    cfg = NmpcConfig(horizon_s=0.4, solver={"codegen": False, "hpipm_backend": "casadi"})
+    model = PredictionModel(robot, dry)
+    pc = PathConstraints(robot, dry, cfg)
+    assert model.nx == 25 and pc.layout.water == () and pc.ng == 3 + 4 + 7
+    solver = RtiSolver(model, pc, cfg)
+    n = solver.N + 1
+    x0 = initial_state(np.zeros(3), home_q, nu=np.r_[0.3, 0.0, np.zeros(6)], n_liquids=0)
+    p_tray, _ = robot.frame_pose([0, 0, 0], home_q)
+    P = horizon_params(cfg, np.tile(p_tray + [0.1, 0, 0], (n, 1)), np.zeros(n),
+                       np.tile([0.1, 0.0, 0.0], (n, 1)), home_q, np.zeros(n))
+    w = solver.layout.join(np.tile(x0, (n, 1)), np.zeros((solver.N, NU)))
+    w_new, st = solver.solve(w, x0, P)
+    assert st.status in ("ok", "max_iter") and np.all(np.isfinite(w_new))
