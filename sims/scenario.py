@@ -263,6 +263,8 @@ def format_validation_error(exc: ValidationError) -> str:
     if first["type"] == "extra_forbidden":
         msg = "unknown field"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    if loc == "(top level)" and msg.startswith("payload["):
+        return f"{msg}{more}"
     if msg.startswith(loc.rsplit(".", 1)[-1] + "["):  # the message names the object itself
         loc = loc.rsplit(".", 1)[0] if "." in loc else ""
         return f"{loc + ': ' if loc else ''}{msg}{more}"
@@ -283,13 +285,13 @@ def parse_scenario(data: Any, source: str = "scenario") -> Scenario:
         raise ScenarioError(f"{source}: {format_validation_error(exc)}") from None
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario YAML file.
+def read_yaml(path: str | Path) -> Any:
+    """Read a YAML file the way scenario files are read (size cap, UTF-8, no tags or aliases,
+    YAML 1.2 booleans, duplicate keys refused).
 
     Raises:
-        ScenarioError: missing or unreadable file, too large, bad YAML (syntax, tags, aliases
-            that blow up), or a field that does not validate. The message names the file and,
-            for validation errors, the field.
+        ScenarioError: missing or unreadable file, too large, or bad YAML; the message names the
+            file.
     """
     p = Path(path)
     try:
@@ -309,14 +311,49 @@ def load_scenario(path: str | Path) -> Scenario:
     except UnicodeDecodeError:
         raise ScenarioError(f"{p}: not UTF-8 text") from None
     try:
-        data = yaml.load(text, Loader=_StrictLoader)
+        return yaml.load(text, Loader=_StrictLoader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ScenarioError(f"{p}: invalid YAML{where}: {exc.problem or exc}") from None
     except (yaml.YAMLError, RecursionError) as exc:
         raise ScenarioError(f"{p}: invalid YAML: {exc}") from None
-    return parse_scenario(data, str(p))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML file.
+
+    Raises:
+        ScenarioError: missing or unreadable file, too large, bad YAML (syntax, tags, aliases
+            that blow up), or a field that does not validate. The message names the file and,
+            for validation errors, the field.
+    """
+    return parse_scenario(read_yaml(path), str(Path(path)))
+
+
+def load_payload(path: str | Path) -> Payload:
+    """The payload of a YAML file: a plain list of objects, or a mapping with ``payload:`` (a
+    scenario file), or ``cup:`` (a one-object payload).
+
+    Raises:
+        ScenarioError: as :func:`load_scenario`; the message names the file, the object and the
+            field.
+    """
+    data = read_yaml(path)
+    if isinstance(data, dict):
+        if "payload" in data:
+            data = data["payload"]
+        elif "cup" in data:
+            try:
+                return Payload.from_cup(CupConfig.model_validate(data["cup"]))
+            except ValidationError as exc:
+                raise ScenarioError(f"{path}: cup: {format_validation_error(exc)}") from None
+    if not isinstance(data, list):
+        raise ScenarioError(f"{path}: expected a list of objects or a payload: key")
+    try:
+        return Payload.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(f"{path}: {format_validation_error(exc)}") from None
 
 
 def scenarios_dir() -> Path:

@@ -11,7 +11,7 @@ with ``nmpc`` and ``baseline`` side by side.
 
 ``bench mpc --payload NAME_OR_FILE`` runs the scenarios with another payload on the tray (the
 twin's and the model's): a YAML file whose ``payload:`` is the list of objects (a scenario file
-works), or a built-in benchmark payload (:data:`BENCH_PAYLOADS`: ``cup``, ``waiter``, ``seven``);
+works), ``cup`` (the default cup) or a shipped scenario's name (``waiter``: 4 objects, ``seven``);
 each scenario's row says how many objects, liquids, states and constraint rows its NMPC had and
 its own solve-time percentiles.
 
@@ -32,39 +32,6 @@ from typing import Any
 
 import numpy as np
 
-#: Built-in payloads of ``bench mpc --payload`` (tray 0.28 x 0.22 m): one cup; the waiter's tray
-#: (4 objects, 2 liquids, a cup on a saucer); seven objects (3 liquids, 2 stacks, a box).
-BENCH_PAYLOADS: dict[str, list[dict[str, Any]]] = {
-    "cup": [{"name": "cup", "radius": 0.035, "height": 0.10, "mass": 0.05, "friction": 0.5,
-             "fill_height": 0.07}],
-    "waiter": [
-        {"name": "left", "radius": 0.035, "height": 0.10, "mass": 0.05, "friction": 0.5,
-         "position": [-0.09, 0.06], "fill_height": 0.07},
-        {"name": "bottle", "radius": 0.035, "height": 0.255, "mass": 0.827, "friction": 0.26,
-         "position": [-0.09, -0.06]},
-        {"name": "saucer", "radius": 0.065, "height": 0.012, "mass": 0.15, "friction": 0.4,
-         "position": [0.065, 0.0]},
-        {"name": "espresso", "radius": 0.03, "height": 0.07, "mass": 0.08, "friction": 0.35,
-         "on": "saucer", "position": [0.0, 0.0], "fill_height": 0.045},
-    ],
-    "seven": [
-        {"name": "glass_a", "radius": 0.03, "height": 0.10, "mass": 0.05, "friction": 0.5,
-         "position": [-0.10, 0.07], "fill_height": 0.07},
-        {"name": "glass_b", "radius": 0.03, "height": 0.10, "mass": 0.05, "friction": 0.5,
-         "position": [-0.10, -0.07], "fill_height": 0.07},
-        {"name": "bottle", "radius": 0.03, "height": 0.20, "mass": 0.5, "friction": 0.3,
-         "position": [-0.03, 0.0]},
-        {"name": "saucer", "radius": 0.055, "height": 0.012, "mass": 0.12, "friction": 0.4,
-         "position": [0.075, 0.045]},
-        {"name": "espresso", "radius": 0.028, "height": 0.065, "mass": 0.08, "friction": 0.35,
-         "on": "saucer", "fill_height": 0.04},
-        {"name": "napkins", "shape": "box", "size": [0.06, 0.04, 0.03], "mass": 0.1,
-         "friction": 0.5, "position": [0.08, -0.07]},
-        {"name": "sugar", "radius": 0.015, "height": 0.03, "mass": 0.02, "friction": 0.4,
-         "on": "napkins"},
-    ],
-}
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmark figures as JSON (mpc, transport)")
@@ -79,7 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="ticks (spread over all runs) re-solved with IPOPT (default 12; 0: skip)")
     mpc.add_argument("--payload", metavar="NAME_OR_FILE",
                      help="run the scenarios with this payload instead of their own: "
-                     f"{', '.join(BENCH_PAYLOADS)}, or a YAML file with a payload: list")
+                     "cup (the default cup), a shipped scenario's name (waiter, seven, ...) "
+                     "or a YAML file with a payload: list")
     mpc.add_argument("--qp-backend", choices=("auto", "native", "casadi"), default=None,
                      help="the NMPC's HPIPM backend (solver.hpipm_backend; default: the "
                      "scenario's, else auto)")
@@ -132,42 +100,26 @@ def _load(names: str | None):
 
 
 def _bench_payload(spec: str):
-    """The payload named ``spec`` (:data:`BENCH_PAYLOADS`) or read from the YAML file ``spec``.
+    """The payload of the shipped scenario named ``spec`` (``cup``: the default cup), or of the
+    YAML file ``spec`` (a payload list or a scenario file).
 
     Raises:
-        ValueError: no such payload or file, bad YAML, or a payload that does not validate (the
-            message names the object and the field).
+        ValueError: neither, or a file that does not hold a valid payload (one line).
     """
-    from pydantic import ValidationError
-
+    from controller.cup import CupConfig
     from controller.payload import Payload
+    from sims.scenario import ScenarioError, load_payload, scenarios_dir
 
-    if spec in BENCH_PAYLOADS:
-        data: Any = BENCH_PAYLOADS[spec]
-    else:
-        import yaml
-
-        from sims.scenario import _StrictLoader  # YAML 1.2 booleans: on: stays a key
-
-        if not os.path.isfile(spec):
-            raise ValueError(f"--payload: {spec!r} is neither a file nor one of "
-                             f"{', '.join(BENCH_PAYLOADS)}")
-        try:
-            with open(spec, encoding="utf-8") as f:
-                data = yaml.load(f.read(1 << 20), Loader=_StrictLoader)
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-            raise ValueError(f"--payload: {spec}: {str(exc).splitlines()[0]}") from None
-        if isinstance(data, dict):
-            data = data.get("payload")
-        if not isinstance(data, list):
-            raise ValueError(f"--payload: {spec}: expected a payload: list of objects")
+    if spec == "cup":
+        return Payload.from_cup(CupConfig())
+    shipped = scenarios_dir() / f"{spec}.yaml"
+    path = shipped if "/" not in spec and shipped.is_file() else spec
+    if not os.path.isfile(path):
+        raise ValueError(f"--payload: {spec!r} is neither a file, 'cup' nor a shipped scenario")
     try:
-        return Payload.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        msg = str(err["msg"]).removeprefix("Value error, ")
-        where = ".".join(str(p) for p in err["loc"])
-        raise ValueError(f"--payload: {where + ': ' if where else ''}{msg}") from None
+        return load_payload(path)
+    except ScenarioError as exc:
+        raise ValueError(f"--payload: {exc}") from None
 
 
 def _nmpc_for(scenario, robot, qp_backend: str | None = None):

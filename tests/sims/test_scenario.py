@@ -15,7 +15,9 @@ from controller.kinematics import TRAY_FRAME, default_model
 from sims.scenario import (
     MAX_SCENARIO_BYTES,
     ScenarioError,
+    load_payload,
     load_scenario,
+    scenarios_dir,
     shipped_scenarios,
 )
 
@@ -32,7 +34,7 @@ duration: 30.0                             # s of simulated time at most
 """
 
 REQUIRED_KINDS = {"straight-2m", "goal-behind", "goal-side", "high-shelf", "low-shelf",
-                  "multi-goal", "full-cup", "low-friction"}
+                  "multi-goal", "full-cup", "low-friction", "two-cups", "waiter", "seven"}
 
 
 def write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:
@@ -144,3 +146,21 @@ def test_missing_huge_binary_and_directory_files(tmp_path) -> None:
 def test_deeply_nested_yaml_is_refused(tmp_path) -> None:
     with pytest.raises(ScenarioError):
         load_scenario(write(tmp_path, "name: " + "[" * 5000 + "]" * 5000 + "\n"))
+
+
+def test_on_stays_a_key_and_a_payload_file_loads(tmp_path) -> None:
+    stack = ("- {name: saucer, radius: 0.065, height: 0.012, mass: 0.15, friction: 0.4}\n"
+             "- {name: cup, radius: 0.03, height: 0.07, mass: 0.08, friction: 0.35, on: saucer,\n"
+             "   fill_height: 0.045}\n")
+    p = load_payload(write(tmp_path, stack, "p.yaml"))
+    assert p.objects[1].on == "saucer" and p.placements()[1][2] == 0.012
+    waiter = load_scenario(Path(scenarios_dir()) / "waiter.yaml")
+    assert load_payload(Path(scenarios_dir()) / "waiter.yaml") == waiter.payload
+    assert load_payload(Path(scenarios_dir()) / "straight-2m.yaml").names == ["cup"]
+    bad = write(tmp_path, stack.replace("on: saucer", "on: plate"), "bad.yaml")
+    with pytest.raises(ScenarioError, match=r"bad.yaml: payload\[1\] \(cup\): on: no object"):
+        load_payload(bad)
+    scen = write(tmp_path, ISSUE_EXAMPLE.replace(
+        "cup: {radius: 0.035, height: 0.10, fill_height: 0.07, mass: 0.05, friction: 0.5}",
+        "payload:\n" + "".join("  " + ln + "\n" for ln in stack.splitlines())), "s2.yaml")
+    assert load_scenario(scen).payload.objects[1].on == "saucer"
