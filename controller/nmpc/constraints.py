@@ -156,7 +156,8 @@ class PathConstraints:
         spill = config.margins.spill_margin_min
         self.theta_max = [slosh_limit_angle(lq.cup, spill) for lq in self.liquids]
 
-    def expression(self, x: ca.SX, slack: ca.SX, motion: tuple, friction_scale: ca.SX) -> ca.SX:
+    def expression(self, x: ca.SX, slack: ca.SX, motion: tuple, friction_scale: ca.SX = 1.0,
+                   frictions: ca.SX | None = None) -> ca.SX:
         """``g(x, s)`` (:attr:`ng` rows, :class:`ConstraintLayout`) given the tray motion at ``x``.
 
         Args:
@@ -165,7 +166,11 @@ class PathConstraints:
             motion: ``(p_base_tray, R_base_tray, f_tray, omega_tray, alpha_tray)`` at ``x``.
             friction_scale: factor on every contact's friction coefficient (a parameter, so one
                 compiled function serves nominal, robust and worst-case friction).
+            frictions: each contact's friction coefficient (parameters, ``P_FRICTION``: the
+                payload's coefficients are not compiled in); None: the payload's numbers.
         """
+        if frictions is None:
+            frictions = [c.friction for c in self.contacts]
         m = self.config.margins
         p_b, _R_b, f_o, w, al = motion
         ml = self.model_layout
@@ -173,13 +178,13 @@ class PathConstraints:
         bobs = [slosh.bob_offset(x[ml.slosh(i)], sp, lib=ca) for i, sp in enumerate(self.params)]
         keep = 1.0 - m.tip_margin
         rows = []
-        for c in self.contacts:
+        for k, c in enumerate(self.contacts):
             f_com = point_specific_force(f_o, w, al, ca.DM(np.asarray(c.com, dtype=float)))
             shift = None
             for i in c.liquids:
                 d = self.params[i].slosh_mass / c.mass * bobs[i][0:2]
                 shift = d if shift is None else shift + d
-            mu = friction_scale * c.friction
+            mu = friction_scale * frictions[k]
             normal, slip, tips = nonprehensile.support_margins(
                 f_com, c, lib=ca, mu_margin=m.friction_margin, alpha_tray=al, omega_tray=w,
                 com_offset=shift, tip_keep=keep, friction=mu, smooth=True,

@@ -117,6 +117,8 @@ class NmpcController:
         )
         #: factor on every contact's friction coefficient (the stage parameter P_MU)
         self.friction_scale = 1.0
+        #: each contact's friction coefficient (stage parameters P_FRICTION)
+        self.frictions = [c.friction for c in self.payload.contacts()]
         self._step_fn = self.model.step
         if config.solver.codegen:
             self._step_fn, _ = codegen.compile_cached(self.model.step, config.solver.cache_dir)
@@ -239,7 +241,7 @@ class NmpcController:
     def _params(self) -> np.ndarray:
         p, yaw, base, phase = self._guidance.horizon_arrays(self.N, self.config.dt_s)
         return horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
-                              self.friction_scale)
+                              self.friction_scale, self.frictions)
 
     def _shifted_guess(self, x0: np.ndarray) -> np.ndarray:
         layout = self.solver.layout

@@ -24,11 +24,14 @@ also serves robust (< 1) or worst-case studies.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import casadi as ca
 import numpy as np
 
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.dynamics import ACC, ARM, N_RIGID, NUV, POSE
+from controller.payload import MAX_OBJECTS
 
 P_REF = slice(0, 3)
 P_YAW = slice(3, 5)
@@ -40,7 +43,11 @@ P_W_ACC = slice(28, 36)
 P_W_JERK = slice(36, 44)
 P_W_SLOSH, P_RHO, P_L2 = 44, 45, 46
 P_MU = 47
-NP = 48
+#: The friction coefficient of each contact (payload order; slots beyond the payload's unused), a
+#: parameter so that one compiled function serves every friction (``PUT /api/cup`` with another
+#: coefficient, a slippery tray, a friction sweep) without compiling again.
+P_FRICTION = slice(48, 48 + MAX_OBJECTS)
+NP = 48 + MAX_OBJECTS
 
 
 def yaw_rotation(c: ca.SX, s: ca.SX) -> ca.SX:
@@ -109,6 +116,7 @@ def stage_params(
     phase: float,
     terminal: bool = False,
     friction_scale: float = 1.0,
+    frictions: Sequence[float] = (),
 ) -> np.ndarray:
     """One stage's parameter vector.
 
@@ -121,6 +129,7 @@ def stage_params(
         phase: 0 while transporting, 1 at the goal (weights blend linearly).
         terminal: scale for the terminal node (``S = terminal_scale * Q``, ending at rest).
         friction_scale: factor on every contact's friction coefficient (1.0: the payload's).
+        frictions: each contact's friction coefficient (``Payload.contacts()`` order).
     """
     w = config.weights
     a = float(np.clip(phase, 0.0, 1.0))
@@ -150,7 +159,17 @@ def stage_params(
     p[P_RHO] = w.slack_l1
     p[P_L2] = w.slack_l2
     p[P_MU] = friction_scale
+    p[P_FRICTION] = _friction_slots(frictions)
     return p
+
+
+def _friction_slots(frictions: Sequence[float]) -> np.ndarray:
+    mu = np.zeros(MAX_OBJECTS)
+    f = np.asarray(frictions, dtype=float).reshape(-1)
+    if f.size > MAX_OBJECTS:
+        raise ValueError(f"at most {MAX_OBJECTS} contact friction coefficients, got {f.size}")
+    mu[: f.size] = f
+    return mu
 
 
 def horizon_params(
@@ -161,6 +180,7 @@ def horizon_params(
     q_nominal: np.ndarray,
     phase: np.ndarray,
     friction_scale: float = 1.0,
+    frictions: Sequence[float] = (),
 ) -> np.ndarray:
     """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
 
@@ -193,4 +213,5 @@ def horizon_params(
     P[P_RHO] = w.slack_l1
     P[P_L2] = w.slack_l2
     P[P_MU] = friction_scale
+    P[P_FRICTION] = _friction_slots(frictions)[:, None]
     return P

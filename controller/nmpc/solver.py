@@ -46,7 +46,7 @@ from controller.nmpc.constraints import (
     input_bounds,
     state_bounds,
 )
-from controller.nmpc.costs import NP, P_MU, slack_cost, stage_residual
+from controller.nmpc.costs import NP, P_FRICTION, P_MU, slack_cost, stage_residual
 from controller.nmpc.dynamics import (
     ACC,
     ARM,
@@ -153,7 +153,7 @@ def build_stage_functions(
     Jr = ca.jacobian(r, z)
     H = Jr.T @ Jr
     grad = Jr.T @ r + ca.gradient(slack_cost(slack, p), z)
-    g = constraints.expression(xp, slack, motion, p[P_MU])
+    g = constraints.expression(xp, slack, motion, p[P_MU], p[P_FRICTION])
     AB = ca.jacobian(F, z)
     CD = ca.jacobian(g, z)
     args = [x, u, p]
@@ -167,7 +167,7 @@ def build_stage_functions(
     M_s = ca.SX.sym("M", 12)
     M_e = ca.vertcat(motion[0], motion[2], motion[3], motion[4])
     g_s = constraints.expression(xp, slack, (M_s[0:3], motion[1], M_s[3:6], M_s[6:9],
-                                             M_s[9:12]), p[P_MU])
+                                             M_s[9:12]), p[P_MU], p[P_FRICTION])
     CD_chain = _row_jacobian(g_s, z) + _row_jacobian(g_s, M_s) @ _row_jacobian(M_e, z)
     CD = _cheapest(args, CD, ca.substitute(CD_chain, M_s, M_e))
     stage = ca.Function(
@@ -239,6 +239,7 @@ class RtiSolver:
         self.N = N = config.horizon_steps
         self.nx = model.nx
         self.ng = constraints.ng
+        self.n_contacts = len(constraints.contacts)
         self.layout = OcpLayout(N, self.nx)
         fns = build_stage_functions(model, constraints, config.dt_s, config.control_period_s)
         self.terms = fns.terms
@@ -388,8 +389,13 @@ class RtiSolver:
 
         Raises:
             SolverFailedError: the QP failed or produced a non-finite step.
+            ValueError: a contact's friction coefficient in ``P`` is not positive.
         """
         t0 = time.perf_counter()
+        mu = P[P_FRICTION][: self.n_contacts]
+        if not np.all(mu > 0.0):
+            raise ValueError("P: every contact's friction coefficient (costs.P_FRICTION) must be "
+                             f"> 0, got {mu.tolist()}")
         if self.native is not None:
             try:
                 step = self.native.solve(w, x0, P)

@@ -48,7 +48,7 @@ def _problem(robot, cup, cfg, solver, home_q):
     p_tray, _ = robot.frame_pose([0, 0, 0], home_q)
     P = horizon_params(
         cfg, np.tile(p_tray + [0.25, 0.05, -0.02], (n, 1)), np.full(n, 0.2),
-        np.tile([0.1, 0.0, 0.1], (n, 1)), home_q, np.full(n, 0.5), 1.0,
+        np.tile([0.1, 0.0, 0.1], (n, 1)), home_q, np.full(n, 0.5), 1.0, [cup.friction],
     )
     # the guess starts elsewhere than the measurement (as a shifted plan does): dx_0 != 0
     guess = x0 + np.linspace(-0.03, 0.03, x0.size)

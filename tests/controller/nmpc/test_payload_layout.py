@@ -191,7 +191,23 @@ def test_a_payload_without_water_has_no_slosh_state_and_solves(robot, home_q):
     x0 = initial_state(np.zeros(3), home_q, nu=np.r_[0.3, 0.0, np.zeros(6)], n_liquids=0)
     p_tray, _ = robot.frame_pose([0, 0, 0], home_q)
     P = horizon_params(cfg, np.tile(p_tray + [0.1, 0, 0], (n, 1)), np.zeros(n),
-                       np.tile([0.1, 0.0, 0.0], (n, 1)), home_q, np.zeros(n))
+                       np.tile([0.1, 0.0, 0.0], (n, 1)), home_q, np.zeros(n),
+                       frictions=[c.friction for c in dry.contacts()])
     w = solver.layout.join(np.tile(x0, (n, 1)), np.zeros((solver.N, NU)))
     w_new, st = solver.solve(w, x0, P)
     assert st.status in ("ok", "max_iter") and np.all(np.isfinite(w_new))
+
+
+def test_friction_is_a_parameter_not_compiled_in(robot):
+    """Another friction (PUT /api/cup, a slippery tray) reuses the compiled stage function."""
+    from controller.cup import CupConfig
+    from controller.nmpc.solver import build_stage_functions
+
+    cfg = NmpcConfig(horizon_s=0.4)
+    fns = []
+    for mu in (0.5, 0.15):
+        payload = Payload.from_cup(CupConfig(friction=mu))
+        fns.append(build_stage_functions(PredictionModel(robot, payload),
+                                         PathConstraints(robot, payload, cfg), cfg.dt_s,
+                                         cfg.control_period_s))
+    assert fns[0].qp_stage.serialize() == fns[1].qp_stage.serialize()

@@ -23,7 +23,7 @@ def test_iterated_rti_reaches_the_ipopt_optimum(robot, cup, model, home_q):
     n = N + 1
     P = horizon_params(
         cfg, np.tile(p_tray + [0.15, 0.05, -0.02], (n, 1)), np.full(n, 0.1),
-        np.tile([0.1, 0.0, 0.1], (n, 1)), home_q, np.full(n, 0.5), 1.0,
+        np.tile([0.1, 0.0, 0.1], (n, 1)), home_q, np.full(n, 0.5), 1.0, [cup.friction],
     )
     w = solver.layout.join(np.tile(x0, (n, 1)), np.zeros((N, NU)))
     for _ in range(25):
