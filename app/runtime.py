@@ -292,7 +292,11 @@ class Runtime:
         except ValueError as exc:
             field, reason = payload_error_field(str(exc), list(payload.objects))
             raise InvalidInputError(reason, field=field) from None
-        return self._in_loop(lambda: self._do_set_payload(payload))
+        applied = self._in_loop(lambda: self._do_set_payload(payload))
+        # a new payload is a new NMPC (compiled once per payload geometry, tens of seconds cold):
+        # build the default controller now, in the background, so the next goal starts at once
+        threading.Thread(target=self._warm, name="controller-warmup", daemon=True).start()
+        return applied
 
     def _do_set_payload(self, payload: Payload) -> list[str]:
         scene = self.scene.with_payload(payload)
