@@ -36,7 +36,7 @@ from app.schemas import (
 from controller.cup import CupConfig
 from controller.interface import ControllerInfo, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel, rotation_to_quat_wxyz
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 from controller.slosh import SloshParams
 from controller.water_drive import WaterDrive, container_motion
 
@@ -59,11 +59,6 @@ def quat_wxyz_to_rotation(q: list[float] | np.ndarray) -> np.ndarray:
 def yaw_of(R_world_frame: np.ndarray) -> float:
     """Heading of a frame's x axis about world z, rad."""
     return math.atan2(float(R_world_frame[1, 0]), float(R_world_frame[0, 0]))
-
-
-def as_payload(payload: Payload | CupConfig) -> Payload:
-    """A payload; a :class:`CupConfig` is that cup alone at the tray's centre."""
-    return payload if isinstance(payload, Payload) else Payload.from_cup(payload)
 
 
 def _rise_azimuth_deg(n_cup: np.ndarray) -> float:

@@ -34,7 +34,15 @@ from functools import cached_property
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PositiveFloat,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from controller.cup import WATER_DENSITY, CupConfig
 from controller.robot_config import default_robot_config
@@ -474,3 +482,32 @@ class Payload(BaseModel):
             return o.as_cup()
         return CupConfig(radius=min(0.2, min(o.half_extents)), height=min(0.5, o.height_m),
                          fill_height=0.0, mass=o.mass, friction=o.friction)
+
+
+def as_payload(payload: Payload | CupConfig | list | tuple | dict) -> Payload:
+    """A :class:`Payload` from a payload, a :class:`CupConfig` (that cup alone at the tray
+    origin, :meth:`Payload.from_cup`) or a list of objects (or ``{"objects": [...]}``).
+
+    Raises:
+        PayloadError: an invalid payload; one line naming the object and the field.
+        TypeError: none of these.
+    """
+    if isinstance(payload, Payload):
+        return payload
+    if isinstance(payload, CupConfig):
+        return Payload.from_cup(payload)
+    if not (isinstance(payload, list | tuple)
+            or (isinstance(payload, dict) and "objects" in payload)):
+        raise TypeError(f"payload must be a Payload, a CupConfig or a list of objects, got "
+                        f"{type(payload).__name__}")
+    try:
+        return Payload.model_validate(payload)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        msg = str(err["msg"]).removeprefix("Value error, ")
+        loc = [p for p in err["loc"] if p != "objects"]
+        if msg.startswith("payload[") or not loc:
+            raise PayloadError(msg) from None
+        where = f"payload[{loc[0]}]" if isinstance(loc[0], int) else str(loc[0])
+        rest = ".".join(str(p) for p in loc[1:])
+        raise PayloadError(f"{where}{'.' + rest if rest else ''}: {msg}") from None

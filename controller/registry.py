@@ -9,7 +9,7 @@ from typing import Any
 from controller.cup import CupConfig
 from controller.interface import Controller
 from controller.kinematics import RobotModel
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 
 #: name -> "module:Class"; each class is constructed as ``Cls(robot, payload, config=None)``.
 CONTROLLERS: dict[str, str] = {
@@ -37,9 +37,6 @@ def make_controller(
     if name not in CONTROLLERS:
         choices = ", ".join(sorted(CONTROLLERS))
         raise UnknownControllerError(f"unknown controller {name!r}; choose one of: {choices}")
-    if isinstance(payload, CupConfig):
-        payload = Payload.from_cup(payload)
-    elif not isinstance(payload, Payload):
-        raise TypeError(f"payload must be a Payload or a CupConfig, got {type(payload).__name__}")
+    payload = as_payload(payload)
     module, cls = CONTROLLERS[name].split(":")
     return getattr(importlib.import_module(module), cls)(robot, payload, config)

@@ -43,7 +43,7 @@ from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from controller.nonprehensile import support_margins
-from controller.payload import Payload
+from controller.payload import Payload, PayloadError, as_payload
 from controller.slosh import SloshParams, bob_offset
 from controller.trajectory_schema import (
     CheckOptions,
@@ -261,8 +261,11 @@ def check_trajectory(
     if isinstance(traj, JointTrajectory):
         traj = TrajectoryCheckRequest(joint_trajectory=traj)
     robot = robot or default_model()
-    pl = _payload(payload if payload is not None else
-                  cup if cup is not None else traj.payload or traj.cup or CupConfig())
+    try:
+        pl = as_payload(payload if payload is not None else
+                        cup if cup is not None else traj.payload or traj.cup or CupConfig())
+    except PayloadError as exc:
+        raise ValueError(f"payload: {exc}") from None
     size = robot.config.tray.size
     pl.check((size[0], size[1]))
     liquids = pl.liquids()
@@ -403,13 +406,3 @@ def _named(name: str, text: str, single: bool) -> str:
     return text if single else f"{name}: {text}"
 
 
-def _payload(payload: Payload | CupConfig | list) -> Payload:
-    """A :class:`Payload` from what the caller gave (one-line :class:`ValueError` if invalid)."""
-    if isinstance(payload, Payload):
-        return payload
-    try:
-        if isinstance(payload, CupConfig):
-            return Payload.from_cup(payload)
-        return Payload.model_validate(payload)
-    except ValidationError as exc:
-        raise ValueError(f"payload: {format_validation_error(exc)}") from None

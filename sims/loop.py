@@ -26,7 +26,7 @@ from controller.angles import wrap_angle
 from controller.cup import CupConfig
 from controller.interface import Controller, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 from controller.registry import make_controller
 
 
@@ -83,10 +83,7 @@ class Scene:
     @classmethod
     def of(cls, payload: Payload | CupConfig | None = None, tray_friction: float = 1.0) -> Scene:
         """A scene of just a payload (a cup, or the default cup) on a tray."""
-        if payload is None:
-            payload = CupConfig()
-        if isinstance(payload, CupConfig):
-            payload = Payload.from_cup(payload)
+        payload = as_payload(CupConfig() if payload is None else payload)
         return cls(payload=payload, model=payload.with_tray_friction(tray_friction),
                    tray_friction=tray_friction)
 

@@ -44,13 +44,12 @@ import tempfile
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from pydantic import ValidationError
 
 from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY, CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel
-from controller.payload import Payload, PayloadObject
+from controller.payload import Payload, PayloadObject, as_payload
 from controller.slosh import SloshParams
 from controller.validation import finite_vector
 from sims import bullet
@@ -71,27 +70,6 @@ _Z = np.array([0.0, 0.0, 1.0])
 def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
     d = float(u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
     return math.degrees(math.acos(min(1.0, max(-1.0, d))))
-
-
-def as_payload(payload: Payload | CupConfig | list) -> Payload:
-    """A :class:`Payload` from a payload, a :class:`CupConfig` (``Payload.from_cup``) or a list
-    of objects.
-
-    Raises:
-        ValueError: an invalid payload (one line naming the object and the field).
-    """
-    if isinstance(payload, Payload):
-        return payload
-    try:
-        if isinstance(payload, CupConfig):
-            return Payload.from_cup(payload)
-        return Payload.model_validate(payload)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        msg = str(err["msg"]).removeprefix("Value error, ")
-        loc = ".".join(str(x) for x in err["loc"])
-        raise ValueError(f"{loc}: {msg}" if loc and not msg.startswith("payload[") else msg
-                         ) from None
 
 
 def body_friction(payload: Payload) -> list[float]:

@@ -49,10 +49,9 @@ from controller.nmpc.dynamics import (
     ARM,
     NUV,
     ModelLayout,
-    as_payload,
     point_specific_force,
 )
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 
 N_SLACK = 3
 SLACK_CONTACT, SLACK_WATER, SLACK_ARM = 0, 1, 2

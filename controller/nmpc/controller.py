@@ -28,12 +28,12 @@ from controller.nmpc import codegen
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
 from controller.nmpc.costs import horizon_params
-from controller.nmpc.dynamics import PredictionModel, as_payload
+from controller.nmpc.dynamics import PredictionModel
 from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.safe_stop import SafeStop
 from controller.nmpc.solver import NU, RtiSolver
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 from controller.validation import finite_vector
 
 _CONTINUOUS = np.array([j.kind == "continuous" for j in ARM_CHAIN[:6]])

@@ -34,7 +34,7 @@ import numpy as np
 from controller import slosh
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 
 N_POSE, N_ARM, N_NU, N_SLOSH = 3, 6, 8, 4
 #: Entries of the state before the slosh states (pose, q, nu, acc).
@@ -84,19 +84,6 @@ class ModelLayout:
         if not 0 <= i < self.n_liquids:
             raise IndexError(f"liquid {i} of {self.n_liquids}")
         return slice(N_RIGID + N_SLOSH * i, N_RIGID + N_SLOSH * (i + 1))
-
-
-def as_payload(payload: Payload | CupConfig) -> Payload:
-    """``payload`` itself, or the one-object payload of a :class:`CupConfig`.
-
-    Raises:
-        TypeError: neither.
-    """
-    if isinstance(payload, Payload):
-        return payload
-    if isinstance(payload, CupConfig):
-        return Payload.from_cup(payload)
-    raise TypeError(f"payload must be a Payload or a CupConfig, got {type(payload).__name__}")
 
 
 def point_specific_force(f_tray, omega, alpha, r):

@@ -31,8 +31,7 @@ import numpy as np
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.config import NmpcConfig
-from controller.nmpc.dynamics import as_payload
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 
 #: Least braking acceleration, as a fraction of each axis's acceleration limit.
 MIN_RATE_FRACTION = 0.02

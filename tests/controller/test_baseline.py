@@ -189,5 +189,5 @@ def test_takes_a_payload_or_a_cup(robot) -> None:
     assert make_controller("baseline", robot, two).payload is two
     one = make_controller("baseline", robot, CupConfig()).payload
     assert one.names == ["cup"] and one.objects[0].position == (0.0, 0.0)
-    with pytest.raises(TypeError, match="Payload or a CupConfig"):
+    with pytest.raises(TypeError, match="payload must be a Payload, a CupConfig or a list"):
         make_controller("baseline", robot, {"radius": 0.03})

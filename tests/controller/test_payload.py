@@ -95,3 +95,18 @@ def test_check_takes_another_tray() -> None:
 def test_tray_friction_scales_only_tray_contacts() -> None:
     p = Payload.model_validate(WAITER).with_tray_friction(0.5)
     assert [o.friction for o in p.objects] == pytest.approx([0.25, 0.13, 0.2, 0.35])
+
+
+def test_as_payload_takes_a_payload_a_cup_or_a_list() -> None:
+    from controller.payload import as_payload
+
+    p = Payload.model_validate(WAITER)
+    assert as_payload(p) is p
+    assert as_payload(CupConfig(friction=0.3)).objects[0].friction == 0.3
+    assert as_payload(WAITER) == p and as_payload({"objects": WAITER}) == p
+    with pytest.raises(PayloadError, match=r"^payload\[3\] \(espresso\): on: no object"):
+        as_payload(_with(3, on="plate"))
+    with pytest.raises(PayloadError, match=r"^payload\[0\]\.radius: "):
+        as_payload(_with(0, radius=-1.0))
+    with pytest.raises(TypeError, match="payload must be"):
+        as_payload(3)
