@@ -61,7 +61,7 @@ from controller.interface import Command, Controller, ControllerInfo, Goal, Robo
 from controller.kinematics import RobotModel
 from controller.nmpc.config import LimitsConfig, NmpcConfig
 from controller.nmpc.safe_stop import SafeStop
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 from controller.robot_config import RobotConfig, default_robot_config
 from controller.trajectory_check import check_trajectory
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
@@ -284,8 +284,7 @@ class Runtime:
             InvalidInputError: the payload does not fit on this robot's tray.
         """
         self._require_running()
-        if self.goals.has_unfinished():
-            raise ConflictError("cannot change the payload while a goal is pending or active")
+        self._no_goal_unfinished()
         tray = self.robot.config.tray.size
         try:
             payload.check((tray[0], tray[1]))
@@ -298,7 +297,12 @@ class Runtime:
         threading.Thread(target=self._warm, name="controller-warmup", daemon=True).start()
         return applied
 
+    def _no_goal_unfinished(self) -> None:
+        if self.goals.has_unfinished():
+            raise ConflictError("cannot change the payload while a goal is pending or active")
+
     def _do_set_payload(self, payload: Payload) -> list[str]:
+        self._no_goal_unfinished()  # again on the loop thread: a goal may have come in between
         scene = self.scene.with_payload(payload)
         self.bridge.set_payload(payload)
         self.controllers.set_scene(scene)
@@ -309,19 +313,28 @@ class Runtime:
         return (["bridge"] if self.bridge.simulated else []) + ["controllers", "telemetry"]
 
     def check_trajectory(self, req: TrajectoryCheckRequest) -> CheckResult:
-        """The spill check of ``req`` with its cup, else the cup carried now. One check at a
-        time, on a robot model of its own (never the control loop's).
+        """The spill check of ``req`` with its payload (or cup), else the payload carried now, as
+        the controllers model it (the tray contacts' friction scaled as the scene's, either way).
+        One check at a time, on a robot model of its own (never the control loop's).
 
         Raises:
-            InvalidInputError: the check refuses the input (e.g. a cup without water).
+            InvalidInputError: the check refuses the input (e.g. a payload off the tray).
         """
         with self._check_lock:
             if self._check_model is None:
                 self._check_model = RobotModel(self.robot.config)
+            given = req.payload or req.cup
             try:
-                return check_trajectory(req, robot=self._check_model,
-                                        payload=req.payload or req.cup or self.scene.model)
+                payload = (self.scene.model if given is None else
+                           as_payload(given).with_tray_friction(self.scene.tray_friction))
+                return check_trajectory(req, robot=self._check_model, payload=payload)
             except ValueError as exc:
+                msg = str(exc).removeprefix("payload: ")
+                if msg.startswith("payload["):
+                    objects = list(req.payload.objects) if req.payload is not None else []
+                    field, reason = payload_error_field(msg, objects)
+                    raise InvalidInputError(reason, field=field.replace("objects", "payload", 1))\
+                        from None
                 raise InvalidInputError(str(exc), field="cup" if "cup" in str(exc) else "body") \
                     from None
 

@@ -235,7 +235,8 @@ class PayloadRequest(Request):
         """The payload, validated as a whole.
 
         Raises:
-            PayloadError: ``"objects.<i>.<field>: object 'name': why"``, the first problem.
+            PayloadError: ``"payload[i] (name): field: why"``, the first problem (the route
+                turns it into the field ``objects.<i>.<field>`` with :func:`payload_error_field`).
         """
         try:
             return Payload(objects=tuple(PayloadObject.model_validate(o.model_dump())

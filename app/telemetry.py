@@ -38,7 +38,7 @@ from controller.interface import ControllerInfo, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel, rotation_to_quat_wxyz
 from controller.payload import Payload, as_payload
 from controller.slosh import SloshParams
-from controller.water_drive import WaterDrive, container_motion
+from controller.water_drive import WaterDrive, container_motion, rise_azimuth_deg
 
 
 def tilt_deg(R_world_frame: np.ndarray) -> float:
@@ -59,12 +59,6 @@ def quat_wxyz_to_rotation(q: list[float] | np.ndarray) -> np.ndarray:
 def yaw_of(R_world_frame: np.ndarray) -> float:
     """Heading of a frame's x axis about world z, rad."""
     return math.atan2(float(R_world_frame[1, 0]), float(R_world_frame[0, 0]))
-
-
-def _rise_azimuth_deg(n_cup: np.ndarray) -> float:
-    """Where a surface of upward normal ``n_cup`` (container frame) is highest at the wall, deg
-    from the container's x axis, counter-clockwise."""
-    return math.degrees(math.atan2(-float(n_cup[1]), -float(n_cup[0])))
 
 
 class TelemetryBuilder:
@@ -209,7 +203,7 @@ class TelemetryBuilder:
                 sim = drive.sim
                 wf = ObjectWaterFrame(slosh_deg=sim.angle_deg, spill_margin=sim.spill_margin,
                                       wall_rise_m=sim.wall_rise_m, normal=(Rc @ n_cup).tolist(),
-                                      rise_azimuth_deg=_rise_azimuth_deg(n_cup),
+                                      rise_azimuth_deg=rise_azimuth_deg(n_cup),
                                       spilled=bool(sim.spilled))
             if i == 0 and cup is not None:
                 R_cup = quat_wxyz_to_rotation(cup.quaternion)
@@ -219,7 +213,7 @@ class TelemetryBuilder:
                                           spill_margin=water.spill_margin,
                                           wall_rise_m=water.wall_rise_m,
                                           normal=list(water.surface_normal),
-                                          rise_azimuth_deg=_rise_azimuth_deg(n_cup),
+                                          rise_azimuth_deg=rise_azimuth_deg(n_cup),
                                           spilled=water.spilled)
                 out.append(ObjectFrame(name=o.name, shape=o.shape, position=list(cup.position),
                                        quat_wxyz=list(cup.quaternion), slip_m=cup.slip_m,

@@ -37,7 +37,7 @@ from controller.angles import wrap_angle
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 
 # Peak |ds/dtau|, |d2s/dtau2|, |d3s/dtau3| of the quintic time scaling.
 QUINTIC_PEAK_VEL = 1.875
@@ -172,7 +172,7 @@ class BaselineController:
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
                  config: BaselineConfig | dict | None = None) -> None:
         self.robot = robot
-        self.payload = payload if isinstance(payload, Payload) else Payload.from_cup(payload)
+        self.payload = as_payload(payload)
         if isinstance(config, dict):
             config = BaselineConfig.model_validate(config)
         self.config = config or BaselineConfig()

@@ -1,8 +1,11 @@
-"""Contact conditions of the cup standing free on the tray: no lift, no slip, no tip.
+"""Contact conditions of the objects standing free on the tray: no lift, no slip, no tip.
 
-The cup (with its water, taken as one body) stands on its flat base, a disc of radius ``r`` (the
-cup's radius) centred at the tray frame origin's projection; the tray frame's z is the tray
-normal. Everything follows from the *specific force* of the cup's centre of mass in the tray frame,
+Each contact of a payload (:meth:`controller.payload.Payload.contacts`: an object, with its water
+and everything stacked on it taken as one rigid body, on its support) stands on its flat base, a
+disc of radius ``r`` or a rectangle, centred at the object's base centre; the tray frame's z is
+the tray normal (every support's top face is parallel to the tray). :func:`support_margins` is the
+general form; :func:`contact_margins` the one cup at the tray origin. Everything follows from the
+*specific force* of the assembly's centre of mass in the tray frame,
 ``f = R_world_tray^T (a_com - g_world)`` (m/s^2; ``(0, 0, 9.81)`` at rest on a level tray), the
 formulation of Heins & Schoellig, "Keep It Upright: Model Predictive Control for Nonprehensile
 Object Transportation With Obstacle Avoidance on a Mobile Manipulator", IEEE RA-L 2023 (contact
@@ -36,12 +39,14 @@ Functions take ``lib=numpy`` or ``lib=casadi``.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from types import ModuleType
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from controller.cup import CupConfig
+from controller.payload import Contact, Payload
 
 
 class ContactMargins(NamedTuple):
@@ -58,21 +63,21 @@ class ContactMargins(NamedTuple):
     tip: Any
 
 
+def cup_contact(cup: CupConfig, com_height: float | None = None) -> Contact:
+    """The one contact of ``cup`` alone at the tray origin (:meth:`Payload.contacts`), its centre
+    of mass at ``com_height`` (m above the base) if given."""
+    contact = Payload.from_cup(cup).contacts()[0]
+    if com_height is None:
+        return contact
+    return replace(contact, com=np.array([0.0, 0.0, float(com_height)]))
+
+
 def cup_inertia(cup: CupConfig) -> tuple[float, float]:
-    """Moments of inertia ``(I_xx, I_zz)`` of cup plus water about their centre of mass, kg m^2.
-
-    The cup is a thin cylindrical wall (as :attr:`CupConfig.com_height` assumes), the water a solid
-    cylinder frozen in place (for the torsional demand this overestimates: water barely spins).
-    """
-    m_c, m_w, R = cup.mass, cup.water_mass, cup.radius
-    H, hf, hc = cup.height, cup.fill_height, cup.com_height
-    ixx_cup = m_c * (R**2 / 2 + H**2 / 12) + m_c * (H / 2 - hc) ** 2
-    ixx_w = m_w * (R**2 / 4 + hf**2 / 12) + m_w * (hf / 2 - hc) ** 2
-    return ixx_cup + ixx_w, m_c * R**2 + m_w * R**2 / 2
-
-
-def _norm2(lib: ModuleType, x: Any, y: Any) -> Any:
-    return x * x + y * y
+    """Moments of inertia ``(I_xx, I_zz)`` of cup plus water about their centre of mass, kg m^2
+    (:meth:`PayloadObject.inertia`: a thin cylindrical wall, the water a solid cylinder frozen in
+    place; for the torsional demand this overestimates: water barely spins)."""
+    inertia = cup_contact(cup).inertia
+    return float(inertia[0, 0]), float(inertia[2, 2])
 
 
 def contact_margins(
@@ -88,7 +93,8 @@ def contact_margins(
     com_height: float | None = None,
     smooth: bool = False,
 ) -> ContactMargins:
-    """Lift, slip and tip margins of ``cup`` on the tray (derivation in the module docstring).
+    """Lift, slip and tip margins of one ``cup`` at the tray origin: :func:`support_margins` of
+    its contact (derivation in the module docstring).
 
     The defaults are the physical conditions (what the checker tests); an optimiser passes its
     safety margins (``mu_margin``, ``fz_min``) and ``smooth=True``.
@@ -111,46 +117,14 @@ def contact_margins(
     Returns:
         :class:`ContactMargins` ``(normal, slip, tip)``.
     """
-    if not 0.0 <= mu_margin < 1.0:
-        raise ValueError(f"mu_margin must be in [0, 1), got {mu_margin}")
     if lib is np:
         f_tray = np.asarray(f_tray, dtype=float)
         if f_tray.shape[:1] != (3,):
             raise ValueError(f"f_tray must have 3 entries, got shape {f_tray.shape}")
-    fx, fy, fz = f_tray[0], f_tray[1], f_tray[2]
-    m = cup.total_mass
-    r = cup.radius
-    h = cup.com_height if com_height is None else com_height
-    mu = (1.0 - mu_margin) * cup.friction
-    ixx, izz = cup_inertia(cup)
-
-    dHx = dHy = dHz = 0.0
-    if alpha_tray is not None:
-        dHx, dHy, dHz = ixx * alpha_tray[0], ixx * alpha_tray[1], izz * alpha_tray[2]
-    if omega_tray is not None:  # omega x (I omega), I = diag(ixx, ixx, izz)
-        wx, wy, wz = omega_tray[0], omega_tray[1], omega_tray[2]
-        dHx = dHx + (izz - ixx) * wy * wz
-        dHy = dHy - (izz - ixx) * wx * wz
-
-    # Tip: |f_z c_xy - h f_xy + (-dH_y, dH_x) / m| <= r f_z.
-    cx, cy = (0.0, 0.0) if com_offset is None else (com_offset[0], com_offset[1])
-    zx = fz * cx - h * fx - dHy / m
-    zy = fz * cy - h * fy + dHx / m
-    tip_sq = r * r * fz * fz - _norm2(lib, zx, zy)
-
-    # Slip: ellipsoidal limit surface, torsion scaled by k = 2 r / 3.
-    spin = dHz / (m * (2.0 * r / 3.0))
-    slip_load_sq = _norm2(lib, fx, fy) + spin * spin
-    slip_sq = mu * mu * fz * fz - slip_load_sq
-
-    normal = fz - fz_min
-    if smooth:
-        return ContactMargins(normal, slip_sq, tip_sq)
-    return ContactMargins(
-        normal,
-        mu * fz - lib.sqrt(slip_load_sq),
-        r * fz - lib.sqrt(_norm2(lib, zx, zy)),
-    )
+    normal, slip, tips = support_margins(
+        f_tray, cup_contact(cup, com_height), lib=lib, mu_margin=mu_margin, alpha_tray=alpha_tray,
+        omega_tray=omega_tray, fz_min=fz_min, com_offset=com_offset, smooth=smooth)
+    return ContactMargins(normal, slip, tips[0])
 
 
 def tipping_angle(cup: CupConfig) -> float:
@@ -202,7 +176,8 @@ def support_margins(
 
     Returns:
         ``(normal, slip, tips)``: ``tips`` has one entry for a disc and two for a rectangle, each
-        >= 0 when it holds (m/s^2; squared forms in m^2/s^4 and m^4/s^4).
+        >= 0 when it holds (normal and slip in m/s^2, tips in m^2/s^2; squared forms: slip in
+        m^2/s^4, tips in m^4/s^4).
     """
     if not 0.0 <= mu_margin < 1.0:
         raise ValueError(f"mu_margin must be in [0, 1), got {mu_margin}")

@@ -292,10 +292,30 @@ class Payload(BaseModel):
 
     objects: tuple[PayloadObject, ...] = Field(min_length=1, max_length=MAX_OBJECTS)
 
-    @model_validator(mode="before")
+    @model_validator(mode="wrap")
     @classmethod
-    def _from_list(cls, data: Any) -> Any:
-        return {"objects": data} if isinstance(data, list | tuple) else data
+    def _one_line_naming_the_object(cls, data: Any, handler: Any) -> Payload:
+        """Accept a plain list; turn the first error inside an object into one line naming the
+        object and the field (``payload[i] (name): field: why``)."""
+        if isinstance(data, list | tuple):
+            data = {"objects": data}
+        try:
+            return handler(data)
+        except ValidationError as exc:
+            err = exc.errors(include_url=False)[0]
+            loc = err["loc"]
+            if len(loc) < 2 or loc[0] != "objects" or not isinstance(loc[1], int):
+                raise
+            i = loc[1]
+            raw = data.get("objects") if isinstance(data, dict) else None
+            item = raw[i] if isinstance(raw, list | tuple) and i < len(raw) else None
+            name = item.get("name") if isinstance(item, dict) else None
+            who = f"payload[{i}]" + (f" ({name})" if isinstance(name, str) else "")
+            msg = str(err["msg"]).removeprefix("Value error, ")
+            if err["type"] == "extra_forbidden":
+                msg = "unknown field"
+            field = ".".join(str(p) for p in loc[2:])
+            raise PayloadError(f"{who}: {field + ': ' if field else ''}{msg}") from None
 
     @model_validator(mode="after")
     def _consistent(self) -> Payload:
@@ -317,12 +337,13 @@ class Payload(BaseModel):
                 raise PayloadError(f"payload[{i}] ({o.name}): name: 'tray' is reserved")
             names[o.name] = i
         for i, o in enumerate(self.objects):
-            if o.on is None:
-                continue
             if o.on == o.name:
                 raise PayloadError(f"payload[{i}] ({o.name}): on: an object cannot stand on itself")
-            if o.on not in names:
+            if o.on is not None and o.on not in names:
                 raise PayloadError(f"payload[{i}] ({o.name}): on: no object named {o.on!r}")
+        for i, o in enumerate(self.objects):
+            if o.on is None:
+                continue
             seen, cur = {o.name}, o
             while cur.on is not None:
                 if cur.on in seen:

@@ -109,6 +109,12 @@ def container_drive(R_world_tray: np.ndarray, a_world_tray: np.ndarray, omega_wo
     return f_cup, np.einsum("...ij,...j->...i", Rt, w), np.einsum("...ij,...j->...i", Rt, al)
 
 
+def rise_azimuth_deg(n_cup: np.ndarray) -> float:
+    """Where a free surface of upward normal ``n_cup`` (container frame) is highest at the wall:
+    deg from the container's x axis, counter-clockwise."""
+    return math.degrees(math.atan2(-float(n_cup[1]), -float(n_cup[0])))
+
+
 class WaterDrive:
     """One container's water, driven by the container's motion.
 
@@ -213,5 +219,4 @@ class WaterDrive:
     def rise_azimuth_deg(self) -> float:
         """Direction in the container's xy plane (deg from its x axis, counter-clockwise) where
         the surface is highest at the wall."""
-        n = self.surface_normal_cup
-        return math.degrees(math.atan2(-n[1], -n[0]))
+        return rise_azimuth_deg(self.surface_normal_cup)

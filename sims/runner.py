@@ -105,7 +105,7 @@ class RunResult(BaseModel):
         controller: controller name.
         goals: one entry per goal.
         all_reached: every goal reached.
-        stop_reason: ``goals done``, ``duration``, ``cup fell`` or ``left arena``.
+        stop_reason: ``goals done``, ``duration``, ``cup fell`` (any object fell) or ``left arena``.
         spilled: water spilled at some point.
         spill_count: separate spills.
         first_spill_t: time of the first spill, s, or ``None``.
@@ -297,7 +297,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             if done_t is not None and tel.t - done_t >= HOLD_AFTER_S - 1e-9:
                 stop_reason = "goals done"
                 break
-            if tel.cup_fell:
+            if any(o.fell for o in tel.objects):
                 stop_reason = "cup fell"
                 break
             if not scenario.arena.contains(tel.base_x, tel.base_y):

@@ -1,4 +1,4 @@
-"""Scenario files: a robot start, a cup, a controller and goals for the tray, as YAML.
+"""Scenario files: a robot start, a payload (or one cup), a controller and goals, as YAML.
 
 Example (``sims/scenarios/straight-2m.yaml``)::
 
@@ -27,14 +27,15 @@ objects on the tray, cups of water, a bottle, a stack (``on: other``)::
 the twin (the truth) and the controllers (their model): :meth:`Scenario.model_payload` is what the
 controllers plan with, the payload with the friction of the tray contacts scaled by
 ``twin.tray_friction`` exactly as the twin has it, or ``model.payload`` where the model should
-differ from the truth (mismatch studies).
+differ from the truth (mismatch studies), taken as written: its frictions are the contacts'
+coefficients the controllers assume, not scaled again.
 
 The loader reads YAML with only ``true``/``false`` as booleans (YAML 1.2), so a key written ``on``
 stays the string ``"on"`` (PyYAML's YAML 1.1 would make it ``True``); pydantic still takes
 ``yes``/``no``/``on``/``off`` for a boolean field.
 
 Optional: ``description``, ``twin`` (a :class:`sims.config.TwinConfig`: rates, tray friction,
-cup spot, ...), ``arena`` (the base must stay inside; the run stops when it leaves) and
+water, ...), ``arena`` (the base must stay inside; the run stops when it leaves) and
 ``controller_config`` (passed to the controller as its config).
 
 :func:`load_scenario` turns any bad file into one :class:`ScenarioError` whose message names
@@ -201,9 +202,12 @@ class Scenario(_Strict):
         return self
 
     def model_payload(self) -> Payload:
-        """The payload the controllers plan with: ``model.payload`` or the scene's, with the
-        friction of every contact with the tray scaled by ``twin.tray_friction`` as in the twin."""
-        return (self.model.payload or self.payload).with_tray_friction(self.twin.tray_friction)
+        """The payload the controllers plan with: ``model.payload`` as written (an explicit
+        model), else the scene's with the friction of every contact with the tray scaled by
+        ``twin.tray_friction`` as in the twin."""
+        if self.model.payload is not None:
+            return self.model.payload
+        return self.payload.with_tray_friction(self.twin.tray_friction)
 
 
 class _StrictLoader(yaml.SafeLoader):

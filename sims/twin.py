@@ -442,6 +442,8 @@ class Twin:
         m = self._metrics
         m.spilled, m.spill_count, m.first_spill_t = False, 0, None
         m.cup_fell, m.fell_t = False, None
+        m.max_slosh_deg, m.min_spill_margin, m.max_wall_rise_m = 0.0, 1.0, 0.0
+        m.max_cup_slip_m, m.max_cup_tilt_deg = 0.0, 0.0
         for it in self._items:
             it.refresh_pose()
             p_s, R_s = self._support_frame(it, R_tray)
@@ -537,6 +539,9 @@ class Twin:
             it.metrics.spilled = True
             it.spill_count += 1
             it.first_spill_t = self._t
+        if it.obj.liquid:  # poured out: no margin left
+            it.metrics.min_spill_margin = min(it.metrics.min_spill_margin, 0.0)
+            self._metrics.min_spill_margin = min(self._metrics.min_spill_margin, 0.0)
         it.water_active = False
 
     def _physics_step(self) -> None:

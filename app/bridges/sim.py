@@ -20,7 +20,7 @@ from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import RobotModel
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 from sims.config import TwinConfig
 from sims.telemetry import TwinTelemetry
 from sims.twin import Twin
@@ -87,7 +87,7 @@ class SimBridge(RobotBridge):
                  start_q: Sequence[float] = kin.HOME_Q, control_hz: float = 100.0,
                  twin_config: TwinConfig | None = None) -> None:
         self._robot = robot
-        self._payload = payload if isinstance(payload, Payload) else Payload.from_cup(payload)
+        self._payload = as_payload(payload)
         self._start_pose = tuple(float(v) for v in start_pose)
         self._start_q = tuple(float(v) for v in start_q)
         base = twin_config or TwinConfig()

@@ -33,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
-from controller.payload import Payload
+from controller.payload import Payload, as_payload
 from controller.rl.config import ReachTaskConfig
 from controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
 from controller.rl.servo import JointServo
@@ -146,7 +146,7 @@ class _RlController:
         else:
             self.config = RlControllerConfig.model_validate(config or {})
         self.robot = robot
-        self.payload = payload if isinstance(payload, Payload) else Payload.from_cup(payload)
+        self.payload = as_payload(payload)
         path = self.config.policy_path or str(shipped_policy_path())
         self.model, self.task = _cached_policy(str(Path(path).resolve()))
         self.servo = JointServo(self.task)

@@ -75,6 +75,8 @@ def test_box_footprint_has_two_tip_rows() -> None:
     (_with(3, position=[0.05, 0.0]), "payload[3] (espresso): position: the base is not within"),
     (_with(3, fill_height=0.08), "fill_height: water at 0.08 m is above the rim"),
     (_with(1, name="glass"), "payload[1] (glass): name: duplicate object name"),
+    (_with(0, radius=-1.0), "payload[0] (glass): radius: Input should be greater than"),
+    (_with(1, colour="red"), "payload[1] (bottle): colour: unknown field"),
 ])
 def test_bad_payloads_name_the_object_and_field(objs, expected) -> None:
     assert expected in _error(objs)
@@ -106,7 +108,14 @@ def test_as_payload_takes_a_payload_a_cup_or_a_list() -> None:
     assert as_payload(WAITER) == p and as_payload({"objects": WAITER}) == p
     with pytest.raises(PayloadError, match=r"^payload\[3\] \(espresso\): on: no object"):
         as_payload(_with(3, on="plate"))
-    with pytest.raises(PayloadError, match=r"^payload\[0\]\.radius: "):
+    with pytest.raises(PayloadError, match=r"^payload\[0\] \(glass\): radius: "):
         as_payload(_with(0, radius=-1.0))
     with pytest.raises(TypeError, match="payload must be"):
         as_payload(3)
+
+
+def test_a_support_on_a_missing_object_is_one_line_not_a_crash() -> None:
+    objs = [{"name": "a", "radius": 0.03, "height": 0.05, "mass": 0.1, "friction": 0.5, "on": "b"},
+            {"name": "b", "radius": 0.05, "height": 0.05, "mass": 0.1, "friction": 0.5,
+             "on": "zzz"}]
+    assert "payload[1] (b): on: no object named 'zzz'" in _error(objs)

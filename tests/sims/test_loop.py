@@ -48,6 +48,9 @@ def test_the_model_override_is_the_only_difference_from_the_truth() -> None:
     sc = parse_scenario({**base, "model": {"payload": override}})
     scene = loop.Scene.from_scenario(sc)
     assert scene.payload.objects[0].friction == 0.5 and scene.model.objects[0].friction == 0.3
+    slippery = parse_scenario({**base, "twin": {"tray_friction": 0.5},
+                               "model": {"payload": override}})
+    assert loop.Scene.from_scenario(slippery).model.objects[0].friction == 0.3  # as written
 
 
 def test_config_goes_to_the_scenarios_controller_only() -> None:
