@@ -237,7 +237,7 @@ class PredictionModel:
         x = ca.SX.sym("x", self.nx)
         u = ca.SX.sym("u", NU)
         h = ca.SX.sym("h")
-        x_next = self.step_expression(x, u, h)
+        x_next = ca.cse(self.step_expression(x, u, h))  # shared subexpressions once
         return ca.Function("nmpc_step", [x, u, h], [x_next], ["x", "u", "h"], ["x_next"])
 
     @staticmethod
