@@ -36,11 +36,14 @@ def _serve_goal() -> tuple[dict, float, float]:
     """``(goal record, largest cup slip seen, final slip)`` of the goal sent to a real service."""
     port = _free_port()
     exe = Path(sys.executable).with_name("sloshless")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_")}
+    # the service's own settings are its defaults; the NMPC code cache is the runner's (compiled
+    # once by the runner fixture, so the service's first goal does not wait for gcc)
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_CACHE_DIR"}
     proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer",
                              "--scenario", "low-friction"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-    http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0)
+    http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
     try:
         deadline = time.monotonic() + 120.0
         while True:
