@@ -123,6 +123,7 @@ class Runtime:
         self._fault = ""
         self._check_lock = threading.Lock()
         self._check_model: RobotModel | None = None
+        self._warm_enabled = True
 
     @property
     def payload(self) -> Payload:
@@ -141,8 +142,10 @@ class Runtime:
 
     def start(self, warm_controller: bool = True) -> None:
         """Connect the bridge and start the loop (and, optionally, build the default controller
-        in the background so the first goal starts at once)."""
+        in the background so the first goal starts at once, at start and after each new
+        payload)."""
         self.bridge.connect()
+        self._warm_enabled = warm_controller
         self._t = float(self.bridge.read().state.t)
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
@@ -294,7 +297,8 @@ class Runtime:
         applied = self._in_loop(lambda: self._do_set_payload(payload))
         # a new payload is a new NMPC (compiled once per payload geometry, tens of seconds cold):
         # build the default controller now, in the background, so the next goal starts at once
-        threading.Thread(target=self._warm, name="controller-warmup", daemon=True).start()
+        if self._warm_enabled:
+            threading.Thread(target=self._warm, name="controller-warmup", daemon=True).start()
         return applied
 
     def _no_goal_unfinished(self) -> None:
