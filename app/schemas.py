@@ -132,7 +132,8 @@ class CupResponse(Response):
 
 
 #: The waiter payload: a cup of water, a bottle, an espresso cup of water on a saucer (the
-#: example of ``PUT /api/payload``). Positions in the support's top-face frame, m.
+#: example of ``PUT /api/payload``; the payload of ``sims/scenarios/waiter.yaml``, a test keeps
+#: the two equal). Positions in the support's top-face frame, m.
 WAITER_PAYLOAD: list[dict[str, Any]] = [
     {"name": "left", "shape": "cylinder", "radius": 0.035, "height": 0.10, "mass": 0.05,
      "friction": 0.5, "position": [-0.09, 0.06], "fill_height": 0.07},

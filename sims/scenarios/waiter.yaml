@@ -8,7 +8,7 @@ robot:
   base: {x: 0.0, y: 0.0, yaw: 0.0}
   arm: home
 payload:
-  - {name: glass, shape: cylinder, radius: 0.035, height: 0.10, mass: 0.05, friction: 0.5,
+  - {name: left, shape: cylinder, radius: 0.035, height: 0.10, mass: 0.05, friction: 0.5,
      position: [-0.09, 0.06], fill_height: 0.07}
   - {name: bottle, shape: cylinder, radius: 0.035, height: 0.255, mass: 0.827, friction: 0.26,
      position: [-0.09, -0.06]}

@@ -155,3 +155,11 @@ def test_payload_response_places_the_stack_on_its_support() -> None:
     assert by["espresso"].support == "saucer" and by["espresso"].liquid
     assert by["espresso"].base_tray == pytest.approx([0.065, 0.0, 0.012])
     assert by["bottle"].freeboard_m is None and by["left"].freeboard_m == pytest.approx(0.03)
+
+
+def test_the_payload_example_is_the_shipped_waiter() -> None:
+    """The OpenAPI example of ``PUT /api/payload`` is ``sims/scenarios/waiter.yaml``'s payload."""
+    from sims.scenario import load_payload, scenarios_dir
+
+    shipped = load_payload(scenarios_dir() / "waiter.yaml")
+    assert Payload.model_validate(s.WAITER_PAYLOAD) == shipped

@@ -9,17 +9,11 @@ from pydantic import ValidationError
 from controller import nonprehensile
 from controller.cup import CupConfig
 from controller.payload import Payload, PayloadError
+from sims.scenario import load_payload, scenarios_dir
 
-WAITER = [
-    {"name": "glass", "radius": 0.035, "height": 0.10, "mass": 0.05, "friction": 0.5,
-     "position": [-0.09, 0.06], "fill_height": 0.07},
-    {"name": "bottle", "radius": 0.035, "height": 0.255, "mass": 0.827, "friction": 0.26,
-     "position": [-0.09, -0.06]},
-    {"name": "saucer", "radius": 0.065, "height": 0.012, "mass": 0.15, "friction": 0.4,
-     "position": [0.065, 0.0]},
-    {"name": "espresso", "radius": 0.03, "height": 0.07, "mass": 0.08, "friction": 0.35,
-     "on": "saucer", "position": [0.0, 0.0], "fill_height": 0.045},
-]
+#: The shipped waiter's payload (sims/scenarios/waiter.yaml), as a list of object dicts.
+WAITER = [o.model_dump(exclude_none=True)
+          for o in load_payload(scenarios_dir() / "waiter.yaml").objects]
 
 
 def _with(i: int, **change) -> list[dict]:
@@ -44,8 +38,8 @@ def test_stack_placements_contacts_and_liquids() -> None:
     water = 998.0 * np.pi * 0.03**2 * esp["fill_height"]
     assert contacts["espresso"].mass == pytest.approx(0.08 + water)
     assert contacts["saucer"].mass == pytest.approx(0.15 + 0.08 + water)  # carries the espresso
-    assert contacts["saucer"].liquids == (1,) and contacts["glass"].liquids == (0,)
-    assert [lq.name for lq in p.liquids()] == ["glass", "espresso"]
+    assert contacts["saucer"].liquids == (1,) and contacts["left"].liquids == (0,)
+    assert [lq.name for lq in p.liquids()] == ["left", "espresso"]
     assert p.liquids()[1].base == pytest.approx(places[3])
 
 
@@ -67,15 +61,15 @@ def test_box_footprint_has_two_tip_rows() -> None:
 
 
 @pytest.mark.parametrize(("objs", "expected"), [
-    (_with(2, position=[-0.02, 0.0]), "payload[2] (saucer): position: overlaps 'glass'"),
-    (_with(0, position=[0.12, 0.0]), "payload[0] (glass): position: off the tray"),
+    (_with(2, position=[-0.02, 0.0]), "payload[2] (saucer): position: overlaps 'left'"),
+    (_with(0, position=[0.12, 0.0]), "payload[0] (left): position: off the tray"),
     (_with(3, on="plate"), "payload[3] (espresso): on: no object named 'plate'"),
     (_with(3, on="espresso"), "payload[3] (espresso): on: an object cannot stand on itself"),
-    (_with(3, on="glass"), "payload[3] (espresso): on: 'glass' is an open container"),
+    (_with(3, on="left"), "payload[3] (espresso): on: 'left' is an open container"),
     (_with(3, position=[0.05, 0.0]), "payload[3] (espresso): position: the base is not within"),
     (_with(3, fill_height=0.08), "fill_height: water at 0.08 m is above the rim"),
-    (_with(1, name="glass"), "payload[1] (glass): name: duplicate object name"),
-    (_with(0, radius=-1.0), "payload[0] (glass): radius: Input should be greater than"),
+    (_with(1, name="left"), "payload[1] (left): name: duplicate object name"),
+    (_with(0, radius=-1.0), "payload[0] (left): radius: Input should be greater than"),
     (_with(1, colour="red"), "payload[1] (bottle): colour: unknown field"),
 ])
 def test_bad_payloads_name_the_object_and_field(objs, expected) -> None:
@@ -108,7 +102,7 @@ def test_as_payload_takes_a_payload_a_cup_or_a_list() -> None:
     assert as_payload(WAITER) == p and as_payload({"objects": WAITER}) == p
     with pytest.raises(PayloadError, match=r"^payload\[3\] \(espresso\): on: no object"):
         as_payload(_with(3, on="plate"))
-    with pytest.raises(PayloadError, match=r"^payload\[0\] \(glass\): radius: "):
+    with pytest.raises(PayloadError, match=r"^payload\[0\] \(left\): radius: "):
         as_payload(_with(0, radius=-1.0))
     with pytest.raises(TypeError, match="payload must be"):
         as_payload(3)

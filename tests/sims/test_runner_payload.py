@@ -16,12 +16,12 @@ def waiter():
 
 def test_waiter_reaches_with_every_object_kept(waiter) -> None:
     assert waiter.all_reached and waiter.stop_reason == "goals done"
-    assert [o.name for o in waiter.objects] == ["glass", "bottle", "saucer", "espresso"]
+    assert [o.name for o in waiter.objects] == ["left", "bottle", "saucer", "espresso"]
     for o in waiter.objects:
         assert not o.spilled and not o.fell, o
         assert o.max_slip_m < 0.005 and o.max_tilt_deg < 2.0, o
     liquids = {o.name: o for o in waiter.objects}
-    assert liquids["glass"].min_spill_margin < 1.0 and liquids["espresso"].min_spill_margin < 1.0
+    assert liquids["left"].min_spill_margin < 1.0 and liquids["espresso"].min_spill_margin < 1.0
     assert liquids["bottle"].min_spill_margin == 1.0  # no water to spill
 
 

@@ -16,17 +16,11 @@ from controller.nmpc.constraints import ConstraintLayout, PathConstraints, state
 from controller.nmpc.dynamics import ARM, NUV, POSE, ModelLayout, PredictionModel, initial_state
 from controller.nmpc.safe_stop import SafeStop
 from controller.payload import Payload
+from sims.scenario import load_payload, scenarios_dir
 
-WAITER = [
-    {"name": "left", "shape": "cylinder", "radius": 0.035, "height": 0.10, "mass": 0.05,
-     "friction": 0.5, "position": [-0.09, 0.06], "fill_height": 0.07},
-    {"name": "bottle", "shape": "cylinder", "radius": 0.035, "height": 0.255, "mass": 0.827,
-     "friction": 0.26, "position": [-0.09, -0.06]},
-    {"name": "saucer", "shape": "cylinder", "radius": 0.065, "height": 0.012, "mass": 0.15,
-     "friction": 0.4, "position": [0.065, 0.0]},
-    {"name": "espresso", "shape": "cylinder", "radius": 0.03, "height": 0.07, "mass": 0.08,
-     "friction": 0.35, "on": "saucer", "position": [0.0, 0.0], "fill_height": 0.045},
-]
+#: The shipped waiter's payload (sims/scenarios/waiter.yaml), as a list of object dicts.
+WAITER = [o.model_dump(exclude_none=True)
+          for o in load_payload(scenarios_dir() / "waiter.yaml").objects]
 
 
 @pytest.fixture(scope="module")
