@@ -73,15 +73,26 @@ class Actuators:
     Args:
         limits: the robot's limits.
         ramp_steps: physics steps a new command is ramped over (1: jump at once).
+        base_lag_s: first-order time constant the base's (v, omega) follow the (ramped)
+            command with, s (0: none).
+        arm_lag_s: the same for the joint rates, s.
+        dt: the physics step the lag is discretised for, s (needed with a lag).
     """
 
-    def __init__(self, limits: ActuatorLimits, ramp_steps: int) -> None:
+    def __init__(self, limits: ActuatorLimits, ramp_steps: int, base_lag_s: float = 0.0,
+                 arm_lag_s: float = 0.0, dt: float | None = None) -> None:
         self.limits = limits
         self.ramp_steps = max(1, int(ramp_steps))
+        lags = np.array([base_lag_s, base_lag_s] + [arm_lag_s] * 6, dtype=float)
+        if np.any(lags > 0) and not dt:
+            raise ValueError("Actuators: a lag needs the physics step dt")
+        # exact discretisation of dy/dt = (ref - y) / tau over one step (1: no lag)
+        self._alpha = np.where(lags > 0, -np.expm1(-(dt or 1.0) / np.maximum(lags, 1e-12)), 1.0)
         self.twist = np.zeros(2)  # (v, omega) now
         self.dq = np.zeros(6)
         self.target = np.zeros(8)  # clamped command (v, omega, dq1..6)
         self._start = np.zeros(8)
+        self._ref = np.zeros(8)  # the lag's input (the ramped command) at the last step
         self._k = self.ramp_steps
 
     def reset(self) -> None:
@@ -90,6 +101,7 @@ class Actuators:
         self.dq = np.zeros(6)
         self.target = np.zeros(8)
         self._start = np.zeros(8)
+        self._ref = np.zeros(8)
         self._k = self.ramp_steps
 
     def clamp(self, cmd: Command) -> np.ndarray:
@@ -113,9 +125,11 @@ class Actuators:
         return np.concatenate([[v, omega], dq])
 
     def command(self, cmd: Command) -> None:
-        """Hold ``cmd`` (clamped) from now on; the ramp restarts from the current velocities."""
+        """Hold ``cmd`` (clamped) from now on; the ramp restarts from the current velocities
+        (from the lag's current input for a lagged channel)."""
         self.target = self.clamp(cmd)
-        self._start = np.concatenate([self.twist, self.dq])
+        self._start = np.where(self._alpha < 1.0, self._ref,
+                               np.concatenate([self.twist, self.dq]))
         self._k = 0
 
     def advance(self, dt: float, q: np.ndarray) -> np.ndarray:
@@ -131,6 +145,8 @@ class Actuators:
         if self._k < self.ramp_steps:
             self._k += 1
         goal = self._start + (self.target - self._start) * (self._k / self.ramp_steps)
+        self._ref = goal
+        goal = prev + self._alpha * (goal - prev)  # first-order lag (alpha 1: none)
         step_max = np.concatenate([
             [lim.max_base_acc * dt, lim.max_base_alpha * dt],
             np.full(6, np.inf if lim.max_ddq is None else lim.max_ddq * dt),

@@ -12,6 +12,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
+from sims.realism import RealismConfig
+
 
 class TwinConfig(BaseModel):
     """How the twin simulates the robot, the payload and the water.
@@ -78,6 +80,13 @@ class TwinConfig(BaseModel):
     )
     paced: bool = Field(
         False, description="step() sleeps so that simulated time follows the wall clock"
+    )
+    realism: RealismConfig = Field(
+        default_factory=RealismConfig,
+        description=(
+            "what a real robot adds: actuator lag, command and state latency, sensor noise, "
+            "odometry drift, control-rate jitter (sims.realism; all off by default)"
+        ),
     )
     settle_s: float = Field(
         0.05, ge=0.0, le=2.0,

@@ -58,6 +58,7 @@ from sims.bullet import cross3
 from sims.config import TwinConfig
 from sims.cup_body import ObjectBody, object_mass_properties
 from sims.pacing import RealtimePacer
+from sims.realism import CommandDelay, Jitter, Sensors, steps_of
 from sims.telemetry import ObjectMetrics, ObjectTelemetry, TwinMetrics, TwinTelemetry
 from sims.water import CupWater
 
@@ -158,8 +159,16 @@ class Twin:
         self._tray = links[TRAY_FRAME]
         self._ee = links[EE_FRAME]
         self._setup_robot_dynamics()
+        real = self.config.realism
         self._act = Actuators(self._limits(), self.config.substeps
-                              if self.config.actuation == "ramp" else 1)
+                              if self.config.actuation == "ramp" else 1,
+                              base_lag_s=real.base_lag_s, arm_lag_s=real.arm_lag_s, dt=self._dt)
+        latency = steps_of(real.command_latency_s, self._dt)
+        self._cmd_delay = CommandDelay(latency) if latency > 0 else None
+        self._sensors = (Sensors(real, self._dt)
+                         if real.noisy or steps_of(real.state_latency_s, self._dt) > 0 else None)
+        self._jitter = Jitter(real, self.config.substeps, self._dt)
+        self._measured: RobotState | None = None
         floor_shape = c.createCollisionShape(c.GEOM_PLANE)
         self._floor = c.createMultiBody(0.0, floor_shape, -1, [0, 0, 0], [0, 0, 0, 1])
         for link in range(-1, c.getNumJoints(self._robot)):
@@ -287,6 +296,13 @@ class Twin:
             for it in self._items:
                 it.refresh_pose()
         self._zero_references()
+        if self._cmd_delay is not None:
+            self._cmd_delay.reset()
+        self._jitter.reset()
+        if self._sensors is not None:
+            self._sensors.reset()
+            self._record_truth()
+            self._measured = self._sensors.measure()
         if self._pacer is not None:
             self._pacer.reset()
 
@@ -312,21 +328,35 @@ class Twin:
     def apply(self, cmd: Command) -> None:
         """Hold ``cmd`` from now on (clamped to the limits; see :class:`TwinConfig`).
 
+        With ``config.realism.command_latency_s`` the actuators get it that much later.
+
         Raises:
             ValueError: a non-finite command or one without six joint rates (ignored).
         """
-        self._act.command(cmd)
+        if self._cmd_delay is None:
+            self._act.command(cmd)
+            return
+        self._act.clamp(cmd)  # refuse a broken command now, as without latency
+        self._cmd_delay.send(self._k, cmd)
 
     def step(self) -> None:
-        """Advance one control period (``config.substeps`` physics steps); paced to the wall
-        clock when ``config.paced``."""
-        for _ in range(self.config.substeps):
+        """Advance one control period (``config.substeps`` physics steps, give or take
+        ``config.realism.control_jitter_s``); paced to the wall clock when ``config.paced``."""
+        for _ in range(self._jitter.next_steps()):
             self._physics_step()
+        if self._sensors is not None:
+            self._measured = self._sensors.measure()
         if self._pacer is not None:
             self._pacer.wait()
 
     def state(self) -> RobotState:
-        """What the robot's sensors would report now."""
+        """What the robot's sensors would report now: the exact state, or with
+        ``config.realism``'s state latency, noise and odometry drift (measured once per
+        control period, :class:`sims.realism.Sensors`)."""
+        if self._sensors is not None:
+            m = self._measured
+            return RobotState(t=m.t, base_pose=m.base_pose.copy(),
+                              base_twist=m.base_twist.copy(), q=m.q.copy(), dq=m.dq.copy())
         return RobotState(
             t=self._t, base_pose=self._pose.copy(), base_twist=self._act.twist.copy(),
             q=self._q.copy(), dq=self._act.dq.copy(),
@@ -544,8 +574,14 @@ class Twin:
             self._metrics.min_spill_margin = min(self._metrics.min_spill_margin, 0.0)
         it.water_active = False
 
+    def _record_truth(self) -> None:
+        self._sensors.record(self._t, self._pose, self._act.twist, self._q, self._act.dq)
+
     def _physics_step(self) -> None:
         dt = self._dt
+        if self._cmd_delay is not None:
+            for cmd in self._cmd_delay.due(self._k):
+                self._act.command(cmd)
         u = self._act.advance(dt, self._q)
         self._set_robot(self._pose, self._q, u)
         self._update_links(u)
@@ -569,6 +605,8 @@ class Twin:
                 except ValueError:  # the pendulum left its chart (a violent impact)
                     self._pour_out(it)
         self._update_payload(bullet.rotation_from_quat_xyzw(quat_xyzw))
+        if self._sensors is not None:
+            self._record_truth()
 
 
 def _on_top(support: PayloadObject, x: float, y: float) -> bool:
