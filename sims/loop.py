@@ -16,7 +16,7 @@ the measured state (:func:`observe`), the same for the twin and a real robot.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -26,6 +26,7 @@ from controller.angles import wrap_angle
 from controller.cup import CupConfig
 from controller.interface import Controller, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.obstacles import Obstacle
 from controller.payload import Payload, as_payload
 from controller.registry import make_controller
 
@@ -62,6 +63,8 @@ class Scene:
         controller: the scenario's controller; ``controller_config`` belongs to it only.
         controller_config: passed to ``controller`` as its config.
         model_override: the explicit model payload, if the scenario gave one.
+        obstacles: the obstacles (:mod:`controller.obstacles`): the twin moves them; the
+            controllers see them as a tracker would (:meth:`Scene.observed_obstacles`).
     """
 
     payload: Payload
@@ -70,6 +73,7 @@ class Scene:
     controller: str | None = None
     controller_config: dict[str, Any] | None = None
     model_override: Payload | None = None
+    obstacles: tuple[Obstacle, ...] = ()
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> Scene:
@@ -78,7 +82,8 @@ class Scene:
                    tray_friction=float(scenario.twin.tray_friction),
                    controller=scenario.controller,
                    controller_config=scenario.controller_config,
-                   model_override=scenario.model.payload)
+                   model_override=scenario.model.payload,
+                   obstacles=tuple(scenario.obstacles))
 
     @classmethod
     def of(cls, payload: Payload | CupConfig | None = None, tray_friction: float = 1.0) -> Scene:
@@ -91,13 +96,30 @@ class Scene:
         """The same scene with another payload on the tray (truth and model alike)."""
         return Scene(payload=payload, model=payload.with_tray_friction(self.tray_friction),
                      tray_friction=self.tray_friction, controller=self.controller,
-                     controller_config=self.controller_config)
+                     controller_config=self.controller_config, obstacles=self.obstacles)
+
+    def with_obstacles(self, obstacles: tuple[Obstacle, ...]) -> Scene:
+        """The same scene with other obstacles."""
+        return replace(self, obstacles=tuple(obstacles))
+
+    def observed_obstacles(self, t: float) -> tuple[Obstacle, ...]:
+        """The obstacles as a tracker reports them at ``t`` (s): where each is and how it moves
+        now (:meth:`Obstacle.observed`; a ball at rest is not known to be thrown)."""
+        return tuple(o.observed(t) for o in self.obstacles)
 
     def config_for(self, name: str) -> Any | None:
         """The config of controller ``name``: the scenario's ``controller_config`` goes to the
         scenario's own controller only (a ``--controller`` override, the baseline beside the
         NMPC in a bench, get the defaults)."""
         return self.controller_config if name == self.controller else None
+
+
+def feed_obstacles(controller: Controller, obstacles: tuple[Obstacle, ...]) -> None:
+    """Tell ``controller`` the obstacles now (observed), if it avoids obstacles (has
+    ``set_obstacles``); others ignore them."""
+    setter = getattr(controller, "set_obstacles", None)
+    if setter is not None:
+        setter(obstacles)
 
 
 def build_controller(name: str, robot: RobotModel, scene: Scene,

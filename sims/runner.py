@@ -33,6 +33,7 @@ from sims.loop import (
     Scene,
     TrayObservation,
     build_controller,
+    feed_obstacles,
     observe,
 )
 from sims.scenario import Scenario
@@ -70,6 +71,22 @@ class ObjectResult(BaseModel):
     max_slip_m: float
     max_tilt_deg: float
     fell: bool
+
+
+class ObstacleResult(BaseModel):
+    """How close one obstacle came.
+
+    Attributes:
+        name: the obstacle's name.
+        min_clearance_m: smallest distance to the robot or the payload, m (<= 0: touched).
+        collided: it touched the robot or the payload.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str
+    min_clearance_m: float
+    collided: bool
 
 
 class GoalResult(BaseModel):
@@ -130,6 +147,10 @@ class RunResult(BaseModel):
         solve_ms_max: largest, ms.
         controller_fallbacks: steps where the controller reported ``fallback`` or ``failed``.
         is_mpc: whether ``solve_ms_*`` are an optimiser's solve times.
+        collisions: contact events between any obstacle and the robot or payload.
+        min_clearance_m: smallest distance between robot and payload and any obstacle, m
+            (``None`` without obstacles).
+        obstacles: per obstacle, in scenario order.
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -163,6 +184,9 @@ class RunResult(BaseModel):
     solve_ms_max: float
     controller_fallbacks: int
     is_mpc: bool
+    collisions: int = 0
+    min_clearance_m: float | None = None
+    obstacles: list[ObstacleResult] = []
 
 
 @dataclass
@@ -250,7 +274,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
     supervisor = GoalSupervisor(criteria)
     controls_yaw = bool(getattr(ctrl, "controls_yaw", True))
     try:
-        twin = Twin(robot, scene.payload, scenario.twin)
+        twin = Twin(robot, scene.payload, scenario.twin, scene.obstacles)
     except ValueError as exc:
         raise ValueError(f"scenario {scenario.name!r}: {exc}") from None
     try:
@@ -262,6 +286,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         n_steps = int(math.ceil(scenario.duration / dt - 1e-9))
         gi, done_t = 0, None
         state = twin.state()
+        feed_obstacles(ctrl, scene.observed_obstacles(state.t))
         ctrl.set_goal(goals[0].to_goal(), state)
         supervisor.start(goals[0].to_goal(), state.t, goals[0].timeout, controls_yaw)
         bar = tqdm(total=round(scenario.duration, 2), unit="sim s", file=sys.stderr,
@@ -305,6 +330,8 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                 break
             for hook in hooks:
                 hook(obs, ctrl, twin)
+            if scene.obstacles:
+                feed_obstacles(ctrl, scene.observed_obstacles(state.t))
             cmd = ctrl.step(state)
             info = ctrl.info
             solve_ms.append(float(info.solve_ms))
@@ -354,7 +381,10 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         realtime_factor=sim_time / wall if wall > 0 else math.inf, control_steps=steps,
         solve_ms_p50=_percentile(solve_ms, 50), solve_ms_p99=_percentile(solve_ms, 99),
         solve_ms_max=max(solve_ms, default=0.0), controller_fallbacks=fallbacks,
-        is_mpc=name in MPC_CONTROLLERS,
+        is_mpc=name in MPC_CONTROLLERS, collisions=m.collisions,
+        min_clearance_m=m.min_clearance_m,
+        obstacles=[ObstacleResult(name=o.name, min_clearance_m=o.min_clearance_m,
+                                  collided=o.collided) for o in m.obstacles],
     )
 
 

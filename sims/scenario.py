@@ -65,6 +65,7 @@ from pydantic import (
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Goal
+from controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
 from controller.payload import Payload
 from sims.config import TwinConfig
 
@@ -179,6 +180,16 @@ class Scenario(_Strict):
     duration: PositiveFloat = Field(description="s of simulated time at most", le=3600.0)
     twin: TwinConfig = TwinConfig()
     arena: Arena = Arena()
+    obstacles: tuple[Obstacle, ...] = Field(
+        (), description="static, walking or thrown obstacles (controller.obstacles)")
+
+    @field_validator("obstacles", mode="before")
+    @classmethod
+    def _obstacles(cls, v: Any) -> tuple[Obstacle, ...]:
+        try:
+            return parse_obstacles(v)
+        except ObstacleError as exc:
+            raise ValueError(str(exc).removeprefix("obstacles: ")) from None
 
     @field_validator("cup")
     @classmethod
@@ -199,6 +210,12 @@ class Scenario(_Strict):
             raise ValueError("give either cup or payload, not both")
         if self.payload is None:  # frozen: fill the derived field once, here
             object.__setattr__(self, "payload", Payload.from_cup(self.cup or CupConfig()))
+        if self.obstacles:
+            try:
+                check_goals(self.obstacles, [g.position for g in self.goals])
+                check_start_clear(self.obstacles, self.robot, self.payload)
+            except ObstacleError as exc:
+                raise ValueError(str(exc)) from None
         return self
 
     def model_payload(self) -> Payload:
@@ -208,6 +225,29 @@ class Scenario(_Strict):
         if self.model.payload is not None:
             return self.model.payload
         return self.payload.with_tray_friction(self.twin.tray_friction)
+
+
+def check_start_clear(obstacles: tuple[Obstacle, ...], start: RobotStart, payload: Payload
+                      ) -> None:
+    """Refuse a robot that starts in collision: any of its covering spheres
+    (:func:`controller.robot_spheres.robot_spheres`) inside an obstacle at t = 0.
+
+    Raises:
+        ObstacleError: ``obstacles[i] (name): position: the robot starts in collision ...``.
+    """
+    from controller.kinematics import default_model
+    from controller.robot_spheres import robot_spheres, sphere_centres
+
+    robot = default_model()
+    spheres = robot_spheres(robot, payload)
+    b = start.base
+    centres = sphere_centres(robot, spheres, (b.x, b.y, b.yaw), start.q)
+    for i, ob in enumerate(obstacles):
+        for s, c in zip(spheres, centres, strict=True):
+            d = ob.distance(c, 0.0) - s.radius
+            if d < 0.0:
+                raise ObstacleError(f"obstacles[{i}] ({ob.name}): position: the robot starts in "
+                                    f"collision with it ({s.name}, {-d:.3f} m deep)")
 
 
 class _StrictLoader(yaml.SafeLoader):
@@ -267,7 +307,7 @@ def format_validation_error(exc: ValidationError) -> str:
     if first["type"] == "extra_forbidden":
         msg = "unknown field"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    if loc == "(top level)" and msg.startswith("payload["):
+    if loc == "(top level)" and msg.startswith(("payload[", "obstacles[")):
         return f"{msg}{more}"
     if msg.startswith(loc.rsplit(".", 1)[-1] + "["):  # the message names the object itself
         loc = loc.rsplit(".", 1)[0] if "." in loc else ""

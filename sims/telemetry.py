@@ -199,6 +199,10 @@ class TwinMetrics:
         max_tray_acc_mps2: largest tray acceleration, m/s^2.
         max_tray_tilt_deg: largest tray tilt from level, deg.
         objects: each object's extremes (:class:`ObjectMetrics`), in payload order.
+        collisions: contact events between obstacles and the robot or payload.
+        min_clearance_m: smallest distance between the robot and payload and any obstacle, m
+            (``None``: no obstacles).
+        obstacles: each obstacle's record (:class:`sims.obstacle_bodies.ObstacleMetrics`).
     """
 
     max_slosh_deg: float = 0.0
@@ -217,6 +221,9 @@ class TwinMetrics:
     max_tray_acc_mps2: float = 0.0
     max_tray_tilt_deg: float = 0.0
     objects: list[ObjectMetrics] = field(default_factory=list)
+    collisions: int = 0
+    min_clearance_m: float | None = None
+    obstacles: list[Any] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict."""

@@ -32,8 +32,12 @@ How it simulates (all in one headless pybullet world, gravity applied by hand):
   name (:class:`sims.telemetry.ObjectTelemetry`, :class:`sims.telemetry.ObjectMetrics`).
 
 Public API: :class:`Twin` (``reset``, ``apply``, ``step``, ``state``, ``telemetry``,
-``metrics``, ``set_payload``, ``set_cup``, ``close``). Frames and units as in
-:mod:`sims.telemetry`.
+``metrics``, ``set_payload``, ``set_cup``, ``set_obstacles``, ``close``).
+
+Obstacles (:mod:`sims.obstacle_bodies`): kinematic bodies moved by
+:meth:`controller.obstacles.Obstacle.position_at` each physics step; contacts with any robot link
+and payload body are collision events, clearances are measured every control tick. Frames and
+units as in :mod:`sims.telemetry`.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY, CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel
+from controller.obstacles import Obstacle, parse_obstacles
 from controller.payload import Payload, PayloadObject, as_payload
 from controller.slosh import SloshParams
 from controller.validation import finite_vector
@@ -57,6 +62,7 @@ from sims.actuators import ActuatorLimits, Actuators, integrate_unicycle
 from sims.bullet import cross3
 from sims.config import TwinConfig
 from sims.cup_body import ObjectBody, object_mass_properties
+from sims.obstacle_bodies import ObstacleBodies
 from sims.pacing import RealtimePacer
 from sims.realism import CommandDelay, Jitter, Sensors, steps_of
 from sims.telemetry import ObjectMetrics, ObjectTelemetry, TwinMetrics, TwinTelemetry
@@ -132,7 +138,8 @@ class Twin:
     """
 
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
-                 config: TwinConfig | None = None) -> None:
+                 config: TwinConfig | None = None,
+                 obstacles: tuple[Obstacle, ...] | list[Obstacle] = ()) -> None:
         self.robot = robot
         self.config = config or TwinConfig()
         self._tray_size = robot.config.tray.size
@@ -175,7 +182,9 @@ class Twin:
             c.setCollisionFilterPair(self._floor, self._robot, -1, link, 0)
         self._pacer = RealtimePacer(self.config.control_dt) if self.config.paced else None
         self._items: list[_Item] = []
+        self._obstacles = ObstacleBodies(c, self._floor)
         try:
+            self._obstacles.set(parse_obstacles(list(obstacles)), 0.0)
             self.reset((0.0, 0.0, 0.0), kin.HOME_Q)
         except Exception:
             self.close()
@@ -303,8 +312,33 @@ class Twin:
             self._sensors.reset()
             self._record_truth()
             self._measured = self._sensors.measure()
+        self._obstacles.move(self._t)
+        self._obstacles.reset_records()
+        self._obstacles.measure_clearance(self._collision_targets())
         if self._pacer is not None:
             self._pacer.reset()
+
+    @property
+    def obstacles(self) -> tuple[Obstacle, ...]:
+        """The obstacles in the world."""
+        return self._obstacles.obstacles
+
+    def set_obstacles(self, obstacles: tuple[Obstacle, ...] | list[Obstacle]) -> None:
+        """Replace the obstacles (placed where they are at the current time; the records of
+        obstacles that keep their name continue).
+
+        Raises:
+            ValueError: a bad obstacle (one line naming it and the field; nothing changes).
+        """
+        self._obstacles.replace(parse_obstacles(list(obstacles)), self._t)
+        self._obstacles.measure_clearance(self._collision_targets())
+
+    def obstacle_clearances(self) -> list[float]:
+        """Each obstacle's distance to the robot and payload at the last control tick, m."""
+        return self._obstacles.clearances
+
+    def _collision_targets(self) -> list[int]:
+        return [self._robot] + [it.body.body for it in self._items]
 
     def set_payload(self, payload: Payload | CupConfig) -> None:
         """Replace the payload: new calm objects stand on the tray at their places, moving with
@@ -346,6 +380,7 @@ class Twin:
             self._physics_step()
         if self._sensors is not None:
             self._measured = self._sensors.measure()
+        self._obstacles.measure_clearance(self._collision_targets())
         if self._pacer is not None:
             self._pacer.wait()
 
@@ -363,9 +398,12 @@ class Twin:
         )
 
     def metrics(self) -> TwinMetrics:
-        """Extremes since the last :meth:`reset` over the whole payload, and per object (a
-        copy)."""
-        return replace(self._metrics, objects=[replace(it.metrics) for it in self._items])
+        """Extremes since the last :meth:`reset` over the whole payload, and per object and per
+        obstacle (a copy)."""
+        obst = self._obstacles.metrics
+        return replace(self._metrics, objects=[replace(it.metrics) for it in self._items],
+                       obstacles=obst, collisions=sum(o.collisions for o in obst),
+                       min_clearance_m=min((o.min_clearance_m for o in obst), default=None))
 
     def telemetry(self) -> TwinTelemetry:
         """A snapshot of robot, tray, payload and water now (the ``cup_*`` and water fields
@@ -586,7 +624,9 @@ class Twin:
         self._set_robot(self._pose, self._q, u)
         self._update_links(u)
         self._apply_payload_forces()
+        self._obstacles.move(self._t)
         self._client.stepSimulation()
+        self._obstacles.detect_contacts(self._collision_targets(), self._t + dt)
         self._pose = integrate_unicycle(self._pose, u[0], u[1], dt)
         self._q = self._q + u[2:] * dt
         self._k += 1

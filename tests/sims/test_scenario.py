@@ -164,3 +164,42 @@ def test_on_stays_a_key_and_a_payload_file_loads(tmp_path) -> None:
         "cup: {radius: 0.035, height: 0.10, fill_height: 0.07, mass: 0.05, friction: 0.5}",
         "payload:\n" + "".join("  " + ln + "\n" for ln in stack.splitlines())), "s2.yaml")
     assert load_scenario(scen).payload.objects[1].on == "saucer"
+
+
+OBSTACLES = """
+obstacles:
+  - {name: pillar, shape: cylinder, radius: 0.15, height: 2.0, position: [1.2, 0.0, 0.0]}
+  - {name: walker, shape: cylinder, radius: 0.25, height: 1.8, position: [2.5, 2.0, 0.0],
+     velocity: [0.0, -0.6, 0.0]}
+  - {name: ball, shape: sphere, radius: 0.11, position: [1.0, -2.0, 0.6],
+     velocity: [0.0, 2.67, 3.68], ballistic: true, launch_t: 1.0}
+"""
+
+
+def test_the_issue_obstacles_load(tmp_path) -> None:
+    s = load_scenario(write(tmp_path, ISSUE_EXAMPLE + OBSTACLES))
+    assert [o.name for o in s.obstacles] == ["pillar", "walker", "ball"]
+    assert s.obstacles[2].ballistic and s.obstacles[2].launch_t == 1.0
+    assert s.obstacles[1].position_at(1.0)[1] == pytest.approx(1.4)
+
+
+@pytest.mark.parametrize("edit, expected", [
+    (("radius: 0.15, height: 2.0", "radius: 0.15"),
+     r": obstacles\[0\] \(pillar\): height: a cylinder needs radius and height$"),
+    (("[1.2, 0.0, 0.0]", "[2.0, 0.0, 0.0]"),
+     r": obstacles\[0\] \(pillar\): position: goal 0 at \[2\.0, 0\.0, 0\.75\] lies inside it$"),
+    (("[1.2, 0.0, 0.0]", "[0.1, 0.0, 0.0]"),
+     r": obstacles\[0\] \(pillar\): position: the robot starts in collision with it"),
+    (("name: walker", "name: pillar"), r": obstacles\[1\] \(pillar\): name: duplicate"),
+    (("ballistic: true, ", ""), None),
+    (("velocity: [0.0, 2.67, 3.68], ", ""),
+     r": obstacles\[2\] \(ball\): ballistic: a thrown obstacle needs its launch velocity$"),
+])
+def test_bad_obstacles_name_the_obstacle_and_field(tmp_path, edit, expected) -> None:
+    text = ISSUE_EXAMPLE + OBSTACLES.replace(*edit)
+    if expected is None:
+        assert not load_scenario(write(tmp_path, text)).obstacles[2].ballistic
+        return
+    with pytest.raises(ScenarioError, match=expected) as info:
+        load_scenario(write(tmp_path, text))
+    assert "\n" not in str(info.value)

@@ -1,0 +1,106 @@
+"""The robot covered by a few spheres, for obstacle clearance (NMPC, start check, guidance).
+
+Spheres (each a point fixed in a link frame and a radius, m), generated from the robot's URDF
+and the payload:
+
+- ``base_front``, ``base_rear``: the Jackal's chassis box, two spheres along its length;
+- ``upper_arm`` (midway between shoulder and elbow), ``elbow`` (``j2n6s300_link_3``), ``wrist``
+  (``j2n6s300_link_5``): the arm;
+- ``tray``: the tray with everything standing on it (centre above the tray origin at half the
+  payload's height, radius the half diagonal of tray and payload).
+
+The NMPC keeps each sphere ``margin`` (m) clear of every obstacle (:mod:`controller.nmpc.
+constraints`); the twin measures clearances on the real geometry.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from controller.kinematics import BASE_LINK, TRAY_FRAME, RobotModel
+from controller.kinova_j2n6s300 import HOME_Q
+from controller.obstacles import Obstacle
+from controller.payload import Payload, as_payload
+
+
+@dataclass(frozen=True)
+class CollisionSphere:
+    """A sphere fixed in a link frame.
+
+    Attributes:
+        name: what it covers.
+        frame: the link frame.
+        offset: its centre in that frame, m.
+        radius: m.
+    """
+
+    name: str
+    frame: str
+    offset: tuple[float, float, float]
+    radius: float
+
+
+def robot_spheres(robot: RobotModel, payload: Payload | None = None) -> tuple[CollisionSphere, ...]:
+    """The covering spheres of ``robot`` carrying ``payload`` (module docstring)."""
+    cfg = robot.config
+    L, W, H = cfg.base.chassis_size
+    z_c = cfg.base.chassis_bottom_z + H / 2
+    r_base = math.sqrt((L / 4) ** 2 + (W / 2) ** 2 + (H / 2) ** 2)
+    poses = robot.link_poses([0.0, 0.0, 0.0], HOME_Q)
+    T2, T3 = poses["j2n6s300_link_2"], poses["j2n6s300_link_3"]
+    mid = np.linalg.solve(T2, np.append(0.5 * (T2[:3, 3] + T3[:3, 3]), 1.0))[:3]
+    top = 0.0
+    if payload is not None:
+        pl = as_payload(payload)
+        for o, base in zip(pl.objects, pl.placements(), strict=True):
+            top = max(top, float(base[2]) + o.height_m)
+    tl, tw = cfg.tray.size[0], cfg.tray.size[1]
+    r_tray = math.sqrt((tl / 2) ** 2 + (tw / 2) ** 2 + (top / 2) ** 2)
+    return (
+        CollisionSphere("base_front", BASE_LINK, (L / 4, 0.0, z_c), r_base),
+        CollisionSphere("base_rear", BASE_LINK, (-L / 4, 0.0, z_c), r_base),
+        CollisionSphere("upper_arm", "j2n6s300_link_2", tuple(float(c) for c in mid), 0.09),
+        CollisionSphere("elbow", "j2n6s300_link_3", (0.0, 0.0, 0.0), 0.08),
+        CollisionSphere("wrist", "j2n6s300_link_5", (0.0, 0.0, 0.0), 0.08),
+        CollisionSphere("tray", TRAY_FRAME, (0.0, 0.0, top / 2), r_tray),
+    )
+
+
+def sphere_centres(robot: RobotModel, spheres: Sequence[CollisionSphere], base_pose, q
+                   ) -> np.ndarray:
+    """World centres ``(n, 3)`` of ``spheres`` at base pose ``(x, y, yaw)`` and arm ``q``, m."""
+    poses = robot.link_poses(base_pose, q)
+    out = []
+    for s in spheres:
+        T = poses[s.frame]
+        out.append(T[:3, :3] @ np.asarray(s.offset) + T[:3, 3])
+    return np.array(out)
+
+
+def casadi_sphere_centres(robot: RobotModel, spheres: Sequence[CollisionSphere]) -> ca.Function:
+    """CasADi ``(base (3), q (6)) -> centres (3, n)`` in the world, m."""
+    base = ca.SX.sym("base", 3)
+    q = ca.SX.sym("q", 6)
+    cols = []
+    for s in spheres:
+        if s.frame == BASE_LINK:
+            c, sn = ca.cos(base[2]), ca.sin(base[2])
+            ox, oy, oz = s.offset
+            cols.append(ca.vertcat(base[0] + c * ox - sn * oy, base[1] + sn * ox + c * oy, oz))
+        else:
+            p, R = robot.casadi_world_fk(s.frame)(base, q)
+            cols.append(p + R @ ca.DM(s.offset))
+    return ca.Function("robot_sphere_centres", [base, q], [ca.horzcat(*cols)],
+                       ["base", "q"], ["centres"])
+
+
+def sphere_clearance(spheres: Sequence[CollisionSphere], centres: np.ndarray,
+                     obstacle: Obstacle, t: float = 0.0) -> float:
+    """Smallest distance between the spheres (centres ``(n, 3)``, m) and ``obstacle`` at ``t``,
+    m (negative: they overlap)."""
+    return min(obstacle.distance(c, t) - s.radius for s, c in zip(spheres, centres, strict=True))
