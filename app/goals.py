@@ -5,7 +5,9 @@ A goal is ``pending`` (queued), ``active`` (being driven to), then one of ``reac
 goal or a reset) or ``aborted`` (e-stop or the bridge's watchdog). At most one goal is active. A
 new goal preempts the active and pending ones unless it is queued.
 
-Thread-safe: routes add and cancel goals, the control loop activates and finishes them.
+Thread-safe: routes add and cancel goals, the control loop activates and finishes them. A
+``listener`` hears of every new goal and every change of status (the goal database, the
+recording); it is called with the book's lock held, so it must only queue the news.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import itertools
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from app.errors import ConflictError, NotFoundError
@@ -41,6 +44,15 @@ class GoalRecord:
     def done(self) -> bool:
         return self.status in TERMINAL_STATUSES
 
+    @classmethod
+    def from_response(cls, r: GoalResponse) -> GoalRecord:
+        """A record as stored (:meth:`to_response`)."""
+        return cls(id=r.id, goal=Goal(position=(r.position[0], r.position[1], r.position[2]),
+                                      yaw=r.yaw),
+                   controller=r.controller, queue=r.queue, timeout_s=r.timeout_s,
+                   created_t=r.created_t, status=r.status, reason=r.reason, message=r.message,
+                   started_t=r.started_t, finished_t=r.finished_t, distance_m=r.distance_m)
+
     def to_response(self) -> GoalResponse:
         return GoalResponse(
             id=self.id, status=self.status, reason=self.reason, message=self.message,
@@ -50,14 +62,36 @@ class GoalRecord:
         )
 
 
-class GoalBook:
-    """All goals, newest last; keeps the last ``history`` finished ones."""
+Listener = Callable[[GoalResponse], None]
 
-    def __init__(self, history: int = 200) -> None:
+
+class GoalBook:
+    """All goals, newest last; keeps the last ``history`` finished ones.
+
+    Args:
+        history: finished goals kept.
+        listener: told of every new goal and change of status (with the lock held).
+        earlier: goals of earlier service runs (finished), oldest first; new ids continue after
+            the highest of their numbers, ``first_id`` at least.
+        first_id: the number of the first new goal id ``g<N>``.
+    """
+
+    def __init__(self, history: int = 200, listener: Listener | None = None,
+                 earlier: list[GoalResponse] = (), first_id: int = 1) -> None:
         self._lock = threading.Lock()
         self._goals: OrderedDict[str, GoalRecord] = OrderedDict()
-        self._ids = itertools.count(1)
         self._history = history
+        self._listener = listener
+        for r in earlier:
+            self._goals[r.id] = GoalRecord.from_response(r)
+            if r.id[:1] == "g" and r.id[1:].isdigit():
+                first_id = max(first_id, int(r.id[1:]) + 1)
+        self._ids = itertools.count(first_id)
+        self._trim()
+
+    def _changed(self, rec: GoalRecord) -> None:
+        if self._listener is not None:
+            self._listener(rec.to_response())
 
     # ----------------------------------------------------------------- routes
     def add(self, goal: Goal, controller: str, queue: bool, timeout_s: float,
@@ -76,6 +110,7 @@ class GoalBook:
                         self._finish(other, "canceled", None, f"preempted by {rec.id}", t)
                         preempted.append(other.id)
             self._goals[rec.id] = rec
+            self._changed(rec)
             self._trim()
             return rec, preempted
 
@@ -135,6 +170,7 @@ class GoalBook:
             if rec is not None:
                 rec.status = "active"
                 rec.started_t = t
+                self._changed(rec)
             return rec
 
     def finish(self, goal_id: str, status: GoalStatus, reason: FailReason | None, message: str,
@@ -160,10 +196,10 @@ class GoalBook:
             raise NotFoundError(f"no goal with id {goal_id!r}", field="id")
         return rec
 
-    @staticmethod
-    def _finish(rec: GoalRecord, status: GoalStatus, reason: FailReason | None, message: str,
-                t: float) -> None:
+    def _finish(self, rec: GoalRecord, status: GoalStatus, reason: FailReason | None,
+                message: str, t: float) -> None:
         rec.status, rec.reason, rec.message, rec.finished_t = status, reason, message, t
+        self._changed(rec)
 
     def _trim(self) -> None:
         finished = [k for k, r in self._goals.items() if r.done]

@@ -8,6 +8,8 @@ loop thread, the bridge, the view and its port.
 from __future__ import annotations
 
 import logging
+import os
+import time
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
@@ -19,6 +21,8 @@ from app.api import api_router
 from app.api.handlers import install_handlers
 from app.api.middleware import BodySizeLimit
 from app.bridges.base import RobotBridge
+from app.goal_store import GoalStore
+from app.recordings import RecordingDirectory
 from app.runtime import Runtime
 from app.settings import Settings, get_settings
 from app.start import Start, make_bridge, resolve_start
@@ -31,14 +35,22 @@ log = logging.getLogger(__name__)
 BridgeFactory = Callable[[Settings, RobotModel, Start], RobotBridge]
 
 VERSION = "0.1.0"
+GOAL_DB = "sloshless.db"
 
 
 def build_runtime(settings: Settings, bridge_factory: BridgeFactory = make_bridge) -> Runtime:
-    """A runtime (not started) for ``settings``, its bridge made by ``bridge_factory``."""
+    """A runtime (not started) for ``settings``, its bridge made by ``bridge_factory``, with
+    its records in the data directory: the goal database ``sloshless.db`` and (unless
+    ``recording.enabled`` is false) the MCAP recordings in ``recordings/``."""
     start = resolve_start(settings)
     robot = RobotModel()
+    data = settings.resolved_data_dir()
     bridge = bridge_factory(settings, robot, start)
-    return Runtime(settings, bridge, scene=start.scene, robot_config=robot.config)
+    recordings = (RecordingDirectory(data / "recordings", settings.recording)
+                  if settings.recording.enabled else None)
+    store = GoalStore(data / GOAL_DB, run=f"{os.getpid()}-{int(time.time())}")
+    return Runtime(settings, bridge, scene=start.scene, robot_config=robot.config,
+                   recordings=recordings, store=store)
 
 
 def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory = make_bridge,

@@ -11,6 +11,12 @@ queue a request. Lateness of every tick is measured (:class:`LoopStats`).
 Thread model: only the loop thread touches the bridge and the controller instances after start;
 routes call the public methods from any thread.
 
+Records: with a :class:`app.recordings.RecordingDirectory` the runtime records this run to MCAP
+(telemetry frames at the telemetry rate, every command sent, goal changes, e-stops, faults, the
+controller's predicted path; :mod:`sims.record_messages`), and with a
+:class:`app.goal_store.GoalStore` the goal history and e-stop events go to SQLite. Both only
+queue from the loop: their writer threads do the encoding and the disk.
+
 The loop is :mod:`sims.loop`'s, as in the headless runner: controllers are built from the
 :class:`sims.loop.Scene` (planning with its model payload: the contact friction the twin has),
 and goals are judged by :class:`sims.loop.GoalSupervisor` on the kinematics of the measured
@@ -34,8 +40,10 @@ import numpy as np
 from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
 from app.controllers import ControllerPool
 from app.errors import ConflictError, InvalidInputError, UnavailableError
+from app.goal_store import GoalStore
 from app.goals import GoalBook, GoalRecord
 from app.loop_stats import LoopStats
+from app.recordings import RecordingDirectory
 from app.schemas import (
     BridgeHealth,
     ControllerAvailability,
@@ -44,6 +52,7 @@ from app.schemas import (
     FailReason,
     GoalRef,
     GoalRequest,
+    GoalResponse,
     HealthResponse,
     LoopHealth,
     ResetResponse,
@@ -54,7 +63,7 @@ from app.schemas import (
     payload_error_field,
 )
 from app.settings import Settings
-from app.telemetry import TelemetryBuilder
+from app.telemetry import EncodedFrame, TelemetryBuilder
 from app.workspace import Workspace
 from controller.cup import CupConfig
 from controller.interface import Command, Controller, ControllerInfo, Goal, RobotState
@@ -65,7 +74,9 @@ from controller.payload import Payload, as_payload
 from controller.robot_config import RobotConfig, default_robot_config
 from controller.trajectory_check import check_trajectory
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+from sims import record_messages as topics
 from sims.loop import GoalSupervisor, Scene, observe
+from sims.recording import McapRecorder, model_schema
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -90,16 +101,32 @@ class Runtime:
             cup on a plain tray).
         robot_config: the robot's description (default: the shipped one).
         cup: shorthand for ``Scene.of(cup)``.
+        recordings: where to record this run (None: no recording).
+        store: the goal and e-stop database (None: goals are kept in memory only). Goals an
+            earlier run left unfinished are marked aborted (``service restart``) and the last
+            ``goals.history`` are listed again.
     """
 
     def __init__(self, settings: Settings, bridge: RobotBridge, scene: Scene | None = None,
-                 robot_config: RobotConfig | None = None, cup: CupConfig | None = None) -> None:
+                 robot_config: RobotConfig | None = None, cup: CupConfig | None = None,
+                 recordings: RecordingDirectory | None = None,
+                 store: GoalStore | None = None) -> None:
         self.settings = settings
         self.bridge = bridge
         self.scene = scene or Scene.of(cup)
         self.robot = RobotModel(robot_config or default_robot_config())
         self.workspace = Workspace.for_robot(self.robot, settings.arena)
-        self.goals = GoalBook(settings.goals.history)
+        self.recordings = recordings
+        self.store = store
+        self.recorder: McapRecorder | None = None
+        earlier: list[GoalResponse] = []
+        first_id = 1
+        if store is not None:
+            store.abort_unfinished()
+            earlier = store.load_goals(settings.goals.history)
+            first_id = store.max_seq() + 1
+        self.goals = GoalBook(settings.goals.history, listener=self._goal_changed,
+                              earlier=earlier, first_id=first_id)
         self.controllers = ControllerPool(self.robot.config, self.scene)
         self.stats = LoopStats(settings.control_period_s)
         self.viewer_health: Callable[[], ViewerHealth] | None = None
@@ -124,6 +151,12 @@ class Runtime:
         self._check_lock = threading.Lock()
         self._check_model: RobotModel | None = None
         self._warm_enabled = True
+        self._packet: EncodedFrame | None = None
+        self._packet_listeners: list[Callable[[EncodedFrame], None]] = []
+        self._packet_share = min(1.0, settings.telemetry_hz / settings.control_hz)
+        self._packet_acc = 1.0 - self._packet_share  # the first tick publishes
+        self._cmd_source = "zero"
+        self._fault_noted = ""
 
     @property
     def payload(self) -> Payload:
@@ -147,6 +180,14 @@ class Runtime:
         self.bridge.connect()
         self._warm_enabled = warm_controller
         self._t = float(self.bridge.read().state.t)
+        if self.recordings is not None and self.recorder is None:
+            self.recorder = self.recordings.start({
+                "bridge": self.bridge.name, "controller": self.settings.controller,
+                "scenario": self.settings.scenario, "clock": "log_time: Unix time, ns; "
+                "t fields: the robot's clock, s"})
+            self.recorder.add_channel(topics.TELEMETRY, "sloshless.TelemetryFrame",
+                                      model_schema(TelemetryFrame))
+            topics.declare_event_channels(self.recorder)
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
@@ -174,11 +215,68 @@ class Runtime:
             self.bridge.stop()
         finally:
             self.bridge.close()
+            self._close_records()
         log.info("robot stopped, control loop joined, %s bridge closed", self.bridge.name)
+
+    def _close_records(self) -> None:
+        if self.recordings is not None:
+            self.recordings.stop()
+        self.recorder = None
+        if self.store is not None:
+            self.store.close()
+
+    # ----------------------------------------------------------------- records
+    def _record(self, topic: str, message, t_ns: int | None = None) -> None:
+        rec = self.recorder
+        if rec is not None:
+            rec.log(topic, message, time.time_ns() if t_ns is None else t_ns)
+
+    def _goal_changed(self, goal: GoalResponse) -> None:
+        """The goal book's listener (its lock held): queue the change for the database and the
+        recording."""
+        if self.store is not None:
+            self.store.save_goal(goal)
+        self._record(topics.GOALS, lambda: topics.GoalEventMsg(
+            t=goal.finished_t if goal.finished_t is not None else
+            (goal.started_t if goal.started_t is not None else goal.created_t),
+            id=goal.id, status=goal.status, reason=goal.reason, message=goal.message,
+            position=goal.position, yaw=goal.yaw, controller=goal.controller))
+
+    def _estop_event(self, engaged: bool, reason: str) -> None:
+        t = self._t
+        if self.store is not None:
+            self.store.add_estop(engaged, reason, t)
+        self._record(topics.ESTOP, topics.EstopMsg(t=t, engaged=engaged, reason=reason))
+
+    def _note_fault(self, source: str, message: str) -> None:
+        """Record a fault when it appears, changes or clears (not every tick)."""
+        if message == self._fault_noted:
+            return
+        self._fault_noted = message
+        self._record(topics.FAULTS, topics.FaultMsg(t=self._t, active=bool(message),
+                                                    source=source, message=message))
+
+    def latest_packet(self) -> EncodedFrame | None:
+        """The latest frame published at the telemetry rate (with its JSON, encoded once)."""
+        with self._lock:
+            return self._packet
+
+    def subscribe_telemetry(self, listener: Callable[[EncodedFrame], None]) -> Callable[[], None]:
+        """Call ``listener`` (on the loop thread: it must only hand the packet on) with each
+        frame published at the telemetry rate; returns the function that unsubscribes."""
+        with self._lock:
+            self._packet_listeners = [*self._packet_listeners, listener]
+
+        def unsubscribe() -> None:
+            with self._lock:
+                self._packet_listeners = [f for f in self._packet_listeners if f is not listener]
+
+        return unsubscribe
 
     def emergency_stop_now(self) -> None:
         """Start braking at once (signal handlers call this before the orderly shutdown)."""
         self._engage_estop("service stopping")
+        self._estop_event(True, "service stopping")
 
     # ----------------------------------------------------------------- route API
     def latest_frame(self) -> TelemetryFrame | None:
@@ -217,6 +315,7 @@ class Runtime:
     def estop(self) -> EstopResponse:
         """Engage the e-stop: brake safely, then hold; abort every goal."""
         aborted = self._engage_estop("e-stop")
+        self._estop_event(True, "e-stop")
         return EstopResponse(estop=True, aborted=aborted)
 
     def release_estop(self) -> EstopResponse:
@@ -232,7 +331,9 @@ class Runtime:
         if self.estopped and self.running and not self._braked.wait(RELEASE_WAIT_S):
             raise ConflictError("the robot is still braking: release once it is at rest")
         with self._lock:
-            self._estop = False
+            was, self._estop = self._estop, False
+        if was:
+            self._estop_event(False, "released")
         return EstopResponse(estop=False)
 
     def _engage_estop(self, why: str) -> list[str]:
@@ -405,6 +506,7 @@ class Runtime:
         if fault != self._fault:  # log each new fault once, not at 100 Hz
             log.exception("control tick failed")
         self._fault = fault
+        self._note_fault("loop", fault)
         try:
             self.bridge.stop()
         except Exception:
@@ -436,11 +538,20 @@ class Runtime:
         bs = self.bridge.status()
         if self._fault and bs.ok:
             self._fault = ""
+        if bs.ok and not self._fault:
+            self._note_fault("bridge", "")
+        elif not bs.ok:
+            self._note_fault("bridge", bs.message or "robot bridge not ok")
         cmd = self._command(state, bs.ok, bs.message)
         if not cmd.is_finite():
             self._fail_active("solver", "controller returned a non-finite command")
             cmd = self._brake(state)
+            self._cmd_source = "brake"
         self.bridge.send(cmd)
+        if self.recorder is not None:
+            sent = Command(cmd.v, cmd.omega, np.array(cmd.dq, float))  # the controller's may
+            t, source = self._t, self._cmd_source                     # reuse its array
+            self._record(topics.COMMANDS, lambda: topics.command_msg(t, sent, source))
         dt = self.settings.control_period_s
         self._last_acc = (_nu(cmd) - _nu(self._last_cmd)) / dt
         self._last_cmd = cmd
@@ -448,6 +559,7 @@ class Runtime:
         self.bridge.advance()
 
     def _command(self, state: RobotState, bridge_ok: bool, bridge_msg: str) -> Command:
+        self._cmd_source = "zero"
         if not bridge_ok:  # the bridge holds the robot stopped itself
             self.goals.end_all("aborted", bridge_msg or "robot bridge not ok", self._t)
             self._drop_controller()
@@ -455,6 +567,7 @@ class Runtime:
             return Command.zero()
         if self.estopped:
             self._drop_controller()
+            self._cmd_source = "brake"
             cmd = self._brake(state)
             if not (cmd.v or cmd.omega or np.any(cmd.dq)):
                 self._braked.set()
@@ -466,6 +579,9 @@ class Runtime:
         if ctrl is None:
             self._info = ControllerInfo()
             return Command.zero()
+        self._cmd_source = self._ctrl_name or "controller"
+        if self._active_id is None:
+            self._cmd_source = "hold"
         try:
             cmd = ctrl.step(state)
             self._info = ctrl.info
@@ -473,9 +589,11 @@ class Runtime:
             log.exception("controller %s step", self._ctrl_name)
             self._fail_active("solver", f"{type(exc).__name__}: {exc}")
             self._drop_controller()
+            self._cmd_source = "brake"
             return self._brake(state)
         if self._active_id is not None and self._info.status == "failed":
             self._fail_active("solver", self._info.message or "the controller failed")
+            self._cmd_source = "brake"
             return self._brake(state)
         return cmd
 
@@ -583,5 +701,27 @@ class Runtime:
             reading, tray, water, info=self._info, controller=self._ctrl_name, goal=goal,
             estop=self.estopped, bridge=bridge, late_ms=late_s * 1e3,
             on_time=late_s < self.settings.control_period_s)
+        self._packet_acc += self._packet_share
+        packet = None
+        if self._packet_acc >= 1.0 - 1e-9:
+            self._packet_acc -= 1.0
+            packet = EncodedFrame(frame)
         with self._lock:
             self._frame = frame
+            if packet is not None:
+                self._packet = packet
+            listeners = self._packet_listeners
+        if packet is None:
+            return
+        for listener in listeners:
+            try:
+                listener(packet)
+            except Exception:
+                log.exception("telemetry listener")
+        if self.recorder is not None:
+            now = time.time_ns()
+            self._record(topics.TELEMETRY, packet.data, now)
+            if frame.predicted_tray_path:
+                path, t = frame.predicted_tray_path, frame.t
+                self._record(topics.PREDICTED_PATH,
+                             lambda: topics.predicted_path_msg(t, path), now)

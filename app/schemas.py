@@ -15,6 +15,7 @@ defined with the checker in :mod:`controller.trajectory_schema` and re-exported 
 from __future__ import annotations
 
 import re
+from datetime import datetime
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -451,3 +452,28 @@ MESSAGES: tuple[type[BaseModel], ...] = (
     CupResponse, PayloadRequest, PayloadResponse, HealthResponse, TelemetryFrame,
     TrajectoryCheckRequest, CheckResult,
 )
+
+
+# ----------------------------------------------------------------------------- recordings
+class RecordingInfo(Response):
+    """One MCAP recording in the data directory (``GET /api/recordings``)."""
+
+    id: str = Field(description="download it from GET /api/recordings/{id}")
+    size_bytes: int = Field(description="bytes")
+    modified_at: datetime = Field(description="last write, UTC")
+    recording: bool = Field(description="the service is writing it now (flushed every "
+                            "recording.flush_s: the file so far opens, without a summary)")
+    finished: bool = Field(description="complete, with its summary (index)")
+    recovered: bool = Field(False, description="cut off by a crash and recovered at start-up")
+
+
+class RecordingList(Response):
+    """The recordings, oldest first, and the limits retention keeps them within."""
+
+    recordings: list[RecordingInfo]
+    total_bytes: int = Field(description="bytes, all recordings")
+    max_total_bytes: int = Field(description="retention deletes the oldest beyond this, bytes")
+    max_file_bytes: int = Field(description="a recording is split at this size, bytes")
+    keep_days: float | None = Field(description="retention deletes recordings older than this, "
+                                    "days")
+    enabled: bool = Field(description="whether this service records")

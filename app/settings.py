@@ -114,6 +114,31 @@ class GoalSettings(ReachCriteria):
     history: int = Field(200, ge=1, description="finished goals kept for GET /api/goals")
 
 
+class RecordingSettings(_Strict):
+    """MCAP recordings of what the service runs (in ``<data_dir>/recordings``) and their limits.
+
+    The oldest finished recordings are deleted, at start-up and whenever a file is started,
+    until the directory is within ``max_total_bytes`` and none is older than ``keep_days``.
+    """
+
+    enabled: bool = Field(True, description="record telemetry, commands, goals, e-stops, faults")
+    flush_s: PositiveFloat = Field(0.5, le=1.0, description="longest a message waits before it "
+                                   "is in the file (what a kill -9 can lose), s")
+    max_file_bytes: int = Field(256_000_000, ge=1_000_000, description="a recording this big is "
+                                "finished and the next one started, bytes")
+    max_total_bytes: int = Field(2_000_000_000, ge=1_000_000, description="delete the oldest "
+                                 "recordings beyond this total, bytes")
+    keep_days: PositiveFloat | None = Field(30.0, description="delete recordings older than "
+                                            "this, days (None: keep)")
+
+
+def default_data_dir() -> Path:
+    """``$XDG_DATA_HOME/sloshless``, else ``~/.local/share/sloshless`` (the user's data
+    directory, as platformdirs names it on Linux)."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "sloshless"
+
+
 class Settings(BaseSettings):
     """Everything the deployment chooses. See the module docstring for the sources."""
 
@@ -151,6 +176,9 @@ class Settings(BaseSettings):
     frontend_dir: Path | None = Field(None, description="operator page directory "
                                       "(default: the repo's frontend/)")
     rosbridge: RosbridgeSettings = RosbridgeSettings()
+    data_dir: Path | None = Field(None, description="recordings and the goal database "
+                                  "(default: the user's data directory, ~/.local/share/sloshless)")
+    recording: RecordingSettings = RecordingSettings()
 
     @field_validator("token")
     @classmethod
@@ -199,6 +227,10 @@ class Settings(BaseSettings):
     def control_period_s(self) -> float:
         """Control period, s."""
         return 1.0 / self.control_hz
+
+    def resolved_data_dir(self) -> Path:
+        """The data directory: ``data_dir``, else :func:`default_data_dir`."""
+        return self.data_dir if self.data_dir is not None else default_data_dir()
 
     def resolved_frontend_dir(self) -> Path:
         """The operator page directory: the override, else ``frontend/`` next to ``app/``."""

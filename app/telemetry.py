@@ -15,6 +15,7 @@ Not thread-safe: one builder belongs to the control loop.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -235,3 +236,37 @@ class TelemetryBuilder:
         return WaterFrame(slosh_deg=w.slosh_deg, wall_rise_m=w.wall_rise_m,
                           spill_margin=w.spill_margin, spilled=w.spilled,
                           surface_normal=list(w.normal))
+
+
+class EncodedFrame:
+    """A telemetry frame with its JSON text, encoded at most once, by whichever reader asks
+    first (the WebSocket fan-out, the recorder): every client and the recording get the same
+    string. Thread-safe.
+
+    Attributes:
+        frame: the frame.
+    """
+
+    __slots__ = ("frame", "_text", "_lock")
+
+    def __init__(self, frame: TelemetryFrame) -> None:
+        self.frame = frame
+        self._text: str | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def seq(self) -> int:
+        return self.frame.seq
+
+    @property
+    def text(self) -> str:
+        """The frame as JSON (:meth:`pydantic.BaseModel.model_dump_json`)."""
+        if self._text is None:
+            with self._lock:
+                if self._text is None:
+                    self._text = self.frame.model_dump_json()
+        return self._text
+
+    def data(self) -> bytes:
+        """The JSON as UTF-8 bytes (what the recording stores)."""
+        return self.text.encode()

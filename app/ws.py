@@ -1,10 +1,13 @@
 """``/ws/telemetry``: JSON telemetry frames at ``telemetry_hz`` (50 Hz) to every client.
 
-One broadcaster task samples the runtime's latest frame at the telemetry rate and serialises it
-once; each client has a bounded, latest-only queue (size 1: a client that falls behind skips
-frames, it never receives stale ones) and its own sender task. A send that blocks longer than
-``ws_send_timeout_s`` drops that client. Nothing here can slow the control loop (which only
-swaps a reference) or the other clients.
+The control loop publishes a frame at the telemetry rate (:meth:`Runtime.subscribe_telemetry`)
+and wakes the broadcaster task, which hands the frame's JSON text, encoded once for every client
+and the recording (:class:`app.telemetry.EncodedFrame`), to each client's bounded, latest-only
+queue (size 1: a client that falls behind skips frames, it never receives stale ones); each
+client has its own sender task. A send that blocks longer than ``ws_send_timeout_s`` drops that
+client. Nothing here can slow the control loop (which only swaps a reference and wakes the
+event loop) or the other clients. Messages are not compressed per client (``sloshless serve``
+turns permessage-deflate off): compressing is encoding again, once per client.
 """
 
 from __future__ import annotations
@@ -54,12 +57,27 @@ class TelemetryHub:
         self.send_timeout_s = send_timeout_s
         self.clients: set[ClientSlot] = set()
         self.dropped = 0
+        self.broadcasts = 0
         self._task: asyncio.Task | None = None
+        self._wake: asyncio.Event | None = None
+        self._unsubscribe = None
 
     def start(self) -> None:
-        self._task = asyncio.get_running_loop().create_task(self._broadcast())
+        loop = asyncio.get_running_loop()
+        self._wake = asyncio.Event()
+        wake = self._wake
+
+        def published(_packet) -> None:  # on the control loop's thread
+            if self.clients:
+                loop.call_soon_threadsafe(wake.set)
+
+        self._unsubscribe = self.runtime.subscribe_telemetry(published)
+        self._task = loop.create_task(self._broadcast())
 
     async def stop(self) -> None:
+        if self._unsubscribe is not None:
+            self._unsubscribe()
+            self._unsubscribe = None
         if self._task is not None:
             self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -67,21 +85,18 @@ class TelemetryHub:
             self._task = None
 
     async def _broadcast(self) -> None:
-        loop = asyncio.get_running_loop()
         last_seq = -1
-        deadline = loop.time()
         while True:
-            deadline += self.period_s
-            frame = self.runtime.latest_frame()
-            if frame is not None and frame.seq != last_seq and self.clients:
-                last_seq = frame.seq
-                text = frame.model_dump_json()
-                for slot in list(self.clients):
-                    slot.offer(text)
-            delay = deadline - loop.time()
-            if delay < -self.period_s:
-                deadline = loop.time()
-            await asyncio.sleep(max(0.0, delay))
+            await self._wake.wait()
+            self._wake.clear()
+            packet = self.runtime.latest_packet()
+            if packet is None or packet.seq == last_seq or not self.clients:
+                continue
+            last_seq = packet.seq
+            text = packet.text  # encoded once, for every client and the recording
+            self.broadcasts += 1
+            for slot in list(self.clients):
+                slot.offer(text)
 
     async def serve(self, websocket: WebSocket, subprotocol: str | None) -> None:
         """Run one client until it leaves or is dropped."""

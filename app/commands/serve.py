@@ -151,8 +151,10 @@ def run(args: argparse.Namespace) -> int:
 
     signals: list[int] = []
 
+    # no permessage-deflate: it would compress every telemetry frame again for each client
     config = uvicorn.Config(app, log_level=args.log_level, lifespan="on",
-                            access_log=args.log_level == "debug", timeout_graceful_shutdown=5)
+                            access_log=args.log_level == "debug", timeout_graceful_shutdown=5,
+                            ws_per_message_deflate=False)
     redact_tokens_in_logs()  # after Config, which (re)configures uvicorn's loggers
     server = Server(config)
     try:

@@ -137,5 +137,10 @@ def test_every_route_documents_its_response_model(client: TestClient) -> None:
     for path, methods in spec["paths"].items():
         for method, op in methods.items():
             ok = op["responses"].get("200") or op["responses"].get("201")
-            assert ok and "schema" in ok["content"]["application/json"], (method, path)
+            assert ok, (method, path)
+            if "application/octet-stream" in ok["content"]:  # a file download (a recording)
+                assert ok["content"]["application/octet-stream"]["schema"] == {
+                    "type": "string", "format": "binary"}, (method, path)
+                continue
+            assert "schema" in ok["content"]["application/json"], (method, path)
             assert ok["content"]["application/json"]["schema"], (method, path)

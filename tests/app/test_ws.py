@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 
 from fastapi.testclient import TestClient
 
 from app.schemas import TelemetryFrame
+from app.telemetry import EncodedFrame
 from app.ws import ClientSlot, TelemetryHub
 from tests.app.test_schemas import _frame
 
@@ -41,12 +43,29 @@ def test_latest_only_mailbox() -> None:
 
 
 class _Runtime:
-    def __init__(self) -> None:
-        self.seq = 0
+    """Publishes a new frame every 10 ms from a thread of its own, as the control loop does."""
 
-    def latest_frame(self) -> TelemetryFrame:
-        self.seq += 1
-        return _frame().model_copy(update={"seq": self.seq})
+    def __init__(self) -> None:
+        self.packet: EncodedFrame | None = None
+        self.listeners: list = []
+        self.encoded = 0
+
+    def latest_packet(self) -> EncodedFrame | None:
+        return self.packet
+
+    def subscribe_telemetry(self, listener):
+        self.listeners.append(listener)
+        stop = threading.Event()
+
+        def publish() -> None:
+            seq = 0
+            while not stop.wait(0.01):
+                seq += 1
+                self.packet = EncodedFrame(_frame().model_copy(update={"seq": seq}))
+                listener(self.packet)
+
+        threading.Thread(target=publish, daemon=True).start()
+        return stop.set
 
 
 class _Socket:

@@ -1,0 +1,44 @@
+"""Recordings: list the MCAP files of the data directory, download one."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Path
+from fastapi.responses import FileResponse
+
+from app.api.deps import AuthDep, RuntimeDep
+from app.api.routes.common import errors
+from app.errors import UnavailableError
+from app.recordings import ID_PATTERN, RecordingDirectory
+from app.schemas import RecordingList
+
+router = APIRouter(prefix="/recordings", tags=["recordings"], dependencies=[AuthDep])
+
+MCAP_MEDIA_TYPE = "application/octet-stream"
+
+
+def _directory(runtime) -> RecordingDirectory:
+    if runtime.recordings is None:
+        raise UnavailableError("this service does not record (recording.enabled is false)")
+    return runtime.recordings
+
+
+@router.get("", response_model=RecordingList, responses=errors(401))
+def list_recordings(runtime: RuntimeDep) -> RecordingList:
+    """Every recording, oldest first (the one being written has ``recording: true``)."""
+    s = runtime.settings.recording
+    items = runtime.recordings.list() if runtime.recordings is not None else []
+    return RecordingList(recordings=items, total_bytes=sum(r.size_bytes for r in items),
+                         max_total_bytes=s.max_total_bytes, max_file_bytes=s.max_file_bytes,
+                         keep_days=s.keep_days, enabled=runtime.recordings is not None)
+
+
+@router.get("/{recording_id}", response_class=FileResponse,
+            responses={200: {"content": {MCAP_MEDIA_TYPE: {"schema": {"type": "string",
+                                                                       "format": "binary"}}},
+                             "description": "the MCAP file"}, **errors(401, 404, 422, 503)})
+def download_recording(runtime: RuntimeDep,
+                       recording_id: str = Path(pattern=ID_PATTERN, max_length=100,
+                                                description="a recording's id")) -> FileResponse:
+    """The MCAP file (open it in Foxglove, or with the ``mcap`` Python reader)."""
+    path = _directory(runtime).path_of(recording_id)
+    return FileResponse(path, media_type=MCAP_MEDIA_TYPE, filename=path.name)

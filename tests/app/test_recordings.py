@@ -1,0 +1,123 @@
+"""Recordings through the API on a fake robot: the run is recorded to MCAP (telemetry,
+commands, goals, e-stops, the predicted path's channel), listed and downloaded; ids are checked;
+files a crash cut off are recovered; retention deletes the oldest."""
+
+from __future__ import annotations
+
+import io
+import os
+import time
+from pathlib import Path
+
+from mcap.reader import make_reader
+
+from app.recordings import RecordingDirectory
+from app.settings import RecordingSettings, Settings
+from sims.recording import McapRecorder, is_finished, read_messages
+from tests.app.conftest import make_client
+from tests.app.fakes import FakeBridge
+from tests.app.helpers import near_goal, wait_for
+
+
+def _settings(tmp_path: Path, **recording) -> Settings:
+    return Settings(viewer=False, controller="fake", data_dir=tmp_path,
+                    recording=RecordingSettings(flush_s=0.1, **recording))
+
+
+def test_a_run_is_recorded_listed_and_downloaded(tmp_path: Path) -> None:
+    settings = _settings(tmp_path)
+    with make_client(settings, FakeBridge()) as client:
+        goal = client.post("/api/goals", json={"position": near_goal()}).json()
+        wait_for(lambda: client.get(f"/api/goals/{goal['id']}").json()["status"] == "reached")
+        client.post("/api/estop")
+        client.post("/api/estop/release")
+        listing = client.get("/api/recordings").json()
+        (rec,) = listing["recordings"]
+        assert rec["recording"] and not rec["finished"] and listing["enabled"]
+        assert listing["max_total_bytes"] == settings.recording.max_total_bytes
+        live = wait_for(lambda: (r := client.get(f"/api/recordings/{rec['id']}")).content[:8]
+                        == b"\x89MCAP0\r\n" and len(r.content) > 1000 and r)
+        assert live.headers["content-type"] == "application/octet-stream"
+        live_topics = {m.topic for m in read_messages(_save(tmp_path, live.content))}
+        assert {"/telemetry", "/commands", "/goals"} <= live_topics  # readable while written
+    path = tmp_path / "recordings" / f"{rec['id']}.mcap"
+    assert is_finished(path)
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    topics = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+    assert topics == {"/telemetry": "sloshless.TelemetryFrame", "/commands": "sloshless.Command",
+                      "/goals": "sloshless.GoalEvent", "/estop": "sloshless.Estop",
+                      "/faults": "sloshless.Fault",
+                      "/controller/predicted_path": "foxglove.PosesInFrame"}
+    msgs = list(read_messages(path))
+    by = {t: [m.data for m in msgs if m.topic == t] for t in topics}
+    assert [g["status"] for g in by["/goals"] if g["id"] == goal["id"]] == [
+        "pending", "active", "reached"]
+    assert [(e["engaged"], e["reason"]) for e in by["/estop"]] == [(True, "e-stop"),
+                                                                    (False, "released")]
+    assert {"brake", "fake"} <= {c["source"] for c in by["/commands"]}
+    seqs = [f["seq"] for f in by["/telemetry"]]
+    assert seqs == sorted(seqs) and len(seqs) > 10
+    # 50 Hz frames from the 100 Hz loop: every second frame
+    assert {b - a for a, b in zip(seqs, seqs[1:], strict=False)} == {2}
+    assert len(by["/commands"]) >= 2 * len(seqs) - 2
+
+
+def _save(tmp_path: Path, content: bytes) -> Path:
+    p = tmp_path / "download.mcap"
+    p.write_bytes(content)
+    return p
+
+
+def test_bad_and_unknown_ids(tmp_path: Path) -> None:
+    with make_client(_settings(tmp_path), FakeBridge()) as client:
+        (tmp_path / "secret.txt").write_text("not yours")
+        for bad in ("..%2Fsecret.txt", "..", ".hidden", "a.b", "x" * 101):
+            r = client.get(f"/api/recordings/{bad}")
+            assert r.status_code in (404, 422), (bad, r.status_code)
+            assert b"not yours" not in r.content
+        r = client.get("/api/recordings/nope")
+        assert r.status_code == 404 and "no recording 'nope'" in r.json()["detail"]
+
+
+def test_recording_can_be_off(tmp_path: Path) -> None:
+    settings = _settings(tmp_path, enabled=False)
+    with make_client(settings, FakeBridge()) as client:
+        assert client.get("/api/recordings").json()["recordings"] == []
+        assert client.get("/api/recordings/x").status_code == 503
+    assert not (tmp_path / "recordings").exists()
+
+
+def test_a_file_left_by_a_crash_is_recovered_at_start(tmp_path: Path) -> None:
+    directory = tmp_path / "recordings"
+    rec = McapRecorder(directory / "20260101T000000Z-abcdef.mcap", flush_s=0.05)
+    rec.add_channel("/x", "test.X", {"type": "object"})
+    for i in range(50):
+        rec.log("/x", {"i": i}, i)
+    wait_for(lambda: len(list(read_messages(rec.path))) == 50)
+    crashed = directory / "crashed.mcap"
+    crashed.write_bytes(rec.path.read_bytes())  # a copy taken while it was still open
+    rec.close()
+    with make_client(_settings(tmp_path), FakeBridge()) as client:
+        items = {r["id"]: r for r in client.get("/api/recordings").json()["recordings"]}
+        assert items["crashed"]["recovered"] and items["crashed"]["finished"]
+        data = client.get("/api/recordings/crashed").content
+    with io.BytesIO(data) as f:
+        assert len(list(make_reader(f).iter_messages())) == 50
+
+
+def test_retention_deletes_the_oldest(tmp_path: Path) -> None:
+    directory = tmp_path / "recordings"
+    directory.mkdir()
+    now = time.time()
+    for i, age_days in enumerate((40, 3, 2, 1)):
+        p = directory / f"old{i}.mcap"
+        with McapRecorder(p) as rec:
+            rec.add_channel("/x", "test.X", {"type": "object"})
+            rec.log("/x", {"pad": os.urandom(600_000).hex()}, 0)  # ~600 kB each
+        os.utime(p, (now - age_days * 86400, now - age_days * 86400))
+    d = RecordingDirectory(directory, RecordingSettings(max_total_bytes=1_500_000,
+                                                        keep_days=30))
+    deleted = d.apply_retention()
+    assert deleted == ["old0", "old1"]  # too old; then the oldest until within 1.5 MB
+    assert sorted(p.stem for p in directory.glob("*.mcap")) == ["old2", "old3"]
