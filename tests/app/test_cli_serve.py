@@ -10,12 +10,13 @@ from app.cli import build_parser, main
 
 
 @pytest.fixture(autouse=True)
-def _clean_env(monkeypatch: pytest.MonkeyPatch) -> None:
+def _clean_env(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:
     import os
 
     for key in list(os.environ):
         if key.startswith("SLOSHLESS_"):
             monkeypatch.delenv(key)
+    monkeypatch.setenv("SLOSHLESS_DATA_DIR", str(tmp_path))  # records never in the user's
 
 
 def test_serve_flags() -> None:

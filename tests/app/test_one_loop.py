@@ -38,8 +38,9 @@ def _serve_goal() -> tuple[dict, float, float]:
     exe = Path(sys.executable).with_name("sloshless")
     # the service's own settings are its defaults; the NMPC code cache is the runner's (compiled
     # once by the runner fixture, so the service's first goal does not wait for gcc)
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_CACHE_DIR"}
+    # (and its records go to the test's data directory, never the user's)
+    keep = ("SLOSHLESS_CACHE_DIR", "SLOSHLESS_DATA_DIR")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
     proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer",
                              "--scenario", "low-friction"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)

@@ -36,7 +36,8 @@ class Service:
     def __init__(self) -> None:
         self.port, self.viser_port = _free_port(), _free_port()
         exe = Path(sys.executable).with_name("sloshless")
-        env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_")}
+        env = {k: v for k, v in os.environ.items()
+               if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_DATA_DIR"}
         self.proc = subprocess.Popen(
             [str(exe), "serve", "--port", str(self.port), "--viser-port", str(self.viser_port),
              "--controller", "baseline"],
