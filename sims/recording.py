@@ -134,15 +134,17 @@ class McapRecorder:
             progress, flushing and fsync'ing), s.
         max_file_bytes: finish a file once it is this big, bytes (None: no limit). With a fixed
             ``path``, messages after that are dropped.
-        queue_size: messages waiting at most; more are dropped.
+        queue_size: messages waiting at most; more are dropped (or, with ``block``, wait).
         chunk_size: a chunk is also closed at this size, bytes.
         metadata: written once per file as an MCAP metadata record named ``sloshless``.
+        block: :meth:`log` waits for room in the queue instead of dropping (for a loop that is
+            not real time, the runner's).
     """
 
     def __init__(self, path: Path | Callable[[], Path], *, flush_s: float = 0.5,
                  max_file_bytes: int | None = None, queue_size: int = 8192,
                  chunk_size: int = 512 * 1024,
-                 metadata: Mapping[str, str] | None = None) -> None:
+                 metadata: Mapping[str, str] | None = None, block: bool = False) -> None:
         if not (flush_s > 0 and math.isfinite(flush_s)):
             raise ValueError("flush_s must be a positive number of seconds")
         self._next_path = path if callable(path) else None
@@ -151,6 +153,7 @@ class McapRecorder:
         self.max_file_bytes = max_file_bytes
         self.chunk_size = int(chunk_size)
         self.metadata = dict(metadata or {})
+        self.block = block
         self.stats = RecorderStats()
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._channels: dict[str, _Channel] = {}
@@ -184,7 +187,7 @@ class McapRecorder:
             publish_time_ns: int | None = None) -> bool:
         """Queue one message (encoded on the writer thread: a pydantic model, a mapping, JSON
         text or bytes, or a function returning one of those, called on the writer thread).
-        Never blocks.
+        Never blocks (unless the recorder was made with ``block``).
 
         Returns:
             Whether it was queued (False: dropped, and counted).
@@ -214,7 +217,7 @@ class McapRecorder:
 
     def _put(self, item: tuple) -> bool:
         try:
-            self._queue.put_nowait(item)
+            self._queue.put(item, block=self.block)
             return True
         except queue.Full:
             self.stats.dropped += 1

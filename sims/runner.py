@@ -44,9 +44,22 @@ HOLD_AFTER_S = 1.0
 
 
 class LoopHook(Protocol):
-    """Called every tick before the controller steps."""
+    """Called every tick before the controller steps.
+
+    A hook may also define ``after_step(obs, cmd, info)``, called every tick with the command
+    the controller gave and its :class:`ControllerInfo`, and ``goal_event(index, goal, status,
+    t, message)``, called when a goal is given (``active``) and when it ends (``reached`` or
+    ``timeout``); the recorder (:class:`sims.run_recording.RunRecorder`) uses all three.
+    """
 
     def __call__(self, obs: TrayObservation, controller: Controller, twin: Twin) -> None: ...
+
+
+def _notify(hooks: Sequence[LoopHook], method: str, *args: Any) -> None:
+    for hook in hooks:
+        fn = getattr(hook, method, None)
+        if fn is not None:
+            fn(*args)
 
 
 class ObjectResult(BaseModel):
@@ -289,6 +302,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         feed_obstacles(ctrl, scene.observed_obstacles(state.t))
         ctrl.set_goal(goals[0].to_goal(), state)
         supervisor.start(goals[0].to_goal(), state.t, goals[0].timeout, controls_yaw)
+        _notify(hooks, "goal_event", 0, goals[0], "active", state.t, "")
         bar = tqdm(total=round(scenario.duration, 2), unit="sim s", file=sys.stderr,
                    disable=not progress, leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total} "
                    "sim s [{elapsed}<{remaining}]")
@@ -311,11 +325,14 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                                              yaw_err_deg=check.yaw_err_deg)
                     if reached and trace is not None:
                         trace.reached_t.append(tel.t)
+                    _notify(hooks, "goal_event", gi, g, check.verdict, tel.t,
+                            f"{check.pos_err_m:.4f} m, {check.yaw_err_deg:.2f} deg away")
                     gi += 1
                     if gi < len(goals):
                         nxt = goals[gi]
                         ctrl.set_goal(nxt.to_goal(), state)
                         supervisor.start(nxt.to_goal(), obs.t, nxt.timeout, controls_yaw)
+                        _notify(hooks, "goal_event", gi, nxt, "active", tel.t, "")
                     else:
                         supervisor.clear()
                         done_t = tel.t
@@ -334,6 +351,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                 feed_obstacles(ctrl, scene.observed_obstacles(state.t))
             cmd = ctrl.step(state)
             info = ctrl.info
+            _notify(hooks, "after_step", obs, cmd, info)
             solve_ms.append(float(info.solve_ms))
             if info.status in ("fallback", "failed"):
                 fallbacks += 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from controller.registry import CONTROLLERS
 
@@ -21,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     run_p.add_argument("--controller", choices=sorted(CONTROLLERS),
                        help="override the scenario's controller")
     run_p.add_argument("--plot", metavar="PNG", help="write a figure of the run")
+    run_p.add_argument("--record", metavar="FILE.mcap", help="record the run to MCAP (twin "
+                       "telemetry, commands, goals, predicted path; opens in Foxglove)")
     run_p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     run_p.set_defaults(func=run)
 
@@ -28,6 +31,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _error(msg: str) -> int:
     print(f"sloshless sim run: error: {msg}", file=sys.stderr)
     return 2
+
+
+def _close_recorders(hooks: list) -> str:
+    """Finish the recordings; the error, if one could not be written."""
+    for hook in hooks:
+        try:
+            hook.close()
+        except OSError as exc:
+            return str(exc)
+    return ""
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,9 +53,17 @@ def run(args: argparse.Namespace) -> int:
         return _error(str(exc))
     name = args.controller or scenario.controller
     trace = RunTrace() if args.plot else None
+    hooks = []
+    if args.record:
+        from sims.run_recording import RunRecorder
+
+        try:
+            hooks.append(RunRecorder(Path(args.record), scenario.name, name))
+        except OSError as exc:
+            return _error(f"--record {args.record}: cannot write ({exc.strerror or exc})")
     try:
         result = run_scenario(scenario, name, progress=not args.no_progress and sys.stderr.isatty(),
-                              trace=trace)
+                              trace=trace, hooks=hooks)
     except ImportError as exc:
         return _error(f"controller {name!r} is not available ({exc})")
     except ValueError as exc:
@@ -50,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
         if not msg.startswith(("controller ", "scenario ")):  # raised by the controller itself
             msg = f"controller {name!r}: {msg}"
         return _error(msg)
+    finally:
+        closed = _close_recorders(hooks)
+    if closed:
+        return _error(f"--record {args.record}: {closed}")
     if args.plot:
         from sims.plot import plot_run
 
