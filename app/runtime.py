@@ -153,8 +153,8 @@ class Runtime:
         self._warm_enabled = True
         self._packet: EncodedFrame | None = None
         self._packet_listeners: list[Callable[[EncodedFrame], None]] = []
-        self._packet_share = min(1.0, settings.telemetry_hz / settings.control_hz)
-        self._packet_acc = 1.0 - self._packet_share  # the first tick publishes
+        self._packet_period_s = 1.0 / settings.telemetry_hz
+        self._next_packet = 0.0  # perf_counter time of the next telemetry frame: the first tick
         self._cmd_source = "zero"
         self._fault_noted = ""
 
@@ -701,10 +701,12 @@ class Runtime:
             reading, tray, water, info=self._info, controller=self._ctrl_name, goal=goal,
             estop=self.estopped, bridge=bridge, late_ms=late_s * 1e3,
             on_time=late_s < self.settings.control_period_s)
-        self._packet_acc += self._packet_share
+        # telemetry frames at telemetry_hz of wall time (a tick within half a control period
+        # of the due time counts, so the loop's jitter does not alias 50 Hz from 100 Hz down)
+        now = time.perf_counter()
         packet = None
-        if self._packet_acc >= 1.0 - 1e-9:
-            self._packet_acc -= 1.0
+        if now >= self._next_packet - 0.5 * self.settings.control_period_s:
+            self._next_packet = max(self._next_packet + self._packet_period_s, now)
             packet = EncodedFrame(frame)
         with self._lock:
             self._frame = frame

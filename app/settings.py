@@ -176,6 +176,10 @@ class Settings(BaseSettings):
     frontend_dir: Path | None = Field(None, description="operator page directory "
                                       "(default: the repo's frontend/)")
     rosbridge: RosbridgeSettings = RosbridgeSettings()
+    gil_switch_interval_s: float = Field(
+        0.0005, gt=0.0, le=0.1, description="sys.setswitchinterval of the service: how long "
+        "another thread (the WebSocket fan-out, a writer) may hold the GIL before the control "
+        "loop's thread gets it back, s (Python's default is 0.005)")
     data_dir: Path | None = Field(None, description="recordings and the goal database "
                                   "(default: the user's data directory, ~/.local/share/sloshless)")
     recording: RecordingSettings = RecordingSettings()

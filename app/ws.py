@@ -2,12 +2,13 @@
 
 The control loop publishes a frame at the telemetry rate (:meth:`Runtime.subscribe_telemetry`)
 and wakes the broadcaster task, which hands the frame's JSON text, encoded once for every client
-and the recording (:class:`app.telemetry.EncodedFrame`), to each client's bounded, latest-only
-queue (size 1: a client that falls behind skips frames, it never receives stale ones); each
-client has its own sender task. A send that blocks longer than ``ws_send_timeout_s`` drops that
-client. Nothing here can slow the control loop (which only swaps a reference and wakes the
-event loop) or the other clients. Messages are not compressed per client (``sloshless serve``
-turns permessage-deflate off): compressing is encoding again, once per client.
+and the recording (:class:`app.telemetry.EncodedFrame`), to each client's latest-only mailbox (a
+client that falls behind skips frames, it never receives stale ones). Each client has one sender
+task: per frame one wake-up and one send (no task, timer or wait set is made per frame). A client
+whose send has been blocked longer than ``ws_send_timeout_s`` is dropped by the broadcaster.
+Nothing here can slow the control loop (which only swaps a reference and wakes the event loop)
+or the other clients. Frames are not compressed per client (``sloshless serve`` turns
+permessage-deflate off): compressing would encode every frame again, once per client.
 """
 
 from __future__ import annotations
@@ -29,17 +30,35 @@ router = APIRouter()
 
 @dataclass(eq=False)
 class ClientSlot:
-    """A client's latest-only mailbox."""
+    """A client's latest-only mailbox: the newest frame's text; a frame not yet taken when the
+    next one comes is replaced (and counted as skipped).
 
-    queue: asyncio.Queue[str] = field(default_factory=lambda: asyncio.Queue(maxsize=1))
+    Attributes:
+        ready: set while a frame waits.
+        latest: the waiting frame's text.
+        sent: frames sent to this client.
+        skipped: frames it missed because it was still sending an earlier one.
+        sending_since: event-loop time its current send started (None: not sending), s.
+        sender: its sender task.
+    """
+
+    ready: asyncio.Event = field(default_factory=asyncio.Event)
+    latest: str | None = None
     sent: int = 0
     skipped: int = 0
+    sending_since: float | None = None
+    sender: asyncio.Task | None = None
 
     def offer(self, text: str) -> None:
-        if self.queue.full():
-            self.queue.get_nowait()
+        if self.latest is not None:
             self.skipped += 1
-        self.queue.put_nowait(text)
+        self.latest = text
+        self.ready.set()
+
+    def take(self) -> str | None:
+        text, self.latest = self.latest, None
+        self.ready.clear()
+        return text
 
 
 class TelemetryHub:
@@ -95,39 +114,54 @@ class TelemetryHub:
             last_seq = packet.seq
             text = packet.text  # encoded once, for every client and the recording
             self.broadcasts += 1
+            now = asyncio.get_running_loop().time()
             for slot in list(self.clients):
+                since = slot.sending_since
+                if since is not None and now - since > self.send_timeout_s:
+                    self._drop(slot)
+                    continue
                 slot.offer(text)
+
+    def _drop(self, slot: ClientSlot) -> None:
+        """Drop a client whose send has blocked longer than ``send_timeout_s``."""
+        self.clients.discard(slot)
+        self.dropped += 1
+        log.info("dropping a telemetry client: send blocked for more than %.1f s",
+                 self.send_timeout_s)
+        if slot.sender is not None:
+            slot.sender.cancel()
 
     async def serve(self, websocket: WebSocket, subprotocol: str | None) -> None:
         """Run one client until it leaves or is dropped."""
         await websocket.accept(subprotocol=subprotocol)
         slot = ClientSlot()
-        self.clients.add(slot)
+        slot.sender = asyncio.ensure_future(self._send_frames(websocket, slot))
         receiver = asyncio.ensure_future(self._drain(websocket))
+        receiver.add_done_callback(lambda _: slot.sender.cancel())  # the client left
+        self.clients.add(slot)
         try:
-            while not receiver.done():
-                getter = asyncio.ensure_future(slot.queue.get())
-                done, _ = await asyncio.wait({getter, receiver},
-                                             return_when=asyncio.FIRST_COMPLETED)
-                if getter not in done:
-                    getter.cancel()
-                    break
-                try:
-                    await asyncio.wait_for(websocket.send_text(getter.result()),
-                                           self.send_timeout_s)
-                    slot.sent += 1
-                except TimeoutError:
-                    self.dropped += 1
-                    log.info("dropping a telemetry client: send blocked for %.1f s",
-                             self.send_timeout_s)
-                    break
-        except (WebSocketDisconnect, RuntimeError, OSError):
-            pass
+            await asyncio.wait({slot.sender})
         finally:
             self.clients.discard(slot)
+            slot.sender.cancel()
             receiver.cancel()
             with contextlib.suppress(Exception):
                 await websocket.close()
+
+    @staticmethod
+    async def _send_frames(websocket: WebSocket, slot: ClientSlot) -> None:
+        """Send each frame offered to ``slot`` (per frame: one wake-up, one send)."""
+        loop = asyncio.get_running_loop()
+        with contextlib.suppress(WebSocketDisconnect, RuntimeError, OSError):
+            while True:
+                await slot.ready.wait()
+                text = slot.take()
+                if text is None:
+                    continue
+                slot.sending_since = loop.time()
+                await websocket.send_text(text)
+                slot.sending_since = None
+                slot.sent += 1
 
     @staticmethod
     async def _drain(websocket: WebSocket) -> None:

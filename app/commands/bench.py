@@ -68,6 +68,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="comma-separated failure times after the goal is given (default "
                     "0.5,1.0,1.5,2.0)")
     fb.set_defaults(func=run_fallback)
+    from app.commands import bench_telemetry
+
+    bench_telemetry.register(bench_sub)
 
 
 def _common(p: argparse.ArgumentParser) -> None:

@@ -112,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
         scenario=args.scenario, controller=args.controller,
         viewer=False if args.no_viewer else None)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    sys.setswitchinterval(settings.gil_switch_interval_s)  # the loop waits less for the GIL
     sock = bind(settings.host, settings.port)
     port = sock.getsockname()[1]
     try:

@@ -61,3 +61,21 @@ def test_bench_fallback_reports_the_safe_stop(capsys):
     assert run["scenario"] == "straight-2m" and run["fail_at_s"] == 1.5
     assert run["stopped"] and run["safe"] and not run["spilled"] and not run["cup_fell"]
     assert 0 < run["stop_time_s"] < 4.0 and run["tray_speed_mps"] > 0.05
+
+
+def test_bench_telemetry_runs_a_real_service_and_clients(capsys):
+    """A short run: every client got frames, in order (the figures are the command's to print;
+    no speed is asserted here)."""
+    assert main(["bench", "telemetry", "--clients", "3", "--seconds", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["clients"] == 3 and out["recording"] is True
+    assert out["per_client_hz_min"] > 0 and out["clients_disconnected"] == 0
+    assert out["out_of_order_frames"] == 0 and out["bytes_per_frame"] > 500
+    for phase in ("loop_with_clients", "loop_without_clients"):
+        assert {"late_ms_p95_median", "late_ms_max", "measured_hz_median", "overruns",
+                "service_cpu_percent"} <= set(out[phase])
+
+
+def test_bench_telemetry_refuses_bad_counts(capsys):
+    assert main(["bench", "telemetry", "--clients", "0"]) == 2
+    assert "--clients" in capsys.readouterr().err

@@ -36,7 +36,8 @@ def test_latest_only_mailbox() -> None:
         slot = ClientSlot()
         for text in ("a", "b", "c"):
             slot.offer(text)
-        assert slot.queue.qsize() == 1 and await slot.queue.get() == "c"
+        assert slot.ready.is_set() and slot.take() == "c"
+        assert not slot.ready.is_set() and slot.take() is None
         return slot
 
     assert asyncio.run(run()).skipped == 2
