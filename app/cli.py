@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "check_trajectory",
     "sim",
     "bench",
+    "sweep",
     "rl",
 )
 

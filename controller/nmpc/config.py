@@ -83,6 +83,17 @@ class MarginsConfig(_Strict):
     )
 
 
+class RobustConfig(_Strict):
+    """Worst-case planning against a model that is off (the robust mode; 0: plan with the
+    model as it is). The friction of every contact is planned at ``(1 - friction)`` of the
+    model's (on top of ``margins.friction_margin``), and every liquid at ``fill_m`` above its
+    model fill (less freeboard, the worst case for spilling), kept 2 mm below the rim."""
+
+    friction: float = Field(
+        0.0, ge=0.0, lt=1.0, description="relative uncertainty of the friction coefficients")
+    fill_m: float = Field(0.0, ge=0.0, le=0.05, description="uncertainty of the fill heights, m")
+
+
 class WeightsConfig(_Strict):
     """Square roots of the diagonal weights of the least-squares cost (eq. 5), per residual.
 
@@ -226,8 +237,14 @@ class NmpcConfig(_Strict):
         4, le=32, description="RK4 substeps per interval for the base pose and the water"
     )
     control_period_s: PositiveFloat = Field(0.01, description="control tick, s (100 Hz)")
+    latency_s: float = Field(
+        0.0, ge=0.0, le=0.5,
+        description="the loop's known latency (age of the measured state + delay of the "
+        "command), s: the measured pose and joints are predicted forward by it with the "
+        "velocities this controller commanded over that time (0: none)")
     limits: LimitsConfig = LimitsConfig()
     margins: MarginsConfig = MarginsConfig()
+    robust: RobustConfig = RobustConfig()
     weights: WeightsConfig = WeightsConfig()
     solver: SolverConfig = SolverConfig()
     guidance: GuidanceConfig = GuidanceConfig()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import casadi as ca
@@ -66,6 +67,16 @@ class NmpcInfo(ControllerInfo):
     qp_backend: str = ""
 
 
+def _worst_case(payload: Payload, fill_m: float) -> Payload:
+    """``payload`` with every liquid ``fill_m`` (m) fuller, at most 2 mm below its rim."""
+    if fill_m <= 0:
+        return payload
+    objs = tuple(o.model_copy(update={"fill_height": min(o.fill_height + fill_m,
+                                                         o.height_m - 0.002)})
+                 if o.liquid else o for o in payload.objects)
+    return Payload(objects=objs)
+
+
 def _unwrap_to(angle: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Shift the masked angles by multiples of 2 pi to be nearest to ``ref``."""
     out = angle.copy()
@@ -102,7 +113,10 @@ class NmpcController:
         elif not isinstance(config, NmpcConfig):
             raise TypeError(f"config must be an NmpcConfig or a dict, got {type(config).__name__}")
         self.robot = robot
-        self.payload = as_payload(payload)
+        #: the payload as modelled; :attr:`payload` is what the NMPC plans with (the robust
+        #: mode's worst case of it)
+        self.model_payload = as_payload(payload)
+        self.payload = _worst_case(self.model_payload, config.robust.fill_m)
         self.config = config
         self.N = config.horizon_steps
         self.model = PredictionModel(robot, self.payload, config.substeps)
@@ -116,7 +130,7 @@ class NmpcController:
             1, int((config.horizon_s - config.dt_s) / config.control_period_s + 1e-9)
         )
         #: factor on every contact's friction coefficient (the stage parameter P_MU)
-        self.friction_scale = 1.0
+        self.friction_scale = 1.0 - config.robust.friction
         #: each contact's friction coefficient (stage parameters P_FRICTION)
         self.frictions = [c.friction for c in self.payload.contacts()]
         self._step_fn = self.model.step
@@ -153,6 +167,12 @@ class NmpcController:
         self._fails_in_row = 0
         self._failures = 0
         self._fallback = False
+        #: ticks of the known latency
+        self._lat_ticks = int(round(self.config.latency_s / self.config.control_period_s))
+        #: the velocities commanded over the last ``latency_s`` and the one before (oldest
+        #: first): what the measured velocity is compared with
+        self._sent: deque[np.ndarray] = deque(maxlen=self._lat_ticks + 1 if self._lat_ticks
+                                              else 0)
 
     def set_goal(self, goal: Goal | None, state: RobotState) -> None:
         """Track ``goal`` from ``state``; ``None`` brakes to a stop and holds.
@@ -193,7 +213,11 @@ class NmpcController:
         except (TypeError, ValueError) as exc:
             return self._brake(None, None, f"bad state: {exc}", t0)
         base, q = self._unwrap(base, q)
-        gap = np.inf if self._nu is None else np.max(np.abs(self._nu - nu_meas))
+        base, q = self._predict_latency(base, q)
+        t += min(self._lat_ticks, len(self._sent)) * tau  # when this tick's command acts
+        # the measured velocity is the one commanded latency_s (and a tick) ago
+        ref_nu = self._sent[0] if len(self._sent) == self._lat_ticks + 1 else self._nu
+        gap = np.inf if self._nu is None else np.max(np.abs(ref_nu - nu_meas))
         if gap > self.config.solver.resync_velocity:
             self._nu, self._acc = nu_meas.copy(), np.zeros(8)
         x0 = np.concatenate([base, q, self._nu, self._acc, self._slosh])
@@ -236,6 +260,22 @@ class NmpcController:
             base = base.copy()
             base[2] = _unwrap_to(base[2:3], np.array([self._yaw_prev]), np.array([True]))[0]
         self._q_prev, self._yaw_prev = q.copy(), float(base[2])
+        return base, q
+
+    def _predict_latency(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The measured pose and joints moved on by the commands of the last ``latency_s``:
+        where the robot will be when this tick's command acts (unicycle at the midpoint yaw,
+        joints linear)."""
+        n = min(self._lat_ticks, len(self._sent))
+        if n == 0:
+            return base, q
+        tau = self.config.control_period_s
+        base, q = base.copy(), q.copy()
+        for nu in list(self._sent)[-n:]:
+            mid = base[2] + 0.5 * nu[1] * tau
+            base += np.array([nu[0] * math.cos(mid) * tau, nu[0] * math.sin(mid) * tau,
+                              nu[1] * tau])
+            q += nu[2:] * tau
         return base, q
 
     def _params(self) -> np.ndarray:
@@ -326,6 +366,8 @@ class NmpcController:
         if not np.all(np.isfinite(nu)):  # never send garbage
             nu = np.zeros(8)
             self._nu, self._acc = nu, np.zeros(8)
+        if self._sent.maxlen:
+            self._sent.append(np.asarray(nu, float).copy())
         path = np.zeros((0, 3))
         if X is not None:
             path = np.asarray(self._tray_path(X.T)).reshape(-1, 3)
