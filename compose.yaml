@@ -1,4 +1,4 @@
-# sloshless on the pybullet twin.   docker compose up --build
+# sloshless on the pybullet twin.   docker compose up --build   (or: podman compose up --build)
 # The token comes from .env (one line: SLOSHLESS_TOKEN=<at least 8 characters>); the service
 # refuses to listen on the container's 0.0.0.0 without it. Open http://localhost:8000/ and
 # enter the token on the page. Publish on "127.0.0.1:8000:8000" instead to keep it local.
@@ -11,6 +11,8 @@ services:
     ports:
       - "8000:8000"   # REST API, /ws/telemetry, operator page
       - "8080:8080"   # viser 3D view
+    volumes:
+      - sloshless-data:/data   # recordings, goal database, NMPC code cache
     restart: unless-stopped
     stop_signal: SIGTERM
     stop_grace_period: 15s
@@ -20,3 +22,6 @@ services:
       timeout: 5s
       retries: 3
       start_period: 60s
+
+volumes:
+  sloshless-data:

@@ -1,5 +1,6 @@
-"""No Docker engine here: check that Dockerfile and compose.yaml agree with the code (the command
-exists and parses, the ports and the health path match, the image runs as a non-root user)."""
+"""Dockerfile and compose.yaml agree with the code (the command exists and parses, the ports and
+the health path match, the image runs as a non-root user, records go to a volume). The image is
+built and run for real by tests/test_container.py where an engine is usable."""
 
 from __future__ import annotations
 
@@ -45,9 +46,15 @@ def _serve_args(argv: list[str]):
     return build_parser().parse_args(argv[1:])
 
 
+def _arg_default(name: str) -> str:
+    return next(rest.split("=", 1)[1] for w, rest in _instructions()
+                if w == "ARG" and rest.startswith(f"{name}="))
+
+
 def test_image_is_slim_python_and_non_root() -> None:
-    froms = [rest for w, rest in _instructions() if w == "FROM"]
-    assert froms and all(f.startswith("python:3.11-slim") for f in froms)
+    froms = [rest.split()[0] for w, rest in _instructions() if w == "FROM"]
+    assert froms and all(f == "${BASE_IMAGE}" for f in froms)
+    assert _arg_default("BASE_IMAGE") == "python:3.11-slim"
     user = _last("USER")
     assert user not in ("root", "0")
     assert f"useradd --create-home --uid 1000 {user}" in DOCKERFILE
@@ -56,7 +63,14 @@ def test_image_is_slim_python_and_non_root() -> None:
 def test_the_console_script_is_the_package_entry_point() -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert project["scripts"]["sloshless"] == "app.cli:main"
-    assert "pip install '.[rl]'" in DOCKERFILE
+    assert 'pip install ".${EXTRAS:+[$EXTRAS]}"' in DOCKERFILE  # the package, its extras
+
+
+def test_records_go_to_a_volume() -> None:
+    assert "SLOSHLESS_DATA_DIR=/data" in DOCKERFILE and _last("VOLUME") == "/data"
+    svc = COMPOSE["services"]["sloshless"]
+    assert "sloshless-data:/data" in [v.split("#")[0].strip() for v in svc["volumes"]]
+    assert "sloshless-data" in COMPOSE["volumes"]
 
 
 def test_cmd_is_the_serve_command_and_exposes_its_ports() -> None:
