@@ -7,7 +7,8 @@ not compiled; ``rti_uncompiled_ms_p50`` is the RTI step evaluated the same way, 
 figure; ``rti_vs_ipopt_first_jerk_max`` how far the RTI's first jerk is from IPOPT's optimum), and
 every scenario's runner metrics; ``qp_backend`` says which QP backend ran (``native-hpipm`` or
 ``casadi-hpipm``, see :mod:`controller.nmpc.solver`). ``bench transport`` runs the transports
-with ``nmpc`` and ``baseline`` side by side.
+with ``nmpc`` and ``baseline`` side by side. ``bench obstacles`` runs the shipped scenarios with
+obstacles and seeded random throws at the tray (:mod:`sims.throws`) with ``nmpc``.
 
 ``bench mpc --payload NAME_OR_FILE`` runs the scenarios with another payload on the tray (the
 twin's and the model's): a YAML file whose ``payload:`` is the list of objects (a scenario file
@@ -71,6 +72,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     from app.commands import bench_telemetry
 
     bench_telemetry.register(bench_sub)
+    ob = bench_sub.add_parser(
+        "obstacles", help="the obstacle scenarios and seeded random throws at the tray (nmpc)",
+        description="Run the shipped scenarios with obstacles, then the thrown-ball scenario "
+        "with seeded random throws aimed at where the tray will be; print whether each "
+        "reached its goal without a collision or a spill, and how many throws were dodged.",
+    )
+    _common(ob)
+    ob.add_argument("--throws", type=int, default=10, metavar="N",
+                    help="random throws (default 10; 0: none)")
+    ob.add_argument("--seed", type=int, default=0, help="their random seed (default 0)")
+    ob.set_defaults(func=run_obstacles)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -371,4 +383,49 @@ def run_fallback(args: argparse.Namespace) -> int:
         "cup_fell": sum(r["cup_fell"] for r in runs),
         "machine": _machine(),
     }))
+    return 0
+
+
+def _obstacle_row(r) -> dict[str, Any]:
+    times = [g.time_s for g in r.goals if g.time_s is not None]
+    return {"scenario": r.scenario, "reached": r.all_reached, "collisions": r.collisions,
+            "min_clearance_m": r.min_clearance_m, "spilled": r.spilled,
+            "time_s": float(sum(times)) if r.all_reached else None}
+
+
+def run_obstacles(args: argparse.Namespace) -> int:
+    """``bench obstacles``: ``{"scenarios": [{scenario, reached, collisions, min_clearance_m,
+    spilled, time_s}], "throws": {"n", "dodged", "spilled"}}``. A throw is *dodged* when the run
+    reaches its goal with no contact between the ball and robot or payload; the throws are aimed
+    (:func:`sims.throws.random_throws`) at the tray of the thrown-ball scenario carried without
+    obstacles, hit times from 0.8 s to 2.0 s."""
+    from controller.kinematics import default_model
+    from sims.runner import RunTrace, run_scenario
+    from sims.scenario import load_scenario, scenarios_dir
+    from sims.throws import random_throws
+
+    if args.throws < 0:
+        return _error("obstacles", "--throws must be >= 0")
+    try:
+        scenarios = [sc for sc in _load(args.scenarios) if sc.obstacles]
+    except ValueError as exc:
+        return _error("obstacles", str(exc))
+    robot = default_model()
+    progress = not args.no_progress and sys.stderr.isatty()
+    rows = [_obstacle_row(run_scenario(sc, "nmpc", robot=robot, progress=progress))
+            for sc in scenarios]
+    throws = {"n": args.throws, "dodged": 0, "spilled": 0}
+    if args.throws:
+        base = load_scenario(scenarios_dir() / "thrown-ball.yaml")
+        trace = RunTrace()
+        run_scenario(base.model_copy(update={"obstacles": ()}), "nmpc", robot=robot,
+                     trace=trace)
+        balls = random_throws(args.throws, args.seed, np.asarray(trace.t),
+                              np.asarray(trace.p_tray), (0.8, 2.0))
+        for ball in balls:
+            r = run_scenario(base.model_copy(update={"obstacles": (ball,)}), "nmpc",
+                             robot=robot, progress=progress)
+            throws["dodged"] += int(r.all_reached and r.collisions == 0)
+            throws["spilled"] += int(r.spilled)
+    print(json.dumps({"scenarios": rows, "throws": throws}))
     return 0

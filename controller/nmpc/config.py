@@ -228,6 +228,24 @@ class GuidanceConfig(_Strict):
         return self
 
 
+class ObstacleAvoidanceConfig(_Strict):
+    """Obstacle clearance (controller.robot_spheres, controller.nmpc.constraints group 3) and
+    the base path around static obstacles (controller.nmpc.guidance)."""
+
+    margin_m: float = Field(
+        0.08, ge=0.0, le=1.0,
+        description="clearance each covering sphere keeps from every obstacle, m")
+    sharpness: PositiveFloat = Field(
+        40.0, description="1/m of the smooth minimum over the spheres (one row per obstacle; "
+        "it underestimates the true minimum by at most ln(n_spheres)/sharpness)")
+    row_scale_m: PositiveFloat = Field(
+        0.05, description="the clearance row is divided by this (m): one unit of slack, penalised "
+        "like the other soft constraints, is this much intrusion")
+    path_margin_m: float = Field(
+        0.25, ge=0.0, le=2.0,
+        description="extra clearance of the guidance's base path around static obstacles, m")
+
+
 class NmpcConfig(_Strict):
     """The whole-body NMPC (seed section 3.0.1 extended with cup and water constraints)."""
 
@@ -248,6 +266,7 @@ class NmpcConfig(_Strict):
     weights: WeightsConfig = WeightsConfig()
     solver: SolverConfig = SolverConfig()
     guidance: GuidanceConfig = GuidanceConfig()
+    obstacles: ObstacleAvoidanceConfig = ObstacleAvoidanceConfig()
 
     @model_validator(mode="after")
     def _grid(self) -> NmpcConfig:

@@ -29,6 +29,15 @@ wall rise is ``(1 - spill_margin_min)`` of that container's freeboard.
 
 Group 2, the arm: the tray origin inside a box in ``base_link`` (EE workspace, seed eq. 2) and
 the singularity measure ``det(J J^T) > epsilon`` (seed eq. 7e), normalised by its home value.
+
+Group 3, the obstacles, one row per obstacle slot (:data:`controller.obstacles.MAX_OBSTACLES`,
+stage parameters ``P_OBSTACLES``: each obstacle's centre predicted at the stage's time and its
+capsule ``(rho, half_height, rounding)``): the smooth minimum (log-sum-exp, ``sharpness``) over the
+robot's covering spheres (:func:`controller.robot_spheres.robot_spheres`: base, arm, tray with its
+payload) of ``dist(sphere centre, capsule core) - rounding - sphere radius - margin_m``, divided by
+``row_scale_m``, ``>= 0``; clearances beyond :data:`CLEARANCE_CAP_M` count as that. ``dist``
+to the core (a vertical disc of radius ``rho`` over ``+-half_height``) is
+``sqrt(max(d_xy - rho, 0)^2 + max(|d_z| - half_height, 0)^2)``.
 """
 
 from __future__ import annotations
@@ -44,6 +53,7 @@ from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import EE_FRAME, RobotModel
 from controller.kinova_j2n6s300 import ARM_CHAIN, ARM_JOINTS, HOME_Q
 from controller.nmpc.config import NmpcConfig
+from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE
 from controller.nmpc.dynamics import (
     ACC,
     ARM,
@@ -51,11 +61,15 @@ from controller.nmpc.dynamics import (
     ModelLayout,
     point_specific_force,
 )
+from controller.obstacles import MAX_OBSTACLES
 from controller.payload import Payload, as_payload
+from controller.robot_spheres import casadi_sphere_centres, robot_spheres
 
-N_SLACK = 3
-SLACK_CONTACT, SLACK_WATER, SLACK_ARM = 0, 1, 2
+N_SLACK = 4
+SLACK_CONTACT, SLACK_WATER, SLACK_ARM, SLACK_OBSTACLE = 0, 1, 2, 3
 SLACK_BIG = 1e3
+#: Clearances beyond this (m) are all the same to the obstacle rows.
+CLEARANCE_CAP_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -86,6 +100,7 @@ class ConstraintLayout:
         water: the water row of each liquid (:meth:`Payload.liquids` order).
         ws_upper, ws_lower: the workspace box rows (3 each).
         manip: the manipulability row.
+        obstacles: the obstacle rows (one per slot).
         ng: number of rows.
     """
 
@@ -94,6 +109,7 @@ class ConstraintLayout:
     ws_upper: slice
     ws_lower: slice
     manip: int
+    obstacles: slice
     ng: int
 
     @classmethod
@@ -105,7 +121,9 @@ class ConstraintLayout:
             k += 2 + n_tip
         water = tuple(range(k, k + len(payload.liquids())))
         k += len(water)
-        return cls(tuple(rows), water, slice(k, k + 3), slice(k + 3, k + 6), k + 6, k + 7)
+        k_obs = k + 7
+        return cls(tuple(rows), water, slice(k, k + 3), slice(k + 3, k + 6), k + 6,
+                   slice(k_obs, k_obs + MAX_OBSTACLES), k_obs + MAX_OBSTACLES)
 
     def contact(self, name: str) -> ContactRows:
         """The rows of the contact of object ``name``.
@@ -154,9 +172,11 @@ class PathConstraints:
         self.manip_ref = float(robot.manipulability(HOME_Q, EE_FRAME))
         spill = config.margins.spill_margin_min
         self.theta_max = [slosh_limit_angle(lq.cup, spill) for lq in self.liquids]
+        self.spheres = robot_spheres(robot, self.payload)
+        self.sphere_centres = casadi_sphere_centres(robot, self.spheres)
 
     def expression(self, x: ca.SX, slack: ca.SX, motion: tuple, friction_scale: ca.SX = 1.0,
-                   frictions: ca.SX | None = None) -> ca.SX:
+                   frictions: ca.SX | None = None, obstacles: ca.SX | None = None) -> ca.SX:
         """``g(x, s)`` (:attr:`ng` rows, :class:`ConstraintLayout`) given the tray motion at ``x``.
 
         Args:
@@ -167,6 +187,7 @@ class PathConstraints:
                 compiled function serves nominal, robust and worst-case friction).
             frictions: each contact's friction coefficient (parameters, ``P_FRICTION``: the
                 payload's coefficients are not compiled in); None: the payload's numbers.
+            obstacles: the obstacle slots (parameters, ``P_OBSTACLES``); None: none.
         """
         if frictions is None:
             frictions = [c.friction for c in self.contacts]
@@ -202,7 +223,33 @@ class PathConstraints:
             rows.append(1.0 - 2.0 * (ca.sumsqr(e) + osc) / self.theta_max[i] ** 2 + s1)
         manip = self.manip(x[ARM]) / self.manip_ref
         rows += [p_b - s2, p_b + s2, manip + s2]
+        rows += [r + slack[SLACK_OBSTACLE] for r in self.obstacle_rows(x, obstacles)]
         return ca.vertcat(*rows)
+
+    def obstacle_rows(self, x: ca.SX, obstacles: ca.SX | None) -> list[ca.SX]:
+        """The clearance rows (group 3, module docstring), one per obstacle slot."""
+        if obstacles is None:
+            obstacles = ca.DM(FAR_OBSTACLE * MAX_OBSTACLES)
+        oc = self.config.obstacles
+        C = self.sphere_centres(x[0:3], x[ARM])
+        eps = 1e-6
+        out = []
+        for j in range(MAX_OBSTACLES):
+            o = obstacles[j * OBSTACLE_STRIDE: (j + 1) * OBSTACLE_STRIDE]
+            ds = []
+            for i, sp in enumerate(self.spheres):
+                d = C[:, i] - o[0:3]
+                a = ca.fmax(ca.sqrt(d[0] ** 2 + d[1] ** 2 + eps) - o[3], 0.0)
+                b = ca.fmax(ca.sqrt(d[2] ** 2 + eps) - o[4], 0.0)
+                ds.append(ca.sqrt(a * a + b * b + eps) - o[5] - (sp.radius + oc.margin_m))
+            m = ds[0]
+            for d in ds[1:]:
+                m = ca.fmin(m, d)
+            k = oc.sharpness
+            soft = m - ca.log(sum(ca.exp(-k * (d - m)) for d in ds)) / k
+            # capped: a far (or empty) slot is a constant row, which keeps the QP well scaled
+            out.append(ca.fmin(soft, CLEARANCE_CAP_M) / oc.row_scale_m)
+        return out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Constant ``(lower, upper)`` of the :attr:`ng` rows."""
@@ -217,6 +264,7 @@ class PathConstraints:
         hi[L.ws_upper] = lim.workspace_upper
         lo[L.ws_lower] = lim.workspace_lower
         lo[L.manip] = lim.manipulability_min / self.manip_ref
+        lo[L.obstacles] = 0.0
         return lo, hi
 
 

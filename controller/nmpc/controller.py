@@ -28,12 +28,13 @@ from controller.kinova_j2n6s300 import ARM_CHAIN, HOME_Q
 from controller.nmpc import codegen
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import horizon_params
+from controller.nmpc.costs import P_OBSTACLES, horizon_params, obstacle_params
 from controller.nmpc.dynamics import PredictionModel
 from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.safe_stop import SafeStop
 from controller.nmpc.solver import NU, RtiSolver
+from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.payload import Payload, as_payload
 from controller.validation import finite_vector
 
@@ -145,6 +146,8 @@ class NmpcController:
             self._tray_path, _ = codegen.compile_cached(self._tray_path, config.solver.cache_dir)
         self._goal: Goal | None = None
         self._guidance: Guidance | None = None
+        #: the obstacles as last observed (``set_obstacles``)
+        self.obstacles: tuple[Obstacle, ...] = ()
         self._info = NmpcInfo(horizon_steps=self.N, dt_s=config.dt_s,
                               qp_backend=self.solver.backend)
         self.reset()
@@ -163,6 +166,7 @@ class NmpcController:
         self._slosh = np.zeros(self.layout.slosh_all.stop - self.layout.slosh_all.start)
         self._q_prev: np.ndarray | None = None
         self._yaw_prev: float | None = None
+        self._last_base = np.zeros(3)
         self._t_prev: float | None = None
         self._fails_in_row = 0
         self._failures = 0
@@ -173,6 +177,19 @@ class NmpcController:
         #: first): what the measured velocity is compared with
         self._sent: deque[np.ndarray] = deque(maxlen=self._lat_ticks + 1 if self._lat_ticks
                                               else 0)
+
+    def set_obstacles(self, obstacles: tuple[Obstacle, ...] | list[Obstacle]) -> None:
+        """The obstacles as a tracker sees them now (:meth:`Obstacle.observed`): each is
+        predicted over the horizon by :meth:`Obstacle.position_at`. With more than
+        :data:`MAX_OBSTACLES`, the nearest to the base are avoided. The base path of the current
+        goal is planned around the static ones when the goal is set."""
+        obstacles = tuple(obstacles)
+        if len(obstacles) > MAX_OBSTACLES:
+            base = np.zeros(3) if self._yaw_prev is None else self._last_base
+            obstacles = tuple(sorted(
+                obstacles, key=lambda o: float(np.hypot(*(o.position_at(0.0)[:2] - base[:2]))))
+                [:MAX_OBSTACLES])
+        self.obstacles = obstacles
 
     def set_goal(self, goal: Goal | None, state: RobotState) -> None:
         """Track ``goal`` from ``state``; ``None`` brakes to a stop and holds.
@@ -192,9 +209,10 @@ class NmpcController:
         except (TypeError, ValueError) as exc:
             raise InfeasibleGoalError(str(exc)) from None
         p_tray, _ = self.robot.frame_pose(base, q, TRAY_FRAME)
+        static = [o for o in self.obstacles if not o.moving]
         self._guidance = Guidance(
             self.robot, Goal(tuple(p), float(goal.yaw)), base, p_tray, self.q_nominal,
-            self.config.guidance,
+            self.config.guidance, obstacles=static, obstacle_config=self.config.obstacles,
         )
         self._goal = goal  # the current plan stays as the warm start: it is dynamically consistent
 
@@ -225,7 +243,7 @@ class NmpcController:
             return self._brake(base, q, "no goal: holding", t0, idle=True, x0=x0)
         p_tray, _ = self.robot.frame_pose(base, q, TRAY_FRAME)
         self._guidance.advance(t, p_tray)
-        P = self._params()
+        P = self._params(t)
         w_guess = self._shifted_guess(x0)
         try:
             w, st = self.solver.solve(w_guess, x0, P)
@@ -260,6 +278,7 @@ class NmpcController:
             base = base.copy()
             base[2] = _unwrap_to(base[2:3], np.array([self._yaw_prev]), np.array([True]))[0]
         self._q_prev, self._yaw_prev = q.copy(), float(base[2])
+        self._last_base = base.copy()
         return base, q
 
     def _predict_latency(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -278,10 +297,15 @@ class NmpcController:
             q += nu[2:] * tau
         return base, q
 
-    def _params(self) -> np.ndarray:
+    def _params(self, t: float) -> np.ndarray:
         p, yaw, base, phase = self._guidance.horizon_arrays(self.N, self.config.dt_s)
-        return horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
-                              self.friction_scale, self.frictions)
+        P = horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
+                           self.friction_scale, self.frictions)
+        if self.obstacles:  # stage k constrains the motion one tick into its interval
+            c = self.config
+            times = t + c.control_period_s + c.dt_s * np.arange(self.N + 1)
+            P[P_OBSTACLES] = obstacle_params(self.obstacles, times)
+        return P
 
     def _shifted_guess(self, x0: np.ndarray) -> np.ndarray:
         layout = self.solver.layout

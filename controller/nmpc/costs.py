@@ -31,6 +31,7 @@ import numpy as np
 
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.dynamics import ACC, ARM, N_RIGID, NUV, POSE
+from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.payload import MAX_OBJECTS
 
 P_REF = slice(0, 3)
@@ -47,7 +48,14 @@ P_MU = 47
 #: parameter so that one compiled function serves every friction (``PUT /api/cup`` with another
 #: coefficient, a slippery tray, a friction sweep) without compiling again.
 P_FRICTION = slice(48, 48 + MAX_OBJECTS)
-NP = 48 + MAX_OBJECTS
+#: Obstacle slots (:data:`controller.obstacles.MAX_OBSTACLES`), :data:`OBSTACLE_STRIDE` numbers
+#: each: the obstacle's geometric centre at the stage's time (m, world) and its capsule
+#: ``(rho, half_height, rounding)`` (:meth:`controller.obstacles.Obstacle.capsule`), so obstacles
+#: come, go and move without compiling again. An empty slot holds :data:`FAR_OBSTACLE`.
+OBSTACLE_STRIDE = 6
+P_OBSTACLES = slice(48 + MAX_OBJECTS, 48 + MAX_OBJECTS + OBSTACLE_STRIDE * MAX_OBSTACLES)
+NP = P_OBSTACLES.stop
+FAR_OBSTACLE = (1e3, 1e3, -1e3, 0.0, 0.0, 0.0)
 
 
 def yaw_rotation(c: ca.SX, s: ca.SX) -> ca.SX:
@@ -160,6 +168,7 @@ def stage_params(
     p[P_L2] = w.slack_l2
     p[P_MU] = friction_scale
     p[P_FRICTION] = _friction_slots(frictions)
+    p[P_OBSTACLES] = FAR_OBSTACLE * MAX_OBSTACLES
     return p
 
 
@@ -214,4 +223,24 @@ def horizon_params(
     P[P_L2] = w.slack_l2
     P[P_MU] = friction_scale
     P[P_FRICTION] = _friction_slots(frictions)[:, None]
+    P[P_OBSTACLES] = np.asarray(FAR_OBSTACLE * MAX_OBSTACLES)[:, None]
     return P
+
+
+def obstacle_params(obstacles: Sequence[Obstacle], times: np.ndarray) -> np.ndarray:
+    """The obstacle slots ``(OBSTACLE_STRIDE * MAX_OBSTACLES, len(times))``: each obstacle's
+    predicted centre at each time (s; :meth:`Obstacle.position_at` of what the tracker reported)
+    and its capsule; empty slots far away.
+
+    Raises:
+        ValueError: more than :data:`MAX_OBSTACLES` obstacles.
+    """
+    if len(obstacles) > MAX_OBSTACLES:
+        raise ValueError(f"at most {MAX_OBSTACLES} obstacles, got {len(obstacles)}")
+    times = np.asarray(times, dtype=float)
+    out = np.tile(np.asarray(FAR_OBSTACLE * MAX_OBSTACLES)[:, None], (1, times.size))
+    for j, ob in enumerate(obstacles):
+        k = j * OBSTACLE_STRIDE
+        out[k:k + 3] = (ob.positions_at(times) + ob.centre_offset).T
+        out[k + 3:k + 6] = np.asarray(ob.capsule())[:, None]
+    return out

@@ -32,7 +32,10 @@ import numpy as np
 from controller.angles import wrap_angle
 from controller.interface import Goal
 from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.nmpc.config import GuidanceConfig
+from controller.nmpc.config import GuidanceConfig, ObstacleAvoidanceConfig
+from controller.nmpc.detour import detour, inflated_discs
+from controller.obstacles import Obstacle
+from controller.robot_spheres import robot_spheres, sphere_centres
 
 
 @dataclass(frozen=True)
@@ -102,6 +105,8 @@ class SmoothRamp:
         return sign * s
 
 
+#: How far ahead (s) the reference looks to tell a tray ahead of it from one lagging behind.
+AHEAD_S = 0.25
 #: Time step (s) of the unicycle integration of an overlapped path.
 TRACK_STEP = 0.002
 #: Re-aims of an overlapped path at its placement (each cuts the miss by about 10x).
@@ -206,6 +211,69 @@ class BasePath:
 
 
 @dataclass(frozen=True)
+class ChainedPath:
+    """Base paths one after another (a detour's legs: each ends at rest, facing the next).
+
+    Attributes:
+        legs: the paths, each starting where the last ended.
+    """
+
+    legs: tuple[BasePath, ...]
+
+    @property
+    def duration(self) -> float:
+        """Total time, s."""
+        return float(sum(leg.duration for leg in self.legs))
+
+    @property
+    def end(self) -> tuple[float, float, float]:
+        """The final pose."""
+        return self.legs[-1].end
+
+    def sample(self, t: float) -> np.ndarray:
+        """Base pose ``(x, y, yaw)`` at time ``t`` (s, clamped to the path)."""
+        return self.sample_many(np.array([t]))[0]
+
+    def sample_many(self, t: np.ndarray) -> np.ndarray:
+        """Base poses ``(len(t), 3)`` at the times ``t`` (s, clamped to the path)."""
+        t = np.asarray(t, dtype=float)
+        out = np.empty((t.size, 3))
+        t0 = 0.0
+        for i, leg in enumerate(self.legs):
+            last = i == len(self.legs) - 1
+            m = (t >= t0) & ((t < t0 + leg.duration) | last)
+            if i == 0:
+                m |= t < t0
+            if np.any(m):
+                out[m] = leg.sample_many(t[m] - t0)
+            t0 += leg.duration
+        return out
+
+
+def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
+                   discs: list[tuple[float, float, float]] | None = None
+                   ) -> BasePath | ChainedPath:
+    """The base path from ``start`` to ``end`` (poses, m, m, rad): turn, drive, turn, or around
+    the ``discs`` (:mod:`controller.nmpc.detour`) leg by leg through the detour's corners."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    corners = detour(start[:2], end[:2], discs or [])
+    if not corners:
+        return BasePath.plan(start, end, cfg)
+    points = [*corners, end[:2]]
+    legs, pose = [], start
+    for i, c in enumerate(corners):
+        nxt = points[i + 1]
+        heading = math.atan2(nxt[1] - c[1], nxt[0] - c[0])
+        heading = pose[2] + wrap_angle(heading - pose[2])
+        target = np.array([c[0], c[1], heading])
+        legs.append(BasePath.plan(pose, target, cfg))
+        pose = target
+    legs.append(BasePath.plan(pose, np.array([end[0], end[1], pose[2] + wrap_angle(
+        end[2] - pose[2])]), cfg))
+    return ChainedPath(tuple(legs))
+
+
+@dataclass(frozen=True)
 class Reference:
     """The reference of one shooting node.
 
@@ -232,6 +300,8 @@ class Guidance:
         p_world_tray: the tray position when the goal was set, m.
         q_nominal: the arm posture the placement assumes, rad.
         config: guidance settings.
+        obstacles: static obstacles the base path goes around (m, world).
+        obstacle_config: their inflation (``path_margin_m``).
     """
 
     def __init__(
@@ -242,6 +312,8 @@ class Guidance:
         p_world_tray: np.ndarray,
         q_nominal: np.ndarray,
         config: GuidanceConfig,
+        obstacles: list[Obstacle] | tuple[Obstacle, ...] = (),
+        obstacle_config: ObstacleAvoidanceConfig | None = None,
     ) -> None:
         self.goal = goal
         self.config = config
@@ -255,8 +327,16 @@ class Guidance:
         self.arm_offset = self.goal_position - self._nominal_tray(self.placement)
         d = np.hypot(*(self.placement[:2] - base_pose[:2]))
         dyaw = abs(wrap_angle(self.placement[2] - base_pose[2]))
-        self.direct = d <= config.direct_radius and dyaw <= config.direct_yaw
-        self.path = BasePath.plan(np.asarray(base_pose, float), self.placement, config)
+        discs = None
+        if obstacles:
+            oc = obstacle_config or ObstacleAvoidanceConfig()
+            spheres = robot_spheres(robot)
+            centres = sphere_centres(robot, spheres, (0.0, 0.0, 0.0), q_nominal)
+            half_width = max(abs(c[1]) + s.radius for s, c in zip(spheres, centres, strict=True))
+            discs = inflated_discs(obstacles, half_width + oc.margin_m + oc.path_margin_m)
+        self.path = plan_base_path(np.asarray(base_pose, float), self.placement, config, discs)
+        self.direct = (d <= config.direct_radius and dyaw <= config.direct_yaw
+                       and not isinstance(self.path, ChainedPath))
         self.tau = 0.0  # the reference clock, s
         self._t_last: float | None = None
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))
@@ -297,9 +377,13 @@ class Guidance:
         dt = max(0.0, t - self._t_last)
         self._t_last = t
         self.goal_distance = float(np.linalg.norm(np.asarray(p_world_tray) - self.goal_position))
-        err = float(np.linalg.norm(np.asarray(p_world_tray) - self.at(self.tau).p_world_tray))
+        p = np.asarray(p_world_tray)
+        err = float(np.linalg.norm(p - self.at(self.tau).p_world_tray))
         c = self.config
         rate = float(np.clip((c.lag_stop - err) / (c.lag_stop - c.lag_start), 0.0, 1.0))
+        # a tray *ahead* of the reference (it hurried past a moving obstacle) never stops it
+        if rate < 1.0 and np.linalg.norm(p - self.at(self.tau + AHEAD_S).p_world_tray) < err:
+            rate = 1.0
         self.tau = min(self.tau + rate * dt, self.duration)
 
     def _distance_phase(self) -> float:

@@ -46,7 +46,7 @@ from controller.nmpc.constraints import (
     input_bounds,
     state_bounds,
 )
-from controller.nmpc.costs import NP, P_FRICTION, P_MU, slack_cost, stage_residual
+from controller.nmpc.costs import NP, P_FRICTION, P_MU, P_OBSTACLES, slack_cost, stage_residual
 from controller.nmpc.dynamics import (
     ACC,
     ARM,
@@ -153,7 +153,7 @@ def build_stage_functions(
     Jr = ca.jacobian(r, z)
     H = Jr.T @ Jr
     grad = Jr.T @ r + ca.gradient(slack_cost(slack, p), z)
-    g = constraints.expression(xp, slack, motion, p[P_MU], p[P_FRICTION])
+    g = constraints.expression(xp, slack, motion, p[P_MU], p[P_FRICTION], p[P_OBSTACLES])
     AB = ca.jacobian(F, z)
     CD = ca.jacobian(g, z)
     args = [x, u, p]
@@ -167,7 +167,8 @@ def build_stage_functions(
     M_s = ca.SX.sym("M", 12)
     M_e = ca.vertcat(motion[0], motion[2], motion[3], motion[4])
     g_s = constraints.expression(xp, slack, (M_s[0:3], motion[1], M_s[3:6], M_s[6:9],
-                                             M_s[9:12]), p[P_MU], p[P_FRICTION])
+                                             M_s[9:12]), p[P_MU], p[P_FRICTION],
+                                  p[P_OBSTACLES])
     CD_chain = _row_jacobian(g_s, z) + _row_jacobian(g_s, M_s) @ _row_jacobian(M_e, z)
     CD = _cheapest(args, CD, ca.substitute(CD_chain, M_s, M_e))
     stage = ca.Function(

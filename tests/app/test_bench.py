@@ -79,3 +79,21 @@ def test_bench_telemetry_runs_a_real_service_and_clients(capsys):
 def test_bench_telemetry_refuses_bad_counts(capsys):
     assert main(["bench", "telemetry", "--clients", "0"]) == 2
     assert "--clients" in capsys.readouterr().err
+
+
+def test_bench_obstacles_prints_the_issue_keys(capsys):
+    """The thrown-ball scenario and one seeded random throw, in the issue's output form."""
+    assert main(["bench", "obstacles", "--json", "--no-progress", "--scenarios", "thrown-ball",
+                 "--throws", "1", "--seed", "3"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"scenarios", "throws"}
+    (row,) = out["scenarios"]
+    assert set(row) == {"scenario", "reached", "collisions", "min_clearance_m", "spilled",
+                        "time_s"}
+    assert row["scenario"] == "thrown-ball" and row["reached"] and row["collisions"] == 0
+    assert out["throws"] == {"n": 1, "dodged": 1, "spilled": 0}
+
+
+def test_bench_obstacles_bad_throws_is_a_clear_error(capsys):
+    assert main(["bench", "obstacles", "--throws", "-2"]) == 2
+    assert "--throws" in capsys.readouterr().err

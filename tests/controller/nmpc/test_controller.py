@@ -167,7 +167,7 @@ def test_waiter_payload_plans_within_every_contact_and_liquid(ctrl, robot, model
 
     waiter = Payload.model_validate(WAITER)
     c = NmpcController(robot, waiter, NO_BUDGET)
-    assert c.solver.nx == 33 and c.solver.ng == 21
+    assert c.solver.nx == 33 and c.solver.ng == 21 + 4  # + the obstacle slots
     lq = waiter.liquids()[0].cup
     plant = KinematicPlant(robot, lq, model, [0, 0, 0], home_q)  # integrates the commands
     c.set_goal(_goal_ahead(robot, home_q, 1.2, 0.2), plant.state())

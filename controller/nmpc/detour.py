@@ -1,0 +1,101 @@
+"""A base path around static obstacles: shortest path in a visibility graph of inflated discs.
+
+Each static obstacle's footprint is a disc in the floor plane (a sphere's or cylinder's radius, a
+box's half diagonal) inflated by the robot's half width and a margin
+(:func:`inflated_discs`). The nodes are the start, the goal and the corners of a regular polygon
+*circumscribed* about each inflated disc (so an edge between two neighbouring corners stays outside
+the disc); an edge joins two nodes that see each other (the segment between them keeps out of
+every disc); Dijkstra's algorithm gives the shortest path. Discs that contain the start or the goal
+are shrunk to pass just inside them (a start next to an obstacle can still leave). Nothing here
+plans around moving obstacles: the NMPC does that locally.
+
+Units: m, world frame.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from controller.obstacles import Obstacle
+
+#: Corners of the polygon around each disc.
+POLYGON_SIDES = 16
+
+
+def inflated_discs(obstacles: Sequence[Obstacle], inflate: float) -> list[tuple[float, float,
+                                                                                 float]]:
+    """``(x, y, radius)`` of each obstacle's footprint disc grown by ``inflate`` (m)."""
+    out = []
+    for ob in obstacles:
+        rho, _, rounding = ob.capsule()
+        x, y, _ = ob.position
+        out.append((float(x), float(y), rho + rounding + inflate))
+    return out
+
+
+def _segment_clear(a: np.ndarray, b: np.ndarray, discs: np.ndarray) -> bool:
+    """Whether the segment ``a``-``b`` keeps out of every disc ``(n, 3)``."""
+    if discs.size == 0:
+        return True
+    d = b - a
+    L2 = float(d @ d)
+    c = discs[:, :2]
+    if L2 < 1e-12:
+        dist = np.linalg.norm(c - a, axis=1)
+    else:
+        s = np.clip(((c - a) @ d) / L2, 0.0, 1.0)
+        dist = np.linalg.norm(a + s[:, None] * d - c, axis=1)
+    return bool(np.all(dist >= discs[:, 2] * (1.0 - 1e-9)))
+
+
+def detour(start: Sequence[float], goal: Sequence[float],
+           discs: Sequence[tuple[float, float, float]]) -> list[np.ndarray]:
+    """The corners (``(2,)`` arrays, without start and goal) of the shortest path from ``start``
+    to ``goal`` (x, y, m) around ``discs``; ``[]`` when the straight line is clear or no path
+    exists (the NMPC is then left to keep clear on its own)."""
+    a, b = np.asarray(start[:2], float), np.asarray(goal[:2], float)
+    D = np.array(discs, dtype=float).reshape(-1, 3)
+    for p in (a, b):  # shrink discs holding the start or the goal
+        if D.size:
+            inside = np.linalg.norm(D[:, :2] - p, axis=1)
+            D[:, 2] = np.where(inside < D[:, 2], np.maximum(inside - 1e-3, 0.0), D[:, 2])
+    if _segment_clear(a, b, D):
+        return []
+    nodes = [a, b]
+    k = np.arange(POLYGON_SIDES) * 2 * math.pi / POLYGON_SIDES
+    grow = 1.0 / math.cos(math.pi / POLYGON_SIDES) * (1 + 1e-6)
+    for x, y, r in D:
+        for ang in k:
+            p = np.array([x + r * grow * math.cos(ang), y + r * grow * math.sin(ang)])
+            if np.all(np.linalg.norm(D[:, :2] - p, axis=1) >= D[:, 2]):
+                nodes.append(p)
+    n = len(nodes)
+    dist = [math.inf] * n
+    prev = [-1] * n
+    dist[0] = 0.0
+    heap = [(0.0, 0)]
+    while heap:
+        du, u = heapq.heappop(heap)
+        if du > dist[u]:
+            continue
+        if u == 1:
+            break
+        for v in range(n):
+            if v == u:
+                continue
+            w = float(np.linalg.norm(nodes[v] - nodes[u]))
+            if du + w < dist[v] and _segment_clear(nodes[u], nodes[v], D):
+                dist[v] = du + w
+                prev[v] = u
+                heapq.heappush(heap, (dist[v], v))
+    if not math.isfinite(dist[1]):
+        return []
+    path, v = [], prev[1]
+    while v > 0:
+        path.append(nodes[v])
+        v = prev[v]
+    return path[::-1]

@@ -1,0 +1,77 @@
+"""Balls thrown at the tray: aimed throws and seeded random ones (``sloshless bench obstacles``).
+
+A throw is a ballistic :class:`controller.obstacles.Obstacle` that would pass through a chosen
+point (the tray where it will be) at a chosen time: :func:`aim_throw` works its launch point back
+from the hit point along the ballistic path. :func:`random_throws` aims at the tray of a nominal
+run (the scenario carried without obstacles): hit times while the tray moves, from either side,
+launch velocities around upright's v0 = [0, 2.67, 3.68] m/s (Heins & Schoellig 2023), aim points
+scattered by a few centimetres. World frame, SI units.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controller.cup import GRAVITY
+from controller.obstacles import Obstacle
+
+#: upright's launch velocity, m/s (world; thrown along +y).
+UPRIGHT_V0 = (0.0, 2.67, 3.68)
+#: A volleyball's radius, m.
+BALL_RADIUS = 0.11
+#: Height above the tray origin a throw is aimed at, m (the middle of a cup).
+AIM_ABOVE_TRAY_M = 0.05
+
+
+def aim_throw(p_hit: Sequence[float], t_hit: float, velocity: Sequence[float],
+              name: str = "ball", radius: float = BALL_RADIUS,
+              flight_s: float | None = None) -> Obstacle:
+    """A ball launched with ``velocity`` (m/s) whose centre passes ``p_hit`` (m) at ``t_hit`` (s).
+
+    Args:
+        p_hit: where the ball's centre should be at ``t_hit``, m (world).
+        t_hit: when, s.
+        velocity: launch velocity, m/s (world).
+        name: the obstacle's name.
+        radius: the ball's radius, m.
+        flight_s: time from launch to the hit, s; default: 2 m of horizontal travel.
+
+    Raises:
+        ValueError: the launch would be before t = 0 or below the floor.
+    """
+    v = np.asarray(velocity, dtype=float)
+    if flight_s is None:
+        flight_s = 2.0 / max(float(np.hypot(v[0], v[1])), 1e-6)
+    p0 = np.asarray(p_hit, float) - v * flight_s + np.array([0, 0, 0.5 * GRAVITY * flight_s**2])
+    launch = t_hit - flight_s
+    if launch < 0:
+        raise ValueError(f"the throw would start at t = {launch:.3f} s, before the run")
+    return Obstacle(name=name, shape="sphere", radius=radius, position=tuple(p0),
+                    velocity=tuple(v), ballistic=True, launch_t=launch)
+
+
+def random_throws(n: int, seed: int, t: np.ndarray, p_tray: np.ndarray,
+                  hit_window: tuple[float, float]) -> list[Obstacle]:
+    """``n`` seeded throws at the tray of a nominal run.
+
+    Args:
+        n: how many.
+        seed: the random seed.
+        t: the nominal run's times, s.
+        p_tray: its tray origin at those times, ``(len(t), 3)``, m.
+        hit_window: the hit times are drawn uniformly in this interval, s.
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        t_hit = float(rng.uniform(*hit_window))
+        side = 1.0 if rng.random() < 0.5 else -1.0
+        v = np.array([rng.uniform(-0.3, 0.3), side * UPRIGHT_V0[1] * rng.uniform(0.85, 1.15),
+                      UPRIGHT_V0[2] * rng.uniform(0.9, 1.1)])
+        p = np.array([np.interp(t_hit, t, p_tray[:, k]) for k in range(3)])
+        p[:2] += rng.uniform(-0.05, 0.05, 2)
+        p[2] += AIM_ABOVE_TRAY_M
+        out.append(aim_throw(p, t_hit, v))
+    return out

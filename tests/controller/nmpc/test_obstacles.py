@@ -1,0 +1,100 @@
+"""Obstacle avoidance in the NMPC: the stage parameters, the clearance rows, the detour."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from controller.interface import Goal
+from controller.kinova_j2n6s300 import HOME_Q
+from controller.nmpc.config import NmpcConfig, ObstacleAvoidanceConfig
+from controller.nmpc.constraints import CLEARANCE_CAP_M, PathConstraints
+from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE, obstacle_params
+from controller.nmpc.detour import detour, inflated_discs
+from controller.nmpc.dynamics import initial_state
+from controller.nmpc.guidance import ChainedPath, Guidance
+from controller.obstacles import MAX_OBSTACLES, Obstacle
+from controller.robot_spheres import robot_spheres, sphere_centres
+
+BALL = Obstacle(name="ball", shape="sphere", radius=0.11, position=(1.0, -2.0, 0.6),
+                velocity=(0.0, 2.67, 3.68), ballistic=True, launch_t=1.0)
+PILLAR = Obstacle(name="pillar", shape="cylinder", radius=0.15, height=2.0,
+                  position=(1.6, 0.0, 0.0))
+
+
+def test_stage_parameters_carry_each_obstacles_predicted_centre():
+    times = np.array([0.5, 1.2, 1.6])
+    P = obstacle_params([BALL.observed(1.1), PILLAR], times)
+    assert P.shape == (OBSTACLE_STRIDE * MAX_OBSTACLES, 3)
+    assert np.allclose(P[0:3, 0], BALL.position_at(1.1))  # before its observation: where seen
+    assert np.allclose(P[0:3, 1:].T, BALL.positions_at(times[1:]))  # from its observed state
+    assert np.allclose(P[3:6, 0], (0.0, 0.0, 0.11))
+    assert np.allclose(P[6:9].T, [[1.6, 0.0, 1.0]] * 3)  # the cylinder's centre, static
+    assert np.allclose(P[9:12, 0], (0.15, 1.0, 0.0))
+    assert np.allclose(P[12:, :], np.asarray(FAR_OBSTACLE * 2)[:, None])
+    with pytest.raises(ValueError, match="at most 4"):
+        obstacle_params([PILLAR] * 5, times)
+
+
+def _rows(pc, x, obstacles):
+    P = obstacle_params(obstacles, [0.0])[:, 0]
+    rows = pc.obstacle_rows(ca.DM(x), ca.DM(P))
+    return np.array([float(ca.evalf(r)) for r in rows])
+
+
+def test_clearance_rows_measure_the_nearest_sphere(robot, cup):
+    cfg = NmpcConfig(obstacles=ObstacleAvoidanceConfig(margin_m=0.05))
+    pc = PathConstraints(robot, cup, cfg)
+    oc = cfg.obstacles
+    x = initial_state(np.zeros(3), np.asarray(HOME_Q), n_liquids=1)
+    spheres = robot_spheres(robot, pc.payload)
+    centres = sphere_centres(robot, spheres, (0, 0, 0), HOME_Q)
+    tray = centres[-1]
+    for gap in (0.3, 0.1, 0.0):
+        ob = Obstacle(name="s", shape="sphere", radius=0.1,
+                      position=(tray[0] + spheres[-1].radius + 0.1 + gap, tray[1], tray[2]))
+        rows = _rows(pc, x, [ob])
+        true = min(ob.distance(c) - s.radius for s, c in zip(spheres, centres, strict=True))
+        assert true == pytest.approx(gap, abs=1e-6)
+        # the smooth minimum is below the true one by at most ln(6) / sharpness
+        assert (true - oc.margin_m - math.log(6) / oc.sharpness) / oc.row_scale_m - 1e-3 <= \
+            rows[0] <= (true - oc.margin_m) / oc.row_scale_m + 1e-3
+        assert np.allclose(rows[1:], CLEARANCE_CAP_M / oc.row_scale_m)  # empty slots
+    assert rows[0] < 0  # touching: the row is violated by the margin
+
+
+def test_detour_goes_around_and_keeps_out_of_every_disc():
+    discs = inflated_discs([PILLAR], 0.5)
+    assert detour((0, 0), (3.0, 0.0), []) == []
+    assert detour((0, 0), (3.0, 2.0), discs) == []  # the line is clear
+    corners = detour((0, 0), (3.0, 0.0), discs)
+    assert corners
+    pts = np.array([[0, 0], *corners, [3.0, 0.0]])
+    s = np.linspace(0, 1, 200)
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        seg = a + s[:, None] * (b - a)
+        assert np.min(np.linalg.norm(seg - [1.6, 0.0], axis=1)) >= 0.65 - 1e-6
+    length = sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:], strict=True))
+    assert length < 3.0 + 0.6  # about the tangent path, not a wide loop
+    # walled in (a ring of discs): no path, nothing planned (the NMPC keeps clear alone)
+    ring = [(2.0 * math.cos(a), 2.0 * math.sin(a), 0.6) for a in np.arange(0, 2 * math.pi, 0.5)]
+    assert detour((0, 0), (3, 0), ring) == []
+
+
+def test_guidance_base_path_avoids_a_static_pillar(robot):
+    q = np.asarray(HOME_Q)
+    p_tray, _ = robot.frame_pose((0, 0, 0), q)
+    oc = ObstacleAvoidanceConfig()
+    cfg = NmpcConfig()
+    plain = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance)
+    g = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance,
+                 obstacles=[PILLAR], obstacle_config=oc)
+    assert not isinstance(plain.path, ChainedPath) and isinstance(g.path, ChainedPath)
+    poses = g.path.sample_many(np.linspace(0, g.path.duration, 400))
+    assert np.min(np.hypot(poses[:, 0] - 1.6, poses[:, 1])) > 0.15 + 0.3 + oc.margin_m
+    assert np.allclose(poses[-1], g.placement, atol=1e-5)
+    steps = np.diff(poses[:, :2], axis=0)
+    assert np.all(np.linalg.norm(steps, axis=1) < 0.1)  # continuous
