@@ -37,6 +37,39 @@ BridgeFactory = Callable[[Settings, RobotModel, Start], RobotBridge]
 VERSION = "0.1.0"
 GOAL_DB = "sloshless.db"
 
+DESCRIPTION = """Carry a cup of water with a Jackal + Kinova Jaco2 without spilling. SI units,
+angles in rad (except *_deg), world z up, quaternions [w, x, y, z].
+
+**Auth.** When the service has a token (`SLOSHLESS_TOKEN`), every route except `/api/health`
+needs `Authorization: Bearer <token>` (the `HTTPBearer` security scheme); without a token the
+schema declares no security at all.
+
+**Errors.** Every 4xx/5xx body is `{"detail", "errors": [{"field", "reason"}]}`. A body that is
+not JSON at all: 400 (`field: body`). A well-formed request that breaks the schema, or a rule the
+schema cannot express (a payload that does not fit the tray, a goal the robot cannot reach):
+422 naming the field. A method a path does not serve: 405 with an `Allow` header."""
+
+
+def secure_openapi(app: FastAPI, settings: Settings) -> None:
+    """Declare the bearer security scheme only where it applies: with a token, the protected
+    routes keep FastAPI's ``HTTPBearer`` requirement; without one, the schema has no security
+    scheme and no operation requires it (generated clients must not demand a header the service
+    ignores)."""
+    generate = app.openapi
+
+    def openapi() -> dict:
+        if app.openapi_schema is None:
+            schema = generate()
+            if settings.token is None:
+                for ops in schema.get("paths", {}).values():
+                    for op in ops.values():
+                        if isinstance(op, dict):
+                            op.pop("security", None)
+                schema.get("components", {}).pop("securitySchemes", None)
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
 
 def build_runtime(settings: Settings, bridge_factory: BridgeFactory = make_bridge) -> Runtime:
     """A runtime (not started) for ``settings``, its bridge made by ``bridge_factory``, with
@@ -99,11 +132,11 @@ def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory =
     app = FastAPI(
         title="sloshless",
         version=VERSION,
-        description="Carry a cup of water with a Jackal + Kinova Jaco2 without spilling. "
-                    "SI units, angles in rad (except *_deg), world z up, quaternions [w, x, y, z].",
+        description=DESCRIPTION,
         lifespan=lifespan,
     )
     app.state.settings = settings
+    secure_openapi(app, settings)
     app.state.runtime = None
     install_handlers(app)
     app.include_router(api_router)

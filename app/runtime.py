@@ -293,13 +293,16 @@ class Runtime:
 
         Raises:
             ConflictError: e-stop engaged.
-            InfeasibleGoalError: outside the workspace.
+            InfeasibleGoalError: outside the workspace (the arena, below the floor, above the
+                arm's reach, or inside the robot's base where it stands now).
             ControllerUnavailableError / UnavailableError: the controller cannot be used.
         """
         self._require_running()
         if self.estopped:
             raise ConflictError("e-stop engaged: POST /api/estop/release first")
-        self.workspace.check(req.position)
+        frame = self.latest_frame()
+        base = (frame.base.x, frame.base.y, frame.base.yaw) if frame is not None else None
+        self.workspace.check(req.position, base)
         name = req.controller or self.settings.controller
         self.controllers.get(name)  # builds it here, outside the loop
         if self.estopped:

@@ -1,15 +1,20 @@
-"""Which tray goals are reachable at all: inside the arena, between the ground and the arm's reach
-above the base.
+"""Which tray goals are reachable at all: inside the arena, above the floor, outside the robot's own
+base, and below the arm's reach above the base.
 
 The base can drive anywhere in the arena, so the horizontal bound is the arena's. The vertical
-bound is the highest point the tray frame can reach: the shoulder's height above the ground plus
-the summed link offsets from the shoulder to the tray (an upper bound on the arm's reach, read from
-the URDF chain). World frame, z up, m.
+bounds: the tray's underside must clear the floor (the tray frame's origin is the centre of its
+top surface, so it may not go lower than the tray's thickness above the ground); the top is the
+highest point the tray frame can reach: the shoulder's height above the ground plus the summed
+link offsets from the shoulder to the tray (an upper bound on the arm's reach, read from the URDF
+chain). A goal inside the chassis box of the base where it stands now (its footprint, from the
+ground to the top plate) is refused too: the tray would have to be inside the robot. World frame,
+z up, m.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,10 +31,21 @@ SHOULDER_JOINT = kin.ARM_JOINTS[1]
 
 @dataclass(frozen=True)
 class Workspace:
-    """Reachable box of the tray frame origin, world frame, m."""
+    """Reachable region of the tray frame origin, world frame, m.
+
+    Attributes:
+        arena: the horizontal bounds and the ground height.
+        z_max: the highest tray origin the arm can reach above the base, m.
+        z_min: the lowest tray origin: the ground plus the tray's thickness, m.
+        base_half: half length and half width of the chassis footprint, m (``base_link`` x, y).
+        base_top: height of the chassis top plate above the ground, m.
+    """
 
     arena: ArenaBounds
     z_max: float
+    z_min: float = 0.0
+    base_half: tuple[float, float] = (0.0, 0.0)
+    base_top: float = 0.0
 
     @classmethod
     def for_robot(cls, robot: RobotModel, arena: ArenaBounds) -> Workspace:
@@ -41,10 +57,21 @@ class Workspace:
         poses = robot.link_poses((0.0, 0.0, 0.0), kin.HOME_Q)
         shoulder_z = float(poses[shoulder_link][2, 3])
         reach = float(sum(np.linalg.norm(j.xyz) for j in joints[i + 1:]))
-        return cls(arena=arena, z_max=shoulder_z + reach)
+        base = robot.config.base
+        return cls(arena=arena, z_max=shoulder_z + reach,
+                   z_min=arena.z_min + float(robot.config.tray.size[2]),
+                   base_half=(base.chassis_size[0] / 2, base.chassis_size[1] / 2),
+                   base_top=base.chassis_bottom_z + base.chassis_size[2])
 
-    def check(self, position: tuple[float, float, float] | list[float]) -> None:
-        """Raise :class:`InfeasibleGoalError` naming the coordinate that is out of bounds."""
+    def check(self, position: Sequence[float],
+              base_pose: Sequence[float] | None = None) -> None:
+        """Raise :class:`InfeasibleGoalError` naming the coordinate that is out of bounds.
+
+        Args:
+            position: the tray frame origin's goal, world, m.
+            base_pose: where the base stands now, ``(x, y, yaw)`` (m, m, rad); None: the check
+                against the robot's own chassis is skipped.
+        """
         x, y, z = (float(c) for c in position)
         a = self.arena
         if not all(math.isfinite(c) for c in (x, y, z)):
@@ -58,10 +85,31 @@ class Workspace:
         if z < a.z_min:
             raise InfeasibleGoalError(f"z = {z:g} m is below the ground ({a.z_min:g} m)",
                                       field="position.2")
+        if base_pose is not None and self.inside_base((x, y, z), base_pose):
+            bx, by, byaw = (float(v) for v in base_pose)
+            raise InfeasibleGoalError(
+                f"({x:g}, {y:g}, {z:g}) m is inside the robot's base (its chassis, "
+                f"{2 * self.base_half[0]:.3f} x {2 * self.base_half[1]:.3f} m up to "
+                f"z = {self.base_top:.3f} m, stands at x = {bx:.3f} m, y = {by:.3f} m, "
+                f"yaw = {byaw:.3f} rad)", field="position")
+        if z < self.z_min:
+            raise InfeasibleGoalError(
+                f"z = {z:g} m would put the tray's underside below the floor (the tray origin is "
+                f"its top surface: at least {self.z_min:g} m)", field="position.2")
         if z > self.z_max:
             raise InfeasibleGoalError(
                 f"z = {z:g} m is above the arm's reach over the base ({self.z_max:.3f} m)",
                 field="position.2")
+
+    def inside_base(self, position: Sequence[float], base_pose: Sequence[float]) -> bool:
+        """Whether ``position`` (world, m) lies in the chassis box of the base at ``base_pose``."""
+        x, y, z = (float(c) for c in position)
+        bx, by, byaw = (float(v) for v in base_pose)
+        c, s = math.cos(byaw), math.sin(byaw)
+        dx, dy = x - bx, y - by
+        fwd, left = c * dx + s * dy, -s * dx + c * dy  # in base_link
+        return (abs(fwd) <= self.base_half[0] and abs(left) <= self.base_half[1]
+                and z <= self.base_top)
 
 
 def chain_to_tray(robot: RobotModel) -> list[UrdfJoint]:

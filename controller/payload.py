@@ -46,6 +46,7 @@ from pydantic import (
 
 from controller.cup import WATER_DENSITY, CupConfig
 from controller.robot_config import default_robot_config
+from controller.slosh import SloshParams
 
 MAX_OBJECTS = 8
 _EPS = 1e-9
@@ -379,6 +380,15 @@ class Payload(BaseModel):
                 if _footprints_overlap(a, places[i], b, places[j]):
                     raise PayloadError(f"payload[{j}] ({b.name}): position: overlaps "
                                        f"{a.name!r}")
+        for i, o in enumerate(self.objects):
+            if o.liquid:  # the water must be one the slosh model can describe
+                try:
+                    SloshParams.from_cup(o.as_cup())
+                except ValueError as exc:
+                    msg = str(exc).removeprefix("cup.")
+                    field, _, why = msg.partition(": ") if ": " in msg else ("damping_ratio", "",
+                                                                             msg)
+                    raise PayloadError(f"payload[{i}] ({o.name}): {field}: {why}") from None
 
     # ------------------------------------------------------------------ derived
     @classmethod

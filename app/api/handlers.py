@@ -1,12 +1,15 @@
 """One place that maps errors to HTTP answers (:class:`app.schemas.ErrorResponse` bodies).
 
-Domain errors carry their status; validation errors are 422 naming each field and reason; any
-other exception is a 500 without a traceback (logged on the server).
+Domain errors carry their status; a body that is not JSON at all is a 400 (``field: body``,
+"invalid JSON"); a well-formed request that breaks the schema or a rule is a 422 naming each field
+and reason; a method a path does not serve is a 405 whose ``Allow`` header lists the methods it
+does serve; any other exception is a 500 without a traceback (logged on the server).
 """
 
 from __future__ import annotations
 
 import logging
+import re
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -67,7 +70,11 @@ async def _service_error(request: Request, exc: ServiceError) -> JSONResponse:
 
 
 async def _request_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-    errors = validation_errors(list(exc.errors()), getattr(exc, "body", None))
+    raw = list(exc.errors())
+    errors = validation_errors(raw, getattr(exc, "body", None))
+    if any(e.get("type") == "json_invalid" for e in raw):  # not JSON at all: malformed syntax
+        bad = [e for e in errors if e.field == "body" and e.reason.startswith("invalid JSON")]
+        return error_response(400, _summary(bad), bad)
     return error_response(422, _summary(errors), errors)
 
 
@@ -75,6 +82,8 @@ async def _pydantic_validation(request: Request, exc: ValidationError) -> JSONRe
     errors = validation_errors(exc.errors())
     return error_response(422, _summary(errors), errors)
 
+
+_METHODS = frozenset({"GET", "PUT", "POST", "DELETE", "OPTIONS", "HEAD", "PATCH", "TRACE"})
 
 #: FastAPI's answer when the JSON parser itself fails (e.g. RecursionError on deep nesting).
 _BODY_PARSE_ERROR = "There was an error parsing the body"
@@ -84,7 +93,30 @@ async def _http_exception(request: Request, exc: StarletteHTTPException) -> JSON
     if exc.status_code == 400 and exc.detail == _BODY_PARSE_ERROR:
         reason = "invalid JSON: cannot be parsed (nested too deeply?)"
         return error_response(400, f"body: {reason}", [FieldError(field="body", reason=reason)])
+    if exc.status_code in (404, 405):
+        # An API path asked with a method none of its routes serves falls through to the
+        # operator page's static files (mounted at /), which answer 404 or 405 with their own
+        # Allow; the answer is the API's: 405 with the methods the path's routes serve.
+        allowed = allowed_methods(request.app, request.url.path)
+        if allowed:
+            allow = ", ".join(allowed)
+            return error_response(405, f"{request.method} is not allowed on "
+                                  f"{request.url.path}; allowed: {allow}",
+                                  headers={**(exc.headers or {}), "Allow": allow})
     return error_response(exc.status_code, str(exc.detail), headers=exc.headers)
+
+
+def allowed_methods(app: FastAPI, path: str) -> list[str]:
+    """The HTTP methods the API serves on ``path``, as its OpenAPI schema documents them (sorted;
+    empty: no API path matches, the path is the operator page's)."""
+    templates = getattr(app.state, "path_methods", None)
+    if templates is None:
+        templates = []
+        for template, ops in app.openapi().get("paths", {}).items():
+            regex = re.compile("^" + re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template)) + "$")
+            templates.append((regex, sorted(m.upper() for m in ops if m.upper() in _METHODS)))
+        app.state.path_methods = templates
+    return next((methods for regex, methods in templates if regex.match(path)), [])
 
 
 async def _unexpected(request: Request, exc: Exception) -> JSONResponse:

@@ -34,12 +34,14 @@ BAD_GOALS = [
     ('{"yaw": 0.1}', "position", "required"),
     ('{"position": [1.0, 0.0, 0.7], "timeout_s": 0}', "timeout_s", "greater than 0"),
     ('{"position": [1.0, 0.0, 0.7], "queue": 1}', "queue", "boolean"),
-    ('{"position": [1.0, 0.0, 0.7]', "body", "invalid JSON"),
     ('[1, 2, 3]', "body", ""),
     ('{"position": [50.0, 0.0, 0.7]}', "position.0", "outside the arena"),
     ('{"position": [0.0, -11.0, 0.7]}', "position.1", "outside the arena"),
     ('{"position": [1.0, 0.0, 2.5]}', "position.2", "above the arm's reach"),
     ('{"position": [1.0, 0.0, -0.1]}', "position.2", "below the ground"),
+    ('{"position": [1.0, 0.0, 0.004]}', "position.2", "underside below the floor"),
+    ('{"position": [0.0, 0.0, 0.0]}', "position", "inside the robot's base"),
+    ('{"position": [0.2, -0.1, 0.25]}', "position", "inside the robot's base"),
     ('{"position": [1.0, 0.0, 0.7], "controller": "ppo"}', "controller", "unknown controller"),
     ('{"position": [1.0, 0.0, 0.7], "controller": 3}', "controller", "string"),
 ]
@@ -87,6 +89,7 @@ def test_oversize_streamed_body_without_length_is_413(client: TestClient, settin
     ('{"height": 0.1, "fill_height": 0.12}', "body"),
     ('{"friction": Infinity}', "friction"),
     ('{"lid": true}', "lid"),
+    ('{"radius": 0.09, "height": 0.14, "fill_height": 1e-275}', "fill_height"),  # was a 500
 ])
 def test_bad_cup_is_rejected_and_changes_nothing(client: TestClient, text: str,
                                                  field: str) -> None:
@@ -121,6 +124,50 @@ def test_unknown_route_and_method_are_json(client: TestClient) -> None:
     assert r.status_code == 404 and "detail" in r.json()
     r = client.put("/api/goals")
     assert r.status_code == 405 and "detail" in r.json()
+
+
+@pytest.mark.parametrize("method, path, allow", [
+    ("PUT", "/api/goals", "GET, POST"), ("PATCH", "/api/goals/g1", "DELETE, GET"),
+    ("GET", "/api/estop", "POST"), ("DELETE", "/api/health", "GET"),
+    ("OPTIONS", "/api/payload", "GET, PUT"), ("HEAD", "/api/reset", "POST")])
+def test_a_method_a_path_does_not_serve_is_405_with_its_allow(client: TestClient, method: str,
+                                                              path: str, allow: str) -> None:
+    r = client.request(method, path)
+    assert r.status_code == 405, r.text
+    assert r.headers["allow"] == allow
+    if method != "HEAD":
+        assert r.json()["detail"] == f"{method} is not allowed on {path}; allowed: {allow}"
+    assert client.post("/", json={}).headers["allow"] == "GET, HEAD"  # the page: static files
+
+
+@pytest.mark.parametrize("text", ['{"position": [1.0, 0.0, 0.7]', "{'position': []}", "nan",
+                                  '{"position": [1, 2, 3]} trailing'])
+def test_a_body_that_is_not_json_is_400_naming_the_body(client: TestClient, text: str) -> None:
+    before = _snapshot(client)
+    for path, method in (("/api/goals", "post"), ("/api/payload", "put"), ("/api/cup", "put"),
+                         ("/api/trajectories/check", "post")):
+        r = _post_raw(client, path, text, method=method)
+        assert r.status_code == 400, (path, r.text)
+        assert r.json()["errors"][0]["field"] == "body"
+        assert r.json()["detail"].startswith("body: invalid JSON")
+    assert _snapshot(client) == before
+
+
+def test_openapi_lists_the_400_and_explains_delete(client: TestClient) -> None:
+    paths = client.get("/openapi.json").json()["paths"]
+    for path, method in (("/api/goals", "post"), ("/api/payload", "put"), ("/api/cup", "put"),
+                         ("/api/trajectories/check", "post")):
+        assert "400" in paths[path][method]["responses"], (method, path)
+    delete = paths["/api/goals/{goal_id}"]["delete"]
+    assert "Cancel-and-keep" in delete["description"] and "canceled" in delete["description"]
+
+
+def test_a_cancelled_goal_is_kept(client: TestClient) -> None:
+    gid = client.post("/api/goals", json={"position": near_goal()}).json()["id"]
+    assert client.delete(f"/api/goals/{gid}").json()["status"] == "canceled"
+    r = client.get(f"/api/goals/{gid}")
+    assert r.status_code == 200 and r.json()["status"] == "canceled"
+    assert client.delete(f"/api/goals/{gid}").status_code == 409
 
 
 def test_goal_during_estop_is_409(client: TestClient) -> None:

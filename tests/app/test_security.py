@@ -24,6 +24,8 @@ def secured(settings: Settings):
 COMMANDS = [("post", "/api/goals", {"position": near_goal()}), ("post", "/api/estop", None),
             ("post", "/api/estop/release", None), ("post", "/api/reset", None),
             ("put", "/api/cup", {"fill_height": 0.05}), ("get", "/api/state", None),
+            ("get", "/api/payload", None), ("get", "/api/cup", None),
+            ("put", "/api/payload", {"objects": []}), ("get", "/api/goals/g1", None),
             ("get", "/api/goals", None), ("delete", "/api/goals/g1", None),
             ("post", "/api/trajectories/check", {"joint_names": [], "points": []})]
 
@@ -90,3 +92,23 @@ def test_cors_is_off_by_default_and_on_when_configured(settings: Settings) -> No
         assert r.headers["access-control-allow-origin"] == "http://ops.example"
         r = c.get("/api/health", headers={"Origin": "http://evil.example"})
         assert "access-control-allow-origin" not in r.headers
+
+
+def test_openapi_declares_bearer_only_when_a_token_is_set(secured: TestClient,
+                                                          client: TestClient) -> None:
+    """With a token: the HTTPBearer scheme on every route but health, no Authorization header
+    parameter anywhere. Without: no security at all (generated clients must not demand it)."""
+    with_token = secured.get("/openapi.json").json()
+    assert with_token["components"]["securitySchemes"] == {
+        "HTTPBearer": {"type": "http", "scheme": "bearer",
+                       "description": "the service's token (SLOSHLESS_TOKEN)"}}
+    for path, ops in with_token["paths"].items():
+        for method, op in ops.items():
+            params = [p["name"].lower() for p in op.get("parameters", [])]
+            assert "authorization" not in params, (method, path)
+            expected = [] if path == "/api/health" else [{"HTTPBearer": []}]
+            assert op.get("security", []) == expected, (method, path)
+    without = client.get("/openapi.json").json()
+    assert "securitySchemes" not in without.get("components", {})
+    assert not [p for p, ops in without["paths"].items() for op in ops.values()
+                if "security" in op]

@@ -12,12 +12,14 @@ router = APIRouter(prefix="/goals", tags=["goals"], dependencies=[AuthDep])
 
 
 @router.post("", response_model=GoalResponse, status_code=status.HTTP_201_CREATED,
-             responses=errors(401, 409, 413, 422, 503))
+             responses=errors(400, 401, 409, 413, 422, 503))
 def post_goal(body: GoalRequest, runtime: RuntimeDep) -> GoalResponse:
     """Send the tray to ``position`` (world, m) with heading ``yaw`` (rad), level.
 
-    Preempts the active and pending goals unless ``queue`` is true. 422 when the goal lies
-    outside the arena or above the arm's reach, or the controller is unknown; 409 during an
+    Preempts the active and pending goals unless ``queue`` is true. Refused at submission with a
+    422 naming the field (``position.<i>`` or ``position``) when no controller can reach it:
+    outside the arena, below the floor (the tray's underside would be), inside the robot's base
+    where it stands now, above the arm's reach; also for an unknown controller. 409 during an
     e-stop.
     """
     return runtime.submit_goal(body).to_response()
@@ -34,7 +36,16 @@ def get_goal(goal_id: str, runtime: RuntimeDep) -> GoalResponse:
     return runtime.goals.get(goal_id).to_response()
 
 
-@router.delete("/{goal_id}", response_model=GoalResponse, responses=errors(401, 404, 409))
+@router.delete("/{goal_id}", response_model=GoalResponse, responses=errors(401, 404, 409),
+               summary="Cancel a goal (the record is kept)")
 def cancel_goal(goal_id: str, runtime: RuntimeDep) -> GoalResponse:
-    """Cancel a pending or active goal (the robot holds still); 409 if it already ended."""
+    """Cancel a pending or active goal: the robot holds still where it is, and the goal ends
+    with status ``canceled``.
+
+    **Cancel-and-keep:** DELETE ends the goal, it does not erase it. The record stays in the
+    goal history, so ``GET /api/goals/{goal_id}`` keeps answering 200 with status ``canceled``
+    (the history keeps the newest ``goals.history`` finished goals). A second DELETE of the same
+    goal is a 409 (it has already ended), as is a DELETE of a goal that was reached, failed or
+    aborted.
+    """
     return runtime.cancel_goal(goal_id).to_response()

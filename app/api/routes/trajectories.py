@@ -17,7 +17,7 @@ from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 router = APIRouter(prefix="/trajectories", tags=["trajectories"], dependencies=[AuthDep])
 
 
-@router.post("/check", response_model=CheckResult, responses=errors(401, 413, 422))
+@router.post("/check", response_model=CheckResult, responses=errors(400, 401, 413, 422))
 def check(body: TrajectoryCheckRequest, runtime: RuntimeDep) -> CheckResult:
     """Replay the trajectory through the kinematics, the water and the cup's contact; the
     verdict lists every violation (spill, slip, tip, joint and base limits)."""

@@ -45,7 +45,7 @@ def reset(runtime: RuntimeDep) -> ResetResponse:
 
 
 @router.put("/payload", response_model=PayloadResponse,
-            responses=errors(401, 409, 413, 422, 503))
+            responses=errors(400, 401, 409, 413, 422, 503))
 def put_payload(body: Annotated[PayloadRequest, Body(openapi_examples=PAYLOAD_EXAMPLES)],
                 runtime: RuntimeDep) -> PayloadResponse:
     """The objects on the tray, for the twin and the controllers (replaces the whole payload).
@@ -87,7 +87,8 @@ def _cup_payload(cup: CupConfig) -> Payload:
         raise InvalidInputError(reason, field=field.removeprefix("objects.0.")) from None
 
 
-@router.put("/cup", response_model=CupResponse, responses=errors(401, 409, 413, 422, 503))
+@router.put("/cup", response_model=CupResponse,
+            responses=errors(400, 401, 409, 413, 422, 503))
 def put_cup(body: CupRequest, runtime: RuntimeDep) -> CupResponse:
     """One cup at the tray's centre, as the whole payload: geometry, fill and friction for the
     twin and the controllers (409 while a goal is pending or active; 422 for a cup too wide for
