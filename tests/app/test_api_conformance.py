@@ -36,7 +36,8 @@ TOKEN = "conformance-token-42"
 def _serve(token: str | None, tmp_path: Path) -> tuple[subprocess.Popen, str]:
     port = _free_port()
     exe = Path(sys.executable).with_name("sloshless")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_")}
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_DATA_DIR"}
     if token:
         env["SLOSHLESS_TOKEN"] = token
     log = open(tmp_path / "serve.log", "w")  # noqa: SIM115 - closed with the process
