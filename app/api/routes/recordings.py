@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 from fastapi import APIRouter, Path
-from fastapi.responses import FileResponse
+from fastapi.responses import StreamingResponse
 
 from app.api.deps import AuthDep, RuntimeDep
 from app.api.routes.common import errors
@@ -32,13 +34,31 @@ def list_recordings(runtime: RuntimeDep) -> RecordingList:
                          keep_days=s.keep_days, enabled=runtime.recordings is not None)
 
 
-@router.get("/{recording_id}", response_class=FileResponse,
+@router.get("/{recording_id}", response_class=StreamingResponse,
             responses={200: {"content": {MCAP_MEDIA_TYPE: {"schema": {"type": "string",
                                                                        "format": "binary"}}},
                              "description": "the MCAP file"}, **errors(401, 404, 422, 503)})
 def download_recording(runtime: RuntimeDep,
                        recording_id: str = Path(pattern=ID_PATTERN, max_length=100,
-                                                description="a recording's id")) -> FileResponse:
-    """The MCAP file (open it in Foxglove, or with the ``mcap`` Python reader)."""
+                                                description="a recording's id"),
+                       ) -> StreamingResponse:
+    """The MCAP file (open it in Foxglove, or with the ``mcap`` Python reader).
+
+    The file's bytes as they are when the request arrives: the one being written keeps growing,
+    so exactly its size then is sent (a plain file response would send what was appended while
+    it streams, past its own Content-Length, and break the connection)."""
     path = _directory(runtime).path_of(recording_id)
-    return FileResponse(path, media_type=MCAP_MEDIA_TYPE, filename=path.name)
+    size = path.stat().st_size
+
+    def chunks() -> Iterator[bytes]:
+        with path.open("rb") as f:
+            left = size
+            while left > 0:
+                chunk = f.read(min(1 << 16, left))
+                if not chunk:
+                    return
+                left -= len(chunk)
+                yield chunk
+
+    return StreamingResponse(chunks(), media_type=MCAP_MEDIA_TYPE, headers={
+        "Content-Length": str(size), "Content-Disposition": f'attachment; filename="{path.name}"'})
