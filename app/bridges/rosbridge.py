@@ -5,9 +5,25 @@ on every control tick (100 Hz), subscribes to the arm's ``sensor_msgs/JointState
 ``nav_msgs/Odometry``. The connection runs on its own thread and event loop, so the control loop
 never waits on the network.
 
-Watchdog (its own 100 Hz task, independent of the control loop): when no joint state or odometry
-has arrived for ``watchdog_s`` (0.1 s), or the control loop has not sent a command for that long,
-it publishes zero velocities (and keeps doing so) and reports the cause in :meth:`status`.
+The bridge *holds* the robot (it is not ok, and commands from the loop are not sent) while any of
+these stands; the one sender of zero velocities then is the watchdog task, at 100 Hz:
+
+- **watchdog**: a state topic has been silent for ``watchdog_s`` (0.1 s), or the control loop
+  has not sent a command for that long;
+- **start-up grace**: after each (re)connection, until the first message of every state topic
+  has arrived (at most ``connect_timeout_s``; then the watchdog trips on the missing topic);
+- **bad state**: a joint state or odometry that cannot be read (NaN, a missing arm joint, a wrong
+  type) is dropped and held as a fault for ``FAULT_HOLD_S`` after the last one;
+- **server error**: a rosbridge ``status`` message at level ``error`` (the server refusing one of
+  our operations, e.g. a command whose message it cannot convert) is a fault the same way;
+  ``warning`` statuses are reported without holding.
+
+A lost connection is retried with exponential backoff (``RECONNECT_MIN_S`` doubling to
+``RECONNECT_MAX_S``), re-advertising and re-subscribing; until it is back, :meth:`status` says
+``connected: false`` with the reason and the next attempt. Robot time stamps in the messages are
+not used: state is timed by this machine's monotonic clock when it arrives, so a jump of the
+robot's clock changes nothing. ``unsubscribe`` / ``unadvertise`` carry the ids the topics were
+subscribed and advertised with (rosbridge matches them by id).
 """
 
 from __future__ import annotations
@@ -34,12 +50,21 @@ from controller.interface import Command, RobotState
 log = logging.getLogger(__name__)
 
 WATCHDOG_PERIOD_S = 0.01
-RECONNECT_PERIOD_S = 0.5
+RECONNECT_MIN_S = 0.25
+RECONNECT_MAX_S = 5.0
+FAULT_HOLD_S = 1.0
 SEND_QUEUE = 64
 
 
 class RosbridgeBridge(RobotBridge):
-    """A Jackal + j2n6s300 driven through a rosbridge_server."""
+    """A Jackal + j2n6s300 driven through a rosbridge_server.
+
+    Attributes:
+        trips: how often the watchdog has tripped.
+        reconnects: connections re-established after a loss.
+        zero_batches: zero-velocity commands (twist + joint rates) the watchdog has queued while
+            holding the robot.
+    """
 
     name = "rosbridge"
     simulated = False
@@ -60,9 +85,17 @@ class RosbridgeBridge(RobotBridge):
         self._joint: tuple[list[float], list[float], float] | None = None
         self._odom: tuple[tuple[float, float, float, float, float], float] | None = None
         self._last_send_t: float | None = None
+        self._registered: dict[tuple[str, str], str] = {}  # (op, topic) -> the id it was sent with
+        self._connected_t: float | None = None  # when the current connection opened
+        self._fresh: set[str] = set()  # state topics heard from since then
         self._trip = ""
-        self._bad_message = ""
+        self._fault = ""  # bad state or a server error, held FAULT_HOLD_S after the last one
+        self._fault_t = -float("inf")
+        self._warning = ""
+        self._link = ""  # why it is not connected, and the next attempt
         self.trips = 0
+        self.reconnects = 0
+        self.zero_batches = 0
 
     # ----------------------------------------------------------------- lifecycle
     def connect(self) -> None:
@@ -94,12 +127,21 @@ class RosbridgeBridge(RobotBridge):
     async def _open(self) -> None:
         c = self._cfg
         ws = await connect(c.url, open_timeout=c.connect_timeout_s, max_queue=64)
-        for op in (msgs.advertise(c.cmd_vel_topic, msgs.TWIST, self._id("advertise")),
-                   msgs.advertise(c.joint_velocity_topic, msgs.JOINT_VELOCITY,
-                                  self._id("advertise")),
-                   msgs.subscribe(c.joint_state_topic, msgs.JOINT_STATE, self._id("subscribe")),
-                   msgs.subscribe(c.odom_topic, msgs.ODOMETRY, self._id("subscribe"))):
-            await ws.send(json.dumps(op))
+        registered = {("advertise", c.cmd_vel_topic): self._id("advertise"),
+                      ("advertise", c.joint_velocity_topic): self._id("advertise"),
+                      ("subscribe", c.joint_state_topic): self._id("subscribe"),
+                      ("subscribe", c.odom_topic): self._id("subscribe")}
+        types = {c.cmd_vel_topic: msgs.TWIST, c.joint_velocity_topic: msgs.JOINT_VELOCITY,
+                 c.joint_state_topic: msgs.JOINT_STATE, c.odom_topic: msgs.ODOMETRY}
+        with self._lock:
+            self._connected_t = self._clock()
+            self._fresh = set()
+            self._trip = ""
+        for (op, topic), op_id in registered.items():
+            make = msgs.advertise if op == "advertise" else msgs.subscribe
+            await ws.send(json.dumps(make(topic, types[topic], op_id)))
+        self._registered = registered
+        self._link = ""
         self._ws = ws
 
     def close(self) -> None:
@@ -118,17 +160,15 @@ class RosbridgeBridge(RobotBridge):
     async def _shutdown(self) -> None:
         for task in self._tasks:
             task.cancel()
-        ws, c = self._ws, self._cfg
+        ws = self._ws
         if ws is None:
             return
         with contextlib.suppress(Exception):
             for text in self._zero_messages():
                 await ws.send(text)
-            for op in (msgs.unsubscribe(c.joint_state_topic, self._id("unsubscribe")),
-                       msgs.unsubscribe(c.odom_topic, self._id("unsubscribe")),
-                       msgs.unadvertise(c.cmd_vel_topic, self._id("unadvertise")),
-                       msgs.unadvertise(c.joint_velocity_topic, self._id("unadvertise"))):
-                await ws.send(json.dumps(op))
+            for (op, topic), op_id in self._registered.items():
+                undo = msgs.unsubscribe if op == "subscribe" else msgs.unadvertise
+                await ws.send(json.dumps(undo(topic, op_id)))
             await ws.close()
 
     # ----------------------------------------------------------------- control-loop side
@@ -144,10 +184,14 @@ class RosbridgeBridge(RobotBridge):
         return BridgeReading(state=state)
 
     def send(self, command: Command) -> None:
+        """Publish ``command``; nothing while the robot is held (the watchdog sends the zeros)."""
+        now = self._clock()
         with self._lock:
-            self._last_send_t = self._clock()
-            tripped = bool(self._trip)
-        if tripped or not command.is_finite():
+            self._last_send_t = now
+            holding = bool(self._hold_reason(now))
+        if holding:
+            return
+        if not command.is_finite():
             self.stop()
             return
         c = self._cfg
@@ -160,12 +204,27 @@ class RosbridgeBridge(RobotBridge):
         self._post(self._zero_messages())
 
     def status(self) -> BridgeStatus:
-        connected = self._ws is not None and not self._closing
+        if self._ws is None or self._closing:
+            return BridgeStatus(False, False, self._link or f"not connected to {self._cfg.url}")
         with self._lock:
-            trip, bad = self._trip, self._bad_message
-        if not connected:
-            return BridgeStatus(False, False, f"not connected to {self._cfg.url}")
-        return BridgeStatus(True, not trip, trip or bad)
+            reason, warning = self._hold_reason(self._clock()), self._warning
+        return BridgeStatus(True, not reason, reason or warning)
+
+    def _hold_reason(self, now: float) -> str:
+        """Why the robot is held now ('' if it is not). Call with the lock held."""
+        if self._fault and now - self._fault_t < FAULT_HOLD_S:
+            return self._fault
+        if self._trip:
+            return self._trip
+        missing = self._missing_topics()
+        if missing and self._connected_t is not None:
+            return (f"starting: waiting for the first message on {', '.join(missing)} "
+                    f"({now - self._connected_t:.2f} s since connecting)")
+        return ""
+
+    def _missing_topics(self) -> list[str]:
+        c = self._cfg
+        return [t for t in (c.joint_state_topic, c.odom_topic) if t not in self._fresh]
 
     # ----------------------------------------------------------------- event-loop side
     def _id(self, op: str) -> str:
@@ -200,54 +259,108 @@ class RosbridgeBridge(RobotBridge):
                 await ws.send(text)
 
     async def _reader(self) -> None:
+        delay, attempt = RECONNECT_MIN_S, 0
+        url = self._cfg.url
         while not self._closing:
             ws = self._ws
             try:
                 if ws is None:
+                    attempt += 1
                     await asyncio.wait_for(self._open(), self._cfg.connect_timeout_s)
+                    self.reconnects += 1
+                    log.info("rosbridge: reconnected to %s (attempt %d)", url, attempt)
+                    delay, attempt = RECONNECT_MIN_S, 0
                     continue
                 async for raw in ws:
                     self._on_message(raw)
+                reason = "the server closed the connection"
             except (ConnectionClosed, WebSocketException, OSError, TimeoutError) as exc:
-                log.warning("rosbridge connection: %s", exc)
-            if not self._closing:
-                self._ws = None
-                await asyncio.sleep(RECONNECT_PERIOD_S)
+                reason = str(exc) or type(exc).__name__
+            if self._closing:
+                return
+            if ws is not None:
+                log.warning("rosbridge: lost the connection to %s: %s", url, reason)
+            self._ws = None
+            self._link = (f"not connected to {url}: {reason}; reconnecting in {delay:.2f} s "
+                          f"(attempt {attempt + 1})")
+            await asyncio.sleep(delay)
+            delay = min(2.0 * delay, RECONNECT_MAX_S)
 
     def _on_message(self, raw: str | bytes) -> None:
+        """Take one message from the server; nothing in it can stop the reader."""
         try:
             op = json.loads(raw)
-            if not isinstance(op, dict) or op.get("op") != "publish":
-                return
-            topic, msg, now = op.get("topic"), op.get("msg") or {}, self._clock()
-            if topic == self._cfg.joint_state_topic:
-                q, dq = msgs.parse_joint_state(msg)
-                with self._lock:
-                    self._joint = (q, dq, now)
-            elif topic == self._cfg.odom_topic:
-                odom = msgs.parse_odometry(msg)
-                with self._lock:
-                    self._odom = (odom, now)
-        except ValueError as exc:
+        except ValueError:
             with self._lock:
-                self._bad_message = f"ignored a message: {exc}"
+                self._warning = "ignored a message that is not JSON"
+            return
+        if not isinstance(op, dict):
+            return
+        if op.get("op") == "status":
+            self._on_status(op)
+        elif op.get("op") == "publish":
+            topic = op.get("topic")
+            if topic not in (self._cfg.joint_state_topic, self._cfg.odom_topic):
+                return
+            now = self._clock()
+            try:
+                msg = op.get("msg")
+                if not isinstance(msg, dict):
+                    raise ValueError(f"the message is {type(msg).__name__}, not an object")
+                if topic == self._cfg.joint_state_topic:
+                    q, dq = msgs.parse_joint_state(msg)
+                    with self._lock:
+                        self._joint = (q, dq, now)
+                        self._fresh.add(topic)
+                else:
+                    odom = msgs.parse_odometry(msg)
+                    with self._lock:
+                        self._odom = (odom, now)
+                        self._fresh.add(topic)
+            except Exception as exc:  # NaN, missing joints, wrong types: hold the robot
+                self._set_fault(f"bad state from the robot on {topic}: {exc}", now)
+
+    def _on_status(self, op: dict) -> None:
+        level, text = str(op.get("level", "")), str(op.get("msg", ""))
+        about = f" (about {op['id']})" if op.get("id") else ""
+        if level == "error":
+            self._set_fault(f"rosbridge server error{about}: {text}", self._clock())
+        elif level == "warning":
+            with self._lock:
+                self._warning = f"rosbridge server warning{about}: {text}"
+
+    def _set_fault(self, fault: str, now: float) -> None:
+        with self._lock:
+            new = fault != self._fault or now - self._fault_t >= FAULT_HOLD_S
+            self._fault, self._fault_t = fault, now
+        if new:
+            log.warning("rosbridge: %s: holding the robot", fault)
 
     async def _watchdog(self) -> None:
         limit = self._cfg.watchdog_s
+        grace = self._cfg.connect_timeout_s
         while True:
             await asyncio.sleep(WATCHDOG_PERIOD_S)
             now = self._clock()
             with self._lock:
-                ages = {self._cfg.joint_state_topic: now - self._joint[2] if self._joint else 1e9,
-                        self._cfg.odom_topic: now - self._odom[1] if self._odom else 1e9}
-                stale = [f"{t} silent for {a:.2f} s" for t, a in ages.items() if a > limit]
+                stale = []
+                for topic, last in ((self._cfg.joint_state_topic, self._joint),
+                                    (self._cfg.odom_topic, self._odom)):
+                    if topic in self._fresh and last is not None and now - last[-1] > limit:
+                        stale.append(f"{topic} silent for {now - last[-1]:.2f} s")
+                since = now - self._connected_t if self._connected_t is not None else 0.0
+                if since > grace:
+                    stale += [f"no message on {t} within {grace:g} s of connecting"
+                              for t in self._missing_topics()]
                 if self._last_send_t is not None and now - self._last_send_t > limit:
                     stale.append(f"control loop stalled for {now - self._last_send_t:.2f} s")
                 trip = "watchdog: " + "; ".join(stale) if stale else ""
                 newly = trip and not self._trip
                 self._trip = trip
-            if trip:
-                if newly:
-                    self.trips += 1
-                    log.warning("%s: sending zero velocities", trip)
+                holding = bool(self._hold_reason(now))
+            if newly:
+                self.trips += 1
+                log.warning("%s: sending zero velocities", trip)
+            if holding and self._ws is not None:
+                self.zero_batches += 1
                 self._enqueue(self._zero_messages())
