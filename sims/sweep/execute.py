@@ -66,7 +66,7 @@ def run_job(spec: SweepSpec, job: Job, base_dir: str | None = None) -> dict[str,
     """The row of one run (the run's failure is a row with ``error`` set, never an exception
     here)."""
     from controller.kinematics import default_model
-    from sims.loop import Scene, build_controller
+    from sims.loop import MPC_CONTROLLERS, Scene, build_controller
     from sims.runner import run_scenario
     from sims.sweep.spec import scenario_for
 
@@ -88,10 +88,13 @@ def run_job(spec: SweepSpec, job: Job, base_dir: str | None = None) -> dict[str,
         base = resolve_scenario(ref, Path(base_dir) if base_dir else None)
         scenario = scenario_for(spec, base, job.sample)
         robot = default_model()
+        scene = Scene.from_scenario(scenario)
         ctrl = None
-        if entry.config is not None:
-            ctrl = build_controller(entry.name, robot, Scene.from_scenario(scenario),
-                                    entry.config)
+        config = entry.config if entry.config is not None else scene.config_for(entry.name)
+        if entry.name in MPC_CONTROLLERS:
+            config = _without_time_budget(config)
+        if config is not None:
+            ctrl = build_controller(entry.name, robot, scene, config)
         res = run_scenario(scenario, entry.name, robot=robot, controller=ctrl,
                            criteria=spec.criteria)
     except Exception as exc:  # a failed run is a row: the sweep goes on
@@ -110,6 +113,17 @@ def run_job(spec: SweepSpec, job: Job, base_dir: str | None = None) -> dict[str,
         sim_time_s=float(res.sim_time_s), wall_time_s=float(res.wall_time_s),
     )
     return row
+
+
+def _without_time_budget(config: dict[str, Any] | None) -> dict[str, Any]:
+    """``config`` with the solver's wall-clock time budget off unless it sets one: a run's row
+    must not depend on how loaded the machine is (a late solve would fall back); solve times
+    are the benches' business (``sloshless bench mpc``)."""
+    config = dict(config or {})
+    solver = dict(config.get("solver") or {})
+    solver.setdefault("time_budget_ms", None)
+    config["solver"] = solver
+    return config
 
 
 def columns_of(spec: SweepSpec) -> list[str]:

@@ -117,7 +117,8 @@ def plot(spec: SweepSpec, rows: list[dict[str, Any]], summary: dict[str, Any],
         fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.3 * nrows), squeeze=False)
         for ax, f in zip(axes.flat, factors, strict=False):
             entry = summary["by_factor"][f]
-            x = [0.5 * (a + b) for a, b in entry["bins"]]
+            scale = _scale(f)
+            x = [0.5 * (a + b) * scale for a, b in entry["bins"]]
             for t in tags:
                 sr = [np.nan if v is None else v for v in entry[t]["spill_rate"]]
                 fr = [np.nan if v is None else v for v in entry[t]["slip_rate"]]
@@ -141,22 +142,28 @@ def plot(spec: SweepSpec, rows: list[dict[str, Any]], summary: dict[str, Any],
     lat_factors = {"latency_s", "state_latency_s", "command_latency_s"} & set(spec.factors)
     if lat_factors:
         fig, ax = plt.subplots(figsize=(5.5, 3.8))
+        scenarios = sorted({r["scenario"] for r in rows})
+        markers = dict(zip(scenarios, "o^sDv<>px*", strict=False))
+        top = 1.05 * max([r["reach_time_s"] for r in rows if r["reach_time_s"] is not None
+                          and math.isfinite(r["reach_time_s"])], default=1.0)
         for t in tags:
-            pts = [(1e3 * total_latency({k: r[k] for k in lat_factors | set(spec.fixed)
-                                         if k in r}), r["reach_time_s"])
-                   for r in rows if r["controller"] == t and not r["error"]]
-            reached = [(a, b) for a, b in pts if b is not None and math.isfinite(b)]
-            missed = [a for a, b in pts if b is None or not math.isfinite(b)]
-            if reached:
-                ax.scatter(*zip(*reached, strict=True), s=14, color=colors[t], label=t)
-            if missed:
-                top = max([b for _, b in reached], default=1.0) * 1.05
-                ax.scatter(missed, [top] * len(missed), marker="v", s=18, color=colors[t],
-                           alpha=0.6, label=f"{t} not reached")
+            for sc in scenarios:
+                pts = [(1e3 * total_latency({k: r[k] for k in lat_factors | set(spec.fixed)
+                                             if k in r}), r["reach_time_s"])
+                       for r in rows if r["controller"] == t and r["scenario"] == sc
+                       and not r["error"]]
+                reached = [(a, b) for a, b in pts if b is not None and math.isfinite(b)]
+                missed = [a for a, b in pts if b is None or not math.isfinite(b)]
+                if reached:
+                    ax.scatter(*zip(*reached, strict=True), s=14, color=colors[t],
+                               marker=markers[sc], label=f"{t}, {sc}")
+                if missed:
+                    ax.scatter(missed, [top] * len(missed), marker="x", s=18, color=colors[t],
+                               alpha=0.7, label=f"{t}, {sc}: not reached")
         ax.set_xlabel("round-trip latency, ms")
         ax.set_ylabel("time to reach the goal(s), s")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7)
         ax.set_title(f"{spec.name}: reach time vs latency", fontsize=10)
         fig.tight_layout()
         p = out_dir / "reach_time_vs_latency.png"
@@ -167,16 +174,21 @@ def plot(spec: SweepSpec, rows: list[dict[str, Any]], summary: dict[str, Any],
 
 
 _LABELS = {
-    "latency_s": "round-trip latency, s", "friction_scale": "true friction / model friction",
-    "fill_offset_m": "true fill - model fill, m", "mass_scale": "true mass / model mass",
-    "damping_scale": "true damping / model damping", "offset_x_m": "object x offset, m",
-    "offset_y_m": "object y offset, m",
+    "latency_s": "round-trip latency, ms", "friction_scale": "true friction / model friction",
+    "fill_offset_m": "true fill - model fill, mm", "mass_scale": "true mass / model mass",
+    "damping_scale": "true damping / model damping", "offset_x_m": "object x offset, mm",
+    "offset_y_m": "object y offset, mm",
 }
+_UNITS = {"s": "ms", "m": "mm", "rad": "mrad"}  # plotted in thousandths
+
+
+def _scale(factor: str) -> float:
+    """Plot factor: seconds, metres and radians in thousandths."""
+    return 1e3 if factor.rsplit("_", 1)[-1] in _UNITS else 1.0
 
 
 def _label(factor: str) -> str:
     if factor in _LABELS:
         return _LABELS[factor]
-    unit = factor.rsplit("_", 1)[-1]
-    return f"{factor.removesuffix('_' + unit)}, {unit}" if unit in ("s", "m", "rad",
-                                                                     "radps", "mps") else factor
+    stem, _, unit = factor.rpartition("_")
+    return f"{stem}, {_UNITS.get(unit, unit)}" if stem else factor

@@ -204,3 +204,15 @@ def test_the_cli_runs_a_spec_and_prints_the_summary(local_ray, tmp_path, capsys)
     assert main(["sweep", str(bad), "--no-progress", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert err == "sloshless sweep: error: scenario 'nowhere': no shipped scenario of that name"
+
+
+def test_sweep_runs_of_the_nmpc_do_not_depend_on_the_machine_load() -> None:
+    from sims.sweep.execute import _without_time_budget
+
+    assert _without_time_budget(None) == {"solver": {"time_budget_ms": None}}
+    cfg = {"latency_s": 0.02, "solver": {"qp_max_iter": 30}}
+    assert _without_time_budget(cfg) == {"latency_s": 0.02,
+                                         "solver": {"qp_max_iter": 30, "time_budget_ms": None}}
+    assert cfg == {"latency_s": 0.02, "solver": {"qp_max_iter": 30}}  # not changed
+    assert _without_time_budget({"solver": {"time_budget_ms": 8.0}})["solver"] == {
+        "time_budget_ms": 8.0}
