@@ -39,7 +39,7 @@ import numpy as np
 
 from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
 from app.controllers import ControllerPool
-from app.errors import ConflictError, InvalidInputError, UnavailableError
+from app.errors import ConflictError, InvalidInputError, NotFoundError, UnavailableError
 from app.goal_store import GoalStore
 from app.goals import GoalBook, GoalRecord
 from app.loop_stats import LoopStats
@@ -55,6 +55,8 @@ from app.schemas import (
     GoalResponse,
     HealthResponse,
     LoopHealth,
+    ObstacleFrame,
+    ObstaclesResponse,
     ResetResponse,
     TelemetryFrame,
     TrayFrame,
@@ -70,12 +72,14 @@ from controller.interface import Command, Controller, ControllerInfo, Goal, Robo
 from controller.kinematics import RobotModel
 from controller.nmpc.config import LimitsConfig, NmpcConfig
 from controller.nmpc.safe_stop import SafeStop
+from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
 from controller.payload import Payload, as_payload
 from controller.robot_config import RobotConfig, default_robot_config
+from controller.robot_spheres import robot_spheres, sphere_centres
 from controller.trajectory_check import check_trajectory
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 from sims import record_messages as topics
-from sims.loop import GoalSupervisor, Scene, observe
+from sims.loop import GoalSupervisor, Scene, feed_obstacles, observe
 from sims.recording import McapRecorder, model_schema
 
 log = logging.getLogger(__name__)
@@ -143,6 +147,7 @@ class Runtime:
         self._last_cmd = Command.zero()
         self._last_acc = np.zeros(8)  # rate of change of the commanded (v, omega, dq), per s
         self._safe_stop = self._make_safe_stop(self.scene.model)
+        self._spheres = robot_spheres(self.robot, self.scene.payload)
         self._ctrl: Controller | None = None
         self._ctrl_name: str | None = None
         self._active_id: str | None = None
@@ -418,6 +423,7 @@ class Runtime:
         self._telemetry.set_payload(payload)
         self._drop_controller()
         self.scene = scene
+        self._spheres = robot_spheres(self.robot, payload)
         return (["bridge"] if self.bridge.simulated else []) + ["controllers", "telemetry"]
 
     def check_trajectory(self, req: TrajectoryCheckRequest) -> CheckResult:
@@ -445,6 +451,95 @@ class Runtime:
                         from None
                 raise InvalidInputError(str(exc), field="cup" if "cup" in str(exc) else "body") \
                     from None
+
+    # ----------------------------------------------------------------- obstacles
+    def obstacles_response(self, applied: list[str] | None = None) -> ObstaclesResponse:
+        """The obstacles now (their motion in bridge time)."""
+        return ObstaclesResponse(obstacles=list(self.scene.obstacles), t=self._t,
+                                 applied_to=applied or [])
+
+    def add_obstacle(self, ob: Obstacle) -> ObstaclesResponse:
+        """Add ``ob`` (its ``launch_t`` counted from now).
+
+        Raises:
+            InvalidInputError: its name is taken, too many obstacles, or the robot is in it.
+        """
+        self._require_running()
+        return self._in_loop(lambda: self._change_obstacles(lambda obs: [*obs, self._now(ob)]))
+
+    def put_obstacle(self, name: str, ob: Obstacle) -> ObstaclesResponse:
+        """Replace (or add) the obstacle called ``name`` by ``ob`` (moved, reshaped, thrown;
+        ``launch_t`` counted from now).
+
+        Raises:
+            InvalidInputError: ``ob.name`` is not ``name``, or as :meth:`add_obstacle`.
+        """
+        self._require_running()
+        if ob.name != name:
+            raise InvalidInputError(f"the body's name {ob.name!r} is not the path's {name!r}",
+                                    field="name")
+
+        def change(obs: list[Obstacle]) -> list[Obstacle]:
+            new = self._now(ob)
+            out = [new if o.name == name else o for o in obs]
+            return out if any(o.name == name for o in obs) else [*out, new]
+
+        return self._in_loop(lambda: self._change_obstacles(change))
+
+    def delete_obstacle(self, name: str) -> ObstaclesResponse:
+        """Remove the obstacle called ``name``.
+
+        Raises:
+            NotFoundError: no such obstacle.
+        """
+        self._require_running()
+        if all(o.name != name for o in self.scene.obstacles):
+            raise NotFoundError(f"no obstacle named {name!r}")
+        return self._in_loop(
+            lambda: self._change_obstacles(lambda obs: [o for o in obs if o.name != name]))
+
+    def _now(self, ob: Obstacle) -> Obstacle:
+        return ob.model_copy(update={"launch_t": ob.launch_t + self._t})
+
+    def _change_obstacles(self, change: Callable[[list[Obstacle]], list[Obstacle]]
+                          ) -> ObstaclesResponse:
+        """On the loop thread: the new list validated (one line naming the obstacle and the
+        field), refused if the robot is inside one now; applied to the twin and the controllers
+        (which see them every tick). Nothing changes on an error."""
+        try:
+            new = parse_obstacles(change(list(self.scene.obstacles)))
+        except ObstacleError as exc:
+            raise InvalidInputError(str(exc), field="obstacles") from None
+        state = self._last_state()
+        centres = sphere_centres(self.robot, self._spheres, state.base_pose, state.q)
+        for i, ob in enumerate(new):
+            for sp, c in zip(self._spheres, centres, strict=True):
+                if ob.distance(c, state.t) < sp.radius:
+                    raise InvalidInputError(f"obstacles[{i}] ({ob.name}): position: the robot "
+                                            f"is inside it now ({sp.name})", field="position")
+        try:
+            self.bridge.set_obstacles(new)
+        except ValueError as exc:
+            raise InvalidInputError(str(exc), field="obstacles") from None
+        self.scene = self.scene.with_obstacles(tuple(new))
+        applied = (["bridge"] if self.bridge.simulated else []) + ["controllers", "telemetry"]
+        return self.obstacles_response(applied)
+
+    def _obstacle_frames(self, state: RobotState) -> list[ObstacleFrame]:
+        obstacles = self.scene.obstacles
+        if not obstacles:
+            return []
+        centres = sphere_centres(self.robot, self._spheres, state.base_pose, state.q)
+        t = float(state.t)
+        out = []
+        for ob in obstacles:
+            clearance = min(ob.distance(c, t) - sp.radius
+                            for sp, c in zip(self._spheres, centres, strict=True))
+            out.append(ObstacleFrame(
+                name=ob.name, shape=ob.shape, position=ob.position_at(t).tolist(),
+                velocity=ob.velocity_at(t).tolist(), radius=ob.radius, height=ob.height,
+                size=list(ob.size) if ob.size else None, clearance_m=float(clearance)))
+        return out
 
     def controller_availability(self) -> list[ControllerAvailability]:
         return self.controllers.availability()
@@ -586,6 +681,7 @@ class Runtime:
         if self._active_id is None:
             self._cmd_source = "hold"
         try:
+            feed_obstacles(ctrl, self.scene.observed_obstacles(float(state.t)))
             cmd = ctrl.step(state)
             self._info = ctrl.info
         except Exception as exc:
@@ -703,7 +799,8 @@ class Runtime:
         frame = self._telemetry.frame(
             reading, tray, water, info=self._info, controller=self._ctrl_name, goal=goal,
             estop=self.estopped, bridge=bridge, late_ms=late_s * 1e3,
-            on_time=late_s < self.settings.control_period_s)
+            on_time=late_s < self.settings.control_period_s,
+            obstacles=self._obstacle_frames(reading.state))
         # telemetry frames at telemetry_hz of wall time (a tick within half a control period
         # of the due time counts, so the loop's jitter does not alias 50 Hz from 100 Hz down)
         now = time.perf_counter()

@@ -21,6 +21,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from controller.cup import CupConfig
+from controller.obstacles import Obstacle
 from controller.payload import MAX_OBJECTS, Payload, PayloadError, PayloadObject
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
@@ -402,6 +403,31 @@ class ObjectFrame(Response):
     water: ObjectWaterFrame | None = Field(None, description="liquids only")
 
 
+class ObstacleFrame(Response):
+    """One obstacle now (``controller.obstacles``): where it is and how it moves, world frame."""
+
+    name: str
+    shape: Literal["sphere", "cylinder", "box"]
+    position: list[float] = Field(description="m: a sphere's centre, a cylinder's or box's base "
+                                  "centre")
+    velocity: list[float] = Field(description="m/s")
+    radius: float | None = Field(None, description="sphere, cylinder: m")
+    height: float | None = Field(None, description="cylinder: m")
+    size: list[float] | None = Field(None, description="box: x, y, z extents, m")
+    clearance_m: float = Field(description="distance to the robot's covering spheres now, m "
+                               "(controller.robot_spheres; <= 0: touching)")
+
+
+class ObstaclesResponse(Response):
+    """The obstacles (``GET`` / ``POST /api/obstacles``, ``PUT`` / ``DELETE
+    /api/obstacles/{name}``), their motion in the bridge's clock: ``launch_t`` is bridge time (a
+    request's ``launch_t`` counts from when it arrives)."""
+
+    obstacles: list[Obstacle]
+    t: float = Field(description="bridge time now, s")
+    applied_to: list[str] = Field(default_factory=list)
+
+
 class ControllerFrame(Response):
     name: str | None
     status: str = Field(description="ok, fallback, idle, failed")
@@ -444,13 +470,16 @@ class TelemetryFrame(Response):
     loop: LoopFrame
     predicted_tray_path: list[list[float]] = Field(
         default_factory=list, description="the controller's predicted tray positions, m, world")
+    obstacles: list[ObstacleFrame] = Field(default_factory=list, description="every obstacle")
+    min_clearance_m: float | None = Field(
+        None, description="smallest obstacle clearance now, m (null: no obstacles)")
 
 
 #: Every message type, for the round-trip schema test and the docs.
 MESSAGES: tuple[type[BaseModel], ...] = (
     ErrorResponse, GoalRequest, GoalResponse, EstopResponse, ResetResponse, CupRequest,
     CupResponse, PayloadRequest, PayloadResponse, HealthResponse, TelemetryFrame,
-    TrajectoryCheckRequest, CheckResult,
+    TrajectoryCheckRequest, CheckResult, ObstaclesResponse,
 )
 
 

@@ -78,4 +78,5 @@ def make_bridge(settings: Settings, robot: RobotModel, start: Start) -> RobotBri
     from app.bridges.sim import SimBridge
 
     return SimBridge(robot, start.payload, start.base_pose, start.q, settings.control_hz,
-                     twin_config=start.twin)
+                     twin_config=start.twin,
+                     obstacles=getattr(start.scene, "obstacles", ()) if start.scene else ())

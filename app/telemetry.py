@@ -30,6 +30,7 @@ from app.schemas import (
     LoopFrame,
     ObjectFrame,
     ObjectWaterFrame,
+    ObstacleFrame,
     TelemetryFrame,
     TrayFrame,
     WaterFrame,
@@ -129,7 +130,8 @@ class TelemetryBuilder:
 
     def frame(self, reading: BridgeReading, tray: TrayFrame, water: WaterFrame | None, *,
               info: ControllerInfo, controller: str | None, goal: GoalRef | None, estop: bool,
-              bridge: BridgeHealth, late_ms: float, on_time: bool) -> TelemetryFrame:
+              bridge: BridgeHealth, late_ms: float, on_time: bool,
+              obstacles: list[ObstacleFrame] | None = None) -> TelemetryFrame:
         """Assemble the frame of this tick (objects as of the last :meth:`observe`)."""
         s = reading.state
         self.seq += 1
@@ -152,6 +154,9 @@ class TelemetryBuilder:
             bridge=bridge,
             loop=LoopFrame(late_ms=late_ms, on_time=on_time),
             predicted_tray_path=path[np.all(np.isfinite(path), axis=1)].tolist(),
+            obstacles=obstacles or [],
+            min_clearance_m=min((o.clearance_m for o in obstacles), default=None)
+            if obstacles else None,
         )
 
     # ----------------------------------------------------------------- estimates

@@ -11,11 +11,13 @@ Units: m, rad, s; frames: world (z up) and ``base_link``.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from app.schemas import CupFrame, ObjectFrame, TrayFrame, WaterFrame
 from controller.cup import CupConfig
 from controller.interface import Command, RobotState
+from controller.obstacles import Obstacle
 from controller.payload import Payload
 
 
@@ -97,6 +99,10 @@ class RobotBridge(ABC):
 
     def set_payload(self, payload: Payload) -> None:  # noqa: B027 - a real tray is not set
         """Carry ``payload`` from now on (twin only; a real robot carries what it carries)."""
+
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:  # noqa: B027 - none to set
+        """Put ``obstacles`` in the world (twin only; a real robot's obstacles are real, the
+        controllers avoid the declared ones all the same)."""
 
     def set_cup(self, cup: CupConfig) -> None:
         """One cup at the tray's centre as the whole payload (:meth:`set_payload`)."""

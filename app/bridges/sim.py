@@ -20,6 +20,7 @@ from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import RobotModel
+from controller.obstacles import Obstacle
 from controller.payload import Payload, as_payload
 from sims.config import TwinConfig
 from sims.telemetry import TwinTelemetry
@@ -85,8 +86,10 @@ class SimBridge(RobotBridge):
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
                  start_pose: Sequence[float] = (0.0, 0.0, 0.0),
                  start_q: Sequence[float] = kin.HOME_Q, control_hz: float = 100.0,
-                 twin_config: TwinConfig | None = None) -> None:
+                 twin_config: TwinConfig | None = None,
+                 obstacles: Sequence[Obstacle] = ()) -> None:
         self._robot = robot
+        self._obstacles = tuple(obstacles)
         self._payload = as_payload(payload)
         self._start_pose = tuple(float(v) for v in start_pose)
         self._start_q = tuple(float(v) for v in start_q)
@@ -97,7 +100,7 @@ class SimBridge(RobotBridge):
 
     def connect(self) -> None:
         try:
-            self._twin = Twin(self._robot, self._payload, self._config)
+            self._twin = Twin(self._robot, self._payload, self._config, self._obstacles)
             self._twin.reset(self._start_pose, self._start_q)
         except Exception as exc:
             self.close()
@@ -137,6 +140,10 @@ class SimBridge(RobotBridge):
     def reset(self) -> RobotState:
         self.twin.reset(self._start_pose, self._start_q)
         return self.twin.state()
+
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        self.twin.set_obstacles(list(obstacles))
+        self._obstacles = tuple(obstacles)
 
     def set_payload(self, payload: Payload) -> None:
         self.twin.set_payload(payload)

@@ -9,7 +9,8 @@ from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
 
 
-@pytest.mark.parametrize("name", ["pillar", "crossing", "thrown-ball"])
+# pillar runs through the service (tests/app/test_api_obstacles.py) and in bench obstacles
+@pytest.mark.parametrize("name", ["crossing", "thrown-ball"])
 def test_the_nmpc_carries_the_cup_past_the_obstacles(name):
     sc = load_scenario(scenarios_dir() / f"{name}.yaml")
     r = run_scenario(sc, "nmpc")
