@@ -9,6 +9,7 @@ from pydantic import BaseModel, ValidationError
 
 from app import schemas as s
 from controller.cup import CupConfig
+from controller.obstacles import Obstacle
 from controller.payload import Payload
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
@@ -38,7 +39,11 @@ def _frame() -> s.TelemetryFrame:
         goal=s.GoalRef(id="g1", status="active"), estop=False,
         bridge=s.BridgeHealth(name="sim", connected=True, ok=True),
         loop=s.LoopFrame(late_ms=0.4, on_time=True),
-        predicted_tray_path=[[0.5, 0.0, 0.8], [0.6, 0.0, 0.8]])
+        predicted_tray_path=[[0.5, 0.0, 0.8], [0.6, 0.0, 0.8]],
+        obstacles=[s.ObstacleFrame(name="walker", shape="cylinder", position=[2.5, 1.4, 0.0],
+                                   velocity=[0.0, -0.6, 0.0], radius=0.25, height=1.8,
+                                   clearance_m=1.2)],
+        min_clearance_m=1.2)
 
 
 EXAMPLES: dict[type[BaseModel], BaseModel] = {
@@ -70,6 +75,10 @@ EXAMPLES: dict[type[BaseModel], BaseModel] = {
     s.PayloadResponse: s.PayloadResponse.of(Payload.model_validate(s.WAITER_PAYLOAD),
                                             ["bridge", "controllers"]),
     s.TelemetryFrame: _frame(),
+    s.ObstaclesResponse: s.ObstaclesResponse(
+        obstacles=[Obstacle(name="ball", shape="sphere", radius=0.11, position=(1.0, -2.0, 0.6),
+                            velocity=(0.0, 2.67, 3.68), ballistic=True, launch_t=3.5)],
+        t=2.5, applied_to=["bridge", "controllers", "telemetry"]),
 }
 
 
