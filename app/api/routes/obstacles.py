@@ -43,7 +43,7 @@ def list_obstacles(runtime: RuntimeDep) -> ObstaclesResponse:
 
 
 @router.post("/obstacles", response_model=ObstaclesResponse, status_code=201,
-             responses=errors(401, 413, 422, 503))
+             responses=errors(400, 401, 413, 422, 503))
 def add_obstacle(body: Annotated[Obstacle, Body(openapi_examples=EXAMPLES)],
                  runtime: RuntimeDep) -> ObstaclesResponse:
     """Add an obstacle (422: a name in use, more than 16, the robot inside it, a bad field)."""
@@ -51,7 +51,7 @@ def add_obstacle(body: Annotated[Obstacle, Body(openapi_examples=EXAMPLES)],
 
 
 @router.put("/obstacles/{name}", response_model=ObstaclesResponse,
-            responses=errors(401, 413, 422, 503))
+            responses=errors(400, 401, 413, 422, 503))
 def put_obstacle(name: Name, body: Annotated[Obstacle, Body(openapi_examples=EXAMPLES)],
                  runtime: RuntimeDep) -> ObstaclesResponse:
     """Replace (move, reshape, throw) the obstacle ``name``, or add it."""
@@ -59,7 +59,7 @@ def put_obstacle(name: Name, body: Annotated[Obstacle, Body(openapi_examples=EXA
 
 
 @router.delete("/obstacles/{name}", response_model=ObstaclesResponse,
-               responses=errors(401, 404, 503))
+               responses=errors(401, 404, 422, 503))
 def delete_obstacle(name: Name, runtime: RuntimeDep) -> ObstaclesResponse:
     """Remove the obstacle ``name``."""
     return runtime.delete_obstacle(name)
