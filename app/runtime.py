@@ -79,7 +79,7 @@ from controller.robot_spheres import robot_spheres, sphere_centres
 from controller.trajectory_check import check_trajectory
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 from sims import record_messages as topics
-from sims.loop import GoalSupervisor, Scene, feed_obstacles, observe
+from sims.loop import GoalSupervisor, Scene, feed_obstacles, observe, replan
 from sims.recording import McapRecorder, model_schema
 
 log = logging.getLogger(__name__)
@@ -731,6 +731,13 @@ class Runtime:
                               f"within {check.pos_err_m * 100:.1f} cm and "
                               f"{check.yaw_err_deg:.1f} deg, at rest", self._t)
             self._hold(state)
+        elif check.verdict == "stalled" and self._ctrl is not None:
+            log.warning("goal %s stalled %.3f m away (tilt %.1f deg): re-planning", rec.id,
+                        check.pos_err_m, check.tilt_deg)
+            try:
+                replan(self._ctrl, rec.goal, state)
+            except Exception as exc:
+                self._fail_active("solver", f"re-plan after a stall: {type(exc).__name__}: {exc}")
         elif check.verdict == "timeout":
             self.goals.finish(rec.id, "failed", "timeout",
                               f"not reached within {rec.timeout_s:g} s "

@@ -9,8 +9,14 @@ A goal is *reached* when the tray frame origin is within ``position_tol_m`` of i
 ``yaw_tol_deg`` (only for controllers that control the tray's yaw: one whose ``controls_yaw`` is
 False, like ``rl``, is judged on position), and the robot is nearly at rest: tray speed and base
 speed below ``rest_speed_mps``, yaw rate and every joint rate below ``rest_rate_radps``, all of it
-for ``settle_s`` (:class:`ReachCriteria`). The tray's pose and speed come from the kinematics of
-the measured state (:func:`observe`), the same for the twin and a real robot.
+for ``settle_s`` (:class:`ReachCriteria`), and the tray is level (within ``level_tol_deg``): a
+goal finishes with the tray level. The tray's pose and speed come from the kinematics of the
+measured state (:func:`observe`), the same for the twin and a real robot.
+
+A goal *stalls* when none of its errors (position, yaw, tilt from level) has improved for
+``stall_s`` (by ``stall_progress_m``, or half a degree): stopped short, or arrived with the tray
+tilted. The supervisor says so once per stall (verdict ``stalled``) and the loop re-plans the goal
+(:func:`replan`); the goal still ends as reached or at its timeout.
 """
 
 from __future__ import annotations
@@ -44,6 +50,13 @@ class ReachCriteria(BaseModel):
         0.02, le=1.0, description="base yaw rate and joint rates below which it is at rest, rad/s")
     settle_s: float = Field(
         0.0, ge=0.0, le=10.0, description="how long all of it must hold before it counts, s")
+    level_tol_deg: PositiveFloat = Field(
+        2.0, le=90.0, description="tray tilt from level below which the goal counts, deg")
+    stall_s: PositiveFloat = Field(
+        3.0, le=600.0, description="no error improving for this long is a stall, s")
+    stall_progress_m: PositiveFloat = Field(
+        0.002, le=1.0, description="least decrease of the position error that is progress, m "
+        "(yaw and tilt: half a degree)")
 
 
 #: Controllers whose ``solve_ms`` is an optimiser's solve time.
@@ -168,6 +181,11 @@ class TrayObservation:
         return float(np.linalg.norm(self.v_world_tray))
 
     @property
+    def tray_tilt_deg(self) -> float:
+        """Angle between the tray's normal and world z, deg."""
+        return math.degrees(math.acos(float(np.clip(self.R_world_tray[2, 2], -1.0, 1.0))))
+
+    @property
     def tray_yaw(self) -> float:
         """Heading of the tray's x axis about world z, rad."""
         R = self.R_world_tray
@@ -202,7 +220,21 @@ def goal_errors(obs: TrayObservation, goal: Goal) -> tuple[float, float]:
     return pos_err, abs(math.degrees(wrap_angle(obs.tray_yaw - float(goal.yaw))))
 
 
-Verdict = Literal["reached", "timeout"]
+Verdict = Literal["reached", "timeout", "stalled"]
+
+#: Least decrease of the yaw or tilt error that counts as progress, deg.
+STALL_PROGRESS_DEG = 0.5
+
+
+def replan(controller: Controller, goal: Goal, state: RobotState) -> None:
+    """Get a stalled goal going again: the controller's ``replan(goal, state)`` where it has one
+    (the NMPC re-plans its placement and guidance from where the robot is and drops its plan),
+    else ``set_goal`` anew."""
+    fn = getattr(controller, "replan", None)
+    if fn is not None:
+        fn(goal, state)
+    else:
+        controller.set_goal(goal, state)
 
 
 @dataclass
@@ -210,20 +242,25 @@ class GoalCheck:
     """One supervision step.
 
     Attributes:
-        verdict: ``reached``, ``timeout`` or ``None`` (still going).
+        verdict: ``reached``, ``timeout``, ``stalled`` (once per stall; the goal goes on) or
+            ``None`` (still going).
         pos_err_m: tray distance to the goal, m.
         yaw_err_deg: tray yaw error, deg.
         elapsed_s: time since the goal was given, s.
+        tilt_deg: tray tilt from level, deg.
+        stalls: stalls of this goal so far.
     """
 
     verdict: Verdict | None
     pos_err_m: float
     yaw_err_deg: float
     elapsed_s: float
+    tilt_deg: float = 0.0
+    stalls: int = 0
 
 
 class GoalSupervisor:
-    """Judges one goal at a time: reached (:class:`ReachCriteria`) or timed out.
+    """Judges one goal at a time: reached (:class:`ReachCriteria`), stalled or timed out.
 
     Args:
         criteria: the thresholds.
@@ -236,6 +273,9 @@ class GoalSupervisor:
         self._timeout = math.inf
         self._yaw_checked = True
         self._settled_since: float | None = None
+        self._best = (math.inf, math.inf, math.inf)
+        self._progress_t = 0.0
+        self.stalls = 0
 
     def start(self, goal: Goal, t: float, timeout_s: float, controls_yaw: bool = True) -> None:
         """Judge ``goal`` from time ``t`` (s), for at most ``timeout_s`` s; its yaw only if the
@@ -245,6 +285,9 @@ class GoalSupervisor:
         self._timeout = float(timeout_s)
         self._yaw_checked = bool(controls_yaw)
         self._settled_since = None
+        self._best = (math.inf, math.inf, math.inf)
+        self._progress_t = float(t)
+        self.stalls = 0
 
     def clear(self) -> None:
         """No goal."""
@@ -261,17 +304,39 @@ class GoalSupervisor:
             raise RuntimeError("no goal to supervise")
         c = self.criteria
         pos_err, yaw_err = goal_errors(obs, self.goal)
+        tilt = obs.tray_tilt_deg
         elapsed = obs.t - self._given_t
-        within = (pos_err < c.position_tol_m
-                  and (yaw_err < c.yaw_tol_deg or not self._yaw_checked)
+        yaw_ok = yaw_err < c.yaw_tol_deg or not self._yaw_checked
+        within = (pos_err < c.position_tol_m and yaw_ok and tilt < c.level_tol_deg
                   and at_rest(obs, c))
+
+        def verdict(v: Verdict | None) -> GoalCheck:
+            return GoalCheck(v, pos_err, yaw_err, elapsed, tilt, self.stalls)
+
         if within:
             if self._settled_since is None:
                 self._settled_since = obs.t
             if obs.t - self._settled_since >= c.settle_s - 1e-9:
-                return GoalCheck("reached", pos_err, yaw_err, elapsed)
+                return verdict("reached")
         else:
             self._settled_since = None
         if elapsed >= self._timeout - 1e-9:
-            return GoalCheck("timeout", pos_err, yaw_err, elapsed)
-        return GoalCheck(None, pos_err, yaw_err, elapsed)
+            return verdict("timeout")
+        if self._progressed(pos_err, yaw_err if self._yaw_checked else 0.0, tilt) or within:
+            self._progress_t = obs.t
+        elif obs.t - self._progress_t >= c.stall_s - 1e-9:
+            self.stalls += 1
+            self._progress_t = obs.t
+            self._best = (math.inf, math.inf, math.inf)
+            return verdict("stalled")
+        return verdict(None)
+
+    def _progressed(self, pos_err: float, yaw_err: float, tilt: float) -> bool:
+        """Whether an error improved by a step of progress on its value at the last progress
+        (which then becomes the new reference)."""
+        ref_p, ref_y, ref_t = self._best
+        step_p, step_d = self.criteria.stall_progress_m, STALL_PROGRESS_DEG
+        better = pos_err < ref_p - step_p or yaw_err < ref_y - step_d or tilt < ref_t - step_d
+        if better:
+            self._best = (pos_err, yaw_err, tilt)
+        return better

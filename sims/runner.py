@@ -35,6 +35,7 @@ from sims.loop import (
     build_controller,
     feed_obstacles,
     observe,
+    replan,
 )
 from sims.scenario import Scenario
 from sims.telemetry import TwinTelemetry
@@ -114,6 +115,8 @@ class GoalResult(BaseModel):
             ``None`` if it was never given (the run stopped before).
         pos_err_m: tray position error then, m.
         yaw_err_deg: tray yaw error then, deg.
+        tilt_deg: tray tilt from level then, deg.
+        stalls: times it stalled and was re-planned (:class:`sims.loop.GoalSupervisor`).
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -125,6 +128,8 @@ class GoalResult(BaseModel):
     time_s: float | None
     pos_err_m: float | None
     yaw_err_deg: float | None
+    tilt_deg: float | None = None
+    stalls: int = 0
 
 
 class RunResult(BaseModel):
@@ -158,6 +163,7 @@ class RunResult(BaseModel):
         solve_ms_p50: median controller time per step, ms.
         solve_ms_p99: 99th percentile of it, ms.
         solve_ms_max: largest, ms.
+        stalls: goal stalls detected (and re-planned), over every goal.
         controller_fallbacks: steps where the controller reported ``fallback`` or ``failed``.
         is_mpc: whether ``solve_ms_*`` are an optimiser's solve times.
         collisions: contact events between any obstacle and the robot or payload.
@@ -195,6 +201,7 @@ class RunResult(BaseModel):
     solve_ms_p50: float
     solve_ms_p99: float
     solve_ms_max: float
+    stalls: int = 0
     controller_fallbacks: int
     is_mpc: bool
     collisions: int = 0
@@ -282,6 +289,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         trace.goals = [g.position for g in goals]
     solve_ms: list[float] = []
     fallbacks = 0
+    stalls = 0
     stop_reason = "duration"
     base = scenario.robot.base
     supervisor = GoalSupervisor(criteria)
@@ -317,12 +325,16 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             if gi < len(goals):
                 g = goals[gi]
                 check = supervisor.check(obs)
-                if check.verdict is not None:
+                if check.verdict == "stalled":
+                    stalls += 1
+                    replan(ctrl, g.to_goal(), state)
+                elif check.verdict is not None:
                     reached = check.verdict == "reached"
                     results[gi] = GoalResult(index=gi, position=g.position, yaw=g.yaw,
                                              reached=reached, time_s=check.elapsed_s,
                                              pos_err_m=check.pos_err_m,
-                                             yaw_err_deg=check.yaw_err_deg)
+                                             yaw_err_deg=check.yaw_err_deg,
+                                             tilt_deg=check.tilt_deg, stalls=check.stalls)
                     if reached and trace is not None:
                         trace.reached_t.append(tel.t)
                     _notify(hooks, "goal_event", gi, g, check.verdict, tel.t,
@@ -378,7 +390,9 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                     index=i, position=g.position, yaw=g.yaw, reached=False,
                     time_s=check.elapsed_s if check else None,
                     pos_err_m=check.pos_err_m if check else None,
-                    yaw_err_deg=check.yaw_err_deg if check else None)
+                    yaw_err_deg=check.yaw_err_deg if check else None,
+                    tilt_deg=check.tilt_deg if check else None,
+                    stalls=check.stalls if check else 0)
         m = twin.metrics()
     finally:
         twin.close()
@@ -398,7 +412,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         max_tray_tilt_deg=m.max_tray_tilt_deg, sim_time_s=sim_time, wall_time_s=wall,
         realtime_factor=sim_time / wall if wall > 0 else math.inf, control_steps=steps,
         solve_ms_p50=_percentile(solve_ms, 50), solve_ms_p99=_percentile(solve_ms, 99),
-        solve_ms_max=max(solve_ms, default=0.0), controller_fallbacks=fallbacks,
+        solve_ms_max=max(solve_ms, default=0.0), stalls=stalls, controller_fallbacks=fallbacks,
         is_mpc=name in MPC_CONTROLLERS, collisions=m.collisions,
         min_clearance_m=m.min_clearance_m,
         obstacles=[ObstacleResult(name=o.name, min_clearance_m=o.min_clearance_m,

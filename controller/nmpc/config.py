@@ -172,6 +172,17 @@ class SolverConfig(_Strict):
         ge=0.0,
         description="a tick whose solve takes longer (ms) falls back to the safe stop; None: off",
     )
+    full_step_max: PositiveFloat = Field(
+        0.25,
+        description="largest change of any planned jerk, as a fraction of its limit, for which "
+        "the RTI takes the full Gauss-Newton step; a larger step (a new goal far away: the "
+        "linearisation at rest says nothing about the water and friction rows, which are "
+        "quadratic in the tray's acceleration) is taken at ``damped_step``. Undamped, the "
+        "iteration overshoots there and diverges (sims/scenarios/two-goal.yaml)",
+    )
+    damped_step: float = Field(
+        0.5, gt=0.0, le=1.0, description="step length of a step larger than full_step_max"
+    )
     resync_velocity: PositiveFloat = Field(
         0.25, description="measured vs commanded velocity gap (m/s, rad/s) that resets the chain"
     )

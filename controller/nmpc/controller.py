@@ -55,6 +55,7 @@ class NmpcInfo(ControllerInfo):
         horizon_steps: N.
         dt_s: shooting interval, s.
         qp_backend: the QP backend (``native-hpipm`` or ``casadi-<plugin>``).
+        rti_step: the step length of the last RTI step (1 full, < 1 damped).
     """
 
     qp_iterations: int = 0
@@ -66,6 +67,7 @@ class NmpcInfo(ControllerInfo):
     horizon_steps: int = 0
     dt_s: float = 0.0
     qp_backend: str = ""
+    rti_step: float = 1.0
 
 
 def _worst_case(payload: Payload, fill_m: float) -> Payload:
@@ -216,6 +218,17 @@ class NmpcController:
         )
         self._goal = goal  # the current plan stays as the warm start: it is dynamically consistent
 
+    def replan(self, goal: Goal, state: RobotState) -> None:
+        """Re-plan ``goal`` from ``state`` after a stall (:class:`sims.loop.GoalSupervisor`): a
+        new placement and guidance from where the robot is now, and a plan started afresh from
+        the measurement (the old plan, the local minimum it settled in, is dropped).
+
+        Raises:
+            InfeasibleGoalError: as :meth:`set_goal`.
+        """
+        self.set_goal(goal, state)
+        self._w = None
+
     def step(self, state: RobotState) -> Command:
         """The command for the next control period. Never raises for a bad solve: falls back."""
         t0 = time.perf_counter()
@@ -267,6 +280,7 @@ class NmpcController:
             prepare_ms=st.prepare_ms,
             qp_ms=st.qp_ms,
             max_slack=st.max_slack,
+            rti_step=st.step,
         )
         return self._finish(t0, info, X)
 
@@ -397,6 +411,7 @@ class NmpcController:
             path = np.asarray(self._tray_path(X.T)).reshape(-1, 3)
         base_info = {
             "qp_iterations": 0, "qp_status": "", "prepare_ms": 0.0, "qp_ms": 0.0, "max_slack": 0.0,
+            "rti_step": 1.0,
         }
         base_info.update({k: v for k, v in info.items() if k not in ("status", "message")})
         self._info = NmpcInfo(

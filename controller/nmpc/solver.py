@@ -74,6 +74,8 @@ class RtiStats:
         qp_ms: solving the QP, ms.
         total_ms: the whole step, ms.
         max_slack: largest soft-constraint slack of the new plan.
+        step: the step length taken (1: the full step; ``SolverConfig.damped_step`` where the
+            step was larger than ``SolverConfig.full_step_max``).
     """
 
     status: str
@@ -82,6 +84,7 @@ class RtiStats:
     qp_ms: float
     total_ms: float
     max_slack: float
+    step: float = 1.0
 
 
 class OcpLayout:
@@ -253,6 +256,7 @@ class RtiSolver:
         ulo, uhi = input_bounds(config)
         X_lo = np.tile(xlo, (N + 1, 1))
         X_hi = np.tile(xhi, (N + 1, 1))
+        self._jerk_limit = np.asarray(config.limits.jerk, dtype=float)
         self.lbw = self.layout.join(X_lo, np.tile(ulo, (N, 1)))
         self.ubw = self.layout.join(X_hi, np.tile(uhi, (N, 1)))
         self.native: hpipm_native.NativeRti | None = self._make_native(
@@ -429,7 +433,8 @@ class RtiSolver:
             status_s = "ok" if ok else str(status)
         if not ok:
             raise SolverFailedError(status_s if status_s != "ok" else "nan", iters, total_ms)
-        w_new = w + dw
+        step = self.step_length(dw)
+        w_new = w + step * dw
         _, U = self.layout.split(w_new)
         stats = RtiStats(
             status=status_s,
@@ -438,8 +443,19 @@ class RtiSolver:
             qp_ms=qp_ms,
             total_ms=total_ms,
             max_slack=float(np.max(U[:, 8:])) if U.size else 0.0,
+            step=step,
         )
         return w_new, stats
+
+    def step_length(self, dw: np.ndarray) -> float:
+        """The fraction of the QP step ``dw`` to take: 1, or ``damped_step`` when some planned
+        jerk changes by more than ``full_step_max`` of its limit (a step far from the last plan,
+        where the Gauss-Newton model of the water and contact rows is poor; see
+        :class:`SolverConfig`)."""
+        s = self.config.solver
+        _, dU = self.layout.split(dw)
+        change = float(np.max(np.abs(dU[:, :8]) / self._jerk_limit)) if dU.size else 0.0
+        return 1.0 if change <= s.full_step_max else float(s.damped_step)
 
     # ------------------------------------------------------------------ reference solve
     def build_ipopt(self, options: dict | None = None, expand: bool = True) -> ca.Function:

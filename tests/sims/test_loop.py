@@ -88,3 +88,60 @@ def test_yaw_is_judged_only_when_controlled(robot) -> None:
         sup = loop.GoalSupervisor()
         sup.start(Goal(tuple(p), yaw + 0.2), 0.0, 10.0, controls_yaw=controls)
         assert sup.check(loop.observe(robot, _state())).verdict == verdict
+
+
+def _tilted_state(t: float, robot, tilt: float) -> RobotState:
+    """At rest, the wrist joint turned by ``tilt`` rad (the tray tilts with it)."""
+    q = np.array(HOME_Q, float)
+    q[4] += tilt
+    return RobotState(t=t, base_pose=np.zeros(3), base_twist=np.zeros(2), q=q, dq=np.zeros(6))
+
+
+def test_a_goal_reached_with_the_tray_tilted_is_not_reached_but_a_stall(robot) -> None:
+    state = _tilted_state(0.0, robot, 0.15)
+    obs = loop.observe(robot, state)
+    assert obs.tray_tilt_deg > 3.0
+    sup = loop.GoalSupervisor(loop.ReachCriteria(stall_s=1.0))
+    sup.start(Goal(tuple(obs.p_world_tray), obs.tray_yaw), 0.0, 10.0)
+    verdicts = [sup.check(loop.observe(robot, _tilted_state(k * 0.1, robot, 0.15))).verdict
+                for k in range(25)]
+    # at the goal, at rest, but tilted: never reached; no error improves, so a stall per second
+    assert "reached" not in verdicts
+    assert verdicts.count("stalled") == 2 and verdicts[10] == "stalled" and sup.stalls == 2
+    level = loop.GoalSupervisor()
+    p, R = robot.frame_pose(np.zeros(3), HOME_Q, TRAY_FRAME)
+    level.start(Goal(tuple(p), float(np.arctan2(R[1, 0], R[0, 0]))), 0.0, 10.0)
+    assert level.check(loop.observe(robot, _state())).verdict == "reached"
+
+
+def test_progress_is_no_stall_and_stopping_short_is(robot) -> None:
+    p, _ = robot.frame_pose(np.zeros(3), HOME_Q, TRAY_FRAME)
+    sup = loop.GoalSupervisor(loop.ReachCriteria(stall_s=1.0))
+    sup.start(Goal(tuple(p + [1.0, 0.0, 0.0]), 0.0), 0.0, 30.0, controls_yaw=False)
+    verdicts = []
+    for k in range(40):  # the base drives towards the goal at 0.1 m/s: progress every tick
+        s = _state(k * 0.1, twist=(0.1, 0.0))
+        s.base_pose = np.array([0.01 * k, 0.0, 0.0])
+        verdicts.append(sup.check(loop.observe(robot, s)).verdict)
+    assert set(verdicts) == {None}
+    for k in range(40, 60):  # stopped 0.6 m short
+        s = _state(k * 0.1)
+        s.base_pose = np.array([0.39, 0.0, 0.0])
+        verdicts.append(sup.check(loop.observe(robot, s)).verdict)
+    assert verdicts.count("stalled") == 1 and verdicts.index("stalled") == 49
+
+
+def test_replan_prefers_the_controllers_own() -> None:
+    calls = []
+
+    class Plain:
+        def set_goal(self, goal, state):
+            calls.append("set_goal")
+
+    class Own(Plain):
+        def replan(self, goal, state):
+            calls.append("replan")
+
+    loop.replan(Plain(), Goal((0.0, 0.0, 0.8), 0.0), _state())
+    loop.replan(Own(), Goal((0.0, 0.0, 0.8), 0.0), _state())
+    assert calls == ["set_goal", "replan"]

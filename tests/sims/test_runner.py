@@ -182,3 +182,38 @@ def test_yaw_is_judged_only_for_controllers_that_control_it(controls_yaw: bool) 
     (goal,) = result.goals
     assert goal.pos_err_m < 1e-3 and goal.yaw_err_deg > 20.0  # the yaw error is reported
     assert goal.reached is (not controls_yaw)
+
+
+def test_two_goal_reaches_both_goals_with_the_tray_level() -> None:
+    """Issue 11: the second goal once stalled 17 mm short, then (undamped RTI steps after the
+    new goal) diverged and dropped the cup."""
+    from sims.scenario import load_scenario, scenarios_dir
+
+    result = run_scenario(load_scenario(scenarios_dir() / "two-goal.yaml"))
+    assert result.all_reached and result.stop_reason == "goals done", result.goals
+    assert not result.spilled and not result.cup_fell and result.max_cup_slip_m < 0.005
+    assert all(g.tilt_deg < 2.0 for g in result.goals)
+    assert result.stalls == 0
+
+
+def test_a_stall_is_detected_and_the_goal_replanned() -> None:
+    """The NMPC loses its goal mid-way (a fault): it brakes and holds; the supervisor notices
+    no progress, re-plans, and the goal is reached."""
+    data = yaml.safe_load(SHORT)
+    data["controller"] = "nmpc"
+    data["duration"] = 10.0
+    lost = {}
+
+    def lose_goal(obs, controller, twin) -> None:
+        if obs.t >= 0.5 and not lost:
+            lost["t"] = obs.t
+            controller.set_goal(None, twin.state())
+
+    from sims.loop import ReachCriteria
+
+    result = run_scenario(parse_scenario(data), hooks=[lose_goal],
+                          criteria=ReachCriteria(stall_s=1.0))
+    (goal,) = result.goals
+    assert lost and goal.reached and goal.stalls == 1 and result.stalls == 1
+    assert goal.time_s > 1.5  # the hold lasted the stall window before the re-plan
+    assert not result.spilled

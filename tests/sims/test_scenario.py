@@ -34,7 +34,8 @@ duration: 30.0                             # s of simulated time at most
 """
 
 REQUIRED_KINDS = {"straight-2m", "goal-behind", "goal-side", "high-shelf", "low-shelf",
-                  "multi-goal", "full-cup", "low-friction", "two-cups", "waiter", "seven"}
+                  "multi-goal", "full-cup", "low-friction", "two-cups", "waiter", "seven",
+                  "two-goal"}
 
 
 def write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:

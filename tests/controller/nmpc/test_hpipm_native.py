@@ -35,7 +35,8 @@ needs_native = pytest.mark.skipif(
     _native_available() is not None, reason=f"native HPIPM unavailable: {_native_available()}"
 )
 
-CONVERGED = {"qp_max_iter": 60, "qp_mu_tol": 1e-10}
+#: Converged QPs, and every step taken in full (the test compares the QP steps themselves).
+CONVERGED = {"qp_max_iter": 60, "qp_mu_tol": 1e-10, "full_step_max": 1e6}
 
 
 def _cfg(**solver) -> NmpcConfig:

@@ -41,3 +41,18 @@ def test_iterated_rti_reaches_the_ipopt_optimum(robot, cup, model, home_q):
     assert np.abs(X - Xi).max() < 2e-3
     assert np.abs(U[:, :8] - Ui[:, :8]).max() < 0.05 * np.max(np.abs(Ui[:, :8])) + 1e-3
     assert X.shape == (n, model.nx)
+
+
+def test_a_step_far_from_the_last_plan_is_damped(robot, cup, model):
+    """Far from the last plan (a new goal far away) the Gauss-Newton step overshoots; it is
+    taken at ``damped_step`` once some planned jerk changes by more than ``full_step_max`` of its
+    limit."""
+    cfg = NmpcConfig(horizon_s=0.4, solver={"qp_max_iter": 50})
+    solver = RtiSolver(model, PathConstraints(robot, cup, cfg), cfg)
+    N, nx = solver.N, solver.nx
+    U = np.zeros((N, NU))
+    U[1, 3] = 0.2 * cfg.limits.jerk[3]
+    X = np.full((N + 1, nx), 100.0)  # state steps do not count: only the planned jerk
+    assert solver.step_length(solver.layout.join(X, U)) == 1.0
+    U[2, 0] = 0.3 * cfg.limits.jerk[0]
+    assert solver.step_length(solver.layout.join(X, U)) == cfg.solver.damped_step == 0.5
