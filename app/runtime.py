@@ -70,6 +70,7 @@ from app.workspace import Workspace
 from controller.cup import CupConfig
 from controller.interface import Command, Controller, ControllerInfo, Goal, RobotState
 from controller.kinematics import RobotModel
+from controller.nmpc import NmpcController
 from controller.nmpc.config import LimitsConfig, NmpcConfig
 from controller.nmpc.safe_stop import SafeStop
 from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
@@ -148,6 +149,9 @@ class Runtime:
         self._last_acc = np.zeros(8)  # rate of change of the commanded (v, omega, dq), per s
         self._safe_stop = self._make_safe_stop(self.scene.model)
         self._spheres = robot_spheres(self.robot, self.scene.payload)
+        #: the NMPC stopping the robot (its stopping MPC) during an e-stop, if there is one
+        self._stopper: NmpcController | None = None
+        self._stop_tried = False
         self._ctrl: Controller | None = None
         self._ctrl_name: str | None = None
         self._active_id: str | None = None
@@ -664,12 +668,15 @@ class Runtime:
             self._braked.set()
             return Command.zero()
         if self.estopped:
+            if self._stopper is None and not self._stop_tried:
+                self._stopper = self._start_stop(state)
             self._drop_controller()
             self._cmd_source = "brake"
             cmd = self._brake(state)
             if not (cmd.v or cmd.omega or np.any(cmd.dq)):
                 self._braked.set()
             return cmd
+        self._stopper, self._stop_tried = None, False
         rec = self._sync_active(state)
         if rec is not None:
             self._supervise(rec, state)
@@ -785,8 +792,43 @@ class Runtime:
         limits = base.model_copy(update={"acceleration": tuple(float(a) for a in acc)})
         return SafeStop(self.robot, payload, NmpcConfig(limits=limits))
 
+    def _start_stop(self, state: RobotState) -> NmpcController | None:
+        """Start the e-stop's stopping MPC (:mod:`controller.nmpc.stop`) on the NMPC: the active
+        controller if it is the NMPC (its own command chain), else the built NMPC from the last
+        command; within the deployment's braking limits (``settings.brake``). ``None`` when no
+        NMPC is built (the proportional braking of :meth:`_brake` stops the robot)."""
+        self._stop_tried = True
+        active = self._ctrl if isinstance(self._ctrl, NmpcController) else None
+        ctrl = active or self.controllers.cached("nmpc")
+        if not isinstance(ctrl, NmpcController):
+            return None
+        b = self.settings.brake
+        acc_limit = np.array([b.base_linear_mps2, b.base_angular_radps2, *([b.arm_radps2] * 6)])
+        try:
+            if active is not None:
+                ctrl.emergency_stop(state, acc_limit=acc_limit)
+            else:
+                ctrl.emergency_stop(state, _nu(self._last_cmd), self._last_acc, acc_limit)
+        except Exception:
+            log.exception("starting the stopping MPC")
+            return None
+        return ctrl
+
     def _brake(self, state: RobotState) -> Command:
-        """One period of cup-safe, jerk-limited braking from the last command toward rest."""
+        """One period of the stop: the stopping MPC where there is one (e-stop), else cup-safe,
+        jerk-limited proportional braking from the last command toward rest."""
+        if self._stopper is not None:
+            try:
+                cmd = self._stopper.step(state)
+                nu = _nu(cmd)
+                if np.all(np.isfinite(nu)):
+                    # the base never reverses past rest (the stop's own rule, again here)
+                    last = _nu(self._last_cmd)
+                    nu[:2] = np.where(nu[:2] * last[:2] < 0.0, 0.0, nu[:2])
+                    return Command(float(nu[0]), float(nu[1]), np.asarray(nu[2:], float))
+            except Exception:
+                log.exception("stopping MPC step")
+            self._stopper = None  # the proportional braking takes over
         nu_last = _nu(self._last_cmd)
         nu, _, _ = self._safe_stop.step(np.asarray(state.base_pose, float),
                                         np.asarray(state.q, float), nu_last,

@@ -257,6 +257,32 @@ class ObstacleAvoidanceConfig(_Strict):
         description="extra clearance of the guidance's base path around static obstacles, m")
 
 
+class StopConfig(_Strict):
+    """The stopping MPC (:mod:`controller.nmpc.stop`): the NMPC's own OCP and RTI solver with a
+    stop objective in its stage parameters. Square roots of weights, as :class:`WeightsConfig`."""
+
+    velocity: Vec8 = Field(
+        _v8((4.0, 2.0), (1.0,) * 6),
+        description="on the generalized velocity at every node (s/m, s/rad): the sum of squared "
+        "speeds over the horizon, least when every axis brakes as hard as the constraints let it",
+    )
+    tilt: float = Field(
+        4.0, ge=0.0, description="on the tray's tilt while braking: light against the speeds, so "
+        "it may tilt against the deceleration; it levels as the speeds vanish")
+    tilt_terminal: float = Field(10.0, ge=0.0, description="on the tilt at the horizon's end")
+    rest_terminal: PositiveFloat = Field(
+        10.0, description="on velocity and acceleration at the horizon's end, s/m"
+    )
+    reverse_tolerance: float = Field(
+        0.02, ge=0.0,
+        description="base v (m/s) and omega (rad/s) may plan this far past rest (the QP stays "
+        "feasible however hard the axis is braking); the command itself never crosses rest",
+    )
+    rest_speed: PositiveFloat = Field(
+        2e-3, description="every axis below this (m/s, rad/s) and the stop is done"
+    )
+
+
 class NmpcConfig(_Strict):
     """The whole-body NMPC (seed section 3.0.1 extended with cup and water constraints)."""
 
@@ -278,6 +304,7 @@ class NmpcConfig(_Strict):
     solver: SolverConfig = SolverConfig()
     guidance: GuidanceConfig = GuidanceConfig()
     obstacles: ObstacleAvoidanceConfig = ObstacleAvoidanceConfig()
+    stop: StopConfig = StopConfig()
 
     @model_validator(mode="after")
     def _grid(self) -> NmpcConfig:

@@ -34,6 +34,7 @@ from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.safe_stop import SafeStop
 from controller.nmpc.solver import NU, RtiSolver
+from controller.nmpc.stop import motion_signs, no_reversal, stop_bounds, stop_params
 from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.payload import Payload, as_payload
 from controller.validation import finite_vector
@@ -56,6 +57,9 @@ class NmpcInfo(ControllerInfo):
         dt_s: shooting interval, s.
         qp_backend: the QP backend (``native-hpipm`` or ``casadi-<plugin>``).
         rti_step: the step length of the last RTI step (1 full, < 1 damped).
+        stop: how it is stopping: ``mpc`` (the stopping MPC, :mod:`controller.nmpc.stop`),
+            ``braking`` (its fallback, :class:`SafeStop`), ``rest`` (stopped, holding) or ``""``
+            (not stopping).
     """
 
     qp_iterations: int = 0
@@ -68,6 +72,7 @@ class NmpcInfo(ControllerInfo):
     dt_s: float = 0.0
     qp_backend: str = ""
     rti_step: float = 1.0
+    stop: str = ""
 
 
 def _worst_case(payload: Payload, fill_m: float) -> Payload:
@@ -179,6 +184,10 @@ class NmpcController:
         #: first): what the measured velocity is compared with
         self._sent: deque[np.ndarray] = deque(maxlen=self._lat_ticks + 1 if self._lat_ticks
                                               else 0)
+        self._t_now = 0.0
+        self._stop_signs: np.ndarray | None = None
+        self._stop_box: tuple[np.ndarray, np.ndarray] | None = None
+        self._stop_acc_limit: np.ndarray | None = None
 
     def set_obstacles(self, obstacles: tuple[Obstacle, ...] | list[Obstacle]) -> None:
         """The obstacles as a tracker sees them now (:meth:`Obstacle.observed`): each is
@@ -199,8 +208,9 @@ class NmpcController:
         Raises:
             InfeasibleGoalError: the goal's position or yaw is not finite (nothing changes).
         """
-        if goal is None:
-            self._goal, self._guidance, self._w = None, None, None
+        if goal is None:  # stop (the stopping MPC) and hold; the plan stays as its warm start
+            self._goal, self._guidance = None, None
+            self._begin_stop()
             return
         try:
             p = finite_vector(goal.position, 3, "goal.position")
@@ -217,6 +227,41 @@ class NmpcController:
             self.config.guidance, obstacles=static, obstacle_config=self.config.obstacles,
         )
         self._goal = goal  # the current plan stays as the warm start: it is dynamically consistent
+        self._end_stop()
+
+    def emergency_stop(self, state: RobotState, nu: np.ndarray | None = None,
+                       acc: np.ndarray | None = None,
+                       acc_limit: np.ndarray | None = None) -> None:
+        """Drop the goal and stop in minimum time within every constraint (the stopping MPC,
+        :mod:`controller.nmpc.stop`), then hold; :meth:`step` does it tick by tick.
+
+        Args:
+            state: the measured state.
+            nu: the velocity last commanded (8; default: this controller's own command chain).
+            acc: its rate of change (8, per s; default: the chain's).
+            acc_limit: deceleration limits of this stop (8; m/s^2, rad/s^2), inside the
+                configured acceleration limits (a deployment's braking limits).
+        """
+        self._goal, self._guidance = None, None
+        if nu is not None:
+            self._nu = np.where(np.isfinite(nu), np.asarray(nu, float), 0.0)
+            self._acc = np.zeros(8) if acc is None else np.where(
+                np.isfinite(acc), np.asarray(acc, float), 0.0)
+            lim = np.asarray(self.config.limits.acceleration)
+            self._acc = np.clip(self._acc, -lim, lim)
+        self._begin_stop(acc_limit)
+
+    def _begin_stop(self, acc_limit: np.ndarray | None = None) -> None:
+        """Start a stop from the command chain as it is (see :func:`stop_bounds`)."""
+        s = self.config.stop
+        nu = self._nu if self._nu is not None else np.zeros(8)
+        self._stop_signs = motion_signs(nu, s.reverse_tolerance)
+        self._stop_acc_limit = None if acc_limit is None else np.asarray(acc_limit, float)
+        self._stop_box = stop_bounds(self.solver.x_bounds, self._stop_signs,
+                                     s.reverse_tolerance, self._stop_acc_limit)
+
+    def _end_stop(self) -> None:
+        self._stop_signs, self._stop_box, self._stop_acc_limit = None, None, None
 
     def replan(self, goal: Goal, state: RobotState) -> None:
         """Re-plan ``goal`` from ``state`` after a stall (:class:`sims.loop.GoalSupervisor`): a
@@ -241,6 +286,7 @@ class NmpcController:
                  finite_vector(state.dq, 6, "state.dq")]
             )
             t = float(state.t)
+            self._t_now = t
         except (TypeError, ValueError) as exc:
             return self._brake(None, None, f"bad state: {exc}", t0)
         base, q = self._unwrap(base, q)
@@ -269,6 +315,7 @@ class NmpcController:
         self._w = w
         self._fails_in_row = 0
         self._fallback = False
+        self._end_stop()
         X, U = self.solver.layout.split(w)
         jerk = U[0, :8]
         info = self._advance_chain(x0, jerk, tau)
@@ -368,7 +415,8 @@ class NmpcController:
             self._advance_chain(x0, U[0, :8], self.config.control_period_s)
             info = {"status": "fallback", "message": msg + ": following the last plan"}
             return self._finish(t0, info, X)
-        self._w = None
+        if self._stop_signs is None:
+            self._begin_stop()
         return self._brake(base, q, msg + ": safe stop", t0, x0=x0)
 
     def _brake(
@@ -382,6 +430,11 @@ class NmpcController:
     ) -> Command:
         tau = self.config.control_period_s
         nu = self._nu if self._nu is not None else np.zeros(8)
+        if x0 is not None and base is not None and q is not None and not self._stopped():
+            out = self._stop_mpc(x0, base, q, message, t0, idle)
+            if out is not None:
+                return out
+        stop = "rest" if self._stopped() else "braking"
         if base is None or q is None:
             base = np.zeros(3) if self._yaw_prev is None else np.array([0, 0, self._yaw_prev])
             q = self._q_prev if self._q_prev is not None else self.q_nominal
@@ -389,6 +442,8 @@ class NmpcController:
         if x0 is not None:
             x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
             self._keep_slosh(x_next)
+        if self._stop_signs is not None and stop == "rest":  # landing: never past rest
+            nu_next, acc_next = no_reversal(nu_next, acc_next, self._stop_signs)
         self._nu, self._acc = nu_next, acc_next
         if idle:
             self._fallback = False
@@ -396,8 +451,51 @@ class NmpcController:
         else:
             self._fallback = True
             status = "fallback"
-        info = {"status": status, "message": message}
+        info = {"status": status, "message": message, "stop": stop}
         return self._finish(t0, info, None)
+
+    def _stopped(self) -> bool:
+        """Every axis of the command chain at rest (``StopConfig.rest_speed``), no stop planned
+        (nothing to stop) or the stop done."""
+        if self._stop_signs is None:
+            return True
+        nu = self._nu if self._nu is not None else np.zeros(8)
+        done = bool(np.all(np.abs(nu) < self.config.stop.rest_speed))
+        if done:
+            self._w = None  # a stop plan is no warm start for what comes next
+        return done
+
+    def _stop_mpc(self, x0: np.ndarray, base: np.ndarray, q: np.ndarray, message: str,
+                  t0: float, idle: bool) -> Command | None:
+        """One tick of the stopping MPC; ``None`` when its solve fails (the caller brakes)."""
+        tau = self.config.control_period_s
+        p_tray, R = self.robot.frame_pose(base, q, TRAY_FRAME)
+        P = stop_params(self.config, p_tray, math.atan2(R[1, 0], R[0, 0]), base,
+                        self.q_nominal, self.friction_scale, self.frictions)
+        if self.obstacles:  # the stop keeps its clearance too
+            c = self.config
+            times = self._t_now + c.control_period_s + c.dt_s * np.arange(self.N + 1)
+            P[P_OBSTACLES] = obstacle_params(self.obstacles, times)
+        try:
+            w, st = self.solver.solve(self._shifted_guess(x0), x0, P, self._stop_box)
+            elapsed = (time.perf_counter() - t0) * 1e3
+            budget = self.config.solver.time_budget_ms
+            if budget is not None and elapsed > budget:
+                raise SolverFailedError("late", st.qp_iterations, elapsed)
+        except (SolverFailedError, ValueError):
+            self._w = None
+            return None
+        self._w = w
+        X, U = self.solver.layout.split(w)
+        self._advance_chain(x0, U[0, :8], tau)
+        self._nu, self._acc = no_reversal(self._nu, self._acc, self._stop_signs)
+        if not idle:
+            self._fallback = True
+        info = {"status": "idle" if idle else "fallback", "message": message, "stop": "mpc",
+                "qp_iterations": st.qp_iterations, "qp_status": st.status,
+                "prepare_ms": st.prepare_ms, "qp_ms": st.qp_ms, "max_slack": st.max_slack,
+                "rti_step": st.step}
+        return self._finish(t0, info, X)
 
     def _finish(self, t0: float, info: dict, X: np.ndarray | None) -> Command:
         nu = self._nu if self._nu is not None else np.zeros(8)
@@ -411,7 +509,7 @@ class NmpcController:
             path = np.asarray(self._tray_path(X.T)).reshape(-1, 3)
         base_info = {
             "qp_iterations": 0, "qp_status": "", "prepare_ms": 0.0, "qp_ms": 0.0, "max_slack": 0.0,
-            "rti_step": 1.0,
+            "rti_step": 1.0, "stop": "",
         }
         base_info.update({k: v for k, v in info.items() if k not in ("status", "message")})
         self._info = NmpcInfo(

@@ -259,9 +259,13 @@ class RtiSolver:
         self._jerk_limit = np.asarray(config.limits.jerk, dtype=float)
         self.lbw = self.layout.join(X_lo, np.tile(ulo, (N, 1)))
         self.ubw = self.layout.join(X_hi, np.tile(uhi, (N, 1)))
+        self._x_bounds, self._u_bounds = (xlo, xhi), (ulo, uhi)
+        self._fns = fns
         self.native: hpipm_native.NativeRti | None = self._make_native(
             fns, (xlo, xhi), (ulo, uhi)
         )
+        #: native drivers with other state bounds (the stop's), by their bounds
+        self._native_by_bounds: dict[tuple, hpipm_native.NativeRti] = {}
         #: Which QP backend runs: ``native-hpipm`` (the C driver) or ``casadi-<plugin>``.
         self.backend = "native-hpipm" if self.native else f"casadi-{config.solver.qp_solver}"
         if self.native:
@@ -385,13 +389,42 @@ class RtiSolver:
         return ca.conic("nmpc_qp", s.qp_solver, {"h": self.H_sp, "a": self.A_sp}, opts)
 
     # ------------------------------------------------------------------ RTI step
-    def solve(self, w: np.ndarray, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, RtiStats]:
+    @property
+    def x_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` box of every node's state (copies; :func:`state_bounds`)."""
+        return self._x_bounds[0].copy(), self._x_bounds[1].copy()
+
+    def _bounded(self, x_bounds: tuple[np.ndarray, np.ndarray]
+                 ) -> tuple[hpipm_native.NativeRti | None, np.ndarray, np.ndarray]:
+        """The native driver and the ``lbw``/``ubw`` with every node's state (but the measured
+        first) within ``x_bounds`` (intersected with the limits)."""
+        xlo = np.maximum(np.asarray(x_bounds[0], float), self._x_bounds[0])
+        xhi = np.minimum(np.asarray(x_bounds[1], float), self._x_bounds[1])
+        N = self.N
+        lbw = self.layout.join(np.tile(xlo, (N + 1, 1)), np.tile(self._u_bounds[0], (N, 1)))
+        ubw = self.layout.join(np.tile(xhi, (N + 1, 1)), np.tile(self._u_bounds[1], (N, 1)))
+        if self.native is None:
+            return None, lbw, ubw
+        key = (tuple(xlo), tuple(xhi))
+        if key not in self._native_by_bounds:
+            if len(self._native_by_bounds) >= 16:  # a few sign patterns; never grow unbounded
+                self._native_by_bounds.pop(next(iter(self._native_by_bounds)))
+            self._native_by_bounds[key] = self._make_native(self._fns, (xlo, xhi), self._u_bounds)
+        return self._native_by_bounds[key], lbw, ubw
+
+    def solve(self, w: np.ndarray, x0: np.ndarray, P: np.ndarray,
+              x_bounds: tuple[np.ndarray, np.ndarray] | None = None
+              ) -> tuple[np.ndarray, RtiStats]:
         """One RTI step from the guess ``w`` (already shifted) for the measured state ``x0``.
 
         Args:
             w: the linearisation point / warm start (n_w,).
             x0: the current state (nx).
             P: stage parameters (NP, N+1), see :mod:`controller.nmpc.costs`.
+            x_bounds: ``(lower, upper)`` (nx each) of every node's state after the first,
+                tighter than the limits (the stop: no base axis past rest, the deployment's
+                braking limits); the same compiled functions, another HPIPM workspace per
+                bound pattern.
 
         Returns:
             The new plan ``w`` and the step's statistics.
@@ -405,15 +438,18 @@ class RtiSolver:
         if not np.all(mu > 0.0):
             raise ValueError("P: every contact's friction coefficient (costs.P_FRICTION) must be "
                              f"> 0, got {mu.tolist()}")
-        if self.native is not None:
+        native, lbw, ubw = self.native, self.lbw, self.ubw
+        if x_bounds is not None:
+            native, lbw, ubw = self._bounded(x_bounds)
+        if native is not None:
             try:
-                step = self.native.solve(w, x0, P)
+                step = native.solve(w, x0, P)
             except RuntimeError as exc:  # a stage function failed (non-finite input, ...)
                 raise SolverFailedError("stage_eval", -1, (time.perf_counter() - t0) * 1e3) from exc
             dw, status, iters = step.dw, step.status, step.iterations
             prepare_ms, qp_ms = step.prepare_ms, step.qp_ms
         else:
-            data = self.qp_data(w, x0, P, self.lbw, self.ubw)
+            data = self.qp_data(w, x0, P, lbw, ubw)
             t1 = time.perf_counter()
             sol = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4],
                           lbx=data[5], ubx=data[6])

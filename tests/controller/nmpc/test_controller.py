@@ -196,3 +196,36 @@ def test_waiter_payload_plans_within_every_contact_and_liquid(ctrl, robot, model
     ctrl.set_goal(_goal_ahead(robot, home_q, 0.3), st)
     ctrl.step(st)
     assert ctrl.info.status == "ok"
+
+
+def _drive_then_stop(ctrl, robot, cup, model, home_q, stop_mpc: bool):
+    plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
+    ctrl.set_goal(_goal_ahead(robot, home_q, 1.5), plant.state())
+    run(ctrl, plant, 1.0)
+    v0 = plant.nu[0]
+    p0 = plant.tray()[0].copy()
+    if not stop_mpc:  # the fallback alone, for comparison
+        ctrl._stop_mpc = lambda *args, **kwargs: None
+    ctrl.emergency_stop(plant.state())
+    vs, stops = [], []
+    for _ in range(250):
+        cmd = ctrl.step(plant.state())
+        plant.apply(cmd)
+        vs.append(cmd.v)
+        stops.append(ctrl.info.stop)
+    rest = next(k for k, v in enumerate(vs) if abs(v) < 1e-3) * plant.dt
+    return v0, rest, float(np.linalg.norm(plant.tray()[0] - p0)), np.array(vs), stops, plant
+
+
+def test_the_stopping_mpc_stops_sooner_than_the_braking_and_never_reverses(
+        fresh, robot, cup, model, home_q):
+    v0, rest, dist, vs, stops, plant = _drive_then_stop(fresh, robot, cup, model, home_q, True)
+    assert v0 > 0.5 and stops[0] == "mpc" and "rest" in stops
+    assert np.all(vs >= 0.0)  # never past rest
+    assert np.max(np.abs(plant.nu)) < 1e-6  # and then it holds still
+    assert not plant.water.spilled
+    fresh.reset()
+    fresh.set_goal(None, None)
+    _, rest_b, dist_b, _, stops_b, _ = _drive_then_stop(fresh, robot, cup, model, home_q, False)
+    assert set(stops_b) <= {"braking", "rest"}
+    assert rest < rest_b and dist < dist_b

@@ -1,0 +1,116 @@
+"""The stopping MPC: a time-optimal, spill-free stop on the NMPC's own RTI machinery.
+
+An emergency stop is an MPC with a stop objective (as in "Emergency Stopping for
+Liquid-manipulating Robots", arXiv 2604.16667): the same multiple-shooting OCP, compiled stage
+functions and RTI solver as the transport (:class:`controller.nmpc.solver.RtiSolver`), with
+only the stage parameters changed (:func:`stop_params`, no second compile):
+
+- the cost is the sum of squared generalized velocities over the horizon (``StopConfig.velocity``)
+  plus the usual acceleration, jerk and water terms, and rest and a level tray at the horizon's
+  end. Least when every axis brakes as hard as the constraints allow: a minimum-time stop;
+- every constraint of the transport holds: each contact's friction cone and tipping, the water's
+  slosh bound, the joint, velocity, acceleration and jerk limits. The tray's tilt is weighted only
+  lightly while braking, so the plan tilts it against the deceleration where that lets it brake
+  harder (as a waiter does), and levels it at the end;
+- no base axis reverses past rest: the velocity box of the base's ``v`` and ``omega`` at every
+  node is cut at zero on the side away from the current motion (``StopConfig.reverse_tolerance``
+  keeps the QP feasible) and the command itself never crosses zero (:func:`stop_bounds`,
+  :func:`no_reversal`).
+
+When the stop's solve fails, :class:`controller.nmpc.safe_stop.SafeStop` (proportional braking
+within the contacts' budget) takes over: the fallback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controller.nmpc.config import NmpcConfig
+from controller.nmpc.costs import (
+    P_W_ACC,
+    P_W_BASE,
+    P_W_POS,
+    P_W_POSTURE,
+    P_W_TILT,
+    P_W_VEL,
+    P_W_YAW,
+    horizon_params,
+)
+from controller.nmpc.dynamics import ACC, NUV
+
+#: The base's axes (v, omega) in the generalized velocity: never reversed past rest.
+BASE_AXES = (0, 1)
+
+
+def stop_params(
+    config: NmpcConfig,
+    p_world_tray: np.ndarray,
+    yaw: float,
+    base_pose: np.ndarray,
+    q_nominal: np.ndarray,
+    friction_scale: float = 1.0,
+    frictions: Sequence[float] = (),
+) -> np.ndarray:
+    """Stage parameters ``(NP, N+1)`` of the stop objective (see the module docstring).
+
+    Args:
+        config: the NMPC configuration (``config.stop`` weights).
+        p_world_tray: the tray's position now, m (world; weighted zero).
+        yaw: the tray's heading now, rad (weighted zero; the tilt reference is level).
+        base_pose: the base pose now (weighted zero).
+        q_nominal: the nominal arm posture (weighted zero).
+        friction_scale, frictions: as :func:`controller.nmpc.costs.horizon_params`.
+    """
+    n = config.horizon_steps + 1
+    P = horizon_params(config, np.tile(np.asarray(p_world_tray, float), (n, 1)),
+                       np.full(n, float(yaw)), np.tile(np.asarray(base_pose, float), (n, 1)),
+                       q_nominal, np.zeros(n), friction_scale, frictions)
+    s = config.stop
+    P[[P_W_POS, P_W_YAW, P_W_BASE, P_W_POSTURE]] = 0.0
+    P[P_W_TILT] = s.tilt
+    P[P_W_TILT, -1] = s.tilt_terminal
+    P[P_W_VEL] = np.asarray(s.velocity)[:, None]
+    P[P_W_VEL, -1] = s.rest_terminal
+    P[P_W_ACC, -1] = s.rest_terminal
+    return P
+
+
+def motion_signs(nu: np.ndarray, tol: float) -> np.ndarray:
+    """Sign (+1, -1, 0) of each base axis's motion when the stop starts (0: within ``tol``)."""
+    nu = np.asarray(nu, float)
+    out = np.zeros(len(BASE_AXES))
+    for k, i in enumerate(BASE_AXES):
+        out[k] = 0.0 if abs(nu[i]) <= tol else np.sign(nu[i])
+    return out
+
+
+def stop_bounds(x_bounds: tuple[np.ndarray, np.ndarray], signs: np.ndarray, tol: float,
+                acc_limit: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes' state box of a stop: each base axis cut at ``-tol`` (moving forwards), ``+tol``
+    (backwards) or both (still); every axis's acceleration within ``acc_limit`` (8, where given:
+    a deployment's braking limits)."""
+    lo, hi = x_bounds[0].copy(), x_bounds[1].copy()
+    for k, i in enumerate(BASE_AXES):
+        j = NUV.start + i
+        if signs[k] >= 0:
+            lo[j] = -tol
+        if signs[k] <= 0:
+            hi[j] = tol
+    if acc_limit is not None:
+        a = np.asarray(acc_limit, float)
+        lo[ACC] = np.maximum(lo[ACC], -a)
+        hi[ACC] = np.minimum(hi[ACC], a)
+    return lo, hi
+
+
+def no_reversal(nu: np.ndarray, acc: np.ndarray, signs: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``(nu, acc)`` with every base axis that would cross rest (or leave it, for an axis at
+    rest when the stop started) held at rest."""
+    nu, acc = np.asarray(nu, float).copy(), np.asarray(acc, float).copy()
+    for k, i in enumerate(BASE_AXES):
+        if nu[i] * signs[k] < 0.0 or signs[k] == 0.0:
+            nu[i], acc[i] = 0.0, 0.0
+    return nu, acc

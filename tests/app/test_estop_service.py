@@ -1,0 +1,89 @@
+"""The e-stop in the real service (issue 11): ``sloshless serve`` on a free port with the twin and
+the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped 1 s after it was sent. The stopping MPC
+brings the robot to rest within 1.5 s (twin time) with nothing spilled or slid, never reversing
+the base, and the release then succeeds."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+GOAL = {"position": [0.0, -1.5, 0.7], "yaw": -1.5, "controller": "nmpc", "timeout_s": 30.0}
+REST_SPEED, REST_RATE = 0.01, 0.02  # the loop's ReachCriteria defaults
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _at_rest(frame: dict) -> bool:
+    return (abs(frame["base"]["v"]) < REST_SPEED and abs(frame["base"]["omega"]) < REST_RATE
+            and frame["tray"]["speed_mps"] < REST_SPEED
+            and max(abs(d) for d in frame["arm"]["dq"]) < REST_RATE)
+
+
+def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
+    port = _free_port()
+    exe = Path(sys.executable).with_name("sloshless")
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_CACHE_DIR"}
+    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
+    try:
+        deadline = time.monotonic() + 120.0
+        while True:
+            if proc.poll() is not None:
+                raise AssertionError("serve exited:\n" + proc.stdout.read())
+            try:
+                if http.get("/api/health").status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            assert time.monotonic() < deadline, "service not ready"
+            time.sleep(0.2)
+        r = http.post("/api/goals", json=GOAL)  # builds the NMPC first (cached code)
+        assert r.status_code == 201, r.text
+        t_goal = http.get("/api/state").json()["t"]
+        while (frame := http.get("/api/state").json())["t"] < t_goal + 1.0:
+            time.sleep(0.01)
+        assert http.post("/api/estop").status_code == 200
+        at_stop = http.get("/api/state").json()
+        v0, w0 = at_stop["base"]["v"], at_stop["base"]["omega"]
+        assert abs(v0) > 0.3 and abs(w0) > 0.3, at_stop["base"]  # it was driving and turning
+        max_slip, reversed_by, rest_t = 0.0, 0.0, None
+        deadline = time.monotonic() + 30.0
+        while rest_t is None:
+            frame = http.get("/api/state").json()
+            max_slip = max(max_slip, frame["cup"]["slip_m"])
+            reversed_by = max(reversed_by, -frame["base"]["v"] * (1 if v0 > 0 else -1),
+                              -frame["base"]["omega"] * (1 if w0 > 0 else -1))
+            if _at_rest(frame):
+                rest_t = frame["t"]
+            assert time.monotonic() < deadline, "never came to rest"
+            time.sleep(0.02)
+        assert rest_t - at_stop["t"] <= 1.5, (rest_t - at_stop["t"], frame["base"])
+        assert not frame["water"]["spilled"] and frame["water"]["spill_margin"] > 0.0
+        assert max_slip < 0.005 and not frame["cup"]["fell"]
+        assert reversed_by < 0.02  # the base never turned or drove back past rest
+        assert http.get("/api/goals").json()[0]["status"] == "aborted"
+        release = http.post("/api/estop/release")
+        assert release.status_code == 200, release.text
+        assert http.get("/api/health").json()["estop"] is False
+    finally:
+        http.close()
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
