@@ -267,7 +267,7 @@ class StopConfig(_Strict):
         "speeds over the horizon, least when every axis brakes as hard as the constraints let it",
     )
     tilt: float = Field(
-        4.0, ge=0.0, description="on the tray's tilt while braking: light against the speeds, so "
+        8.0, ge=0.0, description="on the tray's tilt while braking: light against the speeds, so "
         "it may tilt against the deceleration; it levels as the speeds vanish")
     tilt_terminal: float = Field(10.0, ge=0.0, description="on the tilt at the horizon's end")
     rest_terminal: PositiveFloat = Field(
@@ -279,7 +279,9 @@ class StopConfig(_Strict):
         "feasible however hard the axis is braking); the command itself never crosses rest",
     )
     rest_speed: PositiveFloat = Field(
-        2e-3, description="every axis below this (m/s, rad/s) and the stop is done"
+        0.05, description="every axis below this (m/s, rad/s): the proportional braking lands "
+        "the last of it (jerk-limited, levelling the tray; the MPC's quadratic cost would let it "
+        "decay slowly)"
     )
 
 

@@ -34,8 +34,8 @@ def _at_rest(frame: dict) -> bool:
 def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
     port = _free_port()
     exe = Path(sys.executable).with_name("sloshless")
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_CACHE_DIR"}
+    keep = ("SLOSHLESS_CACHE_DIR", "SLOSHLESS_DATA_DIR")  # the test's records, the shared cache
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
     proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
@@ -53,6 +53,7 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
             time.sleep(0.2)
         r = http.post("/api/goals", json=GOAL)  # builds the NMPC first (cached code)
         assert r.status_code == 201, r.text
+        goal_id = r.json()["id"]
         t_goal = http.get("/api/state").json()["t"]
         while (frame := http.get("/api/state").json())["t"] < t_goal + 1.0:
             time.sleep(0.01)
@@ -75,7 +76,7 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
         assert not frame["water"]["spilled"] and frame["water"]["spill_margin"] > 0.0
         assert max_slip < 0.005 and not frame["cup"]["fell"]
         assert reversed_by < 0.02  # the base never turned or drove back past rest
-        assert http.get("/api/goals").json()[0]["status"] == "aborted"
+        assert http.get(f"/api/goals/{goal_id}").json()["status"] == "aborted"
         release = http.post("/api/estop/release")
         assert release.status_code == 200, release.text
         assert http.get("/api/health").json()["estop"] is False
