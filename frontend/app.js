@@ -66,8 +66,12 @@ async function init() {
   renderHealth(health);
   connect();
   refreshGoals();
+  refreshRecordings();
   setInterval(refreshGoals, 500);
-  setInterval(async () => { try { renderHealth(await api("GET", "/api/health")); } catch (_) {} }, 2000);
+  setInterval(refreshRecordings, 5000);
+  setInterval(async () => {
+    try { renderHealth(await api("GET", "/api/health")); } catch (e) { renderHealthDown(e); }
+  }, 2000);
   requestAnimationFrame(render);
 }
 
@@ -80,7 +84,90 @@ function renderHealth(h) {
   br.textContent = `${h.bridge.name}${h.bridge.ok ? "" : " !"}`;
   br.className = "pill " + (h.bridge.ok ? "ok" : "bad");
   br.title = h.bridge.message || "bridge ok";
+  const st = $("h-status");
+  st.textContent = h.status;
+  st.className = "pill " + (h.status === "ok" ? "ok" : "warn");
+  const loopText = h.loop.running
+    ? `${fmt(h.loop.measured_hz, 0)} of ${fmt(h.loop.rate_hz, 0)} Hz, p95 late ${fmt(h.loop.late_ms_p95, 1)} ms` +
+      (h.loop.on_time ? "" : " (late)")
+    : "stopped";
+  setHealth("h-loop", loopText, !h.loop.running || !h.loop.on_time);
+  const bridgeText = `${h.bridge.name}: ` + (!h.bridge.connected ? "not connected" : h.bridge.ok ? "ok" : "holding") +
+    (h.bridge.message ? ` · ${h.bridge.message}` : "");
+  setHealth("h-bridge", bridgeText, !h.bridge.ok);
+  setHealth("h-viewer", h.viewer.enabled ? `port ${h.viewer.port}, ${fmt(h.viewer.measured_hz, 0)} Hz` : "off", false);
+  setHealth("h-estop", h.estop ? "ENGAGED" : "released", h.estop);
 }
+
+function setHealth(id, text, bad) {
+  const dd = $(id);
+  dd.textContent = text;
+  dd.classList.toggle("bad", Boolean(bad));
+}
+
+function renderHealthDown(e) {
+  const st = $("h-status");
+  st.textContent = "unreachable";
+  st.className = "pill bad";
+  setHealth("h-loop", e.message, true);
+}
+
+// ------------------------------------------------------------------ recordings
+const bytes = (n) => n >= 1 << 30 ? `${fmt(n / (1 << 30), 1)} GiB` : n >= 1 << 20 ? `${fmt(n / (1 << 20), 1)} MiB`
+  : `${fmt(n / 1024, 0)} KiB`;
+
+async function refreshRecordings() {
+  let list;
+  try { list = await api("GET", "/api/recordings"); } catch (e) {
+    $("rec-note").textContent = "recordings: " + e.message;
+    return;
+  }
+  const body = $("recordings").querySelector("tbody");
+  $("rec-summary").textContent = list.enabled ? `${list.recordings.length} · ${bytes(list.total_bytes)} of ${bytes(list.max_total_bytes)}` : "off";
+  $("rec-note").textContent = !list.enabled ? "this service does not record (recording.enabled is false)"
+    : list.keep_days ? `kept ${list.keep_days} days; MCAP, open in Foxglove` : "MCAP, open in Foxglove";
+  const rows = list.recordings.slice(-8).reverse().map((r) => {
+    const tr = document.createElement("tr");
+    tr.dataset.recording = r.id;
+    const stateText = r.recording ? "recording" : r.recovered ? "recovered" : r.finished ? "finished" : "cut off";
+    tr.innerHTML = `<td class="r-id" title="${escapeHtml(r.id)} · ${escapeHtml(r.modified_at)}">${escapeHtml(r.id)}</td>` +
+      `<td>${bytes(r.size_bytes)}</td><td data-state="${stateText}">${stateText}</td>` +
+      `<td><button type="button" data-download="${escapeHtml(r.id)}">get</button></td>`;
+    return tr;
+  });
+  body.replaceChildren(...rows);
+}
+
+// A download with the token: fetch it (the Authorization header), then save the blob.
+$("recordings").addEventListener("click", async (ev) => {
+  const id = ev.target.dataset && ev.target.dataset.download;
+  if (!id) return;
+  try {
+    const res = await fetch(`/api/recordings/${encodeURIComponent(id)}`, { headers: headers(false) });
+    if (!res.ok) throw new Error(`${res.status}: ${res.statusText}`);
+    const url = URL.createObjectURL(await res.blob());
+    const a = document.createElement("a");
+    a.href = url;
+    a.download = id.endsWith(".mcap") ? id : `${id}.mcap`;
+    document.body.appendChild(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(url), 10000);
+  } catch (e) {
+    $("rec-note").textContent = "download: " + e.message;
+  }
+});
+
+// ------------------------------------------------------------------ the controls column
+function setCollapsed(on) {
+  document.body.classList.toggle("collapsed", on);
+  const t = $("panel-toggle");
+  t.setAttribute("aria-expanded", String(!on));
+  t.textContent = on ? "Controls ◂" : "Controls ▸";
+  localStorage.setItem("sloshless-collapsed", on ? "1" : "");
+}
+$("panel-toggle").addEventListener("click", () => setCollapsed(!document.body.classList.contains("collapsed")));
+setCollapsed(Boolean(localStorage.getItem("sloshless-collapsed")));
 
 // ------------------------------------------------------------------ telemetry
 // Characters a WebSocket subprotocol may hold (RFC 7230 token); a token with others ('/', '=',

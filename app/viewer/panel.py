@@ -1,9 +1,12 @@
-"""One browser tab's control panel in the viser view: goal inputs, the fill of each liquid, e-stop,
-reset, live plots. Each client gets its own panel (its own inputs and, when the service has a
-token, its own unlock), built when it connects.
+"""One browser tab's panel in the viser view: what only the 3D view can do. The operator page
+(``frontend/``) holds the one set of robot controls (e-stop, release, reset, the goal form with
+controller and queue); this panel adds the 3D goal tools (a click on the floor, the gizmo), the
+fill of each liquid and the live plots. Each client gets its own panel (its own inputs and, when
+the service has a token, its own unlock), built when it connects.
 
 Actions go through the runtime's public methods, so they are validated exactly like REST calls;
-a rejected action shows a notification with the reason and changes nothing.
+a rejected action shows a notification with the reason and changes nothing. 3D goals use the
+service's default controller and preempt, as a goal posted without those fields does.
 """
 
 from __future__ import annotations
@@ -50,20 +53,17 @@ class ClientPanel:
         if settings.token is not None:
             self.token = gui.add_text("Token", initial_value="",
                                       hint="the service's token unlocks the commands")
-        with gui.add_folder("Goal"):
-            names = [c.name for c in runtime.controller_availability() if c.available]
-            names = names or [settings.controller]  # none importable: goals report why
-            default = settings.controller if settings.controller in names else names[0]
-            self.controller = gui.add_dropdown("Controller", names, initial_value=default)
+        with gui.add_folder("3D goal", expand_by_default=False):
             z0 = float(viewer.home_tray_z)
-            self.height = gui.add_number("Height (m)", z0, min=0.0,
-                                         max=round(runtime.workspace.z_max, 3), step=0.01)
-            self.yaw = gui.add_number("Yaw (deg)", 0.0, min=-180.0, max=180.0, step=5.0)
-            self.queue = gui.add_checkbox("Queue after current", False)
             self.click_to_goal = gui.add_checkbox("Click floor sets goal", True)
+            self.height = gui.add_number("Height (m)", z0, min=round(runtime.workspace.z_min, 3),
+                                         max=round(runtime.workspace.z_max, 3), step=0.01,
+                                         hint="tray height of a goal set by a floor click")
+            self.yaw = gui.add_number("Yaw (deg)", 0.0, min=-180.0, max=180.0, step=5.0,
+                                      hint="tray heading of a goal set by a floor click")
             send = gui.add_button("Send gizmo goal", icon=viser.Icon.TARGET,
                                   hint="drag the gizmo, then send its position and yaw")
-        with gui.add_folder("Water"):
+        with gui.add_folder("Water", expand_by_default=False):
             liquids = [o for o in viewer.payload.objects if o.fill_height is not None]
             names = [o.name for o in liquids] or ["(no container)"]
             self.container = gui.add_dropdown("Container", names, initial_value=names[0],
@@ -75,11 +75,7 @@ class ClientPanel:
                 initial_value=float(first.fill_height) if first else 0.0, disabled=not liquids)
             apply_cup = gui.add_button("Apply fill", disabled=not liquids)
             self.container.on_update(lambda _: self._show_fill())
-        with gui.add_folder("Robot"):
-            estop = gui.add_button("E-STOP", color="red", icon=viser.Icon.HAND_STOP)
-            release = gui.add_button("Release e-stop")
-            reset = gui.add_button("Reset twin", disabled=not runtime.bridge.simulated)
-        with gui.add_folder("Plots"):
+        with gui.add_folder("Plots", expand_by_default=False):
             self.plots = {
                 key: gui.add_uplot(
                     data=History(2).arrays(key), title=f"{label} ({unit})", aspect=2.0,
@@ -90,16 +86,13 @@ class ClientPanel:
             }
         send.on_click(lambda _: self._act("goal", self._send_gizmo_goal))
         apply_cup.on_click(lambda _: self._act("fill", self._apply_fill))
-        estop.on_click(lambda _: self._act("e-stop", runtime.estop, locked=False))
-        release.on_click(lambda _: self._act("release", runtime.release_estop))
-        reset.on_click(lambda _: self._act("reset", runtime.reset))
         self._status_text = ""
 
     # ----------------------------------------------------------------- actions
-    def _act(self, what: str, fn: Callable[[], object], locked: bool = True) -> None:
-        """Run an action; report a rejection as a notification. The e-stop is never locked."""
+    def _act(self, what: str, fn: Callable[[], object]) -> None:
+        """Run an action; report a rejection as a notification."""
         try:
-            if locked and self.token is not None and not token_matches(
+            if self.token is not None and not token_matches(
                     self.viewer.settings, self.token.value):
                 raise UnauthorizedError("enter the service's token first")
             fn()
@@ -116,8 +109,7 @@ class ClientPanel:
         yaw = math.radians(float(self.yaw.value)) if yaw_rad is None else yaw_rad
 
         def post() -> None:
-            req = GoalRequest(position=[float(x), float(y), float(self.height.value)], yaw=yaw,
-                              controller=self.controller.value, queue=bool(self.queue.value))
+            req = GoalRequest(position=[float(x), float(y), float(self.height.value)], yaw=yaw)
             self.viewer.runtime.submit_goal(req)
 
         self._act("goal", post)
@@ -127,8 +119,7 @@ class ClientPanel:
         w, _, _, z = gizmo.wxyz
         yaw = 2.0 * math.atan2(z, w)
         x, y, height = (float(v) for v in gizmo.position)
-        req = GoalRequest(position=[x, y, height], yaw=yaw, controller=self.controller.value,
-                          queue=bool(self.queue.value))
+        req = GoalRequest(position=[x, y, height], yaw=yaw)
         self.viewer.runtime.submit_goal(req)
 
     def _show_fill(self) -> None:

@@ -68,7 +68,8 @@ class Viewer:
         s = self.settings
         self.server = viser.ViserServer(host=s.host, port=s.viser_port, label="sloshless",
                                         verbose=False)
-        self.server.gui.configure_theme(control_width="medium", dark_mode=False)
+        self.server.gui.configure_theme(control_layout="floating", control_width="small",
+                                        dark_mode=False, show_share_button=False)
         self.payload = self.runtime.payload
         self.scene = RobotScene(self.server, self.runtime.robot, self.payload)
         p, _ = self.runtime.robot.frame_pose((0.0, 0.0, 0.0), kin.HOME_Q, TRAY_FRAME)

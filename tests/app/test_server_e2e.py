@@ -167,6 +167,7 @@ def test_clicking_the_floor_in_the_3d_view_posts_a_goal(service: Service, browse
     _reset(service)
     before = len(service.http.get("/api/goals").json())
     page = browser.new_page(viewport={"width": 960, "height": 640})
+    page.set_default_timeout(120_000)  # software WebGL on a loaded 2-core VM is slow to draw
     page.goto(f"http://127.0.0.1:{service.viser_port}/")
     canvas = page.locator("canvas").first
     canvas.wait_for(timeout=30_000)
@@ -186,6 +187,72 @@ def test_clicking_the_floor_in_the_3d_view_posts_a_goal(service: Service, browse
     assert g["position"][2] == pytest.approx(0.796, abs=1e-3)  # the panel's default height
     service.http.post("/api/estop")
     page.close()
+
+
+def _boxes(page, *selectors: str) -> list[dict]:
+    """Layout boxes of ``selectors`` in one round trip (the renderer is shared with the 3D view's
+    software WebGL, and busy)."""
+    return page.evaluate("""(sels) => sels.map((s) => {
+        const r = document.querySelector(s).getBoundingClientRect();
+        return {x: r.x, y: r.y, width: r.width, height: r.height,
+                shown: getComputedStyle(document.querySelector(s)).display !== "none"};
+    })""", list(selectors))
+
+
+def test_one_operator_page_at_1280x760_and_on_a_phone(service: Service, browser,
+                                                     tmp_path: Path) -> None:
+    """One set of controls (the page's; the 3D view's panel holds only what the view alone can
+    do), the 3D view gets the room, the controls collapse, health and recordings show; at
+    1280 x 760 and 390 px wide. The screenshots are in out/."""
+    _reset(service)
+    page = browser.new_page(viewport={"width": 1280, "height": 760})
+    page.set_default_timeout(120_000)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(service.url + "/")
+    page.wait_for_selector("#conn.ok")
+    page.wait_for_selector("#recordings td[data-state='recording']")
+    page.wait_for_function("document.querySelector('#h-loop').textContent.includes('Hz')")
+    assert page.locator("#h-status").inner_text() in ("ok", "degraded")  # degraded: loop late
+    assert page.locator("#h-bridge").inner_text().startswith("sim: ok")
+    assert page.locator("#rec-summary").inner_text().startswith("1 ·")
+    view, panel = _boxes(page, "#view", "#panel")
+    assert view["width"] >= 0.72 * 1280 and view["height"] >= 700  # the room is the view's
+    assert panel["x"] >= view["x"] + view["width"] - 1  # beside it, never over it
+    frame = page.frame_locator("#viewer")
+    frame.get_by_text("Send gizmo goal").wait_for(state="attached")
+    for duplicate in ("E-STOP", "Release e-stop", "Reset twin", "Queue after current"):
+        assert frame.get_by_text(duplicate).count() == 0, duplicate  # the page has them
+    assert page.get_by_role("button", name="E-STOP").count() == 1
+    page.wait_for_timeout(1500)  # let the 3D view draw for the screenshot
+    _shot(page, tmp_path, "operator_1280x760.png")
+    page.click("#panel-toggle")
+    view, panel = _boxes(page, "#view", "#panel")
+    assert not panel["shown"] and view["width"] == 1280
+    _shot(page, tmp_path, "operator_1280x760_collapsed.png")
+    page.click("#panel-toggle")
+    assert _boxes(page, "#panel")[0]["shown"]
+    page.close()
+
+    phone = browser.new_page(viewport={"width": 390, "height": 844}, device_scale_factor=2,
+                             is_mobile=True, has_touch=True)
+    phone.set_default_timeout(120_000)
+    phone.on("pageerror", lambda e: errors.append(str(e)))
+    phone.goto(service.url + "/")
+    phone.wait_for_selector("#conn.ok")
+    phone.wait_for_selector("#recordings td[data-state='recording']")
+    assert phone.evaluate("document.documentElement.scrollWidth") <= 390  # no sideways scroll
+    sels = ("#view", "#estop", "#gx", "#gsend", "#goals", "#h-bridge", "#recordings")
+    view, estop, *rest = _boxes(phone, *sels)
+    assert view["width"] == 390 and view["height"] >= 260
+    assert estop["y"] >= view["y"] + view["height"] - 1 and estop["width"] >= 340
+    for sel, box in zip(sels, [view, estop, *rest], strict=True):
+        assert box["x"] >= 0 and box["x"] + box["width"] <= 390 + 0.5, sel
+    phone.wait_for_timeout(1500)
+    _shot(phone, tmp_path, "operator_phone_390.png")
+    phone.screenshot(path=str(OUT / "operator_phone_390_full.png"), full_page=True)
+    phone.close()
+    assert not errors, errors
 
 
 def test_sigterm_stops_the_robot_first_and_exits_cleanly(service: Service) -> None:
