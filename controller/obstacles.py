@@ -160,8 +160,16 @@ class Obstacle(BaseModel):
         return v
 
     def positions_at(self, times: Sequence[float] | np.ndarray) -> np.ndarray:
-        """``position`` at each time, ``(len(times), 3)``, m."""
-        return np.array([self.position_at(t) for t in np.asarray(times, dtype=float)])
+        """``position`` at each time, ``(len(times), 3)``, m (:meth:`position_at`, vectorised)."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        p = np.tile(np.asarray(self.position, dtype=float), (times.size, 1))
+        if self.velocity is None:
+            return p
+        tau = np.clip(times - self.launch_t, 0.0, self.landing_time() - self.launch_t)
+        p += tau[:, None] * np.asarray(self.velocity, dtype=float)
+        if self.ballistic:
+            p[:, 2] = np.maximum(p[:, 2] - 0.5 * GRAVITY * tau * tau, self.bottom_offset)
+        return p
 
     def in_flight(self, t: float) -> bool:
         """A ballistic obstacle between its launch and its landing."""

@@ -4,7 +4,9 @@
 its solve times (the controller's whole step, every control tick), the same OCPs solved to
 convergence by IPOPT with the exact Hessian on a sample of the ticks (CasADi's SX virtual machine,
 not compiled; ``rti_uncompiled_ms_p50`` is the RTI step evaluated the same way, for a like-for-like
-figure; ``rti_vs_ipopt_first_jerk_max`` how far the RTI's first jerk is from IPOPT's optimum), and
+figure; ``rti_vs_ipopt_first_jerk_max`` how far the RTI's first jerk is from IPOPT's optimum;
+``cpu_ms_*`` the CPU time of the step's own thread, which a machine shared with other work does
+not inflate the way it inflates the wall-clock ``solve_ms_*``), and
 every scenario's runner metrics; ``qp_backend`` says which QP backend ran (``native-hpipm`` or
 ``casadi-hpipm``, see :mod:`controller.nmpc.solver`). ``bench transport`` runs the transports
 with ``nmpc`` and ``baseline`` side by side. ``bench obstacles`` runs the shipped scenarios with
@@ -82,6 +84,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     ob.add_argument("--throws", type=int, default=10, metavar="N",
                     help="random throws (default 10; 0: none)")
     ob.add_argument("--seed", type=int, default=0, help="their random seed (default 0)")
+    ob.add_argument("--blind", action="store_true",
+                    help="the NMPC is not told about the obstacles (what they would do to it "
+                    "without avoidance)")
     ob.set_defaults(func=run_obstacles)
 
 
@@ -201,7 +206,7 @@ def run_mpc(args: argparse.Namespace) -> int:
         scenarios = [sc.model_copy(update={"cup": None, "payload": payload,
                                            "model": ModelOverride()}) for sc in scenarios]
     robot = default_model()
-    per, solve_ms, recs, failures, ctrl = [], [], [], 0, None
+    per, solve_ms, cpu_ms, recs, failures, ctrl = [], [], [], [], 0, None
     for sc in scenarios:
         try:
             ctrl = _nmpc_for(sc, robot, args.qp_backend)
@@ -210,10 +215,13 @@ def run_mpc(args: argparse.Namespace) -> int:
         rec = _Recorder(ctrl.solver, RECORD_EVERY if args.ipopt_samples else 10**9)
         ctrl.solver.solve = rec
         times: list[float] = []
+        cpu: list[float] = []
         orig_step = ctrl.step
 
-        def step(state, _orig=orig_step, _times=times, _c=ctrl):
+        def step(state, _orig=orig_step, _times=times, _c=ctrl, _cpu=cpu):
+            t0 = time.thread_time()
             cmd = _orig(state)
+            _cpu.append((time.thread_time() - t0) * 1e3)
             _times.append(_c.info.solve_ms)
             return cmd
 
@@ -221,6 +229,7 @@ def run_mpc(args: argparse.Namespace) -> int:
         result = run_scenario(sc, "nmpc", robot=robot, controller=ctrl,
                               progress=not args.no_progress and sys.stderr.isatty())
         solve_ms.extend(times)
+        cpu_ms.extend(cpu)
         failures += ctrl.info.failures
         recs.append((ctrl, rec))
         qp = [s.qp_ms for s in rec.stats]
@@ -230,6 +239,7 @@ def run_mpc(args: argparse.Namespace) -> int:
                   "n_liquids": len(ctrl.payload.liquids()),
                   "nx": ctrl.solver.nx, "ng": ctrl.solver.ng,
                   "solve_ms_p50": _pct(times, 50), "solve_ms_p99": _pct(times, 99),
+                  "cpu_ms_p50": _pct(cpu, 50), "cpu_ms_p99": _pct(cpu, 99),
                   "qp_ms_p50": _pct(qp, 50), "prepare_ms_p50": _pct(prep, 50),
                   "qp_iterations_mean": float(np.mean([s.qp_iterations for s in rec.stats]))
                   if rec.stats else 0.0,
@@ -270,6 +280,8 @@ def run_mpc(args: argparse.Namespace) -> int:
         "solve_ms_p50": p50,
         "solve_ms_p99": _pct(solve_ms, 99),
         "solve_ms_max": max(solve_ms, default=0.0),
+        "cpu_ms_p50": _pct(cpu_ms, 50),
+        "cpu_ms_p99": _pct(cpu_ms, 99),
         "horizon_steps": ctrl.N if ctrl else None,
         "dt_s": ctrl.config.dt_s if ctrl else None,
         "qp_solver": ctrl.config.solver.qp_solver if ctrl else None,
@@ -412,19 +424,23 @@ def run_obstacles(args: argparse.Namespace) -> int:
         return _error("obstacles", str(exc))
     robot = default_model()
     progress = not args.no_progress and sys.stderr.isatty()
-    rows = [_obstacle_row(run_scenario(sc, "nmpc", robot=robot, progress=progress))
-            for sc in scenarios]
+
+    def run(sc, **kw):
+        ctrl = _nmpc_for(sc, robot)
+        if args.blind:
+            ctrl.set_obstacles = lambda obstacles: None
+        return run_scenario(sc, "nmpc", robot=robot, controller=ctrl, progress=progress, **kw)
+
+    rows = [_obstacle_row(run(sc)) for sc in scenarios]
     throws = {"n": args.throws, "dodged": 0, "spilled": 0}
     if args.throws:
         base = load_scenario(scenarios_dir() / "thrown-ball.yaml")
         trace = RunTrace()
-        run_scenario(base.model_copy(update={"obstacles": ()}), "nmpc", robot=robot,
-                     trace=trace)
+        run(base.model_copy(update={"obstacles": ()}), trace=trace)
         balls = random_throws(args.throws, args.seed, np.asarray(trace.t),
                               np.asarray(trace.p_tray), (0.8, 2.0))
         for ball in balls:
-            r = run_scenario(base.model_copy(update={"obstacles": (ball,)}), "nmpc",
-                             robot=robot, progress=progress)
+            r = run(base.model_copy(update={"obstacles": (ball,)}))
             throws["dodged"] += int(r.all_reached and r.collisions == 0)
             throws["spilled"] += int(r.spilled)
     print(json.dumps({"scenarios": rows, "throws": throws}))

@@ -19,7 +19,7 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
-from app.schemas import TelemetryFrame
+from app.schemas import ObstacleFrame, TelemetryFrame
 from app.viewer.geometry import margin_color, quat_rotate, quat_z_to, yaw_quat
 from controller import kinova_j2n6s300 as kin
 from controller.kinematics import RobotModel
@@ -89,6 +89,38 @@ class ObjectNodes:
                 h.remove()
 
 
+#: Colour of obstacles.
+OBSTACLE_COLOR = (200, 90, 60)
+
+
+class ObstacleNodes:
+    """One obstacle of the telemetry (``frame.obstacles``), drawn where it is now."""
+
+    def __init__(self, scene: viser.SceneApi, of: ObstacleFrame) -> None:
+        self.key = (of.shape, of.radius, of.height, tuple(of.size or ()))
+        name = f"/obstacles/{of.name}"
+        if of.shape == "sphere":
+            self.handle = scene.add_icosphere(name, radius=float(of.radius),
+                                              color=OBSTACLE_COLOR, opacity=0.8)
+            self.lift = 0.0
+        elif of.shape == "cylinder":
+            self.handle = scene.add_cylinder(name, radius=float(of.radius),
+                                             height=float(of.height), color=OBSTACLE_COLOR,
+                                             opacity=0.8)
+            self.lift = float(of.height) / 2
+        else:
+            self.handle = scene.add_box(name, dimensions=tuple(float(v) for v in of.size),
+                                        color=OBSTACLE_COLOR, opacity=0.8)
+            self.lift = float(of.size[2]) / 2
+
+    def place(self, of: ObstacleFrame) -> None:
+        x, y, z = of.position
+        self.handle.position = (float(x), float(y), float(z) + self.lift)
+
+    def remove(self) -> None:
+        self.handle.remove()
+
+
 class RobotScene:
     """Scene nodes of one server, updated from frames (call from one thread).
 
@@ -117,6 +149,7 @@ class RobotScene:
             "/predicted_tray_path", points=np.zeros((1, 2, 3), np.float32), colors=PATH_COLOR,
             thickness=3.0, thickness_units="screen", visible=False)
         self.objects: list[ObjectNodes] = []
+        self.obstacles: dict[str, ObstacleNodes] = {}
         self.set_payload(payload)
 
     def set_payload(self, payload: Payload) -> None:
@@ -137,6 +170,7 @@ class RobotScene:
         self._cfg[self._arm_index] = frame.arm.q
         self._urdf.update_cfg(self._cfg)
         self._place_objects(frame)
+        self._place_obstacles(frame)
         if goal_position is not None:
             self._goal.position = tuple(goal_position)
             self._goal.wxyz = yaw_quat(goal_yaw)
@@ -147,6 +181,21 @@ class RobotScene:
             self._path.visible = True
         else:
             self._path.visible = False
+
+    def _place_obstacles(self, frame: TelemetryFrame) -> None:
+        """Every obstacle of the frame where it is (moving ones move); gone ones removed."""
+        seen = {o.name: o for o in frame.obstacles}
+        for name in [n for n in self.obstacles if n not in seen]:
+            self.obstacles.pop(name).remove()
+        for name, of in seen.items():
+            nodes = self.obstacles.get(name)
+            if nodes is not None and nodes.key != (of.shape, of.radius, of.height,
+                                                   tuple(of.size or ())):
+                nodes.remove()
+                nodes = None
+            if nodes is None:
+                nodes = self.obstacles[name] = ObstacleNodes(self.server.scene, of)
+            nodes.place(of)
 
     def _place_objects(self, frame: TelemetryFrame) -> None:
         """Each object where the frame says, else at its place on the tray."""

@@ -65,3 +65,33 @@ def test_viewer_updates_from_telemetry_and_frees_its_port() -> None:
         rt.stop()
     assert wait_for(lambda: _port_free(port), timeout=10)
     assert viewer.port is None
+
+
+def test_obstacles_are_drawn_where_the_frames_put_them() -> None:
+    import viser
+
+    from app.schemas import ObstacleFrame
+    from app.viewer.scene import RobotScene
+    from controller.cup import CupConfig
+    from controller.kinematics import RobotModel
+    from controller.payload import Payload
+    from tests.app.test_schemas import _frame
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        scene = RobotScene(server, RobotModel(), Payload.from_cup(CupConfig()))
+        walker = ObstacleFrame(name="walker", shape="cylinder", position=[2.5, 1.4, 0.0],
+                               velocity=[0.0, -0.6, 0.0], radius=0.25, height=1.8,
+                               clearance_m=1.2)
+        ball = ObstacleFrame(name="ball", shape="sphere", position=[1.0, 0.0, 0.8],
+                             velocity=[0.0, 2.0, 0.0], radius=0.11, clearance_m=0.4)
+        frame = _frame().model_copy(update={"obstacles": [walker, ball]})
+        scene.update(frame, None, 0.0)
+        assert set(scene.obstacles) == {"walker", "ball"}
+        assert tuple(scene.obstacles["walker"].handle.position) == pytest.approx((2.5, 1.4, 0.9))
+        moved = walker.model_copy(update={"position": [2.5, 0.8, 0.0]})
+        scene.update(frame.model_copy(update={"obstacles": [moved]}), None, 0.0)
+        assert set(scene.obstacles) == {"walker"}  # the ball is gone
+        assert tuple(scene.obstacles["walker"].handle.position) == pytest.approx((2.5, 0.8, 0.9))
+    finally:
+        server.stop()

@@ -111,3 +111,12 @@ def test_robot_spheres_cover_the_tray_and_base():
     front = spheres[0]
     # the chassis corner (x 0.254, y 0.215, z 0.29) lies in the front base sphere
     assert np.linalg.norm(np.array([0.254, 0.215, 0.29]) - centres[0]) <= front.radius
+
+
+def test_positions_at_is_position_at_at_each_time():
+    times = np.linspace(0.0, 3.0, 31)
+    for ob in (Obstacle.model_validate(BALL),
+               Obstacle(name="w", shape="box", size=(1, 1, 1), position=(0, 0, 0),
+                        velocity=(0.5, 0.1, 0.0), launch_t=1.0),
+               Obstacle(name="s", shape="sphere", radius=0.2, position=(1, 1, 1))):
+        assert np.allclose(ob.positions_at(times), [ob.position_at(t) for t in times])
