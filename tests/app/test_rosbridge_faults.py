@@ -43,8 +43,12 @@ def robot(peer: RosbridgePeer) -> RosbridgePeer:
 
 @pytest.fixture
 def service(robot: RosbridgePeer):
+    """The service on the peer. Its watchdog waits 0.5 s, not 0.1 s: these tests are about the
+    faults they inject, and a loaded 2-core VM stalls the loop past 0.1 s at times (the 0.1 s
+    watchdog itself is test_rosbridge.py's)."""
     s = Settings(viewer=False, controller="fake", bridge="rosbridge",
-                 rosbridge=RosbridgeSettings(url=robot.url, connect_timeout_s=3.0))
+                 rosbridge=RosbridgeSettings(url=robot.url, connect_timeout_s=3.0,
+                                             watchdog_s=0.5))
     with TestClient(create_app(s, warm_controller=False)) as client:
         wait_for(lambda: client.get("/api/state").status_code == 200)
         yield client
@@ -67,7 +71,7 @@ def _status(client: TestClient, goal_id: str) -> dict:
 
 def _reached(client: TestClient, goal_id: str) -> dict:
     return wait_for(lambda: (g := _status(client, goal_id))["status"] not in ("pending", "active")
-                    and g, timeout=40.0)
+                    and g, timeout=60.0)
 
 
 def _moving(peer: RosbridgePeer) -> bool:
@@ -127,7 +131,7 @@ def test_nan_joint_state_stops_reports_keeps_serving_and_recovers(service: TestC
     assert all(m["msg"] == ZERO_TWIST for m in robot.ops("publish", "/cmd_vel")[n:])
     assert service.post("/api/goals", json={"position": g["position"]}).status_code == 201
     robot.corrupt = None
-    wait_for(lambda: service.get("/api/health").json()["bridge"]["ok"], timeout=10.0)
+    wait_for(lambda: service.get("/api/health").json()["bridge"]["ok"], timeout=30.0)
     done = _reached(service, _goal_near_tray(service, 0.05))
     assert done["status"] == "reached", done
 
@@ -158,7 +162,7 @@ def test_a_server_refusing_our_commands_is_a_fault(service: TestClient,
     assert h["status"] == "degraded" and not h["bridge"]["ok"]
     assert "joint7" in h["bridge"]["message"]
     robot.reject.clear()
-    wait_for(lambda: service.get("/api/health").json()["bridge"]["ok"], timeout=10.0)
+    wait_for(lambda: service.get("/api/health").json()["bridge"]["ok"], timeout=30.0)
     assert _reached(service, _goal_near_tray(service, 0.05))["status"] == "reached"
 
 
