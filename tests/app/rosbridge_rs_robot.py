@@ -1,0 +1,47 @@
+"""The robot's side on rosbridge-server-rs, for test_rosbridge_strict.py: a roslibpy client (run by
+the server's own venv: ``python rosbridge_rs_robot.py PORT SECONDS``) that publishes the arm's
+joint state and the base's odometry at 100 Hz, at home and at rest, counts the commands it gets,
+and prints what it got as one JSON line when the time is up."""
+
+import json
+import sys
+import time
+
+import roslibpy
+
+HOME = [4.8046852, 2.92482, 1.002, 4.2031852, 1.4458, 1.3233]
+
+
+def main() -> None:
+    port, seconds = int(sys.argv[1]), float(sys.argv[2])
+    ros = roslibpy.Ros(host="127.0.0.1", port=port)
+    ros.run()
+    names = [f"j2n6s300_joint_{i}" for i in range(1, 7)]
+    joints = roslibpy.Topic(ros, "/j2n6s300_driver/out/joint_state", "sensor_msgs/JointState")
+    odom = roslibpy.Topic(ros, "/odometry/filtered", "nav_msgs/Odometry")
+    joints.advertise()
+    odom.advertise()
+    got: dict[str, list] = {"cmd_vel": [], "joint_velocity": []}
+    roslibpy.Topic(ros, "/cmd_vel", "geometry_msgs/Twist").subscribe(got["cmd_vel"].append)
+    roslibpy.Topic(ros, "/j2n6s300_driver/in/joint_velocity", "kinova_msgs/JointVelocity"
+                   ).subscribe(got["joint_velocity"].append)
+    zero3 = {"x": 0.0, "y": 0.0, "z": 0.0}
+    t0 = time.time()
+    while time.time() - t0 < seconds:
+        joints.publish(roslibpy.Message({"name": names, "position": HOME, "velocity": [0.0] * 6,
+                                         "effort": [0.0] * 6}))
+        odom.publish(roslibpy.Message({
+            "header": {"frame_id": "odom"}, "child_frame_id": "base_link",
+            "pose": {"pose": {"position": zero3,
+                              "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}},
+            "twist": {"twist": {"linear": zero3, "angular": zero3}}}))
+        time.sleep(0.01)
+    moving = [m for m in got["cmd_vel"] if m["linear"]["x"] != 0.0]
+    print(json.dumps({"cmd_vel": len(got["cmd_vel"]), "moving_cmd_vel": len(moving),
+                      "joint_velocity": len(got["joint_velocity"]),
+                      "last_joint_velocity": (got["joint_velocity"] or [None])[-1]}), flush=True)
+    ros.terminate()
+
+
+if __name__ == "__main__":
+    main()

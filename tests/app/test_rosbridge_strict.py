@@ -1,0 +1,126 @@
+"""The bridge against a strict third-party rosbridge v2 server: rosbridge-server-rs 0.1.6 (Rust,
+on pip-installed ROS 2 Jazzy libraries), with a roslibpy client as the robot
+(``rosbridge_rs_robot.py``). The server is built by ``shared/tools/rosbridge-server-rs/setup.sh``
+into ``$ROSBRIDGE_RS_CACHE`` (default ``~/.cache/rosbridge-server-rs``, about 40 s and 356 MB);
+where it has not been built, these tests skip and say so: it is not a package ``make test``
+installs.
+
+What the strict server showed before: ``unsubscribe``/``unadvertise`` with new ids were refused,
+and its ``status`` errors about our messages went unnoticed (health said ok while every command
+was refused)."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.bridges.rosbridge import RosbridgeBridge
+from app.settings import RosbridgeSettings
+from controller.interface import Command
+from tests.app.helpers import wait_for
+from tests.app.test_server_e2e import _free_port
+
+CACHE = Path(os.environ.get("ROSBRIDGE_RS_CACHE",
+                            Path.home() / ".cache" / "rosbridge-server-rs"))
+START = CACHE / "start_server.sh"
+ROS_PYTHON = CACHE / "venv" / "bin" / "python"
+ROBOT = Path(__file__).with_name("rosbridge_rs_robot.py")
+
+pytestmark = pytest.mark.skipif(
+    not (START.is_file() and ROS_PYTHON.is_file()),
+    reason=f"rosbridge-server-rs is not set up here ({START} is missing): run "
+           "shared/tools/rosbridge-server-rs/setup.sh to build it")
+
+
+@pytest.fixture
+def strict_server(tmp_path: Path):
+    port = _free_port()
+    log_path = tmp_path / "server.log"
+    with open(log_path, "w") as log:
+        proc = subprocess.Popen(["bash", str(START), str(port), str(100 + port % 100)],
+                                stdout=log, stderr=subprocess.STDOUT)
+
+    def listening() -> bool:
+        if proc.poll() is not None:
+            raise AssertionError("rosbridge-server-rs exited:\n" + log_path.read_text())
+        with socket.socket() as s:
+            return s.connect_ex(("127.0.0.1", port)) == 0
+
+    try:
+        wait_for(listening, timeout=30.0, period=0.1)
+        yield port, log_path
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def _robot(port: int, seconds: float) -> subprocess.Popen:
+    return subprocess.Popen([str(ROS_PYTHON), str(ROBOT), str(port), str(seconds)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _drive(bridge: RosbridgeBridge, seconds: float) -> list[tuple[bool, str]]:
+    """Command motion at 100 Hz for ``seconds``; every distinct status seen."""
+    seen: list[tuple[bool, str]] = []
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        bridge.send(Command(0.2, 0.1, np.full(6, 0.05)))
+        st = bridge.status()
+        if not seen or seen[-1] != (st.ok, st.message):
+            seen.append((st.ok, st.message))
+        time.sleep(0.01)
+    return seen
+
+
+def test_commands_reach_the_robot_and_close_unregisters_by_id(strict_server) -> None:
+    port, log = strict_server
+    robot = _robot(port, 10.0)
+    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
+                                               connect_timeout_s=20.0, watchdog_s=0.5))
+    try:
+        bridge.connect()  # waits for the robot's first joint state and odometry
+        seen = _drive(bridge, 3.0)
+        assert not [m for _, m in seen if "rosbridge server" in m], seen
+        assert bridge.read().state.q.tolist() == pytest.approx(
+            [4.8046852, 2.92482, 1.002, 4.2031852, 1.4458, 1.3233])
+    finally:
+        bridge.close()
+    out, _ = robot.communicate(timeout=60)
+    got = json.loads(out.strip().splitlines()[-1])
+    assert got["moving_cmd_vel"] > 50 and got["joint_velocity"] > 50, got
+    assert set(got["last_joint_velocity"]) == {f"joint{i}" for i in range(1, 8)}
+    text = log.read_text()
+    unsubscribed = [line for line in text.splitlines() if "Unsubscribed" in line]
+    for topic in ("/j2n6s300_driver/out/joint_state", "/odometry/filtered"):  # ours: by their ids
+        assert any(line.endswith(f"topic={topic}") for line in unsubscribed), text
+    assert " ERROR " not in text, text
+
+
+def test_a_command_the_server_cannot_convert_holds_the_robot(strict_server) -> None:
+    """The arm's JointVelocity sent on the base's Twist topic: the server refuses the advertise
+    and every command with status errors; the bridge holds the robot and names the reason."""
+    port, _ = strict_server
+    robot = _robot(port, 8.0)
+    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
+                                               connect_timeout_s=20.0, watchdog_s=0.5,
+                                               joint_velocity_topic="/cmd_vel"))
+    try:
+        bridge.connect()
+        seen = _drive(bridge, 2.0)
+        held = [m for ok, m in seen if not ok and m.startswith("rosbridge server error")]
+        assert held, seen
+        assert any("JointVelocity" in m or "joint1" in m for m in held), held
+    finally:
+        bridge.close()
+        robot.kill()
+        robot.communicate(timeout=30)
