@@ -216,3 +216,11 @@ def test_sweep_runs_of_the_nmpc_do_not_depend_on_the_machine_load() -> None:
     assert cfg == {"latency_s": 0.02, "solver": {"qp_max_iter": 30}}  # not changed
     assert _without_time_budget({"solver": {"time_budget_ms": 8.0}})["solver"] == {
         "time_budget_ms": 8.0}
+
+
+def test_the_shipped_study_loads() -> None:
+    sp = load_spec(Path(__file__).parents[2] / "sweeps" / "robustness.yaml")
+    assert [c.tag for c in sp.controllers] == ["nmpc", "baseline", "nmpc-robust"]
+    assert set(sp.factors) == {"latency_s", "friction_scale", "fill_offset_m", "odom_pos_noise_m"}
+    for ref in sp.scenarios:
+        resolve_scenario(ref)
