@@ -166,6 +166,7 @@ class Runtime:
         self._next_packet = 0.0  # perf_counter time of the next telemetry frame: the first tick
         self._cmd_source = "zero"
         self._fault_noted = ""
+        self._fault_source = ""
 
     @property
     def payload(self) -> Payload:
@@ -261,9 +262,14 @@ class Runtime:
         """Record a fault when it appears, changes or clears (not every tick)."""
         if message == self._fault_noted:
             return
+        if not message:  # cleared: say what cleared
+            source, message_cleared = self._fault_source, self._fault_noted
+        else:
+            self._fault_source, message_cleared = source, ""
         self._fault_noted = message
         self._record(topics.FAULTS, topics.FaultMsg(t=self._t, active=bool(message),
-                                                    source=source, message=message))
+                                                    source=source,
+                                                    message=message or message_cleared))
 
     def latest_packet(self) -> EncodedFrame | None:
         """The latest frame published at the telemetry rate (with its JSON, encoded once)."""

@@ -119,3 +119,18 @@ def test_retention_deletes_the_oldest(tmp_path: Path) -> None:
     deleted = d.apply_retention()
     assert deleted == ["old0", "old1"]  # too old; then the oldest until within 1.5 MB
     assert sorted(p.stem for p in directory.glob("*.mcap")) == ["old2", "old3"]
+
+
+def test_faults_are_recorded_when_they_appear_and_clear(tmp_path: Path) -> None:
+    bridge = FakeBridge()
+    with make_client(_settings(tmp_path), bridge) as client:
+        wait_for(lambda: client.get("/api/state").status_code == 200)
+        bridge.ok = False
+        wait_for(lambda: client.get("/api/health").json()["status"] == "degraded")
+        bridge.ok = True
+        wait_for(lambda: client.get("/api/health").json()["status"] == "ok")
+        rec_id = client.get("/api/recordings").json()["recordings"][0]["id"]
+    faults = [m.data for m in read_messages(tmp_path / "recordings" / f"{rec_id}.mcap",
+                                            topics=["/faults"])]
+    assert [(f["active"], f["source"]) for f in faults] == [(True, "bridge"), (False, "bridge")]
+    assert faults[0]["message"] and faults[1]["message"] == faults[0]["message"]
