@@ -125,10 +125,10 @@ def test_faults_are_recorded_when_they_appear_and_clear(tmp_path: Path) -> None:
     bridge = FakeBridge()
     with make_client(_settings(tmp_path), bridge) as client:
         wait_for(lambda: client.get("/api/state").status_code == 200)
-        bridge.ok = False
-        wait_for(lambda: client.get("/api/health").json()["status"] == "degraded")
+        bridge.ok = False  # until the loop has seen it (its frame says so)
+        wait_for(lambda: client.get("/api/state").json()["bridge"]["ok"] is False)
         bridge.ok = True
-        wait_for(lambda: client.get("/api/health").json()["status"] == "ok")
+        wait_for(lambda: client.get("/api/state").json()["bridge"]["ok"] is True)
         rec_id = client.get("/api/recordings").json()["recordings"][0]["id"]
     faults = [m.data for m in read_messages(tmp_path / "recordings" / f"{rec_id}.mcap",
                                             topics=["/faults"])]
