@@ -71,6 +71,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="comma-separated failure times after the goal is given (default "
                     "0.5,1.0,1.5,2.0)")
     fb.set_defaults(func=run_fallback)
+    es = bench_sub.add_parser(
+        "estop", help="e-stops injected mid-transport: the stopping MPC vs the minimum time",
+        description="For each scenario and e-stop time, run nmpc on the twin, e-stop it and "
+        "report the stop (time, distance, spill, slide) and the offline minimum-time stop "
+        "from the same state (IPOPT, free final time, the same constraints).",
+    )
+    _common(es)
+    es.add_argument("--at", default="1.0", metavar="SECONDS",
+                    help="comma-separated e-stop times after the goal is given (default 1.0)")
+    es.set_defaults(func=run_estop)
     from app.commands import bench_telemetry
 
     bench_telemetry.register(bench_sub)
@@ -393,6 +403,46 @@ def run_fallback(args: argparse.Namespace) -> int:
         "unsafe": sum(not r["safe"] for r in runs),
         "spilled": sum(r["spilled"] for r in runs),
         "cup_fell": sum(r["cup_fell"] for r in runs),
+        "machine": _machine(),
+    }))
+    return 0
+
+
+def run_estop(args: argparse.Namespace) -> int:
+    """``bench estop``: ``{"stops": [{scenario, at_s, speed_mps, stop_time_s, stop_distance_m,
+    spilled, max_cup_slip_m, optimal_stop_time_s, stop_mpc_ticks}], "stop_time_s_p50",
+    "stop_time_s_max", "ratio_to_optimal_p50", "spills"}`` (:mod:`sims.estop_bench`)."""
+    from dataclasses import asdict
+
+    from app.commands._args import finite_number
+    from controller.kinematics import default_model
+    from sims.estop_bench import inject_estop
+
+    try:
+        scenarios = _load(args.scenarios)
+        times = [finite_number(t.strip(), "--at") for t in args.at.split(",") if t.strip()]
+    except ValueError as exc:
+        return _error("estop", str(exc))
+    if not times or any(t < 0 for t in times):
+        return _error("estop", "--at: give e-stop times >= 0 s, e.g. 0.5,1.0")
+    robot = default_model()
+    stops = []
+    for sc in scenarios:
+        for t in times:
+            r = inject_estop(sc, t, robot=robot)
+            stops.append({k: _finite_or_none(v) for k, v in asdict(r).items()})
+            if not args.no_progress and sys.stderr.isatty():
+                print(f"{sc.name} @ {t:.2f} s: stop {r.stop_time_s} s, optimal "
+                      f"{r.optimal_stop_time_s} s", file=sys.stderr)
+    done = [s["stop_time_s"] for s in stops if s["stop_time_s"] is not None]
+    ratios = [s["stop_time_s"] / s["optimal_stop_time_s"] for s in stops
+              if s["stop_time_s"] is not None and s["optimal_stop_time_s"]]
+    print(json.dumps({
+        "stops": stops,
+        "stop_time_s_p50": float(np.median(done)) if done else None,
+        "stop_time_s_max": max(done) if len(done) == len(stops) and done else None,
+        "ratio_to_optimal_p50": float(np.median(ratios)) if ratios else None,
+        "spills": sum(s["spilled"] for s in stops),
         "machine": _machine(),
     }))
     return 0

@@ -251,6 +251,13 @@ class NmpcController:
             self._acc = np.clip(self._acc, -lim, lim)
         self._begin_stop(acc_limit)
 
+    def model_state(self, state: RobotState) -> np.ndarray:
+        """The prediction model's state now (``model.nx``): the measured pose and joints, the
+        command chain's velocity and acceleration and each liquid's predicted water state."""
+        nu = self._nu if self._nu is not None else np.zeros(8)
+        return np.concatenate([np.asarray(state.base_pose, float), np.asarray(state.q, float),
+                               nu, self._acc, self._slosh])
+
     def _begin_stop(self, acc_limit: np.ndarray | None = None) -> None:
         """Start a stop from the command chain as it is (see :func:`stop_bounds`)."""
         s = self.config.stop

@@ -97,3 +97,11 @@ def test_bench_obstacles_prints_the_issue_keys(capsys):
 def test_bench_obstacles_bad_throws_is_a_clear_error(capsys):
     assert main(["bench", "obstacles", "--throws", "-2"]) == 2
     assert "--throws" in capsys.readouterr().err
+
+
+def test_bench_estop_bad_input_is_a_clear_error(capsys):
+    assert main(["bench", "estop", "--scenarios", "straight-2m", "--at", "soon"]) == 2
+    err = capsys.readouterr().err
+    assert "--at" in err and "Traceback" not in err
+    assert main(["bench", "estop", "--scenarios", "nowhere", "--at", "1.0"]) == 2
+    assert "nowhere" in capsys.readouterr().err

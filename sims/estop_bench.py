@@ -1,0 +1,115 @@
+"""E-stops injected into NMPC transports on the twin: how fast and how safely the stopping MPC
+stops, against the minimum time any controller could stop in under the same constraints.
+
+:func:`inject_estop` runs a scenario's first goal with ``nmpc`` through the runner's closed loop
+(:func:`sims.runner.run_scenario`, a loop hook), calls :meth:`NmpcController.emergency_stop` at
+``at_s`` and watches the robot come to rest (:func:`sims.loop.at_rest`): the stop time and
+distance, spills, slides. The model state at that instant is solved offline for its minimum
+stopping time (:func:`controller.nmpc.min_time.min_time_stop`, IPOPT, free final time, the
+NMPC's own dynamics and constraints). ``sloshless bench estop`` sweeps the stop time over the
+shipped scenarios.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.kinematics import RobotModel, default_model
+from controller.nmpc.min_time import min_time_stop
+from sims.loop import ReachCriteria, Scene, TrayObservation, at_rest, build_controller
+from sims.runner import run_scenario
+from sims.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class EstopResult:
+    """One injected e-stop (the fields ``sloshless bench estop`` prints).
+
+    Attributes:
+        scenario: scenario name.
+        at_s: when the e-stop came, s after the goal was given.
+        speed_mps: the tray's speed then, m/s.
+        stop_time_s: from the e-stop to rest (:func:`sims.loop.at_rest`), s; None: not in time.
+        stop_distance_m: how far the tray went meanwhile, m.
+        spilled: water left a container (over the whole run).
+        max_cup_slip_m: largest slide of any object on its support, m.
+        optimal_stop_time_s: the offline minimum-time stop from the same state, s (None if
+            IPOPT failed).
+        stop_mpc_ticks: ticks the stopping MPC commanded (the rest: its fallback and the hold).
+    """
+
+    scenario: str
+    at_s: float
+    speed_mps: float
+    stop_time_s: float | None
+    stop_distance_m: float
+    spilled: bool
+    max_cup_slip_m: float
+    optimal_stop_time_s: float | None
+    stop_mpc_ticks: int
+
+
+class _Estop:
+    """Loop hook: the e-stop at ``at_s``; then watches the robot come to rest."""
+
+    def __init__(self, at_s: float, criteria: ReachCriteria) -> None:
+        self.at_s, self.criteria = at_s, criteria
+        self.t0: float | None = None
+        self.x0: np.ndarray | None = None
+        self.p0 = np.zeros(3)
+        self.speed = self.distance = 0.0
+        self.stop_time: float | None = None
+        self.mpc_ticks = 0
+
+    def __call__(self, obs: TrayObservation, controller, twin) -> None:
+        if self.t0 is None:
+            if obs.t < self.at_s - 1e-9:
+                return
+            state = twin.state()
+            self.t0, self.speed, self.p0 = obs.t, obs.tray_speed, obs.p_world_tray.copy()
+            self.x0 = controller.model_state(state)
+            controller.emergency_stop(state)
+            return
+        self.mpc_ticks += controller.info.stop == "mpc"
+        if self.stop_time is None:
+            self.distance = float(np.linalg.norm(obs.p_world_tray - self.p0))
+            if at_rest(obs, self.criteria):
+                self.stop_time = obs.t - self.t0
+
+
+def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
+                 robot: RobotModel | None = None, optimal: bool = True) -> EstopResult:
+    """Run ``scenario``'s first goal with ``nmpc``; e-stop at ``at_s`` (s); watch ``watch_s`` s.
+
+    Raises:
+        ValueError: ``at_s`` or ``watch_s`` negative or not finite, or a scenario the twin
+            refuses.
+    """
+    if not (np.isfinite(at_s) and at_s >= 0 and np.isfinite(watch_s) and watch_s > 0):
+        raise ValueError("at_s must be >= 0 and watch_s > 0 (finite, seconds)")
+    robot = robot or default_model()
+    duration = float(at_s + watch_s)
+    goal = scenario.goals[0].model_copy(update={"timeout": duration + 1.0})
+    run = scenario.model_copy(update={"goals": [goal], "duration": duration,
+                                      "controller": "nmpc"})
+    scene = Scene.from_scenario(scenario)
+    cfg = dict(scene.config_for("nmpc") or {})
+    cfg["solver"] = {**cfg.get("solver", {}), "time_budget_ms": None}  # not the machine's load
+    ctrl = build_controller("nmpc", robot, scene, cfg)
+    criteria = ReachCriteria(stall_s=600.0)  # an e-stopped goal is not re-planned
+    hook = _Estop(float(at_s), criteria)
+    res = run_scenario(run, "nmpc", robot=robot, controller=ctrl, criteria=criteria,
+                       hooks=[hook])
+    t_opt = None
+    if optimal and hook.x0 is not None:
+        mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, hook.x0,
+                           t_guess=hook.stop_time or 1.0)
+        t_opt = mt.time_s if mt.success else None
+    return EstopResult(
+        scenario=scenario.name, at_s=float(at_s), speed_mps=hook.speed,
+        stop_time_s=hook.stop_time, stop_distance_m=hook.distance, spilled=res.spilled,
+        max_cup_slip_m=res.max_cup_slip_m, optimal_stop_time_s=t_opt,
+        stop_mpc_ticks=hook.mpc_ticks,
+    )
