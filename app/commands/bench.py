@@ -81,6 +81,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     es.add_argument("--at", default="1.0", metavar="SECONDS",
                     help="comma-separated e-stop times after the goal is given (default 1.0)")
     es.set_defaults(func=run_estop)
+    gl = bench_sub.add_parser(
+        "goals", help="random goals from random starts in a 6 x 6 m arena (nmpc, seeded)",
+        description="Draw N seeded random goals and starts, run each with nmpc on the twin; "
+        "print how many were reached (level, at rest), spilled or stalled, and the times.",
+    )
+    gl.add_argument("--json", action="store_true", help="print one JSON object (the default)")
+    gl.add_argument("--n", type=int, default=10, help="goals (default 10)")
+    gl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    gl.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    gl.set_defaults(func=run_goals)
     from app.commands import bench_telemetry
 
     bench_telemetry.register(bench_sub)
@@ -445,6 +455,23 @@ def run_estop(args: argparse.Namespace) -> int:
         "spills": sum(s["spilled"] for s in stops),
         "machine": _machine(),
     }))
+    return 0
+
+
+def run_goals(args: argparse.Namespace) -> int:
+    """``bench goals``: ``{"n", "reached", "spilled", "stalls", "time_s_p50", "time_s_max",
+    "failures"}`` (:mod:`sims.goals_bench`)."""
+    from sims import goals_bench
+
+    if args.n < 1:
+        return _error("goals", f"--n: give at least 1 goal, got {args.n}")
+
+    def progress(name: str, ok: bool) -> None:
+        if not args.no_progress and sys.stderr.isatty():
+            print(f"{name}: {'reached' if ok else 'NOT reached'}", file=sys.stderr)
+
+    out = goals_bench.run_goals(args.n, args.seed, progress=progress)
+    print(json.dumps({**out, "machine": _machine()}))
     return 0
 
 

@@ -1,0 +1,84 @@
+"""Random goals from random starts: does every goal finish, level, without a spill or a stall?
+
+:func:`random_scenarios` draws ``n`` one-goal scenarios (seeded): a start anywhere in a 6 x 6 m
+arena (base x, y in [-3, 3] m, any heading, arm home) and a goal there too (tray x, y in
+[-3, 3] m, height in :data:`Z_RANGE`, any yaw), at least :data:`MIN_DISTANCE` from the start's
+base so it is never inside the chassis; the default cup. :func:`run_goals` runs them with
+``nmpc`` through the runner's loop (:func:`sims.runner.run_scenario`, the one supervisor:
+reached, level, stalls) and sums up what ``sloshless bench goals`` prints.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.kinematics import RobotModel, default_model
+from sims.runner import run_scenario
+from sims.scenario import Scenario
+
+#: Half the arena's side, m.
+HALF_SIDE = 3.0
+#: Tray goal heights, m (the shipped shelves' range).
+Z_RANGE = (0.65, 0.95)
+#: Least distance of a goal from the start's base origin, m.
+MIN_DISTANCE = 0.6
+#: Time allowed per goal, s.
+TIMEOUT_S = 25.0
+
+
+def random_scenarios(n: int, seed: int) -> list[Scenario]:
+    """``n`` seeded one-goal scenarios (module docstring).
+
+    Raises:
+        ValueError: ``n`` < 1.
+    """
+    if n < 1:
+        raise ValueError("n must be >= 1")
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        bx, by, gx, gy = rng.uniform(-HALF_SIDE, HALF_SIDE, 4)
+        if math.hypot(gx - bx, gy - by) < MIN_DISTANCE:
+            continue
+        byaw, gyaw = rng.uniform(-math.pi, math.pi, 2)
+        gz = rng.uniform(*Z_RANGE)
+        out.append(Scenario.model_validate({
+            "name": f"random-{seed}-{len(out)}",
+            "robot": {"base": {"x": bx, "y": by, "yaw": byaw}, "arm": "home"},
+            "cup": {"radius": 0.035, "height": 0.10, "fill_height": 0.07, "mass": 0.05,
+                    "friction": 0.5},
+            "controller": "nmpc",
+            "goals": [{"position": [gx, gy, gz], "yaw": gyaw, "timeout": TIMEOUT_S}],
+            "duration": TIMEOUT_S + 2.0,
+            "arena": {"x": [-HALF_SIDE - 1.5, HALF_SIDE + 1.5],
+                      "y": [-HALF_SIDE - 1.5, HALF_SIDE + 1.5]},
+        }))
+    return out
+
+
+def run_goals(n: int, seed: int, robot: RobotModel | None = None, progress=None) -> dict:
+    """``{"n", "reached", "spilled", "stalls", "time_s_p50", "time_s_max", "failures"}``:
+    goals reached, runs that spilled, stalls detected (and re-planned), the reach times of the
+    reached goals (s) and, for each goal not reached or spilled, what happened."""
+    robot = robot or default_model()
+    reached, spilled, stalls, times, failures = 0, 0, 0, [], []
+    for sc in random_scenarios(n, seed):
+        r = run_scenario(sc, robot=robot)
+        g = r.goals[0]
+        reached += g.reached
+        spilled += r.spilled
+        stalls += r.stalls
+        if g.reached:
+            times.append(float(g.time_s))
+        if not g.reached or r.spilled:
+            failures.append({"scenario": sc.name, "start": list(sc.robot.base.model_dump()
+                                                                .values()),
+                             "goal": [*g.position, g.yaw], "stop_reason": r.stop_reason,
+                             "pos_err_m": g.pos_err_m, "spilled": r.spilled})
+        if progress is not None:
+            progress(sc.name, g.reached)
+    return {"n": n, "reached": reached, "spilled": spilled, "stalls": stalls,
+            "time_s_p50": float(np.median(times)) if times else None,
+            "time_s_max": max(times) if times else None, "failures": failures}
