@@ -135,6 +135,7 @@ def test_operator_page_sets_a_goal_and_sees_it_reached(service: Service, browser
                                                       tmp_path: Path) -> None:
     _reset(service)
     page = browser.new_page(viewport={"width": 1280, "height": 760})
+    page.set_default_timeout(120_000)  # the renderer is shared with the 3D view's software WebGL
     page.goto(service.url + "/")
     page.wait_for_selector("#conn.ok", timeout=30_000)
     assert page.locator("#viewer").get_attribute("src").endswith(f":{service.viser_port}/")
