@@ -16,10 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.kinematics import RobotModel, default_model
+from controller.kinematics import RobotModel
 from controller.nmpc.min_time import min_time_stop
-from sims.loop import ReachCriteria, Scene, TrayObservation, at_rest, build_controller
-from sims.runner import run_scenario
+from sims.fault_injection import check_injection_times, run_first_goal
+from sims.loop import ReachCriteria, TrayObservation, at_rest
 from sims.scenario import Scenario
 
 
@@ -87,21 +87,10 @@ def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
         ValueError: ``at_s`` or ``watch_s`` negative or not finite, or a scenario the twin
             refuses.
     """
-    if not (np.isfinite(at_s) and at_s >= 0 and np.isfinite(watch_s) and watch_s > 0):
-        raise ValueError("at_s must be >= 0 and watch_s > 0 (finite, seconds)")
-    robot = robot or default_model()
-    duration = float(at_s + watch_s)
-    goal = scenario.goals[0].model_copy(update={"timeout": duration + 1.0})
-    run = scenario.model_copy(update={"goals": [goal], "duration": duration,
-                                      "controller": "nmpc"})
-    scene = Scene.from_scenario(scenario)
-    cfg = dict(scene.config_for("nmpc") or {})
-    cfg["solver"] = {**cfg.get("solver", {}), "time_budget_ms": None}  # not the machine's load
-    ctrl = build_controller("nmpc", robot, scene, cfg)
+    check_injection_times(at_s, watch_s, "at_s")
     criteria = ReachCriteria(stall_s=600.0)  # an e-stopped goal is not re-planned
     hook = _Estop(float(at_s), criteria)
-    res = run_scenario(run, "nmpc", robot=robot, controller=ctrl, criteria=criteria,
-                       hooks=[hook])
+    res, ctrl = run_first_goal(scenario, at_s + watch_s, hook, criteria, robot)
     t_opt = None
     if optimal and hook.x0 is not None:
         mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, hook.x0,

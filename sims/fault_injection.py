@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.interface import Controller
 from controller.kinematics import RobotModel, default_model
 from controller.nmpc import SolverFailedError
 from sims.loop import ReachCriteria, Scene, TrayObservation, at_rest, build_controller
-from sims.runner import run_scenario
+from sims.runner import LoopHook, RunResult, run_scenario
 from sims.scenario import Scenario
 
 
@@ -95,24 +96,49 @@ def inject_solver_failure(scenario: Scenario, fail_at_s: float, *, watch_s: floa
         ValueError: ``fail_at_s`` or ``watch_s`` negative or not finite, or a scenario the twin
             refuses.
     """
-    if not (np.isfinite(fail_at_s) and fail_at_s >= 0 and np.isfinite(watch_s) and watch_s > 0):
-        raise ValueError("fail_at_s must be >= 0 and watch_s > 0 (finite, seconds)")
-    robot = robot or default_model()
-    duration = float(fail_at_s + watch_s)
-    goal = scenario.goals[0].model_copy(update={"timeout": duration + 1.0})
-    run = scenario.model_copy(update={"goals": [goal], "duration": duration,
-                                      "controller": "nmpc"})
-    scene = Scene.from_scenario(scenario)
-    cfg = dict(scene.config_for("nmpc") or {})
-    cfg["solver"] = {**cfg.get("solver", {}), "time_budget_ms": None}  # only the injected fault
-    ctrl = build_controller("nmpc", robot, scene, cfg)
+    check_injection_times(fail_at_s, watch_s, "fail_at_s")
     criteria = ReachCriteria()
     hook = _InjectFailure(float(fail_at_s), criteria)
-    res = run_scenario(run, "nmpc", robot=robot, controller=ctrl, criteria=criteria,
-                       hooks=[hook])
+    res, _ = run_first_goal(scenario, fail_at_s + watch_s, hook, criteria, robot)
     return FallbackResult(
         scenario=scenario.name, fail_at_s=float(fail_at_s), tray_speed_mps=hook.speed,
         tray_tilt_deg=hook.tilt, stopped=hook.stop_time is not None, stop_time_s=hook.stop_time,
         spilled=res.spilled, cup_fell=res.cup_fell, max_cup_slip_m=res.max_cup_slip_m,
         min_spill_margin=res.min_spill_margin, final_tilt_deg=hook.final_tilt,
     )
+
+
+def check_injection_times(at_s: float, watch_s: float, name: str) -> None:
+    """Refuse an injection time ``at_s`` (s, called ``name`` in the message) below 0 or a watch
+    time ``watch_s`` (s) not above 0, or either not finite.
+
+    Raises:
+        ValueError: naming ``name`` and ``watch_s``.
+    """
+    if not (np.isfinite(at_s) and at_s >= 0 and np.isfinite(watch_s) and watch_s > 0):
+        raise ValueError(f"{name} must be >= 0 and watch_s > 0 (finite, seconds)")
+
+
+def run_first_goal(scenario: Scenario, duration_s: float, hook: LoopHook,
+                   criteria: ReachCriteria, robot: RobotModel | None = None
+                   ) -> tuple[RunResult, Controller]:
+    """Run ``scenario``'s first goal with ``nmpc`` for ``duration_s`` (s) through the runner's
+    loop with ``hook``, the NMPC built from the scenario's scene without its wall-clock time
+    budget (so a run depends on the injected event only, not on the machine's load). The
+    injection benches (solver failure, e-stop) share it.
+
+    Returns:
+        The run's result and the controller that ran (for an offline solve from its model).
+    """
+    robot = robot or default_model()
+    duration = float(duration_s)
+    goal = scenario.goals[0].model_copy(update={"timeout": duration + 1.0})
+    run = scenario.model_copy(update={"goals": [goal], "duration": duration,
+                                      "controller": "nmpc"})
+    scene = Scene.from_scenario(scenario)
+    cfg = dict(scene.config_for("nmpc") or {})
+    cfg["solver"] = {**cfg.get("solver", {}), "time_budget_ms": None}
+    ctrl = build_controller("nmpc", robot, scene, cfg)
+    res = run_scenario(run, "nmpc", robot=robot, controller=ctrl, criteria=criteria,
+                       hooks=[hook])
+    return res, ctrl

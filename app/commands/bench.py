@@ -383,20 +383,31 @@ def _finite_or_none(v: Any) -> Any:
     return v if not isinstance(v, float) or np.isfinite(v) else None
 
 
+def _injection_times(at: str, what: str) -> list[float]:
+    """``--at``: comma-separated injection times (s), each finite and >= 0, at least one.
+
+    Raises:
+        ValueError: one line naming ``--at`` and what is wrong.
+    """
+    from app.commands._args import finite_number
+
+    times = [finite_number(t.strip(), "--at") for t in at.split(",") if t.strip()]
+    if not times or any(t < 0 for t in times):
+        raise ValueError(f"--at: give {what} times >= 0 s, e.g. 0.5,1.0")
+    return times
+
+
 def run_fallback(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from app.commands._args import finite_number
     from controller.kinematics import default_model
     from sims.fault_injection import inject_solver_failure
 
     try:
         scenarios = _load(args.scenarios)
-        times = [finite_number(t.strip(), "--at") for t in args.at.split(",") if t.strip()]
+        times = _injection_times(args.at, "failure")
     except ValueError as exc:
         return _error("fallback", str(exc))
-    if not times or any(t < 0 for t in times):
-        return _error("fallback", "--at: give failure times >= 0 s, e.g. 0.5,1.0")
     robot = default_model()
     runs = []
     for sc in scenarios:
@@ -424,17 +435,14 @@ def run_estop(args: argparse.Namespace) -> int:
     "stop_time_s_max", "ratio_to_optimal_p50", "spills"}`` (:mod:`sims.estop_bench`)."""
     from dataclasses import asdict
 
-    from app.commands._args import finite_number
     from controller.kinematics import default_model
     from sims.estop_bench import inject_estop
 
     try:
         scenarios = _load(args.scenarios)
-        times = [finite_number(t.strip(), "--at") for t in args.at.split(",") if t.strip()]
+        times = _injection_times(args.at, "e-stop")
     except ValueError as exc:
         return _error("estop", str(exc))
-    if not times or any(t < 0 for t in times):
-        return _error("estop", "--at: give e-stop times >= 0 s, e.g. 0.5,1.0")
     robot = default_model()
     stops = []
     for sc in scenarios:
