@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import socket
+import subprocess
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
 from typing import TypeVar
+
+import httpx
 
 T = TypeVar("T")
 
@@ -27,3 +36,47 @@ def wait_for(fn: Callable[[], T], timeout: float = 20.0, period: float = 0.02) -
         if time.monotonic() > deadline:
             raise AssertionError(f"condition not met within {timeout} s (last: {value!r})")
         time.sleep(period)
+
+
+def free_port() -> int:
+    """A TCP port free on loopback now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def serve_process(*args: str, ready_s: float = 120.0) -> Iterator[httpx.Client]:
+    """A real ``sloshless serve --port P --no-viewer ARGS`` process on a free loopback port, with
+    the service's own default settings (no ``SLOSHLESS_*`` from the environment but the shared
+    NMPC code cache and the test's data directory); yields a client of it once ``/api/health``
+    answers 200 (within ``ready_s`` s), stops it with SIGTERM afterwards.
+    """
+    port = free_port()
+    exe = Path(sys.executable).with_name("sloshless")
+    keep = ("SLOSHLESS_CACHE_DIR", "SLOSHLESS_DATA_DIR")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
+    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
+    try:
+        deadline = time.monotonic() + ready_s
+        while True:
+            if proc.poll() is not None:
+                raise AssertionError("serve exited:\n" + proc.stdout.read())
+            try:
+                if http.get("/api/health").status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            assert time.monotonic() < deadline, "service not ready"
+            time.sleep(0.2)
+        yield http
+    finally:
+        http.close()
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()

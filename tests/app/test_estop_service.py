@@ -5,24 +5,12 @@ the base, and the release then succeeds."""
 
 from __future__ import annotations
 
-import os
-import signal
-import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
-import httpx
+from tests.app.helpers import serve_process
 
 GOAL = {"position": [0.0, -1.5, 0.7], "yaw": -1.5, "controller": "nmpc", "timeout_s": 30.0}
 REST_SPEED, REST_RATE = 0.01, 0.02  # the loop's ReachCriteria defaults
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _at_rest(frame: dict) -> bool:
@@ -32,25 +20,7 @@ def _at_rest(frame: dict) -> bool:
 
 
 def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
-    port = _free_port()
-    exe = Path(sys.executable).with_name("sloshless")
-    keep = ("SLOSHLESS_CACHE_DIR", "SLOSHLESS_DATA_DIR")  # the test's records, the shared cache
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
-    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-    http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
-    try:
-        deadline = time.monotonic() + 120.0
-        while True:
-            if proc.poll() is not None:
-                raise AssertionError("serve exited:\n" + proc.stdout.read())
-            try:
-                if http.get("/api/health").status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert time.monotonic() < deadline, "service not ready"
-            time.sleep(0.2)
+    with serve_process() as http:
         r = http.post("/api/goals", json=GOAL)  # builds the NMPC first (cached code)
         assert r.status_code == 201, r.text
         goal_id = r.json()["id"]
@@ -80,11 +50,3 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
         release = http.post("/api/estop/release")
         assert release.status_code == 200, release.text
         assert http.get("/api/health").json()["estop"] is False
-    finally:
-        http.close()
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
