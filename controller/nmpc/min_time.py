@@ -1,13 +1,19 @@
-"""Offline minimum-time stop: the reference the stopping MPC is measured against.
+"""Offline minimum-time problems: the references the NMPC and its stop are measured against.
 
-A free-final-time optimal control problem from one state, solved by IPOPT with direct multiple
-shooting: ``N`` intervals of length ``T / N``, the decision ``T`` minimised, every axis at rest
-(velocity and acceleration zero) at the end. It is the NMPC's own problem, not a second model:
-the dynamics are :meth:`PredictionModel.step_expression` (the same jerk-integrated chain, the
-same water pendulums) and the path constraints :meth:`PathConstraints.expression` (every contact's
-friction cone and tipping, the slosh bound, the workspace box and the singularity measure), hard
-here (no slack), at every node after the first, with the NMPC's box limits (joints, velocity,
-acceleration, jerk) and the stop's rule that no base axis reverses past rest.
+A free-final-time optimal control problem, solved by IPOPT with direct multiple shooting: ``N``
+intervals of length ``T / N``, the decision ``T`` minimised. It is the NMPC's own problem, not a
+second model: the dynamics are :meth:`PredictionModel.step_expression` (the same jerk-integrated
+chain, the same water pendulums) and the path constraints :meth:`PathConstraints.expression`
+(every contact's friction cone and tipping, the slosh bound, the workspace box, the singularity
+measure and, where given, the obstacle rows), hard here (no slack), at every node after the
+first, with the NMPC's box limits (joints, velocity, acceleration, jerk).
+:func:`free_time_transcription` builds that transcription once; its users add their end
+conditions:
+
+- :func:`min_time_stop`: every axis at rest at the end (velocity and acceleration zero), with the
+  stop's rule that no base axis reverses past rest (the stopping MPC's reference);
+- the time-optimal transport reference: the tray at a goal, level and at rest (what the NMPC's
+  transport is measured against).
 """
 
 from __future__ import annotations
@@ -21,6 +27,122 @@ from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import N_SLACK, PathConstraints, state_bounds
 from controller.nmpc.dynamics import ACC, ARM, NUV, PredictionModel
 from controller.nmpc.stop import motion_signs, stop_bounds
+
+#: Bounds of the free final time, s.
+T_MIN_S, T_MAX_S = 0.05, 10.0
+
+
+@dataclass(frozen=True)
+class Transcription:
+    """Direct multiple shooting of one free-time interval: decision ``w = [vec(X), vec(U), T]``.
+
+    Attributes:
+        X: node states ``(nx, N + 1)`` (column ``k`` at ``k T / N``).
+        U: interval jerks ``(8, N)``.
+        T: the interval's duration, s.
+        w: the decision vector.
+        g: the continuity gaps (``nx N``) then the path constraints (``ng N``, nodes 1..N).
+        lbg, ubg: their bounds.
+        lbw, ubw: the decision's bounds (``X[:, 0]`` fixed where a start was given).
+        N: shooting intervals.
+    """
+
+    X: ca.MX
+    U: ca.MX
+    T: ca.MX
+    w: ca.MX
+    g: ca.MX
+    lbg: np.ndarray
+    ubg: np.ndarray
+    lbw: np.ndarray
+    ubw: np.ndarray
+    N: int
+
+    def guess(self, X: np.ndarray, U: np.ndarray, T: float) -> np.ndarray:
+        """A decision vector from node states ``(N + 1, nx)``, jerks ``(N, 8)`` and ``T`` (s),
+        clipped into the bounds."""
+        w = np.concatenate([np.asarray(X, float).reshape(-1), np.asarray(U, float).reshape(-1),
+                            [float(T)]])
+        return np.clip(w, self.lbw, self.ubw)
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(X (N + 1, nx), U (N, 8), T)`` of a decision vector."""
+        w = np.asarray(w, float).reshape(-1)
+        nx = self.X.shape[0]
+        n_x = nx * (self.N + 1)
+        X = w[:n_x].reshape(self.N + 1, nx)
+        U = w[n_x:n_x + 8 * self.N].reshape(self.N, 8)
+        return X, U, float(w[-1])
+
+
+def free_time_transcription(model: PredictionModel, constraints: PathConstraints,
+                            config: NmpcConfig, N: int, x0: np.ndarray | None,
+                            x_bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                            obstacles: np.ndarray | None = None,
+                            t_bounds: tuple[float, float] = (T_MIN_S, T_MAX_S),
+                            name: str = "mt") -> Transcription:
+    """The shared transcription (module docstring).
+
+    Args:
+        model, constraints, config: the NMPC's (its dynamics, path constraints and limits).
+        N: shooting intervals.
+        x0: the start (``model.nx``), fixed; None: free within ``x_bounds`` (the caller links it).
+        x_bounds: the nodes' state box (default :func:`state_bounds`).
+        obstacles: obstacle slots (``P_OBSTACLES`` rows, one column: static obstacles), or None.
+        t_bounds: bounds of ``T``, s.
+        name: prefix of the CasADi functions.
+    """
+    nx = model.nx
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", 8)
+    h = ca.SX.sym("h")
+    F = ca.Function(f"{name}_step", [x, u, h], [model.step_expression(x, u, h)]).expand()
+    motion = model.motion(x[ARM], x[NUV], x[ACC])
+    obs = None if obstacles is None else ca.DM(np.asarray(obstacles, float).reshape(-1))
+    g_fn = ca.Function(f"{name}_g", [x], [constraints.expression(
+        x, ca.DM.zeros(N_SLACK), motion, obstacles=obs)]).expand()
+    lg, ug = constraints.bounds()
+    X = ca.MX.sym("X", nx, N + 1)
+    U = ca.MX.sym("U", 8, N)
+    T = ca.MX.sym("T")
+    Xn = F.map(N)(X[:, :N], U, ca.repmat(T / N, 1, N))
+    gaps = ca.vec(Xn - X[:, 1:])
+    path = ca.vec(g_fn.map(N)(X[:, 1:]))
+    lbg = np.concatenate([np.zeros(nx * N), np.tile(lg, N)])
+    ubg = np.concatenate([np.zeros(nx * N), np.tile(ug, N)])
+    xlo, xhi = x_bounds if x_bounds is not None else state_bounds(config, model.layout)
+    jerk = np.asarray(config.limits.jerk, float)
+    first_lo, first_hi = (xlo, xhi) if x0 is None else (x0, x0)
+    lbw = np.concatenate([first_lo, np.tile(xlo, N), np.tile(-jerk, N), [t_bounds[0]]])
+    ubw = np.concatenate([first_hi, np.tile(xhi, N), np.tile(jerk, N), [t_bounds[1]]])
+    w = ca.vertcat(ca.vec(X), ca.vec(U), T)
+    return Transcription(X=X, U=U, T=T, w=w, g=ca.vertcat(gaps, path), lbg=lbg, ubg=ubg,
+                         lbw=lbw, ubw=ubw, N=N)
+
+
+def ipopt_solve(name: str, w: ca.MX, f: ca.MX, g: ca.MX, bounds: tuple[np.ndarray, ...],
+                w0: np.ndarray, max_iter: int = 300, exact_hessian: bool = False,
+                options: dict | None = None) -> tuple[np.ndarray, dict]:
+    """Solve ``min f(w) s.t. lbg <= g(w) <= ubg, lbw <= w <= ubw`` with IPOPT from ``w0``.
+
+    Args:
+        bounds: ``(lbw, ubw, lbg, ubg)``.
+        exact_hessian: False: L-BFGS (the exact Hessian through the kinematics of every node is
+            what makes IPOPT slow on short problems).
+        options: further IPOPT options.
+
+    Returns:
+        The solution and IPOPT's stats (``success``, ``return_status``, ``iter_count``).
+    """
+    lbw, ubw, lbg, ubg = bounds
+    ipopt = {"print_level": 0, "max_iter": max_iter, "tol": 1e-6, "sb": "yes"}
+    if not exact_hessian:
+        ipopt["hessian_approximation"] = "limited-memory"
+    ipopt.update(options or {})
+    solver = ca.nlpsol(name, "ipopt", {"x": w, "f": f, "g": g},
+                       {"ipopt": ipopt, "print_time": False})
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    return np.asarray(sol["x"]).reshape(-1), solver.stats()
 
 
 @dataclass(frozen=True)
@@ -48,49 +170,25 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
         t_guess: initial guess of the time, s.
         max_iter: IPOPT iterations at most.
     """
-    nx = model.nx
-    x = ca.SX.sym("x", nx)
-    u = ca.SX.sym("u", 8)
-    h = ca.SX.sym("h")
-    F = ca.Function("mt_step", [x, u, h], [model.step_expression(x, u, h)]).expand()
-    motion = model.motion(x[ARM], x[NUV], x[ACC])
-    g_fn = ca.Function("mt_g", [x], [constraints.expression(x, ca.DM.zeros(N_SLACK), motion)]
-                       ).expand()
-    lg, ug = constraints.bounds()
-    X = ca.MX.sym("X", nx, N + 1)
-    U = ca.MX.sym("U", 8, N)
-    T = ca.MX.sym("T")
-    Xn = F.map(N)(X[:, :N], U, ca.repmat(T / N, 1, N))
-    gaps = ca.vec(Xn - X[:, 1:])
-    path = ca.vec(g_fn.map(N)(X[:, 1:]))
-    rest = ca.vertcat(X[NUV, N], X[ACC, N])
-    cons = ca.vertcat(gaps, path, rest)
-    lbg = np.concatenate([np.zeros(nx * N), np.tile(lg, N), np.zeros(16)])
-    ubg = np.concatenate([np.zeros(nx * N), np.tile(ug, N), np.zeros(16)])
     s = config.stop
     signs = motion_signs(x0[NUV], s.reverse_tolerance)
-    xlo, xhi = stop_bounds(state_bounds(config, model.layout), signs, 0.0)
-    jerk = np.asarray(config.limits.jerk, float)
-    w = ca.vertcat(ca.vec(X), ca.vec(U), T)
-    lbw = np.concatenate([x0, np.tile(xlo, N), np.tile(-jerk, N), [0.05]])
-    ubw = np.concatenate([x0, np.tile(xhi, N), np.tile(jerk, N), [10.0]])
+    box = stop_bounds(state_bounds(config, model.layout), signs, 0.0)
+    tr = free_time_transcription(model, constraints, config, N, x0, box)
+    X, T = tr.X, tr.T
+    rest = ca.vertcat(X[NUV, N], X[ACC, N])
+    g = ca.vertcat(tr.g, rest)
+    lbg = np.concatenate([tr.lbg, np.zeros(16)])
+    ubg = np.concatenate([tr.ubg, np.zeros(16)])
     # a straight-line guess: the velocities and accelerations decay to zero over t_guess
     frac = np.linspace(1.0, 0.0, N + 1)
     Xg = np.tile(x0, (N + 1, 1))
     Xg[:, NUV] *= frac[:, None]
     Xg[:, ACC] *= frac[:, None]
-    wg = np.concatenate([Xg.reshape(-1), np.zeros(8 * N), [max(t_guess, 0.1)]])
-    wg = np.clip(wg, lbw, ubw)
-    f = T + 1e-5 * ca.sumsqr(U) / N
-    nlp = {"x": w, "f": f, "g": cons}
-    # L-BFGS: the exact Hessian through the kinematics of every node is what makes IPOPT slow
-    opts = {"ipopt": {"print_level": 0, "max_iter": max_iter, "tol": 1e-6, "sb": "yes",
-                      "hessian_approximation": "limited-memory"},
-            "print_time": False}
-    solver = ca.nlpsol("min_time_stop", "ipopt", nlp, opts)
-    sol = solver(x0=wg, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-    st = solver.stats()
+    wg = tr.guess(Xg, np.zeros((N, 8)), max(t_guess, 0.1))
+    f = T + 1e-5 * ca.sumsqr(tr.U) / N
+    w, st = ipopt_solve("min_time_stop", tr.w, f, g, (tr.lbw, tr.ubw, lbg, ubg), wg,
+                        max_iter=max_iter)
     ok = bool(st.get("success", False))
-    t = float(np.asarray(sol["x"])[-1, 0])
+    t = float(w[-1])
     return MinTimeResult(time_s=t if ok else float("nan"), success=ok,
                          status=str(st.get("return_status", "")))
