@@ -119,6 +119,8 @@ class Runtime:
         self.settings = settings
         self.bridge = bridge
         self.scene = scene or Scene.of(cup)
+        #: the scenario's own obstacles: a reset starts their motions over (`_do_reset`)
+        self._scenario_obstacles = tuple(self.scene.obstacles)
         self.robot = RobotModel(robot_config or default_robot_config())
         self.workspace = Workspace.for_robot(self.robot, settings.arena)
         self.recordings = recordings
@@ -372,6 +374,7 @@ class Runtime:
         return self._in_loop(self._do_reset)
 
     def _do_reset(self) -> ResetResponse:
+        t_before = self._t
         state = self.bridge.reset()
         canceled = self.goals.end_all("canceled", "reset", self._t)
         self._drop_controller()
@@ -379,8 +382,39 @@ class Runtime:
         self._last_acc = np.zeros(8)
         self._telemetry.reset()
         self._t = float(state.t)
+        kept, removed = self._obstacles_after_reset(t_before - self._t, state)
+        if kept != self.scene.obstacles:
+            self.bridge.set_obstacles(kept)
+            self.scene = self.scene.with_obstacles(kept)
         return ResetResponse(t=self._t, base_pose=[float(v) for v in state.base_pose],
-                             q=[float(v) for v in state.q], canceled=canceled)
+                             q=[float(v) for v in state.q], canceled=canceled,
+                             obstacles_removed=removed)
+
+    def _obstacles_after_reset(self, dt: float, state: RobotState
+                               ) -> tuple[tuple[Obstacle, ...], list[str]]:
+        """The obstacles on the clock the reset restarted (``dt`` s back): the scenario's own, as
+        it lists them, start over with it; the ones added or changed since (REST, the 3D view)
+        stay where they are and move on as they were moving (:meth:`Obstacle.rebased`). One of
+        those the robot, back at its start, would be inside is removed (named in the reply)."""
+        kept, removed = [], []
+        for ob in self.scene.obstacles:
+            if ob in self._scenario_obstacles:
+                kept.append(ob)
+                continue
+            ob = ob.rebased(dt)
+            if self._robot_inside(ob, state) is None:
+                kept.append(ob)
+            else:
+                removed.append(ob.name)
+        return tuple(kept), removed
+
+    def _robot_inside(self, ob: Obstacle, state: RobotState) -> str | None:
+        """The name of a covering sphere of the robot (in ``state``) inside ``ob``, or None."""
+        centres = sphere_centres(self.robot, self._spheres, state.base_pose, state.q)
+        for sp, c in zip(self._spheres, centres, strict=True):
+            if ob.distance(c, state.t) < sp.radius:
+                return sp.name
+        return None
 
     def set_cup(self, cup: CupConfig) -> CupResponse:
         """Carry one cup (a one-object payload at the tray origin): :meth:`set_payload`.
@@ -521,12 +555,11 @@ class Runtime:
         except ObstacleError as exc:
             raise InvalidInputError(str(exc), field="obstacles") from None
         state = self._last_state()
-        centres = sphere_centres(self.robot, self._spheres, state.base_pose, state.q)
         for i, ob in enumerate(new):
-            for sp, c in zip(self._spheres, centres, strict=True):
-                if ob.distance(c, state.t) < sp.radius:
-                    raise InvalidInputError(f"obstacles[{i}] ({ob.name}): position: the robot "
-                                            f"is inside it now ({sp.name})", field="position")
+            inside = self._robot_inside(ob, state)
+            if inside is not None:
+                raise InvalidInputError(f"obstacles[{i}] ({ob.name}): position: the robot "
+                                        f"is inside it now ({inside})", field="position")
         try:
             self.bridge.set_obstacles(new)
         except ValueError as exc:

@@ -111,6 +111,9 @@ class ResetResponse(Response):
     base_pose: list[float] = Field(description="(x, y, yaw), m, m, rad")
     q: list[float] = Field(description="arm joint angles, rad")
     canceled: list[str] = Field(default_factory=list, description="ids of goals canceled")
+    obstacles_removed: list[str] = Field(
+        default_factory=list, description="obstacles added while running that the robot, back "
+        "at its start, would be inside (removed)")
 
 
 class CupRequest(CupConfig):

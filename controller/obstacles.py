@@ -186,6 +186,18 @@ class Obstacle(BaseModel):
             "velocity": tuple(float(c) for c in v) if moving else None,
             "ballistic": self.in_flight(t) and moving, "launch_t": max(float(t), 0.0)})
 
+    def rebased(self, dt: float) -> Obstacle:
+        """The same motion on a clock that reads ``dt`` s less (a clock restarted at ``dt``):
+        ``rebased(dt).position_at(t) == position_at(t + dt)`` for every ``t >= 0``. A motion
+        still to start keeps its delay; one under way goes on from where it is at ``dt`` (a
+        ball in flight flies on, a landed one lies where it landed, a walker walks on)."""
+        dt = float(dt)
+        if self.velocity is None:
+            return self.model_copy(update={"launch_t": 0.0})
+        if self.launch_t >= dt:
+            return self.model_copy(update={"launch_t": self.launch_t - dt})
+        return self.observed(dt).model_copy(update={"launch_t": 0.0})
+
     def moved_to(self, position: Sequence[float]) -> Obstacle:
         """The same obstacle at ``position`` (m), validated."""
         return Obstacle.model_validate({**self.model_dump(), "position": tuple(position)})

@@ -137,3 +137,40 @@ def test_requests_need_a_running_loop() -> None:
     rt = Runtime(Settings(viewer=False), FakeBridge())
     with pytest.raises(UnavailableError):
         rt.submit_goal(GoalRequest(position=near_goal()))
+
+
+def test_reset_starts_the_scenarios_obstacles_over_and_rebases_the_added_ones() -> None:
+    """After a reset the clock restarts at 0: the scenario's own obstacles start their motions
+    over (their launch_t is scenario time); one added while running keeps where it is and how it
+    moves (a thrown ball that landed lies where it landed, a pending throw keeps its delay), and
+    one the robot, back at its start, would be inside is removed and named."""
+    from controller.obstacles import Obstacle
+    from sims.loop import Scene
+
+    thrown = Obstacle(name="thrown", shape="sphere", radius=0.11, position=(1.0, -2.0, 0.6),
+                      velocity=(0.0, 2.67, 3.68), ballistic=True, launch_t=0.2)
+    rt = Runtime(Settings(viewer=False), FakeBridge(), scene=Scene.of().with_obstacles((thrown,)))
+    rt.start(warm_controller=False)
+    try:
+        late = thrown.model_copy(update={"name": "late", "launch_t": 30.0})
+        ball = thrown.model_copy(update={"name": "ball", "launch_t": 0.0})
+        walker = Obstacle(name="walker", shape="cylinder", radius=0.5, height=1.8,
+                          position=(-1.8, 0.0, 0.0), velocity=(0.5, 0.0, 0.0))
+        for ob in (late, ball, walker):
+            rt.add_obstacle(ob)
+        wait_for(lambda: rt.obstacles_response().t > 3.0, timeout=30)  # the ball has landed
+        before = {o.name: o for o in rt.scene.obstacles}
+        landed_at = before["ball"].position_at(rt.obstacles_response().t)
+        reply = rt.reset()
+        now = {o.name: o for o in rt.scene.obstacles}
+        assert reply.t == 0.0
+        assert now["thrown"] == thrown  # the scenario's own: thrown again at 0.2 s
+        ball_now = now["ball"]
+        assert ball_now.velocity is None and not ball_now.ballistic
+        assert ball_now.position_at(0.0) == pytest.approx(landed_at, abs=1e-6)
+        t_reset = before["late"].launch_t - now["late"].launch_t  # the clock went back by it
+        assert 3.0 < t_reset < before["late"].launch_t and now["late"].launch_t > 0
+        # the walker, walking at the base from behind, stands on the robot's start (3 to 5 s)
+        assert reply.obstacles_removed == ["walker"] and "walker" not in now
+    finally:
+        rt.stop()

@@ -51,6 +51,23 @@ def test_observed_state_predicts_the_same_path_only_once_thrown():
     assert np.allclose(walker.observed(3.0).position_at(4.0), walker.position_at(4.0))
 
 
+@pytest.mark.parametrize("dt", [0.4, 1.0, 1.3, 2.2, 9.0])
+def test_rebased_is_the_same_motion_on_a_restarted_clock(dt):
+    ball = Obstacle.model_validate(BALL)  # thrown at 1.0 s, lands at about 1.9 s
+    walker = Obstacle(name="w", shape="cylinder", radius=0.25, height=1.8,
+                      position=(2.5, 2.0, 0.0), velocity=(0.0, -0.6, 0.0), launch_t=0.5)
+    pillar = Obstacle(name="p", shape="cylinder", radius=0.15, height=2.0, position=(1.2, 0, 0))
+    for ob in (ball, walker, pillar):
+        moved = ob.rebased(dt)
+        for t in (0.0, 0.2, 0.7, 1.5, 4.0):
+            assert np.allclose(moved.position_at(t), ob.position_at(t + dt), atol=1e-9), (ob, t)
+            assert np.allclose(moved.velocity_at(t), ob.velocity_at(t + dt), atol=1e-9), (ob, t)
+    assert ball.rebased(0.4).launch_t == pytest.approx(0.6)  # still to come: keeps its delay
+    landed = ball.rebased(9.0)
+    assert landed.velocity is None and not landed.ballistic  # lies where it landed
+    assert ball.rebased(1.3).ballistic and ball.rebased(1.3).launch_t == 0.0  # flies on
+
+
 def test_signed_distances_of_each_shape():
     s = Obstacle(name="s", shape="sphere", radius=0.5, position=(0, 0, 1))
     assert s.distance([2, 0, 1]) == pytest.approx(1.5)
