@@ -16,7 +16,8 @@ measured state (:func:`observe`), the same for the twin and a real robot.
 A goal *stalls* when none of its errors (position, yaw, tilt from level) has improved for
 ``stall_s`` (by ``stall_progress_m``, or half a degree): stopped short, or arrived with the tray
 tilted. The supervisor says so once per stall (verdict ``stalled``) and the loop re-plans the goal
-(:func:`replan`); the goal still ends as reached or at its timeout.
+(:func:`replan`); the goal still ends as reached or at its timeout. The loop also re-plans a goal
+whose base path a static obstacle comes to block (:func:`feed_obstacles`).
 """
 
 from __future__ import annotations
@@ -127,12 +128,22 @@ class Scene:
         return self.controller_config if name == self.controller else None
 
 
-def feed_obstacles(controller: Controller, obstacles: tuple[Obstacle, ...]) -> None:
+def feed_obstacles(controller: Controller, obstacles: tuple[Obstacle, ...],
+                   goal: Goal | None = None, state: RobotState | None = None) -> bool:
     """Tell ``controller`` the obstacles now (observed), if it avoids obstacles (has
-    ``set_obstacles``); others ignore them."""
+    ``set_obstacles``); others ignore them. With the current ``goal`` and ``state``: when a
+    static obstacle now blocks the goal's base path (the controller's ``path_blocked()``), the
+    goal is re-planned (:func:`replan`, keeping the plan as the warm start). Returns whether it
+    was."""
     setter = getattr(controller, "set_obstacles", None)
-    if setter is not None:
-        setter(obstacles)
+    if setter is None:
+        return False
+    setter(obstacles)
+    blocked = getattr(controller, "path_blocked", None)
+    if goal is None or state is None or blocked is None or not blocked():
+        return False
+    replan(controller, goal, state, keep_plan=True)
+    return True
 
 
 def build_controller(name: str, robot: RobotModel, scene: Scene,
@@ -226,13 +237,14 @@ Verdict = Literal["reached", "timeout", "stalled"]
 STALL_PROGRESS_DEG = 0.5
 
 
-def replan(controller: Controller, goal: Goal, state: RobotState) -> None:
-    """Get a stalled goal going again: the controller's ``replan(goal, state)`` where it has one
-    (the NMPC re-plans its placement and guidance from where the robot is and drops its plan),
-    else ``set_goal`` anew."""
+def replan(controller: Controller, goal: Goal, state: RobotState, keep_plan: bool = False
+           ) -> None:
+    """Get a goal going again: the controller's ``replan(goal, state, keep_plan)`` where it has
+    one (the NMPC re-plans its placement and guidance from where the robot is; after a stall it
+    drops its plan, with ``keep_plan`` it keeps it as the warm start), else ``set_goal`` anew."""
     fn = getattr(controller, "replan", None)
     if fn is not None:
-        fn(goal, state)
+        fn(goal, state, keep_plan=True) if keep_plan else fn(goal, state)
     else:
         controller.set_goal(goal, state)
 

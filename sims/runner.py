@@ -164,6 +164,8 @@ class RunResult(BaseModel):
         solve_ms_p99: 99th percentile of it, ms.
         solve_ms_max: largest, ms.
         stalls: goal stalls detected (and re-planned), over every goal.
+        replans: goals re-planned because a static obstacle came to block the base path
+            (:func:`sims.loop.feed_obstacles`; obstacles a hook puts in the twin count too).
         controller_fallbacks: steps where the controller reported ``fallback`` or ``failed``.
         is_mpc: whether ``solve_ms_*`` are an optimiser's solve times.
         collisions: contact events between any obstacle and the robot or payload.
@@ -202,6 +204,7 @@ class RunResult(BaseModel):
     solve_ms_p99: float
     solve_ms_max: float
     stalls: int = 0
+    replans: int = 0
     controller_fallbacks: int
     is_mpc: bool
     collisions: int = 0
@@ -290,6 +293,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
     solve_ms: list[float] = []
     fallbacks = 0
     stalls = 0
+    replans = 0
     stop_reason = "duration"
     base = scenario.robot.base
     supervisor = GoalSupervisor(criteria)
@@ -359,8 +363,14 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                 break
             for hook in hooks:
                 hook(obs, ctrl, twin)
-            if scene.obstacles:
-                feed_obstacles(ctrl, scene.observed_obstacles(state.t))
+            world = twin.obstacles
+            changed = world != scene.obstacles  # a hook put obstacles in the twin or took some
+            if changed:
+                scene = scene.with_obstacles(world)
+            if scene.obstacles or changed:
+                active = goals[gi].to_goal() if gi < len(goals) else None
+                if feed_obstacles(ctrl, scene.observed_obstacles(state.t), active, state):
+                    replans += 1
             cmd = ctrl.step(state)
             info = ctrl.info
             _notify(hooks, "after_step", obs, cmd, info)
@@ -412,7 +422,8 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         max_tray_tilt_deg=m.max_tray_tilt_deg, sim_time_s=sim_time, wall_time_s=wall,
         realtime_factor=sim_time / wall if wall > 0 else math.inf, control_steps=steps,
         solve_ms_p50=_percentile(solve_ms, 50), solve_ms_p99=_percentile(solve_ms, 99),
-        solve_ms_max=max(solve_ms, default=0.0), stalls=stalls, controller_fallbacks=fallbacks,
+        solve_ms_max=max(solve_ms, default=0.0), stalls=stalls, replans=replans,
+        controller_fallbacks=fallbacks,
         is_mpc=name in MPC_CONTROLLERS, collisions=m.collisions,
         min_clearance_m=m.min_clearance_m,
         obstacles=[ObstacleResult(name=o.name, min_clearance_m=o.min_clearance_m,

@@ -202,6 +202,12 @@ class GuidanceConfig(_Strict):
     acceleration: PositiveFloat = Field(3.5, description="base reference acceleration, m/s^2")
     turn_rate: PositiveFloat = Field(3.0, description="turn-in-place rate, rad/s")
     turn_acceleration: PositiveFloat = Field(6.0, description="rad/s^2")
+    lateral_acceleration: PositiveFloat = Field(
+        2.5,
+        description="the tray's lateral acceleration through a detour's corners (the base's "
+        "v^2 kappa plus the tray's centripetal acceleration about the base), m/s^2: sets the "
+        "speed of each corner (controller.nmpc.smooth_path)",
+    )
     overlap: float = Field(
         0.8,
         ge=0.0,

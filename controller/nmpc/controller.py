@@ -193,7 +193,8 @@ class NmpcController:
         """The obstacles as a tracker sees them now (:meth:`Obstacle.observed`): each is
         predicted over the horizon by :meth:`Obstacle.position_at`. With more than
         :data:`MAX_OBSTACLES`, the nearest to the base are avoided. The base path of the current
-        goal is planned around the static ones when the goal is set."""
+        goal is planned around the static ones when the goal is set, and again when a static
+        one comes to block it (:meth:`path_blocked`)."""
         obstacles = tuple(obstacles)
         if len(obstacles) > MAX_OBSTACLES:
             base = np.zeros(3) if self._yaw_prev is None else self._last_base
@@ -201,6 +202,12 @@ class NmpcController:
                 obstacles, key=lambda o: float(np.hypot(*(o.position_at(0.0)[:2] - base[:2]))))
                 [:MAX_OBSTACLES])
         self.obstacles = obstacles
+
+    def path_blocked(self) -> bool:
+        """Whether a static obstacle the current goal's base path was not planned round (added
+        or moved since) now lies across the rest of it (:meth:`Guidance.blocked`): the loop
+        then re-plans the goal (``sims.loop.feed_obstacles`` → :meth:`replan`)."""
+        return self._guidance is not None and self._guidance.blocked(self.obstacles)
 
     def set_goal(self, goal: Goal | None, state: RobotState) -> None:
         """Track ``goal`` from ``state``; ``None`` brakes to a stop and holds.
@@ -270,16 +277,19 @@ class NmpcController:
     def _end_stop(self) -> None:
         self._stop_signs, self._stop_box, self._stop_acc_limit = None, None, None
 
-    def replan(self, goal: Goal, state: RobotState) -> None:
-        """Re-plan ``goal`` from ``state`` after a stall (:class:`sims.loop.GoalSupervisor`): a
-        new placement and guidance from where the robot is now, and a plan started afresh from
-        the measurement (the old plan, the local minimum it settled in, is dropped).
+    def replan(self, goal: Goal, state: RobotState, keep_plan: bool = False) -> None:
+        """Re-plan ``goal`` from ``state``: a new placement and guidance from where the robot
+        is now. After a stall (:class:`sims.loop.GoalSupervisor`) the plan starts afresh from
+        the measurement (the old plan, the local minimum it settled in, is dropped); with
+        ``keep_plan`` (a static obstacle came to block the base path, :meth:`path_blocked`,
+        while the robot moves) the current plan stays as the warm start, as for a new goal.
 
         Raises:
             InfeasibleGoalError: as :meth:`set_goal`.
         """
         self.set_goal(goal, state)
-        self._w = None
+        if not keep_plan:
+            self._w = None
 
     def step(self, state: RobotState) -> Command:
         """The command for the next control period. Never raises for a bad solve: falls back."""

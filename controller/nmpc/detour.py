@@ -14,7 +14,6 @@ Units: m, world frame.
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Sequence
 
@@ -37,7 +36,27 @@ def inflated_discs(obstacles: Sequence[Obstacle], inflate: float) -> list[tuple[
     return out
 
 
-def _segment_clear(a: np.ndarray, b: np.ndarray, discs: np.ndarray) -> bool:
+def prepared_discs(discs: Sequence[tuple[float, float, float]] | np.ndarray,
+                   points: Sequence[Sequence[float]]) -> np.ndarray:
+    """``discs`` as an ``(n, 3)`` array, each disc that holds one of ``points`` (x, y; m)
+    shrunk to pass just inside it (a start next to an obstacle can still leave)."""
+    D = np.array(discs, dtype=float).reshape(-1, 3)
+    for p in points:
+        if D.size:
+            inside = np.linalg.norm(D[:, :2] - np.asarray(p, float)[:2], axis=1)
+            D[:, 2] = np.where(inside < D[:, 2], np.maximum(inside - 1e-3, 0.0), D[:, 2])
+    return D
+
+
+def points_clear(points: np.ndarray, discs: np.ndarray) -> bool:
+    """Whether every point of ``points`` ``(m, 2)`` is outside every disc ``(n, 3)``."""
+    if discs.size == 0:
+        return True
+    d = np.linalg.norm(np.asarray(points, float)[:, None, :] - discs[None, :, :2], axis=2)
+    return bool(np.all(d >= discs[None, :, 2] * (1.0 - 1e-9)))
+
+
+def segment_clear(a: np.ndarray, b: np.ndarray, discs: np.ndarray) -> bool:
     """Whether the segment ``a``-``b`` keeps out of every disc ``(n, 3)``."""
     if discs.size == 0:
         return True
@@ -53,17 +72,13 @@ def _segment_clear(a: np.ndarray, b: np.ndarray, discs: np.ndarray) -> bool:
 
 
 def detour(start: Sequence[float], goal: Sequence[float],
-           discs: Sequence[tuple[float, float, float]]) -> list[np.ndarray]:
+           discs: Sequence[tuple[float, float, float]] | np.ndarray) -> list[np.ndarray]:
     """The corners (``(2,)`` arrays, without start and goal) of the shortest path from ``start``
     to ``goal`` (x, y, m) around ``discs``; ``[]`` when the straight line is clear or no path
     exists (the NMPC is then left to keep clear on its own)."""
     a, b = np.asarray(start[:2], float), np.asarray(goal[:2], float)
-    D = np.array(discs, dtype=float).reshape(-1, 3)
-    for p in (a, b):  # shrink discs holding the start or the goal
-        if D.size:
-            inside = np.linalg.norm(D[:, :2] - p, axis=1)
-            D[:, 2] = np.where(inside < D[:, 2], np.maximum(inside - 1e-3, 0.0), D[:, 2])
-    if _segment_clear(a, b, D):
+    D = prepared_discs(discs, (a, b))
+    if segment_clear(a, b, D):
         return []
     nodes = [a, b]
     k = np.arange(POLYGON_SIDES) * 2 * math.pi / POLYGON_SIDES
@@ -73,29 +88,38 @@ def detour(start: Sequence[float], goal: Sequence[float],
             p = np.array([x + r * grow * math.cos(ang), y + r * grow * math.sin(ang)])
             if np.all(np.linalg.norm(D[:, :2] - p, axis=1) >= D[:, 2]):
                 nodes.append(p)
-    n = len(nodes)
-    dist = [math.inf] * n
-    prev = [-1] * n
+    N = np.array(nodes)
+    n = len(N)
+    W = np.linalg.norm(N[:, None, :] - N[None, :, :], axis=2)
+    W[~_visible(N, D)] = math.inf
+    dist = np.full(n, math.inf)
+    prev = np.full(n, -1)
     dist[0] = 0.0
-    heap = [(0.0, 0)]
-    while heap:
-        du, u = heapq.heappop(heap)
-        if du > dist[u]:
-            continue
-        if u == 1:
+    done = np.zeros(n, dtype=bool)
+    while True:  # Dijkstra on the dense visibility graph
+        u = int(np.argmin(np.where(done, math.inf, dist)))
+        if done[u] or not math.isfinite(dist[u]) or u == 1:
             break
-        for v in range(n):
-            if v == u:
-                continue
-            w = float(np.linalg.norm(nodes[v] - nodes[u]))
-            if du + w < dist[v] and _segment_clear(nodes[u], nodes[v], D):
-                dist[v] = du + w
-                prev[v] = u
-                heapq.heappush(heap, (dist[v], v))
+        done[u] = True
+        better = ~done & (dist[u] + W[u] < dist)
+        dist[better] = dist[u] + W[u, better]
+        prev[better] = u
     if not math.isfinite(dist[1]):
         return []
-    path, v = [], prev[1]
+    path, v = [], int(prev[1])
     while v > 0:
-        path.append(nodes[v])
-        v = prev[v]
+        path.append(N[v])
+        v = int(prev[v])
     return path[::-1]
+
+
+def _visible(N: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """``(n, n)``: whether the segment between each two of the points ``N`` ``(n, 2)`` keeps out
+    of every disc ``(m, 3)`` (as :func:`segment_clear`, for all pairs at once)."""
+    a = N[:, None, None, :]
+    d = N[None, :, None, :] - a
+    c = D[None, None, :, :2]
+    L2 = np.sum(d * d, axis=-1)
+    s = np.clip(np.sum((c - a) * d, axis=-1) / np.maximum(L2, 1e-12), 0.0, 1.0)
+    dist = np.linalg.norm(a + s[..., None] * d - c, axis=-1)
+    return np.all(dist >= D[None, None, :, 2] * (1.0 - 1e-9), axis=-1)

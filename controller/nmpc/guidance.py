@@ -33,7 +33,8 @@ from controller.angles import wrap_angle
 from controller.interface import Goal
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.config import GuidanceConfig, ObstacleAvoidanceConfig
-from controller.nmpc.detour import detour, inflated_discs
+from controller.nmpc.detour import detour, inflated_discs, points_clear
+from controller.nmpc.smooth_path import SmoothPath
 from controller.obstacles import Obstacle
 from controller.robot_spheres import robot_spheres, sphere_centres
 
@@ -109,6 +110,10 @@ class SmoothRamp:
 AHEAD_S = 0.25
 #: Time step (s) of the unicycle integration of an overlapped path.
 TRACK_STEP = 0.002
+#: Time step (s) at which the rest of a path is checked against new static obstacles.
+BLOCKED_STEP_S = 0.05
+#: Fraction of ``path_margin_m`` a detour's blended corners may cut into.
+CORNER_CUT = 0.5
 #: Re-aims of an overlapped path at its placement (each cuts the miss by about 10x).
 TRACK_ITERATIONS = 6
 
@@ -210,67 +215,21 @@ class BasePath:
         )
 
 
-@dataclass(frozen=True)
-class ChainedPath:
-    """Base paths one after another (a detour's legs: each ends at rest, facing the next).
-
-    Attributes:
-        legs: the paths, each starting where the last ended.
-    """
-
-    legs: tuple[BasePath, ...]
-
-    @property
-    def duration(self) -> float:
-        """Total time, s."""
-        return float(sum(leg.duration for leg in self.legs))
-
-    @property
-    def end(self) -> tuple[float, float, float]:
-        """The final pose."""
-        return self.legs[-1].end
-
-    def sample(self, t: float) -> np.ndarray:
-        """Base pose ``(x, y, yaw)`` at time ``t`` (s, clamped to the path)."""
-        return self.sample_many(np.array([t]))[0]
-
-    def sample_many(self, t: np.ndarray) -> np.ndarray:
-        """Base poses ``(len(t), 3)`` at the times ``t`` (s, clamped to the path)."""
-        t = np.asarray(t, dtype=float)
-        out = np.empty((t.size, 3))
-        t0 = 0.0
-        for i, leg in enumerate(self.legs):
-            last = i == len(self.legs) - 1
-            m = (t >= t0) & ((t < t0 + leg.duration) | last)
-            if i == 0:
-                m |= t < t0
-            if np.any(m):
-                out[m] = leg.sample_many(t[m] - t0)
-            t0 += leg.duration
-        return out
-
-
 def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
-                   discs: list[tuple[float, float, float]] | None = None
-                   ) -> BasePath | ChainedPath:
-    """The base path from ``start`` to ``end`` (poses, m, m, rad): turn, drive, turn, or around
-    the ``discs`` (:mod:`controller.nmpc.detour`) leg by leg through the detour's corners."""
+                   discs: list[tuple[float, float, float]] | None = None, lever_m: float = 0.0,
+                   slack_m: float = 0.0) -> BasePath | SmoothPath:
+    """The base path from ``start`` to ``end`` (poses, m, m, rad): turn, drive, turn where the
+    line between them is clear of the ``discs``, else one smooth path round them without
+    stopping (:mod:`controller.nmpc.smooth_path`; ``lever_m``, the tray's distance from the
+    base's centre, m, counts in its lateral acceleration; its corners may cut ``slack_m`` m into
+    the discs). Where no detour exists the plain path
+    is planned and the NMPC is left to keep clear on its own."""
     start, end = np.asarray(start, float), np.asarray(end, float)
-    corners = detour(start[:2], end[:2], discs or [])
-    if not corners:
-        return BasePath.plan(start, end, cfg)
-    points = [*corners, end[:2]]
-    legs, pose = [], start
-    for i, c in enumerate(corners):
-        nxt = points[i + 1]
-        heading = math.atan2(nxt[1] - c[1], nxt[0] - c[0])
-        heading = pose[2] + wrap_angle(heading - pose[2])
-        target = np.array([c[0], c[1], heading])
-        legs.append(BasePath.plan(pose, target, cfg))
-        pose = target
-    legs.append(BasePath.plan(pose, np.array([end[0], end[1], pose[2] + wrap_angle(
-        end[2] - pose[2])]), cfg))
-    return ChainedPath(tuple(legs))
+    if discs and detour(start[:2], end[:2], discs):
+        path = SmoothPath.plan(start, end, discs, cfg, lever_m, slack_m)
+        if path is not None:
+            return path
+    return BasePath.plan(start, end, cfg)
 
 
 @dataclass(frozen=True)
@@ -327,16 +286,22 @@ class Guidance:
         self.arm_offset = self.goal_position - self._nominal_tray(self.placement)
         d = np.hypot(*(self.placement[:2] - base_pose[:2]))
         dyaw = abs(wrap_angle(self.placement[2] - base_pose[2]))
-        discs = None
-        if obstacles:
-            oc = obstacle_config or ObstacleAvoidanceConfig()
-            spheres = robot_spheres(robot)
-            centres = sphere_centres(robot, spheres, (0.0, 0.0, 0.0), q_nominal)
-            half_width = max(abs(c[1]) + s.radius for s, c in zip(spheres, centres, strict=True))
-            discs = inflated_discs(obstacles, half_width + oc.margin_m + oc.path_margin_m)
-        self.path = plan_base_path(np.asarray(base_pose, float), self.placement, config, discs)
+        oc = obstacle_config or ObstacleAvoidanceConfig()
+        spheres = robot_spheres(robot)
+        centres = sphere_centres(robot, spheres, (0.0, 0.0, 0.0), q_nominal)
+        half_width = max(abs(c[1]) + s.radius for s, c in zip(spheres, centres, strict=True))
+        #: how far the base path keeps each static obstacle's footprint, m
+        self.inflate = half_width + oc.margin_m + oc.path_margin_m
+        self.path_margin = oc.path_margin_m
+        discs = inflated_discs(obstacles, self.inflate) if obstacles else None
+        #: the footprints ``(n, 3)`` the base path was planned round (x, y, radius; m)
+        self.planned_discs = np.array(discs or [], float).reshape(-1, 3)
+        slack = CORNER_CUT * oc.path_margin_m
+        lever = float(np.hypot(*self.p_base_tray_nominal[:2]))
+        self.path = plan_base_path(np.asarray(base_pose, float), self.placement, config, discs,
+                                   lever, slack)
         self.direct = (d <= config.direct_radius and dyaw <= config.direct_yaw
-                       and not isinstance(self.path, ChainedPath))
+                       and not isinstance(self.path, SmoothPath))
         self.tau = 0.0  # the reference clock, s
         self._t_last: float | None = None
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))
@@ -364,6 +329,26 @@ class Guidance:
         if along > 0 and abs(lateral) <= self.config.lateral_reach and dyaw <= 1e-3 + 0.1:
             return np.array([base[0] + along * c, base[1] + along * s, placement[2]])
         return placement
+
+    def blocked(self, obstacles: list[Obstacle] | tuple[Obstacle, ...]) -> bool:
+        """Whether a static obstacle of ``obstacles`` that the base path was not planned round
+        (new, or moved or grown by 1 cm or more) lies across the rest of the path: the path
+        from the reference clock on passes within its footprint inflated as for planning less
+        half of ``path_margin_m``. Moving obstacles are the NMPC's alone."""
+        if self.direct:
+            return False
+        discs = np.array(inflated_discs([o for o in obstacles if not o.moving], self.inflate),
+                         float).reshape(-1, 3)
+        if discs.size and self.planned_discs.size:
+            known = np.all(np.abs(discs[:, None, :] - self.planned_discs[None, :, :]) < 0.01,
+                           axis=2).any(axis=1)
+            discs = discs[~known]
+        if not discs.size:
+            return False
+        discs[:, 2] -= 0.5 * self.path_margin
+        taus = np.append(np.arange(self.tau, self.path.duration, BLOCKED_STEP_S),
+                         self.path.duration)
+        return not points_clear(self.path.sample_many(taus)[:, :2], discs)
 
     @property
     def duration(self) -> float:

@@ -15,7 +15,8 @@ from controller.nmpc.constraints import CLEARANCE_CAP_M, PathConstraints
 from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE, obstacle_params
 from controller.nmpc.detour import detour, inflated_discs
 from controller.nmpc.dynamics import initial_state
-from controller.nmpc.guidance import ChainedPath, Guidance
+from controller.nmpc.guidance import Guidance
+from controller.nmpc.smooth_path import SmoothPath
 from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.robot_spheres import robot_spheres, sphere_centres
 
@@ -92,9 +93,43 @@ def test_guidance_base_path_avoids_a_static_pillar(robot):
     plain = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance)
     g = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance,
                  obstacles=[PILLAR], obstacle_config=oc)
-    assert not isinstance(plain.path, ChainedPath) and isinstance(g.path, ChainedPath)
+    assert not isinstance(plain.path, SmoothPath) and isinstance(g.path, SmoothPath)
     poses = g.path.sample_many(np.linspace(0, g.path.duration, 400))
     assert np.min(np.hypot(poses[:, 0] - 1.6, poses[:, 1])) > 0.15 + 0.3 + oc.margin_m
     assert np.allclose(poses[-1], g.placement, atol=1e-5)
     steps = np.diff(poses[:, :2], axis=0)
     assert np.all(np.linalg.norm(steps, axis=1) < 0.1)  # continuous
+    # one continuous motion: from its first to its last centimetre the base never stops (the
+    # old legs each ended at rest), nonholonomic (it moves along its heading), and the yaw
+    # changes smoothly
+    t = np.linspace(0.0, g.path.duration, 2001)
+    poses = g.path.sample_many(t)
+    v = np.diff(poses[:, :2], axis=0) / np.diff(t)[:, None]
+    speed = np.linalg.norm(v, axis=1)
+    from_start = np.hypot(*(poses[1:, :2] - poses[0, :2]).T)
+    to_end = np.hypot(*(poses[1:, :2] - poses[-1, :2]).T)
+    moving = (from_start > 0.05) & (to_end > 0.05)
+    assert np.min(speed[moving]) > 0.2
+    heading = np.arctan2(v[:, 1], v[:, 0])
+    yaw_mid = 0.5 * (poses[1:, 2] + poses[:-1, 2])
+    assert np.max(np.abs(np.angle(np.exp(1j * (heading - yaw_mid)))[speed > 0.05])) < 0.02
+    assert np.max(np.abs(np.diff(poses[:, 2]))) < 0.01
+    assert g.path.duration < 0.7 * 7.31  # the leg-by-leg path took 7.31 s
+
+
+
+def test_guidance_sees_a_new_static_obstacle_block_its_path(robot):
+    q = np.asarray(HOME_Q)
+    p_tray, _ = robot.frame_pose((0, 0, 0), q)
+    cfg = NmpcConfig()
+    goal = Goal((3.2, 0.0, 0.75), 0.0)
+    plain = Guidance(robot, goal, np.zeros(3), p_tray, q, cfg.guidance)
+    assert plain.blocked([PILLAR])  # on the straight line
+    aside = PILLAR.moved_to((1.6, 1.5, 0.0))
+    assert not plain.blocked([aside])
+    moving = PILLAR.model_copy(update={"velocity": (0.0, 0.5, 0.0)})
+    assert not plain.blocked([moving])  # the NMPC's alone
+    around = Guidance(robot, goal, np.zeros(3), p_tray, q, cfg.guidance, obstacles=[PILLAR])
+    assert not around.blocked([PILLAR]) and not around.blocked([PILLAR, aside])
+    plain.tau = plain.duration  # passed: nothing left to block
+    assert not plain.blocked([PILLAR])
