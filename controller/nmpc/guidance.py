@@ -217,16 +217,16 @@ class BasePath:
 
 def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
                    discs: list[tuple[float, float, float]] | None = None, lever_m: float = 0.0,
-                   slack_m: float = 0.0) -> BasePath | SmoothPath:
+                   slack_m: float = 0.0, speed: float = 0.0) -> BasePath | SmoothPath:
     """The base path from ``start`` to ``end`` (poses, m, m, rad): turn, drive, turn where the
     line between them is clear of the ``discs``, else one smooth path round them without
     stopping (:mod:`controller.nmpc.smooth_path`; ``lever_m``, the tray's distance from the
     base's centre, m, counts in its lateral acceleration; its corners may cut ``slack_m`` m into
-    the discs). Where no detour exists the plain path
-    is planned and the NMPC is left to keep clear on its own."""
+    the discs; it starts at the base's forward ``speed``, m/s). Where no detour exists the
+    plain path is planned and the NMPC is left to keep clear on its own."""
     start, end = np.asarray(start, float), np.asarray(end, float)
     if discs and detour(start[:2], end[:2], discs):
-        path = SmoothPath.plan(start, end, discs, cfg, lever_m, slack_m)
+        path = SmoothPath.plan(start, end, discs, cfg, lever_m, slack_m, speed)
         if path is not None:
             return path
     return BasePath.plan(start, end, cfg)
@@ -261,6 +261,8 @@ class Guidance:
         config: guidance settings.
         obstacles: static obstacles the base path goes around (m, world).
         obstacle_config: their inflation (``path_margin_m``).
+        base_speed: the base's forward speed when the goal was set, m/s (a detour re-planned
+            while driving starts at it).
     """
 
     def __init__(
@@ -273,6 +275,7 @@ class Guidance:
         config: GuidanceConfig,
         obstacles: list[Obstacle] | tuple[Obstacle, ...] = (),
         obstacle_config: ObstacleAvoidanceConfig | None = None,
+        base_speed: float = 0.0,
     ) -> None:
         self.goal = goal
         self.config = config
@@ -299,7 +302,7 @@ class Guidance:
         slack = CORNER_CUT * oc.path_margin_m
         lever = float(np.hypot(*self.p_base_tray_nominal[:2]))
         self.path = plan_base_path(np.asarray(base_pose, float), self.placement, config, discs,
-                                   lever, slack)
+                                   lever, slack, base_speed)
         self.direct = (d <= config.direct_radius and dyaw <= config.direct_yaw
                        and not isinstance(self.path, SmoothPath))
         self.tau = 0.0  # the reference clock, s

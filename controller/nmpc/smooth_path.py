@@ -59,6 +59,9 @@ BLEND_SAMPLES = 65
 BLEND_SHRINK = 0.8
 #: Shortest tangent length tried, m (a sharper corner is driven as slowly as its limits ask).
 BLEND_MIN_M = 1e-3
+#: Forward speed above which a re-planned path must leave along the heading (no turn in
+#: place), m/s.
+MOVING_MPS = 0.05
 #: Arc-length step of the speed profile, m.
 GRID_M = 0.01
 
@@ -132,13 +135,14 @@ class SmoothPath:
 
     @classmethod
     def plan(cls, start: np.ndarray, end: np.ndarray, discs: Sequence[tuple[float, float, float]],
-             cfg: GuidanceConfig, lever_m: float = 0.0, slack_m: float = 0.0
-             ) -> SmoothPath | None:
+             cfg: GuidanceConfig, lever_m: float = 0.0, slack_m: float = 0.0,
+             speed: float = 0.0) -> SmoothPath | None:
         """The quickest path from ``start`` to ``end`` (poses) round ``discs`` (x, y, radius;
         m) of those with and without a lead-in and a lead-out, or ``None`` when no detour
         exists. ``lever_m``: distance from the base's centre to the tray, m (its centripetal
         acceleration counts towards ``lateral_acceleration``); ``slack_m``: how far the blended
-        corners may cut into the discs, m."""
+        corners may cut into the discs, m; ``speed``: the base's forward speed now, m/s (a path
+        re-planned while driving starts at it, along the heading: with a lead-in)."""
         start, end = np.asarray(start, float), np.asarray(end, float)
         D = prepared_discs(discs, (start[:2], end[:2]))
         # the curve may cut `slack_m` into the discs (never the legs between corners)
@@ -146,7 +150,8 @@ class SmoothPath:
         D_curve[:, 2] = np.maximum(D_curve[:, 2] - slack_m, 0.0)
         best: SmoothPath | None = None
         p0, p1 = start[:2], end[:2]
-        ins = [None, *_leads(p0, float(start[2]), D)]
+        leads = _leads(p0, float(start[2]), D)
+        ins = leads if speed > MOVING_MPS and leads else [None, *leads]
         outs = [None, *_leads(p1, float(end[2]) + math.pi, D)]
         for a, b in itertools.product(ins, outs):
             lead_in, lead_out = a is not None, b is not None
@@ -155,20 +160,21 @@ class SmoothPath:
                 continue
             keep = (1 if lead_in else 0, len(polyline) - (2 if lead_out else 1))
             pts = _merge(polyline, D, keep)
-            path = cls._through(pts, start, end, D_curve, cfg, lever_m)
+            path = cls._through(pts, start, end, D_curve, cfg, lever_m,
+                                speed if lead_in else 0.0)
             if best is None or path.duration < best.duration:
                 best = path
         return best
 
     @classmethod
     def _through(cls, pts: np.ndarray, start: np.ndarray, end: np.ndarray, D: np.ndarray,
-                 cfg: GuidanceConfig, lever_m: float) -> SmoothPath:
+                 cfg: GuidanceConfig, lever_m: float, speed: float = 0.0) -> SmoothPath:
         """The path along the polyline ``pts`` (start, corners, end) with its corners blended
-        clear of ``D``."""
+        clear of ``D``, starting at ``speed`` (m/s)."""
         turn0 = wrap_angle(_heading(pts[0], pts[1]) - start[2])
         s, xy, psi = _geometry(pts, D, start[2] + turn0)
         turn1 = wrap_angle(end[2] - psi[-1])
-        t_drive = _speed_profile(s, psi, cfg, lever_m)
+        t_drive = _speed_profile(s, psi, cfg, lever_m, speed)
         return cls(tuple(start), (float(end[0]), float(end[1]), float(psi[-1] + turn1)),
                    pts[1:-1].copy(), s, xy, psi, t_drive, (turn0, turn1), cfg)
 
@@ -329,10 +335,10 @@ def _geometry(pts: np.ndarray, D: np.ndarray, psi0: float
             np.interp(grid, S_, PSI_))
 
 
-def _speed_profile(s: np.ndarray, psi: np.ndarray, cfg: GuidanceConfig, lever_m: float
-                   ) -> np.ndarray:
+def _speed_profile(s: np.ndarray, psi: np.ndarray, cfg: GuidanceConfig, lever_m: float,
+                   v0: float = 0.0) -> np.ndarray:
     """The time at each arc length ``s`` of the curve with heading ``psi`` (module
-    docstring), s."""
+    docstring), starting at ``v0`` (m/s, at most what the curve and braking allow), s."""
     if s.size < 2 or s[-1] <= 0.0:
         return np.zeros(s.shape)
     kappa = np.abs(np.gradient(psi, s))
@@ -347,7 +353,7 @@ def _speed_profile(s: np.ndarray, psi: np.ndarray, cfg: GuidanceConfig, lever_m:
     a = 2.0 * cfg.acceleration / math.pi
     ds = np.diff(s)
     v = v_lim.copy()
-    v[0] = v[-1] = 0.0
+    v[0], v[-1] = min(max(v0, 0.0), v[0]), 0.0
     for i in range(1, v.size):  # forward: what accelerating allows
         v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * a * ds[i - 1]))
     for i in range(v.size - 2, -1, -1):  # backward: what braking allows

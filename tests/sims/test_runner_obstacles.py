@@ -32,3 +32,32 @@ def test_the_baseline_drives_into_a_pillar_and_the_run_says_so():
 def test_without_obstacles_there_is_nothing_to_report():
     r = run_scenario(parse_scenario({**SCENARIO, "obstacles": [], "duration": 0.5}))
     assert r.collisions == 0 and r.min_clearance_m is None and r.obstacles == []
+
+
+PILLAR = {"name": "pillar", "shape": "cylinder", "radius": 0.15, "height": 2.0,
+          "position": [1.6, 0.0, 0.0]}
+
+
+def _appearing_pillar(t_appear: float):
+    """A hook that puts the pillar in the twin's world at ``t_appear`` (s), mid-goal."""
+    from controller.obstacles import parse_obstacles
+
+    def hook(obs, ctrl, twin) -> None:
+        if obs.t >= t_appear and not twin.obstacles:
+            twin.set_obstacles(parse_obstacles([PILLAR]))
+
+    return hook
+
+
+def test_a_static_obstacle_appearing_on_the_path_is_planned_round():
+    """The pillar appears 0.5 s into the carry, on the straight line ahead: the controller sees
+    it, the base path is re-planned round it (once) and the robot goes round it with more than
+    the MPC's own margin (before, the runner never told the controller; left to the MPC alone,
+    as the service did, the robot scrapes past at the margin, 0.083 m)."""
+    scenario = parse_scenario({**SCENARIO, "controller": "nmpc", "obstacles": [],
+                               "duration": 12.0,
+                               "goals": [{"position": [3.2, 0.0, 0.75], "timeout": 11.0}]})
+    r = run_scenario(scenario, hooks=[_appearing_pillar(0.5)])
+    assert r.replans == 1
+    assert r.all_reached and not r.spilled and r.collisions == 0
+    assert r.obstacles[0].name == "pillar" and r.min_clearance_m > 0.1
