@@ -727,7 +727,9 @@ class Runtime:
         if self._active_id is None:
             self._cmd_source = "hold"
         try:
-            feed_obstacles(ctrl, self.scene.observed_obstacles(float(state.t)))
+            goal = rec.goal if rec is not None and self._active_id == rec.id else None
+            if feed_obstacles(ctrl, self.scene.observed_obstacles(float(state.t)), goal, state):
+                log.info("goal %s: a static obstacle blocks the base path: re-planned", rec.id)
             cmd = ctrl.step(state)
             self._info = ctrl.info
         except Exception as exc:
