@@ -73,7 +73,7 @@ from controller.kinematics import RobotModel
 from controller.nmpc import NmpcController
 from controller.nmpc.config import LimitsConfig, NmpcConfig
 from controller.nmpc.safe_stop import SafeStop
-from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
+from controller.obstacles import MAX_SCENE_OBSTACLES, Obstacle, ObstacleError, parse_obstacles
 from controller.payload import Payload, as_payload
 from controller.robot_config import RobotConfig, default_robot_config
 from controller.robot_spheres import robot_spheres, sphere_centres
@@ -507,8 +507,10 @@ class Runtime:
 
         Raises:
             InvalidInputError: its name is taken, too many obstacles, or the robot is in it.
+            ConflictError: its name is a motion-capture track's.
         """
         self._require_running()
+        self._not_tracked(ob.name)
         return self._in_loop(lambda: self._change_obstacles(lambda obs: [*obs, self._now(ob)]))
 
     def put_obstacle(self, name: str, ob: Obstacle) -> ObstaclesResponse:
@@ -517,8 +519,10 @@ class Runtime:
 
         Raises:
             InvalidInputError: ``ob.name`` is not ``name``, or as :meth:`add_obstacle`.
+            ConflictError: ``name`` is a motion-capture track's (its poses place it).
         """
         self._require_running()
+        self._not_tracked(name)
         if ob.name != name:
             raise InvalidInputError(f"the body's name {ob.name!r} is not the path's {name!r}",
                                     field="name")
@@ -535,12 +539,22 @@ class Runtime:
 
         Raises:
             NotFoundError: no such obstacle.
+            ConflictError: it is a motion-capture track (stale tracks are kept on purpose).
         """
         self._require_running()
+        self._not_tracked(name)
         if all(o.name != name for o in self.scene.obstacles):
             raise NotFoundError(f"no obstacle named {name!r}")
         return self._in_loop(
             lambda: self._change_obstacles(lambda obs: [o for o in obs if o.name != name]))
+
+    def _not_tracked(self, name: str) -> None:
+        if name in self._tracked_names():
+            raise ConflictError(f"obstacle {name!r} is tracked by motion capture "
+                                "(rosbridge.mocap.obstacles): its poses place it")
+
+    def _tracked_names(self) -> set[str]:
+        return {t.name for t in self.bridge.tracks()}
 
     def _now(self, ob: Obstacle) -> Obstacle:
         return ob.model_copy(update={"launch_t": ob.launch_t + self._t})
@@ -554,6 +568,11 @@ class Runtime:
             new = parse_obstacles(change(list(self.scene.obstacles)))
         except ObstacleError as exc:
             raise InvalidInputError(str(exc), field="obstacles") from None
+        unseen = self._tracked_names() - {o.name for o in new}  # their places are kept free
+        if len(new) + len(unseen) > MAX_SCENE_OBSTACLES:
+            raise InvalidInputError(f"obstacles: at most {MAX_SCENE_OBSTACLES}, and "
+                                    f"{len(unseen)} more are tracked by motion capture (not "
+                                    "seen yet)", field="obstacles")
         state = self._last_state()
         for i, ob in enumerate(new):
             inside = self._robot_inside(ob, state)
@@ -561,12 +580,34 @@ class Runtime:
                 raise InvalidInputError(f"obstacles[{i}] ({ob.name}): position: the robot "
                                         f"is inside it now ({inside})", field="position")
         try:
-            self.bridge.set_obstacles(new)
+            self._apply_obstacles(tuple(new))
         except ValueError as exc:
             raise InvalidInputError(str(exc), field="obstacles") from None
-        self.scene = self.scene.with_obstacles(tuple(new))
         applied = (["bridge"] if self.bridge.simulated else []) + ["controllers", "telemetry"]
         return self.obstacles_response(applied)
+
+    def _apply_obstacles(self, obstacles: tuple[Obstacle, ...]) -> None:
+        """On the loop thread: the one place the scene's obstacles change (REST and motion
+        capture): the twin's bodies (sim bridge), then the scene the controllers are fed from
+        every tick and the telemetry draws."""
+        self.bridge.set_obstacles(obstacles)
+        self.scene = self.scene.with_obstacles(obstacles)
+
+    def _track_obstacles(self, tracked: tuple[Obstacle, ...]) -> None:
+        """The bridge's tracked obstacles (motion capture) replace the scene's of the same
+        names, the others stay; a new track is added. Unchanged ones change nothing."""
+        current = self.scene.obstacles
+        by_name = {o.name: o for o in tracked}
+        if all(by_name.get(o.name, o) is o for o in current) and \
+                len(by_name.keys() - {o.name for o in current}) == 0:
+            return
+        new = [by_name.pop(o.name, o) for o in current]
+        new += list(by_name.values())
+        if len(new) > MAX_SCENE_OBSTACLES:  # the REST refuses to fill tracked slots: not here
+            log.error("%d obstacles, more than %d: the last tracked ones are left out", len(new),
+                      MAX_SCENE_OBSTACLES)
+            new = new[:MAX_SCENE_OBSTACLES]
+        self._apply_obstacles(tuple(new))
 
     def _obstacle_frames(self, state: RobotState) -> list[ObstacleFrame]:
         obstacles = self.scene.obstacles
@@ -599,11 +640,14 @@ class Runtime:
         bridge = BridgeHealth(name=self.bridge.name, connected=bs.connected, ok=bs.ok,
                               message=message)
         viewer = self.viewer_health() if self.viewer_health else ViewerHealth(enabled=False)
-        ok = loop.running and loop.on_time and bs.ok and not self._fault
+        mocap = self.bridge.tracks()
+        ok = loop.running and loop.on_time and bs.ok and not self._fault \
+            and all(t.state == "ok" for t in mocap)
         return HealthResponse(
             status="ok" if ok else "degraded", loop=loop, bridge=bridge, viewer=viewer,
             estop=self.estopped, default_controller=self.settings.controller,
-            controllers=self.controllers.availability(), auth=self.settings.token is not None)
+            controllers=self.controllers.availability(), auth=self.settings.token is not None,
+            mocap=mocap)
 
     def _require_running(self) -> None:
         if not self.running:
@@ -675,6 +719,8 @@ class Runtime:
         reading = self.bridge.read()
         state = reading.state
         self._t = float(state.t)
+        if reading.obstacles is not None:
+            self._track_obstacles(reading.obstacles)
         tray, water = self._telemetry.observe(reading)
         bs = self.bridge.status()
         if self._fault and bs.ok:

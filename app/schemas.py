@@ -311,6 +311,25 @@ class BridgeHealth(Response):
     message: str = ""
 
 
+class TrackHealth(Response):
+    """One obstacle tracked by motion capture (``rosbridge.mocap.obstacles``)."""
+
+    name: str
+    topic: str
+    state: Literal["ok", "stale", "missing"] = Field(
+        description="ok: a pose within stale_s; stale: kept where it was, growing; missing: no "
+        "pose yet (not an obstacle: its place is unknown)")
+    age_s: float | None = Field(None, description="age of the last pose by its header stamp "
+                                "(on this machine's clock), s; None: none yet")
+    rate_hz: float = Field(0.0, description="poses per second over the fit window (by stamp), "
+                           "0 unless ok, Hz")
+    received: int = Field(0, description="poses taken")
+    rejected: int = Field(0, description="poses refused (not readable, not finite, another "
+                          "frame, out of order, a jump)")
+    ballistic: bool = Field(False, description="flying: its fitted vertical acceleration is -g")
+    message: str = Field("", description="why the last refused pose was refused")
+
+
 class ViewerHealth(Response):
     """The viser 3D view."""
 
@@ -338,6 +357,9 @@ class HealthResponse(Response):
     default_controller: str
     controllers: list[ControllerAvailability]
     auth: bool = Field(description="a token is required for commands and telemetry")
+    mocap: list[TrackHealth] = Field(default_factory=list, description="motion-capture "
+                                     "tracks of obstacles (rosbridge bridge); a stale or missing "
+                                     "one makes the status degraded")
 
 
 # ----------------------------------------------------------------------------- telemetry

@@ -35,6 +35,7 @@ from pydantic_settings import (
     YamlConfigSettingsSource,
 )
 
+from controller.obstacles import MAX_SCENE_OBSTACLES, ObstacleShape
 from sims.loop import ReachCriteria
 
 ENV_PREFIX = "SLOSHLESS_"
@@ -70,6 +71,92 @@ class ArenaBounds(_Strict):
         return self
 
 
+class TrackedObstacle(ObstacleShape):
+    """One obstacle tracked by motion capture: its name and shape
+    (:class:`controller.obstacles.ObstacleShape`, as a scenario's obstacle has them), where its
+    poses come from, and where the obstacle's ``position`` lies relative to the rigid body's.
+
+    The obstacle's ``position`` (a sphere's centre, a cylinder's or box's base centre) is the
+    rigid body's position plus ``offset``, in the world frame (boxes and cylinders are
+    axis-aligned and upright: the body's orientation is not used). A helmet marker 1.8 m above
+    the floor on a person modelled as a cylinder standing on the floor: ``offset: [0, 0, -1.8]``.
+    """
+
+    topic: str | None = Field(None, description="geometry_msgs/PoseStamped topic (default: "
+                              "rosbridge.mocap.topic_pattern with the name)")
+    offset: tuple[float, float, float] = Field(
+        (0.0, 0.0, 0.0), description="m, world: from the rigid body's origin to the "
+        "obstacle's position")
+
+    @field_validator("offset")
+    @classmethod
+    def _small_offset(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if max(abs(c) for c in v) > 5.0:
+            raise ValueError("must be within 5 m on each axis")
+        return v
+
+
+class MocapSettings(_Strict):
+    """Obstacles tracked by motion capture (OptiTrack, Vicon) through vrpn_client_ros, whose
+    ``vrpn_client_node`` publishes each rigid body's ``geometry_msgs/PoseStamped`` on
+    ``/vrpn_client_node/<name>/pose`` in its ``frame_id`` (``world`` by default). The world frame
+    of the poses must be the robot's world frame (the odometry's ``odom``, z up): poses in any
+    other ``frame_id`` are refused, with the reason in ``/api/health``.
+
+    Velocities are estimated from the poses' header stamps (:mod:`app.bridges.mocap`); a track
+    whose last pose is older than ``stale_s`` is *stale*: kept where it was, no longer moving,
+    growing by ``stale_growth_mps`` up to ``stale_max_growth_m`` (never dropped); one never heard
+    from is *missing*.
+    """
+
+    obstacles: list[TrackedObstacle] = Field(default_factory=list,
+                                             description="the tracked obstacles")
+    topic_pattern: str = Field("/vrpn_client_node/{name}/pose",
+                               description="pose topic of a tracked obstacle, {name} its name")
+    frame_id: str = Field("world", min_length=1,
+                          description="the poses' frame (vrpn_client_ros's frame_id parameter)")
+    stale_s: PositiveFloat = Field(0.25, le=5.0, description="a track silent this long is "
+                                   "stale, s")
+    window_s: PositiveFloat = Field(0.1, le=1.0, description="the velocity is fitted over the "
+                                    "poses of this last span of stamps, s")
+    max_jump_m: PositiveFloat = Field(0.3, le=5.0, description="a pose this far from where the "
+                                      "track predicts it is an outlier (3 in a row: the track "
+                                      "restarts there), m")
+    static_speed_mps: float = Field(0.05, ge=0.0, le=1.0, description="below this estimated "
+                                    "speed a track is static (the detour plans around it), m/s")
+    stale_growth_mps: float = Field(1.0, ge=0.0, le=5.0, description="how fast a stale "
+                                    "obstacle grows (where it may have gone), m/s")
+    stale_max_growth_m: float = Field(1.0, ge=0.0, le=3.0, description="the most a stale "
+                                      "obstacle grows, m")
+    ballistic_tolerance_mps2: float = Field(3.0, ge=0.0, le=9.0, description="a track whose "
+                                            "fitted vertical acceleration is within this of -g, "
+                                            "above the floor, is flying (ballistic), m/s^2; 0: "
+                                            "never")
+
+    @field_validator("topic_pattern")
+    @classmethod
+    def _has_name(cls, v: str) -> str:
+        if "{name}" not in v or not v.startswith("/"):
+            raise ValueError("must start with / and contain {name}")
+        return v
+
+    @model_validator(mode="after")
+    def _unique(self) -> MocapSettings:
+        if len(self.obstacles) > MAX_SCENE_OBSTACLES:
+            raise ValueError(f"obstacles: at most {MAX_SCENE_OBSTACLES}")
+        names = [o.name for o in self.obstacles]
+        topics = [self.topic_of(o) for o in self.obstacles]
+        for kind, items in (("name", names), ("topic", topics)):
+            dup = sorted({x for x in items if items.count(x) > 1})
+            if dup:
+                raise ValueError(f"obstacles: {kind} {dup[0]} is tracked twice")
+        return self
+
+    def topic_of(self, ob: TrackedObstacle) -> str:
+        """The pose topic of ``ob``."""
+        return ob.topic or self.topic_pattern.replace("{name}", ob.name)
+
+
 class RosbridgeSettings(_Strict):
     """The rosbridge v2 connection to the real robot and its topic names.
 
@@ -89,6 +176,7 @@ class RosbridgeSettings(_Strict):
         0.1, le=5.0, description="stop the robot when state or commands are older than this, s"
     )
     connect_timeout_s: PositiveFloat = Field(5.0, description="s")
+    mocap: MocapSettings = MocapSettings()
 
     @field_validator("url")
     @classmethod

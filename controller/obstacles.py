@@ -53,8 +53,10 @@ class ObstacleError(ValueError):
     """A bad obstacle; the message names the obstacle and the field."""
 
 
-class Obstacle(BaseModel):
-    """One obstacle (module docstring). Frozen: a moved obstacle is a new one."""
+class ObstacleShape(BaseModel):
+    """An obstacle's name and shape, without a place or a motion: what a scenario's obstacle and a
+    motion-capture track (``app.settings.TrackedObstacle``) share. The module docstring says
+    what the fields mean."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -64,6 +66,27 @@ class Obstacle(BaseModel):
     height: PositiveFloat | None = Field(None, le=10.0, description="cylinder: m")
     size: tuple[PositiveFloat, PositiveFloat, PositiveFloat] | None = Field(
         None, description="box: x, y, z extents, m (world axes)")
+
+    @model_validator(mode="after")
+    def _shape_fields(self) -> ObstacleShape:
+        need = {"sphere": ("radius",), "cylinder": ("radius", "height"), "box": ("size",)}
+        for f in ("radius", "height", "size"):
+            if f in need[self.shape] and getattr(self, f) is None:
+                raise ValueError(f"{f}: a {self.shape} needs {' and '.join(need[self.shape])}")
+            if f not in need[self.shape] and getattr(self, f) is not None:
+                raise ValueError(f"{f}: not a field of a {self.shape} (it has "
+                                 f"{' and '.join(need[self.shape])})")
+        return self
+
+    def shape_fields(self) -> dict[str, Any]:
+        """``name``, ``shape`` and the shape's own fields, as :class:`Obstacle` takes them."""
+        return {f: getattr(self, f) for f in ("name", "shape", "radius", "height", "size")
+                if getattr(self, f) is not None}
+
+
+class Obstacle(ObstacleShape):
+    """One obstacle (module docstring). Frozen: a moved obstacle is a new one."""
+
     position: Vec3 = Field(
         description="m, world: a sphere's centre; the centre of a cylinder's or box's base")
     velocity: Vec3 | None = Field(
@@ -87,14 +110,7 @@ class Obstacle(BaseModel):
         return v
 
     @model_validator(mode="after")
-    def _shape_fields(self) -> Obstacle:
-        need = {"sphere": ("radius",), "cylinder": ("radius", "height"), "box": ("size",)}
-        for f in ("radius", "height", "size"):
-            if f in need[self.shape] and getattr(self, f) is None:
-                raise ValueError(f"{f}: a {self.shape} needs {' and '.join(need[self.shape])}")
-            if f not in need[self.shape] and getattr(self, f) is not None:
-                raise ValueError(f"{f}: not a field of a {self.shape} (it has "
-                                 f"{' and '.join(need[self.shape])})")
+    def _motion_fields(self) -> Obstacle:
         if self.ballistic and self.velocity is None:
             raise ValueError("ballistic: a thrown obstacle needs its launch velocity")
         if self.position[2] < self.bottom_offset - 1e-9:

@@ -14,7 +14,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from app.schemas import CupFrame, ObjectFrame, TrayFrame, WaterFrame
+from app.schemas import CupFrame, ObjectFrame, TrackHealth, TrayFrame, WaterFrame
 from controller.cup import CupConfig
 from controller.interface import Command, RobotState
 from controller.obstacles import Obstacle
@@ -33,6 +33,10 @@ class BridgeReading:
         water: the water in the first object, if observed.
         objects: every object of the payload, in payload order, if observed (else the
             telemetry places them from the kinematics and estimates their water).
+        obstacles: the obstacles the bridge tracks (motion capture), their motion in bridge
+            time (``launch_t``); None: it tracks none. They replace the scene's obstacles of the
+            same names (:meth:`app.runtime.Runtime` applies them the way it applies ``PUT
+            /api/obstacles/{name}``).
     """
 
     state: RobotState
@@ -40,6 +44,7 @@ class BridgeReading:
     cup: CupFrame | None = None
     water: WaterFrame | None = None
     objects: list[ObjectFrame] | None = None
+    obstacles: tuple[Obstacle, ...] | None = None
 
 
 @dataclass
@@ -92,6 +97,10 @@ class RobotBridge(ABC):
     @abstractmethod
     def close(self) -> None:
         """Stop the robot and release the connection. Idempotent."""
+
+    def tracks(self) -> list[TrackHealth]:
+        """Health of the obstacles it tracks by motion capture (none by default)."""
+        return []
 
     def reset(self) -> RobotState:
         """Put the robot back at its start (twin only)."""

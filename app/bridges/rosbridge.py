@@ -24,6 +24,12 @@ A lost connection is retried with exponential backoff (``RECONNECT_MIN_S`` doubl
 not used: state is timed by this machine's monotonic clock when it arrives, so a jump of the
 robot's clock changes nothing. ``unsubscribe`` / ``unadvertise`` carry the ids the topics were
 subscribed and advertised with (rosbridge matches them by id).
+
+Obstacles tracked by motion capture (``mocap.obstacles``): the bridge subscribes to each one's
+``geometry_msgs/PoseStamped`` (vrpn_client_ros, ``/vrpn_client_node/<name>/pose``) and
+:mod:`app.bridges.mocap` estimates its velocity from the poses' *stamps*; each reading carries
+the tracked obstacles (:attr:`BridgeReading.obstacles`) and :meth:`tracks` their health. A bad
+or stale pose never holds the robot: the obstacle is kept (stale: grown) and health says why.
 """
 
 from __future__ import annotations
@@ -43,7 +49,9 @@ from websockets.exceptions import ConnectionClosed, WebSocketException
 
 from app.bridges import rosbridge_msgs as msgs
 from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
+from app.bridges.mocap import MocapTracks
 from app.errors import BridgeError
+from app.schemas import TrackHealth
 from app.settings import RosbridgeSettings
 from controller.interface import Command, RobotState
 
@@ -82,6 +90,7 @@ class RosbridgeBridge(RobotBridge):
         self._tasks: list[asyncio.Task] = []
         self._closing = False
         self._t0 = clock()
+        self._mocap = MocapTracks(settings.mocap)
         self._joint: tuple[list[float], list[float], float] | None = None
         self._odom: tuple[tuple[float, float, float, float, float], float] | None = None
         self._last_send_t: float | None = None
@@ -133,6 +142,9 @@ class RosbridgeBridge(RobotBridge):
                       ("subscribe", c.odom_topic): self._id("subscribe")}
         types = {c.cmd_vel_topic: msgs.TWIST, c.joint_velocity_topic: msgs.JOINT_VELOCITY,
                  c.joint_state_topic: msgs.JOINT_STATE, c.odom_topic: msgs.ODOMETRY}
+        for topic in self._mocap.topics:
+            registered[("subscribe", topic)] = self._id("subscribe")
+            types[topic] = msgs.POSE_STAMPED
         with self._lock:
             self._connected_t = self._clock()
             self._fresh = set()
@@ -179,9 +191,11 @@ class RosbridgeBridge(RobotBridge):
             raise BridgeError("no robot state received yet")
         (x, y, yaw, v, omega), _ = odom
         q, dq, _ = joint
-        state = RobotState(t=self._clock() - self._t0, base_pose=np.array([x, y, yaw]),
+        t = self._clock() - self._t0
+        state = RobotState(t=t, base_pose=np.array([x, y, yaw]),
                            base_twist=np.array([v, omega]), q=np.array(q), dq=np.array(dq))
-        return BridgeReading(state=state)
+        return BridgeReading(state=state,
+                             obstacles=self._mocap.obstacles(t) if self._mocap else None)
 
     def send(self, command: Command) -> None:
         """Publish ``command``; nothing while the robot is held (the watchdog sends the zeros)."""
@@ -209,6 +223,10 @@ class RosbridgeBridge(RobotBridge):
         with self._lock:
             reason, warning = self._hold_reason(self._clock()), self._warning
         return BridgeStatus(True, not reason, reason or warning)
+
+    def tracks(self) -> list[TrackHealth]:
+        """The motion-capture tracks' health now (:mod:`app.bridges.mocap`)."""
+        return self._mocap.health(self._clock() - self._t0)
 
     def _hold_reason(self, now: float) -> str:
         """Why the robot is held now ('' if it is not). Call with the lock held."""
@@ -300,6 +318,9 @@ class RosbridgeBridge(RobotBridge):
             self._on_status(op)
         elif op.get("op") == "publish":
             topic = op.get("topic")
+            if topic in self._mocap:  # refusals are the track's, not the robot's
+                self._mocap.on_message(topic, op.get("msg"), self._clock() - self._t0)
+                return
             if topic not in (self._cfg.joint_state_topic, self._cfg.odom_topic):
                 return
             now = self._clock()

@@ -10,6 +10,9 @@ Protocol: RobotWebTools rosbridge_suite ``ROSBRIDGE_PROTOCOL.md`` (v2.0), ops ``
   rad/s (Kinova's physical angles; the finger joints are ignored).
 - ``nav_msgs/Odometry`` from ``/odometry/filtered``: pose (world frame ``odom``) and twist (in the
   child frame ``base_link``); the ROS quaternion is ``{x, y, z, w}``.
+- ``geometry_msgs/PoseStamped`` from vrpn_client_ros's ``/vrpn_client_node/<name>/pose``: a
+  motion-capture rigid body's pose in ``header.frame_id``, m; the header stamp is ROS 1's
+  ``{secs, nsecs}`` or ROS 2's ``{sec, nanosec}``.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ TWIST = "geometry_msgs/Twist"
 JOINT_VELOCITY = "kinova_msgs/JointVelocity"
 JOINT_STATE = "sensor_msgs/JointState"
 ODOMETRY = "nav_msgs/Odometry"
+POSE_STAMPED = "geometry_msgs/PoseStamped"
 
 Json = dict[str, Any]
 
@@ -104,6 +108,41 @@ def parse_odometry(msg: Mapping[str, Any]) -> tuple[float, float, float, float, 
     except (KeyError, TypeError) as exc:
         raise ValueError(f"odometry message lacks {exc}") from None
     return x, y, yaw_from_quaternion(qw, qx, qy, qz), v, omega
+
+
+def parse_pose_stamped(msg: Any) -> tuple[float, str, tuple[float, float, float]]:
+    """``(stamp, frame_id, (x, y, z))`` of a ``geometry_msgs/PoseStamped``: s (the publisher's
+    clock), the frame's name, m. The orientation is not read (tracked obstacles are spheres and
+    upright shapes).
+
+    Raises:
+        ValueError: not an object, a field missing, or a value not a finite number.
+    """
+    if not isinstance(msg, Mapping):
+        raise ValueError(f"the message is {type(msg).__name__}, not an object")
+    try:
+        header, p = msg["header"], msg["pose"]["position"]
+        stamp = header["stamp"]
+        if not isinstance(stamp, Mapping):
+            raise ValueError(f"header.stamp is not an object: {stamp!r}")
+        if "sec" in stamp:  # ROS 2
+            secs, nsecs = stamp["sec"], stamp.get("nanosec", 0)
+        else:
+            secs, nsecs = stamp["secs"], stamp.get("nsecs", 0)
+        t = _finite(secs, "header.stamp seconds") + 1e-9 * _finite(nsecs, "header.stamp "
+                                                                    "nanoseconds")
+        frame = header.get("frame_id", "")
+        if not isinstance(frame, str):
+            raise ValueError(f"header.frame_id is not a string: {frame!r}")
+        xyz = (_finite(p["x"], "position.x"), _finite(p["y"], "position.y"),
+               _finite(p["z"], "position.z"))
+    except KeyError as exc:
+        raise ValueError(f"pose message lacks {exc}") from None
+    except (TypeError, AttributeError) as exc:
+        raise ValueError(f"pose message is malformed: {exc}") from None
+    if t <= 0.0:
+        raise ValueError("header.stamp is zero (the publisher does not stamp its poses)")
+    return t, frame, xyz
 
 
 def yaw_from_quaternion(w: float, x: float, y: float, z: float) -> float:

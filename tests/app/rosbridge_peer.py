@@ -12,6 +12,10 @@ It can also act as the robot and as a faulty one:
   as a strict server answers a message it cannot convert;
 - ``go_down()`` / ``come_back()``: the server closes every connection and stops listening, then
   listens again on the same port.
+
+And as a motion-capture system (vrpn_client_ros): ``poses`` maps a topic to a function of the
+peer's clock (s, Unix time) giving the message to publish on it every period once a client
+subscribes (:func:`pose_stamped`; None: nothing this period).
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ class RosbridgePeer:
         self.corrupt: Callable[[dict[str, Any]], Any] | None = None
         self.stamp_offset_s = 0.0
         self.reject: dict[str, str] = {}
+        self.poses: dict[str, Callable[[float], Any]] = {}
         self.connections = 0
         self.q = [0.1 * (i + 1) for i in range(6)]  # arm joint i+1 -> 0.1 (i+1) rad
         self.dq = [0.01 * (i + 1) for i in range(6)]
@@ -171,6 +176,11 @@ class RosbridgePeer:
             if self.odom_topic in subscribed:
                 await ws.send(json.dumps({"op": "publish", "topic": self.odom_topic,
                                           "msg": self._odometry()}))
+            now = time.time()
+            for topic, make in list(self.poses.items()):
+                msg = make(now) if topic in subscribed else None
+                if msg is not None:
+                    await ws.send(json.dumps({"op": "publish", "topic": topic, "msg": msg}))
 
     def _stamp(self) -> dict[str, int]:
         now = time.time() + self.stamp_offset_s
@@ -194,3 +204,13 @@ class RosbridgePeer:
                 "twist": {"twist": {"linear": {"x": self.twist[0], "y": 0.0, "z": 0.0},
                                     "angular": {"x": 0.0, "y": 0.0, "z": self.twist[1]}},
                           "covariance": [0.0] * 36}}
+
+
+def pose_stamped(t: float, position: tuple[float, float, float], frame_id: str = "world"
+                 ) -> dict[str, Any]:
+    """A ``geometry_msgs/PoseStamped`` (ROS 1 stamp) at ``position`` (m), stamped ``t`` (s)."""
+    x, y, z = position
+    secs, nsecs = divmod(round(t * 1e9), 1_000_000_000)
+    return {"header": {"seq": 0, "stamp": {"secs": secs, "nsecs": nsecs}, "frame_id": frame_id},
+            "pose": {"position": {"x": x, "y": y, "z": z},
+                     "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}

@@ -2,7 +2,9 @@
 
 Bodies are :class:`controller.obstacles.Obstacle` (validated like a scenario's ``obstacles:``;
 a bad one is a 422 naming the obstacle and the field, and changes nothing). Applied to the twin
-(sim bridge) and to the controllers, which see every obstacle as a tracker would each tick. A
+(sim bridge) and to the controllers, which see every obstacle as a tracker would each tick.
+Obstacles tracked by motion capture (``rosbridge.mocap``) come from their poses, the same way;
+the REST cannot change them. A
 request's ``launch_t`` counts from when it arrives (0: the motion starts at once); responses give
 it in bridge time.
 """
@@ -43,23 +45,25 @@ def list_obstacles(runtime: RuntimeDep) -> ObstaclesResponse:
 
 
 @router.post("/obstacles", response_model=ObstaclesResponse, status_code=201,
-             responses=errors(400, 401, 413, 422, 503))
+             responses=errors(400, 401, 409, 413, 422, 503))
 def add_obstacle(body: Annotated[Obstacle, Body(openapi_examples=EXAMPLES)],
                  runtime: RuntimeDep) -> ObstaclesResponse:
-    """Add an obstacle (422: a name in use, more than 16, the robot inside it, a bad field)."""
+    """Add an obstacle (422: a name in use, more than 16, the robot inside it, a bad field; 409:
+    the name of a motion-capture track)."""
     return runtime.add_obstacle(body)
 
 
 @router.put("/obstacles/{name}", response_model=ObstaclesResponse,
-            responses=errors(400, 401, 413, 422, 503))
+            responses=errors(400, 401, 409, 413, 422, 503))
 def put_obstacle(name: Name, body: Annotated[Obstacle, Body(openapi_examples=EXAMPLES)],
                  runtime: RuntimeDep) -> ObstaclesResponse:
-    """Replace (move, reshape, throw) the obstacle ``name``, or add it."""
+    """Replace (move, reshape, throw) the obstacle ``name``, or add it (409: a motion-capture
+    track: its poses place it)."""
     return runtime.put_obstacle(name, body)
 
 
 @router.delete("/obstacles/{name}", response_model=ObstaclesResponse,
-               responses=errors(401, 404, 422, 503))
+               responses=errors(401, 404, 409, 422, 503))
 def delete_obstacle(name: Name, runtime: RuntimeDep) -> ObstaclesResponse:
-    """Remove the obstacle ``name``."""
+    """Remove the obstacle ``name`` (409: a motion-capture track, kept even when stale)."""
     return runtime.delete_obstacle(name)
