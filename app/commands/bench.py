@@ -81,6 +81,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     es.add_argument("--at", default="1.0", metavar="SECONDS",
                     help="comma-separated e-stop times after the goal is given (default 1.0)")
     es.set_defaults(func=run_estop)
+    op = bench_sub.add_parser(
+        "optimal", help="the time-optimal transport per scenario vs the NMPC, replayed on the twin",
+        description="For each scenario run nmpc on the twin, solve the time-optimal transport "
+        "offline (IPOPT, free final time, direct multiple shooting, the NMPC's own constraints "
+        "and limits, the goals reached by the runner's criteria, the base placement free) from "
+        "the NMPC's run as the guess, and replay the optimum on the twin; print the times, "
+        "their ratio and the replay's outcome. Scenarios with moving obstacles are excluded.",
+    )
+    _common(op)
+    op.add_argument("--n", type=int, default=400, metavar="N",
+                    help="shooting intervals per goal (default 400)")
+    op.set_defaults(func=run_optimal)
     gl = bench_sub.add_parser(
         "goals", help="random goals from random starts in a 6 x 6 m arena (nmpc, seeded)",
         description="Draw N seeded random goals and starts, run each with nmpc on the twin; "
@@ -461,6 +473,45 @@ def run_estop(args: argparse.Namespace) -> int:
         "stop_time_s_max": max(done) if len(done) == len(stops) and done else None,
         "ratio_to_optimal_p50": float(np.median(ratios)) if ratios else None,
         "spills": sum(s["spilled"] for s in stops),
+        "machine": _machine(),
+    }))
+    return 0
+
+
+def run_optimal(args: argparse.Namespace) -> int:
+    """``bench optimal``: ``{"scenarios": [{scenario, optimal_time_s, nmpc_time_s, ratio,
+    replay_reached, replay_time_s, replay_spilled, ...}], "excluded": [{scenario, reason}],
+    "ratio_mean", "n_intervals"}`` (:mod:`sims.optimal_bench`)."""
+    from dataclasses import asdict
+
+    from controller.kinematics import default_model
+    from sims.optimal_bench import excluded_reason, optimal_reference
+
+    if args.n < 2:
+        return _error("optimal", f"--n: at least 2, got {args.n}")
+    try:
+        scenarios = _load(args.scenarios)
+    except ValueError as exc:
+        return _error("optimal", str(exc))
+    robot = default_model()
+    rows, excluded = [], []
+    for sc in scenarios:
+        reason = excluded_reason(sc)
+        if reason is not None:
+            excluded.append({"scenario": sc.name, "reason": reason})
+            continue
+        r = optimal_reference(sc, args.n, robot=robot)
+        rows.append({k: _finite_or_none(v) for k, v in asdict(r).items()})
+        if not args.no_progress:
+            print(f"{sc.name}: optimal {r.optimal_time_s} s, nmpc {r.nmpc_time_s} s, "
+                  f"replay {r.replay_time_s} s (solve {r.solve_s:.0f} s, {r.ipopt_status})",
+                  file=sys.stderr)
+    ratios = [r["ratio"] for r in rows if r["ratio"] is not None]
+    print(json.dumps({
+        "scenarios": rows,
+        "excluded": excluded,
+        "ratio_mean": float(np.mean(ratios)) if ratios else None,
+        "n_intervals": args.n,
         "machine": _machine(),
     }))
     return 0

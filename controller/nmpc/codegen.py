@@ -75,10 +75,14 @@ def cpu_flags() -> frozenset[str]:
     return frozenset()
 
 
-def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0]) -> str:
-    """Hash of a function's graph, the CasADi version, the compiler flags and the CPU."""
+def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0],
+                 jacobian: bool = False) -> str:
+    """Hash of a function's graph, the CasADi version, the compiler flags and the CPU (and
+    whether the library holds the Jacobian too)."""
     h = hashlib.sha256()
     h.update(fn.serialize().encode())
+    if jacobian:
+        h.update(b"+jacobian")
     h.update(ca.__version__.encode())
     h.update(" ".join((*opt_flags, *BASE_FLAGS)).encode())
     if "-march=native" in opt_flags:
@@ -86,8 +90,14 @@ def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0]) -> 
     return h.hexdigest()[:20]
 
 
-def compile_library(fn: ca.Function, cache_dir: Path | None = None) -> Path | None:
+def compile_library(fn: ca.Function, cache_dir: Path | None = None, *, jacobian: bool = False,
+                    opt_flags: tuple[tuple[str, ...], ...] = OPT_FLAGS) -> Path | None:
     """The shared object of ``fn`` compiled to C (built and cached when missing).
+
+    Args:
+        jacobian: the library holds ``fn``'s Jacobian too (``jac_<name>``, which
+            :func:`casadi.external` then uses for derivatives).
+        opt_flags: the optimisation flags to try, in order.
 
     Returns:
         Its path, or ``None`` without a compiler or when every build failed (logged).
@@ -99,12 +109,12 @@ def compile_library(fn: ca.Function, cache_dir: Path | None = None) -> Path | No
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     name = fn.name()
     detail = ""
-    for opt in OPT_FLAGS:
-        so = cache / f"{name}_{function_key(fn, opt)}.so"
+    for opt in opt_flags:
+        so = cache / f"{name}_{function_key(fn, opt, jacobian)}.so"
         if so.exists():
             return so
         try:
-            _build(fn, cc, opt, so)
+            _build(fn, cc, opt, so, jacobian)
             return so
         except (OSError, subprocess.CalledProcessError) as exc:
             detail = getattr(exc, "stderr", "") or str(exc)
@@ -113,13 +123,16 @@ def compile_library(fn: ca.Function, cache_dir: Path | None = None) -> Path | No
     return None
 
 
-def compile_cached(fn: ca.Function, cache_dir: Path | None = None) -> tuple[ca.Function, bool]:
-    """The compiled version of ``fn`` (built and cached when missing).
+def compile_cached(fn: ca.Function, cache_dir: Path | None = None, *, jacobian: bool = False,
+                   opt_flags: tuple[tuple[str, ...], ...] = OPT_FLAGS
+                   ) -> tuple[ca.Function, bool]:
+    """The compiled version of ``fn`` (built and cached when missing; ``jacobian``,
+    ``opt_flags``: as :func:`compile_library`).
 
     Returns:
         ``(function, compiled)``; ``compiled`` is False when the fallback (``fn`` itself) is used.
     """
-    so = compile_library(fn, cache_dir)
+    so = compile_library(fn, cache_dir, jacobian=jacobian, opt_flags=opt_flags)
     if so is None:
         return fn, False
     return ca.external(fn.name(), str(so)), True
@@ -153,13 +166,16 @@ def compile_atomically(cc: str, args: list[str], so: Path,
         os.replace(out, so)
 
 
-def _build(fn: ca.Function, cc: str, opt: tuple[str, ...], so: Path) -> None:
-    """Generate ``fn`` to C and compile it into ``so`` (atomically)."""
+def _build(fn: ca.Function, cc: str, opt: tuple[str, ...], so: Path,
+           jacobian: bool = False) -> None:
+    """Generate ``fn`` (and its Jacobian) to C and compile it into ``so`` (atomically)."""
     name = fn.name()
 
     def generate(tmp: Path) -> list[Path]:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         gen.add(fn)
+        if jacobian:
+            gen.add(fn.jacobian())
         gen.generate(str(tmp) + os.sep)  # into tmp: no chdir (threads)
         return [tmp / f"{name}.c"]
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from controller.nmpc import codegen
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import N_SLACK, PathConstraints, state_bounds
 from controller.nmpc.dynamics import ACC, ARM, NUV, PredictionModel
@@ -80,7 +81,7 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
                             x_bounds: tuple[np.ndarray, np.ndarray] | None = None,
                             obstacles: np.ndarray | None = None,
                             t_bounds: tuple[float, float] = (T_MIN_S, T_MAX_S),
-                            name: str = "mt") -> Transcription:
+                            name: str = "mt", compiled: bool = False) -> Transcription:
     """The shared transcription (module docstring).
 
     Args:
@@ -91,6 +92,10 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
         obstacles: obstacle slots (``P_OBSTACLES`` rows, one column: static obstacles), or None.
         t_bounds: bounds of ``T``, s.
         name: prefix of the CasADi functions.
+        compiled: the node functions (step, path constraints) and their Jacobians compiled to C
+            (:func:`controller.nmpc.codegen.compile_cached`, ``-O0``: quick to build, cached; about
+            50x faster to differentiate than CasADi's virtual machine, what a long horizon
+            needs); False: expanded SX functions.
     """
     nx = model.nx
     x = ca.SX.sym("x", nx)
@@ -101,6 +106,13 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
     obs = None if obstacles is None else ca.DM(np.asarray(obstacles, float).reshape(-1))
     g_fn = ca.Function(f"{name}_g", [x], [constraints.expression(
         x, ca.DM.zeros(N_SLACK), motion, obstacles=obs)]).expand()
+    if compiled:
+        F = codegen.compile_cached(ca.Function(f"{name}_step", [x, u, h], [ca.cse(
+            model.step_expression(x, u, h))]), config.solver.cache_dir, jacobian=True,
+            opt_flags=(("-O0",),))[0]
+        g_fn = codegen.compile_cached(ca.Function(f"{name}_g", [x], [ca.cse(g_fn(x))]),
+                                      config.solver.cache_dir, jacobian=True,
+                                      opt_flags=(("-O0",),))[0]
     lg, ug = constraints.bounds()
     X = ca.MX.sym("X", nx, N + 1)
     U = ca.MX.sym("U", 8, N)

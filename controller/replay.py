@@ -1,0 +1,150 @@
+"""``TrajectoryReplay``: plays a precomputed whole-body trajectory as a :class:`Controller`.
+
+The trajectory is a list of segments, one per goal (:class:`controller.nmpc.time_optimal.
+Segment`: node states ``(N + 1, nx)`` of the NMPC's prediction model and the piecewise-constant
+jerk of each interval). :meth:`TrajectoryReplay.set_goal` starts the next segment at the state's
+time; each :meth:`step` sends the generalized velocity the segment reaches at the end of the tick
+(exact: the jerk integrated), as the NMPC does, plus light proportional feedback on the tracking
+error (the arm joints against the reference angles; the base's along-track, cross-track and
+heading errors in its own frame, the cross-track term scaled by the reference speed as a
+nonholonomic base needs), so small integration differences do not add up. Past a segment's end
+the base holds the segment's last pose and the arm servos the tray onto the goal itself
+(resolved rate: the arm's tray Jacobian's pseudo-inverse on the position and level-and-heading
+error, ``ReplayGains.goal``): an optimum ends anywhere within the goal's tolerance, often on its
+edge, where the twin's last tenth of a millimetre would decide. It never plans: it is open loop
+but for that feedback; a stall's re-plan (:func:`sims.loop.replan`) changes nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.angles import wrap_angle
+from controller.interface import Command, ControllerInfo, Goal, RobotState
+from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.nmpc.dynamics import ACC, ARM, NUV, POSE
+from controller.nmpc.time_optimal import Segment
+
+
+@dataclass(frozen=True)
+class ReplayGains:
+    """Feedback gains of the replay, 1/s (0: open loop).
+
+    Attributes:
+        joints: on the joint angle errors.
+        along: on the base's along-track error.
+        heading: on the base's heading error.
+        cross: on the cross-track error times the reference speed (rad/s per m and m/s).
+        goal: on the tray's error to the goal past a segment's end.
+    """
+
+    joints: float = 2.0
+    along: float = 2.0
+    heading: float = 2.0
+    cross: float = 3.0
+    goal: float = 5.0
+
+
+class TrajectoryReplay:
+    """Plays ``segments`` one per goal (module docstring).
+
+    Args:
+        robot: the robot's kinematics.
+        segments: the trajectory, one segment per goal.
+        control_period_s: the control tick, s.
+        gains: the feedback gains.
+    """
+
+    name = "replay"
+
+    def __init__(self, robot: RobotModel, segments: Sequence[Segment],
+                 control_period_s: float = 0.01, gains: ReplayGains | None = None) -> None:
+        if not segments:
+            raise ValueError("segments: at least one")
+        self.robot = robot
+        self.goal: Goal | None = None
+        self.segments = tuple(segments)
+        self.tau = float(control_period_s)
+        self.gains = gains or ReplayGains()
+        self._index = -1
+        self._t0 = 0.0
+        self._info = ControllerInfo()
+
+    @property
+    def info(self) -> ControllerInfo:
+        return self._info
+
+    def set_goal(self, goal: Goal | None, state: RobotState) -> None:
+        """Start the next segment now (``goal`` itself is in the trajectory already); ``None``:
+        hold where the current segment ends."""
+        if goal is not None and self._index + 1 < len(self.segments):
+            self._index += 1
+        self.goal = goal
+        self._t0 = float(state.t)
+
+    def replan(self, goal: Goal, state: RobotState) -> None:
+        """A stall (:func:`sims.loop.replan`): a replay has nothing to re-plan; it plays on."""
+
+    def reference(self, s: float) -> np.ndarray:
+        """The current segment's state ``s`` s into it (``nx``; held past its end).
+
+        ``nu``, ``acc``, ``q`` and the heading exactly (the jerk integrated), ``(x, y)`` and the
+        water linearly between the nodes.
+        """
+        seg = self.segments[max(self._index, 0)]
+        h = seg.h
+        if s >= seg.T:
+            return seg.X[-1].copy()
+        k = min(int(max(s, 0.0) / h), seg.N - 1)
+        t = max(s, 0.0) - k * h
+        x, u = seg.X[k], seg.U[k]
+        out = x + (seg.X[k + 1] - x) * (t / h)
+        nu, acc = x[NUV], x[ACC]
+        out[NUV] = nu + acc * t + u * t * t / 2
+        out[ACC] = acc + u * t
+        out[ARM] = x[ARM] + nu[2:] * t + acc[2:] * t * t / 2 + u[2:] * t**3 / 6
+        out[2] = x[2] + nu[1] * t + acc[1] * t * t / 2 + u[1] * t**3 / 6
+        return out
+
+    def step(self, state: RobotState) -> Command:
+        """The velocity the reference reaches at the end of this tick, plus the feedback."""
+        t0 = time.perf_counter()
+        if self._index < 0:
+            self._info = ControllerInfo(status="idle", solve_ms=0.0)
+            return Command.zero()
+        s = float(state.t) - self._t0
+        ref_now = self.reference(s)
+        nu = self.reference(s + self.tau)[NUV].copy()
+        g = self.gains
+        pose = np.asarray(state.base_pose, float)
+        dx, dy = ref_now[POSE][0] - pose[0], ref_now[POSE][1] - pose[1]
+        c, sn = math.cos(pose[2]), math.sin(pose[2])
+        e_along, e_cross = c * dx + sn * dy, -sn * dx + c * dy
+        e_head = wrap_angle(float(ref_now[2] - pose[2]))
+        nu[0] += g.along * e_along
+        nu[1] += g.heading * e_head + g.cross * nu[0] * e_cross
+        q = np.asarray(state.q, float)
+        seg = self.segments[self._index]
+        if s >= seg.T and self.goal is not None:
+            nu[2:] = self._servo(pose, q)
+        else:
+            dq_err = np.array([wrap_angle(float(e)) for e in ref_now[ARM] - q])
+            nu[2:] += g.joints * dq_err
+        self._info = ControllerInfo(status="ok", solve_ms=(time.perf_counter() - t0) * 1e3)
+        return Command(float(nu[0]), float(nu[1]), nu[2:].copy())
+
+    def _servo(self, pose: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Joint rates (6, rad/s) that move the tray onto the goal, level, at the goal's yaw."""
+        p, R = self.robot.frame_pose(pose, q, TRAY_FRAME)
+        c, s = math.cos(self.goal.yaw), math.sin(self.goal.yaw)
+        R_goal = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        E = R_goal @ R.T
+        rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+        err = np.concatenate([np.asarray(self.goal.position, float) - p, rot])
+        J = self.robot.whole_body_jacobian(pose, q, TRAY_FRAME)[:, 2:]
+        return self.gains.goal * (np.linalg.pinv(J, rcond=1e-3) @ err)
