@@ -102,7 +102,7 @@ class _Record:
             self.ended[index] = (status, float(t))
 
 
-def optimal_reference(scenario: Scenario, N: int = 400, *, robot: RobotModel | None = None,
+def optimal_reference(scenario: Scenario, N: int = 100, *, robot: RobotModel | None = None,
                       criteria: ReachCriteria | None = None, replay: bool = True,
                       max_iter: int = 3000) -> OptimalResult:
     """The NMPC's run of ``scenario``, its time-optimal reference and the replay (module

@@ -90,8 +90,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "their ratio and the replay's outcome. Scenarios with moving obstacles are excluded.",
     )
     _common(op)
-    op.add_argument("--n", type=int, default=400, metavar="N",
-                    help="shooting intervals per goal (default 400)")
+    op.add_argument("--n", type=int, default=100, metavar="N",
+                    help="shooting intervals per goal (default 100: on straight-2m the optimal "
+                    "time at 100 is within 0.03%% of 200's)")
     op.set_defaults(func=run_optimal)
     gl = bench_sub.add_parser(
         "goals", help="random goals from random starts in a 6 x 6 m arena (nmpc, seeded)",
