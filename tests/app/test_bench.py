@@ -105,3 +105,19 @@ def test_bench_estop_bad_input_is_a_clear_error(capsys):
     assert "--at" in err and "Traceback" not in err
     assert main(["bench", "estop", "--scenarios", "nowhere", "--at", "1.0"]) == 2
     assert "nowhere" in capsys.readouterr().err
+
+
+def test_bench_optimal_bad_input_is_a_clear_error(capsys):
+    assert main(["bench", "optimal", "--n", "1", "--scenarios", "straight-2m"]) == 2
+    err = capsys.readouterr().err
+    assert "--n" in err and "Traceback" not in err
+    assert main(["bench", "optimal", "--scenarios", "nowhere"]) == 2
+    assert "nowhere" in capsys.readouterr().err
+
+
+def test_bench_optimal_names_what_it_excludes(capsys):
+    assert main(["bench", "optimal", "--scenarios", "crossing", "--no-progress"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scenarios"] == [] and out["ratio_mean"] is None
+    assert [e["scenario"] for e in out["excluded"]] == ["crossing"]
+    assert "moving obstacles" in out["excluded"][0]["reason"]
