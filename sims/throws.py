@@ -25,6 +25,13 @@ BALL_RADIUS = 0.11
 AIM_ABOVE_TRAY_M = 0.05
 
 
+def upright_velocity(heading: float) -> tuple[float, float, float]:
+    """upright's launch velocity turned so that its horizontal part (2.67 m/s) points along
+    ``heading`` (rad from world +x): ``heading = pi/2`` is :data:`UPRIGHT_V0` itself."""
+    h = float(np.hypot(UPRIGHT_V0[0], UPRIGHT_V0[1]))
+    return (h * float(np.cos(heading)), h * float(np.sin(heading)), UPRIGHT_V0[2])
+
+
 def aim_throw(p_hit: Sequence[float], t_hit: float, velocity: Sequence[float],
               name: str = "ball", radius: float = BALL_RADIUS,
               flight_s: float | None = None) -> Obstacle:

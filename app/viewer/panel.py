@@ -1,11 +1,13 @@
 """One browser tab's panel in the viser view: what only the 3D view can do. The operator page
 (``frontend/``) holds the one set of robot controls (e-stop, release, reset, the goal form with
 controller and queue); this panel adds the 3D goal tools (a click on the floor, the gizmo), the
-fill of each liquid and the live plots. Each client gets its own panel (its own inputs and, when
-the service has a token, its own unlock), built when it connects.
+scene's obstacles (placed by a floor click, dragged on their gizmos, removed, a ball thrown at
+the tray), the fill of each liquid and the live plots. Each client gets its own panel (its own
+inputs and, when the service has a token, its own unlock), built when it connects.
 
-Actions go through the runtime's public methods, so they are validated exactly like REST calls;
-a rejected action shows a notification with the reason and changes nothing. 3D goals use the
+Actions go through the runtime's public methods, so they are validated exactly like REST calls
+(goals as ``POST /api/goals``, obstacles as ``POST`` / ``PUT`` / ``DELETE /api/obstacles``); a
+rejected action shows a notification with the reason and changes nothing. 3D goals use the
 service's default controller and preempt, as a goal posted without those fields does.
 """
 
@@ -24,7 +26,9 @@ from app.api.deps import token_matches
 from app.errors import InvalidInputError, ServiceError, UnauthorizedError
 from app.schemas import GoalRequest, TelemetryFrame
 from app.viewer.history import SIGNALS, History
+from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
 from controller.payload import Payload
+from sims.throws import AIM_ABOVE_TRAY_M, BALL_RADIUS, aim_throw, upright_velocity
 
 if TYPE_CHECKING:
     from app.viewer.server import Viewer
@@ -33,6 +37,16 @@ log = logging.getLogger(__name__)
 
 PLOT_COLORS = {"slosh_deg": "#2f7ef7", "spill_margin": "#e0a800", "tray_speed": "#2aa876",
                "solve_ms": "#b04de0"}
+
+#: What a click on the floor does (the panel's "Floor click").
+FLOOR_GOAL, FLOOR_OBSTACLE, FLOOR_NOTHING = "sets a goal", "places an obstacle", "does nothing"
+#: Sides a ball is thrown from, relative to the robot's heading: the direction it flies along
+#: (rad from the base's +x). From the right it flies towards the robot's left (+y at yaw 0, as
+#: upright's throw), and so on.
+THROW_SIDES = {"right": math.pi / 2, "left": -math.pi / 2, "front": math.pi}
+#: The name a thrown ball gets: a new throw replaces the last one.
+BALL_NAME = "ball"
+NO_OBSTACLE = "(none)"
 
 
 class ClientPanel:
@@ -53,9 +67,11 @@ class ClientPanel:
         if settings.token is not None:
             self.token = gui.add_text("Token", initial_value="",
                                       hint="the service's token unlocks the commands")
+        self.floor_mode = gui.add_dropdown(
+            "Floor click", (FLOOR_GOAL, FLOOR_OBSTACLE, FLOOR_NOTHING), initial_value=FLOOR_GOAL,
+            hint="what a click on the floor does (goal: 3D goal folder; obstacle: Obstacles)")
         with gui.add_folder("3D goal", expand_by_default=False):
             z0 = float(viewer.home_tray_z)
-            self.click_to_goal = gui.add_checkbox("Click floor sets goal", True)
             self.height = gui.add_number("Height (m)", z0, min=round(runtime.workspace.z_min, 3),
                                          max=round(runtime.workspace.z_max, 3), step=0.01,
                                          hint="tray height of a goal set by a floor click")
@@ -63,6 +79,27 @@ class ClientPanel:
                                       hint="tray heading of a goal set by a floor click")
             send = gui.add_button("Send gizmo goal", icon=viser.Icon.TARGET,
                                   hint="drag the gizmo, then send its position and yaw")
+        with gui.add_folder("Obstacles", expand_by_default=False):
+            self.shape = gui.add_dropdown("Shape", ("cylinder", "box", "sphere"),
+                                          initial_value="cylinder",
+                                          hint="of an obstacle placed by a floor click")
+            self.radius = gui.add_number("Radius (m)", 0.15, min=0.02, max=2.0, step=0.01)
+            self.obstacle_height = gui.add_number("Height (m)", 1.0, min=0.05, max=5.0,
+                                                  step=0.05, hint="a cylinder's height")
+            self.box_size = gui.add_vector3("Size (m)", (0.4, 0.4, 1.0), min=(0.05,) * 3,
+                                            max=(5.0,) * 3, step=0.05,
+                                            hint="a box's x, y, z extents (world axes)",
+                                            visible=False)
+            self.obstacle = gui.add_dropdown("Obstacle", (NO_OBSTACLE,),
+                                             hint="drag a static one on its gizmo")
+            remove = gui.add_button("Remove obstacle", icon=viser.Icon.TRASH)
+            self.throw_from = gui.add_dropdown("Throw from", tuple(THROW_SIDES),
+                                               initial_value="right",
+                                               hint="side of the robot the ball comes from")
+            throw = gui.add_button("Throw ball at tray", icon=viser.Icon.BALL_VOLLEYBALL,
+                                   hint="upright's throw (r 0.11 m, 2.67 m/s across, 3.68 m/s "
+                                        "up) at where the tray is now")
+            self.shape.on_update(lambda _: self._show_shape_fields())
         with gui.add_folder("Water", expand_by_default=False):
             liquids = [o for o in viewer.payload.objects if o.fill_height is not None]
             names = [o.name for o in liquids] or ["(no container)"]
@@ -86,7 +123,10 @@ class ClientPanel:
             }
         send.on_click(lambda _: self._act("goal", self._send_gizmo_goal))
         apply_cup.on_click(lambda _: self._act("fill", self._apply_fill))
+        remove.on_click(lambda _: self._act("remove", self._remove_obstacle))
+        throw.on_click(lambda _: self._act("throw", self._throw_ball))
         self._status_text = ""
+        self._obstacle_names: tuple[str, ...] = ()
 
     # ----------------------------------------------------------------- actions
     def _act(self, what: str, fn: Callable[[], object]) -> None:
@@ -113,6 +153,74 @@ class ClientPanel:
             self.viewer.runtime.submit_goal(req)
 
         self._act("goal", post)
+
+    def floor_click(self, x: float, y: float) -> None:
+        """A click on the floor at ``(x, y)`` (m, world): what "Floor click" says."""
+        mode = self.floor_mode.value
+        if mode == FLOOR_GOAL:
+            self.goal_at(x, y)
+        elif mode == FLOOR_OBSTACLE:
+            self._act("obstacle", lambda: self._place_obstacle(x, y))
+
+    def _place_obstacle(self, x: float, y: float) -> None:
+        """A new obstacle of the panel's shape and size standing at ``(x, y)`` (a sphere rests
+        on the floor), named after its shape (``cylinder-1``, ...): ``POST /api/obstacles``."""
+        shape = self.shape.value
+        taken = {o.name for o in self.viewer.runtime.scene.obstacles}
+        n = next(k for k in range(1, len(taken) + 2) if f"{shape}-{k}" not in taken)
+        item: dict = {"name": f"{shape}-{n}", "shape": shape}
+        if shape == "box":
+            item["size"] = [float(v) for v in self.box_size.value]
+        else:
+            item["radius"] = float(self.radius.value)
+        if shape == "cylinder":
+            item["height"] = float(self.obstacle_height.value)
+        z = item["radius"] if shape == "sphere" else 0.0
+        item["position"] = [float(x), float(y), z]
+        self.viewer.runtime.add_obstacle(_one_obstacle(item))
+
+    def move_obstacle(self, name: str, position: tuple[float, float, float]) -> None:
+        """The static obstacle ``name`` moved to ``position`` (m, world; its gizmo let go
+        there): ``PUT /api/obstacles/{name}``."""
+
+        def put() -> None:
+            ob = next((o for o in self.viewer.runtime.scene.obstacles if o.name == name), None)
+            if ob is None:
+                raise InvalidInputError(f"no obstacle named {name!r} now")
+            item = {**ob.model_dump(), "position": list(position), "launch_t": 0.0}
+            self.viewer.runtime.put_obstacle(name, _one_obstacle(item))
+
+        self._act("move", put)
+
+    def _remove_obstacle(self) -> None:
+        """``DELETE /api/obstacles/{name}`` of the one picked in "Obstacle"."""
+        name = self.obstacle.value
+        if name == NO_OBSTACLE:
+            raise InvalidInputError("no obstacle to remove")
+        self.viewer.runtime.delete_obstacle(name)
+
+    def _throw_ball(self) -> None:
+        """Upright's throw at the tray where it is now, launched now from the chosen side
+        (:func:`sims.throws.aim_throw`): ``PUT /api/obstacles/ball``."""
+        frame = self.viewer.runtime.latest_frame()
+        if frame is None:
+            raise InvalidInputError("no telemetry yet: the tray's position is not known")
+        heading = frame.base.yaw + THROW_SIDES[self.throw_from.value]
+        v = upright_velocity(heading)
+        aim = [*frame.tray.position[:2], frame.tray.position[2] + AIM_ABOVE_TRAY_M]
+        flight_s = 2.0 / math.hypot(v[0], v[1])
+        try:
+            ball = aim_throw(aim, flight_s, v, name=BALL_NAME, radius=BALL_RADIUS,
+                             flight_s=flight_s)  # launched at 0: now, as a REST request
+        except ValueError as exc:
+            raise InvalidInputError(f"throw: {exc}".splitlines()[0]) from None
+        self.viewer.runtime.put_obstacle(BALL_NAME, ball)
+
+    def _show_shape_fields(self) -> None:
+        shape = self.shape.value
+        self.radius.visible = shape in ("sphere", "cylinder")
+        self.obstacle_height.visible = shape == "cylinder"
+        self.box_size.visible = shape == "box"
 
     def _send_gizmo_goal(self) -> None:
         gizmo = self.viewer.gizmo
@@ -174,6 +282,21 @@ class ClientPanel:
             self._status_text = text
             self.status.content = text
 
+    def update_obstacles(self, frame: TelemetryFrame) -> None:
+        """The "Obstacle" choices: the frame's obstacles."""
+        names = tuple(o.name for o in frame.obstacles)
+        if names != self._obstacle_names:
+            self._obstacle_names = names
+            self.obstacle.options = names or (NO_OBSTACLE,)
+
     def update_plots(self, history: History) -> None:
         for key, handle in self.plots.items():
             handle.data = history.arrays(key)
+
+
+def _one_obstacle(item: dict) -> Obstacle:
+    """``item`` validated as a REST body is (one line naming the field on an error)."""
+    try:
+        return parse_obstacles([item])[0]
+    except ObstacleError as exc:
+        raise InvalidInputError(str(exc), field="obstacles") from None

@@ -13,6 +13,7 @@ coloured by its own spill margin.
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 
 import numpy as np
 import viser
@@ -94,31 +95,60 @@ OBSTACLE_COLOR = (200, 90, 60)
 
 
 class ObstacleNodes:
-    """One obstacle of the telemetry (``frame.obstacles``), drawn where it is now."""
+    """One obstacle of the telemetry (``frame.obstacles``), drawn where it is now. A static one
+    stands on a transform gizmo the operator drags it with (x, y; a sphere also z): its root
+    node is the gizmo, its body a child, so the body follows the drag in the browser, and
+    ``on_drag(name, event)`` is called at each phase of it (``app.viewer.server.Viewer``)."""
 
-    def __init__(self, scene: viser.SceneApi, of: ObstacleFrame) -> None:
-        self.key = (of.shape, of.radius, of.height, tuple(of.size or ()))
-        name = f"/obstacles/{of.name}"
-        if of.shape == "sphere":
-            self.handle = scene.add_icosphere(name, radius=float(of.radius),
-                                              color=OBSTACLE_COLOR, opacity=0.8)
-            self.lift = 0.0
-        elif of.shape == "cylinder":
-            self.handle = scene.add_cylinder(name, radius=float(of.radius),
-                                             height=float(of.height), color=OBSTACLE_COLOR,
-                                             opacity=0.8)
-            self.lift = float(of.height) / 2
+    def __init__(self, scene: viser.SceneApi, of: ObstacleFrame, draggable: bool,
+                 on_drag: Callable[[str, viser.TransformControlsEvent], None] | None) -> None:
+        self.key = (of.shape, of.radius, of.height, tuple(of.size or ()), draggable)
+        self.name = of.name
+        root = f"/obstacles/{of.name}"
+        if draggable:
+            sphere = of.shape == "sphere"
+            r = float(of.radius) if sphere else 0.0
+            self.root = scene.add_transform_controls(
+                root, scale=0.35, active_axes=(True, True, sphere), disable_rotations=True,
+                depth_test=False, translation_limits=((-100.0, 100.0), (-100.0, 100.0),
+                                                      (r, 20.0) if sphere else (0.0, 0.0)))
+            if on_drag is not None:
+                self.root.on_update(lambda event: on_drag(self.name, event))
         else:
-            self.handle = scene.add_box(name, dimensions=tuple(float(v) for v in of.size),
-                                        color=OBSTACLE_COLOR, opacity=0.8)
-            self.lift = float(of.size[2]) / 2
+            self.root = scene.add_frame(root, show_axes=False)
+        body = f"{root}/body"
+        if of.shape == "sphere":
+            lift = 0.0
+            scene.add_icosphere(body, radius=float(of.radius), color=OBSTACLE_COLOR, opacity=0.8)
+        elif of.shape == "cylinder":
+            lift = float(of.height) / 2
+            scene.add_cylinder(body, radius=float(of.radius), height=float(of.height),
+                               color=OBSTACLE_COLOR, opacity=0.8, position=(0.0, 0.0, lift))
+        else:
+            lift = float(of.size[2]) / 2
+            scene.add_box(body, dimensions=tuple(float(v) for v in of.size),
+                          color=OBSTACLE_COLOR, opacity=0.8, position=(0.0, 0.0, lift))
+        self.lift = lift
+        self._placed: tuple[float, float, float] | None = None
+        self.dragging = False
 
     def place(self, of: ObstacleFrame) -> None:
-        x, y, z = of.position
-        self.handle.position = (float(x), float(y), float(z) + self.lift)
+        """Put the obstacle where the frame says (its ``position``), unless the operator is
+        dragging it; only a changed position is sent."""
+        p = tuple(float(v) for v in of.position)
+        if self.dragging or p == self._placed:
+            return
+        self.root.position = p
+        self._placed = p
+
+    def drag_ended(self) -> None:
+        """The next :meth:`place` puts it where the telemetry says (the new place, or back where
+        it was if the move was refused)."""
+        self.dragging = False
+        self._placed = None
 
     def remove(self) -> None:
-        self.handle.remove()
+        self.root.remove()
 
 
 class RobotScene:
@@ -130,8 +160,11 @@ class RobotScene:
         payload: the objects on the tray.
     """
 
-    def __init__(self, server: viser.ViserServer, robot: RobotModel, payload: Payload) -> None:
+    def __init__(self, server: viser.ViserServer, robot: RobotModel, payload: Payload,
+                 on_obstacle_drag: Callable[[str, viser.TransformControlsEvent], None] | None
+                 = None) -> None:
         self.server = server
+        self._on_obstacle_drag = on_obstacle_drag
         scene = server.scene
         scene.set_up_direction("+z")
         scene.add_grid("/floor", width=20.0, height=20.0, cell_size=0.5, section_size=1.0,
@@ -162,15 +195,16 @@ class RobotScene:
                         for i, o in enumerate(payload.objects)]
 
     def update(self, frame: TelemetryFrame, goal_position: list[float] | None,
-               goal_yaw: float) -> None:
-        """Move every node to ``frame`` (batch the call in ``server.atomic()``)."""
+               goal_yaw: float, draggable: frozenset[str] = frozenset()) -> None:
+        """Move every node to ``frame`` (batch the call in ``server.atomic()``); the obstacles
+        named in ``draggable`` (the static ones) get a gizmo."""
         b = frame.base
         self._base.position = (b.x, b.y, 0.0)
         self._base.wxyz = yaw_quat(b.yaw)
         self._cfg[self._arm_index] = frame.arm.q
         self._urdf.update_cfg(self._cfg)
         self._place_objects(frame)
-        self._place_obstacles(frame)
+        self._place_obstacles(frame, draggable)
         if goal_position is not None:
             self._goal.position = tuple(goal_position)
             self._goal.wxyz = yaw_quat(goal_yaw)
@@ -182,19 +216,20 @@ class RobotScene:
         else:
             self._path.visible = False
 
-    def _place_obstacles(self, frame: TelemetryFrame) -> None:
+    def _place_obstacles(self, frame: TelemetryFrame, draggable: frozenset[str]) -> None:
         """Every obstacle of the frame where it is (moving ones move); gone ones removed."""
         seen = {o.name: o for o in frame.obstacles}
         for name in [n for n in self.obstacles if n not in seen]:
             self.obstacles.pop(name).remove()
         for name, of in seen.items():
             nodes = self.obstacles.get(name)
-            if nodes is not None and nodes.key != (of.shape, of.radius, of.height,
-                                                   tuple(of.size or ())):
+            key = (of.shape, of.radius, of.height, tuple(of.size or ()), name in draggable)
+            if nodes is not None and nodes.key != key:
                 nodes.remove()
                 nodes = None
             if nodes is None:
-                nodes = self.obstacles[name] = ObstacleNodes(self.server.scene, of)
+                nodes = self.obstacles[name] = ObstacleNodes(
+                    self.server.scene, of, name in draggable, self._on_obstacle_drag)
             nodes.place(of)
 
     def _place_objects(self, frame: TelemetryFrame) -> None:

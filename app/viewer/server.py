@@ -3,8 +3,10 @@ keeps them up to date from the runtime's latest telemetry frame.
 
 The update thread runs at ``viewer_hz`` (30 Hz): the scene is moved in one ``server.atomic()``
 batch per update; plots refresh at ``plot_hz``. It only reads the runtime's frame, so a slow
-browser can never hold up the control loop. Clicking the floor posts a goal there (height and yaw
-from the clicking client's panel); the transform gizmo plus "Send gizmo goal" is the alternative.
+browser can never hold up the control loop. A click on the floor does what the clicking client's
+panel says: post a goal there (height and yaw from the panel; the transform gizmo plus "Send
+gizmo goal" is the alternative) or place an obstacle there (shape and size from the panel).
+Each static obstacle stands on a gizmo of its own; letting go of one moves the obstacle there.
 """
 
 from __future__ import annotations
@@ -71,7 +73,8 @@ class Viewer:
         self.server.gui.configure_theme(control_layout="floating", control_width="small",
                                         dark_mode=False, show_share_button=False)
         self.payload = self.runtime.payload
-        self.scene = RobotScene(self.server, self.runtime.robot, self.payload)
+        self.scene = RobotScene(self.server, self.runtime.robot, self.payload,
+                                on_obstacle_drag=self._on_obstacle_drag)
         p, _ = self.runtime.robot.frame_pose((0.0, 0.0, 0.0), kin.HOME_Q, TRAY_FRAME)
         self.gizmo = self.server.scene.add_transform_controls(
             "/goal_gizmo", scale=0.25, position=tuple(p + np.array([1.0, 0.0, 0.0])),
@@ -110,14 +113,33 @@ class Viewer:
         with self._panels_lock:
             self.panels.pop(client.client_id, None)
 
-    def _on_click(self, event: viser.SceneClickEvent) -> None:
+    def _panel(self, client_id: int | None) -> ClientPanel | None:
         with self._panels_lock:
-            panel = self.panels.get(event.client_id)
-        if panel is None or not panel.click_to_goal.value:
+            return self.panels.get(client_id) if client_id is not None else None
+
+    def _on_click(self, event: viser.SceneClickEvent) -> None:
+        panel = self._panel(event.client_id)
+        if panel is None:
             return
         hit = floor_hit(event.ray_origin, event.ray_direction)
         if hit is not None:
-            panel.goal_at(*hit)
+            panel.floor_click(*hit)
+
+    def _on_obstacle_drag(self, name: str, event: viser.TransformControlsEvent) -> None:
+        """A static obstacle's gizmo: held still while dragged, moved (through the dragging
+        client's panel, so validated and token-checked as a REST ``PUT``) when let go."""
+        nodes = self.scene.obstacles.get(name) if self.scene is not None else None
+        if nodes is None:
+            return
+        if event.phase != "end":
+            nodes.dragging = True
+            return
+        try:
+            panel = self._panel(event.client_id)
+            if panel is not None:
+                panel.move_obstacle(name, tuple(float(v) for v in event.target.position))
+        finally:
+            nodes.drag_ended()
 
     # ----------------------------------------------------------------- updates
     def _run(self) -> None:
@@ -155,13 +177,15 @@ class Viewer:
                 goal_p, goal_yaw = list(g.position), g.yaw
             except NotFoundError:
                 pass
+        draggable = frozenset(o.name for o in self.runtime.scene.obstacles if not o.moving)
         with self.server.atomic():
-            self.scene.update(frame, goal_p, goal_yaw)
+            self.scene.update(frame, goal_p, goal_yaw, draggable)
         with self._panels_lock:
             panels = list(self.panels.values())
         for panel in panels:
             if k % status_every == 0:
                 panel.update_status(frame)
+                panel.update_obstacles(frame)
             if k % plot_every == 0:
                 panel.update_plots(self.history)
         self._updates.append(time.perf_counter())

@@ -46,17 +46,20 @@ def free_port() -> int:
 
 
 @contextmanager
-def serve_process(*args: str, ready_s: float = 120.0) -> Iterator[httpx.Client]:
+def serve_process(*args: str, ready_s: float = 120.0,
+                  viser_port: int | None = None) -> Iterator[httpx.Client]:
     """A real ``sloshless serve --port P --no-viewer ARGS`` process on a free loopback port, with
     the service's own default settings (no ``SLOSHLESS_*`` from the environment but the shared
     NMPC code cache and the test's data directory); yields a client of it once ``/api/health``
-    answers 200 (within ``ready_s`` s), stops it with SIGTERM afterwards.
+    answers 200 (within ``ready_s`` s), stops it with SIGTERM afterwards. With ``viser_port``
+    the 3D view runs, on that port (``--viser-port``), instead of ``--no-viewer``.
     """
     port = free_port()
+    view = ["--no-viewer"] if viser_port is None else ["--viser-port", str(viser_port)]
     exe = Path(sys.executable).with_name("sloshless")
     keep = ("SLOSHLESS_CACHE_DIR", "SLOSHLESS_DATA_DIR")
     env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
-    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer", *args],
+    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), *view, *args],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
     try:

@@ -88,10 +88,10 @@ def test_obstacles_are_drawn_where_the_frames_put_them() -> None:
         frame = _frame().model_copy(update={"obstacles": [walker, ball]})
         scene.update(frame, None, 0.0)
         assert set(scene.obstacles) == {"walker", "ball"}
-        assert tuple(scene.obstacles["walker"].handle.position) == pytest.approx((2.5, 1.4, 0.9))
+        assert tuple(scene.obstacles["walker"].root.position) == pytest.approx((2.5, 1.4, 0.0))
         moved = walker.model_copy(update={"position": [2.5, 0.8, 0.0]})
         scene.update(frame.model_copy(update={"obstacles": [moved]}), None, 0.0)
         assert set(scene.obstacles) == {"walker"}  # the ball is gone
-        assert tuple(scene.obstacles["walker"].handle.position) == pytest.approx((2.5, 0.8, 0.9))
+        assert tuple(scene.obstacles["walker"].root.position) == pytest.approx((2.5, 0.8, 0.0))
     finally:
         server.stop()

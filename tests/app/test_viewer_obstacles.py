@@ -1,0 +1,129 @@
+"""The 3D view's obstacle tools on a real ``sloshless serve`` (the pybullet twin, the NMPC) in
+Debian's chromium: a floor click places an obstacle (seen in ``/api/obstacles``), the panel
+throws upright's ball at the tray while the NMPC carries the cup (the ball flies, the robot keeps
+clear of it), and the panel removes the obstacle. Screenshots in ``out/``."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from websockets.sync.client import connect as ws_connect
+
+from tests.app.helpers import HOME_TRAY, free_port, serve_process, wait_for
+from tests.app.test_server_e2e import OUT, _shot, browser  # noqa: F401 - the browser fixture
+
+
+def _obstacles(http) -> dict[str, dict]:
+    return {o["name"]: o for o in http.get("/api/obstacles").json()["obstacles"]}
+
+
+def _pick(page, label: str, option: str) -> None:
+    """Choose ``option`` in the panel's dropdown ``label`` (a Mantine select)."""
+    page.get_by_label(label, exact=True).click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def _throw(page, ws_url: str, shot: Path | None = None) -> list[tuple[dict, dict]]:
+    """Click "Throw ball at tray"; the telemetry frames (and the ball in each) until it lands."""
+    frames: list[tuple[dict, dict]] = []
+    with ws_connect(ws_url, open_timeout=10) as ws:
+        page.get_by_role("button", name="Throw ball at tray").click()
+        page.mouse.move(5, 400)  # no tooltip over the view
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            f = json.loads(ws.recv(timeout=5))
+            ball = next((o for o in f["obstacles"] if o["name"] == "ball"), None)
+            if ball is None or (frames == [] and ball["velocity"] == [0.0, 0.0, 0.0]):
+                continue  # not thrown yet (or the last throw's ball, landed)
+            frames.append((f, ball))
+            if shot is not None and len(frames) == 20:
+                _shot(page, shot, "page-obstacles-throw.png")
+            if ball["velocity"] == [0.0, 0.0, 0.0]:
+                break  # landed
+    assert frames, "the thrown ball never appeared in the telemetry"
+    return frames
+
+
+def test_place_throw_and_remove_obstacles_from_the_3d_view(browser, tmp_path: Path) -> None:  # noqa: F811
+    viser_port = free_port()
+    with serve_process(viser_port=viser_port) as http:
+        ws_url = str(http.base_url).replace("http://", "ws://").rstrip("/") + "/ws/telemetry"
+        page = browser.new_page(viewport={"width": 960, "height": 640})
+        page.set_default_timeout(120_000)  # software WebGL on a loaded 2-core VM is slow
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(f"http://127.0.0.1:{viser_port}/")
+        canvas = page.locator("canvas").first
+        canvas.wait_for(timeout=30_000)
+        page.get_by_text("Floor click").wait_for()
+        _pick(page, "Floor click", "places an obstacle")
+        page.get_by_text("Obstacles", exact=True).click()  # unfold the folder
+
+        # A click on the floor places a cylinder there (the panel's default shape and size).
+        box = canvas.bounding_box()
+        placed = {}
+        for fx, fy in ((0.78, 0.8), (0.85, 0.7), (0.7, 0.9)):
+            page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
+            try:
+                placed = wait_for(lambda: _obstacles(http), timeout=8)
+                break
+            except AssertionError:
+                continue
+        assert list(placed) == ["cylinder-1"], placed
+        cyl = placed["cylinder-1"]
+        assert cyl["shape"] == "cylinder" and cyl["radius"] == 0.15 and cyl["height"] == 1.0
+        assert cyl["position"][2] == 0.0 and cyl["velocity"] is None
+        assert wait_for(lambda: page.get_by_label("Obstacle", exact=True).input_value()
+                        == "cylinder-1", timeout=10)
+        page.wait_for_timeout(1000)  # let the view draw it for the screenshot
+        _shot(page, tmp_path, "page-obstacles.png")
+
+        # Thrown at the idle robot (no goal, so no controller dodges), the ball hits the tray:
+        # the throw is aimed true, and the telemetry says so.
+        idle = _throw(page, ws_url)
+        assert min(b["clearance_m"] for _, b in idle) <= 0.0, "the throw missed a still tray"
+        assert http.post("/api/reset").status_code == 200
+
+        # The NMPC turns the tray a quarter turn where it is (several seconds): the ball thrown
+        # meanwhile, at where the tray is, flies past it.
+        r = http.post("/api/goals", json={"position": list(HOME_TRAY), "yaw": math.pi / 2,
+                                          "controller": "nmpc"})
+        assert r.status_code == 201, r.text
+        goal_id = r.json()["id"]
+        wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"] == "active",
+                 timeout=60, period=0.1)
+        frames = _throw(page, ws_url, shot=tmp_path)
+        ball_ob = _obstacles(http)["ball"]
+        assert ball_ob["ballistic"] and ball_ob["radius"] == 0.11
+        vx, vy, vz = ball_ob["velocity"]
+        yaw = frames[0][0]["base"]["yaw"]  # thrown from the robot's right: across it, leftwards
+        across = math.atan2(vy, vx) - (yaw + math.pi / 2)
+        assert abs(math.atan2(math.sin(across), math.cos(across))) < 0.15
+        assert (math.hypot(vx, vy), vz) == pytest.approx((2.67, 3.68), abs=1e-6)  # upright's
+        flight = [b for _, b in frames if b["velocity"] != [0.0, 0.0, 0.0]]
+        assert len(flight) >= 10, "the ball did not fly"
+        d = np.array([vx, vy]) / math.hypot(vx, vy)
+        along = [float(np.dot(b["position"][:2], d)) for b in flight]
+        zs = [b["position"][2] for b in flight]
+        assert along == sorted(along) and along[-1] - along[0] > 1.0  # flies across, at the tray
+        assert max(zs) > zs[0] + 0.3 and zs[-1] < max(zs)  # up, then down
+        tray0 = np.array(frames[0][0]["tray"]["position"][:2])
+        assert along[0] == pytest.approx(float(np.dot(tray0, d)) - 2.0, abs=0.15)  # 2 m away
+        assert all(f["goal"]["id"] == goal_id and f["goal"]["status"] == "active"
+                   for f, b in frames if b in flight)  # the NMPC was driving all along
+        clearance = min(b["clearance_m"] for _, b in frames)
+        assert clearance > 0.0, f"the ball hit the robot (clearance {clearance:.3f} m)"
+        print(f"ball: closest {clearance:.3f} m to the moving robot, "
+              f"{min(b['clearance_m'] for _, b in idle):.3f} m to the idle one")
+
+        # The panel removes the cylinder (the one picked in "Obstacle").
+        _pick(page, "Obstacle", "cylinder-1")
+        page.get_by_role("button", name="Remove obstacle").click()
+        assert wait_for(lambda: "cylinder-1" not in _obstacles(http), timeout=10)
+        page.close()
+        assert not errors, errors
