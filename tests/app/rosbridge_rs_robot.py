@@ -1,7 +1,9 @@
 """The robot's side on rosbridge-server-rs, for test_rosbridge_strict.py: a roslibpy client (run by
-the server's own venv: ``python rosbridge_rs_robot.py PORT SECONDS``) that publishes the arm's
-joint state and the base's odometry at 100 Hz, at home and at rest, counts the commands it gets,
-and prints what it got as one JSON line when the time is up."""
+the server's own venv: ``python rosbridge_rs_robot.py PORT SECONDS [mocap]``) that publishes the
+arm's joint state and the base's odometry at 100 Hz, at home and at rest, counts the commands it
+gets, and prints what it got as one JSON line when the time is up. With ``mocap`` it is the
+motion-capture system too: ``geometry_msgs/PoseStamped`` of a walker (``WALKER_V``, ROS 2 stamps
+from this clock, frame ``world``) on ``/vrpn_client_node/walker/pose``, as vrpn_client_ros."""
 
 import json
 import sys
@@ -10,10 +12,12 @@ import time
 import roslibpy
 
 HOME = [4.8046852, 2.92482, 1.002, 4.2031852, 1.4458, 1.3233]
+WALKER_V = (0.5, 0.2, 0.0)  # m/s
 
 
 def main() -> None:
     port, seconds = int(sys.argv[1]), float(sys.argv[2])
+    mocap = sys.argv[3:] == ["mocap"]
     ros = roslibpy.Ros(host="127.0.0.1", port=port)
     ros.run()
     names = [f"j2n6s300_joint_{i}" for i in range(1, 7)]
@@ -21,6 +25,9 @@ def main() -> None:
     odom = roslibpy.Topic(ros, "/odometry/filtered", "nav_msgs/Odometry")
     joints.advertise()
     odom.advertise()
+    walker = roslibpy.Topic(ros, "/vrpn_client_node/walker/pose", "geometry_msgs/PoseStamped")
+    if mocap:
+        walker.advertise()
     got: dict[str, list] = {"cmd_vel": [], "joint_velocity": []}
     roslibpy.Topic(ros, "/cmd_vel", "geometry_msgs/Twist").subscribe(got["cmd_vel"].append)
     roslibpy.Topic(ros, "/j2n6s300_driver/in/joint_velocity", "kinova_msgs/JointVelocity"
@@ -35,6 +42,14 @@ def main() -> None:
             "pose": {"pose": {"position": zero3,
                               "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}},
             "twist": {"twist": {"linear": zero3, "angular": zero3}}}))
+        if mocap:
+            now = time.time()
+            sec, nanosec = divmod(round(now * 1e9), 1_000_000_000)
+            p = {k: 3.0 + v * (now - t0) for k, v in zip("xyz", WALKER_V, strict=True)}
+            walker.publish(roslibpy.Message({
+                "header": {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": "world"},
+                "pose": {"position": p,
+                         "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}}))
         time.sleep(0.01)
     moving = [m for m in got["cmd_vel"] if m["linear"]["x"] != 0.0]
     print(json.dumps({"cmd_vel": len(got["cmd_vel"]), "moving_cmd_vel": len(moving),

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from app.bridges.rosbridge import RosbridgeBridge
-from app.settings import RosbridgeSettings
+from app.settings import MocapSettings, RosbridgeSettings
 from controller.interface import Command
 from tests.app.helpers import wait_for
 from tests.app.test_server_e2e import _free_port
@@ -64,8 +64,8 @@ def strict_server(tmp_path: Path):
             proc.kill()
 
 
-def _robot(port: int, seconds: float) -> subprocess.Popen:
-    return subprocess.Popen([str(ROS_PYTHON), str(ROBOT), str(port), str(seconds)],
+def _robot(port: int, seconds: float, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([str(ROS_PYTHON), str(ROBOT), str(port), str(seconds), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -120,6 +120,35 @@ def test_a_command_the_server_cannot_convert_holds_the_robot(strict_server) -> N
         held = [m for ok, m in seen if not ok and m.startswith("rosbridge server error")]
         assert held, seen
         assert any("JointVelocity" in m or "joint1" in m for m in held), held
+    finally:
+        bridge.close()
+        robot.kill()
+        robot.communicate(timeout=30)
+
+
+def test_motion_capture_poses_through_the_strict_server(strict_server) -> None:
+    """vrpn_client_ros's PoseStamped on a ROS 2 server (stamps {sec, nanosec}), converted by the
+    server for our subscription: the track is ok, the walker's velocity estimated from them."""
+    port, _ = strict_server
+    robot = _robot(port, 8.0, "mocap")
+    mocap = MocapSettings(obstacles=[{"name": "walker", "shape": "cylinder", "radius": 0.25,
+                                      "height": 1.8}])
+    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
+                                               connect_timeout_s=20.0, watchdog_s=0.5,
+                                               mocap=mocap))
+    try:
+        bridge.connect()
+
+        def tracked():  # a full fit window of poses (0.1 s)
+            bridge.send(Command.zero())
+            obs, (track,) = bridge.read().obstacles, bridge.tracks()
+            return track.received >= 20 and obs and (obs[0], track)
+
+        walker, track = wait_for(tracked, timeout=10.0)
+        assert walker.velocity == pytest.approx((0.5, 0.2, 0.0), abs=0.02)
+        assert walker.position[0] > 3.0
+        assert track.state == "ok" and track.rejected == 0, track
+        assert not [m for _, m in _drive(bridge, 0.5) if "rosbridge server" in m]
     finally:
         bridge.close()
         robot.kill()
