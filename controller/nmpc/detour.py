@@ -80,15 +80,13 @@ def detour(start: Sequence[float], goal: Sequence[float],
     D = prepared_discs(discs, (a, b))
     if segment_clear(a, b, D):
         return []
-    nodes = [a, b]
     k = np.arange(POLYGON_SIDES) * 2 * math.pi / POLYGON_SIDES
     grow = 1.0 / math.cos(math.pi / POLYGON_SIDES) * (1 + 1e-6)
-    for x, y, r in D:
-        for ang in k:
-            p = np.array([x + r * grow * math.cos(ang), y + r * grow * math.sin(ang)])
-            if np.all(np.linalg.norm(D[:, :2] - p, axis=1) >= D[:, 2]):
-                nodes.append(p)
-    N = np.array(nodes)
+    ring = np.column_stack([np.cos(k), np.sin(k)]) * grow
+    corners = (D[:, None, :2] + D[:, None, 2:3] * ring[None, :, :]).reshape(-1, 2)
+    outside = np.all(np.linalg.norm(corners[:, None, :] - D[None, :, :2], axis=2) >= D[:, 2],
+                     axis=1)
+    N = np.vstack([a, b, corners[outside]])
     n = len(N)
     W = np.linalg.norm(N[:, None, :] - N[None, :, :], axis=2)
     W[~_visible(N, D)] = math.inf

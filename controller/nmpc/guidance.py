@@ -303,6 +303,9 @@ class Guidance:
         lever = float(np.hypot(*self.p_base_tray_nominal[:2]))
         self.path = plan_base_path(np.asarray(base_pose, float), self.placement, config, discs,
                                    lever, slack, base_speed)
+        if isinstance(self.path, SmoothPath):  # it ends a little off the placement (its drift
+            # while turning and driving at once): the arm takes up the difference
+            self.arm_offset = self.goal_position - self._nominal_tray(np.asarray(self.path.end))
         self.direct = (d <= config.direct_radius and dyaw <= config.direct_yaw
                        and not isinstance(self.path, SmoothPath))
         self.tau = 0.0  # the reference clock, s

@@ -36,7 +36,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -62,6 +62,8 @@ BLEND_MIN_M = 1e-3
 #: Forward speed above which a re-planned path must leave along the heading (no turn in
 #: place), m/s.
 MOVING_MPS = 0.05
+#: Time step (s) of the integration of the drift while a turn in place overlaps the drive.
+TRACK_STEP = 0.002
 #: Arc-length step of the speed profile, m.
 GRID_M = 0.01
 
@@ -132,6 +134,9 @@ class SmoothPath:
     t_drive: np.ndarray
     turns: tuple[float, float]
     cfg: GuidanceConfig
+    drive_start: float = 0.0
+    turn_end_start: float = 0.0
+    shift: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def plan(cls, start: np.ndarray, end: np.ndarray, discs: Sequence[tuple[float, float, float]],
@@ -175,14 +180,35 @@ class SmoothPath:
         s, xy, psi = _geometry(pts, D, start[2] + turn0)
         turn1 = wrap_angle(end[2] - psi[-1])
         t_drive = _speed_profile(s, psi, cfg, lever_m, speed)
-        return cls(tuple(start), (float(end[0]), float(end[1]), float(psi[-1] + turn1)),
-                   pts[1:-1].copy(), s, xy, psi, t_drive, (turn0, turn1), cfg)
+        d0 = _turn_profile(turn0, cfg).duration
+        T = float(t_drive[-1])
+        # the turn at the start overlaps the drive's first moments (slow there); the one at
+        # the end follows the drive (overlapped, the base arrived still turning and the tray
+        # settled slowly at the goal)
+        o0 = min(cfg.overlap, 0.5 * d0, 0.5 * T)
+        o1 = 0.0
+        path = cls(tuple(start), (float(end[0]), float(end[1]), float(psi[-1] + turn1)),
+                   pts[1:-1].copy(), s, xy, psi, t_drive, (turn0, turn1), cfg,
+                   d0 - o0, d0 - o0 + T - o1)
+        if o0 <= 0.0 and o1 <= 0.0:
+            return path
+        # while a turn overlaps, the base moves along its yaw, not the curve's tangent: the
+        # unicycle's drift from the curve, integrated (the rest of the path moves with it)
+        tg = np.arange(0.0, path.duration + TRACK_STEP, TRACK_STEP)
+        sg = np.interp(tg - path.drive_start, t_drive, s)
+        tm = 0.5 * (tg[1:] + tg[:-1])
+        sm = np.interp(tm - path.drive_start, t_drive, s)
+        tangent = np.interp(sm, s, psi)
+        yaw = path._yaw(tm, tangent)
+        dsg = np.diff(sg)
+        drift = np.zeros((tg.size, 2))
+        drift[1:, 0] = np.cumsum(dsg * (np.cos(yaw) - np.cos(tangent)))
+        drift[1:, 1] = np.cumsum(dsg * (np.sin(yaw) - np.sin(tangent)))
+        e = drift[-1]
+        return replace(path, shift=(tg, drift),
+                       end=(float(end[0] + e[0]), float(end[1] + e[1]), path.end[2]))
 
     # --------------------------------------------------------------- timing
-    @property
-    def _t_turn0(self) -> float:
-        return _turn_profile(self.turns[0], self.cfg).duration
-
     @property
     def drive_duration(self) -> float:
         """Time driving the curve, s."""
@@ -191,8 +217,14 @@ class SmoothPath:
     @property
     def duration(self) -> float:
         """Total time, s."""
-        return (self._t_turn0 + self.drive_duration
-                + _turn_profile(self.turns[1], self.cfg).duration)
+        return self.turn_end_start + _turn_profile(self.turns[1], self.cfg).duration
+
+    def _yaw(self, t: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+        """The yaw at times ``t`` given the curve's tangent there: plus what the turns in
+        place still have to turn (start) or have turned (end)."""
+        turn0, turn1 = self.turns
+        return (tangent + _turn_profile(turn0, self.cfg).sample_many(t) - turn0
+                + _turn_profile(turn1, self.cfg).sample_many(t - self.turn_end_start))
 
     def sample(self, t: float) -> np.ndarray:
         """Base pose ``(x, y, yaw)`` at time ``t`` (s, clamped to the path)."""
@@ -201,16 +233,14 @@ class SmoothPath:
     def sample_many(self, t: np.ndarray) -> np.ndarray:
         """Base poses ``(len(t), 3)`` at the times ``t`` (s, clamped to the path)."""
         t = np.asarray(t, dtype=float)
-        T0 = self._t_turn0
-        s = np.interp(t - T0, self.t_drive, self.s)
+        s = np.interp(t - self.drive_start, self.t_drive, self.s)
         x = np.interp(s, self.s, self.xy[:, 0])
         y = np.interp(s, self.s, self.xy[:, 1])
-        yaw = np.interp(s, self.s, self.psi)
-        yaw = yaw + np.where(t < T0, _turn_profile(self.turns[0], self.cfg).sample_many(t)
-                             - self.turns[0], 0.0)
-        yaw = yaw + _turn_profile(self.turns[1], self.cfg).sample_many(
-            t - T0 - self.drive_duration)
-        return np.column_stack([x, y, yaw])
+        if self.shift is not None:
+            tg, drift = self.shift
+            x = x + np.interp(t, tg, drift[:, 0])
+            y = y + np.interp(t, tg, drift[:, 1])
+        return np.column_stack([x, y, self._yaw(t, np.interp(s, self.s, self.psi))])
 
 
 def _heading(a: np.ndarray, b: np.ndarray) -> float:
@@ -352,11 +382,12 @@ def _speed_profile(s: np.ndarray, psi: np.ndarray, cfg: GuidanceConfig, lever_m:
     ])
     a = 2.0 * cfg.acceleration / math.pi
     ds = np.diff(s)
-    v = v_lim.copy()
-    v[0], v[-1] = min(max(v0, 0.0), v[0]), 0.0
-    for i in range(1, v.size):  # forward: what accelerating allows
-        v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2 * a * ds[i - 1]))
-    for i in range(v.size - 2, -1, -1):  # backward: what braking allows
-        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2 * a * ds[i]))
+    v2 = v_lim ** 2
+    v2[0], v2[-1] = min(max(v0, 0.0), v_lim[0]) ** 2, 0.0
+    # forward (what accelerating allows) and backward (braking) passes in closed form:
+    # v_i^2 = min over j <= i of v_j^2 + 2 a (s_i - s_j), and over j >= i likewise
+    v2 = np.minimum(v2, 2 * a * s + np.minimum.accumulate(v2 - 2 * a * s))
+    v2 = np.minimum(v2, -2 * a * s + np.minimum.accumulate((v2 + 2 * a * s)[::-1])[::-1])
+    v = np.sqrt(np.maximum(v2, 0.0))
     dt = 2.0 * ds / np.maximum(v[:-1] + v[1:], tiny)  # exact for constant acceleration
     return np.concatenate([[0.0], np.cumsum(dt)])

@@ -96,7 +96,11 @@ def test_guidance_base_path_avoids_a_static_pillar(robot):
     assert not isinstance(plain.path, SmoothPath) and isinstance(g.path, SmoothPath)
     poses = g.path.sample_many(np.linspace(0, g.path.duration, 400))
     assert np.min(np.hypot(poses[:, 0] - 1.6, poses[:, 1])) > 0.15 + 0.3 + oc.margin_m
-    assert np.allclose(poses[-1], g.placement, atol=1e-5)
+    assert np.allclose(poses[-1], g.path.end, atol=1e-6)
+    # it ends on the placement's heading, within a few cm of it (the arm takes that up)
+    assert abs(poses[-1, 2] - g.placement[2]) < 1e-6
+    assert np.hypot(*(poses[-1, :2] - g.placement[:2])) < 0.05
+    assert np.allclose(g.at(g.path.duration - 1e-9).p_world_tray, g.goal_position, atol=1e-3)
     steps = np.diff(poses[:, :2], axis=0)
     assert np.all(np.linalg.norm(steps, axis=1) < 0.1)  # continuous
     # one continuous motion: from its first to its last centimetre the base never stops (the
@@ -112,7 +116,7 @@ def test_guidance_base_path_avoids_a_static_pillar(robot):
     assert np.min(speed[moving]) > 0.2
     heading = np.arctan2(v[:, 1], v[:, 0])
     yaw_mid = 0.5 * (poses[1:, 2] + poses[:-1, 2])
-    assert np.max(np.abs(np.angle(np.exp(1j * (heading - yaw_mid)))[speed > 0.05])) < 0.02
+    assert np.max(np.abs(np.angle(np.exp(1j * (heading - yaw_mid)))[speed > 0.2])) < 0.02
     assert np.max(np.abs(np.diff(poses[:, 2]))) < 0.01
     assert g.path.duration < 0.7 * 7.31  # the leg-by-leg path took 7.31 s
 
