@@ -34,14 +34,16 @@ without the network's jitter. The obstacle's ``launch_t`` is that time, so
 
 **Staleness.** A track whose last pose is older than ``stale_s`` is *stale*. It is not dropped (it
 may well still be there): it stays where it was predicted to be at the moment it went stale, no
-longer moving, and grows by ``stale_growth_mps`` per second since then, up to
-``stale_max_growth_m`` (where a person may have walked meanwhile). A track never heard from is
+longer moving, and grows by ``stale_growth_mps`` per second since then (in steps of
+``GROWTH_STEP_M``, rounded up), up to ``stale_max_growth_m`` (where a person may have walked
+meanwhile). A track never heard from is
 *missing*: it has no place to avoid, so it is no obstacle, and ``/api/health`` says so.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections import deque
 from dataclasses import dataclass
@@ -68,6 +70,9 @@ BALLISTIC_MIN_HEIGHT_M = 0.02
 FLOOR_NOISE_M = 0.05
 #: Refused poses are logged at most this often per track, s.
 LOG_EVERY_S = 1.0
+#: A stale obstacle grows in steps of this, rounded up, m: a new obstacle (and, should it come
+#: to block the base path, a re-plan) every step, not every tick.
+GROWTH_STEP_M = 0.1
 
 
 @dataclass(frozen=True)
@@ -107,6 +112,7 @@ class Track:
         self._message = ""
         self._message_t = 0.0
         self._logged_t = -float("inf")
+        self._grown: tuple[float, Obstacle] | None = None  # (growth, obstacle) while stale
 
     # ----------------------------------------------------------------- poses in
     def on_pose(self, stamp: float, frame_id: str, position: tuple[float, float, float],
@@ -170,6 +176,7 @@ class Track:
                                arrival)
         self._window = deque(window)
         self._est = est
+        self._grown = None
         self._suspect = 0
         self.received += 1
         if restart and self.received > 1:
@@ -241,7 +248,10 @@ class Track:
             return est.obstacle
         s = self._s
         t_stale = est.t + s.stale_s
-        grow = min(s.stale_growth_mps * (now - t_stale), s.stale_max_growth_m)
+        steps = math.ceil(s.stale_growth_mps * (now - t_stale) / GROWTH_STEP_M - 1e-9)
+        grow = min(round(max(steps, 0) * GROWTH_STEP_M, 9), s.stale_max_growth_m)
+        if self._grown is not None and self._grown[0] == grow:
+            return self._grown[1]
         p = est.obstacle.position_at(t_stale)
         p = np.clip(p, [-100.0, -100.0, self._bottom], [100.0, 100.0, 20.0])  # the schema's
         shape = dict(self._shape)
@@ -259,9 +269,11 @@ class Track:
                 shape["size"] = (sx + 2 * grow, sy + 2 * grow, sz + extra)
             p[2] = z
         try:
-            return Obstacle.model_validate({**shape, "position": tuple(float(c) for c in p)})
+            ob = Obstacle.model_validate({**shape, "position": tuple(float(c) for c in p)})
         except ValidationError:  # grown past the schema's bounds: kept as it was last seen
-            return est.obstacle
+            ob = est.obstacle
+        self._grown = (grow, ob)
+        return ob
 
     def health(self, now: float) -> TrackHealth:
         state = self.state(now)

@@ -201,6 +201,8 @@ def test_a_stale_track_stays_where_it_went_stale_and_grows_never_dropped() -> No
     assert ob.velocity is None  # no longer moving ...
     assert ob.position == pytest.approx(tuple(ok.position_at(t_stale)))  # ... where it went stale
     assert ob.radius == pytest.approx(0.25 + 0.2) and ob.height == pytest.approx(1.8 + 0.2)
+    assert tracks.obstacles(t_stale + 0.25)[0].radius == pytest.approx(0.25 + 0.3)  # 0.1 m steps
+    assert tracks.obstacles(t_stale + 0.26)[0] is tracks.obstacles(t_stale + 0.29)[0]
     (ob,) = tracks.obstacles(t_stale + 60.0)  # an hour later: still there, grown by the cap
     assert ob.radius == pytest.approx(0.75) and ob.position[2] == 0.0
     # a stale sphere grows upwards from the floor; a missing track is no obstacle
