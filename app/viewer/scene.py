@@ -12,6 +12,7 @@ coloured by its own spill margin.
 
 from __future__ import annotations
 
+import asyncio
 import io
 from collections.abc import Callable
 
@@ -113,7 +114,15 @@ class ObstacleNodes:
                 depth_test=False, translation_limits=((-100.0, 100.0), (-100.0, 100.0),
                                                       (r, 20.0) if sphere else (0.0, 0.0)))
             if on_drag is not None:
-                self.root.on_update(lambda event: on_drag(self.name, event))
+                async def dragged(event: viser.TransformControlsEvent) -> None:
+                    # on viser's event loop, so the phases arrive in order; the move itself
+                    # (it waits for the control loop) in a thread
+                    if event.phase == "end":
+                        await asyncio.to_thread(on_drag, self.name, event)
+                    else:
+                        on_drag(self.name, event)
+
+                self.root.on_update(dragged)
         else:
             self.root = scene.add_frame(root, show_axes=False)
         body = f"{root}/body"

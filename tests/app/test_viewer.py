@@ -95,3 +95,100 @@ def test_obstacles_are_drawn_where_the_frames_put_them() -> None:
         assert tuple(scene.obstacles["walker"].root.position) == pytest.approx((2.5, 0.8, 0.0))
     finally:
         server.stop()
+
+
+class ViserPeer:
+    """A viser client over viser's own WebSocket protocol (msgpack messages, the version
+    subprotocol), as the browser speaks it: connecting builds this client's panel; it sends
+    what the browser sends: its camera, the gizmo messages of a drag."""
+
+    def __init__(self, port: int) -> None:
+        import threading
+
+        import viser
+        from websockets.sync.client import connect
+
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
+                          max_size=None)
+        self._reader = threading.Thread(target=self._drain, daemon=True)
+        self._reader.start()
+        # the browser's first message, its camera: viser counts the client connected then
+        self.send("ViewerCameraMessage", wxyz=(1.0, 0.0, 0.0, 0.0), position=(-1.0, -1.0, 1.5),
+                  fov=1.0, near=0.01, far=100.0, image_height=640, image_width=960,
+                  look_at=(0.5, 0.0, 0.5), up_direction=(0.0, 0.0, 1.0))
+
+    def _drain(self) -> None:
+        try:
+            for _ in self.ws:
+                pass
+        except Exception:
+            pass
+
+    def send(self, kind: str, **fields) -> None:
+        import msgspec
+
+        self.ws.send(msgspec.msgpack.encode({"type": kind, **fields}))
+
+    def drag(self, node: str, to: tuple[float, float, float]) -> None:
+        """Grab the gizmo ``node``, move it to ``to`` (m, world), let go."""
+        self.send("TransformControlsDragStartMessage", name=node)
+        self.send("TransformControlsUpdateMessage", name=node, wxyz=(1.0, 0.0, 0.0, 0.0),
+                  position=to)
+        self.send("TransformControlsDragEndMessage", name=node)
+
+    def close(self) -> None:
+        self.ws.close()
+
+
+@pytest.mark.parametrize("token", [None, "drag-s3cret"])
+def test_dragging_a_static_obstacles_gizmo_moves_it_through_the_runtime(token) -> None:
+    """Letting go of a static obstacle's gizmo moves the obstacle there as a PUT would (the
+    runtime's obstacles, the twin's); a drag into the robot is refused and the gizmo goes back;
+    with a token set, a panel that has not entered it moves nothing. A moving obstacle has no
+    gizmo."""
+    from controller.obstacles import Obstacle
+
+    settings = Settings(viser_port=0, token=token)
+    bridge = FakeBridge()
+    rt = Runtime(settings, bridge)
+    rt.start(warm_controller=False)
+    viewer = Viewer(rt, settings)
+    pillar = Obstacle(name="pillar", shape="cylinder", radius=0.15, height=2.0,
+                      position=(1.6, 0.0, 0.0))
+    walker = Obstacle(name="walker", shape="cylinder", radius=0.25, height=1.8,
+                      position=(3.0, 3.0, 0.0), velocity=(0.0, -0.1, 0.0))
+    peer = None
+    try:
+        viewer.start()
+        rt.add_obstacle(pillar)
+        rt.add_obstacle(walker)
+        peer = ViserPeer(viewer.port)
+        wait_for(lambda: viewer.panels and set(viewer.scene.obstacles) == {"pillar", "walker"})
+        import viser
+
+        nodes = viewer.scene.obstacles
+        assert isinstance(nodes["pillar"].root, viser.TransformControlsHandle)
+        assert not isinstance(nodes["walker"].root, viser.TransformControlsHandle)
+
+        def pillar_at() -> tuple[float, float, float]:
+            return next(o.position for o in rt.scene.obstacles if o.name == "pillar")
+
+        if token is not None:
+            peer.drag("/obstacles/pillar", (2.0, 1.0, 0.0))
+            wait_for(lambda: not nodes["pillar"].dragging and tuple(
+                nodes["pillar"].root.position) == pytest.approx((1.6, 0.0, 0.0)))
+            assert pillar_at() == (1.6, 0.0, 0.0)  # locked: nothing moved
+            (panel,) = viewer.panels.values()
+            panel.token.value = token
+        peer.drag("/obstacles/pillar", (2.0, 1.0, 0.0))
+        assert wait_for(lambda: pillar_at() == (2.0, 1.0, 0.0))
+        wait_for(lambda: tuple(nodes["pillar"].root.position) == pytest.approx((2.0, 1.0, 0.0)))
+        peer.drag("/obstacles/pillar", (0.0, 0.0, 0.0))  # onto the robot: refused
+        wait_for(lambda: not nodes["pillar"].dragging and tuple(
+            nodes["pillar"].root.position) == pytest.approx((2.0, 1.0, 0.0)))  # back it goes
+        assert pillar_at() == (2.0, 1.0, 0.0)
+    finally:
+        if peer is not None:
+            peer.close()
+        viewer.stop()
+        rt.stop()
