@@ -556,6 +556,10 @@ class Runtime:
     def _tracked_names(self) -> set[str]:
         return {t.name for t in self.bridge.tracks()}
 
+    def tracked_obstacle_names(self) -> set[str]:
+        """The obstacles motion capture places (REST and the 3D view cannot move them)."""
+        return self._tracked_names()
+
     def _now(self, ob: Obstacle) -> Obstacle:
         return ob.model_copy(update={"launch_t": ob.launch_t + self._t})
 

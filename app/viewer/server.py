@@ -177,7 +177,9 @@ class Viewer:
                 goal_p, goal_yaw = list(g.position), g.yaw
             except NotFoundError:
                 pass
-        draggable = frozenset(o.name for o in self.runtime.scene.obstacles if not o.moving)
+        tracked = self.runtime.tracked_obstacle_names()
+        draggable = frozenset(o.name for o in self.runtime.scene.obstacles
+                              if not o.moving and o.name not in tracked)
         with self.server.atomic():
             self.scene.update(frame, goal_p, goal_yaw, draggable)
         with self._panels_lock:
