@@ -55,7 +55,7 @@ from app.bridges import rosbridge_msgs as msgs
 from app.schemas import TrackHealth
 from app.settings import MocapSettings, TrackedObstacle
 from controller.cup import GRAVITY
-from controller.obstacles import Obstacle
+from controller.obstacles import Obstacle, Vec3
 
 log = logging.getLogger(__name__)
 
@@ -79,15 +79,15 @@ GROWTH_STEP_M = 0.1
 class _Pose:
     stamp: float  # s, the mocap's clock
     arrival: float  # s, the bridge's clock
-    p: np.ndarray  # m, world: the obstacle's position (the body's plus the offset)
+    p: Vec3  # m, world: the obstacle's position (the body's plus the offset)
 
 
 @dataclass(frozen=True)
 class _Estimate:
     stamp: float  # s, the mocap's clock: the latest pose's
     t: float  # s, the bridge's clock: stamp + offset
-    p: np.ndarray  # m, world
-    v: np.ndarray  # m/s, world
+    p: Vec3  # m, world
+    v: Vec3  # m/s, world
     ballistic: bool
     rate_hz: float
     obstacle: Obstacle
@@ -101,7 +101,7 @@ class Track:
         self.topic = settings.topic_of(cfg)
         self._s = settings
         self._shape = cfg.shape_fields()
-        self._offset = np.asarray(cfg.offset, dtype=float)
+        self._offset = tuple(float(c) for c in cfg.offset)
         self._bottom = float(cfg.radius) if cfg.shape == "sphere" else 0.0
         self._window: deque[_Pose] = deque()
         self._est: _Estimate | None = None
@@ -123,11 +123,10 @@ class Track:
         if frame_id != s.frame_id:
             return self.refuse(f"frame {frame_id!r} is not the world frame {s.frame_id!r} "
                                "(rosbridge.mocap.frame_id)", arrival)
-        p = np.asarray(position, dtype=float) + self._offset
-        if p[2] < self._bottom - FLOOR_NOISE_M:
-            return self.refuse(f"below the floor: z = {p[2]:.3f} m (check the offset)", arrival)
-        p[2] = max(p[2], self._bottom)
-        pose = _Pose(float(stamp), float(arrival), p)
+        x, y, z = (float(c) + o for c, o in zip(position, self._offset, strict=True))
+        if z < self._bottom - FLOOR_NOISE_M:
+            return self.refuse(f"below the floor: z = {z:.3f} m (check the offset)", arrival)
+        pose = _Pose(float(stamp), float(arrival), (x, y, max(z, self._bottom)))
         est = self._est
         if est is None:
             return self._take([pose], arrival)
@@ -138,7 +137,7 @@ class Track:
             return self._suspicious(pose, why, arrival)
         if pose.stamp - est.stamp > s.stale_s:  # re-acquired after a gap: start afresh
             return self._take([pose], arrival, restart=True)
-        jump = float(np.linalg.norm(p - self._predict(est, pose.stamp)))
+        jump = math.dist(pose.p, self._predict(est, pose.stamp))
         if jump > s.max_jump_m:
             return self._suspicious(pose, f"jump: {jump:.3f} m from where the track predicts it "
                                     f"(max_jump_m {s.max_jump_m:g})", arrival)
@@ -185,39 +184,45 @@ class Track:
 
     # ----------------------------------------------------------------- the estimate
     @staticmethod
-    def _predict(est: _Estimate, stamp: float) -> np.ndarray:
+    def _predict(est: _Estimate, stamp: float) -> Vec3:
         dt = stamp - est.stamp
-        p = est.p + est.v * dt
-        if est.ballistic:
-            p = p - np.array([0.0, 0.0, 0.5 * GRAVITY * dt * dt])
-        return p
+        fall = 0.5 * GRAVITY * dt * dt if est.ballistic else 0.0
+        return (est.p[0] + est.v[0] * dt, est.p[1] + est.v[1] * dt,
+                est.p[2] + est.v[2] * dt - fall)
 
     def _fit(self, window: list[_Pose]) -> _Estimate:
+        """The least-squares line through the window's poses per axis (and the ballistic test),
+        in plain floats: a window is a few dozen poses, where numpy's per-call cost dominates."""
         s = self._s
         last = window[-1]
-        ts = np.array([w.stamp for w in window]) - last.stamp  # <= 0
-        P = np.stack([w.p for w in window])
         n = len(window)
         offset = min(w.arrival - w.stamp for w in window)
-        p0, v, ballistic, rate = P[-1].copy(), np.zeros(3), False, 0.0
+        p0, v, ballistic, rate = list(last.p), [0.0, 0.0, 0.0], False, 0.0
         if n >= 2:
-            A = np.column_stack([np.ones(n), ts])
-            coef = np.linalg.lstsq(A, P, rcond=None)[0]
-            p0, v = coef[0].copy(), coef[1].copy()
-            rate = (n - 1) / float(-ts[0])
+            ts = [w.stamp - last.stamp for w in window]  # <= 0, the latest at 0
+            tm = sum(ts) / n
+            us = [t - tm for t in ts]  # centred
+            suu = sum(u * u for u in us)
+            for k in range(3):
+                col = [w.p[k] for w in window]
+                mean = sum(col) / n
+                v[k] = sum(u * c for u, c in zip(us, col, strict=True)) / suu  # the slope ...
+                p0[k] = mean - v[k] * tm  # ... and the value at the latest stamp
+            rate = (n - 1) / -ts[0]
             tol = s.ballistic_tolerance_mps2
             if tol > 0.0 and n >= BALLISTIC_MIN_POSES and -ts[0] >= BALLISTIC_MIN_SPAN_S:
-                quad = np.column_stack([A, 0.5 * ts * ts])
-                a_z = float(np.linalg.lstsq(quad, P[:, 2], rcond=None)[0][2])
+                zs = [w.p[2] for w in window]
+                a_z = _quadratic_curvature(us, zs) * 2.0  # z = c0 + c1 u + (a/2) u^2
                 if abs(a_z + GRAVITY) <= tol:
-                    z0, vz = np.linalg.lstsq(A, P[:, 2] + 0.5 * GRAVITY * ts * ts,
-                                             rcond=None)[0]
+                    ys = [z + 0.5 * GRAVITY * t * t for z, t in zip(zs, ts, strict=True)]
+                    vz = sum(u * y for u, y in zip(us, ys, strict=True)) / suu  # g known: a line
+                    z0 = sum(ys) / n - vz * tm
                     if z0 - self._bottom > BALLISTIC_MIN_HEIGHT_M:
                         p0[2], v[2], ballistic = z0, vz, True
         p0[2] = max(p0[2], self._bottom)
-        if not ballistic and float(np.linalg.norm(v)) < s.static_speed_mps:
-            v = np.zeros(3)
-        moving = bool(np.any(v != 0.0))
+        if not ballistic and math.hypot(*v) < s.static_speed_mps:
+            v = [0.0, 0.0, 0.0]
+        moving = any(c != 0.0 for c in v)
         ob = Obstacle.model_validate({
             **self._shape, "position": tuple(float(c) for c in p0),
             "velocity": tuple(float(c) for c in v) if moving else None,
@@ -225,7 +230,7 @@ class Track:
         t = last.stamp + offset
         # launch_t: bridge time (past the schema's bound after an hour: a REST obstacle's is too)
         ob = ob.model_copy(update={"launch_t": max(t, 0.0)})
-        return _Estimate(last.stamp, t, p0, v, ballistic, rate, ob)
+        return _Estimate(last.stamp, t, tuple(p0), tuple(v), ballistic, rate, ob)
 
     # ----------------------------------------------------------------- out
     def age(self, now: float) -> float | None:
@@ -334,3 +339,22 @@ class MocapTracks:
     def names(self) -> frozenset[str]:
         """The tracked obstacles' names."""
         return frozenset(t.cfg.name for t in self._tracks.values())
+
+
+def _quadratic_curvature(us: list[float], zs: list[float]) -> float:
+    """``c2`` of the least-squares ``z = c0 + c1 u + c2 u^2`` through ``(us, zs)``, ``us``
+    centred (sum 0): the normal equations, solved by Cramer's rule."""
+    n = len(us)
+    s2 = sum(u * u for u in us)
+    s3 = sum(u ** 3 for u in us)
+    s4 = sum(u ** 4 for u in us)
+    z0 = sum(zs)
+    z1 = sum(u * z for u, z in zip(us, zs, strict=True))
+    z2 = sum(u * u * z for u, z in zip(us, zs, strict=True))
+    # | n  0  s2 | |c0|   |z0|
+    # | 0  s2 s3 | |c1| = |z1|
+    # | s2 s3 s4 | |c2|   |z2|
+    det = n * (s2 * s4 - s3 * s3) + s2 * (-s2 * s2)
+    if det == 0.0:
+        return 0.0
+    return (n * (s2 * z2 - s3 * z1) + s2 * (-s2 * z0)) / det
