@@ -136,6 +136,11 @@ class ViserPeer:
                   position=to)
         self.send("TransformControlsDragEndMessage", name=node)
 
+    def click_floor(self, x: float, y: float) -> None:
+        """A click whose ray goes straight down onto the floor at ``(x, y)`` (m)."""
+        self.send("ScenePointerMessage", event_type="click", ray_origin=(x, y, 2.0),
+                  ray_direction=(0.0, 0.0, -1.0), screen_pos=((0.5, 0.5),), modifier=None)
+
     def close(self) -> None:
         self.ws.close()
 
@@ -187,6 +192,56 @@ def test_dragging_a_static_obstacles_gizmo_moves_it_through_the_runtime(token) -
         wait_for(lambda: not nodes["pillar"].dragging and tuple(
             nodes["pillar"].root.position) == pytest.approx((2.0, 1.0, 0.0)))  # back it goes
         assert pillar_at() == (2.0, 1.0, 0.0)
+    finally:
+        if peer is not None:
+            peer.close()
+        viewer.stop()
+        rt.stop()
+
+
+def test_floor_clicks_place_the_panels_shape_and_the_throw_is_aimed_at_the_tray() -> None:
+    """'Floor click: places an obstacle' puts the panel's shape and size on the floor where the
+    click's ray meets it (a sphere resting on it), named after the shape; 'does nothing' adds
+    nothing; the throw is upright's, launched now from the robot's right, and passes 5 cm above
+    the tray (where it is at the throw) after its 0.75 s flight."""
+    from app.viewer.panel import FLOOR_NOTHING, FLOOR_OBSTACLE
+    from sims.throws import AIM_ABOVE_TRAY_M
+
+    settings = Settings(viser_port=0)
+    rt = Runtime(settings, FakeBridge())
+    rt.start(warm_controller=False)
+    viewer = Viewer(rt, settings)
+    peer = None
+    try:
+        viewer.start()
+        peer = ViserPeer(viewer.port)
+        wait_for(lambda: viewer.panels)
+        (panel,) = viewer.panels.values()
+        panel.floor_mode.value = FLOOR_OBSTACLE
+        panel.shape.value = "box"
+        panel.box_size.value = (0.3, 0.5, 0.8)
+        peer.click_floor(2.0, 1.0)
+        boxes = wait_for(lambda: [o for o in rt.scene.obstacles if o.name == "box-1"])
+        assert boxes[0].size == (0.3, 0.5, 0.8) and boxes[0].position == (2.0, 1.0, 0.0)
+        panel.shape.value = "sphere"
+        panel.radius.value = 0.25
+        peer.click_floor(-1.5, 2.0)
+        spheres = wait_for(lambda: [o for o in rt.scene.obstacles if o.name == "sphere-1"])
+        assert spheres[0].radius == 0.25 and spheres[0].position == (-1.5, 2.0, 0.25)
+        panel.floor_mode.value = FLOOR_NOTHING
+        panel.floor_click(3.0, -2.0)
+        assert [o.name for o in rt.scene.obstacles] == ["box-1", "sphere-1"]
+
+        frame = wait_for(rt.latest_frame)
+        panel._act("throw", panel._throw_ball)
+        ball = next(o for o in rt.scene.obstacles if o.name == "ball")
+        t0 = ball.launch_t
+        assert t0 == pytest.approx(frame.t, abs=0.5)  # launched at the click, on the bridge clock
+        assert ball.radius == 0.11 and ball.ballistic
+        assert ball.velocity == pytest.approx((0.0, 2.67, 3.68), abs=1e-9)  # from the right
+        aim = np.array(rt.latest_frame().tray.position) + [0.0, 0.0, AIM_ABOVE_TRAY_M]
+        assert ball.position_at(t0 + 2.0 / 2.67) == pytest.approx(aim, abs=1e-6)
+        assert ball.position[1] == pytest.approx(aim[1] - 2.0)  # 2 m to the side
     finally:
         if peer is not None:
             peer.close()
