@@ -41,7 +41,7 @@ def _throw(page, ws_url: str, shot: Path | None = None) -> list[tuple[dict, dict
             if ball is None or (frames == [] and ball["velocity"] == [0.0, 0.0, 0.0]):
                 continue  # not thrown yet (or the last throw's ball, landed)
             frames.append((f, ball))
-            if shot is not None and len(frames) == 20:
+            if shot is not None and len(frames) == 1:  # the browser draws it later: mid-flight
                 _shot(page, shot, "page-obstacles-throw.png")
             if ball["velocity"] == [0.0, 0.0, 0.0]:
                 break  # landed
@@ -67,7 +67,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser, tmp_path: Pa
         # A click on the floor places a cylinder there (the panel's default shape and size).
         box = canvas.bounding_box()
         placed = {}
-        for fx, fy in ((0.78, 0.8), (0.85, 0.7), (0.7, 0.9)):
+        for fx, fy in ((0.15, 0.62), (0.1, 0.72), (0.2, 0.52)):  # behind the robot, left
             page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
             try:
                 placed = wait_for(lambda: _obstacles(http), timeout=8)
