@@ -8,6 +8,15 @@ distance, spills, slides. The model state at that instant is solved offline for 
 stopping time (:func:`controller.nmpc.min_time.min_time_stop`, IPOPT, free final time, the
 NMPC's own dynamics and constraints). ``sloshless bench estop`` sweeps the stop time over the
 shipped scenarios.
+
+Like with like: the measured stop ends when the twin meets the loop's rest criteria
+(:class:`sims.loop.ReachCriteria`: speeds below ``rest_speed_mps``, rates below
+``rest_rate_radps``); the optimum is solved twice, to exact rest (velocity and acceleration
+zero: ``optimal_stop_time_s``) and to the same rest criteria on every axis
+(``optimal_rest_time_s``, :data:`rest_tolerance`; a looser set than the twin's, which also
+bounds the tray's speed, so the ratio is if anything overstated). The stop is timed on the model
+too: ``model_rest_time_s``, when the controller's command chain (the model's velocity and
+acceleration) is exactly at rest.
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.kinematics import RobotModel
+from controller.nmpc.dynamics import ACC, NUV
 from controller.nmpc.min_time import min_time_stop
 from sims.fault_injection import check_injection_times, run_first_goal
 from sims.loop import ReachCriteria, TrayObservation, at_rest
@@ -35,8 +45,10 @@ class EstopResult:
         stop_distance_m: how far the tray went meanwhile, m.
         spilled: water left a container (over the whole run).
         max_cup_slip_m: largest slide of any object on its support, m.
-        optimal_stop_time_s: the offline minimum-time stop from the same state, s (None if
-            IPOPT failed).
+        optimal_stop_time_s: the offline minimum-time stop from the same state to exact rest, s
+            (None if IPOPT failed).
+        optimal_rest_time_s: the same, to the loop's rest criteria (:func:`rest_tolerance`), s.
+        model_rest_time_s: from the e-stop until the command chain is exactly at rest, s.
         stop_mpc_ticks: ticks the stopping MPC commanded (the rest: its fallback and the hold).
     """
 
@@ -49,6 +61,14 @@ class EstopResult:
     max_cup_slip_m: float
     optimal_stop_time_s: float | None
     stop_mpc_ticks: int
+    optimal_rest_time_s: float | None = None
+    model_rest_time_s: float | None = None
+
+
+def rest_tolerance(criteria: ReachCriteria) -> np.ndarray:
+    """The loop's rest criteria per generalized velocity (8): base ``v`` below
+    ``rest_speed_mps``, ``omega`` and the joint rates below ``rest_rate_radps``."""
+    return np.array([criteria.rest_speed_mps] + [criteria.rest_rate_radps] * 7)
 
 
 class _Estop:
@@ -61,6 +81,7 @@ class _Estop:
         self.p0 = np.zeros(3)
         self.speed = self.distance = 0.0
         self.stop_time: float | None = None
+        self.model_rest: float | None = None
         self.mpc_ticks = 0
 
     def __call__(self, obs: TrayObservation, controller, twin) -> None:
@@ -73,6 +94,10 @@ class _Estop:
             controller.emergency_stop(state)
             return
         self.mpc_ticks += controller.info.stop == "mpc"
+        if self.model_rest is None:
+            x = controller.model_state(twin.state())
+            if np.all(x[NUV] == 0.0) and np.all(x[ACC] == 0.0):
+                self.model_rest = obs.t - self.t0
         if self.stop_time is None:
             self.distance = float(np.linalg.norm(obs.p_world_tray - self.p0))
             if at_rest(obs, self.criteria):
@@ -91,14 +116,18 @@ def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
     criteria = ReachCriteria(stall_s=600.0)  # an e-stopped goal is not re-planned
     hook = _Estop(float(at_s), criteria)
     res, ctrl = run_first_goal(scenario, at_s + watch_s, hook, criteria, robot)
-    t_opt = None
+    t_opt = t_rest = None
     if optimal and hook.x0 is not None:
         mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, hook.x0,
                            t_guess=hook.stop_time or 1.0)
         t_opt = mt.time_s if mt.success else None
+        mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, hook.x0,
+                           t_guess=hook.stop_time or 1.0, rest_tol=rest_tolerance(criteria))
+        t_rest = mt.time_s if mt.success else None
     return EstopResult(
         scenario=scenario.name, at_s=float(at_s), speed_mps=hook.speed,
         stop_time_s=hook.stop_time, stop_distance_m=hook.distance, spilled=res.spilled,
         max_cup_slip_m=res.max_cup_slip_m, optimal_stop_time_s=t_opt,
-        stop_mpc_ticks=hook.mpc_ticks,
+        stop_mpc_ticks=hook.mpc_ticks, optimal_rest_time_s=t_rest,
+        model_rest_time_s=hook.model_rest,
     )

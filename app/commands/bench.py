@@ -444,8 +444,13 @@ def run_fallback(args: argparse.Namespace) -> int:
 
 def run_estop(args: argparse.Namespace) -> int:
     """``bench estop``: ``{"stops": [{scenario, at_s, speed_mps, stop_time_s, stop_distance_m,
-    spilled, max_cup_slip_m, optimal_stop_time_s, stop_mpc_ticks}], "stop_time_s_p50",
-    "stop_time_s_max", "ratio_to_optimal_p50", "spills"}`` (:mod:`sims.estop_bench`)."""
+    spilled, max_cup_slip_m, optimal_stop_time_s, stop_mpc_ticks, optimal_rest_time_s,
+    model_rest_time_s}], "stop_time_s_p50", "stop_time_s_max", "ratio_to_optimal_p50",
+    "ratio_exact_rest_p50", "spills"}`` (:mod:`sims.estop_bench`).
+
+    Both ratios compare like with like: ``ratio_to_optimal_p50`` the stop's time to the loop's
+    rest criteria on the twin over the optimum to the same criteria, ``ratio_exact_rest_p50``
+    the stop's time to exact rest of the command chain over the optimum to exact rest."""
     from dataclasses import asdict
 
     from controller.kinematics import default_model
@@ -466,13 +471,17 @@ def run_estop(args: argparse.Namespace) -> int:
                 print(f"{sc.name} @ {t:.2f} s: stop {r.stop_time_s} s, optimal "
                       f"{r.optimal_stop_time_s} s", file=sys.stderr)
     done = [s["stop_time_s"] for s in stops if s["stop_time_s"] is not None]
-    ratios = [s["stop_time_s"] / s["optimal_stop_time_s"] for s in stops
-              if s["stop_time_s"] is not None and s["optimal_stop_time_s"]]
+    def _ratios(num: str, den: str) -> list[float]:
+        return [s[num] / s[den] for s in stops if s[num] is not None and s[den]]
+
+    ratios = _ratios("stop_time_s", "optimal_rest_time_s")
+    exact = _ratios("model_rest_time_s", "optimal_stop_time_s")
     print(json.dumps({
         "stops": stops,
         "stop_time_s_p50": float(np.median(done)) if done else None,
         "stop_time_s_max": max(done) if len(done) == len(stops) and done else None,
         "ratio_to_optimal_p50": float(np.median(ratios)) if ratios else None,
+        "ratio_exact_rest_p50": float(np.median(exact)) if exact else None,
         "spills": sum(s["spilled"] for s in stops),
         "machine": _machine(),
     }))

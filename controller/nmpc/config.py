@@ -269,13 +269,29 @@ class StopConfig(_Strict):
 
     velocity: Vec8 = Field(
         _v8((4.0, 2.0), (1.0,) * 6),
-        description="on the generalized velocity at every node (s/m, s/rad): the sum of squared "
-        "speeds over the horizon, least when every axis brakes as hard as the constraints let it",
+        description="on the generalized velocity at every node (s/m, s/rad), times "
+        "(1 + time_weight t): the sum of squared speeds over the horizon, least when every axis "
+        "brakes as hard as the constraints let it",
+    )
+    time_weight: float = Field(
+        50.0, ge=0.0,
+        description="1/s: node k's velocity weight grows by time_weight * t_k (t_k = k dt_s), "
+        "so motion left late in the plan costs more than motion now (closer to minimum time "
+        "than a flat quadratic, whose pull vanishes with the speed; bench estop: 0.73 s on "
+        "estop-turn against 1.03 s flat with the levelling and water terms)",
     )
     tilt: float = Field(
-        8.0, ge=0.0, description="on the tray's tilt while braking: light against the speeds, so "
-        "it may tilt against the deceleration; it levels as the speeds vanish")
-    tilt_terminal: float = Field(10.0, ge=0.0, description="on the tilt at the horizon's end")
+        0.0, ge=0.0, description="on the tray's tilt while braking; 0: free, it tilts against "
+        "the deceleration as the constraints allow (a pull towards level keeps the arm moving "
+        "after the base has stopped, and slows the stop)")
+    tilt_terminal: float = Field(
+        0.0, ge=0.0, description="on the tilt at the horizon's end; 0: the tray comes to rest "
+        "as tilted as the contacts and the water allow (the landing levels it only beyond "
+        "SafeStop.needs_leveling)")
+    slosh: float = Field(
+        0.0, ge=0.0, description="on the water's state (pendulum angles and rates); 0: the "
+        "water is not damped actively (its bound holds at every node): damping it keeps the "
+        "arm moving")
     rest_terminal: PositiveFloat = Field(
         10.0, description="on velocity and acceleration at the horizon's end, s/m"
     )
@@ -286,8 +302,7 @@ class StopConfig(_Strict):
     )
     rest_speed: PositiveFloat = Field(
         0.05, description="every axis below this (m/s, rad/s): the proportional braking lands "
-        "the last of it (jerk-limited, levelling the tray; the MPC's quadratic cost would let it "
-        "decay slowly)"
+        "the last of it (jerk-limited)"
     )
 
 

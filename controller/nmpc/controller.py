@@ -456,7 +456,10 @@ class NmpcController:
         if base is None or q is None:
             base = np.zeros(3) if self._yaw_prev is None else np.array([0, 0, self._yaw_prev])
             q = self._q_prev if self._q_prev is not None else self.q_nominal
-        nu_next, acc_next, jerk = self.safe_stop.step(base, q, nu, self._acc, tau, level=True)
+        # braking (the fallback) levels the tray: that grows its budget; landing and holding
+        # level it only where the tilt would not hold at rest (the stop leaves it tilted)
+        level = stop == "braking" or self.safe_stop.needs_leveling(base, q)
+        nu_next, acc_next, jerk = self.safe_stop.step(base, q, nu, self._acc, tau, level=level)
         if x0 is not None:
             x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
             self._keep_slosh(x_next)

@@ -42,6 +42,11 @@ LEVEL_RATE_MAX = 0.6
 LEVEL_TOL = math.radians(0.3)
 #: Least rate (rad/s^2) at which an arm joint moves towards its levelling velocity.
 LEVEL_ACC = 1.0
+#: A tray at rest needs levelling beyond this tilt (rad), or beyond the tilt whose tangent is
+#: this fraction of the payload's least tangential-to-normal ratio
+#: (:meth:`SafeStop.needs_leveling`).
+LEVEL_HOLD_MAX = math.radians(10.0)
+LEVEL_HOLD_FRACTION = 0.5
 
 
 class SafeStop:
@@ -88,6 +93,25 @@ class SafeStop:
         # tangential load g sin(tilt) + a must stay below limit * (g cos(tilt) - a sin(tilt))
         budget = (limit * GRAVITY * cos_tilt - GRAVITY * sin_tilt) / (1.0 + limit * sin_tilt)
         return max(0.2, 0.5 * budget)
+
+    def tray_tilt(self, base_pose: np.ndarray, q: np.ndarray) -> float:
+        """Angle between the tray's normal and world z, rad."""
+        _, R = self.robot.frame_pose(base_pose, q, TRAY_FRAME)
+        return math.acos(float(np.clip(R[2, 2], -1.0, 1.0)))
+
+    def needs_leveling(self, base_pose: np.ndarray, q: np.ndarray) -> bool:
+        """Whether the tray, held still as it is, should be levelled: tilted beyond
+        ``LEVEL_HOLD_MAX`` or beyond ``atan(LEVEL_HOLD_FRACTION * limit_ratio)`` (at rest, the
+        tangential-to-normal load of every contact is ``tan(tilt)``; half of what friction and
+        tipping allow, with the configured margins, is kept in hand). True when the pose cannot
+        be evaluated."""
+        try:
+            tilt = self.tray_tilt(np.asarray(base_pose, float), np.asarray(q, float))
+        except (ValueError, np.linalg.LinAlgError):
+            return True
+        if not math.isfinite(tilt):
+            return True
+        return tilt > min(LEVEL_HOLD_MAX, math.atan(LEVEL_HOLD_FRACTION * self.limit_ratio))
 
     def leveling_velocity(self, base_pose: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Generalized velocity (8) that rotates the tray about its origin towards level.

@@ -5,13 +5,19 @@ Liquid-manipulating Robots", arXiv 2604.16667): the same multiple-shooting OCP, 
 functions and RTI solver as the transport (:class:`controller.nmpc.solver.RtiSolver`), with
 only the stage parameters changed (:func:`stop_params`, no second compile):
 
-- the cost is the sum of squared generalized velocities over the horizon (``StopConfig.velocity``)
-  plus the usual acceleration, jerk and water terms, and rest and a level tray at the horizon's
-  end. Least when every axis brakes as hard as the constraints allow: a minimum-time stop;
+- the cost is the sum of squared generalized velocities over the horizon, node ``k``'s weight
+  grown by ``1 + time_weight t_k`` (``StopConfig.velocity``, ``StopConfig.time_weight``), plus
+  the usual acceleration and jerk terms, and rest at the horizon's end. Least when every axis
+  brakes as hard as the constraints allow, and motion left late costs more than motion now: a
+  surrogate of minimum time (a flat quadratic's pull vanishes with the speed and leaves a slow
+  tail);
 - every constraint of the transport holds: each contact's friction cone and tipping, the water's
-  slosh bound, the joint, velocity, acceleration and jerk limits. The tray's tilt is weighted only
-  lightly while braking, so the plan tilts it against the deceleration where that lets it brake
-  harder (as a waiter does), and levels it at the end;
+  slosh bound, the joint, velocity, acceleration and jerk limits. The tray's tilt and the water
+  are not weighted (``StopConfig.tilt``, ``StopConfig.slosh``: 0), so the plan tilts the tray
+  against the deceleration where that lets it brake harder (as a waiter does) and does not
+  spend time levelling it or damping the water: it comes to rest as tilted as the constraints
+  allow, and the landing levels it only where that tilt would not hold at rest
+  (:meth:`controller.nmpc.safe_stop.SafeStop.needs_leveling`);
 - no base axis reverses past rest: the velocity box of the base's ``v`` and ``omega`` at every
   node is cut at zero on the side away from the current motion (``StopConfig.reverse_tolerance``
   keeps the QP feasible) and the command itself never crosses zero (:func:`stop_bounds`,
@@ -33,6 +39,7 @@ from controller.nmpc.costs import (
     P_W_BASE,
     P_W_POS,
     P_W_POSTURE,
+    P_W_SLOSH,
     P_W_TILT,
     P_W_VEL,
     P_W_YAW,
@@ -71,8 +78,10 @@ def stop_params(
     P[[P_W_POS, P_W_YAW, P_W_BASE, P_W_POSTURE]] = 0.0
     P[P_W_TILT] = s.tilt
     P[P_W_TILT, -1] = s.tilt_terminal
-    P[P_W_VEL] = np.asarray(s.velocity)[:, None]
+    t = config.dt_s * np.arange(n)
+    P[P_W_VEL] = np.asarray(s.velocity)[:, None] * (1.0 + s.time_weight * t)[None, :]
     P[P_W_VEL, -1] = s.rest_terminal
+    P[P_W_SLOSH] = s.slosh
     P[P_W_ACC, -1] = s.rest_terminal
     return P
 

@@ -94,3 +94,26 @@ def test_leveling_velocity_turns_the_tray_level_about_its_origin(robot, cup, hom
         V.append(nu_next)
     _, R = robot.frame_pose(np.zeros(3), q)
     assert np.degrees(np.arccos(R[2, 2])) < 0.5 and np.abs(V[-1]).max() < 1e-3
+
+
+def test_a_tray_at_rest_is_levelled_only_where_its_tilt_would_not_hold(robot, home_q):
+    """The stop leaves the tray as tilted as the constraints allowed; the hold levels it only
+    beyond LEVEL_HOLD_MAX (10 deg) or the tilt whose tangent is half the payload's friction and
+    tipping ratio."""
+    from controller.cup import CupConfig
+
+    def tilted(dq):
+        q = home_q.copy()
+        q[4] -= dq  # wrist 2: about 2.7 deg of tray tilt per 0.1 rad
+        return q
+
+    grippy = SafeStop(robot, CupConfig(friction=0.5), NmpcConfig())  # atan(0.5 * 0.375): 10.6
+    slippery = SafeStop(robot, CupConfig(friction=0.1), NmpcConfig())  # atan(0.5 * 0.075): 2.1
+    for ss in (grippy, slippery):
+        assert not ss.needs_leveling(np.zeros(3), home_q)  # level
+        assert not ss.needs_leveling(np.zeros(3), tilted(0.05))  # 1.3 deg
+        assert ss.needs_leveling(np.zeros(3), tilted(0.5))  # 13 deg: beyond the cap
+        assert ss.needs_leveling(np.zeros(3), np.full(6, np.nan))  # unknown pose: level
+    assert np.degrees(grippy.tray_tilt(np.zeros(3), tilted(0.2))) > 5.0
+    assert not grippy.needs_leveling(np.zeros(3), tilted(0.2))  # 5.4 deg holds with mu 0.5
+    assert slippery.needs_leveling(np.zeros(3), tilted(0.2))  # not with mu 0.1
