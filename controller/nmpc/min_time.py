@@ -10,8 +10,9 @@ first, with the NMPC's box limits (joints, velocity, acceleration, jerk).
 :func:`free_time_transcription` builds that transcription once; its users add their end
 conditions:
 
-- :func:`min_time_stop`: every axis at rest at the end (velocity and acceleration zero), with the
-  stop's rule that no base axis reverses past rest (the stopping MPC's reference);
+- :func:`min_time_stop`: every axis at rest at the end (velocity and acceleration zero, or
+  within a loop's rest criteria), with the stop's rule that no base axis reverses past rest (the
+  stopping MPC's reference);
 - the time-optimal transport reference: the tray at a goal, level and at rest (what the NMPC's
   transport is measured against).
 """
@@ -163,16 +164,38 @@ class MinTimeResult:
     time_s: the minimum stopping time, s (``nan`` when IPOPT failed).
     success: IPOPT converged.
     status: IPOPT's return status.
+    X: the nodes' states ``(N+1, nx)``, ``time_s / N`` apart (None: IPOPT failed).
+    U: the intervals' jerks ``(N, 8)``.
     """
 
     time_s: float
     success: bool
     status: str
+    X: np.ndarray | None = None
+    U: np.ndarray | None = None
+
+
+def braking_guess(model: PredictionModel, x0: np.ndarray, N: int, t_guess: float,
+                  jerk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A dynamically consistent initial guess ``(X (N+1, nx), U (N, 8))``: the model rolled out
+    from ``x0`` under a jerk-limited law that brakes every axis linearly to rest at ``t_guess``
+    (s). Its shooting gaps are zero, so IPOPT starts on the dynamics, not from the pose frozen
+    while the velocities decay."""
+    h = t_guess / N
+    X = np.zeros((N + 1, len(x0)))
+    U = np.zeros((N, 8))
+    X[0] = x0
+    for k in range(N):
+        nu, acc = X[k, NUV], X[k, ACC]
+        left = max(t_guess - k * h, h)
+        U[k] = np.clip((-nu / left - acc) / h, -jerk, jerk)
+        X[k + 1] = np.asarray(model.step(X[k], U[k], h)).reshape(-1)
+    return X, U
 
 
 def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: NmpcConfig,
                   x0: np.ndarray, N: int = 20, t_guess: float = 1.0,
-                  max_iter: int = 300) -> MinTimeResult:
+                  max_iter: int = 300, rest_tol: np.ndarray | None = None) -> MinTimeResult:
     """The least time (s) in which every axis can come to rest from the state ``x0``.
 
     Args:
@@ -181,26 +204,34 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
         N: shooting intervals.
         t_guess: initial guess of the time, s.
         max_iter: IPOPT iterations at most.
+        rest_tol: the end's terminal set, per axis (8; m/s, rad/s): ``|nu| <= rest_tol`` with
+            the acceleration free (a loop's rest criteria); None: exact rest (velocity and
+            acceleration zero).
     """
-    s = config.stop
-    signs = motion_signs(x0[NUV], s.reverse_tolerance)
+    # the exact sign of each base axis: one within reverse_tolerance of rest but not at it was
+    # pinned to exactly zero from node 1 on, which made IPOPT report the problem infeasible
+    # (straight-2m, e-stop at 1 s: omega -0.015 rad/s, its acceleration away from rest)
+    signs = motion_signs(x0[NUV], 0.0)
     box = stop_bounds(state_bounds(config, model.layout), signs, 0.0)
     tr = free_time_transcription(model, constraints, config, N, x0, box)
     X, T = tr.X, tr.T
-    rest = ca.vertcat(X[NUV, N], X[ACC, N])
+    if rest_tol is None:
+        rest, r_lo, r_hi = ca.vertcat(X[NUV, N], X[ACC, N]), np.zeros(16), np.zeros(16)
+    else:
+        tol = np.abs(np.asarray(rest_tol, float))
+        rest, r_lo, r_hi = X[NUV, N], -tol, tol
     g = ca.vertcat(tr.g, rest)
-    lbg = np.concatenate([tr.lbg, np.zeros(16)])
-    ubg = np.concatenate([tr.ubg, np.zeros(16)])
-    # a straight-line guess: the velocities and accelerations decay to zero over t_guess
-    frac = np.linspace(1.0, 0.0, N + 1)
-    Xg = np.tile(x0, (N + 1, 1))
-    Xg[:, NUV] *= frac[:, None]
-    Xg[:, ACC] *= frac[:, None]
-    wg = tr.guess(Xg, np.zeros((N, 8)), max(t_guess, 0.1))
+    lbg = np.concatenate([tr.lbg, r_lo])
+    ubg = np.concatenate([tr.ubg, r_hi])
+    t0 = max(t_guess, 0.1)
+    Xg, Ug = braking_guess(model, x0, N, t0, np.asarray(config.limits.jerk, float))
+    wg = tr.guess(Xg, Ug, t0)
     f = T + 1e-5 * ca.sumsqr(tr.U) / N
     w, st = ipopt_solve("min_time_stop", tr.w, f, g, (tr.lbw, tr.ubw, lbg, ubg), wg,
                         max_iter=max_iter)
     ok = bool(st.get("success", False))
-    t = float(w[-1])
-    return MinTimeResult(time_s=t if ok else float("nan"), success=ok,
-                         status=str(st.get("return_status", "")))
+    status = str(st.get("return_status", ""))
+    if not ok:
+        return MinTimeResult(float("nan"), False, status)
+    X_opt, U_opt, t = tr.split(w)
+    return MinTimeResult(t, True, status, X_opt, U_opt)
