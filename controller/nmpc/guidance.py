@@ -11,6 +11,9 @@ cosine ramps, so speed and acceleration stay continuous) within the guidance's s
 acceleration limits. The segments overlap by ``GuidanceConfig.overlap`` (the drive starts while
 the first turn ends, the last turn starts while the drive ends), so the corners become arcs; the
 position is integrated along the path's heading, so the reference stays a unicycle's.
+Around static obstacles the base path is one smooth path through the detour's corners
+(:mod:`controller.nmpc.smooth_path`), driven without stopping; a static obstacle that later comes
+to lie across the rest of it makes the loop re-plan (:meth:`Guidance.blocked`).
 
 The reference handed to the MPC is the tray where the nominal posture would carry it along that
 path (its height blending from the start to the goal), the path's base pose, and a phase (0 while
@@ -293,9 +296,12 @@ class Guidance:
         spheres = robot_spheres(robot)
         centres = sphere_centres(robot, spheres, (0.0, 0.0, 0.0), q_nominal)
         half_width = max(abs(c[1]) + s.radius for s, c in zip(spheres, centres, strict=True))
-        #: how far the base path keeps each static obstacle's footprint, m
-        self.inflate = half_width + oc.margin_m + oc.path_margin_m
-        self.path_margin = oc.path_margin_m
+        #: how far the base must keep from an obstacle's footprint for the NMPC's margin, m
+        self.clearance = half_width + oc.margin_m
+        #: and how far the base path keeps each static one, m
+        self.inflate = self.clearance + oc.path_margin_m
+        #: a new static obstacle's footprint grown by this (m) blocks the path (Guidance.blocked)
+        self.blocking = max(self.clearance - oc.path_margin_m, 0.0)
         discs = inflated_discs(obstacles, self.inflate) if obstacles else None
         #: the footprints ``(n, 3)`` the base path was planned round (x, y, radius; m)
         self.planned_discs = np.array(discs or [], float).reshape(-1, 3)
@@ -338,20 +344,23 @@ class Guidance:
 
     def blocked(self, obstacles: list[Obstacle] | tuple[Obstacle, ...]) -> bool:
         """Whether a static obstacle of ``obstacles`` that the base path was not planned round
-        (new, or moved or grown by 1 cm or more) lies across the rest of the path: the path
-        from the reference clock on passes within its footprint inflated as for planning less
-        half of ``path_margin_m``. Moving obstacles are the NMPC's alone."""
+        (new, or moved or grown by 1 cm or more) blocks the rest of the path: keeping the NMPC's
+        clearance from it would take the base more than ``path_margin_m`` (the margin the path
+        itself keeps) off the path from the reference clock on, i.e. the path passes within
+        :attr:`blocking` of its footprint. A smaller deviation (past a ball that landed beside
+        the path) is the NMPC's to make, as for every moving obstacle."""
         if self.direct:
             return False
-        discs = np.array(inflated_discs([o for o in obstacles if not o.moving], self.inflate),
-                         float).reshape(-1, 3)
+        static = [o for o in obstacles if not o.moving]
+        discs = np.array(inflated_discs(static, self.inflate), float).reshape(-1, 3)
+        # (compared with the planned footprints as planned, then shrunk to the blocking ones)
         if discs.size and self.planned_discs.size:
             known = np.all(np.abs(discs[:, None, :] - self.planned_discs[None, :, :]) < 0.01,
                            axis=2).any(axis=1)
             discs = discs[~known]
         if not discs.size:
             return False
-        discs[:, 2] -= 0.5 * self.path_margin
+        discs[:, 2] -= self.inflate - self.blocking
         taus = np.append(np.arange(self.tau, self.path.duration, BLOCKED_STEP_S),
                          self.path.duration)
         return not points_clear(self.path.sample_many(taus)[:, :2], discs)

@@ -7,9 +7,14 @@ polyline becomes one smooth path driven without stopping:
   at the placement along its final heading: the detour is then searched from a point ahead of
   the start to a point behind the placement (``LEAD_M``, where clear), and the corners there
   bend the heading into the detour instead of turning in place. Every combination (no lead, each
-  lead that fits and turns by at most ``LEAD_MAX_TURN``) is planned and the quickest kept; where
-  the path does not leave (arrive) along the base's heading, the base turns in place (a
-  :class:`~controller.nmpc.guidance.SmoothRamp`) before (after) it.
+  lead that fits and turns by at most ``LEAD_MAX_TURN``) is planned and the quickest kept. Where
+  the path does not leave along the base's heading, the base turns (a
+  :class:`~controller.nmpc.guidance.SmoothRamp`) as it starts to drive: the turn overlaps the
+  drive's first moments by up to ``GuidanceConfig.overlap`` (at most half of each), and the
+  unicycle's drift from the curve while it does is integrated, so the reference stays a
+  unicycle's and ends a few cm off the placement (the arm takes that up). Where it does not
+  arrive along the final heading, the base turns in place after the drive (overlapping that
+  too made the base arrive still turning, and the tray settled slowly at the goal).
 - **Merged corners.** Consecutive corners (the polygon corners the path wraps round a disc by)
   are replaced by the intersection of the lines into and out of them, where those lines keep
   clear: one wide corner instead of many narrow ones.
@@ -27,7 +32,8 @@ polyline becomes one smooth path driven without stopping:
   acceleration within ``2 acceleration / pi`` (the mean acceleration of the plain path's
   raised-cosine ramps). The path starts and ends at rest and never stops between.
 
-The heading is the curve's tangent everywhere: the path is a unicycle's (nonholonomic).
+Apart from the overlapped start, the heading is the curve's tangent: the path is a unicycle's
+(nonholonomic) throughout.
 Units: m, rad, s; world frame.
 """
 

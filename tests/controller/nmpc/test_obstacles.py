@@ -131,6 +131,11 @@ def test_guidance_sees_a_new_static_obstacle_block_its_path(robot):
     assert plain.blocked([PILLAR])  # on the straight line
     aside = PILLAR.moved_to((1.6, 1.5, 0.0))
     assert not plain.blocked([aside])
+    # within the NMPC's clearance of the path, but the NMPC need not take the base more than
+    # path_margin_m off it: the path is kept (the NMPC deviates)
+    beside = PILLAR.moved_to((1.6, 0.15 + plain.clearance - 0.1, 0.0))
+    assert not plain.blocked([beside])
+    assert plain.blocked([PILLAR.moved_to((1.6, 0.15 + plain.blocking - 0.02, 0.0))])
     moving = PILLAR.model_copy(update={"velocity": (0.0, 0.5, 0.0)})
     assert not plain.blocked([moving])  # the NMPC's alone
     around = Guidance(robot, goal, np.zeros(3), p_tray, q, cfg.guidance, obstacles=[PILLAR])
