@@ -8,31 +8,39 @@ from __future__ import annotations
 import json
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 from websockets.sync.client import connect as ws_connect
 
 from tests.app.helpers import HOME_TRAY, free_port, serve_process, wait_for
-from tests.app.test_server_e2e import OUT, _shot, browser  # noqa: F401 - the browser fixture
+from tests.app.test_server_e2e import OUT, browser  # noqa: F401 - the browser fixture
 
 
 def _obstacles(http) -> dict[str, dict]:
     return {o["name"]: o for o in http.get("/api/obstacles").json()["obstacles"]}
 
 
+def _shot(page, name: str) -> None:
+    """A screenshot in ``out/`` (one: each takes seconds with software WebGL)."""
+    OUT.mkdir(exist_ok=True)
+    page.screenshot(path=str(OUT / name))
+
+
 def _pick(page, label: str, option: str) -> None:
-    """Choose ``option`` in the panel's dropdown ``label`` (a Mantine select)."""
-    page.get_by_label(label, exact=True).click()
-    page.get_by_role("option", name=option, exact=True).click()
+    """Choose ``option`` in the panel's dropdown ``label`` (a Mantine select). Clicks are forced:
+    Playwright's wait for an element to hold still over animation frames takes seconds per click
+    with the view's software WebGL on a busy machine (and CSS locators: ARIA role queries over
+    the whole page are slow there too)."""
+    page.get_by_label(label, exact=True).click(force=True)
+    page.locator("[role=option]", has_text=option).click(force=True)
 
 
-def _throw(page, ws_url: str, shot: Path | None = None) -> list[tuple[dict, dict]]:
+def _throw(page, ws_url: str, shot: str | None = None) -> list[tuple[dict, dict]]:
     """Click "Throw ball at tray"; the telemetry frames (and the ball in each) until it lands."""
     frames: list[tuple[dict, dict]] = []
     with ws_connect(ws_url, open_timeout=10) as ws:
-        page.get_by_role("button", name="Throw ball at tray").click()
+        page.locator("button", has_text="Throw ball at tray").click(force=True)
         page.mouse.move(5, 400)  # no tooltip over the view
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
@@ -42,14 +50,14 @@ def _throw(page, ws_url: str, shot: Path | None = None) -> list[tuple[dict, dict
                 continue  # not thrown yet (or the last throw's ball, landed)
             frames.append((f, ball))
             if shot is not None and len(frames) == 1:  # the browser draws it later: mid-flight
-                _shot(page, shot, "page-obstacles-throw.png")
+                _shot(page, shot)
             if ball["velocity"] == [0.0, 0.0, 0.0]:
                 break  # landed
     assert frames, "the thrown ball never appeared in the telemetry"
     return frames
 
 
-def test_place_throw_and_remove_obstacles_from_the_3d_view(browser, tmp_path: Path) -> None:  # noqa: F811
+def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # noqa: F811
     viser_port = free_port()
     with serve_process(viser_port=viser_port) as http:
         ws_url = str(http.base_url).replace("http://", "ws://").rstrip("/") + "/ws/telemetry"
@@ -62,7 +70,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser, tmp_path: Pa
         canvas.wait_for(timeout=30_000)
         page.get_by_text("Floor click").wait_for()
         _pick(page, "Floor click", "places an obstacle")
-        page.get_by_text("Obstacles", exact=True).click()  # unfold the folder
+        page.get_by_text("Obstacles", exact=True).click(force=True)  # unfold the folder
 
         # A click on the floor places a cylinder there (the panel's default shape and size).
         box = canvas.bounding_box()
@@ -81,7 +89,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser, tmp_path: Pa
         assert wait_for(lambda: page.get_by_label("Obstacle", exact=True).input_value()
                         == "cylinder-1", timeout=10)
         page.wait_for_timeout(1000)  # let the view draw it for the screenshot
-        _shot(page, tmp_path, "page-obstacles.png")
+        _shot(page, "page-obstacles.png")
 
         # Thrown at the idle robot (no goal, so no controller dodges), the ball hits the tray:
         # the throw is aimed true, and the telemetry says so.
@@ -97,7 +105,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser, tmp_path: Pa
         goal_id = r.json()["id"]
         wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"] == "active",
                  timeout=60, period=0.1)
-        frames = _throw(page, ws_url, shot=tmp_path)
+        frames = _throw(page, ws_url, shot="page-obstacles-throw.png")
         ball_ob = _obstacles(http)["ball"]
         assert ball_ob["ballistic"] and ball_ob["radius"] == 0.11
         vx, vy, vz = ball_ob["velocity"]
@@ -123,7 +131,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser, tmp_path: Pa
 
         # The panel removes the cylinder (the one picked in "Obstacle").
         _pick(page, "Obstacle", "cylinder-1")
-        page.get_by_role("button", name="Remove obstacle").click()
+        page.locator("button", has_text="Remove obstacle").click(force=True)
         assert wait_for(lambda: "cylinder-1" not in _obstacles(http), timeout=10)
         page.close()
         assert not errors, errors
