@@ -6,7 +6,8 @@ a bad one is a 422 naming the obstacle and the field, and changes nothing). Appl
 Obstacles tracked by motion capture (``rosbridge.mocap``) come from their poses, the same way;
 the REST cannot change them. A
 request's ``launch_t`` counts from when it arrives (0: the motion starts at once); responses give
-it in bridge time.
+it in bridge time. ``POST /api/reset`` restarts that clock: an obstacle added here goes on from
+where it is, its motion re-based on the new clock (``Runtime._obstacles_after_reset``).
 """
 
 from __future__ import annotations
