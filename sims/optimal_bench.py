@@ -11,7 +11,10 @@ per goal, and replays the optimum on the twin through the same loop
 tracking feedback), so the optimum is also checked against the twin's physics: reached, spilled,
 slid. Scenarios with moving obstacles are excluded (the reference would need each obstacle's
 motion as a function of the free final time); static ones are constraints (the NMPC's obstacle
-rows). ``sloshless bench optimal`` runs it over the shipped scenarios.
+rows). The NMPC runs without its solve-time budget (``solver.time_budget_ms: None``), so its
+time is the controller's own and not a loaded machine's (a late solve falls back and slows it:
+on estop-turn 3.35 s instead of 2.90 s at a load average of 9 on this 2-core VM).
+``sloshless bench optimal`` runs it over the shipped scenarios.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.kinematics import RobotModel, default_model
+from controller.nmpc.config import NmpcConfig
 from controller.nmpc.costs import obstacle_params
 from controller.nmpc.dynamics import ACC, NUV
 from controller.nmpc.time_optimal import GoalTolerance, resample_guess, time_optimal_transport
@@ -120,7 +124,10 @@ def optimal_reference(scenario: Scenario, N: int = 100, *, robot: RobotModel | N
     robot = robot or default_model()
     criteria = criteria or ReachCriteria()
     scene = Scene.from_scenario(scenario)
-    ctrl = build_controller("nmpc", robot, scene)
+    cfg = NmpcConfig.model_validate(scene.config_for("nmpc") or {})
+    # the NMPC's own time, not a loaded machine's: no solve counts as late (a late one falls back)
+    cfg = cfg.model_copy(update={"solver": cfg.solver.model_copy(update={"time_budget_ms": None})})
+    ctrl = build_controller("nmpc", robot, scene, cfg)
     rec = _Record()
     res = run_scenario(scenario, "nmpc", robot=robot, controller=ctrl, criteria=criteria,
                        hooks=[rec])
