@@ -2,17 +2,21 @@
 
 The trajectory is a list of segments, one per goal (:class:`controller.nmpc.time_optimal.
 Segment`: node states ``(N + 1, nx)`` of the NMPC's prediction model and the piecewise-constant
-jerk of each interval). :meth:`TrajectoryReplay.set_goal` starts the next segment at the state's
-time; each :meth:`step` sends the generalized velocity the segment reaches at the end of the tick
-(exact: the jerk integrated), as the NMPC does, plus light proportional feedback on the tracking
-error (the arm joints against the reference angles; the base's along-track, cross-track and
-heading errors in its own frame, the cross-track term scaled by the reference speed as a
-nonholonomic base needs), so small integration differences do not add up. Past a segment's end
-the base holds the segment's last pose and the arm servos the tray onto the goal itself
-(resolved rate: the arm's tray Jacobian's pseudo-inverse on the position and level-and-heading
-error, ``ReplayGains.goal``): an optimum ends anywhere within the goal's tolerance, often on its
-edge, where the twin's last tenth of a millimetre would decide. It never plans: it is open loop
-but for that feedback; a stall's re-plan (:func:`sims.loop.replan`) changes nothing.
+jerk of each interval). :meth:`TrajectoryReplay.set_goal` starts the next segment where the
+last one ends on the trajectory's own clock (if the goal was counted reached before that end or
+within ``clock_slack_s`` after it, else at the state's time), so the water, which a goal leaves
+sloshing, is where the plan has it when the next segment starts. Each :meth:`step` sends the
+generalized velocity the segment reaches at the end of the tick (exact: the jerk integrated), as
+the NMPC does, plus light proportional feedback on the tracking error (the arm joints against
+the reference angles; the base's along-track, cross-track and heading errors in its own frame,
+the cross-track term scaled by the reference speed as a nonholonomic base needs), so small
+integration differences do not add up. Past a segment's end the base holds the segment's last
+pose and the arm servos the tray onto the goal itself (resolved rate: the arm's tray Jacobian's
+pseudo-inverse on the position and level-and-heading error, ``ReplayGains.goal``), for an
+optimum that ends on the edge of the goal's tolerance, where the twin's last tenth of a
+millimetre would decide (the servo takes about 0.7 s to come to rest, and the next segment then
+starts off the trajectory's clock). It never plans: it is open loop but for that feedback; a
+stall's re-plan (:func:`sims.loop.replan`) changes nothing.
 """
 
 from __future__ import annotations
@@ -58,12 +62,15 @@ class TrajectoryReplay:
         segments: the trajectory, one segment per goal.
         control_period_s: the control tick, s.
         gains: the feedback gains.
+        clock_slack_s: how long after a segment's end, s, the next goal may be given and the
+            next segment still start on the trajectory's clock (default two control ticks).
     """
 
     name = "replay"
 
     def __init__(self, robot: RobotModel, segments: Sequence[Segment],
-                 control_period_s: float = 0.01, gains: ReplayGains | None = None) -> None:
+                 control_period_s: float = 0.01, gains: ReplayGains | None = None,
+                 clock_slack_s: float | None = None) -> None:
         if not segments:
             raise ValueError("segments: at least one")
         self.robot = robot
@@ -71,6 +78,7 @@ class TrajectoryReplay:
         self.segments = tuple(segments)
         self.tau = float(control_period_s)
         self.gains = gains or ReplayGains()
+        self.clock_slack_s = 2.0 * self.tau if clock_slack_s is None else float(clock_slack_s)
         self._index = -1
         self._t0 = 0.0
         self._info = ControllerInfo()
@@ -80,12 +88,37 @@ class TrajectoryReplay:
         return self._info
 
     def set_goal(self, goal: Goal | None, state: RobotState) -> None:
-        """Start the next segment now (``goal`` itself is in the trajectory already); ``None``:
-        hold where the current segment ends."""
+        """Start the next segment (``goal`` itself is in the trajectory already); ``None``: hold
+        where the current segment ends.
+
+        The next segment starts on the trajectory's own clock, where the last one ends, when the
+        goal was counted reached before that end or within ``clock_slack_s`` after it
+        (:meth:`segment_start`):
+        the water then is in the state the plan left it in. Later (the arm servoed onto the goal
+        first), it starts now, and the water no longer matches the plan's.
+        """
+        t = float(state.t)
         if goal is not None and self._index + 1 < len(self.segments):
+            if self._index >= 0:
+                t = self.segment_start(t)
             self._index += 1
+        elif goal is None:
+            t = self._t0
         self.goal = goal
-        self._t0 = float(state.t)
+        self._t0 = t
+
+    @property
+    def segment_t0(self) -> float:
+        """When the current segment started, s (the state's clock)."""
+        return self._t0
+
+    def segment_start(self, t: float) -> float:
+        """When the segment after the current one starts if its goal is given at ``t`` (s): the
+        current one's end on the trajectory's clock, if ``t`` is before it or at most
+        ``clock_slack_s`` after it (the tray comes to rest inside the tolerance in the segment's
+        last ticks, or a tick after), else ``t``. Before it the replay holds the end until then."""
+        end = self._t0 + self.segments[self._index].T
+        return end if t <= end + self.clock_slack_s + 1e-9 else t
 
     def replan(self, goal: Goal, state: RobotState) -> None:
         """A stall (:func:`sims.loop.replan`): a replay has nothing to re-plan; it plays on."""

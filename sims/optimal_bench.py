@@ -4,8 +4,10 @@
 (:func:`sims.runner.run_scenario`; a loop hook records the NMPC's model state every tick), then
 solves the scenario's time-optimal transport offline
 (:func:`controller.nmpc.time_optimal.time_optimal_transport`: IPOPT, free final time, direct
-multiple shooting with the NMPC's own dynamics, constraints and limits, the goals reached by the
-runner's own :class:`ReachCriteria`), warm-started from the NMPC's run resampled to ``N`` nodes
+multiple shooting with the NMPC's own dynamics, constraints and limits, each goal reached as the
+runner's own :class:`ReachCriteria` counts it, at rest, with :data:`REACH_MARGIN` inside its
+tolerances so that a replay tracking the optimum is counted reached at the optimum's end),
+warm-started from the NMPC's run resampled to ``N`` nodes
 per goal, and replays the optimum on the twin through the same loop
 (:class:`controller.replay.TrajectoryReplay`: the optimal velocities open loop plus light
 tracking feedback), so the optimum is also checked against the twin's physics: reached, spilled,
@@ -32,6 +34,13 @@ from controller.replay import TrajectoryReplay
 from sims.loop import ReachCriteria, Scene, TrayObservation, build_controller
 from sims.runner import run_scenario
 from sims.scenario import Scenario
+
+#: The optimum ends each goal within this fraction of the runner's tolerances. On the full
+#: tolerance it ends on all three edges at once (1.0000 cm, 2.00° yaw, 2.00° tilt on two-goal),
+#: where the runner's strict ``<`` leaves a replay that tracks it to 0.5 µm outside: not counted
+#: reached at the plan's end, the replay then servoed onto the goal for 0.67 s and started the next
+#: segment with the water in another phase than the plan's, and spilled (module docstring).
+REACH_MARGIN = 0.95
 
 
 @dataclass(frozen=True)
@@ -149,7 +158,8 @@ def optimal_reference(scenario: Scenario, N: int = 100, *, robot: RobotModel | N
         guesses.append(resample_guess(t[m] - t0, X[m], N, jerk))
     static = [o for o in scenario.obstacles if not o.moving]
     obstacles = obstacle_params(static, np.zeros(1)) if static else None
-    tol = GoalTolerance(criteria.position_tol_m, criteria.yaw_tol_deg, criteria.level_tol_deg)
+    tol = GoalTolerance(criteria.position_tol_m, criteria.yaw_tol_deg,
+                        criteria.level_tol_deg).scaled(REACH_MARGIN)
     opt = time_optimal_transport(ctrl.model, ctrl.path_constraints, ctrl.config, x0,
                                  [g.to_goal() for g in scenario.goals], guesses, N=N,
                                  tolerance=tol, obstacles=obstacles, max_iter=max_iter)
