@@ -34,6 +34,8 @@ from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.dynamics import ACC, ARM, NUV, POSE
 from controller.nmpc.time_optimal import Segment
 
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
+
 
 @dataclass(frozen=True)
 class ReplayGains:
@@ -126,8 +128,9 @@ class TrajectoryReplay:
     def reference(self, s: float) -> np.ndarray:
         """The current segment's state ``s`` s into it (``nx``; held past its end).
 
-        ``nu``, ``acc``, ``q`` and the heading exactly (the jerk integrated), ``(x, y)`` and the
-        water linearly between the nodes.
+        ``nu``, ``acc``, ``q`` and the heading exactly (the jerk integrated), ``(x, y)`` by
+        quadrature of the base's speed along that heading (plus the linear blend of what it
+        misses at the next node, so the nodes are met), the water linearly between the nodes.
         """
         seg = self.segments[max(self._index, 0)]
         h = seg.h
@@ -142,7 +145,20 @@ class TrajectoryReplay:
         out[ACC] = acc + u * t
         out[ARM] = x[ARM] + nu[2:] * t + acc[2:] * t * t / 2 + u[2:] * t**3 / 6
         out[2] = x[2] + nu[1] * t + acc[1] * t * t / 2 + u[1] * t**3 / 6
+        miss = seg.X[k + 1][0:2] - x[0:2] - self._travel(x, u, h)
+        out[0:2] = x[0:2] + self._travel(x, u, t) + miss * (t / h)
         return out
+
+    @staticmethod
+    def _travel(x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        """The base's ``(dx, dy)`` (m, world) over ``t`` s from the node state ``x`` under the
+        jerk ``u`` (Gauss-Legendre quadrature of its speed along its heading)."""
+        tau = 0.5 * t * (_GL_NODES + 1.0)
+        nu, acc = x[NUV], x[ACC]
+        v = nu[0] + acc[0] * tau + u[0] * tau**2 / 2
+        yaw = x[2] + nu[1] * tau + acc[1] * tau**2 / 2 + u[1] * tau**3 / 6
+        w = 0.5 * t * _GL_WEIGHTS
+        return np.array([np.sum(w * v * np.cos(yaw)), np.sum(w * v * np.sin(yaw))])
 
     def step(self, state: RobotState) -> Command:
         """The velocity the reference reaches at the end of this tick, plus the feedback."""

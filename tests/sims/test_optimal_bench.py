@@ -78,13 +78,15 @@ def test_the_optimum_holds_every_constraint_at_the_nodes(reference, straight):
     xlo, xhi = state_bounds(cfg, model.layout)
     assert np.all(X >= xlo - 1e-6) and np.all(X <= xhi + 1e-6)
     assert np.all(np.abs(U) <= np.asarray(cfg.limits.jerk) + 1e-6)
-    # the end: at rest, the tray at the goal within the runner's tolerances, level
+    # the end: at rest, the tray at the goal inside the runner's tolerances (by the margin), level
     assert np.allclose(X[-1, NUV], 0.0, atol=1e-6) and np.allclose(X[-1, ACC], 0.0, atol=1e-6)
     goal = straight.goals[0]
     p, R = robot.frame_pose(X[-1, POSE], X[-1, ARM], TRAY_FRAME)
-    assert np.linalg.norm(p - np.asarray(goal.position)) <= 0.01 + 1e-6
-    assert math.degrees(math.acos(min(R[2, 2], 1.0))) <= 2.0 + 1e-4
-    assert abs(math.degrees(math.atan2(R[1, 0], R[0, 0]) - goal.yaw)) <= 2.0 + 1e-4
+    m = optimal_bench.REACH_MARGIN
+    assert m < 1.0
+    assert np.linalg.norm(p - np.asarray(goal.position)) <= 0.01 * m + 1e-6
+    assert math.degrees(math.acos(min(R[2, 2], 1.0))) <= 2.0 * m + 1e-4
+    assert abs(math.degrees(math.atan2(R[1, 0], R[0, 0]) - goal.yaw)) <= 2.0 * m + 1e-4
 
 
 def test_the_replay_on_the_twin_reaches_without_spilling(reference):
@@ -93,6 +95,9 @@ def test_the_replay_on_the_twin_reaches_without_spilling(reference):
     assert r.replay_spilled is False and r.replay_fell is False
     assert r.replay_max_slip_m < 0.005
     assert r.replay_time_s < r.nmpc_time_s
+    # counted reached at the optimum's end (not after a servo onto the goal's edge): a next
+    # segment would start there, on the plan's clock, with the water where the plan has it
+    assert r.replay_time_s <= r.optimal_time_s + 0.03
 
 
 def test_open_loop_replay_without_a_trajectory_is_refused():
