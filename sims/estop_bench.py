@@ -13,8 +13,8 @@ Like with like: the measured stop ends when the twin meets the loop's rest crite
 (:class:`sims.loop.ReachCriteria`: speeds below ``rest_speed_mps``, rates below
 ``rest_rate_radps``); the optimum is solved twice, to exact rest (velocity and acceleration
 zero: ``optimal_stop_time_s``) and to the same rest criteria on every axis
-(``optimal_rest_time_s``, :data:`rest_tolerance`; a looser set than the twin's, which also
-bounds the tray's speed, so the ratio is if anything overstated). The stop is timed on the model
+(``optimal_rest_time_s``, :data:`rest_tolerance` on the base and joint rates and
+``rest_speed_mps`` on the tray's speed, the twin's whole set). The stop is timed on the model
 too: ``model_rest_time_s``, when the controller's command chain (the model's velocity and
 acceleration) is exactly at rest.
 """
@@ -122,7 +122,8 @@ def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
                            t_guess=hook.stop_time or 1.0)
         t_opt = mt.time_s if mt.success else None
         mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, hook.x0,
-                           t_guess=hook.stop_time or 1.0, rest_tol=rest_tolerance(criteria))
+                           t_guess=hook.stop_time or 1.0, rest_tol=rest_tolerance(criteria),
+                           tray_speed_tol=criteria.rest_speed_mps)
         t_rest = mt.time_s if mt.success else None
     return EstopResult(
         scenario=scenario.name, at_s=float(at_s), speed_mps=hook.speed,

@@ -136,6 +136,19 @@ def tray_motion_function(robot: RobotModel) -> ca.Function:
     )
 
 
+def tray_velocity_function(robot: RobotModel) -> ca.Function:
+    """``(q (6), nu (8)) -> v_tray`` (3, m/s): the tray origin's velocity in the world, in the
+    axes of ``base_link`` (its norm is the tray's world speed; independent of the base's pose)."""
+    fk = robot.casadi_world_fk(TRAY_FRAME)
+    pose = ca.SX.sym("pose", 3)
+    q = ca.SX.sym("q", 6)
+    nu = ca.SX.sym("nu", 8)
+    p, _ = fk(pose, q)
+    sdot = ca.vertcat(nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[2:])
+    v = ca.substitute(ca.jtimes(p, ca.vertcat(pose, q), sdot), pose, ca.DM.zeros(3))
+    return ca.Function("tray_velocity", [q, nu], [v], ["q", "nu"], ["v_tray"])
+
+
 def advance_short(x: ca.SX, u: ca.SX, tau: float) -> ca.SX:
     """The state ``tau`` seconds into an interval (for ``tau`` much shorter than a slosh period).
 

@@ -27,7 +27,7 @@ import numpy as np
 from controller.nmpc import codegen
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import N_SLACK, PathConstraints, state_bounds
-from controller.nmpc.dynamics import ACC, ARM, NUV, PredictionModel
+from controller.nmpc.dynamics import ACC, ARM, NUV, PredictionModel, tray_velocity_function
 from controller.nmpc.stop import motion_signs, stop_bounds
 
 #: Bounds of the free final time, s.
@@ -195,7 +195,8 @@ def braking_guess(model: PredictionModel, x0: np.ndarray, N: int, t_guess: float
 
 def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: NmpcConfig,
                   x0: np.ndarray, N: int = 20, t_guess: float = 1.0,
-                  max_iter: int = 300, rest_tol: np.ndarray | None = None) -> MinTimeResult:
+                  max_iter: int = 300, rest_tol: np.ndarray | None = None,
+                  tray_speed_tol: float | None = None) -> MinTimeResult:
     """The least time (s) in which every axis can come to rest from the state ``x0``.
 
     Args:
@@ -207,6 +208,8 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
         rest_tol: the end's terminal set, per axis (8; m/s, rad/s): ``|nu| <= rest_tol`` with
             the acceleration free (a loop's rest criteria); None: exact rest (velocity and
             acceleration zero).
+        tray_speed_tol: with ``rest_tol``, the tray's world speed at the end is below it too
+            (m/s; the loop's ``rest_speed_mps``, which bounds the tray as well as the base).
     """
     # the exact sign of each base axis: one within reverse_tolerance of rest but not at it was
     # pinned to exactly zero from node 1 on, which made IPOPT report the problem infeasible
@@ -220,6 +223,11 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
     else:
         tol = np.abs(np.asarray(rest_tol, float))
         rest, r_lo, r_hi = X[NUV, N], -tol, tol
+        if tray_speed_tol is not None:
+            v_tray = tray_velocity_function(model.robot)(X[ARM, N], X[NUV, N])
+            rest = ca.vertcat(rest, ca.sumsqr(v_tray))
+            r_lo = np.concatenate([r_lo, [0.0]])
+            r_hi = np.concatenate([r_hi, [float(tray_speed_tol) ** 2]])
     g = ca.vertcat(tr.g, rest)
     lbg = np.concatenate([tr.lbg, r_lo])
     ubg = np.concatenate([tr.ubg, r_hi])

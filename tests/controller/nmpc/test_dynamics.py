@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 
 from controller.cup import GRAVITY
-from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, initial_state
+from controller.nmpc.dynamics import (
+    ACC,
+    ARM,
+    NUV,
+    POSE,
+    initial_state,
+    tray_velocity_function,
+)
 
 SLOSH = slice(25, 29)  # the one cup's pendulum
 
@@ -101,3 +109,25 @@ def test_prediction_over_a_horizon_tracks_fine_integration(model, home_q):
     assert np.degrees(np.abs(x[SLOSH][:2] - x_fine[SLOSH][:2]).max()) < 0.3
     assert np.abs(x[POSE][:2] - x_fine[POSE][:2]).max() < 1e-5
     assert np.abs(x[SLOSH][:2]).max() > np.radians(0.5)  # the water did move
+
+
+def test_tray_velocity_matches_finite_differences(robot, home_q):
+    """The tray's speed from ``tray_velocity_function`` equals the world FK's central
+    difference, whatever the base's yaw (the function is written at yaw 0, in base axes)."""
+    rng = np.random.default_rng(5)
+    nu = rng.uniform(-0.8, 0.8, 8)
+    v_fn = tray_velocity_function(robot)
+    for yaw in (0.0, 1.1):
+        x = initial_state(np.array([0.4, -0.3, yaw]), home_q, nu)
+        h = 1e-5
+
+        def at(t, x=x, yaw=yaw):
+            y = x.copy()
+            y[POSE] = x[POSE] + t * np.array([nu[0] * np.cos(yaw), nu[0] * np.sin(yaw), nu[1]])
+            y[ARM] = home_q + t * nu[2:]
+            return _fk_world(robot, y)[0]
+
+        v_fd = (at(h) - at(-h)) / (2 * h)
+        v = np.asarray(v_fn(home_q, nu)).ravel()
+        assert np.linalg.norm(v) == pytest.approx(np.linalg.norm(v_fd), rel=1e-5)
+        assert np.linalg.norm(v) > 0.1

@@ -7,7 +7,7 @@ import numpy as np
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints, state_bounds
 from controller.nmpc.costs import P_W_POS, P_W_SLOSH, P_W_TILT, P_W_VEL
-from controller.nmpc.dynamics import ACC, NUV, initial_state
+from controller.nmpc.dynamics import ACC, ARM, NUV, initial_state, tray_velocity_function
 from controller.nmpc.min_time import min_time_stop
 from controller.nmpc.stop import motion_signs, no_reversal, stop_bounds, stop_params
 
@@ -70,3 +70,10 @@ def test_the_minimum_time_stop_of_an_axis_just_off_rest(robot, cup, model, home_
     assert loose.success, loose.status
     assert loose.time_s <= r.time_s + 1e-6
     assert np.all(np.abs(loose.X[-1, NUV]) <= tol + 1e-6)
+    # the loop's whole rest set: the tray's world speed too (the arm may not swing it on)
+    whole = min_time_stop(model, PathConstraints(robot, cup, cfg), cfg, x0, N=12, rest_tol=tol,
+                          tray_speed_tol=0.01)
+    assert whole.success, whole.status
+    assert loose.time_s - 1e-6 <= whole.time_s <= r.time_s + 1e-6
+    v_end = tray_velocity_function(robot)(whole.X[-1, ARM], whole.X[-1, NUV])
+    assert np.linalg.norm(np.asarray(v_end)) <= 0.01 + 1e-6
