@@ -456,9 +456,13 @@ class NmpcController:
         if base is None or q is None:
             base = np.zeros(3) if self._yaw_prev is None else np.array([0, 0, self._yaw_prev])
             q = self._q_prev if self._q_prev is not None else self.q_nominal
-        # braking (the fallback) levels the tray: that grows its budget; landing and holding
-        # level it only where the tilt would not hold at rest (the stop leaves it tilted)
-        level = stop == "braking" or self.safe_stop.needs_leveling(base, q)
+        # braking levels the tray: that grows its budget; after a failed solve (not idle) the
+        # hold levels it too (a level tray is the rest pose with the most margin, and nothing
+        # asked for a minimum-time stop); after an e-stop or a cancel (idle) the landing and
+        # the hold level it only where the tilt would not hold at rest (the stop leaves it
+        # tilted, and an e-stopped robot should not move on)
+        level = (not idle or stop == "braking"
+                 or self.safe_stop.needs_leveling(base, q))
         nu_next, acc_next, jerk = self.safe_stop.step(base, q, nu, self._acc, tau, level=level)
         if x0 is not None:
             x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
