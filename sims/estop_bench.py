@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.kinematics import RobotModel
+from controller.nmpc.controller import NmpcController
 from controller.nmpc.dynamics import ACC, NUV
 from controller.nmpc.min_time import min_time_stop
 from sims.fault_injection import check_injection_times, run_first_goal
@@ -104,6 +105,18 @@ class _Estop:
                 self.stop_time = obs.t - self.t0
 
 
+def _min_time(ctrl: NmpcController, x0: np.ndarray, guesses: tuple[float, ...],
+              **kw: object) -> float | None:
+    """The minimum stop time (s) from ``x0``, IPOPT started from each guess (s) in turn until
+    one converges; None: none did."""
+    for t_guess in dict.fromkeys(guesses):
+        mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, x0, t_guess=t_guess,
+                           **kw)
+        if mt.success:
+            return mt.time_s
+    return None
+
+
 def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
                  robot: RobotModel | None = None, optimal: bool = True) -> EstopResult:
     """Run ``scenario``'s first goal with ``nmpc``; e-stop at ``at_s`` (s); watch ``watch_s`` s.
@@ -118,13 +131,12 @@ def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
     res, ctrl = run_first_goal(scenario, at_s + watch_s, hook, criteria, robot)
     t_opt = t_rest = None
     if optimal and hook.x0 is not None:
-        mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, hook.x0,
-                           t_guess=hook.stop_time or 1.0)
-        t_opt = mt.time_s if mt.success else None
-        mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, hook.x0,
-                           t_guess=hook.stop_time or 1.0, rest_tol=rest_tolerance(criteria),
+        t_opt = _min_time(ctrl, hook.x0, (hook.stop_time or 1.0,))
+        # the exact-rest optimum is the better guess of the looser set's: IPOPT's convergence
+        # from one guess is not assured (estop-turn at 1 s failed from the stop's 0.72 s)
+        t_rest = _min_time(ctrl, hook.x0, (t_opt or 1.0, hook.stop_time or 1.0),
+                           rest_tol=rest_tolerance(criteria),
                            tray_speed_tol=criteria.rest_speed_mps)
-        t_rest = mt.time_s if mt.success else None
     return EstopResult(
         scenario=scenario.name, at_s=float(at_s), speed_mps=hook.speed,
         stop_time_s=hook.stop_time, stop_distance_m=hook.distance, spilled=res.spilled,
