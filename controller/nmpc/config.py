@@ -274,11 +274,11 @@ class StopConfig(_Strict):
         "brakes as hard as the constraints let it",
     )
     time_weight: float = Field(
-        50.0, ge=0.0,
+        150.0, ge=0.0,
         description="1/s: node k's velocity weight grows by time_weight * t_k (t_k = k dt_s), "
         "so motion left late in the plan costs more than motion now (closer to minimum time "
-        "than a flat quadratic, whose pull vanishes with the speed; bench estop: 0.73 s on "
-        "estop-turn against 1.03 s flat with the levelling and water terms)",
+        "than a flat quadratic, whose pull vanishes with the speed; bench estop on estop-turn "
+        "at 1 s: 1.03 s flat with the levelling and water terms, 0.73 s at 50, 0.72 s at 150)",
     )
     tilt: float = Field(
         0.0, ge=0.0, description="on the tray's tilt while braking; 0: free, it tilts against "
