@@ -72,7 +72,7 @@ def test_the_minimum_time_stop_of_an_axis_just_off_rest(robot, cup, model, home_
     assert np.all(np.abs(loose.X[-1, NUV]) <= tol + 1e-6)
     # the loop's whole rest set: the tray's world speed too (the arm may not swing it on)
     whole = min_time_stop(model, PathConstraints(robot, cup, cfg), cfg, x0, N=12, rest_tol=tol,
-                          tray_speed_tol=0.01)
+                          tray_speed_tol=0.01, t_guess=loose.time_s)
     assert whole.success, whole.status
     assert loose.time_s - 1e-6 <= whole.time_s <= r.time_s + 1e-6
     v_end = tray_velocity_function(robot)(whole.X[-1, ARM], whole.X[-1, NUV])
