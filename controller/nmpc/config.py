@@ -8,8 +8,9 @@ order with one more and two more time derivatives.
 from __future__ import annotations
 
 from math import radians
-from typing import Literal
+from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
 
 from controller.kinova_j2n6s300 import VELOCITY_LIMITS
@@ -127,7 +128,13 @@ class WeightsConfig(_Strict):
     )
     acceleration: Vec8 = Field(_v8((0.05, 0.05), (0.05,) * 6), description="s^2/m, s^2/rad")
     jerk: Vec8 = Field(_v8((0.01, 0.01), (0.01,) * 6), description="s^3/m, s^3/rad")
-    slosh: float = Field(0.5, ge=0.0, description="on the slosh state (pendulum angles and rates)")
+    slosh: float = Field(
+        0.5, ge=0.0, description="on the slosh state (pendulum angles and rates) while "
+        "transporting")
+    slosh_goal: float = Field(
+        0.0, ge=0.0, description="on the slosh state at the goal (blended with the phase like "
+        "the other *_goal weights): the water is free there and its bound still holds; damping "
+        "it actively keeps the arm moving after the tray has arrived")
     terminal_scale: PositiveFloat = Field(
         3.0, description="terminal weights S = scale * stage weights Q (position, orientation)"
     )
@@ -304,13 +311,33 @@ class StopConfig(_Strict):
         0.05, description="every axis below this (m/s, rad/s): the proportional braking lands "
         "the last of it (jerk-limited)"
     )
+    dt_s: PositiveFloat = Field(
+        0.1, le=1.0, description="the stop's shooting interval on the NMPC's N nodes, s "
+        "(uniform: its weights were measured on it; the transport's grid is NmpcConfig.grid)")
+
+
+#: The default shooting grid: (count, interval s) runs, fine first, coarse later (2.0 s).
+DEFAULT_GRID: tuple[tuple[int, float], ...] = ((8, 0.05), (8, 0.1), (4, 0.2))
 
 
 class NmpcConfig(_Strict):
-    """The whole-body NMPC (seed section 3.0.1 extended with cup and water constraints)."""
+    """The whole-body NMPC (seed section 3.0.1 extended with cup and water constraints).
+
+    The shooting grid is ``grid`` (runs of equal intervals, fine first) or, where ``grid`` is
+    None, ``horizon_s / dt_s`` intervals of ``dt_s``. A config that sets ``horizon_s`` or
+    ``dt_s`` without ``grid`` gets the uniform grid on its numbers; one that sets ``grid``
+    without them gets them from the grid (its total and its first interval).
+    """
 
     horizon_s: PositiveFloat = Field(2.0, le=10.0, description="prediction horizon, s")
-    dt_s: PositiveFloat = Field(0.1, le=1.0, description="shooting interval, s")
+    dt_s: PositiveFloat = Field(
+        0.05, le=1.0, description="shooting interval, s (with a grid: its first interval)")
+    grid: tuple[tuple[PositiveInt, PositiveFloat], ...] | None = Field(
+        DEFAULT_GRID,
+        description="shooting intervals as (count, interval s) runs in order; None: uniform "
+        "dt_s. A fine start plans the next moves at a fine step (the settle at a goal), a "
+        "coarse end sees far at the same number of nodes (the solve time grows with them)",
+    )
     substeps: PositiveInt = Field(
         4, le=32, description="RK4 substeps per interval for the base pose and the water"
     )
@@ -329,8 +356,39 @@ class NmpcConfig(_Strict):
     obstacles: ObstacleAvoidanceConfig = ObstacleAvoidanceConfig()
     stop: StopConfig = StopConfig()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _grid_defaults(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        if "grid" not in data and ("horizon_s" in data or "dt_s" in data):
+            return {**data, "grid": None}
+        grid = data.get("grid")
+        if grid and "horizon_s" not in data and "dt_s" not in data:
+            try:
+                runs = [(int(n), float(h)) for n, h in grid]
+            except (TypeError, ValueError):
+                return data  # the field's own validation names what is wrong
+            return {**data, "horizon_s": sum(n * h for n, h in runs), "dt_s": runs[0][1]}
+        return data
+
     @model_validator(mode="after")
     def _grid(self) -> NmpcConfig:
+        if self.grid is not None:
+            if not self.grid:
+                raise ValueError("grid must hold at least one (count, interval) run")
+            total = sum(n * h for n, h in self.grid)
+            if abs(total - self.horizon_s) > 1e-6:
+                raise ValueError(f"grid: its intervals sum to {total:g} s, horizon_s is "
+                                 f"{self.horizon_s:g} s")
+            if abs(self.grid[0][1] - self.dt_s) > 1e-9:
+                raise ValueError(f"grid: its first interval is {self.grid[0][1]:g} s, dt_s is "
+                                 f"{self.dt_s:g} s")
+            if sum(n for n, _ in self.grid) < 2:
+                raise ValueError("grid must hold at least 2 intervals")
+            if self.control_period_s > min(h for _, h in self.grid):
+                raise ValueError("control_period_s must not exceed the grid's intervals")
+            return self
         n = self.horizon_s / self.dt_s
         if abs(n - round(n)) > 1e-6 or round(n) < 2:
             raise ValueError("horizon_s must be an integer multiple (>= 2) of dt_s")
@@ -341,4 +399,18 @@ class NmpcConfig(_Strict):
     @property
     def horizon_steps(self) -> int:
         """Number of shooting intervals N."""
+        if self.grid is not None:
+            return sum(n for n, _ in self.grid)
         return int(round(self.horizon_s / self.dt_s))
+
+    @property
+    def intervals_s(self) -> np.ndarray:
+        """The N shooting intervals, s."""
+        if self.grid is not None:
+            return np.concatenate([np.full(n, h) for n, h in self.grid])
+        return np.full(self.horizon_steps, self.dt_s)
+
+    @property
+    def node_times_s(self) -> np.ndarray:
+        """The N+1 nodes' times from now, s (0 first)."""
+        return np.concatenate([[0.0], np.cumsum(self.intervals_s)])

@@ -34,7 +34,13 @@ from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.safe_stop import SafeStop
 from controller.nmpc.solver import NU, RtiSolver
-from controller.nmpc.stop import motion_signs, no_reversal, stop_bounds, stop_params
+from controller.nmpc.stop import (
+    motion_signs,
+    no_reversal,
+    stop_bounds,
+    stop_intervals,
+    stop_params,
+)
 from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.payload import Payload, as_payload
 from controller.validation import finite_vector
@@ -168,6 +174,7 @@ class NmpcController:
     def reset(self) -> None:
         """Forget the plan and the command chain (the next step starts from the measurement)."""
         self._w: np.ndarray | None = None
+        self._w_times: np.ndarray | None = None  # node times (s) of the plan ``_w``
         self._nu: np.ndarray | None = None
         self._acc = np.zeros(8)
         self._slosh = np.zeros(self.layout.slosh_all.stop - self.layout.slosh_all.start)
@@ -330,7 +337,7 @@ class NmpcController:
                 raise SolverFailedError("late", st.qp_iterations, elapsed)
         except SolverFailedError as exc:
             return self._on_failure(exc, base, q, x0, t0)
-        self._w = w
+        self._w, self._w_times = w, self.config.node_times_s
         self._fails_in_row = 0
         self._fallback = False
         self._end_stop()
@@ -377,27 +384,29 @@ class NmpcController:
         return base, q
 
     def _params(self, t: float) -> np.ndarray:
-        p, yaw, base, phase = self._guidance.horizon_arrays(self.N, self.config.dt_s)
+        times = self.config.node_times_s
+        p, yaw, base, phase = self._guidance.horizon_arrays(times)
         P = horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
                            self.friction_scale, self.frictions)
         if self.obstacles:  # stage k constrains the motion one tick into its interval
-            c = self.config
-            times = t + c.control_period_s + c.dt_s * np.arange(self.N + 1)
-            P[P_OBSTACLES] = obstacle_params(self.obstacles, times)
+            P[P_OBSTACLES] = obstacle_params(
+                self.obstacles, t + self.config.control_period_s + times)
         return P
 
-    def _shifted_guess(self, x0: np.ndarray) -> np.ndarray:
+    def _shifted_guess(self, x0: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
+        """The last plan moved on by one control period, on the grid of node ``times`` (s,
+        default the transport's; the stop's for a stop): each node and each interval's jerk
+        interpolated at its time plus the period, the last ones held; node 0 is ``x0``."""
         layout = self.solver.layout
         if self._w is None:
             X = np.tile(x0, (self.N + 1, 1))
             U = np.zeros((self.N, NU))
             return layout.join(X, U)
+        t = self.config.node_times_s if times is None else np.asarray(times, float)
+        src = self._w_times if self._w_times is not None else t  # the plan's own grid
         X, U = layout.split(self._w)
-        d = self.config.control_period_s / self.config.dt_s
-        Xs = X.copy()
-        Xs[:-1] = (1 - d) * X[:-1] + d * X[1:]
-        Us = U.copy()
-        Us[:-1] = (1 - d) * U[:-1] + d * U[1:]
+        Xs = _interpolate_rows(X, src, t + self.config.control_period_s)
+        Us = _interpolate_rows(U, src[:-1], t[:-1] + self.config.control_period_s)
         Xs[0] = x0
         return layout.join(Xs, Us)
 
@@ -428,7 +437,7 @@ class NmpcController:
             and self._fails_in_row < self._follow_ticks
         ):
             # follow the last good plan for a moment
-            self._w = self._shifted_guess(x0)
+            self._w, self._w_times = self._shifted_guess(x0), self.config.node_times_s
             X, U = self.solver.layout.split(self._w)
             self._advance_chain(x0, U[0, :8], self.config.control_period_s)
             info = {"status": "fallback", "message": msg + ": following the last plan"}
@@ -497,12 +506,12 @@ class NmpcController:
         p_tray, R = self.robot.frame_pose(base, q, TRAY_FRAME)
         P = stop_params(self.config, p_tray, math.atan2(R[1, 0], R[0, 0]), base,
                         self.q_nominal, self.friction_scale, self.frictions)
+        times = np.concatenate([[0.0], np.cumsum(stop_intervals(self.config))])
         if self.obstacles:  # the stop keeps its clearance too
-            c = self.config
-            times = self._t_now + c.control_period_s + c.dt_s * np.arange(self.N + 1)
-            P[P_OBSTACLES] = obstacle_params(self.obstacles, times)
+            P[P_OBSTACLES] = obstacle_params(
+                self.obstacles, self._t_now + self.config.control_period_s + times)
         try:
-            w, st = self.solver.solve(self._shifted_guess(x0), x0, P, self._stop_box)
+            w, st = self.solver.solve(self._shifted_guess(x0, times), x0, P, self._stop_box)
             elapsed = (time.perf_counter() - t0) * 1e3
             budget = self.config.solver.time_budget_ms
             if budget is not None and elapsed > budget:
@@ -510,7 +519,7 @@ class NmpcController:
         except (SolverFailedError, ValueError):
             self._w = None
             return None
-        self._w = w
+        self._w, self._w_times = w, times
         X, U = self.solver.layout.split(w)
         self._advance_chain(x0, U[0, :8], tau)
         self._nu, self._acc = no_reversal(self._nu, self._acc, self._stop_signs)
@@ -549,3 +558,14 @@ class NmpcController:
             **base_info,
         )
         return Command(float(nu[0]), float(nu[1]), nu[2:].copy())
+
+
+def _interpolate_rows(A: np.ndarray, t: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Rows of ``A`` (one per time of ``t``, increasing) linearly interpolated at the times
+    ``s``, held at the ends."""
+    k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, len(t) - 1)
+    k1 = np.minimum(k + 1, len(t) - 1)
+    span = t[k1] - t[k]
+    f = np.where(span > 0, (s - t[k]) / np.where(span > 0, span, 1.0), 0.0)
+    f = np.clip(f, 0.0, 1.0)[:, None]
+    return (1 - f) * A[k] + f * A[k1]

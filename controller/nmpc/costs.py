@@ -54,7 +54,10 @@ P_FRICTION = slice(48, 48 + MAX_OBJECTS)
 #: come, go and move without compiling again. An empty slot holds :data:`FAR_OBSTACLE`.
 OBSTACLE_STRIDE = 6
 P_OBSTACLES = slice(48 + MAX_OBJECTS, 48 + MAX_OBJECTS + OBSTACLE_STRIDE * MAX_OBSTACLES)
-NP = P_OBSTACLES.stop
+#: The stage's shooting interval, s (``NmpcConfig.intervals_s``; the terminal node's unused), so
+#: one compiled function serves a non-uniform grid.
+P_DT = P_OBSTACLES.stop
+NP = P_DT + 1
 FAR_OBSTACLE = (1e3, 1e3, -1e3, 0.0, 0.0, 0.0)
 
 
@@ -163,12 +166,13 @@ def stage_params(
         p[P_W_VEL] = np.asarray(w.velocity) * _velocity_goal_scale(w, a)
         p[P_W_ACC] = w.acceleration
     p[P_W_JERK] = w.jerk
-    p[P_W_SLOSH] = w.slosh * (3.0 if terminal else 1.0)
+    p[P_W_SLOSH] = blend(w.slosh, w.slosh_goal) * (3.0 if terminal else 1.0)
     p[P_RHO] = w.slack_l1
     p[P_L2] = w.slack_l2
     p[P_MU] = friction_scale
     p[P_FRICTION] = _friction_slots(frictions)
     p[P_OBSTACLES] = FAR_OBSTACLE * MAX_OBSTACLES
+    p[P_DT] = config.dt_s
     return p
 
 
@@ -190,11 +194,13 @@ def horizon_params(
     phase: np.ndarray,
     friction_scale: float = 1.0,
     frictions: Sequence[float] = (),
+    intervals: np.ndarray | None = None,
 ) -> np.ndarray:
     """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
 
     Args: as :func:`stage_params`, stacked along the first axis (``p_ref`` (N+1, 3), ``yaw_ref``
-    (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,)).
+    (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,)); ``intervals``: the N shooting intervals, s
+    (default ``config.intervals_s``).
     """
     w = config.weights
     n = len(phase)
@@ -217,14 +223,29 @@ def horizon_params(
     P[P_W_VEL, -1] = w.terminal_rest
     P[P_W_ACC, -1] = w.terminal_rest
     P[P_W_JERK] = np.asarray(w.jerk)[:, None]
-    P[P_W_SLOSH] = w.slosh
-    P[P_W_SLOSH, -1] = 3.0 * w.slosh
+    P[P_W_SLOSH] = (1 - a) * w.slosh + a * w.slosh_goal
+    P[P_W_SLOSH, -1] *= 3.0
     P[P_RHO] = w.slack_l1
     P[P_L2] = w.slack_l2
     P[P_MU] = friction_scale
     P[P_FRICTION] = _friction_slots(frictions)[:, None]
     P[P_OBSTACLES] = np.asarray(FAR_OBSTACLE * MAX_OBSTACLES)[:, None]
+    dts = config.intervals_s if intervals is None else np.asarray(intervals, float)
+    P[P_DT, :-1] = dts
+    P[P_DT, -1] = dts[-1]
+    P[STAGE_WEIGHTS, :-1] *= interval_weights(dts)[None, :]
     return P
+
+
+#: The rows of the stage residual's weights, which :func:`interval_weights` scales.
+STAGE_WEIGHTS = np.r_[P_W_POS:P_W_SLOSH + 1]
+
+
+def interval_weights(intervals: np.ndarray) -> np.ndarray:
+    """Factors (N,) on the square roots of each stage's weights: ``sqrt(dt_k / mean dt)``, so
+    each stage's cost counts for the time it spans (on a uniform grid, all 1)."""
+    dts = np.asarray(intervals, float)
+    return np.sqrt(dts / dts.mean())
 
 
 def obstacle_params(obstacles: Sequence[Obstacle], times: np.ndarray) -> np.ndarray:

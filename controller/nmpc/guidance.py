@@ -404,21 +404,22 @@ class Guidance:
         p = self._nominal_tray(base) + progress * self.arm_offset
         p[2] = z
         phase = float(np.clip(1.0 - (T - tau) / self.config.settle_time, 0.0, 1.0))
-        phase = min(phase, self._distance_phase())
         if tau >= T:
             p = self.goal_position.copy()
         return Reference(p, base[2] + self.yaw_base_tray, base, phase)
 
-    def horizon(self, N: int, dt: float) -> list[Reference]:
-        """References of the N+1 nodes from the current reference time."""
-        return [self.at(self.tau + k * dt) for k in range(N + 1)]
+    def horizon(self, offsets: np.ndarray) -> list[Reference]:
+        """References of the nodes ``offsets`` (s) after the current reference time."""
+        return [self.at(self.tau + float(dt)) for dt in offsets]
 
     def horizon_arrays(
-        self, N: int, dt: float
+        self, offsets: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The N+1 references as arrays ``(p_world_tray (N+1, 3), yaw (N+1,), base_pose (N+1,
-        3), phase (N+1,))`` (the same numbers as :meth:`horizon`)."""
-        n = N + 1
+        """The references of the nodes ``offsets`` (s, ``NmpcConfig.node_times_s``) after the
+        current reference time as arrays ``(p_world_tray (n, 3), yaw (n,), base_pose (n, 3),
+        phase (n,))`` (the same numbers as :meth:`horizon`)."""
+        offsets = np.asarray(offsets, float)
+        n = offsets.size
         if self.direct:
             return (
                 np.tile(self.goal_position, (n, 1)),
@@ -427,7 +428,7 @@ class Guidance:
                 np.full(n, self._distance_phase()),
             )
         T = self.path.duration
-        taus = self.tau + dt * np.arange(n)
+        taus = self.tau + offsets
         base = self.path.sample_many(taus)
         c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
         px, py, _ = self.p_base_tray_nominal
@@ -441,5 +442,4 @@ class Guidance:
         done = taus >= T
         p[done] = self.goal_position
         phase = np.clip(1.0 - (T - taus) / self.config.settle_time, 0.0, 1.0)
-        phase = np.minimum(phase, self._distance_phase())
         return p, base[:, 2] + self.yaw_base_tray, base, phase

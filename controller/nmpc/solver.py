@@ -46,7 +46,15 @@ from controller.nmpc.constraints import (
     input_bounds,
     state_bounds,
 )
-from controller.nmpc.costs import NP, P_FRICTION, P_MU, P_OBSTACLES, slack_cost, stage_residual
+from controller.nmpc.costs import (
+    NP,
+    P_DT,
+    P_FRICTION,
+    P_MU,
+    P_OBSTACLES,
+    slack_cost,
+    stage_residual,
+)
 from controller.nmpc.dynamics import (
     ACC,
     ARM,
@@ -121,9 +129,12 @@ class StageFunctions:
 
 
 def build_stage_functions(
-    model: PredictionModel, constraints: PathConstraints, dt: float, tick: float
+    model: PredictionModel, constraints: PathConstraints, tick: float
 ) -> StageFunctions:
     """SX functions of one stage, the terminal node and the plain NLP terms.
+
+    The stage's shooting interval is its parameter ``p[P_DT]`` (s), so one function serves a
+    non-uniform grid (``NmpcConfig.grid``).
 
     The tray pose of the cost and the path constraints of stage k are evaluated ``tick`` seconds
     into the interval (:func:`advance_short`): so stage 0, whose start is the measured state,
@@ -146,6 +157,7 @@ def build_stage_functions(
     xn = ca.SX.sym("xn", NX)
     p = ca.SX.sym("p", NP)
     jerk, slack = u[:8], u[8:]
+    dt = p[P_DT]
     z = ca.vertcat(x, u)
     F = model.step_expression(x, jerk, dt)
     b = F - xn
@@ -249,7 +261,7 @@ class RtiSolver:
         self.ng = constraints.ng
         self.n_contacts = len(constraints.contacts)
         self.layout = OcpLayout(N, self.nx)
-        fns = build_stage_functions(model, constraints, config.dt_s, config.control_period_s)
+        fns = build_stage_functions(model, constraints, config.control_period_s)
         self.terms = fns.terms
         self.lg_row, self.ug_row = constraints.bounds()
         xlo, xhi = state_bounds(config, model.layout)

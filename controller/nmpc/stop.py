@@ -73,17 +73,24 @@ def stop_params(
     n = config.horizon_steps + 1
     P = horizon_params(config, np.tile(np.asarray(p_world_tray, float), (n, 1)),
                        np.full(n, float(yaw)), np.tile(np.asarray(base_pose, float), (n, 1)),
-                       q_nominal, np.zeros(n), friction_scale, frictions)
+                       q_nominal, np.zeros(n), friction_scale, frictions,
+                       stop_intervals(config))
     s = config.stop
     P[[P_W_POS, P_W_YAW, P_W_BASE, P_W_POSTURE]] = 0.0
     P[P_W_TILT] = s.tilt
     P[P_W_TILT, -1] = s.tilt_terminal
-    t = config.dt_s * np.arange(n)
+    t = s.dt_s * np.arange(n)
     P[P_W_VEL] = np.asarray(s.velocity)[:, None] * (1.0 + s.time_weight * t)[None, :]
     P[P_W_VEL, -1] = s.rest_terminal
     P[P_W_SLOSH] = s.slosh
     P[P_W_ACC, -1] = s.rest_terminal
     return P
+
+
+def stop_intervals(config: NmpcConfig) -> np.ndarray:
+    """The stop's N shooting intervals, s: uniform ``stop.dt_s`` on the NMPC's N nodes (the
+    stop's weights were tuned on that grid; ``bench estop``)."""
+    return np.full(config.horizon_steps, config.stop.dt_s)
 
 
 def motion_signs(nu: np.ndarray, tol: float) -> np.ndarray:

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.costs import (
     NP,
+    P_DT,
     P_W_POS,
     P_W_TILT,
     horizon_params,
@@ -46,7 +48,7 @@ def test_tilt_column_sees_only_the_tilt():
 
 
 def test_horizon_params_equal_stage_params():
-    cfg = NmpcConfig()
+    cfg = NmpcConfig(horizon_s=0.5, dt_s=0.1)  # uniform: every stage weighs the same
     n = 6
     rng = np.random.default_rng(1)
     p = rng.normal(size=(n, 3))
@@ -63,3 +65,27 @@ def test_horizon_params_equal_stage_params():
     # transport weights light on the tilt, goal weights heavy
     assert P[P_W_TILT, 0] < P[P_W_TILT, n - 2]
     assert P[P_W_POS, 0] < P[P_W_POS, n - 2]
+
+
+def test_a_non_uniform_grid_puts_each_interval_in_its_stage_and_weighs_it_by_its_length():
+    cfg = NmpcConfig(grid=[(2, 0.05), (2, 0.1), (1, 0.2)])
+    assert cfg.horizon_steps == 5 and np.isclose(cfg.horizon_s, 0.5) and cfg.dt_s == 0.05
+    assert np.allclose(cfg.node_times_s, [0, 0.05, 0.1, 0.2, 0.3, 0.5])
+    n = cfg.horizon_steps + 1
+    P = horizon_params(cfg, np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(6),
+                       np.zeros(n))
+    assert np.allclose(P[P_DT, :-1], [0.05, 0.05, 0.1, 0.1, 0.2])
+    uniform = horizon_params(NmpcConfig(horizon_s=0.5, dt_s=0.1), np.zeros((n, 3)), np.zeros(n),
+                             np.zeros((n, 3)), np.zeros(6), np.zeros(n))
+    # the square roots of the weights scale with sqrt(dt / mean dt): a stage counts its time
+    ratio = P[P_W_POS, :-1] / uniform[P_W_POS, :-1]
+    assert np.allclose(ratio, np.sqrt(np.array([0.05, 0.05, 0.1, 0.1, 0.2]) / 0.1))
+    assert np.isclose(P[P_W_POS, -1], uniform[P_W_POS, -1])  # the terminal node is not a stage
+
+
+def test_grid_must_match_the_horizon_it_is_given_with():
+    with pytest.raises(ValueError, match="grid: its intervals sum to 0.5 s, horizon_s is 2 s"):
+        NmpcConfig(grid=[(5, 0.1)], horizon_s=2.0)
+    with pytest.raises(ValueError, match="first interval"):
+        NmpcConfig(grid=[(5, 0.1)], horizon_s=0.5, dt_s=0.05)
+    assert NmpcConfig(horizon_s=0.4).grid is None  # a horizon alone: uniform on dt_s

@@ -61,7 +61,7 @@ def test_nearby_goal_is_direct(robot, home_q):
     goal = Goal((0.6, -0.1, 0.75), 0.0)
     g = Guidance(robot, goal, np.zeros(3), np.array([0.55, -0.14, 0.8]), home_q, GuidanceConfig())
     assert g.direct and g.duration == 0.0
-    p, yaw, base, phase = g.horizon_arrays(5, 0.1)
+    p, yaw, base, phase = g.horizon_arrays(0.1 * np.arange(6))
     assert np.allclose(p, goal.position) and np.allclose(base, g.placement)
 
 

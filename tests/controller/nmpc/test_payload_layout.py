@@ -208,6 +208,6 @@ def test_friction_is_a_parameter_not_compiled_in(robot):
     for mu in (0.5, 0.15):
         payload = Payload.from_cup(CupConfig(friction=mu))
         fns.append(build_stage_functions(PredictionModel(robot, payload),
-                                         PathConstraints(robot, payload, cfg), cfg.dt_s,
+                                         PathConstraints(robot, payload, cfg),
                                          cfg.control_period_s))
     assert fns[0].qp_stage.serialize() == fns[1].qp_stage.serialize()

@@ -6,7 +6,7 @@ import numpy as np
 
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints, state_bounds
-from controller.nmpc.costs import P_W_POS, P_W_SLOSH, P_W_TILT, P_W_VEL
+from controller.nmpc.costs import P_DT, P_W_POS, P_W_SLOSH, P_W_TILT, P_W_VEL
 from controller.nmpc.dynamics import ACC, ARM, NUV, initial_state, tray_velocity_function
 from controller.nmpc.min_time import min_time_stop
 from controller.nmpc.stop import motion_signs, no_reversal, stop_bounds, stop_params
@@ -17,9 +17,10 @@ def test_the_stop_objective_is_only_stage_parameters(home_q):
     P = stop_params(cfg, np.array([0.5, 0.0, 0.8]), 0.1, np.zeros(3), home_q)
     assert P.shape[1] == cfg.horizon_steps + 1
     assert np.all(P[P_W_POS] == 0.0)  # no place to go: only rest
-    t = cfg.dt_s * np.arange(cfg.horizon_steps)
+    t = cfg.stop.dt_s * np.arange(cfg.horizon_steps)  # the stop's own uniform grid
     w = np.asarray(cfg.stop.velocity)[:, None] * (1.0 + cfg.stop.time_weight * t)
     assert np.allclose(P[P_W_VEL, :-1], w)  # motion left late costs more than motion now
+    assert np.all(P[P_DT] == cfg.stop.dt_s)
     assert np.all(np.diff(P[P_W_VEL, :-1], axis=1) > 0)
     assert np.all(P[P_W_TILT] == 0.0) and np.all(P[P_W_SLOSH] == 0.0)  # free to tilt, no damping
     tilted = NmpcConfig(stop={"tilt_terminal": 10.0, "time_weight": 0.0})
