@@ -317,6 +317,8 @@ def run_mpc(args: argparse.Namespace) -> int:
         "cpu_ms_p99": _pct(cpu_ms, 99),
         "horizon_steps": ctrl.N if ctrl else None,
         "dt_s": ctrl.config.dt_s if ctrl else None,
+        "horizon_s": ctrl.config.horizon_s if ctrl else None,
+        "intervals_s": ctrl.config.intervals_s.tolist() if ctrl else None,
         "qp_solver": ctrl.config.solver.qp_solver if ctrl else None,
         "qp_backend": ctrl.solver.backend if ctrl else None,
         "compiled": bool(ctrl and ctrl.solver.compiled),

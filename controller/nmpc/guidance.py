@@ -117,6 +117,9 @@ TRACK_STEP = 0.002
 BLOCKED_STEP_S = 0.05
 #: Fraction of ``path_margin_m`` a detour's blended corners may cut into.
 CORNER_CUT = 0.5
+#: A smooth path (lead-in, blended corner, lead-out) replaces turn-drive-turn where it is at
+#: least this much quicker, s.
+SMOOTH_GAIN_S = 0.05
 #: Re-aims of an overlapped path at its placement (each cuts the miss by about 10x).
 TRACK_ITERATIONS = 6
 
@@ -232,7 +235,11 @@ def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
         path = SmoothPath.plan(start, end, discs, cfg, lever_m, slack_m, speed)
         if path is not None:
             return path
-    return BasePath.plan(start, end, cfg)
+    plain = BasePath.plan(start, end, cfg)
+    smooth = SmoothPath.plan(start, end, discs or [], cfg, lever_m, slack_m, speed)
+    if smooth is not None and smooth.duration < plain.duration - SMOOTH_GAIN_S:
+        return smooth
+    return plain
 
 
 @dataclass(frozen=True)

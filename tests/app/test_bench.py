@@ -26,7 +26,8 @@ def test_bench_mpc_prints_the_figures(capsys):
     for key in ("solve_ms_p50", "solve_ms_p99", "solve_ms_max", "horizon_steps", "dt_s",
                 "ipopt_ms_p50", "speedup_vs_ipopt", "failures", "scenarios"):
         assert key in out
-    assert out["horizon_steps"] == 20 and out["dt_s"] == 0.1
+    assert out["horizon_steps"] == 20 and out["dt_s"] == 0.05 and out["horizon_s"] == 2.0
+    assert out["intervals_s"] == [0.05] * 8 + [0.1] * 8 + [0.2] * 4  # fine first, coarse later
     (run,) = out["scenarios"]
     assert run["scenario"] == "straight-2m" and run["all_reached"] and not run["spilled"]
     assert out["ipopt_samples"] == 0 and out["ipopt_ms_p50"] is None

@@ -84,8 +84,8 @@ def test_plan_respects_the_constraints(fresh, robot, cup, model, home_q):
         assert robot.manipulability(x[ARM]) > 0.5 * lim.manipulability_min
     # multiple shooting: the gaps are closed to first order after the step
     gaps = [
-        np.abs(np.asarray(model.step(X[k], U[k, :8], fresh.config.dt_s)).ravel() - X[k + 1]).max()
-        for k in range(fresh.N)
+        np.abs(np.asarray(model.step(X[k], U[k, :8], h)).ravel() - X[k + 1]).max()
+        for k, h in enumerate(fresh.config.intervals_s)
     ]
     assert max(gaps) < 1e-2
 
@@ -154,7 +154,9 @@ def test_bad_config_names_the_field(robot, cup):
     with pytest.raises(ValueError, match="dt_s"):
         NmpcController(robot, cup, {"dt_s": -1.0})
     with pytest.raises(ValueError, match="horizon_s"):
-        NmpcController(robot, cup, {"horizon_s": 2.05})
+        NmpcController(robot, cup, {"horizon_s": 2.03})
+    with pytest.raises(ValueError, match="grid: its intervals sum to"):
+        NmpcController(robot, cup, {"grid": [[4, 0.1]], "horizon_s": 2.0})
 
 
 def test_waiter_payload_plans_within_every_contact_and_liquid(ctrl, robot, model, home_q):

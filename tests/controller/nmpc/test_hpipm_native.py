@@ -40,7 +40,8 @@ CONVERGED = {"qp_max_iter": 60, "qp_mu_tol": 1e-10, "full_step_max": 1e6}
 
 
 def _cfg(**solver) -> NmpcConfig:
-    return NmpcConfig(horizon_s=0.4, solver=solver)
+    # a non-uniform grid like the default's: each node's interval reaches the C driver in P
+    return NmpcConfig(grid=[(2, 0.05), (2, 0.1), (1, 0.2)], solver=solver)
 
 
 def _problem(robot, cup, cfg, solver, home_q):
@@ -76,7 +77,7 @@ def test_native_step_is_the_qp_solution(robot, cup, model, home_q):
     assert native.backend == "native-hpipm" and native.native is not None
     assert plugin.backend == "casadi-hpipm"
     x0, P, w = _problem(robot, cup, native.config, native, home_q)
-    for _ in range(4):  # the QPs at the first Gauss-Newton iterates
+    for it in range(4):  # the QPs at the first Gauss-Newton iterates
         w_n, st = native.solve(w, x0, P)
         w_c, _ = plugin.solve(w, x0, P)
         f_n, viol_n = _objective_and_violation(plugin, w, x0, P, w_n - w)
@@ -89,7 +90,10 @@ def test_native_step_is_the_qp_solution(robot, cup, model, home_q):
         np.testing.assert_allclose(w_n[: len(x0)], x0, atol=1e-12)
         X_n, U_n = native.layout.split(w_n)
         _, U_c = plugin.layout.split(w_c)
-        np.testing.assert_allclose(U_n[0, :8], U_c[0, :8], atol=1e-4 * (1 + np.abs(U_c).max()))
+        if it == 0:  # later iterates' QPs are flat along some jerks (the objectives agree to
+            # 1e-5 while a jerk differs by 0.1 m/s^3), so only the first pins the command
+            np.testing.assert_allclose(U_n[0, :8], U_c[0, :8],
+                                       atol=1e-4 * (1 + np.abs(U_c).max()))
         w = w_n
     assert np.isfinite(X_n).all()
 
