@@ -20,10 +20,11 @@ its assembly's centre of mass (water at rest; a point fixed in the tray, so
 assembly (``m1 / M bob_offset``), and the tray's angular velocity and acceleration, tray axes.
 
 Group 1, the water (:mod:`controller.slosh`), one row per liquid: a bound on the peak slosh angle
-the current motion can reach, phase independent (the shooting nodes are 0.1 s apart, a third of a
-slosh period): with ``e = -(f_x, f_y) / f_z`` the quasi-static surface tilt under the specific
-force at the container's base, ``d = (a, b) - e`` the oscillation about it and ``w`` the natural
-frequency, the peak is at most ``|e| + sqrt(|d|^2 + |d_dot|^2/w^2)``; its smooth bound
+the current motion can reach, phase independent (the shooting nodes are 0.05-0.2 s apart, up to
+about three quarters of the default cup's 0.28 s slosh period): with ``e = -(f_x, f_y) / f_z``
+the quasi-static surface tilt under the specific force at the container's base,
+``d = (a, b) - e`` the oscillation about it and ``w`` the natural frequency, the peak is at
+most ``|e| + sqrt(|d|^2 + |d_dot|^2/w^2)``; its smooth bound
 ``2 (|e|^2 + |d|^2 + |d_dot|^2 / w^2) <= theta_max^2`` is imposed, ``theta_max`` the angle whose
 wall rise is ``(1 - spill_margin_min)`` of that container's freeboard.
 
