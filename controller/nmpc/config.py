@@ -240,8 +240,12 @@ class GuidanceConfig(_Strict):
     lateral_reach: float = Field(
         0.15, ge=0.0, description="lateral goal offset (m) the arm takes up instead of turning"
     )
-    near_goal: PositiveFloat = Field(0.05, description="tray this close (m): goal weights")
-    far_goal: PositiveFloat = Field(0.30, description="tray this far (m): transport weights")
+    near_goal: PositiveFloat = Field(
+        0.05, description="a direct goal (no base path): tray this close (m), goal weights")
+    far_goal: PositiveFloat = Field(
+        0.30, description="a direct goal: tray this far (m), transport weights (a goal with a "
+        "base path phases its weights by the reference clock, settle_time; phased by the "
+        "distance too, they came in while braking and levelled the tray then)")
 
     @model_validator(mode="after")
     def _order(self) -> GuidanceConfig:

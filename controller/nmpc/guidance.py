@@ -16,8 +16,9 @@ Around static obstacles the base path is one smooth path through the detour's co
 to lie across the rest of it makes the loop re-plan (:meth:`Guidance.blocked`).
 
 The reference handed to the MPC is the tray where the nominal posture would carry it along that
-path (its height blending from the start to the goal), the path's base pose, and a phase (0 while
-transporting, 1 at the end of the path once the tray is near the goal) that blends the cost
+path (its height blending from the start to the goal), the path's base pose, and a phase per
+node (0 while transporting, rising over the path's last ``settle_time`` to 1 at its end, by the
+reference clock alone; for a direct goal, by the tray's distance to it) that blends the cost
 weights: the level-tray error is weighted lightly while transporting (so the tray may tilt into
 the acceleration when the cup and water constraints ask for it) and heavily at the goal. The MPC
 still moves base and arm together, under its own limits and the cup and water constraints; the
@@ -224,9 +225,11 @@ class BasePath:
 def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
                    discs: list[tuple[float, float, float]] | None = None, lever_m: float = 0.0,
                    slack_m: float = 0.0, speed: float = 0.0) -> BasePath | SmoothPath:
-    """The base path from ``start`` to ``end`` (poses, m, m, rad): turn, drive, turn where the
-    line between them is clear of the ``discs``, else one smooth path round them without
-    stopping (:mod:`controller.nmpc.smooth_path`; ``lever_m``, the tray's distance from the
+    """The base path from ``start`` to ``end`` (poses, m, m, rad): where the line between them
+    is clear of the ``discs``, turn, drive, turn, or the smooth path (leaving along the start's
+    heading, one blended corner, arriving along the end's) where that is at least
+    :data:`SMOOTH_GAIN_S` quicker; else one smooth path round them without stopping
+    (:mod:`controller.nmpc.smooth_path`; ``lever_m``, the tray's distance from the
     base's centre, m, counts in its lateral acceleration; its corners may cut ``slack_m`` m into
     the discs; it starts at the base's forward ``speed``, m/s). Where no detour exists the
     plain path is planned and the NMPC is left to keep clear on its own."""
@@ -319,8 +322,9 @@ class Guidance:
         if isinstance(self.path, SmoothPath):  # it ends a little off the placement (its drift
             # while turning and driving at once): the arm takes up the difference
             self.arm_offset = self.goal_position - self._nominal_tray(np.asarray(self.path.end))
-        self.direct = (d <= config.direct_radius and dyaw <= config.direct_yaw
-                       and not isinstance(self.path, SmoothPath))
+        around = bool(discs) and bool(detour(np.asarray(base_pose, float)[:2],
+                                              self.placement[:2], discs))
+        self.direct = d <= config.direct_radius and dyaw <= config.direct_yaw and not around
         self.tau = 0.0  # the reference clock, s
         self._t_last: float | None = None
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))

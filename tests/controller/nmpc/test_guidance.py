@@ -97,3 +97,24 @@ def test_overlapped_path_is_nonholonomic_shorter_and_ends_on_the_placement():
     moving = np.hypot(*d.T) > 1e-4
     turning = np.abs(np.diff(poses[:, 2])) > 1e-4
     assert np.any(moving & turning)
+
+
+def test_a_goal_to_the_side_takes_the_quicker_smooth_path_and_a_nearby_one_stays_direct(
+        robot, home_q):
+    """goal-side's goal: the smooth path (leaving along the heading, one blended corner,
+    arriving along the final heading) beats turn-drive-turn and is taken without any obstacle;
+    the base still ends where the arm reaches the goal."""
+    from controller.nmpc.smooth_path import SmoothPath
+
+    p0 = np.array([0.55, -0.14, 0.8])
+    goal = Goal((0.5, 1.5, 0.8), math.pi / 2)
+    g = Guidance(robot, goal, np.zeros(3), p0, home_q, GuidanceConfig())
+    plain = BasePath.plan(np.zeros(3), g.placement, GuidanceConfig())
+    assert isinstance(g.path, SmoothPath) and not g.direct
+    assert g.duration < plain.duration - 0.3
+    end = g.at(g.duration)
+    assert np.allclose(end.p_world_tray, goal.position) and end.phase == 1.0
+    assert np.hypot(*(np.asarray(g.path.end[:2]) - g.placement[:2])) < 0.05
+    near = Guidance(robot, Goal((0.6, -0.1, 0.75), 0.1), np.zeros(3), p0, home_q,
+                    GuidanceConfig())
+    assert near.direct and near.duration == 0.0
