@@ -38,7 +38,7 @@ from controller.nmpc.stop import (
     motion_signs,
     no_reversal,
     stop_bounds,
-    stop_intervals,
+    stop_node_times,
     stop_params,
 )
 from controller.obstacles import MAX_OBSTACLES, Obstacle
@@ -506,7 +506,7 @@ class NmpcController:
         p_tray, R = self.robot.frame_pose(base, q, TRAY_FRAME)
         P = stop_params(self.config, p_tray, math.atan2(R[1, 0], R[0, 0]), base,
                         self.q_nominal, self.friction_scale, self.frictions)
-        times = np.concatenate([[0.0], np.cumsum(stop_intervals(self.config))])
+        times = stop_node_times(self.config)
         if self.obstacles:  # the stop keeps its clearance too
             P[P_OBSTACLES] = obstacle_params(
                 self.obstacles, self._t_now + self.config.control_period_s + times)

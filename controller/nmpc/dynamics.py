@@ -108,18 +108,11 @@ def tray_motion_function(robot: RobotModel) -> ca.Function:
     (m/s^2; (0, 0, 9.81) at rest), ``omega_tray`` and ``alpha_tray`` the tray's angular velocity
     (rad/s) and acceleration (rad/s^2) in tray axes. Independent of the base's world pose.
     """
-    fk = robot.casadi_world_fk(TRAY_FRAME)
-    pose = ca.SX.sym("pose", 3)
-    q = ca.SX.sym("q", 6)
-    nu = ca.SX.sym("nu", 8)
+    pose, q, nu, p, R, s, sdot, v_w = _tray_world_velocity(robot)
     acc = ca.SX.sym("acc", 8)
-    p, R = fk(pose, q)
-    s = ca.vertcat(pose, q)
-    sdot = ca.vertcat(nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[2:])
     # d(sdot)/dt along (s, nu) in direction (sdot, acc)
     z = ca.vertcat(s, nu)
     zdot = ca.vertcat(sdot, acc)
-    v_w = ca.jtimes(p, s, sdot)
     a_w = ca.jtimes(v_w, z, zdot)
     Rdot = ca.reshape(ca.jtimes(ca.vec(R), s, sdot), 3, 3)
     omega_b = _vee(R.T @ Rdot)
@@ -139,14 +132,23 @@ def tray_motion_function(robot: RobotModel) -> ca.Function:
 def tray_velocity_function(robot: RobotModel) -> ca.Function:
     """``(q (6), nu (8)) -> v_tray`` (3, m/s): the tray origin's velocity in the world, in the
     axes of ``base_link`` (its norm is the tray's world speed; independent of the base's pose)."""
+    pose, q, nu, *_, v_w = _tray_world_velocity(robot)
+    v = ca.substitute(v_w, pose, ca.DM.zeros(3))
+    return ca.Function("tray_velocity", [q, nu], [v], ["q", "nu"], ["v_tray"])
+
+
+def _tray_world_velocity(robot: RobotModel) -> tuple[ca.SX, ...]:
+    """Symbols ``pose`` (3), ``q`` (6), ``nu`` (8) and the expressions the tray's motion is
+    built from: its world pose ``p``, ``R``, the configuration ``s = (pose, q)``, its rate
+    ``sdot`` (the unicycle's) and the tray origin's world velocity ``v_w`` (m/s)."""
     fk = robot.casadi_world_fk(TRAY_FRAME)
     pose = ca.SX.sym("pose", 3)
     q = ca.SX.sym("q", 6)
     nu = ca.SX.sym("nu", 8)
-    p, _ = fk(pose, q)
+    p, R = fk(pose, q)
+    s = ca.vertcat(pose, q)
     sdot = ca.vertcat(nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[2:])
-    v = ca.substitute(ca.jtimes(p, ca.vertcat(pose, q), sdot), pose, ca.DM.zeros(3))
-    return ca.Function("tray_velocity", [q, nu], [v], ["q", "nu"], ["v_tray"])
+    return pose, q, nu, p, R, s, sdot, ca.jtimes(p, s, sdot)
 
 
 def advance_short(x: ca.SX, u: ca.SX, tau: float) -> ca.SX:

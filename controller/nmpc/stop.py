@@ -79,7 +79,7 @@ def stop_params(
     P[[P_W_POS, P_W_YAW, P_W_BASE, P_W_POSTURE]] = 0.0
     P[P_W_TILT] = s.tilt
     P[P_W_TILT, -1] = s.tilt_terminal
-    t = s.dt_s * np.arange(n)
+    t = stop_node_times(config)
     P[P_W_VEL] = np.asarray(s.velocity)[:, None] * (1.0 + s.time_weight * t)[None, :]
     P[P_W_VEL, -1] = s.rest_terminal
     P[P_W_SLOSH] = s.slosh
@@ -91,6 +91,11 @@ def stop_intervals(config: NmpcConfig) -> np.ndarray:
     """The stop's N shooting intervals, s: uniform ``stop.dt_s`` on the NMPC's N nodes (the
     stop's weights were tuned on that grid; ``bench estop``)."""
     return np.full(config.horizon_steps, config.stop.dt_s)
+
+
+def stop_node_times(config: NmpcConfig) -> np.ndarray:
+    """The stop's N+1 node times from now, s (on :func:`stop_intervals`)."""
+    return np.concatenate([[0.0], np.cumsum(stop_intervals(config))])
 
 
 def motion_signs(nu: np.ndarray, tol: float) -> np.ndarray:
