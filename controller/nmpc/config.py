@@ -127,14 +127,20 @@ class WeightsConfig(_Strict):
         "base/arm null-space drift delays the arrival",
     )
     acceleration: Vec8 = Field(_v8((0.05, 0.05), (0.05,) * 6), description="s^2/m, s^2/rad")
-    jerk: Vec8 = Field(_v8((0.01, 0.01), (0.01,) * 6), description="s^3/m, s^3/rad")
+    jerk: Vec8 = Field(_v8((0.003, 0.003), (0.003,) * 6), description="s^3/m, s^3/rad")
+    smoothing_goal_scale: PositiveFloat = Field(
+        0.3, description="acceleration and jerk weights times this at the goal (blended with the "
+        "phase): with the velocity weights they set how quickly the last motions die out (the "
+        "plan's velocity decays with a time constant of about sqrt(w_jerk / w_velocity) s)")
     slosh: float = Field(
         0.5, ge=0.0, description="on the slosh state (pendulum angles and rates) while "
-        "transporting")
+        "transporting; each liquid's state is scaled by the default cup's slosh bound over its "
+        "own (PathConstraints.slosh_weight_scale), so a fuller cup is damped harder")
     slosh_goal: float = Field(
-        0.0, ge=0.0, description="on the slosh state at the goal (blended with the phase like "
-        "the other *_goal weights): the water is free there and its bound still holds; damping "
-        "it actively keeps the arm moving after the tray has arrived")
+        0.1, ge=0.0, description="on the slosh state at the goal (blended with the phase like "
+        "the other *_goal weights, scaled per liquid like slosh): light, so the default cup's "
+        "water is nearly free there (damping it keeps the arm moving after the tray has "
+        "arrived) while a nearly full cup's is calmed before its bound leaves no room")
     terminal_scale: PositiveFloat = Field(
         3.0, description="terminal weights S = scale * stage weights Q (position, orientation)"
     )
@@ -142,7 +148,10 @@ class WeightsConfig(_Strict):
         1.0, description="terminal weight on velocity/acceleration (ending at rest), s/m"
     )
     slack_l1: PositiveFloat = Field(
-        200.0, description="exact L1 penalty of a soft-constraint violation (per unit slack)"
+        500.0, description="exact L1 penalty of a soft-constraint violation (per unit slack): "
+        "above the constraints' multipliers, so a feasible constraint holds exactly (at 200 the "
+        "crossing walker's clearance gave way to the faster reference's pull; at 1000 "
+        "obstacle-course took 5.99 s instead of 4.08)"
     )
     slack_l2: PositiveFloat = Field(5.0, description="small quadratic slack weight (strict QP)")
 
@@ -205,10 +214,16 @@ class SolverConfig(_Strict):
 class GuidanceConfig(_Strict):
     """The moving reference for goals beyond the horizon (turn, drive, turn)."""
 
-    speed: PositiveFloat = Field(1.6, description="cruise speed of the base reference, m/s")
-    acceleration: PositiveFloat = Field(3.5, description="base reference acceleration, m/s^2")
+    speed: PositiveFloat = Field(1.9, description="cruise speed of the base reference, m/s")
+    acceleration: PositiveFloat = Field(
+        2.8, description="base reference acceleration (peak), m/s^2")
     turn_rate: PositiveFloat = Field(3.0, description="turn-in-place rate, rad/s")
     turn_acceleration: PositiveFloat = Field(6.0, description="rad/s^2")
+    jerk: PositiveFloat | None = Field(
+        20.0, description="base reference jerk, m/s^3: jerk-limited ramps (constant "
+        "acceleration between, the time-optimal ramp within speed, acceleration and jerk); "
+        "None: raised-cosine ramps (mean acceleration 2/pi of the peak)")
+    turn_jerk: PositiveFloat | None = Field(60.0, description="rad/s^3, as jerk, for the turns")
     lateral_acceleration: PositiveFloat = Field(
         2.5,
         description="the tray's lateral acceleration through a detour's corners (the base's "

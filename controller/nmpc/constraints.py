@@ -58,6 +58,7 @@ from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE
 from controller.nmpc.dynamics import (
     ACC,
     ARM,
+    N_SLOSH,
     NUV,
     ModelLayout,
     point_specific_force,
@@ -173,6 +174,12 @@ class PathConstraints:
         self.manip_ref = float(robot.manipulability(HOME_Q, EE_FRAME))
         spill = config.margins.spill_margin_min
         self.theta_max = [slosh_limit_angle(lq.cup, spill) for lq in self.liquids]
+        #: each liquid's slosh-state weight factor: the default cup's bound over its own
+        #: (``tan``), so the slosh weights mean the same fraction of every liquid's bound
+        default = math.tan(slosh_limit_angle(CupConfig(), spill))
+        self.slosh_weight_scale = np.repeat(
+            [default / math.tan(th) for th in self.theta_max], N_SLOSH
+        ) if self.liquids else np.zeros(0)
         self.spheres = robot_spheres(robot, self.payload)
         self.sphere_centres = casadi_sphere_centres(robot, self.spheres)
 

@@ -386,8 +386,10 @@ class NmpcController:
     def _params(self, t: float) -> np.ndarray:
         times = self.config.node_times_s
         p, yaw, base, phase = self._guidance.horizon_arrays(times)
+        nu_ref = np.zeros((times.size, 8))  # (v, omega, dq): the arm's at rest
+        nu_ref[:, :2] = self._guidance.base_velocities(times)
         P = horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
-                           self.friction_scale, self.frictions)
+                           self.friction_scale, self.frictions, nu_ref=nu_ref)
         if self.obstacles:  # stage k constrains the motion one tick into its interval
             P[P_OBSTACLES] = obstacle_params(
                 self.obstacles, t + self.config.control_period_s + times)

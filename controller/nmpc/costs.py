@@ -13,8 +13,9 @@ Residuals, all in world axes unless stated:
   weighted by ``w_tilt``; its first two columns also see the heading, weighted by ``w_yaw``.
   ``||E||^2 = 2 (3 - tr(R^T R_ref))`` is zero exactly at the goal orientation;
 - ``w_base`` times the base pose against the guidance (x, y and heading as (cos, sin));
-- ``w_posture (q - q_nominal)``; velocity, acceleration, jerk and slosh-state regularisation
-  (every liquid's).
+- ``w_posture (q - q_nominal)``; ``w_vel (nu - nu_ref)`` (the base's reference speed and yaw
+  rate along the guidance path, zero for the arm and at rest); acceleration, jerk and
+  slosh-state regularisation (every liquid's).
 
 Stage parameters ``p`` (:data:`NP` numbers) carry the moving reference and the weights, so one
 compiled function serves every phase of a motion and every weight setting; ``p[P_MU]`` scales the
@@ -57,7 +58,12 @@ P_OBSTACLES = slice(48 + MAX_OBJECTS, 48 + MAX_OBJECTS + OBSTACLE_STRIDE * MAX_O
 #: The stage's shooting interval, s (``NmpcConfig.intervals_s``; the terminal node's unused), so
 #: one compiled function serves a non-uniform grid.
 P_DT = P_OBSTACLES.stop
-NP = P_DT + 1
+#: The reference of the generalized velocity ``(v, omega, dq)`` the velocity weights pull
+#: towards (m/s, rad/s): the guidance path's base speed and yaw rate while transporting (the
+#: reference's own velocity, so the base follows it in time rather than lagging and catching
+#: up), zero for the arm and at rest.
+P_NU_REF = slice(P_DT + 1, P_DT + 9)
+NP = P_NU_REF.stop
 FAR_OBSTACLE = (1e3, 1e3, -1e3, 0.0, 0.0, 0.0)
 
 
@@ -78,9 +84,15 @@ def orientation_error(R_world_tray, R_ref, lib=ca):
 
 
 def stage_residual(
-    x: ca.SX, jerk: ca.SX, slack: ca.SX, p: ca.SX, p_world_tray: ca.SX, R_world_tray: ca.SX
+    x: ca.SX, jerk: ca.SX, slack: ca.SX, p: ca.SX, p_world_tray: ca.SX, R_world_tray: ca.SX,
+    slosh_scale: np.ndarray | None = None,
 ) -> ca.SX:
-    """Stacked stage residual ``r_k`` (see the module docstring)."""
+    """Stacked stage residual ``r_k`` (see the module docstring); ``slosh_scale`` multiplies
+    each slosh state (default 1: ``PathConstraints.slosh_weight_scale``, the default cup's
+    slosh bound over each liquid's own)."""
+    xs = x[N_RIGID:]
+    if slosh_scale is not None and xs.shape[0]:
+        xs = xs * ca.DM(np.asarray(slosh_scale, float))
     R_ref = yaw_rotation(p[P_YAW][0], p[P_YAW][1])
     E = orientation_error(R_world_tray, R_ref)
     pose = x[POSE]
@@ -96,10 +108,10 @@ def stage_residual(
         p[P_W_TILT] * E[6:9],
         p[P_W_BASE] * base_err,
         p[P_W_POSTURE] * (x[ARM] - p[P_QNOM]),
-        p[P_W_VEL] * x[NUV],
+        p[P_W_VEL] * (x[NUV] - p[P_NU_REF]),
         p[P_W_ACC] * x[ACC],
         p[P_W_JERK] * jerk,
-        p[P_W_SLOSH] * x[N_RIGID:],
+        p[P_W_SLOSH] * xs,
         ca.sqrt(p[P_L2]) * slack,
     )
 
@@ -109,13 +121,15 @@ def slack_cost(slack: ca.SX, p: ca.SX) -> ca.SX:
     return p[P_RHO] * ca.sum1(slack)
 
 
-def _velocity_goal_scale(w, a):
-    """Per-axis factors (8,) or (8, n) of the velocity weights at phase ``a`` (scalar or (n,)):
-    the arm's blend to ``velocity_goal_scale``, the base's to ``base_velocity_goal_scale``."""
+def _velocity_weights(w, a):
+    """The velocity weights (8,) or (8, n) at phase ``a`` (scalar or (n,)): ``velocity`` with
+    the arm's blended to ``velocity_goal_scale`` times it, the base's to
+    ``base_velocity_goal_scale`` times it."""
     a = np.asarray(a, dtype=float)
     arm = 1.0 + a * (w.velocity_goal_scale - 1.0)
     base = 1.0 + a * (w.base_velocity_goal_scale - 1.0)
-    return np.stack([base, base, *([arm] * 6)])
+    v = np.asarray(w.velocity, dtype=float).reshape((8,) + (1,) * a.ndim)
+    return v * np.stack([base, base, *([arm] * 6)])
 
 
 def stage_params(
@@ -128,6 +142,7 @@ def stage_params(
     terminal: bool = False,
     friction_scale: float = 1.0,
     frictions: Sequence[float] = (),
+    nu_ref: np.ndarray | None = None,
 ) -> np.ndarray:
     """One stage's parameter vector.
 
@@ -141,6 +156,7 @@ def stage_params(
         terminal: scale for the terminal node (``S = terminal_scale * Q``, ending at rest).
         friction_scale: factor on every contact's friction coefficient (1.0: the payload's).
         frictions: each contact's friction coefficient (``Payload.contacts()`` order).
+        nu_ref: reference generalized velocity (8,), m/s and rad/s (default at rest).
     """
     w = config.weights
     a = float(np.clip(phase, 0.0, 1.0))
@@ -163,9 +179,9 @@ def stage_params(
         p[P_W_VEL] = w.terminal_rest
         p[P_W_ACC] = w.terminal_rest
     else:
-        p[P_W_VEL] = np.asarray(w.velocity) * _velocity_goal_scale(w, a)
-        p[P_W_ACC] = w.acceleration
-    p[P_W_JERK] = w.jerk
+        p[P_W_VEL] = _velocity_weights(w, a)
+        p[P_W_ACC] = np.asarray(w.acceleration) * blend(1.0, w.smoothing_goal_scale)
+    p[P_W_JERK] = np.asarray(w.jerk) * blend(1.0, w.smoothing_goal_scale)
     p[P_W_SLOSH] = blend(w.slosh, w.slosh_goal) * (3.0 if terminal else 1.0)
     p[P_RHO] = w.slack_l1
     p[P_L2] = w.slack_l2
@@ -173,6 +189,8 @@ def stage_params(
     p[P_FRICTION] = _friction_slots(frictions)
     p[P_OBSTACLES] = FAR_OBSTACLE * MAX_OBSTACLES
     p[P_DT] = config.dt_s
+    if nu_ref is not None and not terminal:
+        p[P_NU_REF] = nu_ref
     return p
 
 
@@ -195,12 +213,15 @@ def horizon_params(
     friction_scale: float = 1.0,
     frictions: Sequence[float] = (),
     intervals: np.ndarray | None = None,
+    nu_ref: np.ndarray | None = None,
 ) -> np.ndarray:
     """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
 
     Args: as :func:`stage_params`, stacked along the first axis (``p_ref`` (N+1, 3), ``yaw_ref``
     (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,)); ``intervals``: the N shooting intervals, s
-    (default ``config.intervals_s``).
+    (default ``config.intervals_s``); ``nu_ref``: the reference generalized velocity of each
+    node (N+1, 8), m/s and rad/s (default at rest; the terminal node's is rest whatever it
+    says: the horizon ends at rest).
     """
     w = config.weights
     n = len(phase)
@@ -218,11 +239,12 @@ def horizon_params(
     P[P_W_YAW] = scale * ((1 - a) * w.yaw_transport + a * w.yaw_goal)
     P[P_W_BASE] = (1 - a) * w.base_transport + a * w.base_goal
     P[P_W_POSTURE] = w.posture * (1 - a)
-    P[P_W_VEL] = np.asarray(w.velocity)[:, None] * _velocity_goal_scale(w, a)
-    P[P_W_ACC] = np.asarray(w.acceleration)[:, None]
+    P[P_W_VEL] = _velocity_weights(w, a)
+    smoothing = (1 - a) + a * w.smoothing_goal_scale
+    P[P_W_ACC] = np.asarray(w.acceleration)[:, None] * smoothing
     P[P_W_VEL, -1] = w.terminal_rest
     P[P_W_ACC, -1] = w.terminal_rest
-    P[P_W_JERK] = np.asarray(w.jerk)[:, None]
+    P[P_W_JERK] = np.asarray(w.jerk)[:, None] * smoothing
     P[P_W_SLOSH] = (1 - a) * w.slosh + a * w.slosh_goal
     P[P_W_SLOSH, -1] *= 3.0
     P[P_RHO] = w.slack_l1
@@ -233,6 +255,8 @@ def horizon_params(
     dts = config.intervals_s if intervals is None else np.asarray(intervals, float)
     P[P_DT, :-1] = dts
     P[P_DT, -1] = dts[-1]
+    if nu_ref is not None:
+        P[P_NU_REF, :-1] = np.asarray(nu_ref, float)[:-1].T
     P[STAGE_WEIGHTS, :-1] *= interval_weights(dts)[None, :]
     return P
 

@@ -6,9 +6,9 @@ the nominal arm posture, exactly on the goal (position in the plane and heading)
 lies nearly on the base's current heading line, the base stays on that line and the arm takes up
 the small lateral offset (``lateral_reach``), so the base need not turn twice for a few
 centimetres. A nonholonomic path takes the base there: turn towards the placement, drive
-straight, turn to the final heading; each segment has a smooth trapezoidal speed profile (raised-
-cosine ramps, so speed and acceleration stay continuous) within the guidance's speed and
-acceleration limits. The segments overlap by ``GuidanceConfig.overlap`` (the drive starts while
+straight, turn to the final heading; each segment has a trapezoidal speed profile whose ramps
+keep speed and acceleration continuous: jerk-limited (the time-optimal ramp within the guidance's
+speed, acceleration and jerk; ``GuidanceConfig.jerk``, ``turn_jerk``) or raised-cosine ramps. The segments overlap by ``GuidanceConfig.overlap`` (the drive starts while
 the first turn ends, the last turn starts while the drive ends), so the corners become arcs; the
 position is integrated along the path's heading, so the reference stays a unicycle's.
 Around static obstacles the base path is one smooth path through the detour's corners
@@ -16,7 +16,9 @@ Around static obstacles the base path is one smooth path through the detour's co
 to lie across the rest of it makes the loop re-plan (:meth:`Guidance.blocked`).
 
 The reference handed to the MPC is the tray where the nominal posture would carry it along that
-path (its height blending from the start to the goal), the path's base pose, and a phase per
+path (the arm's offset at the goal, its height and a lateral offset, blending in from rest to rest
+along a raised cosine of the path's time: :meth:`Guidance.blend`), the path's base pose and its
+base speed and yaw rate (:meth:`Guidance.base_velocities`), and a phase per
 node (0 while transporting, rising over the path's last ``settle_time`` to 1 at its end, by the
 reference clock alone; for a direct goal, by the tray's distance to it) that blends the cost
 weights: the level-tray error is weighted lightly while transporting (so the tray may tilt into
@@ -45,52 +47,87 @@ from controller.robot_spheres import robot_spheres, sphere_centres
 
 @dataclass(frozen=True)
 class SmoothRamp:
-    """Distance ``d`` covered with a raised-cosine-ramp trapezoidal speed profile.
+    """Distance ``d`` covered with a trapezoidal speed profile whose ramps keep speed and
+    acceleration continuous: raised-cosine ramps, or (``jerk_time`` > 0) jerk-limited ramps
+    (jerk ``+j`` for ``jerk_time``, constant acceleration, jerk ``-j`` for ``jerk_time``: the
+    time-optimal ramp of a triple integrator under speed, acceleration and jerk bounds).
 
     Attributes:
         distance: signed distance (m or rad).
         cruise: cruise speed (>0), units/s.
         ramp: duration of each ramp, s.
         duration: total duration, s.
+        jerk_time: duration of each jerk phase of a jerk-limited ramp, s (0: raised cosine).
     """
 
     distance: float
     cruise: float
     ramp: float
     duration: float
+    jerk_time: float = 0.0
 
     @classmethod
-    def plan(cls, distance: float, speed: float, accel: float) -> SmoothRamp:
-        """The fastest such profile with peak speed ``speed`` and peak acceleration ``accel``."""
+    def plan(cls, distance: float, speed: float, accel: float,
+             jerk: float | None = None) -> SmoothRamp:
+        """The fastest such profile with peak speed ``speed`` and peak acceleration ``accel``;
+        with ``jerk`` (units/s^3) the jerk-limited one, else raised-cosine ramps."""
         d = abs(distance)
         if d < 1e-9:
             return cls(distance, speed, 0.0, 0.0)
-        # ramp of duration T_a reaching v_c: peak accel = pi v_c / (2 T_a), covers v_c T_a / 2
-        v_c = min(speed, math.sqrt(2.0 * accel * d / math.pi))
-        T_a = math.pi * v_c / (2.0 * accel)
+        if jerk is None:
+            # ramp of duration T_a reaching v_c: peak accel = pi v_c / (2 T_a), covers v_c T_a/2
+            v_c = min(speed, math.sqrt(2.0 * accel * d / math.pi))
+            T_a = math.pi * v_c / (2.0 * accel)
+            T_j = 0.0
+        else:
+            # a ramp to v_c covers v_c T_a / 2 (its speed is point-symmetric about its middle);
+            # the largest v_c <= speed whose two ramps fit in d
+            v_c = min(speed, (0.5 * d * math.sqrt(jerk)) ** (2.0 / 3.0))  # accel never peaks
+            if v_c > accel**2 / jerk:  # the ramp reaches accel: T_a = v_c / accel + accel / jerk
+                k = accel / jerk
+                v_c = min(speed, 0.5 * accel * (-k + math.sqrt(k * k + 4.0 * d / accel)))
+            T_j = min(accel / jerk, math.sqrt(v_c / jerk))
+            T_a = v_c / (jerk * T_j) + T_j
         cruise_time = (d - v_c * T_a) / v_c
-        return cls(distance, v_c, T_a, 2 * T_a + max(cruise_time, 0.0))
+        return cls(distance, v_c, T_a, 2 * T_a + max(cruise_time, 0.0), T_j)
+
+    def _ramp(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance and speed ``tau`` (s, 0..ramp) into the ramp up, unsigned."""
+        v_c, T_a, T_j = self.cruise, self.ramp, self.jerk_time
+        if T_j <= 0.0:  # raised cosine: v_c (1 - cos(pi tau / T_a)) / 2 and its integral
+            return (v_c / 2 * (tau - T_a / math.pi * np.sin(math.pi * tau / T_a)),
+                    v_c / 2 * (1 - np.cos(math.pi * tau / T_a)))
+        j = v_c / (T_j * (T_a - T_j))  # the jerk; accel j T_j between the jerk phases
+
+        def up(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # tau <= T_a / 2
+            u1 = np.minimum(u, T_j)
+            u2 = np.maximum(u - T_j, 0.0)
+            v1 = j * u1**2 / 2
+            s1 = j * u1**3 / 6
+            a = j * T_j
+            return s1 + v1 * u2 + a * u2**2 / 2, v1 + a * u2
+
+        first = tau <= T_a / 2
+        s_up, v_up = up(np.where(first, tau, 0.0))
+        s_mirror, v_mirror = up(np.where(first, 0.0, T_a - tau))  # v(T_a - u) = v_c - v(u)
+        s = np.where(first, s_up, v_c * T_a / 2 - v_c * (T_a - tau) + s_mirror)
+        return s, np.where(first, v_up, v_c - v_mirror)
 
     def sample(self, t: float) -> tuple[float, float]:
         """``(s, ds/dt)`` at time ``t`` (clamped to the profile), signed like ``distance``."""
         sign = 1.0 if self.distance >= 0 else -1.0
-        d = abs(self.distance)
         if self.duration <= 0.0:
             return self.distance, 0.0
         t = min(max(t, 0.0), self.duration)
-        v_c, T_a, T = self.cruise, self.ramp, self.duration
-
-        def ramp_pos(tau: float) -> float:  # integral of v_c (1 - cos(pi tau / T_a)) / 2
-            return v_c / 2 * (tau - T_a / math.pi * math.sin(math.pi * tau / T_a))
-
+        d, v_c, T_a, T = abs(self.distance), self.cruise, self.ramp, self.duration
         if t < T_a:
-            s, v = ramp_pos(t), v_c / 2 * (1 - math.cos(math.pi * t / T_a))
+            s, v = self._ramp(np.array(t))
         elif t <= T - T_a:
             s, v = v_c * T_a / 2 + v_c * (t - T_a), v_c
         else:
-            tr = T - t
-            s, v = d - ramp_pos(tr), v_c / 2 * (1 - math.cos(math.pi * tr / T_a))
-        return sign * s, sign * v
+            s, v = self._ramp(np.array(T - t))
+            s = d - s
+        return sign * float(s), sign * float(v)
 
     def sample_many(self, t: np.ndarray) -> np.ndarray:
         """``s`` at each time of ``t`` (the first output of :meth:`sample`, vectorised)."""
@@ -98,12 +135,10 @@ class SmoothRamp:
         if self.duration <= 0.0:
             return np.full(t.shape, self.distance)
         sign = 1.0 if self.distance >= 0 else -1.0
-        d = abs(self.distance)
-        v_c, T_a, T = self.cruise, self.ramp, self.duration
+        d, v_c, T_a, T = abs(self.distance), self.cruise, self.ramp, self.duration
         t = np.clip(t, 0.0, T)
         tr = T - t
-        tau = np.where(t < T_a, t, tr)
-        ramp = v_c / 2 * (tau - T_a / math.pi * np.sin(math.pi * tau / T_a))
+        ramp, _ = self._ramp(np.clip(np.where(t < T_a, t, tr), 0.0, T_a))
         s = np.where(
             t < T_a, ramp, np.where(t <= T - T_a, v_c * T_a / 2 + v_c * (t - T_a), d - ramp)
         )
@@ -121,6 +156,8 @@ CORNER_CUT = 0.5
 #: A smooth path (lead-in, blended corner, lead-out) replaces turn-drive-turn where it is at
 #: least this much quicker, s.
 SMOOTH_GAIN_S = 0.05
+#: Half-width of the central differences of the path's velocity, s.
+VELOCITY_STEP_S = 0.005
 #: Re-aims of an overlapped path at its placement (each cuts the miss by about 10x).
 TRACK_ITERATIONS = 6
 
@@ -175,10 +212,10 @@ class BasePath:
         dx, dy = aim[0] - start[0], aim[1] - start[1]
         dist = math.hypot(dx, dy)
         heading = math.atan2(dy, dx) if dist > 1e-6 else float(start[2])
-        rate, acc = cfg.turn_rate, cfg.turn_acceleration
-        turn1 = SmoothRamp.plan(wrap_angle(heading - start[2]), rate, acc)
-        drive = SmoothRamp.plan(dist, cfg.speed, cfg.acceleration)
-        turn2 = SmoothRamp.plan(wrap_angle(end[2] - heading), rate, acc)
+        rate, acc, jerk = cfg.turn_rate, cfg.turn_acceleration, cfg.turn_jerk
+        turn1 = SmoothRamp.plan(wrap_angle(heading - start[2]), rate, acc, jerk)
+        drive = SmoothRamp.plan(dist, cfg.speed, cfg.acceleration, cfg.jerk)
+        turn2 = SmoothRamp.plan(wrap_angle(end[2] - heading), rate, acc, jerk)
         o1 = min(cfg.overlap, 0.5 * min(turn1.duration, drive.duration))
         o2 = min(cfg.overlap, 0.5 * min(turn2.duration, drive.duration))
         t_drive = turn1.duration - o1
@@ -404,24 +441,14 @@ class Guidance:
 
     def at(self, tau: float) -> Reference:
         """The reference at reference-clock time ``tau`` (s)."""
-        if self.direct:
-            return Reference(
-                self.goal_position, self.goal.yaw, self.placement, self._distance_phase()
-            )
-        T = self.path.duration
-        base = self.path.sample(tau)
-        progress = 1.0 if T <= 0 else min(max(tau / T, 0.0), 1.0)
-        z = (1 - progress) * self.start_tray[2] + progress * self.goal_position[2]
-        p = self._nominal_tray(base) + progress * self.arm_offset
-        p[2] = z
-        phase = float(np.clip(1.0 - (T - tau) / self.config.settle_time, 0.0, 1.0))
-        if tau >= T:
-            p = self.goal_position.copy()
-        return Reference(p, base[2] + self.yaw_base_tray, base, phase)
+        p, yaw, base, phase = self._references(np.array([tau], float))
+        return Reference(p[0], float(yaw[0]), base[0], float(phase[0]))
 
     def horizon(self, offsets: np.ndarray) -> list[Reference]:
         """References of the nodes ``offsets`` (s) after the current reference time."""
-        return [self.at(self.tau + float(dt)) for dt in offsets]
+        p, yaw, base, phase = self.horizon_arrays(offsets)
+        return [Reference(p[i], float(yaw[i]), base[i], float(phase[i]))
+                for i in range(len(yaw))]
 
     def horizon_arrays(
         self, offsets: np.ndarray
@@ -429,8 +456,46 @@ class Guidance:
         """The references of the nodes ``offsets`` (s, ``NmpcConfig.node_times_s``) after the
         current reference time as arrays ``(p_world_tray (n, 3), yaw (n,), base_pose (n, 3),
         phase (n,))`` (the same numbers as :meth:`horizon`)."""
+        return self._references(self.tau + np.asarray(offsets, float))
+
+    def base_velocities(self, offsets: np.ndarray) -> np.ndarray:
+        """The base path's forward speed and yaw rate ``(n, 2)`` (m/s, rad/s) at the nodes
+        ``offsets`` (s) after the current reference time (central differences of the path over
+        :data:`VELOCITY_STEP_S`; zero for a direct goal and once the path has ended)."""
         offsets = np.asarray(offsets, float)
-        n = offsets.size
+        if self.direct:
+            return np.zeros((offsets.size, 2))
+        taus = self.tau + offsets
+        h = VELOCITY_STEP_S
+        T = self.path.duration
+        ahead = self.path.sample_many(np.minimum(taus + h, T))
+        behind = self.path.sample_many(np.clip(taus - h, 0.0, T))
+        span = np.maximum(np.minimum(taus + h, T) - np.clip(taus - h, 0.0, T), 1e-12)
+        mid = self.path.sample_many(np.clip(taus, 0.0, T))[:, 2]
+        dx, dy = ahead[:, 0] - behind[:, 0], ahead[:, 1] - behind[:, 1]
+        v = (np.cos(mid) * dx + np.sin(mid) * dy) / span
+        dyaw = ahead[:, 2] - behind[:, 2]
+        w = np.arctan2(np.sin(dyaw), np.cos(dyaw)) / span
+        out = np.column_stack([v, w])
+        out[taus >= T] = 0.0
+        return out
+
+    def blend(self, taus: np.ndarray) -> np.ndarray:
+        """How much of the arm's offset (height, lateral, :attr:`arm_offset`) the reference has
+        taken up at reference-clock times ``taus`` (s): 0 at the start, 1 at the path's end,
+        rising along a raised cosine so that the tray's reference starts and ends that motion
+        at rest."""
+        T = self.path.duration
+        if T <= 0:
+            return np.ones(np.shape(taus))
+        x = np.clip(np.asarray(taus, float) / T, 0.0, 1.0)
+        return 0.5 * (1.0 - np.cos(math.pi * x))
+
+    def _references(
+        self, taus: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The references at reference-clock times ``taus`` (s), as :meth:`horizon_arrays`."""
+        n = taus.size
         if self.direct:
             return (
                 np.tile(self.goal_position, (n, 1)),
@@ -439,11 +504,10 @@ class Guidance:
                 np.full(n, self._distance_phase()),
             )
         T = self.path.duration
-        taus = self.tau + offsets
         base = self.path.sample_many(taus)
         c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
         px, py, _ = self.p_base_tray_nominal
-        progress = np.clip(taus / T, 0.0, 1.0) if T > 0 else np.ones(n)
+        progress = self.blend(taus)
         z = (1 - progress) * self.start_tray[2] + progress * self.goal_position[2]
         p = np.column_stack([
             base[:, 0] + c * px - s * py + progress * self.arm_offset[0],

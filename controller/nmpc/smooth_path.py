@@ -29,8 +29,9 @@ polyline becomes one smooth path driven without stopping:
   tray's lateral acceleration (``lateral_acceleration``: the base's ``v^2 kappa`` plus the
   centripetal acceleration of a tray ``lever_m`` from the base's centre, ``(v kappa)^2
   lever_m``) stay in their limits; forward and backward passes keep the tangential
-  acceleration within ``2 acceleration / pi`` (the mean acceleration of the plain path's
-  raised-cosine ramps). The path starts and ends at rest and never stops between.
+  acceleration within ``acceleration`` (with jerk-limited ramps, ``GuidanceConfig.jerk``) or
+  ``2 acceleration / pi`` (the mean acceleration of raised-cosine ramps). The path starts and
+  ends at rest and never stops between.
 
 Apart from the overlapped start, the heading is the curve's tangent: the path is a unicycle's
 (nonholonomic) throughout.
@@ -112,7 +113,7 @@ class _Blend:
 def _turn_profile(angle: float, cfg: GuidanceConfig):  # noqa: ANN202 - a SmoothRamp
     from controller.nmpc.guidance import SmoothRamp  # guidance imports this module
 
-    return SmoothRamp.plan(angle, cfg.turn_rate, cfg.turn_acceleration)
+    return SmoothRamp.plan(angle, cfg.turn_rate, cfg.turn_acceleration, cfg.turn_jerk)
 
 
 @dataclass(frozen=True)
@@ -386,7 +387,8 @@ def _speed_profile(s: np.ndarray, psi: np.ndarray, cfg: GuidanceConfig, lever_m:
         np.sqrt(cfg.lateral_acceleration / (kappa * (1.0 + kappa * lever_m) + tiny)),
         np.sqrt(cfg.turn_acceleration / (dkappa + tiny)),
     ])
-    a = 2.0 * cfg.acceleration / math.pi
+    # the mean acceleration of the plain path's ramps (raised cosine: 2/pi of the peak)
+    a = cfg.acceleration if cfg.jerk is not None else 2.0 * cfg.acceleration / math.pi
     ds = np.diff(s)
     v2 = v_lim ** 2
     v2[0], v2[-1] = min(max(v0, 0.0), v_lim[0]) ** 2, 0.0

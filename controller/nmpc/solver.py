@@ -164,7 +164,7 @@ def build_stage_functions(
     xp = advance_short(x, jerk, tick)
     motion = model.motion(xp[ARM], xp[NUV], xp[ACC])
     p_w, R_w = world_tray_pose(xp[POSE], motion[0], motion[1])
-    r = stage_residual(x, jerk, slack, p, p_w, R_w)
+    r = stage_residual(x, jerk, slack, p, p_w, R_w, constraints.slosh_weight_scale)
     Jr = ca.jacobian(r, z)
     H = Jr.T @ Jr
     grad = Jr.T @ r + ca.gradient(slack_cost(slack, p), z)
@@ -195,7 +195,8 @@ def build_stage_functions(
     )
     motion_N = model.motion(x[ARM], x[NUV], x[ACC])
     p_wN, R_wN = world_tray_pose(x[POSE], motion_N[0], motion_N[1])
-    r_N = stage_residual(x, ca.DM.zeros(8), ca.DM.zeros(N_SLACK), p, p_wN, R_wN)
+    r_N = stage_residual(x, ca.DM.zeros(8), ca.DM.zeros(N_SLACK), p, p_wN, R_wN,
+                         constraints.slosh_weight_scale)
     J_N = ca.jacobian(r_N, x)
     terminal = ca.Function(
         "nmpc_terminal", [x, p], [J_N.T @ J_N, J_N.T @ r_N], ["x", "p"], ["H", "grad"]

@@ -10,6 +10,9 @@ from controller.nmpc.config import NmpcConfig
 from controller.nmpc.costs import (
     NP,
     P_DT,
+    P_NU_REF,
+    P_W_ACC,
+    P_W_JERK,
     P_W_POS,
     P_W_TILT,
     horizon_params,
@@ -56,12 +59,14 @@ def test_horizon_params_equal_stage_params():
     base = rng.normal(size=(n, 3))
     phase = np.linspace(0, 1, n)
     q = rng.normal(size=6)
-    P = horizon_params(cfg, p, yaw, base, q, phase, 0.4)
+    nu = rng.normal(size=(n, 8))
+    P = horizon_params(cfg, p, yaw, base, q, phase, 0.4, nu_ref=nu)
     assert P.shape == (NP, n)
     for k in range(n):
         ref = stage_params(cfg, p[k], yaw[k], base[k], q, phase[k], terminal=k == n - 1,
-                           friction_scale=0.4)
+                           friction_scale=0.4, nu_ref=nu[k])
         assert np.allclose(P[:, k], ref)
+    assert np.allclose(P[P_NU_REF, :-1], nu[:-1].T) and np.all(P[P_NU_REF, -1] == 0.0)
     # transport weights light on the tilt, goal weights heavy
     assert P[P_W_TILT, 0] < P[P_W_TILT, n - 2]
     assert P[P_W_POS, 0] < P[P_W_POS, n - 2]
@@ -89,3 +94,34 @@ def test_grid_must_match_the_horizon_it_is_given_with():
     with pytest.raises(ValueError, match="first interval"):
         NmpcConfig(grid=[(5, 0.1)], horizon_s=0.5, dt_s=0.05)
     assert NmpcConfig(horizon_s=0.4).grid is None  # a horizon alone: uniform on dt_s
+
+
+def test_smoothing_weights_fall_to_their_goal_scale():
+    """At the goal the acceleration and jerk weights are smoothing_goal_scale of their transport
+    values, so the last motions die out quickly (WeightsConfig.smoothing_goal_scale)."""
+    cfg = NmpcConfig(horizon_s=0.5, dt_s=0.1, weights={"smoothing_goal_scale": 0.25})
+    n = 6
+    P = horizon_params(cfg, np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(6),
+                       np.array([0.0, 0.0, 0.5, 1.0, 1.0, 1.0]))
+    w = cfg.weights
+    assert np.allclose(P[P_W_JERK, 0], w.jerk) and np.allclose(P[P_W_ACC, 0], w.acceleration)
+    assert np.allclose(P[P_W_JERK, 2], 0.625 * np.asarray(w.jerk))
+    assert np.allclose(P[P_W_JERK, 3], 0.25 * np.asarray(w.jerk))
+    assert np.allclose(P[P_W_ACC, 4], 0.25 * np.asarray(w.acceleration))
+
+
+def test_each_liquids_slosh_weight_is_scaled_by_its_own_bound(robot):
+    """The slosh weights mean the same fraction of every liquid's bound: the default cup's
+    factor is 1, a cup filled to 1.5 cm below its rim (half the freeboard) about twice that."""
+    import math
+
+    from controller.cup import CupConfig
+    from controller.nmpc.constraints import PathConstraints, slosh_limit_angle
+
+    cfg = NmpcConfig()
+    assert np.allclose(PathConstraints(robot, CupConfig(), cfg).slosh_weight_scale, 1.0)
+    full = CupConfig(fill_height=0.085)
+    scale = PathConstraints(robot, full, cfg).slosh_weight_scale
+    m = cfg.margins.spill_margin_min
+    expected = math.tan(slosh_limit_angle(CupConfig(), m)) / math.tan(slosh_limit_angle(full, m))
+    assert scale.shape == (4,) and np.allclose(scale, expected) and 1.9 < expected < 2.1

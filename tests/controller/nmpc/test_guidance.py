@@ -118,3 +118,50 @@ def test_a_goal_to_the_side_takes_the_quicker_smooth_path_and_a_nearby_one_stays
     near = Guidance(robot, Goal((0.6, -0.1, 0.75), 0.1), np.zeros(3), p0, home_q,
                     GuidanceConfig())
     assert near.direct and near.duration == 0.0
+
+
+def test_jerk_limited_ramp_respects_speed_acceleration_and_jerk():
+    for d, v_max in ((0.02, 1.9), (0.3, 1.9), (1.45, 1.9), (4.0, 1.9), (-1.0, 2.5)):
+        r = SmoothRamp.plan(d, v_max, 3.0, 30.0)
+        t = np.linspace(0, r.duration, 40001)
+        s, v = np.array([r.sample(x) for x in t]).T
+        assert math.isclose(s[-1], d, abs_tol=1e-9) and abs(v[-1]) < 1e-9 and s[0] == 0
+        assert np.allclose(r.sample_many(t), s, rtol=0, atol=1e-12)
+        assert np.allclose(np.gradient(s, t)[5:-5], v[5:-5], atol=1e-4)  # ds/dt is the speed
+        a = np.diff(v) / np.diff(t)
+        assert np.abs(v).max() <= v_max + 1e-9 and np.abs(a).max() <= 3.0 + 1e-3
+        assert np.abs(np.diff(a) / np.diff(t)[1:]).max() <= 30.0 * 1.01
+    # the jerk-limited ramp reaches its acceleration sooner: quicker than the raised cosine's
+    assert SmoothRamp.plan(2.0, 1.9, 3.0, 30.0).duration < SmoothRamp.plan(2.0, 1.9, 3.0).duration
+    # a long distance at full speed: two ramps of v/a + a/j, then cruise
+    r = SmoothRamp.plan(4.0, 1.9, 3.0, 30.0)
+    assert math.isclose(r.ramp, 1.9 / 3.0 + 0.1) and math.isclose(r.cruise, 1.9)
+
+
+def test_base_velocities_are_the_paths_own(robot, home_q):
+    goal = Goal((0.0, -1.5, 0.7), -1.5)
+    g = Guidance(robot, goal, np.zeros(3), np.array([0.55, -0.14, 0.8]), home_q,
+                 GuidanceConfig())
+    assert not g.direct
+    t = np.linspace(0.0, g.duration, 401)
+    nu = g.base_velocities(t)
+    poses = g.path.sample_many(t)
+    yaw_rate = np.gradient(np.unwrap(poses[:, 2]), t)
+    assert np.allclose(nu[1:-1, 1], yaw_rate[1:-1], atol=0.02)
+    speed = np.hypot(*np.gradient(poses[:, :2], t, axis=0).T)
+    assert np.allclose(np.abs(nu[1:-1, 0]), speed[1:-1], atol=0.02)
+    assert np.all(g.base_velocities(np.array([g.duration + 0.1, 5.0])) == 0.0)  # at rest after
+
+
+def test_arm_offset_blends_in_from_rest_to_rest(robot, home_q):
+    """The reference tray takes up the arm's offset (height, lateral) smoothly: it starts on
+    the tray, ends on the goal, and the offset's rate is zero at both ends."""
+    p0 = robot.frame_pose(np.zeros(3), home_q)[0]  # the nominal tray at the start
+    goal = Goal((2.0, 0.0, 0.75), 0.0)
+    g = Guidance(robot, goal, np.zeros(3), p0, home_q, GuidanceConfig())
+    T = g.duration
+    b = g.blend(np.array([0.0, 1e-3, 0.5 * T, T - 1e-3, T]))
+    assert b[0] == 0.0 and b[-1] == 1.0 and math.isclose(b[2], 0.5)
+    assert b[1] < 1e-5 and 1.0 - b[3] < 1e-5
+    assert np.allclose(g.at(0.0).p_world_tray, p0, atol=1e-6)
+    assert np.allclose(g.at(T).p_world_tray, goal.position)
