@@ -8,9 +8,10 @@ the small lateral offset (``lateral_reach``), so the base need not turn twice fo
 centimetres. A nonholonomic path takes the base there: turn towards the placement, drive
 straight, turn to the final heading; each segment has a trapezoidal speed profile whose ramps
 keep speed and acceleration continuous: jerk-limited (the time-optimal ramp within the guidance's
-speed, acceleration and jerk; ``GuidanceConfig.jerk``, ``turn_jerk``) or raised-cosine ramps. The segments overlap by ``GuidanceConfig.overlap`` (the drive starts while
-the first turn ends, the last turn starts while the drive ends), so the corners become arcs; the
-position is integrated along the path's heading, so the reference stays a unicycle's.
+speed, acceleration and jerk; ``GuidanceConfig.jerk``, ``turn_jerk``) or raised-cosine ramps.
+The segments overlap by ``GuidanceConfig.overlap`` (the drive starts while the first turn ends,
+the last turn starts while the drive ends), so the corners become arcs; the position is
+integrated along the path's heading, so the reference stays a unicycle's.
 Around static obstacles the base path is one smooth path through the detour's corners
 (:mod:`controller.nmpc.smooth_path`), driven without stopping; a static obstacle that later comes
 to lie across the rest of it makes the loop re-plan (:meth:`Guidance.blocked`).
