@@ -148,10 +148,14 @@ class WeightsConfig(_Strict):
         1.0, description="terminal weight on velocity/acceleration (ending at rest), s/m"
     )
     slack_l1: PositiveFloat = Field(
-        500.0, description="exact L1 penalty of a soft-constraint violation (per unit slack): "
-        "above the constraints' multipliers, so a feasible constraint holds exactly (at 200 the "
-        "crossing walker's clearance gave way to the faster reference's pull; at 1000 "
-        "obstacle-course took 5.99 s instead of 4.08)"
+        200.0, description="exact L1 penalty of a soft-constraint violation (per unit slack) of "
+        "the contact, water and arm rows (500 there costs HPIPM twice the iterations: "
+        "straight-2m 7.0 -> 10.8 ms p50)"
+    )
+    slack_l1_obstacle: PositiveFloat = Field(
+        500.0, description="the same for the obstacle rows: above their multipliers, so a "
+        "feasible clearance holds exactly (at 200 the crossing walker's clearance gave way to "
+        "the reference's pull; at 1000 obstacle-course took 5.99 s instead of 4.08)"
     )
     slack_l2: PositiveFloat = Field(5.0, description="small quadratic slack weight (strict QP)")
 

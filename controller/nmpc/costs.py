@@ -63,7 +63,9 @@ P_DT = P_OBSTACLES.stop
 #: reference's own velocity, so the base follows it in time rather than lagging and catching
 #: up), zero for the arm and at rest.
 P_NU_REF = slice(P_DT + 1, P_DT + 9)
-NP = P_NU_REF.stop
+#: The exact L1 penalty of the obstacle rows' slack (``P_RHO`` is the other groups').
+P_RHO_OBSTACLE = P_NU_REF.stop
+NP = P_RHO_OBSTACLE + 1
 FAR_OBSTACLE = (1e3, 1e3, -1e3, 0.0, 0.0, 0.0)
 
 
@@ -117,8 +119,12 @@ def stage_residual(
 
 
 def slack_cost(slack: ca.SX, p: ca.SX) -> ca.SX:
-    """The exact L1 penalty ``rho * sum(s)`` of the (non-negative) slacks."""
-    return p[P_RHO] * ca.sum1(slack)
+    """The exact L1 penalty ``rho * sum(s)`` of the (non-negative) slacks: ``p[P_RHO]`` on the
+    contact, water and arm groups', ``p[P_RHO_OBSTACLE]`` on the obstacle rows'."""
+    from controller.nmpc.constraints import SLACK_OBSTACLE  # constraints imports this module
+
+    others = ca.sum1(slack) - slack[SLACK_OBSTACLE]
+    return p[P_RHO] * others + p[P_RHO_OBSTACLE] * slack[SLACK_OBSTACLE]
 
 
 def _velocity_weights(w, a):
@@ -184,6 +190,7 @@ def stage_params(
     p[P_W_JERK] = np.asarray(w.jerk) * blend(1.0, w.smoothing_goal_scale)
     p[P_W_SLOSH] = blend(w.slosh, w.slosh_goal) * (3.0 if terminal else 1.0)
     p[P_RHO] = w.slack_l1
+    p[P_RHO_OBSTACLE] = w.slack_l1_obstacle
     p[P_L2] = w.slack_l2
     p[P_MU] = friction_scale
     p[P_FRICTION] = _friction_slots(frictions)
@@ -248,6 +255,7 @@ def horizon_params(
     P[P_W_SLOSH] = (1 - a) * w.slosh + a * w.slosh_goal
     P[P_W_SLOSH, -1] *= 3.0
     P[P_RHO] = w.slack_l1
+    P[P_RHO_OBSTACLE] = w.slack_l1_obstacle
     P[P_L2] = w.slack_l2
     P[P_MU] = friction_scale
     P[P_FRICTION] = _friction_slots(frictions)[:, None]

@@ -15,7 +15,10 @@ from controller.nmpc.solver import NU, RtiSolver
 
 
 def test_iterated_rti_reaches_the_ipopt_optimum(robot, cup, model, home_q):
-    cfg = NmpcConfig(horizon_s=0.4, solver={"qp_max_iter": 50})
+    # jerk weights of 0.01 with no goal-phase scaling: the lighter defaults leave the objective
+    # flat enough along some jerks that IPOPT's tolerance admits a state 5 mm away
+    cfg = NmpcConfig(horizon_s=0.4, solver={"qp_max_iter": 50},
+                     weights={"jerk": (0.01,) * 8, "smoothing_goal_scale": 1.0})
     solver = RtiSolver(model, PathConstraints(robot, cup, cfg), cfg)
     N = solver.N
     x0 = initial_state(np.zeros(3), home_q, nu=np.array([0.3, 0.1, 0, 0, 0, 0, 0, 0]))
