@@ -53,13 +53,13 @@ def test_bench_fallback_bad_times_are_a_clear_error(capsys):
 
 
 def test_bench_fallback_reports_the_safe_stop(capsys):
-    """A failure at 1.5 s of straight-2m (slowing down near the goal): stopped, cup kept."""
+    """A failure at 1.3 s of straight-2m (slowing down near the goal): stopped, cup kept."""
     assert main(["bench", "fallback", "--json", "--no-progress", "--scenarios", "straight-2m",
-                 "--at", "1.5"]) == 0
+                 "--at", "1.3"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["runs_total"] == 1 and out["unsafe"] == 0
     (run,) = out["runs"]
-    assert run["scenario"] == "straight-2m" and run["fail_at_s"] == 1.5
+    assert run["scenario"] == "straight-2m" and run["fail_at_s"] == 1.3
     assert run["stopped"] and run["safe"] and not run["spilled"] and not run["cup_fell"]
     assert 0 < run["stop_time_s"] < 4.0 and run["tray_speed_mps"] > 0.05
 

@@ -49,7 +49,8 @@ def test_reaches_a_nearby_goal_keeping_the_cup_and_water(fresh, robot, cup, mode
     assert all(i.status == "ok" for i in infos)
     margins = np.array(plant.margins)
     assert margins.min() > 0.0  # no lift, no slip, no tip, all the way
-    assert plant.water.min_spill_margin > 0.5
+    # the water within the margin the plan keeps (MarginsConfig.spill_margin_min)
+    assert plant.water.min_spill_margin > fresh.config.margins.spill_margin_min
     path = infos[-1].predicted_tray_path
     assert path.shape == (fresh.N + 1, 3) and np.all(np.isfinite(path))
     assert infos[10].qp_iterations > 0 and infos[10].solve_ms > 0

@@ -93,7 +93,10 @@ def test_guidance_base_path_avoids_a_static_pillar(robot):
     plain = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance)
     g = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance,
                  obstacles=[PILLAR], obstacle_config=oc)
-    assert not isinstance(plain.path, SmoothPath) and isinstance(g.path, SmoothPath)
+    assert isinstance(g.path, SmoothPath)
+    # without the pillar the path runs straight through where it stands
+    straight = plain.path.sample_many(np.linspace(0, plain.path.duration, 400))
+    assert np.min(np.hypot(straight[:, 0] - 1.6, straight[:, 1])) < 0.15
     poses = g.path.sample_many(np.linspace(0, g.path.duration, 400))
     assert np.min(np.hypot(poses[:, 0] - 1.6, poses[:, 1])) > 0.15 + 0.3 + oc.margin_m
     assert np.allclose(poses[-1], g.path.end, atol=1e-6)
