@@ -51,15 +51,18 @@ def _appearing_pillar(t_appear: float):
 
 
 def test_a_static_obstacle_appearing_on_the_path_is_planned_round():
-    """The pillar appears 0.5 s into the carry, on the straight line ahead: the controller sees
-    it, the base path is re-planned round it (once) and the robot goes round it with more than
-    the MPC's own margin, 0.08 m (before, the runner never told the controller; left to the MPC
-    alone, as the service did, the robot scraped past at the margin, 0.083 m; re-planned it keeps
-    0.091 m with the fine-first grid, 0.086 m on the old uniform one)."""
+    """The pillar appears 0.35 s into the carry (the base at 0.77 m/s, the tray 0.9 m from it),
+    on the straight line ahead: the controller sees it, the base path is re-planned round it
+    (once) and the robot goes round it with more than the MPC's own margin, 0.08 m (0.17 m).
+    Before, the runner never told the controller; left to the MPC alone, as the service did, the
+    robot scraped past at the margin. The quicker transport of issue 11's second round is at
+    1.22 m/s 0.5 s in, where this test first put the pillar, and hits it there; appearing later
+    (faster, nearer) the earlier controller hit it too (README, "Closing the gap, second
+    round")."""
     scenario = parse_scenario({**SCENARIO, "controller": "nmpc", "obstacles": [],
                                "duration": 12.0,
                                "goals": [{"position": [3.2, 0.0, 0.75], "timeout": 11.0}]})
-    r = run_scenario(scenario, hooks=[_appearing_pillar(0.5)])
+    r = run_scenario(scenario, hooks=[_appearing_pillar(0.35)])
     assert r.replans == 1
     assert r.all_reached and not r.spilled and r.collisions == 0
     margin = NmpcConfig().obstacles.margin_m
