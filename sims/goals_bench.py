@@ -61,7 +61,7 @@ def random_scenarios(n: int, seed: int) -> list[Scenario]:
 def run_goals(n: int, seed: int, robot: RobotModel | None = None, progress=None) -> dict:
     """``{"n", "reached", "spilled", "stalls", "time_s_p50", "time_s_max", "failures"}``:
     goals reached, runs that spilled, stalls detected (and re-planned), the reach times of the
-    reached goals (s) and, for each goal not reached or spilled, what happened."""
+    reached goals (s) and, for each goal not reached, spilled or stalled, what happened."""
     robot = robot or default_model()
     reached, spilled, stalls, times, failures = 0, 0, 0, [], []
     for sc in random_scenarios(n, seed):
@@ -72,11 +72,12 @@ def run_goals(n: int, seed: int, robot: RobotModel | None = None, progress=None)
         stalls += r.stalls
         if g.reached:
             times.append(float(g.time_s))
-        if not g.reached or r.spilled:
+        if not g.reached or r.spilled or r.stalls:
             failures.append({"scenario": sc.name, "start": list(sc.robot.base.model_dump()
                                                                 .values()),
                              "goal": [*g.position, g.yaw], "stop_reason": r.stop_reason,
-                             "pos_err_m": g.pos_err_m, "spilled": r.spilled})
+                             "pos_err_m": g.pos_err_m, "spilled": r.spilled,
+                             "stalls": r.stalls, "time_s": g.time_s})
         if progress is not None:
             progress(sc.name, g.reached)
     return {"n": n, "reached": reached, "spilled": spilled, "stalls": stalls,
