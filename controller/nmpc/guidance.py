@@ -469,10 +469,12 @@ class Guidance:
         taus = self.tau + offsets
         h = VELOCITY_STEP_S
         T = self.path.duration
-        ahead = self.path.sample_many(np.minimum(taus + h, T))
-        behind = self.path.sample_many(np.clip(taus - h, 0.0, T))
-        span = np.maximum(np.minimum(taus + h, T) - np.clip(taus - h, 0.0, T), 1e-12)
-        mid = self.path.sample_many(np.clip(taus, 0.0, T))[:, 2]
+        t_ahead, t_behind = np.minimum(taus + h, T), np.clip(taus - h, 0.0, T)
+        # one call for the three samples (the path is sampled point by point)
+        ahead, behind, mid = np.split(
+            self.path.sample_many(np.concatenate([t_ahead, t_behind, np.clip(taus, 0.0, T)])), 3)
+        mid = mid[:, 2]
+        span = np.maximum(t_ahead - t_behind, 1e-12)
         dx, dy = ahead[:, 0] - behind[:, 0], ahead[:, 1] - behind[:, 1]
         v = (np.cos(mid) * dx + np.sin(mid) * dy) / span
         dyaw = ahead[:, 2] - behind[:, 2]
