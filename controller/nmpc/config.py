@@ -241,6 +241,9 @@ class GuidanceConfig(_Strict):
         "before the drive ends), at most half the shorter segment; > 0 turns those stretches "
         "into arcs (the path stays nonholonomic and still ends on the placement)",
     )
+    reverse: bool = Field(
+        True, description="the base path may drive in reverse where that is quicker (a goal "
+        "behind the base whose placement faces away from the way there); False: forward only")
     direct_radius: PositiveFloat = Field(
         0.25, description="placement within this distance (m) of the base: no base path"
     )

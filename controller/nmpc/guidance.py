@@ -159,6 +159,12 @@ CORNER_CUT = 0.5
 SMOOTH_GAIN_S = 0.05
 #: Half-width of the central differences of the path's velocity, s.
 VELOCITY_STEP_S = 0.005
+#: Forward speed above which a re-planned base path keeps the base's direction of travel, m/s.
+MOVING_SPEED = 0.05
+#: A base path drives in reverse only where that is at least this much quicker, s (forward is
+#: the base's usual direction, and the NMPC tracks it more readily: a reverse path 0.02 s
+#: quicker in multi-goal's last goal was left for a forward one half-way through the turn).
+REVERSE_GAIN_S = 0.3
 #: Re-aims of an overlapped path at its placement (each cuts the miss by about 10x).
 TRACK_ITERATIONS = 6
 
@@ -168,16 +174,18 @@ class BasePath:
     """Turn, drive, turn from ``start`` (x, y, yaw) to ``end``; nonholonomic throughout.
 
     Without overlap the three segments follow each other: turn in place, drive straight along
-    ``heading``, turn in place. With ``GuidanceConfig.overlap`` the drive starts before the first
-    turn ends and the last turn before the drive ends: the heading still turns while the base
-    drives, so those stretches are arcs. The position is then the unicycle's, integrated along
+    ``heading`` (forward, or in reverse where that is quicker: :meth:`plan`), turn in place.
+    With ``GuidanceConfig.overlap`` the drive starts before the first turn ends and the last
+    turn before the drive ends: the heading still turns while the base drives, so those
+    stretches are arcs. The position is then the unicycle's, integrated along
     the path's own heading (``track``), and the straight segment is re-aimed until the path ends
     on the placement (within 1e-6 m).
 
     Attributes:
         start: initial base pose, m, m, rad.
         end: final base pose (the placement).
-        heading: heading of the straight segment, rad.
+        heading: the base's heading along the straight segment, rad (it drives in reverse
+            where the drive's distance is negative).
         segments: the three profiles (turn, drive, turn).
         starts: when each segment starts, s.
         track: ``(t, x, y)`` of the integrated position where segments overlap, else ``None``.
@@ -191,11 +199,27 @@ class BasePath:
     track: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @classmethod
-    def plan(cls, start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig) -> BasePath:
-        """The path between two base poses."""
+    def plan(cls, start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
+             speed: float = 0.0) -> BasePath:
+        """The path between two base poses: driving forward or, where ``cfg.reverse`` allows
+        and it is :data:`REVERSE_GAIN_S` quicker, in reverse (a goal behind the base whose
+        placement faces away from the way there: two turns of nearly half a revolution each
+        become two small ones).
+        A base already driving at ``speed`` (m/s) keeps its direction of travel."""
         start, end = np.asarray(start, float), np.asarray(end, float)
+        moving = abs(speed) > MOVING_SPEED
+        directions = ([1.0 if speed > 0 else -1.0] if moving and cfg.reverse
+                      else [1.0, -1.0] if cfg.reverse else [1.0])
+        paths = [cls._converged(start, end, cfg, d) for d in directions]
+        if len(paths) == 2 and paths[1].duration > paths[0].duration - REVERSE_GAIN_S:
+            return paths[0]  # forward, unless reverse saves something worth it
+        return min(paths, key=lambda p: p.duration)
+
+    @classmethod
+    def _converged(cls, start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
+                   direction: float) -> BasePath:
         aim = end[:2].copy()
-        path = cls._aimed(start, end, aim, cfg)
+        path = cls._aimed(start, end, aim, cfg, direction)
         for _ in range(TRACK_ITERATIONS):
             if path.track is None:
                 break
@@ -203,19 +227,24 @@ class BasePath:
             if np.hypot(*miss) < 1e-6:
                 break
             aim = aim + miss
-            path = cls._aimed(start, end, aim, cfg)
+            path = cls._aimed(start, end, aim, cfg, direction)
         return path
 
     @classmethod
-    def _aimed(cls, start: np.ndarray, end: np.ndarray, aim: np.ndarray, cfg: GuidanceConfig
-               ) -> BasePath:
-        """The path whose straight segment heads for ``aim`` (x, y) and ends at ``end``'s yaw."""
+    def _aimed(cls, start: np.ndarray, end: np.ndarray, aim: np.ndarray, cfg: GuidanceConfig,
+               direction: float = 1.0) -> BasePath:
+        """The path whose straight segment heads for ``aim`` (x, y), driving forward
+        (``direction`` 1) or in reverse (-1: the base faces away from ``aim``), and ends at
+        ``end``'s yaw."""
         dx, dy = aim[0] - start[0], aim[1] - start[1]
         dist = math.hypot(dx, dy)
-        heading = math.atan2(dy, dx) if dist > 1e-6 else float(start[2])
+        if dist > 1e-6:
+            heading = math.atan2(dy, dx) if direction > 0 else math.atan2(-dy, -dx)
+        else:
+            heading = float(start[2])
         rate, acc, jerk = cfg.turn_rate, cfg.turn_acceleration, cfg.turn_jerk
         turn1 = SmoothRamp.plan(wrap_angle(heading - start[2]), rate, acc, jerk)
-        drive = SmoothRamp.plan(dist, cfg.speed, cfg.acceleration, cfg.jerk)
+        drive = SmoothRamp.plan(direction * dist, cfg.speed, cfg.acceleration, cfg.jerk)
         turn2 = SmoothRamp.plan(wrap_angle(end[2] - heading), rate, acc, jerk)
         o1 = min(cfg.overlap, 0.5 * min(turn1.duration, drive.duration))
         o2 = min(cfg.overlap, 0.5 * min(turn2.duration, drive.duration))
@@ -276,7 +305,7 @@ def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
         path = SmoothPath.plan(start, end, discs, cfg, lever_m, slack_m, speed)
         if path is not None:
             return path
-    plain = BasePath.plan(start, end, cfg)
+    plain = BasePath.plan(start, end, cfg, speed)
     smooth = SmoothPath.plan(start, end, discs or [], cfg, lever_m, slack_m, speed)
     if smooth is not None and smooth.duration < plain.duration - SMOOTH_GAIN_S:
         return smooth

@@ -36,6 +36,28 @@ def test_path_turns_drives_turns_to_the_placement():
     assert np.abs(lateral).max() < 1e-3 * np.abs(d).max() + 1e-9
 
 
+def test_a_placement_behind_facing_away_is_driven_to_in_reverse():
+    # 4 m behind the base, facing as the base does: forward takes two half turns, reverse none
+    start, end = np.array([0.0, 0.0, 0.0]), np.array([-4.0, 0.3, 0.1])
+    path = BasePath.plan(start, end, GuidanceConfig())
+    forward = BasePath.plan(start, end, GuidanceConfig(reverse=False))
+    assert path.duration < forward.duration - 1.0
+    t = np.linspace(0, path.duration, 3000)
+    poses = path.sample_many(t)
+    assert np.allclose(poses[-1], end, atol=1e-6)
+    assert np.abs(poses[:, 2]).max() < 0.2  # it never turns round
+    d = np.diff(poses[:, :2], axis=0)
+    along = np.cos(poses[:-1, 2]) * d[:, 0] + np.sin(poses[:-1, 2]) * d[:, 1]
+    lateral = -np.sin(poses[:-1, 2]) * d[:, 0] + np.cos(poses[:-1, 2]) * d[:, 1]
+    assert along.max() <= 1e-9 and np.abs(lateral).max() < 1e-3 * np.abs(d).max()
+    assert forward.segments[1].distance > 0 > path.segments[1].distance
+    # a base already driving forward keeps driving forward
+    assert BasePath.plan(start, end, GuidanceConfig(), speed=0.5).duration == forward.duration
+    # and a goal ahead is driven to forward
+    ahead = BasePath.plan(start, np.array([4.0, 0.3, 0.1]), GuidanceConfig())
+    assert ahead.segments[1].distance > 0
+
+
 def test_placement_puts_the_nominal_tray_on_the_goal(robot, home_q):
     goal = Goal((-1.5, 0.2, 0.8), math.pi)
     g = Guidance(robot, goal, np.zeros(3), np.array([0.55, -0.14, 0.8]), home_q, GuidanceConfig())
