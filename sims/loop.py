@@ -15,9 +15,11 @@ measured state (:func:`observe`), the same for the twin and a real robot.
 
 A goal *stalls* when none of its errors (position, yaw, tilt from level) has improved for
 ``stall_s`` (by ``stall_progress_m``, or half a degree): stopped short, or arrived with the tray
-tilted. The supervisor says so once per stall (verdict ``stalled``) and the loop re-plans the goal
-(:func:`replan`); the goal still ends as reached or at its timeout. The loop also re-plans a goal
-whose base path a static obstacle comes to block (:func:`feed_obstacles`).
+tilted; never while the tray is on the goal (within its position, yaw and level tolerances)
+and the robot only settles. The supervisor says so once per stall (verdict ``stalled``) and the
+loop re-plans the goal (:func:`replan`); the goal still ends as reached or at its timeout. The
+loop also re-plans a goal whose base path a static obstacle comes to block
+(:func:`feed_obstacles`).
 """
 
 from __future__ import annotations
@@ -319,8 +321,8 @@ class GoalSupervisor:
         tilt = obs.tray_tilt_deg
         elapsed = obs.t - self._given_t
         yaw_ok = yaw_err < c.yaw_tol_deg or not self._yaw_checked
-        within = (pos_err < c.position_tol_m and yaw_ok and tilt < c.level_tol_deg
-                  and at_rest(obs, c))
+        posed = pos_err < c.position_tol_m and yaw_ok and tilt < c.level_tol_deg
+        within = posed and at_rest(obs, c)
 
         def verdict(v: Verdict | None) -> GoalCheck:
             return GoalCheck(v, pos_err, yaw_err, elapsed, tilt, self.stalls)
@@ -334,7 +336,9 @@ class GoalSupervisor:
             self._settled_since = None
         if elapsed >= self._timeout - 1e-9:
             return verdict("timeout")
-        if self._progressed(pos_err, yaw_err if self._yaw_checked else 0.0, tilt) or within:
+        # the tray on the goal and level, the robot still settling: not a stall (re-planning
+        # there would take the tray off the goal again)
+        if self._progressed(pos_err, yaw_err if self._yaw_checked else 0.0, tilt) or posed:
             self._progress_t = obs.t
         elif obs.t - self._progress_t >= c.stall_s - 1e-9:
             self.stalls += 1

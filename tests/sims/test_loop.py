@@ -131,6 +131,23 @@ def test_progress_is_no_stall_and_stopping_short_is(robot) -> None:
     assert verdicts.count("stalled") == 1 and verdicts.index("stalled") == 49
 
 
+def test_settling_on_the_goal_is_no_stall(robot) -> None:
+    # the tray on the goal and level, a joint still turning slowly (not at rest): the goal is
+    # not reached yet, but nothing to re-plan either (a re-plan took the tray off the goal)
+    p, R = robot.frame_pose(np.zeros(3), HOME_Q, TRAY_FRAME)
+    sup = loop.GoalSupervisor(loop.ReachCriteria(stall_s=1.0))
+    sup.start(Goal(tuple(p + [0.004, 0.0, 0.0]), float(np.arctan2(R[1, 0], R[0, 0]))), 0.0, 30.0)
+    moving = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.1])
+    verdicts = [sup.check(loop.observe(robot, _state(k * 0.1, dq=moving))).verdict
+                for k in range(40)]
+    assert set(verdicts) == {None} and sup.stalls == 0
+    # 2 cm off it, the same: a stall
+    sup.start(Goal(tuple(p + [0.02, 0.0, 0.0]), float(np.arctan2(R[1, 0], R[0, 0]))), 0.0, 30.0)
+    verdicts = [sup.check(loop.observe(robot, _state(k * 0.1, dq=moving))).verdict
+                for k in range(40)]
+    assert "stalled" in verdicts
+
+
 def test_replan_prefers_the_controllers_own() -> None:
     calls = []
 
