@@ -28,7 +28,7 @@ import numpy as np
 from controller.kinematics import RobotModel
 from controller.nmpc.controller import NmpcController
 from controller.nmpc.dynamics import ACC, NUV
-from controller.nmpc.min_time import min_time_stop
+from controller.nmpc.min_time import MinTimeResult, min_time_stop
 from sims.fault_injection import check_injection_times, run_first_goal
 from sims.loop import ReachCriteria, TrayObservation, at_rest
 from sims.scenario import Scenario
@@ -106,14 +106,15 @@ class _Estop:
 
 
 def _min_time(ctrl: NmpcController, x0: np.ndarray, guesses: tuple[float, ...],
-              **kw: object) -> float | None:
-    """The minimum stop time (s) from ``x0``, IPOPT started from each guess (s) in turn until
-    one converges; None: none did."""
-    for t_guess in dict.fromkeys(guesses):
+              warm: MinTimeResult | None = None, **kw: object) -> MinTimeResult | None:
+    """The minimum stop from ``x0``: IPOPT started from ``warm`` (a solution), then from each
+    guess (s) in turn, until one converges; None: none did."""
+    starts: list[tuple[float, MinTimeResult | None]] = [(1.0, warm)] if warm else []
+    for t_guess, w in starts + [(t, None) for t in dict.fromkeys(guesses)]:
         mt = min_time_stop(ctrl.model, ctrl.path_constraints, ctrl.config, x0, t_guess=t_guess,
-                           **kw)
+                           warm=w, **kw)
         if mt.success:
-            return mt.time_s
+            return mt
     return None
 
 
@@ -131,12 +132,15 @@ def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
     res, ctrl = run_first_goal(scenario, at_s + watch_s, hook, criteria, robot)
     t_opt = t_rest = None
     if optimal and hook.x0 is not None:
-        t_opt = _min_time(ctrl, hook.x0, (hook.stop_time or 1.0,))
-        # the exact-rest optimum is the better guess of the looser set's: IPOPT's convergence
-        # from one guess is not assured (estop-turn at 1 s failed from the stop's 0.72 s)
-        t_rest = _min_time(ctrl, hook.x0, (t_opt or 1.0, hook.stop_time or 1.0),
-                           rest_tol=rest_tolerance(criteria),
-                           tray_speed_tol=criteria.rest_speed_mps)
+        exact = _min_time(ctrl, hook.x0, (hook.stop_time or 1.0,))
+        t_opt = exact.time_s if exact else None
+        # the exact-rest optimum is feasible for the looser set, so IPOPT starts from it:
+        # from a braking guess alone it did not always converge (estop-turn at 1 s from the
+        # stop's 0.72 s; goal-side at 1 s from either guess)
+        loose = _min_time(ctrl, hook.x0, (t_opt or 1.0, hook.stop_time or 1.0), warm=exact,
+                          rest_tol=rest_tolerance(criteria),
+                          tray_speed_tol=criteria.rest_speed_mps)
+        t_rest = loose.time_s if loose else None
     return EstopResult(
         scenario=scenario.name, at_s=float(at_s), speed_mps=hook.speed,
         stop_time_s=hook.stop_time, stop_distance_m=hook.distance, spilled=res.spilled,

@@ -196,7 +196,8 @@ def braking_guess(model: PredictionModel, x0: np.ndarray, N: int, t_guess: float
 def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: NmpcConfig,
                   x0: np.ndarray, N: int = 20, t_guess: float = 1.0,
                   max_iter: int = 300, rest_tol: np.ndarray | None = None,
-                  tray_speed_tol: float | None = None) -> MinTimeResult:
+                  tray_speed_tol: float | None = None,
+                  warm: MinTimeResult | None = None) -> MinTimeResult:
     """The least time (s) in which every axis can come to rest from the state ``x0``.
 
     Args:
@@ -210,6 +211,8 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
             acceleration zero).
         tray_speed_tol: with ``rest_tol``, the tray's world speed at the end is below it too
             (m/s; the loop's ``rest_speed_mps``, which bounds the tray as well as the base).
+        warm: a solution on the same ``N`` to start IPOPT from instead of the braking guess
+            (the exact-rest optimum is feasible for every ``rest_tol``).
     """
     # the exact sign of each base axis: one within reverse_tolerance of rest but not at it was
     # pinned to exactly zero from node 1 on, which made IPOPT report the problem infeasible
@@ -231,9 +234,12 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
     g = ca.vertcat(tr.g, rest)
     lbg = np.concatenate([tr.lbg, r_lo])
     ubg = np.concatenate([tr.ubg, r_hi])
-    t0 = max(t_guess, 0.1)
-    Xg, Ug = braking_guess(model, x0, N, t0, np.asarray(config.limits.jerk, float))
-    wg = tr.guess(Xg, Ug, t0)
+    if warm is not None and warm.success and warm.X is not None and len(warm.X) == N + 1:
+        wg = tr.guess(warm.X, warm.U, warm.time_s)
+    else:
+        t0 = max(t_guess, 0.1)
+        Xg, Ug = braking_guess(model, x0, N, t0, np.asarray(config.limits.jerk, float))
+        wg = tr.guess(Xg, Ug, t0)
     f = T + 1e-5 * ca.sumsqr(tr.U) / N
     w, st = ipopt_solve("min_time_stop", tr.w, f, g, (tr.lbw, tr.ubw, lbg, ubg), wg,
                         max_iter=max_iter)

@@ -78,3 +78,8 @@ def test_the_minimum_time_stop_of_an_axis_just_off_rest(robot, cup, model, home_
     assert loose.time_s - 1e-6 <= whole.time_s <= r.time_s + 1e-6
     v_end = tray_velocity_function(robot)(whole.X[-1, ARM], whole.X[-1, NUV])
     assert np.linalg.norm(np.asarray(v_end)) <= 0.01 + 1e-6
+    # started from the exact-rest optimum (feasible for the looser set) it finds the same
+    warm = min_time_stop(model, PathConstraints(robot, cup, cfg), cfg, x0, N=12, rest_tol=tol,
+                         tray_speed_tol=0.01, warm=r)
+    assert warm.success, warm.status
+    assert abs(warm.time_s - whole.time_s) < 1e-3
