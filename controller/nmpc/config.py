@@ -337,9 +337,16 @@ class StopConfig(_Strict):
         0.05, description="every axis below this (m/s, rad/s): the proportional braking lands "
         "the last of it (jerk-limited)"
     )
+    mpc_time_s: PositiveFloat = Field(
+        1.5, description="the stopping MPC's time at most, s; then the landing (proportional "
+        "braking, levelling the tray where its tilt would not hold) brings what still moves "
+        "to rest. Every bench stop took under 0.9 s")
     dt_s: PositiveFloat = Field(
-        0.1, le=1.0, description="the stop's shooting interval on the NMPC's N nodes, s "
-        "(uniform: its weights were measured on it; the transport's grid is NmpcConfig.grid)")
+        0.05, le=1.0, description="the stop's shooting interval on the NMPC's N nodes, s "
+        "(uniform; its horizon is N dt_s, 1 s on the default 20 nodes; the transport's grid is "
+        "NmpcConfig.grid). bench estop, six stops: ratio_to_optimal_p50 1.34 at 0.1, 1.22 at "
+        "0.05: the finer grid plans the stop's end, which the coarse one smeared over one "
+        "interval")
 
 
 #: The default shooting grid: (count, interval s) runs, fine first, coarse later (2.0 s).

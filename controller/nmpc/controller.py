@@ -35,6 +35,7 @@ from controller.nmpc.guidance import Guidance
 from controller.nmpc.safe_stop import SafeStop
 from controller.nmpc.solver import NU, RtiSolver
 from controller.nmpc.stop import (
+    BASE_AXES,
     motion_signs,
     no_reversal,
     stop_bounds,
@@ -195,6 +196,7 @@ class NmpcController:
         self._stop_signs: np.ndarray | None = None
         self._stop_box: tuple[np.ndarray, np.ndarray] | None = None
         self._stop_acc_limit: np.ndarray | None = None
+        self._stop_t0: float | None = None  # when the stop began (its first tick), s
 
     def set_obstacles(self, obstacles: tuple[Obstacle, ...] | list[Obstacle]) -> None:
         """The obstacles as a tracker sees them now (:meth:`Obstacle.observed`): each is
@@ -281,6 +283,7 @@ class NmpcController:
         self._stop_acc_limit = None if acc_limit is None else np.asarray(acc_limit, float)
         self._stop_box = stop_bounds(self.solver.x_bounds, self._stop_signs,
                                      s.reverse_tolerance, self._stop_acc_limit)
+        self._stop_t0 = None  # the stop's first tick sets it
 
     def _end_stop(self) -> None:
         self._stop_signs, self._stop_box, self._stop_acc_limit = None, None, None
@@ -491,12 +494,22 @@ class NmpcController:
         return self._finish(t0, info, None)
 
     def _stopped(self) -> bool:
-        """Every axis of the command chain at rest (``StopConfig.rest_speed``), no stop planned
-        (nothing to stop) or the stop done."""
+        """The stopping MPC's part is done (the landing, :class:`SafeStop`, brings what still
+        moves to rest), or no stop was planned (nothing to stop): every axis of the command
+        chain below ``StopConfig.rest_speed``; or a base that was moving when the stop began
+        is below it (the arm's last motion is landed: on low-friction the MPC once kept the
+        arm creeping at 0.05-0.09 rad/s for seconds after the base had stopped); or the MPC
+        has had ``StopConfig.mpc_time_s``."""
         if self._stop_signs is None:
             return True
+        if self._stop_t0 is None:
+            self._stop_t0 = self._t_now
         nu = self._nu if self._nu is not None else np.zeros(8)
-        done = bool(np.all(np.abs(nu) < self.config.stop.rest_speed))
+        s = self.config.stop
+        slow = np.abs(nu) < s.rest_speed
+        base_stopped = bool(np.any(self._stop_signs != 0) and np.all(slow[list(BASE_AXES)]))
+        done = (bool(np.all(slow)) or base_stopped
+                or self._t_now - self._stop_t0 >= s.mpc_time_s)
         if done:
             self._w = None  # a stop plan is no warm start for what comes next
         return done

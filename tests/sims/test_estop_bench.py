@@ -1,0 +1,18 @@
+"""E-stops on the twin (sims.estop_bench): the stop ends at rest on a slippery tray too."""
+
+from __future__ import annotations
+
+from sims.estop_bench import inject_estop
+from sims.scenario import load_scenario, scenarios_dir
+
+
+def test_an_estop_on_a_slippery_tray_comes_to_rest() -> None:
+    """low-friction (the tray's friction 0.3 of the cup's 0.5), e-stop 1 s in at 1.6 m/s: the
+    stopping MPC once kept the arm creeping at 0.05-0.09 rad/s after the base had stopped and
+    the robot never came to rest; the landing now takes over once the base is at rest."""
+    sc = load_scenario(scenarios_dir() / "low-friction.yaml")
+    r = inject_estop(sc, 1.0, watch_s=2.0, optimal=False)
+    assert r.speed_mps > 1.2
+    assert r.stop_time_s is not None and r.stop_time_s < 1.5
+    assert not r.spilled and r.max_cup_slip_m < 0.01
+    assert r.stop_mpc_ticks > 10  # the stopping MPC did the braking, the landing the rest
