@@ -132,12 +132,14 @@ def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
     res, ctrl = run_first_goal(scenario, at_s + watch_s, hook, criteria, robot)
     t_opt = t_rest = None
     if optimal and hook.x0 is not None:
-        exact = _min_time(ctrl, hook.x0, (hook.stop_time or 1.0,))
+        exact = _min_time(ctrl, hook.x0, (hook.stop_time or 1.0, 1.0))
         t_opt = exact.time_s if exact else None
         # the exact-rest optimum is feasible for the looser set, so IPOPT starts from it:
         # from a braking guess alone it did not always converge (estop-turn at 1 s from the
-        # stop's 0.72 s; goal-side at 1 s from either guess)
-        loose = _min_time(ctrl, hook.x0, (t_opt or 1.0, hook.stop_time or 1.0), warm=exact,
+        # stop's 0.72 s; goal-side at 1 s from either guess; once from the warm start too,
+        # so a few more times are tried)
+        t = t_opt or 1.0
+        loose = _min_time(ctrl, hook.x0, (t, hook.stop_time or 1.0, 0.9 * t, 1.2 * t), warm=exact,
                           rest_tol=rest_tolerance(criteria),
                           tray_speed_tol=criteria.rest_speed_mps)
         t_rest = loose.time_s if loose else None

@@ -88,8 +88,8 @@ def stop_params(
 
 
 def stop_intervals(config: NmpcConfig) -> np.ndarray:
-    """The stop's N shooting intervals, s: uniform ``stop.dt_s`` on the NMPC's N nodes (the
-    stop's weights were tuned on that grid; ``bench estop``)."""
+    """The stop's N shooting intervals, s: uniform ``stop.dt_s`` on the NMPC's N nodes
+    (``bench estop`` measured its weights and interval on it)."""
     return np.full(config.horizon_steps, config.stop.dt_s)
 
 
