@@ -337,6 +337,12 @@ class StopConfig(_Strict):
         0.05, description="every axis below this (m/s, rad/s): the proportional braking lands "
         "the last of it (jerk-limited)"
     )
+    slack_scale: PositiveFloat = Field(
+        25.0, description="the soft constraints' penalties (weights.slack_l1, slack_l2) times "
+        "this in the stop: against the velocity weights grown by time_weight, the transport's "
+        "penalty let the stop brake through the friction rows (bench estop, low-friction at "
+        "1 s: the cup slid 7.1 mm at 1, 3.7 mm at 25, 1.3 mm at 100, where goal-side at 1 s "
+        "took 0.62 s instead of 0.57 s and straight-2m at 1.5 s 0.09 s instead of 0.08 s)")
     mpc_time_s: PositiveFloat = Field(
         1.5, description="the stopping MPC's time at most, s; then the landing (proportional "
         "braking, levelling the tray where its tilt would not hold) brings what still moves "

@@ -35,6 +35,8 @@ import numpy as np
 
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.costs import (
+    P_L2,
+    P_RHO,
     P_W_ACC,
     P_W_BASE,
     P_W_POS,
@@ -84,6 +86,7 @@ def stop_params(
     P[P_W_VEL, -1] = s.rest_terminal
     P[P_W_SLOSH] = s.slosh
     P[P_W_ACC, -1] = s.rest_terminal
+    P[[P_RHO, P_L2]] *= s.slack_scale
     return P
 
 
