@@ -41,7 +41,7 @@ from controller.interface import Goal
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.config import GuidanceConfig, ObstacleAvoidanceConfig
 from controller.nmpc.detour import detour, inflated_discs, points_clear
-from controller.nmpc.smooth_path import SmoothPath
+from controller.nmpc.smooth_path import MOVING_MPS, SmoothPath
 from controller.obstacles import Obstacle
 from controller.robot_spheres import robot_spheres, sphere_centres
 
@@ -159,8 +159,6 @@ CORNER_CUT = 0.5
 SMOOTH_GAIN_S = 0.05
 #: Half-width of the central differences of the path's velocity, s.
 VELOCITY_STEP_S = 0.005
-#: Forward speed above which a re-planned base path keeps the base's direction of travel, m/s.
-MOVING_SPEED = 0.05
 #: A base path drives in reverse only where that is at least this much quicker, s (forward is
 #: the base's usual direction, and the NMPC tracks it more readily: a reverse path 0.02 s
 #: quicker in multi-goal's last goal was left for a forward one half-way through the turn).
@@ -205,15 +203,16 @@ class BasePath:
         and it is :data:`REVERSE_GAIN_S` quicker, in reverse (a goal behind the base whose
         placement faces away from the way there: two turns of nearly half a revolution each
         become two small ones).
-        A base already driving at ``speed`` (m/s) keeps its direction of travel."""
+        A base already driving faster than ``MOVING_MPS`` (``speed``, m/s) keeps its
+        direction of travel."""
         start, end = np.asarray(start, float), np.asarray(end, float)
-        moving = abs(speed) > MOVING_SPEED
-        directions = ([1.0 if speed > 0 else -1.0] if moving and cfg.reverse
-                      else [1.0, -1.0] if cfg.reverse else [1.0])
-        paths = [cls._converged(start, end, cfg, d) for d in directions]
-        if len(paths) == 2 and paths[1].duration > paths[0].duration - REVERSE_GAIN_S:
-            return paths[0]  # forward, unless reverse saves something worth it
-        return min(paths, key=lambda p: p.duration)
+        if not cfg.reverse:
+            return cls._converged(start, end, cfg, 1.0)
+        if abs(speed) > MOVING_MPS:
+            return cls._converged(start, end, cfg, math.copysign(1.0, speed))
+        forward = cls._converged(start, end, cfg, 1.0)
+        reverse = cls._converged(start, end, cfg, -1.0)
+        return reverse if reverse.duration <= forward.duration - REVERSE_GAIN_S else forward
 
     @classmethod
     def _converged(cls, start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
