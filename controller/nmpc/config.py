@@ -141,6 +141,16 @@ class WeightsConfig(_Strict):
         "the other *_goal weights, scaled per liquid like slosh): light, so the default cup's "
         "water is nearly free there (damping it keeps the arm moving after the tray has "
         "arrived) while a nearly full cup's is calmed before its bound leaves no room")
+    arrival_velocity_time: float = Field(
+        60.0, ge=0.0, description="1/s: on the nodes where the reference has arrived "
+        "(Guidance.arrival), node k's velocity weights grow by arrival_velocity_time * t_k "
+        "(t_k its time from now, s), as the stop's (StopConfig.time_weight): motion left late "
+        "in the plan costs more than motion now, so the plan comes to rest at the goal instead "
+        "of ringing about it for 0.3-0.5 s (every shipped scenario quicker; 0: off)")
+    arrival_pose_time: float = Field(
+        30.0, ge=0.0, description="1/s: the same growth on the position, tilt and heading "
+        "weights there, so the grown velocity weights do not keep the arm from levelling the "
+        "tray (high-shelf: velocity alone 1.99 s, both 1.43 s)")
     terminal_scale: PositiveFloat = Field(
         3.0, description="terminal weights S = scale * stage weights Q (position, orientation)"
     )
@@ -259,6 +269,10 @@ class GuidanceConfig(_Strict):
     settle_time: PositiveFloat = Field(
         1.5, description="s before the end of the path at which the goal weights take over"
     )
+    arrive_time: PositiveFloat = Field(
+        0.15, description="s before the end of the path over which the reference counts as "
+        "arrived (Guidance.arrival: 0 before, rising to 1 at the end; the arrival weights, "
+        "WeightsConfig.arrival_velocity_time, act there)")
     lateral_reach: float = Field(
         0.15, ge=0.0, description="lateral goal offset (m) the arm takes up instead of turning"
     )

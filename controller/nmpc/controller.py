@@ -392,7 +392,8 @@ class NmpcController:
         nu_ref = np.zeros((times.size, 8))  # (v, omega, dq): the arm's at rest
         nu_ref[:, :2] = self._guidance.base_velocities(times)
         P = horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
-                           self.friction_scale, self.frictions, nu_ref=nu_ref)
+                           self.friction_scale, self.frictions, nu_ref=nu_ref,
+                           arrival=self._guidance.arrival(times))
         if self.obstacles:  # stage k constrains the motion one tick into its interval
             P[P_OBSTACLES] = obstacle_params(
                 self.obstacles, t + self.config.control_period_s + times)

@@ -221,6 +221,7 @@ def horizon_params(
     frictions: Sequence[float] = (),
     intervals: np.ndarray | None = None,
     nu_ref: np.ndarray | None = None,
+    arrival: np.ndarray | None = None,
 ) -> np.ndarray:
     """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
 
@@ -228,7 +229,12 @@ def horizon_params(
     (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,)); ``intervals``: the N shooting intervals, s
     (default ``config.intervals_s``); ``nu_ref``: the reference generalized velocity of each
     node (N+1, 8), m/s and rad/s (default at rest; the terminal node's is rest whatever it
-    says: the horizon ends at rest).
+    says: the horizon ends at rest); ``arrival``: how far each node's reference has arrived
+    (N+1,) in [0, 1] (:meth:`controller.nmpc.guidance.Guidance.arrival`; default 0): there the
+    stage's velocity weights grow by ``1 + weights.arrival_velocity_time * b_k t_k`` and its
+    position, tilt and heading weights by ``1 + weights.arrival_pose_time * b_k t_k`` (``t_k``
+    the node's time from now, s): a surrogate of coming to rest at the goal in least time,
+    as the stop's time-grown weights (:mod:`controller.nmpc.stop`).
     """
     w = config.weights
     n = len(phase)
@@ -265,6 +271,11 @@ def horizon_params(
     P[P_DT, -1] = dts[-1]
     if nu_ref is not None:
         P[P_NU_REF, :-1] = np.asarray(nu_ref, float)[:-1].T
+    if arrival is not None:
+        b = np.clip(np.asarray(arrival, float), 0.0, 1.0)[:-1]
+        t = np.concatenate([[0.0], np.cumsum(dts)])[:-1]
+        P[P_W_VEL, :-1] *= (1.0 + w.arrival_velocity_time * b * t)[None, :]
+        P[[P_W_POS, P_W_TILT, P_W_YAW], :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
     P[STAGE_WEIGHTS, :-1] *= interval_weights(dts)[None, :]
     return P
 

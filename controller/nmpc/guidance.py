@@ -511,6 +511,19 @@ class Guidance:
         out[taus >= T] = 0.0
         return out
 
+    def arrival(self, offsets: np.ndarray) -> np.ndarray:
+        """How far the reference has arrived at the nodes ``offsets`` (s) after the current
+        reference time, in [0, 1]: for a base path 0 until ``arrive_time`` before its end,
+        rising linearly to 1 at the end; for a direct goal the distance phase (1 within
+        ``near_goal``). The arrival weights act there
+        (:func:`controller.nmpc.costs.horizon_params`).
+        """
+        offsets = np.asarray(offsets, float)
+        if self.direct:
+            return np.full(offsets.size, self._distance_phase())
+        T = self.path.duration
+        return np.clip(1.0 - (T - (self.tau + offsets)) / self.config.arrive_time, 0.0, 1.0)
+
     def blend(self, taus: np.ndarray) -> np.ndarray:
         """How much of the arm's offset (height, lateral, :attr:`arm_offset`) the reference has
         taken up at reference-clock times ``taus`` (s): 0 at the start, 1 at the path's end,

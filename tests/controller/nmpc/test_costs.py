@@ -15,6 +15,8 @@ from controller.nmpc.costs import (
     P_W_JERK,
     P_W_POS,
     P_W_TILT,
+    P_W_VEL,
+    P_W_YAW,
     horizon_params,
     orientation_error,
     stage_params,
@@ -86,6 +88,32 @@ def test_a_non_uniform_grid_puts_each_interval_in_its_stage_and_weighs_it_by_its
     ratio = P[P_W_POS, :-1] / uniform[P_W_POS, :-1]
     assert np.allclose(ratio, np.sqrt(np.array([0.05, 0.05, 0.1, 0.1, 0.2]) / 0.1))
     assert np.isclose(P[P_W_POS, -1], uniform[P_W_POS, -1])  # the terminal node is not a stage
+
+
+def test_arrival_grows_the_velocity_and_pose_weights_with_node_time():
+    """Where the reference has arrived (WeightsConfig.arrival_velocity_time, arrival_pose_time)
+    node k's velocity weights are (1 + c_v t_k) and its pose weights (1 + c_p t_k) times those
+    without; nodes not yet arrived and the terminal node keep theirs."""
+    cfg = NmpcConfig(horizon_s=0.5, dt_s=0.1,
+                     weights={"arrival_velocity_time": 60.0, "arrival_pose_time": 30.0})
+    n = 6
+    args = (cfg, np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(6), np.ones(n))
+    plain = horizon_params(*args)
+    arrival = np.array([0.0, 0.0, 0.5, 1.0, 1.0, 1.0])
+    P = horizon_params(*args, arrival=arrival)
+    t = 0.1 * np.arange(n)
+    for k in range(n - 1):
+        gv, gp = 1 + 60.0 * arrival[k] * t[k], 1 + 30.0 * arrival[k] * t[k]
+        assert np.allclose(P[P_W_VEL, k], gv * plain[P_W_VEL, k])
+        for row in (P_W_POS, P_W_TILT, P_W_YAW):
+            assert np.isclose(P[row, k], gp * plain[row, k])
+    assert np.allclose(P[:, :2], plain[:, :2]) and np.allclose(P[:, -1], plain[:, -1])
+    assert np.allclose(np.delete(P, np.r_[P_W_VEL, P_W_POS, P_W_TILT, P_W_YAW], axis=0),
+                       np.delete(plain, np.r_[P_W_VEL, P_W_POS, P_W_TILT, P_W_YAW], axis=0))
+    off = NmpcConfig(horizon_s=0.5, dt_s=0.1,
+                     weights={"arrival_velocity_time": 0.0, "arrival_pose_time": 0.0})
+    assert np.allclose(horizon_params(off, *args[1:], arrival=arrival),
+                       horizon_params(off, *args[1:]))
 
 
 def test_grid_must_match_the_horizon_it_is_given_with():

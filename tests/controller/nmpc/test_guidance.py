@@ -87,6 +87,21 @@ def test_nearby_goal_is_direct(robot, home_q):
     assert np.allclose(p, goal.position) and np.allclose(base, g.placement)
 
 
+def test_the_reference_arrives_over_the_last_arrive_time_of_its_path(robot, home_q):
+    cfg = GuidanceConfig()
+    g = Guidance(robot, Goal((3.0, 0.0, 0.8), 0.0), np.zeros(3), np.array([0.55, -0.14, 0.8]),
+                 home_q, cfg)
+    T, a = g.duration, cfg.arrive_time
+    offsets = np.array([0.0, T - a - 0.01, T - a / 2, T, T + 1.0])
+    assert np.allclose(g.arrival(offsets), [0.0, 0.0, 0.5, 1.0, 1.0])
+    near = Guidance(robot, Goal((0.6, -0.1, 0.75), 0.0), np.zeros(3),
+                    np.array([0.55, -0.14, 0.8]), home_q, cfg)
+    assert near.direct  # a direct goal: the distance phase (the tray 10 cm off: partly arrived)
+    near.advance(0.0, np.array([0.5, -0.1, 0.75]))
+    b = near.arrival(np.zeros(3))
+    assert np.allclose(b, near.horizon_arrays(np.zeros(3))[3]) and 0.0 < b[0] < 1.0
+
+
 def test_vectorised_samples_equal_the_scalar_ones():
     for d in (0.0, 0.05, 1.0, -2.0):
         r = SmoothRamp.plan(d, 0.8, 1.0)
