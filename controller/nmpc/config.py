@@ -254,6 +254,15 @@ class GuidanceConfig(_Strict):
     reverse: bool = Field(
         True, description="the base path may drive in reverse where that is quicker (a goal "
         "behind the base whose placement faces away from the way there); False: forward only")
+    shoulder_turn: float = Field(
+        0.8, ge=0.0, le=1.5, description="rad: the arm's first joint may take up to this much "
+        "of a goal's heading change (the placement then faces less far round, the base turns "
+        "less) where that makes the base path quicker (Guidance._turn_shoulder); 0: the base "
+        "turns all of it, the arm keeps its nominal posture")
+    shoulder_rate: PositiveFloat = Field(
+        0.45, description="rad/s: the peak joint-1 rate the shoulder turn asks for (blended in "
+        "along the path's raised cosine; Kinova's limit is 0.63 rad/s, the NMPC needs the rest "
+        "for the tray's own motion)")
     direct_radius: PositiveFloat = Field(
         0.25, description="placement within this distance (m) of the base: no base path"
     )

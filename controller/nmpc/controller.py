@@ -391,7 +391,7 @@ class NmpcController:
         p, yaw, base, phase = self._guidance.horizon_arrays(times)
         nu_ref = np.zeros((times.size, 8))  # (v, omega, dq): the arm's at rest
         nu_ref[:, :2] = self._guidance.base_velocities(times)
-        P = horizon_params(self.config, p, yaw, base, self.q_nominal, phase,
+        P = horizon_params(self.config, p, yaw, base, self._guidance.posture(times), phase,
                            self.friction_scale, self.frictions, nu_ref=nu_ref,
                            arrival=self._guidance.arrival(times))
         if self.obstacles:  # stage k constrains the motion one tick into its interval

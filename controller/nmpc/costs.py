@@ -226,7 +226,8 @@ def horizon_params(
     """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
 
     Args: as :func:`stage_params`, stacked along the first axis (``p_ref`` (N+1, 3), ``yaw_ref``
-    (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,)); ``intervals``: the N shooting intervals, s
+    (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,); ``q_nominal`` (6,) or one per node
+    (N+1, 6)); ``intervals``: the N shooting intervals, s
     (default ``config.intervals_s``); ``nu_ref``: the reference generalized velocity of each
     node (N+1, 8), m/s and rad/s (default at rest; the terminal node's is rest whatever it
     says: the horizon ends at rest); ``arrival``: how far each node's reference has arrived
@@ -244,7 +245,8 @@ def horizon_params(
     P[P_YAW] = (np.cos(yaw_ref), np.sin(yaw_ref))
     base_ref = np.asarray(base_ref)
     P[P_BASE] = (base_ref[:, 0], base_ref[:, 1], np.cos(base_ref[:, 2]), np.sin(base_ref[:, 2]))
-    P[P_QNOM] = np.asarray(q_nominal)[:, None]
+    q_nominal = np.asarray(q_nominal, float)
+    P[P_QNOM] = q_nominal.T if q_nominal.ndim == 2 else q_nominal[:, None]
     scale = np.ones(n)
     scale[-1] = w.terminal_scale
     P[P_W_POS] = scale * ((1 - a) * w.position_transport + a * w.position_goal)

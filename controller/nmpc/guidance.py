@@ -165,6 +165,10 @@ VELOCITY_STEP_S = 0.005
 REVERSE_GAIN_S = 0.3
 #: Re-aims of an overlapped path at its placement (each cuts the miss by about 10x).
 TRACK_ITERATIONS = 6
+#: Joint-1 turn (rad) of the postures :meth:`ShoulderCircle.fit` fits its circle through.
+SHOULDER_FIT = 0.5
+#: Step (rad) of the shoulder turns :meth:`Guidance._turn_shoulder` compares.
+SHOULDER_STEP = 0.2
 
 
 @dataclass(frozen=True)
@@ -230,11 +234,22 @@ class BasePath:
         return path
 
     @classmethod
-    def _aimed(cls, start: np.ndarray, end: np.ndarray, aim: np.ndarray, cfg: GuidanceConfig,
-               direction: float = 1.0) -> BasePath:
-        """The path whose straight segment heads for ``aim`` (x, y), driving forward
-        (``direction`` 1) or in reverse (-1: the base faces away from ``aim``), and ends at
-        ``end``'s yaw."""
+    def estimate(cls, start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig) -> float:
+        """The duration (s) of :meth:`plan`'s path from ``start`` to ``end`` as planned without
+        re-aiming it (the straight segment aimed at ``end`` itself): cheap (no integration),
+        within a few hundredths of a second of the real one, for comparing placements."""
+        start, end = np.asarray(start, float), np.asarray(end, float)
+        forward = cls._timing(start, end, end[:2], cfg, 1.0)[3]
+        if not cfg.reverse:
+            return forward
+        return min(forward, cls._timing(start, end, end[:2], cfg, -1.0)[3] + REVERSE_GAIN_S)
+
+    @staticmethod
+    def _timing(start: np.ndarray, end: np.ndarray, aim: np.ndarray, cfg: GuidanceConfig,
+                direction: float) -> tuple[float, tuple[SmoothRamp, SmoothRamp, SmoothRamp],
+                                           tuple[float, float, float], float]:
+        """``(heading, (turn, drive, turn), starts, duration)`` of the path whose straight
+        segment heads for ``aim`` (as :meth:`_aimed`)."""
         dx, dy = aim[0] - start[0], aim[1] - start[1]
         dist = math.hypot(dx, dy)
         if dist > 1e-6:
@@ -249,6 +264,17 @@ class BasePath:
         o2 = min(cfg.overlap, 0.5 * min(turn2.duration, drive.duration))
         t_drive = turn1.duration - o1
         starts = (0.0, t_drive, max(t_drive, t_drive + drive.duration - o2))
+        return heading, (turn1, drive, turn2), starts, starts[2] + turn2.duration
+
+    @classmethod
+    def _aimed(cls, start: np.ndarray, end: np.ndarray, aim: np.ndarray, cfg: GuidanceConfig,
+               direction: float = 1.0) -> BasePath:
+        """The path whose straight segment heads for ``aim`` (x, y), driving forward
+        (``direction`` 1) or in reverse (-1: the base faces away from ``aim``), and ends at
+        ``end``'s yaw."""
+        heading, (turn1, drive, turn2), starts, _ = cls._timing(start, end, aim, cfg, direction)
+        o1 = starts[0] + turn1.duration - starts[1]
+        o2 = starts[1] + drive.duration - starts[2]
         path = cls(tuple(start), tuple(end), heading, (turn1, drive, turn2), starts)
         if o1 <= 0.0 and o2 <= 0.0:
             return path
@@ -312,6 +338,59 @@ def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
 
 
 @dataclass(frozen=True)
+class ShoulderCircle:
+    """Where the nominal posture holds the tray (base frame) with the arm's first joint turned
+    by ``s`` rad from it. The joint's axis is vertical (the arm stands on the base), so the tray
+    swings about it on a circle at its own height and turns with it, level.
+
+    Attributes:
+        centre: the axis, x and y in the base frame, m.
+        arm: the tray origin at ``s`` = 0 minus ``centre`` (x, y), m.
+        z: the tray's height in the base frame, m.
+        yaw: the tray's heading in the base frame at ``s`` = 0, rad.
+        sign: the tray's heading turns by ``sign * s`` (+1 or -1; 0: the axis is not vertical
+            in this posture, and no turn is offered).
+    """
+
+    centre: np.ndarray
+    arm: np.ndarray
+    z: float
+    yaw: float
+    sign: float
+
+    @classmethod
+    def fit(cls, robot: RobotModel, q_nominal: np.ndarray) -> ShoulderCircle:
+        """The circle of ``q_nominal``'s tray about joint 1 (from its forward kinematics)."""
+        q = np.asarray(q_nominal, float)
+        poses = []
+        for s in (0.0, SHOULDER_FIT, -SHOULDER_FIT):
+            qs = q.copy()
+            qs[0] += s
+            p, R = robot.frame_pose([0.0, 0.0, 0.0], qs, TRAY_FRAME)
+            poses.append((np.asarray(p, float), math.atan2(R[1, 0], R[0, 0])))
+        (p0, y0), (p1, y1), (p2, _) = poses
+        turn = wrap_angle(y1 - y0)
+        if abs(p1[2] - p0[2]) > 1e-6 or abs(abs(turn) - SHOULDER_FIT) > 1e-6:
+            return cls(p0[:2].copy(), np.zeros(2), float(p0[2]), y0, 0.0)
+        # the centre: equidistant from p0, p1 and p2 (the circle through the three)
+        A = 2.0 * np.array([p1[:2] - p0[:2], p2[:2] - p0[:2]])
+        b = np.array([p1[:2] @ p1[:2] - p0[:2] @ p0[:2], p2[:2] @ p2[:2] - p0[:2] @ p0[:2]])
+        centre = np.linalg.solve(A, b)
+        return cls(centre, p0[:2] - centre, float(p0[2]), y0, math.copysign(1.0, turn))
+
+    def tray(self, s: float | np.ndarray) -> tuple[np.ndarray, np.ndarray | float]:
+        """The tray origin (m; ``(3,)``, or ``(n, 3)`` for an array ``s``) and heading (rad) in
+        the base frame with joint 1 turned by ``s`` rad."""
+        a = self.sign * np.asarray(s, float)
+        c, sn = np.cos(a), np.sin(a)
+        x = self.centre[0] + c * self.arm[0] - sn * self.arm[1]
+        y = self.centre[1] + sn * self.arm[0] + c * self.arm[1]
+        p = np.stack([x, y, np.full(np.shape(a), self.z)], axis=-1)
+        yaw = self.yaw + a
+        return p, (float(yaw) if np.ndim(a) == 0 else yaw)
+
+
+@dataclass(frozen=True)
 class Reference:
     """The reference of one shooting node.
 
@@ -358,14 +437,15 @@ class Guidance:
     ) -> None:
         self.goal = goal
         self.config = config
-        p_b, R_b = robot.frame_pose([0.0, 0.0, 0.0], q_nominal, TRAY_FRAME)
-        self.p_base_tray_nominal = p_b
-        self.yaw_base_tray = math.atan2(R_b[1, 0], R_b[0, 0])
+        self.q_nominal = np.asarray(q_nominal, dtype=float)
+        self.circle = ShoulderCircle.fit(robot, self.q_nominal)
+        self.p_base_tray_nominal, self.yaw_base_tray = self.circle.tray(0.0)
+        #: the arm's first joint's turn from the nominal posture at the path's end, rad
+        self.shoulder = 0.0
         self.goal_position = np.asarray(goal.position, dtype=float)
-        self.placement = self._on_heading_line(self.placement_for(goal), np.asarray(base_pose))
+        base_pose = np.asarray(base_pose, dtype=float)
+        self.placement = self._on_heading_line(self.placement_for(goal), base_pose)
         self.start_tray = np.asarray(p_world_tray, dtype=float)
-        # what the arm adds to the nominal posture at the placement (height, a lateral offset)
-        self.arm_offset = self.goal_position - self._nominal_tray(self.placement)
         d = np.hypot(*(self.placement[:2] - base_pose[:2]))
         dyaw = abs(wrap_angle(self.placement[2] - base_pose[2]))
         oc = obstacle_config or ObstacleAvoidanceConfig()
@@ -383,30 +463,82 @@ class Guidance:
         self.planned_discs = np.array(discs or [], float).reshape(-1, 3)
         slack = CORNER_CUT * oc.path_margin_m
         lever = float(np.hypot(*self.p_base_tray_nominal[:2]))
-        self.path = plan_base_path(np.asarray(base_pose, float), self.placement, config, discs,
+        self.path = plan_base_path(base_pose, self.placement, config, discs,
                                    lever, slack, base_speed)
-        if isinstance(self.path, SmoothPath):  # it ends a little off the placement (its drift
-            # while turning and driving at once): the arm takes up the difference
-            self.arm_offset = self.goal_position - self._nominal_tray(np.asarray(self.path.end))
-        around = bool(discs) and bool(detour(np.asarray(base_pose, float)[:2],
-                                              self.placement[:2], discs))
+        around = bool(discs) and bool(detour(base_pose[:2], self.placement[:2], discs))
         self.direct = d <= config.direct_radius and dyaw <= config.direct_yaw and not around
+        if not self.direct and not discs:
+            self._turn_shoulder(base_pose, lever, slack, base_speed)
+        # what the arm adds to the posture at the path's end (height, a lateral offset; a smooth
+        # path ends a little off the placement, its drift while turning and driving at once)
+        end = np.asarray(self.path.end) if isinstance(self.path, SmoothPath) else self.placement
+        self.arm_offset = self.goal_position - self._nominal_tray(end, self.shoulder)
         self.tau = 0.0  # the reference clock, s
         self._t_last: float | None = None
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))
 
-    def placement_for(self, goal: Goal) -> np.ndarray:
-        """Base pose that puts the tray of the nominal posture on ``goal`` (x, y and heading)."""
-        yaw_b = wrap_angle(goal.yaw - self.yaw_base_tray)
+    def _turn_shoulder(self, base_pose: np.ndarray, lever: float, slack: float,
+                       base_speed: float) -> None:
+        """Let the arm's first joint take up part of the goal's heading change where that makes
+        the base path quicker (``GuidanceConfig.shoulder_turn``): the paths to the candidate
+        placements (turns in steps of :data:`SHOULDER_STEP`) are timed (turn-drive-turn
+        estimated by :meth:`BasePath.estimate`, the smooth path planned; about 6 ms each on
+        the 2-core VM), the quickest whose turn the joint makes within
+        ``shoulder_rate`` (:meth:`shoulder_reach`) is planned, and it is kept where it is
+        :data:`SMOOTH_GAIN_S` quicker than the path without it."""
+        c = self.config
+        if c.shoulder_turn <= 0.0 or self.circle.sign == 0.0:
+            return
+        n = int(math.floor(c.shoulder_turn / SHOULDER_STEP + 1e-9))
+        best, best_t = 0.0, self.path.duration
+        for s in SHOULDER_STEP * np.arange(-n, n + 1):
+            if s == 0.0:
+                continue
+            placement = self.placement_for(self.goal, s)
+            t = BasePath.estimate(base_pose, placement, c)
+            smooth = SmoothPath.plan(base_pose, placement, [], c, lever, slack, base_speed)
+            if smooth is not None:
+                t = min(t, smooth.duration)
+            if t < best_t and abs(s) <= self.shoulder_reach(t):
+                best, best_t = float(s), t
+        if best == 0.0:
+            return
+        placement = self.placement_for(self.goal, best)
+        path = plan_base_path(base_pose, placement, c, None, lever, slack, base_speed)
+        if (path.duration < self.path.duration - SMOOTH_GAIN_S
+                and abs(best) <= self.shoulder_reach(path.duration)):
+            self.placement, self.path, self.shoulder = placement, path, best
+
+    def shoulder_reach(self, duration: float) -> float:
+        """The largest shoulder turn (rad) the reference asks for over a path of ``duration``
+        s: blended along a raised cosine (:meth:`blend`), its peak rate is pi / 2 times the
+        turn over the duration, at most ``GuidanceConfig.shoulder_rate``."""
+        return min(self.config.shoulder_turn, 2.0 * duration * self.config.shoulder_rate / math.pi)
+
+    def placement_for(self, goal: Goal, shoulder: float = 0.0) -> np.ndarray:
+        """Base pose that puts the tray of the nominal posture, its first joint turned by
+        ``shoulder`` rad, on ``goal`` (x, y and heading)."""
+        p_b, yaw_bt = self.circle.tray(shoulder)
+        yaw_b = wrap_angle(goal.yaw - yaw_bt)
         c, s = math.cos(yaw_b), math.sin(yaw_b)
-        px, py = self.p_base_tray_nominal[:2]
-        gx, gy = self.goal_position[:2]
+        px, py = p_b[:2]
+        gx, gy = goal.position[:2]
         return np.array([gx - (c * px - s * py), gy - (s * px + c * py), yaw_b])
 
-    def _nominal_tray(self, base: np.ndarray) -> np.ndarray:
+    def _nominal_tray(self, base: np.ndarray, shoulder: float = 0.0) -> np.ndarray:
         c, s = math.cos(base[2]), math.sin(base[2])
-        px, py, pz = self.p_base_tray_nominal
+        (px, py, pz), _ = self.circle.tray(shoulder)
         return np.array([base[0] + c * px - s * py, base[1] + s * px + c * py, pz])
+
+    def posture(self, offsets: np.ndarray) -> np.ndarray:
+        """The nominal posture ``(n, 6)`` of the nodes ``offsets`` (s) after the current
+        reference time: ``q_nominal`` with the first joint turned by :attr:`shoulder` as far
+        as the path has blended it in (:meth:`blend`), rad."""
+        offsets = np.asarray(offsets, float)
+        q = np.tile(self.q_nominal, (offsets.size, 1))
+        if not self.direct and self.shoulder:
+            q[:, 0] += self.shoulder * self.blend(self.tau + offsets)
+        return q
 
     def _on_heading_line(self, placement: np.ndarray, base: np.ndarray) -> np.ndarray:
         """Slide the placement onto the base's current heading line when the arm can absorb the
@@ -550,8 +682,9 @@ class Guidance:
         T = self.path.duration
         base = self.path.sample_many(taus)
         c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
-        px, py, _ = self.p_base_tray_nominal
         progress = self.blend(taus)
+        p_b, yaw_bt = self.circle.tray(self.shoulder * progress)
+        px, py = p_b[:, 0], p_b[:, 1]
         z = (1 - progress) * self.start_tray[2] + progress * self.goal_position[2]
         p = np.column_stack([
             base[:, 0] + c * px - s * py + progress * self.arm_offset[0],
@@ -561,4 +694,4 @@ class Guidance:
         done = taus >= T
         p[done] = self.goal_position
         phase = np.clip(1.0 - (T - taus) / self.config.settle_time, 0.0, 1.0)
-        return p, base[:, 2] + self.yaw_base_tray, base, phase
+        return p, base[:, 2] + yaw_bt, base, phase
