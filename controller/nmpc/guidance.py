@@ -169,6 +169,8 @@ TRACK_ITERATIONS = 6
 SHOULDER_FIT = 0.5
 #: Step (rad) of the shoulder turns :meth:`Guidance._turn_shoulder` compares.
 SHOULDER_STEP = 0.2
+#: The same round static obstacles (each candidate is a detour plan).
+SHOULDER_STEP_OBSTACLES = 0.4
 
 
 @dataclass(frozen=True)
@@ -449,15 +451,8 @@ class Guidance:
         d = np.hypot(*(self.placement[:2] - base_pose[:2]))
         dyaw = abs(wrap_angle(self.placement[2] - base_pose[2]))
         oc = obstacle_config or ObstacleAvoidanceConfig()
-        spheres = robot_spheres(robot)
-        centres = sphere_centres(robot, spheres, (0.0, 0.0, 0.0), q_nominal)
-        half_width = max(abs(c[1]) + s.radius for s, c in zip(spheres, centres, strict=True))
-        #: how far the base must keep from an obstacle's footprint for the NMPC's margin, m
-        self.clearance = half_width + oc.margin_m
-        #: and how far the base path keeps each static one, m
-        self.inflate = self.clearance + oc.path_margin_m
-        #: a new static obstacle's footprint grown by this (m) blocks the path (Guidance.blocked)
-        self.blocking = max(self.clearance - oc.path_margin_m, 0.0)
+        self._robot, self._spheres, self._oc = robot, robot_spheres(robot), oc
+        self._keep_clear_of(0.0)
         discs = inflated_discs(obstacles, self.inflate) if obstacles else None
         #: the footprints ``(n, 3)`` the base path was planned round (x, y, radius; m)
         self.planned_discs = np.array(discs or [], float).reshape(-1, 3)
@@ -467,8 +462,8 @@ class Guidance:
                                    lever, slack, base_speed)
         around = bool(discs) and bool(detour(base_pose[:2], self.placement[:2], discs))
         self.direct = d <= config.direct_radius and dyaw <= config.direct_yaw and not around
-        if not self.direct and not discs:
-            self._turn_shoulder(base_pose, lever, slack, base_speed)
+        if not self.direct:
+            self._turn_shoulder(base_pose, list(obstacles), lever, slack, base_speed)
         # what the arm adds to the posture at the path's end (height, a lateral offset; a smooth
         # path ends a little off the placement, its drift while turning and driving at once)
         end = np.asarray(self.path.end) if isinstance(self.path, SmoothPath) else self.placement
@@ -477,37 +472,77 @@ class Guidance:
         self._t_last: float | None = None
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))
 
-    def _turn_shoulder(self, base_pose: np.ndarray, lever: float, slack: float,
-                       base_speed: float) -> None:
+    def _keep_clear_of(self, shoulder: float) -> None:
+        """Set the clearances the base path keeps for the posture with the shoulder turned
+        anywhere between 0 and ``shoulder`` rad (the widest of the two ends)."""
+        half_width = 0.0
+        for s in {0.0, shoulder}:
+            q = self.q_nominal.copy()
+            q[0] += s
+            centres = sphere_centres(self._robot, self._spheres, (0.0, 0.0, 0.0), q)
+            half_width = max(half_width, *(abs(c[1]) + sp.radius
+                                           for sp, c in zip(self._spheres, centres, strict=True)))
+        oc = self._oc
+        #: how far the base must keep from an obstacle's footprint for the NMPC's margin, m
+        self.clearance = half_width + oc.margin_m
+        #: and how far the base path keeps each static one, m
+        self.inflate = self.clearance + oc.path_margin_m
+        #: a new static obstacle's footprint grown by this (m) blocks the path (Guidance.blocked)
+        self.blocking = max(self.clearance - oc.path_margin_m, 0.0)
+
+    def _turn_shoulder(self, base_pose: np.ndarray, obstacles: list[Obstacle], lever: float,
+                       slack: float, base_speed: float) -> None:
         """Let the arm's first joint take up part of the goal's heading change where that makes
-        the base path quicker (``GuidanceConfig.shoulder_turn``): the paths to the candidate
-        placements (turns in steps of :data:`SHOULDER_STEP`) are timed (turn-drive-turn
-        estimated by :meth:`BasePath.estimate`, the smooth path planned; about 6 ms each on
-        the 2-core VM), the quickest whose turn the joint makes within
-        ``shoulder_rate`` (:meth:`shoulder_reach`) is planned, and it is kept where it is
-        :data:`SMOOTH_GAIN_S` quicker than the path without it."""
+        the base path quicker (``GuidanceConfig.shoulder_turn``). Without static obstacles the
+        paths to the candidate placements (turns in steps of :data:`SHOULDER_STEP`) are timed
+        (turn-drive-turn estimated by :meth:`BasePath.estimate`, the smooth path planned; about
+        6 ms each on the 2-core VM) and the quickest is planned; with them each candidate
+        (steps of :data:`SHOULDER_STEP_OBSTACLES`) is planned round them, the discs grown for
+        the turned posture's width (about 15 ms each). The quickest whose turn the joint makes
+        within ``shoulder_rate`` (:meth:`shoulder_reach`) is kept where it is
+        :data:`SMOOTH_GAIN_S` quicker than the path without it (pillar: the base no longer turns
+        50 degrees in place at the end)."""
         c = self.config
         if c.shoulder_turn <= 0.0 or self.circle.sign == 0.0:
             return
-        n = int(math.floor(c.shoulder_turn / SHOULDER_STEP + 1e-9))
-        best, best_t = 0.0, self.path.duration
-        for s in SHOULDER_STEP * np.arange(-n, n + 1):
+        step = SHOULDER_STEP_OBSTACLES if obstacles else SHOULDER_STEP
+        n = int(math.floor(c.shoulder_turn / step + 1e-9))
+        best, best_t, best_path = 0.0, self.path.duration - SMOOTH_GAIN_S, None
+        for s in step * np.arange(-n, n + 1):
             if s == 0.0:
                 continue
             placement = self.placement_for(self.goal, s)
-            t = BasePath.estimate(base_pose, placement, c)
-            smooth = SmoothPath.plan(base_pose, placement, [], c, lever, slack, base_speed)
-            if smooth is not None:
-                t = min(t, smooth.duration)
+            path = None
+            if obstacles:
+                self._keep_clear_of(float(s))
+                discs = inflated_discs(obstacles, self.inflate)
+                path = plan_base_path(base_pose, placement, c, discs, lever, slack, base_speed)
+                t = path.duration
+            else:
+                t = BasePath.estimate(base_pose, placement, c)
+                smooth = SmoothPath.plan(base_pose, placement, [], c, lever, slack, base_speed)
+                if smooth is not None:
+                    t = min(t, smooth.duration)
             if t < best_t and abs(s) <= self.shoulder_reach(t):
-                best, best_t = float(s), t
+                best, best_t, best_path = float(s), t, path
+        self._keep_clear_of(best)
         if best == 0.0:
             return
         placement = self.placement_for(self.goal, best)
-        path = plan_base_path(base_pose, placement, c, None, lever, slack, base_speed)
+        if obstacles:
+            path = best_path
+            self.planned_discs = np.array(inflated_discs(obstacles, self.inflate),
+                                          float).reshape(-1, 3)
+        else:
+            path = plan_base_path(base_pose, placement, c, None, lever, slack, base_speed)
         if (path.duration < self.path.duration - SMOOTH_GAIN_S
                 and abs(best) <= self.shoulder_reach(path.duration)):
             self.placement, self.path, self.shoulder = placement, path, best
+            return
+        self._keep_clear_of(0.0)  # not taken: back to the nominal posture's clearances
+        if obstacles:
+            self.planned_discs = np.array(inflated_discs(obstacles, self.inflate),
+                                          float).reshape(-1, 3)
 
     def shoulder_reach(self, duration: float) -> float:
         """The largest shoulder turn (rad) the reference asks for over a path of ``duration``

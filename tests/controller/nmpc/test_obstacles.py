@@ -10,7 +10,7 @@ import pytest
 
 from controller.interface import Goal
 from controller.kinova_j2n6s300 import HOME_Q
-from controller.nmpc.config import NmpcConfig, ObstacleAvoidanceConfig
+from controller.nmpc.config import GuidanceConfig, NmpcConfig, ObstacleAvoidanceConfig
 from controller.nmpc.constraints import CLEARANCE_CAP_M, PathConstraints
 from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE, obstacle_params
 from controller.nmpc.detour import detour, inflated_discs
@@ -89,7 +89,7 @@ def test_guidance_base_path_avoids_a_static_pillar(robot):
     q = np.asarray(HOME_Q)
     p_tray, _ = robot.frame_pose((0, 0, 0), q)
     oc = ObstacleAvoidanceConfig()
-    cfg = NmpcConfig()
+    cfg = NmpcConfig(guidance={"shoulder_turn": 0.0})  # the nominal posture throughout
     plain = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance)
     g = Guidance(robot, Goal((3.2, 0.0, 0.75), 0.0), np.zeros(3), p_tray, q, cfg.guidance,
                  obstacles=[PILLAR], obstacle_config=oc)
@@ -122,6 +122,30 @@ def test_guidance_base_path_avoids_a_static_pillar(robot):
     assert np.max(np.abs(np.angle(np.exp(1j * (heading - yaw_mid)))[speed > 0.2])) < 0.02
     assert np.max(np.abs(np.diff(poses[:, 2]))) < 0.01
     assert g.path.duration < 0.7 * 7.31  # the leg-by-leg path took 7.31 s
+
+
+def test_round_a_pillar_the_shoulder_saves_the_last_turn_and_the_path_keeps_its_width(robot):
+    """pillar's goal: the path round the pillar arrives turned away from the goal's heading;
+    with the shoulder taking that up the base does not turn in place at the end, and the
+    path keeps clear of the pillar by the turned posture's (wider) half-width."""
+    q = np.asarray(HOME_Q)
+    p_tray, _ = robot.frame_pose((0, 0, 0), q)
+    goal = Goal((3.2, 0.0, 0.75), 0.0)
+    fixed = Guidance(robot, goal, np.zeros(3), p_tray, q, GuidanceConfig(shoulder_turn=0.0),
+                     obstacles=[PILLAR])
+    g = Guidance(robot, goal, np.zeros(3), p_tray, q, GuidanceConfig(), obstacles=[PILLAR])
+    assert fixed.shoulder == 0.0 and g.shoulder != 0.0
+    assert g.duration < fixed.duration - 0.5
+    assert g.clearance >= fixed.clearance and g.inflate >= fixed.inflate
+    assert np.allclose(g.planned_discs[0, 2], PILLAR.radius + g.inflate)
+    poses = g.path.sample_many(np.linspace(0, g.duration, 800))
+    assert np.min(np.hypot(poses[:, 0] - 1.6, poses[:, 1])) > PILLAR.radius + g.clearance
+    # no turn in place at the end: in its last 0.5 s the heading barely changes
+    def last_turn(guidance):
+        ends = guidance.path.sample_many(np.array([guidance.duration - 0.5, guidance.duration]))
+        return abs(ends[1, 2] - ends[0, 2])
+    assert last_turn(fixed) > 0.3 and last_turn(g) < 0.05
+    assert np.allclose(g.at(g.duration).p_world_tray, goal.position)
 
 
 
