@@ -254,6 +254,12 @@ class GuidanceConfig(_Strict):
     reverse: bool = Field(
         True, description="the base path may drive in reverse where that is quicker (a goal "
         "behind the base whose placement faces away from the way there); False: forward only")
+    liquid_scaling: bool = Field(
+        True, description="the reference's accelerations (acceleration, "
+        "lateral_acceleration, turn_acceleration) times the fullest liquid's slosh bound over "
+        "the default cup's (tan of each, at most 1: PathConstraints.liquid_bound_ratio), so a "
+        "nearly full cup gets a reference it can follow (full-cup, bound ratio 0.5: 2.08 s at "
+        "2.8 m/s^2, 1.71 s at 1.4); False: the same reference for every payload")
     shoulder_turn: float = Field(
         0.8, ge=0.0, le=1.5, description="rad: the arm's first joint may take up to this much "
         "of a goal's heading change (the placement then faces less far round, the base turns "
@@ -291,6 +297,19 @@ class GuidanceConfig(_Strict):
         0.30, description="a direct goal: tray this far (m), transport weights (a goal with a "
         "base path phases its weights by the reference clock, settle_time; phased by the "
         "distance too, they came in while braking and levelled the tray then)")
+
+    def scaled(self, factor: float) -> GuidanceConfig:
+        """This configuration with its accelerations (linear, lateral, turn) times ``factor``
+        (in (0, 1]; 1: itself)."""
+        if not 0.0 < factor <= 1.0:
+            raise ValueError(f"factor must be in (0, 1], got {factor}")
+        if factor == 1.0:
+            return self
+        return self.model_copy(update={
+            "acceleration": self.acceleration * factor,
+            "lateral_acceleration": self.lateral_acceleration * factor,
+            "turn_acceleration": self.turn_acceleration * factor,
+        })
 
     @model_validator(mode="after")
     def _order(self) -> GuidanceConfig:

@@ -180,6 +180,10 @@ class PathConstraints:
         self.slosh_weight_scale = np.repeat(
             [default / math.tan(th) for th in self.theta_max], N_SLOSH
         ) if self.liquids else np.zeros(0)
+        #: the fullest liquid's slosh bound over the default cup's (tan of each), at most 1
+        #: (1 without liquids): what the guidance scales its accelerations by
+        self.liquid_bound_ratio = min(
+            [1.0] + [math.tan(th) / default for th in self.theta_max])
         self.spheres = robot_spheres(robot, self.payload)
         self.sphere_centres = casadi_sphere_centres(robot, self.spheres)
 

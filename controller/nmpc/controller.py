@@ -144,6 +144,10 @@ class NmpcController:
         self._follow_ticks = follow if follow is not None else max(
             1, int((config.horizon_s - config.dt_s) / config.control_period_s + 1e-9)
         )
+        #: the guidance's settings for this payload (GuidanceConfig.liquid_scaling)
+        g = config.guidance
+        self.guidance_config = (g.scaled(self.path_constraints.liquid_bound_ratio)
+                                if g.liquid_scaling else g)
         #: factor on every contact's friction coefficient (the stage parameter P_MU)
         self.friction_scale = 1.0 - config.robust.friction
         #: each contact's friction coefficient (stage parameters P_FRICTION)
@@ -240,7 +244,7 @@ class NmpcController:
         static = [o for o in self.obstacles if not o.moving]
         self._guidance = Guidance(
             self.robot, Goal(tuple(p), float(goal.yaw)), base, p_tray, self.q_nominal,
-            self.config.guidance, obstacles=static, obstacle_config=self.config.obstacles,
+            self.guidance_config, obstacles=static, obstacle_config=self.config.obstacles,
             base_speed=float(state.base_twist[0]) if np.isfinite(state.base_twist[0]) else 0.0,
         )
         self._goal = goal  # the current plan stays as the warm start: it is dynamically consistent

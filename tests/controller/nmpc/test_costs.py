@@ -153,3 +153,25 @@ def test_each_liquids_slosh_weight_is_scaled_by_its_own_bound(robot):
     m = cfg.margins.spill_margin_min
     expected = math.tan(slosh_limit_angle(CupConfig(), m)) / math.tan(slosh_limit_angle(full, m))
     assert scale.shape == (4,) and np.allclose(scale, expected) and 1.9 < expected < 2.1
+
+
+def test_a_fuller_cup_gets_a_gentler_reference(robot):
+    """The guidance's accelerations scale with the fullest liquid's bound over the default
+    cup's (GuidanceConfig.liquid_scaling): half for a cup filled to 1.5 cm below its rim, none
+    for the default cup or a payload without liquid."""
+    from controller.cup import CupConfig
+    from controller.nmpc.config import GuidanceConfig
+    from controller.nmpc.constraints import PathConstraints
+
+    cfg = NmpcConfig()
+    assert PathConstraints(robot, CupConfig(), cfg).liquid_bound_ratio == 1.0
+    ratio = PathConstraints(robot, CupConfig(fill_height=0.085), cfg).liquid_bound_ratio
+    assert 0.45 < ratio < 0.55
+    g = GuidanceConfig()
+    s = g.scaled(ratio)
+    assert np.isclose(s.acceleration, ratio * g.acceleration)
+    assert np.isclose(s.lateral_acceleration, ratio * g.lateral_acceleration)
+    assert np.isclose(s.turn_acceleration, ratio * g.turn_acceleration)
+    assert s.speed == g.speed and s.jerk == g.jerk and g.scaled(1.0) is g
+    with pytest.raises(ValueError, match="factor must be in"):
+        g.scaled(0.0)
