@@ -102,7 +102,9 @@ class WeightsConfig(_Strict):
     """
 
     position_transport: PositiveFloat = Field(8.0, description="1/m")
-    position_goal: PositiveFloat = Field(40.0, description="1/m")
+    position_goal: PositiveFloat = Field(
+        20.0, description="1/m (40: the plan corrected a 2 mm overshoot at 2-3 cm/s, above the "
+        "rest speed, and arrived 0.15 s later on straight-2m)")
     tilt_transport: float = Field(0.3, ge=0.0, description="on e_z - R^T e_z (level tray)")
     tilt_goal: float = Field(6.0, ge=0.0, description="on e_z - R^T e_z (level tray)")
     yaw_transport: float = Field(0.5, ge=0.0, description="on the first two columns of I - R^T R_r")
@@ -266,7 +268,7 @@ class GuidanceConfig(_Strict):
         "less) where that makes the base path quicker (Guidance._turn_shoulder); 0: the base "
         "turns all of it, the arm keeps its nominal posture")
     shoulder_rate: PositiveFloat = Field(
-        0.45, description="rad/s: the peak joint-1 rate the shoulder turn asks for (blended in "
+        0.6, description="rad/s: the peak joint-1 rate the shoulder turn asks for (blended in "
         "along the path's raised cosine; Kinova's limit is 0.63 rad/s, the NMPC needs the rest "
         "for the tray's own motion)")
     direct_radius: PositiveFloat = Field(
