@@ -1,0 +1,50 @@
+"""The NMPC's arrival on the twin: once the tray is at the goal the robot comes to rest there
+(the arrival weights, WeightsConfig.arrival_velocity_time / arrival_pose_time), and a goal's
+heading change is taken up partly by the arm's shoulder (GuidanceConfig.shoulder_turn)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sims.runner import run_scenario
+from sims.scenario import load_scenario, scenarios_dir
+
+
+class _FirstWithin:
+    """Loop hook: when the tray first came within ``radius_m`` of the first goal (twin time)."""
+
+    def __init__(self, goal: np.ndarray, radius_m: float) -> None:
+        self.goal, self.radius, self.t = goal, radius_m, None
+
+    def __call__(self, obs, controller, twin) -> None:
+        if self.t is None and np.linalg.norm(obs.p_world_tray - self.goal) < self.radius:
+            self.t = obs.t
+
+
+def _scenario(name: str, **nmpc):
+    sc = load_scenario(scenarios_dir() / f"{name}.yaml")
+    cfg = {"solver": {"time_budget_ms": None}, **nmpc}  # the controller's own time, not the VM's
+    return sc.model_copy(update={"controller_config": cfg})
+
+
+def test_the_robot_comes_to_rest_at_the_goal_without_ringing() -> None:
+    """straight-2m: within 1 cm of the goal to counted reached (within 1 cm, level, at rest) in
+    under 0.2 s; before the arrival weights (and position_goal 40) the plan overshot 5 mm and
+    rang about the goal for 0.35 s."""
+    sc = _scenario("straight-2m")
+    hook = _FirstWithin(np.asarray(sc.goals[0].position), 0.01)
+    r = run_scenario(sc, hooks=[hook])
+    g = r.goals[0]
+    assert g.reached and not r.spilled and hook.t is not None
+    assert g.time_s - hook.t < 0.2
+    assert g.pos_err_m < 0.005 and g.tilt_deg < 0.5
+
+
+def test_the_shoulder_takes_part_of_the_turn_on_the_twin() -> None:
+    """two-cups (a goal 1.8 m away facing left): with the shoulder turn the goal is reached
+    sooner than with the base turning all of it, nothing spilled, neither cup slid."""
+    turned = run_scenario(_scenario("two-cups"))
+    fixed = run_scenario(_scenario("two-cups", guidance={"shoulder_turn": 0.0}))
+    assert turned.all_reached and fixed.all_reached
+    assert not turned.spilled and turned.max_cup_slip_m < 0.002
+    assert turned.goals[0].time_s < fixed.goals[0].time_s - 0.2
