@@ -2,7 +2,11 @@
 
 The seed's task has two parts: first bring the base to a placement from which the goal is within
 the arm's comfortable reach, then stabilise the tray pose. The placement puts the tray, held in
-the nominal arm posture, exactly on the goal (position in the plane and heading); when the goal
+the nominal arm posture, exactly on the goal (position in the plane and heading), the posture's
+first joint turned where that makes the base path quicker (the shoulder takes up part of the
+goal's heading change and the base turns less: :class:`ShoulderCircle`,
+``GuidanceConfig.shoulder_turn``; the reference's tray, heading and nominal posture follow the
+turn as it blends in); when the goal
 lies nearly on the base's current heading line, the base stays on that line and the arm takes up
 the small lateral offset (``lateral_reach``), so the base need not turn twice for a few
 centimetres. A nonholonomic path takes the base there: turn towards the placement, drive
@@ -22,11 +26,12 @@ along a raised cosine of the path's time: :meth:`Guidance.blend`), the path's ba
 base speed and yaw rate (:meth:`Guidance.base_velocities`), and a phase per
 node (0 while transporting, rising over the path's last ``settle_time`` to 1 at its end, by the
 reference clock alone; for a direct goal, by the tray's distance to it) that blends the cost
-weights: the level-tray error is weighted lightly while transporting (so the tray may tilt into
-the acceleration when the cup and water constraints ask for it) and heavily at the goal. The MPC
-still moves base and arm together, under its own limits and the cup and water constraints; the
-reference's clock slows down when the tray lags behind it, so the MPC is never asked to chase a
-point running away.
+weights, and how far each node's reference has arrived (:meth:`Guidance.arrival`, where the
+arrival weights act): the level-tray error is weighted lightly while transporting (so the
+tray may tilt into the acceleration when the cup and water constraints ask for it) and
+heavily at the goal. The MPC still moves base and arm together, under its own limits and the
+cup and water constraints; the reference's clock slows down when the tray lags behind it, so the
+MPC is never asked to chase a point running away.
 """
 
 from __future__ import annotations
