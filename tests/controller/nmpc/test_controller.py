@@ -57,10 +57,19 @@ def test_reaches_a_nearby_goal_keeping_the_cup_and_water(fresh, robot, cup, mode
 
 
 def test_plan_respects_the_constraints(fresh, robot, cup, model, home_q):
-    """Bounds, path constraints and the model equations hold on the plan the solver returns."""
+    """Bounds, path constraints and the model equations hold on the plan the solver returns
+    (the first plan from 1 s on whose RTI step was the full one: a damped step,
+    ``SolverConfig.damped_step``, closes only that fraction of the shooting gaps, and the time-
+    grown arrival weights make the plan's jerk change by more than ``full_step_max`` on many
+    ticks near a goal)."""
     plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
     fresh.set_goal(_goal_ahead(robot, home_q, 1.5, 0.3), plant.state())
-    run(fresh, plant, 1.0)  # mid-acceleration
+    infos = run(fresh, plant, 1.0)  # mid-acceleration
+    for _ in range(100):
+        if infos[-1].rti_step == 1.0:
+            break
+        infos += run(fresh, plant, plant.dt)
+    assert infos[-1].rti_step == 1.0
     X, U = fresh.solver.layout.split(fresh._w)
     xlo, xhi = state_bounds(fresh.config, fresh.layout)
     ulo, uhi = input_bounds(fresh.config)
