@@ -457,10 +457,8 @@ class Guidance:
         dyaw = abs(wrap_angle(self.placement[2] - base_pose[2]))
         oc = obstacle_config or ObstacleAvoidanceConfig()
         self._robot, self._spheres, self._oc = robot, robot_spheres(robot), oc
-        self._keep_clear_of(0.0)
-        discs = inflated_discs(obstacles, self.inflate) if obstacles else None
-        #: the footprints ``(n, 3)`` the base path was planned round (x, y, radius; m)
-        self.planned_discs = np.array(discs or [], float).reshape(-1, 3)
+        self._half_width_nominal = self._half_width(0.0)
+        discs = self._keep_clear_of(0.0, obstacles)
         slack = CORNER_CUT * oc.path_margin_m
         lever = float(np.hypot(*self.p_base_tray_nominal[:2]))
         self.path = plan_base_path(base_pose, self.placement, config, discs,
@@ -477,23 +475,38 @@ class Guidance:
         self._t_last: float | None = None
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))
 
-    def _keep_clear_of(self, shoulder: float) -> None:
-        """Set the clearances the base path keeps for the posture with the shoulder turned
-        anywhere between 0 and ``shoulder`` rad (the widest of the two ends)."""
-        half_width = 0.0
-        for s in {0.0, shoulder}:
-            q = self.q_nominal.copy()
-            q[0] += s
-            centres = sphere_centres(self._robot, self._spheres, (0.0, 0.0, 0.0), q)
-            half_width = max(half_width, *(abs(c[1]) + sp.radius
-                                           for sp, c in zip(self._spheres, centres, strict=True)))
+    def _half_width(self, shoulder: float) -> float:
+        """How far the robot reaches to either side of the base's centre line (m) in the nominal
+        posture with its first joint turned by ``shoulder`` rad (its covering spheres)."""
+        q = self.q_nominal.copy()
+        q[0] += shoulder
+        centres = sphere_centres(self._robot, self._spheres, (0.0, 0.0, 0.0), q)
+        return max(abs(c[1]) + sp.radius for sp, c in zip(self._spheres, centres, strict=True))
+
+    def _clearances(self, shoulder: float) -> tuple[float, float, float]:
+        """``(clearance, inflate, blocking)`` (m, as :attr:`clearance`, :attr:`inflate`,
+        :attr:`blocking`) for the posture with the shoulder turned anywhere between 0 and
+        ``shoulder`` rad (the wider of the two ends)."""
+        half_width = self._half_width_nominal
+        if shoulder:
+            half_width = max(half_width, self._half_width(shoulder))
         oc = self._oc
-        #: how far the base must keep from an obstacle's footprint for the NMPC's margin, m
-        self.clearance = half_width + oc.margin_m
-        #: and how far the base path keeps each static one, m
-        self.inflate = self.clearance + oc.path_margin_m
-        #: a new static obstacle's footprint grown by this (m) blocks the path (Guidance.blocked)
-        self.blocking = max(self.clearance - oc.path_margin_m, 0.0)
+        clearance = half_width + oc.margin_m
+        return clearance, clearance + oc.path_margin_m, max(clearance - oc.path_margin_m, 0.0)
+
+    def _keep_clear_of(self, shoulder: float, obstacles: list[Obstacle] | tuple[Obstacle, ...]
+                       ) -> list[tuple[float, float, float]] | None:
+        """Set the clearances of the base path for the posture with the shoulder turned up to
+        ``shoulder`` rad, and the footprints of ``obstacles`` it is planned round; returns
+        those (None without obstacles)."""
+        #: how far the base must keep from an obstacle's footprint for the NMPC's margin (m);
+        #: how far the base path keeps each static one (m); a new static obstacle's footprint
+        #: grown by ``blocking`` (m) blocks the path (:meth:`blocked`)
+        self.clearance, self.inflate, self.blocking = self._clearances(shoulder)
+        discs = inflated_discs(obstacles, self.inflate) if obstacles else None
+        #: the footprints ``(n, 3)`` the base path was planned round (x, y, radius; m)
+        self.planned_discs = np.array(discs or [], float).reshape(-1, 3)
+        return discs
 
     def _turn_shoulder(self, base_pose: np.ndarray, obstacles: list[Obstacle], lever: float,
                        slack: float, base_speed: float) -> None:
@@ -512,42 +525,33 @@ class Guidance:
             return
         step = SHOULDER_STEP_OBSTACLES if obstacles else SHOULDER_STEP
         n = int(math.floor(c.shoulder_turn / step + 1e-9))
-        best, best_t, best_path = 0.0, self.path.duration - SMOOTH_GAIN_S, None
+        best, best_t, path = 0.0, self.path.duration - SMOOTH_GAIN_S, None
         for s in step * np.arange(-n, n + 1):
             if s == 0.0:
                 continue
             placement = self.placement_for(self.goal, s)
-            path = None
             if obstacles:
-                self._keep_clear_of(float(s))
-                discs = inflated_discs(obstacles, self.inflate)
-                path = plan_base_path(base_pose, placement, c, discs, lever, slack, base_speed)
-                t = path.duration
+                discs = inflated_discs(obstacles, self._clearances(float(s))[1])
+                candidate = plan_base_path(base_pose, placement, c, discs, lever, slack,
+                                           base_speed)
+                t = candidate.duration
             else:
+                candidate = None
                 t = BasePath.estimate(base_pose, placement, c)
                 smooth = SmoothPath.plan(base_pose, placement, [], c, lever, slack, base_speed)
                 if smooth is not None:
                     t = min(t, smooth.duration)
             if t < best_t and abs(s) <= self.shoulder_reach(t):
-                best, best_t, best_path = float(s), t, path
-        self._keep_clear_of(best)
+                best, best_t, path = float(s), t, candidate
         if best == 0.0:
             return
         placement = self.placement_for(self.goal, best)
-        if obstacles:
-            path = best_path
-            self.planned_discs = np.array(inflated_discs(obstacles, self.inflate),
-                                          float).reshape(-1, 3)
-        else:
+        if path is None:  # the quickest was timed, not planned
             path = plan_base_path(base_pose, placement, c, None, lever, slack, base_speed)
         if (path.duration < self.path.duration - SMOOTH_GAIN_S
                 and abs(best) <= self.shoulder_reach(path.duration)):
             self.placement, self.path, self.shoulder = placement, path, best
-            return
-        self._keep_clear_of(0.0)  # not taken: back to the nominal posture's clearances
-        if obstacles:
-            self.planned_discs = np.array(inflated_discs(obstacles, self.inflate),
-                                          float).reshape(-1, 3)
+            self._keep_clear_of(best, obstacles)
 
     def shoulder_reach(self, duration: float) -> float:
         """The largest shoulder turn (rad) the reference asks for over a path of ``duration``
