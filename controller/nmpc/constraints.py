@@ -174,16 +174,16 @@ class PathConstraints:
         self.manip_ref = float(robot.manipulability(HOME_Q, EE_FRAME))
         spill = config.margins.spill_margin_min
         self.theta_max = [slosh_limit_angle(lq.cup, spill) for lq in self.liquids]
-        #: each liquid's slosh-state weight factor: the default cup's bound over its own
-        #: (``tan``), so the slosh weights mean the same fraction of every liquid's bound
+        # each liquid's factor: the default cup's bound over its own (tan of each)
         default = math.tan(slosh_limit_angle(CupConfig(), spill))
-        self.slosh_weight_scale = np.repeat(
-            [default / math.tan(th) for th in self.theta_max], N_SLOSH
-        ) if self.liquids else np.zeros(0)
-        #: the fullest liquid's slosh bound over the default cup's (tan of each), at most 1
+        factors = [default / math.tan(th) for th in self.theta_max]
+        #: each slosh state's weight factor (its liquid's), so the slosh weights mean the same
+        #: fraction of every liquid's bound
+        self.slosh_weight_scale = (np.repeat(factors, N_SLOSH) if self.liquids
+                                   else np.zeros(0))
+        #: the fullest liquid's bound over the default cup's (its factor's inverse), at most 1
         #: (1 without liquids): what the guidance scales its accelerations by
-        self.liquid_bound_ratio = min(
-            [1.0] + [math.tan(th) / default for th in self.theta_max])
+        self.liquid_bound_ratio = min([1.0] + [1.0 / f for f in factors])
         self.spheres = robot_spheres(robot, self.payload)
         self.sphere_centres = casadi_sphere_centres(robot, self.spheres)
 
