@@ -399,6 +399,11 @@ class StopConfig(_Strict):
         "interval")
 
 
+def node_times(intervals: np.ndarray) -> np.ndarray:
+    """The N+1 nodes' times from now (s, 0 first) of the N shooting ``intervals`` (s)."""
+    return np.concatenate([[0.0], np.cumsum(np.asarray(intervals, float))])
+
+
 #: The default shooting grid: (count, interval s) runs, fine first, coarse later (2.0 s).
 DEFAULT_GRID: tuple[tuple[int, float], ...] = ((8, 0.05), (8, 0.1), (4, 0.2))
 
@@ -496,4 +501,4 @@ class NmpcConfig(_Strict):
     @property
     def node_times_s(self) -> np.ndarray:
         """The N+1 nodes' times from now, s (0 first)."""
-        return np.concatenate([[0.0], np.cumsum(self.intervals_s)])
+        return node_times(self.intervals_s)

@@ -30,7 +30,7 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from controller.nmpc.config import NmpcConfig
+from controller.nmpc.config import NmpcConfig, node_times
 from controller.nmpc.dynamics import ACC, ARM, N_RIGID, NUV, POSE
 from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.payload import MAX_OBJECTS
@@ -275,7 +275,7 @@ def horizon_params(
         P[P_NU_REF, :-1] = np.asarray(nu_ref, float)[:-1].T
     if arrival is not None:
         b = np.clip(np.asarray(arrival, float), 0.0, 1.0)[:-1]
-        t = np.concatenate([[0.0], np.cumsum(dts)])[:-1]
+        t = node_times(dts)[:-1]
         P[P_W_VEL, :-1] *= (1.0 + w.arrival_velocity_time * b * t)[None, :]
         P[[P_W_POS, P_W_TILT, P_W_YAW], :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
     P[STAGE_WEIGHTS, :-1] *= interval_weights(dts)[None, :]

@@ -33,7 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.nmpc.config import NmpcConfig
+from controller.nmpc.config import NmpcConfig, node_times
 from controller.nmpc.costs import (
     P_L2,
     P_RHO,
@@ -98,7 +98,7 @@ def stop_intervals(config: NmpcConfig) -> np.ndarray:
 
 def stop_node_times(config: NmpcConfig) -> np.ndarray:
     """The stop's N+1 node times from now, s (on :func:`stop_intervals`)."""
-    return np.concatenate([[0.0], np.cumsum(stop_intervals(config))])
+    return node_times(stop_intervals(config))
 
 
 def motion_signs(nu: np.ndarray, tol: float) -> np.ndarray:
