@@ -120,7 +120,9 @@ class WeightsConfig(_Strict):
     )
     velocity: Vec8 = Field(_v8((0.05, 0.05), (0.1,) * 6), description="s/m, s/rad")
     velocity_goal_scale: PositiveFloat = Field(
-        3.0, description="arm velocity weights times this at the goal (damps the last motions)"
+        5.0, description="arm velocity weights times this at the goal (damps the last motions: "
+        "at 3 the arm's joints corrected the arrival's 1-2 mm overshoot above the rest rate, "
+        "goal-side 1.81 s and estop-turn 1.84 s; at 4-12 they took 1.66-1.67 and 1.70-1.71 s)"
     )
     base_velocity_goal_scale: PositiveFloat = Field(
         10.0,
@@ -241,10 +243,11 @@ class GuidanceConfig(_Strict):
         "None: raised-cosine ramps (mean acceleration 2/pi of the peak)")
     turn_jerk: PositiveFloat | None = Field(60.0, description="rad/s^3, as jerk, for the turns")
     lateral_acceleration: PositiveFloat = Field(
-        2.5,
+        4.0,
         description="the tray's lateral acceleration through a detour's corners (the base's "
         "v^2 kappa plus the tray's centripetal acceleration about the base), m/s^2: sets the "
-        "speed of each corner (controller.nmpc.smooth_path)",
+        "speed of each corner (controller.nmpc.smooth_path); the NMPC's contact and water "
+        "rows hold the tray's real limit (pillar 3.19 s at 2.5, 3.05 at 3.5, 3.01 at 4-5)",
     )
     overlap: float = Field(
         0.8,
