@@ -5,6 +5,7 @@ heading change is taken up partly by the arm (GuidanceConfig.shoulder_turn, arm_
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
@@ -27,11 +28,14 @@ def _scenario(name: str, **nmpc):
     return sc.model_copy(update={"controller_config": cfg})
 
 
-def test_the_robot_comes_to_rest_at_the_goal_without_ringing() -> None:
-    """straight-2m: within 1 cm of the goal to counted reached (within 1 cm, level, at rest) in
-    under 0.2 s; before the arrival weights (and position_goal 40) the plan overshot 5 mm and
-    rang about the goal for 0.35 s."""
-    sc = _scenario("straight-2m")
+@pytest.mark.parametrize("name", ["straight-2m", "goal-side"])
+def test_the_robot_comes_to_rest_at_the_goal_without_ringing(name: str) -> None:
+    """Within 1 cm of the goal to counted reached (within 1 cm, level, at rest) in under 0.2 s.
+    straight-2m: before the arrival weights (and position_goal 40) the plan overshot 5 mm and
+    rang about the goal for 0.35 s; goal-side: with the arm's velocity weights at 3 times their
+    transport value at the goal (velocity_goal_scale, 5 now) the joints brought the tray back
+    from a 1.3 mm overshoot at up to 2.7 cm/s, above the rest speed, for 0.27 s."""
+    sc = _scenario(name)
     hook = _FirstWithin(np.asarray(sc.goals[0].position), 0.01)
     r = run_scenario(sc, hooks=[hook])
     g = r.goals[0]
