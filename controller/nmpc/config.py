@@ -286,10 +286,10 @@ class GuidanceConfig(_Strict):
         "5 share the turn, about 1.4 times as fast as joint 1 alone), where that makes the base "
         "path quicker; fewer where its postures leave the workspace or lose manipulability "
         "(from the home posture: -1.3 to 1.4 rad); 0: not the whole arm (two-cups 1.74 s, "
-        "2.06 s without)")
+        "1.89 s without)")
     arm_turn_rate: float = Field(
         1.0, gt=0.0, le=1.0, description="fraction of the joints' rate limits the whole arm's "
-        "turn asks for at the blend's peak (0.8: two-cups 1.98 s; 2.06 s without the arm turn)")
+        "turn asks for at the blend's peak (0.8: two-cups 1.79 s; 1.89 s without the arm turn)")
     direct_radius: PositiveFloat = Field(
         0.25, description="placement within this distance (m) of the base: no base path"
     )
