@@ -80,11 +80,14 @@ class TurnPostures:
         :attr:`rate`."""
         return 2.0 * duration * self.rate / math.pi
 
+    def holds(self, s: float) -> bool:
+        """Whether a turn of the tray by ``s`` rad is within the family's range."""
+        return self.lower - 1e-9 <= s <= self.upper + 1e-9
+
     def offers(self, s: float, duration: float, start: float = 0.0) -> bool:
         """Whether the family turns the tray to ``s`` rad from ``start`` rad over a path of
         ``duration`` s."""
-        return (self.lower - 1e-9 <= s <= self.upper + 1e-9
-                and abs(s - start) <= self.reach(duration) + 1e-12)
+        return self.holds(s) and abs(s - start) <= self.reach(duration) + 1e-12
 
 
 @dataclass(frozen=True)

@@ -458,7 +458,7 @@ class Guidance:
         near: tuple[float, TurnPostures] | None = None
         if abs(turn) >= START_TURN_MIN:
             for family in self.families:
-                if family.lower - 1e-9 <= turn <= family.upper + 1e-9:
+                if family.holds(turn):
                     err = float(np.max(np.abs(family.q(turn)[0] - q)))
                     if near is None or err < near[0]:
                         near = (err, family)
