@@ -512,8 +512,7 @@ class Guidance:
         posture's width (about 15 ms each). The quickest whose turn the family's joints make
         over its duration (:meth:`TurnPostures.offers`) is kept where it is
         :data:`SMOOTH_GAIN_S` quicker than the path without it (pillar: the base no longer turns
-        50 degrees in place at the end; two-cups: the whole arm turns the
-        tray 0.8 rad)."""
+        50 degrees in place at the end; two-cups: the whole arm turns the tray 0.8 rad)."""
         c = self.config
         step = SHOULDER_STEP_OBSTACLES if obstacles else SHOULDER_STEP
         best: tuple[TurnPostures, float] | None = None
@@ -576,13 +575,13 @@ class Guidance:
         offsets = np.asarray(offsets, float)
         if self.direct:
             return np.tile(self.postures.q(self.arm_yaw_start)[0], (offsets.size, 1))
-        return self.postures.q(self._turn(self.tau + offsets))
+        return self.postures.q(self._turn(self.blend(self.tau + offsets)))
 
-    def _turn(self, taus: np.ndarray) -> np.ndarray:
-        """The arm's turn of the tray (rad) at reference-clock times ``taus`` (s): from
-        :attr:`arm_yaw_start` to :attr:`arm_yaw` as the path blends it in (:meth:`blend`)."""
+    def _turn(self, progress: np.ndarray) -> np.ndarray:
+        """The arm's turn of the tray (rad) where the path has blended in ``progress`` of it
+        (:meth:`blend`): from :attr:`arm_yaw_start` to :attr:`arm_yaw`."""
         s0 = self.arm_yaw_start
-        return s0 + (self.arm_yaw - s0) * self.blend(taus)
+        return s0 + (self.arm_yaw - s0) * progress
 
     def _on_heading_line(self, placement: np.ndarray, base: np.ndarray) -> np.ndarray:
         """Slide the placement onto the base's current heading line when the arm can absorb the
@@ -727,7 +726,7 @@ class Guidance:
         base = self.path.sample_many(taus)
         c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
         progress = self.blend(taus)
-        p_b, yaw_bt = self.postures.tray(self._turn(taus))
+        p_b, yaw_bt = self.postures.tray(self._turn(progress))
         px, py = p_b[:, 0], p_b[:, 1]
         z = (1 - progress) * self.start_tray[2] + progress * self.goal_position[2]
         p = np.column_stack([
