@@ -371,7 +371,9 @@ def _geometry(pts: np.ndarray, D: np.ndarray, psi0: float
     XY.append(pts[-1][None, :].copy())
     PSI.append(np.array([psi]))
     S_, XY_, PSI_ = np.concatenate(S), np.concatenate(XY), np.concatenate(PSI)
-    grid = np.linspace(0.0, S_[-1], max(int(math.ceil(S_[-1] / GRID_M)), 1) + 1)
+    # at least two intervals: the speed profile starts and ends at rest, so a single interval
+    # would have no point to move at (a drive under GRID_M took 'forever', 8.5e6 s for 4 mm)
+    grid = np.linspace(0.0, S_[-1], max(int(math.ceil(S_[-1] / GRID_M)), 2) + 1)
     return (grid, np.column_stack([np.interp(grid, S_, XY_[:, 0]), np.interp(grid, S_, XY_[:, 1])]),
             np.interp(grid, S_, PSI_))
 

@@ -154,3 +154,18 @@ def test_a_goal_set_with_the_tray_turned_turns_on_from_there(robot, home_q):
     near = Guidance(robot, goal, base, robot.frame_pose(base, q1, TRAY_FRAME)[0], home_q,
                     GuidanceConfig(), q_start=q1)
     assert near.arm_yaw_start == 0.0
+
+
+def test_a_goal_next_to_the_tray_turned_is_planned_in_finite_time(robot, home_q):
+    """The arm left the tray turned 0.6 rad and the next goal is the nominal tray's spot next to
+    it: one candidate placement of the arm's turn is 4 mm from the base, a smooth path under the
+    speed profile's grid step; it once took 8.5e6 s and its overlap track asked for 32 GiB."""
+    arm = turn_postures(robot, home_q, 0.8, 0.6, 1.4, 1.0, WORKSPACE)[1]
+    q0 = arm.q(0.6)[0]
+    base = np.zeros(3)
+    p0, _ = robot.frame_pose(base, q0, TRAY_FRAME)
+    goal = Goal((0.55, -0.14, 0.8), 0.0)  # the nominal tray's spot, to the millimetre
+    g = Guidance(robot, goal, base, p0, home_q, GuidanceConfig(), q_start=q0)
+    assert 0.0 < g.duration < 2.0
+    end = g.at(g.duration)
+    assert np.allclose(end.p_world_tray, goal.position, atol=1e-6)
