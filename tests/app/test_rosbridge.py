@@ -88,10 +88,17 @@ def test_read_maps_joints_by_name_and_odometry(peer: RosbridgePeer,
 
 def test_watchdog_zeroes_velocities_when_state_stops(peer: RosbridgePeer,
                                                      bridge: RosbridgeBridge) -> None:
-    bridge.send(Command(0.4, 0.0, np.zeros(6)))
     peer.publishing = False
-    status = wait_for(lambda: (st := bridge.status()) and not st.ok and st)
+
+    def tick():  # the control loop goes on sending, as the service's does: only the state stops
+        bridge.send(Command(0.4, 0.0, np.zeros(6)))  # (sent alone, the loop's own silence could
+        st = bridge.status()                         # trip the watchdog first on a busy VM)
+        return not st.ok and st
+
+    status = wait_for(tick)
     assert "joint_state silent" in status.message and "watchdog" in status.message
+    # the loop's last sends before the trip are ahead of the watchdog's zeros on the socket
+    wait_for(lambda: peer.ops("publish", "/cmd_vel")[-1]["msg"] == ZERO_TWIST)
     n = len(peer.ops("publish", "/cmd_vel"))
     bridge.send(Command(0.4, 0.0, np.full(6, 0.2)))  # refused while tripped
     wait_for(lambda: len(peer.ops("publish", "/cmd_vel")) > n + 3)
