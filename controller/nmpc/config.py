@@ -155,6 +155,17 @@ class WeightsConfig(_Strict):
         30.0, ge=0.0, description="1/s: the same growth on the position, tilt and heading "
         "weights there, so the grown velocity weights do not keep the arm from levelling the "
         "tray (high-shelf: velocity alone 1.99 s, both 1.43 s)")
+    hold_scale: float = Field(
+        300.0, ge=1.0, description="the velocity weights of every node times this once the "
+        "reference has arrived and the tray is within hold_radius_m, hold_tilt_deg and "
+        "hold_yaw_deg of the goal (blended in from twice each; controller.nmpc.costs."
+        "hold_factor): the plan brings the robot to rest where it is, inside the runner's "
+        "tolerances, and creeps the rest of the way below the rest speed, instead of pulling "
+        "the last millimetres out at 2-9 cm/s (goal-behind 2.04 -> 1.86 s, two-cups 1.74 -> "
+        "1.58, high-shelf 1.46 -> 1.38; 100: high-shelf 1.52; 1: off)")
+    hold_radius_m: PositiveFloat = Field(0.008, description="see hold_scale, m")
+    hold_tilt_deg: PositiveFloat = Field(1.5, description="see hold_scale, deg")
+    hold_yaw_deg: PositiveFloat = Field(1.5, description="see hold_scale, deg")
     terminal_scale: PositiveFloat = Field(
         3.0, description="terminal weights S = scale * stage weights Q (position, orientation)"
     )

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.angles import yaw_of
+from controller.angles import wrap_angle, yaw_of
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
@@ -30,7 +30,13 @@ from controller.nmpc import codegen
 from controller.nmpc.arm_turn import turn_postures
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import P_OBSTACLES, horizon_params, obstacle_params
+from controller.nmpc.costs import (
+    P_OBSTACLES,
+    P_W_VEL,
+    hold_factor,
+    horizon_params,
+    obstacle_params,
+)
 from controller.nmpc.dynamics import PredictionModel
 from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
@@ -340,9 +346,10 @@ class NmpcController:
         x0 = np.concatenate([base, q, self._nu, self._acc, self._slosh])
         if self._guidance is None:
             return self._brake(base, q, "no goal: holding", t0, idle=True, x0=x0)
-        p_tray, _ = self.robot.frame_pose(base, q, TRAY_FRAME)
+        p_tray, R_tray = self.robot.frame_pose(base, q, TRAY_FRAME)
         self._guidance.advance(t, p_tray)
         P = self._params(t)
+        self._hold(P, p_tray, R_tray)
         w_guess = self._shifted_guess(x0)
         try:
             w, st = self.solver.solve(w_guess, x0, P)
@@ -410,6 +417,21 @@ class NmpcController:
             P[P_OBSTACLES] = obstacle_params(
                 self.obstacles, t + self.config.control_period_s + times)
         return P
+
+    def _hold(self, P: np.ndarray, p_tray: np.ndarray, R_tray: np.ndarray) -> None:
+        """Scale the velocity weights of ``P`` by ``weights.hold_scale`` as far as the reference
+        has arrived now and the tray (``p_tray`` m, ``R_tray``: world) is at the goal
+        (:func:`controller.nmpc.costs.hold_factor`)."""
+        w = self.config.weights
+        g = self._guidance
+        if w.hold_scale == 1.0 or g is None:
+            return
+        h = hold_factor(w, float(g.arrival(np.zeros(1))[0]),
+                        float(np.linalg.norm(np.asarray(p_tray) - g.goal_position)),
+                        math.degrees(math.acos(float(np.clip(R_tray[2, 2], -1.0, 1.0)))),
+                        abs(math.degrees(wrap_angle(yaw_of(R_tray) - g.goal.yaw))))
+        if h > 0.0:
+            P[P_W_VEL] *= 1.0 + h * (w.hold_scale - 1.0)
 
     def _shifted_guess(self, x0: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
         """The last plan moved on by one control period, on the grid of node ``times`` (s,

@@ -44,6 +44,20 @@ def test_the_robot_comes_to_rest_at_the_goal_without_ringing(name: str) -> None:
     assert g.pos_err_m < 0.005 and g.tilt_deg < 0.5
 
 
+def test_the_robot_holds_still_once_inside_the_goal() -> None:
+    """goal-behind (the base reverses onto its placement): within 1 cm of the goal to counted
+    reached in under 0.15 s. Without the hold (weights.hold_scale 1) the base overshot its
+    placement and reversed at 5-9 cm/s to pull the tray's last 8 mm back, above the rest
+    speed, for 0.28 s; with it the plan stops inside the tolerance and creeps the rest."""
+    sc = _scenario("goal-behind")
+    hook = _FirstWithin(np.asarray(sc.goals[0].position), 0.01)
+    r = run_scenario(sc, hooks=[hook])
+    g = r.goals[0]
+    assert g.reached and not r.spilled and hook.t is not None
+    assert g.time_s - hook.t < 0.15
+    assert g.pos_err_m < 0.01 and g.tilt_deg < 1.5
+
+
 def test_the_arm_takes_part_of_the_turn_on_the_twin() -> None:
     """two-cups (a goal 1.8 m away facing left): with the arm turning the tray part of the way
     the goal is reached sooner than with the base turning all of it (1.74 s against 1.88 s, by

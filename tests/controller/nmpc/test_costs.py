@@ -17,6 +17,7 @@ from controller.nmpc.costs import (
     P_W_TILT,
     P_W_VEL,
     P_W_YAW,
+    hold_factor,
     horizon_params,
     orientation_error,
     stage_params,
@@ -114,6 +115,21 @@ def test_arrival_grows_the_velocity_and_pose_weights_with_node_time():
                      weights={"arrival_velocity_time": 0.0, "arrival_pose_time": 0.0})
     assert np.allclose(horizon_params(off, *args[1:], arrival=arrival),
                        horizon_params(off, *args[1:]))
+
+
+def test_the_hold_needs_the_reference_arrived_and_the_tray_at_the_goal():
+    """hold_factor: 1 once arrived with every error within its bound, 0 at twice any bound or
+    before the reference arrives, linear between (weights.hold_radius_m 8 mm, hold_tilt_deg and
+    hold_yaw_deg 1.5 deg)."""
+    w = NmpcConfig().weights
+    assert w.hold_scale > 1.0
+    assert hold_factor(w, 1.0, 0.004, 0.5, 0.5) == 1.0
+    assert hold_factor(w, 0.0, 0.0, 0.0, 0.0) == 0.0
+    assert hold_factor(w, 0.5, 0.0, 0.0, 0.0) == pytest.approx(0.5)
+    assert hold_factor(w, 1.0, 0.012, 0.0, 0.0) == pytest.approx(0.5)
+    assert hold_factor(w, 1.0, 0.0, 3.0, 0.0) == 0.0  # tilted: the arm still levels the tray
+    assert hold_factor(w, 1.0, 0.0, 0.0, 2.25) == pytest.approx(0.5)
+    assert hold_factor(w, 1.0, 0.02, 0.0, 0.0) == 0.0
 
 
 def test_grid_must_match_the_horizon_it_is_given_with():
