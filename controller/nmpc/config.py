@@ -279,9 +279,16 @@ class GuidanceConfig(_Strict):
     liquid_scaling: bool = Field(
         True, description="the reference's accelerations (acceleration, "
         "lateral_acceleration, turn_acceleration) times the fullest liquid's slosh bound over "
-        "the default cup's (tan of each, at most 1: PathConstraints.liquid_bound_ratio), so a "
-        "nearly full cup gets a reference it can follow (full-cup, bound ratio 0.5: 2.08 s at "
-        "2.8 m/s^2, 1.71 s at 1.4); False: the same reference for every payload")
+        "the default cup's (tan of each, at most 1: PathConstraints.liquid_bound_ratio) to "
+        "liquid_scaling_power, so a nearly full cup gets a reference it can follow (full-cup, "
+        "bound ratio 0.5: 2.08 s at 2.8 m/s^2, 1.71 s at 1.4); False: the same reference for "
+        "every payload")
+    liquid_scaling_power: float = Field(
+        0.65, gt=0.0, le=1.0, description="liquid_scaling's factor is the bound ratio to this "
+        "power: the NMPC tilts the tray against the water's slosh, so a fuller cup follows a "
+        "reference above its bound ratio (full-cup, ratio 0.5: 1.69 s at 1, 1.68 at 0.5, 1.50 "
+        "at 0.65, 1.58 at 0.8; the same cup 2.5 m ahead 2.50 -> 2.27 s at 0.65, a cup filled to "
+        "8 cm 1.47 -> 1.37 s, and to a goal turned 1.2 rad 1.81 -> 1.69 s)")
     shoulder_turn: float = Field(
         0.8, ge=0.0, le=1.5, description="rad: the arm's first joint alone may turn the tray by "
         "up to this much of a goal's heading change (the placement then faces less far round, "
@@ -329,6 +336,13 @@ class GuidanceConfig(_Strict):
         0.30, description="a direct goal: tray this far (m), transport weights (a goal with a "
         "base path phases its weights by the reference clock, settle_time; phased by the "
         "distance too, they came in while braking and levelled the tray then)")
+
+    def for_liquid(self, bound_ratio: float) -> GuidanceConfig:
+        """The settings for a payload whose fullest liquid's slosh bound is ``bound_ratio``
+        (in (0, 1]) of the default cup's: scaled by ``bound_ratio ** liquid_scaling_power``
+        with ``liquid_scaling``, else these."""
+        return self.scaled(bound_ratio ** self.liquid_scaling_power) if self.liquid_scaling \
+            else self
 
     def scaled(self, factor: float) -> GuidanceConfig:
         """This configuration with its accelerations (linear, lateral, turn) times ``factor``

@@ -153,9 +153,7 @@ class NmpcController:
             1, int((config.horizon_s - config.dt_s) / config.control_period_s + 1e-9)
         )
         #: the guidance's settings for this payload (GuidanceConfig.liquid_scaling)
-        g = config.guidance
-        self.guidance_config = (g.scaled(self.path_constraints.liquid_bound_ratio)
-                                if g.liquid_scaling else g)
+        self.guidance_config = config.guidance.for_liquid(self.path_constraints.liquid_bound_ratio)
         #: factor on every contact's friction coefficient (the stage parameter P_MU)
         self.friction_scale = 1.0 - config.robust.friction
         #: each contact's friction coefficient (stage parameters P_FRICTION)

@@ -173,8 +173,8 @@ def test_each_liquids_slosh_weight_is_scaled_by_its_own_bound(robot):
 
 def test_a_fuller_cup_gets_a_gentler_reference(robot):
     """The guidance's accelerations scale with the fullest liquid's bound over the default
-    cup's (GuidanceConfig.liquid_scaling): half for a cup filled to 1.5 cm below its rim, none
-    for the default cup or a payload without liquid."""
+    cup's (GuidanceConfig.liquid_scaling; the bound ratio is half for a cup filled to 1.5 cm
+    below its rim), not at all for the default cup or a payload without liquid."""
     from controller.cup import CupConfig
     from controller.nmpc.config import GuidanceConfig
     from controller.nmpc.constraints import PathConstraints
@@ -189,5 +189,12 @@ def test_a_fuller_cup_gets_a_gentler_reference(robot):
     assert np.isclose(s.lateral_acceleration, ratio * g.lateral_acceleration)
     assert np.isclose(s.turn_acceleration, ratio * g.turn_acceleration)
     assert s.speed == g.speed and s.jerk == g.jerk and g.scaled(1.0) is g
+    # the reference scales by the ratio to liquid_scaling_power (0.65: the NMPC tilts the
+    # tray against the slosh, so a fuller cup follows more than its ratio)
+    f = g.for_liquid(ratio)
+    assert np.isclose(f.acceleration, ratio ** g.liquid_scaling_power * g.acceleration)
+    assert ratio < ratio ** g.liquid_scaling_power < 1.0 and g.for_liquid(1.0) is g
+    off = g.model_copy(update={"liquid_scaling": False})
+    assert off.for_liquid(ratio) is off
     with pytest.raises(ValueError, match="factor must be in"):
         g.scaled(0.0)
