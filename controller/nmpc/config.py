@@ -156,13 +156,14 @@ class WeightsConfig(_Strict):
         "weights there, so the grown velocity weights do not keep the arm from levelling the "
         "tray (high-shelf: velocity alone 1.99 s, both 1.43 s)")
     hold_scale: float = Field(
-        300.0, ge=1.0, description="the velocity weights of every node times this once the "
-        "reference has arrived and the tray is within hold_radius_m, hold_tilt_deg and "
-        "hold_yaw_deg of the goal (blended in from twice each; controller.nmpc.costs."
-        "hold_factor): the plan brings the robot to rest where it is, inside the runner's "
-        "tolerances, and creeps the rest of the way below the rest speed, instead of pulling "
-        "the last millimetres out at 2-9 cm/s (goal-behind 2.04 -> 1.86 s, two-cups 1.74 -> "
-        "1.58, high-shelf 1.46 -> 1.38; 100: high-shelf 1.52; 1: off)")
+        300.0, ge=1.0, description="once the reference has arrived and the tray is within "
+        "hold_radius_m, hold_tilt_deg and hold_yaw_deg of the goal (blended in from twice each; "
+        "controller.nmpc.costs.hold_factor), every stage's velocity weights are at least this "
+        "times their value: the plan brings the robot to rest inside the runner's tolerances "
+        "and creeps the rest of the way below the rest speed, instead of pulling the last "
+        "millimetres out at 2-9 cm/s (goal-behind 2.04 -> 1.86 s, two-cups 1.74 -> 1.58, "
+        "multi-goal 6.64 -> 6.44, two-goal 3.29 -> 3.17; at 1000 the held tray drifted off "
+        "the goal by 0.03 mm/s, at 300 it converges onto it; 1: off)")
     hold_radius_m: PositiveFloat = Field(0.008, description="see hold_scale, m")
     hold_tilt_deg: PositiveFloat = Field(1.5, description="see hold_scale, deg")
     hold_yaw_deg: PositiveFloat = Field(1.5, description="see hold_scale, deg")

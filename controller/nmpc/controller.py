@@ -30,13 +30,7 @@ from controller.nmpc import codegen
 from controller.nmpc.arm_turn import turn_postures
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import (
-    P_OBSTACLES,
-    P_W_VEL,
-    hold_factor,
-    horizon_params,
-    obstacle_params,
-)
+from controller.nmpc.costs import P_OBSTACLES, hold_factor, horizon_params, obstacle_params
 from controller.nmpc.dynamics import PredictionModel
 from controller.nmpc.errors import InfeasibleGoalError, SolverFailedError
 from controller.nmpc.guidance import Guidance
@@ -346,8 +340,7 @@ class NmpcController:
             return self._brake(base, q, "no goal: holding", t0, idle=True, x0=x0)
         p_tray, R_tray = self.robot.frame_pose(base, q, TRAY_FRAME)
         self._guidance.advance(t, p_tray)
-        P = self._params(t)
-        self._hold(P, p_tray, R_tray)
+        P = self._params(t, self._hold(p_tray, R_tray))
         w_guess = self._shifted_guess(x0)
         try:
             w, st = self.solver.solve(w_guess, x0, P)
@@ -403,33 +396,30 @@ class NmpcController:
             q += nu[2:] * tau
         return base, q
 
-    def _params(self, t: float) -> np.ndarray:
+    def _params(self, t: float, hold: float = 0.0) -> np.ndarray:
         times = self.config.node_times_s
         p, yaw, base, phase = self._guidance.horizon_arrays(times)
         nu_ref = np.zeros((times.size, 8))  # (v, omega, dq): the arm's at rest
         nu_ref[:, :2] = self._guidance.base_velocities(times)
         P = horizon_params(self.config, p, yaw, base, self._guidance.posture(times), phase,
                            self.friction_scale, self.frictions, nu_ref=nu_ref,
-                           arrival=self._guidance.arrival(times))
+                           arrival=self._guidance.arrival(times), hold=hold)
         if self.obstacles:  # stage k constrains the motion one tick into its interval
             P[P_OBSTACLES] = obstacle_params(
                 self.obstacles, t + self.config.control_period_s + times)
         return P
 
-    def _hold(self, P: np.ndarray, p_tray: np.ndarray, R_tray: np.ndarray) -> None:
-        """Scale the velocity weights of ``P`` by ``weights.hold_scale`` as far as the reference
-        has arrived now and the tray (``p_tray`` m, ``R_tray``: world) is at the goal
-        (:func:`controller.nmpc.costs.hold_factor`)."""
-        w = self.config.weights
-        g = self._guidance
+    def _hold(self, p_tray: np.ndarray, R_tray: np.ndarray) -> float:
+        """How far the plan holds the robot still at the goal now
+        (:func:`controller.nmpc.costs.hold_factor`; the tray at ``p_tray`` m, ``R_tray``,
+        world)."""
+        w, g = self.config.weights, self._guidance
         if w.hold_scale == 1.0 or g is None:
-            return
-        h = hold_factor(w, float(g.arrival(np.zeros(1))[0]),
-                        float(np.linalg.norm(np.asarray(p_tray) - g.goal_position)),
-                        math.degrees(math.acos(float(np.clip(R_tray[2, 2], -1.0, 1.0)))),
-                        abs(math.degrees(wrap_angle(yaw_of(R_tray) - g.goal.yaw))))
-        if h > 0.0:
-            P[P_W_VEL] *= 1.0 + h * (w.hold_scale - 1.0)
+            return 0.0
+        return hold_factor(w, float(g.arrival(np.zeros(1))[0]),
+                           float(np.linalg.norm(np.asarray(p_tray) - g.goal_position)),
+                           math.degrees(math.acos(float(np.clip(R_tray[2, 2], -1.0, 1.0)))),
+                           abs(math.degrees(wrap_angle(yaw_of(R_tray) - g.goal.yaw))))
 
     def _shifted_guess(self, x0: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
         """The last plan moved on by one control period, on the grid of node ``times`` (s,

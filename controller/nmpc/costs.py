@@ -222,6 +222,7 @@ def horizon_params(
     intervals: np.ndarray | None = None,
     nu_ref: np.ndarray | None = None,
     arrival: np.ndarray | None = None,
+    hold: float = 0.0,
 ) -> np.ndarray:
     """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
 
@@ -235,7 +236,11 @@ def horizon_params(
     stage's velocity weights grow by ``1 + weights.arrival_velocity_time * b_k t_k`` and its
     position, tilt and heading weights by ``1 + weights.arrival_pose_time * b_k t_k`` (``t_k``
     the node's time from now, s): a surrogate of coming to rest at the goal in least time,
-    as the stop's time-grown weights (:mod:`controller.nmpc.stop`).
+    as the stop's time-grown weights (:mod:`controller.nmpc.stop`); ``hold``: how far the plan
+    holds the robot still at its goal (:func:`hold_factor`, in [0, 1]): each stage's velocity
+    weights at least ``1 + hold (weights.hold_scale - 1)`` times their value (the largest of
+    that and the arrival's growth, not their product: a product of 300 and 121 left HPIPM's
+    step too inexact, and the held robot drifted 10 mm off the goal in 7 s).
     """
     w = config.weights
     n = len(phase)
@@ -273,11 +278,15 @@ def horizon_params(
     P[P_DT, -1] = dts[-1]
     if nu_ref is not None:
         P[P_NU_REF, :-1] = np.asarray(nu_ref, float)[:-1].T
+    growth = np.ones(n - 1)
     if arrival is not None:
         b = np.clip(np.asarray(arrival, float), 0.0, 1.0)[:-1]
         t = node_times(dts)[:-1]
-        P[P_W_VEL, :-1] *= (1.0 + w.arrival_velocity_time * b * t)[None, :]
+        growth = 1.0 + w.arrival_velocity_time * b * t
         P[[P_W_POS, P_W_TILT, P_W_YAW], :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
+    if hold > 0.0:
+        growth = np.maximum(growth, 1.0 + min(hold, 1.0) * (w.hold_scale - 1.0))
+    P[P_W_VEL, :-1] *= growth[None, :]
     P[STAGE_WEIGHTS, :-1] *= interval_weights(dts)[None, :]
     return P
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sims import runner
 from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
 
@@ -44,18 +45,25 @@ def test_the_robot_comes_to_rest_at_the_goal_without_ringing(name: str) -> None:
     assert g.pos_err_m < 0.005 and g.tilt_deg < 0.5
 
 
-def test_the_robot_holds_still_once_inside_the_goal() -> None:
+def test_the_robot_holds_still_once_inside_the_goal(monkeypatch) -> None:
     """goal-behind (the base reverses onto its placement): within 1 cm of the goal to counted
-    reached in under 0.15 s. Without the hold (weights.hold_scale 1) the base overshot its
-    placement and reversed at 5-9 cm/s to pull the tray's last 8 mm back, above the rest
-    speed, for 0.28 s; with it the plan stops inside the tolerance and creeps the rest."""
+    reached in under 0.15 s, and held there, the tray creeps onto the goal (3 s on). Without
+    the hold (weights.hold_scale 1) the base overshot its placement and reversed at 5-9 cm/s
+    to pull the tray's last 8 mm back, above the rest speed, for 0.28 s; with the hold's
+    weights multiplied onto the arrival's growth (300 x 121) the held tray drifted 10 mm off
+    the goal in 7 s."""
+    monkeypatch.setattr(runner, "HOLD_AFTER_S", 3.0)
     sc = _scenario("goal-behind")
-    hook = _FirstWithin(np.asarray(sc.goals[0].position), 0.01)
-    r = run_scenario(sc, hooks=[hook])
+    goal = np.asarray(sc.goals[0].position)
+    hook = _FirstWithin(goal, 0.01)
+    last: list[float] = []
+    r = run_scenario(sc, hooks=[hook, lambda obs, c, t: last.append(
+        float(np.linalg.norm(obs.p_world_tray - goal)))])
     g = r.goals[0]
     assert g.reached and not r.spilled and hook.t is not None
     assert g.time_s - hook.t < 0.15
     assert g.pos_err_m < 0.01 and g.tilt_deg < 1.5
+    assert last[-1] < min(g.pos_err_m, 0.002)
 
 
 def test_the_arm_takes_part_of_the_turn_on_the_twin() -> None:

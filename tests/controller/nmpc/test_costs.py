@@ -117,6 +117,28 @@ def test_arrival_grows_the_velocity_and_pose_weights_with_node_time():
                        horizon_params(off, *args[1:]))
 
 
+def test_the_hold_raises_the_velocity_weights_to_the_larger_of_it_and_the_arrival():
+    """hold = 1: every stage's velocity weights at least weights.hold_scale times their plain
+    value, the arrival's growth where that is larger (not their product); hold = 0.5: half of
+    the way; nothing else changes, the terminal node neither."""
+    cfg = NmpcConfig(horizon_s=2.0, dt_s=0.5, weights={"arrival_velocity_time": 60.0,
+                                                       "hold_scale": 50.0})
+    n = 5
+    args = (cfg, np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(6), np.ones(n))
+    arrival = np.ones(n)
+    plain = horizon_params(*args)
+    grown = horizon_params(*args, arrival=arrival)
+    held = horizon_params(*args, arrival=arrival, hold=1.0)
+    half = horizon_params(*args, arrival=arrival, hold=0.5)
+    growth = 1 + 60.0 * 0.5 * np.arange(n - 1)  # 1, 31, 61, 91
+    for k in range(n - 1):
+        assert np.allclose(grown[P_W_VEL, k], growth[k] * plain[P_W_VEL, k])
+        assert np.allclose(held[P_W_VEL, k], max(growth[k], 50.0) * plain[P_W_VEL, k])
+        assert np.allclose(half[P_W_VEL, k], max(growth[k], 25.5) * plain[P_W_VEL, k])
+    assert np.allclose(held[:, -1], grown[:, -1])
+    assert np.allclose(np.delete(held, P_W_VEL, axis=0), np.delete(grown, P_W_VEL, axis=0))
+
+
 def test_the_hold_needs_the_reference_arrived_and_the_tray_at_the_goal():
     """hold_factor: 1 once arrived with every error within its bound, 0 at twice any bound or
     before the reference arrives, linear between (weights.hold_radius_m 8 mm, hold_tilt_deg and
