@@ -80,7 +80,7 @@ from controller.robot_spheres import robot_spheres, sphere_centres
 from controller.trajectory_check import check_trajectory
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 from sims import record_messages as topics
-from sims.loop import GoalSupervisor, Scene, feed_obstacles, observe, replan
+from sims.loop import GoalSupervisor, Scene, feed_obstacles, observe, replan, tell_tolerance
 from sims.recording import McapRecorder, model_schema
 
 log = logging.getLogger(__name__)
@@ -811,6 +811,7 @@ class Runtime:
                               f"controller {rec.controller} is not built", self._t)
             return None
         try:
+            tell_tolerance(ctrl, self._supervisor.criteria)
             ctrl.set_goal(rec.goal, state)
         except Exception as exc:
             reason: FailReason = "unreachable" if isinstance(exc, ValueError) else "solver"

@@ -35,6 +35,7 @@ from app.schemas import (
     TrayFrame,
     WaterFrame,
 )
+from controller.angles import tilt_of
 from controller.cup import CupConfig
 from controller.interface import ControllerInfo, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel, rotation_to_quat_wxyz
@@ -45,7 +46,7 @@ from controller.water_drive import WaterDrive, container_motion, rise_azimuth_de
 
 def tilt_deg(R_world_frame: np.ndarray) -> float:
     """Angle between a frame's z axis and world z, deg."""
-    return math.degrees(math.acos(max(-1.0, min(1.0, float(R_world_frame[2, 2])))))
+    return math.degrees(tilt_of(R_world_frame))
 
 
 def quat_wxyz_to_rotation(q: list[float] | np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Angles: the one wrap used everywhere, and a frame's heading (rad)."""
+"""Angles: the one wrap used everywhere, a frame's heading and its tilt from level (rad)."""
 
 from __future__ import annotations
 
@@ -14,3 +14,9 @@ def wrap_angle(a: float) -> float:
 def yaw_of(R: Any) -> float:
     """Heading of a rotation's x axis about z (rad): ``R`` a 3x3 rotation matrix (array-like)."""
     return math.atan2(float(R[1][0]), float(R[0][0]))
+
+
+def tilt_of(R: Any) -> float:
+    """Angle between a rotation's z axis and world z (rad, in [0, pi]): ``R`` a 3x3 rotation
+    matrix (array-like) of a frame in the world, e.g. the tray's tilt from level."""
+    return math.acos(max(-1.0, min(1.0, float(R[2][2]))))

@@ -12,6 +12,27 @@ from typing import Protocol
 import numpy as np
 
 
+@dataclass(frozen=True)
+class GoalTolerance:
+    """When the tray counts as at a goal (the loop's :class:`sims.loop.ReachCriteria`, as the
+    controllers see it: :meth:`NmpcController.set_reach_tolerance`, the time-optimal reference).
+
+    Attributes:
+        position_m: tray origin to the goal, m.
+        yaw_deg: tray heading error, deg.
+        level_deg: tray tilt from level, deg.
+    """
+
+    position_m: float = 0.01
+    yaw_deg: float = 2.0
+    level_deg: float = 2.0
+
+    def scaled(self, factor: float) -> GoalTolerance:
+        """Every tolerance times ``factor``."""
+        return GoalTolerance(self.position_m * factor, self.yaw_deg * factor,
+                             self.level_deg * factor)
+
+
 @dataclass
 class RobotState:
     """The robot's measured state.

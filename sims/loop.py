@@ -31,9 +31,9 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
-from controller.angles import wrap_angle
+from controller.angles import tilt_of, wrap_angle
 from controller.cup import CupConfig
-from controller.interface import Controller, Goal, RobotState
+from controller.interface import Controller, Goal, GoalTolerance, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.obstacles import Obstacle
 from controller.payload import Payload, as_payload
@@ -196,7 +196,7 @@ class TrayObservation:
     @property
     def tray_tilt_deg(self) -> float:
         """Angle between the tray's normal and world z, deg."""
-        return math.degrees(math.acos(float(np.clip(self.R_world_tray[2, 2], -1.0, 1.0))))
+        return math.degrees(tilt_of(self.R_world_tray))
 
     @property
     def tray_yaw(self) -> float:
@@ -237,6 +237,14 @@ Verdict = Literal["reached", "timeout", "stalled"]
 
 #: Least decrease of the yaw or tilt error that counts as progress, deg.
 STALL_PROGRESS_DEG = 0.5
+
+
+def tell_tolerance(controller: Controller, criteria: ReachCriteria) -> None:
+    """Tell ``controller`` when a goal counts as reached, where it takes that
+    (``set_reach_tolerance``: the NMPC keeps its hold at the goal inside it)."""
+    fn = getattr(controller, "set_reach_tolerance", None)
+    if fn is not None:
+        fn(GoalTolerance(criteria.position_tol_m, criteria.yaw_tol_deg, criteria.level_tol_deg))
 
 
 def replan(controller: Controller, goal: Goal, state: RobotState, keep_plan: bool = False

@@ -25,11 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.interface import GoalTolerance
 from controller.kinematics import RobotModel, default_model
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.costs import obstacle_params
 from controller.nmpc.dynamics import ACC, NUV
-from controller.nmpc.time_optimal import GoalTolerance, resample_guess, time_optimal_transport
+from controller.nmpc.time_optimal import resample_guess, time_optimal_transport
 from controller.replay import TrajectoryReplay
 from sims.loop import ReachCriteria, Scene, TrayObservation, build_controller
 from sims.runner import run_scenario

@@ -36,6 +36,7 @@ from sims.loop import (
     feed_obstacles,
     observe,
     replan,
+    tell_tolerance,
 )
 from sims.scenario import Scenario
 from sims.telemetry import TwinTelemetry
@@ -297,6 +298,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
     stop_reason = "duration"
     base = scenario.robot.base
     supervisor = GoalSupervisor(criteria)
+    tell_tolerance(ctrl, supervisor.criteria)
     controls_yaw = bool(getattr(ctrl, "controls_yaw", True))
     try:
         twin = Twin(robot, scene.payload, scenario.twin, scene.obstacles)

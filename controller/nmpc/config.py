@@ -20,7 +20,7 @@ Vec8 = tuple[float, float, float, float, float, float, float, float]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _v8(base: tuple[float, float], arm: tuple[float, ...]) -> Vec8:
@@ -156,17 +156,22 @@ class WeightsConfig(_Strict):
         "weights there, so the grown velocity weights do not keep the arm from levelling the "
         "tray (high-shelf: velocity alone 1.99 s, both 1.43 s)")
     hold_scale: float = Field(
-        300.0, ge=1.0, description="once the reference has arrived and the tray is within "
-        "hold_radius_m, hold_tilt_deg and hold_yaw_deg of the goal (blended in from twice each; "
-        "controller.nmpc.costs.hold_factor), every stage's velocity weights are at least this "
-        "times their value: the plan brings the robot to rest inside the runner's tolerances "
-        "and creeps the rest of the way below the rest speed, instead of pulling the last "
-        "millimetres out at 2-9 cm/s (goal-behind 2.04 -> 1.86 s, two-cups 1.74 -> 1.58, "
-        "multi-goal 6.64 -> 6.44, two-goal 3.29 -> 3.17; at 1000 the held tray drifted off "
-        "the goal by 0.03 mm/s, at 300 it converges onto it; 1: off)")
-    hold_radius_m: PositiveFloat = Field(0.008, description="see hold_scale, m")
-    hold_tilt_deg: PositiveFloat = Field(1.5, description="see hold_scale, deg")
-    hold_yaw_deg: PositiveFloat = Field(1.5, description="see hold_scale, deg")
+        300.0, ge=1.0, le=1000.0, description="once the reference has arrived and the tray is "
+        "within hold_radius_m, hold_tilt_deg and hold_yaw_deg of the goal (blended in from "
+        "twice each; controller.nmpc.costs.hold_factor), every stage's velocity weights are at "
+        "least this times their value: the plan brings the robot to rest inside the loop's "
+        "tolerances and creeps the rest of the way below the rest speed, instead of pulling "
+        "the last millimetres out at 2-9 cm/s (goal-behind 2.04 -> 1.86 s, two-cups 1.74 -> "
+        "1.58, multi-goal 6.64 -> 6.44, two-goal 3.29 -> 3.17; at 1000 the held tray drifted "
+        "off the goal by 0.03 mm/s, at 300 it converges onto it; 1: off)")
+    hold_radius_m: PositiveFloat = Field(0.008, le=1.0, description="see hold_scale, m")
+    hold_tilt_deg: PositiveFloat = Field(1.5, le=90.0, description="see hold_scale, deg")
+    hold_yaw_deg: PositiveFloat = Field(1.5, le=180.0, description="see hold_scale, deg")
+    hold_tolerance_fraction: float = Field(
+        0.8, gt=0.0, le=1.0, description="each hold bound at most this fraction of the loop's "
+        "reach tolerance (NmpcController.set_reach_tolerance: a goal judged at 5 mm is held "
+        "within 4 mm, not 8; with 8 a nudge of 12 mm took 1.17 s to be reached at 5 mm instead "
+        "of 0.42 s without the hold)")
     terminal_scale: PositiveFloat = Field(
         3.0, description="terminal weights S = scale * stage weights Q (position, orientation)"
     )
@@ -282,8 +287,8 @@ class GuidanceConfig(_Strict):
         "lateral_acceleration, turn_acceleration) times the fullest liquid's slosh bound over "
         "the default cup's (tan of each, at most 1: PathConstraints.liquid_bound_ratio) to "
         "liquid_scaling_power, so a nearly full cup gets a reference it can follow (full-cup, "
-        "bound ratio 0.5: 2.08 s at 2.8 m/s^2, 1.71 s at 1.4); False: the same reference for "
-        "every payload")
+        "bound ratio 0.5: 1.50 s at 2.8 x 0.5^0.65 = 1.78 m/s^2; 2.08 s unscaled); False: the "
+        "same reference for every payload")
     liquid_scaling_power: float = Field(
         0.65, gt=0.0, le=1.0, description="liquid_scaling's factor is the bound ratio to this "
         "power: the NMPC tilts the tray against the water's slosh, so a fuller cup follows a "

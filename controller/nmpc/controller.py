@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.angles import wrap_angle, yaw_of
+from controller.angles import tilt_of, wrap_angle, yaw_of
 from controller.cup import CupConfig
-from controller.interface import Command, ControllerInfo, Goal, RobotState
+from controller.interface import Command, ControllerInfo, Goal, GoalTolerance, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.kinova_j2n6s300 import ARM_CHAIN, HOME_Q
 from controller.nmpc import codegen
@@ -135,6 +135,8 @@ class NmpcController:
         self.model_payload = as_payload(payload)
         self.payload = _worst_case(self.model_payload, config.robust.fill_m)
         self.config = config
+        #: when the loop counts a goal reached (set_reach_tolerance; its default until told)
+        self._reach_tolerance = GoalTolerance()
         self.N = config.horizon_steps
         self.model = PredictionModel(robot, self.payload, config.substeps)
         self.layout = self.model.layout
@@ -409,17 +411,33 @@ class NmpcController:
                 self.obstacles, t + self.config.control_period_s + times)
         return P
 
+    def set_reach_tolerance(self, tolerance: GoalTolerance) -> None:
+        """When the loop counts a goal reached (its :class:`sims.loop.ReachCriteria`): the
+        hold's bounds are kept within ``weights.hold_tolerance_fraction`` of these
+        (:meth:`hold_bounds`), so a tighter tolerance is not held outside."""
+        self._reach_tolerance = tolerance
+
+    def hold_bounds(self) -> tuple[float, float, float]:
+        """The hold's bounds ``(m, tilt deg, heading deg)``: ``weights.hold_radius_m``,
+        ``hold_tilt_deg`` and ``hold_yaw_deg``, each at most ``hold_tolerance_fraction`` of the
+        loop's tolerance (:meth:`set_reach_tolerance`; the default 1 cm, 2 deg, 2 deg leaves
+        8 mm, 1.5 deg, 1.5 deg as they are)."""
+        w, tol = self.config.weights, self._reach_tolerance
+        f = w.hold_tolerance_fraction
+        return (min(w.hold_radius_m, f * tol.position_m), min(w.hold_tilt_deg, f * tol.level_deg),
+                min(w.hold_yaw_deg, f * tol.yaw_deg))
+
     def _hold(self, p_tray: np.ndarray, R_tray: np.ndarray) -> float:
         """How far the plan holds the robot still at the goal now
-        (:func:`controller.nmpc.costs.hold_factor`; the tray at ``p_tray`` m, ``R_tray``,
-        world)."""
-        w, g = self.config.weights, self._guidance
-        if w.hold_scale == 1.0 or g is None:
+        (:func:`controller.nmpc.costs.hold_factor`): the tray at ``p_tray`` (m) and ``R_tray``
+        (world; the measured pose predicted over the known latency, as the guidance sees it)."""
+        g = self._guidance
+        if self.config.weights.hold_scale == 1.0 or g is None:
             return 0.0
-        return hold_factor(w, float(g.arrival(np.zeros(1))[0]),
-                           float(np.linalg.norm(np.asarray(p_tray) - g.goal_position)),
-                           math.degrees(math.acos(float(np.clip(R_tray[2, 2], -1.0, 1.0)))),
-                           abs(math.degrees(wrap_angle(yaw_of(R_tray) - g.goal.yaw))))
+        errors = (float(np.linalg.norm(np.asarray(p_tray) - g.goal_position)),
+                  math.degrees(tilt_of(R_tray)),
+                  abs(math.degrees(wrap_angle(yaw_of(R_tray) - g.goal.yaw))))
+        return hold_factor(float(g.arrival(np.zeros(1))[0]), errors, self.hold_bounds())
 
     def _shifted_guess(self, x0: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
         """The last plan moved on by one control period, on the grid of node ``times`` (s,

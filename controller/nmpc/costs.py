@@ -291,22 +291,14 @@ def horizon_params(
     return P
 
 
-def hold_factor(weights, arrived: float, position_err_m: float, tilt_deg: float,
-                yaw_err_deg: float) -> float:
+def hold_factor(arrived: float, errors: Sequence[float], bounds: Sequence[float]) -> float:
     """How far the plan holds the robot still at its goal, in [0, 1]
     (``WeightsConfig.hold_scale``): ``arrived`` (the reference's arrival now, in [0, 1],
-    :meth:`controller.nmpc.guidance.Guidance.arrival`) times the least of the three closeness
-    factors, each 1 within its bound (``hold_radius_m`` for the tray origin's distance to the
-    goal, m; ``hold_tilt_deg`` for its tilt from level; ``hold_yaw_deg`` for its heading error,
-    deg), falling linearly to 0 at twice it."""
-    w = weights
-
-    def near(err: float, bound: float) -> float:
-        return min(max(2.0 - err / bound, 0.0), 1.0)
-
-    return min(max(arrived, 0.0), 1.0) * min(near(position_err_m, w.hold_radius_m),
-                                             near(tilt_deg, w.hold_tilt_deg),
-                                             near(yaw_err_deg, w.hold_yaw_deg))
+    :meth:`controller.nmpc.guidance.Guidance.arrival`) times the least of the closeness of each
+    of ``errors`` to its bound in ``bounds`` (both ``(tray origin to goal m, tilt from level
+    deg, heading error deg)``): 1 within the bound, falling linearly to 0 at twice it."""
+    near = min(min(max(2.0 - e / b, 0.0), 1.0) for e, b in zip(errors, bounds, strict=True))
+    return min(max(arrived, 0.0), 1.0) * near
 
 
 #: The rows of the stage residual's weights, which :func:`interval_weights` scales.

@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from controller.angles import tilt_of
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.config import NmpcConfig
@@ -97,7 +98,7 @@ class SafeStop:
     def tray_tilt(self, base_pose: np.ndarray, q: np.ndarray) -> float:
         """Angle between the tray's normal and world z, rad."""
         _, R = self.robot.frame_pose(base_pose, q, TRAY_FRAME)
-        return math.acos(float(np.clip(R[2, 2], -1.0, 1.0)))
+        return tilt_of(R)
 
     def needs_leveling(self, base_pose: np.ndarray, q: np.ndarray) -> bool:
         """Whether the tray, held still as it is, should be levelled: tilted beyond

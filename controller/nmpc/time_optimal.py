@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.interface import Goal
+from controller.interface import Goal, GoalTolerance
 from controller.kinematics import TRAY_FRAME
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
@@ -35,26 +35,6 @@ from controller.nmpc.min_time import Transcription, free_time_transcription, ipo
 #: N = 50 and 100 from the NMPC's run stopped at 3000 iterations with 6 (269 s at N = 100) and
 #: converged in 67 iterations (10 s) with 20, to the 1.2347 s an earlier run's N = 100 found.
 LBFGS_HISTORY = 20
-
-
-@dataclass(frozen=True)
-class GoalTolerance:
-    """When the tray counts as at a goal (the runner's :class:`sims.loop.ReachCriteria`).
-
-    Attributes:
-        position_m: tray origin to the goal, m.
-        yaw_deg: tray heading error, deg.
-        level_deg: tray tilt from level, deg.
-    """
-
-    position_m: float = 0.01
-    yaw_deg: float = 2.0
-    level_deg: float = 2.0
-
-    def scaled(self, factor: float) -> GoalTolerance:
-        """Every tolerance times ``factor``."""
-        return GoalTolerance(self.position_m * factor, self.yaw_deg * factor,
-                             self.level_deg * factor)
 
 
 @dataclass(frozen=True)

@@ -255,3 +255,34 @@ def test_every_goal_s_guidance_turns_the_tray_with_the_controller_s_postures(fre
     g = fresh._guidance
     assert g.families is fresh.turn_postures
     assert g.postures in fresh.turn_postures and g.arm_yaw != 0.0
+
+
+def test_the_hold_reads_the_trays_pose_against_the_goal_and_the_loops_tolerance(fresh, robot,
+                                                                                 home_q):
+    """NmpcController._hold on a direct goal (arrived: the distance phase, 1 within 5 cm): held
+    at the goal, not with the tray tilted or turned 3.2 deg (degrees, heading wrapped across
+    +-pi), half at 12 mm; a loop that judges at 5 mm (set_reach_tolerance) holds within 4 mm."""
+    from scipy.spatial.transform import Rotation
+
+    from controller.interface import GoalTolerance
+
+    p, R = robot.frame_pose([0.0, 0.0, math.pi - 0.01], home_q)
+    yaw = math.atan2(R[1, 0], R[0, 0])
+    goal = Goal(tuple(p), yaw)
+    state = RobotState(0.0, np.array([0.0, 0.0, math.pi - 0.01]), np.zeros(2), home_q.copy(),
+                       np.zeros(6))
+    fresh.set_goal(goal, state)
+    fresh._guidance.advance(0.0, p)
+    assert fresh.hold_bounds() == pytest.approx((0.008, 1.5, 1.5))
+    assert fresh._hold(p, R) == pytest.approx(1.0)
+    tilt = Rotation.from_euler("x", 3.2, degrees=True).as_matrix()
+    turn = Rotation.from_euler("z", 3.2, degrees=True).as_matrix()
+    assert fresh._hold(p, R @ tilt) == 0.0
+    assert fresh._hold(p, turn @ R) == 0.0  # the goal's heading is near pi: wrapped
+    assert fresh._hold(p + np.array([0.012, 0.0, 0.0]), R) == pytest.approx(0.5)
+    fresh.set_reach_tolerance(GoalTolerance(0.005, 2.0, 2.0))
+    try:
+        assert fresh.hold_bounds() == pytest.approx((0.004, 1.5, 1.5))
+        assert fresh._hold(p + np.array([0.006, 0.0, 0.0]), R) == pytest.approx(0.5)
+    finally:
+        fresh.set_reach_tolerance(GoalTolerance())

@@ -141,17 +141,16 @@ def test_the_hold_raises_the_velocity_weights_to_the_larger_of_it_and_the_arriva
 
 def test_the_hold_needs_the_reference_arrived_and_the_tray_at_the_goal():
     """hold_factor: 1 once arrived with every error within its bound, 0 at twice any bound or
-    before the reference arrives, linear between (weights.hold_radius_m 8 mm, hold_tilt_deg and
-    hold_yaw_deg 1.5 deg)."""
-    w = NmpcConfig().weights
-    assert w.hold_scale > 1.0
-    assert hold_factor(w, 1.0, 0.004, 0.5, 0.5) == 1.0
-    assert hold_factor(w, 0.0, 0.0, 0.0, 0.0) == 0.0
-    assert hold_factor(w, 0.5, 0.0, 0.0, 0.0) == pytest.approx(0.5)
-    assert hold_factor(w, 1.0, 0.012, 0.0, 0.0) == pytest.approx(0.5)
-    assert hold_factor(w, 1.0, 0.0, 3.0, 0.0) == 0.0  # tilted: the arm still levels the tray
-    assert hold_factor(w, 1.0, 0.0, 0.0, 2.25) == pytest.approx(0.5)
-    assert hold_factor(w, 1.0, 0.02, 0.0, 0.0) == 0.0
+    before the reference arrives, linear between; each error against its own bound."""
+    bounds = (0.008, 1.0, 2.0)  # m, tilt deg, heading deg: all different
+    assert hold_factor(1.0, (0.004, 0.5, 1.5), bounds) == 1.0
+    assert hold_factor(0.0, (0.0, 0.0, 0.0), bounds) == 0.0
+    assert hold_factor(0.5, (0.0, 0.0, 0.0), bounds) == pytest.approx(0.5)
+    assert hold_factor(1.0, (0.012, 0.0, 0.0), bounds) == pytest.approx(0.5)
+    assert hold_factor(1.0, (0.0, 1.5, 0.0), bounds) == pytest.approx(0.5)   # tilt: 1 deg
+    assert hold_factor(1.0, (0.0, 0.0, 3.0), bounds) == pytest.approx(0.5)   # heading: 2 deg
+    assert hold_factor(1.0, (0.0, 2.0, 0.0), bounds) == 0.0  # tilted: the arm still levels it
+    assert hold_factor(1.0, (0.016, 0.0, 0.0), bounds) == 0.0
 
 
 def test_grid_must_match_the_horizon_it_is_given_with():
