@@ -133,6 +133,15 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
                          lbw=lbw, ubw=ubw, N=N)
 
 
+#: IPOPT's L-BFGS memory (``limited_memory_max_history``; IPOPT's default is 6). The
+#: time-optimal transport of high-shelf from the NMPC's run stopped at 3000 iterations at N = 50
+#: and 100 with 6 (269 s at N = 100) and converges in 50-67 iterations (5-10 s) with 20, to the
+#: 1.2342 s an earlier converged run found; the other transports converge to the same optima in
+#: about half the iterations, and the minimum-time stop just off rest
+#: (tests/controller/nmpc/test_stop.py) takes 21 s instead of 48.
+LBFGS_HISTORY = 20
+
+
 def ipopt_solve(name: str, w: ca.MX, f: ca.MX, g: ca.MX, bounds: tuple[np.ndarray, ...],
                 w0: np.ndarray, max_iter: int = 300, exact_hessian: bool = False,
                 options: dict | None = None) -> tuple[np.ndarray, dict]:
@@ -140,8 +149,8 @@ def ipopt_solve(name: str, w: ca.MX, f: ca.MX, g: ca.MX, bounds: tuple[np.ndarra
 
     Args:
         bounds: ``(lbw, ubw, lbg, ubg)``.
-        exact_hessian: False: L-BFGS (the exact Hessian through the kinematics of every node is
-            what makes IPOPT slow on short problems).
+        exact_hessian: False: L-BFGS keeping :data:`LBFGS_HISTORY` pairs (the exact Hessian
+            through the kinematics of every node is what makes IPOPT slow on short problems).
         options: further IPOPT options.
 
     Returns:
@@ -151,6 +160,7 @@ def ipopt_solve(name: str, w: ca.MX, f: ca.MX, g: ca.MX, bounds: tuple[np.ndarra
     ipopt = {"print_level": 0, "max_iter": max_iter, "tol": 1e-6, "sb": "yes"}
     if not exact_hessian:
         ipopt["hessian_approximation"] = "limited-memory"
+        ipopt["limited_memory_max_history"] = LBFGS_HISTORY
     ipopt.update(options or {})
     solver = ca.nlpsol(name, "ipopt", {"x": w, "f": f, "g": g},
                        {"ipopt": ipopt, "print_time": False})

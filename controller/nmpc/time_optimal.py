@@ -31,11 +31,6 @@ from controller.nmpc.constraints import PathConstraints
 from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, PredictionModel
 from controller.nmpc.min_time import Transcription, free_time_transcription, ipopt_solve
 
-#: IPOPT's L-BFGS memory (``limited_memory_max_history``, IPOPT's default 6). high-shelf at
-#: N = 50 and 100 from the NMPC's run stopped at 3000 iterations with 6 (269 s at N = 100) and
-#: converged in 67 iterations (10 s) with 20, to the 1.2347 s an earlier run's N = 100 found.
-LBFGS_HISTORY = 20
-
 
 @dataclass(frozen=True)
 class Segment:
@@ -194,9 +189,7 @@ def time_optimal_transport(model: PredictionModel, constraints: PathConstraints,
     w, st = ipopt_solve("time_optimal_transport", ca.vertcat(*ws), f, ca.vertcat(*gs),
                         (np.concatenate(lbw), np.concatenate(ubw), np.concatenate(lbg),
                          np.concatenate(ubg)), np.concatenate(w0), max_iter=max_iter,
-                        exact_hessian=exact_hessian,
-                        options=None if exact_hessian else {
-                            "limited_memory_max_history": LBFGS_HISTORY})
+                        exact_hessian=exact_hessian)
     segs, k = [], 0
     for tr in trs:
         n = tr.lbw.size
