@@ -6,10 +6,13 @@ arm joint velocities, what a velocity-controlled Jackal and Jaco2 accept. Units:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+
+from controller.angles import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,14 @@ class Goal:
 
     position: tuple[float, float, float]
     yaw: float = 0.0
+
+    def errors(self, p_world_tray: np.ndarray, tray_yaw: float) -> tuple[float, float]:
+        """``(position error m, heading error deg)`` of a tray at ``p_world_tray`` (world, m)
+        heading ``tray_yaw`` (rad) against this goal: the loop's reach check
+        (:class:`sims.loop.GoalSupervisor`) and the NMPC's hold at the goal use this one."""
+        pos_err = float(np.linalg.norm(np.asarray(p_world_tray, float)
+                                       - np.asarray(self.position, float)))
+        return pos_err, abs(math.degrees(wrap_angle(float(tray_yaw) - float(self.yaw))))
 
 
 @dataclass

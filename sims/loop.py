@@ -31,7 +31,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
-from controller.angles import tilt_of, wrap_angle
+from controller.angles import tilt_of, yaw_of
 from controller.cup import CupConfig
 from controller.interface import Controller, Goal, GoalTolerance, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
@@ -201,8 +201,7 @@ class TrayObservation:
     @property
     def tray_yaw(self) -> float:
         """Heading of the tray's x axis about world z, rad."""
-        R = self.R_world_tray
-        return math.atan2(float(R[1, 0]), float(R[0, 0]))
+        return yaw_of(self.R_world_tray)
 
 
 def observe(robot: RobotModel, state: RobotState) -> TrayObservation:
@@ -228,9 +227,8 @@ def at_rest(obs: TrayObservation, criteria: ReachCriteria) -> bool:
 
 
 def goal_errors(obs: TrayObservation, goal: Goal) -> tuple[float, float]:
-    """``(position error m, yaw error deg)`` of the tray against ``goal``."""
-    pos_err = float(np.linalg.norm(obs.p_world_tray - np.asarray(goal.position, float)))
-    return pos_err, abs(math.degrees(wrap_angle(obs.tray_yaw - float(goal.yaw))))
+    """``(position error m, yaw error deg)`` of the tray against ``goal`` (:meth:`Goal.errors`)."""
+    return goal.errors(obs.p_world_tray, obs.tray_yaw)
 
 
 Verdict = Literal["reached", "timeout", "stalled"]

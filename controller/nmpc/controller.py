@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.angles import tilt_of, wrap_angle, yaw_of
+from controller.angles import tilt_of, yaw_of
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, GoalTolerance, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
@@ -431,13 +431,12 @@ class NmpcController:
         """How far the plan holds the robot still at the goal now
         (:func:`controller.nmpc.costs.hold_factor`): the tray at ``p_tray`` (m) and ``R_tray``
         (world; the measured pose predicted over the known latency, as the guidance sees it)."""
-        g = self._guidance
-        if self.config.weights.hold_scale == 1.0 or g is None:
+        if self.config.weights.hold_scale == 1.0:
             return 0.0
-        errors = (float(np.linalg.norm(np.asarray(p_tray) - g.goal_position)),
-                  math.degrees(tilt_of(R_tray)),
-                  abs(math.degrees(wrap_angle(yaw_of(R_tray) - g.goal.yaw))))
-        return hold_factor(float(g.arrival(np.zeros(1))[0]), errors, self.hold_bounds())
+        g = self._guidance
+        pos_err, yaw_err = g.goal.errors(p_tray, yaw_of(R_tray))
+        return hold_factor(float(g.arrival(np.zeros(1))[0]),
+                           (pos_err, math.degrees(tilt_of(R_tray)), yaw_err), self.hold_bounds())
 
     def _shifted_guess(self, x0: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
         """The last plan moved on by one control period, on the grid of node ``times`` (s,
