@@ -9,7 +9,7 @@ polyline becomes one smooth path driven without stopping:
   bend the heading into the detour instead of turning in place. Every combination (no lead, each
   lead that fits and turns by at most ``LEAD_MAX_TURN``) is planned and the quickest kept. Where
   the path does not leave along the base's heading, the base turns (a
-  :class:`~controller.nmpc.guidance.SmoothRamp`) as it starts to drive: the turn overlaps the
+  :class:`~controller.nmpc.profiles.SmoothRamp`) as it starts to drive: the turn overlaps the
   drive's first moments by up to ``GuidanceConfig.overlap`` (at most half of each), and the
   unicycle's drift from the curve while it does is integrated, so the reference stays a
   unicycle's and ends a few cm off the placement (the arm takes that up). Where it does not
@@ -50,6 +50,7 @@ import numpy as np
 from controller.angles import wrap_angle
 from controller.nmpc.config import GuidanceConfig
 from controller.nmpc.detour import detour, points_clear, prepared_discs, segment_clear
+from controller.nmpc.profiles import TRACK_STEP, turn_profile
 
 #: Lead-in/lead-out lengths tried, longest first, m.
 LEAD_M = (0.6, 0.3)
@@ -69,8 +70,6 @@ BLEND_MIN_M = 1e-3
 #: Forward speed above which a re-planned path must leave along the heading (no turn in
 #: place), m/s.
 MOVING_MPS = 0.05
-#: Time step (s) of the integration of the drift while a turn in place overlaps the drive.
-TRACK_STEP = 0.002
 #: Arc-length step of the speed profile, m.
 GRID_M = 0.01
 
@@ -108,12 +107,6 @@ class _Blend:
         bx, by = xy[-1]
         tangent = bx - by / math.tan(turn)  # where the lines in and out meet, along +x
         return cls(u, psi, xy, float(tangent), abs(k))
-
-
-def _turn_profile(angle: float, cfg: GuidanceConfig):  # noqa: ANN202 - a SmoothRamp
-    from controller.nmpc.guidance import SmoothRamp  # guidance imports this module
-
-    return SmoothRamp.plan(angle, cfg.turn_rate, cfg.turn_acceleration, cfg.turn_jerk)
 
 
 @dataclass(frozen=True)
@@ -187,7 +180,7 @@ class SmoothPath:
         s, xy, psi = _geometry(pts, D, start[2] + turn0)
         turn1 = wrap_angle(end[2] - psi[-1])
         t_drive = _speed_profile(s, psi, cfg, lever_m, speed)
-        d0 = _turn_profile(turn0, cfg).duration
+        d0 = turn_profile(turn0, cfg).duration
         T = float(t_drive[-1])
         # the turn at the start overlaps the drive's first moments (slow there); the one at
         # the end follows the drive (overlapped, the base arrived still turning and the tray
@@ -224,14 +217,14 @@ class SmoothPath:
     @property
     def duration(self) -> float:
         """Total time, s."""
-        return self.turn_end_start + _turn_profile(self.turns[1], self.cfg).duration
+        return self.turn_end_start + turn_profile(self.turns[1], self.cfg).duration
 
     def _yaw(self, t: np.ndarray, tangent: np.ndarray) -> np.ndarray:
         """The yaw at times ``t`` given the curve's tangent there: plus what the turns in
         place still have to turn (start) or have turned (end)."""
         turn0, turn1 = self.turns
-        return (tangent + _turn_profile(turn0, self.cfg).sample_many(t) - turn0
-                + _turn_profile(turn1, self.cfg).sample_many(t - self.turn_end_start))
+        return (tangent + turn_profile(turn0, self.cfg).sample_many(t) - turn0
+                + turn_profile(turn1, self.cfg).sample_many(t - self.turn_end_start))
 
     def sample(self, t: float) -> np.ndarray:
         """Base pose ``(x, y, yaw)`` at time ``t`` (s, clamped to the path)."""
