@@ -260,3 +260,29 @@ def test_arm_offset_blends_in_from_rest_to_rest(robot, home_q):
     assert b[1] < 1e-5 and 1.0 - b[3] < 1e-5
     assert np.allclose(g.at(0.0).p_world_tray, p0, atol=1e-6)
     assert np.allclose(g.at(T).p_world_tray, goal.position)
+
+
+def test_the_path_modules_do_not_import_the_guidance():
+    """profiles, base_path, smooth_path, placement and the reference clock stand below the
+    guidance (no import circle: none of them imports controller.nmpc.guidance), and there is
+    one TRACK_STEP."""
+    import ast
+    from pathlib import Path
+
+    from controller.nmpc import guidance, profiles, smooth_path
+
+    for module in ("profiles", "smooth_path", "base_path", "placement", "reference_clock"):
+        tree = ast.parse((Path(guidance.__file__).parent / f"{module}.py").read_text())
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert "controller.nmpc.guidance" not in imported, module
+    assert guidance.TRACK_STEP is profiles.TRACK_STEP is smooth_path.TRACK_STEP
+    assert guidance.SmoothRamp is profiles.SmoothRamp
+
+
+def test_wrap_angles_is_wrap_angle_elementwise():
+    from controller.angles import wrap_angles
+
+    a = np.array([-7.0, -math.pi, -1.0, 0.0, 0.5, math.pi, 3.5, 10.0, 1e-12])
+    assert np.allclose(wrap_angles(a), [wrap_angle(float(x)) for x in a], rtol=0, atol=1e-15)
+    assert wrap_angles(np.array([math.pi]))[0] == math.pi  # (-pi, pi], as wrap_angle
