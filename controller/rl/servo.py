@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.angles import wrap_angles
 from controller.rl.config import ReachTaskConfig
 
 #: Joints 1, 4, 5, 6 are continuous (indices into the six arm joints).
@@ -43,8 +44,7 @@ class JointServo:
         """Shift continuous joints by whole turns to the copy nearest the box centre, rad."""
         q = np.asarray(q, dtype=float).copy()
         c = self.centre()
-        q[CONTINUOUS] = c[CONTINUOUS] + np.mod(q[CONTINUOUS] - c[CONTINUOUS] + np.pi, 2 * np.pi)
-        q[CONTINUOUS] -= np.pi
+        q[CONTINUOUS] = c[CONTINUOUS] + wrap_angles(q[CONTINUOUS] - c[CONTINUOUS])
         return q
 
     def target(self, action: np.ndarray) -> np.ndarray:
