@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 
 
 def finite_number(text: str | None, flag: str) -> float | None:
@@ -20,3 +21,10 @@ def finite_number(text: str | None, flag: str) -> float | None:
     if not math.isfinite(value):
         raise ValueError(f"{flag} must be a finite number, got {text!r}")
     return value
+
+
+def error(command: str, msg: str) -> int:
+    """Print ``sloshless COMMAND: error: MSG`` on stderr; returns the exit code of a usage or
+    input error (2), for ``return error(...)``."""
+    print(f"sloshless {command}: error: {msg}", file=sys.stderr)
+    return 2

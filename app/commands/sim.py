@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from app.commands._args import error
 from controller.registry import CONTROLLERS
 
 
@@ -28,11 +29,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     run_p.set_defaults(func=run)
 
 
-def _error(msg: str) -> int:
-    print(f"sloshless sim run: error: {msg}", file=sys.stderr)
-    return 2
-
-
 def _close_recorders(hooks: list) -> str:
     """Finish the recordings; the error, if one could not be written."""
     for hook in hooks:
@@ -50,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
-        return _error(str(exc))
+        return error("sim run", str(exc))
     name = args.controller or scenario.controller
     trace = RunTrace() if args.plot else None
     hooks = []
@@ -60,28 +56,28 @@ def run(args: argparse.Namespace) -> int:
         try:
             hooks.append(RunRecorder(Path(args.record), scenario.name, name))
         except OSError as exc:
-            return _error(f"--record {args.record}: cannot write ({exc.strerror or exc})")
+            return error("sim run", f"--record {args.record}: cannot write ({exc.strerror or exc})")
     try:
         result = run_scenario(scenario, name, progress=not args.no_progress and sys.stderr.isatty(),
                               trace=trace, hooks=hooks)
     except ImportError as exc:
-        return _error(f"controller {name!r} is not available ({exc})")
+        return error("sim run", f"controller {name!r} is not available ({exc})")
     except ValueError as exc:
         msg = str(exc)
         if not msg.startswith(("controller ", "scenario ")):  # raised by the controller itself
             msg = f"controller {name!r}: {msg}"
-        return _error(msg)
+        return error("sim run", msg)
     finally:
         closed = _close_recorders(hooks)
     if closed:
-        return _error(f"--record {args.record}: {closed}")
+        return error("sim run", f"--record {args.record}: {closed}")
     if args.plot:
         from sims.plot import plot_run
 
         try:
             plot_run(trace, result, args.plot)
         except OSError as exc:
-            return _error(f"--plot {args.plot}: cannot write ({exc.strerror or exc})")
+            return error("sim run", f"--plot {args.plot}: cannot write ({exc.strerror or exc})")
     if args.json:
         print(result_json(result))
     else:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
+
+from app.commands._args import error
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,11 +32,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _error(msg: str) -> int:
-    print(f"sloshless sweep: error: {msg}", file=sys.stderr)
-    return 2
-
-
 def run(args: argparse.Namespace) -> int:
     from sims.sweep.execute import SweepError, run_sweep
     from sims.sweep.report import plot, summarize
@@ -44,22 +40,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         spec = load_spec(args.spec)
     except SweepSpecError as exc:
-        return _error(str(exc))
+        return error("sweep", str(exc))
     if args.num_cpus is not None and (args.num_cpus < 1 or args.address):
-        return _error("--num-cpus must be >= 1 and is for the local Ray only")
+        return error("sweep", "--num-cpus must be >= 1 and is for the local Ray only")
     out = Path(args.out) if args.out else Path("sweep-results") / spec.name
     try:
         store = run_sweep(spec, out, address=args.address, num_cpus=args.num_cpus,
                           progress=not args.no_progress, base_dir=Path(args.spec).parent)
     except SweepError as exc:
-        return _error(str(exc))
+        return error("sweep", str(exc))
     rows = store.table().to_pylist()
     summary = summarize(spec, rows)
     try:
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
         paths = plot(spec, rows, summary, out)
     except OSError as exc:
-        return _error(f"--out {out}: cannot write ({exc.strerror or exc})")
+        return error("sweep", f"--out {out}: cannot write ({exc.strerror or exc})")
     if args.json:
         print(json.dumps(summary))
     else:

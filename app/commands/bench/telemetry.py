@@ -32,6 +32,9 @@ from typing import Any
 
 import numpy as np
 
+from app.commands._args import error
+from app.commands.bench._report import report
+
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
     p = bench_sub.add_parser(
@@ -53,11 +56,6 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_telemetry)
 
 
-def _error(msg: str) -> int:
-    print(f"sloshless bench telemetry: error: {msg}", file=sys.stderr)
-    return 2
-
-
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -65,14 +63,12 @@ def _free_port() -> int:
 
 
 def run_telemetry(args: argparse.Namespace) -> int:
-    from app.commands.bench import _machine
-
     if not 1 <= args.clients <= 1000:
-        return _error("--clients must be between 1 and 1000")
+        return error("bench telemetry", "--clients must be between 1 and 1000")
     if not 1.0 <= args.seconds <= 600.0:
-        return _error("--seconds must be between 1 and 600")
+        return error("bench telemetry", "--seconds must be between 1 and 600")
     if not 0.0 < args.hz <= 200.0:
-        return _error("--hz must be in (0, 200]")
+        return error("bench telemetry", "--hz must be in (0, 200]")
     data_dir = Path(tempfile.mkdtemp(prefix="sloshless-bench-"))
     port = _free_port()
     dropped = ("SLOSHLESS_TOKEN", "SLOSHLESS_HOST", "SLOSHLESS_PORT", "SLOSHLESS_CONFIG_FILE")
@@ -88,7 +84,7 @@ def run_telemetry(args: argparse.Namespace) -> int:
     try:
         out = asyncio.run(_measure(args, port, proc))
     except RuntimeError as exc:
-        return _error(str(exc))
+        return error("bench telemetry", str(exc))
     finally:
         proc.terminate()
         try:
@@ -96,9 +92,7 @@ def run_telemetry(args: argparse.Namespace) -> int:
         except subprocess.TimeoutExpired:
             proc.kill()
         shutil.rmtree(data_dir, ignore_errors=True)
-    out["machine"] = _machine()
-    print(json.dumps(out))
-    return 0
+    return report(out)
 
 
 async def _measure(args: argparse.Namespace, port: int, proc: subprocess.Popen) -> dict:
