@@ -24,6 +24,7 @@ from controller.cup import CupConfig
 from controller.obstacles import Obstacle
 from controller.payload import MAX_OBJECTS, Payload, PayloadError, PayloadObject
 from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+from sims.goal_queue import FailReason, GoalStatus
 
 Num = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Vec3 = Annotated[list[Num], Field(min_length=3, max_length=3)]
@@ -31,9 +32,6 @@ Quat = Annotated[list[float], Field(min_length=4, max_length=4, description="[w,
 Seconds = Annotated[float, Field(strict=True, gt=0.0, le=3600.0, allow_inf_nan=False)]
 Joints = Annotated[list[float], Field(min_length=6, max_length=6)]
 
-GoalStatus = Literal["pending", "active", "reached", "failed", "canceled", "aborted"]
-FailReason = Literal["unreachable", "timeout", "solver"]
-TERMINAL_STATUSES: frozenset[str] = frozenset({"reached", "failed", "canceled", "aborted"})
 
 
 class Request(BaseModel):

@@ -36,7 +36,7 @@ from pydantic_settings import (
 )
 
 from controller.obstacles import MAX_SCENE_OBSTACLES, ObstacleShape
-from sims.loop import ReachCriteria
+from sims.loop import BrakeLimits, ReachCriteria
 
 ENV_PREFIX = "SLOSHLESS_"
 CONFIG_FILE_ENV = "SLOSHLESS_CONFIG_FILE"
@@ -184,14 +184,6 @@ class RosbridgeSettings(_Strict):
         if not v.startswith(("ws://", "wss://")):
             raise ValueError("must start with ws:// or wss://")
         return v
-
-
-class BrakeLimits(_Strict):
-    """Decelerations of the e-stop's safe braking ramp."""
-
-    base_linear_mps2: PositiveFloat = Field(1.5, description="m/s^2")
-    base_angular_radps2: PositiveFloat = Field(3.0, description="rad/s^2")
-    arm_radps2: PositiveFloat = Field(2.0, description="rad/s^2, each joint")
 
 
 class GoalSettings(ReachCriteria):

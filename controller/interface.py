@@ -70,8 +70,9 @@ class Command:
     dq: np.ndarray
 
     @classmethod
-    def zero(cls) -> Command:
-        return cls(0.0, 0.0, np.zeros(6))
+    def zero(cls, n_arm: int = 6) -> Command:
+        """Standing still: no base motion, ``n_arm`` joint rates of zero."""
+        return cls(0.0, 0.0, np.zeros(n_arm))
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite([self.v, self.omega, *np.asarray(self.dq).ravel()])))

@@ -69,6 +69,11 @@ class RobotModel:
         self._arm_data = self._arm_model.createData()
         self._T_base_armbase = self._fixed_frame_pose(ARM_BASE_FRAME)
 
+    @property
+    def n_arm(self) -> int:
+        """The arm's joint count (its joint rates in a command, its angles in a state)."""
+        return len(self._arm_ids)
+
     # ----------------------------------------------------------------- configuration vectors
     def _fixed_frame_pose(self, frame: str) -> np.ndarray:
         q = pin.neutral(self._arm_model)

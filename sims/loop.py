@@ -62,6 +62,22 @@ class ReachCriteria(BaseModel):
         "(yaw and tilt: half a degree)")
 
 
+class BrakeLimits(BaseModel):
+    """Decelerations of the e-stop's braking (:mod:`sims.braking`), inside the NMPC's
+    acceleration limits. Settings of the runner and the service."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    base_linear_mps2: PositiveFloat = Field(1.5, description="m/s^2")
+    base_angular_radps2: PositiveFloat = Field(3.0, description="rad/s^2")
+    arm_radps2: PositiveFloat = Field(2.0, description="rad/s^2, each joint")
+
+    def vector(self, n_arm: int) -> np.ndarray:
+        """Per axis of the generalized velocity ``(v, omega, dq_1..dq_n_arm)``."""
+        return np.array([self.base_linear_mps2, self.base_angular_radps2,
+                         *([self.arm_radps2] * n_arm)], dtype=float)
+
+
 #: Controllers whose ``solve_ms`` is an optimiser's solve time.
 MPC_CONTROLLERS = frozenset({"nmpc"})
 

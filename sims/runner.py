@@ -24,19 +24,18 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 from tqdm import tqdm
 
-from controller.interface import Command, Controller
+from controller.interface import Controller
 from controller.kinematics import RobotModel, default_model
+from sims.closed_loop import ClosedLoop, OneController
+from sims.goal_queue import GoalQueue, GoalRecord
 from sims.loop import (
     MPC_CONTROLLERS,
-    GoalSupervisor,
+    BrakeLimits,
     ReachCriteria,
     Scene,
     TrayObservation,
     build_controller,
-    feed_obstacles,
     observe,
-    replan,
-    tell_tolerance,
 )
 from sims.scenario import Scenario
 from sims.telemetry import TwinTelemetry
@@ -46,12 +45,14 @@ HOLD_AFTER_S = 1.0
 
 
 class LoopHook(Protocol):
-    """Called every tick before the controller steps.
+    """Called every tick before the loop ticks, with the built controller and the twin.
 
-    A hook may also define ``after_step(obs, cmd, info)``, called every tick with the command
-    the controller gave and its :class:`ControllerInfo`, and ``goal_event(index, goal, status,
-    t, message)``, called when a goal is given (``active``) and when it ends (``reached`` or
-    ``timeout``); the recorder (:class:`sims.run_recording.RunRecorder`) uses all three.
+    A hook may also define ``bind(loop)``, called once with the run's
+    :class:`sims.closed_loop.ClosedLoop` (to engage an e-stop, give goals), ``after_step(obs,
+    cmd, info)``, called every tick with the command the loop gave and the controller's
+    :class:`ControllerInfo`, and ``goal_event(index, goal, status, t, message)``, called when a
+    goal is given (``active``) and when it ends (``reached``, ``timeout``, ``failed``,
+    ``aborted``); the recorder (:class:`sims.run_recording.RunRecorder`) uses the last three.
     """
 
     def __call__(self, obs: TrayObservation, controller: Controller, twin: Twin) -> None: ...
@@ -261,7 +262,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                  robot: RobotModel | None = None, controller: Controller | None = None,
                  progress: bool = False, trace: RunTrace | None = None,
                  criteria: ReachCriteria | None = None,
-                 hooks: Sequence[LoopHook] = ()) -> RunResult:
+                 hooks: Sequence[LoopHook] = (), brake: BrakeLimits | None = None) -> RunResult:
     """Run ``scenario`` closed-loop on the twin, as fast as it computes.
 
     Args:
@@ -272,7 +273,8 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         progress: show a tqdm progress bar on stderr.
         trace: filled with the run's time series when given.
         criteria: when a goal is reached (default :class:`ReachCriteria`).
-        hooks: called every tick before the controller steps.
+        hooks: called every tick before the loop ticks (:class:`LoopHook`).
+        brake: the e-stop's braking decelerations (:class:`sims.closed_loop.ClosedLoop`).
 
     Returns:
         The run's metrics.
@@ -288,18 +290,33 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
     scene = Scene.from_scenario(scenario)
     ctrl = controller or build_controller(name, robot, scene)
     goals = scenario.goals
-    results: list[GoalResult | None] = [None] * len(goals)
     if trace is not None:
         trace.goals = [g.position for g in goals]
+    index: dict[str, int] = {}
+
+    def goal_changed(rec: GoalRecord) -> None:
+        i = index.get(rec.id)
+        if i is None or rec.status == "pending":
+            return
+        status = "timeout" if rec.reason == "timeout" else rec.status
+        t = rec.started_t if rec.status == "active" else rec.finished_t
+        if rec.status == "reached" and trace is not None:
+            trace.reached_t.append(t)
+        _notify(hooks, "goal_event", i, goals[i], status, t,
+                "" if rec.status == "active" else rec.message)
+
+    queue = GoalQueue(history=len(goals), listener=goal_changed)
+    for i, g in enumerate(goals):
+        rec, _ = queue.add(g.to_goal(), name, True, g.timeout, 0.0)
+        index[rec.id] = i
+    ids = list(index)  # in scenario order
+    dt = scenario.twin.control_dt
+    loop = ClosedLoop(robot, scene, OneController(name, ctrl), queue, criteria=criteria,
+                      control_dt=dt, brake=brake)
+    _notify(hooks, "bind", loop)
     solve_ms: list[float] = []
-    fallbacks = 0
-    stalls = 0
-    replans = 0
     stop_reason = "duration"
     base = scenario.robot.base
-    supervisor = GoalSupervisor(criteria)
-    tell_tolerance(ctrl, supervisor.criteria)
-    controls_yaw = bool(getattr(ctrl, "controls_yaw", True))
     try:
         twin = Twin(robot, scene.payload, scenario.twin, scene.obstacles)
     except ValueError as exc:
@@ -309,14 +326,8 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             twin.reset((base.x, base.y, base.yaw), scenario.robot.q)
         except ValueError as exc:
             raise ValueError(f"scenario {scenario.name!r}: robot: {exc}") from None
-        dt = scenario.twin.control_dt
         n_steps = int(math.ceil(scenario.duration / dt - 1e-9))
-        gi, done_t = 0, None
-        state = twin.state()
-        feed_obstacles(ctrl, scene.observed_obstacles(state.t))
-        ctrl.set_goal(goals[0].to_goal(), state)
-        supervisor.start(goals[0].to_goal(), state.t, goals[0].timeout, controls_yaw)
-        _notify(hooks, "goal_event", 0, goals[0], "active", state.t, "")
+        done_t = None
         bar = tqdm(total=round(scenario.duration, 2), unit="sim s", file=sys.stderr,
                    disable=not progress, leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total} "
                    "sim s [{elapsed}<{remaining}]")
@@ -328,32 +339,6 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             obs = observe(robot, state)
             if trace is not None:
                 trace.record(tel)
-            if gi < len(goals):
-                g = goals[gi]
-                check = supervisor.check(obs)
-                if check.verdict == "stalled":
-                    stalls += 1
-                    replan(ctrl, g.to_goal(), state)
-                elif check.verdict is not None:
-                    reached = check.verdict == "reached"
-                    results[gi] = GoalResult(index=gi, position=g.position, yaw=g.yaw,
-                                             reached=reached, time_s=check.elapsed_s,
-                                             pos_err_m=check.pos_err_m,
-                                             yaw_err_deg=check.yaw_err_deg,
-                                             tilt_deg=check.tilt_deg, stalls=check.stalls)
-                    if reached and trace is not None:
-                        trace.reached_t.append(tel.t)
-                    _notify(hooks, "goal_event", gi, g, check.verdict, tel.t,
-                            f"{check.pos_err_m:.4f} m, {check.yaw_err_deg:.2f} deg away")
-                    gi += 1
-                    if gi < len(goals):
-                        nxt = goals[gi]
-                        ctrl.set_goal(nxt.to_goal(), state)
-                        supervisor.start(nxt.to_goal(), obs.t, nxt.timeout, controls_yaw)
-                        _notify(hooks, "goal_event", gi, nxt, "active", tel.t, "")
-                    else:
-                        supervisor.clear()
-                        done_t = tel.t
             if done_t is not None and tel.t - done_t >= HOLD_AFTER_S - 1e-9:
                 stop_reason = "goals done"
                 break
@@ -365,25 +350,15 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                 break
             for hook in hooks:
                 hook(obs, ctrl, twin)
-            world = twin.obstacles
-            changed = world != scene.obstacles  # a hook put obstacles in the twin or took some
-            if changed:
-                scene = scene.with_obstacles(world)
-            if scene.obstacles or changed:
-                active = goals[gi].to_goal() if gi < len(goals) else None
-                if feed_obstacles(ctrl, scene.observed_obstacles(state.t), active, state):
-                    replans += 1
-            cmd = ctrl.step(state)
-            info = ctrl.info
+            if twin.obstacles != loop.scene.obstacles:  # a hook put obstacles in or took some
+                loop.set_obstacles(twin.obstacles)
+            cmd = loop.tick(state)
+            if done_t is None and not queue.has_unfinished():
+                done_t = state.t
+            info = loop.info
             _notify(hooks, "after_step", obs, cmd, info)
             solve_ms.append(float(info.solve_ms))
-            if info.status in ("fallback", "failed"):
-                fallbacks += 1
-            try:
-                twin.apply(cmd)
-            except ValueError:  # a broken command: the robot stops, as a watchdog would
-                twin.apply(Command.zero())
-                fallbacks += 1
+            twin.apply(cmd)
             twin.step()
             steps += 1
             bar.update(dt)
@@ -394,17 +369,8 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         wall = time.perf_counter() - wall0
         bar.close()
         obs = observe(robot, twin.state())
-        for i, g in enumerate(goals):
-            if results[i] is None:
-                given = i == gi
-                check = supervisor.check(obs) if given else None
-                results[i] = GoalResult(
-                    index=i, position=g.position, yaw=g.yaw, reached=False,
-                    time_s=check.elapsed_s if check else None,
-                    pos_err_m=check.pos_err_m if check else None,
-                    yaw_err_deg=check.yaw_err_deg if check else None,
-                    tilt_deg=check.tilt_deg if check else None,
-                    stalls=check.stalls if check else 0)
+        results = [_goal_result(i, g, queue.get(gid), loop, obs)
+                   for i, (g, gid) in enumerate(zip(goals, ids, strict=True))]
         m = twin.metrics()
     finally:
         twin.close()
@@ -424,13 +390,28 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         max_tray_tilt_deg=m.max_tray_tilt_deg, sim_time_s=sim_time, wall_time_s=wall,
         realtime_factor=sim_time / wall if wall > 0 else math.inf, control_steps=steps,
         solve_ms_p50=_percentile(solve_ms, 50), solve_ms_p99=_percentile(solve_ms, 99),
-        solve_ms_max=max(solve_ms, default=0.0), stalls=stalls, replans=replans,
-        controller_fallbacks=fallbacks,
+        solve_ms_max=max(solve_ms, default=0.0), stalls=loop.stalls, replans=loop.replans,
+        controller_fallbacks=loop.fallbacks,
         is_mpc=name in MPC_CONTROLLERS, collisions=m.collisions,
         min_clearance_m=m.min_clearance_m,
         obstacles=[ObstacleResult(name=o.name, min_clearance_m=o.min_clearance_m,
                                   collided=o.collided) for o in m.obstacles],
     )
+
+
+def _goal_result(index: int, spec, rec: GoalRecord, loop: ClosedLoop,
+                 obs: TrayObservation) -> GoalResult:
+    """How goal ``index`` went: its last check (the verdict's, or where the run left it)."""
+    check = loop.checks.get(rec.id)
+    if rec.status == "active":  # the run ended on it: judged where the robot is now
+        check = loop.supervisor.check(obs)
+    if check is None:  # never given (or refused before its first check)
+        return GoalResult(index=index, position=spec.position, yaw=spec.yaw, reached=False,
+                          time_s=None, pos_err_m=None, yaw_err_deg=None, tilt_deg=None)
+    return GoalResult(index=index, position=spec.position, yaw=spec.yaw,
+                      reached=rec.status == "reached", time_s=check.elapsed_s,
+                      pos_err_m=check.pos_err_m, yaw_err_deg=check.yaw_err_deg,
+                      tilt_deg=check.tilt_deg, stalls=check.stalls)
 
 
 def result_json(result: RunResult, **dump: Any) -> str:

@@ -6,6 +6,7 @@ from fastapi import APIRouter, status
 
 from app.api.deps import AuthDep, RuntimeDep
 from app.api.routes.common import errors
+from app.goals import goal_response
 from app.schemas import GoalRequest, GoalResponse
 
 router = APIRouter(prefix="/goals", tags=["goals"], dependencies=[AuthDep])
@@ -22,18 +23,18 @@ def post_goal(body: GoalRequest, runtime: RuntimeDep) -> GoalResponse:
     where it stands now, above the arm's reach; also for an unknown controller. 409 during an
     e-stop.
     """
-    return runtime.submit_goal(body).to_response()
+    return goal_response(runtime.submit_goal(body))
 
 
 @router.get("", response_model=list[GoalResponse], responses=errors(401))
 def list_goals(runtime: RuntimeDep) -> list[GoalResponse]:
     """Every goal still remembered, oldest first."""
-    return [g.to_response() for g in runtime.goals.list()]
+    return [goal_response(g) for g in runtime.goals.list()]
 
 
 @router.get("/{goal_id}", response_model=GoalResponse, responses=errors(401, 404))
 def get_goal(goal_id: str, runtime: RuntimeDep) -> GoalResponse:
-    return runtime.goals.get(goal_id).to_response()
+    return goal_response(runtime.goals.get(goal_id))
 
 
 @router.delete("/{goal_id}", response_model=GoalResponse, responses=errors(401, 404, 409),
@@ -48,4 +49,4 @@ def cancel_goal(goal_id: str, runtime: RuntimeDep) -> GoalResponse:
     goal is a 409 (it has already ended), as is a DELETE of a goal that was reached, failed or
     aborted.
     """
-    return runtime.cancel_goal(goal_id).to_response()
+    return goal_response(runtime.cancel_goal(goal_id))

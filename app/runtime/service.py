@@ -1,0 +1,443 @@
+"""The one object that runs the robot: the bridge, the closed loop on its fixed-rate thread, and
+what routes may ask of them.
+
+The loop ticks at ``control_hz`` (100 Hz) on the wall clock. Each tick: run the requests that
+must touch the bridge or the loop (reset, payload, obstacles), read the bridge, follow motion
+capture's tracks, then :meth:`sims.closed_loop.ClosedLoop.tick` computes the command (the same
+tick as the headless runner's: goals, supervision, re-plans, obstacles, e-stop braking, a broken
+command), send it, publish the frame (:class:`app.runtime.publisher.Publisher`), let the bridge
+advance one period (the twin steps its physics: real-time paced). The loop never waits on a
+client: routes, the WebSocket and the viewer only read the latest frame or queue a request.
+Lateness of every tick is measured (:class:`LoopStats`). Should the tick itself fail, the robot
+is stopped and every goal aborted.
+
+Thread model: only the loop thread touches the bridge and the controller instances after start;
+routes call the public methods from any thread. Controllers are built outside the loop
+(:class:`app.controllers.ControllerPool`), which hands the loop built ones.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
+from queue import Empty, SimpleQueue
+from typing import Any, TypeVar
+
+from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
+from app.controllers import ControllerPool
+from app.errors import ConflictError, UnavailableError
+from app.goal_store import GoalStore
+from app.goals import GoalBook
+from app.loop_stats import LoopStats
+from app.recordings import RecordingDirectory
+from app.runtime.cargo import CargoMixin
+from app.runtime.obstacle_book import ObstacleBook
+from app.runtime.publisher import Publisher
+from app.schemas import (
+    BridgeHealth,
+    ControllerAvailability,
+    EstopResponse,
+    GoalRef,
+    GoalRequest,
+    GoalResponse,
+    HealthResponse,
+    LoopHealth,
+    ObstaclesResponse,
+    TelemetryFrame,
+    TrayFrame,
+    ViewerHealth,
+    WaterFrame,
+)
+from app.settings import Settings
+from app.telemetry import EncodedFrame, TelemetryBuilder
+from app.workspace import Workspace
+from controller.cup import CupConfig
+from controller.interface import Command, Goal
+from controller.kinematics import RobotModel
+from controller.obstacles import Obstacle
+from controller.robot_config import RobotConfig, default_robot_config
+from sims.closed_loop import ClosedLoop
+from sims.goal_queue import GoalRecord
+from sims.loop import Scene
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+
+REQUEST_TIMEOUT_S = 10.0
+RELEASE_WAIT_S = 3.0
+STOP_JOIN_S = 5.0
+
+
+class Runtime(CargoMixin):
+    """Owns the bridge and the control loop.
+
+    Args:
+        settings: deployment settings.
+        bridge: the robot (not yet connected).
+        scene: the payload on the tray and what the controllers plan with (default: the default
+            cup on a plain tray).
+        robot_config: the robot's description (default: the shipped one).
+        cup: shorthand for ``Scene.of(cup)``.
+        recordings: where to record this run (None: no recording).
+        store: the goal and e-stop database (None: goals are kept in memory only). Goals an
+            earlier run left unfinished are marked aborted (``service restart``) and the last
+            ``goals.history`` are listed again.
+    """
+
+    def __init__(self, settings: Settings, bridge: RobotBridge, scene: Scene | None = None,
+                 robot_config: RobotConfig | None = None, cup: CupConfig | None = None,
+                 recordings: RecordingDirectory | None = None,
+                 store: GoalStore | None = None) -> None:
+        self.settings = settings
+        self.bridge = bridge
+        scene = scene or Scene.of(cup)
+        self.robot = RobotModel(robot_config or default_robot_config())
+        self.workspace = Workspace.for_robot(self.robot, settings.arena)
+        self.recordings = recordings
+        self.publisher = Publisher(settings.telemetry_hz, settings.control_period_s, store)
+        earlier: list[GoalResponse] = []
+        first_id = 1
+        if store is not None:
+            store.abort_unfinished()
+            earlier = store.load_goals(settings.goals.history)
+            first_id = store.max_seq() + 1
+        self.goals = GoalBook(settings.goals.history, listener=self.publisher.goal_changed,
+                              earlier=earlier, first_id=first_id)
+        self.controllers = ControllerPool(self.robot.config, scene)
+        self.loop = ClosedLoop(self.robot, scene, self.controllers, self.goals,
+                               criteria=settings.goals, control_dt=settings.control_period_s,
+                               brake=settings.brake)
+        self.obstacles = ObstacleBook(self.robot, bridge, self.loop)
+        self.stats = LoopStats(settings.control_period_s)
+        self.viewer_health: Callable[[], ViewerHealth] | None = None
+        self._telemetry = TelemetryBuilder(self.robot, scene.payload)
+        self._requests: SimpleQueue[tuple[Callable[[], Any], Future]] = SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._fault = ""
+        self._warm_enabled = True
+        self._init_cargo()
+
+    @property
+    def scene(self) -> Scene:
+        """The payload and obstacles now (the closed loop's)."""
+        return self.loop.scene
+
+    @property
+    def _t(self) -> float:
+        """The robot's clock at the last tick, s."""
+        return self.loop.t
+
+    @property
+    def recorder(self):
+        return self.publisher.recorder
+
+    # ----------------------------------------------------------------- lifecycle
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self, warm_controller: bool = True) -> None:
+        """Connect the bridge and start the loop (and, optionally, build the default controller
+        in the background so the first goal starts at once, at start and after each new
+        payload)."""
+        self.bridge.connect()
+        self._warm_enabled = warm_controller
+        self.loop.t = float(self.bridge.read().state.t)
+        if self.recordings is not None and self.publisher.recorder is None:
+            self.publisher.start_recording(self.recordings.start({
+                "bridge": self.bridge.name, "controller": self.settings.controller,
+                "scenario": self.settings.scenario, "clock": "log_time: Unix time, ns; "
+                "t fields: the robot's clock, s"}))
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
+        self._thread.start()
+        if warm_controller:
+            self._warm_in_background()
+
+    def _warm_in_background(self) -> None:
+        threading.Thread(target=self._warm, name="controller-warmup", daemon=True).start()
+
+    def _warm(self) -> None:
+        self.controllers.availability()  # imports each controller once (torch for rl)
+        try:
+            self.controllers.get(self.settings.controller)
+        except Exception as exc:  # reported through health and on the first goal
+            log.warning("default controller %s not ready: %s", self.settings.controller, exc)
+
+    def stop(self, brake_timeout_s: float = 2.0) -> None:
+        """Brake the robot to rest, stop the loop, join it and close the bridge. Idempotent."""
+        if self.running:
+            self.loop.estop("service stopping")
+            self.loop.braked.wait(brake_timeout_s)
+            self._stop.set()
+            self._thread.join(STOP_JOIN_S)
+            if self._thread.is_alive():
+                log.error("control loop did not stop within %.1f s", STOP_JOIN_S)
+        self._thread = None
+        try:
+            self.bridge.stop()
+        finally:
+            self.bridge.close()
+            self._close_records()
+        log.info("robot stopped, control loop joined, %s bridge closed", self.bridge.name)
+
+    def _close_records(self) -> None:
+        if self.recordings is not None:
+            self.recordings.stop()
+        self.publisher.recorder = None
+        if self.publisher.store is not None:
+            self.publisher.store.close()
+
+    # ----------------------------------------------------------------- frames
+    def latest_frame(self) -> TelemetryFrame | None:
+        return self.publisher.latest_frame()
+
+    def latest_packet(self) -> EncodedFrame | None:
+        return self.publisher.latest_packet()
+
+    def subscribe_telemetry(self, listener: Callable[[EncodedFrame], None]) -> Callable[[], None]:
+        return self.publisher.subscribe(listener)
+
+    # ----------------------------------------------------------------- goals and e-stop
+    @property
+    def estopped(self) -> bool:
+        return self.loop.estopped
+
+    def submit_goal(self, req: GoalRequest) -> GoalRecord:
+        """Validate and add a goal (preempting unless queued). Nothing changes on an error.
+
+        Raises:
+            ConflictError: e-stop engaged.
+            InfeasibleGoalError: outside the workspace (the arena, below the floor, above the
+                arm's reach, or inside the robot's base where it stands now).
+            ControllerUnavailableError / UnavailableError: the controller cannot be used.
+        """
+        self._require_running()
+        if self.estopped:
+            raise ConflictError("e-stop engaged: POST /api/estop/release first")
+        frame = self.latest_frame()
+        base = (frame.base.x, frame.base.y, frame.base.yaw) if frame is not None else None
+        self.workspace.check(req.position, base)
+        name = req.controller or self.settings.controller
+        self.controllers.get(name)  # builds it here, outside the loop
+        if self.estopped:
+            raise ConflictError("e-stop engaged: POST /api/estop/release first")
+        goal = Goal(position=(req.position[0], req.position[1], req.position[2]), yaw=req.yaw)
+        timeout = req.timeout_s or self.settings.goals.timeout_s
+        rec, _ = self.goals.add(goal, name, req.queue, timeout, self._t)
+        return rec
+
+    def cancel_goal(self, goal_id: str) -> GoalRecord:
+        return self.goals.cancel(goal_id, self._t)
+
+    def estop(self) -> EstopResponse:
+        """Engage the e-stop: brake safely, then hold; abort every goal."""
+        aborted = self.loop.estop("e-stop")
+        self.publisher.estop_event(True, "e-stop", self._t)
+        return EstopResponse(estop=True, aborted=aborted)
+
+    def emergency_stop_now(self) -> None:
+        """Start braking at once (signal handlers call this before the orderly shutdown)."""
+        self.loop.estop("service stopping")
+        self.publisher.estop_event(True, "service stopping", self._t)
+
+    def release_estop(self) -> EstopResponse:
+        """Release the e-stop once the robot is at rest.
+
+        A release while the braking ramp is still running waits for it (up to
+        ``RELEASE_WAIT_S``): releasing mid-ramp would cut the ramp short and command zero at
+        once, a step in velocity the ramp exists to avoid.
+
+        Raises:
+            ConflictError: the robot is still braking after ``RELEASE_WAIT_S``.
+        """
+        if self.estopped and self.running and not self.loop.braked.wait(RELEASE_WAIT_S):
+            raise ConflictError("the robot is still braking: release once it is at rest")
+        if self.loop.release():
+            self.publisher.estop_event(False, "released", self._t)
+        return EstopResponse(estop=False)
+
+    # ----------------------------------------------------------------- obstacles
+    def obstacles_response(self, applied: list[str] | None = None) -> ObstaclesResponse:
+        """The obstacles now (their motion in bridge time)."""
+        return self.obstacles.response(self._t, applied)
+
+    def add_obstacle(self, ob: Obstacle) -> ObstaclesResponse:
+        """Add ``ob`` (its ``launch_t`` counted from now).
+
+        Raises:
+            InvalidInputError: its name is taken, too many obstacles, or the robot is in it.
+            ConflictError: its name is a motion-capture track's.
+        """
+        self._require_running()
+        self.obstacles.not_tracked(ob.name)
+        return self._change_obstacles(lambda: self.obstacles.adding(self._now(ob)))
+
+    def put_obstacle(self, name: str, ob: Obstacle) -> ObstaclesResponse:
+        """Replace (or add) the obstacle called ``name`` by ``ob`` (moved, reshaped, thrown;
+        ``launch_t`` counted from now).
+
+        Raises:
+            InvalidInputError: ``ob.name`` is not ``name``, or as :meth:`add_obstacle`.
+            ConflictError: ``name`` is a motion-capture track's (its poses place it).
+        """
+        self._require_running()
+        self.obstacles.not_tracked(name)
+        self.obstacles.putting(name, ob)  # the name check, before it goes to the loop
+        return self._change_obstacles(lambda: self.obstacles.putting(name, self._now(ob)))
+
+    def delete_obstacle(self, name: str) -> ObstaclesResponse:
+        """Remove the obstacle called ``name``.
+
+        Raises:
+            NotFoundError: no such obstacle.
+            ConflictError: it is a motion-capture track (stale tracks are kept on purpose).
+        """
+        self._require_running()
+        self.obstacles.not_tracked(name)
+        self.obstacles.require(name)
+        return self._change_obstacles(lambda: self.obstacles.removing(name))
+
+    def tracked_obstacle_names(self) -> set[str]:
+        """The obstacles motion capture places (REST and the 3D view cannot move them)."""
+        return self.obstacles.tracked_names()
+
+    def _now(self, ob: Obstacle) -> Obstacle:
+        return ob.model_copy(update={"launch_t": ob.launch_t + self._t})
+
+    def _change_obstacles(self, make: Callable[[], Any]) -> ObstaclesResponse:
+        def run() -> ObstaclesResponse:
+            applied = self.obstacles.change(make(), self.bridge.read().state)
+            return self.obstacles_response(applied)
+
+        return self._in_loop(run)
+
+    # ----------------------------------------------------------------- health
+    def controller_availability(self) -> list[ControllerAvailability]:
+        return self.controllers.availability()
+
+    def health(self) -> HealthResponse:
+        now = time.perf_counter()
+        s = self.stats.summary(now)
+        loop = LoopHealth(running=self.running, on_time=bool(s["on_time"]) and self.running,
+                          rate_hz=self.settings.control_hz, measured_hz=s["measured_hz"],
+                          late_ms_p95=s["late_ms_p95"], late_ms_max=s["late_ms_max"],
+                          overruns=self.stats.overruns, ticks=self.stats.count)
+        bs = self.bridge.status()
+        bridge = BridgeHealth(name=self.bridge.name, connected=bs.connected, ok=bs.ok,
+                              message=self._fault or bs.message)
+        viewer = self.viewer_health() if self.viewer_health else ViewerHealth(enabled=False)
+        mocap = self.bridge.tracks()
+        ok = loop.running and loop.on_time and bs.ok and not self._fault \
+            and all(t.state == "ok" for t in mocap)
+        return HealthResponse(
+            status="ok" if ok else "degraded", loop=loop, bridge=bridge, viewer=viewer,
+            estop=self.estopped, default_controller=self.settings.controller,
+            controllers=self.controllers.availability(), auth=self.settings.token is not None,
+            mocap=mocap)
+
+    def _require_running(self) -> None:
+        if not self.running:
+            raise UnavailableError("the control loop is not running")
+
+    def _in_loop(self, fn: Callable[[], T]) -> T:
+        """Run ``fn`` on the loop thread at the start of the next tick and return its result."""
+        self._require_running()
+        fut: Future = Future()
+        self._requests.put((fn, fut))
+        try:
+            return fut.result(timeout=REQUEST_TIMEOUT_S)
+        except FutureTimeout:
+            raise UnavailableError("the control loop did not answer in time") from None
+
+    # ----------------------------------------------------------------- the loop
+    def _run(self) -> None:
+        period = self.settings.control_period_s
+        deadline = time.perf_counter()
+        try:
+            while not self._stop.is_set():
+                now = time.perf_counter()
+                late = max(0.0, now - deadline)
+                self.stats.record(now, late)
+                if late >= period:  # skip the deadlines already missed, never burst
+                    deadline += math.floor(late / period) * period
+                try:
+                    self._tick(late)
+                except Exception as exc:
+                    self._on_fault(exc)
+                deadline += period
+                self._stop.wait(max(0.0, deadline - time.perf_counter()))
+        finally:
+            try:
+                self.bridge.stop()
+            except Exception:
+                log.exception("stopping the robot")
+
+    def _on_fault(self, exc: Exception) -> None:
+        fault = f"control loop error: {type(exc).__name__}: {exc}"
+        if fault != self._fault:  # log each new fault once, not at 100 Hz
+            log.exception("control tick failed")
+        self._fault = fault
+        self.publisher.note_fault("loop", fault, self._t)
+        try:
+            self.bridge.stop()
+        except Exception:
+            log.exception("stopping the robot after a fault")
+        self.loop.fault(self._fault)
+
+    def _serve_requests(self) -> None:
+        while True:
+            try:
+                fn, fut = self._requests.get_nowait()
+            except Empty:
+                return
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                fut.set_result(fn())
+            except Exception as exc:
+                fut.set_exception(exc)
+
+    def _tick(self, late_s: float) -> None:
+        self._serve_requests()
+        reading = self.bridge.read()
+        state = reading.state
+        self.loop.t = float(state.t)
+        if reading.obstacles is not None:
+            self.obstacles.track(reading.obstacles)
+        tray, water = self._telemetry.observe(reading)
+        bs = self.bridge.status()
+        if self._fault and bs.ok:
+            self._fault = ""
+        if bs.ok and not self._fault:
+            self.publisher.note_fault("bridge", "", self._t)
+        elif not bs.ok:
+            self.publisher.note_fault("bridge", bs.message or "robot bridge not ok", self._t)
+        if bs.ok:
+            cmd = self.loop.tick(state)
+            source = self.loop.source
+        else:  # the bridge holds the robot stopped itself
+            self.loop.abort(bs.message or "robot bridge not ok")
+            cmd, source = Command.zero(self.robot.n_arm), "zero"
+        self.bridge.send(cmd)
+        self.publisher.command(self._t, cmd, source)
+        self._publish(reading, tray, water, bs, late_s)
+        self.bridge.advance()
+
+    def _publish(self, reading: BridgeReading, tray: TrayFrame, water: WaterFrame | None,
+                 bs: BridgeStatus, late_s: float) -> None:
+        rec = self.goals.active() or self.goals.latest()
+        goal = GoalRef(id=rec.id, status=rec.status) if rec is not None else None
+        bridge = BridgeHealth(name=self.bridge.name, connected=bs.connected, ok=bs.ok,
+                              message=self._fault or bs.message)
+        self.publisher.publish(self._telemetry.frame(
+            reading, tray, water, info=self.loop.info, controller=self.loop.controller_name,
+            goal=goal, estop=self.estopped, bridge=bridge, late_ms=late_s * 1e3,
+            on_time=late_s < self.settings.control_period_s,
+            obstacles=self.obstacles.frames(reading.state)))

@@ -1,0 +1,325 @@
+"""The one control tick: :class:`ClosedLoop`, run by the headless runner, the service and the
+benches alike.
+
+``tick(state)`` takes the measured robot state and returns the command to send for one control
+period. In order, every tick:
+
+1. **E-stop.** While one is engaged (:meth:`ClosedLoop.estop`), the robot brakes
+   (:class:`sims.braking.Brakes`: the NMPC's stopping MPC, else cup-safe braking) and nothing
+   else runs; ``braked`` is set once the command is zero.
+2. **Goals.** The goal queue (:class:`sims.goal_queue.GoalQueue`) is followed: a goal finished
+   from outside (canceled, preempted) leaves the controller holding still; the oldest pending goal
+   becomes active, its controller (from ``controllers``, never built here) told the obstacles and
+   the goal. A goal its controller refuses fails (``unreachable`` for a ``ValueError``, else
+   ``solver``).
+3. **Supervision.** :class:`sims.loop.GoalSupervisor` judges the active goal on the kinematics of
+   the state: reached, timed out (the goal ends and the next pending one starts at once, else
+   the controller holds) or stalled (re-planned, :func:`sims.loop.replan`).
+4. **Obstacles.** The controller is told the obstacles as a tracker sees them; a static one that
+   comes to block the base path re-plans the goal (:func:`sims.loop.feed_obstacles`).
+5. **Step.** The controller's command. A controller that raises, reports ``failed`` on an active
+   goal, or returns a broken command (not finite, or not one rate per arm joint) fails the goal
+   (``solver``) and the robot brakes this tick: one behaviour, wherever the loop runs.
+
+What each tick did is kept for the caller: ``info`` (the controller's report), ``source`` (who
+gave the command: the controller's name, ``hold``, ``zero`` or ``brake``) and counters
+(``stalls``, ``replans``, ``fallbacks``). The loop never builds a controller, plans a path or
+waits: :class:`ControllerSource` hands it built ones.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Protocol
+
+import numpy as np
+
+from controller.interface import Command, Controller, ControllerInfo, RobotState
+from controller.kinematics import RobotModel
+from controller.obstacles import Obstacle
+from sims.braking import Brakes, command_nu, nmpc_config
+from sims.goal_queue import FailReason, GoalQueue, GoalRecord
+from sims.loop import (
+    BrakeLimits,
+    GoalCheck,
+    GoalSupervisor,
+    ReachCriteria,
+    Scene,
+    feed_obstacles,
+    observe,
+    replan,
+    tell_tolerance,
+)
+
+log = logging.getLogger(__name__)
+
+
+class ControllerSource(Protocol):
+    """Where the loop gets built controllers by name (never building one itself)."""
+
+    def cached(self, name: str) -> Controller | None:
+        """The built controller ``name``, or None."""
+        ...
+
+
+class OneController:
+    """A :class:`ControllerSource` of one built controller (the runner's)."""
+
+    def __init__(self, name: str, controller: Controller) -> None:
+        self.name = name
+        self.controller = controller
+
+    def cached(self, name: str) -> Controller | None:
+        return self.controller if name == self.name else None
+
+
+class ClosedLoop:
+    """The one control tick (module docstring).
+
+    Args:
+        robot: the kinematic model (the loop's own: supervision and braking).
+        scene: the payload and obstacles (the controllers plan with ``scene.model``).
+        controllers: the built controllers.
+        goals: the goal queue this loop activates and finishes.
+        criteria: when a goal counts as reached.
+        control_dt: the control period, s.
+        brake: the deployment's braking decelerations (None: the NMPC's acceleration limits).
+    """
+
+    def __init__(self, robot: RobotModel, scene: Scene, controllers: ControllerSource,
+                 goals: GoalQueue, *, criteria: ReachCriteria | None = None,
+                 control_dt: float = 0.01, brake: BrakeLimits | None = None) -> None:
+        self.robot = robot
+        self.controllers = controllers
+        self.goals = goals
+        self.supervisor = GoalSupervisor(criteria)
+        self.control_dt = float(control_dt)
+        self.brake_limits = brake
+        self.scene = scene
+        self.brakes = self._brakes(scene)
+        self.braked = threading.Event()
+        self.info = ControllerInfo()
+        self.source = "zero"
+        self.controller: Controller | None = None
+        self.controller_name: str | None = None
+        self.active_id: str | None = None
+        self.t = 0.0
+        #: the last check of each goal supervised (by id)
+        self.checks: dict[str, GoalCheck] = {}
+        self.stalls = 0
+        self.replans = 0
+        self.fallbacks = 0
+        self._estop = False
+        self._estop_lock = threading.Lock()
+        self._n_arm = robot.n_arm
+        self.last_cmd = Command.zero(self._n_arm)
+        self._last_acc = np.zeros(2 + self._n_arm)
+
+    def _brakes(self, scene: Scene) -> Brakes:
+        return Brakes(self.robot, scene.model, nmpc_config(scene.config_for("nmpc")),
+                      self.brake_limits)
+
+    # ----------------------------------------------------------------- from outside
+    @property
+    def estopped(self) -> bool:
+        return self._estop
+
+    def estop(self, why: str = "e-stop") -> list[str]:
+        """Engage the e-stop: brake from the next tick, abort every goal; their ids."""
+        with self._estop_lock:
+            self._estop = True
+            self.braked.clear()
+        return self.goals.end_all("aborted", why, self.t)
+
+    def release(self) -> bool:
+        """Release the e-stop; whether it was engaged."""
+        with self._estop_lock:
+            was, self._estop = self._estop, False
+        return was
+
+    def abort(self, message: str) -> list[str]:
+        """The robot cannot be driven (the bridge holds it stopped itself): abort every goal and
+        drop the controller; their ids. The caller sends zero."""
+        ids = self.goals.end_all("aborted", message, self.t)
+        self.drop_controller()
+        self.braked.set()
+        self.last_cmd = Command.zero(self._n_arm)
+        self._last_acc = np.zeros(2 + self._n_arm)
+        return ids
+
+    def fault(self, message: str) -> None:
+        """The tick itself failed (the caller stops the robot): as :meth:`abort`."""
+        self.abort(message)
+
+    def set_scene(self, scene: Scene) -> None:
+        """Carry another payload (the controllers are rebuilt for it by their source) or see
+        other obstacles from now on; a new payload drops the controller."""
+        if scene.model != self.scene.model:
+            self.brakes = self._brakes(scene)
+            self.drop_controller()
+        self.scene = scene
+
+    def set_obstacles(self, obstacles: tuple[Obstacle, ...]) -> None:
+        """See these obstacles from the next tick on."""
+        self.scene = self.scene.with_obstacles(obstacles)
+
+    def restart(self, t: float) -> None:
+        """The robot was put back at its start (the twin's reset): no controller, at rest."""
+        self.drop_controller()
+        self.t = float(t)
+        self.last_cmd = Command.zero(self._n_arm)
+        self._last_acc = np.zeros(2 + self._n_arm)
+
+    def drop_controller(self) -> None:
+        self.controller = None
+        self.controller_name = None
+        self.active_id = None
+        self.info = ControllerInfo()
+
+    # ----------------------------------------------------------------- the tick
+    def tick(self, state: RobotState) -> Command:
+        """The command for the next control period from the measured ``state`` (module
+        docstring); never raises for a controller's failure."""
+        self.t = float(state.t)
+        cmd = self._command(state)
+        nu, last = command_nu(cmd), command_nu(self.last_cmd)
+        self._last_acc = (nu - last) / self.control_dt
+        self.last_cmd = cmd
+        return cmd
+
+    def _command(self, state: RobotState) -> Command:
+        self.source = "zero"
+        if self._estop:
+            self.brakes.start(state, self.controller, self.controllers.cached("nmpc"),
+                              command_nu(self.last_cmd), self._last_acc)
+            self.drop_controller()
+            cmd = self._brake(state)
+            if not (cmd.v or cmd.omega or np.any(cmd.dq)):
+                self.braked.set()
+            return cmd
+        self.brakes.reset()
+        rec = self._sync_active(state)
+        if rec is not None:
+            rec = self._supervise(rec, state)
+        ctrl = self.controller
+        if ctrl is None:
+            self.info = ControllerInfo()
+            return Command.zero(self._n_arm)
+        self.source = self.controller_name if self.active_id is not None else "hold"
+        try:
+            goal = rec.goal if rec is not None else None
+            if self.scene.obstacles and feed_obstacles(
+                    ctrl, self.scene.observed_obstacles(self.t), goal, state):
+                self.replans += 1
+                log.info("goal %s: a static obstacle blocks the base path: re-planned", rec.id)
+            cmd = ctrl.step(state)
+            self.info = ctrl.info
+        except Exception as exc:
+            log.exception("controller %s step", self.controller_name)
+            self.fallbacks += 1
+            self._fail_active("solver", f"{type(exc).__name__}: {exc}", state)
+            self.drop_controller()
+            return self._brake(state)
+        if self.info.status in ("fallback", "failed"):
+            self.fallbacks += 1
+        if self.active_id is not None and self.info.status == "failed":
+            self._fail_active("solver", self.info.message or "the controller failed", state)
+            return self._brake(state)
+        if not self._valid(cmd):
+            self.fallbacks += 1
+            self._fail_active("solver", "the controller returned a broken command "
+                              "(not finite, or not one rate per arm joint)", state)
+            return self._brake(state)
+        return cmd
+
+    def _valid(self, cmd: Command) -> bool:
+        return np.shape(cmd.dq) == (self._n_arm,) and cmd.is_finite()
+
+    def _brake(self, state: RobotState) -> Command:
+        self.source = "brake"
+        return self.brakes.command(state, command_nu(self.last_cmd), self._last_acc,
+                                   self.control_dt)
+
+    def _sync_active(self, state: RobotState) -> GoalRecord | None:
+        """Follow the goal queue: notice goals finished from outside, start the next one."""
+        rec = self.goals.active()
+        if self.active_id is not None and (rec is None or rec.id != self.active_id):
+            self._hold(state)  # canceled or preempted: hold still
+        if rec is None:
+            return self._start_next(state)
+        if rec.id == self.active_id:
+            return rec
+        return self._start(rec, state)
+
+    def _start_next(self, state: RobotState) -> GoalRecord | None:
+        rec = self.goals.activate_next(self.t)
+        return None if rec is None else self._start(rec, state)
+
+    def _start(self, rec: GoalRecord, state: RobotState) -> GoalRecord | None:
+        ctrl = self.controllers.cached(rec.controller)
+        if ctrl is None:
+            self.goals.finish(rec.id, "failed", "solver",
+                              f"controller {rec.controller} is not built", self.t)
+            return None
+        try:
+            tell_tolerance(ctrl, self.supervisor.criteria)
+            feed_obstacles(ctrl, self.scene.observed_obstacles(self.t))
+            ctrl.set_goal(rec.goal, state)
+        except Exception as exc:
+            reason: FailReason = "unreachable" if isinstance(exc, ValueError) else "solver"
+            self.goals.finish(rec.id, "failed", reason, f"{type(exc).__name__}: {exc}", self.t)
+            return None
+        self.controller, self.controller_name, self.active_id = ctrl, rec.controller, rec.id
+        self.supervisor.start(rec.goal, rec.started_t if rec.started_t is not None else self.t,
+                              rec.timeout_s, bool(getattr(ctrl, "controls_yaw", True)))
+        return rec
+
+    def _supervise(self, rec: GoalRecord, state: RobotState) -> GoalRecord | None:
+        """Judge the active goal; the goal active after it (the next one when it ended)."""
+        check = self.supervisor.check(observe(self.robot, state))
+        self.checks[rec.id] = check
+        self.goals.set_distance(rec.id, check.pos_err_m)
+        if check.verdict == "stalled":
+            self.stalls += 1
+            log.warning("goal %s stalled %.3f m away (tilt %.1f deg): re-planning", rec.id,
+                        check.pos_err_m, check.tilt_deg)
+            try:
+                replan(self.controller, rec.goal, state)
+            except Exception as exc:
+                self._fail_active("solver", f"re-plan after a stall: {type(exc).__name__}: "
+                                  f"{exc}", state)
+                return None
+            return rec
+        if check.verdict is None:
+            return rec
+        if check.verdict == "reached":
+            self.goals.finish(rec.id, "reached", None,
+                              f"within {check.pos_err_m * 100:.1f} cm and "
+                              f"{check.yaw_err_deg:.1f} deg, at rest", self.t)
+        else:
+            self.goals.finish(rec.id, "failed", "timeout",
+                              f"not reached within {rec.timeout_s:g} s "
+                              f"({check.pos_err_m:.3f} m away)", self.t)
+        self.supervisor.clear()
+        self.active_id = None
+        nxt = self._start_next(state)
+        if nxt is None:
+            self._hold(state)
+        return nxt
+
+    def _fail_active(self, reason: FailReason, message: str, state: RobotState) -> None:
+        if self.active_id is not None:
+            self.goals.finish(self.active_id, "failed", reason, message, self.t)
+            self.supervisor.clear()
+            self._hold(state)
+
+    def _hold(self, state: RobotState) -> None:
+        """Keep the controller but give it no goal (it holds still)."""
+        self.active_id = None
+        if self.controller is not None:
+            try:
+                self.controller.set_goal(None, state)
+            except Exception:
+                log.exception("controller %s hold", self.controller_name)
+                self.drop_controller()
