@@ -31,7 +31,7 @@ import numpy as np
 from controller.angles import wrap_angle
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.nmpc.dynamics import ACC, ARM, NUV, POSE
+from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, integrate_jerk
 from controller.nmpc.time_optimal import Segment
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
@@ -140,11 +140,7 @@ class TrajectoryReplay:
         t = max(s, 0.0) - k * h
         x, u = seg.X[k], seg.U[k]
         out = x + (seg.X[k + 1] - x) * (t / h)
-        nu, acc = x[NUV], x[ACC]
-        out[NUV] = nu + acc * t + u * t * t / 2
-        out[ACC] = acc + u * t
-        out[ARM] = x[ARM] + nu[2:] * t + acc[2:] * t * t / 2 + u[2:] * t**3 / 6
-        out[2] = x[2] + nu[1] * t + acc[1] * t * t / 2 + u[1] * t**3 / 6
+        out[NUV], out[ACC], out[ARM], out[2] = integrate_jerk(x, u, t)
         miss = seg.X[k + 1][0:2] - x[0:2] - self._travel(x, u, h)
         out[0:2] = x[0:2] + self._travel(x, u, t) + miss * (t / h)
         return out

@@ -44,7 +44,6 @@ to the core (a vertical disc of radius ``rho`` over ``+-half_height``) is
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -54,94 +53,32 @@ from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import EE_FRAME, RobotModel
 from controller.kinova_j2n6s300 import ARM_CHAIN, ARM_JOINTS, HOME_Q
 from controller.nmpc.config import NmpcConfig
-from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE
-from controller.nmpc.dynamics import (
-    ACC,
-    ARM,
+from controller.nmpc.dynamics import point_specific_force
+from controller.nmpc.layout import (
     N_SLOSH,
-    NUV,
-    ModelLayout,
-    point_specific_force,
+    PARAMS,
+    SLACKS,
+    STATE,
+    ConstraintLayout,
+    ContactRows,
+    InputLayout,
+    ParamLayout,
+    StateLayout,
+    arm_joint_count,
 )
-from controller.obstacles import MAX_OBSTACLES
 from controller.payload import Payload, as_payload
 from controller.robot_spheres import casadi_sphere_centres, robot_spheres
 
-N_SLACK = 4
-SLACK_CONTACT, SLACK_WATER, SLACK_ARM, SLACK_OBSTACLE = 0, 1, 2, 3
+__all__ = ["ConstraintLayout", "ContactRows", "PathConstraints", "input_bounds",
+           "joint_position_limits", "slosh_limit_angle", "state_bounds"]
+
+# The slack groups (:data:`controller.nmpc.layout.SLACKS`).
+N_SLACK = SLACKS.n
+SLACK_CONTACT, SLACK_WATER = SLACKS.contact, SLACKS.water
+SLACK_ARM, SLACK_OBSTACLE = SLACKS.arm, SLACKS.obstacle
 SLACK_BIG = 1e3
 #: Clearances beyond this (m) are all the same to the obstacle rows.
 CLEARANCE_CAP_M = 1.0
-
-
-@dataclass(frozen=True)
-class ContactRows:
-    """The rows of one support contact.
-
-    Attributes:
-        name: the object whose base is the contact.
-        support: what it stands on (an object's name or ``"tray"``).
-        normal: row of the normal specific force.
-        slip: row of the friction cone.
-        tips: rows of the tipping condition (one for a disc, two for a rectangle).
-    """
-
-    name: str
-    support: str
-    normal: int
-    slip: int
-    tips: slice
-
-
-@dataclass(frozen=True)
-class ConstraintLayout:
-    """Row layout of the path constraints of one payload: contacts, water, arm (in that order).
-
-    Attributes:
-        contacts: one :class:`ContactRows` per contact (:meth:`Payload.contacts` order).
-        water: the water row of each liquid (:meth:`Payload.liquids` order).
-        ws_upper, ws_lower: the workspace box rows (3 each).
-        manip: the manipulability row.
-        obstacles: the obstacle rows (one per slot).
-        ng: number of rows.
-    """
-
-    contacts: tuple[ContactRows, ...]
-    water: tuple[int, ...]
-    ws_upper: slice
-    ws_lower: slice
-    manip: int
-    obstacles: slice
-    ng: int
-
-    @classmethod
-    def from_payload(cls, payload: Payload) -> ConstraintLayout:
-        rows, k = [], 0
-        for c in payload.contacts():
-            n_tip = 1 if c.footprint[0] == "circle" else 2
-            rows.append(ContactRows(c.name, c.support, k, k + 1, slice(k + 2, k + 2 + n_tip)))
-            k += 2 + n_tip
-        water = tuple(range(k, k + len(payload.liquids())))
-        k += len(water)
-        k_obs = k + 7
-        return cls(tuple(rows), water, slice(k, k + 3), slice(k + 3, k + 6), k + 6,
-                   slice(k_obs, k_obs + MAX_OBSTACLES), k_obs + MAX_OBSTACLES)
-
-    def contact(self, name: str) -> ContactRows:
-        """The rows of the contact of object ``name``.
-
-        Raises:
-            KeyError: no such contact.
-        """
-        for c in self.contacts:
-            if c.name == name:
-                return c
-        raise KeyError(name)
-
-    @property
-    def contact_rows(self) -> slice:
-        """Every contact row (slack group 0)."""
-        return slice(0, self.water[0] if self.water else self.ws_upper.start)
 
 
 def slosh_limit_angle(cup: CupConfig, spill_margin_min: float) -> float:
@@ -157,15 +94,18 @@ class PathConstraints:
         payload: the objects on the tray (a :class:`CupConfig` is a one-cup payload); their
             friction coefficients are the contacts' (scaled by the stage parameter ``P_MU``).
         config: the NMPC configuration (margins and limits).
+        params: the stage parameters' layout (its obstacle slots).
     """
 
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
-                 config: NmpcConfig) -> None:
+                 config: NmpcConfig, params: ParamLayout = PARAMS) -> None:
         self.robot = robot
         self.payload = as_payload(payload)
         self.config = config
-        self.model_layout = ModelLayout.from_payload(self.payload)
-        self.layout = ConstraintLayout.from_payload(self.payload)
+        self.model_layout = StateLayout.from_payload(self.payload, arm_joint_count(robot))
+        self.param_layout = params
+        self.slacks = SLACKS
+        self.layout = ConstraintLayout.from_payload(self.payload, params.n_obstacles)
         self.ng = self.layout.ng
         self.contacts = self.payload.contacts()
         self.liquids = self.payload.liquids()
@@ -206,7 +146,8 @@ class PathConstraints:
         m = self.config.margins
         p_b, _R_b, f_o, w, al = motion
         ml = self.model_layout
-        s0, s1, s2 = slack[SLACK_CONTACT], slack[SLACK_WATER], slack[SLACK_ARM]
+        G = self.slacks
+        s0, s1, s2 = slack[G.contact], slack[G.water], slack[G.arm]
         bobs = [slosh.bob_offset(x[ml.slosh(i)], sp, lib=ca) for i, sp in enumerate(self.params)]
         keep = 1.0 - m.tip_margin
         rows = []
@@ -233,21 +174,22 @@ class PathConstraints:
             d = xs[0:2] - e
             osc = ca.sumsqr(d) + ca.sumsqr(xs[2:4]) / sp.omega_n**2
             rows.append(1.0 - 2.0 * (ca.sumsqr(e) + osc) / self.theta_max[i] ** 2 + s1)
-        manip = self.manip(x[ARM]) / self.manip_ref
+        manip = self.manip(x[ml.arm]) / self.manip_ref
         rows += [p_b - s2, p_b + s2, manip + s2]
-        rows += [r + slack[SLACK_OBSTACLE] for r in self.obstacle_rows(x, obstacles)]
+        rows += [r + slack[G.obstacle] for r in self.obstacle_rows(x, obstacles)]
         return ca.vertcat(*rows)
 
     def obstacle_rows(self, x: ca.SX, obstacles: ca.SX | None) -> list[ca.SX]:
         """The clearance rows (group 3, module docstring), one per obstacle slot."""
+        Q, ml = self.param_layout, self.model_layout
         if obstacles is None:
-            obstacles = ca.DM(FAR_OBSTACLE * MAX_OBSTACLES)
+            obstacles = ca.DM(Q.far_obstacles)
         oc = self.config.obstacles
-        C = self.sphere_centres(x[0:3], x[ARM])
+        C = self.sphere_centres(x[ml.pose], x[ml.arm])
         eps = 1e-6
         out = []
-        for j in range(MAX_OBSTACLES):
-            o = obstacles[j * OBSTACLE_STRIDE: (j + 1) * OBSTACLE_STRIDE]
+        for j in range(Q.n_obstacles):
+            o = obstacles[Q.obstacle_slot(j)]
             ds = []
             for i, sp in enumerate(self.spheres):
                 d = C[:, i] - o[0:3]
@@ -289,25 +231,28 @@ def joint_position_limits() -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def state_bounds(config: NmpcConfig, layout: ModelLayout) -> tuple[np.ndarray, np.ndarray]:
+def state_bounds(config: NmpcConfig, layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
     """Box bounds of a node's state (``layout.nx``): joint limits, velocity and acceleration
     limits, every liquid's pendulum angles within 1.2 rad (off the chart's singularity)."""
     lim = config.limits
     lo = np.full(layout.nx, -np.inf)
     hi = np.full(layout.nx, np.inf)
     qlo, qhi = joint_position_limits()
-    lo[ARM], hi[ARM] = qlo, qhi
-    lo[NUV], hi[NUV] = -np.asarray(lim.velocity), np.asarray(lim.velocity)
-    lo[ACC], hi[ACC] = -np.asarray(lim.acceleration), np.asarray(lim.acceleration)
+    lo[layout.arm], hi[layout.arm] = qlo, qhi
+    lo[layout.nu], hi[layout.nu] = -np.asarray(lim.velocity), np.asarray(lim.velocity)
+    lo[layout.acc], hi[layout.acc] = -np.asarray(lim.acceleration), np.asarray(lim.acceleration)
     for i in range(layout.n_liquids):
         sl = layout.slosh(i)
         lo[sl.start : sl.start + 2], hi[sl.start : sl.start + 2] = -1.2, 1.2
     return lo, hi
 
 
-def input_bounds(config: NmpcConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Box bounds of a stage's input: jerk (8) then the slacks (3, non-negative)."""
+def input_bounds(config: NmpcConfig, layout: InputLayout | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds of a stage's input (``layout``, default the default robot's): the jerk, then
+    the slacks (non-negative)."""
+    L = layout or InputLayout(STATE.n_nu)
+    lo, hi = np.zeros(L.nu), np.full(L.nu, SLACK_BIG)
     jerk = np.asarray(config.limits.jerk)
-    lo = np.concatenate([-jerk, np.zeros(N_SLACK)])
-    hi = np.concatenate([jerk, np.full(N_SLACK, SLACK_BIG)])
+    lo[L.jerk], hi[L.jerk] = -jerk, jerk
     return lo, hi

@@ -31,47 +31,40 @@ import casadi as ca
 import numpy as np
 
 from controller.nmpc.config import NmpcConfig, node_times
-from controller.nmpc.dynamics import ACC, ARM, N_RIGID, NUV, POSE
-from controller.obstacles import MAX_OBSTACLES, Obstacle
-from controller.payload import MAX_OBJECTS
+from controller.nmpc.dynamics import yaw_rotation
+from controller.nmpc.layout import FAR_OBSTACLE as FAR_OBSTACLE  # re-exported
+from controller.nmpc.layout import (
+    OBSTACLE_STRIDE,
+    PARAMS,
+    SLACKS,
+    STATE,
+    ParamLayout,
+    SlackGroups,
+    StateLayout,
+)
+from controller.obstacles import Obstacle
 
-P_REF = slice(0, 3)
-P_YAW = slice(3, 5)
-P_BASE = slice(5, 9)
-P_QNOM = slice(9, 15)
-P_W_POS, P_W_TILT, P_W_YAW, P_W_BASE, P_W_POSTURE = 15, 16, 17, 18, 19
-P_W_VEL = slice(20, 28)
-P_W_ACC = slice(28, 36)
-P_W_JERK = slice(36, 44)
-P_W_SLOSH, P_RHO, P_L2 = 44, 45, 46
-P_MU = 47
-#: The friction coefficient of each contact (payload order; slots beyond the payload's unused), a
-#: parameter so that one compiled function serves every friction (``PUT /api/cup`` with another
-#: coefficient, a slippery tray, a friction sweep) without compiling again.
-P_FRICTION = slice(48, 48 + MAX_OBJECTS)
-#: Obstacle slots (:data:`controller.obstacles.MAX_OBSTACLES`), :data:`OBSTACLE_STRIDE` numbers
-#: each: the obstacle's geometric centre at the stage's time (m, world) and its capsule
-#: ``(rho, half_height, rounding)`` (:meth:`controller.obstacles.Obstacle.capsule`), so obstacles
-#: come, go and move without compiling again. An empty slot holds :data:`FAR_OBSTACLE`.
-OBSTACLE_STRIDE = 6
-P_OBSTACLES = slice(48 + MAX_OBJECTS, 48 + MAX_OBJECTS + OBSTACLE_STRIDE * MAX_OBSTACLES)
-#: The stage's shooting interval, s (``NmpcConfig.intervals_s``; the terminal node's unused), so
-#: one compiled function serves a non-uniform grid.
-P_DT = P_OBSTACLES.stop
-#: The reference of the generalized velocity ``(v, omega, dq)`` the velocity weights pull
-#: towards (m/s, rad/s): the guidance path's base speed and yaw rate while transporting (the
-#: reference's own velocity, so the base follows it in time rather than lagging and catching
-#: up), zero for the arm and at rest.
-P_NU_REF = slice(P_DT + 1, P_DT + 9)
-#: The exact L1 penalty of the obstacle rows' slack (``P_RHO`` is the other groups').
-P_RHO_OBSTACLE = P_NU_REF.stop
-NP = P_RHO_OBSTACLE + 1
-FAR_OBSTACLE = (1e3, 1e3, -1e3, 0.0, 0.0, 0.0)
-
-
-def yaw_rotation(c: ca.SX, s: ca.SX) -> ca.SX:
-    """Rotation about z from ``(cos, sin)`` of the angle."""
-    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+# The default robot's parameter slices (:data:`controller.nmpc.layout.PARAMS`; a model's own:
+# ``NmpcLayout.params``). ``P_MU`` scales the friction coefficient of every contact;
+# ``P_FRICTION`` holds each contact's (payload order), so that one compiled function serves every
+# friction (``PUT /api/cup`` with another coefficient, a slippery tray, a friction sweep);
+# ``P_OBSTACLES`` the obstacle slots (``OBSTACLE_STRIDE`` numbers each, an empty one
+# ``FAR_OBSTACLE``), so obstacles come, go and move without compiling again; ``P_DT`` the stage's
+# shooting interval (s), so one compiled function serves a non-uniform grid; ``P_NU_REF`` the
+# reference of the generalized velocity the velocity weights pull towards (the guidance path's
+# base speed and yaw rate while transporting, so the base follows it in time rather than lagging
+# and catching up; zero for the arm and at rest); ``P_RHO_OBSTACLE`` the exact L1 penalty of the
+# obstacle rows' slack (``P_RHO`` is the other groups').
+P_REF, P_YAW, P_BASE, P_QNOM = PARAMS.ref, PARAMS.yaw, PARAMS.base, PARAMS.qnom
+P_W_POS, P_W_TILT, P_W_YAW = PARAMS.w_pos, PARAMS.w_tilt, PARAMS.w_yaw
+P_W_BASE, P_W_POSTURE = PARAMS.w_base, PARAMS.w_posture
+P_W_VEL, P_W_ACC, P_W_JERK = PARAMS.w_vel, PARAMS.w_acc, PARAMS.w_jerk
+P_W_SLOSH, P_RHO, P_L2, P_MU = PARAMS.w_slosh, PARAMS.rho, PARAMS.l2, PARAMS.mu
+P_FRICTION, P_OBSTACLES, P_DT = PARAMS.friction, PARAMS.obstacles, PARAMS.dt
+P_NU_REF, P_RHO_OBSTACLE = PARAMS.nu_ref, PARAMS.rho_obstacle
+NP = PARAMS.np
+#: The rows of the stage residual's weights, which :func:`interval_weights` scales.
+STAGE_WEIGHTS = PARAMS.stage_weights
 
 
 def orientation_error(R_world_tray, R_ref, lib=ca):
@@ -87,44 +80,46 @@ def orientation_error(R_world_tray, R_ref, lib=ca):
 
 def stage_residual(
     x: ca.SX, jerk: ca.SX, slack: ca.SX, p: ca.SX, p_world_tray: ca.SX, R_world_tray: ca.SX,
-    slosh_scale: np.ndarray | None = None,
+    slosh_scale: np.ndarray | None = None, state: StateLayout = STATE,
+    params: ParamLayout = PARAMS,
 ) -> ca.SX:
     """Stacked stage residual ``r_k`` (see the module docstring); ``slosh_scale`` multiplies
     each slosh state (default 1: ``PathConstraints.slosh_weight_scale``, the default cup's
-    slosh bound over each liquid's own)."""
-    xs = x[N_RIGID:]
+    slosh bound over each liquid's own); ``state``, ``params``: the layouts of ``x`` and ``p``
+    (:class:`controller.nmpc.layout.NmpcLayout`)."""
+    L, Q = state, params
+    xs = x[L.n_rigid:]
     if slosh_scale is not None and xs.shape[0]:
         xs = xs * ca.DM(np.asarray(slosh_scale, float))
-    R_ref = yaw_rotation(p[P_YAW][0], p[P_YAW][1])
+    R_ref = yaw_rotation(p[Q.yaw][0], p[Q.yaw][1])
     E = orientation_error(R_world_tray, R_ref)
-    pose = x[POSE]
+    pose = x[L.pose]
     base_err = ca.vertcat(
-        pose[0] - p[P_BASE][0],
-        pose[1] - p[P_BASE][1],
-        ca.cos(pose[2]) - p[P_BASE][2],
-        ca.sin(pose[2]) - p[P_BASE][3],
+        pose[0] - p[Q.base][0],
+        pose[1] - p[Q.base][1],
+        ca.cos(pose[2]) - p[Q.base][2],
+        ca.sin(pose[2]) - p[Q.base][3],
     )
     return ca.vertcat(
-        p[P_W_POS] * (p_world_tray - p[P_REF]),
-        p[P_W_YAW] * E[0:6],
-        p[P_W_TILT] * E[6:9],
-        p[P_W_BASE] * base_err,
-        p[P_W_POSTURE] * (x[ARM] - p[P_QNOM]),
-        p[P_W_VEL] * (x[NUV] - p[P_NU_REF]),
-        p[P_W_ACC] * x[ACC],
-        p[P_W_JERK] * jerk,
-        p[P_W_SLOSH] * xs,
-        ca.sqrt(p[P_L2]) * slack,
+        p[Q.w_pos] * (p_world_tray - p[Q.ref]),
+        p[Q.w_yaw] * E[0:6],
+        p[Q.w_tilt] * E[6:9],
+        p[Q.w_base] * base_err,
+        p[Q.w_posture] * (x[L.arm] - p[Q.qnom]),
+        p[Q.w_vel] * (x[L.nu] - p[Q.nu_ref]),
+        p[Q.w_acc] * x[L.acc],
+        p[Q.w_jerk] * jerk,
+        p[Q.w_slosh] * xs,
+        ca.sqrt(p[Q.l2]) * slack,
     )
 
 
-def slack_cost(slack: ca.SX, p: ca.SX) -> ca.SX:
-    """The exact L1 penalty ``rho * sum(s)`` of the (non-negative) slacks: ``p[P_RHO]`` on the
-    contact, water and arm groups', ``p[P_RHO_OBSTACLE]`` on the obstacle rows'."""
-    from controller.nmpc.constraints import SLACK_OBSTACLE  # constraints imports this module
-
-    others = ca.sum1(slack) - slack[SLACK_OBSTACLE]
-    return p[P_RHO] * others + p[P_RHO_OBSTACLE] * slack[SLACK_OBSTACLE]
+def slack_cost(slack: ca.SX, p: ca.SX, params: ParamLayout = PARAMS,
+               slacks: SlackGroups = SLACKS) -> ca.SX:
+    """The exact L1 penalty ``rho * sum(s)`` of the (non-negative) slacks: ``p[rho]`` on the
+    contact, water and arm groups', ``p[rho_obstacle]`` on the obstacle rows'."""
+    others = ca.sum1(slack) - slack[slacks.obstacle]
+    return p[params.rho] * others + p[params.rho_obstacle] * slack[slacks.obstacle]
 
 
 def _velocity_weights(w, a):
@@ -149,8 +144,9 @@ def stage_params(
     friction_scale: float = 1.0,
     frictions: Sequence[float] = (),
     nu_ref: np.ndarray | None = None,
+    params: ParamLayout = PARAMS,
 ) -> np.ndarray:
-    """One stage's parameter vector.
+    """One stage's parameter vector (laid out as ``params``).
 
     Args:
         config: the NMPC configuration (weights).
@@ -164,48 +160,48 @@ def stage_params(
         frictions: each contact's friction coefficient (``Payload.contacts()`` order).
         nu_ref: reference generalized velocity (8,), m/s and rad/s (default at rest).
     """
-    w = config.weights
+    w, Q = config.weights, params
     a = float(np.clip(phase, 0.0, 1.0))
 
     def blend(lo: float, hi: float) -> float:
         return (1.0 - a) * lo + a * hi
 
     scale = w.terminal_scale if terminal else 1.0
-    p = np.zeros(NP)
-    p[P_REF] = p_ref
-    p[P_YAW] = (np.cos(yaw_ref), np.sin(yaw_ref))
-    p[P_BASE] = (base_ref[0], base_ref[1], np.cos(base_ref[2]), np.sin(base_ref[2]))
-    p[P_QNOM] = q_nominal
-    p[P_W_POS] = scale * blend(w.position_transport, w.position_goal)
-    p[P_W_TILT] = scale * blend(w.tilt_transport, w.tilt_goal)
-    p[P_W_YAW] = scale * blend(w.yaw_transport, w.yaw_goal)
-    p[P_W_BASE] = blend(w.base_transport, w.base_goal)
-    p[P_W_POSTURE] = w.posture * (1.0 - a)
+    p = np.zeros(Q.np)
+    p[Q.ref] = p_ref
+    p[Q.yaw] = (np.cos(yaw_ref), np.sin(yaw_ref))
+    p[Q.base] = (base_ref[0], base_ref[1], np.cos(base_ref[2]), np.sin(base_ref[2]))
+    p[Q.qnom] = q_nominal
+    p[Q.w_pos] = scale * blend(w.position_transport, w.position_goal)
+    p[Q.w_tilt] = scale * blend(w.tilt_transport, w.tilt_goal)
+    p[Q.w_yaw] = scale * blend(w.yaw_transport, w.yaw_goal)
+    p[Q.w_base] = blend(w.base_transport, w.base_goal)
+    p[Q.w_posture] = w.posture * (1.0 - a)
     if terminal:
-        p[P_W_VEL] = w.terminal_rest
-        p[P_W_ACC] = w.terminal_rest
+        p[Q.w_vel] = w.terminal_rest
+        p[Q.w_acc] = w.terminal_rest
     else:
-        p[P_W_VEL] = _velocity_weights(w, a)
-        p[P_W_ACC] = np.asarray(w.acceleration) * blend(1.0, w.smoothing_goal_scale)
-    p[P_W_JERK] = np.asarray(w.jerk) * blend(1.0, w.smoothing_goal_scale)
-    p[P_W_SLOSH] = blend(w.slosh, w.slosh_goal) * (3.0 if terminal else 1.0)
-    p[P_RHO] = w.slack_l1
-    p[P_RHO_OBSTACLE] = w.slack_l1_obstacle
-    p[P_L2] = w.slack_l2
-    p[P_MU] = friction_scale
-    p[P_FRICTION] = _friction_slots(frictions)
-    p[P_OBSTACLES] = FAR_OBSTACLE * MAX_OBSTACLES
-    p[P_DT] = config.dt_s
+        p[Q.w_vel] = _velocity_weights(w, a)
+        p[Q.w_acc] = np.asarray(w.acceleration) * blend(1.0, w.smoothing_goal_scale)
+    p[Q.w_jerk] = np.asarray(w.jerk) * blend(1.0, w.smoothing_goal_scale)
+    p[Q.w_slosh] = blend(w.slosh, w.slosh_goal) * (3.0 if terminal else 1.0)
+    p[Q.rho] = w.slack_l1
+    p[Q.rho_obstacle] = w.slack_l1_obstacle
+    p[Q.l2] = w.slack_l2
+    p[Q.mu] = friction_scale
+    p[Q.friction] = _friction_slots(frictions, Q.n_objects)
+    p[Q.obstacles] = Q.far_obstacles
+    p[Q.dt] = config.dt_s
     if nu_ref is not None and not terminal:
-        p[P_NU_REF] = nu_ref
+        p[Q.nu_ref] = nu_ref
     return p
 
 
-def _friction_slots(frictions: Sequence[float]) -> np.ndarray:
-    mu = np.zeros(MAX_OBJECTS)
+def _friction_slots(frictions: Sequence[float], n_slots: int) -> np.ndarray:
+    mu = np.zeros(n_slots)
     f = np.asarray(frictions, dtype=float).reshape(-1)
-    if f.size > MAX_OBJECTS:
-        raise ValueError(f"at most {MAX_OBJECTS} contact friction coefficients, got {f.size}")
+    if f.size > n_slots:
+        raise ValueError(f"at most {n_slots} contact friction coefficients, got {f.size}")
     mu[: f.size] = f
     return mu
 
@@ -223,8 +219,9 @@ def horizon_params(
     nu_ref: np.ndarray | None = None,
     arrival: np.ndarray | None = None,
     hold: float = 0.0,
+    params: ParamLayout = PARAMS,
 ) -> np.ndarray:
-    """Parameters of all N+1 nodes at once, ``(NP, N+1)`` (the last node is terminal).
+    """Parameters of all N+1 nodes at once, ``(params.np, N+1)`` (the last node is terminal).
 
     Args: as :func:`stage_params`, stacked along the first axis (``p_ref`` (N+1, 3), ``yaw_ref``
     (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,); ``q_nominal`` (6,) or one per node
@@ -242,52 +239,52 @@ def horizon_params(
     that and the arrival's growth, not their product: a product of 300 and 121 left HPIPM's
     step too inexact, and the held robot drifted 10 mm off the goal in 7 s).
     """
-    w = config.weights
+    w, Q = config.weights, params
     n = len(phase)
     a = np.clip(np.asarray(phase, float), 0.0, 1.0)
-    P = np.zeros((NP, n))
-    P[P_REF] = np.asarray(p_ref).T
-    P[P_YAW] = (np.cos(yaw_ref), np.sin(yaw_ref))
+    P = np.zeros((Q.np, n))
+    P[Q.ref] = np.asarray(p_ref).T
+    P[Q.yaw] = (np.cos(yaw_ref), np.sin(yaw_ref))
     base_ref = np.asarray(base_ref)
-    P[P_BASE] = (base_ref[:, 0], base_ref[:, 1], np.cos(base_ref[:, 2]), np.sin(base_ref[:, 2]))
+    P[Q.base] = (base_ref[:, 0], base_ref[:, 1], np.cos(base_ref[:, 2]), np.sin(base_ref[:, 2]))
     q_nominal = np.asarray(q_nominal, float)
-    P[P_QNOM] = q_nominal.T if q_nominal.ndim == 2 else q_nominal[:, None]
+    P[Q.qnom] = q_nominal.T if q_nominal.ndim == 2 else q_nominal[:, None]
     scale = np.ones(n)
     scale[-1] = w.terminal_scale
-    P[P_W_POS] = scale * ((1 - a) * w.position_transport + a * w.position_goal)
-    P[P_W_TILT] = scale * ((1 - a) * w.tilt_transport + a * w.tilt_goal)
-    P[P_W_YAW] = scale * ((1 - a) * w.yaw_transport + a * w.yaw_goal)
-    P[P_W_BASE] = (1 - a) * w.base_transport + a * w.base_goal
-    P[P_W_POSTURE] = w.posture * (1 - a)
-    P[P_W_VEL] = _velocity_weights(w, a)
+    P[Q.w_pos] = scale * ((1 - a) * w.position_transport + a * w.position_goal)
+    P[Q.w_tilt] = scale * ((1 - a) * w.tilt_transport + a * w.tilt_goal)
+    P[Q.w_yaw] = scale * ((1 - a) * w.yaw_transport + a * w.yaw_goal)
+    P[Q.w_base] = (1 - a) * w.base_transport + a * w.base_goal
+    P[Q.w_posture] = w.posture * (1 - a)
+    P[Q.w_vel] = _velocity_weights(w, a)
     smoothing = (1 - a) + a * w.smoothing_goal_scale
-    P[P_W_ACC] = np.asarray(w.acceleration)[:, None] * smoothing
-    P[P_W_VEL, -1] = w.terminal_rest
-    P[P_W_ACC, -1] = w.terminal_rest
-    P[P_W_JERK] = np.asarray(w.jerk)[:, None] * smoothing
-    P[P_W_SLOSH] = (1 - a) * w.slosh + a * w.slosh_goal
-    P[P_W_SLOSH, -1] *= 3.0
-    P[P_RHO] = w.slack_l1
-    P[P_RHO_OBSTACLE] = w.slack_l1_obstacle
-    P[P_L2] = w.slack_l2
-    P[P_MU] = friction_scale
-    P[P_FRICTION] = _friction_slots(frictions)[:, None]
-    P[P_OBSTACLES] = np.asarray(FAR_OBSTACLE * MAX_OBSTACLES)[:, None]
+    P[Q.w_acc] = np.asarray(w.acceleration)[:, None] * smoothing
+    P[Q.w_vel, -1] = w.terminal_rest
+    P[Q.w_acc, -1] = w.terminal_rest
+    P[Q.w_jerk] = np.asarray(w.jerk)[:, None] * smoothing
+    P[Q.w_slosh] = (1 - a) * w.slosh + a * w.slosh_goal
+    P[Q.w_slosh, -1] *= 3.0
+    P[Q.rho] = w.slack_l1
+    P[Q.rho_obstacle] = w.slack_l1_obstacle
+    P[Q.l2] = w.slack_l2
+    P[Q.mu] = friction_scale
+    P[Q.friction] = _friction_slots(frictions, Q.n_objects)[:, None]
+    P[Q.obstacles] = np.asarray(Q.far_obstacles)[:, None]
     dts = config.intervals_s if intervals is None else np.asarray(intervals, float)
-    P[P_DT, :-1] = dts
-    P[P_DT, -1] = dts[-1]
+    P[Q.dt, :-1] = dts
+    P[Q.dt, -1] = dts[-1]
     if nu_ref is not None:
-        P[P_NU_REF, :-1] = np.asarray(nu_ref, float)[:-1].T
+        P[Q.nu_ref, :-1] = np.asarray(nu_ref, float)[:-1].T
     growth = np.ones(n - 1)
     if arrival is not None:
         b = np.clip(np.asarray(arrival, float), 0.0, 1.0)[:-1]
         t = node_times(dts)[:-1]
         growth = 1.0 + w.arrival_velocity_time * b * t
-        P[[P_W_POS, P_W_TILT, P_W_YAW], :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
+        P[[Q.w_pos, Q.w_tilt, Q.w_yaw], :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
     if hold > 0.0:
         growth = np.maximum(growth, 1.0 + min(hold, 1.0) * (w.hold_scale - 1.0))
-    P[P_W_VEL, :-1] *= growth[None, :]
-    P[STAGE_WEIGHTS, :-1] *= interval_weights(dts)[None, :]
+    P[Q.w_vel, :-1] *= growth[None, :]
+    P[Q.stage_weights, :-1] *= interval_weights(dts)[None, :]
     return P
 
 
@@ -301,10 +298,6 @@ def hold_factor(arrived: float, errors: Sequence[float], bounds: Sequence[float]
     return min(max(arrived, 0.0), 1.0) * near
 
 
-#: The rows of the stage residual's weights, which :func:`interval_weights` scales.
-STAGE_WEIGHTS = np.r_[P_W_POS:P_W_SLOSH + 1]
-
-
 def interval_weights(intervals: np.ndarray) -> np.ndarray:
     """Factors (N,) on the square roots of each stage's weights: ``sqrt(dt_k / mean dt)``, so
     each stage's cost counts for the time it spans (on a uniform grid, all 1)."""
@@ -312,18 +305,20 @@ def interval_weights(intervals: np.ndarray) -> np.ndarray:
     return np.sqrt(dts / dts.mean())
 
 
-def obstacle_params(obstacles: Sequence[Obstacle], times: np.ndarray) -> np.ndarray:
-    """The obstacle slots ``(OBSTACLE_STRIDE * MAX_OBSTACLES, len(times))``: each obstacle's
+def obstacle_params(obstacles: Sequence[Obstacle], times: np.ndarray,
+                    params: ParamLayout = PARAMS) -> np.ndarray:
+    """The obstacle slots ``(OBSTACLE_STRIDE * params.n_obstacles, len(times))``: each obstacle's
     predicted centre at each time (s; :meth:`Obstacle.position_at` of what the tracker reported)
     and its capsule; empty slots far away.
 
     Raises:
-        ValueError: more than :data:`MAX_OBSTACLES` obstacles.
+        ValueError: more than ``params.n_obstacles`` obstacles.
     """
-    if len(obstacles) > MAX_OBSTACLES:
-        raise ValueError(f"at most {MAX_OBSTACLES} obstacles, got {len(obstacles)}")
+    Q = params
+    if len(obstacles) > Q.n_obstacles:
+        raise ValueError(f"at most {Q.n_obstacles} obstacles, got {len(obstacles)}")
     times = np.asarray(times, dtype=float)
-    out = np.tile(np.asarray(FAR_OBSTACLE * MAX_OBSTACLES)[:, None], (1, times.size))
+    out = np.tile(np.asarray(Q.far_obstacles)[:, None], (1, times.size))
     for j, ob in enumerate(obstacles):
         k = j * OBSTACLE_STRIDE
         out[k:k + 3] = (ob.positions_at(times) + ob.centre_offset).T

@@ -26,7 +26,6 @@ so it is computed once with the base at the origin.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -34,56 +33,19 @@ import numpy as np
 from controller import slosh
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.nmpc.layout import N_BASE_INPUTS, N_SLOSH, STATE, StateLayout, arm_joint_count
 from controller.payload import Payload, as_payload
 
-N_POSE, N_ARM, N_NU, N_SLOSH = 3, 6, 8, 4
+#: The state layout of a payload's liquids (:class:`controller.nmpc.layout.StateLayout`).
+ModelLayout = StateLayout
+
+# The default robot's state slices (:data:`controller.nmpc.layout.STATE`), for callers that
+# index a state without a model at hand.
+POSE, ARM, NUV, ACC = STATE.pose, STATE.arm, STATE.nu, STATE.acc
 #: Entries of the state before the slosh states (pose, q, nu, acc).
-N_RIGID = N_POSE + N_ARM + 2 * N_NU
+N_RIGID = STATE.n_rigid
+N_ARM, N_NU = STATE.n_arm, STATE.n_nu
 NU = N_NU
-
-POSE = slice(0, 3)
-ARM = slice(3, 9)
-NUV = slice(9, 17)
-ACC = slice(17, 25)
-
-
-@dataclass(frozen=True)
-class ModelLayout:
-    """Where things are in the state vector of a payload with ``n_liquids`` liquids.
-
-    Attributes:
-        n_liquids: number of slosh pendulums (one per container of water).
-    """
-
-    n_liquids: int
-
-    def __post_init__(self) -> None:
-        if self.n_liquids < 0:
-            raise ValueError(f"n_liquids must be >= 0, got {self.n_liquids}")
-
-    @classmethod
-    def from_payload(cls, payload: Payload) -> ModelLayout:
-        return cls(len(payload.liquids()))
-
-    @property
-    def nx(self) -> int:
-        """State size."""
-        return N_RIGID + N_SLOSH * self.n_liquids
-
-    @property
-    def slosh_all(self) -> slice:
-        """Every liquid's slosh state, stacked (``4 n_liquids``)."""
-        return slice(N_RIGID, self.nx)
-
-    def slosh(self, i: int) -> slice:
-        """Slosh state ``(a, b, da, db)`` of liquid ``i``.
-
-        Raises:
-            IndexError: no liquid ``i``.
-        """
-        if not 0 <= i < self.n_liquids:
-            raise IndexError(f"liquid {i} of {self.n_liquids}")
-        return slice(N_RIGID + N_SLOSH * i, N_RIGID + N_SLOSH * (i + 1))
 
 
 def point_specific_force(f_tray, omega, alpha, r):
@@ -96,7 +58,8 @@ def _vee(S: ca.SX) -> ca.SX:
     return ca.vertcat(S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]) / 2
 
 
-def _rot_z(c: ca.SX, s: ca.SX) -> ca.SX:
+def yaw_rotation(c: ca.SX, s: ca.SX) -> ca.SX:
+    """Rotation about z from ``(cos, sin)`` of the angle."""
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
 
 
@@ -109,7 +72,7 @@ def tray_motion_function(robot: RobotModel) -> ca.Function:
     (rad/s) and acceleration (rad/s^2) in tray axes. Independent of the base's world pose.
     """
     pose, q, nu, p, R, s, sdot, v_w = _tray_world_velocity(robot)
-    acc = ca.SX.sym("acc", 8)
+    acc = ca.SX.sym("acc", nu.shape[0])
     # d(sdot)/dt along (s, nu) in direction (sdot, acc)
     z = ca.vertcat(s, nu)
     zdot = ca.vertcat(sdot, acc)
@@ -142,32 +105,47 @@ def _tray_world_velocity(robot: RobotModel) -> tuple[ca.SX, ...]:
     built from: its world pose ``p``, ``R``, the configuration ``s = (pose, q)``, its rate
     ``sdot`` (the unicycle's) and the tray origin's world velocity ``v_w`` (m/s)."""
     fk = robot.casadi_world_fk(TRAY_FRAME)
-    pose = ca.SX.sym("pose", 3)
-    q = ca.SX.sym("q", 6)
-    nu = ca.SX.sym("nu", 8)
+    pose = ca.SX.sym("pose", fk.size1_in(0))
+    q = ca.SX.sym("q", fk.size1_in(1))
+    nu = ca.SX.sym("nu", N_BASE_INPUTS + q.shape[0])
     p, R = fk(pose, q)
     s = ca.vertcat(pose, q)
     sdot = ca.vertcat(nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[2:])
     return pose, q, nu, p, R, s, sdot, ca.jtimes(p, s, sdot)
 
 
-def advance_short(x: ca.SX, u: ca.SX, tau: float) -> ca.SX:
+def integrate_jerk(x, u, t, layout: StateLayout | None = None):
+    """``(nu, acc, q, yaw)`` exactly ``t`` into an interval with the constant jerk ``u`` from
+    the state ``x`` (the triple integrator; CasADi or NumPy)."""
+    L = layout or STATE
+    nu, acc, q, yaw = x[L.nu], x[L.acc], x[L.arm], x[L.pose][2]
+    b = L.n_base
+    acc_t = acc + u * t
+    nu_t = nu + acc * t + u * t**2 / 2
+    q_t = q + nu[b:] * t + acc[b:] * t**2 / 2 + u[b:] * t**3 / 6
+    yaw_t = yaw + nu[1] * t + acc[1] * t**2 / 2 + u[1] * t**3 / 6
+    return nu_t, acc_t, q_t, yaw_t
+
+
+def advance_short(x: ca.SX, u: ca.SX, tau: float, layout: StateLayout | None = None) -> ca.SX:
     """The state ``tau`` seconds into an interval (for ``tau`` much shorter than a slosh period).
 
     ``q``, ``nu``, ``acc`` and the heading are exact; ``(x, y)`` take a midpoint step; the slosh
-    state is held. Used to constrain what the first control tick does.
+    state is held. Used to constrain what the first control tick does. ``layout``: the
+    state's (default :data:`~controller.nmpc.layout.STATE`'s rigid part).
     """
-    pose, q, nu, acc, xs = x[POSE], x[ARM], x[NUV], x[ACC], x[N_RIGID:]
+    L = layout or STATE
+    pose, nu, acc, xs = x[L.pose], x[L.nu], x[L.acc], x[L.n_rigid:]
     v_mid = nu[0] + acc[0] * tau / 2 + u[0] * tau**2 / 8
     yaw_mid = pose[2] + nu[1] * tau / 2 + acc[1] * tau**2 / 8 + u[1] * tau**3 / 48
-    yaw = pose[2] + nu[1] * tau + acc[1] * tau**2 / 2 + u[1] * tau**3 / 6
+    nu_1, acc_1, q_1, yaw_1 = integrate_jerk(x, u, tau, L)
     return ca.vertcat(
         pose[0] + tau * v_mid * ca.cos(yaw_mid),
         pose[1] + tau * v_mid * ca.sin(yaw_mid),
-        yaw,
-        q + nu[2:] * tau + acc[2:] * tau**2 / 2 + u[2:] * tau**3 / 6,
-        nu + acc * tau + u * tau**2 / 2,
-        acc + u * tau,
+        yaw_1,
+        q_1,
+        nu_1,
+        acc_1,
         xs,
     )
 
@@ -176,7 +154,7 @@ def world_tray_pose(pose: ca.SX, p_base_tray: ca.SX, R_base_tray: ca.SX) -> tupl
     """World tray pose ``(p_world_tray, R_world_tray)`` from the base pose and the base-frame
     pose."""
     c, s = ca.cos(pose[2]), ca.sin(pose[2])
-    R_wb = _rot_z(c, s)
+    R_wb = yaw_rotation(c, s)
     return ca.vertcat(pose[0], pose[1], 0) + R_wb @ p_base_tray, R_wb @ R_base_tray
 
 
@@ -203,7 +181,7 @@ class PredictionModel:
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig, substeps: int = 4) -> None:
         self.robot = robot
         self.payload = as_payload(payload)
-        self.layout = ModelLayout.from_payload(self.payload)
+        self.layout = StateLayout.from_payload(self.payload, arm_joint_count(robot))
         self.nx = self.layout.nx
         self.liquids = self.payload.liquids()
         self.slosh_params = [slosh.SloshParams.from_cup(lq.cup) for lq in self.liquids]
@@ -242,7 +220,8 @@ class PredictionModel:
     def liquid_drives_function(self) -> ca.Function:
         """``(q, nu, acc) -> (D)``: every liquid's ``(f, omega, alpha)`` stacked as the columns of
         a (9, n_liquids) matrix (numeric checks)."""
-        q, nu, acc = ca.SX.sym("q", 6), ca.SX.sym("nu", 8), ca.SX.sym("acc", 8)
+        L = self.layout
+        q, nu, acc = ca.SX.sym("q", L.n_arm), ca.SX.sym("nu", L.n_nu), ca.SX.sym("acc", L.n_nu)
         d = self.drive(q, nu, acc)
         cols = [ca.vertcat(*self.liquid_drive(d, i)) for i in range(len(self.liquids))]
         D = ca.horzcat(*cols) if cols else ca.SX(9, 0)
@@ -250,27 +229,22 @@ class PredictionModel:
 
     def _build_step(self) -> ca.Function:
         x = ca.SX.sym("x", self.nx)
-        u = ca.SX.sym("u", NU)
+        u = ca.SX.sym("u", self.layout.n_nu)
         h = ca.SX.sym("h")
         x_next = ca.cse(self.step_expression(x, u, h))  # shared subexpressions once
         return ca.Function("nmpc_step", [x, u, h], [x_next], ["x", "u", "h"], ["x_next"])
 
-    @staticmethod
-    def _at(x: ca.SX, u: ca.SX, t):
+    def _at(self, x: ca.SX, u: ca.SX, t):
         """Exact nu, acc, q, yaw at time ``t`` into an interval with jerk ``u`` from ``x``."""
-        pose, q, nu, acc = x[POSE], x[ARM], x[NUV], x[ACC]
-        acc_t = acc + u * t
-        nu_t = nu + acc * t + u * t**2 / 2
-        q_t = q + nu[2:] * t + acc[2:] * t**2 / 2 + u[2:] * t**3 / 6
-        yaw_t = pose[2] + nu[1] * t + acc[1] * t**2 / 2 + u[1] * t**3 / 6
-        return nu_t, acc_t, q_t, yaw_t
+        return integrate_jerk(x, u, t, self.layout)
 
     def drive_nodes(self, x: ca.SX, u: ca.SX, h) -> ca.SX:
         """The tray's drive (9) at ``0, h/2, h`` into the interval, stacked (27): what the water
         integration of :meth:`step_expression` interpolates."""
         nu_m, acc_m, q_m, _ = self._at(x, u, h / 2)
         nu_1, acc_1, q_1, _ = self._at(x, u, h)
-        return ca.vertcat(self.drive(x[ARM], x[NUV], x[ACC]), self.drive(q_m, nu_m, acc_m),
+        L = self.layout
+        return ca.vertcat(self.drive(x[L.arm], x[L.nu], x[L.acc]), self.drive(q_m, nu_m, acc_m),
                           self.drive(q_1, nu_1, acc_1))
 
     def step_expression(self, x: ca.SX, u: ca.SX, h, drives: ca.SX | None = None) -> ca.SX:
@@ -280,7 +254,7 @@ class PredictionModel:
             drives: the tray's drive at ``0, h/2, h`` (27, :meth:`drive_nodes`); given as
                 symbols, the water integration is expressed in them (for a chain-rule Jacobian).
         """
-        pose, xs = x[POSE], x[self.layout.slosh_all]
+        pose, xs = x[self.layout.pose], x[self.layout.slosh_all]
         at = functools.partial(self._at, x, u)
         nu_1, acc_1, q_1, yaw_1 = at(h)
         if self.liquids:
@@ -309,13 +283,14 @@ class PredictionModel:
 
     def continuous_rhs(self) -> ca.Function:
         """``(x, u) -> dx/dt``: the continuous-time model (to check the discretisation)."""
+        L = self.layout
         x = ca.SX.sym("x", self.nx)
-        u = ca.SX.sym("u", NU)
-        pose, q, nu, acc = x[POSE], x[ARM], x[NUV], x[ACC]
+        u = ca.SX.sym("u", L.n_nu)
+        pose, q, nu, acc = x[L.pose], x[L.arm], x[L.nu], x[L.acc]
         xs = x[self.layout.slosh_all]
         dxs = self.slosh_rates(xs, self.drive(q, nu, acc)) if self.liquids else ca.SX(0, 1)
         dx = ca.vertcat(
-            nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[2:], acc, u, dxs
+            nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[L.n_base:], acc, u, dxs
         )
         return ca.Function("nmpc_rhs", [x, u], [dx], ["x", "u"], ["dx"])
 
@@ -341,12 +316,12 @@ def initial_state(
         n_liquids = slosh_state.size // N_SLOSH
     layout = ModelLayout(n_liquids)
     x = np.zeros(layout.nx)
-    x[POSE] = base_pose
-    x[ARM] = q
+    x[layout.pose] = base_pose
+    x[layout.arm] = q
     if nu is not None:
-        x[NUV] = nu
+        x[layout.nu] = nu
     if acc is not None:
-        x[ACC] = acc
+        x[layout.acc] = acc
     if slosh_state is not None:
         x[layout.slosh_all] = slosh_state
     return x

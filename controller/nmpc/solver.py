@@ -1,9 +1,10 @@
 """The multiple-shooting NLP of the NMPC and its real-time iteration (RTI) solver.
 
-Decision vector ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with ``x_k`` the state (``nx``, from the
-payload: :class:`controller.nmpc.dynamics.ModelLayout`) and ``u_k`` the jerk (8) plus the
-soft-constraint slacks (3); ``ng`` path-constraint rows per stage
-(:class:`controller.nmpc.constraints.ConstraintLayout`). Each control tick takes ONE Gauss-Newton
+Decision vector ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` (:class:`controller.nmpc.layout.
+OcpLayout`) with ``x_k`` the state (``nx``, from the robot and payload: :class:`controller.nmpc.
+layout.StateLayout`) and ``u_k`` the jerk plus the soft-constraint slacks (:class:`controller.
+nmpc.layout.InputLayout`); ``ng`` path-constraint rows per stage (:class:`controller.nmpc.layout.
+ConstraintLayout`). Each control tick takes ONE Gauss-Newton
 SQP step from the shifted previous solution (Diehl's real-time iteration): the QP
 
     min  1/2 dw^T H dw + g^T dw
@@ -22,8 +23,9 @@ solved by HPIPM's Riccati-based interior point method. Two backends build and so
   :func:`casadi.conic` with the stage structure (N, nx, nu, ng); CasADi's bundled BLASFEO is
   built for a generic x86-64 target, so this is ~3x slower (also ``osqp`` or ``qrqp``).
 
-Per-stage functions (model step and its Jacobians, residuals, constraints) are generated to C and
-cached (``codegen``, keyed on the generated function: another payload is another library).
+Per-stage functions (model step and its Jacobians, residuals, constraints;
+:mod:`controller.nmpc.stage_functions`) are generated to C and cached (``codegen``, keyed on the
+generated function: another payload is another library).
 
 :meth:`RtiSolver.solve_ipopt` solves the same NLP to convergence with IPOPT and its exact Hessian,
 the reference the benchmark compares with.
@@ -40,35 +42,19 @@ import numpy as np
 
 from controller.nmpc import codegen, hpipm_native
 from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import (
-    N_SLACK,
-    PathConstraints,
-    input_bounds,
-    state_bounds,
-)
-from controller.nmpc.costs import (
-    NP,
-    P_DT,
-    P_FRICTION,
-    P_MU,
-    P_OBSTACLES,
-    slack_cost,
-    stage_residual,
-)
-from controller.nmpc.dynamics import (
-    ACC,
-    ARM,
-    NUV,
-    POSE,
-    PredictionModel,
-    advance_short,
-    world_tray_pose,
-)
+from controller.nmpc.constraints import PathConstraints, input_bounds, state_bounds
+from controller.nmpc.dynamics import PredictionModel
 from controller.nmpc.errors import SolverFailedError
+from controller.nmpc.layout import INPUTS, InputLayout, OcpLayout
+from controller.nmpc.stage_functions import StageFunctions, build_stage_functions
+
+__all__ = ["NU", "OcpLayout", "RtiSolver", "RtiStats", "StageFunctions",
+           "build_stage_functions"]
 
 log = logging.getLogger(__name__)
 
-NU = 8 + N_SLACK  # jerk + slacks per stage
+#: Inputs per stage of the default robot (jerk + slacks; a solver's own: ``solver.inputs.nu``).
+NU = INPUTS.nu
 
 
 @dataclass
@@ -95,155 +81,6 @@ class RtiStats:
     step: float = 1.0
 
 
-class OcpLayout:
-    """Index helpers for ``w`` (horizon ``N``, state size ``nx``, :data:`NU` inputs per stage)."""
-
-    def __init__(self, N: int, nx: int) -> None:
-        self.N = N
-        self.nx = nx
-        self.nz = nx + NU
-        self.n_w = (N + 1) * nx + N * NU
-
-    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(X (N+1, nx), U (N, 11))`` views of a numeric ``w``."""
-        N, nx, nz = self.N, self.nx, self.nz
-        head = w[: N * nz].reshape(N, nz)
-        X = np.vstack([head[:, :nx], w[N * nz :][None, :]])
-        return X, head[:, nx:]
-
-    def join(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """``w`` from ``X (N+1, nx)`` and ``U (N, 11)``."""
-        head = np.hstack([X[:-1], U]).reshape(-1)
-        return np.concatenate([head, X[-1]])
-
-
-@dataclass(frozen=True)
-class StageFunctions:
-    """The SX functions of one stage (see :func:`build_stage_functions`)."""
-
-    stage: ca.Function
-    terminal: ca.Function
-    terms: ca.Function
-    qp_stage: ca.Function
-    qp_terminal: ca.Function
-
-
-def build_stage_functions(
-    model: PredictionModel, constraints: PathConstraints, tick: float
-) -> StageFunctions:
-    """SX functions of one stage, the terminal node and the plain NLP terms.
-
-    The stage's shooting interval is its parameter ``p[P_DT]`` (s), so one function serves a
-    non-uniform grid (``NmpcConfig.grid``).
-
-    The tray pose of the cost and the path constraints of stage k are evaluated ``tick`` seconds
-    into the interval (:func:`advance_short`): so stage 0, whose start is the measured state,
-    constrains exactly what the next control tick commands, and the realised motion is checked at
-    every tick rather than only every ``dt``.
-
-    Returns:
-        ``stage(x, u, x_next, p) -> (b, AB, g, CD, H, grad)``: the gap ``F(x, u) - x_next``, its
-        Jacobian w.r.t. ``z = (x, u)``, the path constraints and their Jacobian, the Gauss-Newton
-        Hessian ``J^T J`` and gradient ``J^T r + c`` of the stage cost;
-        ``terminal(x, p) -> (H, grad)``;
-        ``terms(x, u, x_next, p) -> (b, g, cost, cost_terminal)`` for the exact NLP;
-        ``qp_stage(x, u, x_next, p) -> (A, B, b, Q, S, R, q, r, C, D, g)`` and
-        ``qp_terminal(x, p) -> (Q, q)``: the same blocks dense and split the way HPIPM takes
-        them (cost ``1/2 x'Qx + u'Sx + 1/2 u'Ru + q'x + r'u``), for the native driver.
-    """
-    NX = model.nx
-    x = ca.SX.sym("x", NX)
-    u = ca.SX.sym("u", NU)
-    xn = ca.SX.sym("xn", NX)
-    p = ca.SX.sym("p", NP)
-    jerk, slack = u[:8], u[8:]
-    dt = p[P_DT]
-    z = ca.vertcat(x, u)
-    F = model.step_expression(x, jerk, dt)
-    b = F - xn
-    xp = advance_short(x, jerk, tick)
-    motion = model.motion(xp[ARM], xp[NUV], xp[ACC])
-    p_w, R_w = world_tray_pose(xp[POSE], motion[0], motion[1])
-    r = stage_residual(x, jerk, slack, p, p_w, R_w, constraints.slosh_weight_scale)
-    Jr = ca.jacobian(r, z)
-    H = Jr.T @ Jr
-    grad = Jr.T @ r + ca.gradient(slack_cost(slack, p), z)
-    g = constraints.expression(xp, slack, motion, p[P_MU], p[P_FRICTION], p[P_OBSTACLES])
-    AB = ca.jacobian(F, z)
-    CD = ca.jacobian(g, z)
-    args = [x, u, p]
-    if model.liquids:  # the water's drive: through the tray motion at the three drive nodes
-        D_s = ca.SX.sym("D", 27)
-        D_e = model.drive_nodes(x, jerk, dt)
-        F_s = model.step_expression(x, jerk, dt, drives=D_s)
-        AB_chain = _row_jacobian(F_s, z) + _row_jacobian(F_s, D_s) @ _row_jacobian(D_e, z)
-        AB = _cheapest(args, AB, ca.substitute(AB_chain, D_s, D_e))
-    # the path constraints: through the tray motion at the tick (p_base_tray, f, omega, alpha)
-    M_s = ca.SX.sym("M", 12)
-    M_e = ca.vertcat(motion[0], motion[2], motion[3], motion[4])
-    g_s = constraints.expression(xp, slack, (M_s[0:3], motion[1], M_s[3:6], M_s[6:9],
-                                             M_s[9:12]), p[P_MU], p[P_FRICTION],
-                                  p[P_OBSTACLES])
-    CD_chain = _row_jacobian(g_s, z) + _row_jacobian(g_s, M_s) @ _row_jacobian(M_e, z)
-    CD = _cheapest(args, CD, ca.substitute(CD_chain, M_s, M_e))
-    stage = ca.Function(
-        "nmpc_stage",
-        [x, u, xn, p],
-        [b, AB, g, CD, H, grad],
-        ["x", "u", "xn", "p"],
-        ["b", "AB", "g", "CD", "H", "grad"],
-    )
-    motion_N = model.motion(x[ARM], x[NUV], x[ACC])
-    p_wN, R_wN = world_tray_pose(x[POSE], motion_N[0], motion_N[1])
-    r_N = stage_residual(x, ca.DM.zeros(8), ca.DM.zeros(N_SLACK), p, p_wN, R_wN,
-                         constraints.slosh_weight_scale)
-    J_N = ca.jacobian(r_N, x)
-    terminal = ca.Function(
-        "nmpc_terminal", [x, p], [J_N.T @ J_N, J_N.T @ r_N], ["x", "p"], ["H", "grad"]
-    )
-    cost = 0.5 * ca.sumsqr(r) + slack_cost(slack, p)
-    terms = ca.Function(
-        "nmpc_terms",
-        [x, u, xn, p],
-        [b, g, cost, 0.5 * ca.sumsqr(r_N)],
-        ["x", "u", "xn", "p"],
-        ["b", "g", "cost", "cost_terminal"],
-    )
-    d = ca.densify
-    # ca.cse merges the subexpressions the blocks share (the tray motion, its Jacobians, every
-    # contact's and liquid's common terms are built more than once above): about 30 % fewer
-    # operations for seven objects, the same operations on the same operands (bit-identical).
-    qp_stage = ca.Function(
-        "nmpc_qp_stage",
-        [x, u, xn, p],
-        ca.cse([d(AB[:, :NX]), d(AB[:, NX:]), d(b), d(H[:NX, :NX]), d(H[NX:, :NX]),
-                d(H[NX:, NX:]), d(grad[:NX]), d(grad[NX:]), d(CD[:, :NX]), d(CD[:, NX:]), d(g)]),
-        ["x", "u", "xn", "p"],
-        ["A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "g"],
-    )
-    qp_terminal = ca.Function(
-        "nmpc_qp_terminal", [x, p], ca.cse([d(J_N.T @ J_N), d(J_N.T @ r_N)]), ["x", "p"],
-        ["Q", "q"]
-    )
-    return StageFunctions(stage, terminal, terms, qp_stage, qp_terminal)
-
-
-def _row_jacobian(e: ca.SX, z: ca.SX) -> ca.SX:
-    """``d e / d z`` one row at a time (each row a reverse sweep over its own graph only)."""
-    rows = [ca.jacobian(e[i], z) for i in range(e.shape[0])]
-    return ca.vertcat(*rows) if rows else ca.SX(0, z.shape[0])
-
-
-def _cheapest(args: list[ca.SX], *candidates: ca.SX) -> ca.SX:
-    """Of equal expressions (the same Jacobian formed two ways), the one with the fewest
-    operations. CasADi's one-shot Jacobian of a block of rows that all depend on the tray motion
-    sweeps the whole motion graph once per row or column; formed by the chain rule through the
-    few motion outputs (:func:`_row_jacobian` of each factor), it grows only by the small outer
-    factor as objects and liquids are added."""
-    sizes = [ca.Function("nmpc_jac_size", args, [c]).n_instructions() for c in candidates]
-    return candidates[int(np.argmin(sizes))]
-
-
 class RtiSolver:
     """One Gauss-Newton SQP step per call on the multiple-shooting OCP.
 
@@ -261,12 +98,15 @@ class RtiSolver:
         self.nx = model.nx
         self.ng = constraints.ng
         self.n_contacts = len(constraints.contacts)
-        self.layout = OcpLayout(N, self.nx)
+        #: the stage input's layout (jerk, slacks) and the stage parameters'
+        self.inputs = InputLayout(model.layout.n_nu, constraints.slacks.n)
+        self.params = constraints.param_layout
+        self.layout = OcpLayout(N, self.nx, self.inputs.nu)
         fns = build_stage_functions(model, constraints, config.control_period_s)
         self.terms = fns.terms
         self.lg_row, self.ug_row = constraints.bounds()
         xlo, xhi = state_bounds(config, model.layout)
-        ulo, uhi = input_bounds(config)
+        ulo, uhi = input_bounds(config, self.inputs)
         X_lo = np.tile(xlo, (N + 1, 1))
         X_hi = np.tile(xhi, (N + 1, 1))
         self._jerk_limit = np.asarray(config.limits.jerk, dtype=float)
@@ -318,7 +158,8 @@ class RtiSolver:
                 raise hpipm_native.NativeUnavailableError("the stage functions did not compile")
             return hpipm_native.NativeRti(
                 libs[0], fns.qp_stage.name(), libs[1], fns.qp_terminal.name(),
-                N=self.N, nx=self.nx, nu=NU, ng=self.ng, n_p=NP, x_bounds=x_bounds,
+                N=self.N, nx=self.nx, nu=self.inputs.nu, ng=self.ng, n_p=self.params.np,
+                x_bounds=x_bounds,
                 u_bounds=u_bounds,
                 g_bounds=(self.lg_row, self.ug_row), mode=s.hpipm_mode, iter_max=s.qp_max_iter,
                 tol_comp=s.qp_mu_tol, cache_dir=s.cache_dir,
@@ -332,10 +173,10 @@ class RtiSolver:
     # ------------------------------------------------------------------ QP assembly
     def _build_qp(self) -> None:
         N, NX, NG = self.N, self.nx, self.ng
-        NZ = NX + NU
+        NZ = self.layout.nz
         w = ca.MX.sym("w", self.layout.n_w)
         x0 = ca.MX.sym("x0", NX)
-        P = ca.MX.sym("P", NP, N + 1)
+        P = ca.MX.sym("P", self.params.np, N + 1)
         lbw = ca.MX.sym("lbw", self.layout.n_w)
         ubw = ca.MX.sym("ubw", self.layout.n_w)
         head = ca.reshape(w[: N * NZ], NZ, N)
@@ -389,7 +230,7 @@ class RtiSolver:
                 **common,
                 "N": N,
                 "nx": [NX] * (N + 1),
-                "nu": [NU] * N + [0],
+                "nu": [self.inputs.nu] * N + [0],
                 "ng": [NG] * N + [0],
                 "hpipm": {
                     "mode": s.hpipm_mode, "iter_max": s.qp_max_iter, "res_m_max": s.qp_mu_tol,
@@ -433,7 +274,7 @@ class RtiSolver:
         Args:
             w: the linearisation point / warm start (n_w,).
             x0: the current state (nx).
-            P: stage parameters (NP, N+1), see :mod:`controller.nmpc.costs`.
+            P: stage parameters (``params.np``, N+1), see :mod:`controller.nmpc.costs`.
             x_bounds: ``(lower, upper)`` (nx each) of every node's state after the first,
                 tighter than the limits (the stop: no base axis past rest, the deployment's
                 braking limits); the same compiled functions, another HPIPM workspace per
@@ -447,7 +288,7 @@ class RtiSolver:
             ValueError: a contact's friction coefficient in ``P`` is not positive.
         """
         t0 = time.perf_counter()
-        mu = P[P_FRICTION][: self.n_contacts]
+        mu = P[self.params.friction][: self.n_contacts]
         if not np.all(mu > 0.0):
             raise ValueError("P: every contact's friction coefficient (costs.P_FRICTION) must be "
                              f"> 0, got {mu.tolist()}")
@@ -491,7 +332,7 @@ class RtiSolver:
             prepare_ms=prepare_ms,
             qp_ms=qp_ms,
             total_ms=total_ms,
-            max_slack=float(np.max(U[:, 8:])) if U.size else 0.0,
+            max_slack=float(np.max(U[:, self.inputs.slack])) if U.size else 0.0,
             step=step,
         )
         return w_new, stats
@@ -503,7 +344,8 @@ class RtiSolver:
         :class:`SolverConfig`)."""
         s = self.config.solver
         _, dU = self.layout.split(dw)
-        change = float(np.max(np.abs(dU[:, :8]) / self._jerk_limit)) if dU.size else 0.0
+        jerk = dU[:, self.inputs.jerk]
+        change = float(np.max(np.abs(jerk) / self._jerk_limit)) if dU.size else 0.0
         return 1.0 if change <= s.full_step_max else float(s.damped_step)
 
     # ------------------------------------------------------------------ reference solve
@@ -515,14 +357,14 @@ class RtiSolver:
             expand: expand the graph to SX (faster evaluation, slower to build).
         """
         N, NX = self.N, self.nx
-        NZ = NX + NU
+        NZ = self.layout.nz
         w = ca.MX.sym("w", self.layout.n_w)
-        P = ca.MX.sym("P", NP, N + 1)
+        P = ca.MX.sym("P", self.params.np, N + 1)
         head = ca.reshape(w[: N * NZ], NZ, N)
         X, U, xN = head[:NX, :], head[NX:, :], w[N * NZ :]
         Xn = ca.horzcat(X[:, 1:], xN)
         b, g, cost, _ = self.terms.map(N)(X, U, Xn, P[:, :N])
-        _, _, _, cost_N = self.terms(xN, ca.DM.zeros(NU), xN, P[:, N])
+        _, _, _, cost_N = self.terms(xN, ca.DM.zeros(self.inputs.nu), xN, P[:, N])
         f = ca.sum2(cost) + cost_N
         cons = ca.vertcat(ca.vec(b), ca.vec(g))
         opts = {

@@ -1,0 +1,140 @@
+"""The NMPC's command chain: what it commanded, where that takes the robot, what it sends.
+
+A mixin of :class:`controller.nmpc.controller.NmpcController`. The chain keeps the velocity the
+controller commanded (``_nu``), the rate of the jerk-integrated profile (``_acc``) and each
+liquid's water state predicted by its own model (``_slosh``); the measured pose and joints are
+unwrapped against the last ones and moved on by the commands of the known latency (``_sent``);
+the last plan, shifted by a tick, is the next warm start; :meth:`CommandChain._finish` sends the
+command and records the tick's :class:`~controller.nmpc.controller.NmpcInfo`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from controller.interface import Command, RobotState
+from controller.kinova_j2n6s300 import ARM_CHAIN, ARM_JOINTS
+from controller.nmpc.info import NmpcInfo
+
+#: Which arm joints are continuous (unwrapped against the last measurement).
+_CONTINUOUS = np.array([j.kind == "continuous" for j in ARM_CHAIN[: len(ARM_JOINTS)]])
+
+
+def _unwrap_to(angle: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Shift the masked angles by multiples of 2 pi to be nearest to ``ref``."""
+    out = angle.copy()
+    k = np.round((ref - angle) / (2 * np.pi))
+    out[mask] = angle[mask] + 2 * np.pi * k[mask]
+    return out
+
+
+class CommandChain:
+    """The command chain of :class:`~controller.nmpc.controller.NmpcController` (module
+    docstring)."""
+
+    def model_state(self, state: RobotState) -> np.ndarray:
+        """The prediction model's state now (``model.nx``): the measured pose and joints, the
+        command chain's velocity and acceleration and each liquid's predicted water state."""
+        nu = self._nu if self._nu is not None else np.zeros(self.layout.n_nu)
+        return np.concatenate([np.asarray(state.base_pose, float), np.asarray(state.q, float),
+                               nu, self._acc, self._slosh])
+
+    def _unwrap(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ref_q = self._q_prev if self._q_prev is not None else self.q_nominal
+        q = _unwrap_to(q, ref_q, _CONTINUOUS)
+        if self._yaw_prev is not None:
+            base = base.copy()
+            base[2] = _unwrap_to(base[2:3], np.array([self._yaw_prev]), np.array([True]))[0]
+        self._q_prev, self._yaw_prev = q.copy(), float(base[2])
+        self._last_base = base.copy()
+        return base, q
+
+    def _predict_latency(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The measured pose and joints moved on by the commands of the last ``latency_s``:
+        where the robot will be when this tick's command acts (unicycle at the midpoint yaw,
+        joints linear)."""
+        n = min(self._lat_ticks, len(self._sent))
+        if n == 0:
+            return base, q
+        tau = self.config.control_period_s
+        base, q = base.copy(), q.copy()
+        for nu in list(self._sent)[-n:]:
+            mid = base[2] + 0.5 * nu[1] * tau
+            base += np.array([nu[0] * math.cos(mid) * tau, nu[0] * math.sin(mid) * tau,
+                              nu[1] * tau])
+            q += nu[self.layout.n_base:] * tau
+        return base, q
+
+    def _shifted_guess(self, x0: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
+        """The last plan moved on by one control period, on the grid of node ``times`` (s,
+        default the transport's; the stop's for a stop): each node and each interval's jerk
+        interpolated at its time plus the period, the last ones held; node 0 is ``x0``."""
+        layout = self.solver.layout
+        if self._w is None:
+            X = np.tile(x0, (self.N + 1, 1))
+            U = np.zeros((self.N, self.solver.inputs.nu))
+            return layout.join(X, U)
+        t = self.config.node_times_s if times is None else np.asarray(times, float)
+        src = self._w_times if self._w_times is not None else t  # the plan's own grid
+        X, U = layout.split(self._w)
+        Xs = _interpolate_rows(X, src, t + self.config.control_period_s)
+        Us = _interpolate_rows(U, src[:-1], t[:-1] + self.config.control_period_s)
+        Xs[0] = x0
+        return layout.join(Xs, Us)
+
+    def _advance_chain(self, x0: np.ndarray, jerk: np.ndarray, tau: float) -> dict:
+        lim = self.config.limits
+        nu = self._nu + self._acc * tau + 0.5 * jerk * tau * tau
+        acc = self._acc + jerk * tau
+        self._nu = np.clip(nu, -np.asarray(lim.velocity), np.asarray(lim.velocity))
+        self._acc = np.clip(acc, -np.asarray(lim.acceleration), np.asarray(lim.acceleration))
+        x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
+        self._keep_slosh(x_next)
+        return {}
+
+    def _keep_slosh(self, x_next: np.ndarray) -> None:
+        """Take the predicted water states of ``x_next`` (zero where not finite)."""
+        xs = x_next[self.layout.slosh_all]
+        self._slosh = xs if np.all(np.isfinite(xs)) else np.zeros_like(xs)
+
+    def _finish(self, t0: float, info: dict, X: np.ndarray | None) -> Command:
+        nu = self._nu if self._nu is not None else np.zeros(self.layout.n_nu)
+        if not np.all(np.isfinite(nu)):  # never send garbage
+            nu = np.zeros(self.layout.n_nu)
+            self._nu, self._acc = nu, np.zeros(self.layout.n_nu)
+        if self._sent.maxlen:
+            self._sent.append(np.asarray(nu, float).copy())
+        path = np.zeros((0, 3))
+        if X is not None:
+            path = np.asarray(self._tray_path(X.T)).reshape(-1, 3)
+        base_info = {
+            "qp_iterations": 0, "qp_status": "", "prepare_ms": 0.0, "qp_ms": 0.0, "max_slack": 0.0,
+            "rti_step": 1.0, "stop": "",
+        }
+        base_info.update({k: v for k, v in info.items() if k not in ("status", "message")})
+        self._info = NmpcInfo(
+            status=info["status"],
+            solve_ms=(time.perf_counter() - t0) * 1e3,
+            message=info["message"],
+            predicted_tray_path=path,
+            failures=self._failures,
+            horizon_steps=self.N,
+            dt_s=self.config.dt_s,
+            qp_backend=self.solver.backend,
+            **base_info,
+        )
+        return Command(float(nu[0]), float(nu[1]), nu[self.layout.n_base:].copy())
+
+
+def _interpolate_rows(A: np.ndarray, t: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Rows of ``A`` (one per time of ``t``, increasing) linearly interpolated at the times
+    ``s``, held at the ends."""
+    k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, len(t) - 1)
+    k1 = np.minimum(k + 1, len(t) - 1)
+    span = t[k1] - t[k]
+    f = np.where(span > 0, (s - t[k]) / np.where(span > 0, span, 1.0), 0.0)
+    f = np.clip(f, 0.0, 1.0)[:, None]
+    return (1 - f) * A[k] + f * A[k1]

@@ -1,0 +1,101 @@
+"""The NMPC's goals and obstacles: the guidance towards a goal, re-plans, the obstacles it avoids
+and the stage parameters of a tick.
+
+A mixin of :class:`controller.nmpc.controller.NmpcController`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.interface import Goal, RobotState
+from controller.kinematics import TRAY_FRAME
+from controller.nmpc.costs import horizon_params, obstacle_params
+from controller.nmpc.errors import InfeasibleGoalError
+from controller.nmpc.guidance import Guidance
+from controller.obstacles import MAX_OBSTACLES, Obstacle
+from controller.validation import finite_vector
+
+
+class GoalTracking:
+    """Goals, re-plans and obstacles of :class:`~controller.nmpc.controller.NmpcController`."""
+
+    def set_obstacles(self, obstacles: tuple[Obstacle, ...] | list[Obstacle]) -> None:
+        """The obstacles as a tracker sees them now (:meth:`Obstacle.observed`): each is
+        predicted over the horizon by :meth:`Obstacle.position_at`. With more than
+        :data:`MAX_OBSTACLES`, the nearest to the base are avoided. The base path of the current
+        goal is planned around the static ones when the goal is set, and again when a static
+        one comes to block it (:meth:`path_blocked`)."""
+        obstacles = tuple(obstacles)
+        if len(obstacles) > MAX_OBSTACLES:
+            base = np.zeros(3) if self._yaw_prev is None else self._last_base
+            obstacles = tuple(sorted(
+                obstacles, key=lambda o: float(np.hypot(*(o.position_at(0.0)[:2] - base[:2]))))
+                [:MAX_OBSTACLES])
+        self.obstacles = obstacles
+
+    def path_blocked(self) -> bool:
+        """Whether a static obstacle the current goal's base path was not planned round (added
+        or moved since) now lies across the rest of it (:meth:`Guidance.blocked`): the loop
+        then re-plans the goal (``sims.loop.feed_obstacles`` → :meth:`replan`)."""
+        return self._guidance is not None and self._guidance.blocked(self.obstacles)
+
+    def set_goal(self, goal: Goal | None, state: RobotState) -> None:
+        """Track ``goal`` from ``state``; ``None`` brakes to a stop and holds.
+
+        Raises:
+            InfeasibleGoalError: the goal's position or yaw is not finite (nothing changes).
+        """
+        if goal is None:  # stop (the stopping MPC) and hold; the plan stays as its warm start
+            self._goal, self._guidance = None, None
+            self._begin_stop()
+            return
+        try:
+            p = finite_vector(goal.position, 3, "goal.position")
+            if not math.isfinite(float(goal.yaw)):
+                raise ValueError("goal.yaw must be finite")
+            base = finite_vector(state.base_pose, 3, "state.base_pose")
+            q = finite_vector(state.q, self.layout.n_arm, "state.q")
+        except (TypeError, ValueError) as exc:
+            raise InfeasibleGoalError(str(exc)) from None
+        p_tray, _ = self.robot.frame_pose(base, q, TRAY_FRAME)
+        static = [o for o in self.obstacles if not o.moving]
+        self._guidance = Guidance(
+            self.robot, Goal(tuple(p), float(goal.yaw)), base, p_tray, self.q_nominal,
+            self.guidance_config, obstacles=static, obstacle_config=self.config.obstacles,
+            base_speed=float(state.base_twist[0]) if np.isfinite(state.base_twist[0]) else 0.0,
+            postures=self.turn_postures, q_start=q,
+        )
+        self._goal = goal  # the current plan stays as the warm start: it is dynamically consistent
+        self._end_stop()
+
+    def replan(self, goal: Goal, state: RobotState, keep_plan: bool = False) -> None:
+        """Re-plan ``goal`` from ``state``: a new placement and guidance from where the robot
+        is now. After a stall (:class:`sims.loop.GoalSupervisor`) the plan starts afresh from
+        the measurement (the old plan, the local minimum it settled in, is dropped); with
+        ``keep_plan`` (a static obstacle came to block the base path, :meth:`path_blocked`,
+        while the robot moves) the current plan stays as the warm start, as for a new goal.
+
+        Raises:
+            InfeasibleGoalError: as :meth:`set_goal`.
+        """
+        self.set_goal(goal, state)
+        if not keep_plan:
+            self._w = None
+
+    def _params(self, t: float, hold: float = 0.0) -> np.ndarray:
+        times = self.config.node_times_s
+        p, yaw, base, phase = self._guidance.horizon_arrays(times)
+        L = self.layout
+        nu_ref = np.zeros((times.size, L.n_nu))  # (v, omega, dq): the arm's at rest
+        nu_ref[:, :L.n_base] = self._guidance.base_velocities(times)
+        P = horizon_params(self.config, p, yaw, base, self._guidance.posture(times), phase,
+                           self.friction_scale, self.frictions, nu_ref=nu_ref,
+                           arrival=self._guidance.arrival(times), hold=hold,
+                           params=self.solver.params)
+        if self.obstacles:  # stage k constrains the motion one tick into its interval
+            P[self.solver.params.obstacles] = obstacle_params(
+                self.obstacles, t + self.config.control_period_s + times, self.solver.params)
+        return P
