@@ -37,6 +37,7 @@ from sims.loop import (
     build_controller,
     observe,
 )
+from sims.playback import ScenarioPlay
 from sims.scenario import Scenario
 from sims.telemetry import TwinTelemetry
 from sims.twin import Twin
@@ -306,10 +307,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                 "" if rec.status == "active" else rec.message)
 
     queue = GoalQueue(history=len(goals), listener=goal_changed)
-    for i, g in enumerate(goals):
-        rec, _ = queue.add(g.to_goal(), name, True, g.timeout, 0.0)
-        index[rec.id] = i
-    ids = list(index)  # in scenario order
+    play = ScenarioPlay(scenario, name)
     dt = scenario.twin.control_dt
     loop = ClosedLoop(robot, scene, OneController(name, ctrl), queue, criteria=criteria,
                       control_dt=dt, brake=brake)
@@ -327,6 +325,8 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         except ValueError as exc:
             raise ValueError(f"scenario {scenario.name!r}: robot: {exc}") from None
         n_steps = int(math.ceil(scenario.duration / dt - 1e-9))
+        ids = [rec.id for rec in play.queue_goals(queue, twin.state().t)]  # in scenario order
+        index.update((gid, i) for i, gid in enumerate(ids))
         done_t = None
         bar = tqdm(total=round(scenario.duration, 2), unit="sim s", file=sys.stderr,
                    disable=not progress, leave=False, bar_format="{l_bar}{bar}| {n:.1f}/{total} "
@@ -352,9 +352,11 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
                 hook(obs, ctrl, twin)
             if twin.obstacles != loop.scene.obstacles:  # a hook put obstacles in or took some
                 loop.set_obstacles(twin.obstacles)
+            play.before_tick(loop, state.t)
             cmd = loop.tick(state)
-            if done_t is None and not queue.has_unfinished():
-                done_t = state.t
+            if done_t is None and not queue.has_unfinished() and (
+                    not loop.estopped or loop.braked.is_set()):
+                done_t = state.t  # every goal dealt with (after an e-stop: once at rest)
             info = loop.info
             _notify(hooks, "after_step", obs, cmd, info)
             solve_ms.append(float(info.solve_ms))

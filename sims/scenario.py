@@ -182,6 +182,9 @@ class Scenario(_Strict):
     arena: Arena = Arena()
     obstacles: tuple[Obstacle, ...] = Field(
         (), description="static, walking or thrown obstacles (controller.obstacles)")
+    estop_at: PositiveFloat | None = Field(
+        None, le=3600.0, description="an operator's e-stop this long into the run, s: the robot "
+        "brakes to rest and every goal is aborted (sims.playback)")
 
     @field_validator("obstacles", mode="before")
     @classmethod

@@ -35,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", help="scenario name or YAML whose start the twin uses "
                    "(default straight-2m)")
     p.add_argument("--controller", help="controller of goals that name none (default nmpc)")
+    p.add_argument("--play", action="store_true", help="run the scenario's goals (and its "
+                   "estop_at) from the start, as `sim run` does, once its controller is built")
     p.add_argument("--no-viewer", action="store_true", help="do not start the 3D view")
     p.add_argument("--config", type=Path, help=f"YAML settings file (same as {CONFIG_FILE_ENV})")
     p.add_argument("--log-level", default="info",
@@ -99,6 +101,14 @@ def urls(settings: Settings, port: int, viser_port: int | None) -> list[str]:
     return lines
 
 
+def _scenario_play(settings: Settings, controller: str | None):
+    from app.start import scenario_path
+    from sims.playback import ScenarioPlay
+    from sims.scenario import load_scenario
+
+    return ScenarioPlay(load_scenario(scenario_path(settings.scenario)), controller)
+
+
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -117,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
     port = sock.getsockname()[1]
     try:
         runtime = build_runtime(settings)
+        if args.play:
+            runtime.play(_scenario_play(settings, args.controller))
         runtime.start()
     except BridgeError as exc:
         sock.close()

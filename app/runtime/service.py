@@ -64,6 +64,7 @@ from controller.robot_config import RobotConfig, default_robot_config
 from sims.closed_loop import ClosedLoop
 from sims.goal_queue import GoalRecord
 from sims.loop import Scene
+from sims.playback import ScenarioPlay
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -121,6 +122,7 @@ class Runtime(CargoMixin):
         self._thread: threading.Thread | None = None
         self._fault = ""
         self._warm_enabled = True
+        self._play: ScenarioPlay | None = None
         self._init_cargo()
 
     @property
@@ -142,13 +144,26 @@ class Runtime(CargoMixin):
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
+    def play(self, play: ScenarioPlay) -> None:
+        """Play a scenario from the start (call before :meth:`start`): its goals are queued
+        before the first tick, its controller built first, and its e-stop comes on time
+        (:mod:`sims.playback`; ``sloshless serve --play``)."""
+        self._play = play
+
     def start(self, warm_controller: bool = True) -> None:
         """Connect the bridge and start the loop (and, optionally, build the default controller
         in the background so the first goal starts at once, at start and after each new
-        payload)."""
+        payload).
+
+        Raises:
+            UnavailableError: a scenario to play whose controller cannot be built.
+        """
         self.bridge.connect()
         self._warm_enabled = warm_controller
         self.loop.t = float(self.bridge.read().state.t)
+        if self._play is not None:
+            self.controllers.get(self._play.controller)
+            self._play.queue_goals(self.goals, self.loop.t)
         if self.recordings is not None and self.publisher.recorder is None:
             self.publisher.start_recording(self.recordings.start({
                 "bridge": self.bridge.name, "controller": self.settings.controller,
@@ -419,6 +434,8 @@ class Runtime(CargoMixin):
             self.publisher.note_fault("bridge", "", self._t)
         elif not bs.ok:
             self.publisher.note_fault("bridge", bs.message or "robot bridge not ok", self._t)
+        if self._play is not None and self._play.before_tick(self.loop, self._t):
+            self.publisher.estop_event(True, "e-stop (scenario)", self._t)
         if bs.ok:
             cmd = self.loop.tick(state)
             source = self.loop.source

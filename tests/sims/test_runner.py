@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -217,3 +218,48 @@ def test_a_stall_is_detected_and_the_goal_replanned() -> None:
     assert lost and goal.reached and goal.stalls == 1 and result.stalls == 1
     assert goal.time_s > 1.5  # the hold lasted the stall window before the re-plan
     assert not result.spilled
+
+
+class _BrokenAfter:
+    """The baseline, whose commands turn to NaN from ``t_s`` on (a broken controller)."""
+
+    controls_yaw = True
+
+    def __init__(self, inner, t_s: float) -> None:
+        self.inner, self.t_s = inner, t_s
+        self.name = inner.name
+
+    def set_goal(self, goal, state) -> None:
+        self.inner.set_goal(goal, state)
+
+    def step(self, state):
+        cmd = self.inner.step(state)
+        if state.t >= self.t_s:
+            return type(cmd)(float("nan"), cmd.omega, cmd.dq)
+        return cmd
+
+    @property
+    def info(self):
+        return self.inner.info
+
+
+def test_a_broken_command_fails_the_goal_and_brakes_as_in_the_service() -> None:
+    """The loop's one behaviour on a broken command (``ClosedLoop``; the service's runtime test
+    ``test_controller_failures_fail_the_goal[nan]`` sees the same): the goal fails, the robot
+    brakes to rest, nothing broken reaches the twin."""
+    from controller.kinematics import default_model
+    from sims.loop import Scene, build_controller
+
+    data = yaml.safe_load(SHORT)
+    data["controller"] = "baseline"
+    data["duration"] = 6.0
+    sc = parse_scenario(data)
+    robot = default_model()
+    inner = build_controller("baseline", robot, Scene.from_scenario(sc))
+    seen: list[float] = []
+    result = run_scenario(sc, robot=robot, controller=_BrokenAfter(inner, 0.5),
+                          hooks=[lambda obs, c, twin: seen.append(twin.state().base_twist[0])])
+    (goal,) = result.goals
+    assert not goal.reached and result.controller_fallbacks >= 1
+    assert result.stop_reason == "goals done"  # the failed goal ended the run, at rest
+    assert np.all(np.isfinite(seen)) and abs(seen[-1]) < 0.01
