@@ -115,7 +115,8 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         #: the postures that may turn the tray (controller.nmpc.arm_turn), solved once here
         self.turn_postures = turn_postures(
             robot, self.q_nominal, gc.shoulder_turn, gc.shoulder_rate, gc.arm_turn,
-            gc.arm_turn_rate, (lim.workspace_lower, lim.workspace_upper), lim.velocity[2:])
+            gc.arm_turn_rate, (lim.workspace_lower, lim.workspace_upper),
+            lim.velocity[self.layout.n_base:])
         fk = robot.casadi_world_fk(TRAY_FRAME)
         X = ca.SX.sym("X", self.model.nx, self.N + 1)
         pos = fk.map(self.N + 1)(X[self.layout.pose, :], X[self.layout.arm, :])[0]
