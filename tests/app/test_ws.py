@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 from app.schemas import TelemetryFrame
 from app.telemetry import EncodedFrame
 from app.ws import ClientSlot, TelemetryHub
-from tests.app.test_schemas import _frame
+from tests.app.schemas.test_schemas import _frame
 
 FIELDS = {"t", "base", "arm", "tray", "cup", "water", "controller", "goal", "estop"}
 

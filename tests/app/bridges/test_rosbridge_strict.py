@@ -31,7 +31,7 @@ CACHE = Path(os.environ.get("ROSBRIDGE_RS_CACHE",
                             Path.home() / ".cache" / "rosbridge-server-rs"))
 START = CACHE / "start_server.sh"
 ROS_PYTHON = CACHE / "venv" / "bin" / "python"
-ROBOT = Path(__file__).with_name("rosbridge_rs_robot.py")
+ROBOT = Path(__file__).parents[1] / "rosbridge_rs_robot.py"
 
 pytestmark = pytest.mark.skipif(
     not (START.is_file() and ROS_PYTHON.is_file()),

@@ -75,7 +75,7 @@ def test_obstacles_are_drawn_where_the_frames_put_them() -> None:
     from controller.cup import CupConfig
     from controller.kinematics import RobotModel
     from controller.payload import Payload
-    from tests.app.test_schemas import _frame
+    from tests.app.schemas.test_schemas import _frame
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:

@@ -48,7 +48,8 @@ class ConstController:
 
 @pytest.fixture
 def runtime(monkeypatch: pytest.MonkeyPatch):
-    monkeypatch.setitem(registry.CONTROLLERS, "const", "tests.app.test_runtime:ConstController")
+    monkeypatch.setitem(registry.CONTROLLERS, "const",
+                        "tests.app.runtime.test_runtime:ConstController")
     monkeypatch.setattr(ConstController, "mode", "ok")
     bridge = FakeBridge()
     rt = Runtime(Settings(viewer=False, controller="const"), bridge)

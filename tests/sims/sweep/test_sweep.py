@@ -219,7 +219,7 @@ def test_sweep_runs_of_the_nmpc_do_not_depend_on_the_machine_load() -> None:
 
 
 def test_the_shipped_study_loads() -> None:
-    sp = load_spec(Path(__file__).parents[2] / "sweeps" / "robustness.yaml")
+    sp = load_spec(Path(__file__).parents[3] / "sweeps" / "robustness.yaml")
     assert [c.tag for c in sp.controllers] == ["nmpc", "baseline", "nmpc-robust"]
     assert set(sp.factors) == {"latency_s", "friction_scale", "fill_offset_m", "odom_pos_noise_m"}
     for ref in sp.scenarios:

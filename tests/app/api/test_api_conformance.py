@@ -33,7 +33,7 @@ import pytest
 from tests.app.helpers import wait_for
 from tests.app.test_server_e2e import _free_port
 
-CONFIG = Path(__file__).with_name("schemathesis.toml")
+CONFIG = Path(__file__).parents[1] / "schemathesis.toml"
 TOKEN = "conformance-token-42"
 
 
