@@ -14,7 +14,6 @@ Not thread-safe: one builder belongs to the control loop.
 
 from __future__ import annotations
 
-import math
 import threading
 
 import numpy as np
@@ -35,18 +34,13 @@ from app.schemas import (
     TrayFrame,
     WaterFrame,
 )
-from controller.angles import tilt_of
+from controller.angles import tilt_deg_of
 from controller.cup import CupConfig
 from controller.interface import ControllerInfo, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel, rotation_to_quat_wxyz
 from controller.payload import Payload, as_payload
 from controller.slosh import SloshParams
 from controller.water_drive import WaterDrive, container_motion, rise_azimuth_deg
-
-
-def tilt_deg(R_world_frame: np.ndarray) -> float:
-    """Angle between a frame's z axis and world z, deg."""
-    return math.degrees(tilt_of(R_world_frame))
 
 
 def quat_wxyz_to_rotation(q: list[float] | np.ndarray) -> np.ndarray:
@@ -176,7 +170,7 @@ class TelemetryBuilder:
         p, R = self.tray_pose(s)
         v, _ = self._tray_twist(s)
         return TrayFrame(position=p.tolist(), quaternion=rotation_to_quat_wxyz(R).tolist(),
-                         tilt_deg=tilt_deg(R), speed_mps=float(np.linalg.norm(v)),
+                         tilt_deg=tilt_deg_of(R), speed_mps=float(np.linalg.norm(v)),
                          acc_mps2=float(np.linalg.norm(self._acc)))
 
     def _estimated_objects(self, s: RobotState, cup: CupFrame | None,

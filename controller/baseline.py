@@ -33,10 +33,10 @@ import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
 from controller import kinova_j2n6s300 as kin
-from controller.angles import wrap_angle, yaw_of
+from controller.angles import rot_z, wrap_angle, yaw_of
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.kinematics import TRAY_FRAME, RobotModel, damped_least_squares
 from controller.payload import Payload, as_payload
 
 # Peak |ds/dtau|, |d2s/dtau2|, |d3s/dtau3| of the quintic time scaling.
@@ -121,12 +121,6 @@ def turn_duration(angle: float, radius: float, v_max: float, a_max: float, j_max
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if within(mid) else (mid, hi)
     return hi
-
-
-def rot_z(yaw: float) -> np.ndarray:
-    """Rotation by ``yaw`` rad about z."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass
@@ -368,8 +362,7 @@ class BaselineController:
         e_rot = pin.log3(rot_z(yaw_ref) @ R.T)  # world axes
         twist = np.concatenate([v_ff + cfg.k_pos * (p_ref - p), w_ff + cfg.k_rot * e_rot])
         J = self.robot.whole_body_jacobian(state.base_pose, state.q, TRAY_FRAME)[:, 2:]
-        lam2 = cfg.damping**2
-        dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(6), twist)
+        dq = damped_least_squares(J, twist, cfg.damping)
         scale = float(np.max(np.abs(dq) / self._max_dq))
         if scale > 1.0:
             dq = dq / scale

@@ -12,6 +12,7 @@ conversion here maps joints by name, never by index.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from functools import lru_cache
 from importlib import resources
@@ -222,6 +223,42 @@ def arm_fk(q: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def manipulability(q: Sequence[float] | np.ndarray) -> float:
     """det(J J^T) of the arm's end-effector Jacobian at ``q`` (seed eq. 7e)."""
     return default_model().manipulability(q, EE_FRAME)
+
+
+def integrate_unicycle(pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:
+    """Exact pose after ``dt`` s at constant forward speed ``v`` and yaw rate ``omega``.
+
+    Args:
+        pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
+        v: forward speed, m/s.
+        omega: yaw rate, rad/s.
+        dt: duration, s.
+
+    Returns:
+        The new pose ``(x, y, yaw)`` (the robot moves along a circular arc, or straight).
+    """
+    x, y, yaw = (float(c) for c in pose)
+    dyaw = omega * dt
+    if abs(dyaw) < 1e-9:  # straight (second-order term of the arc kept)
+        mid = yaw + 0.5 * dyaw
+        return np.array([x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), yaw + dyaw])
+    r = v / omega
+    return np.array([
+        x + r * (math.sin(yaw + dyaw) - math.sin(yaw)),
+        y - r * (math.cos(yaw + dyaw) - math.cos(yaw)),
+        yaw + dyaw,
+    ])
+
+
+def damped_least_squares(J: np.ndarray, twist: np.ndarray, damping: float) -> np.ndarray:
+    """Joint rates ``J^T (J J^T + damping^2 I)^-1 twist`` that best give ``twist`` through the
+    Jacobian ``J`` (m x n) near a singularity too: the damped least-squares inverse, ``damping``
+    in the Jacobian's units (m, rad).
+
+    Raises:
+        numpy.linalg.LinAlgError: ``J J^T + damping^2 I`` is singular (``damping`` 0).
+    """
+    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(J.shape[0]), twist)
 
 
 def rotation_to_quat_wxyz(R: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.angles import wrap_angle
+from controller.angles import rot_z, wrap_angle
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, integrate_jerk
@@ -186,8 +186,7 @@ class TrajectoryReplay:
     def _servo(self, pose: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Joint rates (6, rad/s) that move the tray onto the goal, level, at the goal's yaw."""
         p, R = self.robot.frame_pose(pose, q, TRAY_FRAME)
-        c, s = math.cos(self.goal.yaw), math.sin(self.goal.yaw)
-        R_goal = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        R_goal = rot_z(self.goal.yaw)
         E = R_goal @ R.T
         rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
         err = np.concatenate([np.asarray(self.goal.position, float) - p, rot])

@@ -40,6 +40,7 @@ from pydantic import ValidationError
 from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
 
 from controller import kinova_j2n6s300 as kin
+from controller.angles import tilts_of
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from controller.nonprehensile import support_margins
@@ -367,7 +368,7 @@ def check_trajectory(
     violations += _limit_violations(t_move, dt_move, q, dq, base_v, base_lat, dbase[:, 2], opts)
     found = sorted((v for v in violations if v is not None), key=lambda v: v.first_time_s)
 
-    tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
+    tilt = np.degrees(tilts_of(R))
     liquid_of = {lq.object_index: i for i, lq in enumerate(liquids)}
     objects = []
     for j, (o, (normal, slip, tip)) in enumerate(zip(pl.objects, cms, strict=True)):

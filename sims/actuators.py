@@ -9,7 +9,6 @@ Pure NumPy; pybullet only sees the result.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,31 +39,6 @@ class ActuatorLimits:
     max_ddq: float | None = None
     q_lower: np.ndarray = field(default_factory=lambda: np.full(6, -np.inf))
     q_upper: np.ndarray = field(default_factory=lambda: np.full(6, np.inf))
-
-
-def integrate_unicycle(pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:
-    """Exact pose after ``dt`` s at constant forward speed ``v`` and yaw rate ``omega``.
-
-    Args:
-        pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
-        v: forward speed, m/s.
-        omega: yaw rate, rad/s.
-        dt: duration, s.
-
-    Returns:
-        The new pose ``(x, y, yaw)`` (the robot moves along a circular arc, or straight).
-    """
-    x, y, yaw = (float(c) for c in pose)
-    dyaw = omega * dt
-    if abs(dyaw) < 1e-9:  # straight (second-order term of the arc kept)
-        mid = yaw + 0.5 * dyaw
-        return np.array([x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), yaw + dyaw])
-    r = v / omega
-    return np.array([
-        x + r * (math.sin(yaw + dyaw) - math.sin(yaw)),
-        y - r * (math.cos(yaw + dyaw) - math.cos(yaw)),
-        yaw + dyaw,
-    ])
 
 
 class Actuators:

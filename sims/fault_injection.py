@@ -84,7 +84,7 @@ class _InjectFailure:
             return
         if self.stop_time is None and at_rest(obs, self.criteria):
             self.stop_time = obs.t - self.t_fail
-        self.final_tilt = float(np.degrees(np.arccos(np.clip(obs.R_world_tray[2, 2], -1, 1))))
+        self.final_tilt = obs.tray_tilt_deg
 
 
 def inject_solver_failure(scenario: Scenario, fail_at_s: float, *, watch_s: float = 4.0,

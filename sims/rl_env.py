@@ -40,6 +40,7 @@ from gymnasium import spaces
 from pybullet_utils.bullet_client import BulletClient
 
 from controller import kinova_j2n6s300 as kin
+from controller.angles import tilt_of, tilt_of_cos
 from controller.kinematics import (
     ARM_BASE_FRAME,
     TRAY_FRAME,
@@ -237,7 +238,7 @@ class KinovaReachEnv(gym.Env):
         return compute_reward(achieved_goal, desired_goal, info, self.task)
 
     def _tilt(self, R_armbase_tray: np.ndarray) -> float:
-        return float(np.arccos(np.clip(R_armbase_tray[2, 2], -1.0, 1.0)))
+        return tilt_of(R_armbase_tray)
 
     def _achieved(self) -> np.ndarray:
         p, R = self.tray_pose()
@@ -484,7 +485,7 @@ class KinovaCupReachEnv(KinovaReachEnv):
         w, x, y, z = tel.quat_world_cup_wxyz
         # z component of the cup axis in the world: R[2, 2] of the quaternion.
         cos_tilt = 1.0 - 2.0 * (x * x + y * y)
-        return goal_vector(p_armbase, float(np.arccos(np.clip(cos_tilt, -1.0, 1.0))))
+        return goal_vector(p_armbase, tilt_of_cos(cos_tilt))
 
     def _extra_info(self, info: dict[str, Any]) -> None:
         tel = self._telemetry

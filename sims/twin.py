@@ -50,15 +50,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from controller import kinova_j2n6s300 as kin
+from controller.angles import tilt_deg_of
 from controller.cup import GRAVITY, CupConfig
 from controller.interface import Command, RobotState
-from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel
+from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel, integrate_unicycle
 from controller.obstacles import Obstacle, parse_obstacles
 from controller.payload import Payload, PayloadObject, as_payload
 from controller.slosh import SloshParams
 from controller.validation import finite_vector
 from sims import bullet
-from sims.actuators import ActuatorLimits, Actuators, integrate_unicycle
+from sims.actuators import ActuatorLimits, Actuators
 from sims.bullet import cross3
 from sims.config import TwinConfig
 from sims.cup_body import ObjectBody, object_mass_properties
@@ -536,7 +537,7 @@ class Twin:
         _, _, v_ee, _ = self._link_motion(self._ee)
         self._p_tray, self._quat_tray_xyzw = p, quat_xyzw
         R_tray = bullet.rotation_from_quat_xyzw(quat_xyzw)
-        self._tray_tilt_deg = _angle_deg(R_tray[:, 2], np.array([0.0, 0.0, 1.0]))
+        self._tray_tilt_deg = tilt_deg_of(R_tray)
         dt = self._dt
         self._tray_acc = (0.0 if self._v_tray_prev is None
                           else float(np.linalg.norm(v_tray - self._v_tray_prev)) / dt)

@@ -30,7 +30,7 @@ import numpy as np
 
 from controller.angles import tilt_of
 from controller.cup import GRAVITY, CupConfig
-from controller.kinematics import TRAY_FRAME, RobotModel
+from controller.kinematics import TRAY_FRAME, RobotModel, damped_least_squares
 from controller.nmpc.config import NmpcConfig
 from controller.payload import Payload, as_payload
 
@@ -41,6 +41,8 @@ MIN_RATE_FRACTION = 0.02
 LEVEL_GAIN = 3.0
 LEVEL_RATE_MAX = 0.6
 LEVEL_TOL = math.radians(0.3)
+#: Damping of the levelling's least-squares inverse of the tray Jacobian (m, rad).
+LEVEL_DAMPING = 0.01
 #: Least rate (rad/s^2) at which an arm joint moves towards its levelling velocity.
 LEVEL_ACC = 1.0
 #: A tray at rest needs levelling beyond this tilt (rad), or beyond the tilt whose tangent is
@@ -133,7 +135,7 @@ class SafeStop:
             omega = axis / s * min(LEVEL_GAIN * tilt, LEVEL_RATE_MAX)
             J = self.robot.whole_body_jacobian(base_pose, q, TRAY_FRAME)[:, 2:]
             twist = np.concatenate([np.zeros(3), omega])
-            dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), twist)
+            dq = damped_least_squares(J, twist, LEVEL_DAMPING)
         except (ValueError, np.linalg.LinAlgError):
             return out
         if not np.all(np.isfinite(dq)):

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
+from controller.angles import tilt_of
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
@@ -38,7 +39,7 @@ from controller.rl.config import ReachTaskConfig
 from controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
 from controller.rl.servo import JointServo
 from controller.rl.spaces import goal_vector, observation_vector
-from controller.rl.workspace import Workspace, tilt_from_rotation
+from controller.rl.workspace import Workspace
 
 #: The shipped policy, in ``controller/data/policies/``.
 SHIPPED_POLICY = "kinova_reach_her.zip"
@@ -203,7 +204,7 @@ class _RlController:
         p, R = self.robot.arm_fk(q, TRAY_FRAME)
         return {
             "observation": observation_vector(q, dq, self.servo.v_max),
-            "achieved_goal": goal_vector(p, float(tilt_from_rotation(R))),
+            "achieved_goal": goal_vector(p, tilt_of(R)),
             "desired_goal": goal_vector(self._p_goal, 0.0),
         }
 

@@ -18,15 +18,11 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
+from controller.angles import tilts_of
 from controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from controller.rl.config import WorkspaceConfig
 
 _BATCH = 512
-
-
-def tilt_from_rotation(R: np.ndarray) -> np.ndarray:
-    """Angle between a frame's z axis and the vertical, rad; ``R`` is (..., 3, 3)."""
-    return np.arccos(np.clip(np.asarray(R)[..., 2, 2], -1.0, 1.0))
 
 
 @dataclass(frozen=True)
@@ -73,7 +69,7 @@ class Workspace:
     def valid(self, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         """Boolean mask of tray poses satisfying the tilt, height and radius bounds."""
         p = np.atleast_2d(p)
-        ok = tilt_from_rotation(R) <= np.radians(self.config.max_tilt_deg)
+        ok = tilts_of(R) <= np.radians(self.config.max_tilt_deg)
         ok &= p[:, 2] >= self.config.min_height
         ok &= np.hypot(p[:, 0], p[:, 1]) >= self.config.min_radius
         return ok
@@ -136,7 +132,7 @@ class Workspace:
 
         def residual(q: np.ndarray) -> np.ndarray:
             p, R = self._fk(q)
-            tilt = float(tilt_from_rotation(np.asarray(R)))
+            tilt = float(tilts_of(np.asarray(R)))
             return np.concatenate([np.asarray(p).ravel() - p_goal, [max(0.0, tilt - max_tilt)]])
 
         for i in np.atleast_1d(idx):

@@ -10,8 +10,7 @@ import pytest
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Command
-from controller.kinematics import TRAY_FRAME, default_model
-from sims.actuators import integrate_unicycle
+from controller.kinematics import TRAY_FRAME, default_model, integrate_unicycle
 from sims.config import TwinConfig
 from sims.pacing import RealtimePacer
 from sims.twin import Twin
