@@ -9,11 +9,7 @@ from pydantic import ValidationError
 from controller import nonprehensile
 from controller.cup import CupConfig
 from controller.payload import Payload, PayloadError
-from sims.scenario import load_payload, scenarios_dir
-
-#: The shipped waiter's payload (sims/scenarios/waiter.yaml), as a list of object dicts.
-WAITER = [o.model_dump(exclude_none=True)
-          for o in load_payload(scenarios_dir() / "waiter.yaml").objects]
+from tests.controller.waiter import WAITER
 
 
 def _with(i: int, **change) -> list[dict]:

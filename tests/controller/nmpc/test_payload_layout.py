@@ -21,11 +21,7 @@ from controller.nmpc.constraints import (
 from controller.nmpc.dynamics import ARM, NUV, POSE, ModelLayout, PredictionModel, initial_state
 from controller.nmpc.safe_stop import SafeStop
 from controller.payload import Payload
-from sims.scenario import load_payload, scenarios_dir
-
-#: The shipped waiter's payload (sims/scenarios/waiter.yaml), as a list of object dicts.
-WAITER = [o.model_dump(exclude_none=True)
-          for o in load_payload(scenarios_dir() / "waiter.yaml").objects]
+from tests.controller.waiter import WAITER
 
 
 @pytest.fixture(scope="module")
