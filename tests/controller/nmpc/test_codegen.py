@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 
 from controller.nmpc import codegen
 
@@ -18,7 +19,7 @@ def test_compiled_equals_sx_and_is_cached(tmp_path):
     compiled, ok = codegen.compile_cached(fn, tmp_path)
     if codegen.compiler() is None:
         assert not ok
-        return
+        pytest.skip("no C compiler found (codegen.compiler() is None): nothing compiled to compare")
     assert ok
     x = np.array([0.3, -1.2, 2.0])
     for a, b in zip(compiled(x), fn(x), strict=True):
