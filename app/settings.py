@@ -19,8 +19,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     PositiveFloat,
     SecretStr,
@@ -36,6 +34,7 @@ from pydantic_settings import (
 )
 
 from controller.obstacles import MAX_SCENE_OBSTACLES, ObstacleShape
+from controller.validation import FiniteFrozenModel
 from sims.loop import BrakeLimits, ReachCriteria
 
 ENV_PREFIX = "SLOSHLESS_"
@@ -47,11 +46,7 @@ Port = Annotated[int, Field(ge=0, le=65535)]
 Pose2D = tuple[float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class ArenaBounds(_Strict):
+class ArenaBounds(FiniteFrozenModel):
     """The region goals may lie in, world frame, m.
 
     The lower z bound is the ground; the upper bound is further limited by the arm's reach above
@@ -96,7 +91,7 @@ class TrackedObstacle(ObstacleShape):
         return v
 
 
-class MocapSettings(_Strict):
+class MocapSettings(FiniteFrozenModel):
     """Obstacles tracked by motion capture (OptiTrack, Vicon) through vrpn_client_ros, whose
     ``vrpn_client_node`` publishes each rigid body's ``geometry_msgs/PoseStamped`` on
     ``/vrpn_client_node/<name>/pose`` in its ``frame_id`` (``world`` by default). The world frame
@@ -157,7 +152,7 @@ class MocapSettings(_Strict):
         return ob.topic or self.topic_pattern.replace("{name}", ob.name)
 
 
-class RosbridgeSettings(_Strict):
+class RosbridgeSettings(FiniteFrozenModel):
     """The rosbridge v2 connection to the real robot and its topic names.
 
     The watchdog needs every state topic faster than ``watchdog_s``. kinova-ros publishes
@@ -194,7 +189,7 @@ class GoalSettings(ReachCriteria):
     history: int = Field(200, ge=1, description="finished goals kept for GET /api/goals")
 
 
-class RecordingSettings(_Strict):
+class RecordingSettings(FiniteFrozenModel):
     """MCAP recordings of what the service runs (in ``<data_dir>/recordings``) and their limits.
 
     The oldest finished recordings are deleted, at start-up and whenever a file is started,

@@ -12,17 +12,15 @@ from importlib import resources
 from pathlib import Path
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
+from pydantic import Field, PositiveFloat, ValidationError
+
+from controller.validation import FrozenModel
 
 Vec3 = tuple[float, float, float]
 Size3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class BaseConfig(_Strict):
+class BaseConfig(FrozenModel):
     """Clearpath Jackal chassis and wheels."""
 
     chassis_size: Size3 = Field((0.508, 0.430, 0.250),
@@ -36,14 +34,14 @@ class BaseConfig(_Strict):
     track: PositiveFloat = Field(0.376, description="left-to-right wheel centre distance, m")
 
 
-class ArmMount(_Strict):
+class ArmMount(FrozenModel):
     """Where ``j2n6s300_link_base`` sits in ``base_link``."""
 
     xyz: Vec3 = Field((0.10, 0.0, 0.29), description="m, in base_link")
     yaw: float = Field(0.453057, description="rad about base_link z")
 
 
-class TrayConfig(_Strict):
+class TrayConfig(FrozenModel):
     """The tray held by the fingers and its fixed transform from ``j2n6s300_end_effector``."""
 
     size: Size3 = Field((0.28, 0.22, 0.008), description="L x W x thickness, m")
@@ -52,7 +50,7 @@ class TrayConfig(_Strict):
     rpy: Vec3 = Field(description="tray frame orientation in j2n6s300_end_effector, rad (URDF rpy)")
 
 
-class RobotConfig(_Strict):
+class RobotConfig(FrozenModel):
     """The whole robot's description parameters."""
 
     base: BaseConfig = BaseConfig()

@@ -31,8 +31,6 @@ import math
 from typing import Any, Literal
 
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
     field_validator,
@@ -42,6 +40,7 @@ from pydantic import (
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.payload import Payload
+from controller.validation import StrictModel
 
 BASE_JOINTS: tuple[str, str, str] = ("base_x", "base_y", "base_yaw")
 #: MoveIt planar joint variable suffixes, in the order of :data:`BASE_JOINTS`.
@@ -55,11 +54,7 @@ ViolationKind = Literal["spill", "slip", "tip", "lift", "joint_limit", "velocity
                         "nonholonomic"]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class RosDuration(_Strict):
+class RosDuration(StrictModel):
     """A ROS duration: ``{secs, nsecs}`` (ROS 1) or ``{sec, nanosec}`` (ROS 2)."""
 
     secs: int | None = Field(None, ge=0)
@@ -93,7 +88,7 @@ def _finite_list(values: list[float], what: str) -> list[float]:
     return values
 
 
-class TrajectoryPoint(_Strict):
+class TrajectoryPoint(StrictModel):
     """One ``trajectory_msgs/JointTrajectoryPoint``. Units: rad, m, rad/s, m/s, s."""
 
     positions: list[float] = Field(description="one per joint name, rad or m")
@@ -133,7 +128,7 @@ class TrajectoryPoint(_Strict):
         return v.seconds if isinstance(v, RosDuration) else float(v)
 
 
-class JointTrajectory(_Strict):
+class JointTrajectory(StrictModel):
     """A ``trajectory_msgs/JointTrajectory`` (``header`` accepted and ignored)."""
 
     header: dict[str, Any] | None = None
@@ -188,7 +183,7 @@ class JointTrajectory(_Strict):
         return None
 
 
-class CheckOptions(_Strict):
+class CheckOptions(StrictModel):
     """How the trajectory is replayed and judged."""
 
     sample_rate_hz: float = Field(500.0, ge=50.0, le=5000.0,
@@ -205,7 +200,7 @@ class CheckOptions(_Strict):
         0.01, ge=0.0, description="sideways base speed tolerated before 'nonholonomic', m/s")
 
 
-class TrajectoryCheckRequest(_Strict):
+class TrajectoryCheckRequest(StrictModel):
     """The whole file (or REST body): trajectory, optional payload (or the old one cup),
     options."""
 
@@ -242,7 +237,7 @@ class TrajectoryCheckRequest(_Strict):
         return v
 
 
-class Violation(_Strict):
+class Violation(StrictModel):
     """One kind of violation (per joint for the limits) over the whole replay.
 
     Attributes:
@@ -270,7 +265,7 @@ class Violation(_Strict):
     unit: str
 
 
-class ObjectVerdict(_Strict):
+class ObjectVerdict(StrictModel):
     """The verdict for one payload object (its water and its contact with its support).
 
     Attributes:
@@ -298,7 +293,7 @@ class ObjectVerdict(_Strict):
     violations: list[ViolationKind]
 
 
-class CheckResult(_Strict):
+class CheckResult(StrictModel):
     """The verdict. Margins: >= 0 holds (see :mod:`controller.nonprehensile`, slosh.py).
 
     Attributes:

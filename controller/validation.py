@@ -1,10 +1,31 @@
-"""Checks of numeric inputs shared by the controllers and the twin."""
+"""Checks of inputs shared by the controllers, the twin and the service: numeric vectors, and
+the strict pydantic bases every config, scenario and file model derives from."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+
+class StrictModel(BaseModel):
+    """A pydantic model that refuses unknown fields (``extra="forbid"``)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class FrozenModel(StrictModel):
+    """A :class:`StrictModel` whose instances are immutable (``frozen``)."""
+
+    model_config = ConfigDict(frozen=True)
+
+
+class FiniteFrozenModel(FrozenModel):
+    """A :class:`FrozenModel` that refuses inf and NaN (``allow_inf_nan=False``): configs and
+    scenario files."""
+
+    model_config = ConfigDict(allow_inf_nan=False)
 
 
 def finite_vector(value: Any, size: int, name: str) -> np.ndarray:

@@ -53,8 +53,6 @@ from typing import Any, Literal
 
 import yaml
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     PositiveFloat,
     ValidationError,
@@ -67,6 +65,7 @@ from controller.cup import CupConfig
 from controller.interface import Goal
 from controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
 from controller.payload import Payload
+from controller.validation import FiniteFrozenModel
 from sims.config import TwinConfig
 
 MAX_SCENARIO_BYTES = 256 * 1024
@@ -77,11 +76,7 @@ class ScenarioError(ValueError):
     """A scenario file that cannot be used; the message names the file and the field."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class BasePose(_Strict):
+class BasePose(FiniteFrozenModel):
     """Start pose of ``base_link`` in the world."""
 
     x: float = Field(0.0, ge=-100.0, le=100.0, description="m")
@@ -89,7 +84,7 @@ class BasePose(_Strict):
     yaw: float = Field(0.0, ge=-2 * math.pi, le=2 * math.pi, description="rad")
 
 
-class RobotStart(_Strict):
+class RobotStart(FiniteFrozenModel):
     """Where and how the robot starts."""
 
     base: BasePose = BasePose()
@@ -116,7 +111,7 @@ class RobotStart(_Strict):
         return kin.HOME_Q if self.arm == "home" else tuple(self.arm)
 
 
-class GoalSpec(_Strict):
+class GoalSpec(FiniteFrozenModel):
     """A goal for the tray frame origin in the world, tray level."""
 
     position: tuple[float, float, float] = Field(description="x, y, z in the world, m")
@@ -137,7 +132,7 @@ class GoalSpec(_Strict):
         return Goal(position=tuple(float(c) for c in self.position), yaw=float(self.yaw))
 
 
-class Arena(_Strict):
+class Arena(FiniteFrozenModel):
     """Rectangle the base origin must stay in, world, m."""
 
     x: tuple[float, float] = Field((-20.0, 20.0), description="x_min, x_max, m")
@@ -155,15 +150,18 @@ class Arena(_Strict):
         return self.x[0] <= x <= self.x[1] and self.y[0] <= y <= self.y[1]
 
 
-class ModelOverride(_Strict):
+class ModelOverride(FiniteFrozenModel):
     """Where the controllers' model of the scene differs from the truth (the twin)."""
 
     payload: Payload | None = Field(
         None, description="the payload the controllers plan with instead of the scene's"
     )
+    obstacles_seen: bool = Field(
+        True, description="the controllers are told of the obstacles (false: they run blind, "
+        "the obstacles only in the twin, to compare against)")
 
 
-class Scenario(_Strict):
+class Scenario(FiniteFrozenModel):
     """One run: start, payload, controller, goals, time limit."""
 
     name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\- ]+$")

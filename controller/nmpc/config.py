@@ -11,23 +11,20 @@ from math import radians
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
+from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
 from controller.kinova_j2n6s300 import VELOCITY_LIMITS
+from controller.validation import FiniteFrozenModel
 
 Vec3 = tuple[float, float, float]
 Vec8 = tuple[float, float, float, float, float, float, float, float]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _v8(base: tuple[float, float], arm: tuple[float, ...]) -> Vec8:
     return (*base, *arm)  # type: ignore[return-value]
 
 
-class LimitsConfig(_Strict):
+class LimitsConfig(FiniteFrozenModel):
     """Box limits of the generalized velocity, acceleration and jerk (planning limits).
 
     The base's hardware limits are |v| <= 2 m/s and |omega| <= 4 rad/s; the defaults here are
@@ -63,7 +60,7 @@ class LimitsConfig(_Strict):
         return self
 
 
-class MarginsConfig(_Strict):
+class MarginsConfig(FiniteFrozenModel):
     """Safety margins of the contact and water constraints, the same for every object and liquid
     of the payload (dimensionless unless stated). The friction coefficients themselves are the
     payload's (``Scenario.model_payload()``: the tray's friction already applied)."""
@@ -84,7 +81,7 @@ class MarginsConfig(_Strict):
     )
 
 
-class RobustConfig(_Strict):
+class RobustConfig(FiniteFrozenModel):
     """Worst-case planning against a model that is off (the robust mode; 0: plan with the
     model as it is). The friction of every contact is planned at ``(1 - friction)`` of the
     model's (on top of ``margins.friction_margin``), and every liquid at ``fill_m`` above its
@@ -95,7 +92,7 @@ class RobustConfig(_Strict):
     fill_m: float = Field(0.0, ge=0.0, le=0.05, description="uncertainty of the fill heights, m")
 
 
-class WeightsConfig(_Strict):
+class WeightsConfig(FiniteFrozenModel):
     """Square roots of the diagonal weights of the least-squares cost (eq. 5), per residual.
 
     ``*_transport`` apply while the guidance reference moves, ``*_goal`` once it has arrived.
@@ -191,7 +188,7 @@ class WeightsConfig(_Strict):
     slack_l2: PositiveFloat = Field(5.0, description="small quadratic slack weight (strict QP)")
 
 
-class SolverConfig(_Strict):
+class SolverConfig(FiniteFrozenModel):
     """How the OCP is solved each control tick."""
 
     qp_solver: str = Field("hpipm", description="CasADi conic plugin: hpipm | osqp | qrqp")
@@ -246,7 +243,7 @@ class SolverConfig(_Strict):
     )
 
 
-class GuidanceConfig(_Strict):
+class GuidanceConfig(FiniteFrozenModel):
     """The moving reference for goals beyond the horizon (turn, drive, turn)."""
 
     speed: PositiveFloat = Field(1.9, description="cruise speed of the base reference, m/s")
@@ -372,7 +369,7 @@ class GuidanceConfig(_Strict):
         return self
 
 
-class ObstacleAvoidanceConfig(_Strict):
+class ObstacleAvoidanceConfig(FiniteFrozenModel):
     """Obstacle clearance (controller.robot_spheres, controller.nmpc.constraints group 3) and
     the base path around static obstacles (controller.nmpc.guidance)."""
 
@@ -390,7 +387,7 @@ class ObstacleAvoidanceConfig(_Strict):
         description="extra clearance of the guidance's base path around static obstacles, m")
 
 
-class StopConfig(_Strict):
+class StopConfig(FiniteFrozenModel):
     """The stopping MPC (:mod:`controller.nmpc.stop`): the NMPC's own OCP and RTI solver with a
     stop objective in its stage parameters. Square roots of weights, as :class:`WeightsConfig`."""
 
@@ -458,7 +455,7 @@ def node_times(intervals: np.ndarray) -> np.ndarray:
 DEFAULT_GRID: tuple[tuple[int, float], ...] = ((8, 0.05), (8, 0.1), (4, 0.2))
 
 
-class NmpcConfig(_Strict):
+class NmpcConfig(FiniteFrozenModel):
     """The whole-body NMPC (seed section 3.0.1 extended with cup and water constraints).
 
     The shooting grid is ``grid`` (runs of equal intervals, fine first) or, where ``grid`` is

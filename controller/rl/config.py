@@ -11,9 +11,10 @@ from math import radians
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt, model_validator
+from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
 from controller import kinova_j2n6s300 as kin
+from controller.validation import FrozenModel
 
 Vec6 = tuple[float, float, float, float, float, float]
 
@@ -24,11 +25,7 @@ _REVOLUTE_LIMITS: dict[int, tuple[float, float]] = {
 }
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class WorkspaceConfig(_Strict):
+class WorkspaceConfig(FrozenModel):
     """The carrying-posture region: where the arm may be and where goals come from.
 
     The joint box is ``HOME_Q ± span_deg`` clipped to the hardware limits; the arm is kept inside
@@ -66,7 +63,7 @@ class WorkspaceConfig(_Strict):
         return lower, upper
 
 
-class ServoConfig(_Strict):
+class ServoConfig(FrozenModel):
     """How joint commands turn into joint motion (the Jaco2's velocity-controlled joints)."""
 
     kp: PositiveFloat = Field(10.0, description="position-mode gain from angle error to rate, 1/s")
@@ -82,7 +79,7 @@ class ServoConfig(_Strict):
         return self.velocity_scale * np.asarray(kin.VELOCITY_LIMITS, dtype=float)
 
 
-class ReachTaskConfig(_Strict):
+class ReachTaskConfig(FrozenModel):
     """The reaching task: step length, actions, rewards, goals, episode end.
 
     One step lasts ``dt`` s (default 0.15625 s, so the seed's 128-step episode is 20 s); within it

@@ -44,8 +44,6 @@ from typing import Any
 
 import numpy as np
 from pydantic import (
-    BaseModel,
-    ConfigDict,
     Field,
     PositiveFloat,
     ValidationError,
@@ -54,6 +52,7 @@ from pydantic import (
 )
 
 from controller.payload import Payload
+from controller.validation import FiniteFrozenModel
 from sims.loop import ReachCriteria
 from sims.realism import RealismConfig
 from sims.scenario import (
@@ -75,11 +74,7 @@ FACTORS = ("latency_s", *REALISM_FACTORS, *MISMATCH_FACTORS)
 _NEUTRAL = {"friction_scale": 1.0, "mass_scale": 1.0, "damping_scale": 1.0}
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class Distribution(_Strict):
+class Distribution(FiniteFrozenModel):
     """One factor's distribution: exactly one of ``uniform``, ``normal``, ``choice``."""
 
     uniform: tuple[float, float] | None = Field(None, description="[low, high]")
@@ -114,7 +109,7 @@ class Distribution(_Strict):
         return (min(self.choice), max(self.choice))
 
 
-class ControllerEntry(_Strict):
+class ControllerEntry(FiniteFrozenModel):
     """A controller of the study; ``label`` names it in the rows (default: ``name``)."""
 
     name: ControllerName
@@ -127,7 +122,7 @@ class ControllerEntry(_Strict):
         return self.label or self.name
 
 
-class RandomGoal(_Strict):
+class RandomGoal(FiniteFrozenModel):
     """One goal drawn per sample, uniformly in these ranges (world frame)."""
 
     x: tuple[float, float] = Field(description="m")
@@ -137,7 +132,7 @@ class RandomGoal(_Strict):
     timeout: PositiveFloat = Field(25.0, le=3600.0, description="s")
 
 
-class SweepSpec(_Strict):
+class SweepSpec(FiniteFrozenModel):
     """A robustness study (module docstring)."""
 
     name: str = Field(min_length=1, max_length=80, pattern=r"^[A-Za-z0-9_.\-]+$")
