@@ -16,10 +16,13 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 from mcap.reader import make_reader
 
 from app.goal_store import RESTART_MESSAGE
 from sims.recording import is_finished, read_messages
+
+pytestmark = pytest.mark.slow
 
 FLUSH_S = 0.5  # the default: what a kill may lose, besides what was queued
 

@@ -7,7 +7,11 @@ from __future__ import annotations
 
 import time
 
+import pytest
+
 from tests.app.helpers import serve_process
+
+pytestmark = pytest.mark.slow
 
 GOAL = {"position": [0.0, -1.5, 0.7], "yaw": -1.5, "controller": "nmpc", "timeout_s": 30.0}
 REST_SPEED, REST_RATE = 0.01, 0.02  # the loop's ReachCriteria defaults

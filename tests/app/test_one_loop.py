@@ -18,6 +18,8 @@ from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
 from tests.app.helpers import serve_process
 
+pytestmark = pytest.mark.slow
+
 GOAL = [2.0, 0.3, 0.8]  # low-friction's goal, as the issue sent it to the service
 
 

@@ -17,6 +17,8 @@ from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
 from tests.app.test_server_e2e import browser  # noqa: F401 - the chromium fixture
 
+pytestmark = pytest.mark.slow
+
 TOKEN = "q7/Zk+w2Rf9=="  # base64-like: not a valid subprotocol token
 
 

@@ -20,6 +20,8 @@ from websockets.sync.client import connect as ws_connect
 
 from tests.app.helpers import near_goal, wait_for
 
+pytestmark = pytest.mark.slow
+
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]

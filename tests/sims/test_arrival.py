@@ -11,6 +11,8 @@ from sims import runner
 from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
 
+pytestmark = pytest.mark.slow
+
 
 class _FirstWithin:
     """Loop hook: when the tray first came within ``radius_m`` of the first goal (twin time)."""

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
+
 from sims.estop_bench import inject_estop
 from sims.scenario import load_scenario, scenarios_dir
+
+pytestmark = pytest.mark.slow
 
 
 def test_an_estop_on_a_slippery_tray_comes_to_rest() -> None:

@@ -8,6 +8,8 @@ import pytest
 from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
 
+pytestmark = pytest.mark.slow
+
 
 # pillar runs through the service (tests/app/test_api_obstacles.py) and in bench obstacles
 @pytest.mark.parametrize("name", ["crossing", "thrown-ball"])

@@ -48,6 +48,7 @@ def reference(straight):
     return r, found, robot
 
 
+@pytest.mark.slow
 def test_the_optimum_converges_and_beats_the_nmpc(reference):
     r, segs, _ = reference
     assert r.ipopt_status == "Solve_Succeeded"
@@ -59,6 +60,7 @@ def test_the_optimum_converges_and_beats_the_nmpc(reference):
     assert r.optimal_time_s > 1.0
 
 
+@pytest.mark.slow
 def test_the_optimum_holds_every_constraint_at_the_nodes(reference, straight):
     _, (seg,), robot = reference
     ctrl = build_controller("nmpc", robot, Scene.from_scenario(straight))
@@ -89,6 +91,7 @@ def test_the_optimum_holds_every_constraint_at_the_nodes(reference, straight):
     assert abs(math.degrees(math.atan2(R[1, 0], R[0, 0]) - goal.yaw)) <= 2.0 * m + 1e-4
 
 
+@pytest.mark.slow
 def test_the_replay_on_the_twin_reaches_without_spilling(reference):
     r, _, _ = reference
     assert r.replay_reached is True

@@ -185,6 +185,7 @@ def test_yaw_is_judged_only_for_controllers_that_control_it(controls_yaw: bool) 
     assert goal.reached is (not controls_yaw)
 
 
+@pytest.mark.slow
 def test_two_goal_reaches_both_goals_with_the_tray_level() -> None:
     """Issue 11: the second goal once stalled 17 mm short, then (undamped RTI steps after the
     new goal) diverged and dropped the cup."""
@@ -197,6 +198,7 @@ def test_two_goal_reaches_both_goals_with_the_tray_level() -> None:
     assert result.stalls == 0
 
 
+@pytest.mark.slow
 def test_a_stall_is_detected_and_the_goal_replanned() -> None:
     """The NMPC loses its goal mid-way (a fault): it brakes and holds; the supervisor notices
     no progress, re-plans, and the goal is reached."""

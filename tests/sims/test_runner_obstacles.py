@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from controller.nmpc.config import NmpcConfig
 from sims.runner import result_json, run_scenario
 from sims.scenario import parse_scenario
@@ -50,6 +52,7 @@ def _appearing_pillar(t_appear: float):
     return hook
 
 
+@pytest.mark.slow
 def test_a_static_obstacle_appearing_on_the_path_is_planned_round():
     """The pillar appears 0.35 s into the carry (the base at 0.77 m/s, the tray 0.9 m from it),
     on the straight line ahead: the controller sees it, the base path is re-planned round it

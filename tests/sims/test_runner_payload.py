@@ -8,6 +8,8 @@ import pytest
 from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def waiter():

@@ -14,6 +14,8 @@ from controller.nmpc import NmpcController, SolverFailedError
 pytest.importorskip("pybullet")
 from sims.twin import Twin  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 
 def _loop(twin, ctrl, seconds, on_step=None):
     tels = []

@@ -33,6 +33,8 @@ import pytest
 from tests.app.helpers import wait_for
 from tests.app.test_server_e2e import _free_port
 
+pytestmark = pytest.mark.slow
+
 CONFIG = Path(__file__).parents[1] / "schemathesis.toml"
 TOKEN = "conformance-token-42"
 

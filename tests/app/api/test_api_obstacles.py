@@ -124,6 +124,7 @@ def test_telemetry_streams_obstacles_moving_and_the_clearance(served):
     assert last["min_clearance_m"] == ob["clearance_m"] and 1.0 < ob["clearance_m"] < 4.0
 
 
+@pytest.mark.slow
 def test_the_nmpc_goes_around_a_pillar_put_over_rest():
     server, thread, s = _serve("nmpc")
     try:

@@ -191,6 +191,7 @@ def test_telemetry_frames_carry_every_object_of_a_two_cup_payload(served: Served
     assert frame["water"]["spill_margin"] == pytest.approx(left["water"]["spill_margin"])
 
 
+@pytest.mark.slow
 def test_operator_page_shows_one_row_per_object(served: Served, browser,  # noqa: F811
                                                tmp_path: Path) -> None:
     assert _put(served, {"objects": WAITER_PAYLOAD}).status_code == 200

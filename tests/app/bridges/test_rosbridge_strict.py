@@ -33,10 +33,10 @@ START = CACHE / "start_server.sh"
 ROS_PYTHON = CACHE / "venv" / "bin" / "python"
 ROBOT = Path(__file__).parents[1] / "rosbridge_rs_robot.py"
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     not (START.is_file() and ROS_PYTHON.is_file()),
     reason=f"rosbridge-server-rs is not set up here ({START} is missing): run "
-           "shared/tools/rosbridge-server-rs/setup.sh to build it")
+           "shared/tools/rosbridge-server-rs/setup.sh to build it")]
 
 
 @pytest.fixture

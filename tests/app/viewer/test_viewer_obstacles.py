@@ -16,6 +16,8 @@ from websockets.sync.client import connect as ws_connect
 from tests.app.helpers import HOME_TRAY, free_port, serve_process, wait_for
 from tests.app.test_server_e2e import OUT, browser  # noqa: F401 - the browser fixture
 
+pytestmark = pytest.mark.slow
+
 
 def _obstacles(http) -> dict[str, dict]:
     return {o["name"]: o for o in http.get("/api/obstacles").json()["obstacles"]}

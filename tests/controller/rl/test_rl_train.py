@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from controller.rl.config import ReachTaskConfig
 from controller.rl.evaluate import evaluate, fixed_episodes
 from controller.rl.train import TrainConfig, build_model, make_env, policy_fn, train
+
+pytestmark = pytest.mark.slow
 
 # Goals near home, short episodes, 5 cm success: learnable in ~2k steps on one thread.
 EASY_TASK = ReachTaskConfig(

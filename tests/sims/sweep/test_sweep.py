@@ -150,6 +150,7 @@ def local_ray():
 SMALL = {**SPEC, "samples": 2, "duration": 1.0}
 
 
+@pytest.mark.slow
 def test_a_small_local_sweep_writes_rows_summary_plots_and_resumes(local_ray, tmp_path) -> None:
     sp = SweepSpec.model_validate(SMALL)
     out = tmp_path / "out"
@@ -189,6 +190,7 @@ def test_a_small_local_sweep_writes_rows_summary_plots_and_resumes(local_ray, tm
     assert len(store.table()) == 6
 
 
+@pytest.mark.slow
 def test_the_cli_runs_a_spec_and_prints_the_summary(local_ray, tmp_path, capsys) -> None:
     path = write_spec(tmp_path, {**SMALL, "samples": 1})
     out = tmp_path / "cli"

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from app.cli import main
 
 
@@ -18,6 +20,7 @@ def test_negative_ipopt_samples_is_rejected(capsys):
     assert "--ipopt-samples" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_mpc_prints_the_figures(capsys):
     """One scenario on the twin (the IPOPT reference is tested in tests/controller/nmpc)."""
     assert main(["bench", "mpc", "--json", "--no-progress", "--scenarios", "straight-2m",
@@ -52,6 +55,7 @@ def test_bench_fallback_bad_times_are_a_clear_error(capsys):
     assert "--at" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_fallback_reports_the_safe_stop(capsys):
     """A failure at 1.3 s of straight-2m (slowing down near the goal): stopped, cup kept."""
     assert main(["bench", "fallback", "--json", "--no-progress", "--scenarios", "straight-2m",
@@ -64,6 +68,7 @@ def test_bench_fallback_reports_the_safe_stop(capsys):
     assert 0 < run["stop_time_s"] < 4.0 and run["tray_speed_mps"] > 0.05
 
 
+@pytest.mark.slow
 def test_bench_telemetry_runs_a_real_service_and_clients(capsys):
     """A short run: every client got frames, in order (the figures are the command's to print;
     no speed is asserted here)."""
@@ -82,6 +87,7 @@ def test_bench_telemetry_refuses_bad_counts(capsys):
     assert "--clients" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_bench_obstacles_prints_the_issue_keys(capsys):
     """The thrown-ball scenario and one seeded random throw, in the issue's output form."""
     assert main(["bench", "obstacles", "--json", "--no-progress", "--scenarios", "thrown-ball",
