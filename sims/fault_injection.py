@@ -59,7 +59,8 @@ class FallbackResult:
                 and self.max_cup_slip_m <= 0.005)
 
 
-def _fail(*args, **kwargs):
+def _fail(w, x0, P, x_bounds) -> None:
+    """A solver observer that fails every solve (:meth:`RtiSolver.observe`)."""
     raise SolverFailedError("injected", 0, 0.0)
 
 
@@ -79,7 +80,7 @@ class _InjectFailure:
                 return
             tel = twin.telemetry()
             self.speed, self.tilt = float(tel.tray_speed_mps), float(tel.tray_tilt_deg)
-            controller.solver.solve = _fail
+            controller.solver.observe(_fail)
             self.t_fail = obs.t
             return
         if self.stop_time is None and at_rest(obs, self.criteria):

@@ -97,6 +97,7 @@ class Scene:
         model_override: the explicit model payload, if the scenario gave one.
         obstacles: the obstacles (:mod:`controller.obstacles`): the twin moves them; the
             controllers see them as a tracker would (:meth:`Scene.observed_obstacles`).
+        obstacles_seen: the controllers are told of the obstacles (false: a blind run).
     """
 
     payload: Payload
@@ -106,6 +107,7 @@ class Scene:
     controller_config: dict[str, Any] | None = None
     model_override: Payload | None = None
     obstacles: tuple[Obstacle, ...] = ()
+    obstacles_seen: bool = True
 
     @classmethod
     def from_scenario(cls, scenario: Any) -> Scene:
@@ -115,7 +117,8 @@ class Scene:
                    controller=scenario.controller,
                    controller_config=scenario.controller_config,
                    model_override=scenario.model.payload,
-                   obstacles=tuple(scenario.obstacles))
+                   obstacles=tuple(scenario.obstacles),
+                   obstacles_seen=scenario.model.obstacles_seen)
 
     @classmethod
     def of(cls, payload: Payload | CupConfig | None = None, tray_friction: float = 1.0) -> Scene:
@@ -126,9 +129,8 @@ class Scene:
 
     def with_payload(self, payload: Payload) -> Scene:
         """The same scene with another payload on the tray (truth and model alike)."""
-        return Scene(payload=payload, model=payload.with_tray_friction(self.tray_friction),
-                     tray_friction=self.tray_friction, controller=self.controller,
-                     controller_config=self.controller_config, obstacles=self.obstacles)
+        return replace(self, payload=payload,
+                       model=payload.with_tray_friction(self.tray_friction), model_override=None)
 
     def with_obstacles(self, obstacles: tuple[Obstacle, ...]) -> Scene:
         """The same scene with other obstacles."""
@@ -136,7 +138,10 @@ class Scene:
 
     def observed_obstacles(self, t: float) -> tuple[Obstacle, ...]:
         """The obstacles as a tracker reports them at ``t`` (s): where each is and how it moves
-        now (:meth:`Obstacle.observed`; a ball at rest is not known to be thrown)."""
+        now (:meth:`Obstacle.observed`; a ball at rest is not known to be thrown); none when
+        the scene's controllers run blind (``obstacles_seen`` false)."""
+        if not self.obstacles_seen:
+            return ()
         return tuple(o.observed(t) for o in self.obstacles)
 
     def config_for(self, name: str) -> Any | None:

@@ -12,10 +12,8 @@ statistics (QP and preparation time, QP iterations) from :class:`NmpcInfo`.
 (the shifted guess ``w``, the state ``x0``, the stage parameters ``P``); :func:`ipopt_reference`
 re-solves an even sample of them to convergence with IPOPT and the exact Hessian (CasADi's SX
 virtual machine, not compiled), and the same RTI step evaluated the same way (like for like), and
-reports how far the RTI's first jerk is from IPOPT's optimum. The controller has no observer of
-its solves (``RtiSolver.solve`` is called inside ``NmpcController.step``), so :class:`ProblemLog`
-wraps the solver's ``solve`` of the one controller it is attached to, for that run only, and
-takes it off again (:meth:`ProblemLog.detach`); nothing else here reaches into the controller.
+reports how far the RTI's first jerk is from IPOPT's optimum. :class:`ProblemLog` observes the
+solver of the one controller it is attached to (:meth:`RtiSolver.observe`), for that run only.
 """
 
 from __future__ import annotations
@@ -80,20 +78,18 @@ class ProblemLog:
     (module docstring: attached to the solver until :meth:`detach`)."""
 
     def __init__(self, controller, every: int = RECORD_EVERY) -> None:
-        self.solver, self.every, self.n = controller.solver, max(1, every), 0
+        self.every, self.n = max(1, every), 0
         self.problems: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        self._solve = self.solver.solve
-        self.solver.solve = self._record
+        self._stop = controller.solver.observe(self._record)
 
-    def _record(self, w, x0, P, *args, **kwargs):
+    def _record(self, w, x0, P, x_bounds) -> None:
         self.n += 1
         if self.n % self.every == 0:
             self.problems.append((np.array(w), np.array(x0), np.array(P)))
-        return self._solve(w, x0, P, *args, **kwargs)
 
     def detach(self) -> None:
-        """The solver's own ``solve`` again."""
-        self.solver.__dict__.pop("solve", None)
+        """Stop recording."""
+        self._stop()
 
 
 @dataclass

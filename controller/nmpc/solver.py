@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -81,6 +82,11 @@ class RtiStats:
     step: float = 1.0
 
 
+#: Sees each problem the solver is given: ``(w, x0, P, x_bounds)`` (:meth:`RtiSolver.observe`).
+ProblemObserver = Callable[
+    [np.ndarray, np.ndarray, np.ndarray, "tuple[np.ndarray, np.ndarray] | None"], None]
+
+
 class RtiSolver:
     """One Gauss-Newton SQP step per call on the multiple-shooting OCP.
 
@@ -94,6 +100,7 @@ class RtiSolver:
         self, model: PredictionModel, constraints: PathConstraints, config: NmpcConfig
     ) -> None:
         self.config = config
+        self._observers: list[ProblemObserver] = []
         self.N = N = config.horizon_steps
         self.nx = model.nx
         self.ng = constraints.ng
@@ -266,6 +273,17 @@ class RtiSolver:
             self._native_by_bounds[key] = self._make_native(self._fns, (xlo, xhi), self._u_bounds)
         return self._native_by_bounds[key], lbw, ubw
 
+    def observe(self, observer: ProblemObserver) -> Callable[[], None]:
+        """Call ``observer(w, x0, P, x_bounds)`` with every problem :meth:`solve` is given,
+        before it is solved (a bench samples them; one that raises fails the solve with its
+        error, as a fault injection does); returns the function that stops it."""
+        self._observers = [*self._observers, observer]
+
+        def stop() -> None:
+            self._observers = [o for o in self._observers if o is not observer]
+
+        return stop
+
     def solve(self, w: np.ndarray, x0: np.ndarray, P: np.ndarray,
               x_bounds: tuple[np.ndarray, np.ndarray] | None = None
               ) -> tuple[np.ndarray, RtiStats]:
@@ -287,6 +305,8 @@ class RtiSolver:
             SolverFailedError: the QP failed or produced a non-finite step.
             ValueError: a contact's friction coefficient in ``P`` is not positive.
         """
+        for observer in self._observers:
+            observer(w, x0, P, x_bounds)
         t0 = time.perf_counter()
         mu = P[self.params.friction][: self.n_contacts]
         if not np.all(mu > 0.0):

@@ -6,11 +6,21 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from controller.nmpc.solver import RtiSolver
 from sims.mpc_bench import ProblemLog, StepLog, sample_evenly
 
 
 class _Solver:
+    """An RTI solver's observers (RtiSolver's own ``observe``) around a trivial solve."""
+
+    observe = RtiSolver.observe
+
+    def __init__(self) -> None:
+        self._observers = []
+
     def solve(self, w, x0, P, x_bounds=None):
+        for observer in self._observers:
+            observer(w, x0, P, x_bounds)
         return w + 1.0, "stats"
 
 
@@ -23,9 +33,9 @@ def test_problem_log_keeps_every_nth_problem_and_detaches() -> None:
     assert [float(x0[0]) for _, x0, _ in log.problems] == [1.0, 3.0]  # the 2nd and 4th
     assert solver.solve(w, w, w, (w, w))[1] == "stats"  # a bounded (stop) solve passes through
     log.detach()
-    assert "solve" not in vars(solver) and solver.solve.__func__ is _Solver.solve
+    assert solver._observers == []
     solver.solve(w, w, w)
-    assert log.n == 6
+    assert log.n == 6  # not observed any more
 
 
 def test_step_log_reads_the_tick_from_info() -> None:

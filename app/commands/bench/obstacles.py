@@ -58,9 +58,10 @@ def run_obstacles(args: argparse.Namespace) -> int:
     progress = show_progress(args)
 
     def run(sc, **kw):
+        if args.blind:  # the scene's controllers are not told of its obstacles
+            sc = sc.model_copy(update={"model": sc.model.model_copy(
+                update={"obstacles_seen": False})})
         ctrl = nmpc_for(sc, robot)
-        if args.blind:
-            ctrl.set_obstacles = lambda obstacles: None
         return run_scenario(sc, "nmpc", robot=robot, controller=ctrl, progress=progress, **kw)
 
     rows = [_obstacle_row(run(sc)) for sc in scenarios]
