@@ -34,7 +34,7 @@ from pydantic_settings import (
 )
 
 from controller.obstacles import MAX_SCENE_OBSTACLES, ObstacleShape
-from controller.validation import FiniteFrozenModel
+from controller.validation import FiniteFrozenModel, error_line
 from sims.loop import BrakeLimits, ReachCriteria
 
 ENV_PREFIX = "SLOSHLESS_"
@@ -341,12 +341,7 @@ def load_settings(**overrides: Any) -> Settings:
 
 def format_settings_error(exc: ValidationError) -> str:
     """One line per bad field: ``field: reason``."""
-    lines = []
-    for err in exc.errors():
-        field = ".".join(str(p) for p in err["loc"]) or "settings"
-        msg = err["msg"].removeprefix("Value error, ")
-        lines.append(f"{field}: {msg}")
-    return "invalid settings: " + "; ".join(lines)
+    return "invalid settings: " + "; ".join(error_line(e, top="settings") for e in exc.errors())
 
 
 @lru_cache(maxsize=1)

@@ -40,6 +40,7 @@ from pydantic import (
 )
 
 from controller.cup import GRAVITY
+from controller.validation import format_validation_error
 
 #: Obstacle slots of the NMPC (stage parameters): at most this many are avoided at once.
 MAX_OBSTACLES = 4
@@ -275,15 +276,8 @@ def parse_obstacles(data: Any) -> tuple[Obstacle, ...]:
         try:
             ob = item if isinstance(item, Obstacle) else Obstacle.model_validate(item)
         except ValidationError as exc:
-            err = exc.errors(include_url=False)[0]
-            msg = str(err["msg"]).removeprefix("Value error, ")
-            if err["type"] == "extra_forbidden":
-                msg = "unknown field"
-            field = ".".join(str(p) for p in err["loc"] if not isinstance(p, int))
-            if not field and ": " in msg and msg.split(": ", 1)[0].isidentifier():
-                field, msg = msg.split(": ", 1)
-            raise ObstacleError(f"{_label(i, item)}: {field + ': ' if field else ''}{msg}"
-                                ) from None
+            why = format_validation_error(exc, indices=False, unknown_field=True, more=False)
+            raise ObstacleError(f"{_label(i, item)}: {why}") from None
         if any(o.name == ob.name for o in out):
             raise ObstacleError(f"{_label(i, item)}: name: duplicate obstacle name")
         out.append(ob)

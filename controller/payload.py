@@ -47,6 +47,7 @@ from pydantic import (
 from controller.cup import WATER_DENSITY, CupConfig
 from controller.robot_config import default_robot_config
 from controller.slosh import SloshParams
+from controller.validation import error_message
 
 MAX_OBJECTS = 8
 _EPS = 1e-9
@@ -312,9 +313,7 @@ class Payload(BaseModel):
             item = raw[i] if isinstance(raw, list | tuple) and i < len(raw) else None
             name = item.get("name") if isinstance(item, dict) else None
             who = f"payload[{i}]" + (f" ({name})" if isinstance(name, str) else "")
-            msg = str(err["msg"]).removeprefix("Value error, ")
-            if err["type"] == "extra_forbidden":
-                msg = "unknown field"
+            msg = error_message(err, unknown_field=True)
             field = ".".join(str(p) for p in loc[2:])
             raise PayloadError(f"{who}: {field + ': ' if field else ''}{msg}") from None
 
@@ -535,7 +534,7 @@ def as_payload(payload: Payload | CupConfig | list | tuple | dict) -> Payload:
         return Payload.model_validate(payload)
     except ValidationError as exc:
         err = exc.errors(include_url=False)[0]
-        msg = str(err["msg"]).removeprefix("Value error, ")
+        msg = error_message(err)
         loc = [p for p in err["loc"] if p != "objects"]
         if msg.startswith("payload[") or not loc:
             raise PayloadError(msg) from None

@@ -14,7 +14,7 @@ from pathlib import Path
 import yaml
 from pydantic import Field, PositiveFloat, ValidationError
 
-from controller.validation import FrozenModel
+from controller.validation import FrozenModel, format_validation_error
 
 Vec3 = tuple[float, float, float]
 Size3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
@@ -88,11 +88,8 @@ def load_robot_config(path: str | Path | None = None) -> RobotConfig:
     try:
         return RobotConfig.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors(include_url=False)[0]
-        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        msg = "unknown field" if err["type"] == "extra_forbidden" else err["msg"]
-        more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-        raise ValueError(f"{source}: {loc}: {msg}{more}") from None
+        why = format_validation_error(exc, top="(top level)", unknown_field=True)
+        raise ValueError(f"{source}: {why}") from None
 
 
 @lru_cache(maxsize=1)

@@ -54,6 +54,7 @@ from controller.trajectory_schema import (
     TrajectoryCheckRequest,
     Violation,
 )
+from controller.validation import format_validation_error
 from controller.water_drive import WaterDrive, container_drive
 
 G_UP = np.array([0.0, 0.0, GRAVITY])  # -g_world, m/s^2
@@ -101,15 +102,6 @@ def parse_request(data: object, source: str = "trajectory") -> TrajectoryCheckRe
         if flat:  # name the fields as the file spells them
             message = message.removeprefix("joint_trajectory.").removeprefix("joint_trajectory: ")
         raise ValueError(f"{source}: {message}") from None
-
-
-def format_validation_error(exc: ValidationError) -> str:
-    """The first error of ``exc`` as ``field.path: message``."""
-    err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
-    msg = err["msg"].removeprefix("Value error, ")
-    more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
-    return f"{loc}: {msg}{more}" if loc else f"{msg}{more}"
 
 
 # ------------------------------------------------------------------------------ interpolation

@@ -40,7 +40,7 @@ from pydantic import (
 from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.payload import Payload
-from controller.validation import StrictModel
+from controller.validation import StrictModel, format_validation_error
 
 BASE_JOINTS: tuple[str, str, str] = ("base_x", "base_y", "base_yaw")
 #: MoveIt planar joint variable suffixes, in the order of :data:`BASE_JOINTS`.
@@ -111,10 +111,7 @@ class TrajectoryPoint(StrictModel):
             try:
                 return RosDuration.model_validate(v)
             except ValidationError as exc:
-                err = exc.errors()[0]
-                where = ".".join(str(p) for p in err["loc"])
-                msg = err["msg"].removeprefix("Value error, ")
-                raise ValueError(f"{where}: {msg}" if where else msg) from None
+                raise ValueError(format_validation_error(exc, more=False)) from None
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise ValueError("must be seconds or a ROS duration {secs, nsecs} / {sec, nanosec}")
         if not (math.isfinite(v) and v >= 0.0):

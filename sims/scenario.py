@@ -65,7 +65,7 @@ from controller.cup import CupConfig
 from controller.interface import Goal
 from controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
 from controller.payload import Payload
-from controller.validation import FiniteFrozenModel
+from controller.validation import FiniteFrozenModel, error_message, more_errors
 from sims.config import TwinConfig
 
 MAX_SCENARIO_BYTES = 256 * 1024
@@ -199,7 +199,7 @@ class Scenario(FiniteFrozenModel):
             try:
                 Payload.from_cup(v)
             except ValidationError as exc:
-                msg = exc.errors(include_url=False)[0]["msg"].removeprefix("Value error, ")
+                msg = error_message(exc.errors(include_url=False)[0])
                 raise ValueError(msg.removeprefix("payload[0] (cup): position: ")) from None
         return v
 
@@ -301,13 +301,10 @@ def _field_path(loc: tuple[Any, ...]) -> str:
 
 def format_validation_error(exc: ValidationError) -> str:
     """The first error of a pydantic validation as ``field: message`` (and how many more)."""
-    errors = exc.errors(include_url=False)
-    first = errors[0]
+    first = exc.errors(include_url=False)[0]
     loc = _field_path(tuple(p for p in first["loc"] if p not in ("function-after",)))
-    msg = first["msg"].removeprefix("Value error, ")
-    if first["type"] == "extra_forbidden":
-        msg = "unknown field"
-    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    msg = error_message(first, unknown_field=True)
+    more = more_errors(exc)
     if loc == "(top level)" and msg.startswith(("payload[", "obstacles[")):
         return f"{msg}{more}"
     if msg.startswith(loc.rsplit(".", 1)[-1] + "["):  # the message names the object itself

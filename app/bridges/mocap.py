@@ -56,6 +56,7 @@ from app.schemas import TrackHealth
 from app.settings import MocapSettings, TrackedObstacle
 from controller.cup import GRAVITY
 from controller.obstacles import Obstacle, Vec3
+from controller.validation import format_validation_error
 
 log = logging.getLogger(__name__)
 
@@ -168,11 +169,8 @@ class Track:
         try:
             est = self._fit(window)
         except ValidationError as exc:
-            err = exc.errors(include_url=False)[0]
-            field = ".".join(str(x) for x in err["loc"] if not isinstance(x, int))
-            msg = str(err["msg"]).removeprefix("Value error, ")
-            return self.refuse(f"estimate refused: {field + ': ' if field else ''}{msg}",
-                               arrival)
+            why = format_validation_error(exc, indices=False, more=False)
+            return self.refuse(f"estimate refused: {why}", arrival)
         self._window = deque(window)
         self._est = est
         self._grown = None

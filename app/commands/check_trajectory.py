@@ -16,11 +16,11 @@ from app.commands._args import finite_number
 from controller.trajectory_check import (
     check_trajectory,
     decode_json,
-    format_validation_error,
     load_trajectory,
     parse_request,
 )
 from controller.trajectory_schema import CheckOptions
+from controller.validation import format_validation_error
 
 #: option -> CheckOptions field
 _OPTIONS = {"--rate": "sample_rate_hz", "--settle": "settle_s", "--mu-margin": "mu_margin"}

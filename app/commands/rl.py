@@ -19,10 +19,11 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
+from controller.validation import error_path
+
 
 def _fmt(exc: ValidationError) -> str:
-    return "; ".join(f"{'.'.join(str(p) for p in e['loc']) or 'config'}: {e['msg']}"
-                     for e in exc.errors())
+    return "; ".join(f"{error_path(e['loc']) or 'config'}: {e['msg']}" for e in exc.errors())
 
 
 def register(sub: argparse._SubParsersAction) -> None:

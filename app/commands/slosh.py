@@ -20,6 +20,7 @@ from app.commands._args import finite_number
 from controller.cup import GRAVITY, CupConfig
 from controller.nonprehensile import contact_margins
 from controller.slosh import SloshParams, SloshSimulator
+from controller.validation import error_message
 
 #: CupConfig field -> the option that sets it (for error messages).
 _FLAGS = {"radius": "--radius", "height": "--height", "fill_height": "--fill", "mass": "--mass",
@@ -67,7 +68,7 @@ def _cup(args: argparse.Namespace) -> CupConfig:
                 f"({values['height']} m)"
             ) from None
         flag = _FLAGS.get(str(err["loc"][0]), str(err["loc"][0]))
-        raise ValueError(f"{flag}: {err['msg']}") from None
+        raise ValueError(f"{flag}: {error_message(err)}") from None
     if cup.fill_height <= 0.0:
         raise ValueError("--fill: the cup needs water (fill > 0)")
     try:

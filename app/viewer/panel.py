@@ -28,6 +28,7 @@ from app.schemas import GoalRequest, TelemetryFrame
 from app.viewer.history import SIGNALS, History
 from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
 from controller.payload import Payload
+from controller.validation import error_message
 from sims.throws import AIM_ABOVE_TRAY_M, BALL_RADIUS, aim_throw, upright_velocity
 
 if TYPE_CHECKING:
@@ -253,7 +254,7 @@ class ClientPanel:
         try:
             new = Payload.model_validate({"objects": objs})
         except ValidationError as exc:
-            msg = str(exc.errors(include_url=False)[0]["msg"]).removeprefix("Value error, ")
+            msg = error_message(exc.errors(include_url=False)[0])
             raise InvalidInputError(f"{name}: {msg}") from None
         self.viewer.runtime.set_payload(new)
 

@@ -22,6 +22,7 @@ from app.schemas import (
 )
 from controller.cup import CupConfig
 from controller.payload import Payload, PayloadError
+from controller.validation import error_message
 
 router = APIRouter(tags=["twin"], dependencies=[AuthDep])
 
@@ -78,7 +79,7 @@ def _cup_payload(cup: CupConfig) -> Payload:
         return Payload.from_cup(cup)
     except (ValidationError, PayloadError) as exc:
         errs = exc.errors(include_url=False) if isinstance(exc, ValidationError) else []
-        msg = str(errs[0]["msg"]).removeprefix("Value error, ") if errs else str(exc)
+        msg = error_message(errs[0]) if errs else str(exc)
         field, reason = payload_error_field(msg, [])
         if field.endswith(".position"):  # the cup stands at the origin: it is too wide
             raise InvalidInputError(f"a cup of radius {cup.radius:g} m does not fit on the "
