@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from controller import kinova_j2n6s300 as kin
+from controller.angles import tilt_of_cos
 from controller.robot_config import RobotConfig
 
 BASE_LINK = "base_link"
@@ -33,7 +34,7 @@ def _rpy_z_to(direction: np.ndarray) -> tuple[float, float, float]:
     """URDF rpy of a rotation that takes +z onto ``direction`` (any length > 0)."""
     d = np.asarray(direction, float) / np.linalg.norm(direction)
     # Rotation R = Rz(yaw) Ry(pitch) with R e_z = d.
-    pitch = math.acos(max(-1.0, min(1.0, d[2])))
+    pitch = tilt_of_cos(float(d[2]))
     yaw = math.atan2(d[1], d[0]) if math.hypot(d[0], d[1]) > 1e-12 else 0.0
     return (0.0, pitch, yaw)
 
