@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from app.bridges.base import RobotBridge
 from app.errors import ConflictError, InvalidInputError, NotFoundError
@@ -21,6 +22,9 @@ from controller.obstacles import MAX_SCENE_OBSTACLES, Obstacle, ObstacleError, p
 from controller.payload import Payload
 from controller.robot_spheres import robot_spheres, sphere_centres
 from sims.closed_loop import ClosedLoop
+
+if TYPE_CHECKING:
+    from app.runtime.service import Runtime
 
 log = logging.getLogger(__name__)
 
@@ -188,3 +192,62 @@ class ObstacleBook:
                 velocity=ob.velocity_at(t).tolist(), radius=ob.radius, height=ob.height,
                 size=list(ob.size) if ob.size else None, clearance_m=float(clearance)))
         return out
+
+
+class ObstacleRoutes:
+    """What routes may do with the obstacles: a mixin of :class:`app.runtime.service.Runtime`;
+    every change runs on the loop's thread (:meth:`ObstacleBook.change`)."""
+
+    def obstacles_response(self: Runtime, applied: list[str] | None = None) -> ObstaclesResponse:
+        """The obstacles now (their motion in bridge time)."""
+        return self.obstacles.response(self._t, applied)
+
+    def add_obstacle(self: Runtime, ob: Obstacle) -> ObstaclesResponse:
+        """Add ``ob`` (its ``launch_t`` counted from now).
+
+        Raises:
+            InvalidInputError: its name is taken, too many obstacles, or the robot is in it.
+            ConflictError: its name is a motion-capture track's.
+        """
+        self._require_running()
+        self.obstacles.not_tracked(ob.name)
+        return self._change_obstacles(lambda: self.obstacles.adding(self._now(ob)))
+
+    def put_obstacle(self: Runtime, name: str, ob: Obstacle) -> ObstaclesResponse:
+        """Replace (or add) the obstacle called ``name`` by ``ob`` (moved, reshaped, thrown;
+        ``launch_t`` counted from now).
+
+        Raises:
+            InvalidInputError: ``ob.name`` is not ``name``, or as :meth:`add_obstacle`.
+            ConflictError: ``name`` is a motion-capture track's (its poses place it).
+        """
+        self._require_running()
+        self.obstacles.not_tracked(name)
+        self.obstacles.putting(name, ob)  # the name check, before it goes to the loop
+        return self._change_obstacles(lambda: self.obstacles.putting(name, self._now(ob)))
+
+    def delete_obstacle(self: Runtime, name: str) -> ObstaclesResponse:
+        """Remove the obstacle called ``name``.
+
+        Raises:
+            NotFoundError: no such obstacle.
+            ConflictError: it is a motion-capture track (stale tracks are kept on purpose).
+        """
+        self._require_running()
+        self.obstacles.not_tracked(name)
+        self.obstacles.require(name)
+        return self._change_obstacles(lambda: self.obstacles.removing(name))
+
+    def tracked_obstacle_names(self: Runtime) -> set[str]:
+        """The obstacles motion capture places (REST and the 3D view cannot move them)."""
+        return self.obstacles.tracked_names()
+
+    def _now(self: Runtime, ob: Obstacle) -> Obstacle:
+        return ob.model_copy(update={"launch_t": ob.launch_t + self._t})
+
+    def _change_obstacles(self: Runtime, make: Callable[[], Any]) -> ObstaclesResponse:
+        def run() -> ObstaclesResponse:
+            applied = self.obstacles.change(make(), self.bridge.read().state)
+            return self.obstacles_response(applied)
+
+        return self._in_loop(run)

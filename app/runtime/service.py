@@ -36,7 +36,7 @@ from app.goals import GoalBook
 from app.loop_stats import LoopStats
 from app.recordings import RecordingDirectory
 from app.runtime.cargo import CargoMixin
-from app.runtime.obstacle_book import ObstacleBook
+from app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
 from app.runtime.publisher import Publisher
 from app.schemas import (
     BridgeHealth,
@@ -47,7 +47,6 @@ from app.schemas import (
     GoalResponse,
     HealthResponse,
     LoopHealth,
-    ObstaclesResponse,
     TelemetryFrame,
     TrayFrame,
     ViewerHealth,
@@ -59,7 +58,6 @@ from app.workspace import Workspace
 from controller.cup import CupConfig
 from controller.interface import Command, Goal
 from controller.kinematics import RobotModel
-from controller.obstacles import Obstacle
 from controller.robot_config import RobotConfig, default_robot_config
 from sims.closed_loop import ClosedLoop
 from sims.goal_queue import GoalRecord
@@ -74,7 +72,7 @@ RELEASE_WAIT_S = 3.0
 STOP_JOIN_S = 5.0
 
 
-class Runtime(CargoMixin):
+class Runtime(CargoMixin, ObstacleRoutes):
     """Owns the bridge and the control loop.
 
     Args:
@@ -277,61 +275,6 @@ class Runtime(CargoMixin):
         if self.loop.release():
             self.publisher.estop_event(False, "released", self._t)
         return EstopResponse(estop=False)
-
-    # ----------------------------------------------------------------- obstacles
-    def obstacles_response(self, applied: list[str] | None = None) -> ObstaclesResponse:
-        """The obstacles now (their motion in bridge time)."""
-        return self.obstacles.response(self._t, applied)
-
-    def add_obstacle(self, ob: Obstacle) -> ObstaclesResponse:
-        """Add ``ob`` (its ``launch_t`` counted from now).
-
-        Raises:
-            InvalidInputError: its name is taken, too many obstacles, or the robot is in it.
-            ConflictError: its name is a motion-capture track's.
-        """
-        self._require_running()
-        self.obstacles.not_tracked(ob.name)
-        return self._change_obstacles(lambda: self.obstacles.adding(self._now(ob)))
-
-    def put_obstacle(self, name: str, ob: Obstacle) -> ObstaclesResponse:
-        """Replace (or add) the obstacle called ``name`` by ``ob`` (moved, reshaped, thrown;
-        ``launch_t`` counted from now).
-
-        Raises:
-            InvalidInputError: ``ob.name`` is not ``name``, or as :meth:`add_obstacle`.
-            ConflictError: ``name`` is a motion-capture track's (its poses place it).
-        """
-        self._require_running()
-        self.obstacles.not_tracked(name)
-        self.obstacles.putting(name, ob)  # the name check, before it goes to the loop
-        return self._change_obstacles(lambda: self.obstacles.putting(name, self._now(ob)))
-
-    def delete_obstacle(self, name: str) -> ObstaclesResponse:
-        """Remove the obstacle called ``name``.
-
-        Raises:
-            NotFoundError: no such obstacle.
-            ConflictError: it is a motion-capture track (stale tracks are kept on purpose).
-        """
-        self._require_running()
-        self.obstacles.not_tracked(name)
-        self.obstacles.require(name)
-        return self._change_obstacles(lambda: self.obstacles.removing(name))
-
-    def tracked_obstacle_names(self) -> set[str]:
-        """The obstacles motion capture places (REST and the 3D view cannot move them)."""
-        return self.obstacles.tracked_names()
-
-    def _now(self, ob: Obstacle) -> Obstacle:
-        return ob.model_copy(update={"launch_t": ob.launch_t + self._t})
-
-    def _change_obstacles(self, make: Callable[[], Any]) -> ObstaclesResponse:
-        def run() -> ObstaclesResponse:
-            applied = self.obstacles.change(make(), self.bridge.read().state)
-            return self.obstacles_response(applied)
-
-        return self._in_loop(run)
 
     # ----------------------------------------------------------------- health
     def controller_availability(self) -> list[ControllerAvailability]:
