@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -25,3 +27,55 @@ def test_package_does_not_import_upstream(package: str) -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"{package} imports {out.stdout.strip()}"
+
+
+def _module_imports(root: Path) -> dict[str, set[str]]:
+    """Each module of app, controller and sims -> the project modules it imports anywhere in it
+    (functions included: an import moved into a function still closes a circle), except under
+    ``if TYPE_CHECKING:`` (annotations only)."""
+    mods = {}
+    for pkg in ("app", "controller", "sims"):
+        for f in (root / pkg).rglob("*.py"):
+            parts = f.relative_to(root).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            mods[name] = f
+    graph: dict[str, set[str]] = {}
+    for name, f in mods.items():
+        tree = ast.parse(f.read_text())
+        skip = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If)
+                and getattr(node.test, "id", None) == "TYPE_CHECKING"
+                for n in ast.walk(node)}
+        out = set()
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
+            if isinstance(node, ast.Import):
+                out.update(a.name for a in node.names if a.name in mods)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                for a in node.names:
+                    sub = f"{node.module}.{a.name}"
+                    out.add(sub if sub in mods else node.module)
+        graph[name] = {m for m in out if m in mods and m != name}
+    return graph
+
+
+def test_no_import_circle() -> None:
+    """No module imports itself through others (the design's one-way dependencies, within the
+    packages too): every cycle of the import graph is named."""
+    graph = _module_imports(Path(__file__).resolve().parents[1])
+    done: set[str] = set()
+    cycles: list[str] = []
+
+    def visit(n: str, path: list[str]) -> None:
+        if n in path:
+            cycles.append(" -> ".join([*path[path.index(n):], n]))
+            return
+        if n in done:
+            return
+        for m in sorted(graph[n]):
+            visit(m, [*path, n])
+        done.add(n)
+
+    for n in sorted(graph):
+        visit(n, [])
+    assert not cycles, "import circles:\n" + "\n".join(cycles)
