@@ -12,6 +12,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from app.commands._args import error
+
 #: Modules under app.commands, in the order their commands appear in ``--help``.
 COMMANDS: tuple[str, ...] = (
     "serve",
@@ -47,8 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     except (ValueError, FileNotFoundError) as exc:
-        print(f"sloshless {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return error(args.command, str(exc))
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from app.schemas.base import (
 )
 from controller.cup import CupConfig
 from controller.payload import MAX_OBJECTS, Payload, PayloadError, PayloadObject
+from controller.validation import error_message
 
 
 class ResetResponse(Response):
@@ -160,9 +161,7 @@ class PayloadRequest(Request):
             return Payload(objects=tuple(PayloadObject.model_validate(o.model_dump())
                                          for o in self.objects))
         except ValidationError as exc:
-            err = exc.errors(include_url=False)[0]
-            msg = str(err.get("msg", "invalid")).removeprefix("Value error, ")
-            raise PayloadError(msg) from None
+            raise PayloadError(error_message(exc.errors(include_url=False)[0])) from None
 
 
 class ObjectInfo(Response):
