@@ -90,6 +90,7 @@ def test_first_order_lag_on_arm_and_base(robot) -> None:
         assert later.dq[0] == pytest.approx(0.3, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_sensor_noise_has_its_spread_and_is_seeded(robot) -> None:
     sig = dict(joint_noise_rad=0.002, odom_pos_noise_m=0.01, odom_yaw_noise_rad=0.005,
                odom_v_noise_mps=0.02, joint_rate_noise_radps=0.01)
@@ -125,6 +126,7 @@ def test_odometry_drifts_with_distance_only(robot) -> None:
         assert np.all(drift != 0.0) and np.all(np.abs(drift[:2]) < 0.02 * 1.5 * 5)
 
 
+@pytest.mark.slow
 def test_odometry_drift_spread_over_seeds(robot) -> None:
     ends = []
     for seed in range(12):

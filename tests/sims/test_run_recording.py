@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 
 from app.cli import main
@@ -13,6 +14,7 @@ from sims.run_recording import dataclass_schema
 from sims.telemetry import TwinTelemetry
 
 
+@pytest.mark.slow
 def test_sim_run_records_every_tick(tmp_path: Path, capsys) -> None:
     out = tmp_path / "run.mcap"
     assert main(["sim", "run", "sims/scenarios/straight-2m.yaml", "--controller", "baseline",

@@ -35,6 +35,7 @@ REQUIRED_KEYS = {
 GOAL_KEYS = {"reached", "time_s", "pos_err_m", "yaw_err_deg"}
 
 
+@pytest.mark.slow
 def test_sim_run_json_and_plot_end_to_end(tmp_path, capsys) -> None:
     scenario = tmp_path / "short-hop.yaml"
     scenario.write_text(SHORT)

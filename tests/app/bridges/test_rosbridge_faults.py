@@ -81,6 +81,7 @@ def _moving(peer: RosbridgePeer) -> bool:
 
 
 # ----------------------------------------------------------------------------- service level
+@pytest.mark.slow
 def test_server_gone_mid_goal_aborts_reports_reconnects_with_backoff_then_reaches(
         service: TestClient, robot: RosbridgePeer) -> None:
     first = _goal_near_tray(service, 0.08)

@@ -9,6 +9,7 @@ import pytest
 from app.cli import main
 
 
+@pytest.mark.slow
 def test_rl_eval_json_on_the_reach_env(capsys) -> None:
     assert main(["rl", "eval", "--episodes", "2", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -20,6 +21,7 @@ def test_rl_eval_json_on_the_reach_env(capsys) -> None:
     assert "spilled_rate" not in out
 
 
+@pytest.mark.slow
 def test_rl_eval_cup_variant_reports_spills(capsys) -> None:
     assert main(["rl", "eval", "--episodes", "1", "--env", "cup", "--json",
                  "--threshold", "0.05"]) == 0

@@ -140,6 +140,7 @@ def test_requests_need_a_running_loop() -> None:
         rt.submit_goal(GoalRequest(position=near_goal()))
 
 
+@pytest.mark.slow
 def test_reset_starts_the_scenarios_obstacles_over_and_rebases_the_added_ones() -> None:
     """After a reset the clock restarts at 0: the scenario's own obstacles start their motions
     over (their launch_t is scenario time); one added while running keeps where it is and how it

@@ -39,6 +39,7 @@ def _goal_ahead(robot, q, dx, dy=0.0, dz=0.0):
     return Goal((p[0] + dx, p[1] + dy, p[2] + dz), 0.0)
 
 
+@pytest.mark.slow
 def test_reaches_a_nearby_goal_keeping_the_cup_and_water(fresh, robot, cup, model, home_q):
     plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
     goal = _goal_ahead(robot, home_q, 0.6, 0.1, -0.05)
@@ -102,6 +103,7 @@ def test_plan_respects_the_constraints(fresh, robot, cup, model, home_q):
     assert max(gaps) < 1e-2
 
 
+@pytest.mark.slow
 def test_solver_failure_mid_run_stops_safely_and_recovers(fresh, robot, cup, model, home_q,
                                                           monkeypatch):
     plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
@@ -133,6 +135,7 @@ def test_solver_failure_mid_run_stops_safely_and_recovers(fresh, robot, cup, mod
     assert np.linalg.norm(plant.tray()[0] - goal.position) < 0.02
 
 
+@pytest.mark.slow
 def test_zero_time_budget_falls_back(robot, cup, model, home_q):
     c = NmpcController(robot, cup, {"solver": {"time_budget_ms": 0.0}})
     plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
@@ -171,6 +174,7 @@ def test_bad_config_names_the_field(robot, cup):
         NmpcController(robot, cup, {"grid": [[4, 0.1]], "horizon_s": 2.0})
 
 
+@pytest.mark.slow
 def test_waiter_payload_plans_within_every_contact_and_liquid(ctrl, robot, model, home_q):
     """Four objects (two with water, a stack) in the same process as the one-cup controller
     (each payload its own compiled library): the plan mid-acceleration keeps every contact's
@@ -231,6 +235,7 @@ def _drive_then_stop(ctrl, robot, cup, model, home_q, stop_mpc: bool):
     return v0, rest, float(np.linalg.norm(plant.tray()[0] - p0)), np.array(vs), stops, plant
 
 
+@pytest.mark.slow
 def test_the_stopping_mpc_stops_sooner_than_the_braking_and_never_reverses(
         fresh, robot, cup, model, home_q):
     v0, rest, dist, vs, stops, plant = _drive_then_stop(fresh, robot, cup, model, home_q, True)

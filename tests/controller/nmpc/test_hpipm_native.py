@@ -22,6 +22,8 @@ from controller.nmpc.dynamics import initial_state
 from controller.nmpc.errors import SolverFailedError
 from controller.nmpc.solver import NU, RtiSolver
 
+pytestmark = pytest.mark.slow
+
 
 def _native_available() -> str | None:
     try:

@@ -194,6 +194,7 @@ def test_a_payload_without_water_has_no_slosh_state_and_solves(robot, home_q):
     assert st.status in ("ok", "max_iter") and np.all(np.isfinite(w_new))
 
 
+@pytest.mark.slow
 def test_friction_is_a_parameter_not_compiled_in(robot):
     """Another friction (PUT /api/cup, a slippery tray) reuses the compiled stage function."""
     from controller.cup import CupConfig

@@ -30,6 +30,7 @@ def _closed_loop(ctrl, robot, cup, model, home_q, age_ticks: int, seconds: float
     return np.array(path)
 
 
+@pytest.mark.slow
 def test_a_known_latency_is_compensated(robot, cup, model, home_q):
     exact = _closed_loop(NmpcController(robot, cup, NO_BUDGET), robot, cup, model, home_q, 0)
     late = _closed_loop(NmpcController(robot, cup, NO_BUDGET), robot, cup, model, home_q, 4)
@@ -41,6 +42,7 @@ def test_a_known_latency_is_compensated(robot, cup, model, home_q):
     assert err_comp < 0.25 * err_late and err_comp < 2e-3
 
 
+@pytest.mark.slow
 def test_robust_mode_plans_with_the_worst_case(robot, cup):
     c = NmpcController(robot, cup, {**NO_BUDGET, "robust": {"friction": 0.3}})
     assert c.friction_scale == pytest.approx(0.7)

@@ -6,6 +6,7 @@ fixed problem (same state, same reference) until it stops moving, then compared 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
@@ -14,6 +15,7 @@ from controller.nmpc.dynamics import initial_state
 from controller.nmpc.solver import NU, RtiSolver
 
 
+@pytest.mark.slow
 def test_iterated_rti_reaches_the_ipopt_optimum(robot, cup, model, home_q):
     # jerk weights of 0.01 with no goal-phase scaling: the lighter defaults leave the objective
     # flat enough along some jerks that IPOPT's tolerance admits a state 5 mm away

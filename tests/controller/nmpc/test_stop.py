@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints, state_bounds
@@ -41,6 +42,7 @@ def test_no_base_axis_reverses_past_rest(model):
     assert nu[1] == -0.2 and nu[2] == -0.3  # still braking; the arm is free to tilt the tray
 
 
+@pytest.mark.slow
 def test_the_minimum_time_stop_is_bounded_by_the_acceleration_limit(robot, cup, model, home_q):
     cfg = NmpcConfig()
     x0 = initial_state(np.zeros(3), home_q, nu=np.array([1.0, 0, 0, 0, 0, 0, 0, 0]))
@@ -53,6 +55,7 @@ def test_the_minimum_time_stop_is_bounded_by_the_acceleration_limit(robot, cup, 
     assert r.time_s < 2.0
 
 
+@pytest.mark.slow
 def test_the_minimum_time_stop_of_an_axis_just_off_rest(robot, cup, model, home_q):
     """An axis within reverse_tolerance of rest but not at it (straight-2m's e-stop: omega
     -0.015 rad/s, accelerating away from rest) keeps its own sign: IPOPT reported the problem

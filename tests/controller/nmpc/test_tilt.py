@@ -9,6 +9,7 @@ way where those of a level tray at the same acceleration would not."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from controller import nonprehensile
 from controller.cup import GRAVITY
@@ -20,6 +21,7 @@ from .plant import KinematicPlant, run
 MU = 0.2
 
 
+@pytest.mark.slow
 def test_tilting_takes_what_a_level_tray_cannot(robot, cup, home_q):
     cfg = {
         "guidance": {"direct_radius": 3.0, "direct_yaw": 1.0},

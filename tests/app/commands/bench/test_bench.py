@@ -39,6 +39,7 @@ def test_bench_mpc_prints_the_figures(capsys):
     assert out["qp_backend"] in ("native-hpipm", "casadi-hpipm")
 
 
+@pytest.mark.slow
 def test_native_backend_missing_is_a_clear_error(capsys, tmp_path, monkeypatch):
     monkeypatch.setenv("SLOSHLESS_HPIPM_DIR", str(tmp_path))
     assert main(["bench", "mpc", "--no-progress", "--scenarios", "straight-2m",
