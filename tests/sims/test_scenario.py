@@ -204,3 +204,14 @@ def test_bad_obstacles_name_the_obstacle_and_field(tmp_path, edit, expected) -> 
     with pytest.raises(ScenarioError, match=expected) as info:
         load_scenario(write(tmp_path, text))
     assert "\n" not in str(info.value)
+
+
+def test_the_controller_tests_waiter_is_the_shipped_one() -> None:
+    """tests/controller/waiter.py (the controller tests build it without sims) is waiter.yaml's
+    payload, object for object."""
+    from controller.payload import Payload
+    from sims.scenario import load_payload
+    from tests.controller.waiter import WAITER
+
+    assert Payload.model_validate(WAITER) == \
+        load_payload(scenarios_dir() / "waiter.yaml")
