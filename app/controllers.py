@@ -1,9 +1,12 @@
 """The controllers the service can use: which are available here, and one instance of each.
 
-Controllers are built on first use (in the request's thread, never in the control loop, since the
-NMPC compiles its problem) with :func:`sims.loop.build_controller` from the scene, exactly as the
-headless runner builds them, and rebuilt when the payload changes. Each gets its own
-:class:`RobotModel`, so it never shares pinocchio data with the control loop's telemetry.
+Controllers are built beside the loop, never in it nor in a request (the NMPC compiles its
+problem: tens of seconds cold): :meth:`ControllerPool.prepare` starts a build on a thread of its
+own and returns at once, and a goal waits ``pending`` until its controller is built (the loop
+takes built ones only, :meth:`ControllerPool.cached`) or fails with the reason the build failed
+(:meth:`ControllerPool.failure`). They are built with :func:`sims.loop.build_controller` from the
+scene, exactly as the headless runner builds them, and rebuilt when the payload changes. Each
+gets its own :class:`RobotModel`, so it never shares pinocchio data with the loop's telemetry.
 """
 
 from __future__ import annotations
@@ -44,6 +47,8 @@ class ControllerPool:
         self._build_locks = {name: threading.Lock() for name in CONTROLLERS}
         self._instances: dict[str, Controller] = {}
         self._availability: dict[str, ControllerAvailability] = {}
+        self._building: set[str] = set()
+        self._failures: dict[str, str] = {}
 
     @property
     def names(self) -> list[str]:
@@ -109,6 +114,45 @@ class ControllerPool:
                     self._instances[name] = inst
             return inst
 
+    def prepare(self, name: str) -> None:
+        """Build ``name`` in the background unless it is built or being built (a build that
+        failed is tried again); returns at once.
+
+        Raises:
+            ControllerUnavailableError: not registered or not importable.
+        """
+        self.check(name)
+        with self._lock:
+            if name in self._instances or name in self._building:
+                return
+            self._building.add(name)
+            self._failures.pop(name, None)
+        threading.Thread(target=self._build_in_background, args=(name,),
+                         name=f"build-{name}", daemon=True).start()
+
+    def _build_in_background(self, name: str) -> None:
+        try:
+            self.get(name)
+        except Exception as exc:
+            with self._lock:
+                self._failures[name] = str(exc)
+        finally:
+            with self._lock:
+                self._building.discard(name)
+
+    def building(self, name: str) -> bool:
+        """Whether ``name`` is being built now."""
+        with self._lock:
+            return name in self._building
+
+    def failure(self, name: str) -> str | None:
+        """Why the last background build of ``name`` failed (None: built, being built, or not
+        asked for)."""
+        with self._lock:
+            if name in self._instances or name in self._building:
+                return None
+            return self._failures.get(name)
+
     def cached(self, name: str) -> Controller | None:
         """The instance of ``name`` if it is built (never builds: for the control loop)."""
         with self._lock:
@@ -119,3 +163,4 @@ class ControllerPool:
         with self._lock:
             self._scene = scene
             self._instances.clear()
+            self._failures.clear()

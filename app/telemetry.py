@@ -121,7 +121,8 @@ class TelemetryBuilder:
     def frame(self, reading: BridgeReading, tray: TrayFrame, water: WaterFrame | None, *,
               info: ControllerInfo, controller: str | None, goal: GoalRef | None, estop: bool,
               bridge: BridgeHealth, late_ms: float, on_time: bool,
-              obstacles: list[ObstacleFrame] | None = None) -> TelemetryFrame:
+              obstacles: list[ObstacleFrame] | None = None,
+              preparing: str | None = None) -> TelemetryFrame:
         """Assemble the frame of this tick (objects as of the last :meth:`observe`)."""
         s = reading.state
         self.seq += 1
@@ -138,7 +139,8 @@ class TelemetryBuilder:
             water=water,
             objects=self._objects,
             controller=ControllerFrame(name=controller, status=info.status,
-                                       solve_ms=float(info.solve_ms), message=info.message),
+                                       solve_ms=float(info.solve_ms), message=info.message,
+                                       preparing=preparing),
             goal=goal,
             estop=estop,
             bridge=bridge,

@@ -228,7 +228,9 @@ function render() {
     $("t-slosh").textContent = "–"; $("t-margin").textContent = "–";
   }
   $("t-cup").textContent = f.cup ? `${fmt(f.cup.slip_m * 1000, 1)} mm, ${fmt(f.cup.tilt_deg, 2)}°` : "not observed";
-  $("t-ctrl").textContent = `${f.controller.name || "idle"} · ${f.controller.status} · ${fmt(f.controller.solve_ms, 1)} ms`;
+  $("t-ctrl").textContent = f.controller.preparing && !f.controller.name
+    ? `preparing controller ${f.controller.preparing} (the goal starts once it is built)`
+    : `${f.controller.name || "idle"} · ${f.controller.status} · ${fmt(f.controller.solve_ms, 1)} ms`;
   $("t-late").textContent = `${fmt(f.loop.late_ms, 1)} ms`;
   const objects = f.objects || [];
   renderObjects(objects);

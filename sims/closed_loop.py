@@ -56,7 +56,10 @@ log = logging.getLogger(__name__)
 
 
 class ControllerSource(Protocol):
-    """Where the loop gets built controllers by name (never building one itself)."""
+    """Where the loop gets built controllers by name (never building one itself). A source that
+    builds them beside the loop may also have ``failure(name) -> str | None``: why ``name``
+    could not be built (None: built, or still being built); a goal waits, pending, while its
+    controller is neither built nor failed."""
 
     def cached(self, name: str) -> Controller | None:
         """The built controller ``name``, or None."""
@@ -104,6 +107,8 @@ class ClosedLoop:
         self.controller: Controller | None = None
         self.controller_name: str | None = None
         self.active_id: str | None = None
+        #: the controller the next goal waits for (being built beside the loop), or None
+        self.waiting_for: str | None = None
         self.t = 0.0
         #: the last check of each goal supervised (by id)
         self.checks: dict[str, GoalCheck] = {}
@@ -252,14 +257,29 @@ class ClosedLoop:
             return rec
         return self._start(rec, state)
 
+    def _failure(self, name: str) -> str | None:
+        fn = getattr(self.controllers, "failure", None)
+        return fn(name) if fn is not None else f"controller {name} is not built"
+
+    def _ready(self, rec: GoalRecord) -> bool:
+        """The goal's controller is built, or it failed to be (the goal then fails at once)."""
+        return (self.controllers.cached(rec.controller) is not None
+                or self._failure(rec.controller) is not None)
+
     def _start_next(self, state: RobotState) -> GoalRecord | None:
-        rec = self.goals.activate_next(self.t)
-        return None if rec is None else self._start(rec, state)
+        rec = self.goals.activate_next(self.t, self._ready)
+        if rec is None:
+            waiting = self.goals.next_pending()
+            self.waiting_for = waiting.controller if waiting is not None else None
+            return None
+        self.waiting_for = None
+        return self._start(rec, state)
 
     def _start(self, rec: GoalRecord, state: RobotState) -> GoalRecord | None:
         ctrl = self.controllers.cached(rec.controller)
         if ctrl is None:
             self.goals.finish(rec.id, "failed", "solver",
+                              self._failure(rec.controller) or
                               f"controller {rec.controller} is not built", self.t)
             return None
         try:

@@ -177,17 +177,23 @@ class GoalQueue:
         with self._lock:
             return next((r for r in self._goals.values() if r.status == "active"), None)
 
-    def activate_next(self, t: float) -> GoalRecord | None:
-        """Make the oldest pending goal active, if none is; the newly active one or None."""
+    def activate_next(self, t: float, ready: Callable[[GoalRecord], bool] | None = None
+                      ) -> GoalRecord | None:
+        """Make the oldest pending goal active at ``t`` (s), if none is active and it is
+        ``ready`` (default: always); the newly active one or None."""
         with self._lock:
-            if any(r.status == "active" for r in self._goals.values()):
+            rec = self._next_pending()
+            if rec is None or (ready is not None and not ready(rec)):
                 return None
-            rec = next((r for r in self._goals.values() if r.status == "pending"), None)
-            if rec is not None:
-                rec.status = "active"
-                rec.started_t = t
-                self._changed(rec)
+            rec.status = "active"
+            rec.started_t = t
+            self._changed(rec)
             return rec
+
+    def next_pending(self) -> GoalRecord | None:
+        """The goal :meth:`activate_next` would activate (None while one is active)."""
+        with self._lock:
+            return self._next_pending()
 
     def finish(self, goal_id: str, status: GoalStatus, reason: FailReason | None, message: str,
                t: float) -> bool:
@@ -206,6 +212,11 @@ class GoalQueue:
                 rec.distance_m = distance_m
 
     # ----------------------------------------------------------------- internals
+    def _next_pending(self) -> GoalRecord | None:
+        if any(r.status == "active" for r in self._goals.values()):
+            return None
+        return next((r for r in self._goals.values() if r.status == "pending"), None)
+
     def _get(self, goal_id: str) -> GoalRecord:
         rec = self._goals.get(goal_id)
         if rec is None:

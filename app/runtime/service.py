@@ -223,13 +223,15 @@ class Runtime(CargoMixin, ObstacleRoutes):
         return self.loop.estopped
 
     def submit_goal(self, req: GoalRequest) -> GoalRecord:
-        """Validate and add a goal (preempting unless queued). Nothing changes on an error.
+        """Validate and add a goal (preempting unless queued), at once: a controller not built
+        yet is built beside the loop while the goal waits ``pending`` (it starts once built, or
+        fails with the reason the build failed). Nothing changes on an error.
 
         Raises:
             ConflictError: e-stop engaged.
             InfeasibleGoalError: outside the workspace (the arena, below the floor, above the
                 arm's reach, or inside the robot's base where it stands now).
-            ControllerUnavailableError / UnavailableError: the controller cannot be used.
+            ControllerUnavailableError: the controller is unknown or cannot be imported here.
         """
         self._require_running()
         if self.estopped:
@@ -238,9 +240,7 @@ class Runtime(CargoMixin, ObstacleRoutes):
         base = (frame.base.x, frame.base.y, frame.base.yaw) if frame is not None else None
         self.workspace.check(req.position, base)
         name = req.controller or self.settings.controller
-        self.controllers.get(name)  # builds it here, outside the loop
-        if self.estopped:
-            raise ConflictError("e-stop engaged: POST /api/estop/release first")
+        self.controllers.prepare(name)  # built beside the loop, never in it nor here
         goal = Goal(position=(req.position[0], req.position[1], req.position[2]), yaw=req.yaw)
         timeout = req.timeout_s or self.settings.goals.timeout_s
         rec, _ = self.goals.add(goal, name, req.queue, timeout, self._t)
@@ -398,6 +398,7 @@ class Runtime(CargoMixin, ObstacleRoutes):
                               message=self._fault or bs.message)
         self.publisher.publish(self._telemetry.frame(
             reading, tray, water, info=self.loop.info, controller=self.loop.controller_name,
+            preparing=self.loop.waiting_for,
             goal=goal, estop=self.estopped, bridge=bridge, late_ms=late_s * 1e3,
             on_time=late_s < self.settings.control_period_s,
             obstacles=self.obstacles.frames(reading.state)))

@@ -112,6 +112,9 @@ class ControllerFrame(Response):
     status: str = Field(description="ok, fallback, idle, failed")
     solve_ms: float
     message: str = ""
+    preparing: str | None = Field(
+        None, description="the controller the next goal waits for, pending, while it is built "
+        "(the NMPC compiles its problem once per payload: seconds, tens of seconds cold)")
 
 
 class GoalRef(Response):

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import time
 
+import pytest
 from fastapi.testclient import TestClient
 
-from tests.app.helpers import near_goal, wait_for
+from tests.app.helpers import near_goal, serve_process, wait_for
 
 
 def _status(client: TestClient, goal_id: str) -> str:
@@ -89,3 +90,27 @@ def test_yaw_is_judged_only_for_controllers_that_control_it(client: TestClient) 
     client.delete(f"/api/goals/{judged['id']}")
     free = client.post("/api/goals", json={**yaw_off, "controller": "fake-position"}).json()
     assert wait_for(lambda: _status(client, free["id"]) == "reached")
+
+
+@pytest.mark.slow
+def test_a_goal_on_a_cold_cache_is_answered_at_once_then_reached(
+        tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A new user's first goal: nothing compiled yet (an empty NMPC code cache). The POST is
+    answered at once with the goal pending; telemetry says the controller is being prepared;
+    once it is built the goal starts and is reached."""
+    monkeypatch.setenv("SLOSHLESS_CACHE_DIR", str(tmp_path / "cold-cache"))
+    with serve_process() as http:
+        t0 = time.perf_counter()
+        r = http.post("/api/goals", json={"position": [1.0, 0.0, 0.75], "yaw": 0.0,
+                                          "timeout_s": 20.0})
+        answered_s = time.perf_counter() - t0
+        assert r.status_code == 201, r.text
+        goal = r.json()
+        assert goal["status"] == "pending" and answered_s < 0.5, (goal, answered_s)
+        seen = wait_for(lambda: http.get("/api/state").json()["controller"]["preparing"],
+                        timeout=30.0)
+        assert seen == "nmpc"
+        done = wait_for(lambda: (g := http.get(f"/api/goals/{goal['id']}").json())["status"]
+                        not in ("pending", "active") and g, timeout=400.0, period=0.5)
+        assert done["status"] == "reached", done
+    assert any((tmp_path / "cold-cache" / "nmpc").glob("*.so"))  # it was compiled, cold

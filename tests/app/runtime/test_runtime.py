@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -20,7 +22,12 @@ class ConstController:
     name = "const"
     mode = "ok"
 
+    build_s = 0.0  # how long its construction takes (an NMPC compiling its problem)
+
     def __init__(self, robot, cup, config=None) -> None:
+        if self.mode == "broken":
+            raise RuntimeError("gcc failed")
+        time.sleep(self.build_s)
         self.goal = None
         self._info = ControllerInfo()
 
@@ -111,6 +118,32 @@ def test_controller_failures_fail_the_goal(runtime: Runtime, mode: str, reason: 
     assert got.reason == reason and got.message
     assert runtime.running
     wait_for(lambda: not np.any(np.isnan([runtime.bridge.cmd.v])))
+
+
+def test_a_goal_is_answered_at_once_and_waits_pending_while_its_controller_builds(
+        runtime: Runtime, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(ConstController, "build_s", 1.5)
+    t0 = time.perf_counter()
+    rec = _goal(runtime)
+    answered_s = time.perf_counter() - t0
+    assert answered_s < 0.5 and rec.status == "pending"  # the build is not the request's
+    ticks = runtime.stats.count
+    wait_for(lambda: runtime.latest_frame().controller.preparing == "const")
+    frame = runtime.latest_frame()
+    assert frame.goal.id == rec.id and frame.goal.status == "pending"
+    wait_for(lambda: runtime.goals.get(rec.id).status == "active", timeout=10)
+    assert runtime.stats.count - ticks > 50  # the loop ran on while it was built
+    assert runtime.latest_frame().controller.preparing is None
+
+
+def test_a_controller_that_fails_to_build_fails_its_goal(runtime: Runtime) -> None:
+    ConstController.mode = "broken"
+    rec = _goal(runtime)
+    assert rec.status == "pending"
+    wait_for(lambda: runtime.goals.get(rec.id).status == "failed")
+    got = runtime.goals.get(rec.id)
+    assert got.reason == "solver" and "gcc failed" in got.message
+    assert runtime.running
 
 
 def test_stop_brakes_then_joins_and_closes(runtime: Runtime) -> None:
