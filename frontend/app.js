@@ -249,6 +249,11 @@ function render() {
     const g = state.goals.find((x) => x.id === f.goal.id);
     if (g && g.status !== f.goal.status) refreshGoals();
   }
+  // a goal waits, pending, while its controller is built (the NMPC compiles once per payload)
+  const preparing = f.controller.preparing;
+  document.querySelectorAll("#goals td[data-status='pending']").forEach((td) => {
+    td.textContent = preparing ? `pending · preparing controller ${preparing}` : "pending";
+  });
 }
 
 // ------------------------------------------------------------------ objects
