@@ -2,8 +2,9 @@
 stops, against the minimum time any controller could stop in under the same constraints.
 
 :func:`inject_estop` runs a scenario's first goal with ``nmpc`` through the runner's closed loop
-(:func:`sims.runner.run_scenario`, a loop hook), calls :meth:`NmpcController.emergency_stop` at
-``at_s`` and watches the robot come to rest (:func:`sims.loop.at_rest`): the stop time and
+(:func:`sims.runner.run_scenario`, a loop hook), engages the loop's e-stop at ``at_s`` (the
+stopping MPC, :meth:`NmpcController.emergency_stop`, through :mod:`sims.braking`) and watches
+the robot come to rest (:func:`sims.loop.at_rest`): the stop time and
 distance, spills, slides. The model state at that instant is solved offline for its minimum
 stopping time (:func:`controller.nmpc.min_time.min_time_stop`, IPOPT, free final time, the
 NMPC's own dynamics and constraints). ``sloshless bench estop`` sweeps the stop time over the
@@ -29,6 +30,7 @@ from controller.kinematics import RobotModel
 from controller.nmpc.controller import NmpcController
 from controller.nmpc.dynamics import ACC, NUV
 from controller.nmpc.min_time import MinTimeResult, min_time_stop
+from sims.closed_loop import ClosedLoop
 from sims.fault_injection import check_injection_times, run_first_goal
 from sims.loop import ReachCriteria, TrayObservation, at_rest
 from sims.scenario import Scenario
@@ -73,7 +75,8 @@ def rest_tolerance(criteria: ReachCriteria) -> np.ndarray:
 
 
 class _Estop:
-    """Loop hook: the e-stop at ``at_s``; then watches the robot come to rest."""
+    """Loop hook: the loop's e-stop at ``at_s`` (:meth:`ClosedLoop.estop`, as the service's
+    ``POST /api/estop``); then watches the robot come to rest."""
 
     def __init__(self, at_s: float, criteria: ReachCriteria) -> None:
         self.at_s, self.criteria = at_s, criteria
@@ -84,6 +87,10 @@ class _Estop:
         self.stop_time: float | None = None
         self.model_rest: float | None = None
         self.mpc_ticks = 0
+        self.loop: ClosedLoop | None = None
+
+    def bind(self, loop: ClosedLoop) -> None:
+        self.loop = loop
 
     def __call__(self, obs: TrayObservation, controller, twin) -> None:
         if self.t0 is None:
@@ -92,7 +99,7 @@ class _Estop:
             state = twin.state()
             self.t0, self.speed, self.p0 = obs.t, obs.tray_speed, obs.p_world_tray.copy()
             self.x0 = controller.model_state(state)
-            controller.emergency_stop(state)
+            self.loop.estop("e-stop (bench)")
             return
         self.mpc_ticks += controller.info.stop == "mpc"
         if self.model_rest is None:
