@@ -77,7 +77,9 @@ def test_sigkill_mid_goal_then_restart(tmp_path: Path) -> None:
     first = Serve(tmp_path)
     try:
         near = first.http.post("/api/goals", json={"position": [0.7, -0.14, 0.78]}).json()
-        assert first.wait_goal(near["id"], ("reached", "failed"))["status"] == "reached"
+        # the first goal waits, pending, while the NMPC is built (compiled, on a cold cache)
+        assert first.wait_goal(near["id"], ("reached", "failed"),
+                               timeout_s=300.0)["status"] == "reached"
         far = first.http.post("/api/goals", json={"position": [3.0, 0.3, 0.8]}).json()
         first.wait_goal(far["id"], ("active",))
         deadline = time.monotonic() + 30.0

@@ -25,10 +25,15 @@ def _at_rest(frame: dict) -> bool:
 
 def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
     with serve_process() as http:
-        r = http.post("/api/goals", json=GOAL)  # builds the NMPC first (cached code)
+        r = http.post("/api/goals", json=GOAL)  # pending while the NMPC is built
         assert r.status_code == 201, r.text
         goal_id = r.json()["id"]
-        t_goal = http.get("/api/state").json()["t"]
+        deadline = time.monotonic() + 300.0  # a cold NMPC code cache compiles first
+        while (goal := http.get(f"/api/goals/{goal_id}").json())["status"] == "pending":
+            assert time.monotonic() < deadline, "the goal never started"
+            time.sleep(0.05)
+        assert goal["status"] == "active", goal
+        t_goal = goal["started_t"]
         while (frame := http.get("/api/state").json())["t"] < t_goal + 1.0:
             time.sleep(0.01)
         assert http.post("/api/estop").status_code == 200

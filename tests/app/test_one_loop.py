@@ -38,7 +38,7 @@ def _serve_goal() -> tuple[dict, float, float]:
         assert r.status_code == 201, r.text
         gid = r.json()["id"]
         max_slip = 0.0
-        deadline = time.monotonic() + 120.0
+        deadline = time.monotonic() + 300.0  # the goal waits, pending, while the NMPC builds
         while True:
             frame = http.get("/api/state").json()
             max_slip = max(max_slip, frame["objects"][0]["slip_m"] or 0.0)
