@@ -196,6 +196,7 @@ class ClosedLoop:
     def _command(self, state: RobotState) -> Command:
         self.source = "zero"
         if self._estop:
+            self.waiting_for = None  # every goal was aborted
             self.brakes.start(state, self.controller, self.controllers.cached("nmpc"),
                               command_nu(self.last_cmd), self._last_acc)
             self.drop_controller()
