@@ -26,7 +26,7 @@ from controller.nmpc import NmpcController
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.safe_stop import SafeStop
 from controller.payload import Payload
-from sims.loop import BrakeLimits
+from sims.loop import BrakeLimits, one_line
 
 log = logging.getLogger(__name__)
 
@@ -42,10 +42,17 @@ def nu_command(nu: np.ndarray) -> Command:
 
 
 def nmpc_config(config: Any | None) -> NmpcConfig:
-    """The NMPC's configuration from a scene's (``None``: the defaults)."""
+    """The NMPC's configuration from a scene's (``None``: the defaults).
+
+    Raises:
+        ValueError: a bad config, in one line (``controller 'nmpc': field: message``).
+    """
     if isinstance(config, NmpcConfig):
         return config
-    return NmpcConfig.model_validate(config or {})
+    try:
+        return NmpcConfig.model_validate(config or {})
+    except ValueError as exc:
+        raise ValueError(f"controller 'nmpc': {one_line(exc)}") from None
 
 
 class Brakes:

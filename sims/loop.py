@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
 
 from controller.angles import tilt_of, yaw_of
 from controller.cup import CupConfig
@@ -38,6 +38,7 @@ from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.obstacles import Obstacle
 from controller.payload import Payload, as_payload
 from controller.registry import make_controller
+from controller.validation import format_validation_error
 
 
 class ReachCriteria(BaseModel):
@@ -169,6 +170,13 @@ def feed_obstacles(controller: Controller, obstacles: tuple[Obstacle, ...],
     return True
 
 
+def one_line(exc: ValueError) -> str:
+    """A controller's refusal as one line (a pydantic error: its first field and message)."""
+    if isinstance(exc, ValidationError):
+        return format_validation_error(exc, unknown_field=True)
+    return str(exc)
+
+
 def build_controller(name: str, robot: RobotModel, scene: Scene,
                      config: Any | None = None) -> Controller:
     """The controller ``name`` for ``scene``: planned with ``scene.model``, configured with
@@ -182,7 +190,7 @@ def build_controller(name: str, robot: RobotModel, scene: Scene,
         return make_controller(name, robot, scene.model,
                                config if config is not None else scene.config_for(name))
     except ValueError as exc:
-        raise ValueError(f"controller {name!r}: {exc}") from None
+        raise ValueError(f"controller {name!r}: {one_line(exc)}") from None
 
 
 @dataclass(frozen=True)

@@ -112,7 +112,7 @@ def _scenario_play(settings: Settings, controller: str | None):
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from app.errors import BridgeError
+    from app.errors import BridgeError, ServiceError
     from app.main import build_runtime, create_app
 
     if args.config is not None:
@@ -133,6 +133,10 @@ def run(args: argparse.Namespace) -> int:
     except BridgeError as exc:
         sock.close()
         raise ValueError(f"{settings.bridge} bridge: {exc}") from None
+    except ServiceError as exc:  # --play: the scenario's controller cannot be built
+        sock.close()
+        runtime.bridge.close()
+        raise ValueError(f"--play: {exc}") from None
     except BaseException:
         sock.close()
         raise

@@ -85,7 +85,15 @@ def test_a_cup_off_the_tray_and_a_bad_config_are_named(tmp_path, capsys) -> None
     bad = tmp_path / "bad-config.yaml"
     bad.write_text(SHORT + "controller_config: {max_tray_speed: -1}\n")
     assert main(["sim", "run", str(bad), "--json", "--no-progress"]) == 2
-    assert "error: controller 'baseline': " in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err == "sloshless sim run: error: controller 'baseline': max_tray_speed: Input " \
+        "should be greater than 0\n", err  # one line, naming the field
+    nmpc = tmp_path / "bad-nmpc.yaml"
+    nmpc.write_text(SHORT.replace("controller: baseline", "controller: nmpc")
+                    + "controller_config: {horizon_steps: 20}\n")
+    assert main(["sim", "run", str(nmpc), "--json", "--no-progress"]) == 2
+    assert capsys.readouterr().err == \
+        "sloshless sim run: error: controller 'nmpc': horizon_steps: unknown field\n"
 
 
 def test_json_is_strict_when_the_wall_rise_is_infinite(tmp_path, monkeypatch, capsys) -> None:

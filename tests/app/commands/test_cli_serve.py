@@ -59,6 +59,16 @@ def test_bad_scenario_is_a_clear_error(capsys: pytest.CaptureFixture) -> None:
     assert "no-such-scenario" in capsys.readouterr().err
 
 
+def test_a_bad_nmpc_config_in_the_scenario_is_one_clear_line(
+        capsys: pytest.CaptureFixture, tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\ncontroller: nmpc\ncontroller_config: {horizon_steps: 20}\n"
+                   "goals:\n  - {position: [1.0, 0.0, 0.75]}\nduration: 5.0\n")
+    assert main(["serve", "--scenario", str(bad), "--port", "0", "--no-viewer", "--play"]) == 2
+    assert capsys.readouterr().err.endswith(
+        "error: controller 'nmpc': horizon_steps: unknown field\n")
+
+
 def test_a_query_token_never_reaches_the_log(caplog: pytest.LogCaptureFixture) -> None:
     import logging
 
