@@ -69,7 +69,7 @@ class Brakes:
                  limits: BrakeLimits | None = None) -> None:
         self.robot = robot
         acc = np.asarray(config.limits.acceleration, float)
-        self.acc_limit = None if limits is None else limits.vector(len(acc) - 2)
+        self.acc_limit = None if limits is None else limits.vector(robot.n_arm)
         if self.acc_limit is not None:
             acc = np.minimum(acc, self.acc_limit)
         self._safe_stop = SafeStop(robot, payload, config.model_copy(update={

@@ -118,8 +118,12 @@ class ClosedLoop:
         self._estop = False
         self._estop_lock = threading.Lock()
         self._n_arm = robot.n_arm
+        self._rest()
+
+    def _rest(self) -> None:
+        """The last command is standing still, and it is not changing."""
         self.last_cmd = Command.zero(self._n_arm)
-        self._last_acc = np.zeros(2 + self._n_arm)
+        self._last_acc = np.zeros_like(command_nu(self.last_cmd))
 
     def _brakes(self, scene: Scene) -> Brakes:
         return Brakes(self.robot, scene.model, nmpc_config(scene.config_for("nmpc")),
@@ -144,18 +148,13 @@ class ClosedLoop:
         return was
 
     def abort(self, message: str) -> list[str]:
-        """The robot cannot be driven (the bridge holds it stopped itself): abort every goal and
-        drop the controller; their ids. The caller sends zero."""
+        """The robot cannot be driven (the bridge holds it stopped itself, or the tick itself
+        failed): abort every goal and drop the controller; their ids. The caller sends zero."""
         ids = self.goals.end_all("aborted", message, self.t)
         self.drop_controller()
         self.braked.set()
-        self.last_cmd = Command.zero(self._n_arm)
-        self._last_acc = np.zeros(2 + self._n_arm)
+        self._rest()
         return ids
-
-    def fault(self, message: str) -> None:
-        """The tick itself failed (the caller stops the robot): as :meth:`abort`."""
-        self.abort(message)
 
     def set_scene(self, scene: Scene) -> None:
         """Carry another payload (the controllers are rebuilt for it by their source) or see
@@ -173,8 +172,7 @@ class ClosedLoop:
         """The robot was put back at its start (the twin's reset): no controller, at rest."""
         self.drop_controller()
         self.t = float(t)
-        self.last_cmd = Command.zero(self._n_arm)
-        self._last_acc = np.zeros(2 + self._n_arm)
+        self._rest()
 
     def drop_controller(self) -> None:
         self.controller = None

@@ -133,10 +133,6 @@ class Runtime(CargoMixin, ObstacleRoutes):
         """The robot's clock at the last tick, s."""
         return self.loop.t
 
-    @property
-    def recorder(self):
-        return self.publisher.recorder
-
     # ----------------------------------------------------------------- lifecycle
     @property
     def running(self) -> bool:
@@ -347,7 +343,7 @@ class Runtime(CargoMixin, ObstacleRoutes):
             self.bridge.stop()
         except Exception:
             log.exception("stopping the robot after a fault")
-        self.loop.fault(self._fault)
+        self.loop.abort(self._fault)
 
     def _serve_requests(self) -> None:
         while True:
