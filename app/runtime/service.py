@@ -282,7 +282,8 @@ class Runtime(CargoMixin, ObstacleRoutes):
         loop = LoopHealth(running=self.running, on_time=bool(s["on_time"]) and self.running,
                           rate_hz=self.settings.control_hz, measured_hz=s["measured_hz"],
                           late_ms_p95=s["late_ms_p95"], late_ms_max=s["late_ms_max"],
-                          overruns=self.stats.overruns, ticks=self.stats.count)
+                          overruns=self.stats.overruns, ticks=self.stats.count,
+                          since_start=self.stats.since_start())
         bs = self.bridge.status()
         bridge = BridgeHealth(name=self.bridge.name, connected=bs.connected, ok=bs.ok,
                               message=self._fault or bs.message)

@@ -11,6 +11,31 @@ from app.schemas.base import (
 )
 
 
+class LateBin(Response):
+    """One bin of the loop's lateness histogram (:mod:`app.loop_stats`: 40 logarithmic bins per
+    decade from 1 µs to 1000 s)."""
+
+    le_ms: float = Field(description="upper edge: ticks late by at most this (and more than the "
+                         "bin below's edge), ms")
+    count: int = Field(description="ticks in the bin")
+
+
+class LoopTotals(Response):
+    """The loop's lateness over every tick since start. Two readings subtract bin by bin into
+    the histogram of the time between them (``app.loop_stats.histogram_difference``)."""
+
+    ticks: int = Field(0, description="ticks since start")
+    overruns: int = Field(0, description="ticks since start late by a period or more")
+    late_ms_p50: float = Field(0.0, description="median lateness since start (the upper edge of "
+                               "its histogram bin: at most 6 % above), ms")
+    late_ms_p99: float = Field(0.0, description="99th percentile lateness since start (the "
+                               "upper edge of its histogram bin), ms")
+    late_ms_max: float = Field(0.0, description="worst lateness since start, ms")
+    late_ms_mean: float = Field(0.0, description="mean lateness since start, ms")
+    histogram: list[LateBin] = Field(default_factory=list, description="the bins not empty, "
+                                     "lowest first")
+
+
 class LoopHealth(Response):
     """The fixed-rate control loop."""
 
@@ -23,6 +48,8 @@ class LoopHealth(Response):
     late_ms_max: float = Field(description="worst lateness over the last second, ms")
     overruns: int = Field(description="ticks since start that were late by a period or more")
     ticks: int
+    since_start: LoopTotals = Field(default_factory=LoopTotals, description="lateness over "
+                                    "every tick since start")
 
 
 class BridgeHealth(Response):
