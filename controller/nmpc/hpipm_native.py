@@ -229,6 +229,11 @@ class NativeRti:
         install = install or find_install()
         check_cpu(install)
         self.install = install
+        #: what :meth:`__reduce__` rebuilds it from (a copy is a fresh workspace: no warm start)
+        self._args = ((stage_lib, stage_name, terminal_lib, terminal_name),
+                      dict(N=N, nx=nx, nu=nu, ng=ng, n_p=n_p, x_bounds=x_bounds,
+                           u_bounds=u_bounds, g_bounds=g_bounds, mode=mode, iter_max=iter_max,
+                           tol_comp=tol_comp, install=install, cache_dir=cache_dir))
         self._lib = _load_driver(build_driver(install, cache_dir))
         self._funcs = (ctypes.CDLL(str(stage_lib)), ctypes.CDLL(str(terminal_lib)))
         ptr = [ctypes.cast(getattr(lib, sym), ctypes.c_void_p).value
@@ -271,6 +276,11 @@ class NativeRti:
         s = self._stats
         return NativeStep(self._dw.copy(), int(s[0]), int(s[1]), float(s[2]), float(s[3]))
 
+    def __reduce__(self) -> tuple:
+        """Pickled as its arguments: unpickling loads the same compiled libraries (which must
+        still be where they were: the build cache) into a fresh workspace."""
+        return _rebuild, self._args
+
     def close(self) -> None:
         """Free the C workspace (also done when the object is collected)."""
         if getattr(self, "_handle", None):
@@ -279,3 +289,8 @@ class NativeRti:
 
     def __del__(self) -> None:
         self.close()
+
+
+def _rebuild(args: tuple, kwargs: dict) -> NativeRti:
+    """A :class:`NativeRti` from its pickled arguments."""
+    return NativeRti(*args, **kwargs)

@@ -37,6 +37,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -110,7 +111,11 @@ class RtiSolver:
         self.params = constraints.param_layout
         self.layout = OcpLayout(N, self.nx, self.inputs.nu)
         fns = build_stage_functions(model, constraints, config.control_period_s)
-        self.terms = fns.terms
+        #: what the SX stage functions are built from (rebuilt from it after unpickling)
+        self._sources = (model, constraints, config.control_period_s)
+        self._terms = fns.terms
+        #: the compiled native stage libraries (``_make_native``), once built
+        self._native_libs: tuple[tuple[Path, str], tuple[Path, str]] | None = None
         self.lg_row, self.ug_row = constraints.bounds()
         xlo, xhi = state_bounds(config, model.layout)
         ulo, uhi = input_bounds(config, self.inputs)
@@ -142,9 +147,33 @@ class RtiSolver:
         self.terminal = terminal
         self._build_qp()
 
+    @property
+    def terms(self) -> ca.Function:
+        """``terms(x, u, x_next, p) -> (b, g, cost, cost_terminal)`` of the exact NLP (SX)."""
+        if self._terms is None:
+            self._terms = self._stage_functions().terms
+        return self._terms
+
+    def _stage_functions(self) -> StageFunctions:
+        """The SX stage functions (rebuilt when an unpickled solver needs them)."""
+        if self._fns is None:
+            self._fns = build_stage_functions(*self._sources)
+        return self._fns
+
+    def __getstate__(self) -> dict:
+        """Pickled without its SX stage functions when the native driver runs (tens of MB,
+        and a second of deserialising that would hold the interpreter lock): the driver needs
+        only their compiled libraries, and :attr:`terms` rebuilds them when asked."""
+        state = self.__dict__.copy()
+        if self.native is not None:
+            state["_fns"] = None
+            state["_terms"] = None
+        state["_observers"] = []
+        return state
+
     def _make_native(
         self,
-        fns: StageFunctions,
+        fns: StageFunctions | None,
         x_bounds: tuple[np.ndarray, np.ndarray],
         u_bounds: tuple[np.ndarray, np.ndarray],
     ) -> hpipm_native.NativeRti | None:
@@ -159,12 +188,18 @@ class RtiSolver:
         try:
             if not s.codegen:
                 raise hpipm_native.NativeUnavailableError("the native backend needs codegen: true")
-            libs = [codegen.compile_library(f, s.cache_dir) for f in (fns.qp_stage,
-                                                                      fns.qp_terminal)]
-            if None in libs:
-                raise hpipm_native.NativeUnavailableError("the stage functions did not compile")
+            if self._native_libs is None:
+                fns = fns or self._stage_functions()
+                libs = [codegen.compile_library(f, s.cache_dir) for f in (fns.qp_stage,
+                                                                          fns.qp_terminal)]
+                if None in libs:
+                    raise hpipm_native.NativeUnavailableError(
+                        "the stage functions did not compile")
+                self._native_libs = ((libs[0], fns.qp_stage.name()),
+                                     (libs[1], fns.qp_terminal.name()))
+            (stage_lib, stage_name), (terminal_lib, terminal_name) = self._native_libs
             return hpipm_native.NativeRti(
-                libs[0], fns.qp_stage.name(), libs[1], fns.qp_terminal.name(),
+                stage_lib, stage_name, terminal_lib, terminal_name,
                 N=self.N, nx=self.nx, nu=self.inputs.nu, ng=self.ng, n_p=self.params.np,
                 x_bounds=x_bounds,
                 u_bounds=u_bounds,
@@ -270,7 +305,7 @@ class RtiSolver:
         if key not in self._native_by_bounds:
             if len(self._native_by_bounds) >= 16:  # a few sign patterns; never grow unbounded
                 self._native_by_bounds.pop(next(iter(self._native_by_bounds)))
-            self._native_by_bounds[key] = self._make_native(self._fns, (xlo, xhi), self._u_bounds)
+            self._native_by_bounds[key] = self._make_native(None, (xlo, xhi), self._u_bounds)
         return self._native_by_bounds[key], lbw, ubw
 
     def observe(self, observer: ProblemObserver) -> Callable[[], None]:

@@ -291,3 +291,26 @@ def test_the_hold_reads_the_trays_pose_against_the_goal_and_the_loops_tolerance(
         assert fresh._hold(p + np.array([0.006, 0.0, 0.0]), R) == pytest.approx(0.5)
     finally:
         fresh.set_reach_tolerance(GoalTolerance())
+
+
+def test_a_pickled_controller_commands_exactly_as_the_original(ctrl, robot, cup, model, home_q):
+    """The service builds controllers in a worker process and ships them pickled: the copy
+    (its SX stage functions left out, the native driver reloaded from the cache) gives the
+    original's commands, bit for bit, and still rebuilds the exact NLP when asked."""
+    import pickle
+
+    ctrl.reset()
+    ctrl.set_goal(None, None)
+    data = pickle.dumps(ctrl)
+    assert len(data) < 10e6  # without the SX stage functions (tens of MB with them)
+    copy = pickle.loads(data)
+    assert copy.solver.native is not None and copy.solver.native is not ctrl.solver.native
+    goal = _goal_ahead(robot, home_q, 0.8, 0.2)
+    commands = []
+    for c in (ctrl, copy):
+        plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
+        c.set_goal(goal, plant.state())
+        run(c, plant, 0.5)
+        commands.append(np.array(plant.commands))
+    np.testing.assert_array_equal(commands[0], commands[1])
+    assert copy.solver.terms.name() == ctrl.solver.terms.name()
