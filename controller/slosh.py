@@ -452,6 +452,31 @@ def _rk4(x0: tuple[float, ...], dt: float, f_: tuple[float, ...], w_: tuple[floa
     return [x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4)]
 
 
+class SloshDivergedError(ValueError):
+    """The pendulum's state left the floats during one :meth:`SloshSimulator.step` (a violent
+    drive, or a bob already whirling far past the rim): the water is long spilled.
+
+    The message names the state the step started from and the drive held over it; that drive is
+    only the last one (under gravity alone a whirling bob can diverge), not necessarily what
+    spilled the water.
+
+    Attributes:
+        x: the state ``(a, b, da, db)`` before the step (rad, rad/s).
+        f_cup, omega_cup, alpha_cup: the drive of the step, cup frame (m/s^2, rad/s, rad/s^2).
+    """
+
+    def __init__(self, x: tuple[float, ...], f_cup: tuple[float, ...],
+                 omega_cup: tuple[float, ...], alpha_cup: tuple[float, ...]) -> None:
+        self.x, self.f_cup, self.omega_cup, self.alpha_cup = x, f_cup, omega_cup, alpha_cup
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(x[0]) * math.cos(x[1])))))
+        super().__init__(
+            f"the slosh state diverged from a slosh angle of {tilt:.3g} deg and rates "
+            f"|(da, db)| = {math.hypot(x[2], x[3]):.3g} rad/s under a drive of "
+            f"|f_cup| = {math.hypot(*f_cup):.3g} m/s^2, |omega| = {math.hypot(*omega_cup):.3g} "
+            f"rad/s, |alpha| = {math.hypot(*alpha_cup):.3g} rad/s^2"
+        )
+
+
 class SloshSimulator:
     """Numeric slosh state of one cup, stepped with RK4 (inputs held over a step).
 
@@ -498,8 +523,9 @@ class SloshSimulator:
         """Advance by ``dt`` seconds under the given drive (see :func:`slosh_rhs`); returns x.
 
         Raises:
-            ValueError: ``dt`` not positive, an input not finite, or a drive so violent that
-                the state leaves the floats (the state is unchanged in every case).
+            ValueError: ``dt`` not positive or an input not finite; :class:`SloshDivergedError` (a
+                ValueError) for a drive so violent that the state leaves the floats (the state
+                is unchanged in every case).
         """
         dt = float(dt)
         f = tuple(float(v) for v in np.ravel(f_cup))
@@ -524,10 +550,7 @@ class SloshSimulator:
         except (ValueError, OverflowError):  # math.sin of an overflowed angle
             x = (math.nan,)
         if not all(math.isfinite(v) for v in x):
-            raise ValueError(
-                f"the slosh state diverged under a drive of |f_cup| = {math.hypot(*f):.3g} m/s^2, "
-                f"|omega| = {math.hypot(*w):.3g} rad/s, |alpha| = {math.hypot(*al):.3g} rad/s^2"
-            )
+            raise SloshDivergedError(tuple(float(v) for v in self.x), f, w, al)
         self.x = np.array(x)
         self.t += dt
         self._update_spill()

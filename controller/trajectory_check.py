@@ -17,13 +17,22 @@ The seed checks each MoveIt plan this way and re-plans when it spills. Steps:
    container's specific force (the tray's acceleration plus ``alpha x r + omega x (omega x r)``
    at the container's offset ``r``), angular velocity and acceleration, and then, for
    ``options.settle_s``, by the robot standing still at the last point (the slosh keeps going
-   after a hard stop).
+   after a hard stop). A pendulum that diverges (a violent drive: the water is thrown out) is
+   a spill from then on, not an error.
 5. Contact margins (:func:`controller.nonprehensile.support_margins`) of every contact
    (``Payload.contacts``: each object with all stacked on it, on its support) at the assembly's
    centre of mass, with the horizontal shift of that centre by its liquids' slosh bobs (their
    vertical shift, second order in the slosh angle, is left out); joint position and rate
    limits of the j2n6s300, Jackal speed limits and its nonholonomic constraint (no sideways
    motion).
+
+The robot is taken to be at rest before the first point and after the last (the water starts
+calm and settles with the robot standing still). A first point whose given velocities are not
+zero (beyond ``options.velocity_step_tolerance``), or a last one, is an instant velocity step: an
+unbounded acceleration. It is judged as one: a ``velocity_step`` violation per joint, the water
+kicked by the step (:meth:`controller.water_drive.WaterDrive.velocity_step`), and every contact
+condition that an unbounded acceleration in that direction breaks (slip, tip or lift) violated
+at that instant, its margin reported as :data:`UNBOUNDED_MARGIN`.
 
 The file format is in :mod:`controller.trajectory_schema`.
 """
@@ -45,7 +54,7 @@ from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from controller.nonprehensile import support_margins
 from controller.payload import Payload, PayloadError, as_payload
-from controller.slosh import SloshParams, bob_offset
+from controller.slosh import SloshDivergedError, SloshParams, bob_offset
 from controller.trajectory_schema import (
     CheckOptions,
     CheckResult,
@@ -59,8 +68,14 @@ from controller.water_drive import WaterDrive, container_drive
 
 G_UP = np.array([0.0, 0.0, GRAVITY])  # -g_world, m/s^2
 SPILL_MARGIN_FLOOR = -1000.0  # reported instead of -inf once the surface has passed vertical
-#: Tray accelerations beyond this (m/s^2, ~100 g) are no robot's: the file's times are wrong.
-MAX_TRAY_ACC_MPS2 = 1000.0
+#: A contact margin at a velocity step (unbounded: -inf), as reported (m/s^2 or m^2/s^2).
+UNBOUNDED_MARGIN = -1000.0
+#: Joint rates beyond this (rad/s or m/s: 50 times the Jackal's top speed, 100 times the
+#: Jaco2's joints) are no robot's: the file's times or units are wrong.
+MAX_JOINT_RATE = 100.0
+#: A velocity step's contact margin within this fraction of the step's size (m/s) is left to
+#: the finite drive (a step 0.06 deg off the tray plane counts as in it).
+_STEP_MARGIN_REL = 1e-3
 
 
 # ------------------------------------------------------------------------------ loading
@@ -225,6 +240,69 @@ def _limit_violations(t: np.ndarray, dt: float, q: np.ndarray, dq: np.ndarray,
     return found
 
 
+def _check_rates(jt: JointTrajectory, interpolant, vel: np.ndarray) -> None:
+    """Refuse joint rates beyond :data:`MAX_JOINT_RATE` at the samples (``vel``), the points and
+    the middle of every interval (the samples may be coarser than the points)."""
+    t = np.array([p.t for p in jt.points])
+    _, at, _ = interpolant(np.concatenate([t, 0.5 * (t[1:] + t[:-1])]))
+    rates = np.abs(np.concatenate([vel, at]))
+    peak = rates.max(axis=0)
+    if np.all(peak <= MAX_JOINT_RATE):  # False for NaN too
+        return
+    j = int(np.argmax(np.where(np.isfinite(peak), peak, np.inf)))
+    unit = "m/s" if j in (jt.base_column(0), jt.base_column(1)) else "rad/s"
+    raise ValueError(
+        f"points: the trajectory moves {jt.joint_names[j]} at {peak[j]:.3g} {unit} (more than "
+        f"{MAX_JOINT_RATE:g}); are positions in rad/m and time_from_start in seconds?")
+
+
+def _step_violations(jt: JointTrajectory, first: np.ndarray, last: np.ndarray,
+                     opts: CheckOptions) -> list[Violation]:
+    """One ``velocity_step`` per joint whose velocity at the first point (from rest) or the last
+    (to rest) exceeds the tolerance; ``first`` and ``last`` in file order (rad/s, m/s)."""
+    tol = opts.velocity_step_tolerance
+    t0, t1 = jt.points[0].t, jt.points[-1].t
+    found = []
+    for j, name in enumerate(jt.joint_names):
+        at = [(t, abs(float(v)), where) for t, v, where in
+              ((t0, first[j], "from rest at the first point"),
+               (t1, last[j], "to rest after the last point")) if abs(float(v)) > tol]
+        if not at:
+            continue
+        linear = any(jt.base_column(c) == j for c in (0, 1))
+        found.append(Violation(
+            kind="velocity_step", object=None,
+            detail=f"{name} ({' and '.join(w for _, _, w in at)}: an unbounded acceleration)",
+            first_time_s=round(float(at[0][0]), 6), count=len(at), duration_s=0.0,
+            worst=max(v for _, v, _ in at), limit=float(tol), unit="m/s" if linear else "rad/s"))
+    return found
+
+
+def _break_by_step(ct, R: np.ndarray, com: np.ndarray, com_offset: np.ndarray, dv: np.ndarray,
+                   dw: np.ndarray, opts: CheckOptions, margins: tuple[np.ndarray, ...],
+                   k: int) -> None:
+    """Set ``margins`` (normal, slip, tip) at sample ``k`` to :data:`UNBOUNDED_MARGIN` where
+    the velocity step ``(dv, dw)`` of the tray (m/s, rad/s, world axes) breaks them.
+
+    Under an impulse the specific force is ``dv_com / eps`` for ``eps -> 0``: the finite drive
+    vanishes beside it, and every margin, homogeneous of degree one in the specific force and
+    the angular acceleration, takes the sign of the impulse's own margin (``support_margins``
+    of ``dv_com`` and ``dw``, m/s). ``com``: the assembly's centre of mass then, tray frame, m.
+    """
+    r_w = R @ com
+    dv_com = R.T @ (dv + np.cross(dw, r_w))  # tray axes, m/s
+    size = float(np.linalg.norm(dv_com)) + float(np.linalg.norm(dw)) * float(np.linalg.norm(com))
+    if size == 0.0:
+        return
+    n_k, s_k, t_k = support_margins(dv_com, ct, mu_margin=opts.mu_margin, alpha_tray=R.T @ dw,
+                                    com_offset=com_offset)
+    arm = max(float(np.linalg.norm(np.asarray(ct.com) - ct.base)), 1e-3)  # tip margins: m^2/s
+    for arr, m_k, scale in zip(margins, (n_k, s_k, min(t_k)), (size, size, size * arm),
+                               strict=True):
+        if float(m_k) < -_STEP_MARGIN_REL * scale:
+            arr[k] = UNBOUNDED_MARGIN
+
+
 def check_trajectory(
     traj: TrajectoryCheckRequest | JointTrajectory,
     robot: RobotModel | None = None,
@@ -248,8 +326,8 @@ def check_trajectory(
         ``time_from_start`` seconds.
 
     Raises:
-        ValueError: a payload that is invalid or off the robot's tray, or a tray acceleration
-            beyond :data:`MAX_TRAY_ACC_MPS2` (times or units wrong).
+        ValueError: a payload that is invalid or off the robot's tray, a joint rate beyond
+            :data:`MAX_JOINT_RATE` or a motion that is not finite (times or units wrong).
     """
     if isinstance(traj, JointTrajectory):
         traj = TrajectoryCheckRequest(joint_trajectory=traj)
@@ -272,7 +350,8 @@ def check_trajectory(
     n_move = max(2, math.ceil((t1 - t0) / dt) + 1)
     t_move = np.linspace(t0, t1, n_move)
     dt_move = (t1 - t0) / (n_move - 1)
-    pos, vel, acc = _interpolant(jt)(t_move)
+    interpolant = _interpolant(jt)
+    pos, vel, acc = interpolant(t_move)
     cols = [jt.joint_names.index(n) for n in kin.ARM_JOINTS]
     q, dq, ddq = pos[:, cols], vel[:, cols], acc[:, cols]
     base, dbase, ddbase = (np.zeros((n_move, 3)) for _ in range(3))
@@ -281,14 +360,21 @@ def check_trajectory(
         if col is not None:
             base[:, c], dbase[:, c], ddbase[:, c] = pos[:, col], vel[:, col], acc[:, col]
 
+    _check_rates(jt, interpolant, vel)
+
     # 3. Tray motion.
     mot = tray_motion(robot, base, dbase, ddbase, q, dq, ddq)
-    peak_acc = float(np.max(np.linalg.norm(mot["a"], axis=1)))
-    if not peak_acc <= MAX_TRAY_ACC_MPS2:  # also catches NaN
-        raise ValueError(
-            f"points: the trajectory accelerates the tray at {peak_acc:.3g} m/s^2 (more than "
-            f"{MAX_TRAY_ACC_MPS2:g}); are positions in rad/m and time_from_start in seconds?"
-        )
+    if not all(np.all(np.isfinite(mot[k])) for k in ("v", "a", "w", "alpha")):
+        raise ValueError("points: the trajectory's motion is not finite (points too close in "
+                         "time?)")
+    # Velocity steps from rest at the first point and to rest after the last: sample -> the
+    # jump of the tray's (velocity, angular velocity), world axes.
+    steps = _step_violations(jt, vel[0], vel[-1], opts)
+    kicks: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    if np.any(np.abs(vel[0]) > opts.velocity_step_tolerance):
+        kicks[0] = (mot["v"][0].copy(), mot["w"][0].copy())
+    if np.any(np.abs(vel[-1]) > opts.velocity_step_tolerance):
+        kicks[n_move - 1] = (-mot["v"][-1], -mot["w"][-1])
     n_settle = math.ceil(opts.settle_s / dt)
     t_all = np.concatenate([t_move, t1 + dt * np.arange(1, n_settle + 1)])
     step = np.concatenate([np.full(n_move - 1, dt_move), np.full(n_settle, dt)])
@@ -302,9 +388,9 @@ def check_trajectory(
     al_cup = np.einsum("sji,sj->si", R, al_w)
 
     # 4. Water of each liquid, driven by its own container's motion: one RK4 step per sample
-    # interval, inputs averaged over its ends.
+    # interval, inputs averaged over its ends; kicked at a velocity step.
     S = t_all.size
-    margins, angles, bob_shift, spilled = [], [], [], []
+    margins, angles, bob_shift, spilled, spill_notes = [], [], [], [], []
     for lq, par in zip(liquids, params, strict=True):
         f_cup, _, _ = container_drive(R, a_w, w_w, al_w, lq.base)
         drive = WaterDrive(par)
@@ -312,15 +398,26 @@ def check_trajectory(
         xs = np.zeros((S, 4))
         margin, angle = np.zeros(S), np.zeros(S)
         margin[0], angle[0] = sim.spill_margin, sim.angle_deg
+        diverged_t = None
         for k in range(S - 1):
-            drive.step(step[k], 0.5 * (f_cup[k] + f_cup[k + 1]),
-                       0.5 * (w_cup[k] + w_cup[k + 1]), 0.5 * (al_cup[k] + al_cup[k + 1]),
-                       t_all[k + 1])
+            if k in kicks:
+                dv, dw = kicks[k]
+                dv = dv + np.cross(dw, R[k] @ lq.base)  # the container's own jump
+                drive.velocity_step(R[k].T @ dv, R[k].T @ dw)
+            try:
+                drive.step(step[k], 0.5 * (f_cup[k] + f_cup[k + 1]),
+                           0.5 * (w_cup[k] + w_cup[k + 1]), 0.5 * (al_cup[k] + al_cup[k + 1]),
+                           t_all[k + 1])
+            except SloshDivergedError:  # the water is thrown out: spilled from here on
+                diverged_t = float(t_all[k + 1])
+                xs[k + 1:], margin[k + 1:], angle[k + 1:] = xs[k], SPILL_MARGIN_FLOOR, 180.0
+                break
             xs[k + 1], margin[k + 1], angle[k + 1] = sim.x, sim.spill_margin, sim.angle_deg
         margins.append(np.maximum(margin, SPILL_MARGIN_FLOOR))
         angles.append(angle)
         bob_shift.append(par.slosh_mass * bob_offset(xs.T, par))  # kg m, (3, S), tray axes
-        spilled.append(bool(sim.spilled))
+        spilled.append(bool(sim.spilled) or diverged_t is not None)
+        spill_notes.append(_spill_note(margin, f_cup, w_cup, kicks, t_all, diverged_t))
 
     # 5. Every contact at its assembly's centre of mass (its liquids' bob shift included).
     contacts = pl.contacts()
@@ -335,14 +432,18 @@ def check_trajectory(
                                              alpha_tray=al_cup.T, omega_tray=w_cup.T,
                                              com_offset=shift[:2])
         tip = np.minimum.reduce([np.broadcast_to(t_, (S,)) for t_ in tips])
-        cms.append((np.broadcast_to(normal, (S,)), np.broadcast_to(slip, (S,)), tip))
+        normal = np.array(np.broadcast_to(normal, (S,)))  # writable copies
+        slip = np.array(np.broadcast_to(slip, (S,)))
+        for k, (dv, dw) in kicks.items():
+            _break_by_step(ct, R[k], com[:, k], shift[:2, k], dv, dw, opts, (normal, slip, tip), k)
+        cms.append((normal, slip, tip))
 
     single = len(pl.objects) == 1
     violations: list[Violation | None] = []
-    for lq, margin in zip(liquids, margins, strict=True):
-        violations.append(_violation("spill", margin <= 0.0, t_all, dt, margin, "min", 0.0, "1",
-                                     _named(lq.name, "the free surface reached the rim", single),
-                                     lq.name))
+    for lq, margin, note in zip(liquids, margins, spill_notes, strict=True):
+        violations.append(_violation(
+            "spill", margin <= 0.0, t_all, dt, margin, "min", 0.0, "1",
+            _named(lq.name, f"the free surface reached the rim{note}", single), lq.name))
     for ct, (normal, slip, tip) in zip(contacts, cms, strict=True):
         on = "the tray" if ct.support == "tray" else repr(ct.support)
         what = "the cup" if single else "it"
@@ -358,6 +459,7 @@ def check_trajectory(
     base_v = c * dbase[:, 0] + s * dbase[:, 1]
     base_lat = -s * dbase[:, 0] + c * dbase[:, 1]
     violations += _limit_violations(t_move, dt_move, q, dq, base_v, base_lat, dbase[:, 2], opts)
+    violations += steps
     found = sorted((v for v in violations if v is not None), key=lambda v: v.first_time_s)
 
     tilt = np.degrees(tilts_of(R))
@@ -392,6 +494,29 @@ def check_trajectory(
         cup=pl.first_cup(),
         objects=objects,
     )
+
+
+def _spill_note(margin: np.ndarray, f_cup: np.ndarray, w_cup: np.ndarray,
+                kicks: dict[int, tuple[np.ndarray, np.ndarray]], t: np.ndarray,
+                diverged_t: float | None) -> str:
+    """What drove a liquid's first spill: the drive over the sample interval in which its
+    surface first reached the rim (or the velocity step just before), and where its pendulum
+    diverged; empty when it did not spill."""
+    over = np.flatnonzero(margin <= 0.0)
+    if over.size == 0:
+        return ""
+    k = int(over[0])  # >= 1: the water starts calm
+    f = 0.5 * (f_cup[k - 1] + f_cup[k])
+    w = 0.5 * (w_cup[k - 1] + w_cup[k])
+    note = (f" under |f_cup| = {np.linalg.norm(f):.3g} m/s^2 ({np.linalg.norm(f[:2]):.3g} "
+            f"across the cup), |omega| = {np.linalg.norm(w):.3g} rad/s")
+    kicked = [j for j in kicks if j < k]
+    if kicked:
+        j = max(kicked)
+        note += f", {t[k] - t[j]:.3g} s after the velocity step at {t[j]:.6g} s"
+    if diverged_t is not None:
+        note += f"; the slosh diverged at {diverged_t:.6g} s (the water is thrown out)"
+    return note
 
 
 def _named(name: str, text: str, single: bool) -> str:

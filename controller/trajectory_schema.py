@@ -22,7 +22,9 @@ physical angles, rad, unwrapped). Optional base joints: ``base_x``, ``base_y`` (
 ``<joint>/x``, ``<joint>/y``, ``<joint>/theta``; a missing base coordinate stays 0 (no base: the
 base stands at the origin). ``time_from_start`` is seconds, ROS 1 ``{secs, nsecs}`` or ROS 2
 ``{sec, nanosec}``; it must increase strictly. ``velocities`` and ``accelerations`` are optional
-(empty lists count as absent) and, when every point has them, shape the interpolation.
+(empty lists count as absent) and, when every point has them, shape the interpolation. The robot
+is at rest before the first point and after the last: a first or last point with velocities is
+a velocity step (violation ``velocity_step``).
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ MAX_DURATION_S = 600.0
 MAX_ABS_VALUE = 1e6
 
 ViolationKind = Literal["spill", "slip", "tip", "lift", "joint_limit", "velocity_limit",
-                        "nonholonomic"]
+                        "nonholonomic", "velocity_step"]
 
 
 class RosDuration(StrictModel):
@@ -195,6 +197,10 @@ class CheckOptions(StrictModel):
     base_max_yaw_rate: float = Field(4.0, gt=0.0, description="Jackal yaw-rate limit, rad/s")
     lateral_speed_tolerance: float = Field(
         0.01, ge=0.0, description="sideways base speed tolerated before 'nonholonomic', m/s")
+    velocity_step_tolerance: float = Field(
+        1e-3, ge=0.0, le=1.0,
+        description="joint velocity at the first or last point still taken as rest (the robot "
+        "is at rest before and after the trajectory; more is a 'velocity_step'), rad/s or m/s")
 
 
 class TrajectoryCheckRequest(StrictModel):

@@ -15,7 +15,8 @@ environments, the service's estimate for a real robot, the trajectory check) goe
 - :class:`WaterDrive`: one container's :class:`controller.slosh.SloshSimulator` stepped either
   from sampled velocities (:meth:`WaterDrive.update`: the acceleration, the angular acceleration
   and the mid-interval angular velocity by finite differences over each interval), or from a
-  drive already known (:meth:`WaterDrive.step`).
+  drive already known (:meth:`WaterDrive.step`), and kicked by an instant change of the
+  container's velocity (:meth:`WaterDrive.velocity_step`).
 
 Frames: the container ("cup") frame has its origin at the centre of the container's bottom, z
 along its axis; "world" is whatever inertial frame the caller's motion is in, z up (gravity
@@ -171,8 +172,9 @@ class WaterDrive:
             omega_world: angular velocity at ``t``, rad/s, world axes.
 
         Raises:
-            ValueError: ``dt`` not positive or the pendulum diverged (a violent impact: the
-                water is long spilled); the state is unchanged.
+            ValueError: ``dt`` not positive, or :class:`controller.slosh.SloshDivergedError` (the
+                pendulum diverged: a violent impact, the water is long spilled); the state is
+                unchanged.
         """
         if not dt > 0.0:
             raise ValueError(f"dt must be a positive number of seconds, got {dt}")
@@ -204,6 +206,37 @@ class WaterDrive:
         self.alpha_cup = np.asarray(alpha_cup, dtype=float)
         if self.sim.spilled and not was_spilled:
             self.first_spill_t = self.sim.t if t is None else float(t)
+
+    def velocity_step(self, dv_cup: np.ndarray, domega_cup: np.ndarray) -> None:
+        """An instant change of the container's velocity: the water's inertial velocity is kept.
+
+        An impulse of the container (a velocity step: an unbounded acceleration over no time)
+        moves neither it nor the bob; the rod takes the impulse along itself, so the bob keeps
+        its inertial velocity across the rod and its velocity relative to the container jumps by
+        ``-(dv + domega x r)``, projected on the chart's tangents (``r`` the bob's position).
+        The spill record is unchanged (the surface has not moved yet).
+
+        Args:
+            dv_cup: jump of the velocity of the container frame origin, m/s, container frame.
+            domega_cup: jump of its angular velocity, rad/s, container frame.
+
+        Raises:
+            ValueError: a jump that is not 3 finite numbers.
+        """
+        dv = np.asarray(dv_cup, dtype=float).reshape(-1)
+        dw = np.asarray(domega_cup, dtype=float).reshape(-1)
+        if dv.shape != (3,) or dw.shape != (3,) or not np.all(np.isfinite(np.r_[dv, dw])):
+            raise ValueError("a velocity step must be two finite 3-vectors (m/s, rad/s)")
+        a, b, da, db = (float(v) for v in self.sim.x)
+        sa, ca, sb, cb = math.sin(a), math.cos(a), math.sin(b), math.cos(b)
+        L = self.params.length
+        r = np.asarray(self.params.p_cup_pivot, dtype=float) + L * np.array(
+            [sa * cb, sb, -ca * cb])
+        dv_rel = -(dv + _cross(dw, r))
+        n_a = np.array([ca * cb, 0.0, sa * cb])  # |n_a| = cos b, n_a . n_b = 0
+        n_b = np.array([-sa * sb, cb, ca * sb])
+        self.sim.x = np.array([a, b, da + float(dv_rel @ n_a) / (L * cb * cb),
+                               db + float(dv_rel @ n_b) / L])
 
     def reaction_force_cup(self) -> np.ndarray:
         """Force of the sloshing mass on the container at the pivot under the last drive, N,

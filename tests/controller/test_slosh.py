@@ -11,6 +11,7 @@ import pytest
 from controller.cup import GRAVITY, CupConfig
 from controller.slosh import (
     XI11,
+    SloshDivergedError,
     SloshParams,
     SloshSimulator,
     _rhs_scalar,
@@ -370,6 +371,10 @@ def test_bad_simulator_inputs_are_refused_without_changing_the_state() -> None:
     np.testing.assert_array_equal(sim.x, before)
     with pytest.raises(ValueError, match="x0"):
         SloshSimulator(_params(), x0=np.array([0.0, 1.0]))
-    with pytest.raises(ValueError, match="diverged"):  # finite, but the state overflows
-        sim.step(1e-3, [1e308, 0.0, GRAVITY])
+    with pytest.raises(SloshDivergedError, match="diverged") as err:  # finite, but overflows
+        sim.step(1e-3, [1e308, 0.0, GRAVITY], [0.0, 0.0, 2.0])
     np.testing.assert_array_equal(sim.x, before)
+    # It names the state it started from and the drive of that step, and carries them.
+    assert "slosh angle of 5.73 deg" in str(err.value) and "|omega| = 2 rad/s" in str(err.value)
+    assert err.value.x == tuple(before) and err.value.f_cup == (1e308, 0.0, GRAVITY)
+    assert isinstance(err.value, ValueError)

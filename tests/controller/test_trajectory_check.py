@@ -14,6 +14,7 @@ import pytest
 from controller import kinova_j2n6s300 as kin
 from controller.kinematics import TRAY_FRAME, default_model
 from controller.trajectory_check import (
+    UNBOUNDED_MARGIN,
     check_trajectory,
     load_trajectory,
     parse_request,
@@ -244,7 +245,85 @@ def test_unreadable_and_non_json_files(tmp_path) -> None:
 
 
 def test_time_stamps_in_the_wrong_unit_are_refused_not_simulated() -> None:
-    """A 3 s move stamped in microseconds: ~10^12 m/s^2 at the tray, no robot's motion."""
+    """A 3 s move stamped in microseconds: the base at ~10^5 m/s, no robot's motion (caught
+    between the points although the 500 Hz replay samples only its two ends)."""
     d = _traj([(t * 1e-6, p) for t, p in _move()])
-    with pytest.raises(ValueError, match="accelerates the tray at .* m/s\\^2 .* seconds"):
+    with pytest.raises(ValueError, match="moves base_x at .* m/s .* seconds"):
         check_trajectory(parse_request(d))
+
+
+def _dash(n: int, T: float, v: float = 2.0, velocities: bool = True) -> dict:
+    """A base dash at ``v`` m/s timed uniformly from full speed (MoveIt-style: every point has
+    its velocities), ``n`` points over ``T`` s."""
+    d = _traj([(T * k / (n - 1), [v * T * k / (n - 1), 0.0, 0.0, *HOME]) for k in range(n)])
+    if velocities:
+        for p in d["points"]:
+            p["velocities"] = [v] + [0.0] * 8
+    return d
+
+
+def _by_kind(result, kind: str):
+    return [v for v in result.violations if v.kind == kind]
+
+
+@pytest.mark.parametrize("n", [2, 11])
+def test_a_dash_from_full_speed_is_a_velocity_step_and_spills_at_its_start(n) -> None:
+    """Velocities of 2 m/s at the first and last points: from rest to 2 m/s at t = 0 and back
+    after the end, two unbounded accelerations (once passed as calm: the spline kept the given
+    velocities but the replay smoothed the steps away)."""
+    r = check_trajectory(parse_request(_dash(n, 1.0)))
+    assert r.spills and r.water_spilled
+    (step,) = _by_kind(r, "velocity_step")
+    assert step.detail.startswith("base_x (from rest at the first point and to rest after")
+    assert (step.first_time_s, step.count, step.worst, step.unit) == (0.0, 2, 2.0, "m/s")
+    (spill,) = _by_kind(r, "spill")
+    assert 0.0 < spill.first_time_s < 0.05  # the kick throws the water over the rim at once
+    assert "after the velocity step at 0 s" in spill.detail
+    (slip,) = _by_kind(r, "slip")  # no friction holds an unbounded acceleration
+    assert slip.first_time_s == 0.0 and slip.count == 2 and slip.worst == UNBOUNDED_MARGIN
+    assert "lift" not in _kinds(r)  # a level, horizontal step presses no less on the tray
+    assert r.objects[0].violations == ["slip", "spill", "tip"]
+    # The same positions without velocities: a clamped spline, no step, still a spill.
+    plain = check_trajectory(parse_request(_dash(n, 1.0, velocities=False)))
+    assert "velocity_step" not in _kinds(plain) and plain.water_spilled
+
+
+def test_a_step_to_rest_after_the_last_point_is_judged_there() -> None:
+    """A gentle ramp that ends at 0.3 m/s: the stop after it is the step, at its time."""
+    d = _traj([(0.0, [0, 0, 0, *HOME]), (2.0, [0.3, 0, 0, *HOME])], options=FAST)
+    d["points"][0]["velocities"] = [0.0] * 9
+    d["points"][1]["velocities"] = [0.3] + [0.0] * 8
+    r = check_trajectory(parse_request(d))
+    (step,) = _by_kind(r, "velocity_step")
+    assert step.first_time_s == 2.0 and step.count == 1 and "to rest after" in step.detail
+    assert all(v.first_time_s >= 2.0 for v in r.violations)  # nothing before the stop
+    assert _by_kind(r, "slip")[0].first_time_s == 2.0
+
+
+def test_velocities_within_the_tolerance_count_as_rest() -> None:
+    d = _traj(_move(), options=FAST)
+    rest = copy.deepcopy(d)
+    for p in rest["points"]:
+        p["velocities"] = [0.0] * 9
+    for p in d["points"]:
+        p["velocities"] = [5e-4] + [0.0] * 8
+    d["points"][1]["velocities"] = d["points"][2]["velocities"] = [0.0] * 9
+    near = check_trajectory(parse_request(d))
+    assert "velocity_step" not in _kinds(near)
+    assert near.spills == check_trajectory(parse_request(rest)).spills
+    d["options"] = {**FAST, "velocity_step_tolerance": 1e-4}
+    assert "velocity_step" in _kinds(check_trajectory(parse_request(d)))
+
+
+def test_a_diverging_pendulum_is_a_spill_at_its_time_not_an_error() -> None:
+    """A 1 cm dash in 10 ms (uniformly timed, no velocities): ~10^4 m/s^2 at the tray; the
+    slosh state leaves the floats. Once refused as bad input with the drive of its last step;
+    now the spill, dated, with the drive there."""
+    r = check_trajectory(parse_request(_dash(101, 0.01, velocities=False)))
+    assert r.spills and r.water_spilled and r.objects[0].water_spilled
+    (spill,) = _by_kind(r, "spill")
+    assert 0.0 < spill.first_time_s <= 0.01
+    assert "diverged at" in spill.detail and "the water is thrown out" in spill.detail
+    f_cup = float(spill.detail.split("|f_cup| = ")[1].split(" ")[0])
+    assert f_cup > 1000.0  # the violent drive that spilled it, not gravity
+    assert spill.worst == r.min_spill_margin == -1000.0 and r.max_slosh_deg == 180.0

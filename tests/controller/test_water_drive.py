@@ -80,3 +80,25 @@ def test_reset_is_calm_along_the_specific_force_and_spills_are_dated() -> None:
     assert abs(azimuth[5]) > 150.0  # while it accelerates, piled up at the back (-x)
     with pytest.raises(ValueError, match="dt"):
         d.update(3.0, 0.0, np.eye(3), np.zeros(3), np.zeros(3))
+
+
+@pytest.mark.parametrize("x0", [[0.0, 0.0, 0.0, 0.0], [0.2, -0.3, 1.0, -2.0]])
+def test_a_velocity_step_kicks_the_water_as_the_limit_of_a_short_pulse(x0) -> None:
+    """The kick equals a 1 us pulse of the same change of velocity and angular velocity (an
+    impulse: the bob keeps its inertial velocity across the rod); the surface has not moved."""
+    dv, dw = np.array([0.01, -0.02, 0.005]), np.array([0.3, -0.1, 0.5])
+    kicked, pulsed = WaterDrive(PARAMS), WaterDrive(PARAMS)
+    kicked.sim.reset(np.array(x0))
+    pulsed.sim.reset(np.array(x0))
+    margin = kicked.sim.spill_margin
+    kicked.velocity_step(dv, dw)
+    tau, n = 1e-6, 10
+    for i in range(n):
+        pulsed.step(tau / n, dv / tau + np.array([0.0, 0.0, GRAVITY]), dw * (i + 0.5) / n,
+                    dw / tau)
+    assert kicked.sim.x[:2] == pytest.approx(x0[:2])
+    assert kicked.sim.x[2:] == pytest.approx(pulsed.sim.x[2:], rel=1e-3)
+    assert kicked.sim.spill_margin == margin and not kicked.sim.spilled
+    assert abs(kicked.sim.x[2] - x0[2]) > 0.1  # it does kick
+    with pytest.raises(ValueError, match="finite"):
+        kicked.velocity_step(np.array([np.nan, 0, 0]), np.zeros(3))

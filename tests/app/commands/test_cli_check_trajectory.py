@@ -53,3 +53,27 @@ def test_bad_file_via_stdin_no_traceback() -> None:
                           input=json.dumps(data), capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "stdin: points.1.positions" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_dash_from_full_speed_is_a_verdict_exit_1(tmp_path, capsys) -> None:
+    """A MoveIt-style base dash timed uniformly from full speed (2 m/s at every point, the
+    first included): a spill at its start and a velocity step, not bad input."""
+    data = json.loads((EXAMPLES / "gentle_carry.json").read_text())
+    names, home = data["joint_names"], data["points"][0]["positions"]
+    x = names.index("base_x")
+    points = []
+    for k in range(11):
+        pos = list(home)
+        pos[x] = 0.2 * k
+        vel = [0.0] * len(names)
+        vel[x] = 2.0
+        points.append({"positions": pos, "velocities": vel, "time_from_start": 0.1 * k})
+    path = tmp_path / "dash.json"
+    path.write_text(json.dumps({"joint_names": names, "points": points}))
+    assert main(["check-trajectory", str(path), "--rate", "250"]) == 1
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert captured.err == "" and out["water_spilled"] is True
+    kinds = {v["kind"]: v for v in out["violations"]}
+    assert kinds["velocity_step"]["first_time_s"] == 0.0
+    assert 0.0 < kinds["spill"]["first_time_s"] < 0.05 and kinds["spill"]["object"] == "cup"
