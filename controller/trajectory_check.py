@@ -4,9 +4,10 @@ payload slide, tip or lift, does the robot leave its limits? Per object too.
 The seed checks each MoveIt plan this way and re-plans when it spills. Steps:
 
 1. Interpolate the points as a robot's trajectory controller would, but smoothly: a cubic spline
-   through the positions, clamped at rest at both ends (``scipy.interpolate.CubicSpline``); a cubic
-   Hermite spline when every point has velocities, a quintic one when every point also has
-   accelerations (as ros_control's ``joint_trajectory_controller`` does).
+   through the positions, clamped at both ends to the end points' velocities, or at rest where
+   they give none (``scipy.interpolate.CubicSpline``); a cubic Hermite spline when every point
+   has velocities, a quintic one when every point also has accelerations (as ros_control's
+   ``joint_trajectory_controller`` does).
 2. Sample it at ``options.sample_rate_hz``; joint positions, rates and accelerations are the
    spline's analytic derivatives.
 3. Tray motion through the robot model (pinocchio: ``forwardKinematics`` with q, v, a, then the
@@ -139,8 +140,10 @@ def _interpolant(traj: JointTrajectory):
         return evaluate
     if has_v:
         spline = CubicHermiteSpline(t, P, np.array([p.velocities for p in traj.points]), axis=0)
-    else:
-        spline = CubicSpline(t, P, axis=0, bc_type="clamped")
+    else:  # clamped to the end points' own velocities where they give them, else to rest
+        ends = [np.array(p.velocities or np.zeros(P.shape[1]), dtype=float)
+                for p in (traj.points[0], traj.points[-1])]
+        spline = CubicSpline(t, P, axis=0, bc_type=((1, ends[0]), (1, ends[1])))
     d1, d2 = spline.derivative(1), spline.derivative(2)
     return lambda ts: (spline(ts), d1(ts), d2(ts))
 

@@ -288,6 +288,18 @@ def test_a_dash_from_full_speed_is_a_velocity_step_and_spills_at_its_start(n) ->
     assert "velocity_step" not in _kinds(plain) and plain.water_spilled
 
 
+def test_end_velocities_given_without_the_others_clamp_the_spline() -> None:
+    """Velocities only at the first and last points: the spline starts and ends at them (it
+    was clamped at rest, which let the dash overshoot 2 m/s between the points instead)."""
+    d = _dash(11, 1.0, velocities=False)
+    for p in (d["points"][0], d["points"][-1]):
+        p["velocities"] = [2.0] + [0.0] * 8
+    r = check_trajectory(parse_request(d))
+    assert r.max_tray_speed_mps == pytest.approx(2.0, abs=1e-6)  # a straight 2 m/s line
+    assert "velocity_limit" not in _kinds(r)
+    assert _by_kind(r, "velocity_step")[0].count == 2
+
+
 def test_a_step_to_rest_after_the_last_point_is_judged_there() -> None:
     """A gentle ramp that ends at 0.3 m/s: the stop after it is the step, at its time."""
     d = _traj([(0.0, [0, 0, 0, *HOME]), (2.0, [0.3, 0, 0, *HOME])], options=FAST)
