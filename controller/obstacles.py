@@ -40,7 +40,7 @@ from pydantic import (
 )
 
 from controller.cup import GRAVITY
-from controller.validation import format_validation_error
+from controller.validation import format_validation_error, shown_name
 
 #: Obstacle slots of the NMPC (stage parameters): at most this many are avoided at once.
 MAX_OBSTACLES = 4
@@ -256,7 +256,7 @@ class Obstacle(ObstacleShape):
 
 def _label(i: int, item: Any) -> str:
     name = item.get("name") if isinstance(item, dict) else getattr(item, "name", None)
-    return f"obstacles[{i}]" + (f" ({name})" if isinstance(name, str) else "")
+    return f"obstacles[{i}]" + (f" ({shown_name(name)})" if isinstance(name, str) else "")
 
 
 def parse_obstacles(data: Any) -> tuple[Obstacle, ...]:

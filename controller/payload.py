@@ -47,7 +47,7 @@ from pydantic import (
 from controller.cup import WATER_DENSITY, CupConfig
 from controller.robot_config import default_robot_config
 from controller.slosh import SloshParams
-from controller.validation import error_message
+from controller.validation import error_message, shown_name
 
 MAX_OBJECTS = 8
 _EPS = 1e-9
@@ -312,7 +312,7 @@ class Payload(BaseModel):
             raw = data.get("objects") if isinstance(data, dict) else None
             item = raw[i] if isinstance(raw, list | tuple) and i < len(raw) else None
             name = item.get("name") if isinstance(item, dict) else None
-            who = f"payload[{i}]" + (f" ({name})" if isinstance(name, str) else "")
+            who = f"payload[{i}]" + (f" ({shown_name(name)})" if isinstance(name, str) else "")
             msg = error_message(err, unknown_field=True)
             field = ".".join(str(p) for p in loc[2:])
             raise PayloadError(f"{who}: {field + ': ' if field else ''}{msg}") from None
@@ -536,8 +536,10 @@ def as_payload(payload: Payload | CupConfig | list | tuple | dict) -> Payload:
         err = exc.errors(include_url=False)[0]
         msg = error_message(err)
         loc = [p for p in err["loc"] if p != "objects"]
-        if msg.startswith("payload[") or not loc:
+        if msg.startswith("payload["):
             raise PayloadError(msg) from None
+        if not loc:  # the list itself (not a list, empty, too long)
+            raise PayloadError(f"payload: {msg}") from None
         where = f"payload[{loc[0]}]" if isinstance(loc[0], int) else str(loc[0])
         rest = ".".join(str(p) for p in loc[1:])
         raise PayloadError(f"{where}{'.' + rest if rest else ''}: {msg}") from None

@@ -53,6 +53,15 @@ def error_line(err: Mapping[str, Any], *, indices: bool = True, top: str = "",
     return f"{where}: {msg}" if where else msg
 
 
+def shown_name(name: str, limit: int = 40) -> str:
+    """A name taken from the input, as an error line shows it: as written when it is a plain
+    printable name of at most ``limit`` characters, else quoted (``repr``, cut to ``limit``
+    characters), so that no input can break the line."""
+    if name and len(name) <= limit and name.isprintable() and name.strip() == name:
+        return name
+    return repr(name[:limit]) + ("..." if len(name) > limit else "")
+
+
 def more_errors(exc: ValidationError) -> str:
     """``" (and N more)"`` after the first of ``exc``'s errors (``""`` for one error)."""
     n = exc.error_count()

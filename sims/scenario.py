@@ -358,8 +358,12 @@ def read_yaml(path: str | Path) -> Any:
         mark = exc.problem_mark
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ScenarioError(f"{p}: invalid YAML{where}: {exc.problem or exc}") from None
+    except yaml.reader.ReaderError as exc:  # a character YAML does not allow
+        char = chr(exc.character) if isinstance(exc.character, int) else exc.character
+        raise ScenarioError(f"{p}: invalid YAML at character {exc.position + 1}: "
+                            f"{char!r} is not allowed") from None
     except (yaml.YAMLError, RecursionError) as exc:
-        raise ScenarioError(f"{p}: invalid YAML: {exc}") from None
+        raise ScenarioError(f"{p}: invalid YAML: {' '.join(str(exc).split())}") from None
 
 
 def load_scenario(path: str | Path) -> Scenario:
