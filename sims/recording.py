@@ -162,6 +162,7 @@ class McapRecorder:
         self._file = None
         self._writer: Writer | None = None
         self._ids: dict[str, int] = {}
+        self._finished_bytes = 0  # of the files finished (retention may have deleted some)
         self._open_file()  # in the caller: a path that cannot be written fails here, loudly
         self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
         self._thread.start()
@@ -248,7 +249,7 @@ class McapRecorder:
         self._writer.flush()
         os.fsync(self._file.fileno())
         size = self._file.tell()
-        self.stats.bytes = sum(p.stat().st_size for p in self.stats.files[:-1]) + size
+        self.stats.bytes = self._finished_bytes + size
         if self.max_file_bytes is not None and size >= self.max_file_bytes:
             self._finish_file()
             if self._next_path is None:
@@ -264,8 +265,9 @@ class McapRecorder:
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
+        self._finished_bytes += self._file.tell()
         self._file.close()
-        self.stats.bytes = sum(p.stat().st_size for p in self.stats.files)
+        self.stats.bytes = self._finished_bytes
         self._writer = None
 
     def _run(self) -> None:

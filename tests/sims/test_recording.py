@@ -109,6 +109,30 @@ def test_files_split_at_their_size_limit(tmp_path: Path) -> None:
     assert got == list(range(300))
 
 
+def test_recording_goes_on_when_retention_deletes_a_file_of_the_run(tmp_path: Path) -> None:
+    """The service's retention deletes the oldest files, this run's too, when it starts the next
+    one: the writer went on stat'ing them and died (found by ``bench load --minutes`` with
+    small limits: nothing recorded after the second split)."""
+    names = iter(f"part{i}.mcap" for i in range(100))
+
+    def next_path() -> Path:  # as RecordingDirectory's: retention, then the next file
+        for old in sorted(tmp_path.glob("part*.mcap"))[:-1]:
+            old.unlink()
+        return tmp_path / next(names)
+
+    rec = McapRecorder(next_path, flush_s=0.02, max_file_bytes=3000)
+    rec.add_channel("/x", "test.X", SCHEMA)
+    for i in range(600):
+        rec.log("/x", {"i": i, "pad": "x" * 40}, i)
+        if i % 25 == 24:
+            time.sleep(0.05)  # let the writer flush (the limit is checked at each flush)
+    rec.close()
+    assert rec.stats.error == "" and len(rec.stats.files) >= 4
+    kept = [m.data["i"] for f in rec.stats.files if f.exists() for m in read_messages(f)]
+    assert kept[-1] == 599  # recorded to the end
+    assert rec.stats.bytes > sum(p.stat().st_size for p in tmp_path.glob("part*.mcap"))
+
+
 def test_a_fixed_path_stops_at_its_size_limit(tmp_path: Path) -> None:
     rec = McapRecorder(tmp_path / "a.mcap", flush_s=0.02, max_file_bytes=2000)
     rec.add_channel("/x", "test.X", SCHEMA)

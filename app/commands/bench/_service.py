@@ -45,8 +45,8 @@ class Service:
     """``sloshless serve`` as a subprocess on ``127.0.0.1`` and a free port, recording into a
     temporary data directory (removed on exit unless ``keep_data``).
 
-    Its log goes to a file in a temporary directory (never to a pipe nobody reads, which would
-    block the service once full); :meth:`log_tail` gives its end.
+    Its log goes to ``serve.log`` in the data directory (never to a pipe nobody reads, which
+    would block the service once full); :meth:`log_tail` gives its end.
 
     Args:
         serve_args: arguments after ``serve`` (besides ``--port`` and the 3D view's).
@@ -66,8 +66,7 @@ class Service:
         self.base_url = f"http://127.0.0.1:{self.port}"
         self.ws_url = f"ws://127.0.0.1:{self.port}"
         self.data_dir = Path(tempfile.mkdtemp(prefix="sloshless-bench-"))
-        self._log_dir = Path(tempfile.mkdtemp(prefix="sloshless-bench-log-"))
-        self.log_path = self._log_dir / "serve.log"
+        self.log_path = self.data_dir / "serve.log"
         self.proc: subprocess.Popen | None = None
         self.started_at = 0.0
 
@@ -145,7 +144,6 @@ class Service:
         try:
             self.stop()
         finally:
-            shutil.rmtree(self._log_dir, ignore_errors=True)
             if not self.keep_data:
                 shutil.rmtree(self.data_dir, ignore_errors=True)
 
