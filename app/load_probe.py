@@ -37,6 +37,9 @@ FD_SLACK = 8
 #: How far a recording may run past ``max_file_bytes`` before it is split: the writer checks the
 #: size when it flushes, so a file ends at most one chunk (512 KiB) and its summary beyond.
 FILE_OVERSHOOT_BYTES = 1 << 20
+#: Two samples of the recordings this far apart or more must differ: the service flushes its
+#: recording every ``recording.flush_s`` (at most 1 s), s.
+STALL_S = 2.0
 
 
 # --------------------------------------------------------------------- CPU hogs
@@ -207,11 +210,14 @@ def recordings_usage(directory: Path) -> dict[str, Any]:
 def recordings_summary(samples: list[Mapping[str, Any]], end: Mapping[str, Any],
                        max_file_bytes: int, max_total_bytes: int) -> dict[str, Any]:
     """The recordings over the run against their limits, from :func:`recordings_usage`
-    ``samples`` and the ``end`` (after the service stopped).
+    ``samples`` taken while the service ran (each with its ``t_s``, s) and the ``end`` (after
+    the service stopped).
 
     Within the limits: no file beyond ``max_file_bytes`` (plus :data:`FILE_OVERSHOOT_BYTES`),
     and the directory never beyond ``max_total_bytes`` plus the one file being written (the
     oldest finished files are deleted down to ``max_total_bytes`` whenever a file is started).
+    ``stalled_samples``: samples :data:`STALL_S` or more after the one before with the same files
+    and bytes (the service records telemetry all the time: it stopped recording).
     """
     everything = [*samples, end]
     seen = set().union(*(s["names"] for s in everything))
@@ -219,11 +225,14 @@ def recordings_summary(samples: list[Mapping[str, Any]], end: Mapping[str, Any],
     file_max = max(s["largest_bytes"] for s in everything)
     within = (file_max <= max_file_bytes + FILE_OVERSHOOT_BYTES
               and total_max <= max_total_bytes + max_file_bytes + FILE_OVERSHOOT_BYTES)
+    stalls = sum(b["t_s"] - a["t_s"] >= STALL_S and (a["bytes"], a["names"]) ==
+                 (b["bytes"], b["names"]) for a, b in zip(samples, samples[1:], strict=False))
     return {"max_file_bytes": max_file_bytes, "max_total_bytes": max_total_bytes,
             "bytes_max": total_max, "largest_file_bytes": file_max,
             "files_max": max(s["files"] for s in everything), "files_end": end["files"],
             "bytes_end": end["bytes"], "files_written": len(seen),
-            "files_deleted": len(seen - set(end["names"])), "within_limits": within}
+            "files_deleted": len(seen - set(end["names"])), "within_limits": within,
+            "stalled_samples": stalls}
 
 
 def recorded_faults(directory: Path, topic: str = "/faults") -> dict[str, Any]:
@@ -355,6 +364,8 @@ def missed_targets(report: Mapping[str, Any], soak: bool) -> list[str]:
     if not rec["within_limits"]:
         missed.append(f"recordings beyond their limits (largest file {rec['largest_file_bytes']}"
                       f" B, total {rec['bytes_max']} B)")
+    if rec["stalled_samples"]:
+        missed.append(f"the recording stopped growing ({rec['stalled_samples']} samples)")
     if not hist["consistent"]:
         missed.append(f"goal history not consistent (integrity {hist['integrity']!r}, "
                       f"{len(hist['missing'])} missing, {len(hist['mismatched'])} mismatched, "

@@ -37,7 +37,8 @@ def _report(**over) -> dict:
         "rest": {"latency_ms_p99": 12.0},
         "service": {"rss_growth_percent": 1.0, "threads_start": 20, "threads_end": 20,
                     "fds_start": 50, "fds_end": 51},
-        "recordings": {"within_limits": True, "largest_file_bytes": 10, "bytes_max": 10},
+        "recordings": {"within_limits": True, "largest_file_bytes": 10, "bytes_max": 10,
+                       "stalled_samples": 0},
         "history": {"consistent": True, "integrity": "ok", "missing": [], "mismatched": [],
                     "unfinished": []},
     }
@@ -67,6 +68,7 @@ def test_each_load_target_missed_is_named(section, fields, named) -> None:
     ("service", {"threads_end": 23}, "threads 20 -> 23"),
     ("service", {"fds_end": 59}, "open files 50 -> 59"),
     ("recordings", {"within_limits": False}, "recordings beyond their limits"),
+    ("recordings", {"stalled_samples": 2}, "the recording stopped growing (2 samples)"),
     ("history", {"consistent": False, "missing": ["g3"]}, "goal history not consistent"),
 ])
 def test_the_soak_targets_count_only_in_a_soak(section, fields, named) -> None:
@@ -95,23 +97,34 @@ def test_the_loop_over_a_window_leaves_out_what_came_before() -> None:
     assert w["target_hz"] == 100.0
 
 
-def _usage(total: int, largest: int, names: list[str]) -> dict:
-    return {"bytes": total, "files": len(names), "largest_bytes": largest, "names": names}
+def _usage(total: int, largest: int, names: list[str], t_s: float = 0.0) -> dict:
+    return {"bytes": total, "files": len(names), "largest_bytes": largest, "names": names,
+            "t_s": t_s}
 
 
 def test_recordings_within_and_beyond_their_limits() -> None:
     mb = 1_000_000
-    samples = [_usage(1 * mb, 1 * mb, ["a"]), _usage(5 * mb, 2 * mb, ["a", "b", "c"])]
+    samples = [_usage(1 * mb, 1 * mb, ["a"], 5.0), _usage(5 * mb, 2 * mb, ["a", "b", "c"], 10.0)]
     end = _usage(4 * mb, 2 * mb, ["b", "c"])
     s = recordings_summary(samples, end, max_file_bytes=2 * mb, max_total_bytes=4 * mb)
     assert s["within_limits"] and s["files_written"] == 3 and s["files_deleted"] == 1
-    assert s["bytes_max"] == 5 * mb and s["files_end"] == 2
-    over = recordings_summary([*samples, _usage(9 * mb, 2 * mb, ["b", "c", "d"])], end,
+    assert s["bytes_max"] == 5 * mb and s["files_end"] == 2 and s["stalled_samples"] == 0
+    over = recordings_summary([*samples, _usage(9 * mb, 2 * mb, ["b", "c", "d"], 15.0)], end,
                               max_file_bytes=2 * mb, max_total_bytes=4 * mb)
     assert not over["within_limits"]  # more than the total and the file being written
     big = recordings_summary([_usage(4 * mb, 4 * mb, ["a"])], end, max_file_bytes=2 * mb,
                              max_total_bytes=4 * mb)
     assert not big["within_limits"]  # one file not split
+
+
+def test_a_recording_that_stops_growing_is_a_stall() -> None:
+    same = ["a", "b"]
+    samples = [_usage(100, 60, same, 5.0), _usage(100, 60, same, 5.5),  # too close to tell
+               _usage(200, 160, same, 10.0), _usage(200, 160, same, 15.0),
+               _usage(200, 160, same, 20.0)]
+    s = recordings_summary(samples, _usage(220, 180, same), max_file_bytes=10_000,
+                           max_total_bytes=10_000)
+    assert s["stalled_samples"] == 2 and s["within_limits"]
 
 
 def test_recorded_faults_counts_onsets_and_watchdog_trips(tmp_path) -> None:

@@ -356,8 +356,8 @@ def _after(svc: Service, plan: _Plan, measured: dict[str, Any]) -> dict[str, Any
     return {
         "service_exit_code": rc, "watchdog_trips": faults["watchdog_trips"], "faults": faults,
         "service": _footprint(samples, end, plan.footprint_warmup_s),
-        "recordings": recordings_summary([s["recordings"] for s in [*samples, end]],
-                                         after_stop, **plan.limits),
+        "recordings": recordings_summary([s["recordings"] | {"t_s": s["t_s"]}
+                                          for s in [*samples, end]], after_stop, **plan.limits),
         "history": history,
         "samples": [{k: (v if k != "recordings" else
                          {"bytes": v["bytes"], "files": v["files"],
