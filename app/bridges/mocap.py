@@ -20,12 +20,12 @@ over the horizon); else it moves at constant velocity.
 
 **Bad poses** are refused, counted and named in ``/api/health`` (``message``): not readable or
 not finite (:func:`app.bridges.rosbridge_msgs.parse_pose_stamped`), another frame, the same stamp
-again (a duplicate), an older stamp (out of order), more than ``max_jump_m`` from where the track
-predicts it (a marker swap, a reflection), below the floor by more than 5 cm (a wrong offset; less
-is noise and is put on the floor), an estimate the obstacle schema refuses (beyond 100 m, faster
-than 30 m/s). Three out-of-order or jumping poses in a row restart the track at the latest one (the
-body really is there, or the mocap's clock stepped back); a gap of more than ``stale_s`` between
-stamps restarts it too (no velocity is fitted across a gap).
+again (a duplicate, to a microsecond), an older stamp (out of order), more than ``max_jump_m``
+from where the track predicts it (a marker swap, a reflection), below the floor by more than 5 cm
+(a wrong offset; less is noise and is put on the floor), an estimate the obstacle schema refuses
+(beyond 100 m, faster than 30 m/s). Three out-of-order or jumping poses in a row restart the
+track at the latest one (the body really is there, or the mocap's clock stepped back); a gap of
+more than ``stale_s`` between stamps restarts it too (no velocity is fitted across a gap).
 
 **Clock.** An estimate at stamp ``s`` is placed on this machine's (the bridge's) clock at
 ``s + offset``, ``offset`` the smallest ``arrival - stamp`` of the window: the mocap's latency
@@ -69,6 +69,10 @@ BALLISTIC_MIN_SPAN_S = 0.04
 BALLISTIC_MIN_HEIGHT_M = 0.02
 #: A pose at most this far below the floor is noise (put on the floor), m.
 FLOOR_NOISE_M = 0.05
+#: A stamp within this of the last is a duplicate, s: no mocap stamps 1 MHz apart, and the
+#: velocity fit divides by the spread of the stamps (poses stamped 1e-300 s apart gave a
+#: division by zero).
+MIN_STAMP_STEP_S = 1e-6
 #: Refused poses are logged at most this often per track, s.
 LOG_EVERY_S = 1.0
 #: A stale obstacle grows in steps of this, rounded up, m: a new obstacle (and, should it come
@@ -131,7 +135,7 @@ class Track:
         est = self._est
         if est is None:
             return self._take([pose], arrival)
-        if pose.stamp == est.stamp:
+        if abs(pose.stamp - est.stamp) < MIN_STAMP_STEP_S:  # no fit across it: a duplicate
             return self.refuse("duplicate stamp", arrival)
         if pose.stamp < est.stamp:
             why = f"out of order: stamped {est.stamp - pose.stamp:.3f} s before the last pose"

@@ -74,10 +74,13 @@ def parse_joint_state(msg: Mapping[str, Any]) -> tuple[list[float], list[float]]
     Raises:
         ValueError: an arm joint is missing, or a value is not a finite number.
     """
-    names = list(msg.get("name") or [])
-    position = list(msg.get("position") or [])
-    velocity = list(msg.get("velocity") or [])
-    index = {n: i for i, n in enumerate(names)}
+    if not isinstance(msg, Mapping):
+        raise ValueError(f"joint_state is {type(msg).__name__}, not an object")
+    names, position, velocity = (msg.get(k) or [] for k in ("name", "position", "velocity"))
+    for key, value in (("name", names), ("position", position), ("velocity", velocity)):
+        if not isinstance(value, list | tuple):
+            raise ValueError(f"joint_state's {key} is {type(value).__name__}, not a list")
+    index = {n: i for i, n in enumerate(names) if isinstance(n, str)}
     missing = [n for n in kin.ARM_JOINTS if n not in index]
     if missing:
         raise ValueError(f"joint_state lacks {', '.join(missing)}")
@@ -152,7 +155,20 @@ def yaw_from_quaternion(w: float, x: float, y: float, z: float) -> float:
 
 def _finite(value: Any, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{what} is not a number: {value!r}")
-    if not math.isfinite(value):
+        raise ValueError(f"{what} is not a number: {_short(value)}")
+    try:
+        out = float(value)
+    except OverflowError:  # an integer beyond the floats (JSON integers are unbounded)
+        raise ValueError(f"{what} is too large: {_short(value)}") from None
+    if not math.isfinite(out):
         raise ValueError(f"{what} is not finite")
-    return float(value)
+    return out
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters, for a refusal's message."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer too long to print
+        text = f"an integer of {value.bit_length()} bits"
+    return text if len(text) <= limit else text[:limit] + "..."
