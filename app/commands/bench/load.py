@@ -133,7 +133,7 @@ def run_load(args: argparse.Namespace) -> int:
     try:
         seconds, soak = _check(args)
         (scenario,) = load_scenarios(args.scenario)
-        import httpx  # noqa: F401 - the test extra's; say so before starting anything
+        import httpx  # the test extra's: say so before starting anything
     except ValueError as exc:
         return error(COMMAND, str(exc))
     except ImportError:
@@ -165,6 +165,8 @@ def run_load(args: argparse.Namespace) -> int:
                 out["data_dir"] = str(svc.data_dir)
     except ServiceError as exc:
         return error(COMMAND, str(exc))
+    except httpx.HTTPError as exc:
+        return error(COMMAND, f"the service did not answer: {type(exc).__name__}: {exc}")
     except KeyboardInterrupt:
         return error(COMMAND, "interrupted")
     from app.load_probe import missed_targets
@@ -221,6 +223,7 @@ async def _measure(args: argparse.Namespace, plan: _Plan, svc: Service) -> dict[
             samples = await _sample_until(args, plan, svc, http, t0)
             last = (await http.get("/api/health")).json()["loop"]
             elapsed = time.monotonic() - t0
+            frames_each = [c.frames for c in clients]
             cpu = 100.0 * (_tree_cpu_s(svc.pid) - cpu0) / elapsed
             bench_cpu = 100.0 * (time.process_time() - bench_cpu0) / elapsed
             end_sample = await asyncio.to_thread(_sample_disk, svc, plan)
@@ -233,8 +236,8 @@ async def _measure(args: argparse.Namespace, plan: _Plan, svc: Service) -> dict[
             await driver.stop()
             hogs.stop()
     svc.check_alive()
-    rates = [c.frames / elapsed for c in clients]
-    frames = sum(c.frames for c in clients)
+    rates = [n / elapsed for n in frames_each]
+    frames = sum(frames_each)
     outcomes = [o.as_dict() for o in driver.outcomes]
     statuses = [o["status"] for o in outcomes]
     errors = sorted({c.error for c in clients if c.error})
