@@ -442,14 +442,20 @@ def _reaction_scalar(x: tuple[float, ...], f: tuple[float, ...], w: tuple[float,
 
 def _rk4(x0: tuple[float, ...], dt: float, f_: tuple[float, ...], w_: tuple[float, ...],
          al_: tuple[float, ...], params: SloshParams) -> list[float]:
+    a, b, da, db = x0
+    h = 0.5 * dt  # the stages written out (no per-stage tuples built from generators)
     k1 = _rhs_scalar(x0, f_, w_, al_, params)
-    k2 = _rhs_scalar(tuple(xi + 0.5 * dt * ki for xi, ki in zip(x0, k1, strict=True)),
+    k2 = _rhs_scalar((a + h * k1[0], b + h * k1[1], da + h * k1[2], db + h * k1[3]),
                      f_, w_, al_, params)
-    k3 = _rhs_scalar(tuple(xi + 0.5 * dt * ki for xi, ki in zip(x0, k2, strict=True)),
+    k3 = _rhs_scalar((a + h * k2[0], b + h * k2[1], da + h * k2[2], db + h * k2[3]),
                      f_, w_, al_, params)
-    k4 = _rhs_scalar(tuple(xi + dt * ki for xi, ki in zip(x0, k3, strict=True)),
+    k4 = _rhs_scalar((a + dt * k3[0], b + dt * k3[1], da + dt * k3[2], db + dt * k3[3]),
                      f_, w_, al_, params)
-    return [x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4)]
+    s = dt / 6.0
+    return [a + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            b + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            da + s * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            db + s * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])]
 
 
 class SloshDivergedError(ValueError):

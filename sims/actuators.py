@@ -9,6 +9,7 @@ Pure NumPy; pybullet only sees the result.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,6 +45,10 @@ class ActuatorLimits:
 class Actuators:
     """Velocity state of the base and arm, following the held command.
 
+    The per-step state is kept in plain floats (:meth:`advance` runs every physics step; on
+    8 numbers Python's float arithmetic is several times cheaper than NumPy's, and the same
+    IEEE operations give the same bits).
+
     Args:
         limits: the robot's limits.
         ramp_steps: physics steps a new command is ramped over (1: jump at once).
@@ -61,22 +66,44 @@ class Actuators:
         if np.any(lags > 0) and not dt:
             raise ValueError("Actuators: a lag needs the physics step dt")
         # exact discretisation of dy/dt = (ref - y) / tau over one step (1: no lag)
-        self._alpha = np.where(lags > 0, -np.expm1(-(dt or 1.0) / np.maximum(lags, 1e-12)), 1.0)
-        self.twist = np.zeros(2)  # (v, omega) now
-        self.dq = np.zeros(6)
-        self.target = np.zeros(8)  # clamped command (v, omega, dq1..6)
-        self._start = np.zeros(8)
-        self._ref = np.zeros(8)  # the lag's input (the ramped command) at the last step
-        self._k = self.ramp_steps
+        alpha = np.where(lags > 0, -np.expm1(-(dt or 1.0) / np.maximum(lags, 1e-12)), 1.0)
+        self._alpha: list[float] = alpha.tolist()
+        self._lagged = bool(np.any(alpha < 1.0))
+        # the joints with a position limit: (index in dq, lower, upper), rad
+        self._bounded = [
+            (i, lo, hi) for i, (lo, hi) in enumerate(zip(np.asarray(limits.q_lower).tolist(),
+                                                         np.asarray(limits.q_upper).tolist(),
+                                                         strict=True))
+            if math.isfinite(lo) or math.isfinite(hi)
+        ]
+        self._caps_dt: float | None = None  # the dt the cached acceleration caps are for
+        self._caps_l: list[float] = []
+        self.reset()
 
     def reset(self) -> None:
         """Standing still, no command."""
-        self.twist = np.zeros(2)
-        self.dq = np.zeros(6)
-        self.target = np.zeros(8)
-        self._start = np.zeros(8)
-        self._ref = np.zeros(8)
+        self._vel = [0.0] * 8  # (v, omega, dq1..6) now
+        self.target = np.zeros(8)  # clamped command (v, omega, dq1..6)
+        self._target = [0.0] * 8
+        self._start = [0.0] * 8
+        self._ref = [0.0] * 8  # the lag's input (the ramped command) at the last step
+        self._goal = [0.0] * 8  # the ramp's value at step _k (held once the ramp is done)
         self._k = self.ramp_steps
+
+    @property
+    def twist(self) -> np.ndarray:
+        """``(v, omega)`` now, m/s and rad/s (a new array)."""
+        return np.array(self._vel[:2])
+
+    @property
+    def dq(self) -> np.ndarray:
+        """The six joint rates now, rad/s (a new array)."""
+        return np.array(self._vel[2:])
+
+    @property
+    def velocity(self) -> list[float]:
+        """``(v, omega, dq1..6)`` now as floats (a new list)."""
+        return list(self._vel)
 
     def clamp(self, cmd: Command) -> np.ndarray:
         """``(v, omega, dq1..6)`` of ``cmd`` within the velocity limits (joint rates scaled
@@ -102,38 +129,48 @@ class Actuators:
         """Hold ``cmd`` (clamped) from now on; the ramp restarts from the current velocities
         (from the lag's current input for a lagged channel)."""
         self.target = self.clamp(cmd)
-        self._start = np.where(self._alpha < 1.0, self._ref,
-                               np.concatenate([self.twist, self.dq]))
+        self._target = self.target.tolist()
+        self._start = [r if al < 1.0 else v
+                       for r, al, v in zip(self._ref, self._alpha, self._vel, strict=True)]
         self._k = 0
 
-    def advance(self, dt: float, q: np.ndarray) -> np.ndarray:
-        """Velocities over the next physics step of ``dt`` s, from arm angles ``q`` (rad).
+    def advance(self, dt: float, q) -> list[float]:
+        """Velocities over the next physics step of ``dt`` s, from arm angles ``q`` (rad, six
+        numbers).
 
         Returns:
-            ``(v, omega, dq1..6)`` held over the step (the mean of the step's start and end
-            velocities, so integrating it is exact for a linear ramp). Joints moving into a
+            ``(v, omega, dq1..6)`` held over the step, floats (the mean of the step's start and
+            end velocities, so integrating it is exact for a linear ramp). Joints moving into a
             position limit are stopped at it.
         """
-        lim = self.limits
-        prev = np.concatenate([self.twist, self.dq])
-        if self._k < self.ramp_steps:
+        prev = self._vel
+        if self._k < self.ramp_steps:  # the ramp's value is held once it is done
             self._k += 1
-        goal = self._start + (self.target - self._start) * (self._k / self.ramp_steps)
-        self._ref = goal
-        goal = prev + self._alpha * (goal - prev)  # first-order lag (alpha 1: none)
-        step_max = np.concatenate([
-            [lim.max_base_acc * dt, lim.max_base_alpha * dt],
-            np.full(6, np.inf if lim.max_ddq is None else lim.max_ddq * dt),
-        ])
-        new = prev + np.clip(goal - prev, -step_max, step_max)
-        mean = 0.5 * (prev + new)
-        # joint position limits: never integrate past them
-        q_next = q + mean[2:] * dt
-        over = (q_next > lim.q_upper) | (q_next < lim.q_lower)
-        if np.any(over):
-            clipped = np.clip(q_next, lim.q_lower, lim.q_upper)
-            mean[2:] = np.where(over, (clipped - q) / dt, mean[2:])
-            new[2:] = np.where(over, 0.0, new[2:])
-        self.twist = new[:2]
-        self.dq = new[2:]
+            frac = self._k / self.ramp_steps
+            self._goal = [s + (t - s) * frac
+                          for s, t in zip(self._start, self._target, strict=True)]
+        goal = self._ref = self._goal
+        if self._lagged:  # first-order lag (alpha 1: none, and 1 * x is x)
+            goal = [p + al * (g - p) for p, al, g in zip(prev, self._alpha, goal, strict=True)]
+        else:
+            goal = [p + (g - p) for p, g in zip(prev, goal, strict=True)]
+        caps = self._caps(dt)
+        new = [p + min(max(g - p, -c), c) for p, g, c in zip(prev, goal, caps, strict=True)]
+        mean = [0.5 * (p + n) for p, n in zip(prev, new, strict=True)]
+        for i, lo, hi in self._bounded:  # joint position limits: never integrate past them
+            qi = q[i]
+            q_next = qi + mean[2 + i] * dt
+            if q_next > hi or q_next < lo:
+                mean[2 + i] = (min(max(q_next, lo), hi) - qi) / dt
+                new[2 + i] = 0.0
+        self._vel = new
         return mean
+
+    def _caps(self, dt: float) -> list[float]:
+        """Largest change of each velocity over a step of ``dt`` s (computed once per dt)."""
+        if dt != self._caps_dt:
+            lim = self.limits
+            arm = math.inf if lim.max_ddq is None else lim.max_ddq * dt
+            self._caps_l = [lim.max_base_acc * dt, lim.max_base_alpha * dt] + [arm] * 6
+            self._caps_dt = dt
+        return self._caps_l

@@ -85,6 +85,21 @@ def cross3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
                      u[0] * v[1] - u[1] * v[0]])
 
 
+def frame_velocity(link_state) -> tuple[float, float, float]:
+    """Velocity (m/s, world axes) of a link's *frame* origin from its ``getLinkState(s)`` entry
+    (taken with ``computeLinkVelocity=1``), whose linear velocity is that of the link's centre of
+    mass: ``v_com + omega x (p_frame - p_com)``, in plain floats (the hot path)."""
+    (cx, cy, cz), (fx, fy, fz) = link_state[0], link_state[4]
+    (vx, vy, vz), (wx, wy, wz) = link_state[6], link_state[7]
+    rx, ry, rz = fx - cx, fy - cy, fz - cz
+    return vx + (wy * rz - wz * ry), vy + (wz * rx - wx * rz), vz + (wx * ry - wy * rx)
+
+
+def norm3(x: float, y: float, z: float) -> float:
+    """Length of a 3-vector given as floats (bit for bit ``numpy.linalg.norm`` of it)."""
+    return math.sqrt(x * x + y * y + z * z)
+
+
 def quat_xyzw_to_wxyz(quat_xyzw) -> np.ndarray:
     """pybullet ``[x, y, z, w]`` -> ``[w, x, y, z]``."""
     x, y, z, w = quat_xyzw
@@ -94,6 +109,23 @@ def quat_xyzw_to_wxyz(quat_xyzw) -> np.ndarray:
 def rotation_from_quat_xyzw(quat_xyzw) -> np.ndarray:
     """Rotation matrix (3x3) of a pybullet quaternion ``[x, y, z, w]``."""
     return np.array(pybullet.getMatrixFromQuaternion(quat_xyzw), dtype=float).reshape(3, 3)
+
+
+def rows_from_quat_xyzw(quat_xyzw) -> tuple[float, ...]:
+    """The same rotation as nine floats, row-major (``R[i][j]`` is entry ``3 i + j``)."""
+    return pybullet.getMatrixFromQuaternion(quat_xyzw)
+
+
+def rotation_of_rows(rows: tuple[float, ...]) -> np.ndarray:
+    """The 3x3 matrix of nine row-major floats (:func:`rows_from_quat_xyzw`)."""
+    return np.array(rows, dtype=float).reshape(3, 3)
+
+
+def rotate_t(rows: tuple[float, ...], x: float, y: float, z: float
+             ) -> tuple[float, float, float]:
+    """``R^T (x, y, z)`` for ``R`` given as nine row-major floats (bit for bit ``R.T @ v``)."""
+    return (rows[0] * x + rows[3] * y + rows[6] * z, rows[1] * x + rows[4] * y + rows[7] * z,
+            rows[2] * x + rows[5] * y + rows[8] * z)
 
 
 def quat_xyzw_from_rotation(R: np.ndarray) -> list[float]:

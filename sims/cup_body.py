@@ -15,6 +15,7 @@ object's mass plus its water) or a box, each a solid of the object's own mass at
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ import numpy as np
 from controller.cup import CupConfig
 from controller.payload import PayloadObject
 from controller.slosh import SloshParams
-from sims.bullet import BulletClient, cross3, quat_xyzw_from_rotation, rotation_from_quat_xyzw
+from sims.bullet import BulletClient, cross3, quat_xyzw_from_rotation, rows_from_quat_xyzw
 
 
 @dataclass(frozen=True)
@@ -123,27 +124,34 @@ class ObjectBody:
             rollingFriction=0.0, restitution=0.0, localInertiaDiagonal=list(props.inertia_diag),
             linearDamping=0.0, angularDamping=0.0, frictionAnchor=1,
         )
+        self._com_height = props.com_height
         self._weight = [0.0, 0.0, -props.mass * 9.81]
+        self._gravity = 9.81
 
     def remove(self) -> None:
         """Take the object out of the world."""
         self.client.removeBody(self.body)
 
-    def pose(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(p_world_obj, R_world_obj, p_world_com)``: object frame origin (m), orientation, and
-        centre of mass (m)."""
+    def pose(self) -> tuple[tuple[float, float, float], tuple[float, ...],
+                            tuple[float, float, float]]:
+        """``(p_world_obj, R_world_obj, p_world_com)`` in plain floats (the hot path): object frame
+        origin (m), orientation as nine row-major floats (:func:`sims.bullet.rotation_of_rows`
+        makes the matrix), and centre of mass (m)."""
         p_com, quat_xyzw = self.client.getBasePositionAndOrientation(self.body)
-        R = rotation_from_quat_xyzw(quat_xyzw)
-        p_com = np.asarray(p_com, dtype=float)
-        return p_com - R @ self.p_obj_com, R, p_com
+        R = rows_from_quat_xyzw(quat_xyzw)
+        h = self._com_height  # p_obj_com = (0, 0, h): R p_obj_com is h times R's third column
+        return (p_com[0] - R[2] * h, p_com[1] - R[5] * h, p_com[2] - R[8] * h), R, p_com
 
-    def velocity(self, R_world_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def velocity(self, R_world_obj: tuple[float, ...]) -> tuple[tuple[float, float, float],
+                                                                tuple[float, float, float]]:
         """``(v_world_obj, omega_world)``: velocity of the object frame origin (m/s) and angular
-        velocity (rad/s), world axes."""
+        velocity (rad/s), world axes, from the orientation as nine row-major floats."""
         v_com, omega = self.client.getBaseVelocity(self.body)
-        omega = np.asarray(omega, dtype=float)
-        v = np.asarray(v_com, dtype=float) + cross3(omega, -(R_world_obj @ self.p_obj_com))
-        return v, omega
+        h = self._com_height
+        rx, ry, rz = -(R_world_obj[2] * h), -(R_world_obj[5] * h), -(R_world_obj[8] * h)
+        wx, wy, wz = omega
+        return (v_com[0] + (wy * rz - wz * ry), v_com[1] + (wz * rx - wx * rz),
+                v_com[2] + (wx * ry - wy * rx)), omega
 
     def set_velocity(self, v_world_obj: np.ndarray, omega_world: np.ndarray,
                      R_world_obj: np.ndarray) -> None:
@@ -152,15 +160,16 @@ class ObjectBody:
         self.client.resetBaseVelocity(self.body, list(map(float, v_com)),
                                       list(map(float, omega_world)))
 
-    def apply_weight(self, p_world_com: np.ndarray, gravity: float) -> None:
-        """Apply the body's weight (``mass * gravity`` down, N) at its centre of mass, this step."""
-        self._weight[2] = -self.props.mass * gravity
-        self.client.applyExternalForce(self.body, -1, self._weight, list(map(float, p_world_com)),
+    def apply_weight(self, p_world_com: Sequence[float], gravity: float) -> None:
+        """Apply the body's weight (``mass * gravity`` down, N) at its centre of mass (m, three
+        floats), this step."""
+        if gravity != self._gravity:
+            self._weight[2] = -self.props.mass * gravity
+            self._gravity = gravity
+        self.client.applyExternalForce(self.body, -1, self._weight, p_world_com,
                                        self.client.WORLD_FRAME)
 
-    def apply_force(self, F_world: np.ndarray, p_world: np.ndarray) -> None:
-        """Apply ``F_world`` (N, world axes) at the world point ``p_world`` (m), this step."""
-        self.client.applyExternalForce(
-            self.body, -1, list(map(float, F_world)), list(map(float, p_world)),
-            self.client.WORLD_FRAME,
-        )
+    def apply_force(self, F_world: Sequence[float], p_world: Sequence[float]) -> None:
+        """Apply ``F_world`` (N, world axes, three floats) at the world point ``p_world`` (m),
+        this step."""
+        self.client.applyExternalForce(self.body, -1, F_world, p_world, self.client.WORLD_FRAME)

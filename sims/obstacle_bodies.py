@@ -51,6 +51,7 @@ class ObstacleMetrics:
 class _Body:
     obstacle: Obstacle
     body: int
+    static: bool = False  # never moves (no velocity): placed once
     in_contact: bool = False
     last_contact_t: float = -float("inf")
     clearance_m: float = CLEARANCE_RANGE_M
@@ -69,6 +70,7 @@ class ObstacleBodies:
         self._c = client
         self._floor = floor
         self._bodies: list[_Body] = []
+        self._moving: list[_Body] = []  # those with a velocity (moved every physics step)
 
     @property
     def obstacles(self) -> tuple[Obstacle, ...]:
@@ -91,7 +93,9 @@ class ObstacleBodies:
             body = c.createMultiBody(0.0, shape, -1, list(self._centre(ob, t)), [0, 0, 0, 1])
             c.setCollisionFilterPair(body, self._floor, -1, -1, 0)
             c.changeDynamics(body, -1, restitution=0.3, lateralFriction=0.5)
-            self._bodies.append(_Body(ob, body, metrics=ObstacleMetrics(ob.name)))
+            self._bodies.append(_Body(ob, body, static=ob.velocity is None,
+                                      metrics=ObstacleMetrics(ob.name)))
+        self._moving = [b for b in self._bodies if not b.static]
 
     def replace(self, obstacles: tuple[Obstacle, ...] | list[Obstacle], t: float) -> None:
         """Replace the obstacles, keeping the records of those whose name stays."""
@@ -106,6 +110,7 @@ class ObstacleBodies:
         for b in self._bodies:
             self._c.removeBody(b.body)
         self._bodies = []
+        self._moving = []
 
     def reset_records(self) -> None:
         """Clearance and collision records start afresh."""
@@ -119,14 +124,15 @@ class ObstacleBodies:
         return ob.position_at(t) + ob.centre_offset
 
     def move(self, t: float) -> None:
-        """Put every obstacle where it is at time ``t`` (s), moving with its velocity then."""
+        """Put every obstacle where it is at time ``t`` (s), moving with its velocity then (a
+        static one stays where :meth:`set` put it, at rest)."""
         c = self._c
-        for b in self._bodies:
+        for b in self._moving:
             ob = b.obstacle
-            c.resetBasePositionAndOrientation(b.body, list(self._centre(ob, t)), [0, 0, 0, 1])
-            c.resetBaseVelocity(b.body, list(ob.velocity_at(t)), [0.0, 0.0, 0.0])
+            c.resetBasePositionAndOrientation(b.body, self._centre(ob, t).tolist(), [0, 0, 0, 1])
+            c.resetBaseVelocity(b.body, ob.velocity_at(t).tolist(), [0.0, 0.0, 0.0])
 
-    def detect_contacts(self, targets: list[int], t: float) -> None:
+    def detect_contacts(self, targets: frozenset[int] | list[int], t: float) -> None:
         """Read the contacts of the last physics step (ending at ``t``, s) between each obstacle
         and ``targets`` (pybullet body ids: the robot and the payload bodies); count each new
         collision event."""

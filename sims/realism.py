@@ -120,7 +120,8 @@ class _Snapshot:
 
 class Sensors:
     """What the robot reports: the true state delayed by the state latency, with noise and
-    odometry drift (module docstring). Fed every physics step with the truth, asked once per
+    odometry drift (module docstring). Fed with the truth every physics step (without a state
+    latency, once per control tick suffices: only the last record is read), asked once per
     control tick for the measurement.
 
     Args:
@@ -133,6 +134,11 @@ class Sensors:
         self._delay = steps_of(config.state_latency_s, physics_dt)
         self._history: deque[_Snapshot] = deque(maxlen=self._delay + 1)
         self.reset()
+
+    @property
+    def latency_steps(self) -> int:
+        """The state latency in physics steps (0: :meth:`measure` reads the last record)."""
+        return self._delay
 
     def reset(self) -> None:
         """No history, no drift; the noise sequence starts again from the seed."""

@@ -45,12 +45,12 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from controller import kinova_j2n6s300 as kin
-from controller.angles import tilt_deg_of
+from controller.angles import tilt_of_cos
 from controller.cup import GRAVITY, CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel, integrate_unicycle
@@ -73,11 +73,7 @@ _MOTOR_FORCE = 1e6  # N m: arm velocity motors far stronger than any contact loa
 
 
 _Z = np.array([0.0, 0.0, 1.0])
-
-
-def _angle_deg(u: np.ndarray, v: np.ndarray) -> float:
-    d = float(u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
-    return math.degrees(math.acos(min(1.0, max(-1.0, d))))
+_AT_REST = [0.0] * 8  # (v, omega, dq1..6) of a robot standing still
 
 
 def body_friction(payload: Payload) -> list[float]:
@@ -108,18 +104,30 @@ class _Item:
     water: CupWater | None
     metrics: ObjectMetrics
     water_active: bool = False
-    ref_xy: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    p: np.ndarray = field(default_factory=lambda: np.zeros(3))  # base centre, world
-    R: np.ndarray = field(default_factory=lambda: np.eye(3))
-    p_com: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    p_tray: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    ref_x: float = 0.0  # its place on its support at the reset, m (support frame)
+    ref_y: float = 0.0
+    # pose now in plain floats (the hot path): base centre (m), orientation (nine row-major
+    # floats), centre of mass (m), world
+    pf: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    Rf: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    pcf: tuple[float, float, float] = (0.0, 0.0, 0.0)
     slip: float = 0.0
     tilt: float = 0.0
     spill_count: int = 0
     first_spill_t: float | None = None
 
     def refresh_pose(self) -> None:
-        self.p, self.R, self.p_com = self.body.pose()
+        self.pf, self.Rf, self.pcf = self.body.pose()
+
+    @property
+    def p(self) -> np.ndarray:
+        """Base centre, world, m."""
+        return np.array(self.pf)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Orientation in the world (3x3)."""
+        return bullet.rotation_of_rows(self.Rf)
 
 
 class Twin:
@@ -164,8 +172,10 @@ class Twin:
         joints = bullet.joint_indices(c, self._robot)
         links = bullet.link_indices(c, self._robot)
         self._arm = [joints[n] for n in kin.ARM_JOINTS]
+        self._motor_forces = [_MOTOR_FORCE] * len(self._arm)
         self._tray = links[TRAY_FRAME]
         self._ee = links[EE_FRAME]
+        self._tray_ee = [self._tray, self._ee]  # read together (getLinkStates)
         self._setup_robot_dynamics()
         real = self.config.realism
         self._act = Actuators(self._limits(), self.config.substeps
@@ -175,6 +185,9 @@ class Twin:
         self._cmd_delay = CommandDelay(latency) if latency > 0 else None
         self._sensors = (Sensors(real, self._dt)
                          if real.noisy or steps_of(real.state_latency_s, self._dt) > 0 else None)
+        # with a state latency the sensors keep every physics step's truth; without, only the
+        # last one (each control tick's) is ever measured
+        self._record_steps = self._sensors is not None and self._sensors.latency_steps > 0
         self._jitter = Jitter(real, self.config.substeps, self._dt)
         self._measured: RobotState | None = None
         floor_shape = c.createCollisionShape(c.GEOM_PLANE)
@@ -183,6 +196,7 @@ class Twin:
             c.setCollisionFilterPair(self._floor, self._robot, -1, link, 0)
         self._pacer = RealtimePacer(self.config.control_dt) if self.config.paced else None
         self._items: list[_Item] = []
+        self._targets: frozenset[int] = frozenset()  # robot + payload bodies (collisions)
         self._obstacles = ObstacleBodies(c, self._floor)
         try:
             self._obstacles.set(parse_obstacles(list(obstacles)), 0.0)
@@ -244,19 +258,23 @@ class Twin:
         return self._payload.first_cup()
 
     # ------------------------------------------------------------------ robot pose in pybullet
-    def _set_robot(self, pose: np.ndarray, q: np.ndarray, u: np.ndarray) -> None:
-        """Put the robot at ``pose``/``q`` moving with ``u = (v, omega, dq)`` over the step."""
+    def _set_robot(self, pose: np.ndarray, q: list[float], u: list[float]) -> None:
+        """Put the robot at ``pose``/``q`` moving with ``u = (v, omega, dq)`` over the step
+        (m, rad; m/s, rad/s)."""
         c, body = self._client, self._robot
-        x, y, yaw = pose
-        yaw_mid = yaw + 0.5 * u[1] * self._dt
+        x, y, yaw = pose.tolist()
+        v, omega, dq = u[0], u[1], u[2:]
+        yaw_mid = yaw + 0.5 * omega * self._dt
         c.resetBasePositionAndOrientation(body, [x, y, 0.0], bullet.yaw_quat_xyzw(yaw))
-        c.resetBaseVelocity(body, [u[0] * math.cos(yaw_mid), u[0] * math.sin(yaw_mid), 0.0],
-                            [0.0, 0.0, u[1]])
-        for j, qj, dqj in zip(self._arm, q, u[2:], strict=True):
-            c.resetJointState(body, j, float(qj), float(dqj))
-        c.setJointMotorControlArray(body, self._arm, c.VELOCITY_CONTROL,
-                                    targetVelocities=[float(v) for v in u[2:]],
-                                    forces=[_MOTOR_FORCE] * 6)
+        c.resetBaseVelocity(body, [v * math.cos(yaw_mid), v * math.sin(yaw_mid), 0.0],
+                            [0.0, 0.0, omega])
+        # one call per joint, in this order: resetJointStatesMultiDof sets the same state ~6x
+        # faster, but updates the links' bounding boxes in another order, which reorders the
+        # broadphase's pairs and so the contact solver's rows (round-off, chaotic in a stack)
+        for j, qj, dqj in zip(self._arm, q, dq, strict=True):
+            c.resetJointState(body, j, qj, dqj)
+        c.setJointMotorControlArray(body, self._arm, c.VELOCITY_CONTROL, targetVelocities=dq,
+                                    forces=self._motor_forces)
 
     def _link_motion(self, link: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(p, quat_xyzw, v, omega)`` of a robot link frame, world, m and m/s."""
@@ -292,15 +310,15 @@ class Twin:
                 )
         if payload is not None:
             self._payload = self._checked(payload)
-        self._pose, self._q = pose, q.copy()
+        self._pose, self._q = pose, q.tolist()  # arm angles as floats (the hot path)
         self._act.reset()
         self._t = 0.0
         self._k = 0
         self._metrics = TwinMetrics()
-        self._set_robot(self._pose, self._q, np.zeros(8))
+        self._set_robot(self._pose, self._q, _AT_REST)
         self._spawn_payload()
         for _ in range(round(self.config.settle_s / self._dt)):
-            self._set_robot(self._pose, self._q, np.zeros(8))
+            self._set_robot(self._pose, self._q, _AT_REST)
             self._apply_payload_forces()
             self._client.stepSimulation()
             for it in self._items:
@@ -339,6 +357,7 @@ class Twin:
         return self._obstacles.clearances
 
     def _collision_targets(self) -> list[int]:
+        """The robot and the payload bodies (what an obstacle collides with)."""
         return [self._robot] + [it.body.body for it in self._items]
 
     def set_payload(self, payload: Payload | CupConfig) -> None:
@@ -380,6 +399,8 @@ class Twin:
         for _ in range(self._jitter.next_steps()):
             self._physics_step()
         if self._sensors is not None:
+            if not self._record_steps:
+                self._record_truth()
             self._measured = self._sensors.measure()
         self._obstacles.measure_clearance(self._collision_targets())
         if self._pacer is not None:
@@ -395,13 +416,14 @@ class Twin:
                               base_twist=m.base_twist.copy(), q=m.q.copy(), dq=m.dq.copy())
         return RobotState(
             t=self._t, base_pose=self._pose.copy(), base_twist=self._act.twist.copy(),
-            q=self._q.copy(), dq=self._act.dq.copy(),
+            q=np.array(self._q), dq=self._act.dq,
         )
 
     def metrics(self) -> TwinMetrics:
         """Extremes since the last :meth:`reset` over the whole payload, and per object and per
         obstacle (a copy)."""
         obst = self._obstacles.metrics
+        self._aggregate_spills()
         return replace(self._metrics, objects=[replace(it.metrics) for it in self._items],
                        obstacles=obst, collisions=sum(o.collisions for o in obst),
                        min_clearance_m=min((o.min_clearance_m for o in obst), default=None))
@@ -411,12 +433,13 @@ class Twin:
         are the first object's; ``objects`` has every one)."""
         objects = [self._object_telemetry(it) for it in self._items]
         first = objects[0]
+        self._aggregate_spills()
         m = self._metrics
         return TwinTelemetry(
             t=self._t, base_x=float(self._pose[0]), base_y=float(self._pose[1]),
             base_yaw=float(self._pose[2]), base_v=float(self._act.twist[0]),
-            base_omega=float(self._act.twist[1]), q=self._q.copy(), dq=self._act.dq.copy(),
-            p_world_tray=self._p_tray.copy(),
+            base_omega=float(self._act.twist[1]), q=np.array(self._q), dq=self._act.dq,
+            p_world_tray=np.array(self._p_tray),
             quat_world_tray_wxyz=bullet.quat_xyzw_to_wxyz(self._quat_tray_xyzw),
             tray_tilt_deg=self._tray_tilt_deg, tray_speed_mps=self._tray_speed,
             tray_acc_mps2=self._tray_acc, ee_speed_mps=self._ee_speed, ee_acc_mps2=self._ee_acc,
@@ -430,10 +453,13 @@ class Twin:
 
     def _object_telemetry(self, it: _Item) -> ObjectTelemetry:
         w = it.water
+        (x, y, z), p_tray = it.pf, self._p_tray
         return ObjectTelemetry(
-            name=it.obj.name, p_world=it.p.copy(),
-            quat_world_wxyz=bullet.quat_xyzw_to_wxyz(bullet.quat_xyzw_from_rotation(it.R)),
-            p_tray=it.p_tray.copy(), slip_m=it.slip, tilt_deg=it.tilt, fell=it.metrics.fell,
+            name=it.obj.name, p_world=it.p,
+            quat_world_wxyz=bullet.quat_xyzw_to_wxyz(bullet.quat_xyzw_from_rotation(it.rotation)),
+            p_tray=np.array(bullet.rotate_t(self._R_tray, x - p_tray[0], y - p_tray[1],
+                                            z - p_tray[2])),
+            slip_m=it.slip, tilt_deg=it.tilt, fell=it.metrics.fell,
             liquid=it.obj.liquid,
             slosh_deg=w.sim.angle_deg if w else 0.0,
             wall_rise_m=w.sim.wall_rise_m if w else 0.0,
@@ -492,22 +518,26 @@ class Twin:
                        water_active=water is not None)
             it.refresh_pose()
             self._items.append(it)
+        self._targets = frozenset(self._collision_targets())
 
     def _apply_payload_forces(self) -> None:
         """Weights and water forces of every body this step (poses from the last step)."""
         for it in self._items:
-            it.body.apply_weight(it.p_com, GRAVITY)
+            body = it.body
+            body.apply_weight(it.pcf, GRAVITY)
             if it.water_active:
-                pivot, r0 = it.water.points_world(it.p, it.R)
-                it.body.apply_force(it.water.F_world_pivot, pivot)
-                it.body.apply_force(it.water.F_world_r0, r0)
+                w = it.water
+                pivot, r0 = w.points_world(it.pf, it.Rf)
+                F_pivot, F_r0 = w.forces
+                body.apply_force(F_pivot, pivot)
+                body.apply_force(F_r0, r0)
 
     def _zero_references(self) -> None:
         """Take each object's current place on its support as its slip reference; calm water."""
         self._v_tray_prev = None
         self._v_ee_prev = None
-        self._update_links(np.concatenate([self._act.twist, self._act.dq]))
-        R_tray = bullet.rotation_from_quat_xyzw(self._quat_tray_xyzw)
+        self._update_links()
+        self._tray_pose_now()
         m = self._metrics
         m.spilled, m.spill_count, m.first_spill_t = False, 0, None
         m.cup_fell, m.fell_t = False, None
@@ -515,37 +545,50 @@ class Twin:
         m.max_cup_slip_m, m.max_cup_tilt_deg = 0.0, 0.0
         for it in self._items:
             it.refresh_pose()
-            p_s, R_s = self._support_frame(it, R_tray)
-            it.ref_xy = (R_s.T @ (it.p - p_s))[:2]
+            p_s, R_s = self._support_frame(it)
+            x, y, z = it.pf
+            it.ref_x, it.ref_y, _ = bullet.rotate_t(R_s, x - p_s[0], y - p_s[1], z - p_s[2])
             if it.water is not None:
-                it.water.reset(it.R)
+                it.water.reset(it.rotation)
                 it.water_active = True
             it.metrics = ObjectMetrics(name=it.obj.name)
             it.spill_count, it.first_spill_t = 0, None
-        self._update_payload(R_tray)
+        self._update_payload()
 
-    def _support_frame(self, it: _Item, R_tray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Origin (m) and orientation of the frame ``it`` stands in: the tray frame, or the
-        centre of its support's top face."""
+    def _support_frame(self, it: _Item) -> tuple[tuple[float, float, float], tuple[float, ...]]:
+        """Origin (m) and orientation (nine row-major floats) of the frame ``it`` stands in: the
+        tray frame, or the centre of its support's top face."""
         if it.support is None:
-            return self._p_tray, R_tray
+            return self._p_tray, self._R_tray
         sup = self._items[it.support]
-        return sup.p + sup.R[:, 2] * sup.body.height, sup.R
-    def _update_links(self, u: np.ndarray) -> None:
-        """Tray and end-effector motion at the start of a physics step (robot already set)."""
-        p, quat_xyzw, v_tray, _ = self._link_motion(self._tray)
-        _, _, v_ee, _ = self._link_motion(self._ee)
-        self._p_tray, self._quat_tray_xyzw = p, quat_xyzw
-        R_tray = bullet.rotation_from_quat_xyzw(quat_xyzw)
-        self._tray_tilt_deg = tilt_deg_of(R_tray)
+        (x, y, z), R, h = sup.pf, sup.Rf, sup.body.height
+        return (x + R[2] * h, y + R[5] * h, z + R[8] * h), R
+
+    def _tray_pose_now(self) -> None:
+        """The tray frame's pose now (``_p_tray`` m, ``_quat_tray_xyzw``, ``_R_tray`` nine
+        row-major floats), from pybullet's forward kinematics."""
+        s = self._client.getLinkState(self._robot, self._tray, computeForwardKinematics=1)
+        self._p_tray, self._quat_tray_xyzw = s[4], s[5]
+        self._R_tray = bullet.rows_from_quat_xyzw(s[5])
+
+    def _update_links(self) -> None:
+        """Tray and end-effector motion at the start of a physics step (robot already set):
+        speeds (m/s), accelerations (m/s^2, differences over the step), the tray's tilt (deg)
+        and their extremes."""
+        s_tray, s_ee = self._client.getLinkStates(
+            self._robot, self._tray_ee, computeLinkVelocity=1, computeForwardKinematics=1)
+        v_tray, v_ee = bullet.frame_velocity(s_tray), bullet.frame_velocity(s_ee)
+        self._tray_tilt_deg = math.degrees(
+            tilt_of_cos(bullet.rows_from_quat_xyzw(s_tray[5])[8]))
         dt = self._dt
-        self._tray_acc = (0.0 if self._v_tray_prev is None
-                          else float(np.linalg.norm(v_tray - self._v_tray_prev)) / dt)
-        self._ee_acc = (0.0 if self._v_ee_prev is None
-                        else float(np.linalg.norm(v_ee - self._v_ee_prev)) / dt)
+        a, b = self._v_tray_prev, self._v_ee_prev
+        self._tray_acc = (0.0 if a is None else bullet.norm3(
+            v_tray[0] - a[0], v_tray[1] - a[1], v_tray[2] - a[2]) / dt)
+        self._ee_acc = (0.0 if b is None else bullet.norm3(
+            v_ee[0] - b[0], v_ee[1] - b[1], v_ee[2] - b[2]) / dt)
         self._v_tray_prev, self._v_ee_prev = v_tray, v_ee
-        self._tray_speed = float(np.linalg.norm(v_tray))
-        self._ee_speed = float(np.linalg.norm(v_ee))
+        self._tray_speed = bullet.norm3(*v_tray)
+        self._ee_speed = bullet.norm3(*v_ee)
         m = self._metrics
         m.max_tray_speed_mps = max(m.max_tray_speed_mps, self._tray_speed)
         m.max_tray_acc_mps2 = max(m.max_tray_acc_mps2, self._tray_acc)
@@ -553,49 +596,63 @@ class Twin:
         m.max_ee_acc_mps2 = max(m.max_ee_acc_mps2, self._ee_acc)
         m.max_tray_tilt_deg = max(m.max_tray_tilt_deg, self._tray_tilt_deg)
 
-    def _update_payload(self, R_tray: np.ndarray) -> None:
+    def _update_payload(self) -> None:
         """Per-object slip, tilt, fall and water records from the poses of this instant (the
-        tray's and every body's), and their aggregates."""
+        tray's and every body's), and their extremes. (The payload's spill aggregates are
+        gathered when read, :meth:`_aggregate_spills`; each object's place in the tray frame
+        when its telemetry is.)"""
         cfg, m = self.config, self._metrics
         half_l, half_w = self._tray_size[0] / 2, self._tray_size[1] / 2
+        fell_gap, fell_tilt = cfg.fell_gap_m, cfg.fell_tilt_deg
         for it in self._items:
-            p_s, R_s = self._support_frame(it, R_tray)
-            rel = R_s.T @ (it.p - p_s)
-            it.p_tray = R_tray.T @ (it.p - self._p_tray)
-            dx, dy = rel[0] - it.ref_xy[0], rel[1] - it.ref_xy[1]
-            it.slip = math.sqrt(dx * dx + dy * dy)
-            it.tilt = _angle_deg(it.R[:, 2], R_s[:, 2])
+            p_s, R_s = self._support_frame(it)
+            x, y, z = it.pf
+            rx, ry, rz = bullet.rotate_t(R_s, x - p_s[0], y - p_s[1], z - p_s[2])
+            dx, dy = rx - it.ref_x, ry - it.ref_y
+            it.slip = slip = math.sqrt(dx * dx + dy * dy)
+            R = it.Rf
+            cos_tilt = R[2] * R_s[2] + R[5] * R_s[5] + R[8] * R_s[8]
+            it.tilt = tilt = math.degrees(math.acos(min(1.0, max(-1.0, cos_tilt))))
             om = it.metrics
             if not om.fell:
                 if it.support is None:
-                    off_top = abs(rel[0]) > half_l or abs(rel[1]) > half_w
+                    off_top = abs(rx) > half_l or abs(ry) > half_w
                     support_fell = False
                 else:
                     sup = self._items[it.support]
-                    off_top = not _on_top(sup.obj, rel[0], rel[1])
+                    off_top = not _on_top(sup.obj, rx, ry)
                     support_fell = sup.metrics.fell
-                if (abs(rel[2]) > cfg.fell_gap_m or off_top or support_fell
-                        or it.tilt > cfg.fell_tilt_deg):
+                if abs(rz) > fell_gap or off_top or support_fell or tilt > fell_tilt:
                     om.fell = True
                     if not m.cup_fell:
                         m.cup_fell, m.fell_t = True, self._t
                     self._pour_out(it)
-            om.max_slip_m = max(om.max_slip_m, it.slip)
-            om.max_tilt_deg = max(om.max_tilt_deg, it.tilt)
-            m.max_cup_slip_m = max(m.max_cup_slip_m, it.slip)
-            m.max_cup_tilt_deg = max(m.max_cup_tilt_deg, it.tilt)
+            if slip > om.max_slip_m:
+                om.max_slip_m = slip
+            if tilt > om.max_tilt_deg:
+                om.max_tilt_deg = tilt
+            if slip > m.max_cup_slip_m:
+                m.max_cup_slip_m = slip
+            if tilt > m.max_cup_tilt_deg:
+                m.max_cup_tilt_deg = tilt
             w = it.water
             if w is not None and it.water_active:
                 sim = w.sim
-                om.max_slosh_deg = max(om.max_slosh_deg, sim.angle_deg)
-                om.min_spill_margin = min(om.min_spill_margin, sim.spill_margin)
-                m.max_slosh_deg = max(m.max_slosh_deg, sim.angle_deg)
-                m.min_spill_margin = min(m.min_spill_margin, sim.spill_margin)
+                angle, margin = sim.angle_deg, sim.spill_margin
+                om.max_slosh_deg = max(om.max_slosh_deg, angle)
+                om.min_spill_margin = min(om.min_spill_margin, margin)
+                m.max_slosh_deg = max(m.max_slosh_deg, angle)
+                m.min_spill_margin = min(m.min_spill_margin, margin)
                 m.max_wall_rise_m = max(m.max_wall_rise_m, sim.wall_rise_m)
                 if sim.spilled:
                     om.spilled = True
                     it.spill_count = sim.spill_count
                     it.first_spill_t = w.first_spill_t
+
+    def _aggregate_spills(self) -> None:
+        """The payload's spill record (``spilled``, ``spill_count``, ``first_spill_t``) from its
+        objects' (a function of their records alone, so gathered when read)."""
+        m = self._metrics
         m.spilled = any(it.metrics.spilled for it in self._items)
         m.spill_count = sum(it.spill_count for it in self._items)
         times = [it.first_spill_t for it in self._items if it.first_spill_t is not None]
@@ -614,7 +671,8 @@ class Twin:
         it.water_active = False
 
     def _record_truth(self) -> None:
-        self._sensors.record(self._t, self._pose, self._act.twist, self._q, self._act.dq)
+        self._sensors.record(self._t, self._pose, self._act.twist, np.array(self._q),
+                             self._act.dq)
 
     def _physics_step(self) -> None:
         dt = self._dt
@@ -623,30 +681,29 @@ class Twin:
                 self._act.command(cmd)
         u = self._act.advance(dt, self._q)
         self._set_robot(self._pose, self._q, u)
-        self._update_links(u)
+        self._update_links()
         self._apply_payload_forces()
         self._obstacles.move(self._t)
         self._client.stepSimulation()
-        self._obstacles.detect_contacts(self._collision_targets(), self._t + dt)
+        self._obstacles.detect_contacts(self._targets, self._t + dt)
         self._pose = integrate_unicycle(self._pose, u[0], u[1], dt)
-        self._q = self._q + u[2:] * dt
+        self._q = [qj + dqj * dt for qj, dqj in zip(self._q, u[2:], strict=True)]
         self._k += 1
         self._t = self._k * dt
         # tray pose at the end of the step (pybullet moved the robot along with the payload; it
         # is within ~1e-6 m of the exact pose set at the next step), for the payload metrics
-        p_tray, quat_xyzw, _, _ = self._link_motion(self._tray)
-        self._p_tray, self._quat_tray_xyzw = p_tray, quat_xyzw
+        self._tray_pose_now()
         water_step = self._k % self.config.water_every == 0
         for it in self._items:
             it.refresh_pose()
             if it.water_active and water_step:
-                v, omega = it.body.velocity(it.R)
+                v, omega = it.body.velocity(it.Rf)
                 try:
-                    it.water.update(self._t, dt * self.config.water_every, it.R, v, omega)
+                    it.water.update(self._t, dt * self.config.water_every, it.rotation, v, omega)
                 except ValueError:  # the pendulum left its chart (a violent impact)
                     self._pour_out(it)
-        self._update_payload(bullet.rotation_from_quat_xyzw(quat_xyzw))
-        if self._sensors is not None:
+        self._update_payload()
+        if self._record_steps:
             self._record_truth()
 
 

@@ -13,11 +13,12 @@ only the part due to the water moving relative to the container; at rest, zero.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from controller.slosh import SloshParams
 from controller.water_drive import WaterDrive
-from sims.bullet import cross3
 
 
 class CupWater:
@@ -32,8 +33,11 @@ class CupWater:
         self.drive = WaterDrive(params)
         self.F_world_pivot = np.zeros(3)  # force at the pivot, N, world axes
         self.F_world_r0 = np.zeros(3)  # rigid-share correction at r0, N, world axes
+        self.forces = ([0.0] * 3, [0.0] * 3)  # the two as lists of floats, for pybullet
         self._r0 = np.array([0.0, 0.0, params.bob_rest_height])
         self._pivot = np.asarray(params.p_cup_pivot, dtype=float)
+        self._pivot_f = tuple(float(v) for v in params.p_cup_pivot)
+        self._r0_z = float(params.bob_rest_height)
 
     @property
     def sim(self):
@@ -63,15 +67,31 @@ class CupWater:
 
     def _set_forces(self, R_world_cup: np.ndarray) -> None:
         d = self.drive
-        r0, w, al = self._r0, d.omega_cup, d.alpha_cup
-        f_r0 = d.f_cup + cross3(al, r0) + cross3(w, cross3(w, r0))
+        # f_r0 = f_cup + alpha x r0 + omega x (omega x r0), r0 = (0, 0, z0), in floats
+        fx, fy, fz = d.f_cup.tolist()
+        wx, wy, wz = d.omega_cup.tolist()
+        ax, ay, az = d.alpha_cup.tolist()
+        z0 = self._r0_z
+        ux, uy, uz = wy * z0 - wz * 0.0, wz * 0.0 - wx * z0, wx * 0.0 - wy * 0.0  # omega x r0
+        f_r0 = np.array([
+            fx + (ay * z0 - az * 0.0) + (wy * uz - wz * uy),
+            fy + (az * 0.0 - ax * z0) + (wz * ux - wx * uz),
+            fz + (ax * 0.0 - ay * 0.0) + (wx * uy - wy * ux),
+        ])
         self.F_world_pivot = R_world_cup @ d.reaction_force_cup()
         self.F_world_r0 = R_world_cup @ (self.params.slosh_mass * f_r0)
+        self.forces = (self.F_world_pivot.tolist(), self.F_world_r0.tolist())
 
-    def points_world(self, p_world_cup: np.ndarray, R_world_cup: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (m) of the pivot and of the bob's calm position ``r0``."""
-        return p_world_cup + R_world_cup @ self._pivot, p_world_cup + R_world_cup @ self._r0
+    def points_world(self, p_world_cup: Sequence[float], R_world_cup: Sequence[float]
+                     ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """World positions (m) of the pivot and of the bob's calm position ``r0``, from the
+        container's origin (m) and orientation as nine row-major floats; plain floats."""
+        px, py, pz = self._pivot_f
+        R, z0 = R_world_cup, self._r0_z
+        x, y, z = p_world_cup
+        pivot = (x + (R[0] * px + R[1] * py + R[2] * pz), y + (R[3] * px + R[4] * py + R[5] * pz),
+                 z + (R[6] * px + R[7] * py + R[8] * pz))
+        return pivot, (x + R[2] * z0, y + R[5] * z0, z + R[8] * z0)
 
     @property
     def surface_normal_cup(self) -> np.ndarray:
