@@ -47,7 +47,7 @@ from pydantic import (
 from controller.cup import WATER_DENSITY, CupConfig
 from controller.robot_config import default_robot_config
 from controller.slosh import SloshParams
-from controller.validation import error_message, shown_name
+from controller.validation import error_message, error_path, shown_name
 
 MAX_OBJECTS = 8
 _EPS = 1e-9
@@ -314,7 +314,7 @@ class Payload(BaseModel):
             name = item.get("name") if isinstance(item, dict) else None
             who = f"payload[{i}]" + (f" ({shown_name(name)})" if isinstance(name, str) else "")
             msg = error_message(err, unknown_field=True)
-            field = ".".join(str(p) for p in loc[2:])
+            field = error_path(loc[2:])
             raise PayloadError(f"{who}: {field + ': ' if field else ''}{msg}") from None
 
     @model_validator(mode="after")
@@ -540,6 +540,6 @@ def as_payload(payload: Payload | CupConfig | list | tuple | dict) -> Payload:
             raise PayloadError(msg) from None
         if not loc:  # the list itself (not a list, empty, too long)
             raise PayloadError(f"payload: {msg}") from None
-        where = f"payload[{loc[0]}]" if isinstance(loc[0], int) else str(loc[0])
-        rest = ".".join(str(p) for p in loc[1:])
+        where = f"payload[{loc[0]}]" if isinstance(loc[0], int) else error_path(loc[:1])
+        rest = error_path(loc[1:])
         raise PayloadError(f"{where}{'.' + rest if rest else ''}: {msg}") from None

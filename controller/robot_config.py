@@ -10,47 +10,59 @@ from __future__ import annotations
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
+from typing import Annotated
 
 import yaml
 from pydantic import Field, PositiveFloat, ValidationError
 
-from controller.validation import FrozenModel, format_validation_error
+from controller.validation import FiniteFrozenModel, format_validation_error
 
-Vec3 = tuple[float, float, float]
-Size3 = tuple[PositiveFloat, PositiveFloat, PositiveFloat]
+#: Bounds no mobile manipulator exceeds (a chassis of 10^300 m had infinite inertias, a wheel of
+#: 10^-323 m an infinite speed limit): sizes from 1 mm to 10 m, offsets within 10 m, angles
+#: within 10 rad, masses up to 1000 kg.
+MIN_LENGTH_M = 1e-3
+MAX_LENGTH_M = 10.0
+MAX_MASS_KG = 1000.0
+Coord = Annotated[float, Field(ge=-MAX_LENGTH_M, le=MAX_LENGTH_M)]
+Length = Annotated[float, Field(ge=MIN_LENGTH_M, le=MAX_LENGTH_M)]
+Mass = Annotated[PositiveFloat, Field(le=MAX_MASS_KG)]
+Vec3 = tuple[Coord, Coord, Coord]
+Size3 = tuple[Length, Length, Length]
 
 
-class BaseConfig(FrozenModel):
+class BaseConfig(FiniteFrozenModel):
     """Clearpath Jackal chassis and wheels."""
 
     chassis_size: Size3 = Field((0.508, 0.430, 0.250),
                                 description="L x W x H of the chassis box, m")
-    chassis_bottom_z: float = Field(0.040, ge=0, description="chassis bottom above ground, m")
-    chassis_mass: PositiveFloat = Field(16.5, description="kg")
-    wheel_radius: PositiveFloat = Field(0.098, description="m")
-    wheel_width: PositiveFloat = Field(0.040, description="m")
-    wheel_mass: PositiveFloat = Field(0.125, description="kg, each of four")
-    wheelbase: PositiveFloat = Field(0.262, description="front-to-rear axle distance, m")
-    track: PositiveFloat = Field(0.376, description="left-to-right wheel centre distance, m")
+    chassis_bottom_z: float = Field(0.040, ge=0, le=MAX_LENGTH_M,
+                                    description="chassis bottom above ground, m")
+    chassis_mass: Mass = Field(16.5, description="kg")
+    wheel_radius: Length = Field(0.098, description="m")
+    wheel_width: Length = Field(0.040, description="m")
+    wheel_mass: Mass = Field(0.125, description="kg, each of four")
+    wheelbase: Length = Field(0.262, description="front-to-rear axle distance, m")
+    track: Length = Field(0.376, description="left-to-right wheel centre distance, m")
 
 
-class ArmMount(FrozenModel):
+class ArmMount(FiniteFrozenModel):
     """Where ``j2n6s300_link_base`` sits in ``base_link``."""
 
     xyz: Vec3 = Field((0.10, 0.0, 0.29), description="m, in base_link")
-    yaw: float = Field(0.453057, description="rad about base_link z")
+    yaw: float = Field(0.453057, ge=-MAX_LENGTH_M, le=MAX_LENGTH_M,
+                       description="rad about base_link z")
 
 
-class TrayConfig(FrozenModel):
+class TrayConfig(FiniteFrozenModel):
     """The tray held by the fingers and its fixed transform from ``j2n6s300_end_effector``."""
 
     size: Size3 = Field((0.28, 0.22, 0.008), description="L x W x thickness, m")
-    mass: PositiveFloat = Field(0.25, description="kg")
+    mass: Mass = Field(0.25, description="kg")
     xyz: Vec3 = Field(description="tray frame origin in j2n6s300_end_effector, m")
     rpy: Vec3 = Field(description="tray frame orientation in j2n6s300_end_effector, rad (URDF rpy)")
 
 
-class RobotConfig(FrozenModel):
+class RobotConfig(FiniteFrozenModel):
     """The whole robot's description parameters."""
 
     base: BaseConfig = BaseConfig()

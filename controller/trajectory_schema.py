@@ -59,9 +59,9 @@ ViolationKind = Literal["spill", "slip", "tip", "lift", "joint_limit", "velocity
 class RosDuration(StrictModel):
     """A ROS duration: ``{secs, nsecs}`` (ROS 1) or ``{sec, nanosec}`` (ROS 2)."""
 
-    secs: int | None = Field(None, ge=0)
+    secs: int | None = Field(None, ge=0, lt=2**31)  # int32, as ROS has it
     nsecs: int | None = Field(None, ge=0, lt=1_000_000_000)
-    sec: int | None = Field(None, ge=0)
+    sec: int | None = Field(None, ge=0, lt=2**31)
     nanosec: int | None = Field(None, ge=0, lt=1_000_000_000)
 
     @model_validator(mode="after")
@@ -116,9 +116,14 @@ class TrajectoryPoint(StrictModel):
                 raise ValueError(format_validation_error(exc, more=False)) from None
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise ValueError("must be seconds or a ROS duration {secs, nsecs} / {sec, nanosec}")
+        try:
+            v = float(v)
+        except OverflowError:  # a JSON integer beyond the floats
+            raise ValueError("must be a finite number of seconds >= 0, got a huge integer"
+                             ) from None
         if not (math.isfinite(v) and v >= 0.0):
             raise ValueError(f"must be a finite number of seconds >= 0, got {v}")
-        return float(v)
+        return v
 
     @property
     def t(self) -> float:

@@ -39,8 +39,11 @@ def error_message(err: Mapping[str, Any], *, unknown_field: bool = False) -> str
 
 def error_path(loc: Sequence[int | str], *, indices: bool = True) -> str:
     """A pydantic error location as a dotted field path (``objects.0.radius``); list indices
-    left out where not ``indices`` (``objects.radius``); empty for the model itself."""
-    return ".".join(str(p) for p in loc if indices or not isinstance(p, int))
+    left out where not ``indices`` (``objects.radius``); empty for the model itself. A key of
+    the input that is no plain name (an unknown field ``"a\nb"``) is quoted
+    (:func:`shown_name`)."""
+    return ".".join(shown_name(p) if isinstance(p, str) else str(p)
+                    for p in loc if indices or not isinstance(p, int))
 
 
 def error_line(err: Mapping[str, Any], *, indices: bool = True, top: str = "",

@@ -65,7 +65,7 @@ from controller.cup import CupConfig
 from controller.interface import Goal
 from controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
 from controller.payload import Payload
-from controller.validation import FiniteFrozenModel, error_message, more_errors
+from controller.validation import FiniteFrozenModel, error_message, more_errors, shown_name
 from sims.config import TwinConfig
 
 MAX_SCENARIO_BYTES = 256 * 1024
@@ -295,7 +295,8 @@ def _field_path(loc: tuple[Any, ...]) -> str:
             prev = part
             continue
         prev = part
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+        part = part if isinstance(part, int) else shown_name(str(part))  # a key like "a\nb"
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
     return out or "(top level)"
 
 

@@ -97,7 +97,7 @@ def test_bad_robot_config_names_the_field(tmp_path) -> None:
         load_robot_config(bad)
     cases = {
         "tray: {size: [0.2, -0.2, 0.01], mass: 1, xyz: [0, 0, 0], rpy: [0, 0, 0]}\n":
-            r"robot.yaml: tray.size.1: Input should be greater than 0$",
+            r"robot.yaml: tray.size.1: Input should be greater than or equal to 0.001$",
         "base: [unclosed\n": r"robot.yaml: invalid YAML at line 2",
         "- a list\n": r"robot.yaml: \(top level\): ",
         "tray: {mass: 1, xyz: [0, 0, 0], rpy: [0, 0, 0]}\ncolour: red\n":

@@ -45,6 +45,9 @@ SPECIAL: list[Any] = [
     [], {}, [0.0, 0.0, 0.0], {"x": 1.0}, [math.nan] * 3,
 ]
 
+#: Keys that must not break an error line when a message names them.
+ODD_KEYS = ["", " ", "\n", "a\nb", "\r", "‮x", "é☃", "a.b", "0", "[0]", "x" * 200]
+
 json_leaf = st.one_of(
     st.none(), st.booleans(), st.integers(), st.integers(min_value=-(10**400), max_value=10**400),
     st.floats(), st.text(max_size=12), st.sampled_from(SPECIAL).map(copy.deepcopy))
@@ -110,8 +113,8 @@ def mutated(draw: st.DrawFn, base: Any, max_mutations: int = 3) -> Any:
         elif op == "empty" and isinstance(value, dict | list):
             new = type(value)()
         elif op == "add" and isinstance(value, dict):
-            key = draw(st.sampled_from(known) | st.text(max_size=8)) if known else draw(
-                st.text(max_size=8))
+            keys = st.text(max_size=8) | st.sampled_from(ODD_KEYS)
+            key = draw(st.sampled_from(known) | keys if known else keys)
             value[key] = draw(json_value)
             continue
         elif op == "duplicate" and isinstance(value, list) and value:

@@ -56,6 +56,7 @@ def _parse(data: object) -> None:
 
 @FUZZ
 @given(st.sampled_from(NAMES).flatmap(lambda n: mutated(BASES[n], max_mutations=4)))
+@example(data={**BASES["pillar"], "robot": {"a\nb": 1}})  # the unknown key broke the line
 def test_mutated_scenarios_parse_or_get_one_line(data) -> None:
     _parse(data)
 
@@ -86,6 +87,8 @@ def test_mutated_scenario_files_load_or_get_one_line(scratch: Path, text: str) -
                       {"cup": BASES[n]["cup"]}, max_mutations=3)))
 @example(data={"payload": [{"name": "a\nb", "radius": 0.035, "height": 0.1, "mass": 0.05,
                              "friction": 0.5}]})  # the raw name broke the line; now quoted
+@example(data={"payload": [{"name": "cup", "radius": 0.035, "height": 0.1, "mass": 0.05,
+                             "friction": 0.5, "a\nb": 1}]})  # the unknown key broke the line
 def test_mutated_payload_files_load_or_get_one_line(scratch: Path, data) -> None:
     path = scratch / "payload.yaml"
     path.write_text(yaml.safe_dump(data, allow_unicode=True), encoding="utf-8",
