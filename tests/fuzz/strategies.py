@@ -19,7 +19,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, event, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel, ValidationError
 
@@ -149,7 +149,10 @@ def mutated_text(draw: st.DrawFn, text: str, max_edits: int = 3) -> str:
 
 def assert_finite(obj: Any, where: str = "") -> None:
     """Every number reachable in ``obj`` (a pydantic model, a dataclass, containers, numpy
-    arrays) is finite: no NaN or inf got into a parsed value."""
+    arrays) is finite: no NaN or inf got into a parsed value. (Counted as an ``accepted``
+    example in ``--hypothesis-show-statistics``.)"""
+    if where and not any(c in where for c in ".[ "):
+        event("accepted")
     if isinstance(obj, BaseModel):
         for name in type(obj).model_fields:
             assert_finite(getattr(obj, name), f"{where}.{name}")
@@ -173,6 +176,7 @@ def assert_one_line(exc: BaseException, *types: type[BaseException]) -> str:
     (a :class:`pydantic.ValidationError` is none of the project's: its message is several
     lines, the project formats it first)."""
     types = types or (ValueError,)
+    event(f"refused ({type(exc).__name__})")
     assert isinstance(exc, types), f"{type(exc).__name__}: {exc}"
     assert not isinstance(exc, ValidationError), f"an unformatted ValidationError: {exc}"
     message = str(exc)
