@@ -103,8 +103,8 @@ class WeightsConfig(FiniteFrozenModel):
 
     position_transport: PositiveFloat = Field(8.0, description="1/m")
     position_goal: PositiveFloat = Field(
-        20.0, description="1/m (40: the plan corrected a 2 mm overshoot at 2-3 cm/s, above the "
-        "rest speed, and arrived 0.15 s later on straight-2m)")
+        20.0, description="on the tray's position error once the reference has arrived, 1/m "
+        "(> 0); heavier makes the plan correct millimetre overshoots faster than the rest speed")
     tilt_transport: float = Field(0.3, ge=0.0, description="on e_z - R^T e_z (level tray)")
     tilt_goal: float = Field(6.0, ge=0.0, description="on e_z - R^T e_z (level tray)")
     yaw_transport: float = Field(0.5, ge=0.0, description="on the first two columns of I - R^T R_r")
@@ -120,9 +120,9 @@ class WeightsConfig(FiniteFrozenModel):
     )
     velocity: Vec8 = Field(_v8((0.05, 0.05), (0.1,) * 6), description="s/m, s/rad")
     velocity_goal_scale: PositiveFloat = Field(
-        5.0, description="arm velocity weights times this at the goal (damps the last motions: "
-        "at 3 the arm's joints corrected the arrival's 1-2 mm overshoot above the rest rate, "
-        "goal-side 1.81 s and estop-turn 1.84 s; at 4-12 they took 1.66-1.67 and 1.70-1.71 s)"
+        5.0, description="the arm's velocity weights times this at the goal (> 0, "
+        "dimensionless): damps the last motions, so the arm corrects an overshoot below the "
+        "rest rate"
     )
     base_velocity_goal_scale: PositiveFloat = Field(
         10.0,
@@ -150,28 +150,26 @@ class WeightsConfig(FiniteFrozenModel):
         "(Guidance.arrival), node k's velocity weights grow by arrival_velocity_time * t_k "
         "(t_k its time from now, s), as the stop's (StopConfig.time_weight): motion left late "
         "in the plan costs more than motion now, so the plan comes to rest at the goal instead "
-        "of ringing about it for 0.3-0.5 s (every shipped scenario quicker; 0: off)")
+        "of ringing about it (>= 0; 0: off)")
     arrival_pose_time: float = Field(
         30.0, ge=0.0, description="1/s: the same growth on the position, tilt and heading "
         "weights there, so the grown velocity weights do not keep the arm from levelling the "
-        "tray (high-shelf: velocity alone 1.99 s, both 1.43 s)")
+        "tray (>= 0; 0: off)")
     hold_scale: float = Field(
         300.0, ge=1.0, le=1000.0, description="once the reference has arrived and the tray is "
         "within hold_radius_m, hold_tilt_deg and hold_yaw_deg of the goal (blended in from "
         "twice each; controller.nmpc.costs.hold_factor), every stage's velocity weights are at "
-        "least this times their value: the plan brings the robot to rest inside the loop's "
-        "tolerances and creeps the rest of the way below the rest speed, instead of pulling "
-        "the last millimetres out at 2-9 cm/s (goal-behind 2.04 -> 1.86 s, two-cups 1.74 -> "
-        "1.58, multi-goal 6.64 -> 6.44, two-goal 3.29 -> 3.17; at 1000 the held tray drifted "
-        "off the goal by 0.03 mm/s, at 300 it converges onto it; 1: off)")
+        "least this times their value (dimensionless, 1 to 1000; 1: off): the plan brings the "
+        "robot to rest inside the loop's tolerances and creeps the rest of the way below the "
+        "rest speed instead of pulling the last millimetres out above it. Very large values "
+        "leave HPIPM's step inexact and the held tray drifts")
     hold_radius_m: PositiveFloat = Field(0.008, le=1.0, description="see hold_scale, m")
     hold_tilt_deg: PositiveFloat = Field(1.5, le=90.0, description="see hold_scale, deg")
     hold_yaw_deg: PositiveFloat = Field(1.5, le=180.0, description="see hold_scale, deg")
     hold_tolerance_fraction: float = Field(
         0.8, gt=0.0, le=1.0, description="each hold bound at most this fraction of the loop's "
-        "reach tolerance (NmpcController.set_reach_tolerance: a goal judged at 5 mm is held "
-        "within 4 mm, not 8; with 8 a nudge of 12 mm took 1.17 s to be reached at 5 mm instead "
-        "of 0.42 s without the hold)")
+        "reach tolerance (in (0, 1]; NmpcController.set_reach_tolerance: a goal judged at 5 mm "
+        "is held within 4 mm, not 8), so the hold never engages outside the tolerance")
     terminal_scale: PositiveFloat = Field(
         3.0, description="terminal weights S = scale * stage weights Q (position, orientation)"
     )
@@ -180,13 +178,13 @@ class WeightsConfig(FiniteFrozenModel):
     )
     slack_l1: PositiveFloat = Field(
         200.0, description="exact L1 penalty of a soft-constraint violation (per unit slack) of "
-        "the contact, water and arm rows (500 there costs HPIPM twice the iterations: "
-        "straight-2m 7.0 -> 10.8 ms p50)"
+        "the contact, water and arm rows (> 0); larger holds the rows more exactly and costs "
+        "HPIPM more interior-point iterations"
     )
     slack_l1_obstacle: PositiveFloat = Field(
-        500.0, description="the same for the obstacle rows: above their multipliers, so a "
-        "feasible clearance holds exactly (at 200 the crossing walker's clearance gave way to "
-        "the reference's pull; at 1000 obstacle-course took 5.99 s instead of 4.08)"
+        500.0, description="the same for the obstacle rows (> 0): above their multipliers, so a "
+        "feasible clearance holds exactly against the reference's pull; much larger slows the "
+        "detours"
     )
     slack_l2: PositiveFloat = Field(5.0, description="small quadratic slack weight (strict QP)")
 
@@ -206,8 +204,8 @@ class SolverConfig(FiniteFrozenModel):
     )
     qp_max_iter: PositiveInt = Field(
         20,
-        description="interior-point iterations per RTI QP (a cap: HPIPM stops at its tolerance, "
-        "typically after 5-9; the cap binds on a few ticks of sharp turns)",
+        description="interior-point iterations per RTI QP at most (a cap: HPIPM usually stops "
+        "at its tolerance, qp_mu_tol, before it)",
     )
     qp_mu_tol: PositiveFloat = Field(
         1e-8,
@@ -228,8 +226,8 @@ class SolverConfig(FiniteFrozenModel):
         description="largest change of any planned jerk, as a fraction of its limit, for which "
         "the RTI takes the full Gauss-Newton step; a larger step (a new goal far away: the "
         "linearisation at rest says nothing about the water and friction rows, which are "
-        "quadratic in the tray's acceleration) is taken at ``damped_step``. Undamped, the "
-        "iteration overshoots there and diverges (sims/scenarios/two-goal.yaml)",
+        "quadratic in the tray's acceleration) is taken at ``damped_step``; undamped, the "
+        "iteration can overshoot there and diverge (> 0, dimensionless)",
     )
     damped_step: float = Field(
         0.5, gt=0.0, le=1.0, description="step length of a step larger than full_step_max"
@@ -240,9 +238,9 @@ class SolverConfig(FiniteFrozenModel):
     max_consecutive_failures: PositiveInt | None = Field(
         None,
         description="failed ticks in a row during which the last good plan is followed before "
-        "the safe stop engages; None: as long as that plan lasts (horizon_s - dt_s). The plan "
-        "keeps the cup and water constraints over its whole horizon, so following it is the "
-        "safer stop (bench fallback: 31 of 32 injected failures end safely, 28 with 2 ticks)",
+        "the safe stop engages (>= 1); None: as long as that plan lasts (horizon_s - dt_s). "
+        "The plan keeps the cup and water constraints over its whole horizon, so following it "
+        "is the safer stop",
     )
 
 
@@ -277,9 +275,8 @@ class StopConfig(FiniteFrozenModel):
     time_weight: float = Field(
         150.0, ge=0.0,
         description="1/s: node k's velocity weight grows by time_weight * t_k (t_k = k dt_s), "
-        "so motion left late in the plan costs more than motion now (closer to minimum time "
-        "than a flat quadratic, whose pull vanishes with the speed; bench estop on estop-turn "
-        "at 1 s: 1.03 s flat with the levelling and water terms, 0.73 s at 50, 0.72 s at 150)",
+        "so motion left late in the plan costs more than motion now (>= 0; 0: a flat "
+        "quadratic, whose pull vanishes with the speed; larger is closer to minimum time)",
     )
     tilt: float = Field(
         0.0, ge=0.0, description="on the tray's tilt while braking; 0: free, it tilts against "
@@ -307,20 +304,19 @@ class StopConfig(FiniteFrozenModel):
     )
     slack_scale: PositiveFloat = Field(
         25.0, description="the soft constraints' penalties (weights.slack_l1, slack_l2) times "
-        "this in the stop: against the velocity weights grown by time_weight, the transport's "
-        "penalty let the stop brake through the friction rows (bench estop, low-friction at "
-        "1 s: the cup slid 7.1 mm at 1, 3.7 mm at 25, 1.3 mm at 100, where goal-side at 1 s "
-        "took 0.62 s instead of 0.57 s and straight-2m at 1.5 s 0.09 s instead of 0.08 s)")
+        "this in the stop (> 0, dimensionless): against the velocity weights grown by "
+        "time_weight, the transport's penalty alone would let the stop brake through the "
+        "friction rows; larger keeps the payload from sliding more strictly and stops more "
+        "slowly")
     mpc_time_s: PositiveFloat = Field(
-        1.5, description="the stopping MPC's time at most, s; then the landing (proportional "
-        "braking, levelling the tray where its tilt would not hold) brings what still moves "
-        "to rest. Every bench stop took under 0.9 s")
+        1.5, description="the stopping MPC's time at most, s (> 0); then the landing "
+        "(proportional braking, levelling the tray where its tilt would not hold) brings what "
+        "still moves to rest")
     dt_s: PositiveFloat = Field(
         0.05, le=1.0, description="the stop's shooting interval on the NMPC's N nodes, s "
-        "(uniform; its horizon is N dt_s, 1 s on the default 20 nodes; the transport's grid is "
-        "NmpcConfig.grid). bench estop, six stops: ratio_to_optimal_p50 1.34 at 0.1, 1.22 at "
-        "0.05: the finer grid plans the stop's end, which the coarse one smeared over one "
-        "interval")
+        "(in (0, 1] s, uniform; its horizon is N dt_s, 1 s on the default 20 nodes; the "
+        "transport's grid is NmpcConfig.grid). Fine enough to place the end of a stop that "
+        "lasts a few tenths of a second")
 
 
 def node_times(intervals: np.ndarray) -> np.ndarray:

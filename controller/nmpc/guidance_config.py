@@ -29,7 +29,7 @@ class GuidanceConfig(FiniteFrozenModel):
         description="the tray's lateral acceleration through a detour's corners (the base's "
         "v^2 kappa plus the tray's centripetal acceleration about the base), m/s^2: sets the "
         "speed of each corner (controller.nmpc.smooth_path); the NMPC's contact and water "
-        "rows hold the tray's real limit (pillar 3.19 s at 2.5, 3.05 at 3.5, 3.01 at 4-5)",
+        "rows hold the tray's real limit, so this only shapes the reference (> 0)",
     )
     overlap: float = Field(
         0.8,
@@ -40,9 +40,9 @@ class GuidanceConfig(FiniteFrozenModel):
         "placement)",
     )
     overlap_fraction: float = Field(
-        1.0, ge=0.0, le=1.0, description="the most of the shorter segment an overlap takes: 1 "
-        "lets a turn run wholly while the base drives (goal-behind 2.64 -> 2.04 s, multi-goal "
-        "7.17 -> 6.66 s against 0.5, the half it was)",
+        1.0, ge=0.0, le=1.0, description="the most of the shorter segment an overlap takes "
+        "(fraction, 0 to 1): 1 lets a turn run wholly while the base drives, 0.5 overlaps at "
+        "most half of it, 0 none",
     )
     reverse: bool = Field(
         True, description="the base path may drive in reverse where that is quicker (a goal "
@@ -51,15 +51,14 @@ class GuidanceConfig(FiniteFrozenModel):
         True, description="the reference's accelerations (acceleration, "
         "lateral_acceleration, turn_acceleration) times the fullest liquid's slosh bound over "
         "the default cup's (tan of each, at most 1: PathConstraints.liquid_bound_ratio) to "
-        "liquid_scaling_power, so a nearly full cup gets a reference it can follow (full-cup, "
-        "bound ratio 0.5: 1.50 s at 2.8 x 0.5^0.65 = 1.78 m/s^2; 2.08 s unscaled); False: the "
-        "same reference for every payload")
+        "liquid_scaling_power, so a nearly full cup gets a reference it can follow (a bound "
+        "ratio of 0.5 gives 2.8 x 0.5^0.65 = 1.78 m/s^2); False: the same reference for every "
+        "payload")
     liquid_scaling_power: float = Field(
         0.65, gt=0.0, le=1.0, description="liquid_scaling's factor is the bound ratio to this "
-        "power: the NMPC tilts the tray against the water's slosh, so a fuller cup follows a "
-        "reference above its bound ratio (full-cup, ratio 0.5: 1.69 s at 1, 1.68 at 0.5, 1.50 "
-        "at 0.65, 1.58 at 0.8; the same cup 2.5 m ahead 2.50 -> 2.27 s at 0.65, a cup filled to "
-        "8 cm 1.47 -> 1.37 s, and to a goal turned 1.2 rad 1.81 -> 1.69 s)")
+        "power (dimensionless, in (0, 1]; 1: the ratio itself, smaller scales less): the NMPC "
+        "tilts the tray against the water's slosh, so a fuller cup can follow a reference "
+        "above its bound ratio")
     shoulder_turn: float = Field(
         0.8, ge=0.0, le=1.5, description="rad: the arm's first joint alone may turn the tray by "
         "up to this much of a goal's heading change (the placement then faces less far round, "
@@ -74,11 +73,10 @@ class GuidanceConfig(FiniteFrozenModel):
         "much, level at its nominal height, every joint moving (arm_turn.ArmTurn: joints 1 and "
         "5 share the turn, about 1.4 times as fast as joint 1 alone), where that makes the base "
         "path quicker; fewer where its postures leave the workspace or lose manipulability "
-        "(from the home posture: -1.3 to 1.4 rad); 0: not the whole arm (two-cups 1.74 s, "
-        "1.89 s without)")
+        "(from the home posture: -1.3 to 1.4 rad); 0 to 1.6 rad, 0: not the whole arm")
     arm_turn_rate: float = Field(
         1.0, gt=0.0, le=1.0, description="fraction of the joints' rate limits the whole arm's "
-        "turn asks for at the blend's peak (0.8: two-cups 1.79 s; 1.89 s without the arm turn)")
+        "turn asks for at the blend's peak (in (0, 1])")
     direct_radius: PositiveFloat = Field(
         0.25, description="placement within this distance (m) of the base: no base path"
     )
@@ -104,9 +102,9 @@ class GuidanceConfig(FiniteFrozenModel):
     near_goal: PositiveFloat = Field(
         0.05, description="a direct goal (no base path): tray this close (m), goal weights")
     far_goal: PositiveFloat = Field(
-        0.30, description="a direct goal: tray this far (m), transport weights (a goal with a "
-        "base path phases its weights by the reference clock, settle_time; phased by the "
-        "distance too, they came in while braking and levelled the tray then)")
+        0.30, description="a direct goal: tray this far (m), transport weights; between "
+        "near_goal and far_goal they blend (a goal with a base path phases its weights by the "
+        "reference clock instead, settle_time)")
 
     def for_liquid(self, bound_ratio: float) -> GuidanceConfig:
         """The settings for a payload whose fullest liquid's slosh bound is ``bound_ratio``
