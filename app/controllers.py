@@ -7,13 +7,23 @@ takes built ones only, :meth:`ControllerPool.cached`) or fails with the reason t
 (:meth:`ControllerPool.failure`). They are built with :func:`sims.loop.build_controller` from the
 scene, exactly as the headless runner builds them, and rebuilt when the payload changes. Each
 gets its own :class:`RobotModel`, so it never shares pinocchio data with the loop's telemetry.
+
+With a :class:`BuildWorker` (the service's default) the build itself runs in a process of its own
+at a lower priority: building the NMPC's CasADi graphs holds the interpreter lock for seconds
+(single calls of over a second), which would stall a loop thread in the same process. The worker
+sends the built controller back pickled; unpickling it takes about 0.2 s in pieces of at most
+a few tens of milliseconds. A controller that cannot be pickled is built on the thread instead.
 """
 
 from __future__ import annotations
 
 import importlib
 import logging
+import multiprocessing
+import os
+import pickle
 import threading
+from multiprocessing.connection import Connection
 
 from app.errors import ControllerUnavailableError, UnavailableError
 from app.schemas import ControllerAvailability
@@ -32,17 +42,117 @@ INSTALL_HINTS: dict[str, str] = {
 }
 
 
+#: How much lower the build worker's scheduling priority is than the service's (``nice``).
+WORKER_NICENESS = 10
+
+
+def _lower_priority() -> None:
+    """The build worker's initializer: below the control loop on the CPU (and its compilers,
+    which inherit it)."""
+    try:
+        os.nice(WORKER_NICENESS)
+    except OSError:
+        pass
+
+
+def _build_pickled(name: str, entry: str, robot_config: RobotConfig, scene: Scene
+                   ) -> bytes | None:
+    """Build ``name`` (registered as ``entry``, ``module:Class``, in the caller's registry) for
+    ``scene`` (in the worker); the pickled controller, or None when it cannot be pickled (built
+    there for nothing: the caller builds it itself)."""
+    CONTROLLERS[name] = entry
+    inst = build_controller(name, RobotModel(robot_config), scene)
+    try:
+        return pickle.dumps(inst, protocol=pickle.HIGHEST_PROTOCOL)
+    except (pickle.PicklingError, TypeError, ValueError, AttributeError) as exc:
+        log.info("controller %s cannot be pickled (%s): it is built in the service", name, exc)
+        return None
+
+
+def _worker_main(conn: Connection) -> None:
+    """The build worker: build what it is asked for until its pipe closes."""
+    _lower_priority()
+    while True:
+        try:
+            request = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            reply = (True, _build_pickled(*request))
+        except Exception as exc:
+            reply = (False, exc)
+        try:
+            conn.send(reply)
+        except (TypeError, AttributeError, pickle.PicklingError):  # an unpicklable error
+            conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
+
+
+class BuildWorker:
+    """A process that builds controllers (spawned on the first build, at :data:`WORKER_NICENESS`;
+    one build at a time; started again should it die; a daemon: it ends with its parent)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._process: multiprocessing.process.BaseProcess | None = None
+        self._conn: Connection | None = None
+
+    def _start(self) -> Connection:
+        if self._process is None or not self._process.is_alive():
+            ctx = multiprocessing.get_context("spawn")
+            here, there = ctx.Pipe()
+            self._process = ctx.Process(target=_worker_main, args=(there,),
+                                        name="sloshless-build", daemon=True)
+            self._process.start()
+            there.close()
+            self._conn = here
+        return self._conn
+
+    def build(self, name: str, robot_config: RobotConfig, scene: Scene) -> Controller:
+        """``name`` built for ``scene`` in the worker (or here, if it cannot be pickled).
+
+        Raises:
+            whatever :func:`sims.loop.build_controller` raises in the worker;
+            RuntimeError: the worker died.
+        """
+        with self._lock:
+            conn = self._start()
+            try:
+                conn.send((name, CONTROLLERS[name], robot_config, scene))
+                ok, value = conn.recv()
+            except (EOFError, OSError):
+                self._process = None
+                raise RuntimeError("the controller build process died") from None
+        if not ok:
+            raise value
+        if value is None:
+            return build_controller(name, RobotModel(robot_config), scene)
+        return pickle.loads(value)
+
+    def close(self) -> None:
+        """Stop the worker (a build in progress is abandoned)."""
+        proc, conn = self._process, self._conn
+        self._process = self._conn = None
+        if conn is not None:
+            conn.close()
+        if proc is not None and proc.is_alive():
+            proc.terminate()
+            proc.join(5.0)
+
+
 class ControllerPool:
     """One instance per controller name, for one scene.
 
     Args:
         robot_config: the robot every controller models.
         scene: what they carry and plan with.
+        worker: builds them in a process of its own (None: on the calling thread).
     """
 
-    def __init__(self, robot_config: RobotConfig, scene: Scene) -> None:
+    def __init__(self, robot_config: RobotConfig, scene: Scene,
+                 worker: BuildWorker | None = None) -> None:
         self._robot_config = robot_config
         self._scene = scene
+        self.worker = worker
         self._lock = threading.Lock()
         self._build_locks = {name: threading.Lock() for name in CONTROLLERS}
         self._instances: dict[str, Controller] = {}
@@ -104,7 +214,10 @@ class ControllerPool:
             if inst is not None:
                 return inst
             try:
-                inst = build_controller(name, RobotModel(self._robot_config), scene)
+                if self.worker is not None:
+                    inst = self.worker.build(name, self._robot_config, scene)
+                else:
+                    inst = build_controller(name, RobotModel(self._robot_config), scene)
             except Exception as exc:
                 log.exception("building controller %s", name)
                 raise UnavailableError(f"controller {name!r} failed to start: {exc}",

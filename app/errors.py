@@ -19,6 +19,10 @@ class ServiceError(Exception):
         self.message = message
         self.field = field
 
+    def __reduce__(self) -> tuple:
+        """Pickled with its field (errors cross from the loop's process to the API's)."""
+        return type(self), (self.message, self.field)
+
 
 class InvalidInputError(ServiceError):
     """Well-formed but unacceptable input (e.g. a goal outside the workspace)."""

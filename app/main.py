@@ -21,6 +21,7 @@ from app.api import api_router
 from app.api.handlers import install_handlers
 from app.api.middleware import BodySizeLimit
 from app.bridges.base import RobotBridge
+from app.controllers import BuildWorker
 from app.goal_store import GoalStore
 from app.recordings import RecordingDirectory
 from app.runtime import Runtime
@@ -82,8 +83,9 @@ def build_runtime(settings: Settings, bridge_factory: BridgeFactory = make_bridg
     recordings = (RecordingDirectory(data / "recordings", settings.recording)
                   if settings.recording.enabled else None)
     store = GoalStore(data / GOAL_DB, run=f"{os.getpid()}-{int(time.time())}")
+    worker = BuildWorker() if settings.controller_builds == "process" else None
     return Runtime(settings, bridge, scene=start.scene, robot_config=robot.config,
-                   recordings=recordings, store=store)
+                   recordings=recordings, store=store, build_worker=worker)
 
 
 def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory = make_bridge,

@@ -255,6 +255,14 @@ class Settings(BaseSettings):
         0.0005, gt=0.0, le=0.1, description="sys.setswitchinterval of the service: how long "
         "another thread (the WebSocket fan-out, a writer) may hold the GIL before the control "
         "loop's thread gets it back, s (Python's default is 0.005)")
+    loop_process: bool = Field(
+        True, description="sloshless serve runs the control loop (bridge, controllers, "
+        "recorder) in a process of its own, so that it never waits for the interpreter lock "
+        "of the API, the WebSocket fan-out and the 3D view; false: a thread of the service")
+    controller_builds: Literal["process", "thread"] = Field(
+        "process", description="where controllers are built: in a process of their own at a "
+        "lower priority (CasADi holds the interpreter lock for seconds while it builds the "
+        "NMPC, which would stall the loop), or on a thread of the loop's process")
     data_dir: Path | None = Field(None, description="recordings and the goal database "
                                   "(default: the user's data directory, ~/.local/share/sloshless)")
     recording: RecordingSettings = RecordingSettings()

@@ -114,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
 
     from app.errors import BridgeError, ServiceError
     from app.main import build_runtime, create_app
+    from app.runtime.process import LoopProcess
 
     if args.config is not None:
         os.environ[CONFIG_FILE_ENV] = str(args.config)
@@ -126,16 +127,23 @@ def run(args: argparse.Namespace) -> int:
     sock = bind(settings.host, settings.port)
     port = sock.getsockname()[1]
     try:
-        runtime = build_runtime(settings)
-        if args.play:
-            runtime.play(_scenario_play(settings, args.controller))
+        play = _scenario_play(settings, args.controller) if args.play else None
+        runtime = (LoopProcess(settings, play, log_level=args.log_level)
+                   if settings.loop_process else build_runtime(settings))
+    except BaseException:
+        sock.close()
+        raise
+    try:
+        if play is not None and not settings.loop_process:
+            runtime.play(play)
         runtime.start()
     except BridgeError as exc:
         sock.close()
         raise ValueError(f"{settings.bridge} bridge: {exc}") from None
     except ServiceError as exc:  # --play: the scenario's controller cannot be built
         sock.close()
-        runtime.bridge.close()
+        if not settings.loop_process:
+            runtime.bridge.close()
         raise ValueError(f"--play: {exc}") from None
     except BaseException:
         sock.close()

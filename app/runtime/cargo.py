@@ -1,5 +1,4 @@
-"""What the service carries and where it starts: the payload (or one cup), the twin's reset, and
-the spill check of trajectories against the payload carried now.
+"""What the service carries and where it starts: the payload (or one cup) and the twin's reset.
 
 A mixin of :class:`app.runtime.service.Runtime`: the changes run on the loop's thread (queued
 there), between ticks; nothing changes on an error.
@@ -7,27 +6,19 @@ there), between ticks; nothing changes on an error.
 
 from __future__ import annotations
 
-import threading
 from typing import TYPE_CHECKING
 
 from app.errors import ConflictError, InvalidInputError
 from app.schemas import CupResponse, ResetResponse, payload_error_field
 from controller.cup import CupConfig
-from controller.kinematics import RobotModel
-from controller.payload import Payload, as_payload
-from controller.trajectory_check import check_trajectory
-from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+from controller.payload import Payload
 
 if TYPE_CHECKING:
     from app.runtime.service import Runtime
 
 
 class CargoMixin:
-    """Payload, reset and trajectory check of the runtime (module docstring)."""
-
-    def _init_cargo(self: Runtime) -> None:
-        self._check_lock = threading.Lock()
-        self._check_model: RobotModel | None = None
+    """Payload and reset of the runtime (module docstring)."""
 
     @property
     def payload(self: Runtime) -> Payload:
@@ -112,29 +103,3 @@ class CargoMixin:
         self._telemetry.set_payload(payload)
         self.obstacles.set_payload(payload)
         return (["bridge"] if self.bridge.simulated else []) + ["controllers", "telemetry"]
-
-    def check_trajectory(self: Runtime, req: TrajectoryCheckRequest) -> CheckResult:
-        """The spill check of ``req`` with its payload (or cup), else the payload carried now, as
-        the controllers model it (the tray contacts' friction scaled as the scene's, either way).
-        One check at a time, on a robot model of its own (never the control loop's).
-
-        Raises:
-            InvalidInputError: the check refuses the input (e.g. a payload off the tray).
-        """
-        with self._check_lock:
-            if self._check_model is None:
-                self._check_model = RobotModel(self.robot.config)
-            given = req.payload or req.cup
-            try:
-                payload = (self.scene.model if given is None else
-                           as_payload(given).with_tray_friction(self.scene.tray_friction))
-                return check_trajectory(req, robot=self._check_model, payload=payload)
-            except ValueError as exc:
-                msg = str(exc).removeprefix("payload: ")
-                if msg.startswith("payload["):
-                    objects = list(req.payload.objects) if req.payload is not None else []
-                    field, reason = payload_error_field(msg, objects)
-                    raise InvalidInputError(reason, field=field.replace("objects", "payload", 1))\
-                        from None
-                raise InvalidInputError(str(exc), field="cup" if "cup" in str(exc) else "body") \
-                    from None

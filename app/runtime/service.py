@@ -29,7 +29,7 @@ from queue import Empty, SimpleQueue
 from typing import Any, TypeVar
 
 from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
-from app.controllers import ControllerPool
+from app.controllers import BuildWorker, ControllerPool
 from app.errors import ConflictError, UnavailableError
 from app.goal_store import GoalStore
 from app.goals import GoalBook
@@ -38,6 +38,7 @@ from app.recordings import RecordingDirectory
 from app.runtime.cargo import CargoMixin
 from app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
 from app.runtime.publisher import Publisher
+from app.runtime.trajectories import TrajectoryChecks
 from app.schemas import (
     BridgeHealth,
     ControllerAvailability,
@@ -72,7 +73,7 @@ RELEASE_WAIT_S = 3.0
 STOP_JOIN_S = 5.0
 
 
-class Runtime(CargoMixin, ObstacleRoutes):
+class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
     """Owns the bridge and the control loop.
 
     Args:
@@ -86,12 +87,15 @@ class Runtime(CargoMixin, ObstacleRoutes):
         store: the goal and e-stop database (None: goals are kept in memory only). Goals an
             earlier run left unfinished are marked aborted (``service restart``) and the last
             ``goals.history`` are listed again.
+        build_worker: where controllers are built (None: on a thread of this process); closed
+            with the runtime.
     """
 
     def __init__(self, settings: Settings, bridge: RobotBridge, scene: Scene | None = None,
                  robot_config: RobotConfig | None = None, cup: CupConfig | None = None,
                  recordings: RecordingDirectory | None = None,
-                 store: GoalStore | None = None) -> None:
+                 store: GoalStore | None = None, build_worker: BuildWorker | None = None
+                 ) -> None:
         self.settings = settings
         self.bridge = bridge
         scene = scene or Scene.of(cup)
@@ -107,7 +111,7 @@ class Runtime(CargoMixin, ObstacleRoutes):
             first_id = store.max_seq() + 1
         self.goals = GoalBook(settings.goals.history, listener=self.publisher.goal_changed,
                               earlier=earlier, first_id=first_id)
-        self.controllers = ControllerPool(self.robot.config, scene)
+        self.controllers = ControllerPool(self.robot.config, scene, build_worker)
         self.loop = ClosedLoop(self.robot, scene, self.controllers, self.goals,
                                criteria=settings.goals, control_dt=settings.control_period_s,
                                brake=settings.brake)
@@ -121,7 +125,7 @@ class Runtime(CargoMixin, ObstacleRoutes):
         self._fault = ""
         self._warm_enabled = True
         self._play: ScenarioPlay | None = None
-        self._init_cargo()
+        self._init_checks()
 
     @property
     def scene(self) -> Scene:
@@ -194,6 +198,8 @@ class Runtime(CargoMixin, ObstacleRoutes):
         finally:
             self.bridge.close()
             self._close_records()
+            if self.controllers.worker is not None:
+                self.controllers.worker.close()
         log.info("robot stopped, control loop joined, %s bridge closed", self.bridge.name)
 
     def _close_records(self) -> None:

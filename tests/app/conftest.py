@@ -26,7 +26,9 @@ def _fake_controller(monkeypatch: pytest.MonkeyPatch) -> None:
 def settings(monkeypatch: pytest.MonkeyPatch) -> Settings:
     for key in ("SLOSHLESS_TOKEN", "SLOSHLESS_CONFIG_FILE", "SLOSHLESS_HOST"):
         monkeypatch.delenv(key, raising=False)
-    return Settings(viewer=False, controller="fake")
+    # the fakes build in microseconds: on a thread (a build worker would add its start-up, a
+    # few seconds, to every test; the real services' tests build in the worker)
+    return Settings(viewer=False, controller="fake", controller_builds="thread")
 
 
 @pytest.fixture

@@ -83,3 +83,38 @@ def serve_process(*args: str, ready_s: float = 120.0,
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.communicate()
+
+
+def child_pids(pid: int) -> list[int]:
+    """The direct children of process ``pid`` (``/proc``)."""
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def process_alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie does not)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
+
+
+def kill_service(proc: subprocess.Popen) -> None:
+    """SIGKILL a ``sloshless serve`` and every process under it at once (the loop process and
+    the build worker too: a crash of the whole service, as a power loss)."""
+    pids, todo = [], [proc.pid]
+    while todo:
+        pid = todo.pop()
+        pids.append(pid)
+        try:
+            todo += child_pids(pid)
+        except FileNotFoundError:
+            pass
+    for pid in reversed(pids):  # the deepest first: none outlives the others to clean up
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass

@@ -21,6 +21,7 @@ from mcap.reader import make_reader
 
 from app.goal_store import RESTART_MESSAGE
 from sims.recording import is_finished, read_messages
+from tests.app.helpers import kill_service
 
 pytestmark = pytest.mark.slow
 
@@ -88,7 +89,7 @@ def test_sigkill_mid_goal_then_restart(tmp_path: Path) -> None:
             time.sleep(0.05)
         time.sleep(1.0)
         t_last_seen = first.http.get("/api/state").json()["t"]  # robot clock, s
-        first.proc.send_signal(signal.SIGKILL)
+        kill_service(first.proc)  # the API and the loop process: the whole service crashes
         first.proc.wait(10)
     finally:
         first.close(signal.SIGKILL)

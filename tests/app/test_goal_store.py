@@ -45,7 +45,8 @@ def test_goals_outlive_the_book_and_unfinished_ones_are_aborted(tmp_path: Path) 
 
 
 def test_the_api_lists_goals_of_the_run_before(tmp_path: Path) -> None:
-    settings = Settings(viewer=False, controller="fake", data_dir=tmp_path)
+    settings = Settings(viewer=False, controller="fake", controller_builds="thread",
+                        data_dir=tmp_path)
     with make_client(settings, FakeBridge()) as client:
         g = client.post("/api/goals", json={"position": near_goal()}).json()
         wait_for(lambda: client.get(f"/api/goals/{g['id']}").json()["status"] == "reached")

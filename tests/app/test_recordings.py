@@ -20,7 +20,7 @@ from tests.app.helpers import near_goal, wait_for
 
 
 def _settings(tmp_path: Path, **recording) -> Settings:
-    return Settings(viewer=False, controller="fake", data_dir=tmp_path,
+    return Settings(viewer=False, controller="fake", controller_builds="thread", data_dir=tmp_path,
                     recording=RecordingSettings(flush_s=0.1, **recording))
 
 

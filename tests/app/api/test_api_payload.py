@@ -48,7 +48,7 @@ def served():
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     bridge = FakeBridge()
-    settings = Settings(viewer=False, controller="fake")
+    settings = Settings(viewer=False, controller="fake", controller_builds="thread")
     app = create_app(settings, bridge_factory=lambda s, r, st: bridge, warm_controller=False)
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)

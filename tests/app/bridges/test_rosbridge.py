@@ -168,7 +168,7 @@ def test_service_drives_the_robot_through_rosbridge(peer: RosbridgePeer,
 
     from app.main import create_app
 
-    s = Settings(viewer=False, controller="fake", bridge="rosbridge",
+    s = Settings(viewer=False, controller="fake", controller_builds="thread", bridge="rosbridge",
                  rosbridge=RosbridgeSettings(url=peer.url))
     with TestClient(create_app(s, warm_controller=False)) as client:
         frame = wait_for(lambda: client.get("/api/state").json())

@@ -46,7 +46,7 @@ def service(robot: RosbridgePeer):
     """The service on the peer. Its watchdog waits 0.5 s, not 0.1 s: these tests are about the
     faults they inject, and a loaded 2-core VM stalls the loop past 0.1 s at times (the 0.1 s
     watchdog itself is test_rosbridge.py's)."""
-    s = Settings(viewer=False, controller="fake", bridge="rosbridge",
+    s = Settings(viewer=False, controller="fake", controller_builds="thread", bridge="rosbridge",
                  rosbridge=RosbridgeSettings(url=robot.url, connect_timeout_s=3.0,
                                              watchdog_s=0.5))
     with TestClient(create_app(s, warm_controller=False)) as client:

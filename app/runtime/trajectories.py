@@ -1,0 +1,56 @@
+"""The spill check of trajectories (``POST /api/trajectories/check``) against the payload carried
+now, as the controllers model it. A mixin of the runtime and of the loop process's client: the
+check runs where it is asked (one at a time, on a robot model of its own), never in the loop.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import TYPE_CHECKING
+
+from app.errors import InvalidInputError
+from app.schemas import payload_error_field
+from controller.kinematics import RobotModel
+from controller.payload import as_payload
+from controller.trajectory_check import check_trajectory
+from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+
+if TYPE_CHECKING:
+    from sims.loop import Scene
+
+
+class TrajectoryChecks:
+    """``check_trajectory`` for a class with ``robot`` and ``scene``."""
+
+    robot: RobotModel
+    scene: Scene
+
+    def _init_checks(self) -> None:
+        self._check_lock = threading.Lock()
+        self._check_model: RobotModel | None = None
+
+    def check_trajectory(self, req: TrajectoryCheckRequest) -> CheckResult:
+        """The spill check of ``req`` with its payload (or cup), else the payload carried now, as
+        the controllers model it (the tray contacts' friction scaled as the scene's, either way).
+        One check at a time, on a robot model of its own (never the control loop's).
+
+        Raises:
+            InvalidInputError: the check refuses the input (e.g. a payload off the tray).
+        """
+        with self._check_lock:
+            if self._check_model is None:
+                self._check_model = RobotModel(self.robot.config)
+            given = req.payload or req.cup
+            try:
+                payload = (self.scene.model if given is None else
+                           as_payload(given).with_tray_friction(self.scene.tray_friction))
+                return check_trajectory(req, robot=self._check_model, payload=payload)
+            except ValueError as exc:
+                msg = str(exc).removeprefix("payload: ")
+                if msg.startswith("payload["):
+                    objects = list(req.payload.objects) if req.payload is not None else []
+                    field, reason = payload_error_field(msg, objects)
+                    raise InvalidInputError(reason, field=field.replace("objects", "payload", 1))\
+                        from None
+                raise InvalidInputError(str(exc), field="cup" if "cup" in str(exc) else "body") \
+                    from None

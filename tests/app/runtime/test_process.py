@@ -1,0 +1,124 @@
+"""The control loop in a process of its own (``sloshless serve``, :mod:`app.runtime.process`),
+against a real service: calls, errors and telemetry cross the process boundary; the loop process
+brakes and exits when the API process dies."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+import pytest
+from websockets.sync.client import connect
+
+from tests.app.helpers import child_pids, free_port, near_goal, process_alive, wait_for
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except FileNotFoundError:
+        return ""
+
+
+@pytest.fixture
+def service(tmp_path):
+    """``sloshless serve`` with the baseline controller (nothing to compile); yields the
+    process and a client."""
+    port = free_port()
+    exe = Path(sys.executable).with_name("sloshless")
+    keep = ("SLOSHLESS_CACHE_DIR",)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
+    env["SLOSHLESS_DATA_DIR"] = str(tmp_path)
+    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer",
+                             "--controller", "baseline"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60.0)
+
+    def ready() -> bool:
+        assert proc.poll() is None, proc.stdout.read()
+        try:
+            return http.get("/api/health").status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    try:
+        wait_for(ready, timeout=120.0, period=0.2)
+        yield proc, http, port
+    finally:
+        http.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+
+
+def _loop_child(pid: int) -> int:
+    kids = [c for c in child_pids(pid) if "spawn_main" in _cmdline(c)]
+    assert kids, f"no loop process under {pid}: {[_cmdline(c) for c in child_pids(pid)]}"
+    # the loop process is the one whose own children include the build worker, or the only one
+    return kids[0]
+
+
+def test_calls_errors_and_telemetry_cross_to_the_loop_process(service) -> None:
+    proc, http, port = service
+    loop_pid = _loop_child(proc.pid)
+    assert loop_pid != proc.pid and process_alive(loop_pid)
+    health = http.get("/api/health").json()
+    assert health["loop"]["running"] and health["loop"]["ticks"] > 0
+    # a domain error keeps its status and field across the pipe
+    r = http.post("/api/goals", json={"position": [50.0, 0.0, 0.7]})
+    assert r.status_code == 422, r.text
+    assert r.json()["errors"][0]["field"] == "position.0", r.text
+    # a goal goes through and is reached; the records come back from the loop's goal book
+    goal = http.post("/api/goals", json={"position": near_goal(), "controller": "baseline"})
+    assert goal.status_code == 201, goal.text
+    gid = goal.json()["id"]
+    done = wait_for(lambda: (g := http.get(f"/api/goals/{gid}").json())["status"]
+                    not in ("pending", "active") and g, timeout=60.0, period=0.2)
+    assert done["status"] == "reached", done
+    assert [g["id"] for g in http.get("/api/goals").json()] == [gid]
+    # a payload change is what the next read returns (the scene refreshed at once)
+    mug = {"name": "mug", "shape": "cylinder", "radius": 0.035, "height": 0.10, "mass": 0.05,
+           "friction": 0.5, "position": [0.02, 0.0], "fill_height": 0.07}
+    put = http.put("/api/payload", json={"objects": [mug]})
+    assert put.status_code == 200, put.text
+    assert [o["name"] for o in http.get("/api/payload").json()["objects"]] == ["mug"]
+    # telemetry frames arrive over the WebSocket, parsed from the loop's own JSON
+    with connect(f"ws://127.0.0.1:{port}/ws/telemetry") as ws:
+        seqs = [json.loads(ws.recv(timeout=10.0))["seq"] for _ in range(5)]
+    assert seqs == sorted(seqs) and len(set(seqs)) == 5
+    state = http.get("/api/state").json()
+    assert state["seq"] >= seqs[0]
+
+
+def test_the_loop_process_brakes_and_exits_when_the_api_process_dies(service) -> None:
+    proc, http, _ = service
+    loop_pid = _loop_child(proc.pid)
+    assert process_alive(loop_pid)
+    proc.kill()  # SIGKILL: no orderly shutdown from the API side
+    proc.wait(10)
+    wait_for(lambda: not process_alive(loop_pid), timeout=30.0, period=0.1)
+    out = proc.stdout.read()
+    assert "the API process went away: stopping the robot" in out, out[-2000:]
+    assert "robot stopped" in out, out[-2000:]
+
+
+def test_a_sigterm_to_the_loop_process_stops_the_robot_and_health_says_so(service) -> None:
+    proc, http, _ = service
+    loop_pid = _loop_child(proc.pid)
+    os.kill(loop_pid, signal.SIGTERM)
+    wait_for(lambda: not process_alive(loop_pid), timeout=30.0, period=0.1)
+    h = wait_for(lambda: (r := http.get("/api/health")).status_code == 503 and r.json(),
+                 timeout=10.0, period=0.1)
+    assert h["loop"]["running"] is False
+    assert "exited" in h["bridge"]["message"], h
+    r = http.post("/api/goals", json={"position": near_goal()})
+    assert r.status_code == 503, r.text
