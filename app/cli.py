@@ -17,6 +17,7 @@ from app.commands._args import error
 #: Modules under app.commands, in the order their commands appear in ``--help``.
 COMMANDS: tuple[str, ...] = (
     "serve",
+    "prepare",
     "urdf",
     "fk",
     "slosh",

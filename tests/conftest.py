@@ -1,24 +1,59 @@
 """Every test keeps its records (recordings, goal database) in a directory of its own, never in
 the user's data directory: ``SLOSHLESS_DATA_DIR`` points into the test's ``tmp_path`` before any
 function-scoped fixture builds settings or starts a service, and into one directory of the run
-for module- and session-scoped ones (subprocesses inherit it)."""
+for module- and session-scoped ones (subprocesses inherit it).
+
+On an empty NMPC code cache (a new machine, CI) the run starts ``sloshless prepare`` beside the
+tests, at a lower priority: it compiles the shipped scenarios' controllers on the CPU the tests
+leave idle, most used first, and a test that needs one meanwhile waits for that build instead of
+compiling it again (:func:`controller.nmpc.codegen.build_lock`)."""
 
 from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
+from pathlib import Path
 
 import pytest
 
 _RUN_DIR = tempfile.mkdtemp(prefix="sloshless-test-data-")
+#: The shipped scenarios in the order the suite first needs their controllers (most used first).
+PREPARE_ORDER = ("straight-2m", "pillar", "waiter", "low-friction", "two-cups", "crossing",
+                 "thrown-ball", "goal-side", "goal-behind", "two-goal")
+_prepare: subprocess.Popen | None = None
+
+
+def _start_prepare() -> subprocess.Popen | None:
+    """``sloshless prepare`` of :data:`PREPARE_ORDER`, one build at a time at niceness 10, when
+    the NMPC code cache holds nothing yet (its log: ``prepare.log`` in the run's directory)."""
+    from controller.nmpc.codegen import default_cache_dir
+
+    cache = default_cache_dir()
+    if cache.is_dir() and any(cache.glob("*.so")):
+        return None
+    log = open(Path(_RUN_DIR) / "prepare.log", "w")  # the child writes it
+    return subprocess.Popen(
+        [sys.executable, "-m", "app.cli", "prepare", "--jobs", "1", *PREPARE_ORDER],
+        stdout=log, stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(10))
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    global _prepare
     os.environ["SLOSHLESS_DATA_DIR"] = _RUN_DIR
+    if not hasattr(config, "workerinput"):
+        _prepare = _start_prepare()
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
+    if _prepare is not None and _prepare.poll() is None:
+        _prepare.terminate()
+        try:
+            _prepare.wait(10)
+        except subprocess.TimeoutExpired:
+            _prepare.kill()
     shutil.rmtree(_RUN_DIR, ignore_errors=True)
 
 

@@ -13,6 +13,8 @@ compiler, or when both builds fail, the SX function is used as it is (slower, sa
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
 import hashlib
 import logging
@@ -21,7 +23,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import casadi as ca
@@ -114,7 +116,9 @@ def compile_library(fn: ca.Function, cache_dir: Path | None = None, *, jacobian:
         if so.exists():
             return so
         try:
-            _build(fn, cc, opt, so, jacobian)
+            with build_lock(so):
+                if not so.exists():  # not built meanwhile by whoever held the lock
+                    _build(fn, cc, opt, so, jacobian)
             return so
         except (OSError, subprocess.CalledProcessError) as exc:
             detail = getattr(exc, "stderr", "") or str(exc)
@@ -136,6 +140,26 @@ def compile_cached(fn: ca.Function, cache_dir: Path | None = None, *, jacobian: 
     if so is None:
         return fn, False
     return ca.external(fn.name(), str(so)), True
+
+
+@contextlib.contextmanager
+def build_lock(so: Path) -> Iterator[None]:
+    """Hold the lock of ``so``'s build (``<so>.lock``, an advisory ``flock``): builders in other
+    threads and processes (the service's build worker, ``sloshless prepare``, parallel tests)
+    wait for the one building it instead of building it again. Where locks are not supported,
+    nothing is held (the builds stay atomic, merely repeated)."""
+    so.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        f = open(so.with_name(so.name + ".lock"), "a+b")  # held until the end
+    except OSError:
+        yield
+        return
+    with f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX)
+        except OSError:
+            pass
+        yield
 
 
 def compile_atomically(cc: str, args: list[str], so: Path,

@@ -134,7 +134,9 @@ def build_driver(install: HpipmInstall, cache_dir: Path | None = None) -> Path:
     if so.exists():
         return so
     try:
-        codegen.compile_atomically(cc, [*flags, str(SOURCE), "-o", "{out}", *libs], so)
+        with codegen.build_lock(so):
+            if not so.exists():
+                codegen.compile_atomically(cc, [*flags, str(SOURCE), "-o", "{out}", *libs], so)
     except (OSError, subprocess.CalledProcessError) as exc:
         detail = getattr(exc, "stderr", "") or str(exc)
         raise NativeUnavailableError(f"building the HPIPM driver failed: {detail[:300]}") from exc

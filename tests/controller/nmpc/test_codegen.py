@@ -43,3 +43,34 @@ def test_a_changed_function_gets_a_new_key():
     a = ca.Function("nmpc_cg_key", [x], [2 * x])
     b = ca.Function("nmpc_cg_key", [x], [3 * x])
     assert codegen.function_key(a) != codegen.function_key(b)
+
+
+def test_concurrent_builders_of_one_library_compile_it_once(tmp_path, monkeypatch):
+    """Builders in other processes (the build worker, ``sloshless prepare``) wait on the
+    library's lock for the one compiling it, then load what it built."""
+    import multiprocessing
+
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler found: nothing to compile")
+    fn = _fn()
+    real_build = codegen._build
+    builds = []
+
+    def slow_build(*args, **kwargs):
+        builds.append(1)
+        real_build(*args, **kwargs)
+
+    monkeypatch.setattr(codegen, "_build", slow_build)
+    so = tmp_path / f"{fn.name()}_{codegen.function_key(fn)}.so"
+    ctx = multiprocessing.get_context("spawn")  # as the service's worker (no inherited lock)
+    with codegen.build_lock(so):  # another process is building it: it holds the lock
+        other = ctx.Process(target=codegen.compile_library, args=(fn, tmp_path))
+        other.start()
+        other.join(5.0)
+        assert other.is_alive()  # waiting for the lock, not compiling beside it
+        real_build(fn, codegen.compiler(), codegen.OPT_FLAGS[0], so)
+        inode = so.stat().st_ino
+    other.join(60)
+    assert other.exitcode == 0
+    assert so.stat().st_ino == inode  # the other process loaded it: not compiled again
+    assert codegen.compile_library(fn, tmp_path) == so and builds == []  # built once, here
