@@ -19,7 +19,7 @@ BENCHES: tuple[str, ...] = (
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmark figures as JSON (mpc, transport)")
+    p = sub.add_parser("bench", help="benchmark figures as JSON (" + ", ".join(BENCHES) + ")")
     bench_sub = p.add_subparsers(dest="bench_command", required=True, metavar="SUBCOMMAND")
     for name in BENCHES:
         importlib.import_module(f"{__name__}.{name}").register(bench_sub)

@@ -1,4 +1,4 @@
-"""``sloshless prepare``: builds the scenarios' controllers into the cache; bad input is one line."""
+"""``sloshless prepare``: builds the scenarios' controllers into the cache; bad input: one line."""
 
 from __future__ import annotations
 
