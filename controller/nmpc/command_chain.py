@@ -45,9 +45,9 @@ class CommandChain:
     def _unwrap(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ref_q = self._q_prev if self._q_prev is not None else self.q_nominal
         q = _unwrap_to(q, ref_q, _CONTINUOUS)
-        if self._yaw_prev is not None:
+        if self._yaw_prev is not None:  # as _unwrap_to, on the one angle
             base = base.copy()
-            base[2] = _unwrap_to(base[2:3], np.array([self._yaw_prev]), np.array([True]))[0]
+            base[2] = base[2] + 2 * np.pi * np.round((self._yaw_prev - base[2]) / (2 * np.pi))
         self._q_prev, self._yaw_prev = q.copy(), float(base[2])
         self._last_base = base.copy()
         return base, q
@@ -77,21 +77,36 @@ class CommandChain:
             X = np.tile(x0, (self.N + 1, 1))
             U = np.zeros((self.N, self.solver.inputs.nu))
             return layout.join(X, U)
-        t = self.config.node_times_s if times is None else np.asarray(times, float)
+        t = self._node_times if times is None else np.asarray(times, float)
         src = self._w_times if self._w_times is not None else t  # the plan's own grid
         X, U = layout.split(self._w)
-        Xs = _interpolate_rows(X, src, t + self.config.control_period_s)
-        Us = _interpolate_rows(U, src[:-1], t[:-1] + self.config.control_period_s)
+        shift_x, shift_u = self._shifts(src, t)
+        Xs = shift_x(X)
+        Us = shift_u(U)
         Xs[0] = x0
         return layout.join(Xs, Us)
 
+    def _shifts(self, src: np.ndarray, t: np.ndarray) -> tuple[_RowInterpolation, ...]:
+        """The interpolations of :meth:`_shifted_guess` from a plan on the node times ``src``
+        to the node times ``t`` (s) one control period on: of the nodes and of the intervals
+        (kept per pair of grids: a few)."""
+        key = (src.tobytes(), t.tobytes())
+        cache = self._shift_cache
+        out = cache.get(key)
+        if out is None:
+            if len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            tau = self.config.control_period_s
+            out = cache[key] = (_RowInterpolation(src, t + tau),
+                                _RowInterpolation(src[:-1], t[:-1] + tau))
+        return out
+
     def _advance_chain(self, x0: np.ndarray, jerk: np.ndarray, tau: float) -> dict:
-        lim = self.config.limits
         nu = self._nu + self._acc * tau + 0.5 * jerk * tau * tau
         acc = self._acc + jerk * tau
-        self._nu = np.clip(nu, -np.asarray(lim.velocity), np.asarray(lim.velocity))
-        self._acc = np.clip(acc, -np.asarray(lim.acceleration), np.asarray(lim.acceleration))
-        x_next = np.asarray(self._step_fn(x0, jerk, tau)).reshape(-1)
+        self._nu = np.clip(nu, -self._nu_max, self._nu_max)
+        self._acc = np.clip(acc, -self._acc_max, self._acc_max)
+        x_next = self._step_fn(x0, jerk, tau)
         self._keep_slosh(x_next)
         return {}
 
@@ -107,15 +122,9 @@ class CommandChain:
             self._nu, self._acc = nu, np.zeros(self.layout.n_nu)
         if self._sent.maxlen:
             self._sent.append(np.asarray(nu, float).copy())
-        path = np.zeros((0, 3))
-        if X is not None:
-            path = np.asarray(self._tray_path(X.T)).reshape(-1, 3)
-        base_info = {
-            "qp_iterations": 0, "qp_status": "", "prepare_ms": 0.0, "qp_ms": 0.0, "max_slack": 0.0,
-            "rti_step": 1.0, "stop": "",
-        }
-        base_info.update({k: v for k, v in info.items() if k not in ("status", "message")})
-        self._info = NmpcInfo(
+        path = np.zeros((0, 3)) if X is None else self._tray_path(X)
+        extra = {k: v for k, v in info.items() if k not in ("status", "message")}
+        self._info = NmpcInfo(  # NmpcInfo's defaults for the statistics a tick did not give
             status=info["status"],
             solve_ms=(time.perf_counter() - t0) * 1e3,
             message=info["message"],
@@ -124,7 +133,7 @@ class CommandChain:
             horizon_steps=self.N,
             dt_s=self.config.dt_s,
             qp_backend=self.solver.backend,
-            **base_info,
+            **extra,
         )
         return Command(float(nu[0]), float(nu[1]), nu[self.layout.n_base:].copy())
 
@@ -132,9 +141,23 @@ class CommandChain:
 def _interpolate_rows(A: np.ndarray, t: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Rows of ``A`` (one per time of ``t``, increasing) linearly interpolated at the times
     ``s``, held at the ends."""
-    k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, len(t) - 1)
-    k1 = np.minimum(k + 1, len(t) - 1)
-    span = t[k1] - t[k]
-    f = np.where(span > 0, (s - t[k]) / np.where(span > 0, span, 1.0), 0.0)
-    f = np.clip(f, 0.0, 1.0)[:, None]
-    return (1 - f) * A[k] + f * A[k1]
+    return _RowInterpolation(t, s)(A)
+
+
+class _RowInterpolation:
+    """The linear interpolation of rows given at the times ``t`` (increasing) at the times
+    ``s``, held at the ends (:func:`_interpolate_rows`), its indices and weights computed once
+    for any number of arrays of rows."""
+
+    def __init__(self, t: np.ndarray, s: np.ndarray) -> None:
+        k = np.clip(np.searchsorted(t, s, side="right") - 1, 0, len(t) - 1)
+        k1 = np.minimum(k + 1, len(t) - 1)
+        span = t[k1] - t[k]
+        f = np.where(span > 0, (s - t[k]) / np.where(span > 0, span, 1.0), 0.0)
+        self.f = np.clip(f, 0.0, 1.0)[:, None]
+        self.g = 1 - self.f
+        self.k, self.k1 = k, k1
+
+    def __call__(self, A: np.ndarray) -> np.ndarray:
+        """The rows of ``A`` (one per time of ``t``) at the times ``s``."""
+        return self.g * A[self.k] + self.f * A[self.k1]

@@ -25,9 +25,11 @@ from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.kinova_j2n6s300 import HOME_Q
 from controller.nmpc import codegen
 from controller.nmpc.arm_turn import turn_postures
+from controller.nmpc.buffered import BufferedFunction
 from controller.nmpc.command_chain import CommandChain
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
+from controller.nmpc.costs import HorizonParams
 from controller.nmpc.dynamics import PredictionModel
 from controller.nmpc.errors import SolverFailedError
 from controller.nmpc.estop import StopMode
@@ -107,9 +109,22 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         self.friction_scale = 1.0 - config.robust.friction
         #: each contact's friction coefficient (stage parameters P_FRICTION)
         self.frictions = [c.friction for c in self.payload.contacts()]
-        self._step_fn = self.model.step
+        #: the transport's node times from now (s, 0 first; read-only)
+        self._node_times = config.node_times_s
+        self._node_times.flags.writeable = False
+        #: the transport's stage parameters of a tick (costs.horizon_params, kept set up)
+        self._horizon_params = HorizonParams(config, self.friction_scale, self.frictions,
+                                             params=self.solver.params)
+        #: the velocity and acceleration limits (8 each; m/s, rad/s; m/s^2, rad/s^2)
+        self._nu_max = np.asarray(config.limits.velocity, float)
+        self._acc_max = np.asarray(config.limits.acceleration, float)
+        #: the shifts of a plan from one grid to another (CommandChain._shifts), by the grids
+        self._shift_cache: dict = {}
+        step_fn = self.model.step
         if config.solver.codegen:
-            self._step_fn, _ = codegen.compile_cached(self.model.step, config.solver.cache_dir)
+            step_fn, _ = codegen.compile_cached(self.model.step, config.solver.cache_dir)
+        #: ``(x, jerk, h) -> x_next``: the model's step (compiled), called through its buffers
+        self._step_fn = BufferedFunction(step_fn)
         self.q_nominal = np.array(HOME_Q, dtype=float)
         gc, lim = self.guidance_config, config.limits
         #: the postures that may turn the tray (controller.nmpc.arm_turn), solved once here
@@ -120,9 +135,11 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         fk = robot.casadi_world_fk(TRAY_FRAME)
         X = ca.SX.sym("X", self.model.nx, self.N + 1)
         pos = fk.map(self.N + 1)(X[self.layout.pose, :], X[self.layout.arm, :])[0]
-        self._tray_path = ca.Function("nmpc_tray_path", [X], [pos.T])
+        tray_path = ca.Function("nmpc_tray_path", [X], [pos.T])
         if config.solver.codegen:
-            self._tray_path, _ = codegen.compile_cached(self._tray_path, config.solver.cache_dir)
+            tray_path, _ = codegen.compile_cached(tray_path, config.solver.cache_dir)
+        #: the plan's states ``(N+1, nx)`` -> the tray's positions ``(N+1, 3)`` (m, world)
+        self._tray_path = BufferedFunction(tray_path)
         self._goal: Goal | None = None
         self._guidance: Guidance | None = None
         #: the obstacles as last observed (``set_obstacles``)
@@ -191,7 +208,8 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
             return self._brake(base, q, "no goal: holding", t0, idle=True, x0=x0)
         p_tray, R_tray = self.robot.frame_pose(base, q, TRAY_FRAME)
         self._guidance.advance(t, p_tray)
-        P = self._params(t, self._hold(p_tray, R_tray))
+        refs = self._guidance.horizon_references(self._node_times)
+        P = self._params(t, self._hold(p_tray, R_tray, refs.arrival[0]), refs)
         w_guess = self._shifted_guess(x0)
         try:
             w, st = self.solver.solve(w_guess, x0, P)
@@ -201,7 +219,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
                 raise SolverFailedError("late", st.qp_iterations, elapsed)
         except SolverFailedError as exc:
             return self._on_failure(exc, base, q, x0, t0)
-        self._w, self._w_times = w, self.config.node_times_s
+        self._w, self._w_times = w, self._node_times
         self._fails_in_row = 0
         self._fallback = False
         self._end_stop()

@@ -238,54 +238,116 @@ def horizon_params(
     weights at least ``1 + hold (weights.hold_scale - 1)`` times their value (the largest of
     that and the arrival's growth, not their product: a product of 300 and 121 left HPIPM's
     step too inexact, and the held robot drifted 10 mm off the goal in 7 s).
+
+    A controller that builds them every tick keeps a :class:`HorizonParams` instead (the same
+    numbers, with what does not change from tick to tick computed once).
     """
-    w, Q = config.weights, params
-    n = len(phase)
-    a = np.clip(np.asarray(phase, float), 0.0, 1.0)
-    P = np.zeros((Q.np, n))
-    P[Q.ref] = np.asarray(p_ref).T
-    P[Q.yaw] = (np.cos(yaw_ref), np.sin(yaw_ref))
-    base_ref = np.asarray(base_ref)
-    P[Q.base] = (base_ref[:, 0], base_ref[:, 1], np.cos(base_ref[:, 2]), np.sin(base_ref[:, 2]))
-    q_nominal = np.asarray(q_nominal, float)
-    P[Q.qnom] = q_nominal.T if q_nominal.ndim == 2 else q_nominal[:, None]
-    scale = np.ones(n)
-    scale[-1] = w.terminal_scale
-    P[Q.w_pos] = scale * ((1 - a) * w.position_transport + a * w.position_goal)
-    P[Q.w_tilt] = scale * ((1 - a) * w.tilt_transport + a * w.tilt_goal)
-    P[Q.w_yaw] = scale * ((1 - a) * w.yaw_transport + a * w.yaw_goal)
-    P[Q.w_base] = (1 - a) * w.base_transport + a * w.base_goal
-    P[Q.w_posture] = w.posture * (1 - a)
-    P[Q.w_vel] = _velocity_weights(w, a)
-    smoothing = (1 - a) + a * w.smoothing_goal_scale
-    P[Q.w_acc] = np.asarray(w.acceleration)[:, None] * smoothing
-    P[Q.w_vel, -1] = w.terminal_rest
-    P[Q.w_acc, -1] = w.terminal_rest
-    P[Q.w_jerk] = np.asarray(w.jerk)[:, None] * smoothing
-    P[Q.w_slosh] = (1 - a) * w.slosh + a * w.slosh_goal
-    P[Q.w_slosh, -1] *= 3.0
-    P[Q.rho] = w.slack_l1
-    P[Q.rho_obstacle] = w.slack_l1_obstacle
-    P[Q.l2] = w.slack_l2
-    P[Q.mu] = friction_scale
-    P[Q.friction] = _friction_slots(frictions, Q.n_objects)[:, None]
-    P[Q.obstacles] = np.asarray(Q.far_obstacles)[:, None]
-    dts = config.intervals_s if intervals is None else np.asarray(intervals, float)
-    P[Q.dt, :-1] = dts
-    P[Q.dt, -1] = dts[-1]
-    if nu_ref is not None:
-        P[Q.nu_ref, :-1] = np.asarray(nu_ref, float)[:-1].T
-    growth = np.ones(n - 1)
-    if arrival is not None:
-        b = np.clip(np.asarray(arrival, float), 0.0, 1.0)[:-1]
-        t = node_times(dts)[:-1]
-        growth = 1.0 + w.arrival_velocity_time * b * t
-        P[[Q.w_pos, Q.w_tilt, Q.w_yaw], :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
-    if hold > 0.0:
-        growth = np.maximum(growth, 1.0 + min(hold, 1.0) * (w.hold_scale - 1.0))
-    P[Q.w_vel, :-1] *= growth[None, :]
-    P[Q.stage_weights, :-1] *= interval_weights(dts)[None, :]
-    return P
+    return HorizonParams(config, friction_scale, frictions, intervals, params)(
+        p_ref, yaw_ref, base_ref, q_nominal, phase, nu_ref=nu_ref, arrival=arrival, hold=hold)
+
+
+class HorizonParams:
+    """:func:`horizon_params` for one configuration, grid, friction and parameter layout, for
+    a caller that builds them every tick: the rows that never change (slack penalties, friction,
+    empty obstacle slots, intervals) are laid out once, the grid's node times and interval
+    weights computed once, and the weight rows (``w_pos`` through ``w_slosh``, which depend on
+    the phase, the arrival and the hold alone) kept from the last call while those stay the
+    same (all of a transport but its end). The numbers are :func:`horizon_params`'s, bit for bit
+    (the same operations in the same order).
+
+    Args: as :func:`horizon_params` (``intervals``: the N shooting intervals, s, default
+    ``config.intervals_s``).
+
+    Raises:
+        ValueError: more contact friction coefficients than the layout's slots.
+    """
+
+    def __init__(self, config: NmpcConfig, friction_scale: float = 1.0,
+                 frictions: Sequence[float] = (), intervals: np.ndarray | None = None,
+                 params: ParamLayout = PARAMS) -> None:
+        w, Q = config.weights, params
+        self.weights, self.params = w, Q
+        dts = config.intervals_s if intervals is None else np.asarray(intervals, float)
+        self.n = n = dts.size + 1
+        P = np.zeros((Q.np, n))
+        P[Q.rho] = w.slack_l1
+        P[Q.rho_obstacle] = w.slack_l1_obstacle
+        P[Q.l2] = w.slack_l2
+        P[Q.mu] = friction_scale
+        P[Q.friction] = _friction_slots(frictions, Q.n_objects)[:, None]
+        P[Q.obstacles] = np.asarray(Q.far_obstacles)[:, None]
+        P[Q.dt, :-1] = dts
+        P[Q.dt, -1] = dts[-1]
+        self._template = P
+        self._scale = np.ones(n)
+        self._scale[-1] = w.terminal_scale
+        self._acc = np.asarray(w.acceleration)[:, None]
+        self._jerk = np.asarray(w.jerk)[:, None]
+        self._t = node_times(dts)[:-1]
+        self._interval_weights = interval_weights(dts)[None, :]
+        self._w_rows = slice(Q.w_pos, Q.w_slosh + 1)  # Q.stage_weights, as a slice
+        self._pose_rows = [Q.w_pos, Q.w_tilt, Q.w_yaw]
+        self._last: tuple | None = None  # (key, weight rows) of the last call
+
+    def __call__(self, p_ref: np.ndarray, yaw_ref: np.ndarray, base_ref: np.ndarray,
+                 q_nominal: np.ndarray, phase: np.ndarray, nu_ref: np.ndarray | None = None,
+                 arrival: np.ndarray | None = None, hold: float = 0.0) -> np.ndarray:
+        """The parameters ``(params.np, N+1)`` (arguments: :func:`horizon_params`'s).
+
+        Raises:
+            ValueError: ``phase`` not of N+1 nodes.
+        """
+        Q = self.params
+        a = np.clip(np.asarray(phase, float), 0.0, 1.0)
+        if a.shape != (self.n,):
+            raise ValueError(f"phase of shape {a.shape}, expected ({self.n},)")
+        P = self._template.copy()
+        P[Q.ref] = np.asarray(p_ref).T
+        P[Q.yaw] = (np.cos(yaw_ref), np.sin(yaw_ref))
+        base_ref = np.asarray(base_ref)
+        P[Q.base] = (base_ref[:, 0], base_ref[:, 1], np.cos(base_ref[:, 2]),
+                     np.sin(base_ref[:, 2]))
+        q_nominal = np.asarray(q_nominal, float)
+        P[Q.qnom] = q_nominal.T if q_nominal.ndim == 2 else q_nominal[:, None]
+        if nu_ref is not None:
+            P[Q.nu_ref, :-1] = np.asarray(nu_ref, float)[:-1].T
+        b = None if arrival is None else np.clip(np.asarray(arrival, float), 0.0, 1.0)[:-1]
+        hold = float(hold)
+        key = (a.tobytes(), None if b is None else b.tobytes(), hold)
+        if self._last is not None and self._last[0] == key:
+            P[self._w_rows] = self._last[1]
+        else:
+            self._weight_rows(P, a, b, hold)
+            self._last = (key, P[self._w_rows].copy())
+        return P
+
+    def _weight_rows(self, P: np.ndarray, a: np.ndarray, b: np.ndarray | None,
+                     hold: float) -> None:
+        """Fill the weight rows of ``P`` for the clipped phase ``a``, the clipped arrival ``b``
+        of the stages (or None) and ``hold``."""
+        w, Q, scale = self.weights, self.params, self._scale
+        P[Q.w_pos] = scale * ((1 - a) * w.position_transport + a * w.position_goal)
+        P[Q.w_tilt] = scale * ((1 - a) * w.tilt_transport + a * w.tilt_goal)
+        P[Q.w_yaw] = scale * ((1 - a) * w.yaw_transport + a * w.yaw_goal)
+        P[Q.w_base] = (1 - a) * w.base_transport + a * w.base_goal
+        P[Q.w_posture] = w.posture * (1 - a)
+        P[Q.w_vel] = _velocity_weights(w, a)
+        smoothing = (1 - a) + a * w.smoothing_goal_scale
+        P[Q.w_acc] = self._acc * smoothing
+        P[Q.w_vel, -1] = w.terminal_rest
+        P[Q.w_acc, -1] = w.terminal_rest
+        P[Q.w_jerk] = self._jerk * smoothing
+        P[Q.w_slosh] = (1 - a) * w.slosh + a * w.slosh_goal
+        P[Q.w_slosh, -1] *= 3.0
+        growth = np.ones(self.n - 1)
+        if b is not None:
+            t = self._t
+            growth = 1.0 + w.arrival_velocity_time * b * t
+            P[self._pose_rows, :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
+        if hold > 0.0:
+            growth = np.maximum(growth, 1.0 + min(hold, 1.0) * (w.hold_scale - 1.0))
+        P[Q.w_vel, :-1] *= growth[None, :]
+        P[self._w_rows, :-1] *= self._interval_weights
 
 
 def hold_factor(arrived: float, errors: Sequence[float], bounds: Sequence[float]) -> float:

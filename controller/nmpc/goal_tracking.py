@@ -12,9 +12,10 @@ import numpy as np
 
 from controller.interface import Goal, RobotState
 from controller.kinematics import TRAY_FRAME
-from controller.nmpc.costs import horizon_params, obstacle_params
+from controller.nmpc.costs import obstacle_params
 from controller.nmpc.errors import InfeasibleGoalError
 from controller.nmpc.guidance import Guidance
+from controller.nmpc.reference_clock import HorizonReferences
 from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.validation import finite_vector
 
@@ -85,16 +86,19 @@ class GoalTracking:
         if not keep_plan:
             self._w = None
 
-    def _params(self, t: float, hold: float = 0.0) -> np.ndarray:
-        times = self.config.node_times_s
-        p, yaw, base, phase = self._guidance.horizon_arrays(times)
+    def _params(self, t: float, hold: float = 0.0,
+                refs: HorizonReferences | None = None) -> np.ndarray:
+        """The stage parameters of the tick at time ``t`` (s) towards the current goal, the
+        plan held at the goal by ``hold`` (:meth:`_hold`), from the guidance's ``refs`` at the
+        nodes (:meth:`Guidance.horizon_references`; taken from the guidance when None)."""
+        times = self._node_times
+        if refs is None:
+            refs = self._guidance.horizon_references(times)
         L = self.layout
         nu_ref = np.zeros((times.size, L.n_nu))  # (v, omega, dq): the arm's at rest
-        nu_ref[:, :L.n_base] = self._guidance.base_velocities(times)
-        P = horizon_params(self.config, p, yaw, base, self._guidance.posture(times), phase,
-                           self.friction_scale, self.frictions, nu_ref=nu_ref,
-                           arrival=self._guidance.arrival(times), hold=hold,
-                           params=self.solver.params)
+        nu_ref[:, :L.n_base] = refs.base_velocities
+        P = self._horizon_params(refs.p_world_tray, refs.yaw, refs.base_pose, refs.posture,
+                                 refs.phase, nu_ref=nu_ref, arrival=refs.arrival, hold=hold)
         if self.obstacles:  # stage k constrains the motion one tick into its interval
             P[self.solver.params.obstacles] = obstacle_params(
                 self.obstacles, t + self.config.control_period_s + times, self.solver.params)

@@ -34,13 +34,17 @@ class GoalHold:
         return (min(w.hold_radius_m, f * tol.position_m), min(w.hold_tilt_deg, f * tol.level_deg),
                 min(w.hold_yaw_deg, f * tol.yaw_deg))
 
-    def _hold(self, p_tray: np.ndarray, R_tray: np.ndarray) -> float:
+    def _hold(self, p_tray: np.ndarray, R_tray: np.ndarray,
+              arrived: float | None = None) -> float:
         """How far the plan holds the robot still at the goal now
         (:func:`controller.nmpc.costs.hold_factor`): the tray at ``p_tray`` (m) and ``R_tray``
-        (world; the measured pose predicted over the known latency, as the guidance sees it)."""
+        (world; the measured pose predicted over the known latency, as the guidance sees it);
+        ``arrived``: the guidance's arrival now where the caller has it (else asked)."""
         if self.config.weights.hold_scale == 1.0:
             return 0.0
         g = self._guidance
+        if arrived is None:
+            arrived = g.arrival(np.zeros(1))[0]
         pos_err, yaw_err = g.goal.errors(p_tray, yaw_of(R_tray))
-        return hold_factor(float(g.arrival(np.zeros(1))[0]),
-                           (pos_err, math.degrees(tilt_of(R_tray)), yaw_err), self.hold_bounds())
+        return hold_factor(float(arrived), (pos_err, math.degrees(tilt_of(R_tray)), yaw_err),
+                           self.hold_bounds())

@@ -7,6 +7,7 @@ from it (:func:`turn_profile`), and the time step the paths integrate a unicycle
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -107,6 +108,21 @@ class SmoothRamp:
         t = np.asarray(t, dtype=float)
         if self.duration <= 0.0:
             return np.full(t.shape, self.distance)
+        after = t >= self.duration
+        if t.ndim and np.all(after | (t < 0.0)):  # all before or after it (a path's turns)
+            s0, s1 = self._end_values
+            return np.where(after, s1, s0)
+        return self._sample_many(t)
+
+    @functools.cached_property
+    def _end_values(self) -> tuple[float, float]:
+        """:meth:`_sample_many` at the profile's start and end (where every time before or
+        after it is clamped to): the same numbers, computed once."""
+        s0, s1 = self._sample_many(np.array([0.0, self.duration]))
+        return s0, s1
+
+    def _sample_many(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`sample_many` of a profile of positive duration."""
         sign = 1.0 if self.distance >= 0 else -1.0
         d, v_c, T_a, T = abs(self.distance), self.cruise, self.ramp, self.duration
         t = np.clip(t, 0.0, T)
@@ -120,5 +136,19 @@ class SmoothRamp:
 
 def turn_profile(angle: float, cfg: GuidanceConfig) -> SmoothRamp:
     """The base's turn in place by ``angle`` (rad) within the guidance's turn rate, turn
-    acceleration and (where set) turn jerk."""
-    return SmoothRamp.plan(angle, cfg.turn_rate, cfg.turn_acceleration, cfg.turn_jerk)
+    acceleration and (where set) turn jerk.
+
+    A smooth path asks for its turns at every sample (and for its duration), so the profiles
+    are kept (:func:`_turn_profile`; a profile is immutable, the same numbers whether planned
+    or kept)."""
+    angle = float(angle)
+    return _turn_profile(angle, math.copysign(1.0, angle), cfg.turn_rate,
+                         cfg.turn_acceleration, cfg.turn_jerk)
+
+
+@functools.lru_cache(maxsize=1024)
+def _turn_profile(angle: float, sign: float, rate: float, accel: float,
+                  jerk: float | None) -> SmoothRamp:
+    """``SmoothRamp.plan(angle, rate, accel, jerk)``, kept by its arguments (``sign``: the
+    sign of ``angle``, which tells a turn of -0.0 from one of 0.0: equal as keys)."""
+    return SmoothRamp.plan(angle, rate, accel, jerk)

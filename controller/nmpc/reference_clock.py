@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -49,6 +50,30 @@ class Reference:
     base_pose: np.ndarray
     phase: float
 
+
+
+class HorizonReferences(NamedTuple):
+    """Everything the NMPC's stage parameters take from the reference at its nodes
+    (:meth:`ReferenceClock.horizon_references`), ``n`` nodes.
+
+    Attributes:
+        p_world_tray: tray origins ``(n, 3)``, m (world).
+        yaw: tray headings ``(n,)``, rad.
+        base_pose: base poses ``(n, 3)``, m, m, rad.
+        phase: ``(n,)``, 0 transporting ... 1 at the goal.
+        posture: nominal postures ``(n, 6)``, rad (:meth:`ReferenceClock.posture`).
+        base_velocities: forward speed and yaw rate ``(n, 2)``, m/s, rad/s
+            (:meth:`ReferenceClock.base_velocities`).
+        arrival: ``(n,)`` in [0, 1] (:meth:`ReferenceClock.arrival`).
+    """
+
+    p_world_tray: np.ndarray
+    yaw: np.ndarray
+    base_pose: np.ndarray
+    phase: np.ndarray
+    posture: np.ndarray
+    base_velocities: np.ndarray
+    arrival: np.ndarray
 
 
 class ReferenceClock:
@@ -95,6 +120,9 @@ class ReferenceClock:
         self.direct = direct
         self.tau = 0.0  # the reference clock, s
         self._t_last: float | None = None
+        #: ``(tau, tray reference at tau)`` of the last :meth:`horizon_references` (its first
+        #: node is now): what the next :meth:`advance` compares the tray with
+        self._now: tuple[float, np.ndarray] | None = None
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))
 
     def posture(self, offsets: np.ndarray) -> np.ndarray:
@@ -106,6 +134,33 @@ class ReferenceClock:
         if self.direct:
             return np.tile(self.postures.q(self.arm_yaw_start)[0], (offsets.size, 1))
         return self.postures.q(self._turn(self.blend(self.tau + offsets)))
+
+    def horizon_references(self, offsets: np.ndarray) -> HorizonReferences:
+        """The references of the nodes ``offsets`` (s, ``NmpcConfig.node_times_s``, 0 first)
+        after the current reference time, all that the NMPC's stage parameters take: the same
+        numbers as :meth:`horizon_arrays`, :meth:`posture`, :meth:`base_velocities` and
+        :meth:`arrival`, computed together (the path sampled once, the arm's turn blended
+        once)."""
+        offsets = np.asarray(offsets, float)
+        taus = self.tau + offsets
+        if self.direct:
+            p, yaw, base, phase = self._references(taus)
+            out = HorizonReferences(p, yaw, base, phase, self.posture(offsets),
+                                    np.zeros((offsets.size, 2)), self.arrival(offsets))
+        else:
+            T, h = self.path.duration, VELOCITY_STEP_S
+            t_ahead, t_behind = np.minimum(taus + h, T), np.clip(taus - h, 0.0, T)
+            base, ahead, behind, mid = np.split(self.path.sample_many(
+                np.concatenate([taus, t_ahead, t_behind, np.clip(taus, 0.0, T)])), 4)
+            turn = self._turn(self.blend(taus))
+            p, yaw, base, phase = self._references(taus, base, turn)
+            out = HorizonReferences(
+                p, yaw, base, phase, self.postures.q(turn),
+                self._velocities(taus, t_ahead, t_behind, ahead, behind, mid),
+                np.clip(1.0 - (T - taus) / self.config.arrive_time, 0.0, 1.0))
+        if offsets.size and offsets[0] == 0.0:
+            self._now = (self.tau, p[0].copy())
+        return out
 
     def _turn(self, progress: np.ndarray) -> np.ndarray:
         """The arm's turn of the tray (rad) where the path has blended in ``progress`` of it
@@ -126,7 +181,9 @@ class ReferenceClock:
         self._t_last = t
         self.goal_distance = float(np.linalg.norm(np.asarray(p_world_tray) - self.goal_position))
         p = np.asarray(p_world_tray)
-        err = float(np.linalg.norm(p - self.at(self.tau).p_world_tray))
+        now = self._now
+        ref = now[1] if now is not None and now[0] == self.tau else self.at(self.tau).p_world_tray
+        err = float(np.linalg.norm(p - ref))
         c = self.config
         rate = float(np.clip((c.lag_stop - err) / (c.lag_stop - c.lag_start), 0.0, 1.0))
         # a tray *ahead* of the reference (it hurried past a moving obstacle) never stops it
@@ -172,6 +229,13 @@ class ReferenceClock:
         # one call for the three samples (the path is sampled point by point)
         ahead, behind, mid = np.split(
             self.path.sample_many(np.concatenate([t_ahead, t_behind, np.clip(taus, 0.0, T)])), 3)
+        return self._velocities(taus, t_ahead, t_behind, ahead, behind, mid)
+
+    def _velocities(self, taus: np.ndarray, t_ahead: np.ndarray, t_behind: np.ndarray,
+                    ahead: np.ndarray, behind: np.ndarray, mid: np.ndarray) -> np.ndarray:
+        """:meth:`base_velocities` at the clock times ``taus`` (s) from the path's poses
+        ``ahead``, ``behind`` and ``mid`` (``(n, 3)``) at ``t_ahead``, ``t_behind`` and ``taus``
+        (clamped to the path)."""
         mid = mid[:, 2]
         span = np.maximum(t_ahead - t_behind, 1e-12)
         dx, dy = ahead[:, 0] - behind[:, 0], ahead[:, 1] - behind[:, 1]
@@ -179,7 +243,7 @@ class ReferenceClock:
         dyaw = ahead[:, 2] - behind[:, 2]
         w = wrap_angles(dyaw) / span
         out = np.column_stack([v, w])
-        out[taus >= T] = 0.0
+        out[taus >= self.path.duration] = 0.0
         return out
 
     def arrival(self, offsets: np.ndarray) -> np.ndarray:
@@ -207,9 +271,11 @@ class ReferenceClock:
         return 0.5 * (1.0 - np.cos(math.pi * x))
 
     def _references(
-        self, taus: np.ndarray
+        self, taus: np.ndarray, base: np.ndarray | None = None, turn: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The references at reference-clock times ``taus`` (s), as :meth:`horizon_arrays`."""
+        """The references at reference-clock times ``taus`` (s), as :meth:`horizon_arrays`
+        (``base``, ``turn``: the path's poses and the arm's turn at ``taus`` where the caller
+        has them)."""
         n = taus.size
         if self.direct:
             return (
@@ -219,10 +285,11 @@ class ReferenceClock:
                 np.full(n, self._distance_phase()),
             )
         T = self.path.duration
-        base = self.path.sample_many(taus)
+        if base is None:
+            base = self.path.sample_many(taus)
         c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
         progress = self.blend(taus)
-        p_b, yaw_bt = self.postures.tray(self._turn(progress))
+        p_b, yaw_bt = self.postures.tray(self._turn(progress) if turn is None else turn)
         px, py = p_b[:, 0], p_b[:, 1]
         z = (1 - progress) * self.start_tray[2] + progress * self.goal_position[2]
         p = np.column_stack([

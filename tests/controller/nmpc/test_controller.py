@@ -224,13 +224,16 @@ def _drive_then_stop(ctrl, robot, cup, model, home_q, stop_mpc: bool):
     p0 = plant.tray()[0].copy()
     if not stop_mpc:  # the fallback alone, for comparison
         ctrl._stop_mpc = lambda *args, **kwargs: None
-    ctrl.emergency_stop(plant.state())
-    vs, stops = [], []
-    for _ in range(250):
-        cmd = ctrl.step(plant.state())
-        plant.apply(cmd)
-        vs.append(cmd.v)
-        stops.append(ctrl.info.stop)
+    try:
+        ctrl.emergency_stop(plant.state())
+        vs, stops = [], []
+        for _ in range(250):
+            cmd = ctrl.step(plant.state())
+            plant.apply(cmd)
+            vs.append(cmd.v)
+            stops.append(ctrl.info.stop)
+    finally:  # the module's controller, shared (and pickled) by the tests after this one
+        ctrl.__dict__.pop("_stop_mpc", None)
     rest = next(k for k, v in enumerate(vs) if abs(v) < 1e-3) * plant.dt
     return v0, rest, float(np.linalg.norm(plant.tray()[0] - p0)), np.array(vs), stops, plant
 

@@ -17,6 +17,7 @@ from controller.nmpc.costs import (
     P_W_TILT,
     P_W_VEL,
     P_W_YAW,
+    HorizonParams,
     hold_factor,
     horizon_params,
     orientation_error,
@@ -219,3 +220,33 @@ def test_a_fuller_cup_gets_a_gentler_reference(robot):
     assert off.for_liquid(ratio) is off
     with pytest.raises(ValueError, match="factor must be in"):
         g.scaled(0.0)
+
+
+def test_kept_horizon_params_give_fresh_numbers_call_after_call():
+    """A controller's HorizonParams keeps the weight rows while the phase, arrival and hold stay
+    the same: every call gives, bit for bit, what a fresh one gives with the same arguments, and
+    each result is an array of its own."""
+    cfg = NmpcConfig()
+    n = cfg.horizon_steps + 1
+    rng = np.random.default_rng(7)
+    kept = HorizonParams(cfg, 0.9, (0.5, 0.3))
+    zero, ramp = np.zeros(n), np.linspace(0.0, 1.0, n)
+    calls = [(zero, None, 0.0), (zero, None, 0.0), (zero, zero, 0.0), (ramp, ramp, 0.0),
+             (ramp, ramp, 0.0), (ramp, ramp, 0.4), (zero, zero, 0.0), (zero, zero, 0.0)]
+    last = None
+    for phase, arrival, hold in calls:
+        refs = (rng.normal(size=(n, 3)), rng.normal(size=n), rng.normal(size=(n, 3)),
+                rng.normal(size=(n, 6)))
+        nu = rng.normal(size=(n, 8))
+        P = kept(*refs, phase, nu_ref=nu, arrival=arrival, hold=hold)
+        fresh = HorizonParams(cfg, 0.9, (0.5, 0.3))(*refs, phase, nu_ref=nu, arrival=arrival,
+                                                    hold=hold)
+        np.testing.assert_array_equal(P, fresh)
+        np.testing.assert_array_equal(P, horizon_params(cfg, *refs, phase, 0.9, (0.5, 0.3),
+                                                        nu_ref=nu, arrival=arrival, hold=hold))
+        if last is not None:
+            assert P is not last and not np.shares_memory(P, last)
+        last = P
+        P[:] = np.nan  # a caller writing into its result spoils nothing kept
+    with pytest.raises(ValueError, match="phase"):
+        kept(*refs, np.zeros(n - 1))

@@ -286,3 +286,57 @@ def test_wrap_angles_is_wrap_angle_elementwise():
     a = np.array([-7.0, -math.pi, -1.0, 0.0, 0.5, math.pi, 3.5, 10.0, 1e-12])
     assert np.allclose(wrap_angles(a), [wrap_angle(float(x)) for x in a], rtol=0, atol=1e-15)
     assert wrap_angles(np.array([math.pi]))[0] == math.pi  # (-pi, pi], as wrap_angle
+
+
+def test_horizon_references_are_the_separate_methods_numbers(robot, home_q):
+    """What the NMPC takes every tick in one call (the path sampled once) is, bit for bit, what
+    horizon_arrays, posture, base_velocities and arrival give: on turn-drive-turn, on a smooth
+    path and for a direct goal, all along the path; the clock moves on exactly as one that never
+    gave its references (advance compares the tray with the reference the call kept)."""
+    import copy
+
+    from controller.nmpc.config import NmpcConfig
+    from controller.nmpc.smooth_path import SmoothPath
+
+    p0 = np.array([0.55, -0.14, 0.8])
+    times = NmpcConfig().node_times_s
+    side = GuidanceConfig(shoulder_turn=0.0, arm_turn=0.0, overlap_fraction=0.5)
+    cases = [(Goal((-2.0, 0.0, 0.8), 0.0), GuidanceConfig()), (Goal((0.5, 1.5, 0.8), 1.5), side),
+             (Goal((0.6, -0.1, 0.75), 0.1), GuidanceConfig())]
+    kinds = []
+    for goal, cfg in cases:
+        g = Guidance(robot, goal, np.zeros(3), p0, home_q, cfg)
+        kinds.append("direct" if g.direct else type(g.path).__name__)
+        twin = copy.deepcopy(g)
+        for k in range(0, 800, 7):
+            tray = g.at(g.tau).p_world_tray + np.array([0.02, -0.01, 0.0]) * math.sin(k)
+            g.advance(0.01 * k, tray)
+            twin.advance(0.01 * k, tray)
+            assert g.tau == twin.tau and g.goal_distance == twin.goal_distance
+            refs = g.horizon_references(times)
+            for got, want in zip(refs, (*g.horizon_arrays(times), g.posture(times),
+                                        g.base_velocities(times), g.arrival(times)), strict=True):
+                np.testing.assert_array_equal(got, want)
+    assert kinds == ["BasePath", SmoothPath.__name__, "direct"]
+
+
+def test_a_ramp_sampled_wholly_before_or_after_it_gives_its_end_values():
+    """SmoothRamp.sample_many of times all before its start or after its end (a path's turns,
+    most of the time) takes its two end values, bit for bit the full evaluation (the sign of a
+    zero too); the turn profiles are kept, -0.0 and 0.0 apart."""
+    from controller.nmpc.profiles import turn_profile
+
+    rng = np.random.default_rng(5)
+    for d, jerk in ((1.3, None), (-0.7, None), (2.0, 30.0), (-0.2, 30.0), (-1e-12, None)):
+        r = SmoothRamp.plan(d, 0.8, 1.0, jerk)
+        T = r.duration
+        for t in (rng.uniform(-2.0, -1e-9, 25), rng.uniform(T, T + 2.0, 25),
+                  np.r_[-1.0, T, T + 1.0, np.inf, -np.inf]):
+            got = r.sample_many(t)
+            want = r._sample_many(t) if T > 0 else np.full(t.shape, r.distance)
+            np.testing.assert_array_equal(got, want)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
+    cfg = GuidanceConfig()
+    assert turn_profile(0.4, cfg) is turn_profile(0.4, cfg)
+    assert math.copysign(1.0, turn_profile(-0.0, cfg).distance) == -1.0
+    assert math.copysign(1.0, turn_profile(0.0, cfg).distance) == 1.0
