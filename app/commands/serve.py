@@ -148,6 +148,8 @@ def run(args: argparse.Namespace) -> int:
     except BaseException:
         sock.close()
         raise
+    if settings.loop_process and settings.api_niceness:
+        os.nice(settings.api_niceness)  # the loop process keeps the priority it started with
     app = create_app(settings, runtime=runtime)
 
     class Server(uvicorn.Server):

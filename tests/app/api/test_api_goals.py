@@ -110,6 +110,14 @@ def test_a_goal_on_a_cold_cache_is_answered_at_once_then_reached(
         seen = wait_for(lambda: http.get("/api/state").json()["controller"]["preparing"],
                         timeout=30.0)
         assert seen == "nmpc"
+        # the build (CasADi and gcc, tens of seconds) runs in the worker process: the loop keeps
+        # ticking at its rate meanwhile (it ran at 20-50 Hz when the build shared its process)
+        t0, ticks0 = time.perf_counter(), http.get("/api/health").json()["loop"]["ticks"]
+        time.sleep(5.0)
+        health = http.get("/api/health").json()
+        rate = (health["loop"]["ticks"] - ticks0) / (time.perf_counter() - t0)
+        assert http.get("/api/state").json()["controller"]["preparing"] == "nmpc"  # still
+        assert rate > 0.6 * health["loop"]["rate_hz"], (rate, health["loop"])
         done = wait_for(lambda: (g := http.get(f"/api/goals/{goal['id']}").json())["status"]
                         not in ("pending", "active") and g, timeout=400.0, period=0.5)
         assert done["status"] == "reached", done
