@@ -26,6 +26,7 @@ also serves robust (< 1) or worst-case studies.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -281,12 +282,28 @@ class HorizonParams:
         self._template = P
         self._scale = np.ones(n)
         self._scale[-1] = w.terminal_scale
-        self._acc = np.asarray(w.acceleration)[:, None]
-        self._jerk = np.asarray(w.jerk)[:, None]
         self._t = node_times(dts)[:-1]
         self._interval_weights = interval_weights(dts)[None, :]
         self._w_rows = slice(Q.w_pos, Q.w_slosh + 1)  # Q.stage_weights, as a slice
-        self._pose_rows = [Q.w_pos, Q.w_tilt, Q.w_yaw]
+        o = Q.w_pos
+        self._rows = _WeightRows(
+            slice(Q.w_pos - o, Q.w_yaw - o + 1), Q.w_base - o, Q.w_posture - o,
+            slice(Q.w_vel.start - o, Q.w_vel.stop - o), slice(Q.w_acc.start - o, Q.w_acc.stop - o),
+            slice(Q.w_acc.start - o, Q.w_jerk.stop - o), Q.w_slosh - o)
+        if not (Q.w_tilt == Q.w_pos + 1 and Q.w_yaw == Q.w_tilt + 1
+                and Q.w_jerk.start == Q.w_acc.stop):
+            raise ValueError("HorizonParams: the layout's weight rows are not in their order")
+        # the blends (1 - a) lo + a hi of w_pos, w_tilt, w_yaw, w_base and w_slosh
+        self._lo = np.array([w.position_transport, w.tilt_transport, w.yaw_transport,
+                             w.base_transport, w.slosh], float)[:, None]
+        self._hi = np.array([w.position_goal, w.tilt_goal, w.yaw_goal, w.base_goal,
+                             w.slosh_goal], float)[:, None]
+        n_base = Q.n_nu - Q.n_arm
+        self._velocity = np.asarray(w.velocity, dtype=float)[:, None]
+        self._goal_scale = np.array([w.base_velocity_goal_scale - 1.0] * n_base
+                                    + [w.velocity_goal_scale - 1.0] * Q.n_arm)[:, None]
+        self._smooth = np.concatenate([np.asarray(w.acceleration, float),
+                                       np.asarray(w.jerk, float)])[:, None]
         self._last: tuple | None = None  # (key, weight rows) of the last call
 
     def __call__(self, p_ref: np.ndarray, yaw_ref: np.ndarray, base_ref: np.ndarray,
@@ -324,30 +341,41 @@ class HorizonParams:
     def _weight_rows(self, P: np.ndarray, a: np.ndarray, b: np.ndarray | None,
                      hold: float) -> None:
         """Fill the weight rows of ``P`` for the clipped phase ``a``, the clipped arrival ``b``
-        of the stages (or None) and ``hold``."""
-        w, Q, scale = self.weights, self.params, self._scale
-        P[Q.w_pos] = scale * ((1 - a) * w.position_transport + a * w.position_goal)
-        P[Q.w_tilt] = scale * ((1 - a) * w.tilt_transport + a * w.tilt_goal)
-        P[Q.w_yaw] = scale * ((1 - a) * w.yaw_transport + a * w.yaw_goal)
-        P[Q.w_base] = (1 - a) * w.base_transport + a * w.base_goal
-        P[Q.w_posture] = w.posture * (1 - a)
-        P[Q.w_vel] = _velocity_weights(w, a)
-        smoothing = (1 - a) + a * w.smoothing_goal_scale
-        P[Q.w_acc] = self._acc * smoothing
-        P[Q.w_vel, -1] = w.terminal_rest
-        P[Q.w_acc, -1] = w.terminal_rest
-        P[Q.w_jerk] = self._jerk * smoothing
-        P[Q.w_slosh] = (1 - a) * w.slosh + a * w.slosh_goal
-        P[Q.w_slosh, -1] *= 3.0
+        of the stages (or None) and ``hold``: :func:`stage_params`'s blends, stacked (each
+        element the same operations as row by row)."""
+        w, W, r = self.weights, P[self._w_rows], self._rows
+        one_a = 1 - a
+        blends = one_a * self._lo + a * self._hi  # pos, tilt, yaw, base, slosh
+        W[r.pose] = self._scale * blends[:3]
+        W[r.base] = blends[3]
+        W[r.posture] = w.posture * one_a
+        W[r.vel] = self._velocity * (1.0 + a * self._goal_scale)
+        W[r.smooth] = self._smooth * (one_a + a * w.smoothing_goal_scale)
+        W[r.vel, -1] = w.terminal_rest
+        W[r.acc, -1] = w.terminal_rest
+        W[r.slosh] = blends[4]
+        W[r.slosh, -1] *= 3.0
         growth = np.ones(self.n - 1)
         if b is not None:
             t = self._t
             growth = 1.0 + w.arrival_velocity_time * b * t
-            P[self._pose_rows, :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
+            W[r.pose, :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
         if hold > 0.0:
             growth = np.maximum(growth, 1.0 + min(hold, 1.0) * (w.hold_scale - 1.0))
-        P[Q.w_vel, :-1] *= growth[None, :]
-        P[self._w_rows, :-1] *= self._interval_weights
+        W[r.vel, :-1] *= growth[None, :]
+        W[:, :-1] *= self._interval_weights
+
+
+class _WeightRows(NamedTuple):
+    """The weight rows ``w_pos`` through ``w_slosh`` as slices of their block."""
+
+    pose: slice  # w_pos, w_tilt, w_yaw
+    base: int
+    posture: int
+    vel: slice
+    acc: slice
+    smooth: slice  # w_acc and w_jerk
+    slosh: int
 
 
 def hold_factor(arrived: float, errors: Sequence[float], bounds: Sequence[float]) -> float:

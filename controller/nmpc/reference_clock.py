@@ -148,12 +148,14 @@ class ReferenceClock:
             out = HorizonReferences(p, yaw, base, phase, self.posture(offsets),
                                     np.zeros((offsets.size, 2)), self.arrival(offsets))
         else:
-            T, h = self.path.duration, VELOCITY_STEP_S
+            T, h, n = self.path.duration, VELOCITY_STEP_S, taus.size
             t_ahead, t_behind = np.minimum(taus + h, T), np.clip(taus - h, 0.0, T)
-            base, ahead, behind, mid = np.split(self.path.sample_many(
-                np.concatenate([taus, t_ahead, t_behind, np.clip(taus, 0.0, T)])), 4)
-            turn = self._turn(self.blend(taus))
-            p, yaw, base, phase = self._references(taus, base, turn)
+            poses = self.path.sample_many(
+                np.concatenate([taus, t_ahead, t_behind, np.clip(taus, 0.0, T)]))
+            base, ahead, behind, mid = poses[:n], poses[n:2 * n], poses[2 * n:3 * n], poses[3 * n:]
+            progress = self.blend(taus)
+            turn = self._turn(progress)
+            p, yaw, base, phase = self._references(taus, base, progress, turn)
             out = HorizonReferences(
                 p, yaw, base, phase, self.postures.q(turn),
                 self._velocities(taus, t_ahead, t_behind, ahead, behind, mid),
@@ -271,11 +273,12 @@ class ReferenceClock:
         return 0.5 * (1.0 - np.cos(math.pi * x))
 
     def _references(
-        self, taus: np.ndarray, base: np.ndarray | None = None, turn: np.ndarray | None = None
+        self, taus: np.ndarray, base: np.ndarray | None = None,
+        progress: np.ndarray | None = None, turn: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The references at reference-clock times ``taus`` (s), as :meth:`horizon_arrays`
-        (``base``, ``turn``: the path's poses and the arm's turn at ``taus`` where the caller
-        has them)."""
+        (``base``, ``progress``, ``turn``: the path's poses, :meth:`blend` and the arm's turn at
+        ``taus`` where the caller has them)."""
         n = taus.size
         if self.direct:
             return (
@@ -288,7 +291,8 @@ class ReferenceClock:
         if base is None:
             base = self.path.sample_many(taus)
         c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
-        progress = self.blend(taus)
+        if progress is None:
+            progress = self.blend(taus)
         p_b, yaw_bt = self.postures.tray(self._turn(progress) if turn is None else turn)
         px, py = p_b[:, 0], p_b[:, 1]
         z = (1 - progress) * self.start_tray[2] + progress * self.goal_position[2]

@@ -344,7 +344,7 @@ class RtiSolver:
             observer(w, x0, P, x_bounds)
         t0 = time.perf_counter()
         mu = P[self.params.friction][: self.n_contacts]
-        if not np.all(mu > 0.0):
+        if not (mu > 0.0).all():
             raise ValueError("P: every contact's friction coefficient (costs.P_FRICTION) must be "
                              f"> 0, got {mu.tolist()}")
         native, lbw, ubw = self.native, self.lbw, self.ubw
@@ -368,7 +368,7 @@ class RtiSolver:
             status = st.get("return_status", "")
             dw = np.asarray(sol["x"]).reshape(-1)
         total_ms = (time.perf_counter() - t0) * 1e3
-        ok = bool(np.all(np.isfinite(dw)))
+        ok = bool(np.isfinite(dw).all())
         if self.config.solver.qp_solver == "hpipm":
             # 0: converged; 1: iteration cap (an RTI accepts the approximate step)
             ok = ok and status in (0, 1)
@@ -380,7 +380,7 @@ class RtiSolver:
             raise SolverFailedError(status_s if status_s != "ok" else "nan", iters, total_ms)
         step = self.step_length(dw)
         w_new = w + step * dw
-        _, U = self.layout.split(w_new)
+        U = self._inputs(w_new)
         stats = RtiStats(
             status=status_s,
             qp_iterations=iters,
@@ -398,10 +398,15 @@ class RtiSolver:
         where the Gauss-Newton model of the water and contact rows is poor; see
         :class:`SolverConfig`)."""
         s = self.config.solver
-        _, dU = self.layout.split(dw)
+        dU = self._inputs(dw)
         jerk = dU[:, self.inputs.jerk]
         change = float(np.max(np.abs(jerk) / self._jerk_limit)) if dU.size else 0.0
         return 1.0 if change <= s.full_step_max else float(s.damped_step)
+
+    def _inputs(self, w: np.ndarray) -> np.ndarray:
+        """The inputs ``U (N, nu)`` of a numeric ``w`` (a view; ``layout.split``'s second)."""
+        L = self.layout
+        return w[: L.N * L.nz].reshape(L.N, L.nz)[:, L.nx:]
 
     # ------------------------------------------------------------------ reference solve
     def build_ipopt(self, options: dict | None = None, expand: bool = True) -> ca.Function:

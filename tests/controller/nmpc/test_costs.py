@@ -17,6 +17,7 @@ from controller.nmpc.costs import (
     P_W_TILT,
     P_W_VEL,
     P_W_YAW,
+    PARAMS,
     HorizonParams,
     hold_factor,
     horizon_params,
@@ -250,3 +251,90 @@ def test_kept_horizon_params_give_fresh_numbers_call_after_call():
         P[:] = np.nan  # a caller writing into its result spoils nothing kept
     with pytest.raises(ValueError, match="phase"):
         kept(*refs, np.zeros(n - 1))
+
+
+def _horizon_params_row_by_row(config, p_ref, yaw_ref, base_ref, q_nominal, phase,
+                               friction_scale=1.0, frictions=(), nu_ref=None, arrival=None,
+                               hold=0.0, params=PARAMS):
+    """horizon_params as it was written first, row by row (the reference of the stacked one)."""
+    w, Q = config.weights, params
+    n = len(phase)
+    a = np.clip(np.asarray(phase, float), 0.0, 1.0)
+    P = np.zeros((Q.np, n))
+    P[Q.ref] = np.asarray(p_ref).T
+    P[Q.yaw] = (np.cos(yaw_ref), np.sin(yaw_ref))
+    base_ref = np.asarray(base_ref)
+    P[Q.base] = (base_ref[:, 0], base_ref[:, 1], np.cos(base_ref[:, 2]), np.sin(base_ref[:, 2]))
+    q_nominal = np.asarray(q_nominal, float)
+    P[Q.qnom] = q_nominal.T if q_nominal.ndim == 2 else q_nominal[:, None]
+    scale = np.ones(n)
+    scale[-1] = w.terminal_scale
+    P[Q.w_pos] = scale * ((1 - a) * w.position_transport + a * w.position_goal)
+    P[Q.w_tilt] = scale * ((1 - a) * w.tilt_transport + a * w.tilt_goal)
+    P[Q.w_yaw] = scale * ((1 - a) * w.yaw_transport + a * w.yaw_goal)
+    P[Q.w_base] = (1 - a) * w.base_transport + a * w.base_goal
+    P[Q.w_posture] = w.posture * (1 - a)
+    arm = 1.0 + a * (w.velocity_goal_scale - 1.0)
+    base = 1.0 + a * (w.base_velocity_goal_scale - 1.0)
+    P[Q.w_vel] = np.asarray(w.velocity, float)[:, None] * np.stack([base, base, *([arm] * 6)])
+    smoothing = (1 - a) + a * w.smoothing_goal_scale
+    P[Q.w_acc] = np.asarray(w.acceleration)[:, None] * smoothing
+    P[Q.w_vel, -1] = w.terminal_rest
+    P[Q.w_acc, -1] = w.terminal_rest
+    P[Q.w_jerk] = np.asarray(w.jerk)[:, None] * smoothing
+    P[Q.w_slosh] = (1 - a) * w.slosh + a * w.slosh_goal
+    P[Q.w_slosh, -1] *= 3.0
+    P[Q.rho] = w.slack_l1
+    P[Q.rho_obstacle] = w.slack_l1_obstacle
+    P[Q.l2] = w.slack_l2
+    P[Q.mu] = friction_scale
+    P[Q.friction] = 0.0
+    P[Q.friction.start:Q.friction.start + len(frictions)] = np.asarray(frictions)[:, None]
+    P[Q.obstacles] = np.asarray(Q.far_obstacles)[:, None]
+    dts = config.intervals_s
+    P[Q.dt, :-1] = dts
+    P[Q.dt, -1] = dts[-1]
+    if nu_ref is not None:
+        P[Q.nu_ref, :-1] = np.asarray(nu_ref, float)[:-1].T
+    growth = np.ones(n - 1)
+    if arrival is not None:
+        b = np.clip(np.asarray(arrival, float), 0.0, 1.0)[:-1]
+        t = np.concatenate([[0.0], np.cumsum(dts)])[:-1]
+        growth = 1.0 + w.arrival_velocity_time * b * t
+        P[[Q.w_pos, Q.w_tilt, Q.w_yaw], :-1] *= (1.0 + w.arrival_pose_time * b * t)[None, :]
+    if hold > 0.0:
+        growth = np.maximum(growth, 1.0 + min(hold, 1.0) * (w.hold_scale - 1.0))
+    P[Q.w_vel, :-1] *= growth[None, :]
+    P[Q.stage_weights, :-1] *= np.sqrt(dts / dts.mean())[None, :]
+    return P
+
+
+def test_the_stacked_weight_rows_are_the_row_by_row_numbers_bit_for_bit():
+    """HorizonParams computes the weight rows stacked (a few array operations instead of one
+    per row): every number is the row-by-row formula's exactly, whatever the weights, phase,
+    arrival and hold (the closed loop stays bit for bit what it was)."""
+    rng = np.random.default_rng(11)
+    names = ("position_transport", "position_goal", "tilt_transport", "tilt_goal",
+             "yaw_transport", "yaw_goal", "base_transport", "base_goal", "posture", "slosh",
+             "slosh_goal", "smoothing_goal_scale", "velocity_goal_scale",
+             "base_velocity_goal_scale", "terminal_scale", "terminal_rest",
+             "arrival_velocity_time", "arrival_pose_time")
+    for trial in range(20):
+        weights = {k: float(rng.uniform(0.1, 50.0)) for k in names}
+        weights.update(velocity=tuple(rng.uniform(0.1, 5.0, 8)),
+                       acceleration=tuple(rng.uniform(0.1, 5.0, 8)),
+                       jerk=tuple(rng.uniform(0.01, 1.0, 8)),
+                       hold_scale=float(rng.uniform(1.0, 300.0)))
+        cfg = NmpcConfig(weights=weights)
+        n = cfg.horizon_steps + 1
+        refs = (rng.normal(size=(n, 3)), rng.normal(size=n), rng.normal(size=(n, 3)),
+                rng.normal(size=(n, 6)))
+        phase = np.clip(rng.uniform(-0.3, 1.3, n), -0.2, 1.2) if trial % 3 else np.zeros(n)
+        arrival = None if trial % 4 == 0 else rng.uniform(-0.2, 1.2, n)
+        hold = float(rng.choice([0.0, 0.3, 1.0, 1.7]))
+        nu = rng.normal(size=(n, 8))
+        got = HorizonParams(cfg, 0.8, (0.4, 0.6, 0.2))(*refs, phase, nu_ref=nu, arrival=arrival,
+                                                       hold=hold)
+        want = _horizon_params_row_by_row(cfg, *refs, phase, 0.8, (0.4, 0.6, 0.2), nu_ref=nu,
+                                          arrival=arrival, hold=hold)
+        np.testing.assert_array_equal(got, want)
