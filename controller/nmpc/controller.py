@@ -29,7 +29,7 @@ from controller.nmpc.buffered import BufferedFunction
 from controller.nmpc.command_chain import CommandChain
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import HorizonParams
+from controller.nmpc.costs import HorizonParams, ObstacleParams
 from controller.nmpc.dynamics import PredictionModel
 from controller.nmpc.errors import SolverFailedError
 from controller.nmpc.estop import StopMode
@@ -115,6 +115,8 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         #: the transport's stage parameters of a tick (costs.horizon_params, kept set up)
         self._horizon_params = HorizonParams(config, self.friction_scale, self.frictions,
                                              params=self.solver.params)
+        #: the obstacle slots of a tick (costs.obstacle_params, the static ones kept)
+        self._obstacle_params = ObstacleParams(self.solver.params)
         #: the velocity and acceleration limits (8 each; m/s, rad/s; m/s^2, rad/s^2)
         self._nu_max = np.asarray(config.limits.velocity, float)
         self._acc_max = np.asarray(config.limits.acceleration, float)

@@ -399,18 +399,62 @@ def obstacle_params(obstacles: Sequence[Obstacle], times: np.ndarray,
                     params: ParamLayout = PARAMS) -> np.ndarray:
     """The obstacle slots ``(OBSTACLE_STRIDE * params.n_obstacles, len(times))``: each obstacle's
     predicted centre at each time (s; :meth:`Obstacle.position_at` of what the tracker reported)
-    and its capsule; empty slots far away.
+    and its capsule; empty slots far away. (A controller that builds them every tick keeps an
+    :class:`ObstacleParams`.)
 
     Raises:
         ValueError: more than ``params.n_obstacles`` obstacles.
     """
-    Q = params
-    if len(obstacles) > Q.n_obstacles:
-        raise ValueError(f"at most {Q.n_obstacles} obstacles, got {len(obstacles)}")
-    times = np.asarray(times, dtype=float)
-    out = np.tile(np.asarray(Q.far_obstacles)[:, None], (1, times.size))
-    for j, ob in enumerate(obstacles):
-        k = j * OBSTACLE_STRIDE
-        out[k:k + 3] = (ob.positions_at(times) + ob.centre_offset).T
-        out[k + 3:k + 6] = np.asarray(ob.capsule())[:, None]
-    return out
+    return ObstacleParams(params)(obstacles, times)
+
+
+class ObstacleParams:
+    """:func:`obstacle_params` for a caller that builds them every tick: the slot of a static
+    obstacle (no velocity: the same at every time) is kept by what it is (shape, size, position),
+    so the obstacles a tracker reports anew every tick are laid out once. The same numbers as
+    :func:`obstacle_params`, bit for bit.
+
+    Args:
+        params: the parameter layout.
+    """
+
+    #: static obstacles' slots kept at most (the oldest dropped first)
+    MAX_KEPT = 64
+
+    def __init__(self, params: ParamLayout = PARAMS) -> None:
+        self.params = params
+        self._far = np.asarray(params.far_obstacles)[:, None]
+        self._static: dict[tuple, np.ndarray] = {}
+
+    def __call__(self, obstacles: Sequence[Obstacle], times: np.ndarray) -> np.ndarray:
+        """The obstacle slots at ``times`` (s).
+
+        Raises:
+            ValueError: more than ``params.n_obstacles`` obstacles.
+        """
+        Q = self.params
+        if len(obstacles) > Q.n_obstacles:
+            raise ValueError(f"at most {Q.n_obstacles} obstacles, got {len(obstacles)}")
+        times = np.asarray(times, dtype=float)
+        out = np.tile(self._far, (1, times.size))
+        for j, ob in enumerate(obstacles):
+            k = j * OBSTACLE_STRIDE
+            if ob.velocity is None:
+                key = (ob.shape, ob.radius, ob.height, ob.size, ob.position, times.size)
+                slot = self._static.get(key)
+                if slot is None:
+                    slot = self._slot(ob, times)
+                    if len(self._static) >= self.MAX_KEPT:
+                        self._static.pop(next(iter(self._static)))
+                    self._static[key] = slot
+                out[k:k + OBSTACLE_STRIDE] = slot
+            else:
+                out[k:k + OBSTACLE_STRIDE] = self._slot(ob, times)
+        return out
+
+    def _slot(self, ob: Obstacle, times: np.ndarray) -> np.ndarray:
+        """One obstacle's slot ``(OBSTACLE_STRIDE, len(times))``."""
+        slot = np.tile(self._far[:OBSTACLE_STRIDE], (1, times.size))
+        slot[:3] = (ob.positions_at(times) + ob.centre_offset).T
+        slot[3:6] = np.asarray(ob.capsule())[:, None]
+        return slot

@@ -12,7 +12,6 @@ import numpy as np
 
 from controller.interface import Goal, RobotState
 from controller.kinematics import TRAY_FRAME
-from controller.nmpc.costs import obstacle_params
 from controller.nmpc.errors import InfeasibleGoalError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.reference_clock import HorizonReferences
@@ -100,6 +99,6 @@ class GoalTracking:
         P = self._horizon_params(refs.p_world_tray, refs.yaw, refs.base_pose, refs.posture,
                                  refs.phase, nu_ref=nu_ref, arrival=refs.arrival, hold=hold)
         if self.obstacles:  # stage k constrains the motion one tick into its interval
-            P[self.solver.params.obstacles] = obstacle_params(
-                self.obstacles, t + self.config.control_period_s + times, self.solver.params)
+            P[self.solver.params.obstacles] = self._obstacle_params(
+                self.obstacles, t + self.config.control_period_s + times)
         return P

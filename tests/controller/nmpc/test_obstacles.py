@@ -12,7 +12,7 @@ from controller.interface import Goal
 from controller.kinova_j2n6s300 import HOME_Q
 from controller.nmpc.config import GuidanceConfig, NmpcConfig, ObstacleAvoidanceConfig
 from controller.nmpc.constraints import CLEARANCE_CAP_M, PathConstraints
-from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE, obstacle_params
+from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE, ObstacleParams, obstacle_params
 from controller.nmpc.detour import detour, inflated_discs
 from controller.nmpc.dynamics import initial_state
 from controller.nmpc.guidance import Guidance
@@ -38,6 +38,20 @@ def test_stage_parameters_carry_each_obstacles_predicted_centre():
     assert np.allclose(P[12:, :], np.asarray(FAR_OBSTACLE * 2)[:, None])
     with pytest.raises(ValueError, match="at most 4"):
         obstacle_params([PILLAR] * 5, times)
+
+
+def test_kept_obstacle_slots_are_the_fresh_ones_tick_after_tick():
+    """A controller's ObstacleParams keeps the slots of static obstacles (reported anew every
+    tick by the tracker): each tick's slots are, bit for bit, obstacle_params's; a static
+    obstacle that moves, or another grid, gets its own."""
+    kept = ObstacleParams()
+    box = Obstacle(name="box", shape="box", size=(0.3, 0.4, 0.5), position=(0.5, 1.0, 0.0))
+    for k in range(40):
+        t = 0.01 * k
+        moved = PILLAR.moved_to((1.6, 0.01 * (k // 10), 0.0))  # steps every 10 ticks
+        obstacles = [BALL.observed(t + 0.9), moved.observed(t), box.observed(t)]
+        times = t + (np.linspace(0.0, 2.0, 21) if k % 7 else np.linspace(0.0, 1.0, 11))
+        np.testing.assert_array_equal(kept(obstacles, times), obstacle_params(obstacles, times))
 
 
 def _rows(pc, x, obstacles):
