@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from app.errors import BridgeError, ServiceError, UnavailableError
+from app.runtime.publisher import Listeners
 from app.runtime.trajectories import TrajectoryChecks
 from app.schemas import (
     BridgeHealth,
@@ -299,7 +300,7 @@ class LoopProcess(TrajectoryChecks):
         self._send_lock = threading.Lock()
         self._lock = threading.Lock()
         self._packet: RemotePacket | None = None
-        self._listeners: list[Callable[[RemotePacket], None]] = []
+        self._listeners = Listeners()
         self._stopped = False
         self._exit_reason = ""
         self._init_checks()
@@ -464,12 +465,7 @@ class LoopProcess(TrajectoryChecks):
                 packet = RemotePacket(msg[1], msg[2])
                 with self._lock:
                     self._packet = packet
-                    listeners = self._listeners
-                for listener in listeners:
-                    try:
-                        listener(packet)
-                    except Exception:
-                        log.exception("telemetry listener")
+                self._listeners.notify(packet)
         except (EOFError, OSError):
             return
 
@@ -485,14 +481,7 @@ class LoopProcess(TrajectoryChecks):
                             ) -> Callable[[], None]:
         """Call ``listener`` with each frame (on the frame reader's thread: it must only hand
         it on); returns the function that unsubscribes."""
-        with self._lock:
-            self._listeners = [*self._listeners, listener]
-
-        def unsubscribe() -> None:
-            with self._lock:
-                self._listeners = [f for f in self._listeners if f is not listener]
-
-        return unsubscribe
+        return self._listeners.subscribe(listener)
 
     @property
     def scene(self) -> Scene:

@@ -26,6 +26,34 @@ from sims.recording import McapRecorder, model_schema
 log = logging.getLogger(__name__)
 
 
+class Listeners:
+    """Functions to call with each telemetry packet: subscribed and unsubscribed from any
+    thread, called on the publishing one (each must only hand the packet on; one that raises
+    is logged, the others still called)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._fns: list[Callable] = []
+
+    def subscribe(self, listener: Callable) -> Callable[[], None]:
+        """Add ``listener``; returns the function that removes it."""
+        with self._lock:
+            self._fns = [*self._fns, listener]
+
+        def unsubscribe() -> None:
+            with self._lock:
+                self._fns = [f for f in self._fns if f is not listener]
+
+        return unsubscribe
+
+    def notify(self, packet: object) -> None:
+        for listener in self._fns:
+            try:
+                listener(packet)
+            except Exception:
+                log.exception("telemetry listener")
+
+
 class Publisher:
     """Frames and records of one service run.
 
@@ -42,7 +70,7 @@ class Publisher:
         self._lock = threading.Lock()
         self._frame: TelemetryFrame | None = None
         self._packet: EncodedFrame | None = None
-        self._listeners: list[Callable[[EncodedFrame], None]] = []
+        self._listeners = Listeners()
         self._period_s = 1.0 / telemetry_hz
         self._control_period_s = control_period_s
         self._next_packet = 0.0  # perf_counter time of the next telemetry frame: the first tick
@@ -62,14 +90,7 @@ class Publisher:
     def subscribe(self, listener: Callable[[EncodedFrame], None]) -> Callable[[], None]:
         """Call ``listener`` (on the loop thread: it must only hand the packet on) with each
         frame published at the telemetry rate; returns the function that unsubscribes."""
-        with self._lock:
-            self._listeners = [*self._listeners, listener]
-
-        def unsubscribe() -> None:
-            with self._lock:
-                self._listeners = [f for f in self._listeners if f is not listener]
-
-        return unsubscribe
+        return self._listeners.subscribe(listener)
 
     def publish(self, frame: TelemetryFrame) -> None:
         """This tick's frame: the latest; at the telemetry rate of wall time also to the
@@ -84,14 +105,9 @@ class Publisher:
             self._frame = frame
             if packet is not None:
                 self._packet = packet
-            listeners = self._listeners
         if packet is None:
             return
-        for listener in listeners:
-            try:
-                listener(packet)
-            except Exception:
-                log.exception("telemetry listener")
+        self._listeners.notify(packet)
         if self.recorder is not None:
             now_ns = time.time_ns()
             self.record(topics.TELEMETRY, packet.data, now_ns)

@@ -46,21 +46,26 @@ def free_port() -> int:
 
 
 @contextmanager
-def serve_process(*args: str, ready_s: float = 120.0,
-                  viser_port: int | None = None) -> Iterator[httpx.Client]:
+def serve_running(*args: str, ready_s: float = 120.0, viser_port: int | None = None,
+                  env: dict[str, str] | None = None
+                  ) -> Iterator[tuple[subprocess.Popen, httpx.Client, int]]:
     """A real ``sloshless serve --port P --no-viewer ARGS`` process on a free loopback port, with
     the service's own default settings (no ``SLOSHLESS_*`` from the environment but the shared
-    NMPC code cache and the test's data directory); yields a client of it once ``/api/health``
-    answers 200 (within ``ready_s`` s), stops it with SIGTERM afterwards. With ``viser_port``
-    the 3D view runs, on that port (``--viser-port``), instead of ``--no-viewer``.
+    NMPC code cache and the test's data directory, plus ``env``); yields the process, a client
+    of it and the port once ``/api/health`` answers 200 (within ``ready_s`` s), stops it with
+    SIGTERM afterwards (if it still runs). With ``viser_port`` the 3D view runs, on that port
+    (``--viser-port``), instead of ``--no-viewer``.
     """
     port = free_port()
     view = ["--no-viewer"] if viser_port is None else ["--viser-port", str(viser_port)]
     exe = Path(sys.executable).with_name("sloshless")
     keep = ("SLOSHLESS_CACHE_DIR", "SLOSHLESS_DATA_DIR")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
+    full_env = {k: v for k, v in os.environ.items()
+                if not k.startswith("SLOSHLESS_") or k in keep}
+    full_env.update(env or {})
     proc = subprocess.Popen([str(exe), "serve", "--port", str(port), *view, *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=full_env)
     http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
     try:
         deadline = time.monotonic() + ready_s
@@ -74,15 +79,24 @@ def serve_process(*args: str, ready_s: float = 120.0,
                 pass
             assert time.monotonic() < deadline, "service not ready"
             time.sleep(0.2)
-        yield http
+        yield proc, http, port
     finally:
         http.close()
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+
+
+@contextmanager
+def serve_process(*args: str, ready_s: float = 120.0,
+                  viser_port: int | None = None) -> Iterator[httpx.Client]:
+    """:func:`serve_running`, yielding only the client."""
+    with serve_running(*args, ready_s=ready_s, viser_port=viser_port) as (_, http, _port):
+        yield http
 
 
 def child_pids(pid: int) -> list[int]:

@@ -7,15 +7,12 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
-import httpx
 import pytest
 from websockets.sync.client import connect
 
-from tests.app.helpers import child_pids, free_port, near_goal, process_alive, wait_for
+from tests.app.helpers import child_pids, near_goal, process_alive, serve_running, wait_for
 
 
 def _cmdline(pid: int) -> str:
@@ -28,36 +25,10 @@ def _cmdline(pid: int) -> str:
 @pytest.fixture
 def service(tmp_path):
     """``sloshless serve`` with the baseline controller (nothing to compile); yields the
-    process and a client."""
-    port = free_port()
-    exe = Path(sys.executable).with_name("sloshless")
-    keep = ("SLOSHLESS_CACHE_DIR",)
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_") or k in keep}
-    env["SLOSHLESS_DATA_DIR"] = str(tmp_path)
-    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer",
-                             "--controller", "baseline"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-    http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60.0)
-
-    def ready() -> bool:
-        assert proc.poll() is None, proc.stdout.read()
-        try:
-            return http.get("/api/health").status_code == 200
-        except httpx.HTTPError:
-            return False
-
-    try:
-        wait_for(ready, timeout=120.0, period=0.2)
-        yield proc, http, port
-    finally:
-        http.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.communicate(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.communicate()
+    process, a client and the port."""
+    with serve_running("--controller", "baseline",
+                       env={"SLOSHLESS_DATA_DIR": str(tmp_path)}) as served:
+        yield served
 
 
 def _loop_child(pid: int) -> int:
