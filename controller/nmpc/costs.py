@@ -268,6 +268,8 @@ class HorizonParams:
                  params: ParamLayout = PARAMS) -> None:
         w, Q = config.weights, params
         self.weights, self.params = w, Q
+        #: what it was built for: the friction factor and coefficients
+        self.friction_scale, self.frictions = friction_scale, tuple(frictions)
         dts = config.intervals_s if intervals is None else np.asarray(intervals, float)
         self.n = n = dts.size + 1
         P = np.zeros((Q.np, n))

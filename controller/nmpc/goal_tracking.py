@@ -12,6 +12,7 @@ import numpy as np
 
 from controller.interface import Goal, RobotState
 from controller.kinematics import TRAY_FRAME
+from controller.nmpc.costs import HorizonParams
 from controller.nmpc.errors import InfeasibleGoalError
 from controller.nmpc.guidance import Guidance
 from controller.nmpc.reference_clock import HorizonReferences
@@ -96,8 +97,13 @@ class GoalTracking:
         L = self.layout
         nu_ref = np.zeros((times.size, L.n_nu))  # (v, omega, dq): the arm's at rest
         nu_ref[:, :L.n_base] = refs.base_velocities
-        P = self._horizon_params(refs.p_world_tray, refs.yaw, refs.base_pose, refs.posture,
-                                 refs.phase, nu_ref=nu_ref, arrival=refs.arrival, hold=hold)
+        hp = self._horizon_params
+        if hp.friction_scale != self.friction_scale or hp.frictions != tuple(self.frictions):
+            # the friction was changed on the built controller: set up for the new one
+            hp = self._horizon_params = HorizonParams(
+                self.config, self.friction_scale, self.frictions, params=self.solver.params)
+        P = hp(refs.p_world_tray, refs.yaw, refs.base_pose, refs.posture, refs.phase,
+               nu_ref=nu_ref, arrival=refs.arrival, hold=hold)
         if self.obstacles:  # stage k constrains the motion one tick into its interval
             P[self.solver.params.obstacles] = self._obstacle_params(
                 self.obstacles, t + self.config.control_period_s + times)

@@ -317,3 +317,22 @@ def test_a_pickled_controller_commands_exactly_as_the_original(ctrl, robot, cup,
         commands.append(np.array(plant.commands))
     np.testing.assert_array_equal(commands[0], commands[1])
     assert copy.solver.terms.name() == ctrl.solver.terms.name()
+
+
+def test_the_stage_parameters_follow_a_friction_changed_on_the_built_controller(
+        fresh, robot, cup, model, home_q):
+    """The transport's stage parameters are set up once per controller (costs.HorizonParams);
+    a friction factor or coefficient changed on the built controller still reaches them."""
+    from controller.nmpc.costs import P_FRICTION, P_MU
+
+    plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
+    fresh.set_goal(_goal_ahead(robot, home_q, 0.5), plant.state())
+    scale, frictions = fresh.friction_scale, list(fresh.frictions)
+    try:
+        assert np.all(fresh._params(0.0)[P_MU] == scale)
+        fresh.friction_scale, fresh.frictions = 0.5, [0.3]
+        P = fresh._params(0.0)
+        assert np.all(P[P_MU] == 0.5) and np.all(P[P_FRICTION][0] == 0.3)
+    finally:
+        fresh.friction_scale, fresh.frictions = scale, frictions
+    assert np.all(fresh._params(0.0)[P_MU] == scale)
