@@ -127,15 +127,14 @@ def run(args: argparse.Namespace) -> int:
     sock = bind(settings.host, settings.port)
     port = sock.getsockname()[1]
     try:
-        play = _scenario_play(settings, args.controller) if args.play else None
-        runtime = (LoopProcess(settings, play, log_level=args.log_level)
+        runtime = (LoopProcess(settings, log_level=args.log_level)
                    if settings.loop_process else build_runtime(settings))
+        if args.play:
+            runtime.play(_scenario_play(settings, args.controller))
     except BaseException:
         sock.close()
         raise
     try:
-        if play is not None and not settings.loop_process:
-            runtime.play(play)
         runtime.start()
     except BridgeError as exc:
         sock.close()

@@ -176,18 +176,16 @@ def _child_main(spec: _Spec, calls: Connection, frames: Connection) -> None:
                         format="%(levelname)s %(name)s [loop]: %(message)s")
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the API process stops us in order
     sys.setswitchinterval(spec.settings.gil_switch_interval_s)
+    runtime = None
     try:
         runtime = build_runtime(spec.settings)
-    except Exception as exc:
-        frames.send(("error", _kind(exc), str(exc)))
-        return
-    try:
         if spec.play is not None:
             runtime.play(spec.play)
         runtime.start(warm_controller=spec.warm_controller)
     except Exception as exc:
         frames.send(("error", _kind(exc), str(exc)))
-        runtime.bridge.close()
+        if runtime is not None:
+            runtime.bridge.close()
         return
     stopping = threading.Event()
 

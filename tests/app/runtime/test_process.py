@@ -34,7 +34,8 @@ def service(tmp_path):
 def _loop_child(pid: int) -> int:
     kids = [c for c in child_pids(pid) if "spawn_main" in _cmdline(c)]
     assert kids, f"no loop process under {pid}: {[_cmdline(c) for c in child_pids(pid)]}"
-    # the loop process is the one whose own children include the build worker, or the only one
+    # serve's only spawned child is the loop process (the build worker is the loop's child)
+    assert len(kids) == 1, [_cmdline(c) for c in kids]
     return kids[0]
 
 
