@@ -10,7 +10,7 @@ Pure NumPy; pybullet only sees the result.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,10 +26,11 @@ class ActuatorLimits:
         max_omega: |omega| limit, rad/s.
         max_base_acc: |dv/dt| limit, m/s^2.
         max_base_alpha: |domega/dt| limit, rad/s^2.
-        max_dq: per-joint |dq| limits (6,), rad/s.
+        max_dq: per-joint |dq| limits (one per arm joint), rad/s.
         max_ddq: per-joint |ddq| limit, rad/s^2, or ``None``.
-        q_lower: lower joint position limits (6,), rad (``-inf`` for continuous joints).
-        q_upper: upper joint position limits (6,), rad (``+inf`` for continuous joints).
+        q_lower: lower joint position limits (one per arm joint), rad (``-inf`` for continuous
+            joints; default: none).
+        q_upper: upper joint position limits, rad (``+inf`` for continuous joints; default: none).
     """
 
     max_v: float
@@ -38,16 +39,23 @@ class ActuatorLimits:
     max_base_alpha: float
     max_dq: np.ndarray
     max_ddq: float | None = None
-    q_lower: np.ndarray = field(default_factory=lambda: np.full(6, -np.inf))
-    q_upper: np.ndarray = field(default_factory=lambda: np.full(6, np.inf))
+    q_lower: np.ndarray | None = None
+    q_upper: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n_arm = len(self.max_dq)
+        if self.q_lower is None:
+            self.q_lower = np.full(n_arm, -np.inf)
+        if self.q_upper is None:
+            self.q_upper = np.full(n_arm, np.inf)
 
 
 class Actuators:
     """Velocity state of the base and arm, following the held command.
 
     The per-step state is kept in plain floats (:meth:`advance` runs every physics step; on
-    8 numbers Python's float arithmetic is several times cheaper than NumPy's, and the same
-    IEEE operations give the same bits).
+    a handful of numbers Python's float arithmetic is several times cheaper than NumPy's, and
+    the same IEEE operations give the same bits).
 
     Args:
         limits: the robot's limits.
@@ -62,7 +70,8 @@ class Actuators:
                  arm_lag_s: float = 0.0, dt: float | None = None) -> None:
         self.limits = limits
         self.ramp_steps = max(1, int(ramp_steps))
-        lags = np.array([base_lag_s, base_lag_s] + [arm_lag_s] * 6, dtype=float)
+        self.n_arm = n_arm = len(limits.max_dq)
+        lags = np.array([base_lag_s, base_lag_s] + [arm_lag_s] * n_arm, dtype=float)
         if np.any(lags > 0) and not dt:
             raise ValueError("Actuators: a lag needs the physics step dt")
         # exact discretisation of dy/dt = (ref - y) / tau over one step (1: no lag)
@@ -82,12 +91,13 @@ class Actuators:
 
     def reset(self) -> None:
         """Standing still, no command."""
-        self._vel = [0.0] * 8  # (v, omega, dq1..6) now
-        self.target = np.zeros(8)  # clamped command (v, omega, dq1..6)
-        self._target = [0.0] * 8
-        self._start = [0.0] * 8
-        self._ref = [0.0] * 8  # the lag's input (the ramped command) at the last step
-        self._goal = [0.0] * 8  # the ramp's value at step _k (held once the ramp is done)
+        n = 2 + self.n_arm
+        self._vel = [0.0] * n  # (v, omega, dq...) now
+        self.target = np.zeros(n)  # clamped command (v, omega, dq...)
+        self._target = [0.0] * n
+        self._start = [0.0] * n
+        self._ref = [0.0] * n  # the lag's input (the ramped command) at the last step
+        self._goal = [0.0] * n  # the ramp's value at step _k (held once the ramp is done)
         self._k = self.ramp_steps
 
     @property
@@ -97,24 +107,24 @@ class Actuators:
 
     @property
     def dq(self) -> np.ndarray:
-        """The six joint rates now, rad/s (a new array)."""
+        """The arm's joint rates now, rad/s (a new array)."""
         return np.array(self._vel[2:])
 
     @property
     def velocity(self) -> list[float]:
-        """``(v, omega, dq1..6)`` now as floats (a new list)."""
+        """``(v, omega, dq...)`` now as floats (a new list)."""
         return list(self._vel)
 
     def clamp(self, cmd: Command) -> np.ndarray:
-        """``(v, omega, dq1..6)`` of ``cmd`` within the velocity limits (joint rates scaled
+        """``(v, omega, dq...)`` of ``cmd`` within the velocity limits (joint rates scaled
         jointly, so the direction of the arm's motion is kept).
 
         Raises:
             ValueError: the command is not finite or ``dq`` does not have 6 entries.
         """
         dq = np.asarray(cmd.dq, dtype=float).reshape(-1)
-        if dq.shape != (6,):
-            raise ValueError(f"Command.dq: expected 6 joint rates, got {dq.size}")
+        if dq.shape != (self.n_arm,):
+            raise ValueError(f"Command.dq: expected {self.n_arm} joint rates, got {dq.size}")
         if not cmd.is_finite():
             raise ValueError("Command: v, omega and dq must be finite")
         lim = self.limits
@@ -139,7 +149,7 @@ class Actuators:
         numbers).
 
         Returns:
-            ``(v, omega, dq1..6)`` held over the step, floats (the mean of the step's start and
+            ``(v, omega, dq...)`` held over the step, floats (the mean of the step's start and
             end velocities, so integrating it is exact for a linear ramp). Joints moving into a
             position limit are stopped at it.
         """
@@ -171,6 +181,6 @@ class Actuators:
         if dt != self._caps_dt:
             lim = self.limits
             arm = math.inf if lim.max_ddq is None else lim.max_ddq * dt
-            self._caps_l = [lim.max_base_acc * dt, lim.max_base_alpha * dt] + [arm] * 6
+            self._caps_l = [lim.max_base_acc * dt, lim.max_base_alpha * dt] + [arm] * self.n_arm
             self._caps_dt = dt
         return self._caps_l
