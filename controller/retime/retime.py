@@ -1,0 +1,320 @@
+"""Retime a trajectory file: the same path, as fast as the robot and every contact allow, the
+water kept in.
+
+1. The path ``q(s)`` is the file's own spline (:mod:`controller.retime.path`), ``s`` its original
+   time; a path outside the joint limits is refused.
+2. TOPP-RA (``toppra``, reachability analysis, the Seidel LP solver) on the quasi-static rows
+   (:mod:`controller.retime.constraints`: lift, slip, tip of every contact, the quasi-static
+   water of every liquid, joint and base rates and accelerations) with margins: the time-optimal
+   ``s'(s)`` on a grid through every waypoint, rest to rest.
+3. The new trajectory: the grid points with positions ``q(s_i)``, velocities ``q_s s'`` and
+   accelerations ``q_s s'' + q_ss s'^2`` (``s''`` the mean of the two intervals' constant ones),
+   which check-trajectory interpolates with quintics.
+4. The verdict (:func:`controller.trajectory_check.check_trajectory`: the pendulum of every
+   liquid, the contacts with the slosh bobs' shift, the limits). Where something is violated,
+   the budgets (``gamma``) are lowered on the grid around it (for a spill, the slosh period
+   before it; the slosh after the last point: the last period of the motion) and 2-4 repeat, up
+   to ``max_iterations``.
+
+:func:`uniform_scaling` is what a careful user does by hand: the least uniform time scale of the
+original timing that passes (bisection).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import toppra
+from pydantic import Field
+
+from controller import kinova_j2n6s300 as kin
+from controller.cup import CupConfig
+from controller.kinematics import RobotModel, default_model
+from controller.payload import Payload, PayloadError, as_payload
+from controller.retime.constraints import RowsConstraint, build_rows, path_motion
+from controller.retime.path import RetimeError, TrajectoryPath, check_joint_limits, grid
+from controller.slosh import SloshParams
+from controller.trajectory_check import check_trajectory
+from controller.trajectory_schema import (
+    CheckOptions,
+    CheckResult,
+    JointTrajectory,
+    TrajectoryCheckRequest,
+    TrajectoryPoint,
+)
+from controller.validation import StrictModel
+
+#: Violations the budgets can answer (the others are the path's own: joint limits, sideways
+#: base motion).
+_TIGHTENED = ("spill", "slip", "tip", "lift")
+
+
+class RetimeOptions(StrictModel):
+    """Margins and effort of the retimer."""
+
+    grid_points: int = Field(0, ge=0, le=5000, description="grid intervals; 0: the file's "
+                             "points (at least 100, at most 1000), every waypoint added")
+    mu_margin: float = Field(0.1, ge=0.0, lt=1.0, description="fraction of every friction "
+                             "coefficient held back in the quasi-static rows")
+    tip_keep: float = Field(0.85, gt=0.0, le=1.0, description="fraction of every footprint the "
+                            "centre of pressure stays in")
+    water_keep: float = Field(0.5, gt=0.0, le=1.0, description="fraction of every freeboard the "
+                              "quasi-static water surface may rise (the pendulum overshoots up "
+                              "to twice its static tilt)")
+    fz_min: float = Field(1.0, ge=0.0, description="least normal specific force, m/s^2")
+    rate_keep: float = Field(0.97, gt=0.0, le=1.0, description="fraction of every joint rate "
+                             "and base speed limit used")
+    arm_acceleration: float = Field(10.0, gt=0.0, description="arm joint acceleration limit, "
+                                    "rad/s^2")
+    base_acceleration: float = Field(20.0, gt=0.0, description="base forward acceleration "
+                                     "limit, m/s^2 (the twin's actuators, sims/config.py)")
+    base_yaw_acceleration: float = Field(25.0, gt=0.0, description="base yaw acceleration "
+                                         "limit, rad/s^2 (the twin's actuators)")
+    shrink: float = Field(0.8, gt=0.0, lt=1.0, description="factor on the budgets where the "
+                          "check finds a violation, per iteration")
+    max_iterations: int = Field(25, ge=1, le=200, description="TOPP-RA + check rounds at most")
+
+
+@dataclass(frozen=True)
+class RetimeResult:
+    """Attributes:
+    request: the retimed file (trajectory, the payload it was retimed for, the options).
+    verdict: check-trajectory's verdict on it.
+    original: the verdict on the input.
+    duration_s: the new duration, s.
+    original_duration_s: the input's, s.
+    iterations: TOPP-RA + check rounds.
+    solve_ms: wall time of the retiming, the last (passing) check left out, ms.
+    check_ms: wall time of that last check, ms.
+    s: the grid (path parameter = the input's time, s) at the new points.
+    """
+
+    request: TrajectoryCheckRequest
+    verdict: CheckResult
+    original: CheckResult
+    duration_s: float
+    original_duration_s: float
+    iterations: int
+    solve_ms: float
+    check_ms: float
+    s: np.ndarray
+
+    @property
+    def passes(self) -> bool:
+        """The retimed trajectory violates nothing."""
+        return not self.verdict.spills
+
+
+def resolve_payload(request: TrajectoryCheckRequest, payload: Payload | CupConfig | list | None,
+                    robot: RobotModel) -> Payload:
+    """The payload check-trajectory would use (``payload`` wins over the file's)."""
+    try:
+        pl = as_payload(payload if payload is not None else
+                        request.payload or request.cup or CupConfig())
+    except PayloadError as exc:
+        raise ValueError(f"payload: {exc}") from None
+    size = robot.config.tray.size
+    pl.check((size[0], size[1]))
+    return pl
+
+
+def _with_points(request: TrajectoryCheckRequest, points: list[TrajectoryPoint],
+                 payload: Payload) -> TrajectoryCheckRequest:
+    jt = JointTrajectory(joint_names=list(request.joint_trajectory.joint_names), points=points)
+    return TrajectoryCheckRequest(joint_trajectory=jt, payload=payload, options=request.options)
+
+
+def _points(t: np.ndarray, pos: np.ndarray, vel: np.ndarray | None, acc: np.ndarray | None
+            ) -> list[TrajectoryPoint]:
+    out = []
+    for k in range(t.size):
+        out.append(TrajectoryPoint.model_construct(
+            positions=pos[k].tolist(), velocities=[] if vel is None else vel[k].tolist(),
+            accelerations=[] if acc is None else acc[k].tolist(), effort=[],
+            time_from_start=float(t[k])))
+    return out
+
+
+def timing(s: np.ndarray, sd: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s) at the grid ``s`` of the profile ``s'`` (``sd``, constant ``s''`` per
+    interval), and each interval's ``s''``."""
+    ds = np.diff(s)
+    x = sd * sd
+    sdd = np.diff(x) / (2.0 * ds)
+    dt = 2.0 * ds / (sd[1:] + sd[:-1])
+    return t0 + np.concatenate([[0.0], np.cumsum(dt)]), sdd
+
+
+def _solve(path: TrajectoryPath, s: np.ndarray, rows, gamma: np.ndarray) -> np.ndarray:
+    algo = toppra.algorithm.TOPPRA([RowsConstraint(rows, gamma)], path, gridpoints=s,
+                                   solver_wrapper="seidel")
+    _, sd, _ = algo.compute_parameterization(0.0, 0.0)
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise RetimeError(f"toppra found no timing ({algo.problem_data.return_code.value})")
+    return np.maximum(np.asarray(sd, float), 0.0)
+
+
+def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
+           payload: Payload | CupConfig | list | None = None,
+           options: RetimeOptions | None = None,
+           original: CheckResult | None = None) -> RetimeResult:
+    """The fastest timing of ``request``'s path that passes check-trajectory (module docstring).
+
+    Args:
+        request: the validated file.
+        robot: the robot model (default :func:`default_model`).
+        payload: the objects on the tray instead of the file's.
+        options: the retimer's margins (default :class:`RetimeOptions`).
+        original: the verdict on the input, if already computed.
+
+    Returns:
+        :class:`RetimeResult`; ``passes`` is False when ``max_iterations`` rounds did not find a
+        passing timing (the last one is returned).
+
+    Raises:
+        ValueError: the file cannot be replayed (as check-trajectory), its payload is invalid.
+        RetimeError: the path leaves the joint limits, tilts the tray beyond what the payload
+            stands at rest, or toppra fails.
+    """
+    opts = options or RetimeOptions()
+    robot = robot or default_model()
+    pl = resolve_payload(request, payload, robot)
+    check_opts: CheckOptions = request.options
+    if original is None:
+        original = check_trajectory(request, robot, payload=pl)
+    started = time.perf_counter()
+    jt = request.joint_trajectory
+    path = TrajectoryPath(jt)
+    check_joint_limits(path, check_opts.limit_tolerance)
+    n = opts.grid_points or min(1000, max(100, len(jt.points)))
+    s = grid(path.knots, n)
+    motion = path_motion(robot, path, s)
+    keep = opts.rate_keep
+    rows = build_rows(
+        motion, pl, mu_margin=opts.mu_margin, tip_keep=opts.tip_keep,
+        water_keep=opts.water_keep, fz_min=opts.fz_min,
+        rate_limits=keep * np.asarray(kin.VELOCITY_LIMITS),
+        acc_limits=np.full(6, opts.arm_acceleration),
+        base_limits=(keep * check_opts.base_max_speed, keep * check_opts.base_max_yaw_rate,
+                     opts.base_acceleration, opts.base_yaw_acceleration),
+        joint_names=list(jt.joint_names), base_cols=tuple(jt.base_column(c) for c in range(3)))
+    fixed = rows.fixed_violation()
+    if fixed is not None:
+        k, r = fixed
+        kind, what = rows.kinds[r]
+        raise RetimeError(f"path: {what} {kind} broken at rest at time_from_start {s[k]:.4g} s")
+    floor = rows.gamma_floor()
+    if np.any(floor >= 1.0):
+        k = int(np.argmax(floor))
+        worst = int(np.argmax(rows.Lc[k] - rows.kappa * rows.fzc[k]))
+        kind, what = rows.kinds[worst]
+        raise RetimeError(f"path: the tray's tilt at time_from_start {s[k]:.4g} s breaks "
+                          f"{what}'s {kind} margin at rest: no timing can carry it there")
+    floor = np.minimum(1.0, floor * 1.05 + 1e-3)
+    periods = [SloshParams.from_cup(lq.cup).period_s for lq in pl.liquids()]
+    slosh_window = max(periods, default=0.25)
+    gamma = np.ones(s.size)
+    t0 = jt.points[0].t
+    check_s = 0.0
+    for it in range(1, opts.max_iterations + 1):
+        sd = _solve(path, s, rows, gamma)
+        times, sdd = timing(s, sd, t0)
+        sdd_knot = np.concatenate([[sdd[0]], 0.5 * (sdd[1:] + sdd[:-1]), [sdd[-1]]])
+        vel = motion.q_s * sd[:, None]
+        acc = motion.q_s * sdd_knot[:, None] + motion.q_ss * (sd * sd)[:, None]
+        vel[0], vel[-1] = 0.0, 0.0
+        out = _with_points(request, _points(times, motion.q, vel, acc), pl)
+        c0 = time.perf_counter()
+        verdict = check_trajectory(out, robot, payload=pl, options=check_opts)
+        check_s = time.perf_counter() - c0
+        if not verdict.spills or it == opts.max_iterations:
+            break
+        if not _tighten(gamma, floor, verdict, times, slosh_window, opts.shrink):
+            break
+    total = time.perf_counter() - started
+    return RetimeResult(
+        request=out, verdict=verdict, original=original, duration_s=float(times[-1] - t0),
+        original_duration_s=float(jt.points[-1].t - t0), iterations=it,
+        solve_ms=1e3 * (total - check_s), check_ms=1e3 * check_s, s=s)
+
+
+def _tighten(gamma: np.ndarray, floor: np.ndarray, verdict: CheckResult, times: np.ndarray,
+             slosh_window: float, shrink: float) -> bool:
+    """Lower the budgets around every violation the budgets can answer; False when there is
+    none (or every budget there is at its floor already)."""
+    changed = False
+    t_end = times[-1]
+    for v in verdict.violations:
+        if v.kind not in _TIGHTENED:
+            continue
+        t_hit = min(v.first_time_s, t_end)
+        before = slosh_window if v.kind == "spill" else 0.5 * slosh_window
+        lo = t_hit - before
+        hi = t_hit + 0.1 * slosh_window
+        if v.first_time_s >= t_end:  # after the last point: the stop's sloshing
+            lo, hi = t_end - slosh_window, t_end
+        idx = np.flatnonzero((times >= lo) & (times <= hi))
+        if idx.size == 0:
+            idx = np.array([int(np.clip(np.searchsorted(times, t_hit), 0, times.size - 1))])
+        new = np.maximum(floor[idx], gamma[idx] * shrink)
+        if np.any(new < gamma[idx] - 1e-12):
+            changed = True
+        gamma[idx] = new
+    return changed
+
+
+# ------------------------------------------------------------------------------ uniform scaling
+def scaled(request: TrajectoryCheckRequest, factor: float, payload: Payload
+           ) -> TrajectoryCheckRequest:
+    """The file with its timing stretched by ``factor`` (times from the first point times it,
+    velocities over it, accelerations over its square)."""
+    jt = request.joint_trajectory
+    t0 = jt.points[0].t
+    pts = []
+    for p in jt.points:
+        pts.append(TrajectoryPoint.model_construct(
+            positions=list(p.positions), velocities=[v / factor for v in p.velocities],
+            accelerations=[a / factor**2 for a in p.accelerations], effort=[],
+            time_from_start=t0 + (p.t - t0) * factor))
+    return _with_points(request, pts, payload)
+
+
+def uniform_scaling(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
+                    payload: Payload | CupConfig | list | None = None,
+                    original: CheckResult | None = None, rel_tol: float = 0.01,
+                    max_factor: float = 64.0) -> float | None:
+    """The least factor on the original timing at which it passes check-trajectory, by
+    bisection (below 1 where the original passes: it may be sped up), to ``rel_tol``; None when
+    not even ``max_factor`` passes (the path's own fault: a joint limit, sideways motion)."""
+    robot = robot or default_model()
+    pl = resolve_payload(request, payload, robot)
+
+    def passes(f: float) -> bool:
+        try:
+            return not check_trajectory(scaled(request, f, pl), robot, payload=pl).spills
+        except ValueError:  # too fast to replay (beyond any joint rate)
+            return False
+
+    ok1 = (not original.spills) if original is not None else passes(1.0)
+    if ok1:
+        hi, lo = 1.0, 0.5
+        while passes(lo):
+            hi, lo = lo, lo / 2
+            if lo < 1e-3:
+                return hi
+    else:
+        lo, hi = 1.0, 2.0
+        while not passes(hi):
+            lo, hi = hi, hi * 2
+            if hi > max_factor:
+                return None
+    while hi / lo > 1.0 + rel_tol:
+        mid = math.sqrt(lo * hi)
+        if passes(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
