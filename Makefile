@@ -19,10 +19,10 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 
-# Runtime + rl (the run command serves the rl controller too) + scale (Ray sweeps) + test extras,
-# editable.
+# Runtime + rl (the run command serves the rl controller too) + scale (Ray sweeps) + test + docs
+# (the documentation site, built by the tests) extras, editable.
 $(STAMP): pyproject.toml Makefile | $(BIN)/python
-	$(BIN)/pip install --quiet -e '.[rl,scale,test]'
+	$(BIN)/pip install --quiet -e '.[rl,scale,test,docs]'
 	rm -rf $(HPIPM_DIR)
 	$(BIN)/pip install --quiet --no-deps --target $(HPIPM_DIR) '$(HPIPM_PKG)' || \
 	  echo "no $(HPIPM_PKG) for this platform: the NMPC uses CasADi's hpipm plugin (slower)"
