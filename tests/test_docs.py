@@ -1,8 +1,13 @@
 """The README and the docs pages: the README stays short, and every relative link in them (and
-every ``#anchor`` into a Markdown page) points at something that exists. No network."""
+every ``#anchor`` into a Markdown page) points at something that exists. No network.
+
+The reference pages that the site's build generates (``docs/hooks/reference.py``, ``GENERATED``)
+are not files: a link to one counts as resolved here, and the site's strict build
+(tests/test_docs_site.py) checks its anchors."""
 
 from __future__ import annotations
 
+import ast
 import re
 from pathlib import Path
 
@@ -16,6 +21,16 @@ README_MAX_LINES = 220
 LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
 FENCE = re.compile(r"^\s*(```|~~~)")
 EXTERNAL = re.compile(r"^[a-z][a-z0-9+.\-]*:", re.IGNORECASE)  # http:, https:, mailto:, ...
+HOOK = ROOT / "docs" / "hooks" / "reference.py"
+
+
+def generated_pages() -> set[Path]:
+    """The pages the site's build generates, as paths under docs/ (read from the hook's
+    ``GENERATED`` without importing it: that would import the whole service)."""
+    for node in ast.parse(HOOK.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.AnnAssign) and getattr(node.target, "id", "") == "GENERATED":
+            return {(ROOT / "docs" / uri).resolve() for uri in ast.literal_eval(node.value)}
+    raise AssertionError(f"no GENERATED in {HOOK}")
 
 
 def doc_pages() -> list[Path]:
@@ -64,12 +79,14 @@ def shown(path: Path) -> str:
 
 def broken_links(page: Path) -> list[str]:
     """``page``'s relative links that do not resolve, each as ``target: why``."""
-    bad = []
+    bad, generated = [], generated_pages()
     for target in links(page):
         if EXTERNAL.match(target):
             continue
         path_part, _, fragment = target.partition("#")
         dest = (page.parent / path_part).resolve() if path_part else page
+        if dest in generated:
+            continue
         if not dest.exists():
             bad.append(f"{target}: no such file")
         elif fragment and dest.suffix == ".md" and fragment not in anchors(dest):
@@ -99,6 +116,7 @@ def test_the_link_check_finds_broken_links(tmp_path: Path):
     page.write_text(
         "[ok](other.md) [ok too](other.md#a-heading) [web](https://example.org/x)\n"
         "[gone](missing.md) [no anchor](other.md#nowhere) ![img](pics/none.png)\n"
+        f"[generated]({ROOT / 'docs' / 'reference' / 'cli.md'}#anything)\n"
         "```\n[in code](also-missing.md)\n```\n`[inline](inline-missing.md)`\n",
         encoding="utf-8")
     assert broken_links(page) == [
