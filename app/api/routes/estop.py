@@ -13,6 +13,7 @@ router = APIRouter(prefix="/estop", tags=["estop"], dependencies=[AuthDep])
 
 @router.post("", response_model=EstopResponse, responses=errors(401))
 def estop(runtime: RuntimeDep) -> EstopResponse:
+    """Engage the e-stop: brake to rest and hold there, aborting every goal."""
     return runtime.estop()
 
 

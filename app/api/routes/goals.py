@@ -34,6 +34,7 @@ def list_goals(runtime: RuntimeDep) -> list[GoalResponse]:
 
 @router.get("/{goal_id}", response_model=GoalResponse, responses=errors(401, 404))
 def get_goal(goal_id: str, runtime: RuntimeDep) -> GoalResponse:
+    """One goal and its progress (finished goals too, while the history keeps them)."""
     return goal_response(runtime.goals.get(goal_id))
 
 

@@ -14,6 +14,7 @@ router = APIRouter(tags=["telemetry"], dependencies=[AuthDep])
 
 @router.get("/state", response_model=TelemetryFrame, responses=errors(401, 503))
 def state(runtime: RuntimeDep) -> TelemetryFrame:
+    """The latest telemetry frame, as the WebSocket sends it (503 before the first)."""
     frame = runtime.latest_frame()
     if frame is None:
         raise UnavailableError("no telemetry yet")
