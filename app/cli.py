@@ -22,6 +22,7 @@ COMMANDS: tuple[str, ...] = (
     "fk",
     "slosh",
     "check_trajectory",
+    "retime",
     "sim",
     "bench",
     "sweep",

@@ -3,7 +3,7 @@ check-trajectory (TOPP-RA on the quasi-static contact and water rows, then the p
 verdict and local tightening), and the uniform slow-down a user would do by hand."""
 
 from controller.retime.path import RetimeError, TrajectoryPath
-from controller.retime.retime import (
+from controller.retime.retimer import (
     RetimeOptions,
     RetimeResult,
     resolve_payload,

@@ -172,6 +172,7 @@ class Rows:
         kinds: what each row stands for (``slip``, ``tip``, ``lift``, ``water``, ``accel``),
             with the object's name.
         x_max: the rate limits' bound on ``x = s'^2`` per grid point (N,).
+        group: each row's budget group (m,): 0 the contacts, ``1 + i`` liquid ``i``'s water.
     """
 
     La: np.ndarray
@@ -183,19 +184,46 @@ class Rows:
     fzc: np.ndarray
     kinds: list[tuple[str, str]]
     x_max: np.ndarray
+    group: np.ndarray
+
+    @property
+    def groups(self) -> int:
+        """Budget groups (1 + liquids)."""
+        return int(self.group.max(initial=0)) + 1
 
     def coefficients(self, gamma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(a, b, c)`` (N, m) of the rows with the budgets scaled by ``gamma`` (N,)."""
-        k = gamma[:, None] * self.kappa[None, :]
+        """``(a, b, c)`` (N, m) of the rows with the budgets scaled by ``gamma`` (N, groups)."""
+        k = gamma[:, self.group] * self.kappa[None, :]
         return self.La - k * self.fza, self.Lb - k * self.fzb, self.Lc - k * self.fzc
 
     def gamma_floor(self) -> np.ndarray:
-        """The least ``gamma`` per grid point at which standing still (``u = x = 0``) satisfies
-        every budgeted row (N,); above 1 where the path's own tilt breaks a margin."""
+        """The least ``gamma`` per grid point and group at which standing still (``u = x =
+        0``) satisfies every budgeted row (N, groups); above 1 where the path's own tilt
+        breaks a margin."""
         kc = self.kappa[None, :] * self.fzc
         with np.errstate(divide="ignore", invalid="ignore"):
             need = np.where(kc > 0, self.Lc / kc, np.where(self.Lc > 0, np.inf, 0.0))
-        return need.max(axis=1) if need.shape[1] else np.zeros(self.Lc.shape[0])
+        need = np.where(self.kappa[None, :] > 0, need, 0.0)
+        out = np.zeros((self.Lc.shape[0], self.groups))
+        for g in range(self.groups):
+            cols = self.group == g
+            if np.any(cols):
+                out[:, g] = need[:, cols].max(axis=1)
+        return out
+
+    def used(self, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """The ``gamma`` each group uses at ``(u, x)`` per grid point (N, groups): the largest
+        ``L / (kappa f_z)`` of its rows (the rows hold while it is at most ``gamma``)."""
+        L = self.La * u[:, None] + self.Lb * x[:, None] + self.Lc
+        fz = self.fza * u[:, None] + self.fzb * x[:, None] + self.fzc
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(self.kappa[None, :] > 0, L / (self.kappa[None, :] * fz), -np.inf)
+        out = np.zeros((u.size, self.groups))
+        for g in range(self.groups):
+            cols = self.group == g
+            if np.any(cols):
+                out[:, g] = np.nanmax(r[:, cols], axis=1)
+        return out
 
     def fixed_violation(self) -> tuple[int, int] | None:
         """``(grid index, row)`` of a fixed row broken at rest, or None."""
@@ -235,9 +263,11 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
     n = m.s.size
     cx, sx = _polygon(POLYGON)
     shrink = math.cos(math.pi / POLYGON)
-    La, Lb, Lc, kap, fa, fb, fc, kinds = [], [], [], [], [], [], [], []
+    La, Lb, Lc, kap, fa, fb, fc, kinds, groups = [], [], [], [], [], [], [], [], []
 
-    def add(row: Affine, kappa: float, fz: Affine | None, kind: tuple[str, str]) -> None:
+    def add(row: Affine, kappa: float, fz: Affine | None, kind: tuple[str, str],
+            group: int = 0) -> None:
+        groups.append(group)
         La.append(row.a)
         Lb.append(row.b)
         Lc.append(row.c)
@@ -266,11 +296,11 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
             for key, half in (("zx", shape[1]), ("zy", shape[2])):
                 for sign in (1.0, -1.0):
                     add(f[key].scale(sign), tip_keep * half, fz, ("tip", ct.name))
-    for lq in payload.liquids():
+    for i, lq in enumerate(payload.liquids()):
         fx, fy, fz = point_force(m, lq.base)
         k = water_keep * lq.cup.freeboard / lq.cup.radius * shrink
         for c_, s_ in zip(cx, sx, strict=True):
-            add(fx.scale(c_) + fy.scale(s_), k, fz, ("water", lq.name))
+            add(fx.scale(c_) + fy.scale(s_), k, fz, ("water", lq.name), 1 + i)
     # accelerations of the arm joints and the base (fixed rows)
     for i, name in enumerate(kin.ARM_JOINTS):
         j = joint_names.index(name)
@@ -298,7 +328,7 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
     stack = np.stack
     return Rows(La=stack(La, axis=1), Lb=stack(Lb, axis=1), Lc=stack(Lc, axis=1),
                 kappa=np.array(kap), fza=stack(fa, axis=1), fzb=stack(fb, axis=1),
-                fzc=stack(fc, axis=1), kinds=kinds, x_max=x_max)
+                fzc=stack(fc, axis=1), kinds=kinds, x_max=x_max, group=np.array(groups))
 
 
 class RowsConstraint(LinearConstraint):
@@ -307,7 +337,9 @@ class RowsConstraint(LinearConstraint):
 
     def __init__(self, rows: Rows, gamma: np.ndarray) -> None:
         super().__init__()
-        self.discretization_type = DiscretizationType.Collocation
+        # the rows at s_{i+1} hold for the interval's s'' too (not only at s_i): no joint
+        # acceleration spike at a knot where s'' changes
+        self.discretization_type = DiscretizationType.Interpolation
         self.identical = True
         self._a, self._b, self._c = rows.coefficients(gamma)
         self._xbound = np.stack([np.zeros_like(rows.x_max), rows.x_max], axis=1)

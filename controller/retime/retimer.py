@@ -36,6 +36,7 @@ from controller.kinematics import RobotModel, default_model
 from controller.payload import Payload, PayloadError, as_payload
 from controller.retime.constraints import RowsConstraint, build_rows, path_motion
 from controller.retime.path import RetimeError, TrajectoryPath, check_joint_limits, grid
+from controller.retime.surrogate import WaterSurrogate
 from controller.slosh import SloshParams
 from controller.trajectory_check import check_trajectory
 from controller.trajectory_schema import (
@@ -61,7 +62,7 @@ class RetimeOptions(StrictModel):
                              "coefficient held back in the quasi-static rows")
     tip_keep: float = Field(0.85, gt=0.0, le=1.0, description="fraction of every footprint the "
                             "centre of pressure stays in")
-    water_keep: float = Field(0.5, gt=0.0, le=1.0, description="fraction of every freeboard the "
+    water_keep: float = Field(0.9, gt=0.0, le=1.0, description="fraction of every freeboard the "
                               "quasi-static water surface may rise (the pendulum overshoots up "
                               "to twice its static tilt)")
     fz_min: float = Field(1.0, ge=0.0, description="least normal specific force, m/s^2")
@@ -73,9 +74,16 @@ class RetimeOptions(StrictModel):
                                      "limit, m/s^2 (the twin's actuators, sims/config.py)")
     base_yaw_acceleration: float = Field(25.0, gt=0.0, description="base yaw acceleration "
                                          "limit, rad/s^2 (the twin's actuators)")
-    shrink: float = Field(0.8, gt=0.0, lt=1.0, description="factor on the budgets where the "
-                          "check finds a violation, per iteration")
-    max_iterations: int = Field(25, ge=1, le=200, description="TOPP-RA + check rounds at most")
+    shrink: float = Field(0.85, gt=0.0, lt=1.0, description="factor on the budgets where the "
+                          "verdict finds a violation, per round")
+    shrink_window: float = Field(1.0, gt=0.0, le=5.0, description="budgets lowered over this "
+                                 "many slosh periods before a spill")
+    margin: float = Field(0.02, ge=0.0, lt=1.0, description="spill margin the surrogate must "
+                          "keep beyond its offset")
+    surrogate_offset: float = Field(0.1, ge=0.0, lt=1.0, description="first guess of how much "
+                                    "the linear surrogate over-estimates the margin (raised to "
+                                    "what each verdict shows)")
+    max_iterations: int = Field(60, ge=1, le=500, description="TOPP-RA rounds at most")
 
 
 @dataclass(frozen=True)
@@ -86,10 +94,11 @@ class RetimeResult:
     original: the verdict on the input.
     duration_s: the new duration, s.
     original_duration_s: the input's, s.
-    iterations: TOPP-RA + check rounds.
+    iterations: TOPP-RA rounds.
+    checks: check-trajectory verdicts among them (the others ended at the water surrogate).
     solve_ms: wall time of the retiming, the last (passing) check left out, ms.
     check_ms: wall time of that last check, ms.
-    s: the grid (path parameter = the input's time, s) at the new points.
+    s: the input's time (the curve's parameter, s) at each new point.
     """
 
     request: TrajectoryCheckRequest
@@ -98,6 +107,7 @@ class RetimeResult:
     duration_s: float
     original_duration_s: float
     iterations: int
+    checks: int
     solve_ms: float
     check_ms: float
     s: np.ndarray
@@ -190,7 +200,7 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
     path = TrajectoryPath(jt)
     check_joint_limits(path, check_opts.limit_tolerance)
     n = opts.grid_points or min(1000, max(100, len(jt.points)))
-    s = grid(path.knots, n)
+    s = grid(path, n)
     motion = path_motion(robot, path, s)
     keep = opts.rate_keep
     rows = build_rows(
@@ -205,24 +215,43 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
     if fixed is not None:
         k, r = fixed
         kind, what = rows.kinds[r]
-        raise RetimeError(f"path: {what} {kind} broken at rest at time_from_start {s[k]:.4g} s")
+        raise RetimeError(f"path: {what} {kind} broken at rest at time_from_start "
+                          f"{path.tau(s[k]):.4g} s")
     floor = rows.gamma_floor()
     if np.any(floor >= 1.0):
         k = int(np.argmax(floor))
         worst = int(np.argmax(rows.Lc[k] - rows.kappa * rows.fzc[k]))
         kind, what = rows.kinds[worst]
-        raise RetimeError(f"path: the tray's tilt at time_from_start {s[k]:.4g} s breaks "
+        raise RetimeError(f"path: the tray's tilt at time_from_start {path.tau(s[k]):.4g} s breaks "
                           f"{what}'s {kind} margin at rest: no timing can carry it there")
     floor = np.minimum(1.0, floor * 1.05 + 1e-3)
-    periods = [SloshParams.from_cup(lq.cup).period_s for lq in pl.liquids()]
-    slosh_window = max(periods, default=0.25)
-    gamma = np.ones(s.size)
+    liquids = pl.liquids()
+    periods = np.array([SloshParams.from_cup(lq.cup).period_s for lq in liquids])
+    window = float(periods.max(initial=0.25))
+    surrogate = WaterSurrogate(motion, pl, settle_s=check_opts.settle_s)
+    offsets = np.full(len(liquids), opts.surrogate_offset)
+    gamma = np.ones_like(floor)
     t0 = jt.points[0].t
     check_s = 0.0
-    for it in range(1, opts.max_iterations + 1):
+    rounds = checks = 0
+    verdict = None
+    while rounds < opts.max_iterations:
+        rounds += 1
         sd = _solve(path, s, rows, gamma)
         times, sdd = timing(s, sd, t0)
         sdd_knot = np.concatenate([[sdd[0]], 0.5 * (sdd[1:] + sdd[:-1]), [sdd[-1]]])
+        sv = surrogate.evaluate(times, sd, sdd_knot, list(opts.margin + offsets))
+        used = rows.used(np.concatenate([sdd, sdd[-1:]]), sd * sd)
+        if any(t is not None for t in sv.first_below_s) and rounds < opts.max_iterations:
+            changed = False
+            for i, t_hit in enumerate(sv.first_below_s):
+                if t_hit is not None:
+                    want = 1.0 - (opts.margin + offsets[i])
+                    factor = float(np.clip(want / max(1.0 - sv.margins[i], 1e-6), 0.6, 0.97))
+                    changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], used[:, 1 + i], times,
+                                      t_hit, periods[i], factor, opts.shrink_window)
+            if changed:
+                continue
         vel = motion.q_s * sd[:, None]
         acc = motion.q_s * sdd_knot[:, None] + motion.q_ss * (sd * sd)[:, None]
         vel[0], vel[-1] = 0.0, 0.0
@@ -230,39 +259,50 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
         c0 = time.perf_counter()
         verdict = check_trajectory(out, robot, payload=pl, options=check_opts)
         check_s = time.perf_counter() - c0
-        if not verdict.spills or it == opts.max_iterations:
+        checks += 1
+        if not verdict.spills:
             break
-        if not _tighten(gamma, floor, verdict, times, slosh_window, opts.shrink):
+        changed = False
+        names = [lq.name for lq in liquids]
+        by_liquid = {o.name: o for o in verdict.objects}
+        for v in verdict.violations:
+            if v.kind == "spill" and v.object in names:
+                i = names.index(v.object)
+                true_margin = by_liquid[v.object].min_spill_margin
+                offsets[i] = max(offsets[i] + 0.05, sv.margins[i] - true_margin + 0.02)
+                changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], used[:, 1 + i], times,
+                                  v.first_time_s, periods[i], opts.shrink, opts.shrink_window)
+                changed = True
+            elif v.kind in _TIGHTENED:
+                changed |= _lower(gamma[:, 0], floor[:, 0], used[:, 0], times, v.first_time_s,
+                                  0.5 * window, opts.shrink, opts.shrink_window)
+        if not changed:
             break
     total = time.perf_counter() - started
     return RetimeResult(
         request=out, verdict=verdict, original=original, duration_s=float(times[-1] - t0),
-        original_duration_s=float(jt.points[-1].t - t0), iterations=it,
-        solve_ms=1e3 * (total - check_s), check_ms=1e3 * check_s, s=s)
+        original_duration_s=float(jt.points[-1].t - t0), iterations=rounds, checks=checks,
+        solve_ms=1e3 * (total - check_s), check_ms=1e3 * check_s, s=path.tau(s))
 
 
-def _tighten(gamma: np.ndarray, floor: np.ndarray, verdict: CheckResult, times: np.ndarray,
-             slosh_window: float, shrink: float) -> bool:
-    """Lower the budgets around every violation the budgets can answer; False when there is
-    none (or every budget there is at its floor already)."""
-    changed = False
+def _lower(gamma: np.ndarray, floor: np.ndarray, used: np.ndarray, times: np.ndarray,
+           t_hit: float, before_s: float, factor: float, window: float) -> bool:
+    """Lower one group's budgets to ``factor`` times what the timing used of them (at most
+    ``factor`` times what they were) over ``window`` x ``before_s`` seconds before ``t_hit``
+    (s; a hit after the last point: the last ``before_s`` of the motion); False when they are
+    all at their floor already."""
     t_end = times[-1]
-    for v in verdict.violations:
-        if v.kind not in _TIGHTENED:
-            continue
-        t_hit = min(v.first_time_s, t_end)
-        before = slosh_window if v.kind == "spill" else 0.5 * slosh_window
-        lo = t_hit - before
-        hi = t_hit + 0.1 * slosh_window
-        if v.first_time_s >= t_end:  # after the last point: the stop's sloshing
-            lo, hi = t_end - slosh_window, t_end
-        idx = np.flatnonzero((times >= lo) & (times <= hi))
-        if idx.size == 0:
-            idx = np.array([int(np.clip(np.searchsorted(times, t_hit), 0, times.size - 1))])
-        new = np.maximum(floor[idx], gamma[idx] * shrink)
-        if np.any(new < gamma[idx] - 1e-12):
-            changed = True
-        gamma[idx] = new
+    span = window * before_s
+    lo, hi = t_hit - span, t_hit + 0.1 * before_s
+    if t_hit >= t_end:
+        lo, hi = t_end - span, t_end
+    idx = np.flatnonzero((times >= lo) & (times <= hi))
+    if idx.size == 0:
+        idx = np.array([int(np.clip(np.searchsorted(times, t_hit), 0, times.size - 1))])
+    top = np.nanmax(np.clip(used[idx], 0.0, None), initial=0.0)  # the window's peak use
+    new = np.maximum(floor[idx], np.minimum(gamma[idx], top) * factor)
+    changed = bool(np.any(new < gamma[idx] - 1e-12))
+    gamma[idx] = new
     return changed
 
 
