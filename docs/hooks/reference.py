@@ -269,9 +269,12 @@ def schema_section(name: str, s: dict[str, Any], link: Callable[[str], str]) -> 
         rows = []
         for key, p in props.items():
             default = code(json.dumps(p["default"])) if "default" in p else ""
-            rows.append([code(key), schema_type(p, link), "yes" if key in required else "",
-                         default, cell(schema_bounds(p)), cell(rst_to_md(p.get("description")))])
-        out.append(table(["field", "type", "required", "default", "range", "what"], rows))
+            bounds = schema_bounds(p)
+            rows.append([code(key), schema_type(p, link) + (f"<br>{cell(bounds)}" if bounds
+                                                             else ""),
+                         "yes" if key in required else "", default,
+                         cell(rst_to_md(p.get("description")))])
+        out.append(table(["field", "type, range", "required", "default", "what"], rows))
     elif "enum" in s or "type" in s:
         out.append(f"Type: {schema_type(s, link)}.\n")
     return "\n".join(out)
@@ -558,9 +561,8 @@ class ModelDoc:
         if doc:
             first = inspect.cleandoc(doc).split("\n\n")[0]
             out.append(f"`{model.__name__}`: " + rst_to_md(first) + "\n")
-        head = ["field", "type", "default", "range", "what"]
-        if self.env_prefix is not None:
-            head.append("environment variable")
+        head = ["field" if self.env_prefix is None else "field, environment variable",
+                "type, range", "default", "what"]
         rows, nested = [], []
         for name, f in model.model_fields.items():
             key = f.alias or name
@@ -580,12 +582,16 @@ class ModelDoc:
                 if m in self.list_roots:
                     shown = f"list[{shown}]"
                 kind = re.sub(rf"\b{m.__name__}\b", shown, kind)
-            row = [code(full), kind, field_default(f), cell(field_bounds(f)),
-                   cell(rst_to_md(f.description))]
-            if self.env_prefix is not None:
-                row.append("" if "[]" in full else
-                           code(self.env_prefix + full.replace(".", "__").upper()))
-            rows.append(row)
+            what = f.description
+            if not what and len(inner := _models_in(f.annotation)) == 1:
+                what = first_sentence(inspect.cleandoc(
+                    self._item(inner[0]).__dict__.get("__doc__") or ""))
+            name_cell = code(full)
+            if self.env_prefix is not None and "[]" not in full:
+                name_cell += "<br>" + code(self.env_prefix + full.replace(".", "__").upper())
+            bounds = field_bounds(f)
+            rows.append([name_cell, kind + (f"<br>{cell(bounds)}" if bounds else ""),
+                         field_default(f), cell(rst_to_md(what))])
         out.append(table(head, rows))
         for m, sub in nested:
             out += self.render(m, sub, level=min(level + 1, 4))
@@ -602,8 +608,9 @@ def settings_doc() -> tuple[str, list[str]]:
             f"The deployment settings of `sloshless serve`: the `serve` command's flags, then "
             f"environment variables (`{ENV_PREFIX}<FIELD>`, nested fields joined by `__`), then "
             f"the YAML file named by `{CONFIG_FILE_ENV}` or `serve --config`. Where they come "
-            "from and an example: [settings](../settings.md). A list field (`cors_origins`, "
-            "`rosbridge.mocap.obstacles`) takes JSON in its environment variable.\n", *body]
+            "from and an example: [settings](../settings.md). A list or a block (`cors_origins`, "
+            "`rosbridge.mocap.obstacles`, `arena`) takes JSON in its environment variable.\n",
+            *body]
     return "\n".join(page), doc.paths
 
 
