@@ -85,8 +85,9 @@ def retimed_file(raw: Any, result, payload_given: bool) -> dict[str, Any]:
     raw = raw if isinstance(raw, dict) else {}
     wrapped = "joint_trajectory" in raw
     out: dict[str, Any] = {"joint_trajectory": traj} if wrapped else dict(traj)
-    if wrapped and isinstance(raw["joint_trajectory"], dict) and "header" in raw["joint_trajectory"]:
-        out["joint_trajectory"]["header"] = raw["joint_trajectory"]["header"]
+    inner = raw.get("joint_trajectory") if wrapped else None
+    if isinstance(inner, dict) and "header" in inner:
+        out["joint_trajectory"]["header"] = inner["header"]
     if payload_given or "payload" in raw:
         out["payload"] = [o.model_dump(exclude_none=True)
                           for o in result.request.payload.objects]

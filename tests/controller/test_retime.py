@@ -1,0 +1,130 @@
+"""controller.retime: the same path, a new timing that passes check-trajectory."""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.kinematics import default_model
+from controller.nonprehensile import support_margins
+from controller.payload import Payload
+from controller.retime import RetimeError, TrajectoryPath, retime, uniform_scaling
+from controller.retime.constraints import contact_fields, path_motion
+from controller.retime.path import grid
+from controller.trajectory_check import (
+    G_UP,
+    _interpolant,
+    check_trajectory,
+    load_trajectory,
+    parse_request,
+    tray_motion,
+)
+
+EXAMPLES = Path(str(resources.files("controller.data").joinpath("examples")))
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return default_model()
+
+
+@pytest.fixture(scope="module")
+def dash():
+    return load_trajectory(EXAMPLES / "violent_dash.json")
+
+
+@pytest.fixture(scope="module")
+def dash_retimed(robot, dash):
+    return retime(dash, robot=robot)
+
+
+def test_retimed_violent_dash_passes_the_check_of_its_own_file(robot, dash, dash_retimed):
+    assert dash_retimed.original.spills and dash_retimed.passes
+    # the file as written and read back, judged afresh
+    again = parse_request(json.loads(dash_retimed.request.model_dump_json()))
+    verdict = check_trajectory(again, robot)
+    assert not verdict.spills and verdict.violations == []
+    assert [o.ok for o in verdict.objects] == [True] * len(verdict.objects)
+    pts = again.joint_trajectory.points
+    assert np.allclose(pts[0].velocities, 0.0) and np.allclose(pts[-1].velocities, 0.0)
+
+
+def test_retimed_keeps_the_path_and_its_waypoints(dash, dash_retimed):
+    original = _interpolant(dash.joint_trajectory)
+    out = dash_retimed.request.joint_trajectory
+    P = np.array([p.positions for p in out.points])
+    # every new point is the original spline at its original time
+    assert np.allclose(P, original(dash_retimed.s)[0], atol=1e-9)
+    # every original waypoint is one of the new points
+    for p in dash.joint_trajectory.points:
+        assert np.min(np.abs(P - np.array(p.positions)).max(axis=1)) < 1e-9
+    # between the points the replay stays on the curve
+    t = np.array([p.t for p in out.points])
+    mid = original(np.linspace(dash.joint_trajectory.points[0].t,
+                               dash.joint_trajectory.points[-1].t, 20001))[0]
+    replay = _interpolant(out)(0.5 * (t[1:] + t[:-1]))[0]
+    dist = np.min(np.linalg.norm(replay[:, None, :] - mid[None, ::10, :], axis=2), axis=1)
+    assert dist.max() < 2e-3
+
+
+def test_retimed_is_shorter_than_the_uniform_scaling(robot, dash, dash_retimed):
+    factor = uniform_scaling(dash, robot, original=dash_retimed.original)
+    assert factor is not None and factor > 1.0  # the dash spills: slowed down
+    assert dash_retimed.duration_s < factor * dash_retimed.original_duration_s
+
+
+def test_the_rows_fields_are_support_margins_quantities(robot, dash) -> None:
+    """The affine fields of a contact at a timing (u, x) give the same margins as
+    support_margins of the tray motion at that timing (a stack, off-centre, a box)."""
+    payload = Payload.model_validate([
+        {"name": "saucer", "radius": 0.06, "height": 0.012, "mass": 0.15, "friction": 0.4,
+         "position": [0.06, 0.02]},
+        {"name": "espresso", "radius": 0.03, "height": 0.07, "mass": 0.08, "friction": 0.35,
+         "on": "saucer", "position": [0.01, 0.0], "fill_height": 0.045},
+        {"name": "napkins", "shape": "box", "size": [0.06, 0.04, 0.03], "mass": 0.1,
+         "friction": 0.5, "position": [-0.08, -0.06]},
+    ])
+    path = TrajectoryPath(dash.joint_trajectory)
+    s = grid(path, 40)
+    m = path_motion(robot, path, s)
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-2.0, 2.0, s.size)
+    x = rng.uniform(0.0, 3.0, s.size)
+    sd = np.sqrt(x)
+    jt = dash.joint_trajectory
+    cols = [jt.joint_names.index(n) for n in jt.joint_names[3:]]
+    vel, acc = m.q_s * sd[:, None], m.q_s * u[:, None] + m.q_ss * x[:, None]
+    mot = tray_motion(robot, m.q[:, :3], vel[:, :3], acc[:, :3], m.q[:, cols], vel[:, cols],
+                      acc[:, cols])
+    R = mot["R"]
+    for ct in payload.contacts():
+        f = {k: v.at(u, x) for k, v in contact_fields(m, ct).items()}
+        r_w = np.einsum("sij,j->si", R, ct.com)
+        a_com = (mot["a"] + np.cross(mot["alpha"], r_w)
+                 + np.cross(mot["w"], np.cross(mot["w"], r_w)))
+        f_com = np.einsum("sji,sj->si", R, a_com + G_UP)
+        normal, slip, tips = support_margins(
+            f_com.T, ct, alpha_tray=np.einsum("sji,sj->si", R, mot["alpha"]).T,
+            omega_tray=np.einsum("sji,sj->si", R, mot["w"]).T)
+        mu = ct.friction
+        assert np.allclose(f["fz"], normal, atol=1e-9)
+        assert np.allclose(mu * f["fz"] - np.sqrt(f["fx"] ** 2 + f["fy"] ** 2 + f["spin"] ** 2),
+                           slip, atol=1e-9)
+        if ct.footprint[0] == "circle":
+            assert np.allclose(ct.footprint[1] * f["fz"] - np.hypot(f["zx"], f["zy"]),
+                               tips[0], atol=1e-9)
+        else:
+            assert np.allclose(ct.footprint[1] * f["fz"] - np.abs(f["zx"]), tips[0], atol=1e-9)
+            assert np.allclose(ct.footprint[2] * f["fz"] - np.abs(f["zy"]), tips[1], atol=1e-9)
+
+
+def test_a_path_outside_the_joint_limits_is_refused(robot) -> None:
+    data = json.loads((EXAMPLES / "gentle_carry.json").read_text())
+    j2 = data["joint_names"].index("j2n6s300_joint_2")
+    data["points"][4]["positions"][j2] = 0.3  # below 47 deg
+    with pytest.raises(RetimeError, match="j2n6s300_joint_2 .* below its lower limit"):
+        retime(parse_request(data), robot=robot)
