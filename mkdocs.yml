@@ -43,6 +43,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - docs/hooks/griffe_roles.py:SphinxRoles
             docstring_style: google
             show_root_heading: true
             show_source: false

@@ -223,7 +223,9 @@ def test_a_broken_link_or_anchor_fails_the_build(tmp_path: Path):
 def test_a_python_api_entry_that_is_gone_fails_the_build(tmp_path: Path):
     real = yaml.safe_load((ROOT / "mkdocs.yml").read_text(encoding="utf-8"))
     plugins = [p for p in real["plugins"] if isinstance(p, dict) and "mkdocstrings" in p]
-    plugins[0]["mkdocstrings"]["handlers"]["python"]["paths"] = [str(ROOT)]
+    python = plugins[0]["mkdocstrings"]["handlers"]["python"]
+    python["paths"] = [str(ROOT)]
+    python["options"]["extensions"] = [str(ROOT / e) for e in python["options"]["extensions"]]
     config = small_site(tmp_path, {"index.md": "# API\n\n::: sims.scenario.no_such_loader\n"},
                         plugins=plugins)
     done = mkdocs_build(config, tmp_path / "site")

@@ -81,10 +81,13 @@ def code(text: object) -> str:
 
 
 def rst_to_md(text: str | None) -> str:
-    """A docstring's reStructuredText bits as Markdown: ``x`` to `x`, :role:`x` to `x`."""
+    """A docstring's reStructuredText bits as Markdown: ``x`` to `x`, :role:`x` to `x`
+    (``~a.b.x``: `x`), as ``griffe_roles.py`` does for the Python API page."""
     if not text:
         return ""
-    text = re.sub(r":(?:class|func|meth|mod|data|attr|obj):`~?([^`]+)`", r"`\1`", text)
+    text = re.sub(r":(?:py:)?(?:class|func|meth|mod|data|attr|obj|exc|const):`(~?)([^`]+)`",
+                  lambda m: f"`{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}`",
+                  text)
     return re.sub(r"``([^`]+)``", r"`\1`", text)
 
 
