@@ -13,17 +13,25 @@ at a lower priority: building the NMPC's CasADi graphs holds the interpreter loc
 (single calls of over a second), which would stall a loop thread in the same process. The worker
 sends the built controller back pickled; unpickling it takes about 0.2 s in pieces of at most
 a few tens of milliseconds. A controller that cannot be pickled is built on the thread instead.
+
+With a :class:`PlanWorker` (``settings.goal_planning``, the service's default) goals are planned
+in another process as well (:meth:`ControllerPool.plan`; the NMPC's guidance, 0.1-0.2 s of
+Python), while the goal waits pending (:class:`sims.closed_loop.ControllerSource`).
 """
 
 from __future__ import annotations
 
 import importlib
+import io
 import logging
 import multiprocessing
 import os
 import pickle
 import threading
+from concurrent.futures import Future
 from multiprocessing.connection import Connection
+from queue import SimpleQueue
+from typing import Any
 
 from app.errors import ControllerUnavailableError, UnavailableError
 from app.schemas import ControllerAvailability
@@ -46,13 +54,26 @@ INSTALL_HINTS: dict[str, str] = {
 WORKER_NICENESS = 10
 
 
+#: The plan worker's niceness: the service's own (the loop may run above it,
+#: ``settings.loop_niceness``).
+PLANNER_NICENESS = 0
+
+
+def _set_niceness(niceness: int) -> None:
+    """Run this process at ``niceness`` or below it (nicer), whatever it inherited (a process
+    spawned by a loop thread of raised priority inherits that)."""
+    try:
+        now = os.getpriority(os.PRIO_PROCESS, 0)
+        if now < niceness:
+            os.setpriority(os.PRIO_PROCESS, 0, niceness)
+    except OSError:
+        pass
+
+
 def _lower_priority() -> None:
     """The build worker's initializer: below the control loop on the CPU (and its compilers,
     which inherit it)."""
-    try:
-        os.nice(WORKER_NICENESS)
-    except OSError:
-        pass
+    _set_niceness(WORKER_NICENESS)
 
 
 def _build_pickled(name: str, entry: str, robot_config: RobotConfig, scene: Scene
@@ -139,6 +160,168 @@ class BuildWorker:
             proc.join(5.0)
 
 
+# --------------------------------------------------------------------------- goal plans
+def _dumps(obj: object, shared: dict[str, object]) -> bytes:
+    """``obj`` pickled, the objects of ``shared`` in it by name (the other side holds them)."""
+    ids = {id(v): k for k, v in shared.items()}
+    buf = io.BytesIO()
+    pickler = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
+    pickler.persistent_id = lambda o: ids.get(id(o))  # type: ignore[method-assign]
+    pickler.dump(obj)
+    return buf.getvalue()
+
+
+def _loads(data: bytes, shared: dict[str, object]) -> object:
+    """What :func:`_dumps` pickled, its shared objects those of ``shared``."""
+    unpickler = pickle.Unpickler(io.BytesIO(data))
+    unpickler.persistent_load = shared.__getitem__  # type: ignore[method-assign]
+    return unpickler.load()
+
+
+#: How many controllers' planners the plan worker keeps (one per payload and controller).
+PLANNERS_KEPT = 4
+
+
+def _planner_main(conn: Connection, robot_config: RobotConfig) -> None:
+    """The plan worker: plan what it is asked for until its pipe closes. Requests:
+    ``("planner", key, bytes)`` (a planner, its robot this process's own model of
+    ``robot_config``: no answer) and ``("plan", key, inputs)`` (answered ``(True, bytes)``, the
+    plan pickled with the planner's shared objects by name, or ``(False, error)``)."""
+    _set_niceness(PLANNER_NICENESS)
+    robot = RobotModel(robot_config)
+    planners: dict[int, Any] = {}
+    while True:
+        try:
+            request = conn.recv()
+        except (EOFError, OSError):
+            return
+        kind, key, body = request
+        if kind == "planner":
+            planners[key] = _loads(body, {"robot": robot})
+            while len(planners) > PLANNERS_KEPT:
+                planners.pop(next(iter(planners)))
+            continue
+        try:
+            planner = planners[key]
+            reply = (True, _dumps(planner.plan(body), planner.shared()))
+        except Exception as exc:
+            reply = (False, exc)
+        try:
+            conn.send(reply)
+        except (TypeError, AttributeError, pickle.PicklingError):  # an unpicklable error
+            conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
+
+
+class PlanWorker:
+    """Plans goals in a process of its own (``settings.goal_planning``): the NMPC's guidance
+    (placement, arm turn, base path; tens of milliseconds of Python) from a controller's
+    ``planner`` and ``plan_inputs``, so that a goal's start never takes the loop's time. The
+    process is spawned on the first plan (started again should it die; a daemon), at niceness
+    :data:`PLANNER_NICENESS`; plans are made one at a time, in order, by a thread here that
+    sends each planner once and unpickles each plan (about 0.1 ms: the robot model, the
+    settings and the arm's postures are referred to by name, never copied).
+
+    Args:
+        robot_config: the robot the planners model (the worker builds its own model of it).
+    """
+
+    def __init__(self, robot_config: RobotConfig) -> None:
+        self._robot_config = robot_config
+        self._jobs: SimpleQueue[tuple[Any, Any, Future | None] | None] = SimpleQueue()
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._process: multiprocessing.process.BaseProcess | None = None
+        self._conn: Connection | None = None
+        #: the planners sent, by key (kept alive so their keys stay theirs), oldest first
+        self._sent: dict[int, Any] = {}
+
+    def start(self) -> None:
+        """Spawn the process now (it takes a second or two to start), not on the first plan."""
+        self._ensure_thread()
+        self._jobs.put(("start", None, None))
+
+    def _ensure_thread(self) -> None:
+        with self._lock:
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="goal-planner",
+                                                daemon=True)
+                self._thread.start()
+
+    def submit(self, planner: Any, inputs: Any) -> Future:
+        """A future of ``planner.plan(inputs)``, made in the worker."""
+        future: Future = Future()
+        self._ensure_thread()
+        self._jobs.put((planner, inputs, future))
+        return future
+
+    def _connection(self) -> Connection:
+        if self._process is None or not self._process.is_alive():
+            ctx = multiprocessing.get_context("spawn")
+            here, there = ctx.Pipe()
+            self._process = ctx.Process(target=_planner_main,
+                                        args=(there, self._robot_config),
+                                        name="sloshless-plan", daemon=True)
+            self._process.start()
+            there.close()
+            self._conn, self._sent = here, {}
+        return self._conn
+
+    def _run(self) -> None:
+        try:  # not at the loop's priority, should the loop's thread have started this one
+            tid = threading.get_native_id()
+            if os.getpriority(os.PRIO_PROCESS, tid) < PLANNER_NICENESS:
+                os.setpriority(os.PRIO_PROCESS, tid, PLANNER_NICENESS)
+        except OSError:
+            pass
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            planner, inputs, future = job
+            if future is None:  # start
+                try:
+                    self._connection()
+                except Exception:
+                    log.exception("starting the goal planning process")
+                continue
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(self._plan(planner, inputs))
+            except Exception as exc:
+                future.set_exception(exc)
+
+    def _plan(self, planner: Any, inputs: Any) -> Any:
+        shared = planner.shared()
+        try:
+            conn = self._connection()
+            key = id(planner)
+            if self._sent.get(key) is not planner:
+                conn.send(("planner", key, _dumps(planner, {"robot": shared["robot"]})))
+                self._sent[key] = planner
+                while len(self._sent) > PLANNERS_KEPT:
+                    self._sent.pop(next(iter(self._sent)))
+            conn.send(("plan", key, inputs))
+            ok, value = conn.recv()
+        except (EOFError, OSError):
+            self._process = None
+            raise RuntimeError("the goal planning process died") from None
+        if not ok:
+            raise value
+        return _loads(value, shared)
+
+    def close(self) -> None:
+        """Stop the worker (a plan in progress is abandoned)."""
+        self._jobs.put(None)
+        proc, conn = self._process, self._conn
+        self._process = self._conn = None
+        if conn is not None:
+            conn.close()
+        if proc is not None and proc.is_alive():
+            proc.terminate()
+            proc.join(5.0)
+
+
 class ControllerPool:
     """One instance per controller name, for one scene.
 
@@ -149,10 +332,12 @@ class ControllerPool:
     """
 
     def __init__(self, robot_config: RobotConfig, scene: Scene,
-                 worker: BuildWorker | None = None) -> None:
+                 worker: BuildWorker | None = None, planner: PlanWorker | None = None) -> None:
         self._robot_config = robot_config
         self._scene = scene
         self.worker = worker
+        #: where goals are planned beside the loop (None: as they start, on the loop's thread)
+        self.planner = planner
         self._lock = threading.Lock()
         self._build_locks = {name: threading.Lock() for name in CONTROLLERS}
         self._instances: dict[str, Controller] = {}
@@ -265,6 +450,15 @@ class ControllerPool:
             if name in self._instances or name in self._building:
                 return None
             return self._failures.get(name)
+
+    def plan(self, name: str, controller: Controller, inputs: Any) -> Future | None:
+        """The plan of a goal of ``controller`` (``name``, built here) from ``inputs``, made in
+        the plan worker (:class:`sims.closed_loop.ControllerSource`); None without a worker or
+        for a controller that has no ``planner``."""
+        planner = getattr(controller, "planner", None)
+        if self.planner is None or planner is None:
+            return None
+        return self.planner.submit(planner, inputs)
 
     def cached(self, name: str) -> Controller | None:
         """The instance of ``name`` if it is built (never builds: for the control loop)."""

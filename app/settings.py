@@ -267,6 +267,15 @@ class Settings(BaseSettings):
         "process", description="where controllers are built: in a process of their own at a "
         "lower priority (CasADi holds the interpreter lock for seconds while it builds the "
         "NMPC, which would stall the loop), or on a thread of the loop's process")
+    goal_planning: Literal["process", "loop"] = Field(
+        "process", description="where a goal's path is planned (the NMPC's placement, arm turn "
+        "and base path: tens of milliseconds): in a process of its own while the goal waits "
+        "pending, so that its start does not take the loop's time; or on the loop's thread as "
+        "the goal starts, as the headless runner does (the two then run the same ticks)")
+    loop_niceness: int = Field(
+        -10, ge=-20, le=19, description="the control loop thread's CPU niceness (lower runs "
+        "first; below 0 needs CAP_SYS_NICE, else a warning is logged once and the loop runs "
+        "at the service's own); the build and plan workers run at 10 and 0 whatever it is")
     data_dir: Path | None = Field(None, description="recordings and the goal database "
                                   "(default: the user's data directory, ~/.local/share/sloshless)")
     recording: RecordingSettings = RecordingSettings()

@@ -41,6 +41,7 @@ from controller.kinematics import TRAY_FRAME, RobotModel, rotation_to_quat_wxyz
 from controller.payload import Payload, as_payload
 from controller.slosh import SloshParams
 from controller.water_drive import WaterDrive, container_motion, rise_azimuth_deg
+from sims.closed_loop import Preparing
 
 
 def quat_wxyz_to_rotation(q: list[float] | np.ndarray) -> np.ndarray:
@@ -51,6 +52,14 @@ def quat_wxyz_to_rotation(q: list[float] | np.ndarray) -> np.ndarray:
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ])
+
+
+def _preparing(preparing: Preparing | None, t: float) -> dict:
+    """The controller frame's ``preparing`` fields at robot time ``t`` (s)."""
+    if preparing is None:
+        return {}
+    return {"preparing": preparing.controller, "preparing_step": preparing.step,
+            "preparing_s": round(max(0.0, t - preparing.since_t), 3)}
 
 
 class TelemetryBuilder:
@@ -122,8 +131,10 @@ class TelemetryBuilder:
               info: ControllerInfo, controller: str | None, goal: GoalRef | None, estop: bool,
               bridge: BridgeHealth, late_ms: float, on_time: bool,
               obstacles: list[ObstacleFrame] | None = None,
-              preparing: str | None = None) -> TelemetryFrame:
-        """Assemble the frame of this tick (objects as of the last :meth:`observe`)."""
+              preparing: Preparing | None = None) -> TelemetryFrame:
+        """Assemble the frame of this tick (objects as of the last :meth:`observe`;
+        ``preparing``: what the next goal waits for, :attr:`sims.closed_loop.ClosedLoop.
+        preparing`)."""
         s = reading.state
         self.seq += 1
         path = np.asarray(info.predicted_tray_path, float).reshape(-1, 3)
@@ -140,7 +151,7 @@ class TelemetryBuilder:
             objects=self._objects,
             controller=ControllerFrame(name=controller, status=info.status,
                                        solve_ms=float(info.solve_ms), message=info.message,
-                                       preparing=preparing),
+                                       **_preparing(preparing, float(s.t))),
             goal=goal,
             estop=estop,
             bridge=bridge,

@@ -228,9 +228,11 @@ function render() {
     $("t-slosh").textContent = "–"; $("t-margin").textContent = "–";
   }
   $("t-cup").textContent = f.cup ? `${fmt(f.cup.slip_m * 1000, 1)} mm, ${fmt(f.cup.tilt_deg, 2)}°` : "not observed";
-  $("t-ctrl").textContent = f.controller.preparing && !f.controller.name
-    ? `preparing controller ${f.controller.preparing} (the goal starts once it is built)`
-    : `${f.controller.name || "idle"} · ${f.controller.status} · ${fmt(f.controller.solve_ms, 1)} ms`;
+  const preparing = preparingText(f.controller);
+  $("t-ctrl").textContent = preparing && !f.controller.name
+    ? `${preparing} (the goal starts once it is ready)`
+    : `${f.controller.name || "idle"} · ${f.controller.status} · ${fmt(f.controller.solve_ms, 1)} ms`
+      + (preparing ? ` · next goal: ${preparing}` : "");
   $("t-late").textContent = `${fmt(f.loop.late_ms, 1)} ms`;
   const objects = f.objects || [];
   renderObjects(objects);
@@ -250,10 +252,19 @@ function render() {
     if (g && g.status !== f.goal.status) refreshGoals();
   }
   // a goal waits, pending, while its controller is built (the NMPC compiles once per payload)
-  const preparing = f.controller.preparing;
+  // or its path is planned (tenths of a second)
   document.querySelectorAll("#goals td[data-status='pending']").forEach((td) => {
-    td.textContent = preparing ? `pending · preparing controller ${preparing}` : "pending";
+    td.textContent = preparing ? `pending · ${preparing}` : "pending";
   });
+}
+
+// What the next goal waits for, with how long so far: "preparing controller nmpc: building
+// (12 s)" or "preparing controller nmpc: planning the path (0.2 s)"; "" when nothing.
+function preparingText(c) {
+  if (!c.preparing) return "";
+  const step = c.preparing_step === "plan" ? "planning the path" : "building";
+  const s = c.preparing_s == null ? "" : ` (${fmt(c.preparing_s, c.preparing_s < 10 ? 1 : 0)} s)`;
+  return `preparing controller ${c.preparing}: ${step}${s}`;
 }
 
 // ------------------------------------------------------------------ objects

@@ -11,7 +11,9 @@ period. In order, every tick:
    from outside (canceled, preempted) leaves the controller holding still; the oldest pending goal
    becomes active, its controller (from ``controllers``, never built here) told the obstacles and
    the goal. A goal its controller refuses fails (``unreachable`` for a ``ValueError``, else
-   ``solver``).
+   ``solver``). Where the source plans goals beside the loop (the service), the goal waits
+   pending until its plan is made and starts with it; otherwise (the runner) it is planned as
+   it starts. :attr:`ClosedLoop.preparing` says what the next goal waits for.
 3. **Supervision.** :class:`sims.loop.GoalSupervisor` judges the active goal on the kinematics of
    the state: reached, timed out (the goal ends and the next pending one starts at once, else
    the controller holds) or stalled (re-planned, :func:`sims.loop.replan`).
@@ -23,15 +25,19 @@ period. In order, every tick:
 
 What each tick did is kept for the caller: ``info`` (the controller's report), ``source`` (who
 gave the command: the controller's name, ``hold``, ``zero`` or ``brake``) and counters
-(``stalls``, ``replans``, ``fallbacks``). The loop never builds a controller, plans a path or
-waits: :class:`ControllerSource` hands it built ones.
+(``stalls``, ``replans``, ``fallbacks``). The loop never builds a controller or waits:
+:class:`ControllerSource` hands it built ones, and the goals' plans where it makes them (a goal's
+start is then well under a millisecond of the loop's time; re-plans after a stall or a blocking
+obstacle are still made on the loop's thread).
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-from typing import Protocol
+from concurrent.futures import Future
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -59,11 +65,47 @@ class ControllerSource(Protocol):
     """Where the loop gets built controllers by name (never building one itself). A source that
     builds them beside the loop may also have ``failure(name) -> str | None``: why ``name``
     could not be built (None: built, or still being built); a goal waits, pending, while its
-    controller is neither built nor failed."""
+    controller is neither built nor failed.
+
+    A source may also plan goals beside the loop: ``plan(name, controller, inputs) ->
+    Future | None`` makes the plan of a controller that has ``plan_inputs(goal, state)``
+    (the NMPC: its guidance) from those inputs elsewhere (None: it does not, and the goal is
+    planned when it starts, on the loop's thread). The goal then waits, pending, until its plan
+    is made; it starts with it (``set_goal(goal, state, plan=...)``) when the robot is still
+    where the plan starts (``inputs.close_to``), else it is planned again from there."""
 
     def cached(self, name: str) -> Controller | None:
         """The built controller ``name``, or None."""
         ...
+
+
+PreparingStep = Literal["build", "plan"]
+
+
+@dataclass(frozen=True)
+class Preparing:
+    """What the next goal waits for, pending.
+
+    Attributes:
+        controller: its controller's name.
+        step: ``build`` (the controller is being built) or ``plan`` (the goal's path is being
+            planned beside the loop).
+        since_t: when it began waiting for this step, s (the robot's clock).
+    """
+
+    controller: str
+    step: PreparingStep
+    since_t: float
+
+
+@dataclass
+class _Plan:
+    """A goal's plan being made beside the loop (``ControllerSource.plan``)."""
+
+    goal_id: str
+    controller: Controller
+    inputs: Any
+    future: Future
 
 
 class OneController:
@@ -107,8 +149,12 @@ class ClosedLoop:
         self.controller: Controller | None = None
         self.controller_name: str | None = None
         self.active_id: str | None = None
-        #: the controller the next goal waits for (being built beside the loop), or None
+        #: the controller the next goal waits for (being built, or the goal planned, beside
+        #: the loop), or None
         self.waiting_for: str | None = None
+        #: what the next goal waits for, or None
+        self.preparing: Preparing | None = None
+        self._plan: _Plan | None = None
         self.t = 0.0
         #: the last check of each goal supervised (by id)
         self.checks: dict[str, GoalCheck] = {}
@@ -194,7 +240,7 @@ class ClosedLoop:
     def _command(self, state: RobotState) -> Command:
         self.source = "zero"
         if self._estop:
-            self.waiting_for = None  # every goal was aborted
+            self._wait(None)  # every goal was aborted
             self.brakes.start(state, self.controller, self.controllers.cached("nmpc"),
                               command_nu(self.last_cmd), self._last_acc)
             self.drop_controller()
@@ -260,31 +306,86 @@ class ClosedLoop:
         fn = getattr(self.controllers, "failure", None)
         return fn(name) if fn is not None else f"controller {name} is not built"
 
-    def _ready(self, rec: GoalRecord) -> bool:
-        """The goal's controller is built, or it failed to be (the goal then fails at once)."""
-        return (self.controllers.cached(rec.controller) is not None
-                or self._failure(rec.controller) is not None)
+    def _ready(self, rec: GoalRecord, state: RobotState) -> bool:
+        """The goal's controller is built, or it failed to be (the goal then fails at once), and
+        its plan is made where the source plans beside the loop (:meth:`_planned`)."""
+        ctrl = self.controllers.cached(rec.controller)
+        if ctrl is None:
+            return self._failure(rec.controller) is not None
+        return self._planned(rec, ctrl, state)
+
+    def _planned(self, rec: GoalRecord, ctrl: Controller, state: RobotState) -> bool:
+        """Whether ``rec`` may start now as far as its plan goes: its source does not plan
+        beside the loop (it is planned as it starts), or its plan is made (or failed: the goal
+        then fails as it starts) from where the robot still is; otherwise its plan is asked for
+        (again, from here: the robot moved) and it waits."""
+        plan_fn = getattr(self.controllers, "plan", None)
+        inputs_fn = getattr(ctrl, "plan_inputs", None)
+        if plan_fn is None or inputs_fn is None:
+            return True
+        p = self._plan
+        if p is not None and (p.goal_id != rec.id or p.controller is not ctrl):
+            p = self._plan = None  # another goal's, or a controller since dropped
+        if p is not None and not p.future.done():
+            return False
+        try:
+            tell_tolerance(ctrl, self.supervisor.criteria)
+            feed_obstacles(ctrl, self.scene.observed_obstacles(self.t))
+            inputs = inputs_fn(rec.goal, state)
+        except Exception:
+            return True  # it fails as it starts, for the same reason
+        if p is not None and (p.future.exception() is not None or p.inputs.close_to(inputs)):
+            return True
+        future = plan_fn(rec.controller, ctrl, inputs)
+        if future is None:
+            return True
+        self._plan = _Plan(rec.id, ctrl, inputs, future)
+        return future.done()
+
+    def _take_plan(self, rec: GoalRecord, ctrl: Controller) -> Any:
+        """The plan made beside the loop for ``rec`` (``_planned`` saw it fit), or None (plan it
+        as it starts). Raises what planning raised."""
+        p, self._plan = self._plan, None
+        if p is None or p.goal_id != rec.id or p.controller is not ctrl or not p.future.done():
+            return None
+        return p.future.result()
+
+    def _wait(self, rec: GoalRecord | None) -> None:
+        """Say what ``rec`` (the next goal, pending; None: none) waits for."""
+        if rec is None:
+            self.waiting_for, self.preparing, self._plan = None, None, None
+            return
+        step: PreparingStep = ("build" if self.controllers.cached(rec.controller) is None
+                               else "plan")
+        was = self.preparing
+        if was is None or was.controller != rec.controller or was.step != step:
+            self.preparing = Preparing(rec.controller, step, self.t)
+        self.waiting_for = rec.controller
 
     def _start_next(self, state: RobotState) -> GoalRecord | None:
-        rec = self.goals.activate_next(self.t, self._ready)
+        rec = self.goals.activate_next(self.t, lambda r: self._ready(r, state))
         if rec is None:
-            waiting = self.goals.next_pending()
-            self.waiting_for = waiting.controller if waiting is not None else None
+            self._wait(self.goals.next_pending())
             return None
-        self.waiting_for = None
+        self.waiting_for, self.preparing = None, None
         return self._start(rec, state)
 
     def _start(self, rec: GoalRecord, state: RobotState) -> GoalRecord | None:
         ctrl = self.controllers.cached(rec.controller)
         if ctrl is None:
+            self._plan = None
             self.goals.finish(rec.id, "failed", "solver",
                               self._failure(rec.controller) or
                               f"controller {rec.controller} is not built", self.t)
             return None
         try:
+            plan = self._take_plan(rec, ctrl)
             tell_tolerance(ctrl, self.supervisor.criteria)
             feed_obstacles(ctrl, self.scene.observed_obstacles(self.t))
-            ctrl.set_goal(rec.goal, state)
+            if plan is None:
+                ctrl.set_goal(rec.goal, state)
+            else:
+                ctrl.set_goal(rec.goal, state, plan=plan)
         except Exception as exc:
             reason: FailReason = "unreachable" if isinstance(exc, ValueError) else "solver"
             self.goals.finish(rec.id, "failed", reason, f"{type(exc).__name__}: {exc}", self.t)

@@ -13,13 +13,16 @@ is stopped and every goal aborted.
 
 Thread model: only the loop thread touches the bridge and the controller instances after start;
 routes call the public methods from any thread. Controllers are built outside the loop
-(:class:`app.controllers.ControllerPool`), which hands the loop built ones.
+(:class:`app.controllers.ControllerPool`), which hands the loop built ones and, with
+``settings.goal_planning`` ``process``, the goals' plans (:class:`app.controllers.PlanWorker`).
+The loop's thread runs at ``settings.loop_niceness``.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -29,7 +32,7 @@ from queue import Empty, SimpleQueue
 from typing import Any, TypeVar
 
 from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
-from app.controllers import BuildWorker, ControllerPool
+from app.controllers import BuildWorker, ControllerPool, PlanWorker
 from app.errors import ConflictError, UnavailableError
 from app.goal_store import GoalStore
 from app.goals import GoalBook
@@ -111,7 +114,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
             first_id = store.max_seq() + 1
         self.goals = GoalBook(settings.goals.history, listener=self.publisher.goal_changed,
                               earlier=earlier, first_id=first_id)
-        self.controllers = ControllerPool(self.robot.config, scene, build_worker)
+        planner = PlanWorker(self.robot.config) if settings.goal_planning == "process" else None
+        self.controllers = ControllerPool(self.robot.config, scene, build_worker, planner)
         self.loop = ClosedLoop(self.robot, scene, self.controllers, self.goals,
                                criteria=settings.goals, control_dt=settings.control_period_s,
                                brake=settings.brake)
@@ -176,12 +180,25 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
     def _warm_in_background(self) -> None:
         threading.Thread(target=self._warm, name="controller-warmup", daemon=True).start()
 
+    def foreseen_controllers(self) -> list[str]:
+        """The controllers a goal or the e-stop will need, built at start-up and for each new
+        payload (:meth:`start`): the default controller, then the NMPC (the e-stop brakes with
+        its stopping MPC when it is built), where they can be imported here."""
+        names = [self.settings.controller]
+        if "nmpc" not in names:
+            names.append("nmpc")
+        return [n for n in dict.fromkeys(names)
+                if any(a.name == n and a.available for a in self.controllers.availability())]
+
     def _warm(self) -> None:
         self.controllers.availability()  # imports each controller once (torch for rl)
-        try:
-            self.controllers.get(self.settings.controller)
-        except Exception as exc:  # reported through health and on the first goal
-            log.warning("default controller %s not ready: %s", self.settings.controller, exc)
+        if self.controllers.planner is not None:
+            self.controllers.planner.start()
+        for name in self.foreseen_controllers():  # in order, in the build worker
+            try:
+                self.controllers.get(name)
+            except Exception as exc:  # reported through health and on the first goal
+                log.warning("controller %s not ready: %s", name, exc)
 
     def stop(self, brake_timeout_s: float = 2.0) -> None:
         """Brake the robot to rest, stop the loop, join it and close the bridge. Idempotent."""
@@ -200,6 +217,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
             self._close_records()
             if self.controllers.worker is not None:
                 self.controllers.worker.close()
+            if self.controllers.planner is not None:
+                self.controllers.planner.close()
         log.info("robot stopped, control loop joined, %s bridge closed", self.bridge.name)
 
     def _close_records(self) -> None:
@@ -318,7 +337,22 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
             raise UnavailableError("the control loop did not answer in time") from None
 
     # ----------------------------------------------------------------- the loop
+    def _raise_priority(self) -> None:
+        """Run this (the loop's) thread at ``settings.loop_niceness``; where that is not
+        permitted (below 0 needs CAP_SYS_NICE: a container may not have it), say so once and run
+        at the niceness it has."""
+        want = self.settings.loop_niceness
+        tid = threading.get_native_id()
+        try:
+            if os.getpriority(os.PRIO_PROCESS, tid) != want:
+                os.setpriority(os.PRIO_PROCESS, tid, want)
+        except OSError as exc:
+            log.warning("control loop: cannot run at niceness %d (%s; needs CAP_SYS_NICE): "
+                        "running at %d", want, exc.strerror or exc,
+                        os.getpriority(os.PRIO_PROCESS, tid))
+
     def _run(self) -> None:
+        self._raise_priority()
         period = self.settings.control_period_s
         deadline = time.perf_counter()
         try:
@@ -401,7 +435,7 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
                               message=self._fault or bs.message)
         self.publisher.publish(self._telemetry.frame(
             reading, tray, water, info=self.loop.info, controller=self.loop.controller_name,
-            preparing=self.loop.waiting_for,
+            preparing=self.loop.preparing,
             goal=goal, estop=self.estopped, bridge=bridge, late_ms=late_s * 1e3,
             on_time=late_s < self.settings.control_period_s,
             obstacles=self.obstacles.frames(reading.state)))

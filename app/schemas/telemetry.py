@@ -114,7 +114,14 @@ class ControllerFrame(Response):
     message: str = ""
     preparing: str | None = Field(
         None, description="the controller the next goal waits for, pending, while it is built "
-        "(the NMPC compiles its problem once per payload: seconds, tens of seconds cold)")
+        "(the NMPC compiles its problem once per payload: seconds, tens of seconds cold) or "
+        "while the goal's path is planned (tenths of a second)")
+    preparing_step: Literal["build", "plan"] | None = Field(
+        None, description="what the next goal waits for: its controller's build, or its path's "
+        "plan (the NMPC's placement, arm turn and base path)")
+    preparing_s: float | None = Field(
+        None, description="how long the next goal has waited for this step so far, s (the "
+        "robot's clock)")
 
 
 class GoalRef(Response):

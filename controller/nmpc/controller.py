@@ -35,7 +35,7 @@ from controller.nmpc.errors import SolverFailedError
 from controller.nmpc.estop import StopMode
 from controller.nmpc.fallback import SolverFallback
 from controller.nmpc.goal_tracking import GoalTracking
-from controller.nmpc.guidance import Guidance
+from controller.nmpc.guidance import GoalPlanner, Guidance
 from controller.nmpc.hold import GoalHold
 from controller.nmpc.info import NmpcInfo
 from controller.nmpc.safe_stop import SafeStop
@@ -134,6 +134,9 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
             robot, self.q_nominal, gc.shoulder_turn, gc.shoulder_rate, gc.arm_turn,
             gc.arm_turn_rate, (lim.workspace_lower, lim.workspace_upper),
             lim.velocity[self.layout.n_base:])
+        #: plans goals (the guidance: placement, arm turn, base path; ``set_goal``)
+        self.planner = GoalPlanner(robot, self.q_nominal, self.guidance_config, config.obstacles,
+                                   self.turn_postures)
         fk = robot.casadi_world_fk(TRAY_FRAME)
         X = ca.SX.sym("X", self.model.nx, self.N + 1)
         pos = fk.map(self.N + 1)(X[self.layout.pose, :], X[self.layout.arm, :])[0]

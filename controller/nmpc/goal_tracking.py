@@ -14,7 +14,7 @@ from controller.interface import Goal, RobotState
 from controller.kinematics import TRAY_FRAME
 from controller.nmpc.costs import HorizonParams
 from controller.nmpc.errors import InfeasibleGoalError
-from controller.nmpc.guidance import Guidance
+from controller.nmpc.guidance import Guidance, PlanInputs
 from controller.nmpc.reference_clock import HorizonReferences
 from controller.obstacles import MAX_OBSTACLES, Obstacle
 from controller.validation import finite_vector
@@ -43,16 +43,13 @@ class GoalTracking:
         then re-plans the goal (``sims.loop.feed_obstacles`` → :meth:`replan`)."""
         return self._guidance is not None and self._guidance.blocked(self.obstacles)
 
-    def set_goal(self, goal: Goal | None, state: RobotState) -> None:
-        """Track ``goal`` from ``state``; ``None`` brakes to a stop and holds.
+    def plan_inputs(self, goal: Goal, state: RobotState) -> PlanInputs:
+        """What the plan of ``goal`` from ``state`` is made from (:class:`PlanInputs`: the goal,
+        the robot's pose, posture and speed, the static obstacles as last observed); cheap.
 
         Raises:
-            InfeasibleGoalError: the goal's position or yaw is not finite (nothing changes).
+            InfeasibleGoalError: the goal's position or yaw is not finite.
         """
-        if goal is None:  # stop (the stopping MPC) and hold; the plan stays as its warm start
-            self._goal, self._guidance = None, None
-            self._begin_stop()
-            return
         try:
             p = finite_vector(goal.position, 3, "goal.position")
             if not math.isfinite(float(goal.yaw)):
@@ -62,13 +59,28 @@ class GoalTracking:
         except (TypeError, ValueError) as exc:
             raise InfeasibleGoalError(str(exc)) from None
         p_tray, _ = self.robot.frame_pose(base, q, TRAY_FRAME)
-        static = [o for o in self.obstacles if not o.moving]
-        self._guidance = Guidance(
-            self.robot, Goal(tuple(p), float(goal.yaw)), base, p_tray, self.q_nominal,
-            self.guidance_config, obstacles=static, obstacle_config=self.config.obstacles,
-            base_speed=float(state.base_twist[0]) if np.isfinite(state.base_twist[0]) else 0.0,
-            postures=self.turn_postures, q_start=q,
-        )
+        speed = float(state.base_twist[0]) if np.isfinite(state.base_twist[0]) else 0.0
+        return PlanInputs(Goal(tuple(p), float(goal.yaw)), base, np.asarray(p_tray, float), q,
+                          speed, tuple(o for o in self.obstacles if not o.moving))
+
+    def set_goal(self, goal: Goal | None, state: RobotState, plan: Guidance | None = None
+                 ) -> None:
+        """Track ``goal`` from ``state``; ``None`` brakes to a stop and holds.
+
+        ``plan`` is the goal's guidance made beforehand (:attr:`planner` from
+        :meth:`plan_inputs`, perhaps in another process: the caller checks it still fits the
+        robot, :meth:`PlanInputs.close_to`); without it the goal is planned here (tens of ms).
+
+        Raises:
+            InfeasibleGoalError: the goal's position or yaw is not finite (nothing changes).
+        """
+        if goal is None:  # stop (the stopping MPC) and hold; the plan stays as its warm start
+            self._goal, self._guidance = None, None
+            self._begin_stop()
+            return
+        if plan is None:
+            plan = self.planner.plan(self.plan_inputs(goal, state))
+        self._guidance = plan
         self._goal = goal  # the current plan stays as the warm start: it is dynamically consistent
         self._end_stop()
 

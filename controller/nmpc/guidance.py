@@ -23,10 +23,13 @@ The names other modules used from here (``SmoothRamp``, ``BasePath``, ``plan_bas
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
+from controller.angles import wrap_angle
 from controller.interface import Goal
 from controller.kinematics import RobotModel
 from controller.nmpc.arm_turn import TurnPostures
@@ -42,8 +45,10 @@ __all__ = [
     "BLOCKED_STEP_S",
     "TRACK_STEP",
     "BasePath",
+    "GoalPlanner",
     "Guidance",
     "PlacementPlan",
+    "PlanInputs",
     "Reference",
     "ReferenceClock",
     "SmoothRamp",
@@ -157,3 +162,84 @@ class Guidance(ReferenceClock):
         taus = np.append(np.arange(self.tau, self.path.duration, BLOCKED_STEP_S),
                          self.path.duration)
         return not points_clear(self.path.sample_many(taus)[:, :2], discs)
+
+
+#: How far the robot may have moved since a goal's plan was made for it to start from the
+#: plan as made (:meth:`PlanInputs.close_to`): base position m, base heading rad, arm joints
+#: rad, forward speed m/s. The NMPC tracks the reference from where the robot is; these keep
+#: the start within a fraction of its hold radius (8 mm).
+PLAN_FIT_M = 0.002
+PLAN_FIT_RAD = 0.005
+PLAN_FIT_SPEED = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class PlanInputs:
+    """What a goal's plan (:class:`Guidance`) is made from: the goal and the robot when it was
+    set (:meth:`GoalPlanner.plan`).
+
+    Attributes:
+        goal: the tray goal (position m, world; yaw rad).
+        base_pose: the base pose, m, m, rad (world).
+        p_world_tray: the tray's position, m (world).
+        q: the arm's posture, rad.
+        base_speed: the base's forward speed, m/s.
+        obstacles: the static obstacles the base path goes around (m, world).
+    """
+
+    goal: Goal
+    base_pose: np.ndarray
+    p_world_tray: np.ndarray
+    q: np.ndarray
+    base_speed: float
+    obstacles: tuple[Obstacle, ...] = ()
+
+    def close_to(self, other: PlanInputs) -> bool:
+        """Whether ``other`` (the robot now) is within :data:`PLAN_FIT_M`, :data:`PLAN_FIT_RAD`
+        and :data:`PLAN_FIT_SPEED` of these, for the same goal and obstacles: a plan made from
+        these may start from ``other``."""
+        a, b = self.base_pose, other.base_pose
+        return (self.goal == other.goal and self.obstacles == other.obstacles
+                and math.hypot(a[0] - b[0], a[1] - b[1]) <= PLAN_FIT_M
+                and abs(wrap_angle(a[2] - b[2])) <= PLAN_FIT_RAD
+                and float(np.max(np.abs(self.q - other.q), initial=0.0)) <= PLAN_FIT_RAD
+                and abs(self.base_speed - other.base_speed) <= PLAN_FIT_SPEED)
+
+
+class GoalPlanner:
+    """Plans a goal (:class:`Guidance`: the placement, the arm's turn and the base path) from
+    :class:`PlanInputs`: the part of setting a goal that takes time (tens of milliseconds,
+    ``PlacementPlan._turn_arm``). It can be pickled, so a plan can be made in another process
+    and sent back: :meth:`shared` names the objects a plan refers to, which the two sides hold
+    alike and a pickle of a plan refers to by name (``app.controllers.PlanWorker``).
+
+    Args:
+        robot: kinematics.
+        q_nominal: the arm posture the placement assumes, rad.
+        config: guidance settings.
+        obstacle_config: the obstacles' inflation.
+        postures: the families of postures that may turn the tray.
+    """
+
+    def __init__(self, robot: RobotModel, q_nominal: np.ndarray, config: GuidanceConfig,
+                 obstacle_config: ObstacleAvoidanceConfig,
+                 postures: Sequence[TurnPostures]) -> None:
+        self.robot = robot
+        self.q_nominal = q_nominal
+        self.config = config
+        self.obstacle_config = obstacle_config
+        self.postures = tuple(postures)
+
+    def plan(self, inputs: PlanInputs) -> Guidance:
+        """The goal's guidance from ``inputs``."""
+        return Guidance(
+            self.robot, inputs.goal, inputs.base_pose, inputs.p_world_tray, self.q_nominal,
+            self.config, obstacles=list(inputs.obstacles), obstacle_config=self.obstacle_config,
+            base_speed=inputs.base_speed, postures=self.postures, q_start=inputs.q)
+
+    def shared(self) -> dict[str, object]:
+        """The objects a plan refers to that both sides of a process boundary hold, by name."""
+        out: dict[str, object] = {"robot": self.robot, "config": self.config,
+                                  "obstacle_config": self.obstacle_config}
+        out.update({f"postures{i}": p for i, p in enumerate(self.postures)})
+        return out

@@ -120,6 +120,9 @@ def test_runner_and_service_give_the_same_command_every_tick(
         assert result.all_reached
     data_dir = tmp_path / "service-data"
     monkeypatch.setenv("SLOSHLESS_DATA_DIR", str(data_dir))
+    # goals planned on the loop's thread as they start, as the runner plans them (planned in a
+    # process beside the loop, a goal starts a few ticks later, whenever its plan comes back)
+    monkeypatch.setenv("SLOSHLESS_GOAL_PLANNING", "loop")
     served = _service_commands(path, data_dir, until_t=max(hook.by_t))
     missing = sorted(set(hook.by_t) - set(served))
     assert not missing, f"{len(missing)} runner ticks the service did not send, from {missing[0]}"

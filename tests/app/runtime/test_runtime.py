@@ -131,9 +131,14 @@ def test_a_goal_is_answered_at_once_and_waits_pending_while_its_controller_build
     wait_for(lambda: runtime.latest_frame().controller.preparing == "const")
     frame = runtime.latest_frame()
     assert frame.goal.id == rec.id and frame.goal.status == "pending"
+    assert frame.controller.preparing_step == "build" and frame.controller.preparing_s >= 0.0
+    later = wait_for(lambda: ((f := runtime.latest_frame()).controller.preparing_s or -1.0)
+                     > frame.controller.preparing_s and f)  # how long it has waited, so far
+    assert later.controller.preparing_step == "build" and later.goal.status == "pending"
     wait_for(lambda: runtime.goals.get(rec.id).status == "active", timeout=10)
     assert runtime.stats.count - ticks > 50  # the loop ran on while it was built
     assert runtime.latest_frame().controller.preparing is None
+    assert runtime.latest_frame().controller.preparing_step is None
 
 
 def test_a_controller_that_fails_to_build_fails_its_goal(runtime: Runtime) -> None:
