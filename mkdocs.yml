@@ -85,6 +85,7 @@ nav:
       - Settings reference: reference/settings.md
       - Scenario file reference: reference/scenario.md
       - NMPC configuration reference: reference/nmpc-config.md
+      - Trajectory file reference: reference/trajectory-file.md
       - Python API: reference/python.md
   - Results:
       - Results: results.md

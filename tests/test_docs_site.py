@@ -192,6 +192,22 @@ def test_every_nmpc_config_field_is_in_the_reference(site: Path):
         assert f"<code>{path}</code>" in html, path
 
 
+def test_every_trajectory_file_and_verdict_field_is_in_the_reference(site: Path):
+    from controller.cup import CupConfig
+    from controller.payload import Payload, PayloadObject
+    from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+
+    html = page(site, "reference/trajectory-file.md")
+    # the payload and the cup are documented on the scenario page
+    paths = field_paths(TrajectoryCheckRequest, seen={PayloadObject, CupConfig},
+                        list_roots={Payload: "objects"}) + field_paths(CheckResult)
+    assert {"joint_trajectory.points[].time_from_start.nanosec", "options.mu_margin",
+            "violations[].kind", "payload"} <= set(paths)
+    for path in paths:
+        assert f"<code>{path}</code>" in html, path
+    assert 'href="../scenario/#payload"' in html
+
+
 def small_site(tmp_path: Path, pages: dict[str, str], plugins: list | None = None) -> Path:
     """A site of ``pages`` with the real config's validation and markdown settings."""
     real = yaml.safe_load((ROOT / "mkdocs.yml").read_text(encoding="utf-8"))

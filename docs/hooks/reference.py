@@ -15,6 +15,9 @@ these pages (:data:`GENERATED`) to the build:
   the payload objects, obstacles and twin settings it holds, and the shipped scenarios;
 - ``reference/nmpc-config.md``: every field of :class:`controller.nmpc.config.NmpcConfig` (a
   scenario's ``controller_config``);
+- ``reference/trajectory-file.md``: every field of the trajectory check's file
+  (:class:`controller.trajectory_schema.TrajectoryCheckRequest`) and of its verdict
+  (:class:`controller.trajectory_schema.CheckResult`);
 - ``index.md``: the README, its links rewritten to the site's pages.
 
 It also copies the repository files that pages link to outside ``docs/`` (``../examples/x.py``)
@@ -57,6 +60,7 @@ GENERATED: dict[str, str] = {
     "reference/settings.md": "settings_reference",
     "reference/scenario.md": "scenario_reference",
     "reference/nmpc-config.md": "nmpc_config_reference",
+    "reference/trajectory-file.md": "trajectory_file_reference",
 }
 
 NOTE = ("!!! note \"Generated\"\n    This page is generated from {what} when the site is built "
@@ -522,18 +526,19 @@ class ModelDoc:
     the same model links to the first section.
 
     Args:
-        page: the page's site path (links to models documented on other pages are relative).
-        env_prefix: the environment variable prefix of a pydantic-settings model (adds an
-            ``env`` column), or None.
+        env_prefix: the environment variable prefix of a pydantic-settings model (each field
+            shows its variable), or None.
         list_roots: models that a file writes as a plain list of another model
             (``Payload`` -> its ``objects``), by class.
         elsewhere: models documented on other pages: class -> link.
+        id_prefix: put before every heading id (two models on one page).
     """
 
     def __init__(self, env_prefix: str | None = None,
                  list_roots: dict[type, str] | None = None,
-                 elsewhere: dict[type, str] | None = None) -> None:
+                 elsewhere: dict[type, str] | None = None, id_prefix: str = "") -> None:
         self.env_prefix = env_prefix
+        self.id_prefix = id_prefix
         self.list_roots = list_roots or {}
         self.elsewhere = elsewhere or {}
         self.done: dict[type, str] = {}
@@ -542,7 +547,11 @@ class ModelDoc:
     def link(self, model: type, path: str) -> str:
         if model in self.elsewhere:
             return self.elsewhere[model]
-        return f"[{model.__name__}](#{anchor(self.done.get(model, path))})"
+        return f"[{model.__name__}](#{self.id(self.done.get(model, path))})"
+
+    def id(self, path: str) -> str:
+        """The heading id of the section at ``path``."""
+        return anchor(self.id_prefix, path) if self.id_prefix else anchor(path)
 
     def _item(self, model: type) -> type:
         """The model a field of type ``model`` documents: a list root's item, else itself."""
@@ -559,7 +568,7 @@ class ModelDoc:
             return self.render(self._item(model), f"{path}[]", title, level)
         self.done[model] = path or model.__name__
         heading = title or f"`{path}`"
-        out = [f"{'#' * level} {heading} {{#{anchor(self.done[model])}}}\n"]
+        out = [f"{'#' * level} {heading} {{#{self.id(self.done[model])}}}\n"]
         doc = model.__dict__.get("__doc__")
         if doc:
             first = inspect.cleandoc(doc).split("\n\n")[0]
@@ -673,6 +682,32 @@ def nmpc_config_doc() -> tuple[str, list[str]]:
 def nmpc_config_reference() -> str:
     """The NMPC's settings, from :class:`controller.nmpc.config.NmpcConfig`."""
     return nmpc_config_doc()[0]
+
+
+def trajectory_file_doc() -> tuple[str, list[str]]:
+    """The trajectory check's file and verdict page and every field path in it."""
+    from controller.cup import CupConfig
+    from controller.payload import Payload, PayloadObject
+    from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+
+    elsewhere = {PayloadObject: "[PayloadObject](scenario.md#payload)",
+                 CupConfig: "[CupConfig](scenario.md#cup)"}
+    request = ModelDoc(list_roots={Payload: "objects"}, elsewhere=elsewhere)
+    verdict = ModelDoc(id_prefix="verdict")
+    page = ["# Trajectory file reference\n",
+            NOTE.format(what="`controller.trajectory_schema`"),
+            "What `sloshless check-trajectory FILE.json` and `POST /api/trajectories/check` "
+            "read, and the verdict they answer. The guide, with an example: "
+            "[check a MoveIt trajectory](../trajectory-check.md). A file may also be the "
+            "`joint_trajectory` on its own (`joint_names` and `points` at the top level).\n",
+            *request.render(TrajectoryCheckRequest, "", title="The file"),
+            *verdict.render(CheckResult, "", title="The verdict")]
+    return "\n".join(page), request.paths + verdict.paths
+
+
+def trajectory_file_reference() -> str:
+    """The trajectory check's file and verdict, from :mod:`controller.trajectory_schema`."""
+    return trajectory_file_doc()[0]
 
 
 # --- the README as the home page, links out of docs/ -------------------------------------------
