@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
-import logging
 import posixpath
 import re
 import sys
@@ -44,8 +43,6 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # `mkdocs build` from a checkout without the package installed
     sys.path.insert(0, str(ROOT))
-
-log = logging.getLogger("mkdocs.hooks.reference")
 
 #: Where each WebSocket route's messages are described: path -> (direction, model path).
 WS_MESSAGES: dict[str, tuple[str, str]] = {
@@ -542,7 +539,6 @@ class ModelDoc:
         self.list_roots = list_roots or {}
         self.elsewhere = elsewhere or {}
         self.done: dict[type, str] = {}
-        self.paths: list[str] = []  # every field path, dotted, for the tests
 
     def link(self, model: type, path: str) -> str:
         if model in self.elsewhere:
@@ -579,7 +575,6 @@ class ModelDoc:
         for name, f in model.model_fields.items():
             key = f.alias or name
             full = f"{path}.{key}" if path else key
-            self.paths.append(full)
             origins = {typing.get_origin(f.annotation)} | {
                 typing.get_origin(a) for a in typing.get_args(f.annotation)}
             is_list = bool(origins & {list, tuple})
@@ -610,8 +605,8 @@ class ModelDoc:
         return out
 
 
-def settings_doc() -> tuple[str, list[str]]:
-    """The settings page and every field path in it."""
+def settings_reference() -> str:
+    """The deployment settings, from :class:`app.settings.Settings`."""
     from app.settings import CONFIG_FILE_ENV, ENV_PREFIX, Settings
 
     doc = ModelDoc(env_prefix=ENV_PREFIX)
@@ -623,16 +618,11 @@ def settings_doc() -> tuple[str, list[str]]:
             "from and an example: [settings](../settings.md). A list or a block (`cors_origins`, "
             "`rosbridge.mocap.obstacles`, `arena`) takes JSON in its environment variable.\n",
             *body]
-    return "\n".join(page), doc.paths
+    return "\n".join(page)
 
 
-def settings_reference() -> str:
-    """The deployment settings, from :class:`app.settings.Settings`."""
-    return settings_doc()[0]
-
-
-def scenario_doc() -> tuple[str, list[str]]:
-    """The scenario file page and every field path in it."""
+def scenario_reference() -> str:
+    """The scenario file format, from :class:`sims.scenario.Scenario`."""
     from controller.nmpc.config import NmpcConfig
     from controller.payload import Payload
     from sims.scenario import MAX_SCENARIO_BYTES, Scenario, read_yaml, shipped_scenarios
@@ -657,16 +647,11 @@ def scenario_doc() -> tuple[str, list[str]]:
             "## The shipped scenarios {#shipped-scenarios}\n",
             "In `sims/scenarios/`; a name stands for its file wherever a scenario is asked "
             "for.\n", table(["scenario", "description"], shipped)]
-    return "\n".join(page), doc.paths
+    return "\n".join(page)
 
 
-def scenario_reference() -> str:
-    """The scenario file format, from :class:`sims.scenario.Scenario`."""
-    return scenario_doc()[0]
-
-
-def nmpc_config_doc() -> tuple[str, list[str]]:
-    """The NMPC config page and every field path in it."""
+def nmpc_config_reference() -> str:
+    """The NMPC's settings, from :class:`controller.nmpc.config.NmpcConfig`."""
     from controller.nmpc.config import NmpcConfig
 
     doc = ModelDoc()
@@ -676,16 +661,11 @@ def nmpc_config_doc() -> tuple[str, list[str]]:
             "A scenario's `controller_config` for the NMPC: any of these fields, nested as "
             "below, override the defaults ([scenario file](scenario.md)). SI units unless the "
             "name says otherwise.\n", *body]
-    return "\n".join(page), doc.paths
+    return "\n".join(page)
 
 
-def nmpc_config_reference() -> str:
-    """The NMPC's settings, from :class:`controller.nmpc.config.NmpcConfig`."""
-    return nmpc_config_doc()[0]
-
-
-def trajectory_file_doc() -> tuple[str, list[str]]:
-    """The trajectory check's file and verdict page and every field path in it."""
+def trajectory_file_reference() -> str:
+    """The trajectory check's file and verdict, from :mod:`controller.trajectory_schema`."""
     from controller.cup import CupConfig
     from controller.payload import Payload, PayloadObject
     from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
@@ -702,12 +682,7 @@ def trajectory_file_doc() -> tuple[str, list[str]]:
             "`joint_trajectory` on its own (`joint_names` and `points` at the top level).\n",
             *request.render(TrajectoryCheckRequest, "", title="The file"),
             *verdict.render(CheckResult, "", title="The verdict")]
-    return "\n".join(page), request.paths + verdict.paths
-
-
-def trajectory_file_reference() -> str:
-    """The trajectory check's file and verdict, from :mod:`controller.trajectory_schema`."""
-    return trajectory_file_doc()[0]
+    return "\n".join(page)
 
 
 # --- the README as the home page, links out of docs/ -------------------------------------------
