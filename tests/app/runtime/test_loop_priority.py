@@ -1,0 +1,50 @@
+"""The control loop's thread runs at ``settings.loop_niceness``; where the system does not permit
+it (no CAP_SYS_NICE), the service says so once and the loop runs at the niceness it has."""
+
+from __future__ import annotations
+
+import logging
+import os
+
+import pytest
+
+from app.runtime import Runtime
+from app.settings import Settings
+from tests.app.fakes import FakeBridge
+from tests.app.helpers import wait_for
+
+
+def _loop_niceness(rt: Runtime) -> int:
+    return os.getpriority(os.PRIO_PROCESS, rt._thread.native_id)
+
+
+def test_the_loop_thread_runs_at_the_niceness_set_and_only_it() -> None:
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    want = min(mine + 3, 19)  # nicer than this process: permitted without privileges
+    rt = Runtime(Settings(viewer=False, loop_niceness=want), FakeBridge())
+    rt.start(warm_controller=False)
+    try:
+        wait_for(lambda: rt.stats.count > 5)
+        assert _loop_niceness(rt) == want
+        assert os.getpriority(os.PRIO_PROCESS, 0) == mine  # the caller's thread is as it was
+    finally:
+        rt.stop()
+
+
+def test_a_niceness_not_permitted_is_warned_about_once_and_the_loop_runs(
+        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    def refuse(which: int, who: int, prio: int) -> None:
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "setpriority", refuse)
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    rt = Runtime(Settings(viewer=False, loop_niceness=-10), FakeBridge())
+    with caplog.at_level(logging.WARNING, logger="app.runtime.service"):
+        rt.start(warm_controller=False)
+        try:
+            wait_for(lambda: rt.stats.count > 20)
+            assert rt.running and _loop_niceness(rt) == mine
+        finally:
+            rt.stop()
+    warned = [r.getMessage() for r in caplog.records if "niceness" in r.getMessage()]
+    assert len(warned) == 1 and "CAP_SYS_NICE" in warned[0] and "-10" in warned[0], warned
