@@ -51,6 +51,8 @@ from controller.validation import StrictModel
 #: Violations the budgets can answer (the others are the path's own: joint limits, sideways
 #: base motion).
 _TIGHTENED = ("spill", "slip", "tip", "lift")
+#: The surrogate's offset at most (its target margin beyond it is out of reach).
+MAX_OFFSET = 0.5
 
 
 class RetimeOptions(StrictModel):
@@ -62,7 +64,7 @@ class RetimeOptions(StrictModel):
                              "coefficient held back in the quasi-static rows")
     tip_keep: float = Field(0.85, gt=0.0, le=1.0, description="fraction of every footprint the "
                             "centre of pressure stays in")
-    water_keep: float = Field(0.9, gt=0.0, le=1.0, description="fraction of every freeboard the "
+    water_keep: float = Field(0.7, gt=0.0, le=1.0, description="fraction of every freeboard the "
                               "quasi-static water surface may rise (the pendulum overshoots up "
                               "to twice its static tilt)")
     fz_min: float = Field(1.0, ge=0.0, description="least normal specific force, m/s^2")
@@ -83,7 +85,7 @@ class RetimeOptions(StrictModel):
     surrogate_offset: float = Field(0.1, ge=0.0, lt=1.0, description="first guess of how much "
                                     "the linear surrogate over-estimates the margin (raised to "
                                     "what each verdict shows)")
-    max_iterations: int = Field(60, ge=1, le=500, description="TOPP-RA rounds at most")
+    max_iterations: int = Field(80, ge=1, le=500, description="TOPP-RA rounds at most")
 
 
 @dataclass(frozen=True)
@@ -248,6 +250,8 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
                 if t_hit is not None:
                     want = 1.0 - (opts.margin + offsets[i])
                     factor = float(np.clip(want / max(1.0 - sv.margins[i], 1e-6), 0.6, 0.97))
+                    # the first crossing only: the later ones are often the same
+                    # excitation ringing on
                     changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], used[:, 1 + i], times,
                                       t_hit, periods[i], factor, opts.shrink_window)
             if changed:
@@ -269,9 +273,17 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
             if v.kind == "spill" and v.object in names:
                 i = names.index(v.object)
                 true_margin = by_liquid[v.object].min_spill_margin
-                offsets[i] = max(offsets[i] + 0.05, sv.margins[i] - true_margin + 0.02)
+                offsets[i] = min(MAX_OFFSET, max(offsets[i] + 0.05,
+                                                 sv.margins[i] - true_margin + 0.02))
+                factor = float(np.clip((1.0 - opts.margin) / (1.0 - true_margin), 0.5,
+                                       opts.shrink))
                 changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], used[:, 1 + i], times,
-                                  v.first_time_s, periods[i], opts.shrink, opts.shrink_window)
+                                  v.first_time_s, periods[i], factor, opts.shrink_window)
+                changed = True
+            elif v.kind == "velocity_limit":  # between the grid points: lower the rate bound
+                near = np.abs(times - v.first_time_s) <= 0.5 * window
+                near[np.argmin(np.abs(times - v.first_time_s))] = True
+                rows.x_max[near] *= (v.limit / max(v.worst, v.limit) * 0.98) ** 2
                 changed = True
             elif v.kind in _TIGHTENED:
                 changed |= _lower(gamma[:, 0], floor[:, 0], used[:, 0], times, v.first_time_s,

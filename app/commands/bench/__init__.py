@@ -15,6 +15,7 @@ import importlib
 #: The benches, in the order ``sloshless bench --help`` lists them (modules of this package).
 BENCHES: tuple[str, ...] = (
     "mpc", "transport", "fallback", "estop", "optimal", "goals", "telemetry", "obstacles", "load",
+    "retime",
 )
 
 

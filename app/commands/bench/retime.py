@@ -1,0 +1,144 @@
+"""``sloshless bench retime``: retime seeded random MoveIt-style trajectories
+(:mod:`controller.retime.random_paths`: 2-6 waypoints, 50-1000 points, arm only and with the
+base) for each shipped payload; per trajectory and in summary: ``solve_ms`` (p50/p99, and at 200
+points), the duration's ratio to the uniform scaling, passes."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from app.commands._args import error
+from app.commands.bench._report import report
+
+#: The payloads: the default cup and every shipped scenario's own.
+PAYLOADS: tuple[str, ...] = ("cup", "full-cup", "two-cups", "waiter", "seven")
+POINTS: tuple[int, ...] = (50, 200, 500, 1000, 100, 200)
+
+
+def register(bench_sub: argparse._SubParsersAction) -> None:
+    p = bench_sub.add_parser(
+        "retime", help="retime seeded random trajectories: solve time, ratio to the uniform "
+        "scaling, passes",
+        description="Generate seeded random joint-space trajectories (2-6 waypoints, 50-1000 "
+        "points, arm only and with the base) for each shipped payload (cup, full-cup, two-cups, "
+        "waiter, seven), retime each (sloshless retime) and find its uniform scaling; print "
+        "per trajectory and in summary solve_ms p50/p99, the ratio to the uniform scaling and "
+        "whether the retimed one passes check-trajectory.",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object (the default)")
+    p.add_argument("--n", type=int, default=20, metavar="N",
+                   help="trajectories (default 20), cycling through the payloads, arm/base "
+                   "and the point counts")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--points", metavar="LIST",
+                   help="comma-separated point counts to cycle through (default "
+                   + ",".join(map(str, POINTS)) + ")")
+    p.add_argument("--payloads", metavar="LIST",
+                   help="comma-separated payloads (default " + ",".join(PAYLOADS) + ")")
+    p.add_argument("--no-progress", action="store_true", help="no line per trajectory on stderr")
+    p.set_defaults(func=run_retime)
+
+
+def _ints(text: str | None, default: tuple[int, ...], flag: str) -> tuple[int, ...]:
+    if text is None:
+        return default
+    try:
+        out = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ValueError(f"{flag}: comma-separated integers, got {text!r}") from None
+    if not out or any(n < 2 or n > 20000 for n in out):
+        raise ValueError(f"{flag}: each between 2 and 20000, got {text!r}")
+    return out
+
+
+def _pct(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def run_retime(args: argparse.Namespace) -> int:
+    from app.commands.bench.mpc import bench_payload
+    from controller.kinematics import default_model
+    from controller.retime import retime, uniform_scaling
+    from controller.retime.random_paths import random_trajectory
+    from controller.trajectory_check import check_trajectory, parse_request
+
+    if args.n < 1:
+        return error("bench retime", f"--n: at least 1, got {args.n}")
+    try:
+        points = _ints(args.points, POINTS, "--points")
+        names = tuple(x.strip() for x in args.payloads.split(",") if x.strip()) \
+            if args.payloads else PAYLOADS
+        payloads = {name: bench_payload(name) for name in names}
+    except ValueError as exc:
+        return error("bench retime", str(exc))
+    if not payloads:
+        return error("bench retime", "--payloads: none named")
+    robot = default_model()
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    for i in range(args.n):
+        name = names[i % len(names)]
+        with_base = (i // len(names)) % 2 == 1
+        n_points = points[(i // (2 * len(names))) % len(points)]
+        waypoints = int(rng.integers(2, 7))
+        data = random_trajectory(rng, n_points, waypoints, with_base, robot=robot)
+        request = parse_request(data, source=f"trajectory {i}")
+        pl = payloads[name]
+        original = check_trajectory(request, robot, payload=pl)
+        t0 = time.perf_counter()
+        try:
+            res = retime(request, robot=robot, payload=pl, original=original)
+        except ValueError as exc:  # a path no timing can carry this payload along
+            rows.append({"index": i, "payload": name, "base": with_base, "points": n_points,
+                         "waypoints": waypoints, "passes": False, "error": str(exc)})
+            if not args.no_progress:
+                print(f"[{i + 1}/{args.n}] {name}: {exc}", file=sys.stderr)
+            continue
+        wall_ms = 1e3 * (time.perf_counter() - t0)
+        factor = uniform_scaling(request, robot, payload=pl, original=original)
+        uniform = None if factor is None else factor * res.original_duration_s
+        row = {
+            "index": i, "payload": name, "base": with_base, "points": n_points,
+            "waypoints": waypoints, "grid_points": int(res.s.size),
+            "original_duration_s": res.original_duration_s,
+            "original_passes": not original.spills,
+            "duration_s": res.duration_s, "uniform_scaling_duration_s": uniform,
+            "ratio_to_uniform": None if uniform is None else res.duration_s / uniform,
+            "optimal_duration_s": None, "ratio_to_optimal": None,
+            "solve_ms": res.solve_ms, "check_ms": res.check_ms, "wall_ms": wall_ms,
+            "rounds": res.iterations, "checks": res.checks, "passes": res.passes,
+            "min_spill_margin": res.verdict.min_spill_margin,
+            "violations": sorted({v.kind for v in res.verdict.violations}),
+        }
+        rows.append(row)
+        if not args.no_progress:
+            print(f"[{i + 1}/{args.n}] {name} {'base+arm' if with_base else 'arm'} "
+                  f"{n_points} pts {waypoints} wp: {res.duration_s:.3f} s vs uniform "
+                  f"{uniform if uniform is None else round(uniform, 3)} s, solve "
+                  f"{res.solve_ms:.0f} ms, {'passes' if res.passes else 'FAILS'}",
+                  file=sys.stderr)
+    done = [r for r in rows if "error" not in r]
+    solve = [r["solve_ms"] for r in done]
+    at200 = [r["solve_ms"] for r in done if r["points"] == 200]
+    ratios = [r["ratio_to_uniform"] for r in done if r["ratio_to_uniform"] is not None]
+    return report({
+        "trajectories": rows,
+        "summary": {
+            "n": len(rows),
+            "passes": sum(r["passes"] for r in rows),
+            "errors": len(rows) - len(done),
+            "original_passes": sum(r["original_passes"] for r in done),
+            "solve_ms_p50": _pct(solve, 50), "solve_ms_p99": _pct(solve, 99),
+            "solve_ms_p50_200_points": _pct(at200, 50),
+            "solve_ms_p99_200_points": _pct(at200, 99),
+            "check_ms_p50": _pct([r["check_ms"] for r in done], 50),
+            "ratio_to_uniform_mean": float(np.mean(ratios)) if ratios else None,
+            "ratio_to_uniform_max": float(np.max(ratios)) if ratios else None,
+            "ratio_to_optimal_mean": None,
+            "seed": args.seed,
+        },
+    })

@@ -1,0 +1,115 @@
+"""Seeded random MoveIt-style trajectories for ``sloshless bench retime``.
+
+A path through 2-6 joint-space waypoints from the arm's home (the arm joints moved at random
+up to ``arm_step`` rad per waypoint, joints 2 and 3 kept well inside their limits, then the wrist
+moved the least to bring the tray level: a carrying plan keeps it so), optionally with the
+base driving straight ahead or back along its heading (``base_x`` only: a Jackal cannot move
+sideways, and a path that does is no timing's to fix). Timed as a planner's time
+parameterisation would (each segment at a nominal fraction of the joint rate limits, a cubic
+spline through the waypoints, at rest at both ends) and sampled at ``points`` instants with
+positions and velocities, as a ``JointTrajectory`` file.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.optimize import least_squares
+
+from controller import kinova_j2n6s300 as kin
+from controller.angles import tilts_of
+from controller.kinematics import RobotModel, default_model
+from controller.trajectory_check import tray_motion
+from controller.trajectory_schema import BASE_JOINTS
+
+#: Each arm joint's share of ``arm_step`` (the shoulder and elbow tilt the tray the most).
+_STEP = np.array([1.0, 0.6, 0.6, 0.3, 0.3, 0.3])
+#: The arm's home (rad), DESIGN.md.
+HOME = (4.8046852, 2.92482, 1.002, 4.2031852, 1.4458, 1.3233)
+
+
+def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
+                      arm_step: float = 0.5, base_step: float = 0.8,
+                      nominal: float = 0.6, robot: RobotModel | None = None,
+                      max_tilt_deg: float = 8.0, tries: int = 500) -> dict:
+    """One trajectory file (a dict: ``joint_names``, ``points``) whose tray stays within
+    ``max_tilt_deg`` of level along the whole path (a planner's orientation constraint for a
+    tray that carries cups; drawn again until it does).
+
+    Args:
+        rng: the random source.
+        points: number of trajectory points (>= 2).
+        waypoints: waypoints of the path (>= 2), the first at home.
+        with_base: the base joints too (``base_x`` moving, ``base_y``, ``base_yaw`` at 0).
+        arm_step: largest move of an arm joint between waypoints, rad.
+        base_step: largest base move between waypoints, m.
+        nominal: fraction of the rate limits (arm: Kinova's; base: 2 m/s) the segments are
+            timed at.
+        robot: the robot model for the tilt (default :func:`default_model`).
+
+    Raises:
+        RuntimeError: no level path in ``tries`` draws.
+    """
+    robot = robot or default_model()
+    for _ in range(tries):
+        data = _draw(rng, points, waypoints, with_base, arm_step, base_step, nominal, robot)
+        if _max_tilt_deg(robot, data) <= max_tilt_deg:
+            return data
+    raise RuntimeError(f"no path within {max_tilt_deg} deg of level in {tries} draws")
+
+
+def _max_tilt_deg(robot: RobotModel, data: dict) -> float:
+    pos = np.array([p["positions"] for p in data["points"]])
+    idx = np.unique(np.linspace(0, len(pos) - 1, min(len(pos), 120)).astype(int))
+    q = pos[idx][:, -6:]
+    zeros = np.zeros((idx.size, 3))
+    R = tray_motion(robot, zeros, zeros, zeros, q, np.zeros_like(q), np.zeros_like(q))["R"]
+    return float(np.degrees(tilts_of(R)).max())
+
+
+def _tray_normal(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    z = np.zeros((1, 3))
+    R = tray_motion(robot, z, z, z, q[None], np.zeros((1, 6)), np.zeros((1, 6)))["R"][0]
+    return R[:, 2]
+
+
+def _levelled(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """``q`` with the wrist (joints 4-6) moved the least to bring the tray level."""
+    def tilt(wrist: np.ndarray) -> np.ndarray:
+        return _tray_normal(robot, np.concatenate([q[:3], wrist]))[:2]
+
+    sol = least_squares(tilt, q[3:], xtol=1e-10, ftol=1e-10)
+    return np.concatenate([q[:3], sol.x])
+
+
+def _draw(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
+          arm_step: float, base_step: float, nominal: float, robot: RobotModel) -> dict:
+    chain = {j.name: j for j in kin.ARM_CHAIN}
+    W = [np.array(HOME)]
+    base = [0.0]
+    for _ in range(waypoints - 1):
+        q = W[-1] + rng.uniform(-1.0, 1.0, 6) * arm_step * _STEP
+        for i, name in enumerate(kin.ARM_JOINTS):
+            j = chain[name]
+            if j.lower is not None and j.upper is not None:
+                pad = 0.15 * (j.upper - j.lower)
+                q[i] = np.clip(q[i], j.lower + pad, j.upper - pad)
+        W.append(_levelled(robot, q))
+        base.append(base[-1] + (rng.uniform(-base_step, base_step) if with_base else 0.0))
+    W = np.array(W)
+    B = np.array(base)
+    rates = nominal * np.asarray(kin.VELOCITY_LIMITS)
+    seg = np.max(np.abs(np.diff(W, axis=0)) / rates, axis=1)
+    if with_base:
+        seg = np.maximum(seg, np.abs(np.diff(B)) / (nominal * 2.0))
+    seg = np.maximum(seg, 0.2) * 1.5  # room to speed up and slow down in each
+    t = np.concatenate([[0.0], np.cumsum(seg)])
+    cols = np.column_stack([B, np.zeros_like(B), np.zeros_like(B), W]) if with_base else W
+    names = (list(BASE_JOINTS) if with_base else []) + list(kin.ARM_JOINTS)
+    spline = CubicSpline(t, cols, axis=0, bc_type="clamped")
+    ts = np.linspace(0.0, t[-1], points)
+    pos, vel = spline(ts), spline(ts, 1)
+    vel[0] = vel[-1] = 0.0
+    return {"joint_names": names,
+            "points": [{"positions": pos[k].tolist(), "velocities": vel[k].tolist(),
+                        "time_from_start": float(ts[k])} for k in range(points)]}
