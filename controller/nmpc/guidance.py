@@ -171,6 +171,9 @@ class Guidance(ReferenceClock):
 PLAN_FIT_M = 0.002
 PLAN_FIT_RAD = 0.005
 PLAN_FIT_SPEED = 0.01
+#: How far a static obstacle may have moved since the plan (m): as :meth:`Guidance.blocked`
+#: tells an obstacle planned round from a new one (motion capture's tracks jitter).
+PLAN_FIT_OBSTACLE_M = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,14 +199,29 @@ class PlanInputs:
 
     def close_to(self, other: PlanInputs) -> bool:
         """Whether ``other`` (the robot now) is within :data:`PLAN_FIT_M`, :data:`PLAN_FIT_RAD`
-        and :data:`PLAN_FIT_SPEED` of these, for the same goal and obstacles: a plan made from
-        these may start from ``other``."""
+        and :data:`PLAN_FIT_SPEED` of these, for the same goal and static obstacles (each
+        within :data:`PLAN_FIT_OBSTACLE_M`): a plan made from these may start from ``other``."""
         a, b = self.base_pose, other.base_pose
-        return (self.goal == other.goal and self.obstacles == other.obstacles
+        return (self.goal == other.goal and _same_obstacles(self.obstacles, other.obstacles)
                 and math.hypot(a[0] - b[0], a[1] - b[1]) <= PLAN_FIT_M
                 and abs(wrap_angle(a[2] - b[2])) <= PLAN_FIT_RAD
                 and float(np.max(np.abs(self.q - other.q), initial=0.0)) <= PLAN_FIT_RAD
                 and abs(self.base_speed - other.base_speed) <= PLAN_FIT_SPEED)
+
+
+def _same_obstacles(a: tuple[Obstacle, ...], b: tuple[Obstacle, ...]) -> bool:
+    """Whether ``a`` and ``b`` are the same static obstacles (by name, shape and size), each
+    within :data:`PLAN_FIT_OBSTACLE_M` of where it was."""
+    if len(a) != len(b):
+        return False
+    by_name = {o.name: o for o in b}
+    for o in a:
+        p = by_name.get(o.name)
+        if p is None or p.model_copy(update={"position": o.position}) != o:
+            return False
+        if math.dist(o.position, p.position) > PLAN_FIT_OBSTACLE_M:
+            return False
+    return True
 
 
 class GoalPlanner:

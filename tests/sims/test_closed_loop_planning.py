@@ -162,3 +162,31 @@ def test_a_source_that_does_not_plan_has_the_goal_planned_as_it_starts(robot) ->
     loop.tick(_state(0.0))
     assert goals.get(rec.id).status == "active" and ctrl.planned_here == 1
     assert ctrl.set_goals == [(GOAL, ("plan from", (0.0, 0.0, 0.0)))]
+
+
+def test_a_plan_fits_a_robot_within_the_tolerances_and_obstacles_that_barely_moved() -> None:
+    from controller.obstacles import Obstacle
+
+    pillar = Obstacle(name="pillar", shape="cylinder", radius=0.2, height=2.0,
+                      position=(1.0, 0.1, 0.0))
+    base = PlanInputs(GOAL, np.zeros(3), np.zeros(3), np.array(HOME_Q), 0.0, (pillar,))
+
+    def moved(**kw) -> PlanInputs:
+        fields = {"goal": GOAL, "base_pose": np.zeros(3), "p_world_tray": np.zeros(3),
+                  "q": np.array(HOME_Q), "base_speed": 0.0, "obstacles": (pillar,), **kw}
+        return PlanInputs(**fields)
+
+    def at(x: float, **kw) -> Obstacle:
+        return pillar.model_copy(update={"position": (x, 0.1, 0.0), **kw})
+
+    assert base.close_to(moved(base_pose=np.array([PLAN_FIT_M / 2, 0.0, 0.002])))
+    assert base.close_to(moved(obstacles=(at(1.005),)))  # a motion-capture track's jitter
+    assert not base.close_to(moved(base_pose=np.array([2 * PLAN_FIT_M, 0.0, 0.0])))
+    assert not base.close_to(moved(base_pose=np.array([0.0, 0.0, 0.01])))
+    assert not base.close_to(moved(base_speed=0.05))
+    assert not base.close_to(moved(q=np.array(HOME_Q) + 0.01))
+    assert not base.close_to(moved(goal=Goal((1.5, 0.2, 0.8), 0.1)))
+    assert not base.close_to(moved(obstacles=(at(1.02),)))
+    assert not base.close_to(moved(obstacles=(at(1.0, radius=0.3),)))
+    assert not base.close_to(moved(obstacles=()))
+    assert not base.close_to(moved(obstacles=(pillar, at(3.0, name="box"))))
