@@ -45,10 +45,10 @@ def _floats(text: str | None, default: str) -> tuple[float, float, float]:
 
 
 def parse_joints(urdf: str) -> dict[str, UrdfJoint]:
-    """All joints of a URDF, keyed by child link name."""
+    """All joints of a URDF (the ``<robot>`` element's own), keyed by child link name."""
     root = ET.fromstring(urdf)
     joints: dict[str, UrdfJoint] = {}
-    for el in root.iter("joint"):
+    for el in root.findall("joint"):  # not the <joint> names inside <transmission>
         origin = el.find("origin")
         axis = el.find("axis")
         joint = UrdfJoint(
