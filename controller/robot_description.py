@@ -113,8 +113,8 @@ class RobotDescription:
         T_base_root: the mount, ``root_link`` in ``base_link`` (4x4).
         T_tip_tray: the tray frame in ``tip_link`` (4x4).
         arm_spheres: the arm's collision spheres and where they came from.
-        base_spheres: the base body's spheres in ``base_link`` (none for a fixed base without a
-            footprint).
+        base_spheres: the base body's spheres, in the robot's ``base_link`` (not the arm's link
+            of that name where its URDF has one); none for a fixed base without a footprint.
         warnings: what loaded with a warning.
     """
 
@@ -250,11 +250,14 @@ class RobotDescription:
         return (*self.base_spheres, *self.arm_spheres.spheres)
 
     def sphere_centres(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Centres ``(n, 3)`` of :attr:`spheres` in ``base_link`` at ``q``, m."""
+        """Centres ``(n, 3)`` of :attr:`spheres` in ``base_link`` at ``q``, m: the base's as they
+        are, the arm's through their links' poses (an arm whose URDF names its root link
+        ``base_link`` too, as Kinova's and UR's do, keeps the two apart this way)."""
         poses = self.link_poses(q)
-        poses.setdefault("base_link", np.eye(4))
-        return np.array([poses[s.frame][:3, :3] @ s.offset + poses[s.frame][:3, 3]
-                         for s in self.spheres])
+        base = [np.asarray(s.offset, float) for s in self.base_spheres]
+        arm = [poses[s.frame][:3, :3] @ s.offset + poses[s.frame][:3, 3]
+               for s in self.arm_spheres.spheres]
+        return np.array(base + arm).reshape(-1, 3)
 
 
 # -------------------------------------------------------------------- loading
@@ -417,8 +420,8 @@ def load_robot_description(path: str | Path | None = None) -> RobotDescription:
             raise fail(f"arm.limits.joints.{j.name}.velocity", f"the URDF gives joint {j.name!r} "
                        "no velocity limit: give one here")
         if lower is not None and not (lower - HOME_TOLERANCE <= home <= upper + HOME_TOLERANCE):
-            raise fail(f"arm.home.{i}", f"{_fmt(home)} rad is outside joint {j.name!r}'s limits "
-                       f"[{_fmt(lower)}, {_fmt(upper)}] rad")
+            raise fail(f"arm.home.{i}", f"{_fmt(home)} rad is outside the limits of joint "
+                       f"{j.name!r}, [{_fmt(lower)}, {_fmt(upper)}] rad")
         joints.append(ArmJoint(
             j.name, j.kind, lower, upper, float(velocity),
             over.acceleration if over and over.acceleration else arm.limits.acceleration,
