@@ -19,6 +19,7 @@ COMMANDS: tuple[str, ...] = (
     "serve",
     "prepare",
     "urdf",
+    "robot",
     "fk",
     "slosh",
     "check_trajectory",

@@ -8,11 +8,13 @@ from app.api.routes import (
     health,
     obstacles,
     recordings,
+    robot,
     state,
     trajectories,
     twin,
 )
 
 api_router = APIRouter(prefix="/api")
-for module in (health, state, goals, estop, twin, obstacles, trajectories, recordings):
+for module in (health, robot, state, goals, estop, twin, obstacles, trajectories,
+               recordings):
     api_router.include_router(module.router)

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import math
+import os
 import sys
+from pathlib import Path
 
 
 def finite_number(text: str | None, flag: str) -> float | None:
@@ -28,3 +31,35 @@ def error(command: str, msg: str) -> int:
     input error (2), for ``return error(...)``."""
     print(f"sloshless {command}: error: {msg}", file=sys.stderr)
     return 2
+
+
+#: The environment variable naming the robot description file (as ``--robot FILE``).
+ROBOT_ENV = "SLOSHLESS_ROBOT"
+
+
+def add_robot_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--robot FILE`` to a subcommand's parser (read with :func:`robot_file`)."""
+    parser.add_argument("--robot", metavar="FILE", default=None,
+                        help=f"robot description file (default: ${ROBOT_ENV}, else "
+                        "robots/jackal-j2n6s300.yaml)")
+
+
+def robot_file(value: str | None) -> Path:
+    """The robot description file a command runs with: ``value`` (``--robot FILE``) where
+    given, else ``$SLOSHLESS_ROBOT`` where set and not empty, else the default robot's file.
+
+    Raises:
+        ValueError: the file named does not exist (the message names where it came from).
+    """
+    from controller.robot_description import DEFAULT_ROBOT_FILE
+
+    if value is not None:
+        origin = "--robot"
+    elif os.environ.get(ROBOT_ENV, "").strip():
+        value, origin = os.environ[ROBOT_ENV].strip(), ROBOT_ENV
+    else:
+        return DEFAULT_ROBOT_FILE
+    path = Path(value).expanduser()
+    if not path.is_file():
+        raise ValueError(f"{origin}: no robot description file at {value!r}")
+    return path
