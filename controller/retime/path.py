@@ -13,6 +13,8 @@ error only moves where along it a grid point sits).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from toppra.interpolator import AbstractGeometricPath
 
@@ -98,10 +100,13 @@ class TrajectoryPath(AbstractGeometricPath):
 
 
 def grid(path: TrajectoryPath, n: int) -> np.ndarray:
-    """``n`` intervals evenly over the arc length with every waypoint added (so every waypoint
-    is a grid point), in arc length."""
+    """Every waypoint, each file interval split evenly in arc length into enough pieces for
+    about ``n`` intervals in all (a dense file: its own points alone), in arc length."""
     knots = path.length_at(path.knots)
-    s = np.union1d(np.linspace(0.0, path.length, n + 1), knots)
+    pieces = max(1, math.ceil(n / (knots.size - 1)))
+    frac = np.arange(pieces) / pieces
+    s = np.concatenate([(knots[:-1, None] + np.diff(knots)[:, None] * frac[None, :]).ravel(),
+                        knots[-1:]])
     keep = np.concatenate([[True], np.diff(s) > 1e-9 * path.length])
     s = s[keep]
     s[0], s[-1] = 0.0, path.length
