@@ -36,7 +36,7 @@ import yaml
 from pydantic import ValidationError
 
 from controller.collision_spheres import LinkSphere, SphereCover, body_spheres, cover_chain
-from controller.robot_file import BaseLimits, RobotFile
+from controller.robot_file import ArmSpec, BaseLimits, JointLimitOverride, RobotFile
 from controller.urdf_chain import UrdfJoint, chain_fk_casadi, parse_joints, rpy_matrix
 from controller.validation import error_message, error_path
 
@@ -346,21 +346,19 @@ def _fmt(x: float) -> str:
     return f"{x:.4g}"
 
 
-def load_robot_description(path: str | Path | None = None) -> RobotDescription:
-    """Load and check a robot description file (module docstring); ``None``: the default robot.
+class _Failer:
+    """Raises the file's :class:`RobotFileError` for a field."""
 
-    Raises:
-        RobotFileError: one line naming the file and the field.
-    """
-    path = Path(DEFAULT_ROBOT_FILE if path is None else path)
-    source = str(path)
-    spec = parse_robot_file(path)
-    arm = spec.arm
+    def __init__(self, source: str) -> None:
+        self.source = source
 
-    def fail(where: str, reason: str) -> RobotFileError:
-        return RobotFileError(source, where, reason)
+    def __call__(self, where: str, reason: str) -> RobotFileError:
+        return RobotFileError(self.source, where, reason)
 
-    urdf_path = (path.parent / arm.urdf)
+
+def _read_chain(arm: ArmSpec, urdf_path: Path, fail: _Failer
+                ) -> tuple[str, ET.Element, list[UrdfJoint]]:
+    """The URDF's text and root element, and its joints from ``root_link`` to ``tip_link``."""
     if not urdf_path.is_file():
         raise fail("arm.urdf", f"no URDF file at {urdf_path}")
     text = _read_file(urdf_path, str(urdf_path))
@@ -382,10 +380,17 @@ def load_robot_description(path: str | Path | None = None) -> RobotDescription:
         if j.kind not in (*MOVING, "fixed"):
             raise fail("arm.urdf", f"joint {j.name!r} between root_link and tip_link is {j.kind}: "
                        "only revolute, continuous and fixed joints are supported")
-    moving = [j for j in chain if j.kind in MOVING]
-    if not moving:
+    if not any(j.kind in MOVING for j in chain):
         raise fail("arm.tip_link", f"no moving joint between {arm.root_link!r} and "
                    f"{arm.tip_link!r}")
+    return text, root, chain
+
+
+def _arm_joints(arm: ArmSpec, root: ET.Element, chain: list[UrdfJoint], fail: _Failer
+                ) -> list[ArmJoint]:
+    """The moving joints with their limits (the URDF's, the file's overrides applied) and home,
+    checked."""
+    moving = [j for j in chain if j.kind in MOVING]
     names = [j.name for j in moving]
     for name in arm.limits.joints:
         if name not in names:
@@ -395,21 +400,18 @@ def load_robot_description(path: str | Path | None = None) -> RobotDescription:
         if name not in names:
             raise fail(f"arm.continuous.{i}", f"no revolute or continuous joint {name!r} between "
                        "root_link and tip_link")
-    elements = {el.get("name"): el for el in root.findall("joint")}
-    joints = []
     if len(arm.home) != len(moving):
         raise fail("arm.home", f"{len(arm.home)} values for the {len(moving)} moving joints "
                    f"from {arm.root_link} to {arm.tip_link} ({', '.join(names)})")
+    elements = {el.get("name"): el for el in root.findall("joint")}
+    joints = []
     for i, (j, home) in enumerate(zip(moving, arm.home, strict=True)):
         limit = elements[j.name].find("limit")
-        over = arm.limits.joints.get(j.name)
-        lower, upper = _limit(limit, "lower"), _limit(limit, "upper")
-        velocity = _limit(limit, "velocity")
-        if over is not None:
-            lower = over.lower if over.lower is not None else lower
-            upper = over.upper if over.upper is not None else upper
-            velocity = over.velocity if over.velocity is not None else velocity
-        positional = over is not None and (over.lower is not None or over.upper is not None)
+        over = arm.limits.joints.get(j.name) or JointLimitOverride()
+        lower = over.lower if over.lower is not None else _limit(limit, "lower")
+        upper = over.upper if over.upper is not None else _limit(limit, "upper")
+        velocity = over.velocity if over.velocity is not None else _limit(limit, "velocity")
+        positional = over.lower is not None or over.upper is not None
         if (j.kind == "continuous" and not positional) or j.name in arm.continuous:
             lower = upper = None
         elif lower is None or upper is None or lower >= upper:
@@ -424,40 +426,65 @@ def load_robot_description(path: str | Path | None = None) -> RobotDescription:
                        f"{j.name!r}, [{_fmt(lower)}, {_fmt(upper)}] rad")
         joints.append(ArmJoint(
             j.name, j.kind, lower, upper, float(velocity),
-            over.acceleration if over and over.acceleration else arm.limits.acceleration,
-            over.jerk if over and over.jerk else arm.limits.jerk, float(home)))
-    if spec.bridge is not None and spec.bridge.arm_command.type == "kinova_msgs/JointVelocity" \
+            over.acceleration or arm.limits.acceleration, over.jerk or arm.limits.jerk,
+            float(home)))
+    return joints
+
+
+def _tray_transform(spec: RobotFile, chain: list[UrdfJoint], joints: list[ArmJoint],
+                    T_base_root: np.ndarray) -> np.ndarray:
+    """``T_tip_tray``: the file's rpy, or the rotation that makes the tray's axes base_link's at
+    home (``level_at_home``)."""
+    if not spec.tray.level_at_home:
+        return _transform(spec.tray.xyz, rpy_matrix(spec.tray.rpy))
+    q = ca.SX.sym("q", len(joints))
+    values = dict(zip((j.name for j in joints), ca.vertsplit(q), strict=True))
+    T_root_tip = ca.Function("T_root_tip", [q], [chain_fk_casadi(chain, values)])
+    T_base_tip = T_base_root @ np.array(T_root_tip([j.home for j in joints]))
+    return _transform(spec.tray.xyz, T_base_tip[:3, :3].T)
+
+
+def _arm_spheres(arm: ArmSpec, root: ET.Element, chain: list[UrdfJoint], urdf_path: Path,
+                 fail: _Failer) -> SphereCover:
+    """The file's spheres (their links checked), else those generated from the URDF."""
+    if arm.spheres is None:
+        return cover_chain(root, chain, arm.root_link, urdf_path.parent, arm.sphere_radius)
+    chain_links = {arm.root_link, *(j.child for j in chain)}
+    for i, s in enumerate(arm.spheres):
+        if s.link not in chain_links:
+            raise fail(f"arm.spheres.{i}.link", f"no link {s.link!r} between root_link and "
+                       "tip_link")
+    return SphereCover(tuple(LinkSphere(f"{s.link}/given/{i}", s.link, s.xyz, s.radius)
+                             for i, s in enumerate(arm.spheres)), (), (), ())
+
+
+def load_robot_description(path: str | Path | None = None) -> RobotDescription:
+    """Load and check a robot description file (module docstring); ``None``: the default robot.
+
+    Raises:
+        RobotFileError: one line naming the file and the field.
+    """
+    path = Path(DEFAULT_ROBOT_FILE if path is None else path)
+    source = str(path)
+    fail = _Failer(source)
+    spec = parse_robot_file(path)
+    arm = spec.arm
+    urdf_path = path.parent / arm.urdf
+    text, root, chain = _read_chain(arm, urdf_path, fail)
+    joints = _arm_joints(arm, root, chain, fail)
+    bridge = spec.bridge
+    if bridge is not None and bridge.arm_command.type == "kinova_msgs/JointVelocity" \
             and len(joints) > 7:
         raise fail("bridge.arm_command.type", f"kinova_msgs/JointVelocity carries 7 joints, the "
                    f"arm has {len(joints)}")
     T_base_root = _transform(arm.mount.xyz, rpy_matrix(arm.mount.rpy))
-    # The tip at home, for the tray made level there.
-    q = ca.SX.sym("q", len(joints))
-    T_root_tip = ca.Function("f", [q], [chain_fk_casadi(
-        chain, dict(zip(names, ca.vertsplit(q), strict=True)))])
-    T_base_tip = T_base_root @ np.array(T_root_tip([jt.home for jt in joints]))
-    if spec.tray.level_at_home:
-        R_tip_tray = T_base_tip[:3, :3].T
-    else:
-        R_tip_tray = rpy_matrix(spec.tray.rpy)
-    T_tip_tray = _transform(spec.tray.xyz, R_tip_tray)
-    notes: list[str] = []
-    if arm.spheres is not None:
-        chain_links = {arm.root_link, *(j.child for j in chain)}
-        for i, s in enumerate(arm.spheres):
-            if s.link not in chain_links:
-                raise fail(f"arm.spheres.{i}.link", f"no link {s.link!r} between root_link and "
-                           "tip_link")
-        cover = SphereCover(tuple(LinkSphere(f"{s.link}/given/{i}", s.link, s.xyz, s.radius)
-                                  for i, s in enumerate(arm.spheres)),
-                            (), (), ())
-    else:
-        cover = cover_chain(root, chain, arm.root_link, urdf_path.parent, arm.sphere_radius)
-        if cover.missing_meshes:
-            notes.append(
-                f"{source}: arm.urdf: {len(cover.missing_meshes)} mesh file(s) not found or not "
-                f"readable (first: {cover.missing_meshes[0]}); links "
-                f"{', '.join(cover.from_frames)} covered along their frames")
+    T_tip_tray = _tray_transform(spec, chain, joints, T_base_root)
+    cover = _arm_spheres(arm, root, chain, urdf_path, fail)
+    notes = []
+    if cover.missing_meshes:
+        notes.append(f"{source}: arm.urdf: {len(cover.missing_meshes)} mesh file(s) not found or "
+                     f"not readable (first: {cover.missing_meshes[0]}); links "
+                     f"{', '.join(cover.from_frames)} covered along their frames")
     base = spec.base
     base_spheres = () if base.footprint is None else body_spheres(
         base.footprint, base.height, base.ground_clearance)

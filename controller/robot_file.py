@@ -17,7 +17,7 @@ limits, overridden joints that exist) are the loader's.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, PositiveFloat, model_validator
 
@@ -66,20 +66,37 @@ DEFAULT_BASE_LIMITS: dict[str, BaseLimits | None] = {
 }
 
 
+#: The body per base kind where the file gives none: ``diff_drive`` a Clearpath Jackal's
+#: chassis, ``omni`` a Clearpath Ridgeback's; a ``fixed`` base has no body.
+DEFAULT_BODY: dict[str, dict[str, object]] = {
+    "diff_drive": {"footprint": (0.508, 0.430), "height": 0.290, "ground_clearance": 0.040},
+    "omni": {"footprint": (0.960, 0.793), "height": 0.296, "ground_clearance": 0.045},
+    "fixed": {},
+}
+
+
 class BaseSpec(FiniteFrozenModel):
-    """The base: its kind, outline and limits."""
+    """The base: its kind, body and limits (each left out: the kind's default)."""
 
     kind: BaseKind = Field(description="diff_drive (v, omega) | omni (vx, vy, omega) | fixed")
     footprint: tuple[Length, Length] | None = Field(
         None, description="length (x) and width (y) of the body's outline, centred on base_link, "
-        "m; needed for a moving base")
+        "m; default per kind (DEFAULT_BODY), none for a fixed base")
     height: Annotated[float, Field(ge=0.0, le=MAX_LENGTH_M)] = Field(
-        0.0, description="top of the body above the ground, m")
+        0.0, description="top of the body above the ground, m; default per kind")
     ground_clearance: Annotated[float, Field(ge=0.0, le=MAX_LENGTH_M)] = Field(
         0.0, description="bottom of the body above the ground, m (the body's collision spheres "
-        "cover height - ground_clearance)")
+        "cover height - ground_clearance); default per kind")
     limits: BaseLimits | None = Field(
         None, description="planning limits; default per kind (DEFAULT_BASE_LIMITS)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _kind_defaults(cls, data: Any) -> Any:
+        if isinstance(data, dict) and isinstance(data.get("kind"), str):
+            defaults = DEFAULT_BODY.get(data["kind"], {})
+            data = {**defaults, **data}
+        return data
 
     @model_validator(mode="after")
     def _consistent(self) -> BaseSpec:
@@ -87,7 +104,7 @@ class BaseSpec(FiniteFrozenModel):
             if self.limits is not None:
                 raise ValueError("limits: a fixed base does not move (leave limits out)")
             return self
-        if self.footprint is None:
+        if self.footprint is None:  # given as null
             raise ValueError(f"footprint: a {self.kind} base needs its footprint [length, width]")
         if self.height <= self.ground_clearance:
             raise ValueError("height: must be above ground_clearance")

@@ -86,7 +86,8 @@ def test_a_copy_of_the_default_loads_the_same(tmp_path: Path) -> None:
     ({"arm.spheres": [{"link": "chassis_link", "radius": 0.1}]}, (), "arm.spheres.0.link",
      "no link 'chassis_link' between root_link and tip_link"),
     ({"base.kind": "legged"}, (), "base.kind", "Input should be 'diff_drive', 'omni' or 'fixed'"),
-    ({}, ("base.footprint",), "base.footprint", "a diff_drive base needs its footprint"),
+    ({"base.footprint": None}, (), "base.footprint", "a diff_drive base needs its footprint"),
+    ({"base.height": 0.03}, (), "base.height", "must be above ground_clearance"),
     ({"base.kind": "fixed"}, (), "base.limits", "a fixed base does not move"),
     ({"tray.rpy": [0, 0, 0]}, (), "tray", "give either level_at_home: true or rpy"),
     ({"tray.mass": -1}, (), "tray.mass", "greater than 0"),
@@ -194,3 +195,55 @@ def test_bad_joint_vectors() -> None:
         desc.fk([0, 0, 0, 0, 0, math.nan])
     with pytest.raises(ValueError, match="not a link of the chain"):
         desc.fk(desc.home, "chassis_link")
+
+
+ISSUE_EXAMPLE = """name: jackal-gen3
+base:
+  kind: diff_drive        # diff_drive (v, omega) | omni (vx, vy, omega) | fixed
+  # footprint, height, limits (speed, acceleration, jerk), with defaults per kind
+arm:
+  urdf: gen3.urdf         # path relative to this file; any serial chain of revolute/\
+continuous joints
+  root_link: base_link
+  tip_link: EndEffector_Link
+  mount: {xyz: [0.10, 0.0, 0.29], rpy: [0.0, 0.0, 0.0]}   # arm root in the base frame
+  home: [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57]          # rad, one per joint, root to tip
+  # optional: velocity/acceleration/jerk limits overriding the URDF's, continuous joints, spheres
+tray:
+  xyz: [0.0, 0.0, 0.05]   # tray centre in tip_link
+  level_at_home: true     # derive the tray's orientation so that it is level at home (or give rpy)
+  size: [0.28, 0.22, 0.008]
+  mass: 0.25
+"""
+
+
+def test_a_user_file_as_the_issue_writes_it(tmp_path: Path) -> None:
+    """A robot that is not shipped: a URDF and the YAML of issue 28, word for word (7-DOF)."""
+    (tmp_path / "gen3.urdf").write_text((ROBOTS_DIR / "gen3" / "GEN3_URDF_V12.urdf").read_text())
+    (tmp_path / "robot.yaml").write_text(ISSUE_EXAMPLE)
+    with pytest.warns(UserWarning, match="mesh file"):
+        desc = load_robot_description(tmp_path / "robot.yaml")
+    assert (desc.name, desc.n_arm, desc.base_kind) == ("jackal-gen3", 7, "diff_drive")
+    base = desc.spec.base  # the kind's defaults: the Jackal's body and planning limits
+    assert (base.footprint, base.height) == ((0.508, 0.430), 0.290)
+    assert desc.base_limits.speed.linear == 1.9
+    assert len(desc.base_spheres) == 2
+    T = desc.home_tray_pose()
+    assert np.allclose(T[:3, :3], np.eye(3), atol=1e-12)
+
+
+def test_a_user_omni_file_with_defaults(tmp_path: Path) -> None:
+    text = ISSUE_EXAMPLE.replace("kind: diff_drive", "kind: omni").replace(
+        "urdf: gen3.urdf", f"urdf: {ROBOTS_DIR / 'ur5e' / 'ur5e.urdf'}").replace(
+        "tip_link: EndEffector_Link", "tip_link: tool0").replace(
+        "home: [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57]", "home: [0.0, -1.6, 1.9, -0.3, 1.57, 0]")
+    (tmp_path / "robot.yaml").write_text(text)
+    with pytest.warns(UserWarning, match="mesh file"):
+        desc = load_robot_description(tmp_path / "robot.yaml")
+    assert desc.base_kind == "omni" and desc.n_arm == 6
+    assert desc.spec.base.footprint == (0.960, 0.793)
+    assert desc.base_limits.speed.linear == 1.0 and desc.spec.bridge is None
+    # the UR's +-2 pi joints are revolute, with the URDF's limits and velocity (pi rad/s)
+    assert desc.continuous_joints == ()
+    assert desc.upper[2] == pytest.approx(math.pi) and desc.velocity_limits == pytest.approx(
+        [math.pi] * 6)
