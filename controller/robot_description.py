@@ -216,6 +216,18 @@ class RobotDescription:
         label = re.sub(r"\W", "_", frame)
         return ca.Function(f"fk_{label}", [q], [self._link_fk(q)[index]], ["q"], ["T"])
 
+    def casadi_world_fk(self, frame: str = TRAY_FRAME) -> ca.Function:
+        """CasADi ``(base (3), q (n_arm)) -> T (4x4)``: ``frame`` in the world for the base pose
+        ``(x, y, yaw)`` of ``base_link`` (m, m, rad; a fixed base's placement) and arm ``q``."""
+        base = ca.SX.sym("base", 3)
+        q = ca.SX.sym("q", self.n_arm)
+        c, s = ca.cos(base[2]), ca.sin(base[2])
+        T_world_base = ca.vertcat(ca.horzcat(c, -s, 0, base[0]), ca.horzcat(s, c, 0, base[1]),
+                                  ca.DM([[0, 0, 1, 0], [0, 0, 0, 1]]))
+        T = T_world_base @ self._link_fk(q)[self._frame_index(frame)]
+        label = re.sub(r"\W", "_", frame)
+        return ca.Function(f"world_fk_{label}", [base, q], [T], ["base", "q"], ["T"])
+
     def _frame_index(self, frame: str) -> int:
         names = [*self.links, TRAY_FRAME]
         if frame not in names:

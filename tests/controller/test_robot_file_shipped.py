@@ -66,6 +66,20 @@ def _pinocchio_fk(desc):
     return fk
 
 
+@pytest.mark.parametrize("name", ["jackal-j2n6s300.yaml", "ridgeback-ur5e.yaml"])
+def test_world_fk_places_the_base(name: str) -> None:
+    desc = _load(name)
+    world = desc.casadi_world_fk("tray")
+    rng = np.random.default_rng(1)
+    for q in _random_postures(desc, 5, seed=2):
+        x, y, yaw = rng.uniform(-3, 3, 3)
+        T_world_base = np.eye(4)
+        T_world_base[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+        T_world_base[:2, 3] = (x, y)
+        assert np.allclose(np.array(world([x, y, yaw], q)), T_world_base @ desc.fk(q),
+                           atol=1e-12)
+
+
 def test_the_shipped_robots_are_there() -> None:
     assert SHIPPED == ["jackal-gen3.yaml", "jackal-j2n6s300.yaml", "ridgeback-ur5e.yaml",
                        "table-ur5e.yaml"]
