@@ -13,10 +13,11 @@ from __future__ import annotations
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, PositiveFloat, PositiveInt, model_validator
+from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
 
 from controller.kinova_j2n6s300 import VELOCITY_LIMITS
 from controller.nmpc.guidance_config import GuidanceConfig
+from controller.nmpc.hpipm_native import IPM_OPTIONS
 from controller.validation import FiniteFrozenModel
 
 Vec3 = tuple[float, float, float]
@@ -212,6 +213,28 @@ class SolverConfig(FiniteFrozenModel):
         description="HPIPM stops once the duality measure mu is below this (its res_m_max; 1e-8 "
         "is HPIPM's default): looser is fewer iterations and a less exact RTI step",
     )
+    mask_redundant_rows: bool = Field(
+        False,
+        description="native HPIPM: leave out of each node's QP the path rows no step can make "
+        "active (independent of the state and satisfied over the whole input box: an empty "
+        "obstacle slot, one beyond the clearance cap); the QP's solution is the same",
+    )
+    hpipm_options: dict[str, float] = Field(
+        default_factory=dict,
+        description="further interior-point arguments of the native HPIPM driver, by HPIPM's "
+        "names (d_ocp_qp_ipm_arg_set: mu0, warm_start, pred_corr, tol_stat, ...), over the "
+        "mode's defaults",
+    )
+
+    @field_validator("hpipm_options")
+    @classmethod
+    def _known_hpipm_options(cls, v: dict[str, float]) -> dict[str, float]:
+        unknown = sorted(set(v) - set(IPM_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown HPIPM option {unknown[0]!r}; known: "
+                             f"{', '.join(sorted(IPM_OPTIONS))}")
+        return v
+
     codegen: bool = Field(True, description="compile the stage functions to C (gcc) and cache")
     cache_dir: str | None = Field(
         None, description="where compiled code is cached; None: ~/.cache/sloshless/nmpc"

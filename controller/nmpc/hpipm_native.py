@@ -28,6 +28,7 @@ import os
 import re
 import subprocess
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +44,16 @@ ENV_DIR = "SLOSHLESS_HPIPM_DIR"
 SOURCE = Path(__file__).with_name("native") / "rti_hpipm.c"
 #: The HPIPM modes (``enum hpipm_mode``).
 MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
+#: HPIPM's interior-point arguments (``d_ocp_qp_ipm_arg_set`` names) the driver takes as options,
+#: and whether each is an integer.
+IPM_OPTIONS: dict[str, bool] = {
+    **dict.fromkeys(("iter_max", "stat_max", "pred_corr", "cond_pred_corr", "itref_pred_max",
+                     "itref_corr_max", "lq_fact", "warm_start", "abs_form", "comp_res_exit",
+                     "comp_res_pred", "split_step", "var_init_scheme", "t_lam_min", "ric_alg",
+                     "comp_dual_sol_eq"), True),
+    **dict.fromkeys(("mu0", "alpha_min", "tol_stat", "tol_eq", "tol_ineq", "tol_comp",
+                     "reg_prim", "lam_min", "t_min", "tau_min"), False),
+}
 #: BLASFEO target feature -> the ``/proc/cpuinfo`` flag that provides it.
 _CPU_FLAG = {"SSE3": "pni", "AVX": "avx", "AVX2": "avx2", "FMA": "fma", "AVX512F": "avx512f",
              "VFPv3": "vfpv3", "VFPv4": "vfpv4", "NEONv2": "asimd"}
@@ -176,7 +187,8 @@ class _Driver:
 
         i, vp, d = ctypes.c_int, ctypes.c_void_p, ctypes.c_double
         self.create = sym("sl_rti_create", vp, i, i, i, i, i, vp, vp, vp, vp,
-                          _F64, _F64, _F64, _F64, _F64, _F64, i, i, d)
+                          _F64, _F64, _F64, _F64, _F64, _F64, i, i, d, i,
+                          i, ctypes.POINTER(ctypes.c_char_p), _F64)
         self.solve = sym("sl_rti_solve", i, vp, _F64, _F64, _F64, _F64, _F64)
         self.free = sym("sl_rti_free", None, vp)
 
@@ -196,6 +208,7 @@ class NativeStep:
         iterations: interior-point iterations.
         prepare_ms: evaluating the stage functions and loading the QP, ms.
         qp_ms: HPIPM's solve, ms.
+        masked_rows: path rows left out as redundant, over all nodes (``mask_redundant``).
     """
 
     dw: np.ndarray
@@ -203,6 +216,7 @@ class NativeStep:
     iterations: int
     prepare_ms: float
     qp_ms: float
+    masked_rows: int = 0
 
 
 class NativeRti:
@@ -216,6 +230,12 @@ class NativeRti:
         x_bounds, u_bounds, g_bounds: ``(lower, upper)`` of the state, input and path
             constraints (±inf where absent).
         mode, iter_max, tol_comp: HPIPM's mode, iteration cap and complementarity tolerance.
+        mask_redundant: leave out, node by node, the path rows no step within the input box can
+            make active (a row independent of the state whose input range stays within its
+            bounds: an empty obstacle slot, one beyond the clearance cap); the QP's solution is
+            the same with fewer complementarity pairs.
+        options: further interior-point arguments by HPIPM's names (:data:`IPM_OPTIONS`, e.g.
+            ``{"mu0": 100.0, "warm_start": 1}``), over the mode's defaults.
         install, cache_dir: the HPIPM installation and the build cache.
 
     Raises:
@@ -226,8 +246,13 @@ class NativeRti:
                  *, N: int, nx: int, nu: int, ng: int, n_p: int,
                  x_bounds: tuple[np.ndarray, np.ndarray], u_bounds: tuple[np.ndarray, np.ndarray],
                  g_bounds: tuple[np.ndarray, np.ndarray], mode: str = "speed_abs",
-                 iter_max: int = 8, tol_comp: float = 1e-8, install: HpipmInstall | None = None,
+                 iter_max: int = 8, tol_comp: float = 1e-8, mask_redundant: bool = False,
+                 options: Mapping[str, float] | None = None, install: HpipmInstall | None = None,
                  cache_dir: Path | None = None) -> None:
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(IPM_OPTIONS))
+        if unknown:
+            raise ValueError(f"unknown HPIPM option {unknown[0]!r}; known: {sorted(IPM_OPTIONS)}")
         install = install or find_install()
         check_cpu(install)
         self.install = install
@@ -235,7 +260,8 @@ class NativeRti:
         self._args = ((stage_lib, stage_name, terminal_lib, terminal_name),
                       dict(N=N, nx=nx, nu=nu, ng=ng, n_p=n_p, x_bounds=x_bounds,
                            u_bounds=u_bounds, g_bounds=g_bounds, mode=mode, iter_max=iter_max,
-                           tol_comp=tol_comp, install=install, cache_dir=cache_dir))
+                           tol_comp=tol_comp, mask_redundant=mask_redundant, options=options,
+                           install=install, cache_dir=cache_dir))
         self._lib = _load_driver(build_driver(install, cache_dir))
         self._funcs = (ctypes.CDLL(str(stage_lib)), ctypes.CDLL(str(terminal_lib)))
         ptr = [ctypes.cast(getattr(lib, sym), ctypes.c_void_p).value
@@ -251,12 +277,15 @@ class NativeRti:
                 raise ValueError(f"bounds of size {v.shape}, expected ({n},)")
         if mode not in MODES:
             raise ValueError(f"HPIPM mode must be one of {sorted(MODES)}, got {mode!r}")
+        names = (ctypes.c_char_p * max(len(options), 1))(*(k.encode() for k in options))
+        values = np.array([float(v) for v in options.values()] or [0.0])
         self._handle = self._lib.create(N, nx, nu, ng, n_p, *ptr, *b, MODES[mode],
-                                        int(iter_max), float(tol_comp))
+                                        int(iter_max), float(tol_comp), int(mask_redundant),
+                                        len(options), names, values)
         if not self._handle:
             raise MemoryError("the HPIPM driver could not allocate its workspace")
         self._dw = np.zeros(self.n_w)
-        self._stats = np.zeros(4)
+        self._stats = np.zeros(5)
 
     def solve(self, w: np.ndarray, x0: np.ndarray, P: np.ndarray) -> NativeStep:
         """Linearise at ``w`` for the state ``x0`` and parameters ``P (n_p, N+1)``; solve.
@@ -276,7 +305,8 @@ class NativeRti:
         if self._lib.solve(self._handle, w, x0, Pn, self._dw, self._stats) != 0:
             raise RuntimeError("a CasADi stage function failed in the HPIPM driver")
         s = self._stats
-        return NativeStep(self._dw.copy(), int(s[0]), int(s[1]), float(s[2]), float(s[3]))
+        return NativeStep(self._dw.copy(), int(s[0]), int(s[1]), float(s[2]), float(s[3]),
+                          int(s[4]))
 
     def __reduce__(self) -> tuple:
         """Pickled as its arguments: unpickling loads the same compiled libraries (which must

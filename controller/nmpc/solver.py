@@ -81,6 +81,7 @@ class RtiStats:
     total_ms: float
     max_slack: float
     step: float = 1.0
+    masked_rows: int = 0
 
 
 #: Sees each problem the solver is given: ``(w, x0, P, x_bounds)`` (:meth:`RtiSolver.observe`).
@@ -204,7 +205,8 @@ class RtiSolver:
                 x_bounds=x_bounds,
                 u_bounds=u_bounds,
                 g_bounds=(self.lg_row, self.ug_row), mode=s.hpipm_mode, iter_max=s.qp_max_iter,
-                tol_comp=s.qp_mu_tol, cache_dir=s.cache_dir,
+                tol_comp=s.qp_mu_tol, mask_redundant=s.mask_redundant_rows,
+                options=s.hpipm_options, cache_dir=s.cache_dir,
             )
         except hpipm_native.NativeUnavailableError as exc:
             if s.hpipm_backend == "native":
@@ -356,7 +358,7 @@ class RtiSolver:
             except RuntimeError as exc:  # a stage function failed (non-finite input, ...)
                 raise SolverFailedError("stage_eval", -1, (time.perf_counter() - t0) * 1e3) from exc
             dw, status, iters = step.dw, step.status, step.iterations
-            prepare_ms, qp_ms = step.prepare_ms, step.qp_ms
+            prepare_ms, qp_ms, masked = step.prepare_ms, step.qp_ms, step.masked_rows
         else:
             data = self.qp_data(w, x0, P, lbw, ubw)
             t1 = time.perf_counter()
@@ -367,6 +369,7 @@ class RtiSolver:
             iters = int(st.get("iter_count", -1))
             status = st.get("return_status", "")
             dw = np.asarray(sol["x"]).reshape(-1)
+            masked = 0
         total_ms = (time.perf_counter() - t0) * 1e3
         ok = bool(np.isfinite(dw).all())
         if self.config.solver.qp_solver == "hpipm":
@@ -389,6 +392,7 @@ class RtiSolver:
             total_ms=total_ms,
             max_slack=float(np.max(U[:, self.inputs.slack])) if U.size else 0.0,
             step=step,
+            masked_rows=masked,
         )
         return w_new, stats
 

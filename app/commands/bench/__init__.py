@@ -16,6 +16,7 @@ import importlib
 BENCHES: tuple[str, ...] = (
     "mpc", "transport", "fallback", "estop", "optimal", "goals", "telemetry", "obstacles", "load",
     "retime",
+    "speed",
 )
 
 

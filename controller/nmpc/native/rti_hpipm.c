@@ -49,6 +49,9 @@ typedef struct {
     double *xlo, *xhi, *ulo, *uhi, *glo, *ghi; /* full vectors (nx, nu, ng) */
     double *lbm_x, *ubm_x, *lbm_u, *ubm_u, *lbm_g, *ubm_g; /* masks (1: side is finite) */
     double *lb, *ub;                                       /* scratch, max(nbx, nbu, ng) */
+    double *row_lm, *row_um;      /* scratch (ng): the path rows' masks at the current node */
+    int mask_redundant;           /* mask the rows no step can make active (sl_rti_create) */
+    int masked;                   /* how many rows the last solve masked, all nodes */
     /* HPIPM */
     int *nx_v, *nu_v, *nbx_v, *nbu_v, *ng_v, *zero_v;
     void *mem_dim, *mem_qp, *mem_sol, *mem_arg, *mem_ws;
@@ -74,6 +77,25 @@ static void *alloc64(size_t size) {
 
 void sl_rti_free(sl_rti *s);
 
+/* the interior-point arguments HPIPM takes as int (the others are double) */
+static int is_int_arg(const char *name) {
+    static const char *ints[] = {"iter_max", "stat_max", "pred_corr", "cond_pred_corr",
+                                 "itref_pred_max", "itref_corr_max", "lq_fact", "warm_start",
+                                 "abs_form", "comp_res_exit", "comp_res_pred", "split_step",
+                                 "var_init_scheme", "t_lam_min", "ric_alg", "comp_dual_sol_eq"};
+    for (size_t i = 0; i < sizeof(ints) / sizeof(ints[0]); ++i)
+        if (strcmp(name, ints[i]) == 0) return 1;
+    return 0;
+}
+
+static int is_double_arg(const char *name) {
+    static const char *dbls[] = {"mu0", "alpha_min", "tol_stat", "tol_eq", "tol_ineq",
+                                 "tol_comp", "reg_prim", "lam_min", "t_min", "tau_min"};
+    for (size_t i = 0; i < sizeof(dbls) / sizeof(dbls[0]); ++i)
+        if (strcmp(name, dbls[i]) == 0) return 1;
+    return 0;
+}
+
 /*
  * Create the solver.
  *   N, nx, nu, ng, np: horizon and sizes (np: parameters per node).
@@ -82,15 +104,27 @@ void sl_rti_free(sl_rti *s);
  *       terminal(x, p) -> (Q, q).
  *   xlo, xhi (nx), ulo, uhi (nu), glo, ghi (ng): bounds, +-inf where absent.
  *   mode: HPIPM mode (0 speed_abs, 1 speed, 2 balance, 3 robust); iter_max; tol_comp (mu).
- * Returns NULL when memory runs out.
+ *   mask_redundant: at each node, leave out of the QP (HPIPM's masks) every path row that no
+ *       step within the input box can make active: a row independent of the state (its C row
+ *       zero, as an obstacle slot beyond the clearance cap or an empty one) whose range of
+ *       D du over the input box lies within its bounds. The QP's solution is the same; the
+ *       interior-point method has fewer complementarity pairs to drive to zero.
+ *   n_opt, opt_names, opt_values: further interior-point arguments by HPIPM's own names
+ *       (d_ocp_qp_ipm_arg_set: "mu0", "warm_start", "pred_corr", ...), applied over the mode's
+ *       defaults; the integer ones (is_int_arg) are rounded.
+ * Returns NULL when memory runs out or an option name is unknown.
  */
 sl_rti *sl_rti_create(int N, int nx, int nu, int ng, int np, void *stage, void *stage_work,
                       void *terminal, void *terminal_work, const double *xlo, const double *xhi,
                       const double *ulo, const double *uhi, const double *glo, const double *ghi,
-                      int mode, int iter_max, double tol_comp) {
+                      int mode, int iter_max, double tol_comp, int mask_redundant, int n_opt,
+                      const char *const *opt_names, const double *opt_values) {
+    for (int i = 0; i < n_opt; ++i)
+        if (!is_int_arg(opt_names[i]) && !is_double_arg(opt_names[i])) return NULL;
     sl_rti *s = calloc(1, sizeof(sl_rti));
     if (!s) return NULL;
     s->N = N; s->nx = nx; s->nu = nu; s->ng = ng; s->np = np; s->nz = nx + nu;
+    s->mask_redundant = mask_redundant;
     s->stage = (casadi_fn)stage;
     s->terminal = (casadi_fn)terminal;
 
@@ -127,11 +161,13 @@ sl_rti *sl_rti_create(int N, int nx, int nu, int ng, int np, void *stage, void *
     s->lbm_g = calloc((size_t)ng + 1, sizeof(double)); s->ubm_g = calloc((size_t)ng + 1, sizeof(double));
     s->lb = calloc((size_t)nmax + 1, sizeof(double));
     s->ub = calloc((size_t)nmax + 1, sizeof(double));
+    s->row_lm = calloc((size_t)ng + 1, sizeof(double));
+    s->row_um = calloc((size_t)ng + 1, sizeof(double));
     if (!s->arg || !s->res || !s->iw || !s->cw || !s->A || !s->B || !s->b || !s->Q || !s->S ||
         !s->R || !s->q || !s->r || !s->C || !s->D || !s->g || !s->dx0 || !s->idxbx ||
         !s->idxbu || !s->xlo || !s->xhi || !s->ulo || !s->uhi || !s->glo || !s->ghi ||
         !s->lbm_x || !s->ubm_x || !s->lbm_u || !s->ubm_u || !s->lbm_g || !s->ubm_g || !s->lb ||
-        !s->ub) {
+        !s->ub || !s->row_lm || !s->row_um) {
         sl_rti_free(s);
         return NULL;
     }
@@ -190,6 +226,15 @@ sl_rti *sl_rti_create(int N, int nx, int nu, int ng, int np, void *stage, void *
     d_ocp_qp_ipm_arg_set_default((enum hpipm_mode)mode, &s->ipm_arg);
     d_ocp_qp_ipm_arg_set_iter_max(&iter_max, &s->ipm_arg);
     d_ocp_qp_ipm_arg_set_tol_comp(&tol_comp, &s->ipm_arg);
+    for (int i = 0; i < n_opt; ++i) {
+        if (is_int_arg(opt_names[i])) {
+            int v = (int)lround(opt_values[i]);
+            d_ocp_qp_ipm_arg_set((char *)opt_names[i], &v, &s->ipm_arg);
+        } else {
+            double v = opt_values[i];
+            d_ocp_qp_ipm_arg_set((char *)opt_names[i], &v, &s->ipm_arg);
+        }
+    }
     s->mem_ws = alloc64(d_ocp_qp_ipm_ws_memsize(&s->dim, &s->ipm_arg));
     if (!s->mem_ws) { sl_rti_free(s); return NULL; }
     d_ocp_qp_ipm_ws_create(&s->dim, &s->ipm_arg, &s->ws, s->mem_ws);
@@ -206,7 +251,8 @@ void sl_rti_free(sl_rti *s) {
     void *ptrs[] = {
         s->arg, s->res, s->iw, s->cw, s->A, s->B, s->b, s->Q, s->S, s->R, s->q, s->r, s->C, s->D,
         s->g, s->dx0, s->idxbx, s->idxbu, s->xlo, s->xhi, s->ulo, s->uhi, s->glo, s->ghi,
-        s->lbm_x, s->ubm_x, s->lbm_u, s->ubm_u, s->lbm_g, s->ubm_g, s->lb, s->ub, s->nx_v,
+        s->lbm_x, s->ubm_x, s->lbm_u, s->ubm_u, s->lbm_g, s->ubm_g, s->lb, s->ub, s->row_lm,
+        s->row_um, s->nx_v,
         s->nu_v, s->nbx_v, s->nbu_v, s->ng_v, s->zero_v, s->mem_dim, s->mem_qp, s->mem_sol,
         s->mem_arg, s->mem_ws,
     };
@@ -234,6 +280,30 @@ static void box_bounds(int nb, const int *idx, const double *lo, const double *h
     }
 }
 
+/*
+ * Whether path row i of the current node is redundant in the QP: independent of the state
+ * step (its C row zero; check_state 0 at node 0, whose state is eliminated) and, over the input
+ * box du in [ulo - u, uhi - u], lo <= D_i du <= hi on the finite sides of its bounds.
+ */
+static int row_redundant(const sl_rti *s, int i, const double *u, int check_state,
+                         double lo, double hi) {
+    const int ng = s->ng, nx = s->nx, nu = s->nu;
+    if (check_state)
+        for (int j = 0; j < nx; ++j)
+            if (s->C[i + (size_t)j * ng] != 0.0) return 0;
+    double dmin = 0.0, dmax = 0.0; /* range of D_i du over the input box */
+    for (int j = 0; j < nu; ++j) {
+        const double d = s->D[i + (size_t)j * ng];
+        if (d == 0.0) continue;
+        const double a = d * (s->ulo[j] - u[j]), b = d * (s->uhi[j] - u[j]);
+        dmin += a < b ? a : b; /* -inf where the side is open */
+        dmax += a < b ? b : a;
+    }
+    if (s->lbm_g[i] > 0.0 && !(dmin >= lo)) return 0;
+    if (s->ubm_g[i] > 0.0 && !(dmax <= hi)) return 0;
+    return 1;
+}
+
 /* the state box of node k (k >= 1) around the linearisation point xk */
 static void set_state_box(sl_rti *s, int k, const double *xk) {
     box_bounds(s->nbx, s->idxbx, s->xlo, s->xhi, s->lbm_x, s->ubm_x, xk, s->lb, s->ub);
@@ -247,8 +317,8 @@ static void set_state_box(sl_rti *s, int k, const double *xk) {
  * One RTI QP: linearise at w (n_w = N*(nx+nu) + nx) for the measured state x0 and stage
  * parameters P (np x (N+1), column-major: the parameters of node k are contiguous), solve and
  * write the step dw (n_w).
- * stats (out, 4): HPIPM status (0 converged, 1 iteration cap, 2 minimum step, 3 NaN), iterations,
- * milliseconds building the QP, milliseconds solving it.
+ * stats (out, 5): HPIPM status (0 converged, 1 iteration cap, 2 minimum step, 3 NaN), iterations,
+ * milliseconds building the QP, milliseconds solving it, path rows masked as redundant.
  * Returns 0, or -1 when a stage function failed.
  */
 int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, double *dw,
@@ -256,6 +326,7 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
     const int N = s->N, nx = s->nx, nu = s->nu, ng = s->ng, np = s->np, nz = s->nz;
     const double t0 = now_ms();
     for (int i = 0; i < nx; ++i) s->dx0[i] = x0[i] - w[i];
+    s->masked = 0;
 
     for (int k = 0; k < N; ++k) {
         const double *xk = w + (size_t)k * nz;
@@ -297,8 +368,19 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
             }
             d_ocp_qp_set_lg(k, s->lb, &s->qp);
             d_ocp_qp_set_ug(k, s->ub, &s->qp);
-            d_ocp_qp_set_lg_mask(k, s->lbm_g, &s->qp);
-            d_ocp_qp_set_ug_mask(k, s->ubm_g, &s->qp);
+            const double *lm = s->lbm_g, *um = s->ubm_g;
+            if (s->mask_redundant) {
+                for (int i = 0; i < ng; ++i) {
+                    const int off = row_redundant(s, i, uk, k > 0, s->lb[i], s->ub[i]);
+                    s->row_lm[i] = off ? 0.0 : s->lbm_g[i];
+                    s->row_um[i] = off ? 0.0 : s->ubm_g[i];
+                    s->masked += off;
+                }
+                lm = s->row_lm;
+                um = s->row_um;
+            }
+            d_ocp_qp_set_lg_mask(k, lm, &s->qp);
+            d_ocp_qp_set_ug_mask(k, um, &s->qp);
         }
     }
     /* terminal node */
@@ -328,5 +410,6 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
     stats[1] = iters;
     stats[2] = t1 - t0;
     stats[3] = t2 - t1;
+    stats[4] = s->masked;
     return 0;
 }

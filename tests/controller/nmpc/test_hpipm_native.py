@@ -140,3 +140,49 @@ def test_native_needs_codegen(robot, cup, model):
     with pytest.raises(hpipm_native.NativeUnavailableError, match="codegen"):
         RtiSolver(model, PathConstraints(robot, cup, _cfg()),
                   _cfg(hpipm_backend="native", codegen=False))
+
+
+@needs_native
+def test_hpipm_options_reach_the_interior_point_method(robot, cup, model, home_q):
+    """``solver.hpipm_options`` are HPIPM's own arguments: another ``mu0`` starts the
+    interior-point method elsewhere (another iteration count) and ends at the same step."""
+    steps = {}
+    for mu0 in (1.0, 1e3):
+        cfg = _cfg(**CONVERGED, hpipm_options={"mu0": mu0})
+        solver = RtiSolver(model, PathConstraints(robot, cup, cfg), cfg)
+        x0, P, w = _problem(robot, cup, cfg, solver, home_q)
+        w_new, st = solver.solve(w, x0, P)
+        assert st.status == "ok"
+        steps[mu0] = (w_new, st.qp_iterations)
+    (w_a, it_a), (w_b, it_b) = steps[1.0], steps[1e3]
+    assert it_a != it_b
+    np.testing.assert_allclose(w_a, w_b, atol=1e-4 * (1 + np.abs(w_a).max()))
+
+
+def test_unknown_hpipm_option_is_named():
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="unknown HPIPM option 'mu_zero'"):
+        _cfg(hpipm_options={"mu_zero": 1.0})
+    with pytest.raises(ValueError, match="unknown HPIPM option 'mu_zero'"):
+        hpipm_native.NativeRti(None, "", None, "", N=1, nx=1, nu=1, ng=0, n_p=0,
+                               x_bounds=(np.zeros(1),) * 2, u_bounds=(np.zeros(1),) * 2,
+                               g_bounds=(np.zeros(0),) * 2, options={"mu_zero": 1.0})
+
+
+@needs_native
+def test_redundant_rows_are_masked_and_the_step_is_the_same(robot, cup, model, home_q):
+    """With no obstacle in view, every obstacle slot's row is constant and satisfied at every
+    node: ``mask_redundant_rows`` leaves them out, and the QP's solution does not move."""
+    out = {}
+    for mask in (False, True):
+        cfg = _cfg(**CONVERGED, mask_redundant_rows=mask)
+        solver = RtiSolver(model, PathConstraints(robot, cup, cfg), cfg)
+        x0, P, w = _problem(robot, cup, cfg, solver, home_q)
+        w_new, st = solver.solve(w, x0, P)
+        assert st.status == "ok"
+        out[mask] = (w_new, st.masked_rows, solver)
+    (w_off, n_off, _), (w_on, n_on, solver) = out[False], out[True]
+    assert n_off == 0
+    assert n_on >= solver.N * solver.params.n_obstacles  # every slot at every node
+    np.testing.assert_allclose(w_on, w_off, atol=1e-5 * (1 + np.abs(w_off).max()))

@@ -1,0 +1,56 @@
+"""``sloshless bench speed``: the tick's split and the real-time factors, per scenario and
+variant; bad variants are one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from app.cli import main
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("nojson", ["NAME=JSON", "nojson"]),
+    ("x={bad", ["--variant x", "not JSON"]),
+    ("x=[1]", ["--variant x", "JSON object"]),
+    ("default={}", ["'default'", "taken"]),
+])
+def test_bad_variant_is_one_line(capsys, spec, words):
+    assert main(["bench", "speed", "--scenarios", "straight-2m", "--variant", spec]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err
+    for w in words:
+        assert w in err
+
+
+def test_a_variant_that_is_no_solver_configuration_is_named(capsys):
+    assert main(["bench", "speed", "--scenarios", "straight-2m", "--no-baseline",
+                 "--variant", 'x={"hpipm_options": {"mu_zero": 1}}']) == 2
+    err = capsys.readouterr().err
+    assert "mu_zero" in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_bench_speed_splits_the_tick_and_measures_both_variants(capsys):
+    assert main(["bench", "speed", "--json", "--scenarios", "straight-2m", "--variant",
+                 'hpipm-defaults={"hpipm_options": {}, "qp_mu_tol": 1e-8}']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["variants"]) == {"default", "hpipm-defaults"}
+    for v in out["variants"].values():
+        (row,) = v["scenarios"]
+        assert row["scenario"] == "straight-2m" and row["all_reached"] and not row["spilled"]
+        assert row["ticks"] > 100 and row["qp_iterations_mean"] > 0
+        assert 0 < row["tick_ms_p50"] <= row["tick_ms_p99"] <= row["tick_ms_max"]
+        # each part of the split is part of its tick (tick by tick, so in the medians too)
+        assert 0 < row["qp_ms_p50"] <= row["tick_ms_p50"]
+        assert 0 < row["stage_ms_p50"] <= row["tick_ms_p50"] and row["python_ms_p50"] >= 0
+        assert row["twin_ms_per_sim_s"] > 0 and row["realtime_factor"] > 0
+        assert v["summary"]["failures"] == 0 and v["summary"]["all_ok"]
+    assert out["variants"]["hpipm-defaults"]["solver"] == {"hpipm_options": {},
+                                                            "qp_mu_tol": 1e-8}
+    (base,) = out["baseline"]["scenarios"]
+    assert base["all_reached"] and base["realtime_factor"] > 0
+    assert set(out["targets_met"]) == {"tick_p50_ms", "tick_p99_ms", "realtime_factor_nmpc",
+                                       "realtime_factor_baseline"}
+    assert out["machine"]["cores"] >= 1
