@@ -1,4 +1,6 @@
-"""``POST /api/trajectories/check``: the spill check of a posted joint trajectory.
+"""``POST /api/trajectories/check``: the spill check of a posted joint trajectory;
+``POST /api/trajectories/retime``: the same path retimed so that it passes
+(:mod:`controller.retime`).
 
 The body is a MoveIt-style ``JointTrajectory`` (base as joints ``base_x``, ``base_y``,
 ``base_yaw`` plus the arm joints, by name), optionally with a cup and replay options; see
@@ -8,11 +10,15 @@ now. Nothing about the running robot changes.
 
 from __future__ import annotations
 
+import threading
+
 from fastapi import APIRouter
+from pydantic import BaseModel, Field
 
 from app.api.deps import AuthDep, RuntimeDep
 from app.api.routes.common import errors
-from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+from app.errors import InvalidInputError
+from controller.trajectory_schema import CheckResult, JointTrajectory, TrajectoryCheckRequest
 
 router = APIRouter(prefix="/trajectories", tags=["trajectories"], dependencies=[AuthDep])
 
@@ -22,3 +28,52 @@ def check(body: TrajectoryCheckRequest, runtime: RuntimeDep) -> CheckResult:
     """Replay the trajectory through the kinematics, the water and the cup's contact; the
     verdict lists every violation (spill, slip, tip, joint and base limits)."""
     return runtime.check_trajectory(body)
+
+
+class RetimeResponse(BaseModel):
+    """The retimed trajectory and its report.
+
+    Attributes:
+        joint_trajectory: the same path with the new timing (positions, velocities and
+            accelerations at every point), the body's joint names.
+        duration_s: its duration, s.
+        original_duration_s: the posted one's, s.
+        solve_ms: the retiming's wall time, its last check left out, ms.
+        passes: the retimed trajectory violates nothing.
+        verdict: check-trajectory's verdict on it.
+        original: the verdict on the posted one.
+    """
+
+    joint_trajectory: JointTrajectory
+    duration_s: float = Field(description="s")
+    original_duration_s: float = Field(description="s")
+    solve_ms: float = Field(description="ms")
+    passes: bool
+    verdict: CheckResult
+    original: CheckResult
+
+
+_retime_lock = threading.Lock()
+
+
+@router.post("/retime", response_model=RetimeResponse, responses=errors(400, 401, 413, 422))
+def retime(body: TrajectoryCheckRequest, runtime: RuntimeDep) -> RetimeResponse:
+    """Retime the posted trajectory on the same path, as fast as the robot and every contact
+    allow with the water kept in, for its payload (or cup), else the payload carried now as the
+    controllers model it. One at a time, on a robot model of its own; the robot is not moved."""
+    from controller.kinematics import RobotModel
+    from controller.payload import as_payload
+    from controller.retime import retime as retime_path
+
+    given = body.payload or body.cup
+    with _retime_lock:
+        try:
+            payload = (runtime.scene.model if given is None else
+                       as_payload(given).with_tray_friction(runtime.scene.tray_friction))
+            res = retime_path(body, robot=RobotModel(runtime.robot.config), payload=payload)
+        except ValueError as exc:
+            raise InvalidInputError(str(exc), field="body") from None
+    return RetimeResponse(
+        joint_trajectory=res.request.joint_trajectory, duration_s=res.duration_s,
+        original_duration_s=res.original_duration_s, solve_ms=res.solve_ms,
+        passes=res.passes, verdict=res.verdict, original=res.original)
