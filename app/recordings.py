@@ -5,6 +5,12 @@ Files are ``<data_dir>/recordings/<id>.mcap``; an id is ``<UTC start>-<6 hex>`` 
 second and later files of a run, ``-<n>`` (e.g. ``20261217T041530Z-3fa2c1-002``). Ids are checked
 against :data:`ID_PATTERN` and looked up in the directory, so a request can never name another
 path.
+
+Given the robot and its payload (:class:`sims.foxglove_scene.FoxgloveScene`), a recording also
+holds the robot, payload, obstacles and goal in Foxglove's own schemas (``/tf``,
+``/scene/payload``, ``/scene/obstacles``, ``/scene/goal``, ``/robot_description``, the attachment
+``robot.urdf``): derived on the recorder's writer thread from each telemetry frame and goal event
+the service records (:meth:`sims.recording.McapRecorder.derive`), so the loop pays nothing more.
 """
 
 from __future__ import annotations
@@ -20,6 +26,8 @@ from pathlib import Path
 from app.errors import InvalidInputError, NotFoundError
 from app.schemas import RecordingInfo
 from app.settings import RecordingSettings
+from sims import record_messages as topics
+from sims.foxglove_scene import FoxgloveScene
 from sims.recording import McapRecorder, is_finished, recover
 
 log = logging.getLogger(__name__)
@@ -46,9 +54,11 @@ class RecordingDirectory:
         self._recovered: set[str] = set()
 
     # ----------------------------------------------------------------- writing
-    def start(self, metadata: dict[str, str] | None = None) -> McapRecorder:
+    def start(self, metadata: dict[str, str] | None = None,
+              scene: FoxgloveScene | None = None) -> McapRecorder:
         """Recover the files a crash left unfinished, apply retention, and start this run's
-        recording."""
+        recording (with ``scene``: its Foxglove topics too, from the ``/telemetry`` frames and
+        ``/goals`` events logged to it)."""
         self.recover_unfinished()
         self.apply_retention()
         stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
@@ -63,6 +73,10 @@ class RecordingDirectory:
         rec = McapRecorder(next_path, flush_s=self.settings.flush_s,
                            max_file_bytes=self.settings.max_file_bytes,
                            metadata=metadata or {})
+        if scene is not None:
+            topics.declare_foxglove_channels(rec, scene, time.time_ns())
+            rec.derive(topics.TELEMETRY, scene.from_frame_json)
+            rec.derive(topics.GOALS, scene.from_goal_event_json)
         with self._lock:
             self._recorder = rec
         return rec

@@ -6,8 +6,12 @@ Topics (each a JSON channel whose schema is the model's):
 - ``/goals`` (:class:`GoalEventMsg`): a goal's status each time it changes.
 - ``/estop`` (:class:`EstopMsg`): e-stop engaged or released.
 - ``/faults`` (:class:`FaultMsg`): a fault appearing or clearing.
-- ``/controller/predicted_path`` (:class:`PosesInFrame`): the controller's predicted tray path,
-  as Foxglove's ``foxglove.PosesInFrame`` (its 3D panel draws it).
+- ``/controller/predicted_path`` (``foxglove.PosesInFrame``, protobuf, Foxglove's SDK): the
+  controller's predicted tray path (its 3D panel draws it).
+
+With :func:`declare_foxglove_channels` also the robot, payload, obstacles and goal in Foxglove's
+own schemas (:mod:`sims.foxglove_scene`: ``/tf``, ``/scene/payload``, ``/scene/obstacles``,
+``/scene/goal``, ``/robot_description`` and the URDF as the attachment ``robot.urdf``).
 
 SI units, world frame z up; times ``t`` are the robot's (bridge or simulated) clock, s.
 """
@@ -17,15 +21,18 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from foxglove.messages import PosesInFrame
 from pydantic import BaseModel, ConfigDict, Field
 
+from sims import foxglove_scene as fox
+from sims.foxglove_scene import FoxgloveScene, plan_message
 from sims.recording import McapRecorder, model_schema
 
 COMMANDS = "/commands"
 GOALS = "/goals"
 ESTOP = "/estop"
 FAULTS = "/faults"
-PREDICTED_PATH = "/controller/predicted_path"
+PREDICTED_PATH = fox.PREDICTED_PATH
 TELEMETRY = "/telemetry"
 
 
@@ -73,56 +80,10 @@ class FaultMsg(_Msg):
     message: str = ""
 
 
-class Time(_Msg):
-    """Foxglove's time: ``sec`` + ``nsec`` ns."""
-
-    sec: int
-    nsec: int
-
-
-class Vector3(_Msg):
-    x: float
-    y: float
-    z: float
-
-
-class Quaternion(_Msg):
-    """Foxglove's order, ``x, y, z, w``."""
-
-    x: float = 0.0
-    y: float = 0.0
-    z: float = 0.0
-    w: float = 1.0
-
-
-class Pose(_Msg):
-    position: Vector3
-    orientation: Quaternion = Quaternion()
-
-
-class PosesInFrame(_Msg):
-    """``foxglove.PosesInFrame``: the predicted tray positions (orientation not predicted:
-    identity), frame ``world``."""
-
-    timestamp: Time
-    frame_id: str = "world"
-    poses: list[Pose]
-
-
-def foxglove_time(t_s: float) -> Time:
-    ns = int(round(t_s * 1e9))
-    return Time(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
-
-
 def predicted_path_msg(t_s: float, path: Any) -> PosesInFrame | None:
-    """The finite rows of a predicted path (N × 3, world, m) as :class:`PosesInFrame`; None when
-    it has none."""
-    arr = np.asarray(path, float).reshape(-1, 3)
-    arr = arr[np.all(np.isfinite(arr), axis=1)]
-    if not len(arr):
-        return None
-    return PosesInFrame(timestamp=foxglove_time(t_s), poses=[
-        Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2]))) for p in arr])
+    """The finite rows of a predicted path (N x 3, world, m) as Foxglove's ``PosesInFrame``
+    stamped ``t_s`` (s); None when it has none."""
+    return plan_message(int(round(t_s * 1e9)), path)
 
 
 def command_msg(t_s: float, cmd: Any, source: str) -> CommandMsg:
@@ -137,4 +98,15 @@ def declare_event_channels(rec: McapRecorder) -> None:
     rec.add_channel(GOALS, "sloshless.GoalEvent", model_schema(GoalEventMsg))
     rec.add_channel(ESTOP, "sloshless.Estop", model_schema(EstopMsg))
     rec.add_channel(FAULTS, "sloshless.Fault", model_schema(FaultMsg))
-    rec.add_channel(PREDICTED_PATH, "foxglove.PosesInFrame", model_schema(PosesInFrame))
+    rec.add_foxglove_channel(PREDICTED_PATH, PosesInFrame)
+
+
+def declare_foxglove_channels(rec: McapRecorder, scene: FoxgloveScene,
+                              log_time_ns: int = 0) -> None:
+    """Declare the Foxglove topics of :mod:`sims.foxglove_scene` on ``rec``, and record the
+    robot's URDF: latched on ``/robot_description`` and attached as ``robot.urdf``."""
+    for topic, message_type in fox.FOXGLOVE_TOPICS.items():
+        rec.add_foxglove_channel(topic, message_type)
+    rec.add_channel(fox.ROBOT_DESCRIPTION, "std_msgs/String", fox.ROBOT_DESCRIPTION_SCHEMA)
+    rec.log(fox.ROBOT_DESCRIPTION, scene.robot_description(), log_time_ns, latched=True)
+    rec.add_attachment("robot.urdf", scene.tree.urdf.encode(), "application/xml", log_time_ns)

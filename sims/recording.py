@@ -1,8 +1,16 @@
-"""MCAP recordings: JSON messages with JSON schemas, written by a thread of their own.
+"""MCAP recordings: JSON and Foxglove messages, written by a thread of their own.
 
 MCAP (the format Foxglove, ROS 2 and most robotics log tools read) holds *channels* (a topic, a
-message encoding, a schema) and time-stamped *messages*. Every channel here is ``json`` with a
-``jsonschema`` schema, so Foxglove opens a file and plots any numeric field.
+message encoding, a schema) and time-stamped *messages*. A channel is either ``json`` with a
+``jsonschema`` schema (:meth:`McapRecorder.add_channel`: Foxglove plots any numeric field) or one
+of Foxglove's own message types (:meth:`McapRecorder.add_foxglove_channel`: ``protobuf`` with the
+schema Foxglove's SDK registers, e.g. ``foxglove.FrameTransforms``, which its 3D panel draws).
+
+Besides messages a file holds *attachments* (:meth:`McapRecorder.add_attachment`, e.g. the
+robot's URDF) and *latched* messages (``log(..., latched=True)``): both written again at the
+start of every file of a split recording. *Derivations* (:meth:`McapRecorder.derive`) turn each
+message of one topic into messages of others on the writer thread, so whoever logs (a control
+loop) pays nothing for them.
 
 :class:`McapRecorder` never blocks its callers: :meth:`McapRecorder.log` puts the message on a
 bounded queue (a full queue drops it and counts the drop) and a writer thread encodes, chunks
@@ -94,6 +102,8 @@ def _encode(message: Payload) -> bytes:
         return message.encode()
     if isinstance(message, BaseModel):
         return message.model_dump_json().encode()
+    if not isinstance(message, Mapping) and callable(getattr(message, "encode", None)):
+        return message.encode()  # a Foxglove SDK message: its protobuf encoding
     return json.dumps(jsonable(message), separators=(",", ":"), allow_nan=False).encode()
 
 
@@ -121,6 +131,20 @@ class _Channel:
     topic: str
     schema_name: str
     schema: bytes
+    message_encoding: str = "json"
+    schema_encoding: str = "jsonschema"
+
+
+@dataclass(frozen=True)
+class _Attachment:
+    name: str
+    media_type: str
+    data: bytes
+    log_time_ns: int
+
+
+#: A derivation: the encoded message and its log time (ns) -> ``(topic, message)`` pairs.
+Derivation = Callable[[bytes, int], "list[tuple[str, Any]]"]
 
 
 class McapRecorder:
@@ -157,6 +181,10 @@ class McapRecorder:
         self.stats = RecorderStats()
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._channels: dict[str, _Channel] = {}
+        self._attachments: list[_Attachment] = []
+        self._latched: dict[str, tuple[bytes, int, int]] = {}  # topic: data, log, publish time
+        self._derivations: dict[str, list[Derivation]] = {}
+        self.derive_errors = 0
         self._closed = False
         self._full = False  # a fixed path reached its size limit
         self._file = None
@@ -173,10 +201,14 @@ class McapRecorder:
         return self.stats.files[-1] if self.stats.files else None
 
     # ----------------------------------------------------------------- any thread
-    def add_channel(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> None:
-        """Declare ``topic`` (JSON messages) with its JSON schema. Messages on a topic not
-        declared are dropped. Declaring a topic again with the same schema does nothing."""
-        ch = _Channel(topic, schema_name, json.dumps(schema, sort_keys=True).encode())
+    def add_channel(self, topic: str, schema_name: str, schema: Mapping[str, Any] | bytes, *,
+                    message_encoding: str = "json", schema_encoding: str = "jsonschema") -> None:
+        """Declare ``topic`` with its schema: by default JSON messages and a JSON schema (a
+        mapping); else ``schema`` is the schema's bytes in ``schema_encoding``. Messages on a
+        topic not declared are dropped. Declaring a topic again with the same schema does
+        nothing."""
+        data = schema if isinstance(schema, bytes) else json.dumps(schema, sort_keys=True).encode()
+        ch = _Channel(topic, schema_name, data, message_encoding, schema_encoding)
         if self._channels.get(topic) == ch:
             return
         if topic in self._channels:
@@ -184,11 +216,35 @@ class McapRecorder:
         self._channels[topic] = ch
         self._put(("channel", ch))
 
+    def add_foxglove_channel(self, topic: str, message_type: type) -> None:
+        """Declare ``topic`` for one of Foxglove's message types (``foxglove.messages``, e.g.
+        ``FrameTransforms``): protobuf messages with the schema the SDK registers for it."""
+        schema = message_type.get_schema()
+        self.add_channel(topic, schema.name, bytes(schema.data),
+                         message_encoding=schema.encoding, schema_encoding=schema.encoding)
+
+    def add_attachment(self, name: str, data: bytes, media_type: str,
+                       log_time_ns: int = 0) -> None:
+        """Attach ``data`` (e.g. ``robot.urdf``, ``application/xml``) to the file being written
+        and to every later file of the recording."""
+        att = _Attachment(name, media_type, bytes(data), int(log_time_ns))
+        self._attachments.append(att)
+        self._put(("attachment", att))
+
+    def derive(self, topic: str, derivation: Derivation) -> None:
+        """After each message on ``topic`` is written, write the ``(topic, message)`` pairs
+        ``derivation(encoded message, log time ns)`` returns, at the same log time (on the
+        writer thread; the topics must be declared). One that raises is logged and counted in
+        :attr:`derive_errors`; recording goes on."""
+        self._derivations.setdefault(topic, []).append(derivation)
+
     def log(self, topic: str, message: Payload, log_time_ns: int,
-            publish_time_ns: int | None = None) -> bool:
-        """Queue one message (encoded on the writer thread: a pydantic model, a mapping, JSON
-        text or bytes, or a function returning one of those, called on the writer thread).
-        Never blocks (unless the recorder was made with ``block``).
+            publish_time_ns: int | None = None, *, latched: bool = False) -> bool:
+        """Queue one message (encoded on the writer thread: a pydantic model, a mapping, a
+        Foxglove SDK message, JSON text or bytes, or a function returning one of those, called
+        on the writer thread). Never blocks (unless the recorder was made with ``block``).
+        A ``latched`` message (the latest of its topic) is written again at the start of every
+        later file.
 
         Returns:
             Whether it was queued (False: dropped, and counted).
@@ -197,7 +253,7 @@ class McapRecorder:
             self.stats.dropped += 1
             return False
         pub = log_time_ns if publish_time_ns is None else publish_time_ns
-        return self._put(("msg", topic, message, int(log_time_ns), int(pub)))
+        return self._put(("msg", topic, message, int(log_time_ns), int(pub), latched))
 
     def close(self, timeout_s: float = 10.0) -> None:
         """Write what is queued, finish the file (summary and footer) and join the thread.
@@ -237,13 +293,25 @@ class McapRecorder:
         self._ids = {}
         for ch in list(self._channels.values()):
             self._register(ch)
+        self._attached: set[_Attachment] = set()
+        for att in list(self._attachments):
+            self._attach(att)
+        for topic, (data, t, pub) in self._latched.items():
+            self._writer.add_message(self._ids[topic], log_time=t, data=data, publish_time=pub)
         self.stats.files.append(path)
 
     def _register(self, ch: _Channel) -> None:
         if ch.topic in self._ids:  # declared again by a rotation before its queued declaration
             return
-        sid = self._writer.register_schema(ch.schema_name, "jsonschema", ch.schema)
-        self._ids[ch.topic] = self._writer.register_channel(ch.topic, "json", sid)
+        sid = self._writer.register_schema(ch.schema_name, ch.schema_encoding, ch.schema)
+        self._ids[ch.topic] = self._writer.register_channel(ch.topic, ch.message_encoding, sid)
+
+    def _attach(self, att: _Attachment) -> None:
+        if att in self._attached:  # written by a rotation before its queued item
+            return
+        self._attached.add(att)
+        self._writer.add_attachment(create_time=time.time_ns(), log_time=att.log_time_ns,
+                                    name=att.name, media_type=att.media_type, data=att.data)
 
     def _flush(self) -> None:
         self._writer.flush()
@@ -302,16 +370,38 @@ class McapRecorder:
         if item[0] == "channel":
             self._register(item[1])
             return True
-        _, topic, message, t, pub = item
+        if item[0] == "attachment":
+            self._attach(item[1])
+            return True
+        _, topic, message, t, pub, latched = item
+        data = self._write(topic, message, t, pub)
+        if data is None:
+            return False
+        if latched:
+            self._latched[topic] = (data, t, pub)
+        for derivation in self._derivations.get(topic, ()):
+            try:
+                derived = derivation(data, t)
+            except Exception:
+                self.derive_errors += 1
+                if self.derive_errors == 1:
+                    log.exception("deriving messages from %s (logged once)", topic)
+                continue
+            for d_topic, d_message in derived:
+                if d_topic in self._ids:
+                    self._write(d_topic, d_message, t, pub)
+        return True
+
+    def _write(self, topic: str, message: Payload, t: int, pub: int) -> bytes | None:
         try:
             data = _encode(message)
         except (TypeError, ValueError) as exc:
             self.stats.dropped += 1
             log.warning("dropping a %s message that does not encode: %s", topic, exc)
-            return False
+            return None
         self._writer.add_message(self._ids[topic], log_time=t, data=data, publish_time=pub)
         self.stats.written += 1
-        return True
+        return data
 
 
 # --------------------------------------------------------------------- reading and recovery
@@ -330,24 +420,29 @@ def is_finished(path: Path) -> bool:
 
 @dataclass(frozen=True)
 class RecordedMessage:
-    """One message read back: topic, log time (ns) and the decoded JSON."""
+    """One message read back: topic, log time (ns), the decoded JSON (the bytes, for a channel
+    that is not JSON: protobuf) and its schema's name."""
 
     topic: str
     log_time_ns: int
     data: Any
+    schema_name: str = ""
 
 
 def read_messages(path: Path, topics: list[str] | None = None) -> Iterator[RecordedMessage]:
-    """Every message of ``path`` in file order, decoded. A file cut off mid-write (no summary)
-    is read up to its last whole chunk."""
+    """Every message of ``path`` in file order, JSON decoded (other encodings: the bytes). A
+    file cut off mid-write (no summary) is read up to its last whole chunk."""
     with open(path, "rb") as f:
         if is_finished(path):
             it = make_reader(f).iter_messages(topics=topics, log_time_order=False)
         else:
             it = _whole_records(NonSeekingReader(f).iter_messages(topics=topics,
                                                                     log_time_order=False))
-        for _, channel, message in it:
-            yield RecordedMessage(channel.topic, message.log_time, json.loads(message.data))
+        for schema, channel, message in it:
+            data = (json.loads(message.data) if channel.message_encoding == "json"
+                    else bytes(message.data))
+            yield RecordedMessage(channel.topic, message.log_time, data,
+                                  schema.name if schema is not None else "")
 
 
 def _whole_records(it: Iterator) -> Iterator:

@@ -3,9 +3,13 @@
 :class:`RunRecorder` is a :class:`sims.runner.LoopHook`: every control tick it records the twin's
 snapshot (``/telemetry``, :class:`sims.telemetry.TwinTelemetry`: the runner's own telemetry,
 whose fields differ from the service's frame), the command (``/commands``) and the controller's
-predicted tray path (``/controller/predicted_path``), and each goal given and ended
-(``/goals``). Times: ``log_time`` is the simulated time in ns from the start of the run (files
-open in Foxglove at 1970-01-01, one simulated second per second of the timeline).
+predicted tray path (``/controller/predicted_path``, Foxglove's ``PosesInFrame``), and each goal
+given and ended (``/goals``); and, in Foxglove's own schemas (:mod:`sims.foxglove_scene`), the
+kinematic tree every tick (``/tf``), the payload with its water surfaces (``/scene/payload``),
+the obstacles (``/scene/obstacles``), the goal (``/scene/goal``) and the robot's URDF
+(``/robot_description`` and the attachment ``robot.urdf``). Times: ``log_time`` is the
+simulated time in ns from the start of the run (files open in Foxglove at 1970-01-01, one
+simulated second per second of the timeline).
 
 The runner is not real time: when the writer falls behind, logging waits for it instead of
 dropping messages.
@@ -20,9 +24,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from controller.interface import Command, ControllerInfo
 from sims import record_messages as topics
+from sims.foxglove_scene import FoxgloveScene, ObjectPose
 from sims.loop import TrayObservation
 from sims.recording import McapRecorder
 from sims.scenario import GoalSpec
@@ -76,6 +82,7 @@ class RunRecorder:
                              dataclass_schema(TwinTelemetry))
         topics.declare_event_channels(self.rec)
         self._twin = None
+        self._scene: FoxgloveScene | None = None
         self._t = 0.0
 
     @staticmethod
@@ -85,7 +92,16 @@ class RunRecorder:
     def __call__(self, obs: TrayObservation, controller: Any, twin: Any) -> None:
         tel = twin.telemetry()
         self._t = float(tel.t)
-        self.rec.log(topics.TELEMETRY, tel.to_dict(), self._ns(tel.t))
+        ns = self._ns(tel.t)
+        if self._scene is None or self._twin is not twin:
+            self._twin = twin
+            self._scene = FoxgloveScene(twin.robot, lambda: twin.payload)
+            topics.declare_foxglove_channels(self.rec, self._scene, ns)
+        self.rec.log(topics.TELEMETRY, tel.to_dict(), ns)
+        for topic, message in self._scene.state(
+                ns, (tel.base_x, tel.base_y, tel.base_yaw), tel.q, twin_objects(tel),
+                twin_obstacles(twin, tel.t)):
+            self.rec.log(topic, message, ns)
 
     def after_step(self, obs: TrayObservation, cmd: Command, info: ControllerInfo) -> None:
         ns = self._ns(obs.t)
@@ -103,9 +119,29 @@ class RunRecorder:
             t=t, id=f"goal{index}", status=status, reason=reason, message=message,
             position=list(goal.position), yaw=goal.yaw, controller=self.controller),
             self._ns(t))
+        if self._scene is not None:
+            for topic, msg in self._scene.goal(self._ns(t), f"goal{index}", status,
+                                               goal.position, goal.yaw):
+                self.rec.log(topic, msg, self._ns(t))
 
     def close(self) -> None:
         """Write everything and finish the file."""
         self.rec.close()
         if self.rec.stats.error:
             raise OSError(f"recording {self.rec.path}: {self.rec.stats.error}")
+
+
+def twin_objects(tel: TwinTelemetry) -> list[ObjectPose]:
+    """The payload objects of a twin snapshot, their water normals in the world."""
+    return [ObjectPose(o.name, o.p_world, o.quat_world_wxyz,
+                       Rotation.from_quat(np.roll(o.quat_world_wxyz, -1)).apply(o.water_normal)
+                       if o.liquid else None)
+            for o in tel.objects]
+
+
+def twin_obstacles(twin: Any, t: float) -> list[dict[str, Any]]:
+    """The twin's obstacles where they are at ``t`` (s): name, shape, position (world, m) and
+    dimensions."""
+    return [{"name": ob.name, "shape": ob.shape, "position": ob.position_at(t),
+             "radius": ob.radius, "height": ob.height, "size": ob.size}
+            for ob in twin.obstacles]

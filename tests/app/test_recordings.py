@@ -9,14 +9,18 @@ import os
 import time
 from pathlib import Path
 
+import pytest
 from mcap.reader import make_reader
 
 from app.recordings import RecordingDirectory
 from app.settings import RecordingSettings, Settings
+from controller.kinematics import RobotModel
+from sims import foxglove_scene as fox
 from sims.recording import McapRecorder, is_finished, read_messages
 from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
+from tests.foxglove_schemas import decode_strict, message_class
 
 
 def _settings(tmp_path: Path, **recording) -> Settings:
@@ -48,9 +52,14 @@ def test_a_run_is_recorded_listed_and_downloaded(tmp_path: Path) -> None:
     assert topics == {"/telemetry": "sloshless.TelemetryFrame", "/commands": "sloshless.Command",
                       "/goals": "sloshless.GoalEvent", "/estop": "sloshless.Estop",
                       "/faults": "sloshless.Fault",
-                      "/controller/predicted_path": "foxglove.PosesInFrame"}
+                      "/controller/predicted_path": "foxglove.PosesInFrame",
+                      "/tf": "foxglove.FrameTransforms", "/scene/payload": "foxglove.SceneUpdate",
+                      "/scene/obstacles": "foxglove.SceneUpdate",
+                      "/scene/goal": "foxglove.SceneUpdate",
+                      "/robot_description": "std_msgs/String"}
     msgs = list(read_messages(path))
     by = {t: [m.data for m in msgs if m.topic == t] for t in topics}
+    _check_foxglove_topics(by, summary, goal["id"])
     assert [g["status"] for g in by["/goals"] if g["id"] == goal["id"]] == [
         "pending", "active", "reached"]
     assert [(e["engaged"], e["reason"]) for e in by["/estop"]] == [(True, "e-stop"),
@@ -59,6 +68,30 @@ def test_a_run_is_recorded_listed_and_downloaded(tmp_path: Path) -> None:
     seqs = [f["seq"] for f in by["/telemetry"]]
     assert len(seqs) > 10 and all(b > a for a, b in zip(seqs, seqs[1:], strict=False))
     assert len(by["/commands"]) >= len(seqs)  # 50 Hz frames, a command every 100 Hz tick
+
+
+def _check_foxglove_topics(by: dict, summary, goal_id: str) -> None:
+    """The service's Foxglove topics, derived from its frames and goal events: a transform for
+    every link with each frame, each object an entity, the goal drawn then deleted; all decoded
+    with the schemas Foxglove's SDK registers."""
+    schema = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+    dec = {t: message_class(schema[t].name, schema[t].data) for t in fox.FOXGLOVE_TOPICS}
+    for t in fox.FOXGLOVE_TOPICS:
+        assert schema[t].data == fox.FOXGLOVE_TOPICS[t].get_schema().data
+    links = set(fox.RobotTree(RobotModel()).links)
+    tfs = [decode_strict(dec["/tf"], d) for d in by["/tf"]]
+    assert len(tfs) == len(by["/telemetry"])
+    assert all({t["child_frame_id"] for t in m["transforms"]} == links for m in tfs)
+    last_tf = {t["child_frame_id"]: t for t in tfs[-1]["transforms"]}["base_link"]
+    assert last_tf["translation"]["x"] == pytest.approx(by["/telemetry"][-1]["base"]["x"])
+    names = {o["name"] for o in by["/telemetry"][-1]["objects"]}
+    for d in by["/scene/payload"]:
+        upd = decode_strict(dec["/scene/payload"], d)
+        assert {e["id"] for e in upd["entities"]} == {f"payload/{n}" for n in names}
+    goal_updates = [decode_strict(dec["/scene/goal"], d) for d in by["/scene/goal"]]
+    assert [[e["id"] for e in u["entities"]] for u in goal_updates][0] == [f"goal/{goal_id}"]
+    assert goal_id in str(goal_updates[-1]["deletions"])  # reached: deleted
+    assert by["/robot_description"] == [{"data": RobotModel().urdf}]
 
 
 def _save(tmp_path: Path, content: bytes) -> Path:

@@ -10,10 +10,12 @@ import time
 from pathlib import Path
 
 import pytest
+from foxglove.messages import PosesInFrame
 from mcap.reader import make_reader
 
 from sims import record_messages as topics
 from sims.recording import McapRecorder, inline_refs, is_finished, read_messages, recover
+from tests.foxglove_schemas import decode_strict, message_class
 
 SCHEMA = {"type": "object", "properties": {"i": {"type": "integer"}, "x": {"type": "number"}}}
 
@@ -178,5 +180,48 @@ def test_event_messages_encode(tmp_path: Path) -> None:
         rec.log(topics.PREDICTED_PATH, topics.predicted_path_msg(1.5, [[0, 0, 1], [1, 2, 3]]), 2)
     cmd, path_msg = list(read_messages(path))
     assert cmd.data == {"t": 1.0, "v": 0.0, "omega": 0.0, "dq": [0.0] * 6, "source": "zero"}
-    assert path_msg.data["timestamp"] == {"sec": 1, "nsec": 500_000_000}
-    assert path_msg.data["poses"][1]["position"] == {"x": 1.0, "y": 2.0, "z": 3.0}
+    schema = PosesInFrame.get_schema()  # Foxglove's, as its SDK registers it
+    assert path_msg.schema_name == schema.name == "foxglove.PosesInFrame"
+    plan = decode_strict(message_class(schema.name, schema.data), path_msg.data)
+    assert plan["timestamp"] == "1970-01-01T00:00:01.500Z" and plan["frame_id"] == "world"
+    assert plan["poses"][1]["position"] == {"x": 1.0, "y": 2.0, "z": 3.0}
+
+
+def test_foxglove_channels_attachments_latched_and_derived_messages(tmp_path: Path) -> None:
+    """A Foxglove-schema channel, an attachment and a latched message are in every file of a
+    split recording; a derivation writes its messages on the writer thread; one that raises is
+    counted and recording goes on."""
+    from foxglove.messages import Vector3
+
+    n = iter(range(100))
+    rec = McapRecorder(lambda: tmp_path / f"r{next(n)}.mcap", max_file_bytes=4096, flush_s=0.05)
+    rec.add_foxglove_channel("/v", Vector3)
+    rec.add_channel("/desc", "std_msgs/String", {"type": "object"})
+    rec.add_channel("/src", "Src", SCHEMA)
+    rec.add_attachment("robot.urdf", b"<robot/>", "application/xml")
+    rec.log("/desc", {"data": "urdf"}, 0, latched=True)
+
+    def derive(data: bytes, t: int) -> list:
+        i = json.loads(data)["i"]
+        if i == 3:
+            raise RuntimeError("bad frame")
+        return [("/v", Vector3(x=float(i), y=0.0, z=-1.0))]
+
+    rec.derive("/src", derive)
+    for i in range(200):
+        rec.log("/src", {"i": i, "x": 0.5}, i, i)
+        if i in (99, 199):  # the size limit is checked at each flush
+            _wait(lambda k=i // 100 + 2: len(rec.stats.files) >= k)
+    rec.close()
+    assert len(rec.stats.files) > 1 and rec.derive_errors == 1
+    cls = message_class(Vector3.get_schema().name, Vector3.get_schema().data)
+    xs = []
+    for f in rec.stats.files:
+        with open(f, "rb") as fh:
+            reader = make_reader(fh)
+            assert [(a.name, a.data) for a in reader.iter_attachments()] == [
+                ("robot.urdf", b"<robot/>")]
+        msgs = list(read_messages(f))
+        assert [m.data for m in msgs if m.topic == "/desc"] == [{"data": "urdf"}]
+        xs += [decode_strict(cls, m.data)["x"] for m in msgs if m.topic == "/v"]
+    assert xs == [float(i) for i in range(200) if i != 3]

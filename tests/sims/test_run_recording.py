@@ -24,10 +24,11 @@ def test_sim_run_records_every_tick(tmp_path: Path, capsys) -> None:
         reader = make_reader(f)
         summary = reader.get_summary()
         schemas = {c.topic: json.loads(summary.schemas[c.schema_id].data)
-                   for c in summary.channels.values()}
+                   for c in summary.channels.values() if c.message_encoding == "json"}
         msgs: dict[str, list] = {}
         for _, ch, m in reader.iter_messages():
-            msgs.setdefault(ch.topic, []).append((m.log_time, json.loads(m.data)))
+            if ch.message_encoding == "json":  # the Foxglove topics: test_foxglove_recording
+                msgs.setdefault(ch.topic, []).append((m.log_time, json.loads(m.data)))
     steps = result["control_steps"]
     assert len(msgs["/telemetry"]) == steps and len(msgs["/commands"]) == steps
     tel = [d for _, d in msgs["/telemetry"]]
