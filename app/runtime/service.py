@@ -64,6 +64,7 @@ from controller.interface import Command, Goal
 from controller.kinematics import RobotModel
 from controller.robot_config import RobotConfig, default_robot_config
 from sims.closed_loop import ClosedLoop
+from sims.foxglove_scene import FoxgloveScene
 from sims.goal_queue import GoalRecord
 from sims.loop import Scene
 from sims.playback import ScenarioPlay
@@ -170,7 +171,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
             self.publisher.start_recording(self.recordings.start({
                 "bridge": self.bridge.name, "controller": self.settings.controller,
                 "scenario": self.settings.scenario, "clock": "log_time: Unix time, ns; "
-                "t fields: the robot's clock, s"}))
+                "t fields: the robot's clock, s"},
+                FoxgloveScene(self.robot, lambda: self.scene.payload)))
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
