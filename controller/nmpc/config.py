@@ -209,9 +209,15 @@ class SolverConfig(FiniteFrozenModel):
         "at its tolerance, qp_mu_tol, before it)",
     )
     qp_mu_tol: PositiveFloat = Field(
-        1e-8,
-        description="HPIPM stops once the duality measure mu is below this (its res_m_max; 1e-8 "
-        "is HPIPM's default): looser is fewer iterations and a less exact RTI step",
+        1e-5,
+        description="HPIPM stops once the duality measure mu is below this (its res_m_max; "
+        "HPIPM's default is 1e-8): looser is fewer iterations and a less exact RTI step",
+    )
+    qp_mu0: PositiveFloat = Field(
+        100.0,
+        description="HPIPM's initial duality measure (mu0; HPIPM's default is 10): the "
+        "interior-point method's starting point, the constraints' slacks times multipliers "
+        "(an hpipm_options mu0 overrides it)",
     )
     mask_redundant_rows: bool = Field(
         False,

@@ -206,7 +206,7 @@ class RtiSolver:
                 u_bounds=u_bounds,
                 g_bounds=(self.lg_row, self.ug_row), mode=s.hpipm_mode, iter_max=s.qp_max_iter,
                 tol_comp=s.qp_mu_tol, mask_redundant=s.mask_redundant_rows,
-                options=s.hpipm_options, cache_dir=s.cache_dir,
+                options={"mu0": s.qp_mu0, **s.hpipm_options}, cache_dir=s.cache_dir,
             )
         except hpipm_native.NativeUnavailableError as exc:
             if s.hpipm_backend == "native":
@@ -278,6 +278,7 @@ class RtiSolver:
                 "ng": [NG] * N + [0],
                 "hpipm": {
                     "mode": s.hpipm_mode, "iter_max": s.qp_max_iter, "res_m_max": s.qp_mu_tol,
+                    "mu0": s.hpipm_options.get("mu0", s.qp_mu0),
                 },
             }
         elif s.qp_solver == "osqp":

@@ -10,7 +10,7 @@ real-time factor of each controller, against the targets. The runs are
 ``--variant NAME=JSON`` (repeatable) also runs the NMPC with its ``solver`` configuration
 updated by JSON, in the same process, so that a change is measured before and after on the same
 machine in one sitting, e.g.
-``--variant 'hpipm-defaults={"hpipm_options": {}, "qp_mu_tol": 1e-8}'``.
+``--variant 'hpipm-defaults={"qp_mu0": 10, "qp_mu_tol": 1e-8}'`` (HPIPM's own mu0 and tolerance).
 """
 
 from __future__ import annotations

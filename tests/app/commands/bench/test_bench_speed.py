@@ -34,7 +34,7 @@ def test_a_variant_that_is_no_solver_configuration_is_named(capsys):
 @pytest.mark.slow
 def test_bench_speed_splits_the_tick_and_measures_both_variants(capsys):
     assert main(["bench", "speed", "--json", "--scenarios", "straight-2m", "--variant",
-                 'hpipm-defaults={"hpipm_options": {}, "qp_mu_tol": 1e-8}']) == 0
+                 'hpipm-defaults={"qp_mu0": 10, "qp_mu_tol": 1e-8}']) == 0
     out = json.loads(capsys.readouterr().out)
     assert set(out["variants"]) == {"default", "hpipm-defaults"}
     for v in out["variants"].values():
@@ -47,8 +47,10 @@ def test_bench_speed_splits_the_tick_and_measures_both_variants(capsys):
         assert 0 < row["stage_ms_p50"] <= row["tick_ms_p50"] and row["python_ms_p50"] >= 0
         assert row["twin_ms_per_sim_s"] > 0 and row["realtime_factor"] > 0
         assert v["summary"]["failures"] == 0 and v["summary"]["all_ok"]
-    assert out["variants"]["hpipm-defaults"]["solver"] == {"hpipm_options": {},
-                                                            "qp_mu_tol": 1e-8}
+    assert out["variants"]["hpipm-defaults"]["solver"] == {"qp_mu0": 10, "qp_mu_tol": 1e-8}
+    # HPIPM's own starting point and tolerance take more interior-point iterations
+    assert (out["variants"]["hpipm-defaults"]["summary"]["qp_iterations_mean"]
+            > out["variants"]["default"]["summary"]["qp_iterations_mean"])
     (base,) = out["baseline"]["scenarios"]
     assert base["all_reached"] and base["realtime_factor"] > 0
     assert set(out["targets_met"]) == {"tick_p50_ms", "tick_p99_ms", "realtime_factor_nmpc",
