@@ -228,6 +228,9 @@ class Settings(BaseSettings):
     host: str = Field("127.0.0.1", description="address uvicorn binds")
     port: Port = Field(8000, description="REST/WebSocket/operator page port (0: any free)")
     viser_port: Port = Field(8080, description="viser 3D view port (0: any free)")
+    foxglove_port: Port | None = Field(
+        None, description="Foxglove's live WebSocket server (its SDK's) on this port, loopback "
+        "only, read-only (the SDK's server cannot check a token); null: off (0: any free)")
     viewer: bool = Field(True, description="start the viser 3D view")
     bridge: Literal["sim", "rosbridge"] = "sim"
     token: SecretStr | None = Field(None, description="Bearer token for commands and telemetry")

@@ -32,6 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "SLOSHLESS_TOKEN)")
     p.add_argument("--port", type=int, help="HTTP port (default 8000)")
     p.add_argument("--viser-port", type=int, help="3D view port (default 8080)")
+    p.add_argument("--foxglove-port", type=int, help="also serve Foxglove's live WebSocket "
+                   "protocol on this port (127.0.0.1 only; default off)")
     p.add_argument("--scenario", help="scenario name or YAML whose start the twin uses "
                    "(default straight-2m)")
     p.add_argument("--controller", help="controller of goals that name none (default nmpc)")
@@ -120,10 +122,18 @@ def run(args: argparse.Namespace) -> int:
         os.environ[CONFIG_FILE_ENV] = str(args.config)
     settings = load_settings(
         host=args.host, port=args.port, viser_port=args.viser_port, bridge=args.bridge,
+        foxglove_port=args.foxglove_port,
         scenario=args.scenario, controller=args.controller,
         viewer=False if args.no_viewer else None)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     sys.setswitchinterval(settings.gil_switch_interval_s)  # the loop waits less for the GIL
+    if settings.foxglove_port:  # taken: say so before the loop starts
+        from app.foxglove_live import HOST
+
+        try:
+            bind(HOST, settings.foxglove_port).close()
+        except ValueError as exc:
+            raise ValueError(f"--foxglove-port: {exc}") from None
     sock = bind(settings.host, settings.port)
     port = sock.getsockname()[1]
     try:
@@ -147,6 +157,16 @@ def run(args: argparse.Namespace) -> int:
     except BaseException:
         sock.close()
         raise
+    live = None
+    if settings.foxglove_port is not None:
+        from app.foxglove_live import FoxgloveLive
+
+        try:
+            live = FoxgloveLive(runtime, settings.foxglove_port)
+        except ValueError:
+            sock.close()
+            runtime.stop()
+            raise
     if settings.loop_process and settings.api_niceness:
         os.nice(settings.api_niceness)  # the loop process keeps the priority it started with
     app = create_app(settings, runtime=runtime)
@@ -160,6 +180,8 @@ def run(args: argparse.Namespace) -> int:
                       + f"{settings.control_hz:g} Hz control loop", flush=True)
                 for line in urls(settings, port, viewer.port if viewer else None):
                     print("  " + line, flush=True)
+                if live is not None:
+                    print(f"  foxglove       ws://127.0.0.1:{live.port}", flush=True)
                 print("  payload        " + ", ".join(runtime.payload.names), flush=True)
 
         def handle_exit(self, sig: int, frame: FrameType | None) -> None:
@@ -187,6 +209,8 @@ def run(args: argparse.Namespace) -> int:
         asyncio.run(server.serve(sockets=[sock]))
     finally:
         sock.close()
+        if live is not None:
+            live.stop()
         if runtime.running:
             runtime.stop()
     if not server.started:
