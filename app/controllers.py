@@ -232,11 +232,16 @@ class PlanWorker:
         self._thread: threading.Thread | None = None
         self._process: multiprocessing.process.BaseProcess | None = None
         self._conn: Connection | None = None
+        self._started = False
         #: the planners sent, by key (kept alive so their keys stay theirs), oldest first
         self._sent: dict[int, Any] = {}
 
     def start(self) -> None:
         """Spawn the process now (it takes a second or two to start), not on the first plan."""
+        with self._lock:
+            if self._started:
+                return
+            self._started = True
         self._ensure_thread()
         self._jobs.put(("start", None, None))
 

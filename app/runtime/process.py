@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from app.errors import BridgeError, ServiceError, UnavailableError
+from app.runtime.priority import run_at_niceness
 from app.runtime.publisher import Listeners
 from app.runtime.trajectories import TrajectoryChecks
 from app.schemas import (
@@ -174,6 +175,8 @@ def _child_main(spec: _Spec, calls: Connection, frames: Connection) -> None:
 
     logging.basicConfig(level=spec.log_level.upper(),
                         format="%(levelname)s %(name)s [loop]: %(message)s")
+    # now, before it starts a thread of its own: they all inherit it
+    run_at_niceness(spec.settings.loop_niceness, whole_process=True)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the API process stops us in order
     sys.setswitchinterval(spec.settings.gil_switch_interval_s)
     runtime = None

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import threading
 import time
 from collections.abc import Callable
@@ -40,6 +39,7 @@ from app.loop_stats import LoopStats
 from app.recordings import RecordingDirectory
 from app.runtime.cargo import CargoMixin
 from app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
+from app.runtime.priority import run_at_niceness
 from app.runtime.publisher import Publisher
 from app.runtime.trajectories import TrajectoryChecks
 from app.schemas import (
@@ -164,6 +164,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         self.bridge.connect()
         self._warm_enabled = warm_controller
         self.loop.t = float(self.bridge.read().state.t)
+        if self.controllers.planner is not None and (warm_controller or self._play is not None):
+            self.controllers.planner.start()  # spawned now, not for the first goal
         if self._play is not None:
             self.controllers.get(self._play.controller)
             self._play.queue_goals(self.goals, self.loop.t)
@@ -183,19 +185,19 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         threading.Thread(target=self._warm, name="controller-warmup", daemon=True).start()
 
     def foreseen_controllers(self) -> list[str]:
-        """The controllers a goal or the e-stop will need, built at start-up and for each new
-        payload (:meth:`start`): the default controller, then the NMPC (the e-stop brakes with
-        its stopping MPC when it is built), where they can be imported here."""
+        """The controllers goals will need, built at start-up and for each new payload
+        (:meth:`start`): the default controller and the played scenario's, where they can be
+        imported here. (Not the NMPC for the e-stop's stopping MPC where another controller
+        is the default: braking falls back to cup-safe braking without it, and a build costs
+        minutes of CPU on a cold cache.)"""
         names = [self.settings.controller]
-        if "nmpc" not in names:
-            names.append("nmpc")
+        if self._play is not None:
+            names.append(self._play.controller)
         return [n for n in dict.fromkeys(names)
                 if any(a.name == n and a.available for a in self.controllers.availability())]
 
     def _warm(self) -> None:
         self.controllers.availability()  # imports each controller once (torch for rl)
-        if self.controllers.planner is not None:
-            self.controllers.planner.start()
         for name in self.foreseen_controllers():  # in order, in the build worker
             try:
                 self.controllers.get(name)
@@ -339,22 +341,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
             raise UnavailableError("the control loop did not answer in time") from None
 
     # ----------------------------------------------------------------- the loop
-    def _raise_priority(self) -> None:
-        """Run this (the loop's) thread at ``settings.loop_niceness``; where that is not
-        permitted (below 0 needs CAP_SYS_NICE: a container may not have it), say so once and run
-        at the niceness it has."""
-        want = self.settings.loop_niceness
-        tid = threading.get_native_id()
-        try:
-            if os.getpriority(os.PRIO_PROCESS, tid) != want:
-                os.setpriority(os.PRIO_PROCESS, tid, want)
-        except OSError as exc:
-            log.warning("control loop: cannot run at niceness %d (%s; needs CAP_SYS_NICE): "
-                        "running at %d", want, exc.strerror or exc,
-                        os.getpriority(os.PRIO_PROCESS, tid))
-
     def _run(self) -> None:
-        self._raise_priority()
+        run_at_niceness(self.settings.loop_niceness)
         period = self.settings.control_period_s
         deadline = time.perf_counter()
         try:

@@ -16,7 +16,7 @@ from sims import record_messages as topics
 from sims.recording import read_messages
 from sims.runner import run_scenario
 from sims.scenario import load_scenario, scenarios_dir
-from tests.app.helpers import serve_process
+from tests.app.helpers import serve_process, serve_running
 
 pytestmark = pytest.mark.slow
 
@@ -94,7 +94,10 @@ class _Commands:
 def _service_commands(path: Path, data_dir: Path, until_t: float) -> dict[float, tuple]:
     """Every command a real ``sloshless serve --play`` sent until robot time ``until_t`` (s) at
     least, from its MCAP recording."""
-    with serve_process("--scenario", str(path), "--play") as http:
+    # goals planned on the loop's thread as they start, as the runner plans them (planned in a
+    # process beside the loop, a goal starts a few ticks later, whenever its plan comes back)
+    with serve_running("--scenario", str(path), "--play",
+                       env={"SLOSHLESS_GOAL_PLANNING": "loop"}) as (_, http, _port):
         deadline = time.monotonic() + 180.0
         while http.get("/api/state").json().get("t", -1.0) <= until_t + 0.05:
             assert time.monotonic() < deadline, "the service's loop did not get there"
@@ -120,9 +123,6 @@ def test_runner_and_service_give_the_same_command_every_tick(
         assert result.all_reached
     data_dir = tmp_path / "service-data"
     monkeypatch.setenv("SLOSHLESS_DATA_DIR", str(data_dir))
-    # goals planned on the loop's thread as they start, as the runner plans them (planned in a
-    # process beside the loop, a goal starts a few ticks later, whenever its plan comes back)
-    monkeypatch.setenv("SLOSHLESS_GOAL_PLANNING", "loop")
     served = _service_commands(path, data_dir, until_t=max(hook.by_t))
     missing = sorted(set(hook.by_t) - set(served))
     assert not missing, f"{len(missing)} runner ticks the service did not send, from {missing[0]}"

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 
 import pytest
 
-from app.runtime import Runtime
+from app.runtime import Runtime, priority
 from app.settings import Settings
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import wait_for
@@ -37,14 +38,16 @@ def test_a_niceness_not_permitted_is_warned_about_once_and_the_loop_runs(
         raise PermissionError(1, "Operation not permitted")
 
     monkeypatch.setattr(os, "setpriority", refuse)
+    monkeypatch.setattr(priority, "_warned", threading.Event())  # (this process warned before)
     mine = os.getpriority(os.PRIO_PROCESS, 0)
-    rt = Runtime(Settings(viewer=False, loop_niceness=-10), FakeBridge())
-    with caplog.at_level(logging.WARNING, logger="app.runtime.service"):
-        rt.start(warm_controller=False)
-        try:
-            wait_for(lambda: rt.stats.count > 20)
-            assert rt.running and _loop_niceness(rt) == mine
-        finally:
-            rt.stop()
+    with caplog.at_level(logging.WARNING, logger="app.runtime.priority"):
+        for _ in range(2):  # (a loop started again)
+            rt = Runtime(Settings(viewer=False, loop_niceness=-10), FakeBridge())
+            rt.start(warm_controller=False)
+            try:
+                wait_for(lambda rt=rt: rt.stats.count > 20)
+                assert rt.running and _loop_niceness(rt) == mine
+            finally:
+                rt.stop()
     warned = [r.getMessage() for r in caplog.records if "niceness" in r.getMessage()]
     assert len(warned) == 1 and "CAP_SYS_NICE" in warned[0] and "-10" in warned[0], warned

@@ -94,3 +94,30 @@ def test_a_sigterm_to_the_loop_process_stops_the_robot_and_health_says_so(servic
     assert "exited" in h["bridge"]["message"], h
     r = http.post("/api/goals", json={"position": near_goal()})
     assert r.status_code == 503, r.text
+
+
+def _thread_niceness(pid: int) -> dict[str, int]:
+    """The niceness of each thread of process ``pid`` (by name and id, ``/proc``)."""
+    out = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        stat = (task / "stat").read_text()
+        name, rest = stat[stat.index("(") + 1:stat.rindex(")")], stat[stat.rindex(")") + 2:]
+        out[f"{name}/{task.name}"] = int(rest.split()[16])
+    return out
+
+
+def test_every_thread_of_the_loop_process_runs_at_the_loop_niceness(tmp_path) -> None:
+    """(Nicer than the test here: permitted without privileges.) The threads that answer the
+    API's calls run at the loop's priority too, so an e-stop never waits behind the loop for the
+    CPU; the API process keeps its own."""
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    want = min(mine + 4, 19)
+    with serve_running("--controller", "baseline",
+                       env={"SLOSHLESS_DATA_DIR": str(tmp_path),
+                            "SLOSHLESS_LOOP_NICENESS": str(want)}) as (proc, http, _):
+        assert http.post("/api/goals", json={"position": near_goal(),
+                                             "controller": "baseline"}).status_code == 201
+        loop = _thread_niceness(_loop_child(proc.pid))
+        api = _thread_niceness(proc.pid)
+    assert len(loop) > 3 and set(loop.values()) == {want}, loop
+    assert set(api.values()) == {mine}, api
