@@ -44,8 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "payload: list")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--optimal", action="store_true",
-                   help="also compute optimal_duration_s: the free-final-time optimum along the "
-                   "same path with the pendulum (IPOPT; slow)")
+                   help="also compute optimal_duration_s: the least duration along the same path "
+                   "with the pendulum (IPOPT on a direct transcription, 60 intervals, from the "
+                   "retimed timing; seconds; null when IPOPT does not converge)")
     p.add_argument("--no-uniform", action="store_true",
                    help="skip the uniform-scaling bisection (uniform_scaling_duration_s null)")
     p.add_argument("--pretty", action="store_true", help="indent the JSON")
@@ -151,7 +152,8 @@ def run(args: argparse.Namespace) -> int:
         if args.optimal:
             from controller.retime.optimal import optimal_duration
 
-            optimal = optimal_duration(result, robot=robot)
+            opt = optimal_duration(request, result, robot=robot)
+            optimal = opt.duration_s if opt.success else None
     except ValueError as exc:  # validated but cannot be replayed or retimed: name the file
         raise ValueError(f"{source}: {exc}") from None
     indent = 2 if args.pretty else None

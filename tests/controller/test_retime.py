@@ -128,3 +128,14 @@ def test_a_path_outside_the_joint_limits_is_refused(robot) -> None:
     data["points"][4]["positions"][j2] = 0.3  # below 47 deg
     with pytest.raises(RetimeError, match="j2n6s300_joint_2 .* below its lower limit"):
         retime(parse_request(data), robot=robot)
+
+
+def test_the_optimum_along_the_path_is_below_the_retimed_duration(robot, dash, dash_retimed):
+    """IPOPT on the path with the pendulum, from the retimed timing: it converges, and without
+    the retimer's margins it is faster, though not by more than a third."""
+    from controller.retime.optimal import optimal_duration
+
+    opt = optimal_duration(dash, dash_retimed, robot=robot, intervals=30)
+    assert opt.success, opt.status
+    assert 0.66 * dash_retimed.duration_s < opt.duration_s < dash_retimed.duration_s
+    assert opt.sd[0] == 0.0 and opt.sd[-1] == 0.0 and np.all(opt.sd[1:-1] > 0)

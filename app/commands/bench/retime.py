@@ -39,6 +39,9 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
                    + ",".join(map(str, POINTS)) + ")")
     p.add_argument("--payloads", metavar="LIST",
                    help="comma-separated payloads (default " + ",".join(PAYLOADS) + ")")
+    p.add_argument("--optimal", action="store_true",
+                   help="also the optimum along each path (IPOPT, seconds each) and the ratio "
+                   "to it")
     p.add_argument("--no-progress", action="store_true", help="no line per trajectory on stderr")
     p.set_defaults(func=run_retime)
 
@@ -101,6 +104,12 @@ def run_retime(args: argparse.Namespace) -> int:
         wall_ms = 1e3 * (time.perf_counter() - t0)
         factor = uniform_scaling(request, robot, payload=pl, original=original)
         uniform = None if factor is None else factor * res.original_duration_s
+        optimal = None
+        if args.optimal:
+            from controller.retime.optimal import optimal_duration
+
+            opt = optimal_duration(request, res, robot=robot)
+            optimal = opt.duration_s if opt.success else None
         row = {
             "index": i, "payload": name, "base": with_base, "points": n_points,
             "waypoints": waypoints, "grid_points": int(res.s.size),
@@ -108,7 +117,8 @@ def run_retime(args: argparse.Namespace) -> int:
             "original_passes": not original.spills,
             "duration_s": res.duration_s, "uniform_scaling_duration_s": uniform,
             "ratio_to_uniform": None if uniform is None else res.duration_s / uniform,
-            "optimal_duration_s": None, "ratio_to_optimal": None,
+            "optimal_duration_s": optimal,
+            "ratio_to_optimal": None if optimal is None else res.duration_s / optimal,
             "solve_ms": res.solve_ms, "check_ms": res.check_ms, "wall_ms": wall_ms,
             "rounds": res.iterations, "checks": res.checks, "passes": res.passes,
             "min_spill_margin": res.verdict.min_spill_margin,
@@ -119,12 +129,14 @@ def run_retime(args: argparse.Namespace) -> int:
             print(f"[{i + 1}/{args.n}] {name} {'base+arm' if with_base else 'arm'} "
                   f"{n_points} pts {waypoints} wp: {res.duration_s:.3f} s vs uniform "
                   f"{uniform if uniform is None else round(uniform, 3)} s, solve "
-                  f"{res.solve_ms:.0f} ms, {'passes' if res.passes else 'FAILS'}",
+                  f"{res.solve_ms:.0f} ms, {'passes' if res.passes else 'FAILS'}"
+                  + (f", optimum {optimal:.3f} s" if optimal is not None else ""),
                   file=sys.stderr)
     done = [r for r in rows if "error" not in r]
     solve = [r["solve_ms"] for r in done]
     at200 = [r["solve_ms"] for r in done if r["points"] == 200]
     ratios = [r["ratio_to_uniform"] for r in done if r["ratio_to_uniform"] is not None]
+    to_opt = [r["ratio_to_optimal"] for r in done if r["ratio_to_optimal"] is not None]
     return report({
         "trajectories": rows,
         "summary": {
@@ -138,7 +150,8 @@ def run_retime(args: argparse.Namespace) -> int:
             "check_ms_p50": _pct([r["check_ms"] for r in done], 50),
             "ratio_to_uniform_mean": float(np.mean(ratios)) if ratios else None,
             "ratio_to_uniform_max": float(np.max(ratios)) if ratios else None,
-            "ratio_to_optimal_mean": None,
+            "ratio_to_optimal_mean": float(np.mean(to_opt)) if to_opt else None,
+            "optimal_computed": len(to_opt),
             "seed": args.seed,
         },
     })
