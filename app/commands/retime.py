@@ -32,8 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "it does not spill, as fast as allowed",
         description="Retime a base + arm trajectory on the same path: TOPP-RA (toppra) on the "
         "quasi-static contact and water constraints of every object and the robot's limits, "
-        "then check-trajectory's verdict (the water's pendulum) and local tightening where it "
-        "spills, iterated. Prints or writes the retimed file; --json prints the report. "
+        "a linear water surrogate and then check-trajectory's verdict (the water's pendulum), "
+        "with local tightening where they find a spill, iterated. Prints or writes the "
+        "retimed file; --json prints the report. "
         "Exit 0: the retimed trajectory passes, 1: it does not, 2: bad input.",
     )
     p.add_argument("file", metavar="IN.json", help="trajectory file ('-' reads stdin)")

@@ -1,20 +1,26 @@
 """Retime a trajectory file: the same path, as fast as the robot and every contact allow, the
 water kept in.
 
-1. The path ``q(s)`` is the file's own spline (:mod:`controller.retime.path`), ``s`` its original
-   time; a path outside the joint limits is refused.
-2. TOPP-RA (``toppra``, reachability analysis, the Seidel LP solver) on the quasi-static rows
-   (:mod:`controller.retime.constraints`: lift, slip, tip of every contact, the quasi-static
-   water of every liquid, joint and base rates and accelerations) with margins: the time-optimal
-   ``s'(s)`` on a grid through every waypoint, rest to rest.
-3. The new trajectory: the grid points with positions ``q(s_i)``, velocities ``q_s s'`` and
-   accelerations ``q_s s'' + q_ss s'^2`` (``s''`` the mean of the two intervals' constant ones),
-   which check-trajectory interpolates with quintics.
-4. The verdict (:func:`controller.trajectory_check.check_trajectory`: the pendulum of every
-   liquid, the contacts with the slosh bobs' shift, the limits). Where something is violated,
-   the budgets (``gamma``) are lowered on the grid around it (for a spill, the slosh period
-   before it; the slosh after the last point: the last period of the motion) and 2-4 repeat, up
-   to ``max_iterations``.
+1. The path is the file's own spline, by its arc length ``s`` in joint space
+   (:mod:`controller.retime.path`); a path outside the joint limits is refused.
+2. TOPP-RA (``toppra``, reachability analysis, the Seidel LP solver, the interpolation
+   discretisation) on the quasi-static rows (:mod:`controller.retime.constraints`: lift, slip,
+   tip of every contact, the quasi-static water of every liquid, joint and base accelerations;
+   the rates as bounds on ``s'^2``) with margins: the time-optimal ``s'(s)`` on a grid through
+   every waypoint, rest to rest.
+3. The water surrogate (:mod:`controller.retime.surrogate`: each liquid's first mode, linear,
+   microseconds) along that timing; where its margin falls below the target (``margin`` plus
+   a learnt offset, the surrogate being optimistic at large swings), that liquid's water
+   budget is lowered (to what the timing used, times a factor from the margin) over the slosh
+   period before the first crossing, and 2 repeats.
+4. When the surrogate passes: the new trajectory (the grid points with positions ``q(s_i)``,
+   velocities ``q_s s'`` and accelerations ``q_s s'' + q_ss s'^2``, ``s''`` the mean of the two
+   intervals' constant ones; check-trajectory interpolates them with quintics) and its verdict
+   (:func:`controller.trajectory_check.check_trajectory`: the nonlinear pendulum of every liquid,
+   the contacts with the slosh bobs' shift, the limits). Passing: done. Else the surrogate's
+   offset for a spilling liquid is raised to what the verdict showed, the budgets are lowered
+   around each violation (spill: that liquid's; slip, tip, lift: the contacts'; a rate limit
+   between the grid points: the rate bound there) and 2-4 repeat, up to ``max_iterations``.
 
 :func:`uniform_scaling` is what a careful user does by hand: the least uniform time scale of the
 original timing that passes (bisection).
