@@ -98,14 +98,22 @@ class Preparing:
     since_t: float
 
 
+#: The longest a goal waits for its plan from beside the loop (s, the robot's clock): then it is
+#: planned on the loop's thread as it starts (a stall of a tick or ten, not a goal that never
+#: starts because the planning process hangs or starves).
+PLAN_WAIT_S = 5.0
+
+
 @dataclass
 class _Plan:
-    """A goal's plan being made beside the loop (``ControllerSource.plan``)."""
+    """A goal's plan being made beside the loop (``ControllerSource.plan``), asked for at
+    ``asked_t`` (s)."""
 
     goal_id: str
     controller: Controller
     inputs: Any
     future: Future
+    asked_t: float
 
 
 class OneController:
@@ -327,7 +335,13 @@ class ClosedLoop:
         if p is not None and (p.goal_id != rec.id or p.controller is not ctrl):
             p = self._plan = None  # another goal's, or a controller since dropped
         if p is not None and not p.future.done():
-            return False
+            if self.t - p.asked_t < PLAN_WAIT_S:
+                return False
+            log.warning("goal %s: no plan from beside the loop after %.1f s: planned as it "
+                        "starts", rec.id, self.t - p.asked_t)
+            p.future.cancel()
+            self._plan = None
+            return True
         try:
             tell_tolerance(ctrl, self.supervisor.criteria)
             feed_obstacles(ctrl, self.scene.observed_obstacles(self.t))
@@ -339,7 +353,7 @@ class ClosedLoop:
         future = plan_fn(rec.controller, ctrl, inputs)
         if future is None:
             return True
-        self._plan = _Plan(rec.id, ctrl, inputs, future)
+        self._plan = _Plan(rec.id, ctrl, inputs, future, self.t)
         return future.done()
 
     def _take_plan(self, rec: GoalRecord, ctrl: Controller) -> Any:

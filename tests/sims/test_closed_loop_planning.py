@@ -14,7 +14,7 @@ from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import default_model
 from controller.kinova_j2n6s300 import HOME_Q
 from controller.nmpc.guidance import PLAN_FIT_M, PlanInputs
-from sims.closed_loop import ClosedLoop, OneController
+from sims.closed_loop import PLAN_WAIT_S, ClosedLoop, OneController
 from sims.goal_queue import GoalQueue
 from sims.loop import Scene
 
@@ -190,3 +190,18 @@ def test_a_plan_fits_a_robot_within_the_tolerances_and_obstacles_that_barely_mov
     assert not base.close_to(moved(obstacles=(at(1.0, radius=0.3),)))
     assert not base.close_to(moved(obstacles=()))
     assert not base.close_to(moved(obstacles=(pillar, at(3.0, name="box"))))
+
+
+def test_a_plan_that_does_not_come_is_made_as_the_goal_starts(robot) -> None:
+    """The planning process hangs or starves: after PLAN_WAIT_S the goal is planned on the
+    loop's thread rather than never starting."""
+    ctrl = PlannedController()
+    source = PlanningSource(ctrl)
+    loop, goals = _loop(robot, source)
+    rec, _ = goals.add(GOAL, "planned", False, 30.0, 0.0)
+    loop.tick(_state(0.0))
+    loop.tick(_state(PLAN_WAIT_S - 0.01))
+    assert goals.get(rec.id).status == "pending" and len(source.requests) == 1
+    loop.tick(_state(PLAN_WAIT_S))
+    assert goals.get(rec.id).status == "active" and ctrl.planned_here == 1
+    assert source.requests[0][1].cancelled() and len(source.requests) == 1
