@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from foxglove.messages import (
     ArrowPrimitive,
     Color,
@@ -49,7 +50,6 @@ from foxglove.messages import (
     Timestamp,
     Vector3,
 )
-from scipy.spatial.transform import Rotation
 
 from controller.kinematics import RobotModel
 from controller.payload import Payload, PayloadObject
@@ -103,20 +103,30 @@ def _pose(p: Sequence[float], q: Quaternion | None = None) -> Pose:
     return Pose(position=_v(p), orientation=q or Quaternion(w=1.0))
 
 
-def _z_to(normal: Sequence[float]) -> np.ndarray:
-    """The rotation (xyzw) taking world z to ``normal`` by the shortest arc."""
-    n = np.asarray(normal, float)
-    n = n / max(np.linalg.norm(n), 1e-12)
-    axis = np.cross([0.0, 0.0, 1.0], n)
-    s, c = np.linalg.norm(axis), float(n[2])
-    if s < 1e-12:
-        return np.array([0.0, 0.0, 0.0, 1.0]) if c > 0 else np.array([1.0, 0.0, 0.0, 0.0])
-    return Rotation.from_rotvec(axis / s * math.atan2(s, c)).as_quat()
+def _z_to(normal: Sequence[float]) -> tuple[float, float, float, float]:
+    """The rotation (x, y, z, w) taking world z to ``normal`` by the shortest arc."""
+    nx, ny, nz = (float(v) for v in normal)
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz) or 1.0
+    nx, ny, nz = nx / norm, ny / norm, nz / norm
+    if nz < -1.0 + 1e-12:  # upside down: half a turn about x
+        return (1.0, 0.0, 0.0, 0.0)
+    x, y, w = -ny, nx, 1.0 + nz  # (cross(z, n), 1 + z.n), normalised
+    k = 1.0 / math.sqrt(x * x + y * y + w * w)
+    return (x * k, y * k, 0.0, w * k)
+
+
+def _z_axis(q_wxyz: Sequence[float]) -> np.ndarray:
+    """The z axis of the rotation ``q_wxyz`` (unit or not)."""
+    w, x, y, z = np.asarray(q_wxyz, float) / max(np.linalg.norm(q_wxyz), 1e-12)
+    return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
 
 
 # --------------------------------------------------------------------------- the robot
 class RobotTree:
     """The kinematic tree of a robot model, as Foxglove transforms.
+
+    Keeps pinocchio data of its own: the model's is the control loop's, and this may run on
+    another thread (the recorder's writer, the live server's publisher).
 
     Args:
         robot: the model (its URDF's joints give the tree; its FK the poses).
@@ -129,6 +139,12 @@ class RobotTree:
             (j.find("parent").get("link"), j.find("child").get("link"))
             for j in root.findall("joint")]
         self.links: list[str] = [link.get("name") for link in root.findall("link")]
+        self._model = robot.model
+        self._data = robot.model.createData()
+        fid = {f.name: i for i, f in enumerate(self._model.frames)
+               if f.type == pin.FrameType.BODY}
+        self._base = fid[BASE_LINK]
+        self._edges = [(p, c, fid[p], fid[c]) for p, c in self.joints]
 
     @property
     def urdf(self) -> str:
@@ -138,15 +154,18 @@ class RobotTree:
                    q: Sequence[float]) -> FrameTransforms:
         """``world -> base_link`` and every joint's ``parent -> child`` for base pose ``(x, y,
         yaw)`` (m, m, rad) and arm angles ``q`` (rad)."""
-        poses = self.robot.link_poses(base_pose, q)
-        pairs = [(WORLD, BASE_LINK, poses[BASE_LINK])]
-        pairs += [(p, c, np.linalg.solve(poses[p], poses[c])) for p, c in self.joints]
-        quats = Rotation.from_matrix(np.stack([T[:3, :3] for _, _, T in pairs])).as_quat()
+        pin.framesForwardKinematics(self._model, self._data,
+                                    self.robot.configuration(base_pose, q))
+        oMf = self._data.oMf
         ts = timestamp(t_ns)
-        return FrameTransforms(transforms=[
-            FrameTransform(timestamp=ts, parent_frame_id=p, child_frame_id=c,
-                           translation=_v(T[:3, 3]), rotation=_q_xyzw(qq))
-            for (p, c, T), qq in zip(pairs, quats, strict=True)])
+
+        def edge(parent: str, child: str, M: pin.SE3) -> FrameTransform:
+            return FrameTransform(timestamp=ts, parent_frame_id=parent, child_frame_id=child,
+                                  translation=_v(M.translation),
+                                  rotation=_q_xyzw(pin.Quaternion(M.rotation).coeffs()))
+
+        return FrameTransforms(transforms=[edge(WORLD, BASE_LINK, oMf[self._base])] + [
+            edge(p, c, oMf[ip].actInv(oMf[ic])) for p, c, ip, ic in self._edges])
 
 
 # --------------------------------------------------------------------------- entities
@@ -164,10 +183,9 @@ class ObjectPose:
 def object_entity(obj: PayloadObject, pose: ObjectPose, ts: Timestamp) -> SceneEntity:
     """``obj`` drawn at ``pose``: its primitive (a container translucent), its water column and
     its tilted free surface (frame ``world``, id ``payload/<name>``)."""
-    R = Rotation.from_quat(np.roll(np.asarray(pose.quat_wxyz, float), -1))
     base = np.asarray(pose.position, float)
-    axis = R.apply([0.0, 0.0, 1.0])
-    q_obj = _q_xyzw(R.as_quat())
+    axis = _z_axis(pose.quat_wxyz)
+    q_obj = _q_wxyz(pose.quat_wxyz)
     h = obj.height_m
     centre = base + axis * h / 2
     cubes, cylinders = [], []
@@ -218,7 +236,7 @@ def obstacle_entity(ob: Mapping[str, Any], ts: Timestamp) -> SceneEntity:
 def goal_entity(goal_id: str, position: Sequence[float], yaw: float,
                 ts: Timestamp) -> SceneEntity:
     """The tray goal: a 4 cm sphere at ``position`` (world, m) and an arrow along ``yaw``."""
-    q = _q_xyzw(Rotation.from_euler("z", float(yaw)).as_quat())
+    q = Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
     return SceneEntity(
         timestamp=ts, frame_id=WORLD, id=f"goal/{goal_id}", lifetime=_FOREVER,
         spheres=[SpherePrimitive(pose=_pose(position), size=Vector3(x=0.04, y=0.04, z=0.04),

@@ -7,6 +7,7 @@ says; the URDF is in the file."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -144,3 +145,42 @@ def test_the_goal_is_drawn_while_it_runs_and_the_plan_is_poses(recording: dict) 
     assert ended["entities"] == [] and [d["id"] for d in ended["deletions"]] == ["goal/goal0"]
     plans = recording["msgs"]["/controller/predicted_path"]
     assert plans and all(p["frame_id"] == "world" and p["poses"] for p in plans)
+
+
+def test_the_shipped_layout_is_the_sdk_s_and_names_what_recordings_hold(recording: dict) -> None:
+    from app.schemas import TelemetryFrame
+    from sims.foxglove_layout import layout_json
+
+    shipped = Path(__file__).parents[2] / "docs" / "foxglove-layout.json"
+    assert shipped.read_text() == layout_json()  # python -m sims.foxglove_layout rewrites it
+    text = json.loads(shipped.read_text())
+    scene, plots = text["content"]["items"][0]["content"], text["content"]["items"][1]["content"]
+    cfg = scene["config"]
+    assert set(cfg["topics"]) | {cfg["layers"]["robot"]["topic"]} <= set(recording["msgs"])
+    assert cfg["fixedFrame"] == "world" and cfg["followTf"] in fox.RobotTree(RobotModel()).links
+    service = TelemetryFrame.model_json_schema()
+    runner = recording["msgs"]["/telemetry"][-1]
+
+    def in_service(path: list[str], schema: dict) -> bool:
+        node: dict = schema
+        for part in path:
+            name = part.split("[")[0]
+            node = node.get("properties", {}).get(name)
+            if node is None:
+                return False
+            ref = (node.get("$ref") or (node.get("items") or {}).get("$ref")
+                   or next((a["$ref"] for a in node.get("anyOf", []) if "$ref" in a), None))
+            if ref:
+                node = service["$defs"][ref.rsplit("/", 1)[1]]
+        return True
+
+    for item in plots["items"]:
+        for series in item["content"]["config"]["paths"]:
+            topic, _, fields = series["value"].partition(".")
+            path = fields.split(".")
+            if topic == "/commands":
+                assert path[0] in recording["msgs"]["/commands"][0], series
+            elif "(service)" in series["label"]:
+                assert in_service(path, service), series
+            else:
+                assert path[0] in runner, series
