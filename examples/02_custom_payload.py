@@ -58,8 +58,8 @@ def main() -> None:
               f"{slosh.omega_n / (2 * math.pi):.2f} Hz (pendulum {1e3 * slosh.length:.0f} mm)")
 
     scenario = Scenario(
-        name="tea-tray", payload=payload, controller=args.controller, duration=15.0,
-        goals=[GoalSpec(position=(1.5, 0.3, 0.78), yaw=0.0, timeout=12.0)],  # world, m and rad
+        name="tea-tray", payload=payload, controller=args.controller, duration=10.0,
+        goals=[GoalSpec(position=(1.2, 0.2, 0.78), yaw=0.0, timeout=8.0)],   # world, m and rad
     )
     result = run_scenario(scenario)
     goal = result.goals[0]

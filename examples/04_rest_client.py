@@ -22,7 +22,7 @@ import argparse
 import time
 
 import httpx
-from _service import add_arguments, service
+from _service import add_arguments, checked, service
 
 
 def main() -> None:
@@ -39,21 +39,18 @@ def main() -> None:
         print(f"service {health['status']}, bridge {health['bridge']['name']}, "
               f"loop at {health['loop']['measured_hz']:.0f} Hz")
 
-        frame = http.get("/api/state").raise_for_status().json()   # where the tray is now
+        frame = checked(http.get("/api/state")).json()      # where the tray is now
         x, y, z = frame["tray"]["position"]
         goal = {"position": [x + args.dx, y, z - 0.03], "yaw": 0.0}
         if args.controller:
             goal["controller"] = args.controller
-        r = http.post("/api/goals", json=goal)
-        if r.status_code != 201:                        # 422 names the field, 409 in an e-stop
-            raise SystemExit(f"goal refused ({r.status_code}): {r.json()['errors'][0]}")
-        gid = r.json()["id"]
+        gid = checked(http.post("/api/goals", json=goal)).json()["id"]  # 422 names the field
         print(f"goal {gid} sent: tray to {[round(v, 3) for v in goal['position']]} m")
 
         deadline = time.monotonic() + 120.0
         while True:
-            g = http.get(f"/api/goals/{gid}").json()
-            f = http.get("/api/state").json()
+            g = checked(http.get(f"/api/goals/{gid}")).json()
+            f = checked(http.get("/api/state")).json()
             margins = [o["water"]["spill_margin"] for o in f["objects"] if o["water"]]
             print(f"  t {f['t']:7.2f} s  {g['status']:>8}  tray x {f['tray']['position'][0]:.3f} m"
                   f"  speed {f['tray']['speed_mps']:.2f} m/s  spill margin {min(margins):.2f}")

@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import httpx
-from _service import add_arguments, service
+from _service import add_arguments, checked, service
+from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
 
@@ -33,15 +35,18 @@ def main() -> None:
     with service(args) as svc:
         ws_url = svc.url.replace("http", "ws", 1) + "/ws/telemetry"
         protocols = ["bearer", svc.token] if svc.token else None
-        with connect(ws_url, subprotocols=protocols) as ws:
+        try:
+            ws = connect(ws_url, subprotocols=protocols)
+        except InvalidStatus as exc:                    # a missing or wrong token: HTTP 403
+            sys.exit(f"{ws_url}: refused ({exc.response.status_code}): missing or wrong token")
+        with ws:
             first = json.loads(ws.recv(timeout=10.0))
             x, y, z = first["tray"]["position"]             # world frame, m
             print(f"frame {first['seq']}: tray at ({x:.3f}, {y:.3f}, {z:.3f}) m, "
                   f"objects {[o['name'] for o in first['objects']]}")
             # something to watch: a goal 0.4 m ahead, over REST
-            r = httpx.post(f"{svc.url}/api/goals", headers=svc.headers, timeout=30.0,
-                           json={"position": [x + 0.4, y, z - 0.03], "yaw": 0.0})
-            r.raise_for_status()
+            r = checked(httpx.post(f"{svc.url}/api/goals", headers=svc.headers, timeout=30.0,
+                                   json={"position": [x + 0.4, y, z - 0.03], "yaw": 0.0}))
             gid, seen, last_print = r.json()["id"], 0, 0.0
             deadline = time.monotonic() + args.seconds
             while time.monotonic() < deadline:
@@ -59,7 +64,8 @@ def main() -> None:
                 if goal is not None and goal["id"] == gid and goal["status"] not in (
                         "pending", "active"):           # reached, failed, ...: it has ended
                     break
-        status = httpx.get(f"{svc.url}/api/goals/{gid}", headers=svc.headers).json()["status"]
+        status = checked(httpx.get(f"{svc.url}/api/goals/{gid}", headers=svc.headers)).json()[
+            "status"]
         print(f"{seen} frames received; goal {gid}: {status}")
 
 

@@ -39,6 +39,18 @@ class Service:
         return {"Authorization": f"Bearer {self.token}"} if self.token else {}
 
 
+def checked(r: httpx.Response) -> httpx.Response:
+    """``r`` if it succeeded; else exit with the service's one-line reason (every error body is
+    ``{"detail": "...", "errors": [{"field", "reason"}]}``)."""
+    if r.is_success:
+        return r
+    try:
+        detail = r.json()["detail"]
+    except (ValueError, KeyError, TypeError):
+        detail = r.text[:200]
+    sys.exit(f"{r.request.method} {r.request.url.path}: {r.status_code} {detail}")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``--url``, ``--token``, ``--start``."""
     parser.add_argument("--url", default="http://127.0.0.1:8000",
@@ -59,7 +71,12 @@ def _free_port() -> int:
 def service(args: argparse.Namespace, ready_s: float = 120.0) -> Iterator[Service]:
     """The service ``args`` name, or (``--start``) one started for the duration."""
     if not args.start:
-        yield Service(args.url.rstrip("/"), args.token)
+        url = args.url.rstrip("/")
+        try:
+            httpx.get(f"{url}/api/health", timeout=5.0)
+        except httpx.HTTPError as exc:
+            sys.exit(f"no sloshless serve at {url} ({exc}); start one, or pass --start")
+        yield Service(url, args.token)
         return
     port, token = _free_port(), secrets.token_urlsafe(16)
     with tempfile.TemporaryDirectory(prefix="sloshless-example-") as data:
