@@ -7,9 +7,10 @@ publishes, from the telemetry frames the API process receives, the recording's t
 (:mod:`sims.foxglove_scene`): ``/tf``, ``/scene/payload``, ``/scene/obstacles``, ``/scene/goal``,
 ``/controller/predicted_path``, ``/robot_description`` (sent again to each client that
 subscribes), and ``/telemetry`` (the frame's JSON, for plots). The frame listener only keeps the
-latest frame and wakes a publishing thread of its own, which converts (FK, entities) and hands
-the messages to the SDK (its server sends from its own threads): nothing here can stall the
-loop, and a slow client loses frames (the SDK's per-client backlog), never the service.
+latest frame and wakes a publishing thread of its own, which converts (FK, entities: about 0.3
+ms of CPU a frame) and hands the messages to the SDK (its server sends from its own threads),
+only while a client subscribes to something: nothing here can stall the loop, and a slow client
+loses frames (the SDK's per-client backlog), never the service.
 
 Access: the SDK's server has no hook to check a token, so it listens on loopback only
 (``127.0.0.1``), whatever ``settings.host`` is: the same rule as the API's (no token, loopback
@@ -139,6 +140,8 @@ class FoxgloveLive:
                     log.exception("foxglove live: publishing a frame (logged once)")
 
     def _publish(self, packet: Any) -> None:
+        if not any(ch.has_sinks() for ch in self._channels.values()):
+            return  # no client subscribed to anything: nothing to build
         data = packet.text  # the frame's JSON (both runtimes' packets have it)
         now = time.time_ns()
         frame = json.loads(data)
