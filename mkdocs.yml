@@ -66,6 +66,7 @@ validation:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Examples: examples.md
   - Concepts: concepts.md
   - How-to guides:
       - Carry your own payload: payload.md
