@@ -61,6 +61,13 @@ def test_a_generated_client_sends_a_goal_and_reads_it_back(tmp_path, client_pack
         assert gen.returncode == 0, gen.stdout + gen.stderr
         # a warning means parts of the spec were left out of the client
         assert "Warning" not in gen.stdout + gen.stderr, gen.stdout + gen.stderr
+        from openapi_python_client.strings import snake_case  # the generator's module names
+
+        for path, ops in spec.json()["paths"].items():  # every operation has its function
+            for method, op in ops.items():
+                fn = client_package(f"api.{snake_case(op['tags'][0])}."
+                                    f"{snake_case(op['operationId'])}")
+                assert callable(fn.sync_detailed), (method, path)
 
         root = client_package("")
         goals = client_package("api.goals")
@@ -106,3 +113,17 @@ def test_a_generated_client_sends_a_goal_and_reads_it_back(tmp_path, client_pack
         # the raw service agrees with what the client parsed
         raw = http.get(f"/api/goals/{gid}", headers={"Authorization": f"Bearer {TOKEN}"}).json()
         assert raw == done.to_dict(), (raw, done.to_dict())
+
+        # a body read through the client goes back through it: the payload, and the e-stop
+        get_payload = client_package("api.twin.get_payload_api_payload_get")
+        put_payload = client_package("api.twin.put_payload_api_payload_put")
+        payload = get_payload.sync(client=client)
+        mug = {**payload.to_dict()["objects"][0], "name": "mug"}
+        put = put_payload.sync(client=client, body=models.PayloadRequest.from_dict(
+            {"objects": [mug]}))
+        assert isinstance(put, models.PayloadResponse), put
+        assert [o.name for o in get_payload.sync(client=client).objects] == ["mug"]
+        estop = client_package("api.estop.estop_api_estop_post")
+        release = client_package("api.estop.release_api_estop_release_post")
+        assert estop.sync(client=client).estop is True
+        assert release.sync(client=client).estop is False
