@@ -455,8 +455,8 @@ def _whole_records(it: Iterator) -> Iterator:
 
 def recover(path: Path) -> int:
     """Rewrite a file that was cut off (its writer died) as a finished MCAP holding every message
-    it held whole, with their channels and schemas; atomically (a temporary file renamed over
-    it). A finished file is left as it is.
+    and attachment it held whole, with their channels and schemas; atomically (a temporary file
+    renamed over it). A finished file is left as it is.
 
     Returns:
         The number of messages in the file now.
@@ -495,6 +495,10 @@ def recover(path: Path) -> int:
                                data=message.data, publish_time=message.publish_time,
                                sequence=message.sequence)
             count += 1
+        src.seek(0)
+        for att in _whole_records(NonSeekingReader(src).iter_attachments()):
+            writer.add_attachment(create_time=att.create_time, log_time=att.log_time,
+                                  name=att.name, media_type=att.media_type, data=att.data)
         writer.finish()
         dst.flush()
         os.fsync(dst.fileno())

@@ -1,7 +1,7 @@
 """``sloshless serve --foxglove-port``: a real service answers a client speaking Foxglove's
 WebSocket protocol on loopback: serverInfo, the channels advertised with Foxglove's schemas, and
-after a subscription to ``/tf`` a binary message frame holding a ``FrameTransforms`` of every
-link (decoded with the advertised schema)."""
+after subscribing, binary message frames: a ``FrameTransforms`` of every link, the goal sent
+meanwhile as a ``SceneUpdate`` entity, the URDF (each decoded with the advertised schema)."""
 
 from __future__ import annotations
 
@@ -16,41 +16,54 @@ import websockets
 from app.settings import Settings
 from controller.kinematics import RobotModel
 from sims import foxglove_scene as fox
-from tests.app.helpers import free_port, serve_running
+from tests.app.helpers import free_port, near_goal, serve_running
 from tests.foxglove_schemas import decode_strict, message_class
 
 SUBPROTOCOL = "foxglove.sdk.v1"  # what the SDK's server speaks (its JSON + binary opcodes)
 MESSAGE_DATA = 0x01  # binary opcode: subscription id (u32), log time (u64), payload
 
 
-async def _session(port: int) -> dict:
-    got: dict = {}
+async def _session(port: int, http) -> dict:
+    """Connect, read serverInfo and the advertisements, subscribe to ``/tf``, ``/scene/goal``
+    and ``/robot_description``, send a goal once a ``/tf`` message came; collect one message of
+    each (the goal's with an entity)."""
+    got: dict = {"by_topic": {}}
     async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL],
                                   open_timeout=10) as ws:
         assert ws.subprotocol == SUBPROTOCOL
         channels: dict[str, dict] = {}
-        while not {fox.TF, "/telemetry"} <= set(channels):
+        while not {fox.TF, fox.SCENE_GOAL, fox.ROBOT_DESCRIPTION} <= set(channels):
             msg = json.loads(await asyncio.wait_for(ws.recv(), 10))
             if msg["op"] == "serverInfo":
                 got["server_info"] = msg
             elif msg["op"] == "advertise":
                 channels.update({c["topic"]: c for c in msg["channels"]})
         got["channels"] = channels
+        wanted = {7: fox.TF, 8: fox.SCENE_GOAL, 9: fox.ROBOT_DESCRIPTION}
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-            {"id": 7, "channelId": channels[fox.TF]["id"]}]}))
-        while True:
+            {"id": i, "channelId": channels[t]["id"]} for i, t in wanted.items()]}))
+        goal = message_class(channels[fox.SCENE_GOAL]["schemaName"],
+                             base64.b64decode(channels[fox.SCENE_GOAL]["schema"]))
+        while set(got["by_topic"]) != set(wanted.values()):
             frame = await asyncio.wait_for(ws.recv(), 10)
-            if isinstance(frame, bytes) and frame[0] == MESSAGE_DATA:
-                sub, log_time = struct.unpack_from("<IQ", frame, 1)
-                got["message"] = (sub, log_time, frame[13:])
-                return got
+            if not (isinstance(frame, bytes) and frame[0] == MESSAGE_DATA):
+                continue
+            sub, log_time = struct.unpack_from("<IQ", frame, 1)
+            topic, payload = wanted[sub], frame[13:]
+            if topic == fox.SCENE_GOAL and not decode_strict(goal, payload)["entities"]:
+                continue  # a deletion (an earlier goal's end)
+            if topic == fox.TF and topic not in got["by_topic"]:
+                got["goal_id"] = http.post("/api/goals", json={"position": near_goal()}
+                                           ).json()["id"]
+            got["by_topic"].setdefault(topic, (log_time, payload))
+    return got
 
 
 def test_a_foxglove_client_gets_server_info_channels_and_transforms(tmp_path) -> None:
     fport = free_port()
     with serve_running("--controller", "baseline", "--foxglove-port", str(fport),
                        env={"SLOSHLESS_DATA_DIR": str(tmp_path)}) as (proc, http, port):
-        got = asyncio.run(_session(fport))
+        got = asyncio.run(_session(fport, http))
     assert "serverInfo" == got["server_info"]["op"] and got["server_info"]["name"] == "sloshless"
     channels = got["channels"]
     assert set(fox.FOXGLOVE_TOPICS) | {fox.ROBOT_DESCRIPTION, "/telemetry"} <= set(channels)
@@ -58,13 +71,22 @@ def test_a_foxglove_client_gets_server_info_channels_and_transforms(tmp_path) ->
         ch, sdk = channels[topic], message_type.get_schema()
         assert (ch["encoding"], ch["schemaName"]) == ("protobuf", sdk.name)
         assert base64.b64decode(ch["schema"]) == bytes(sdk.data)
-    sub, log_time, payload = got["message"]
-    assert sub == 7 and log_time > 0
-    tf = channels[fox.TF]
-    tf_msg = decode_strict(message_class(tf["schemaName"], base64.b64decode(tf["schema"])),
-                           payload)
-    assert {t["child_frame_id"] for t in tf_msg["transforms"]} == set(
-        fox.RobotTree(RobotModel()).links)
+
+    def decoded(topic: str) -> dict:
+        ch = channels[topic]
+        log_time, payload = got["by_topic"][topic]
+        assert log_time > 0
+        return decode_strict(message_class(ch["schemaName"], base64.b64decode(ch["schema"])),
+                             payload)
+
+    robot = RobotModel()
+    assert {t["child_frame_id"] for t in decoded(fox.TF)["transforms"]} == set(
+        fox.RobotTree(robot).links)
+    (entity,) = decoded(fox.SCENE_GOAL)["entities"]
+    assert entity["id"] == f"goal/{got['goal_id']}"
+    assert [entity["spheres"][0]["pose"]["position"][k] for k in "xyz"] == pytest.approx(
+        near_goal())
+    assert json.loads(got["by_topic"][fox.ROBOT_DESCRIPTION][1]) == {"data": robot.urdf}
 
 
 def test_the_setting_is_off_by_default_and_checked() -> None:

@@ -225,3 +225,9 @@ def test_foxglove_channels_attachments_latched_and_derived_messages(tmp_path: Pa
         assert [m.data for m in msgs if m.topic == "/desc"] == [{"data": "urdf"}]
         xs += [decode_strict(cls, m.data)["x"] for m in msgs if m.topic == "/v"]
     assert xs == [float(i) for i in range(200) if i != 3]
+    cut = tmp_path / "cut.mcap"  # a file its writer never finished keeps its attachment
+    data = rec.stats.files[0].read_bytes()
+    cut.write_bytes(data[: len(data) * 3 // 4])
+    recover(cut)
+    with open(cut, "rb") as fh:
+        assert [a.name for a in make_reader(fh).iter_attachments()] == ["robot.urdf"]
