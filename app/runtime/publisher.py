@@ -111,10 +111,10 @@ class Publisher:
         if self.recorder is not None:
             now_ns = time.time_ns()
             self.record(topics.TELEMETRY, packet.data, now_ns)
-            if frame.predicted_tray_path:
-                path, t = frame.predicted_tray_path, frame.t
-                self.record(topics.PREDICTED_PATH,
-                            lambda: topics.predicted_path_msg(t, path), now_ns)
+            if frame.predicted_tray_path:  # stamped with the log time, as the /tf it is drawn in
+                path = frame.predicted_tray_path
+                self.record(topics.PREDICTED_PATH, lambda: topics.plan_message(now_ns, path),
+                            now_ns)
 
     # ----------------------------------------------------------------- records
     def start_recording(self, recorder: McapRecorder) -> None:

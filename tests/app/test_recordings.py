@@ -92,6 +92,10 @@ def _check_foxglove_topics(by: dict, summary, goal_id: str) -> None:
     assert [[e["id"] for e in u["entities"]] for u in goal_updates][0] == [f"goal/{goal_id}"]
     assert goal_id in str(goal_updates[-1]["deletions"])  # reached: deleted
     assert by["/robot_description"] == [{"data": RobotModel().urdf}]
+    plans = [decode_strict(dec["/controller/predicted_path"], d)
+             for d in by["/controller/predicted_path"]]
+    stamps = [m["transforms"][0]["timestamp"] for m in tfs] + [p["timestamp"] for p in plans]
+    assert plans and all(not s.startswith("1970") for s in stamps)  # log (Unix) time, not t
 
 
 def _save(tmp_path: Path, content: bytes) -> Path:
