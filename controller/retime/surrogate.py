@@ -46,12 +46,10 @@ class SurrogateVerdict:
     """Attributes:
     margins: each liquid's least margin (``1 - rise / freeboard``), payload order.
     first_below_s: each liquid's first time its margin fell below the target (None: never), s.
-    below_s: each liquid's times (s) of the samples below the target.
     """
 
     margins: list[float]
     first_below_s: list[float | None]
-    below_s: list[np.ndarray]
 
 
 class WaterSurrogate:
@@ -80,7 +78,7 @@ class WaterSurrogate:
             targets = [float(targets)] * len(self.liquids)
         x = sd * sd
         t = np.arange(times[0], times[-1] + self.settle_s, self.dt)
-        margins, first, below_all = [], [], []
+        margins, first = [], []
         for lq, target in zip(self.liquids, targets, strict=True):
             fx, fy, fz = (f.at(sdd_knot, x) for f in lq.f)
             # at rest after the end: the static force (u = x = 0)
@@ -98,8 +96,7 @@ class WaterSurrogate:
             margins.append(float(margin.min()))
             below = np.flatnonzero(margin < target)
             first.append(float(t[below[0]]) if below.size else None)
-            below_all.append(t[below])
-        return SurrogateVerdict(margins=margins, first_below_s=first, below_s=below_all)
+        return SurrogateVerdict(margins=margins, first_below_s=first)
 
 
 def _rest_state(b: np.ndarray, a: np.ndarray, level: float) -> np.ndarray:
