@@ -51,9 +51,10 @@ def main() -> None:
         while True:
             g = checked(http.get(f"/api/goals/{gid}")).json()
             f = checked(http.get("/api/state")).json()
-            margins = [o["water"]["spill_margin"] for o in f["objects"] if o["water"]]
+            margin = min((o["water"]["spill_margin"] for o in f["objects"] if o["water"]),
+                         default=1.0)                  # 1 calm, <= 0 spilled
             print(f"  t {f['t']:7.2f} s  {g['status']:>8}  tray x {f['tray']['position'][0]:.3f} m"
-                  f"  speed {f['tray']['speed_mps']:.2f} m/s  spill margin {min(margins):.2f}")
+                  f"  speed {f['tray']['speed_mps']:.2f} m/s  spill margin {margin:.2f}")
             if g["status"] not in ("pending", "active") or time.monotonic() > deadline:
                 break
             time.sleep(0.5)
