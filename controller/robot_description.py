@@ -40,8 +40,8 @@ from controller.robot_file import ArmSpec, BaseLimits, JointLimitOverride, Robot
 from controller.urdf_chain import UrdfJoint, chain_fk_casadi, parse_joints, rpy_matrix
 from controller.validation import error_message, error_path
 
-#: The shipped robot files (the repository's ``robots/`` folder).
-ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
+#: The shipped robot files (``controller/data/robots/``, package data: installed with the package).
+ROBOTS_DIR = Path(__file__).resolve().parent / "data" / "robots"
 #: The default robot: the Jackal with the Jaco2 j2n6s300 (today's robot).
 DEFAULT_ROBOT_FILE = ROBOTS_DIR / "jackal-j2n6s300.yaml"
 TRAY_FRAME = "tray"
@@ -508,6 +508,6 @@ def load_robot_description(path: str | Path | None = None) -> RobotDescription:
 
 @lru_cache(maxsize=1)
 def default_robot_description() -> RobotDescription:
-    """The default robot (``robots/jackal-j2n6s300.yaml``), loaded once."""
+    """The default robot (``controller/data/robots/jackal-j2n6s300.yaml``), loaded once."""
     return load_robot_description(DEFAULT_ROBOT_FILE)
 

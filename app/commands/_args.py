@@ -41,7 +41,7 @@ def add_robot_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--robot FILE`` to a subcommand's parser (read with :func:`robot_file`)."""
     parser.add_argument("--robot", metavar="FILE", default=None,
                         help=f"robot description file (default: ${ROBOT_ENV}, else "
-                        "robots/jackal-j2n6s300.yaml)")
+                        "controller/data/robots/jackal-j2n6s300.yaml)")
 
 
 def robot_file(value: str | None) -> Path:

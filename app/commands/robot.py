@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "it describes; exit 2 with one line naming the field on a bad file.")
     check.add_argument("file", nargs="?", metavar="FILE",
                        help=f"robot description file (default: ${ROBOT_ENV}, else "
-                       "robots/jackal-j2n6s300.yaml)")
+                       "controller/data/robots/jackal-j2n6s300.yaml)")
     check.add_argument("--json", action="store_true", help="print one JSON object")
     check.set_defaults(func=run_check)
 

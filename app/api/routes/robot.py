@@ -25,8 +25,8 @@ def _described() -> RobotResponse:
 def robot() -> RobotResponse:
     """The loaded robot: its name, base kind and limits, the arm's joints root to tip with
     their limits and home, the mount, the tray and its pose at home (503 when its description
-    file cannot be read). For now the default robot, ``robots/jackal-j2n6s300.yaml``, the one
-    the service drives."""
+    file cannot be read). For now the default robot,
+    ``controller/data/robots/jackal-j2n6s300.yaml``, the one the service drives."""
     try:
         return _described()
     except RobotFileError as exc:
