@@ -9,6 +9,10 @@ serialized graph (so any change of the model, payload, robot or horizon makes a 
 payload is another library), the CasADi version, the compiler flags and the CPU (``-march=native``
 code is built for this CPU). When the native build fails the portable flags are tried; without a
 compiler, or when both builds fail, the SX function is used as it is (slower, same numbers).
+
+``$SLOSHLESS_CODEGEN_FLAGS`` (e.g. ``-O0``) replaces the optimisation flags: a build in about
+half the time of ``-O1`` (30 s against 62 s for the default NMPC's stage function on the 2-core
+VM) for code that runs several times slower, for development and for tests of the build itself.
 """
 
 from __future__ import annotations
@@ -34,6 +38,15 @@ log = logging.getLogger(__name__)
 BASE_FLAGS = ("-fPIC", "-shared", "-fno-math-errno")
 #: Optimisation flags, tried in order (the first that builds is used).
 OPT_FLAGS = (("-O2", "-march=native", "-ffp-contract=off"), ("-O1",))
+#: Environment variable whose flags (split on spaces) replace :data:`OPT_FLAGS`.
+ENV_FLAGS = "SLOSHLESS_CODEGEN_FLAGS"
+
+
+def opt_flags_default() -> tuple[tuple[str, ...], ...]:
+    """The optimisation flags to try: ``$SLOSHLESS_CODEGEN_FLAGS`` where set, else
+    :data:`OPT_FLAGS`."""
+    env = os.environ.get(ENV_FLAGS, "").split()
+    return (tuple(env),) if env else OPT_FLAGS
 
 
 def default_cache_dir() -> Path:
@@ -93,17 +106,18 @@ def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0],
 
 
 def compile_library(fn: ca.Function, cache_dir: Path | None = None, *, jacobian: bool = False,
-                    opt_flags: tuple[tuple[str, ...], ...] = OPT_FLAGS) -> Path | None:
+                    opt_flags: tuple[tuple[str, ...], ...] | None = None) -> Path | None:
     """The shared object of ``fn`` compiled to C (built and cached when missing).
 
     Args:
         jacobian: the library holds ``fn``'s Jacobian too (``jac_<name>``, which
             :func:`casadi.external` then uses for derivatives).
-        opt_flags: the optimisation flags to try, in order.
+        opt_flags: the optimisation flags to try, in order (default :func:`opt_flags_default`).
 
     Returns:
         Its path, or ``None`` without a compiler or when every build failed (logged).
     """
+    opt_flags = opt_flags or opt_flags_default()
     cc = compiler()
     if cc is None:
         log.warning("no C compiler found: NMPC runs on CasADi's virtual machine (slower)")
@@ -128,7 +142,7 @@ def compile_library(fn: ca.Function, cache_dir: Path | None = None, *, jacobian:
 
 
 def compile_cached(fn: ca.Function, cache_dir: Path | None = None, *, jacobian: bool = False,
-                   opt_flags: tuple[tuple[str, ...], ...] = OPT_FLAGS
+                   opt_flags: tuple[tuple[str, ...], ...] | None = None
                    ) -> tuple[ca.Function, bool]:
     """The compiled version of ``fn`` (built and cached when missing; ``jacobian``,
     ``opt_flags``: as :func:`compile_library`).

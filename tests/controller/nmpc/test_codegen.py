@@ -74,3 +74,14 @@ def test_concurrent_builders_of_one_library_compile_it_once(tmp_path, monkeypatc
     assert other.exitcode == 0
     assert so.stat().st_ino == inode  # the other process loaded it: not compiled again
     assert codegen.compile_library(fn, tmp_path) == so and builds == []  # built once, here
+
+
+def test_codegen_flags_from_the_environment(monkeypatch):
+    """``SLOSHLESS_CODEGEN_FLAGS`` replaces the optimisation flags (and so the cache key)."""
+    monkeypatch.delenv(codegen.ENV_FLAGS, raising=False)
+    assert codegen.opt_flags_default() == codegen.OPT_FLAGS
+    monkeypatch.setenv(codegen.ENV_FLAGS, " -O0  -g ")
+    assert codegen.opt_flags_default() == (("-O0", "-g"),)
+    x = ca.SX.sym("x")
+    fn = ca.Function("f", [x], [x * x])
+    assert codegen.function_key(fn, ("-O0", "-g")) != codegen.function_key(fn)
