@@ -1,0 +1,160 @@
+"""``sloshless report``: the committed results page is what the stored runs render, a changed
+figure in a stored run makes ``--check`` fail, the page's tables hold the stored numbers, and bad
+input exits 2 with one line. No bench runs (``--run`` is checked with ``sloshless slosh``, a
+model's step response of about a second)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+from app.commands.report import StoredRun, load_runs, render
+
+ROOT = Path(__file__).resolve().parents[3]
+RESULTS = ROOT / "docs" / "results"
+PAGE = ROOT / "docs" / "results.md"
+
+
+def report(*argv: str) -> int:
+    return main(["report", *argv])
+
+
+@pytest.fixture
+def results(tmp_path: Path) -> Path:
+    """A copy of the committed results directory."""
+    return Path(shutil.copytree(RESULTS, tmp_path / "results"))
+
+
+def edit(results: Path, name: str, change) -> None:
+    """Apply ``change`` to the stored run ``name``'s JSON in place."""
+    path = results / f"{name}.json"
+    data = json.loads(path.read_text())
+    change(data)
+    path.write_text(json.dumps(data))
+
+
+def table(page: str, heading: str, first: int = 0) -> list[list[str]]:
+    """The cells of the ``first``-th Markdown table under ``## heading`` (header row and
+    separator dropped)."""
+    section = page.split(f"## {heading}\n", 1)[1].split("\n## ", 1)[0]
+    tables, rows, inside = [], [], False
+    for line in section.splitlines():
+        if line.startswith("|"):
+            rows.append([c.strip() for c in line.strip("|").split("|")])
+            inside = True
+        elif inside:
+            tables.append(rows[2:])
+            rows, inside = [], False
+    if inside:
+        tables.append(rows[2:])
+    return tables[first]
+
+
+def test_committed_page_is_what_the_stored_runs_render(capsys) -> None:
+    assert report("--results-dir", str(RESULTS), "--out", str(PAGE), "--check") == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_a_changed_figure_fails_the_check(results: Path, capsys) -> None:
+    def change(d):
+        d["output"]["stops"][0]["stop_time_s"] += 0.1
+
+    edit(results, "estop", change)
+    assert report("--results-dir", str(results), "--out", str(PAGE), "--check") == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "differs" in err
+
+
+def test_a_page_edited_by_hand_fails_the_check(tmp_path: Path, capsys) -> None:
+    page = tmp_path / "results.md"
+    page.write_text(PAGE.read_text().replace("## E-stop", "## E-stop (edited)"))
+    assert report("--results-dir", str(RESULTS), "--out", str(page), "--check") == 1
+
+
+def test_estop_table_holds_the_stored_numbers(results: Path, tmp_path: Path) -> None:
+    def change(d):
+        d["output"]["stops"][1]["stop_time_s"] = 0.777
+        d["output"]["ratio_to_optimal_p50"] = 1.5
+
+    edit(results, "estop", change)
+    out = tmp_path / "results.md"
+    assert report("--results-dir", str(results), "--out", str(out)) == 0
+    page = out.read_text()
+    stops = json.loads((results / "estop.json").read_text())["output"]["stops"]
+    rows = table(page, "E-stop")
+    assert len(rows) == len(stops)
+    for row, s in zip(rows, stops, strict=True):
+        assert row[0] == s["scenario"]
+        assert float(row[1]) == pytest.approx(s["at_s"], abs=0.05)
+        assert float(row[3]) == pytest.approx(s["stop_time_s"], abs=0.005)
+        assert float(row[4]) == pytest.approx(s["optimal_rest_time_s"], abs=0.005)
+        assert row[9] == ("yes" if s["spilled"] else "no")
+    assert rows[1][3] == "0.78"
+    assert "**1.500**" in page
+    assert "load average" in page.split("## E-stop", 1)[1].split("\n## ", 1)[0]
+
+
+def test_telemetry_and_models_tables_hold_the_stored_numbers() -> None:
+    runs = load_runs(RESULTS)
+    page = render(runs)
+    t = runs["telemetry"].output
+    with_clients, without = table(page, "Telemetry fan-out")
+    assert float(with_clients[2].split("/")[0]) == pytest.approx(
+        t["loop_with_clients"]["late_ms_p95_median"], abs=0.005)
+    assert int(without[4]) == t["loop_without_clients"]["overruns"]
+    slosh = table(page, "Models", 0)
+    assert [float(r[1]) for r in slosh] == [
+        pytest.approx(runs[n].output["natural_frequency_hz"], abs=5e-4)
+        for n in ("slosh-2", "slosh-6")]
+    assert slosh[1][6].startswith("after")
+    checks = table(page, "Models", 1)
+    assert checks[0][1] == "none" and checks[1][1].startswith("spill at")
+
+
+def test_sections_without_a_stored_run_are_marked_not_regenerated(results: Path) -> None:
+    (results / "estop.json").unlink()
+    page = render(load_runs(results))
+    estop = page.split("## E-stop\n", 1)[1].split("\n## ", 1)[0]
+    assert "Not regenerated yet" in estop
+    assert "sloshless bench estop" in estop
+
+
+def test_run_reruns_a_stored_command_and_stores_its_json(results: Path, tmp_path: Path) -> None:
+    def change(d):
+        d["output"]["natural_frequency_hz"] = 99.0
+        d["date"] = "2000-01-01"
+
+    edit(results, "slosh-2", change)
+    out = tmp_path / "results.md"
+    assert report("--results-dir", str(results), "--out", str(out), "--run", "slosh-2") == 0
+    stored = StoredRun.model_validate_json((results / "slosh-2.json").read_text())
+    assert stored.command == "sloshless slosh --accel 2 --json"
+    assert str(stored.date) != "2000-01-01"
+    assert stored.output["natural_frequency_hz"] == pytest.approx(3.613, abs=1e-3)
+    assert "| 3.613 |" in out.read_text()
+    assert (results / "slosh-2.json").read_text().count("\n") == 1
+
+
+@pytest.mark.parametrize(("setup", "argv", "needle"), [
+    (None, ["--results-dir", "{tmp}/none"], "--results-dir"),
+    ("broken", [], "not JSON"),
+    ("no-output", [], "not a stored run"),
+    (None, ["--run", "nonesuch"], "no stored run 'nonesuch'"),
+    (None, ["--run", ","], "--run"),
+])
+def test_bad_input_exits_2_with_one_line(results: Path, tmp_path: Path, capsys, setup, argv,
+                                         needle) -> None:
+    if setup == "broken":
+        (results / "estop.json").write_text('{"command": ')
+    elif setup == "no-output":
+        edit(results, "estop", lambda d: d.pop("output"))
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    code = report("--results-dir", str(results), "--out", str(tmp_path / "out.md"), *argv)
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and needle in err, err
+    assert not (tmp_path / "out.md").exists()
