@@ -12,7 +12,7 @@ HPIPM_DIR := $(VENV)/opt/acados
 HOST ?= 127.0.0.1
 PORT ?= 8000
 
-.PHONY: run test lint bench system-deps clean
+.PHONY: run test lint bench system-deps clean results
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
@@ -41,6 +41,10 @@ run: $(STAMP)
 
 test: $(STAMP) system-deps
 	$(BIN)/python -m pytest -q
+
+# The results page (docs/results.md): every stored bench run re-run, the page rendered from the JSON.
+results: $(STAMP)
+	$(BIN)/sloshless report --run all
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
