@@ -145,6 +145,8 @@ def test_run_reruns_a_stored_command_and_stores_its_json(results: Path, tmp_path
     ("no-output", [], "not a stored run"),
     (None, ["--run", "nonesuch"], "no stored run 'nonesuch'"),
     (None, ["--run", ","], "--run"),
+    ("no-template", [], "no template fallback.md.j2"),
+    (None, ["--run", "estop", "--check"], "--run and --check"),
 ])
 def test_bad_input_exits_2_with_one_line(results: Path, tmp_path: Path, capsys, setup, argv,
                                          needle) -> None:
@@ -152,6 +154,8 @@ def test_bad_input_exits_2_with_one_line(results: Path, tmp_path: Path, capsys, 
         (results / "estop.json").write_text('{"command": ')
     elif setup == "no-output":
         edit(results, "estop", lambda d: d.pop("output"))
+    elif setup == "no-template":  # a run stored for a section with no template for it yet
+        shutil.copy(results / "estop.json", results / "fallback.json")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     code = report("--results-dir", str(results), "--out", str(tmp_path / "out.md"), *argv)
     err = capsys.readouterr().err.strip()
