@@ -58,3 +58,58 @@ def floor_hit(origin: tuple[float, float, float],
     if s <= 0:
         return None
     return float(origin[0] + s * direction[0]), float(origin[1] + s * direction[1])
+
+
+#: Where the view looks at the robot from, in the base frame (x ahead, y left, z up): its right
+#: side, a little ahead of it and above, so the tray's pitch (the water's tilt while it drives
+#: ahead) is seen edge on and the robot drives to the right of the picture.
+VIEW_FROM = (0.75, -1.0, 0.45)
+#: The view's vertical field of view (rad; viser's default, 75 deg, makes the robot small).
+VIEW_FOV_RAD = math.radians(50.0)
+#: Up of the view (world z).
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def camera_basis(position: np.ndarray, look_at: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Unit ``(forward, right, up)`` of a camera at ``position`` looking at ``look_at`` (world,
+    z up; the view's up is world z)."""
+    f = np.asarray(look_at, float) - np.asarray(position, float)
+    f /= np.linalg.norm(f)
+    r = np.cross(f, UP)
+    r /= np.linalg.norm(r)
+    return f, r, np.cross(r, f)
+
+
+def in_view(points: np.ndarray, position: np.ndarray, look_at: np.ndarray, fov_rad: float,
+            aspect: float, fill: float = 1.0) -> np.ndarray:
+    """Whether each world point (N x 3, m) lies in the view: in front of the camera and within
+    ``fill`` of its half-widths (``fov_rad`` vertical, ``aspect`` width / height)."""
+    f, r, u = camera_basis(position, look_at)
+    v = np.asarray(points, float).reshape(-1, 3) - np.asarray(position, float)
+    z = v @ f
+    ty = math.tan(fov_rad / 2) * fill
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x, y = (v @ r) / z, (v @ u) / z
+    return (z > 0.05) & (np.abs(x) <= ty * aspect) & (np.abs(y) <= ty)
+
+
+def frame_points(points: np.ndarray, yaw: float, fov_rad: float, aspect: float,
+                 fill: float = 0.75, target: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Camera ``(position, look_at)`` (world, m) that shows every point (N x 3, m) within
+    ``fill`` of the view's half-widths, looking from :data:`VIEW_FROM` turned by the base's
+    ``yaw`` (rad) at ``target`` (default: the points' bounding-box centre), as close as that
+    allows (bisection on the distance, 1 mm)."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    centre = (pts.min(axis=0) + pts.max(axis=0)) / 2 if target is None \
+        else np.asarray(target, float)
+    d = quat_rotate(yaw_quat(yaw), np.asarray(VIEW_FROM, float))
+    d /= np.linalg.norm(d)
+    near, far = 0.05, 50.0
+    while far - near > 1e-3:
+        mid = (near + far) / 2
+        if in_view(pts, centre + mid * d, centre, fov_rad, aspect, fill).all():
+            far = mid
+        else:
+            near = mid
+    return centre + far * d, centre

@@ -18,6 +18,7 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+import numpy as np
 import viser
 import viser.uplot
 from pydantic import ValidationError
@@ -25,6 +26,7 @@ from pydantic import ValidationError
 from app.api.deps import token_matches
 from app.errors import InvalidInputError, ServiceError, UnauthorizedError
 from app.schemas import GoalRequest, TelemetryFrame
+from app.viewer.geometry import VIEW_FOV_RAD
 from app.viewer.history import SIGNALS, History
 from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
 from controller.payload import Payload
@@ -68,6 +70,16 @@ class ClientPanel:
         if settings.token is not None:
             self.token = gui.add_text("Token", initial_value="",
                                       hint="the service's token unlocks the commands")
+        self.follow = gui.add_checkbox(
+            "Follow robot", True,
+            hint="the camera moves with the robot's base, as View robot put it (untick to keep "
+                 "your own view while it drives)")
+        view = gui.add_button("View robot", icon=viser.Icon.FOCUS_CENTERED,
+                              hint="put the camera back on the robot and its tray")
+        self._followed: tuple[float, float] | None = None
+        #: camera position and look-at relative to the base (world axes, m): where "View
+        #: robot" put it
+        self._view: tuple[np.ndarray, np.ndarray] | None = None
         self.floor_mode = gui.add_dropdown(
             "Floor click", (FLOOR_GOAL, FLOOR_OBSTACLE, FLOOR_NOTHING), initial_value=FLOOR_GOAL,
             hint="what a click on the floor does (goal: 3D goal folder; obstacle: Obstacles)")
@@ -122,6 +134,7 @@ class ClientPanel:
                     scales={"x": {"time": False}}, legend={"show": False})
                 for key, (label, unit) in SIGNALS.items()
             }
+        view.on_click(lambda _: self._act("view", self.view_robot))
         send.on_click(lambda _: self._act("goal", self._send_gizmo_goal))
         apply_cup.on_click(lambda _: self._act("fill", self._apply_fill))
         remove.on_click(lambda _: self._act("remove", self._remove_obstacle))
@@ -258,7 +271,42 @@ class ClientPanel:
             raise InvalidInputError(f"{name}: {msg}") from None
         self.viewer.runtime.set_payload(new)
 
+    def view_robot(self) -> None:
+        """The camera on the robot and its tray where they are now (framed for this client's
+        view size, from the robot's right side); "Follow robot" keeps it there."""
+        cam = self.client.camera
+        aspect = cam.aspect if cam.image_height > 0 else 1.0
+        frame = self.viewer.runtime.latest_frame()
+        position, look_at = self.viewer.framing(frame, aspect)
+        base = np.array([frame.base.x, frame.base.y, 0.0]) if frame is not None else np.zeros(3)
+        self._view = (position - base, look_at - base)
+        self._followed = (float(base[0]), float(base[1]))
+        self._set_camera(position, look_at)
+
+    def _set_camera(self, position: np.ndarray, look_at: np.ndarray) -> None:
+        cam = self.client.camera
+        with self.client.atomic():
+            cam.fov = VIEW_FOV_RAD
+            cam.position = tuple(float(v) for v in position)
+            cam.look_at = tuple(float(v) for v in look_at)
+
     # ----------------------------------------------------------------- updates
+    def follow_robot(self, frame: TelemetryFrame) -> None:
+        """With "Follow robot" on, a base that moved (world x, y; by more than 1 mm since the
+        camera was last put) takes the camera along: where "View robot" (or connecting) put it,
+        relative to the base, moved with it (its heading not turned; a reset twin's jump back
+        too). Off, or with the robot standing, the camera is the operator's."""
+        here = (float(frame.base.x), float(frame.base.y))
+        if self._view is None or not self.follow.value:
+            self._followed = here
+            return
+        last = self._followed
+        if last is not None and abs(here[0] - last[0]) + abs(here[1] - last[1]) < 1e-3:
+            return
+        self._followed = here
+        base = np.array([*here, 0.0])
+        self._set_camera(base + self._view[0], base + self._view[1])
+
     def update_status(self, frame: TelemetryFrame) -> None:
         parts = []
         if frame.estop:

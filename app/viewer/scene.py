@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import asyncio
 import io
+import xml.etree.ElementTree as ET
 from collections.abc import Callable
 
 import numpy as np
+import trimesh
 import viser
 import yourdfpy
 from viser.extras import ViserUrdf
@@ -24,15 +26,83 @@ from viser.extras import ViserUrdf
 from app.schemas import ObstacleFrame, TelemetryFrame
 from app.viewer.geometry import margin_color, quat_rotate, quat_z_to, yaw_quat
 from controller import kinova_j2n6s300 as kin
-from controller.kinematics import RobotModel
+from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.payload import Payload, PayloadObject
 
 PATH_COLOR = (255, 120, 0)
 GOAL_COLOR = (20, 200, 90)
-CONTAINER_COLOR = (200, 205, 215)
-#: Colours of the solid objects, in payload order.
-SOLID_COLORS = ((60, 140, 90), (170, 110, 60), (120, 120, 200), (200, 160, 60), (150, 80, 150))
+#: The floor: a dark slate plane, its 0.5 m cells and 1 m sections lighter lines.
+FLOOR_COLOR, CELL_COLOR, SECTION_COLOR = (62, 70, 84), (92, 102, 118), (132, 144, 162)
+#: RGBA (0-1) of the robot's links by role, replacing the URDF's greys: the chassis Jackal
+#: yellow, black tyres, the arm's links alternating blue and white from a dark base, the tray
+#: light wood.
+CHASSIS_RGBA, WHEEL_RGBA = (0.96, 0.76, 0.12, 1.0), (0.08, 0.08, 0.09, 1.0)
+ARM_RGBA = ((0.16, 0.42, 0.86, 1.0), (0.93, 0.94, 0.96, 1.0))
+ARM_BASE_RGBA = (0.22, 0.24, 0.28, 1.0)
+TRAY_RGBA = (0.93, 0.78, 0.52, 1.0)
+#: The tray's outline (its top edge, drawn over the tray), so it shows from afar and edge on.
+TRAY_EDGE_COLOR = (255, 255, 255)
+#: Glass of a container (faint), its water (deep blue), and the water's body opacity.
+GLASS_COLOR, WATER_COLOR, WATER_OPACITY = (225, 235, 245), (30, 105, 225), 0.55
+#: Colours of the objects, in payload order: a solid's body, a container's rim.
+OBJECT_COLORS = ((20, 160, 150), (150, 80, 220), (60, 175, 80), (225, 70, 160), (170, 105, 50),
+                 (90, 200, 240), (240, 140, 40))
+#: Colour of obstacles: warning amber.
+OBSTACLE_COLOR = (255, 170, 0)
 
+
+def colored_urdf(urdf: str, tray_link: str = TRAY_FRAME) -> str:
+    """``urdf`` with its links' visual colours by role (:data:`CHASSIS_RGBA`, ...): a link
+    named like a wheel is a tyre, the chassis or ``base_link`` the chassis, ``tray_link`` the
+    tray, an arm's base link dark, the other links alternate :data:`ARM_RGBA` in file order."""
+    root = ET.fromstring(urdf)
+    k = 0
+    for link in root.iter("link"):
+        name = link.get("name", "")
+        visuals = link.findall("visual")
+        if not visuals:
+            continue
+        if "wheel" in name:
+            rgba = WHEEL_RGBA
+        elif name == tray_link:
+            rgba = TRAY_RGBA
+        elif "chassis" in name or name == "base_link":
+            rgba = CHASSIS_RGBA
+        elif name.endswith("link_base") or name.endswith("base_link"):
+            rgba = ARM_BASE_RGBA
+        else:
+            rgba, k = ARM_RGBA[k % len(ARM_RGBA)], k + 1
+        for visual in visuals:
+            for material in visual.findall("material"):
+                visual.remove(material)
+            material = ET.SubElement(visual, "material", name=f"{name}_view")
+            ET.SubElement(material, "color", rgba=" ".join(f"{v:g}" for v in rgba))
+    return ET.tostring(root, encoding="unicode")
+
+
+def robot_points(robot: RobotModel, base_pose: tuple[float, float, float],
+                 q: list[float] | tuple[float, ...], payload: Payload) -> np.ndarray:
+    """Points (N x 3, world, m) that a view of the robot must show: every link frame's origin,
+    the chassis box's corners, and the tray's corners at the tray and at the top of its tallest
+    object."""
+    links = robot.link_poses(base_pose, q)
+    pts = [T[:3, 3] for T in links.values()]
+    base = robot.config.base
+    x, y, yaw = (float(v) for v in base_pose)
+    half = np.array(base.chassis_size[:2]) / 2
+    top = base.chassis_bottom_z + base.chassis_size[2]
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            c = quat_rotate(yaw_quat(yaw), np.array([sx * half[0], sy * half[1], 0.0]))
+            pts += [np.array([x, y, 0.0]) + c, np.array([x + c[0], y + c[1], top])]
+    T = links[TRAY_FRAME]
+    tall = max((float(o.height_m) for o in payload.objects), default=0.0)
+    half = np.array(robot.config.tray.size[:2]) / 2
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            for z in (0.0, tall):
+                pts.append(T[:3, :3] @ np.array([sx * half[0], sy * half[1], z]) + T[:3, 3])
+    return np.array(pts)
 
 class ObjectNodes:
     """The scene nodes of one object: its frame (at the base centre) with its body, and for a
@@ -50,26 +120,32 @@ class ObjectNodes:
         self.frame = scene.add_frame(root, show_axes=False)
         self.handles: list = []
         h = obj.height_m
+        color = OBJECT_COLORS[index % len(OBJECT_COLORS)]
         if obj.shape == "box":
             self.handles.append(scene.add_box(
-                f"{root}/body", color=SOLID_COLORS[index % len(SOLID_COLORS)],
-                dimensions=tuple(float(v) for v in obj.size), position=(0.0, 0.0, h / 2)))
-        elif obj.fill_height is not None:  # an open container, maybe empty
+                f"{root}/body", color=color, dimensions=tuple(float(v) for v in obj.size),
+                position=(0.0, 0.0, h / 2)))
+        elif obj.fill_height is not None:  # an open container, maybe empty: glass, coloured rim
+            r = float(obj.radius)
             self.handles.append(scene.add_cylinder(
-                f"{root}/body", radius=obj.radius * 1.06, height=h, color=CONTAINER_COLOR,
-                opacity=0.25, side="double", position=(0.0, 0.0, h / 2)))
+                f"{root}/body", radius=r * 1.06, height=h, color=GLASS_COLOR, opacity=0.3,
+                side="double", position=(0.0, 0.0, h / 2)))
+            rim = trimesh.creation.annulus(r_min=r * 1.06, r_max=r * 1.2, height=min(0.008, h))
+            self.handles.append(scene.add_mesh_simple(
+                f"{root}/rim", vertices=rim.vertices, faces=rim.faces, color=color,
+                position=(0.0, 0.0, h - min(0.008, h) / 2)))
         else:
             self.handles.append(scene.add_cylinder(
-                f"{root}/body", radius=obj.radius, height=h,
-                color=SOLID_COLORS[index % len(SOLID_COLORS)], position=(0.0, 0.0, h / 2)))
+                f"{root}/body", radius=obj.radius, height=h, color=color,
+                position=(0.0, 0.0, h / 2)))
         self.surface = None
         if obj.liquid:
             fill = float(obj.fill_height)
             self.handles.append(scene.add_cylinder(
-                f"{root}/water", radius=obj.radius, height=fill, color=(150, 190, 255),
-                opacity=0.3, position=(0.0, 0.0, fill / 2)))
+                f"{root}/water", radius=obj.radius, height=fill, color=WATER_COLOR,
+                opacity=WATER_OPACITY, position=(0.0, 0.0, fill / 2)))
             self.surface = scene.add_cylinder(f"/water_surface/{obj.name}",
-                                              radius=obj.radius * 1.02, height=0.003,
+                                              radius=obj.radius * 1.04, height=0.004,
                                               color=margin_color(1.0), side="double")
 
     def place(self, position: np.ndarray, wxyz: list[float] | tuple[float, ...],
@@ -89,10 +165,6 @@ class ObjectNodes:
         for h in [*self.handles, self.surface, self.frame]:
             if h is not None:
                 h.remove()
-
-
-#: Colour of obstacles.
-OBSTACLE_COLOR = (200, 90, 60)
 
 
 class ObstacleNodes:
@@ -128,15 +200,15 @@ class ObstacleNodes:
         body = f"{root}/body"
         if of.shape == "sphere":
             lift = 0.0
-            scene.add_icosphere(body, radius=float(of.radius), color=OBSTACLE_COLOR, opacity=0.8)
+            scene.add_icosphere(body, radius=float(of.radius), color=OBSTACLE_COLOR, opacity=0.85)
         elif of.shape == "cylinder":
             lift = float(of.height) / 2
             scene.add_cylinder(body, radius=float(of.radius), height=float(of.height),
-                               color=OBSTACLE_COLOR, opacity=0.8, position=(0.0, 0.0, lift))
+                               color=OBSTACLE_COLOR, opacity=0.85, position=(0.0, 0.0, lift))
         else:
             lift = float(of.size[2]) / 2
             scene.add_box(body, dimensions=tuple(float(v) for v in of.size),
-                          color=OBSTACLE_COLOR, opacity=0.8, position=(0.0, 0.0, lift))
+                          color=OBSTACLE_COLOR, opacity=0.85, position=(0.0, 0.0, lift))
         self.lift = lift
         self._placed: tuple[float, float, float] | None = None
         self.dragging = False
@@ -176,10 +248,12 @@ class RobotScene:
         self._on_obstacle_drag = on_obstacle_drag
         scene = server.scene
         scene.set_up_direction("+z")
-        scene.add_grid("/floor", width=20.0, height=20.0, cell_size=0.5, section_size=1.0,
-                       position=(0.0, 0.0, 0.0))
+        scene.add_grid("/floor", width=40.0, height=40.0, cell_size=0.5, section_size=1.0,
+                       plane_color=FLOOR_COLOR, plane_opacity=1.0, cell_color=CELL_COLOR,
+                       section_color=SECTION_COLOR, section_thickness=1.5,
+                       shadow_opacity=0.35, position=(0.0, 0.0, 0.0))
         self._base = scene.add_frame("/robot", show_axes=False)
-        urdf = yourdfpy.URDF.load(io.StringIO(robot.urdf), build_scene_graph=True,
+        urdf = yourdfpy.URDF.load(io.StringIO(colored_urdf(robot.urdf)), build_scene_graph=True,
                                   load_meshes=True)
         self._urdf = ViserUrdf(server, urdf, root_node_name="/robot")
         self._joint_names = self._urdf.get_actuated_joint_names()
@@ -190,6 +264,13 @@ class RobotScene:
         self._path = scene.add_line_segments(
             "/predicted_tray_path", points=np.zeros((1, 2, 3), np.float32), colors=PATH_COLOR,
             thickness=3.0, thickness_units="screen", visible=False)
+        self._tray = scene.add_frame("/tray_outline", show_axes=False)
+        lx, ly = (float(v) / 2 for v in robot.config.tray.size[:2])
+        corners = np.array([[lx, ly, 0.001], [-lx, ly, 0.001], [-lx, -ly, 0.001],
+                            [lx, -ly, 0.001]], np.float32)
+        scene.add_line_segments(
+            "/tray_outline/edge", points=np.stack([corners, np.roll(corners, -1, axis=0)], 1),
+            colors=TRAY_EDGE_COLOR, thickness=2.0, thickness_units="screen")
         self.objects: list[ObjectNodes] = []
         self.obstacles: dict[str, ObstacleNodes] = {}
         self.set_payload(payload)
@@ -212,6 +293,8 @@ class RobotScene:
         self._base.wxyz = yaw_quat(b.yaw)
         self._cfg[self._arm_index] = frame.arm.q
         self._urdf.update_cfg(self._cfg)
+        self._tray.position = tuple(float(v) for v in frame.tray.position)
+        self._tray.wxyz = tuple(float(v) for v in frame.tray.quaternion)
         self._place_objects(frame)
         self._place_obstacles(frame, draggable)
         if goal_position is not None:

@@ -23,10 +23,10 @@ from app.errors import NotFoundError
 from app.runtime import Runtime
 from app.schemas import TelemetryFrame, ViewerHealth
 from app.settings import Settings
-from app.viewer.geometry import floor_hit
+from app.viewer.geometry import VIEW_FOV_RAD, floor_hit, frame_points
 from app.viewer.history import History
 from app.viewer.panel import ClientPanel
-from app.viewer.scene import RobotScene
+from app.viewer.scene import RobotScene, robot_points
 from controller import kinova_j2n6s300 as kin
 from controller.kinematics import TRAY_FRAME
 from controller.payload import Payload
@@ -34,6 +34,11 @@ from controller.payload import Payload
 log = logging.getLogger(__name__)
 
 STATUS_HZ = 5.0
+#: Width / height of the view the initial camera frames: the operator page's at 1280 x 760
+#: (940 x 716 px); a client's own view is framed when it connects.
+INITIAL_ASPECT = 940 / 716
+#: The panel's accent colour (the operator page's).
+BRAND_COLOR = (37, 99, 235)
 
 
 class Viewer:
@@ -61,6 +66,21 @@ class Viewer:
         p, _ = runtime.robot.frame_pose((0.0, 0.0, 0.0), kin.HOME_Q, TRAY_FRAME)
         self.home_tray_z = round(float(p[2]), 3)
 
+    def framing(self, frame: TelemetryFrame | None,
+                aspect: float) -> tuple[np.ndarray, np.ndarray]:
+        """Camera ``(position, look_at)`` (world, m) that frames the robot and its tray as
+        ``frame`` has them (None: at home at the origin) in a view of ``aspect`` (width /
+        height) and :data:`VIEW_FOV_RAD`."""
+        if frame is None:
+            base, q = (0.0, 0.0, 0.0), list(kin.HOME_Q)
+        else:
+            base, q = (frame.base.x, frame.base.y, frame.base.yaw), list(frame.arm.q)
+        pts = robot_points(self.runtime.robot, base, q, self.payload)
+        tray = self.runtime.robot.frame_pose(base, q, TRAY_FRAME)[0]
+        # between the whole robot's middle and the tray: the tray and its water the nearer
+        target = ((pts.min(axis=0) + pts.max(axis=0)) / 2 + tray) / 2
+        return frame_points(pts, base[2], VIEW_FOV_RAD, aspect, target=target)
+
     @property
     def port(self) -> int | None:
         return self.server.get_port() if self.server is not None else None
@@ -71,7 +91,10 @@ class Viewer:
         self.server = viser.ViserServer(host=s.host, port=s.viser_port, label="sloshless",
                                         verbose=False)
         self.server.gui.configure_theme(control_layout="floating", control_width="small",
-                                        dark_mode=False, show_share_button=False)
+                                        dark_mode=False, show_share_button=False,
+                                        brand_color=BRAND_COLOR)
+        # the panel starts as its title bar in the view's top-right corner (a click opens it)
+        self.server.gui.main_panel.minimize()
         self.payload = self.runtime.payload
         self.scene = RobotScene(self.server, self.runtime.robot, self.payload,
                                 on_obstacle_drag=self._on_obstacle_drag)
@@ -79,8 +102,10 @@ class Viewer:
         self.gizmo = self.server.scene.add_transform_controls(
             "/goal_gizmo", scale=0.25, position=tuple(p + np.array([1.0, 0.0, 0.0])),
             active_axes=(True, True, True), disable_sliders=False, depth_test=False)
-        self.server.initial_camera.position = tuple(p + np.array([-0.9, -1.3, 0.6]))
-        self.server.initial_camera.look_at = tuple(p + np.array([0.1, 0.0, -0.25]))
+        cam = self.server.initial_camera
+        cam.fov = VIEW_FOV_RAD
+        position, look_at = self.framing(None, INITIAL_ASPECT)
+        cam.position, cam.look_at = tuple(position), tuple(look_at)
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self.server.scene.on_click()(self._on_click)
@@ -108,6 +133,11 @@ class Viewer:
         panel = ClientPanel(client, self)
         with self._panels_lock:
             self.panels[client.client_id] = panel
+        try:
+            client.gui.main_panel.minimize()  # a phone's too (its panel is a bottom sheet)
+            panel.view_robot()  # framed for this client's own view size
+        except Exception:  # a client gone already, or no camera yet: the initial camera stays
+            log.debug("framing a new client's camera", exc_info=True)
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         with self._panels_lock:
@@ -185,6 +215,7 @@ class Viewer:
         with self._panels_lock:
             panels = list(self.panels.values())
         for panel in panels:
+            panel.follow_robot(frame)
             if k % status_every == 0:
                 panel.update_status(frame)
                 panel.update_obstacles(frame)
