@@ -1,5 +1,6 @@
 """The e-stop in the real service (issue 11): ``sloshless serve`` on a free port with the twin and
-the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped 1 s after it was sent. The stopping MPC
+the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped while the base drives and turns (about
+1 s into the goal). The stopping MPC
 brings the robot to rest within 1.5 s (twin time) with nothing spilled or slid, never reversing
 the base, and the release then succeeds."""
 
@@ -34,12 +35,17 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
             time.sleep(0.05)
         assert goal["status"] == "active", goal
         t_goal = goal["started_t"]
-        while (frame := http.get("/api/state").json())["t"] < t_goal + 1.0:
+        # e-stopped while it drives and turns at once (about 1 s into the goal): the first frame
+        # after 0.5 s with both above 0.3
+        while True:
+            frame = http.get("/api/state").json()
+            v0, w0 = frame["base"]["v"], frame["base"]["omega"]
+            if frame["t"] >= t_goal + 0.5 and abs(v0) > 0.3 and abs(w0) > 0.3:
+                break
+            assert frame["t"] < t_goal + 2.0, ("never drove and turned at once", frame["base"])
             time.sleep(0.01)
         assert http.post("/api/estop").status_code == 200
         at_stop = http.get("/api/state").json()
-        v0, w0 = at_stop["base"]["v"], at_stop["base"]["omega"]
-        assert abs(v0) > 0.3 and abs(w0) > 0.3, at_stop["base"]  # it was driving and turning
         max_slip, reversed_by, rest_t = 0.0, 0.0, None
         deadline = time.monotonic() + 30.0
         while rest_t is None:
