@@ -98,7 +98,7 @@ def test_estop_table_holds_the_stored_numbers(results: Path, tmp_path: Path) -> 
     assert "load average" in page.split("## E-stop", 1)[1].split("\n## ", 1)[0]
 
 
-def test_telemetry_and_models_tables_hold_the_stored_numbers() -> None:
+def test_telemetry_goals_and_models_tables_hold_the_stored_numbers() -> None:
     runs = load_runs(RESULTS)
     page = render(runs)
     t = runs["telemetry"].output
@@ -111,6 +111,11 @@ def test_telemetry_and_models_tables_hold_the_stored_numbers() -> None:
         pytest.approx(runs[n].output["natural_frequency_hz"], abs=5e-4)
         for n in ("slosh-2", "slosh-6")]
     assert slosh[1][6].startswith("after")
+    g = runs["goals"].output
+    [row] = table(page, "Random goals")
+    assert [int(row[0]), int(row[1].strip("*")), int(row[2]), int(row[3])] == [
+        g["n"], g["reached"], g["spilled"], g["stalls"]]
+    assert float(row[4]) == pytest.approx(g["time_s_p50"], abs=0.005)
     checks = table(page, "Models", 1)
     assert checks[0][1] == "none" and checks[1][1].startswith("spill at")
 
