@@ -72,6 +72,8 @@ class StoredRun(BaseModel):
         output: the JSON object the command printed (``machine`` included where it printed one).
         trimmed: what was left out of ``output`` to keep the file small (the page does not use
             it), in words; ``None`` where nothing was.
+        note: anything else about the run the page should say (e.g. where ``machine`` came
+            from when the command printed none), in words.
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -82,6 +84,7 @@ class StoredRun(BaseModel):
     machine: dict[str, Any] | None = None
     output: dict[str, Any]
     trimmed: str | None = None
+    note: str | None = None
 
 
 class ReportError(ValueError):

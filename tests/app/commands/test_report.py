@@ -98,7 +98,7 @@ def test_estop_table_holds_the_stored_numbers(results: Path, tmp_path: Path) -> 
     assert "load average" in page.split("## E-stop", 1)[1].split("\n## ", 1)[0]
 
 
-def test_telemetry_goals_and_models_tables_hold_the_stored_numbers() -> None:
+def test_telemetry_goals_obstacles_and_models_tables_hold_the_stored_numbers() -> None:
     runs = load_runs(RESULTS)
     page = render(runs)
     t = runs["telemetry"].output
@@ -116,6 +116,12 @@ def test_telemetry_goals_and_models_tables_hold_the_stored_numbers() -> None:
     assert [int(row[0]), int(row[1].strip("*")), int(row[2]), int(row[3])] == [
         g["n"], g["reached"], g["spilled"], g["stalls"]]
     assert float(row[4]) == pytest.approx(g["time_s_p50"], abs=0.005)
+    o = runs["obstacles"].output
+    rows = table(page, "Obstacles")
+    assert [r[0] for r in rows] == [s["scenario"] for s in o["scenarios"]]
+    assert [float(r[3]) for r in rows] == [pytest.approx(s["min_clearance_m"], abs=5e-4)
+                                           for s in o["scenarios"]]
+    assert f"**{o['throws']['dodged']} of {o['throws']['n']} dodged**" in page
     checks = table(page, "Models", 1)
     assert checks[0][1] == "none" and checks[1][1].startswith("spill at")
 
