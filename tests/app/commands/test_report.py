@@ -98,7 +98,7 @@ def test_estop_table_holds_the_stored_numbers(results: Path, tmp_path: Path) -> 
     assert "load average" in page.split("## E-stop", 1)[1].split("\n## ", 1)[0]
 
 
-def test_telemetry_goals_obstacles_and_models_tables_hold_the_stored_numbers() -> None:
+def test_the_generated_tables_hold_the_stored_numbers() -> None:
     runs = load_runs(RESULTS)
     page = render(runs)
     t = runs["telemetry"].output
@@ -122,6 +122,13 @@ def test_telemetry_goals_obstacles_and_models_tables_hold_the_stored_numbers() -
     assert [float(r[3]) for r in rows] == [pytest.approx(s["min_clearance_m"], abs=5e-4)
                                            for s in o["scenarios"]]
     assert f"**{o['throws']['dodged']} of {o['throws']['n']} dodged**" in page
+    sp = runs["speed"].output["variants"]
+    summary = table(page, "The NMPC tick and the twin's real-time factor", 0)
+    assert [r[0].split(" ")[0] for r in summary] == list(sp)
+    for row, v in zip(summary, sp.values(), strict=True):
+        assert [float(c) for c in row[1:4]] == [
+            pytest.approx(v["summary"][k], abs=0.005)
+            for k in ("tick_ms_p50", "tick_ms_p99", "tick_ms_max")]
     checks = table(page, "Models", 1)
     assert checks[0][1] == "none" and checks[1][1].startswith("spill at")
 
