@@ -264,6 +264,7 @@ def test_one_operator_page_at_1280x760_and_on_a_phone(service: Service, browser,
     assert view["width"] >= 0.72 * 1280 and view["height"] >= 700  # the room is the view's
     assert panel["x"] >= view["x"] + view["width"] - 1  # beside it, never over it
     frame = page.frame_locator("#viewer")
+    frame.get_by_label("Expand panel").click(force=True)  # the 3D view's panel starts minimised
     frame.get_by_text("Send gizmo goal").wait_for(state="attached")
     for duplicate in ("E-STOP", "Release e-stop", "Reset twin", "Queue after current"):
         assert frame.get_by_text(duplicate).count() == 0, duplicate  # the page has them

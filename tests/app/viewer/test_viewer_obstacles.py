@@ -70,6 +70,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         page.goto(f"http://127.0.0.1:{viser_port}/")
         canvas = page.locator("canvas").first
         canvas.wait_for(timeout=30_000)
+        page.get_by_label("Expand panel").click(force=True)  # it starts minimised
         page.get_by_text("Floor click").wait_for()
         _pick(page, "Floor click", "places an obstacle")
         page.get_by_text("Obstacles", exact=True).click(force=True)  # unfold the folder
