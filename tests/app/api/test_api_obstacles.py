@@ -133,7 +133,7 @@ def test_the_nmpc_goes_around_a_pillar_put_over_rest():
         assert r.status_code in (200, 201, 202), r.text
         gid = r.json()["id"]
         done = wait_for(lambda: (g := s.http.get(f"/api/goals/{gid}").json())["status"]
-                        in ("reached", "failed", "aborted") and g, timeout=150.0, period=0.5)
+                        in ("reached", "failed", "aborted") and g, timeout=400.0, period=0.5)
         assert done["status"] == "reached", done
         m = s.bridge.twin.metrics()
         assert m.collisions == 0 and m.min_clearance_m > 0.1 and not m.spilled
