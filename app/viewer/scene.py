@@ -8,6 +8,11 @@ drawn translucent with its water inside), placed from the frame's ``objects`` (o
 the frame lacks, where the payload puts it on the tray: stacked ones on their support). Each
 liquid's surface is a thin disc at the calm fill height, tilted to its own surface normal and
 coloured by its own spill margin.
+
+Colours are for contrast at a glance: a dark slate floor, the robot's links recoloured by role
+(:func:`colored_urdf`: chassis yellow, tyres black, arm links blue and white, the tray light wood
+with a white outline), each object its own colour (a container: faint glass with a coloured
+rim, deep-blue water), obstacles amber.
 """
 
 from __future__ import annotations
