@@ -106,8 +106,9 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
                                           "controller": "nmpc"})
         assert r.status_code == 201, r.text
         goal_id = r.json()["id"]
+        # active once its NMPC is built (compiled first on a cold cache) and its path planned
         wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"] == "active",
-                 timeout=60, period=0.1)
+                 timeout=400, period=0.1)
         frames = _throw(page, ws_url, shot="page-obstacles-throw.png")
         ball_ob = _obstacles(http)["ball"]
         assert ball_ob["ballistic"] and ball_ob["radius"] == 0.11
