@@ -90,6 +90,15 @@ def _build_pickled(name: str, entry: str, robot_config: RobotConfig, scene: Scen
         return None
 
 
+
+def _send_reply(conn, reply: tuple[bool, object]) -> None:
+    """Send a worker's ``(ok, result or error)`` back; an error that cannot be pickled goes as a
+    RuntimeError naming it."""
+    try:
+        conn.send(reply)
+    except (TypeError, AttributeError, pickle.PicklingError):
+        conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
+
 def _worker_main(conn: Connection) -> None:
     """The build worker: build what it is asked for until its pipe closes."""
     _lower_priority()
@@ -102,10 +111,7 @@ def _worker_main(conn: Connection) -> None:
             reply = (True, _build_pickled(*request))
         except Exception as exc:
             reply = (False, exc)
-        try:
-            conn.send(reply)
-        except (TypeError, AttributeError, pickle.PicklingError):  # an unpicklable error
-            conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
+        _send_reply(conn, reply)
 
 
 class BuildWorker:
@@ -206,10 +212,7 @@ def _planner_main(conn: Connection, robot_config: RobotConfig) -> None:
             reply = (True, _dumps(planner.plan(body), planner.shared()))
         except Exception as exc:
             reply = (False, exc)
-        try:
-            conn.send(reply)
-        except (TypeError, AttributeError, pickle.PicklingError):  # an unpicklable error
-            conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
+        _send_reply(conn, reply)
 
 
 class PlanWorker:
