@@ -1,6 +1,6 @@
 """The e-stop in the real service (issue 11): ``sloshless serve`` on a free port with the twin and
-the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped while the base drives and turns (about
-1 s into the goal). The stopping MPC
+the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped 1 s after it started, while the base
+drives and turns. The stopping MPC
 brings the robot to rest within 1.5 s (twin time) with nothing spilled or slid, never reversing
 the base, and the release then succeeds."""
 
@@ -35,15 +35,12 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
             time.sleep(0.05)
         assert goal["status"] == "active", goal
         t_goal = goal["started_t"]
-        # e-stopped while it drives and turns at once (about 1 s into the goal): the first frame
-        # after 0.5 s with both above 0.3
-        while True:
-            frame = http.get("/api/state").json()
-            v0, w0 = frame["base"]["v"], frame["base"]["omega"]
-            if frame["t"] >= t_goal + 0.5 and abs(v0) > 0.3 and abs(w0) > 0.3:
-                break
-            assert frame["t"] < t_goal + 2.0, ("never drove and turned at once", frame["base"])
+        while (frame := http.get("/api/state").json())["t"] < t_goal + 1.0:
             time.sleep(0.01)
+        # driving and turning when the e-stop is sent (judged on the frame before the POST: on a
+        # loaded machine the POST itself can take long enough for the turn to end meanwhile)
+        v0, w0 = frame["base"]["v"], frame["base"]["omega"]
+        assert abs(v0) > 0.3 and abs(w0) > 0.3, frame["base"]
         assert http.post("/api/estop").status_code == 200
         at_stop = http.get("/api/state").json()
         max_slip, reversed_by, rest_t = 0.0, 0.0, None
