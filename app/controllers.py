@@ -91,6 +91,15 @@ def _build_pickled(name: str, entry: str, robot_config: RobotConfig, scene: Scen
 
 
 
+def _stop_worker(proc, conn) -> None:
+    """Close a worker's pipe and end its process (waiting up to 5 s)."""
+    if conn is not None:
+        conn.close()
+    if proc is not None and proc.is_alive():
+        proc.terminate()
+        proc.join(5.0)
+
+
 def _send_reply(conn, reply: tuple[bool, object]) -> None:
     """Send a worker's ``(ok, result or error)`` back; an error that cannot be pickled goes as a
     RuntimeError naming it."""
@@ -159,11 +168,7 @@ class BuildWorker:
         """Stop the worker (a build in progress is abandoned)."""
         proc, conn = self._process, self._conn
         self._process = self._conn = None
-        if conn is not None:
-            conn.close()
-        if proc is not None and proc.is_alive():
-            proc.terminate()
-            proc.join(5.0)
+        _stop_worker(proc, conn)
 
 
 # --------------------------------------------------------------------------- goal plans
@@ -323,11 +328,7 @@ class PlanWorker:
         self._jobs.put(None)
         proc, conn = self._process, self._conn
         self._process = self._conn = None
-        if conn is not None:
-            conn.close()
-        if proc is not None and proc.is_alive():
-            proc.terminate()
-            proc.join(5.0)
+        _stop_worker(proc, conn)
 
 
 class ControllerPool:

@@ -17,35 +17,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from controller.collision_spheres import LinkSphere
 from controller.kinematics import BASE_LINK, TRAY_FRAME, RobotModel
 from controller.kinova_j2n6s300 import HOME_Q
 from controller.obstacles import Obstacle
 from controller.payload import Payload, as_payload
 
 
-@dataclass(frozen=True)
-class CollisionSphere:
-    """A sphere fixed in a link frame.
-
-    Attributes:
-        name: what it covers.
-        frame: the link frame.
-        offset: its centre in that frame, m.
-        radius: m.
-    """
-
-    name: str
-    frame: str
-    offset: tuple[float, float, float]
-    radius: float
-
-
-def robot_spheres(robot: RobotModel, payload: Payload | None = None) -> tuple[CollisionSphere, ...]:
+def robot_spheres(robot: RobotModel, payload: Payload | None = None) -> tuple[LinkSphere, ...]:
     """The covering spheres of ``robot`` carrying ``payload`` (module docstring)."""
     cfg = robot.config
     L, W, H = cfg.base.chassis_size
@@ -62,16 +45,16 @@ def robot_spheres(robot: RobotModel, payload: Payload | None = None) -> tuple[Co
     tl, tw = cfg.tray.size[0], cfg.tray.size[1]
     r_tray = math.sqrt((tl / 2) ** 2 + (tw / 2) ** 2 + (top / 2) ** 2)
     return (
-        CollisionSphere("base_front", BASE_LINK, (L / 4, 0.0, z_c), r_base),
-        CollisionSphere("base_rear", BASE_LINK, (-L / 4, 0.0, z_c), r_base),
-        CollisionSphere("upper_arm", "j2n6s300_link_2", tuple(float(c) for c in mid), 0.09),
-        CollisionSphere("elbow", "j2n6s300_link_3", (0.0, 0.0, 0.0), 0.08),
-        CollisionSphere("wrist", "j2n6s300_link_5", (0.0, 0.0, 0.0), 0.08),
-        CollisionSphere("tray", TRAY_FRAME, (0.0, 0.0, top / 2), r_tray),
+        LinkSphere("base_front", BASE_LINK, (L / 4, 0.0, z_c), r_base),
+        LinkSphere("base_rear", BASE_LINK, (-L / 4, 0.0, z_c), r_base),
+        LinkSphere("upper_arm", "j2n6s300_link_2", tuple(float(c) for c in mid), 0.09),
+        LinkSphere("elbow", "j2n6s300_link_3", (0.0, 0.0, 0.0), 0.08),
+        LinkSphere("wrist", "j2n6s300_link_5", (0.0, 0.0, 0.0), 0.08),
+        LinkSphere("tray", TRAY_FRAME, (0.0, 0.0, top / 2), r_tray),
     )
 
 
-def sphere_centres(robot: RobotModel, spheres: Sequence[CollisionSphere], base_pose, q
+def sphere_centres(robot: RobotModel, spheres: Sequence[LinkSphere], base_pose, q
                    ) -> np.ndarray:
     """World centres ``(n, 3)`` of ``spheres`` at base pose ``(x, y, yaw)`` and arm ``q``, m."""
     poses = robot.link_poses(base_pose, q)
@@ -82,7 +65,7 @@ def sphere_centres(robot: RobotModel, spheres: Sequence[CollisionSphere], base_p
     return np.array(out)
 
 
-def casadi_sphere_centres(robot: RobotModel, spheres: Sequence[CollisionSphere]) -> ca.Function:
+def casadi_sphere_centres(robot: RobotModel, spheres: Sequence[LinkSphere]) -> ca.Function:
     """CasADi ``(base (3), q (6)) -> centres (3, n)`` in the world, m."""
     base = ca.SX.sym("base", 3)
     q = ca.SX.sym("q", 6)
@@ -99,7 +82,7 @@ def casadi_sphere_centres(robot: RobotModel, spheres: Sequence[CollisionSphere])
                        ["base", "q"], ["centres"])
 
 
-def sphere_clearance(spheres: Sequence[CollisionSphere], centres: np.ndarray,
+def sphere_clearance(spheres: Sequence[LinkSphere], centres: np.ndarray,
                      obstacle: Obstacle, t: float = 0.0) -> float:
     """Smallest distance between the spheres (centres ``(n, 3)``, m) and ``obstacle`` at ``t``,
     m (negative: they overlap)."""
