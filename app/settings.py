@@ -271,7 +271,7 @@ class Settings(BaseSettings):
         "lower priority (CasADi holds the interpreter lock for seconds while it builds the "
         "NMPC, which would stall the loop), or on a thread of the loop's process")
     goal_planning: Literal["process", "loop"] = Field(
-        "loop", description="where a goal's path is planned (the NMPC's placement, arm turn "
+        "process", description="where a goal's path is planned (the NMPC's placement, arm turn "
         "and base path: tens of milliseconds): in a process of its own while the goal waits "
         "pending, so that its start does not take the loop's time; or on the loop's thread as "
         "the goal starts, as the headless runner does (the two then run the same ticks)")

@@ -98,16 +98,18 @@ class Preparing:
     since_t: float
 
 
-#: The longest a goal waits for its plan from beside the loop (s, the robot's clock): then it is
-#: planned on the loop's thread as it starts (a stall of a tick or ten, not a goal that never
-#: starts because the planning process hangs or starves).
+#: The longest a goal waits for its plan from beside the loop (s, the robot's clock, from its
+#: first ask): then it is planned on the loop's thread as it starts (a stall of a tick or ten,
+#: not a goal that never starts because the planning process hangs or starves, or because each
+#: plan comes back from a robot or a scene that has moved on since it was asked for).
 PLAN_WAIT_S = 5.0
 
 
 @dataclass
 class _Plan:
-    """A goal's plan being made beside the loop (``ControllerSource.plan``), asked for at
-    ``asked_t`` (s)."""
+    """A goal's plan being made beside the loop (``ControllerSource.plan``); ``asked_t``: when
+    the goal first asked for a plan (s: it may have asked again since, from where the robot
+    then was)."""
 
     goal_id: str
     controller: Controller
@@ -334,14 +336,14 @@ class ClosedLoop:
         p = self._plan
         if p is not None and (p.goal_id != rec.id or p.controller is not ctrl):
             p = self._plan = None  # another goal's, or a controller since dropped
-        if p is not None and not p.future.done():
-            if self.t - p.asked_t < PLAN_WAIT_S:
-                return False
-            log.warning("goal %s: no plan from beside the loop after %.1f s: planned as it "
-                        "starts", rec.id, self.t - p.asked_t)
+        if p is not None and self.t - p.asked_t >= PLAN_WAIT_S:
+            log.warning("goal %s: no plan from beside the loop that fits after %.1f s: planned "
+                        "as it starts", rec.id, self.t - p.asked_t)
             p.future.cancel()
             self._plan = None
             return True
+        if p is not None and not p.future.done():
+            return False
         try:
             tell_tolerance(ctrl, self.supervisor.criteria)
             feed_obstacles(ctrl, self.scene.observed_obstacles(self.t))
@@ -353,7 +355,7 @@ class ClosedLoop:
         future = plan_fn(rec.controller, ctrl, inputs)
         if future is None:
             return True
-        self._plan = _Plan(rec.id, ctrl, inputs, future, self.t)
+        self._plan = _Plan(rec.id, ctrl, inputs, future, self.t if p is None else p.asked_t)
         return future.done()
 
     def _take_plan(self, rec: GoalRecord, ctrl: Controller) -> Any:

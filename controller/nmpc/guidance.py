@@ -211,13 +211,16 @@ class PlanInputs:
 
 def _same_obstacles(a: tuple[Obstacle, ...], b: tuple[Obstacle, ...]) -> bool:
     """Whether ``a`` and ``b`` are the same static obstacles (by name, shape and size), each
-    within :data:`PLAN_FIT_OBSTACLE_M` of where it was."""
+    within :data:`PLAN_FIT_OBSTACLE_M` of where it was. ``launch_t`` is not compared: a static
+    obstacle has no motion to start, and an observation stamps it with the time it was made
+    (:meth:`Obstacle.observed`)."""
     if len(a) != len(b):
         return False
     by_name = {o.name: o for o in b}
     for o in a:
         p = by_name.get(o.name)
-        if p is None or p.model_copy(update={"position": o.position}) != o:
+        if p is None or p.model_copy(update={"position": o.position,
+                                              "launch_t": o.launch_t}) != o:
             return False
         if math.dist(o.position, p.position) > PLAN_FIT_OBSTACLE_M:
             return False

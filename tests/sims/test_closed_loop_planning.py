@@ -181,6 +181,9 @@ def test_a_plan_fits_a_robot_within_the_tolerances_and_obstacles_that_barely_mov
 
     assert base.close_to(moved(base_pose=np.array([PLAN_FIT_M / 2, 0.0, 0.002])))
     assert base.close_to(moved(obstacles=(at(1.005),)))  # a motion-capture track's jitter
+    # an observation stamps a static obstacle with its time (Obstacle.observed): still the same
+    assert base.close_to(moved(obstacles=(pillar.observed(12.5),)))
+    assert base.close_to(moved(obstacles=(at(1.0, launch_t=3.0),)))
     assert not base.close_to(moved(base_pose=np.array([2 * PLAN_FIT_M, 0.0, 0.0])))
     assert not base.close_to(moved(base_pose=np.array([0.0, 0.0, 0.01])))
     assert not base.close_to(moved(base_speed=0.05))
@@ -205,3 +208,22 @@ def test_a_plan_that_does_not_come_is_made_as_the_goal_starts(robot) -> None:
     loop.tick(_state(PLAN_WAIT_S))
     assert goals.get(rec.id).status == "active" and ctrl.planned_here == 1
     assert source.requests[0][1].cancelled() and len(source.requests) == 1
+
+
+def test_a_goal_whose_plans_never_fit_is_planned_as_it_starts(robot) -> None:
+    """Each plan comes back from a robot that has moved on since it was asked for (here: a
+    drift of more than the fit per plan): after PLAN_WAIT_S from the first ask the goal is
+    planned on the loop's thread rather than waiting pending for ever."""
+    ctrl = PlannedController()
+    source = PlanningSource(ctrl)
+    loop, goals = _loop(robot, source)
+    rec, _ = goals.add(GOAL, "planned", False, 30.0, 0.0)
+    t, x = 0.0, 0.0
+    while t < PLAN_WAIT_S - 0.1:
+        loop.tick(_state(t, x=x))
+        assert goals.get(rec.id).status == "pending"
+        source.requests[-1][1].set_result("a stale plan")
+        t, x = t + 0.1, x + 3 * PLAN_FIT_M
+    assert len(source.requests) > 10  # asked again and again, from where the robot then was
+    loop.tick(_state(PLAN_WAIT_S + 0.01, x=x))
+    assert goals.get(rec.id).status == "active" and ctrl.planned_here == 1
