@@ -121,6 +121,18 @@ def parse_request(data: object, source: str = "trajectory") -> TrajectoryCheckRe
 
 
 # ------------------------------------------------------------------------------ interpolation
+def _quintic_hermite(t: np.ndarray, P: np.ndarray, V: np.ndarray, A: np.ndarray) -> BPoly:
+    """The quintic through positions ``P``, velocities ``V`` and accelerations ``A`` (each
+    (K, J)) at the times ``t`` (K,), s: the polynomial ``BPoly.from_derivatives`` builds per
+    joint, its Bernstein coefficients written down at once for every interval and joint (that
+    builds them one interval at a time, 50 ms per joint at 200 points)."""
+    h = np.diff(t)[:, None]
+    p0, p1, v0, v1, a0, a1 = P[:-1], P[1:], V[:-1], V[1:], A[:-1], A[1:]
+    c = np.stack([p0, p0 + h * v0 / 5, p0 + 2 * h * v0 / 5 + h * h * a0 / 20,
+                  p1 - 2 * h * v1 / 5 + h * h * a1 / 20, p1 - h * v1 / 5, p1])
+    return BPoly(c, t)
+
+
 def _interpolant(traj: JointTrajectory):
     """``t -> (pos, vel, acc)``, each (S, J), of the trajectory's joints in file order."""
     t = np.array([p.t for p in traj.points])
@@ -130,14 +142,9 @@ def _interpolant(traj: JointTrajectory):
     if has_a:
         V = np.array([p.velocities for p in traj.points])
         A = np.array([p.accelerations for p in traj.points])
-        splines = [BPoly.from_derivatives(t, np.stack([P[:, j], V[:, j], A[:, j]], axis=1))
-                   for j in range(P.shape[1])]
-
-        def evaluate(ts: np.ndarray):
-            return tuple(np.stack([s.derivative(k)(ts) if k else s(ts) for s in splines], axis=1)
-                         for k in range(3))
-
-        return evaluate
+        quintic = _quintic_hermite(t, P, V, A)
+        d1, d2 = quintic.derivative(1), quintic.derivative(2)
+        return lambda ts: (quintic(ts), d1(ts), d2(ts))
     if has_v:
         spline = CubicHermiteSpline(t, P, np.array([p.velocities for p in traj.points]), axis=0)
     else:  # clamped to the end points' own velocities where they give them, else to rest
