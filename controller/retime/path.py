@@ -13,8 +13,6 @@ error only moves where along it a grid point sits).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from toppra.interpolator import AbstractGeometricPath
 
@@ -29,7 +27,7 @@ class RetimeError(ValueError):
 
 
 #: Table points per file interval for the arc length (at least ``_TABLE_MIN`` in all).
-_TABLE_PER_INTERVAL, _TABLE_MIN = 64, 4000
+_TABLE_PER_INTERVAL, _TABLE_MIN = 16, 1000
 
 
 class TrajectoryPath(AbstractGeometricPath):
@@ -100,10 +98,11 @@ class TrajectoryPath(AbstractGeometricPath):
 
 
 def grid(path: TrajectoryPath, n: int) -> np.ndarray:
-    """Every waypoint, each file interval split evenly in arc length into enough pieces for
-    about ``n`` intervals in all (a dense file: its own points alone), in arc length."""
+    """Every waypoint, each file interval split evenly in arc length into as many pieces as
+    make the nearest to ``n`` intervals in all (a file of about ``n`` points or more: its own
+    points alone), in arc length."""
     knots = path.length_at(path.knots)
-    pieces = max(1, math.ceil(n / (knots.size - 1)))
+    pieces = max(1, round(n / (knots.size - 1)))
     frac = np.arange(pieces) / pieces
     s = np.concatenate([(knots[:-1, None] + np.diff(knots)[:, None] * frac[None, :]).ravel(),
                         knots[-1:]])

@@ -40,7 +40,8 @@ from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.kinematics import RobotModel, default_model
 from controller.payload import Payload, PayloadError, as_payload
-from controller.retime.constraints import RowsConstraint, build_rows, path_motion
+from controller.retime import native_topp
+from controller.retime.constraints import U_BOUND, RowsConstraint, build_rows, path_motion
 from controller.retime.path import RetimeError, TrajectoryPath, check_joint_limits, grid
 from controller.retime.surrogate import WaterSurrogate
 from controller.slosh import SloshParams
@@ -167,6 +168,15 @@ def timing(s: np.ndarray, sd: np.ndarray, t0: float) -> tuple[np.ndarray, np.nda
 
 
 def _solve(path: TrajectoryPath, s: np.ndarray, rows, gamma: np.ndarray) -> np.ndarray:
+    """TOPP-RA's rest-to-rest ``s'`` on the grid ``s`` under ``rows`` with budgets ``gamma``
+    (C, :mod:`controller.retime.native_topp`; toppra where it is not built)."""
+    if native_topp.available():
+        a, b, c = rows.coefficients(gamma)
+        sd, code = native_topp.solve_c(s, a, b, c, rows.x_max, U_BOUND)
+        if sd is None:
+            raise RetimeError(f"TOPP-RA found no timing ({'backward' if code < 0 else 'forward'}"
+                              f" pass, grid point {abs(code) - 1})")
+        return sd
     algo = toppra.algorithm.TOPPRA([RowsConstraint(rows, gamma)], path, gridpoints=s,
                                    solver_wrapper="seidel")
     _, sd, _ = algo.compute_parameterization(0.0, 0.0)

@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import cont2discrete, lfilter
+from scipy.signal import lfilter, lfilter_zi
 
 from controller.payload import Payload
 from controller.retime.constraints import Affine, PathMotion, point_force
@@ -63,10 +63,8 @@ class WaterSurrogate:
         for lq in payload.liquids():
             par = SloshParams.from_cup(lq.cup)
             w, z = par.omega_n, par.damping_ratio
-            b, a, _ = cont2discrete(([w * w], [1.0, 2 * z * w, w * w]), self.dt,
-                                    method="bilinear")
-            self.liquids.append(_Liquid(lq.name, point_force(motion, lq.base),
-                                        np.asarray(b, float).reshape(-1), np.asarray(a, float),
+            b, a = _tustin(w, z, self.dt)
+            self.liquids.append(_Liquid(lq.name, point_force(motion, lq.base), b, a,
                                         lq.cup.radius / lq.cup.freeboard, par.period_s))
 
     def evaluate(self, times: np.ndarray, sd: np.ndarray, sdd_knot: np.ndarray,
@@ -99,8 +97,18 @@ class WaterSurrogate:
         return SurrogateVerdict(margins=margins, first_below_s=first)
 
 
+def _tustin(w: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(b, a)`` of ``w^2 / (s^2 + 2 zeta w s + w^2)`` discretised by the bilinear transform
+    (``s = (2 / dt) (1 - 1/z) / (1 + 1/z)``) at step ``dt`` (s); what
+    ``scipy.signal.cont2discrete(..., method="bilinear")`` gives, without its state-space round
+    trip (a millisecond per liquid)."""
+    k = 2.0 / dt
+    a = np.array([k * k + 2 * zeta * w * k + w * w, 2 * (w * w - k * k),
+                  k * k - 2 * zeta * w * k + w * w])
+    b = w * w * np.array([1.0, 2.0, 1.0])
+    return b / a[0], a / a[0]
+
+
 def _rest_state(b: np.ndarray, a: np.ndarray, level: float) -> np.ndarray:
     """lfilter's initial state for a filter that has seen ``level`` forever (unit DC gain)."""
-    from scipy.signal import lfilter_zi
-
     return lfilter_zi(b, a) * level
