@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "telemetry, commands, goals, predicted path; opens in Foxglove)")
     run_p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     run_p.set_defaults(func=run)
+    from app.commands import sim_replay
+
+    sim_replay.register(sim_sub)
 
 
 def _close_recorders(hooks: list) -> str:
