@@ -46,15 +46,24 @@ class BaseConfig(FiniteFrozenModel):
 
 
 class ArmMount(FiniteFrozenModel):
-    """Where ``j2n6s300_link_base`` sits in ``base_link``."""
+    """Where the arm's root link (the default robot's ``j2n6s300_link_base``) sits in
+    ``base_link``: URDF roll-pitch-yaw ``(roll, pitch, yaw)``."""
 
     xyz: Vec3 = Field((0.10, 0.0, 0.29), description="m, in base_link")
     yaw: float = Field(0.453057, ge=-MAX_LENGTH_M, le=MAX_LENGTH_M,
                        description="rad about base_link z")
+    roll: float = Field(0.0, ge=-MAX_LENGTH_M, le=MAX_LENGTH_M, description="rad (URDF rpy)")
+    pitch: float = Field(0.0, ge=-MAX_LENGTH_M, le=MAX_LENGTH_M, description="rad (URDF rpy)")
+
+    @property
+    def rpy(self) -> tuple[float, float, float]:
+        """The URDF roll-pitch-yaw of the mount, rad."""
+        return (self.roll, self.pitch, self.yaw)
 
 
 class TrayConfig(FiniteFrozenModel):
-    """The tray held by the fingers and its fixed transform from ``j2n6s300_end_effector``."""
+    """The tray held by the fingers and its fixed transform from the arm's tip link (the default
+    robot's ``j2n6s300_end_effector``)."""
 
     size: Size3 = Field((0.28, 0.22, 0.008), description="L x W x thickness, m")
     mass: Mass = Field(0.25, description="kg")
@@ -63,11 +72,20 @@ class TrayConfig(FiniteFrozenModel):
 
 
 class RobotConfig(FiniteFrozenModel):
-    """The whole robot's description parameters."""
+    """The whole robot's description parameters: the base's primitives, the mount and the tray,
+    for the arm chain of a robot description file (:mod:`controller.robot_description`).
+
+    ``robot_file`` names that file (``None``: the default robot's); a config made from a
+    description (:func:`controller.kinematics.config_of_description`) names its file, so that a
+    config sent to another process rebuilds the same robot there.
+    """
 
     base: BaseConfig = BaseConfig()
     arm_mount: ArmMount = ArmMount()
     tray: TrayConfig
+    robot_file: str | None = Field(
+        None, description="the robot description file whose arm chain this is; None: the "
+        "default robot (controller/data/robots/jackal-j2n6s300.yaml)")
 
 
 DEFAULT_ROBOT_YAML = "robot.yaml"

@@ -1,22 +1,31 @@
-"""Build the whole-robot URDF (Jackal + j2n6s300 + tray) from a :class:`RobotConfig`.
+"""Build the whole-robot URDF (base + arm chain + tray) from a robot description and a
+:class:`RobotConfig`.
 
-Primitive geometry only (boxes and cylinders), with solid-body inertias. The arm's joint chain is
-Kinova's (:mod:`controller.kinova_j2n6s300`); each arm link is drawn as a cylinder from its origin
-to the next joint's origin. The shipped ``controller/data/sloshless_robot.urdf`` is this module's
-output for the default config (``sloshless urdf`` rewrites it; a test checks they agree).
+The base is primitive geometry (a chassis box and four wheels, solid-body inertias). The arm is
+the chain ``root_link`` -> ``tip_link`` out of the description's URDF
+(:mod:`controller.robot_description`), its joints, inertials and primitive geometry as written
+there; a link drawn only by meshes (which need not be vendored) is drawn as a cylinder from its
+origin to the next joint's origin instead.
+The shipped ``controller/data/sloshless_robot.urdf`` is this module's output for the default robot
+(``sloshless urdf`` rewrites it; a test checks they agree).
 """
 
 from __future__ import annotations
 
+import copy
 import math
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from controller import kinova_j2n6s300 as kin
 from controller.angles import tilt_of_cos
 from controller.robot_config import RobotConfig
+
+if TYPE_CHECKING:
+    from controller.robot_description import RobotDescription
 
 BASE_LINK = "base_link"
 CHASSIS_LINK = "chassis_link"
@@ -28,6 +37,13 @@ WHEEL_JOINTS: tuple[str, ...] = tuple(
 
 def _fmt(values: Sequence[float]) -> str:
     return " ".join(f"{float(v):.10g}" for v in values)
+
+
+def _fmt_exact(values: Sequence[float]) -> str:
+    """The shortest text that reads back as the same floats (for the mount and the tray, which
+    the robot file gives and the description's kinematics use as they are)."""
+    texts = (repr(float(v)) for v in values)
+    return " ".join(t[:-2] if t.endswith(".0") else t for t in texts)
 
 
 def _rpy_z_to(direction: np.ndarray) -> tuple[float, float, float]:
@@ -83,20 +99,6 @@ def _box_link(robot, name, mass, size, xyz, rgba, rpy=(0, 0, 0)) -> ET.Element:
     return link
 
 
-def _cylinder_link(robot, name, mass, radius, start, end, rgba) -> ET.Element:
-    start, end = np.asarray(start, float), np.asarray(end, float)
-    link = ET.SubElement(robot, "link", name=name)
-    length = float(np.linalg.norm(end - start))
-    if length < 1e-6:
-        _inertial(link, mass, (1e-5, 1e-5, 1e-5))
-        return link
-    mid, rpy = (start + end) / 2, _rpy_z_to(end - start)
-    _inertial(link, mass, cylinder_inertia(mass, radius, length), mid, rpy)
-    _shape(link, "cylinder", {"radius": f"{radius:.10g}", "length": f"{length:.10g}"},
-           mid, rpy, rgba)
-    return link
-
-
 def _joint(robot, name, kind, parent, child, xyz, rpy, axis=None, limit=None) -> ET.Element:
     joint = ET.SubElement(robot, "joint", name=name, type=kind)
     _origin(joint, xyz, rpy)
@@ -109,12 +111,25 @@ def _joint(robot, name, kind, parent, child, xyz, rpy, axis=None, limit=None) ->
     return joint
 
 
-def build_urdf(config: RobotConfig) -> str:
-    """Return the whole robot's URDF as a string."""
-    robot = ET.Element("robot", name="sloshless_jackal_j2n6s300")
-    base = config.base
-    # base_link: on the ground under the chassis centre (no mass; the chassis carries it).
-    ET.SubElement(robot, "link", name=BASE_LINK)
+#: Links of the robot around the arm; an arm link of one of these names (Gen3's and UR's root
+#: link is ``base_link``) is renamed with :data:`ARM_LINK_PREFIX` in the whole-robot URDF.
+ROBOT_LINKS: frozenset[str] = frozenset(
+    {BASE_LINK, CHASSIS_LINK, TRAY_LINK, *(j.replace("_joint", "_link") for j in WHEEL_JOINTS)})
+ARM_LINK_PREFIX = "arm_"
+MOUNT_JOINT = "arm_mount_joint"
+_GEOMETRY = ("box", "cylinder", "sphere")
+_ARM_COLOURS = ("0.85 0.85 0.88 1", "0.25 0.25 0.3 1")
+
+
+def arm_link_names(description: RobotDescription) -> dict[str, str]:
+    """The whole-robot URDF's name of each link of the arm chain (the description's name, unless
+    it is one of :data:`ROBOT_LINKS`)."""
+    return {link: ARM_LINK_PREFIX + link if link in ROBOT_LINKS else link
+            for link in description.links}
+
+
+def _base(robot: ET.Element, base) -> None:
+    """A Jackal-like chassis box and four wheels under ``base_link`` (:class:`BaseConfig`)."""
     cz = base.chassis_bottom_z + base.chassis_size[2] / 2
     _box_link(robot, CHASSIS_LINK, base.chassis_mass, base.chassis_size, (0, 0, 0),
               "0.15 0.15 0.15 1")
@@ -134,28 +149,93 @@ def build_urdf(config: RobotConfig) -> str:
                base.wheel_radius - cz)
         _joint(robot, joint_name, "continuous", CHASSIS_LINK, link_name, xyz, (0, 0, 0),
                axis=(0, 1, 0), limit={"effort": 20.0, "velocity": 2.0 / base.wheel_radius})
-    # Arm mount and the Kinova chain.
-    mount = config.arm_mount
-    _joint(robot, f"{kin.PREFIX}_joint_base", "fixed", BASE_LINK, kin.BASE_LINK, mount.xyz,
-           (0, 0, mount.yaw))
-    next_origin = {j.parent: j.xyz for j in kin.ARM_CHAIN}
-    colours = ("0.85 0.85 0.88 1", "0.25 0.25 0.3 1")
-    for i, link_name in enumerate((kin.BASE_LINK, *kin.ARM_LINKS)):
-        _cylinder_link(robot, link_name, kin.LINK_MASSES[link_name], kin.LINK_RADII[link_name],
-                       (0, 0, 0), next_origin[link_name], colours[i % 2])
-    for i, j in enumerate(kin.ARM_CHAIN):
+
+
+def _arm_link(source: ET.Element | None, name: str, next_origin, radius: float, colour: str
+              ) -> ET.Element:
+    """The whole-robot URDF's copy of an arm link: its inertial and its primitive visuals and
+    collisions as the arm's URDF gives them; a link drawn only by meshes (which may be missing)
+    gets a cylinder from its origin to the next joint's origin instead."""
+    link = ET.Element("link", name=name)
+    if source is None:
+        return link
+    kept = []
+    for child in source:
+        if child.tag in ("visual", "collision"):
+            geometry = child.find("geometry")
+            if geometry is None or not any(geometry.find(t) is not None for t in _GEOMETRY):
+                continue
+            kept.append(child.tag)
+        link.append(copy.deepcopy(child))
+    if "collision" not in kept and next_origin is not None:
+        start, end = np.zeros(3), np.asarray(next_origin, float)
+        length = float(np.linalg.norm(end - start))
+        if length >= 1e-6:
+            mid, rpy = (start + end) / 2, _rpy_z_to(end - start)
+            _shape(link, "cylinder", {"radius": f"{radius:.10g}", "length": f"{length:.10g}"},
+                   mid, rpy, colour)
+    return link
+
+
+def _arm(robot: ET.Element, description: RobotDescription, names: dict[str, str]) -> None:
+    """The arm chain out of the description's URDF, links renamed by ``names``: the root and
+    every moving joint's child first, then the joints in order (a fixed joint's child just
+    before it), as the arm's URDF writes them."""
+    source = ET.fromstring(description.urdf)
+    links = {el.get("name"): el for el in source.findall("link")}
+    joints = {el.get("name"): el for el in source.findall("joint")}
+    next_origin = {j.parent: j.xyz for j in description.chain}
+    radius = description.spec.arm.sphere_radius
+    fixed_children = {j.child for j in description.chain if j.kind == "fixed"}
+    bodies = [link for link in description.links if link not in fixed_children]
+    colour = {link: _ARM_COLOURS[i % 2] for i, link in enumerate(description.links)}
+
+    def link_of(name: str) -> ET.Element:
+        return _arm_link(links.get(name), names[name], next_origin.get(name), radius,
+                         colour[name])
+
+    for name in bodies:
+        robot.append(link_of(name))
+    for j in description.chain:
         if j.kind == "fixed":
-            ET.SubElement(robot, "link", name=j.child)
-            _joint(robot, j.name, "fixed", j.parent, j.child, j.xyz, j.rpy)
-            continue
-        limit = {"effort": kin.EFFORT_LIMITS[i], "velocity": kin.VELOCITY_LIMITS[i]}
-        if j.kind == "revolute":
-            limit = {"lower": j.lower, "upper": j.upper, **limit}
-        _joint(robot, j.name, j.kind, j.parent, j.child, j.xyz, j.rpy, axis=(0, 0, 1), limit=limit)
+            robot.append(link_of(j.child))
+        joint = copy.deepcopy(joints[j.name])
+        for tag in ("parent", "child"):
+            el = joint.find(tag)
+            el.set("link", names[el.get("link")])
+        for extra in [c for c in joint if c.tag not in ("origin", "parent", "child", "axis",
+                                                         "limit")]:
+            joint.remove(extra)  # dynamics, mimic, safety_controller, calibration
+        robot.append(joint)
+
+
+def build_urdf(config: RobotConfig, description: RobotDescription | None = None) -> str:
+    """Return the whole robot's URDF as a string: the base (a chassis and wheels from
+    ``config.base`` for a moving base; nothing but ``base_link`` for a fixed one), the arm chain
+    of ``description`` (default: the default robot's) mounted at ``config.arm_mount``, and the
+    tray at ``config.tray`` in the chain's tip link."""
+    if description is None:
+        from controller.robot_description import default_robot_description
+
+        description = default_robot_description()
+    name = "sloshless_" + re.sub(r"\W", "_", description.name)
+    robot = ET.Element("robot", name=name)
+    # base_link: on the ground under the chassis centre (no mass; the chassis carries it).
+    ET.SubElement(robot, "link", name=BASE_LINK)
+    if description.base_kind != "fixed":
+        _base(robot, config.base)
+    names = arm_link_names(description)
+    mount = config.arm_mount
+    joint = _joint(robot, MOUNT_JOINT, "fixed", BASE_LINK, names[description.root_link], (0, 0, 0),
+                   (0, 0, 0))
+    joint.find("origin").attrib.update(xyz=_fmt_exact(mount.xyz), rpy=_fmt_exact(mount.rpy))
+    _arm(robot, description, names)
     # The tray: origin at the centre of its top surface, z along its normal.
     tray = config.tray
     t = tray.size[2]
     _box_link(robot, TRAY_LINK, tray.mass, tray.size, (0, 0, -t / 2), "0.75 0.55 0.3 1")
-    _joint(robot, "tray_joint", "fixed", kin.EE_LINK, TRAY_LINK, tray.xyz, tray.rpy)
+    joint = _joint(robot, "tray_joint", "fixed", names[description.tip_link], TRAY_LINK,
+                   (0, 0, 0), (0, 0, 0))
+    joint.find("origin").attrib.update(xyz=_fmt_exact(tray.xyz), rpy=_fmt_exact(tray.rpy))
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"

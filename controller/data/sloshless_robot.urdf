@@ -144,7 +144,7 @@
     <axis xyz="0 1 0" />
     <limit effort="20" velocity="20.40816327" />
   </joint>
-  <joint name="j2n6s300_joint_base" type="fixed">
+  <joint name="arm_mount_joint" type="fixed">
     <origin xyz="0.1 0 0.29" rpy="0 0 0.453057" />
     <parent link="base_link" />
     <child link="j2n6s300_link_base" />

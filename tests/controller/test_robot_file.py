@@ -89,7 +89,7 @@ def test_a_copy_of_the_default_loads_the_same(tmp_path: Path) -> None:
     ({"base.footprint": None}, (), "base.footprint", "a diff_drive base needs its footprint"),
     ({"base.height": 0.03}, (), "base.height", "must be above ground_clearance"),
     ({"base.kind": "fixed"}, (), "base.limits", "a fixed base does not move"),
-    ({"tray.rpy": [0, 0, 0]}, (), "tray", "give either level_at_home: true or rpy"),
+    ({"tray.level_at_home": True}, (), "tray", "give either level_at_home: true or rpy"),
     ({"tray.mass": -1}, (), "tray.mass", "greater than 0"),
     ({"arm.colour": "red"}, (), "arm.colour", "unknown field"),
     ({"bridge.arm_command.type": "trajectory_msgs/JointTrajectory"}, (),

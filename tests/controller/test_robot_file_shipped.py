@@ -107,8 +107,10 @@ def test_home_is_within_limits_and_the_tray_level(name: str) -> None:
     assert np.all(desc.lower <= desc.home) and np.all(desc.home <= desc.upper)
     T = desc.home_tray_pose()
     tilt_deg = math.degrees(math.atan2(float(np.linalg.norm(T[:2, 2])), T[2, 2]))
-    assert tilt_deg < 1e-6
-    assert np.allclose(T[:3, :3], np.eye(3), atol=1e-9)  # level_at_home: base_link's axes
+    # level_at_home: base_link's axes; the default file gives robot.yaml's rpy (6 decimals)
+    exact = desc.spec.tray.level_at_home
+    assert tilt_deg < (1e-6 if exact else 1e-4)
+    assert np.allclose(T[:3, :3], np.eye(3), atol=1e-9 if exact else 1e-6)
     assert T[2, 3] > 0.3  # above the base (or the table)
     assert len(desc.arm_spheres.spheres) >= desc.n_arm
 
@@ -166,8 +168,9 @@ def test_default_file_is_todays_robot() -> None:
     assert desc.spec.arm.mount.rpy == pytest.approx((0.0, 0.0, config.arm_mount.yaw))
     assert desc.spec.tray.xyz == pytest.approx(config.tray.xyz)
     assert desc.spec.tray.size == pytest.approx(config.tray.size)
-    # The tray made level at home is robot.yaml's (written there to 6 decimals).
-    assert np.allclose(desc.T_tip_tray[:3, :3], rpy_matrix(config.tray.rpy), atol=1e-6)
+    # The tray is robot.yaml's, to the last digit.
+    assert not desc.spec.tray.level_at_home and desc.spec.tray.rpy == config.tray.rpy
+    assert np.array_equal(desc.T_tip_tray[:3, :3], rpy_matrix(config.tray.rpy))
 
 
 def test_default_file_kinematics_equal_todays_model() -> None:
@@ -175,10 +178,8 @@ def test_default_file_kinematics_equal_todays_model() -> None:
     for q in _random_postures(desc, 10, seed=6):
         poses = model.link_poses([0.0, 0.0, 0.0], q)
         mine = desc.link_poses(q)
-        for link in desc.links:
+        for link in [*desc.links, "tray"]:
             assert np.allclose(mine[link], poses[link], atol=1e-9), link
-        # the tray: level at home here, robot.yaml's rpy written to 6 decimals there
-        assert np.allclose(mine["tray"], poses["tray"], atol=1e-6)
 
 
 def test_vendored_arm_urdf_is_the_shipped_urdfs_arm() -> None:
@@ -198,3 +199,34 @@ def test_vendored_arm_urdf_is_the_shipped_urdfs_arm() -> None:
                 for link in ET.fromstring(text).findall("link")
                 if link.get("name") in desc.links and link.find("collision") is not None}
     assert collisions(desc.urdf) == collisions(shipped_text)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_robot_model_of_each_file(name: str) -> None:
+    """RobotModel builds each shipped robot (no meshes needed): its limits are the file's and its
+    links and tray are the description's, the base placed in the world."""
+    desc = _load(name)
+    model = RobotModel(desc)
+    assert model.n_arm == desc.n_arm and model.joint_names == desc.joint_names
+    assert model.base_kind == desc.base_kind
+    assert np.array_equal(model.home, desc.home)
+    assert np.array_equal(model.velocity_limits, desc.velocity_limits)
+    assert "<mesh" not in model.urdf
+    assert model.config.robot_file == desc.source
+    assert RobotModel(model.config).urdf == model.urdf  # the config rebuilds the same robot
+    names = {link: model.arm_base_frame if link == desc.root_link else link
+             for link in desc.links}
+    base = np.array([0.4, -0.3, 0.7])
+    T_world_base = np.eye(4)
+    T_world_base[:2, :2] = [[math.cos(base[2]), -math.sin(base[2])],
+                            [math.sin(base[2]), math.cos(base[2])]]
+    T_world_base[:2, 3] = base[:2]
+    for q in _random_postures(desc, 5, seed=3):
+        poses = model.link_poses(base, q)
+        mine = desc.link_poses(q)
+        for link in [*desc.links, "tray"]:
+            assert np.allclose(poses[names.get(link, link)], T_world_base @ mine[link],
+                               atol=1e-12), link
+        J = model.whole_body_jacobian(base, q)
+        assert J.shape == (6, model.n_base_inputs + desc.n_arm)
+        assert model.arm_jacobian(q).shape == (6, desc.n_arm)

@@ -23,7 +23,9 @@ arm:
     jerk: 30.0                   # rad/s^3, every joint
 tray:
   xyz: [0.000771, 0.003922, 0.149856]   # centre 0.15 m beyond the end effector, m
-  level_at_home: true
+  # level at home (to 2e-5 deg: robot.yaml's angles, written to 6 decimals, so that the model and
+  # its NMPC are today's to the last digit; level_at_home: true would give the exact level)
+  rpy: [3.141593, -1.534893, 1.376635]
   size: [0.28, 0.22, 0.008]      # m
   mass: 0.25                     # kg
 bridge:
