@@ -25,7 +25,9 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 SOURCE = Path(__file__).with_name("native") / "topp_ra.c"
-_FLAGS = ("-O2", "-fPIC", "-shared", "-std=c11")
+_FLAGS = ("-fPIC", "-shared", "-std=c11")
+#: Optimisation flags, the first that builds (``-march=native``: the cache key has the CPU).
+_OPT = (("-O3", "-march=native"), ("-O2",))
 _F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 #: ``SLOSHLESS_RETIME_TOPP=toppra`` forces toppra (comparisons, debugging).
 ENV_BACKEND = "SLOSHLESS_RETIME_TOPP"
@@ -46,19 +48,25 @@ def _library() -> ctypes.CDLL | None:
     if cc is None:
         log.info("retime: no C compiler, TOPP-RA runs in toppra")
         return None
-    h = hashlib.sha256(SOURCE.read_bytes())
-    h.update(" ".join([cc, *_FLAGS]).encode())
-    so = _cache_dir() / f"topp_ra_{h.hexdigest()[:20]}.so"
-    try:
-        if not so.exists():
-            with codegen.build_lock(so):
-                if not so.exists():
-                    codegen.compile_atomically(cc, [*_FLAGS, str(SOURCE), "-o", "{out}", "-lm"],
-                                               so)
-        lib = ctypes.CDLL(str(so))
-    except (OSError, subprocess.CalledProcessError) as exc:
-        log.warning("retime: building %s failed (%s); TOPP-RA runs in toppra", SOURCE.name,
-                    (getattr(exc, "stderr", "") or str(exc))[:200])
+    lib = None
+    for opt in _OPT:
+        flags = [*opt, *_FLAGS]
+        h = hashlib.sha256(SOURCE.read_bytes())
+        h.update(" ".join([cc, *flags, codegen.cpu_id()]).encode())
+        so = _cache_dir() / f"topp_ra_{h.hexdigest()[:20]}.so"
+        try:
+            if not so.exists():
+                with codegen.build_lock(so):
+                    if not so.exists():
+                        codegen.compile_atomically(cc, [*flags, str(SOURCE), "-o", "{out}",
+                                                        "-lm"], so)
+            lib = ctypes.CDLL(str(so))
+            break
+        except (OSError, subprocess.CalledProcessError) as exc:
+            log.warning("retime: building %s with %s failed (%s)", SOURCE.name, " ".join(opt),
+                        (getattr(exc, "stderr", "") or str(exc))[:200])
+    if lib is None:
+        log.warning("retime: TOPP-RA runs in toppra")
         return None
     fn = lib.sl_topp_ra
     i, d = ctypes.c_int, ctypes.c_double

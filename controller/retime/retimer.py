@@ -12,7 +12,13 @@ water kept in.
    microseconds) along that timing; where its margin falls below the target (``margin`` plus
    a learnt offset, the surrogate being optimistic at large swings), that liquid's water
    budget is lowered (to what the timing used, times a factor from the margin) over the slosh
-   period before the first crossing, and 2 repeats.
+   period before the first crossing, and 2 repeats (``local_rounds`` at most).
+3b. Then one water allowance for every liquid all along the path (the contacts' budgets as
+   they are): the largest the surrogate passes, by a proportional step on the rise it sees
+   inside a bracket (:func:`_global_water`, a few rounds; one where the water does not bind).
+   The faster of the two timings the surrogate passes goes on (the local one is faster where a
+   short stretch alone needs slowing; the single one where the local tightening, which only
+   ever lowers, went on lowering).
 4. When the surrogate passes: the new trajectory (the grid points with positions ``q(s_i)``,
    velocities ``q_s s'`` and accelerations ``q_s s'' + q_ss s'^2``, ``s''`` the mean of the two
    intervals' constant ones; check-trajectory interpolates them with quintics) and its verdict
@@ -20,7 +26,9 @@ water kept in.
    the contacts with the slosh bobs' shift, the limits). Passing: done. Else the surrogate's
    offset for a spilling liquid is raised to what the verdict showed, the budgets are lowered
    around each violation (spill: that liquid's; slip, tip, lift: the contacts'; a rate limit
-   between the grid points: the rate bound there) and 2-4 repeat, up to ``max_iterations``.
+   between the grid points: the rate bound there) and 2-4 repeat (3b below the last allowance,
+   with the raised offset), up to ``max_iterations``. TOPP-RA runs in C
+   (:mod:`controller.retime.native_topp`), about a millisecond a round at 200 points.
 
 :func:`uniform_scaling` is what a careful user does by hand: the least uniform time scale of the
 original timing that passes (bisection).
@@ -71,7 +79,7 @@ class RetimeOptions(StrictModel):
                              "coefficient held back in the quasi-static rows")
     tip_keep: float = Field(0.85, gt=0.0, le=1.0, description="fraction of every footprint the "
                             "centre of pressure stays in")
-    water_keep: float = Field(0.7, gt=0.0, le=1.0, description="fraction of every freeboard the "
+    water_keep: float = Field(0.7, gt=0.0, le=3.0, description="fraction of every freeboard the "
                               "quasi-static water surface may rise (the pendulum overshoots up "
                               "to twice its static tilt)")
     fz_min: float = Field(1.0, ge=0.0, description="least normal specific force, m/s^2")
@@ -93,6 +101,12 @@ class RetimeOptions(StrictModel):
                                     "the linear surrogate over-estimates the margin (raised to "
                                     "what each verdict shows)")
     max_iterations: int = Field(80, ge=1, le=500, description="TOPP-RA rounds at most")
+    water_max: float = Field(3.0, gt=0.0, le=10.0, description="the greatest single water "
+                             "allowance tried (times water_keep's budget, all along the path)")
+    local_rounds: int = Field(20, ge=1, le=500, description="rounds of local tightening "
+                              "before the single water allowance is tried")
+    global_steps: int = Field(6, ge=0, le=30, description="rounds at most on the single "
+                              "water allowance (0: the local tightening alone)")
 
 
 @dataclass(frozen=True)
@@ -253,14 +267,23 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
     check_s = 0.0
     rounds = checks = 0
     verdict = None
+
+    def evaluate(g: np.ndarray) -> _Candidate:
+        sd_ = _solve(path, s, rows, g)
+        times_, sdd_ = timing(s, sd_, t0)
+        knot = np.concatenate([[sdd_[0]], 0.5 * (sdd_[1:] + sdd_[:-1]), [sdd_[-1]]])
+        sv_ = surrogate.evaluate(times_, sd_, knot, list(opts.margin + offsets))
+        used_ = rows.used(np.concatenate([sdd_, sdd_[-1:]]), sd_ * sd_)
+        return _Candidate(g.copy(), sd_, times_, knot, sv_, used_)
+
+    kappa_hi = opts.water_max
+    try_global = bool(liquids)
     while rounds < opts.max_iterations:
         rounds += 1
-        sd = _solve(path, s, rows, gamma)
-        times, sdd = timing(s, sd, t0)
-        sdd_knot = np.concatenate([[sdd[0]], 0.5 * (sdd[1:] + sdd[:-1]), [sdd[-1]]])
-        sv = surrogate.evaluate(times, sd, sdd_knot, list(opts.margin + offsets))
-        used = rows.used(np.concatenate([sdd, sdd[-1:]]), sd * sd)
-        if any(t is not None for t in sv.first_below_s) and rounds < opts.max_iterations:
+        cand = evaluate(gamma)
+        sv = cand.sv
+        local_left = (not try_global or rounds < opts.local_rounds)
+        if not cand.dry and rounds < opts.max_iterations and local_left:
             changed = False
             for i, t_hit in enumerate(sv.first_below_s):
                 if t_hit is not None:
@@ -268,10 +291,19 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
                     factor = float(np.clip(want / max(1.0 - sv.margins[i], 1e-6), 0.6, 0.97))
                     # the first crossing only: the later ones are often the same
                     # excitation ringing on
-                    changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], used[:, 1 + i], times,
-                                      t_hit, periods[i], factor, opts.shrink_window)
+                    changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], cand.used[:, 1 + i],
+                                      cand.times, t_hit, periods[i], factor, opts.shrink_window)
             if changed:
                 continue
+        if try_global:  # the one water allowance along the whole path, by bisection
+            try_global = False
+            best, kappa, spent = _global_water(evaluate, gamma, floor, kappa_hi,
+                                               opts.global_steps, opts.margin + offsets)
+            rounds += spent
+            if best is not None and (not cand.dry or best.duration < cand.duration):
+                cand, kappa_hi = best, kappa
+                gamma = best.gamma.copy()
+        sd, times, sdd_knot, sv, used = cand.sd, cand.times, cand.sdd_knot, cand.sv, cand.used
         vel = motion.q_s * sd[:, None]
         acc = motion.q_s * sdd_knot[:, None] + motion.q_ss * (sd * sd)[:, None]
         vel[0], vel[-1] = 0.0, 0.0
@@ -296,6 +328,7 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
                 changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], used[:, 1 + i], times,
                                   v.first_time_s, periods[i], factor, opts.shrink_window)
                 changed = True
+                try_global = True  # again with the raised offset, below the last allowance
             elif v.kind == "velocity_limit":  # between the grid points: lower the rate bound
                 near = np.abs(times - v.first_time_s) <= 0.5 * window
                 near[np.argmin(np.abs(times - v.first_time_s))] = True
@@ -311,6 +344,80 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
         request=out, verdict=verdict, original=original, duration_s=float(times[-1] - t0),
         original_duration_s=float(jt.points[-1].t - t0), iterations=rounds, checks=checks,
         solve_ms=1e3 * (total - check_s), check_ms=1e3 * check_s, s=path.tau(s))
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """One TOPP-RA timing: its budgets, ``s'``, times, knot ``s''``, the surrogate's verdict and
+    the budgets it used."""
+
+    gamma: np.ndarray
+    sd: np.ndarray
+    times: np.ndarray
+    sdd_knot: np.ndarray
+    sv: object
+    used: np.ndarray
+
+    @property
+    def dry(self) -> bool:
+        """The surrogate keeps every liquid's margin."""
+        return all(t is None for t in self.sv.first_below_s)
+
+    @property
+    def duration(self) -> float:
+        return float(self.times[-1] - self.times[0])
+
+
+def _global_water(evaluate, gamma: np.ndarray, floor: np.ndarray, hi: float, steps: int,
+                  targets: np.ndarray) -> tuple[_Candidate | None, float, int]:
+    """The largest single water allowance ``kappa`` (every liquid's budget at every grid point,
+    the contacts' budgets as ``gamma`` has them) whose timing the surrogate passes.
+
+    From ``kappa = 1`` (at most ``hi``), a proportional step: the water's rise is nearly linear
+    in the drive, so ``kappa`` times the least ratio, over the liquids, of the rise the target
+    margin allows (``1 - targets[i]``) to the rise seen (``1 - margin``), kept inside the
+    bracket of the largest passing and the least failing ``kappa`` (their geometric mean where
+    the step leaves it), ``steps`` rounds at most, until the bracket is within 3 % or the
+    least failing allowance's timing is within 1 % of the best passing one's.
+    Returns ``(candidate, kappa, rounds)``, candidate None when none passed."""
+    lo_k = max(float(np.max(floor[:, 1:], initial=0.0)), 1e-3)
+    dry_k, wet_k = 0.0, math.inf
+    best, wet_duration = None, 0.0
+
+    def at(k: float) -> _Candidate:
+        g = gamma.copy()
+        g[:, 1:] = np.maximum(floor[:, 1:], k)
+        return evaluate(g)
+
+    k = min(1.0, hi)
+    spent = 0
+    while spent < steps:
+        c = at(k)
+        spent += 1
+        rise = np.maximum(1.0 - np.asarray(c.sv.margins), 1e-6)
+        ratio = float(np.min((1.0 - targets) / rise))
+        # the allowance the timing uses (any above it gives the same timing)
+        k = max(lo_k, min(k, float(np.max(c.used[:, 1:], initial=0.0)) * 1.001))
+        if c.dry:
+            if k > dry_k:
+                best, dry_k = c, k
+            if k < hi and not math.isfinite(wet_k) and k < 0.99 * min(1.0, hi):
+                break  # the water does not bind: a larger allowance changes nothing
+        elif k < wet_k:
+            wet_k, wet_duration = k, c.duration
+        if best is not None and (dry_k >= hi or wet_k / dry_k < 1.03
+                                 or best.duration <= 1.01 * wet_duration):
+            break  # at the top, the bracket closed, or a larger allowance gains < 1 %
+        if not c.dry and k <= lo_k:
+            break
+        step = k * float(np.clip(ratio, 0.3, 3.0)) * (0.99 if ratio < 1.0 else 1.0)
+        top = min(hi, wet_k)
+        if not dry_k < step < top:
+            step = math.sqrt(max(dry_k, lo_k) * top) if math.isfinite(top) else min(hi, 2 * k)
+        if step >= hi and dry_k >= hi:
+            break
+        k = float(np.clip(step, lo_k, hi))
+    return best, dry_k, spent
 
 
 def _lower(gamma: np.ndarray, floor: np.ndarray, used: np.ndarray, times: np.ndarray,

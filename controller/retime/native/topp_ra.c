@@ -26,7 +26,12 @@
 typedef struct {
     int n;          /* rows */
     double *al, *be, *ga; /* al u + be x <= ga */
+    int *src;       /* each row's index among the stage's 2 m (-1: the next stage's bounds) */
 } rows_t;
+
+/* Rows active at the last stage's optima, tried first at the next (a warm start: the optimum
+ * moves little from stage to stage, so the rest of the rows rarely need a 1-D LP). */
+#define SL_HINTS 4
 
 /* 1-D LP on the line {z : al u + be x = ga}: maximise g . z over the box and rows[0..k). */
 static int lp1d_on_line(const rows_t *R, int k, double al, double be, double ga,
@@ -87,39 +92,69 @@ static int lp2d(const rows_t *R, const double box[4], const double g[2], double 
     return 1;
 }
 
-/* stage i's rows in (u, x) (the rows of s_i and, interpolated, of s_{i+1}), in perm order */
-static int stage_rows(int N, int m, const double *a, const double *b, const double *c,
-                      const double *s, int i, const int *perm, rows_t *R) {
+/* One of stage i's rows in (u, x): r < m the rows of s_i, else (interpolated) of s_{i+1}. */
+static inline void stage_row(int m, const double *a, const double *b, const double *c,
+                             double d, int i, int r, double *al, double *be, double *ga) {
+    if (r < m) {
+        *al = a[(size_t)i * m + r]; *be = b[(size_t)i * m + r]; *ga = -c[(size_t)i * m + r];
+    } else {
+        int rr = r - m;
+        double bn = b[(size_t)(i + 1) * m + rr];
+        *al = a[(size_t)(i + 1) * m + rr] + 2.0 * d * bn;
+        *be = bn;
+        *ga = -c[(size_t)(i + 1) * m + rr];
+    }
+}
+
+/* stage i's rows (the rows of s_i and, interpolated, of s_{i+1}): the hinted ones first, then
+ * the rest in perm order; 0 when a constant row is broken (infeasible). */
+static int stage_rows(int m, const double *a, const double *b, const double *c,
+                      const double *s, int i, const int *perm, const int *hint, int nhint,
+                      rows_t *R) {
     int n = 0;
     double d = s[i + 1] - s[i];
-    for (int q = 0; q < 2 * m; q++) {
-        int r = perm[q];
-        double al, be, ga;
-        if (r < m) {
-            al = a[(size_t)i * m + r]; be = b[(size_t)i * m + r]; ga = -c[(size_t)i * m + r];
+    for (int q = -nhint; q < 2 * m; q++) {
+        int r;
+        if (q < 0) {
+            r = hint[q + nhint];
+            if (r < 0) continue;
         } else {
-            int rr = r - m;
-            if (i + 1 > N) continue;
-            double bn = b[(size_t)(i + 1) * m + rr];
-            al = a[(size_t)(i + 1) * m + rr] + 2.0 * d * bn;
-            be = bn;
-            ga = -c[(size_t)(i + 1) * m + rr];
+            r = perm[q];
+            int dup = 0;
+            for (int h = 0; h < nhint; h++) dup |= hint[h] == r;
+            if (dup) continue;
         }
+        double al, be, ga;
+        stage_row(m, a, b, c, d, i, r, &al, &be, &ga);
         if (al == 0.0 && be == 0.0) {
             if (ga < -SL_EPS) { R->n = n; return 0; } /* a constant row broken: infeasible */
             continue;
         }
-        R->al[n] = al; R->be[n] = be; R->ga[n] = ga; n++;
+        R->al[n] = al; R->be[n] = be; R->ga[n] = ga; R->src[n] = r; n++;
     }
     R->n = n;
     return 1;
 }
 
+/* The rows tight at z, as hints for the next stage (at most SL_HINTS / 2 of them, appended). */
+static void tight_rows(const rows_t *R, const double z[2], int *hint, int *nhint) {
+    int found = 0;
+    for (int k = R->n - 1; k >= 0 && found < SL_HINTS / 2; k--) {
+        if (R->src[k] < 0) continue;
+        double r = R->al[k] * z[0] + R->be[k] * z[1] - R->ga[k];
+        if (fabs(r) <= 1e-9 * (1.0 + fabs(R->ga[k]))) {
+            int dup = 0;
+            for (int h = 0; h < *nhint; h++) dup |= hint[h] == R->src[k];
+            if (!dup) { hint[(*nhint)++] = R->src[k]; found++; }
+        }
+    }
+}
+
 /* Add lo <= x + 2 d u <= hi (and x_{i+1}'s own bound) as rows. */
 static void add_next(rows_t *R, double d, double lo, double hi) {
     int n = R->n;
-    R->al[n] = 2.0 * d; R->be[n] = 1.0; R->ga[n] = hi; n++;
-    R->al[n] = -2.0 * d; R->be[n] = -1.0; R->ga[n] = -lo; n++;
+    R->al[n] = 2.0 * d; R->be[n] = 1.0; R->ga[n] = hi; R->src[n] = -1; n++;
+    R->al[n] = -2.0 * d; R->be[n] = -1.0; R->ga[n] = -lo; R->src[n] = -1; n++;
     R->n = n;
 }
 
@@ -137,11 +172,13 @@ int sl_topp_ra(int N, int m, const double *a, const double *b, const double *c,
     int cap = 2 * m + 4;
     double *buf = (double *)malloc(sizeof(double) * 3 * (size_t)cap);
     int *perm = (int *)malloc(sizeof(int) * (size_t)(2 * m));
-    if (!buf || !perm) {
-        free(buf); free(perm);
+    int *src = (int *)malloc(sizeof(int) * (size_t)cap);
+    if (!buf || !perm || !src) {
+        free(buf); free(perm); free(src);
         return -(N + 1);
     }
-    rows_t R = {0, buf, buf + cap, buf + 2 * cap};
+    rows_t R = {0, buf, buf + cap, buf + 2 * cap, src};
+    int hint[SL_HINTS], nhint = 0;
     /* a fixed pseudo-random order of the rows (Seidel's expected linear time) */
     for (int q = 0; q < 2 * m; q++) perm[q] = q;
     unsigned long long st = 0x9E3779B97F4A7C15ULL;
@@ -154,15 +191,21 @@ int sl_topp_ra(int N, int m, const double *a, const double *b, const double *c,
     K[2 * N] = x_end; K[2 * N + 1] = x_end;
     for (int i = N - 1; i >= 0; i--) {
         double d = s[i + 1] - s[i];
-        if (!stage_rows(N, m, a, b, c, s, i, perm, &R)) { ret = -(i + 1); goto done; }
+        if (!stage_rows(m, a, b, c, s, i, perm, hint, nhint, &R)) {
+            ret = -(i + 1);
+            goto done;
+        }
         add_next(&R, d, K[2 * (i + 1)], K[2 * (i + 1) + 1]);
         double box[4] = {-ubound, ubound, 0.0, xmax[i]};
         double z[2];
         double gmax[2] = {-1e-9, 1.0}, gmin[2] = {1e-9, -1.0};
+        nhint = 0;
         if (!lp2d(&R, box, gmax, z)) { ret = -(i + 1); goto done; }
         double hi = z[1];
+        tight_rows(&R, z, hint, &nhint);
         if (!lp2d(&R, box, gmin, z)) { ret = -(i + 1); goto done; }
         double lo = z[1] < 0 ? 0.0 : z[1];
+        tight_rows(&R, z, hint, &nhint);
         if (hi < lo) hi = lo;
         K[2 * i] = lo; K[2 * i + 1] = hi;
     }
@@ -171,7 +214,7 @@ int sl_topp_ra(int N, int m, const double *a, const double *b, const double *c,
     for (int i = 0, tries = 0; i < N;) {
         double d = s[i + 1] - s[i];
         double x = xs[i];
-        if (!stage_rows(N, m, a, b, c, s, i, perm, &R)) { ret = i + 1; goto done; }
+        if (!stage_rows(m, a, b, c, s, i, perm, hint, 0, &R)) { ret = i + 1; goto done; }
         double lo = K[2 * (i + 1)], hi = K[2 * (i + 1) + 1];
         /* 1-D LP in u at fixed x: the greatest u */
         double ulo = -ubound, uhi = ubound;
@@ -220,5 +263,6 @@ int sl_topp_ra(int N, int m, const double *a, const double *b, const double *c,
 done:
     free(buf);
     free(perm);
+    free(src);
     return ret;
 }
