@@ -7,7 +7,10 @@ without ``--json``, on stdout): the same joint names, positions on the same path
 waypoints, with velocities and accelerations at every point, and the file's cup or payload and
 options, so that ``sloshless check-trajectory OUT.json`` judges exactly what was retimed.
 ``--json`` prints ``{"duration_s", "original_duration_s", "uniform_scaling_duration_s",
-"optimal_duration_s", "solve_ms", "passes", "objects", ...}``. Exit status: 0 the retimed
+"optimal_duration_s", "solve_ms", "passes", "objects", ...}``. Never slower than the uniform
+scaling: where the original timing uniformly slowed down is faster than TOPP-RA's (or that does
+not pass), that is what is written (``"method": "uniform scaling"``; with ``--no-uniform`` there
+is none to compare). Exit status: 0 the retimed
 trajectory passes, 1 it does not (the path's own fault: see ``violations``), 2 bad input.
 """
 
@@ -109,7 +112,10 @@ def report(result, uniform_s: float | None, optimal_s: float | None) -> dict[str
         "uniform_scaling_duration_s": uniform_s,
         "optimal_duration_s": optimal_s,
         "solve_ms": result.solve_ms,
+        "solve_cpu_ms": result.solve_cpu_ms,
         "check_ms": result.check_ms,
+        "method": result.method,
+        "retimed_duration_s": result.retimed_duration_s,
         "iterations": result.iterations,
         "points": len(result.request.joint_trajectory.points),
         "passes": result.passes,
@@ -123,7 +129,7 @@ def report(result, uniform_s: float | None, optimal_s: float | None) -> dict[str
 
 def run(args: argparse.Namespace) -> int:
     from controller.kinematics import default_model
-    from controller.retime import retime, uniform_scaling
+    from controller.retime import prefer_uniform, retime, uniform_scaling
 
     source = "stdin" if args.file == "-" else args.file
     if args.file == "-":
@@ -155,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
 
             opt = optimal_duration(request, result, robot=robot)
             optimal = opt.duration_s if opt.success else None
+        if not args.no_uniform:  # never slower than the uniform scaling
+            result = prefer_uniform(result, request, factor, robot, payload=payload)
     except ValueError as exc:  # validated but cannot be replayed or retimed: name the file
         raise ValueError(f"{source}: {exc}") from None
     indent = 2 if args.pretty else None

@@ -6,6 +6,7 @@ from controller.retime.path import RetimeError, TrajectoryPath
 from controller.retime.retimer import (
     RetimeOptions,
     RetimeResult,
+    prefer_uniform,
     resolve_payload,
     retime,
     scaled,
@@ -17,6 +18,7 @@ __all__ = [
     "RetimeOptions",
     "RetimeResult",
     "TrajectoryPath",
+    "prefer_uniform",
     "resolve_payload",
     "retime",
     "scaled",

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import toppra
@@ -122,6 +122,12 @@ class RetimeResult:
     solve_ms: wall time of the retiming, the last (passing) check left out, ms.
     check_ms: wall time of that last check, ms.
     s: the input's time (the curve's parameter, s) at each new point.
+    solve_cpu_ms: this process's CPU time of the retiming (as ``solve_ms``), ms: what
+        ``solve_ms`` is on an idle core.
+    method: ``"topp-ra"``, or ``"uniform scaling"`` where :func:`prefer_uniform` found the
+        original timing, uniformly slowed down, faster.
+    retimed_duration_s: the TOPP-RA timing's duration, s (``duration_s`` unless the uniform
+        scaling won).
     """
 
     request: TrajectoryCheckRequest
@@ -134,6 +140,9 @@ class RetimeResult:
     solve_ms: float
     check_ms: float
     s: np.ndarray
+    solve_cpu_ms: float = math.nan
+    method: str = "topp-ra"
+    retimed_duration_s: float = math.nan
 
     @property
     def passes(self) -> bool:
@@ -227,7 +236,7 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
     check_opts: CheckOptions = request.options
     if original is None:
         original = check_trajectory(request, robot, payload=pl)
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     jt = request.joint_trajectory
     path = TrajectoryPath(jt)
     check_joint_limits(path, check_opts.limit_tolerance)
@@ -264,7 +273,7 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
     offsets = np.full(len(liquids), opts.surrogate_offset)
     gamma = np.ones_like(floor)
     t0 = jt.points[0].t
-    check_s = 0.0
+    check_s = check_cpu = 0.0
     rounds = checks = 0
     verdict = None
 
@@ -308,9 +317,9 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
         acc = motion.q_s * sdd_knot[:, None] + motion.q_ss * (sd * sd)[:, None]
         vel[0], vel[-1] = 0.0, 0.0
         out = _with_points(request, _points(times, motion.q, vel, acc), pl)
-        c0 = time.perf_counter()
+        c0, c0_cpu = time.perf_counter(), time.process_time()
         verdict = check_trajectory(out, robot, payload=pl, options=check_opts)
-        check_s = time.perf_counter() - c0
+        check_s, check_cpu = time.perf_counter() - c0, time.process_time() - c0_cpu
         checks += 1
         if not verdict.spills:
             break
@@ -339,11 +348,13 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
                                   0.5 * window, opts.shrink, opts.shrink_window)
         if not changed:
             break
-    total = time.perf_counter() - started
+    total, total_cpu = time.perf_counter() - started, time.process_time() - cpu_started
+    duration = float(times[-1] - t0)
     return RetimeResult(
-        request=out, verdict=verdict, original=original, duration_s=float(times[-1] - t0),
+        request=out, verdict=verdict, original=original, duration_s=duration,
         original_duration_s=float(jt.points[-1].t - t0), iterations=rounds, checks=checks,
-        solve_ms=1e3 * (total - check_s), check_ms=1e3 * check_s, s=path.tau(s))
+        solve_ms=1e3 * (total - check_s), check_ms=1e3 * check_s, s=path.tau(s),
+        solve_cpu_ms=1e3 * (total_cpu - check_cpu), retimed_duration_s=duration)
 
 
 @dataclass(frozen=True)
@@ -455,6 +466,29 @@ def scaled(request: TrajectoryCheckRequest, factor: float, payload: Payload
             accelerations=[a / factor**2 for a in p.accelerations], effort=[],
             time_from_start=t0 + (p.t - t0) * factor))
     return _with_points(request, pts, payload)
+
+
+def prefer_uniform(result: RetimeResult, request: TrajectoryCheckRequest, factor: float | None,
+                   robot: RobotModel | None = None,
+                   payload: Payload | CupConfig | list | None = None) -> RetimeResult:
+    """``result``, or the original timing stretched by ``factor`` (:func:`uniform_scaling`'s)
+    where that is shorter and passes check-trajectory (or ``result`` does not pass): never
+    slower than what a careful user does by hand. The uniform one keeps the file's own points,
+    its ``method`` is ``"uniform scaling"``; ``retimed_duration_s`` stays TOPP-RA's."""
+    if factor is None:
+        return result
+    duration = factor * result.original_duration_s
+    if result.passes and duration >= result.duration_s:
+        return result
+    robot = robot or default_model()
+    pl = resolve_payload(request, payload, robot)
+    out = scaled(request, factor, pl)
+    verdict = check_trajectory(out, robot, payload=pl, options=request.options)
+    if verdict.spills:
+        return result
+    jt = request.joint_trajectory
+    return replace(result, request=out, verdict=verdict, duration_s=duration,
+                   method="uniform scaling", s=np.array([p.t for p in jt.points]))
 
 
 def uniform_scaling(request: TrajectoryCheckRequest, robot: RobotModel | None = None,

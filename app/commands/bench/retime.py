@@ -1,7 +1,11 @@
 """``sloshless bench retime``: retime seeded random MoveIt-style trajectories
 (:mod:`controller.retime.random_paths`: 2-6 waypoints, 50-1000 points, arm only and with the
 base) for each shipped payload; per trajectory and in summary: ``solve_ms`` (p50/p99, and at 200
-points), the duration's ratio to the uniform scaling, passes."""
+points; ``solve_cpu_ms`` the process's CPU time, what ``solve_ms`` is on an idle core), the
+duration's ratio to the uniform scaling (``ratio_to_uniform``: what ``sloshless retime``
+returns, never above 1 as it falls back on the uniform scaling; ``retimed_ratio_to_uniform``:
+TOPP-RA's own), passes, and the twin's replay of the returned trajectory (``sloshless sim
+replay``: spilled, peak slip, fell; ``--no-replay`` skips it)."""
 
 from __future__ import annotations
 
@@ -42,6 +46,9 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--optimal", action="store_true",
                    help="also the optimum along each path (IPOPT, seconds each) and the ratio "
                    "to it")
+    p.add_argument("--no-replay", action="store_true",
+                   help="do not play the retimed trajectories on the twin (sloshless sim "
+                   "replay: spills, slip over 5 mm, falls)")
     p.add_argument("--no-progress", action="store_true", help="no line per trajectory on stderr")
     p.set_defaults(func=run_retime)
 
@@ -65,7 +72,7 @@ def _pct(values: list[float], q: float) -> float | None:
 def run_retime(args: argparse.Namespace) -> int:
     from app.commands.bench.mpc import bench_payload
     from controller.kinematics import default_model
-    from controller.retime import retime, uniform_scaling
+    from controller.retime import prefer_uniform, retime, uniform_scaling
     from controller.retime.random_paths import random_trajectory
     from controller.trajectory_check import check_trajectory, parse_request
 
@@ -110,6 +117,12 @@ def run_retime(args: argparse.Namespace) -> int:
 
             opt = optimal_duration(request, res, robot=robot)
             optimal = opt.duration_s if opt.success else None
+        res = prefer_uniform(res, request, factor, robot, payload=pl)
+        twin = None
+        if not args.no_replay:
+            from sims.trajectory_replay import replay_trajectory
+
+            twin = replay_trajectory(res.request, robot=robot, payload=pl)
         row = {
             "index": i, "payload": name, "base": with_base, "points": n_points,
             "waypoints": waypoints, "grid_points": int(res.s.size),
@@ -117,12 +130,20 @@ def run_retime(args: argparse.Namespace) -> int:
             "original_passes": not original.spills,
             "duration_s": res.duration_s, "uniform_scaling_duration_s": uniform,
             "ratio_to_uniform": None if uniform is None else res.duration_s / uniform,
+            "method": res.method, "retimed_duration_s": res.retimed_duration_s,
+            "retimed_ratio_to_uniform": (None if uniform is None
+                                         else res.retimed_duration_s / uniform),
             "optimal_duration_s": optimal,
             "ratio_to_optimal": None if optimal is None else res.duration_s / optimal,
-            "solve_ms": res.solve_ms, "check_ms": res.check_ms, "wall_ms": wall_ms,
+            "solve_ms": res.solve_ms, "solve_cpu_ms": res.solve_cpu_ms,
+            "check_ms": res.check_ms, "wall_ms": wall_ms,
             "rounds": res.iterations, "checks": res.checks, "passes": res.passes,
             "min_spill_margin": res.verdict.min_spill_margin,
             "violations": sorted({v.kind for v in res.verdict.violations}),
+            "twin_passes": None if twin is None else twin.passes,
+            "twin_spilled": None if twin is None else twin.spilled,
+            "twin_max_slip_mm": None if twin is None else twin.max_slip_mm,
+            "twin_fell": None if twin is None else twin.fell,
         }
         rows.append(row)
         if not args.no_progress:
@@ -130,12 +151,18 @@ def run_retime(args: argparse.Namespace) -> int:
                   f"{n_points} pts {waypoints} wp: {res.duration_s:.3f} s vs uniform "
                   f"{uniform if uniform is None else round(uniform, 3)} s, solve "
                   f"{res.solve_ms:.0f} ms, {'passes' if res.passes else 'FAILS'}"
-                  + (f", optimum {optimal:.3f} s" if optimal is not None else ""),
+                  + (f", optimum {optimal:.3f} s" if optimal is not None else "")
+                  + (f", twin {'ok' if twin.passes else 'FAILS'} (slip {twin.max_slip_mm:.2f} mm"
+                     f"{', spilled' if twin.spilled else ''})" if twin is not None else ""),
                   file=sys.stderr)
     done = [r for r in rows if "error" not in r]
     solve = [r["solve_ms"] for r in done]
     at200 = [r["solve_ms"] for r in done if r["points"] == 200]
     ratios = [r["ratio_to_uniform"] for r in done if r["ratio_to_uniform"] is not None]
+    own = [r["retimed_ratio_to_uniform"] for r in done
+           if r["retimed_ratio_to_uniform"] is not None]
+    cpu200 = [r["solve_cpu_ms"] for r in done if r["points"] == 200]
+    replayed = [r for r in done if r["twin_passes"] is not None]
     to_opt = [r["ratio_to_optimal"] for r in done if r["ratio_to_optimal"] is not None]
     return report({
         "trajectories": rows,
@@ -150,6 +177,15 @@ def run_retime(args: argparse.Namespace) -> int:
             "check_ms_p50": _pct([r["check_ms"] for r in done], 50),
             "ratio_to_uniform_mean": float(np.mean(ratios)) if ratios else None,
             "ratio_to_uniform_max": float(np.max(ratios)) if ratios else None,
+            "ratio_to_uniform_mean_topp_ra": float(np.mean(own)) if own else None,
+            "ratio_to_uniform_max_topp_ra": float(np.max(own)) if own else None,
+            "uniform_won": sum(r["method"] == "uniform scaling" for r in done),
+            "solve_cpu_ms_p50": _pct([r["solve_cpu_ms"] for r in done], 50),
+            "solve_cpu_ms_p50_200_points": _pct(cpu200, 50),
+            "twin_replayed": len(replayed),
+            "twin_passes": sum(r["twin_passes"] for r in replayed),
+            "twin_spills": sum(r["twin_spilled"] for r in replayed),
+            "twin_max_slip_mm": max((r["twin_max_slip_mm"] for r in replayed), default=None),
             "ratio_to_optimal_mean": float(np.mean(to_opt)) if to_opt else None,
             "optimal_computed": len(to_opt),
             "seed": args.seed,
