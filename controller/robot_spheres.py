@@ -3,9 +3,11 @@
 Spheres (each a point fixed in a link frame and a radius, m), generated from the robot's URDF
 and the payload:
 
-- ``base_front``, ``base_rear``: the Jackal's chassis box, two spheres along its length;
-- ``upper_arm`` (midway between shoulder and elbow), ``elbow`` (``j2n6s300_link_3``), ``wrist``
-  (``j2n6s300_link_5``): the arm;
+- ``base_front``, ``base_rear``: the chassis box (a moving base's), two spheres along its length;
+- the arm: for the Jaco2 j2n6s300 (the default robot) three hand-placed ones, tuned with its
+  NMPC: ``upper_arm`` (midway between shoulder and elbow), ``elbow`` (``j2n6s300_link_3``),
+  ``wrist`` (``j2n6s300_link_5``); for any other arm, its robot description's spheres
+  (:attr:`controller.robot_description.RobotDescription.arm_spheres`, generated from its URDF);
 - ``tray``: the tray with everything standing on it (centre above the tray origin at half the
   payload's height, radius the half diagonal of tray and payload).
 
@@ -23,9 +25,29 @@ import numpy as np
 
 from controller.collision_spheres import LinkSphere
 from controller.kinematics import BASE_LINK, TRAY_FRAME, RobotModel
-from controller.kinova_j2n6s300 import HOME_Q
 from controller.obstacles import Obstacle
 from controller.payload import Payload, as_payload
+from controller.urdf_builder import arm_link_names
+
+#: The Jaco2 j2n6s300's hand-placed arm spheres: (name, link, radius m); ``upper_arm``'s centre
+#: is midway between its link and the next at home, the others' at their link's origin.
+JACO2_ARM_SPHERES = (("upper_arm", "j2n6s300_link_2", 0.09), ("elbow", "j2n6s300_link_3", 0.08),
+                     ("wrist", "j2n6s300_link_5", 0.08))
+
+
+def _arm_spheres(robot: RobotModel) -> tuple[LinkSphere, ...]:
+    """The arm's spheres (module docstring), in the model's link names."""
+    links = {name for _, name, _ in JACO2_ARM_SPHERES}
+    if links <= set(robot.description.links):
+        poses = robot.link_poses([0.0, 0.0, 0.0], robot.home)
+        T2, T3 = poses["j2n6s300_link_2"], poses["j2n6s300_link_3"]
+        mid = np.linalg.solve(T2, np.append(0.5 * (T2[:3, 3] + T3[:3, 3]), 1.0))[:3]
+        offsets = {"upper_arm": tuple(float(c) for c in mid)}
+        return tuple(LinkSphere(name, link, offsets.get(name, (0.0, 0.0, 0.0)), radius)
+                     for name, link, radius in JACO2_ARM_SPHERES)
+    names = arm_link_names(robot.description)
+    return tuple(LinkSphere(s.name, names[s.frame], s.offset, s.radius)
+                 for s in robot.description.arm_spheres.spheres)
 
 
 def robot_spheres(robot: RobotModel, payload: Payload | None = None) -> tuple[LinkSphere, ...]:
@@ -34,9 +56,9 @@ def robot_spheres(robot: RobotModel, payload: Payload | None = None) -> tuple[Li
     L, W, H = cfg.base.chassis_size
     z_c = cfg.base.chassis_bottom_z + H / 2
     r_base = math.sqrt((L / 4) ** 2 + (W / 2) ** 2 + (H / 2) ** 2)
-    poses = robot.link_poses([0.0, 0.0, 0.0], HOME_Q)
-    T2, T3 = poses["j2n6s300_link_2"], poses["j2n6s300_link_3"]
-    mid = np.linalg.solve(T2, np.append(0.5 * (T2[:3, 3] + T3[:3, 3]), 1.0))[:3]
+    body = () if robot.base_kind == "fixed" else (
+        LinkSphere("base_front", BASE_LINK, (L / 4, 0.0, z_c), r_base),
+        LinkSphere("base_rear", BASE_LINK, (-L / 4, 0.0, z_c), r_base))
     top = 0.0
     if payload is not None:
         pl = as_payload(payload)
@@ -44,14 +66,8 @@ def robot_spheres(robot: RobotModel, payload: Payload | None = None) -> tuple[Li
             top = max(top, float(base[2]) + o.height_m)
     tl, tw = cfg.tray.size[0], cfg.tray.size[1]
     r_tray = math.sqrt((tl / 2) ** 2 + (tw / 2) ** 2 + (top / 2) ** 2)
-    return (
-        LinkSphere("base_front", BASE_LINK, (L / 4, 0.0, z_c), r_base),
-        LinkSphere("base_rear", BASE_LINK, (-L / 4, 0.0, z_c), r_base),
-        LinkSphere("upper_arm", "j2n6s300_link_2", tuple(float(c) for c in mid), 0.09),
-        LinkSphere("elbow", "j2n6s300_link_3", (0.0, 0.0, 0.0), 0.08),
-        LinkSphere("wrist", "j2n6s300_link_5", (0.0, 0.0, 0.0), 0.08),
-        LinkSphere("tray", TRAY_FRAME, (0.0, 0.0, top / 2), r_tray),
-    )
+    return (*body, *_arm_spheres(robot),
+            LinkSphere("tray", TRAY_FRAME, (0.0, 0.0, top / 2), r_tray))
 
 
 def sphere_centres(robot: RobotModel, spheres: Sequence[LinkSphere], base_pose, q
@@ -66,9 +82,9 @@ def sphere_centres(robot: RobotModel, spheres: Sequence[LinkSphere], base_pose, 
 
 
 def casadi_sphere_centres(robot: RobotModel, spheres: Sequence[LinkSphere]) -> ca.Function:
-    """CasADi ``(base (3), q (6)) -> centres (3, n)`` in the world, m."""
+    """CasADi ``(base (3), q (n_arm)) -> centres (3, n)`` in the world, m."""
     base = ca.SX.sym("base", 3)
-    q = ca.SX.sym("q", 6)
+    q = ca.SX.sym("q", robot.n_arm)
     cols = []
     for s in spheres:
         if s.frame == BASE_LINK:

@@ -308,42 +308,42 @@
     <parent link="j2n6s300_link_base" />
     <child link="j2n6s300_link_1" />
     <axis xyz="0 0 1" />
-    <limit effort="40" velocity="0.6283185307" />
+    <limit effort="40" velocity="0.6283185307179586" />
   </joint>
   <joint name="j2n6s300_joint_2" type="revolute">
     <origin xyz="0 0.0016 -0.11875" rpy="-1.570796327 0 3.141592654" />
     <parent link="j2n6s300_link_1" />
     <child link="j2n6s300_link_2" />
     <axis xyz="0 0 1" />
-    <limit lower="0.8203047484" upper="5.462880559" effort="80" velocity="0.6283185307" />
+    <limit lower="0.8203047484373349" upper="5.462880558742252" effort="80" velocity="0.6283185307179586" />
   </joint>
   <joint name="j2n6s300_joint_3" type="revolute">
     <origin xyz="0 -0.41 0" rpy="0 3.141592654 0" />
     <parent link="j2n6s300_link_2" />
     <child link="j2n6s300_link_3" />
     <axis xyz="0 0 1" />
-    <limit lower="0.3316125579" upper="5.951572749" effort="40" velocity="0.6283185307" />
+    <limit lower="0.33161255787892263" upper="5.951572749300664" effort="40" velocity="0.6283185307179586" />
   </joint>
   <joint name="j2n6s300_joint_4" type="continuous">
     <origin xyz="0 0.2073 -0.0114" rpy="-1.570796327 0 3.141592654" />
     <parent link="j2n6s300_link_3" />
     <child link="j2n6s300_link_4" />
     <axis xyz="0 0 1" />
-    <limit effort="20" velocity="0.837758041" />
+    <limit effort="20" velocity="0.8377580409572782" />
   </joint>
   <joint name="j2n6s300_joint_5" type="continuous">
     <origin xyz="0 -0.03703 -0.06414" rpy="1.047197551 0 3.141592654" />
     <parent link="j2n6s300_link_4" />
     <child link="j2n6s300_link_5" />
     <axis xyz="0 0 1" />
-    <limit effort="20" velocity="0.837758041" />
+    <limit effort="20" velocity="0.8377580409572782" />
   </joint>
   <joint name="j2n6s300_joint_6" type="continuous">
     <origin xyz="0 -0.03703 -0.06414" rpy="1.047197551 0 3.141592654" />
     <parent link="j2n6s300_link_5" />
     <child link="j2n6s300_link_6" />
     <axis xyz="0 0 1" />
-    <limit effort="20" velocity="0.837758041" />
+    <limit effort="20" velocity="0.8377580409572782" />
   </joint>
   <link name="j2n6s300_end_effector" />
   <joint name="j2n6s300_joint_end_effector" type="fixed">

@@ -32,8 +32,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from controller.angles import wrap_angle, yaw_of
-from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel
-from controller.kinova_j2n6s300 import VELOCITY_LIMITS
+from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.nmpc.constraints import joint_position_limits
 
 #: Joint-1 turn (rad) of the postures :meth:`ShoulderCircle.fit` fits its circle through.
@@ -71,7 +70,8 @@ class TurnPostures:
         raise NotImplementedError
 
     def q(self, s: float | np.ndarray) -> np.ndarray:
-        """The postures ``(n, 6)`` (rad) turning the tray by each of ``s`` (a scalar: one row)."""
+        """The postures ``(n, n_arm)`` (rad) turning the tray by each of ``s`` (a scalar: one
+        row)."""
         raise NotImplementedError
 
     def reach(self, duration: float) -> float:
@@ -160,7 +160,7 @@ class ArmTurn(TurnPostures):
 
     Attributes:
         s: the table's tray turns, rad (ascending, 0 among them).
-        postures: the posture at each ``(len(s), 6)``, rad.
+        postures: the posture at each ``(len(s), n_arm)``, rad.
         trays: the tray origin at each ``(len(s), 3)``, m (base frame).
         yaws: the tray's heading at each, rad (base frame; unwrapped).
     """
@@ -177,19 +177,20 @@ class ArmTurn(TurnPostures):
     @classmethod
     def fit(cls, robot: RobotModel, q_nominal: np.ndarray, limit: float, rate_fraction: float,
             workspace: tuple[Sequence[float], Sequence[float]],
-            joint_rates: Sequence[float] = VELOCITY_LIMITS) -> ArmTurn:
+            joint_rates: Sequence[float] | None = None) -> ArmTurn:
         """Solve the postures from ``q_nominal`` outwards in steps of :data:`ARM_TURN_STEP` up to
         ``limit`` rad each way (each from its neighbour), stopping where a solution does not
         converge, leaves the joint limits or the tray origin's ``workspace`` box (base frame,
         lower and upper corner, m), or loses manipulability (:data:`MIN_MANIPULABILITY_RATIO`).
         The turn rate is ``rate_fraction`` of the fastest the ``joint_rates`` (rad/s) allow
-        anywhere in the table."""
+        anywhere in the table (default: the robot's limits)."""
         q0 = np.asarray(q_nominal, float)
+        joint_rates = robot.velocity_limits if joint_rates is None else joint_rates
         p0, R0 = robot.frame_pose([0.0, 0.0, 0.0], q0, TRAY_FRAME)
         rates = np.asarray(joint_rates, float)
         lo_box, hi_box = np.asarray(workspace[0], float), np.asarray(workspace[1], float)
-        q_lo, q_hi = joint_position_limits()
-        manip0 = robot.manipulability(q0, EE_FRAME)
+        q_lo, q_hi = joint_position_limits(robot)
+        manip0 = robot.manipulability(q0, robot.ee_frame)
         table = {0.0: (q0, np.asarray(p0, float), yaw_of(R0))}  # turn: posture, tray, heading
         n = int(math.floor(limit / ARM_TURN_STEP + 1e-9))
         for sign in (1.0, -1.0):
@@ -201,7 +202,8 @@ class ArmTurn(TurnPostures):
                 p, R = robot.frame_pose([0.0, 0.0, 0.0], q, TRAY_FRAME)
                 if not (ok and np.all(q >= q_lo) and np.all(q <= q_hi)
                         and np.all(p >= lo_box) and np.all(p <= hi_box)
-                        and robot.manipulability(q, EE_FRAME) >= MIN_MANIPULABILITY_RATIO * manip0):
+                        and robot.manipulability(q, robot.ee_frame)
+                        >= MIN_MANIPULABILITY_RATIO * manip0):
                     break
                 table[round(s, 9)] = (q, np.asarray(p, float), yaw_of(R))
         s = np.array(sorted(table))
@@ -222,7 +224,8 @@ class ArmTurn(TurnPostures):
 
     def q(self, s: float | np.ndarray) -> np.ndarray:
         flat = np.atleast_1d(np.asarray(s, float))
-        return np.column_stack([np.interp(flat, self.s, self.postures[:, j]) for j in range(6)])
+        return np.column_stack([np.interp(flat, self.s, self.postures[:, j])
+                                for j in range(self.postures.shape[1])])
 
 
 def _solve(robot: RobotModel, q_nominal: np.ndarray, guess: np.ndarray, R_target: np.ndarray,
@@ -260,12 +263,14 @@ def _cached_arm_turn(robot: RobotModel, q: tuple[float, ...], limit: float, frac
 def turn_postures(robot: RobotModel, q_nominal: np.ndarray, shoulder_turn: float,
                   shoulder_rate: float, arm_turn: float, arm_turn_rate: float,
                   workspace: tuple[Sequence[float], Sequence[float]],
-                  joint_rates: Sequence[float] = VELOCITY_LIMITS) -> tuple[TurnPostures, ...]:
+                  joint_rates: Sequence[float] | None = None) -> tuple[TurnPostures, ...]:
     """The families the guidance chooses from (those offering a turn): the shoulder's circle
     (up to ``shoulder_turn`` rad at ``shoulder_rate`` rad/s) and the whole arm's turn (up to
     ``arm_turn`` rad at ``arm_turn_rate`` of the joints' rate limits; its table is solved once
-    per robot, posture and settings, about 0.35 s on the 2-core VM, and kept)."""
+    per robot, posture and settings, about 0.35 s on the 2-core VM, and kept; the joints' rate
+    limits default to the robot's)."""
     q = np.asarray(q_nominal, float)
+    joint_rates = robot.velocity_limits if joint_rates is None else joint_rates
     out: list[TurnPostures] = []
     circle = ShoulderCircle.fit(robot, q, shoulder_turn, shoulder_rate)
     if circle.sign != 0.0 and shoulder_turn > 0.0:

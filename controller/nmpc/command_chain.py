@@ -16,11 +16,7 @@ import time
 import numpy as np
 
 from controller.interface import Command, RobotState
-from controller.kinova_j2n6s300 import ARM_CHAIN, ARM_JOINTS
 from controller.nmpc.info import NmpcInfo
-
-#: Which arm joints are continuous (unwrapped against the last measurement).
-_CONTINUOUS = np.array([j.kind == "continuous" for j in ARM_CHAIN[: len(ARM_JOINTS)]])
 
 
 def _unwrap_to(angle: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -44,7 +40,7 @@ class CommandChain:
 
     def _unwrap(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ref_q = self._q_prev if self._q_prev is not None else self.q_nominal
-        q = _unwrap_to(q, ref_q, _CONTINUOUS)
+        q = _unwrap_to(q, ref_q, self.robot.continuous_mask)  # continuous joints
         if self._yaw_prev is not None:  # as _unwrap_to, on the one angle
             base = base.copy()
             base[2] = base[2] + 2 * np.pi * np.round((self._yaw_prev - base[2]) / (2 * np.pi))

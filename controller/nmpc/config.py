@@ -1,8 +1,10 @@
 """Configuration of the whole-body NMPC: horizon, weights, limits, margins, solver options.
 
-Every number carries its unit. The generalized velocity is ``(v, omega, dq1..dq6)``: base forward
-speed (m/s), base yaw rate (rad/s), arm joint rates (rad/s); accelerations and jerks follow the same
-order with one more and two more time derivatives.
+Every number carries its unit. The generalized velocity is ``(v, omega, dq...)``: base forward
+speed (m/s), base yaw rate (rad/s), arm joint rates (rad/s, root to tip); accelerations and jerks
+follow the same order with one more and two more time derivatives. The per-axis vectors
+(limits, velocity/acceleration/jerk weights) default to the default robot's sizes;
+:meth:`NmpcConfig.for_robot` sizes them for a robot (its own limits where the config sets none).
 
 The guidance's own section, :class:`GuidanceConfig`, lives in
 :mod:`controller.nmpc.guidance_config` and is importable from here.
@@ -15,17 +17,38 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
 
-from controller.kinova_j2n6s300 import VELOCITY_LIMITS
 from controller.nmpc.guidance_config import GuidanceConfig
 from controller.nmpc.hpipm_native import IPM_OPTIONS
+from controller.robot_description import RobotDescription, default_robot_description
 from controller.validation import FiniteFrozenModel
 
 Vec3 = tuple[float, float, float]
-Vec8 = tuple[float, float, float, float, float, float, float, float]
+#: One number per axis of the generalized velocity: the base's inputs then the arm's joints.
+AxisVec = tuple[float, ...]
+
+_DEFAULT_ROBOT = default_robot_description()
+#: The default robot's base inputs ``(v, omega)`` and arm joints.
+_N_BASE = 2
+_N_ARM = _DEFAULT_ROBOT.n_arm
 
 
-def _v8(base: tuple[float, float], arm: tuple[float, ...]) -> Vec8:
-    return (*base, *arm)  # type: ignore[return-value]
+def _v8(base: tuple[float, float], arm: tuple[float, ...] | float) -> AxisVec:
+    """A per-axis vector of the default robot: the base's two, then ``arm`` (one per joint, or
+    one number for every joint)."""
+    arm = (float(arm),) * _N_ARM if isinstance(arm, (int, float)) else tuple(arm)
+    return (*base, *arm)
+
+
+def _robot_limits(description: RobotDescription) -> dict[str, AxisVec]:
+    """A robot's velocity, acceleration and jerk limits per axis (its file's)."""
+    lim = description.base_limits
+    out = {
+        "velocity": (lim.speed.linear, lim.speed.angular, *description.velocity_limits),
+        "acceleration": (lim.acceleration.linear, lim.acceleration.angular,
+                         *description.acceleration_limits),
+        "jerk": (lim.jerk.linear, lim.jerk.angular, *description.jerk_limits),
+    }
+    return {k: tuple(float(x) for x in v) for k, v in out.items()}
 
 
 class LimitsConfig(FiniteFrozenModel):
@@ -35,13 +58,16 @@ class LimitsConfig(FiniteFrozenModel):
     lower, as the design asks. Arm velocity limits are Kinova's (36 deg/s joints 1-3, 48 deg/s 4-6).
     """
 
-    velocity: Vec8 = Field(
-        _v8((1.9, 2.5), VELOCITY_LIMITS), description="|v| m/s, |omega| rad/s, |dq| rad/s"
-    )
-    acceleration: Vec8 = Field(
-        _v8((3.0, 6.0), (3.0,) * 6), description="m/s^2, rad/s^2, rad/s^2 (x6)"
-    )
-    jerk: Vec8 = Field(_v8((30.0, 50.0), (30.0,) * 6), description="m/s^3, rad/s^3, rad/s^3 (x6)")
+    velocity: AxisVec = Field(
+        _robot_limits(_DEFAULT_ROBOT)["velocity"], min_length=3,
+        description="|v| m/s, |omega| rad/s, |dq| rad/s (one per joint); default: the robot "
+        "file's")
+    acceleration: AxisVec = Field(
+        _robot_limits(_DEFAULT_ROBOT)["acceleration"], min_length=3,
+        description="m/s^2, rad/s^2, rad/s^2 (one per joint); default: the robot file's")
+    jerk: AxisVec = Field(
+        _robot_limits(_DEFAULT_ROBOT)["jerk"], min_length=3,
+        description="m/s^3, rad/s^3, rad/s^3 (one per joint); default: the robot file's")
     workspace_lower: Vec3 = Field(
         (0.15, -0.75, 0.25), description="tray origin box in base_link, lower corner, m"
     )
@@ -119,7 +145,7 @@ class WeightsConfig(FiniteFrozenModel):
         description="arm joints vs the nominal posture while transporting, 1/rad (fades to 0 at "
         "the goal, where the tray pose fixes the arm)",
     )
-    velocity: Vec8 = Field(_v8((0.05, 0.05), (0.1,) * 6), description="s/m, s/rad")
+    velocity: AxisVec = Field(_v8((0.05, 0.05), 0.1), min_length=3, description="s/m, s/rad")
     velocity_goal_scale: PositiveFloat = Field(
         5.0, description="the arm's velocity weights times this at the goal (> 0, "
         "dimensionless): damps the last motions, so the arm corrects an overshoot below the "
@@ -131,8 +157,9 @@ class WeightsConfig(FiniteFrozenModel):
         "the arm (6 joints for the 6-D tray pose, no null space) places the tray, so no slow "
         "base/arm null-space drift delays the arrival",
     )
-    acceleration: Vec8 = Field(_v8((0.05, 0.05), (0.05,) * 6), description="s^2/m, s^2/rad")
-    jerk: Vec8 = Field(_v8((0.003, 0.003), (0.003,) * 6), description="s^3/m, s^3/rad")
+    acceleration: AxisVec = Field(_v8((0.05, 0.05), 0.05), min_length=3,
+                                  description="s^2/m, s^2/rad")
+    jerk: AxisVec = Field(_v8((0.003, 0.003), 0.003), min_length=3, description="s^3/m, s^3/rad")
     smoothing_goal_scale: PositiveFloat = Field(
         0.3, description="acceleration and jerk weights times this at the goal (blended with the "
         "phase): with the velocity weights they set how quickly the last motions die out (the "
@@ -295,8 +322,8 @@ class StopConfig(FiniteFrozenModel):
     """The stopping MPC (:mod:`controller.nmpc.stop`): the NMPC's own OCP and RTI solver with a
     stop objective in its stage parameters. Square roots of weights, as :class:`WeightsConfig`."""
 
-    velocity: Vec8 = Field(
-        _v8((4.0, 2.0), (1.0,) * 6),
+    velocity: AxisVec = Field(
+        _v8((4.0, 2.0), 1.0), min_length=3,
         description="on the generalized velocity at every node (s/m, s/rad), times "
         "(1 + time_weight t): the sum of squared speeds over the horizon, least when every axis "
         "brakes as hard as the constraints let it",
@@ -408,6 +435,50 @@ class NmpcConfig(FiniteFrozenModel):
                 return data  # the field's own validation names what is wrong
             return {**data, "horizon_s": sum(n * h for n, h in runs), "dt_s": runs[0][1]}
         return data
+
+    def for_robot(self, description: RobotDescription) -> NmpcConfig:
+        """This config sized for a robot: every per-axis vector with one entry per base input
+        and arm joint. Limits the config does not set are the robot file's; weights it does not
+        set keep their base entries and give every joint the default's (uniform) arm weight.
+
+        Raises:
+            ValueError: a vector the config sets with the wrong length (names the field), or a
+                base the NMPC does not drive (it plans a diff-drive base).
+        """
+        if description.base_kind != "diff_drive":
+            raise ValueError(f"base.kind: the NMPC plans diff_drive bases only, "
+                             f"{description.name} is {description.base_kind}")
+        n = _N_BASE + description.n_arm
+
+        def sized(model: FiniteFrozenModel, name: str, where: str, own: dict[str, AxisVec]
+                  ) -> AxisVec | None:
+            values = tuple(getattr(model, name))
+            if name in model.model_fields_set:
+                if len(values) != n:
+                    raise ValueError(
+                        f"{where}.{name}: {len(values)} values, the robot has {_N_BASE} base "
+                        f"inputs and {description.n_arm} arm joints ({n})")
+                return None
+            if name in own:
+                return own[name] if own[name] != values else None
+            if len(values) == n:
+                return None
+            return (*values[:_N_BASE], *(values[_N_BASE],) * description.n_arm)
+
+        def resized(model: FiniteFrozenModel, names: tuple[str, ...], where: str,
+                    own: dict[str, AxisVec]) -> FiniteFrozenModel:
+            update = {k: v for k in names if (v := sized(model, k, where, own)) is not None}
+            return model.model_copy(update=update) if update else model
+
+        axes = ("velocity", "acceleration", "jerk")
+        update = {
+            "limits": resized(self.limits, axes, "limits", _robot_limits(description)),
+            "weights": resized(self.weights, axes, "weights", {}),
+            "stop": resized(self.stop, ("velocity",), "stop", {}),
+        }
+        if all(update[k] is getattr(self, k) for k in update):
+            return self
+        return self.model_copy(update=update)
 
     @model_validator(mode="after")
     def _grid(self) -> NmpcConfig:

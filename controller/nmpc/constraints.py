@@ -50,13 +50,11 @@ import numpy as np
 
 from controller import nonprehensile, slosh
 from controller.cup import GRAVITY, CupConfig
-from controller.kinematics import EE_FRAME, RobotModel
-from controller.kinova_j2n6s300 import ARM_CHAIN, ARM_JOINTS, HOME_Q
+from controller.kinematics import RobotModel, default_model
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.dynamics import point_specific_force
 from controller.nmpc.layout import (
     N_SLOSH,
-    PARAMS,
     SLACKS,
     STATE,
     ConstraintLayout,
@@ -94,24 +92,26 @@ class PathConstraints:
         payload: the objects on the tray (a :class:`CupConfig` is a one-cup payload); their
             friction coefficients are the contacts' (scaled by the stage parameter ``P_MU``).
         config: the NMPC configuration (margins and limits).
-        params: the stage parameters' layout (its obstacle slots).
+        params: the stage parameters' layout (its obstacle slots); default: the robot's.
     """
 
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
-                 config: NmpcConfig, params: ParamLayout = PARAMS) -> None:
+                 config: NmpcConfig, params: ParamLayout | None = None) -> None:
         self.robot = robot
         self.payload = as_payload(payload)
         self.config = config
-        self.model_layout = StateLayout.from_payload(self.payload, arm_joint_count(robot))
-        self.param_layout = params
+        n_arm = arm_joint_count(robot)
+        self.model_layout = StateLayout.from_payload(self.payload, n_arm)
+        self.param_layout = (params if params is not None
+                             else ParamLayout.for_state(StateLayout(0, n_arm=n_arm)))
         self.slacks = SLACKS
-        self.layout = ConstraintLayout.from_payload(self.payload, params.n_obstacles)
+        self.layout = ConstraintLayout.from_payload(self.payload, self.param_layout.n_obstacles)
         self.ng = self.layout.ng
         self.contacts = self.payload.contacts()
         self.liquids = self.payload.liquids()
         self.params = [slosh.SloshParams.from_cup(lq.cup) for lq in self.liquids]
-        self.manip = robot.casadi_manipulability(EE_FRAME)
-        self.manip_ref = float(robot.manipulability(HOME_Q, EE_FRAME))
+        self.manip = robot.casadi_manipulability(robot.ee_frame)
+        self.manip_ref = float(robot.manipulability(robot.home, robot.ee_frame))
         spill = config.margins.spill_margin_min
         self.theta_max = [slosh_limit_angle(lq.cup, spill) for lq in self.liquids]
         # each liquid's factor: the default cup's bound over its own (tan of each)
@@ -222,22 +222,22 @@ class PathConstraints:
         return lo, hi
 
 
-def joint_position_limits() -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper arm joint limits (rad; +-inf for the continuous joints), joint 1..6."""
-    by_name = {j.name: j for j in ARM_CHAIN}
-    joints = [by_name[n] for n in ARM_JOINTS]
-    lo = np.array([j.lower if j.lower is not None else -np.inf for j in joints])
-    hi = np.array([j.upper if j.upper is not None else np.inf for j in joints])
-    return lo, hi
+def joint_position_limits(robot: RobotModel | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper arm joint limits of ``robot`` (default: the default robot's; rad, +-inf
+    for the continuous joints), root to tip."""
+    robot = robot or default_model()
+    return np.array(robot.lower, float), np.array(robot.upper, float)
 
 
-def state_bounds(config: NmpcConfig, layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
-    """Box bounds of a node's state (``layout.nx``): joint limits, velocity and acceleration
-    limits, every liquid's pendulum angles within 1.2 rad (off the chart's singularity)."""
+def state_bounds(config: NmpcConfig, layout: StateLayout, robot: RobotModel | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds of a node's state (``layout.nx``): ``robot``'s joint limits (default: the
+    default robot's), velocity and acceleration limits, every liquid's pendulum angles within
+    1.2 rad (off the chart's singularity)."""
     lim = config.limits
     lo = np.full(layout.nx, -np.inf)
     hi = np.full(layout.nx, np.inf)
-    qlo, qhi = joint_position_limits()
+    qlo, qhi = joint_position_limits(robot)
     lo[layout.arm], hi[layout.arm] = qlo, qhi
     lo[layout.nu], hi[layout.nu] = -np.asarray(lim.velocity), np.asarray(lim.velocity)
     lo[layout.acc], hi[layout.acc] = -np.asarray(lim.acceleration), np.asarray(lim.acceleration)

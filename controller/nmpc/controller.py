@@ -22,7 +22,6 @@ import numpy as np
 from controller.cup import CupConfig
 from controller.interface import Command, Goal, GoalTolerance, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.kinova_j2n6s300 import HOME_Q
 from controller.nmpc import codegen
 from controller.nmpc.arm_turn import turn_postures
 from controller.nmpc.buffered import BufferedFunction
@@ -84,6 +83,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
             config = NmpcConfig.model_validate(config)
         elif not isinstance(config, NmpcConfig):
             raise TypeError(f"config must be an NmpcConfig or a dict, got {type(config).__name__}")
+        config = config.for_robot(robot.description)  # sized for this robot's arm
         self.robot = robot
         #: the payload as modelled; :attr:`payload` is what the NMPC plans with (the robust
         #: mode's worst case of it)
@@ -117,7 +117,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
                                              params=self.solver.params)
         #: the obstacle slots of a tick (costs.obstacle_params, the static ones kept)
         self._obstacle_params = ObstacleParams(self.solver.params)
-        #: the velocity and acceleration limits (8 each; m/s, rad/s; m/s^2, rad/s^2)
+        #: the velocity and acceleration limits (n_nu each; m/s, rad/s; m/s^2, rad/s^2)
         self._nu_max = np.asarray(config.limits.velocity, float)
         self._acc_max = np.asarray(config.limits.acceleration, float)
         #: the shifts of a plan from one grid to another (CommandChain._shifts), by the grids
@@ -127,7 +127,8 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
             step_fn, _ = codegen.compile_cached(self.model.step, config.solver.cache_dir)
         #: ``(x, jerk, h) -> x_next``: the model's step (compiled), called through its buffers
         self._step_fn = BufferedFunction(step_fn)
-        self.q_nominal = np.array(HOME_Q, dtype=float)
+        #: the nominal posture: the robot file's home
+        self.q_nominal = np.array(robot.home, dtype=float)
         gc, lim = self.guidance_config, config.limits
         #: the postures that may turn the tray (controller.nmpc.arm_turn), solved once here
         self.turn_postures = turn_postures(

@@ -35,6 +35,7 @@ from controller.nmpc.config import NmpcConfig, node_times
 from controller.nmpc.dynamics import yaw_rotation
 from controller.nmpc.layout import FAR_OBSTACLE as FAR_OBSTACLE  # re-exported
 from controller.nmpc.layout import (
+    N_BASE_INPUTS,
     OBSTACLE_STRIDE,
     PARAMS,
     SLACKS,
@@ -124,14 +125,15 @@ def slack_cost(slack: ca.SX, p: ca.SX, params: ParamLayout = PARAMS,
 
 
 def _velocity_weights(w, a):
-    """The velocity weights (8,) or (8, n) at phase ``a`` (scalar or (n,)): ``velocity`` with
-    the arm's blended to ``velocity_goal_scale`` times it, the base's to
+    """The velocity weights (n_nu,) or (n_nu, n) at phase ``a`` (scalar or (n,)): ``velocity``
+    with the arm's blended to ``velocity_goal_scale`` times it, the base's (v, omega) to
     ``base_velocity_goal_scale`` times it."""
     a = np.asarray(a, dtype=float)
     arm = 1.0 + a * (w.velocity_goal_scale - 1.0)
     base = 1.0 + a * (w.base_velocity_goal_scale - 1.0)
-    v = np.asarray(w.velocity, dtype=float).reshape((8,) + (1,) * a.ndim)
-    return v * np.stack([base, base, *([arm] * 6)])
+    n_nu = len(w.velocity)
+    v = np.asarray(w.velocity, dtype=float).reshape((n_nu,) + (1,) * a.ndim)
+    return v * np.stack([base, base, *([arm] * (n_nu - N_BASE_INPUTS))])
 
 
 def stage_params(

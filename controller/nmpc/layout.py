@@ -24,9 +24,9 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.kinova_j2n6s300 import ARM_JOINTS
 from controller.obstacles import MAX_OBSTACLES
 from controller.payload import MAX_OBJECTS, Payload
+from controller.robot_description import default_robot_description
 
 #: Entries of the base pose ``(x, y, yaw)`` (m, m, rad).
 N_POSE = 3
@@ -34,9 +34,9 @@ N_POSE = 3
 N_BASE_INPUTS = 2
 #: Entries of a liquid's slosh state ``(a, b, da, db)``.
 N_SLOSH = 4
-#: Arm joints of the default robot (:mod:`controller.kinova_j2n6s300`, the chain
-#: :class:`RobotModel` builds); :func:`arm_joint_count` reads a model's own.
-DEFAULT_N_ARM = len(ARM_JOINTS)
+#: Arm joints of the default robot (its description file); :func:`arm_joint_count` reads a
+#: model's own.
+DEFAULT_N_ARM = default_robot_description().n_arm
 #: Numbers per obstacle slot: its centre (3, m, world) and capsule ``(rho, half_height,
 #: rounding)`` (:meth:`controller.obstacles.Obstacle.capsule`).
 OBSTACLE_STRIDE = 6

@@ -123,7 +123,8 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
     path = ca.vec(g_fn.map(N)(X[:, 1:]))
     lbg = np.concatenate([np.zeros(nx * N), np.tile(lg, N)])
     ubg = np.concatenate([np.zeros(nx * N), np.tile(ug, N)])
-    xlo, xhi = x_bounds if x_bounds is not None else state_bounds(config, model.layout)
+    xlo, xhi = x_bounds if x_bounds is not None else state_bounds(config, model.layout,
+                                                                     model.robot)
     jerk = np.asarray(config.limits.jerk, float)
     first_lo, first_hi = (xlo, xhi) if x0 is None else (x0, x0)
     lbw = np.concatenate([first_lo, np.tile(xlo, N), np.tile(-jerk, N), [t_bounds[0]]])
@@ -228,7 +229,7 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
     # pinned to exactly zero from node 1 on, which made IPOPT report the problem infeasible
     # (straight-2m, e-stop at 1 s: omega -0.015 rad/s, its acceleration away from rest)
     signs = motion_signs(x0[NUV], 0.0)
-    box = stop_bounds(state_bounds(config, model.layout), signs, 0.0)
+    box = stop_bounds(state_bounds(config, model.layout, model.robot), signs, 0.0)
     tr = free_time_transcription(model, constraints, config, N, x0, box)
     X, T = tr.X, tr.T
     if rest_tol is None:

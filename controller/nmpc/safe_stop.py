@@ -117,13 +117,14 @@ class SafeStop:
         return tilt > min(LEVEL_HOLD_MAX, math.atan(LEVEL_HOLD_FRACTION * self.limit_ratio))
 
     def leveling_velocity(self, base_pose: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Generalized velocity (8) that rotates the tray about its origin towards level.
+        """Generalized velocity (n_nu) that rotates the tray about its origin towards level.
 
-        Base still; the arm's rates from the damped inverse of its 6x6 tray Jacobian for the
+        Base still; the arm's rates from the damped inverse of its 6 x n_arm tray Jacobian for the
         twist ``(0, omega)``, ``omega`` about ``z_tray x e_z`` at ``LEVEL_GAIN`` times the tilt
         (capped at ``LEVEL_RATE_MAX``), within each joint's velocity limit. Zero when level.
         """
-        out = np.zeros(8)
+        nb = self.robot.n_base_inputs
+        out = np.zeros(nb + self.robot.n_arm)
         try:
             _, R = self.robot.frame_pose(base_pose, q, TRAY_FRAME)
             z = np.asarray(R)[:, 2]
@@ -133,16 +134,16 @@ class SafeStop:
             if tilt < LEVEL_TOL or s < 1e-12:
                 return out
             omega = axis / s * min(LEVEL_GAIN * tilt, LEVEL_RATE_MAX)
-            J = self.robot.whole_body_jacobian(base_pose, q, TRAY_FRAME)[:, 2:]
+            J = self.robot.whole_body_jacobian(base_pose, q, TRAY_FRAME)[:, nb:]
             twist = np.concatenate([np.zeros(3), omega])
             dq = damped_least_squares(J, twist, LEVEL_DAMPING)
         except (ValueError, np.linalg.LinAlgError):
             return out
         if not np.all(np.isfinite(dq)):
             return out
-        vmax = np.asarray(self.config.limits.velocity, dtype=float)[2:]
+        vmax = np.asarray(self.config.limits.velocity, dtype=float)[nb:]
         scale = float(np.max(np.abs(dq) / vmax))
-        out[2:] = dq / max(1.0, scale)
+        out[nb:] = dq / max(1.0, scale)
         return out
 
     def braking_rates(
@@ -210,7 +211,8 @@ class SafeStop:
         nu = np.where(np.isfinite(nu), nu, 0.0)
         acc = np.where(np.isfinite(acc), acc, 0.0)
         base_pose, q = np.asarray(base_pose, float), np.asarray(q, float)
-        target = self.leveling_velocity(base_pose, q) if level else np.zeros(8)
+        target = (self.leveling_velocity(base_pose, q) if level
+                  else np.zeros(self.robot.n_base_inputs + self.robot.n_arm))
         e = nu - target
         rates = self.braking_rates(base_pose, q, nu, e)
         if level:  # the levelling itself is not held back by a slow translational stop

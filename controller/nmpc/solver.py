@@ -118,7 +118,7 @@ class RtiSolver:
         #: the compiled native stage libraries (``_make_native``), once built
         self._native_libs: tuple[tuple[Path, str], tuple[Path, str]] | None = None
         self.lg_row, self.ug_row = constraints.bounds()
-        xlo, xhi = state_bounds(config, model.layout)
+        xlo, xhi = state_bounds(config, model.layout, model.robot)
         ulo, uhi = input_bounds(config, self.inputs)
         X_lo = np.tile(xlo, (N + 1, 1))
         X_hi = np.tile(xhi, (N + 1, 1))
