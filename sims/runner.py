@@ -38,7 +38,7 @@ from sims.loop import (
     observe,
 )
 from sims.playback import ScenarioPlay
-from sims.scenario import Scenario
+from sims.scenario import Scenario, check_start_clear
 from sims.telemetry import TwinTelemetry
 from sims.twin import Twin
 
@@ -287,6 +287,12 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         ImportError: the controller's module is not available.
     """
     robot = robot or default_model()
+    try:
+        q0 = scenario.robot.q_for(robot.lower, robot.upper, robot.home)
+        if scenario.obstacles and robot is not default_model():
+            check_start_clear(scenario.obstacles, scenario.robot, scenario.payload, robot)
+    except ValueError as exc:
+        raise ValueError(f"scenario {scenario.name!r}: robot: {exc}") from None
     name = controller_name or scenario.controller
     scene = Scene.from_scenario(scenario)
     ctrl = controller or build_controller(name, robot, scene)
@@ -321,7 +327,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
         raise ValueError(f"scenario {scenario.name!r}: {exc}") from None
     try:
         try:
-            twin.reset((base.x, base.y, base.yaw), scenario.robot.q)
+            twin.reset((base.x, base.y, base.yaw), q0)
         except ValueError as exc:
             raise ValueError(f"scenario {scenario.name!r}: robot: {exc}") from None
         n_steps = int(math.ceil(scenario.duration / dt - 1e-9))

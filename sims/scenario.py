@@ -60,7 +60,6 @@ from pydantic import (
     model_validator,
 )
 
-from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Goal
 from controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
@@ -88,27 +87,53 @@ class RobotStart(FiniteFrozenModel):
     """Where and how the robot starts."""
 
     base: BasePose = BasePose()
-    arm: Literal["home"] | tuple[float, float, float, float, float, float] = Field(
-        "home", description="'home' or six joint angles, rad (Kinova's physical convention)"
-    )
+    arm: Literal["home"] | tuple[float, ...] = Field(
+        "home", min_length=1, max_length=20,
+        description="'home' (the robot file's) or one joint angle per arm joint, rad, root to "
+        "tip (the URDF's joint coordinates; Kinova's physical angles on the Jaco2)")
 
     @field_validator("arm")
     @classmethod
     def _within_joint_limits(cls, v: Any) -> Any:
+        """Angles of the default robot's length are checked against its limits here (the
+        robot the scenario runs on checks its own: :meth:`q_for`)."""
         if v == "home":
             return v
-        chain = {j.name: j for j in kin.ARM_CHAIN}
-        for i, (name, value) in enumerate(zip(kin.ARM_JOINTS, v, strict=True)):
-            joint = chain[name]
-            if joint.lower is not None and not joint.lower <= value <= joint.upper:
-                raise ValueError(f"joint {i + 1} = {value:g} rad is outside its limits "
-                                 f"[{joint.lower:.4f}, {joint.upper:.4f}] rad")
+        from controller.robot_description import default_robot_description
+
+        desc = default_robot_description()
+        if len(v) == desc.n_arm:
+            _check_limits(desc.lower, desc.upper, v)
         return v
+
+    def q_for(self, lower: Any, upper: Any, home: Any) -> tuple[float, ...]:
+        """The start joint angles (rad) on a robot with these joint limits (rad, +-inf for a
+        continuous joint) and home posture.
+
+        Raises:
+            ValueError: ``arm`` of the wrong length for the robot, or outside its limits.
+        """
+        if self.arm == "home":
+            return tuple(float(v) for v in home)
+        if len(self.arm) != len(home):
+            raise ValueError(f"arm: {len(self.arm)} joint angles, the robot has {len(home)}")
+        _check_limits(lower, upper, self.arm)
+        return tuple(self.arm)
 
     @property
     def q(self) -> tuple[float, ...]:
-        """The six start joint angles, rad."""
-        return kin.HOME_Q if self.arm == "home" else tuple(self.arm)
+        """The start joint angles on the default robot, rad."""
+        from controller.robot_description import default_robot_description
+
+        desc = default_robot_description()
+        return self.q_for(desc.lower, desc.upper, desc.home)
+
+
+def _check_limits(lower: Any, upper: Any, q: Any) -> None:
+    for i, (lo, hi, value) in enumerate(zip(lower, upper, q, strict=True)):
+        if math.isfinite(lo) and not lo <= value <= hi:
+            raise ValueError(f"joint {i + 1} = {value:g} rad is outside its limits "
+                             f"[{lo:.4f}, {hi:.4f}] rad")
 
 
 class GoalSpec(FiniteFrozenModel):
@@ -228,9 +253,10 @@ class Scenario(FiniteFrozenModel):
         return self.payload.with_tray_friction(self.twin.tray_friction)
 
 
-def check_start_clear(obstacles: tuple[Obstacle, ...], start: RobotStart, payload: Payload
-                      ) -> None:
-    """Refuse a robot that starts in collision: any of its covering spheres
+def check_start_clear(obstacles: tuple[Obstacle, ...], start: RobotStart, payload: Payload,
+                      robot: Any = None) -> None:
+    """Refuse a robot (a :class:`~controller.kinematics.RobotModel`; default: the default robot)
+    that starts in collision: any of its covering spheres
     (:func:`controller.robot_spheres.robot_spheres`) inside an obstacle at t = 0.
 
     Raises:
@@ -239,10 +265,11 @@ def check_start_clear(obstacles: tuple[Obstacle, ...], start: RobotStart, payloa
     from controller.kinematics import default_model
     from controller.robot_spheres import robot_spheres, sphere_centres
 
-    robot = default_model()
+    robot = robot or default_model()
     spheres = robot_spheres(robot, payload)
     b = start.base
-    centres = sphere_centres(robot, spheres, (b.x, b.y, b.yaw), start.q)
+    q = start.q_for(robot.lower, robot.upper, robot.home)
+    centres = sphere_centres(robot, spheres, (b.x, b.y, b.yaw), q)
     for i, ob in enumerate(obstacles):
         for s, c in zip(spheres, centres, strict=True):
             d = ob.distance(c, 0.0) - s.radius

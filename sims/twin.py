@@ -49,11 +49,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from controller import kinova_j2n6s300 as kin
 from controller.angles import tilt_of_cos
 from controller.cup import GRAVITY, CupConfig
 from controller.interface import Command, RobotState
-from controller.kinematics import EE_FRAME, TRAY_FRAME, RobotModel, integrate_unicycle
+from controller.kinematics import TRAY_FRAME, RobotModel, integrate_unicycle
 from controller.obstacles import Obstacle, parse_obstacles
 from controller.payload import Payload, PayloadObject, as_payload
 from controller.slosh import SloshParams
@@ -73,7 +72,6 @@ _MOTOR_FORCE = 1e6  # N m: arm velocity motors far stronger than any contact loa
 
 
 _Z = np.array([0.0, 0.0, 1.0])
-_AT_REST = [0.0] * 8  # (v, omega, dq1..6) of a robot standing still
 
 
 def body_friction(payload: Payload) -> list[float]:
@@ -171,10 +169,12 @@ class Twin:
             os.unlink(urdf_path)
         joints = bullet.joint_indices(c, self._robot)
         links = bullet.link_indices(c, self._robot)
-        self._arm = [joints[n] for n in kin.ARM_JOINTS]
+        self._arm = [joints[n] for n in robot.joint_names]
+        #: (v, omega, dq...) of a robot standing still
+        self._at_rest = [0.0] * (2 + robot.n_arm)
         self._motor_forces = [_MOTOR_FORCE] * len(self._arm)
         self._tray = links[TRAY_FRAME]
-        self._ee = links[EE_FRAME]
+        self._ee = links[robot.ee_frame]
         self._tray_ee = [self._tray, self._ee]  # read together (getLinkStates)
         self._setup_robot_dynamics()
         real = self.config.realism
@@ -200,7 +200,7 @@ class Twin:
         self._obstacles = ObstacleBodies(c, self._floor)
         try:
             self._obstacles.set(parse_obstacles(list(obstacles)), 0.0)
-            self.reset((0.0, 0.0, 0.0), kin.HOME_Q)
+            self.reset((0.0, 0.0, 0.0), robot.home)
         except Exception:
             self.close()
             raise
@@ -238,7 +238,8 @@ class Twin:
             max_dq.append(vmax if vmax > 0 else np.inf)
         return ActuatorLimits(
             max_v=cfg.max_v, max_omega=cfg.max_omega, max_base_acc=cfg.max_base_acc,
-            max_base_alpha=cfg.max_base_alpha, max_dq=np.minimum(max_dq, kin.VELOCITY_LIMITS),
+            max_base_alpha=cfg.max_base_alpha,
+            max_dq=np.minimum(max_dq, self.robot.velocity_limits),
             max_ddq=cfg.max_joint_acc, q_lower=np.array(lower), q_upper=np.array(upper),
         )
 
@@ -292,7 +293,7 @@ class Twin:
 
         Args:
             base_pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
-            q: six arm joint angles, rad (within the URDF limits).
+            q: the arm joint angles, rad, root to tip (within the URDF limits).
             payload: a new payload (or cup), or ``None`` to keep the current one.
 
         Raises:
@@ -300,9 +301,9 @@ class Twin:
                 not fit on the tray (nothing changes).
         """
         pose = finite_vector(base_pose, 3, "base_pose")
-        q = finite_vector(q, 6, "q")
+        q = finite_vector(q, self.robot.n_arm, "q")
         lim = self._act.limits
-        for i in range(6):
+        for i in range(self.robot.n_arm):
             if not lim.q_lower[i] - 1e-9 <= q[i] <= lim.q_upper[i] + 1e-9:
                 raise ValueError(
                     f"q[{i}] = {q[i]:.4f} rad is outside the joint limits "
@@ -315,10 +316,10 @@ class Twin:
         self._t = 0.0
         self._k = 0
         self._metrics = TwinMetrics()
-        self._set_robot(self._pose, self._q, _AT_REST)
+        self._set_robot(self._pose, self._q, self._at_rest)
         self._spawn_payload()
         for _ in range(round(self.config.settle_s / self._dt)):
-            self._set_robot(self._pose, self._q, _AT_REST)
+            self._set_robot(self._pose, self._q, self._at_rest)
             self._apply_payload_forces()
             self._client.stepSimulation()
             for it in self._items:

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.commands._args import error
+from app.commands._args import add_robot_option, error, robot_file
 from controller.registry import CONTROLLERS
 
 
@@ -26,6 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run_p.add_argument("--record", metavar="FILE.mcap", help="record the run to MCAP (twin "
                        "telemetry, commands, goals, predicted path; opens in Foxglove)")
     run_p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_robot_option(run_p)
     run_p.set_defaults(func=run)
     from app.commands import sim_replay
 
@@ -42,6 +43,29 @@ def _close_recorders(hooks: list) -> str:
     return ""
 
 
+def _robot(value: str | None):
+    """The robot model of ``--robot FILE`` / ``$SLOSHLESS_ROBOT`` (``None``: the default robot's
+    cached model); a bad file raises ValueError naming it and the field."""
+    import warnings
+
+    from controller.kinematics import RobotModel, default_model
+    from controller.robot_description import (
+        DEFAULT_ROBOT_FILE,
+        RobotFileWarning,
+        load_robot_description,
+    )
+
+    path = robot_file(value)
+    if path == DEFAULT_ROBOT_FILE:
+        return default_model()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RobotFileWarning)
+        description = load_robot_description(path)
+    for w in caught:
+        print(f"sloshless sim run: warning: {w.message}", file=sys.stderr)
+    return RobotModel(description)
+
+
 def run(args: argparse.Namespace) -> int:
     from sims.runner import RunTrace, result_json, run_scenario
     from sims.scenario import ScenarioError, load_scenario
@@ -49,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
+        return error("sim run", str(exc))
+    try:
+        robot = _robot(getattr(args, "robot", None))
+    except ValueError as exc:
         return error("sim run", str(exc))
     name = args.controller or scenario.controller
     trace = RunTrace() if args.plot else None
@@ -62,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
             return error("sim run", f"--record {args.record}: cannot write ({exc.strerror or exc})")
     try:
         result = run_scenario(scenario, name, progress=not args.no_progress and sys.stderr.isatty(),
-                              trace=trace, hooks=hooks)
+                              trace=trace, hooks=hooks, robot=robot)
     except ImportError as exc:
         return error("sim run", f"controller {name!r} is not available ({exc})")
     except ValueError as exc:

@@ -106,7 +106,6 @@ def test_shipped_goals_are_reachable_with_a_level_tray() -> None:
          r"goals\[0\]\.yaw: .*finite"),
         (ISSUE_EXAMPLE.replace("[2.0, 0.0, 0.75]", "[2.0, 0.0]"), r"goals\[0\]\.position"),
         (ISSUE_EXAMPLE.replace("controller: nmpc", "controller: pid"), r"controller: "),
-        (ISSUE_EXAMPLE.replace("arm: home", "arm: [1, 2, 3]"), r"robot\.arm"),
         (ISSUE_EXAMPLE.replace("arm: home", "arm: [4.8, 0.1, 1.0, 4.2, 1.4, 1.3]"),
          r"robot\.arm: joint 2 = 0\.1 rad is outside its limits"),
         (ISSUE_EXAMPLE.replace("fill_height: 0.07", "fill_height: 0.12"),
@@ -215,3 +214,11 @@ def test_the_controller_tests_waiter_is_the_shipped_one() -> None:
 
     assert Payload.model_validate(WAITER) == \
         load_payload(scenarios_dir() / "waiter.yaml")
+
+
+def test_a_start_posture_is_checked_against_the_robot_it_runs_on(tmp_path) -> None:
+    """A scenario's arm angles may be any robot's (the file names none); the default robot's
+    length is checked against its limits on load, any length against the robot at the start."""
+    sc = load_scenario(write(tmp_path, ISSUE_EXAMPLE.replace("arm: home", "arm: [1, 2, 3]")))
+    with pytest.raises(ValueError, match=r"^arm: 3 joint angles, the robot has 6$"):
+        sc.robot.q  # noqa: B018 (the default robot's start)
