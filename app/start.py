@@ -8,7 +8,6 @@ from pathlib import Path
 
 from app.bridges.base import RobotBridge
 from app.settings import Settings
-from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.kinematics import RobotModel
 from controller.payload import Payload
@@ -64,7 +63,7 @@ def resolve_start(settings: Settings) -> Start:
     sc = load_scenario(scenario_path(settings.scenario))
     base = sc.robot.base
     pose = settings.start_pose or (base.x, base.y, base.yaw)
-    q = kin.HOME_Q if sc.robot.arm == "home" else tuple(sc.robot.arm)
+    q = sc.robot.q  # on the default robot (its home, or the scenario's angles checked)
     return Start(base_pose=tuple(pose), q=tuple(q), payload=sc.payload, source=sc.name,
                  twin=sc.twin, scene=Scene.from_scenario(sc))
 

@@ -21,12 +21,9 @@ import numpy as np
 
 from app.errors import InfeasibleGoalError
 from app.settings import ArenaBounds
-from controller import kinova_j2n6s300 as kin
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.urdf_builder import BASE_LINK
 from controller.urdf_chain import UrdfJoint, chain
-
-SHOULDER_JOINT = kin.ARM_JOINTS[1]
 
 
 @dataclass(frozen=True)
@@ -52,9 +49,9 @@ class Workspace:
         """The workspace of ``robot`` in ``arena``."""
         joints = chain_to_tray(robot)
         names = [j.name for j in joints]
-        i = names.index(SHOULDER_JOINT)
+        i = names.index(robot.joint_names[1])  # the shoulder's (pitch) joint
         shoulder_link = joints[i].child
-        poses = robot.link_poses((0.0, 0.0, 0.0), kin.HOME_Q)
+        poses = robot.link_poses((0.0, 0.0, 0.0), robot.home)
         shoulder_z = float(poses[shoulder_link][2, 3])
         reach = float(sum(np.linalg.norm(j.xyz) for j in joints[i + 1:]))
         base = robot.config.base

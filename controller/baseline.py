@@ -32,7 +32,6 @@ import numpy as np
 import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
-from controller import kinova_j2n6s300 as kin
 from controller.angles import rot_z, wrap_angle, yaw_of
 from controller.cup import CupConfig
 from controller.interface import Command, ControllerInfo, Goal, RobotState
@@ -165,8 +164,8 @@ class BaselineController:
         if isinstance(config, dict):
             config = BaselineConfig.model_validate(config)
         self.config = config or BaselineConfig()
-        self._home = np.array(kin.HOME_Q)
-        self._max_dq = np.array(kin.VELOCITY_LIMITS)
+        self._home = np.array(robot.home, dtype=float)
+        self._max_dq = np.array(robot.velocity_limits, dtype=float)
         p, R = robot.frame_pose((0.0, 0.0, 0.0), self._home, TRAY_FRAME)
         self._p_base_tray_home = p  # tray origin in base_link at home, m
         self._yaw_tray_home = yaw_of(R)  # tray heading relative to the base at home, rad

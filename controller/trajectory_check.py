@@ -49,7 +49,6 @@ import pinocchio as pin
 from pydantic import ValidationError
 from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
 
-from controller import kinova_j2n6s300 as kin
 from controller.angles import tilts_of
 from controller.cup import GRAVITY, CupConfig
 from controller.kinematics import TRAY_FRAME, RobotModel, default_model
@@ -164,7 +163,7 @@ def tray_motion(robot: RobotModel, base: np.ndarray, dbase: np.ndarray, ddbase: 
         robot: the robot model.
         base, dbase, ddbase: (S, 3) base pose ``(x, y, yaw)`` of ``base_link`` in the world and
             its first and second time derivatives (m, rad, /s, /s^2).
-        q, dq, ddq: (S, 6) arm joint angles, rates, accelerations (rad, rad/s, rad/s^2).
+        q, dq, ddq: (S, n_arm) arm joint angles, rates, accelerations (rad, rad/s, rad/s^2).
 
     Returns:
         ``p`` (S, 3) m, ``R`` (S, 3, 3) ``R_world_tray``, ``v`` (S, 3) m/s, ``w`` (S, 3) rad/s,
@@ -174,7 +173,7 @@ def tray_motion(robot: RobotModel, base: np.ndarray, dbase: np.ndarray, ddbase: 
     m, d = robot.model, robot.data
     fid = m.getFrameId(TRAY_FRAME)
     root = m.joints[m.getJointId("root_joint")]
-    arm_v = [m.joints[m.getJointId(n)].idx_v for n in kin.ARM_JOINTS]
+    arm_v = [m.joints[m.getJointId(n)].idx_v for n in robot.joint_names]
     S = base.shape[0]
     out = {k: np.zeros((S, 3)) for k in ("p", "v", "w", "a", "alpha")}
     out["R"] = np.zeros((S, 3, 3))
@@ -219,21 +218,20 @@ def _violation(kind: str, mask: np.ndarray, t: np.ndarray, dt: float, values: np
                      worst=value, limit=float(limit), unit=unit)
 
 
-def _limit_violations(t: np.ndarray, dt: float, q: np.ndarray, dq: np.ndarray,
-                      base_v: np.ndarray, base_lat: np.ndarray, base_w: np.ndarray,
-                      opts: CheckOptions) -> list[Violation | None]:
+def _limit_violations(robot: RobotModel, t: np.ndarray, dt: float, q: np.ndarray,
+                      dq: np.ndarray, base_v: np.ndarray, base_lat: np.ndarray,
+                      base_w: np.ndarray, opts: CheckOptions) -> list[Violation | None]:
     tol = opts.limit_tolerance
     found: list[Violation | None] = []
-    chain = {j.name: j for j in kin.ARM_CHAIN}
-    for i, name in enumerate(kin.ARM_JOINTS):
-        joint = chain[name]
-        if joint.lower is not None and joint.upper is not None:
-            slack = tol * (joint.upper - joint.lower)
-            found.append(_violation("joint_limit", q[:, i] < joint.lower - slack, t, dt, q[:, i],
-                                    "min", joint.lower, "rad", f"{name} (lower)"))
-            found.append(_violation("joint_limit", q[:, i] > joint.upper + slack, t, dt, q[:, i],
-                                    "max", joint.upper, "rad", f"{name} (upper)"))
-        lim = kin.VELOCITY_LIMITS[i]
+    for i, name in enumerate(robot.joint_names):
+        lower, upper = float(robot.lower[i]), float(robot.upper[i])
+        if math.isfinite(lower) and math.isfinite(upper):
+            slack = tol * (upper - lower)
+            found.append(_violation("joint_limit", q[:, i] < lower - slack, t, dt, q[:, i],
+                                    "min", lower, "rad", f"{name} (lower)"))
+            found.append(_violation("joint_limit", q[:, i] > upper + slack, t, dt, q[:, i],
+                                    "max", upper, "rad", f"{name} (upper)"))
+        lim = float(robot.velocity_limits[i])
         speed = np.abs(dq[:, i])
         found.append(_violation("velocity_limit", speed > lim * (1 + tol), t, dt, speed, "max",
                                 lim, "rad/s", name))
@@ -362,7 +360,7 @@ def check_trajectory(
     dt_move = (t1 - t0) / (n_move - 1)
     interpolant = _interpolant(jt)
     pos, vel, acc = interpolant(t_move)
-    cols = [jt.joint_names.index(n) for n in kin.ARM_JOINTS]
+    cols = [jt.joint_names.index(n) for n in robot.joint_names]
     q, dq, ddq = pos[:, cols], vel[:, cols], acc[:, cols]
     base, dbase, ddbase = (np.zeros((n_move, 3)) for _ in range(3))
     for c in range(3):
@@ -468,7 +466,8 @@ def check_trajectory(
     c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
     base_v = c * dbase[:, 0] + s * dbase[:, 1]
     base_lat = -s * dbase[:, 0] + c * dbase[:, 1]
-    violations += _limit_violations(t_move, dt_move, q, dq, base_v, base_lat, dbase[:, 2], opts)
+    violations += _limit_violations(robot, t_move, dt_move, q, dq, base_v, base_lat, dbase[:, 2],
+                                  opts)
     violations += steps
     found = sorted((v for v in violations if v is not None), key=lambda v: v.first_time_s)
 

@@ -39,9 +39,9 @@ from pydantic import (
     model_validator,
 )
 
-from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.payload import Payload
+from controller.robot_description import default_robot_description
 from controller.validation import StrictModel, format_validation_error
 
 BASE_JOINTS: tuple[str, str, str] = ("base_x", "base_y", "base_yaw")
@@ -145,18 +145,19 @@ class JointTrajectory(StrictModel):
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ValueError(f"joint_names: duplicated {dupes}")
-        known = set(kin.ARM_JOINTS) | set(BASE_JOINTS)
+        arm = default_robot_description().joint_names  # the default robot's (issue 28: any)
+        known = set(arm) | set(BASE_JOINTS)
         unknown = [n for n in names if n not in known and not n.endswith(PLANAR_SUFFIXES)]
         if unknown:
             raise ValueError(
-                f"joint_names: unknown joints {unknown}; expected {list(kin.ARM_JOINTS)} and "
+                f"joint_names: unknown joints {unknown}; expected {list(arm)} and "
                 f"optionally {list(BASE_JOINTS)} (or a planar joint's <name>/x, /y, /theta)"
             )
         planar = {n.rsplit("/", 1)[0] for n in names if n.endswith(PLANAR_SUFFIXES)}
         if len(planar) > 1 or (planar and any(n in BASE_JOINTS for n in names)):
             raise ValueError("joint_names: give the base once: base_x/base_y/base_yaw or one "
                              "planar joint's /x, /y, /theta")
-        missing = [n for n in kin.ARM_JOINTS if n not in names]
+        missing = [n for n in arm if n not in names]
         if missing:
             raise ValueError(f"joint_names: missing arm joints {missing}")
         n = len(names)

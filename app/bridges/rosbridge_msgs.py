@@ -21,10 +21,12 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from controller import kinova_j2n6s300 as kin
+from controller.robot_description import default_robot_description
 
 TWIST = "geometry_msgs/Twist"
 JOINT_VELOCITY = "kinova_msgs/JointVelocity"
+#: Joints a ``kinova_msgs/JointVelocity`` carries (joint1..joint7).
+KINOVA_JOINTS = 7
 JOINT_STATE = "sensor_msgs/JointState"
 ODOMETRY = "nav_msgs/Odometry"
 POSE_STAMPED = "geometry_msgs/PoseStamped"
@@ -60,16 +62,19 @@ def twist(v: float, omega: float) -> Json:
 
 
 def joint_velocity(dq: Sequence[float]) -> Json:
-    """``kinova_msgs/JointVelocity`` of six joint rates given in rad/s (sent in deg/s)."""
-    if len(dq) != 6:
-        raise ValueError(f"expected 6 joint rates, got {len(dq)}")
-    msg = {f"joint{i + 1}": math.degrees(float(w)) for i, w in enumerate(dq)}
-    msg["joint7"] = 0.0
+    """``kinova_msgs/JointVelocity`` of a Kinova arm's joint rates (1 to 7, root to tip) given in
+    rad/s (sent in deg/s; the message's joints beyond the arm's are 0)."""
+    if not 1 <= len(dq) <= KINOVA_JOINTS:
+        raise ValueError(f"expected 1 to {KINOVA_JOINTS} joint rates, got {len(dq)}")
+    msg = {f"joint{i + 1}": 0.0 for i in range(KINOVA_JOINTS)}
+    msg.update({f"joint{i + 1}": math.degrees(float(w)) for i, w in enumerate(dq)})
     return msg
 
 
-def parse_joint_state(msg: Mapping[str, Any]) -> tuple[list[float], list[float]]:
-    """Arm angles (rad) and rates (rad/s), joints 1..6, mapped by name.
+def parse_joint_state(msg: Mapping[str, Any], joint_names: Sequence[str] | None = None
+                      ) -> tuple[list[float], list[float]]:
+    """Arm angles (rad) and rates (rad/s) of ``joint_names`` (default: the default robot's),
+    root to tip, mapped by name.
 
     Raises:
         ValueError: an arm joint is missing, or a value is not a finite number.
@@ -81,11 +86,13 @@ def parse_joint_state(msg: Mapping[str, Any]) -> tuple[list[float], list[float]]
         if not isinstance(value, list | tuple):
             raise ValueError(f"joint_state's {key} is {type(value).__name__}, not a list")
     index = {n: i for i, n in enumerate(names) if isinstance(n, str)}
-    missing = [n for n in kin.ARM_JOINTS if n not in index]
+    joints = (default_robot_description().joint_names if joint_names is None
+              else tuple(joint_names))
+    missing = [n for n in joints if n not in index]
     if missing:
         raise ValueError(f"joint_state lacks {', '.join(missing)}")
     q, dq = [], []
-    for n in kin.ARM_JOINTS:
+    for n in joints:
         i = index[n]
         if i >= len(position):
             raise ValueError(f"joint_state has no position for {n}")

@@ -16,7 +16,6 @@ from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
 from app.errors import BridgeError
 from app.schemas import CupFrame, ObjectFrame, ObjectWaterFrame, TrayFrame, WaterFrame
 from app.telemetry import quat_wxyz_to_rotation
-from controller import kinova_j2n6s300 as kin
 from controller.cup import CupConfig
 from controller.interface import Command, RobotState
 from controller.kinematics import RobotModel
@@ -85,14 +84,14 @@ class SimBridge(RobotBridge):
 
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
                  start_pose: Sequence[float] = (0.0, 0.0, 0.0),
-                 start_q: Sequence[float] = kin.HOME_Q, control_hz: float = 100.0,
+                 start_q: Sequence[float] | None = None, control_hz: float = 100.0,
                  twin_config: TwinConfig | None = None,
                  obstacles: Sequence[Obstacle] = ()) -> None:
         self._robot = robot
         self._obstacles = tuple(obstacles)
         self._payload = as_payload(payload)
         self._start_pose = tuple(float(v) for v in start_pose)
-        self._start_q = tuple(float(v) for v in start_q)
+        self._start_q = tuple(float(v) for v in (robot.home if start_q is None else start_q))
         base = twin_config or TwinConfig()
         self._config = TwinConfig.model_validate(
             {**base.model_dump(), "control_hz": control_hz, "paced": False})

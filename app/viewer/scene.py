@@ -30,7 +30,6 @@ from viser.extras import ViserUrdf
 
 from app.schemas import ObstacleFrame, TelemetryFrame
 from app.viewer.geometry import margin_color, quat_rotate, quat_z_to, yaw_quat
-from controller import kinova_j2n6s300 as kin
 from controller.kinematics import TRAY_FRAME, RobotModel
 from controller.payload import Payload, PayloadObject
 
@@ -263,7 +262,7 @@ class RobotScene:
         self._urdf = ViserUrdf(server, urdf, root_node_name="/robot")
         self._joint_names = self._urdf.get_actuated_joint_names()
         self._cfg = np.zeros(len(self._joint_names))
-        self._arm_index = [self._joint_names.index(n) for n in kin.ARM_JOINTS]
+        self._arm_index = [self._joint_names.index(n) for n in robot.joint_names]
         self._goal = scene.add_frame("/goal", axes_length=0.15, axes_radius=0.006, visible=False)
         scene.add_icosphere("/goal/marker", radius=0.03, color=GOAL_COLOR, opacity=0.8)
         self._path = scene.add_line_segments(

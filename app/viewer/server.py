@@ -27,7 +27,6 @@ from app.viewer.geometry import VIEW_FOV_RAD, floor_hit, frame_points
 from app.viewer.history import History
 from app.viewer.panel import ClientPanel
 from app.viewer.scene import RobotScene, robot_points
-from controller import kinova_j2n6s300 as kin
 from controller.kinematics import TRAY_FRAME
 from controller.payload import Payload
 
@@ -63,7 +62,7 @@ class Viewer:
         self._thread: threading.Thread | None = None
         self._updates: deque[float] = deque(maxlen=1000)
         self.payload: Payload = runtime.payload
-        p, _ = runtime.robot.frame_pose((0.0, 0.0, 0.0), kin.HOME_Q, TRAY_FRAME)
+        p, _ = runtime.robot.frame_pose((0.0, 0.0, 0.0), runtime.robot.home, TRAY_FRAME)
         self.home_tray_z = round(float(p[2]), 3)
 
     def framing(self, frame: TelemetryFrame | None,
@@ -72,7 +71,7 @@ class Viewer:
         ``frame`` has them (None: at home at the origin) in a view of ``aspect`` (width /
         height) and :data:`VIEW_FOV_RAD`."""
         if frame is None:
-            base, q = (0.0, 0.0, 0.0), list(kin.HOME_Q)
+            base, q = (0.0, 0.0, 0.0), list(self.runtime.robot.home)
         else:
             base, q = (frame.base.x, frame.base.y, frame.base.yaw), list(frame.arm.q)
         pts = robot_points(self.runtime.robot, base, q, self.payload)
@@ -98,7 +97,8 @@ class Viewer:
         self.payload = self.runtime.payload
         self.scene = RobotScene(self.server, self.runtime.robot, self.payload,
                                 on_obstacle_drag=self._on_obstacle_drag)
-        p, _ = self.runtime.robot.frame_pose((0.0, 0.0, 0.0), kin.HOME_Q, TRAY_FRAME)
+        p, _ = self.runtime.robot.frame_pose((0.0, 0.0, 0.0), self.runtime.robot.home,
+                                             TRAY_FRAME)
         self.gizmo = self.server.scene.add_transform_controls(
             "/goal_gizmo", scale=0.25, position=tuple(p + np.array([1.0, 0.0, 0.0])),
             active_axes=(True, True, True), disable_sliders=False, depth_test=False)
