@@ -1,0 +1,50 @@
+"""NmpcConfig.for_robot: every per-axis vector sized for the robot (issue 28)."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+from controller.nmpc.config import NmpcConfig
+from controller.robot_description import (
+    ROBOTS_DIR,
+    RobotFileWarning,
+    default_robot_description,
+    load_robot_description,
+)
+
+
+def _gen3():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)
+        return load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml")
+
+
+def test_the_default_robot_keeps_the_config_as_it_is() -> None:
+    config = NmpcConfig()
+    assert config.for_robot(default_robot_description()) is config
+
+
+def test_a_seven_dof_arm_gets_its_own_limits_and_the_default_weights() -> None:
+    gen3 = _gen3()
+    sized = NmpcConfig().for_robot(gen3)
+    assert sized.limits.velocity == (1.9, 2.5, *gen3.velocity_limits)
+    assert sized.limits.jerk == (30.0, 50.0, *gen3.jerk_limits)
+    assert sized.weights.velocity == (0.05, 0.05) + (0.1,) * 7
+    assert sized.stop.velocity == (4.0, 2.0) + (1.0,) * 7
+
+
+def test_a_vector_given_for_another_robot_names_the_field() -> None:
+    config = NmpcConfig.model_validate({"weights": {"jerk": [0.003] * 8}})
+    with pytest.raises(ValueError, match=r"^weights\.jerk: 8 values, the robot has 2 base "
+                       r"inputs and 7 arm joints \(9\)$"):
+        config.for_robot(_gen3())
+
+
+def test_the_nmpc_refuses_a_base_it_does_not_plan() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)
+        omni = load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml")
+    with pytest.raises(ValueError, match=r"^base\.kind: the NMPC plans diff_drive bases only"):
+        NmpcConfig().for_robot(omni)
