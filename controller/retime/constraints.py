@@ -31,16 +31,17 @@ margins alone; the retimer lowers it where the dynamic check finds a violation).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from toppra.constraint import DiscretizationType, LinearConstraint
 
-from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY
 from controller.kinematics import RobotModel
 from controller.payload import Payload
 from controller.retime.path import TrajectoryPath
+from controller.robot_description import default_robot_description
 from controller.trajectory_check import tray_motion
 from controller.trajectory_schema import JointTrajectory
 
@@ -87,7 +88,7 @@ def path_motion(robot: RobotModel, path: TrajectoryPath, s: np.ndarray) -> PathM
     jt: JointTrajectory = path.traj
     q, q_s, q_ss = path.evaluate(s)
     n = s.size
-    cols = [jt.joint_names.index(j) for j in kin.ARM_JOINTS]
+    cols = [jt.joint_names.index(j) for j in robot.joint_names]
     base, dbase, ddbase = (np.zeros((n, 3)) for _ in range(3))
     for c in range(3):
         col = jt.base_column(c)
@@ -243,8 +244,8 @@ def _polygon(n: int) -> tuple[np.ndarray, np.ndarray]:
 def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: float,
                water_keep: float, fz_min: float, rate_limits: np.ndarray,
                acc_limits: np.ndarray, base_limits: tuple[float, float, float, float],
-               joint_names: list[str], base_cols: tuple[int | None, int | None, int | None]
-               ) -> Rows:
+               joint_names: list[str], base_cols: tuple[int | None, int | None, int | None],
+               arm_joints: Sequence[str] | None = None) -> Rows:
     """Every row (module docstring) along the path.
 
     Args:
@@ -254,12 +255,14 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
         tip_keep: fraction of each footprint kept (the centre of pressure stays within it).
         water_keep: fraction of each liquid's freeboard the quasi-static surface may rise.
         fz_min: least normal specific force, m/s^2.
-        rate_limits, acc_limits: the six arm joints' limits (rad/s, rad/s^2), kin.ARM_JOINTS order.
+        rate_limits, acc_limits: the arm joints' limits (rad/s, rad/s^2), ``arm_joints`` order.
         base_limits: base forward speed (m/s), yaw rate (rad/s), forward acceleration (m/s^2),
             yaw acceleration (rad/s^2).
         joint_names: the file's joint names.
         base_cols: the columns of base x, y, yaw (or None).
+        arm_joints: the robot's arm joints, root to tip (default: the default robot's).
     """
+    arm = default_robot_description().joint_names if arm_joints is None else tuple(arm_joints)
     n = m.s.size
     cx, sx = _polygon(POLYGON)
     shrink = math.cos(math.pi / POLYGON)
@@ -302,7 +305,7 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
         for c_, s_ in zip(cx, sx, strict=True):
             add(fx.scale(c_) + fy.scale(s_), k, fz, ("water", lq.name), 1 + i)
     # accelerations of the arm joints and the base (fixed rows)
-    for i, name in enumerate(kin.ARM_JOINTS):
+    for i, name in enumerate(arm):
         j = joint_names.index(name)
         acc = Affine(m.q_s[:, j], m.q_ss[:, j], np.zeros(n))
         for sign in (1.0, -1.0):
@@ -320,7 +323,7 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
     # rates: x <= (limit / |q_s|)^2
     with np.errstate(divide="ignore"):
         bounds = [(rate_limits[i] / np.abs(m.q_s[:, joint_names.index(name)])) ** 2
-                  for i, name in enumerate(kin.ARM_JOINTS)]
+                  for i, name in enumerate(arm)]
         if has_base:
             bounds += [(v_max / np.abs(m.fwd_s)) ** 2, (w_max / np.abs(m.yaw_s)) ** 2]
     x_max = np.minimum.reduce(bounds)

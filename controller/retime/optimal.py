@@ -30,7 +30,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller import kinova_j2n6s300 as kin
 from controller.cup import GRAVITY
 from controller.kinematics import RobotModel, default_model
 from controller.nonprehensile import support_margins
@@ -116,9 +115,10 @@ def optimal_along_path(request: TrajectoryCheckRequest, payload: Payload,
         m, Payload.model_validate([{"name": "probe", "radius": 0.01, "height": 0.02,
                                     "mass": 0.01, "friction": 1.0}]),
         mu_margin=0.0, tip_keep=1.0, water_keep=1.0, fz_min=0.0,
-        rate_limits=np.asarray(kin.VELOCITY_LIMITS), acc_limits=np.full(6, 10.0),
+        rate_limits=np.asarray(robot.velocity_limits), acc_limits=np.full(robot.n_arm, 10.0),
         base_limits=(opts.base_max_speed, opts.base_max_yaw_rate, 20.0, 25.0),
-        joint_names=list(jt.joint_names), base_cols=tuple(jt.base_column(c) for c in range(3)))
+        joint_names=list(jt.joint_names), base_cols=tuple(jt.base_column(c) for c in range(3)),
+        arm_joints=robot.joint_names)
     accel = np.array([k == "accel" for k, _ in rows.kinds])
     ds = np.diff(s)
     sd = ca.SX.sym("sd", N + 1)

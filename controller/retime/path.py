@@ -13,10 +13,12 @@ error only moves where along it a grid point sits).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from toppra.interpolator import AbstractGeometricPath
 
-from controller import kinova_j2n6s300 as kin
+from controller.kinematics import RobotModel, default_model
 from controller.trajectory_check import _interpolant
 from controller.trajectory_schema import JointTrajectory
 
@@ -112,26 +114,27 @@ def grid(path: TrajectoryPath, n: int) -> np.ndarray:
     return s
 
 
-def check_joint_limits(path: TrajectoryPath, tolerance: float, samples: int = 2000) -> None:
-    """Refuse a path that leaves the j2n6s300's position limits (no timing can fix it).
+def check_joint_limits(path: TrajectoryPath, tolerance: float, samples: int = 2000,
+                       robot: RobotModel | None = None) -> None:
+    """Refuse a path that leaves the robot's position limits (no timing can fix it).
 
     Args:
         tolerance: relative slack of the limit range (check-trajectory's ``limit_tolerance``).
+        robot: whose limits (default: the default robot's).
 
     Raises:
         RetimeError: naming the joint, the value and where on the path (``s``, s).
     """
     s = np.union1d(np.linspace(path.knots[0], path.knots[-1], samples), path.knots)
     q = path._evaluate(s)[0]
-    chain = {j.name: j for j in kin.ARM_CHAIN}
-    for name in kin.ARM_JOINTS:
-        joint = chain[name]
-        if joint.lower is None or joint.upper is None:
+    robot = robot or default_model()
+    for name, lower, upper in zip(robot.joint_names, robot.lower, robot.upper, strict=True):
+        if not (math.isfinite(lower) and math.isfinite(upper)):
             continue
         col = q[:, path.traj.joint_names.index(name)]
-        slack = tolerance * (joint.upper - joint.lower)
-        for bad, bound, word in ((col < joint.lower - slack, joint.lower, "below its lower"),
-                                 (col > joint.upper + slack, joint.upper, "above its upper")):
+        slack = tolerance * (upper - lower)
+        for bad, bound, word in ((col < lower - slack, lower, "below its lower"),
+                                 (col > upper + slack, upper, "above its upper")):
             if np.any(bad):
                 k = int(np.argmax(bad))
                 raise RetimeError(

@@ -16,16 +16,14 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares
 
-from controller import kinova_j2n6s300 as kin
 from controller.angles import tilts_of
 from controller.kinematics import RobotModel, default_model
 from controller.trajectory_check import tray_motion
 from controller.trajectory_schema import BASE_JOINTS
 
-#: Each arm joint's share of ``arm_step`` (the shoulder and elbow tilt the tray the most).
+#: Each arm joint's share of ``arm_step`` for a 6-joint arm (the shoulder and elbow tilt the
+#: tray the most; the last three are the wrist, which levels the tray).
 _STEP = np.array([1.0, 0.6, 0.6, 0.3, 0.3, 0.3])
-#: The arm's home (rad), DESIGN.md.
-HOME = (4.8046852, 2.92482, 1.002, 4.2031852, 1.4458, 1.3233)
 
 
 def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
@@ -51,6 +49,9 @@ def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, wit
         RuntimeError: no level path in ``tries`` draws.
     """
     robot = robot or default_model()
+    if robot.n_arm != _STEP.size:
+        raise ValueError(f"random paths are drawn for {_STEP.size}-joint arms, the robot has "
+                         f"{robot.n_arm}")
     for _ in range(tries):
         data = _draw(rng, points, waypoints, with_base, arm_step, base_step, nominal, robot)
         if _max_tilt_deg(robot, data) <= max_tilt_deg:
@@ -61,7 +62,7 @@ def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, wit
 def _max_tilt_deg(robot: RobotModel, data: dict) -> float:
     pos = np.array([p["positions"] for p in data["points"]])
     idx = np.unique(np.linspace(0, len(pos) - 1, min(len(pos), 120)).astype(int))
-    q = pos[idx][:, -6:]
+    q = pos[idx][:, -robot.n_arm:]
     zeros = np.zeros((idx.size, 3))
     R = tray_motion(robot, zeros, zeros, zeros, q, np.zeros_like(q), np.zeros_like(q))["R"]
     return float(np.degrees(tilts_of(R)).max())
@@ -69,7 +70,8 @@ def _max_tilt_deg(robot: RobotModel, data: dict) -> float:
 
 def _tray_normal(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     z = np.zeros((1, 3))
-    R = tray_motion(robot, z, z, z, q[None], np.zeros((1, 6)), np.zeros((1, 6)))["R"][0]
+    rest = np.zeros((1, robot.n_arm))
+    R = tray_motion(robot, z, z, z, q[None], rest, rest)["R"][0]
     return R[:, 2]
 
 
@@ -84,28 +86,26 @@ def _levelled(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 def _draw(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
           arm_step: float, base_step: float, nominal: float, robot: RobotModel) -> dict:
-    chain = {j.name: j for j in kin.ARM_CHAIN}
-    W = [np.array(HOME)]
+    W = [np.array(robot.home, dtype=float)]
     base = [0.0]
     for _ in range(waypoints - 1):
-        q = W[-1] + rng.uniform(-1.0, 1.0, 6) * arm_step * _STEP
-        for i, name in enumerate(kin.ARM_JOINTS):
-            j = chain[name]
-            if j.lower is not None and j.upper is not None:
-                pad = 0.15 * (j.upper - j.lower)
-                q[i] = np.clip(q[i], j.lower + pad, j.upper - pad)
+        q = W[-1] + rng.uniform(-1.0, 1.0, robot.n_arm) * arm_step * _STEP
+        for i, (lower, upper) in enumerate(zip(robot.lower, robot.upper, strict=True)):
+            if np.isfinite(lower) and np.isfinite(upper):
+                pad = 0.15 * (upper - lower)
+                q[i] = np.clip(q[i], lower + pad, upper - pad)
         W.append(_levelled(robot, q))
         base.append(base[-1] + (rng.uniform(-base_step, base_step) if with_base else 0.0))
     W = np.array(W)
     B = np.array(base)
-    rates = nominal * np.asarray(kin.VELOCITY_LIMITS)
+    rates = nominal * np.asarray(robot.velocity_limits)
     seg = np.max(np.abs(np.diff(W, axis=0)) / rates, axis=1)
     if with_base:
         seg = np.maximum(seg, np.abs(np.diff(B)) / (nominal * 2.0))
     seg = np.maximum(seg, 0.2) * 1.5  # room to speed up and slow down in each
     t = np.concatenate([[0.0], np.cumsum(seg)])
     cols = np.column_stack([B, np.zeros_like(B), np.zeros_like(B), W]) if with_base else W
-    names = (list(BASE_JOINTS) if with_base else []) + list(kin.ARM_JOINTS)
+    names = (list(BASE_JOINTS) if with_base else []) + list(robot.joint_names)
     spline = CubicSpline(t, cols, axis=0, bc_type="clamped")
     ts = np.linspace(0.0, t[-1], points)
     pos, vel = spline(ts), spline(ts, 1)
