@@ -324,7 +324,7 @@ class BaselineController:
             s, ds, _ = self._advance(ph, dt)
             ref = ph.start[0] + s * ph.delta[0]
             omega = ph.delta[0] * ds + cfg.k_base * wrap_angle(ref - heading)
-            return Command(0.0, omega, np.zeros(6))
+            return Command(0.0, omega, np.zeros(self.robot.n_arm))
         if ph.kind == "drive":
             s, ds, _ = self._advance(ph, dt)
             length = float(np.linalg.norm(ph.delta))
@@ -335,7 +335,7 @@ class BaselineController:
             line_heading = math.atan2(u[1], u[0]) + (0.0 if ph.direction > 0 else math.pi)
             # turning left moves the robot left whichever way it drives: steer against ``cross``
             omega = cfg.k_base * (wrap_angle(line_heading - heading) - cross)
-            return Command(ph.direction * v_line, omega, np.zeros(6))
+            return Command(ph.direction * v_line, omega, np.zeros(self.robot.n_arm))
         return Command(0.0, 0.0, self._arm_rates(state, ph, dt))
 
     def _arm_rates(self, state: RobotState, ph: _Phase, dt: float) -> np.ndarray:

@@ -28,7 +28,6 @@ import numpy as np
 
 from controller.kinematics import RobotModel
 from controller.nmpc.controller import NmpcController
-from controller.nmpc.dynamics import ACC, NUV
 from controller.nmpc.min_time import MinTimeResult, min_time_stop
 from sims.closed_loop import ClosedLoop
 from sims.fault_injection import check_injection_times, run_first_goal
@@ -104,7 +103,8 @@ class _Estop:
         self.mpc_ticks += controller.info.stop == "mpc"
         if self.model_rest is None:
             x = controller.model_state(twin.state())
-            if np.all(x[NUV] == 0.0) and np.all(x[ACC] == 0.0):
+            L = controller.layout
+            if np.all(x[L.nu] == 0.0) and np.all(x[L.acc] == 0.0):
                 self.model_rest = obs.t - self.t0
         if self.stop_time is None:
             self.distance = float(np.linalg.norm(obs.p_world_tray - self.p0))

@@ -29,7 +29,6 @@ from controller.interface import GoalTolerance
 from controller.kinematics import RobotModel, default_model
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.costs import obstacle_params
-from controller.nmpc.dynamics import ACC, NUV
 from controller.nmpc.time_optimal import resample_guess, time_optimal_transport
 from controller.replay import TrajectoryReplay
 from sims.loop import ReachCriteria, Scene, TrayObservation, build_controller
@@ -145,7 +144,8 @@ def optimal_reference(scenario: Scenario, N: int = 100, *, robot: RobotModel | N
     nmpc_time = sum(nmpc_times) if all(t is not None for t in nmpc_times) else None
     t, X = np.asarray(rec.t), np.asarray(rec.x)
     x0 = X[0].copy()
-    x0[NUV], x0[ACC], x0[ctrl.layout.slosh_all] = 0.0, 0.0, 0.0  # the start, at rest
+    L = ctrl.layout
+    x0[L.nu], x0[L.acc], x0[L.slosh_all] = 0.0, 0.0, 0.0  # the start, at rest
     jerk = np.asarray(ctrl.config.limits.jerk)
     guesses = []
     for i in range(len(scenario.goals)):
@@ -153,10 +153,10 @@ def optimal_reference(scenario: Scenario, N: int = 100, *, robot: RobotModel | N
         _, t1 = rec.ended.get(i, ("", t[-1]))
         if t0 is None:  # never given: a straight guess of 3 s from the last goal's end
             seg = guesses[-1][0][-1] if guesses else x0
-            guesses.append((np.tile(seg, (N + 1, 1)), np.zeros((N, 8)), 3.0))
+            guesses.append((np.tile(seg, (N + 1, 1)), np.zeros((N, ctrl.layout.n_nu)), 3.0))
             continue
         m = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
-        guesses.append(resample_guess(t[m] - t0, X[m], N, jerk))
+        guesses.append(resample_guess(t[m] - t0, X[m], N, jerk, ctrl.layout))
     static = [o for o in scenario.obstacles if not o.moving]
     obstacles = obstacle_params(static, np.zeros(1)) if static else None
     tol = GoalTolerance(criteria.position_tol_m, criteria.yaw_tol_deg,

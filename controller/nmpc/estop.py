@@ -58,7 +58,7 @@ class StopMode:
         self._stop_signs = motion_signs(nu, s.reverse_tolerance)
         self._stop_acc_limit = None if acc_limit is None else np.asarray(acc_limit, float)
         self._stop_box = stop_bounds(self.solver.x_bounds, self._stop_signs,
-                                     s.reverse_tolerance, self._stop_acc_limit)
+                                     s.reverse_tolerance, self._stop_acc_limit, self.layout)
         self._stop_t0 = None  # the stop's first tick sets it
 
     def _end_stop(self) -> None:
@@ -91,7 +91,8 @@ class StopMode:
         tau = self.config.control_period_s
         p_tray, R = self.robot.frame_pose(base, q, TRAY_FRAME)
         P = stop_params(self.config, p_tray, yaw_of(R), base,
-                        self.q_nominal, self.friction_scale, self.frictions)
+                        self.q_nominal, self.friction_scale, self.frictions,
+                        params=self.solver.params)
         times = stop_node_times(self.config)
         if self.obstacles:  # the stop keeps its clearance too
             P[self.solver.params.obstacles] = obstacle_params(

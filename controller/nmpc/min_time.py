@@ -27,7 +27,7 @@ import numpy as np
 from controller.nmpc import codegen
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import N_SLACK, PathConstraints, state_bounds
-from controller.nmpc.dynamics import ACC, ARM, NUV, PredictionModel, tray_velocity_function
+from controller.nmpc.dynamics import PredictionModel, tray_velocity_function
 from controller.nmpc.stop import motion_signs, stop_bounds
 
 #: Bounds of the free final time, s.
@@ -61,14 +61,14 @@ class Transcription:
     N: int
 
     def guess(self, X: np.ndarray, U: np.ndarray, T: float) -> np.ndarray:
-        """A decision vector from node states ``(N + 1, nx)``, jerks ``(N, 8)`` and ``T`` (s),
+        """A decision vector from node states ``(N + 1, nx)``, jerks ``(N, n_nu)`` and ``T`` (s),
         clipped into the bounds."""
         w = np.concatenate([np.asarray(X, float).reshape(-1), np.asarray(U, float).reshape(-1),
                             [float(T)]])
         return np.clip(w, self.lbw, self.ubw)
 
     def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """``(X (N + 1, nx), U (N, 8), T)`` of a decision vector."""
+        """``(X (N + 1, nx), U (N, n_nu), T)`` of a decision vector."""
         w = np.asarray(w, float).reshape(-1)
         nx = self.X.shape[0]
         n_x = nx * (self.N + 1)
@@ -100,10 +100,11 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
     """
     nx = model.nx
     x = ca.SX.sym("x", nx)
-    u = ca.SX.sym("u", 8)
+    u = ca.SX.sym("u", model.layout.n_nu)
     h = ca.SX.sym("h")
     F = ca.Function(f"{name}_step", [x, u, h], [model.step_expression(x, u, h)]).expand()
-    motion = model.motion(x[ARM], x[NUV], x[ACC])
+    L = model.layout
+    motion = model.motion(x[L.arm], x[L.nu], x[L.acc])
     obs = None if obstacles is None else ca.DM(np.asarray(obstacles, float).reshape(-1))
     g_fn = ca.Function(f"{name}_g", [x], [constraints.expression(
         x, ca.DM.zeros(N_SLACK), motion, obstacles=obs)]).expand()
@@ -176,7 +177,7 @@ class MinTimeResult:
     success: IPOPT converged.
     status: IPOPT's return status.
     X: the nodes' states ``(N+1, nx)``, ``time_s / N`` apart (None: IPOPT failed).
-    U: the intervals' jerks ``(N, 8)``.
+    U: the intervals' jerks ``(N, n_nu)``.
     """
 
     time_s: float
@@ -188,16 +189,16 @@ class MinTimeResult:
 
 def braking_guess(model: PredictionModel, x0: np.ndarray, N: int, t_guess: float,
                   jerk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A dynamically consistent initial guess ``(X (N+1, nx), U (N, 8))``: the model rolled out
+    """A dynamically consistent initial guess ``(X (N+1, nx), U (N, n_nu))``: the model rolled out
     from ``x0`` under a jerk-limited law that brakes every axis linearly to rest at ``t_guess``
     (s). Its shooting gaps are zero, so IPOPT starts on the dynamics, not from the pose frozen
     while the velocities decay."""
     h = t_guess / N
     X = np.zeros((N + 1, len(x0)))
-    U = np.zeros((N, 8))
+    U = np.zeros((N, model.layout.n_nu))
     X[0] = x0
     for k in range(N):
-        nu, acc = X[k, NUV], X[k, ACC]
+        nu, acc = X[k, model.layout.nu], X[k, model.layout.acc]
         left = max(t_guess - k * h, h)
         U[k] = np.clip((-nu / left - acc) / h, -jerk, jerk)
         X[k + 1] = np.asarray(model.step(X[k], U[k], h)).reshape(-1)
@@ -228,12 +229,15 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
     # the exact sign of each base axis: one within reverse_tolerance of rest but not at it was
     # pinned to exactly zero from node 1 on, which made IPOPT report the problem infeasible
     # (straight-2m, e-stop at 1 s: omega -0.015 rad/s, its acceleration away from rest)
+    L = model.layout
+    NUV, ACC, ARM = L.nu, L.acc, L.arm
     signs = motion_signs(x0[NUV], 0.0)
-    box = stop_bounds(state_bounds(config, model.layout, model.robot), signs, 0.0)
+    box = stop_bounds(state_bounds(config, L, model.robot), signs, 0.0, layout=L)
     tr = free_time_transcription(model, constraints, config, N, x0, box)
     X, T = tr.X, tr.T
     if rest_tol is None:
-        rest, r_lo, r_hi = ca.vertcat(X[NUV, N], X[ACC, N]), np.zeros(16), np.zeros(16)
+        zeros = np.zeros(2 * L.n_nu)
+        rest, r_lo, r_hi = ca.vertcat(X[NUV, N], X[ACC, N]), zeros, zeros.copy()
     else:
         tol = np.abs(np.asarray(rest_tol, float))
         rest, r_lo, r_hi = X[NUV, N], -tol, tol

@@ -34,20 +34,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from controller.nmpc.config import NmpcConfig, node_times
-from controller.nmpc.costs import (
-    P_L2,
-    P_RHO,
-    P_W_ACC,
-    P_W_BASE,
-    P_W_POS,
-    P_W_POSTURE,
-    P_W_SLOSH,
-    P_W_TILT,
-    P_W_VEL,
-    P_W_YAW,
-    horizon_params,
-)
-from controller.nmpc.dynamics import ACC, NUV
+from controller.nmpc.costs import horizon_params
+from controller.nmpc.layout import PARAMS, STATE, ParamLayout, StateLayout
 
 #: The base's axes (v, omega) in the generalized velocity: never reversed past rest.
 BASE_AXES = (0, 1)
@@ -61,8 +49,9 @@ def stop_params(
     q_nominal: np.ndarray,
     friction_scale: float = 1.0,
     frictions: Sequence[float] = (),
+    params: ParamLayout = PARAMS,
 ) -> np.ndarray:
-    """Stage parameters ``(NP, N+1)`` of the stop objective (see the module docstring).
+    """Stage parameters ``(params.np, N+1)`` of the stop objective (see the module docstring).
 
     Args:
         config: the NMPC configuration (``config.stop`` weights).
@@ -71,22 +60,23 @@ def stop_params(
         base_pose: the base pose now (weighted zero).
         q_nominal: the nominal arm posture (weighted zero).
         friction_scale, frictions: as :func:`controller.nmpc.costs.horizon_params`.
+        params: the stage parameters' layout (the solver's; default: the default robot's).
     """
     n = config.horizon_steps + 1
     P = horizon_params(config, np.tile(np.asarray(p_world_tray, float), (n, 1)),
                        np.full(n, float(yaw)), np.tile(np.asarray(base_pose, float), (n, 1)),
                        q_nominal, np.zeros(n), friction_scale, frictions,
-                       stop_intervals(config))
-    s = config.stop
-    P[[P_W_POS, P_W_YAW, P_W_BASE, P_W_POSTURE]] = 0.0
-    P[P_W_TILT] = s.tilt
-    P[P_W_TILT, -1] = s.tilt_terminal
+                       stop_intervals(config), params=params)
+    s, Q = config.stop, params
+    P[[Q.w_pos, Q.w_yaw, Q.w_base, Q.w_posture]] = 0.0
+    P[Q.w_tilt] = s.tilt
+    P[Q.w_tilt, -1] = s.tilt_terminal
     t = stop_node_times(config)
-    P[P_W_VEL] = np.asarray(s.velocity)[:, None] * (1.0 + s.time_weight * t)[None, :]
-    P[P_W_VEL, -1] = s.rest_terminal
-    P[P_W_SLOSH] = s.slosh
-    P[P_W_ACC, -1] = s.rest_terminal
-    P[[P_RHO, P_L2]] *= s.slack_scale
+    P[Q.w_vel] = np.asarray(s.velocity)[:, None] * (1.0 + s.time_weight * t)[None, :]
+    P[Q.w_vel, -1] = s.rest_terminal
+    P[Q.w_slosh] = s.slosh
+    P[Q.w_acc, -1] = s.rest_terminal
+    P[[Q.rho, Q.l2]] *= s.slack_scale
     return P
 
 
@@ -111,11 +101,14 @@ def motion_signs(nu: np.ndarray, tol: float) -> np.ndarray:
 
 
 def stop_bounds(x_bounds: tuple[np.ndarray, np.ndarray], signs: np.ndarray, tol: float,
-                acc_limit: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                acc_limit: np.ndarray | None = None, layout: StateLayout = STATE
+                ) -> tuple[np.ndarray, np.ndarray]:
     """The nodes' state box of a stop: each base axis cut at ``-tol`` (moving forwards), ``+tol``
-    (backwards) or both (still); every axis's acceleration within ``acc_limit`` (8, where given:
-    a deployment's braking limits)."""
+    (backwards) or both (still); every axis's acceleration within ``acc_limit`` (``n_nu``, where
+    given: a deployment's braking limits). ``layout``: the state's (default: the default
+    robot's)."""
     lo, hi = x_bounds[0].copy(), x_bounds[1].copy()
+    NUV, ACC = layout.nu, layout.acc
     for k, i in enumerate(BASE_AXES):
         j = NUV.start + i
         if signs[k] >= 0:

@@ -28,7 +28,8 @@ from controller.interface import Goal, GoalTolerance
 from controller.kinematics import TRAY_FRAME
 from controller.nmpc.config import NmpcConfig
 from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, PredictionModel
+from controller.nmpc.dynamics import PredictionModel
+from controller.nmpc.layout import STATE, StateLayout
 from controller.nmpc.min_time import Transcription, free_time_transcription, ipopt_solve
 
 
@@ -38,7 +39,7 @@ class Segment:
 
     Attributes:
         X: node states ``(N + 1, nx)`` at ``k T / N`` (world pose, q, nu, acc, slosh).
-        U: jerk of each interval ``(N, 8)``.
+        U: jerk of each interval ``(N, n_nu)``.
         T: duration, s.
     """
 
@@ -79,7 +80,8 @@ class TransportResult:
         return sum(s.T for s in self.segments) if self.success else float("nan")
 
 
-def resample_guess(t: np.ndarray, X: np.ndarray, N: int, jerk: np.ndarray
+def resample_guess(t: np.ndarray, X: np.ndarray, N: int, jerk: np.ndarray,
+                   layout: StateLayout = STATE
                    ) -> tuple[np.ndarray, np.ndarray, float]:
     """A guess of one segment from a sampled trajectory (e.g. the NMPC's own run).
 
@@ -87,10 +89,11 @@ def resample_guess(t: np.ndarray, X: np.ndarray, N: int, jerk: np.ndarray
         t: sample times from the segment's start, s (increasing).
         X: the states at those times ``(len(t), nx)``.
         N: shooting intervals.
-        jerk: the jerk limits (8).
+        jerk: the jerk limits (``n_nu``).
+        layout: the states' layout (default: the default robot's).
 
     Returns:
-        ``(X (N + 1, nx), U (N, 8), T)``: the states at ``N + 1`` even times over ``[0, t[-1]]``
+        ``(X (N + 1, nx), U (N, n_nu), T)``: the states at ``N + 1`` even times over ``[0, t[-1]]``
         (linear interpolation), the jerk that takes each node's acceleration to the next one's
         (clipped to the limits), ``T = t[-1]``.
     """
@@ -99,15 +102,16 @@ def resample_guess(t: np.ndarray, X: np.ndarray, N: int, jerk: np.ndarray
     T = float(t[-1] - t[0])
     tn = np.linspace(t[0], t[-1], N + 1)
     Xn = np.stack([np.interp(tn, t, X[:, j]) for j in range(X.shape[1])], axis=1)
-    U = np.diff(Xn[:, ACC], axis=0) / (T / N)
+    U = np.diff(Xn[:, layout.acc], axis=0) / (T / N)
     U = np.clip(U, -np.asarray(jerk), np.asarray(jerk))
     return Xn, U, T
 
 
-def _reach_rows(fk: ca.Function, x: ca.MX, goal: Goal, tol: GoalTolerance
-                ) -> tuple[ca.MX, np.ndarray, np.ndarray]:
-    """The rows of "the tray at ``goal``, level, at rest" on the state ``x``."""
-    p, R = fk(x[POSE], x[ARM])
+def _reach_rows(fk: ca.Function, x: ca.MX, goal: Goal, tol: GoalTolerance,
+                L: StateLayout = STATE) -> tuple[ca.MX, np.ndarray, np.ndarray]:
+    """The rows of "the tray at ``goal``, level, at rest" on the state ``x`` (laid out as
+    ``L``)."""
+    p, R = fk(x[L.pose], x[L.arm])
     g = np.asarray(goal.position, float)
     cg, sg = math.cos(goal.yaw), math.sin(goal.yaw)
     along = R[0, 0] * cg + R[1, 0] * sg  # the tray's x axis, in the goal's heading frame
@@ -118,11 +122,11 @@ def _reach_rows(fk: ca.Function, x: ca.MX, goal: Goal, tol: GoalTolerance
         R[2, 2],                                # >= cos(level tol)
         along,                                  # >= 0 (facing the goal's way)
         across**2 - tan_yaw**2 * along**2,      # <= 0 (heading within the tolerance)
-        x[NUV], x[ACC],                         # at rest
+        x[L.nu], x[L.acc],                      # at rest
     )
     lo = np.concatenate([[-np.inf, math.cos(math.radians(tol.level_deg)), 0.0, -np.inf],
-                         np.zeros(16)])
-    hi = np.concatenate([[tol.position_m**2, np.inf, np.inf, 0.0], np.zeros(16)])
+                         np.zeros(2 * L.n_nu)])
+    hi = np.concatenate([[tol.position_m**2, np.inf, np.inf, 0.0], np.zeros(2 * L.n_nu)])
     return rows, lo, hi
 
 
@@ -138,7 +142,7 @@ def time_optimal_transport(model: PredictionModel, constraints: PathConstraints,
         model, constraints, config: the NMPC's.
         x0: the start (``model.nx``), at rest.
         goals: the goals in order.
-        guesses: one ``(X (N + 1, nx), U (N, 8), T)`` per goal (:func:`resample_guess`).
+        guesses: one ``(X (N + 1, nx), U (N, n_nu), T)`` per goal (:func:`resample_guess`).
         N: shooting intervals per goal.
         tolerance: when a goal counts as reached (default :class:`GoalTolerance`).
         obstacles: static obstacle slots (``P_OBSTACLES`` rows, one column), or None.
@@ -162,8 +166,9 @@ def time_optimal_transport(model: PredictionModel, constraints: PathConstraints,
     f = 0
     for i, (goal, guess) in enumerate(zip(goals, guesses, strict=True)):
         Xg, Ug, Tg = guess
-        if Xg.shape != (N + 1, model.nx) or Ug.shape != (N, 8):
-            raise ValueError(f"guesses[{i}]: X must be ({N + 1}, {model.nx}) and U ({N}, 8)")
+        n_nu = model.layout.n_nu
+        if Xg.shape != (N + 1, model.nx) or Ug.shape != (N, n_nu):
+            raise ValueError(f"guesses[{i}]: X must be ({N + 1}, {model.nx}) and U ({N}, {n_nu})")
         tr = free_time_transcription(model, constraints, config, N, x0 if i == 0 else None,
                                      obstacles=obstacles, name="optimal", compiled=True)
         trs.append(tr)
@@ -175,7 +180,7 @@ def time_optimal_transport(model: PredictionModel, constraints: PathConstraints,
             gs.append(tr.X[:, 0] - trs[i - 1].X[:, N])
             lbg.append(np.zeros(model.nx))
             ubg.append(np.zeros(model.nx))
-        rows, lo, hi = _reach_rows(fk, tr.X[:, N], goal, tol)
+        rows, lo, hi = _reach_rows(fk, tr.X[:, N], goal, tol, model.layout)
         gs.append(rows)
         lbg.append(lo)
         ubg.append(hi)
