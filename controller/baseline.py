@@ -211,15 +211,15 @@ class BaselineController:
         if self._goal is None:
             self._info = ControllerInfo(status="idle", message="no goal",
                                         solve_ms=1e3 * (time.perf_counter() - t0))
-            return Command.zero()
+            return Command.zero(self.robot.n_arm)
         try:
             cmd = self._command(state, dt)
             status = "ok"
         except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
-            cmd, status = Command.zero(), "fallback"
+            cmd, status = Command.zero(self.robot.n_arm), "fallback"
             self._info.message = f"stopped: {exc}"
         if not cmd.is_finite():
-            cmd, status = Command.zero(), "fallback"
+            cmd, status = Command.zero(self.robot.n_arm), "fallback"
         self._info = ControllerInfo(
             status=status, solve_ms=1e3 * (time.perf_counter() - t0),
             message=self._phases[0].kind if status == "ok" else self._info.message,

@@ -1,7 +1,8 @@
 """What every controller takes and returns, and what every robot bridge reports.
 
-All controllers map (state, goal) to commands at the control rate: base twist (v, omega) and six
-arm joint velocities, what a velocity-controlled Jackal and Jaco2 accept. Units: m, rad, s.
+All controllers map (state, goal) to commands at the control rate: base twist (v, omega) and one
+velocity per arm joint (root to tip), what a velocity-controlled diff-drive base and arm accept
+(the default robot: a Jackal and a Jaco2). Units: m, rad, s.
 """
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ class RobotState:
         t: time, s.
         base_pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
         base_twist: ``(v, omega)``: forward speed (m/s) and yaw rate (rad/s).
-        q: six arm joint angles, rad (Kinova's physical convention).
-        dq: six arm joint rates, rad/s.
+        q: the arm's joint angles, rad, root to tip (the URDF's joint coordinates).
+        dq: the arm's joint rates, rad/s, root to tip.
     """
 
     t: float
@@ -62,7 +63,7 @@ class Command:
     Attributes:
         v: base forward speed, m/s.
         omega: base yaw rate, rad/s.
-        dq: six arm joint rates, rad/s.
+        dq: the arm's joint rates, rad/s, root to tip.
     """
 
     v: float
@@ -70,8 +71,13 @@ class Command:
     dq: np.ndarray
 
     @classmethod
-    def zero(cls, n_arm: int = 6) -> Command:
-        """Standing still: no base motion, ``n_arm`` joint rates of zero."""
+    def zero(cls, n_arm: int | None = None) -> Command:
+        """Standing still: no base motion, ``n_arm`` joint rates of zero (default: the default
+        robot's arm)."""
+        if n_arm is None:
+            from controller.robot_description import default_robot_description
+
+            n_arm = default_robot_description().n_arm
         return cls(0.0, 0.0, np.zeros(n_arm))
 
     def is_finite(self) -> bool:

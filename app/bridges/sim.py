@@ -122,7 +122,7 @@ class SimBridge(RobotBridge):
 
     def stop(self) -> None:
         if self._twin is not None:
-            self._twin.apply(Command.zero())
+            self._twin.apply(Command.zero(self._robot.n_arm))
 
     def status(self) -> BridgeStatus:
         if self._twin is None:
