@@ -74,13 +74,16 @@ def redact_tokens_in_logs() -> None:
 
 
 def bind(host: str, port: int) -> socket.socket:
-    """A listening TCP socket on ``host:port``.
+    """A listening TCP socket on ``host:port``. Made with ``IPPROTO_TCP`` named: asyncio sets
+    ``TCP_NODELAY`` on the connections it accepts only for a socket whose ``proto`` says TCP,
+    and without it every response on a kept-alive connection after the first waits about 40 ms
+    for the client's delayed ACK (Nagle's algorithm holds back the body behind the headers).
 
     Raises:
         ValueError: the address cannot be bound (in use, not this machine's).
     """
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind((host, port))

@@ -85,3 +85,35 @@ def test_a_query_token_never_reaches_the_log(caplog: pytest.LogCaptureFixture) -
     text = caplog.text
     assert "s3cret" not in text and "wrong" not in text
     assert "/ws/telemetry?token=***&x=1" in text and "?a=1&token=***" in text
+
+
+def test_the_service_socket_answers_kept_alive_connections_without_nagle_delays() -> None:
+    """serve's own listening socket names TCP, so asyncio sets TCP_NODELAY on each connection
+    it accepts (without it every response on a kept-alive connection after the first waited
+    about 40 ms for the client's delayed ACK)."""
+    import asyncio
+
+    from app.commands.serve import bind
+
+    sock = bind("127.0.0.1", 0)
+    assert sock.proto == socket.IPPROTO_TCP
+    port = sock.getsockname()[1]
+    nodelay: list[int] = []
+
+    async def main() -> None:
+        def accepted(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+            s = writer.get_extra_info("socket")
+            nodelay.append(s.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY))
+            writer.close()
+
+        server = await asyncio.start_server(accepted, sock=sock)
+        async with server:
+            _, w = await asyncio.open_connection("127.0.0.1", port)
+            for _ in range(100):
+                if nodelay:
+                    break
+                await asyncio.sleep(0.01)
+            w.close()
+
+    asyncio.run(main())
+    assert nodelay and nodelay[0] != 0, nodelay
