@@ -25,6 +25,7 @@
 
 typedef struct {
     int n;          /* rows */
+    int rest_ok;    /* every row holds at rest (u = x = 0) */
     double *al, *be, *ga; /* al u + be x <= ga */
     int *src;       /* each row's index among the stage's 2 m (-1: the next stage's bounds) */
 } rows_t;
@@ -111,7 +112,7 @@ static inline void stage_row(int m, const double *a, const double *b, const doub
 static int stage_rows(int m, const double *a, const double *b, const double *c,
                       const double *s, int i, const int *perm, const int *hint, int nhint,
                       rows_t *R) {
-    int n = 0;
+    int n = 0, rest_ok = 1;
     double d = s[i + 1] - s[i];
     for (int q = -nhint; q < 2 * m; q++) {
         int r;
@@ -130,9 +131,11 @@ static int stage_rows(int m, const double *a, const double *b, const double *c,
             if (ga < -SL_EPS) { R->n = n; return 0; } /* a constant row broken: infeasible */
             continue;
         }
+        rest_ok &= ga >= 0.0;
         R->al[n] = al; R->be[n] = be; R->ga[n] = ga; R->src[n] = r; n++;
     }
     R->n = n;
+    R->rest_ok = rest_ok;
     return 1;
 }
 
@@ -177,7 +180,7 @@ int sl_topp_ra(int N, int m, const double *a, const double *b, const double *c,
         free(buf); free(perm); free(src);
         return -(N + 1);
     }
-    rows_t R = {0, buf, buf + cap, buf + 2 * cap, src};
+    rows_t R = {0, 1, buf, buf + cap, buf + 2 * cap, src};
     int hint[SL_HINTS], nhint = 0;
     /* a fixed pseudo-random order of the rows (Seidel's expected linear time) */
     for (int q = 0; q < 2 * m; q++) perm[q] = q;
@@ -203,9 +206,14 @@ int sl_topp_ra(int N, int m, const double *a, const double *b, const double *c,
         if (!lp2d(&R, box, gmax, z)) { ret = -(i + 1); goto done; }
         double hi = z[1];
         tight_rows(&R, z, hint, &nhint);
-        if (!lp2d(&R, box, gmin, z)) { ret = -(i + 1); goto done; }
-        double lo = z[1] < 0 ? 0.0 : z[1];
-        tight_rows(&R, z, hint, &nhint);
+        double lo = 0.0;
+        /* standing still (u = x = 0) holds every row and reaches K_{i+1}'s 0: K_i starts at 0
+         * (the usual case: the retimer's budgets never go below what rest needs) */
+        if (!(R.rest_ok && K[2 * (i + 1)] <= 0.0)) {
+            if (!lp2d(&R, box, gmin, z)) { ret = -(i + 1); goto done; }
+            lo = z[1] < 0 ? 0.0 : z[1];
+            tight_rows(&R, z, hint, &nhint);
+        }
         if (hi < lo) hi = lo;
         K[2 * i] = lo; K[2 * i + 1] = hi;
     }
