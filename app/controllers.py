@@ -27,6 +27,7 @@ import logging
 import multiprocessing
 import os
 import pickle
+import signal
 import threading
 from concurrent.futures import Future
 from multiprocessing.connection import Connection
@@ -37,6 +38,7 @@ from app.errors import ControllerUnavailableError, UnavailableError
 from app.schemas import ControllerAvailability
 from controller.interface import Controller
 from controller.kinematics import RobotModel
+from controller.nmpc import codegen
 from controller.registry import CONTROLLERS
 from controller.robot_config import RobotConfig
 from sims.loop import Scene, build_controller
@@ -108,9 +110,17 @@ def _send_reply(conn, reply: tuple[bool, object]) -> None:
     except (TypeError, AttributeError, pickle.PicklingError):
         conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
 
+def _stop_on_sigterm(signum: int, frame: object) -> None:
+    """The build worker's SIGTERM (the service stopping it, :func:`_stop_worker`): the build in
+    progress ends with its compilers (:func:`codegen.stop_running_builds`), then the worker."""
+    codegen.stop_running_builds()
+    raise SystemExit(128 + signum)
+
+
 def _worker_main(conn: Connection) -> None:
-    """The build worker: build what it is asked for until its pipe closes."""
+    """The build worker: build what it is asked for until its pipe closes (or SIGTERM)."""
     _lower_priority()
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     while True:
         try:
             request = conn.recv()

@@ -25,8 +25,10 @@ import logging
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -40,6 +42,22 @@ BASE_FLAGS = ("-fPIC", "-shared", "-fno-math-errno")
 OPT_FLAGS = (("-O2", "-march=native", "-ffp-contract=off"), ("-O1",))
 #: Environment variable whose flags (split on spaces) replace :data:`OPT_FLAGS`.
 ENV_FLAGS = "SLOSHLESS_CODEGEN_FLAGS"
+
+#: The process groups of the compilers this process runs now (each in a session of its own,
+#: with the compiler's own children: cc1, as, ld), for :func:`stop_running_builds`.
+_RUNNING: set[int] = set()
+_RUNNING_LOCK = threading.Lock()
+
+
+def stop_running_builds() -> None:
+    """Kill every compiler this process is running now, with the programs it runs (a builder
+    that is stopped, e.g. the service's build worker on SIGTERM, leaves no compiler behind
+    burning a core for a minute)."""
+    with _RUNNING_LOCK:
+        groups = list(_RUNNING)
+    for group in groups:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(group, signal.SIGKILL)
 
 
 def opt_flags_default() -> tuple[tuple[str, ...], ...]:
@@ -195,12 +213,22 @@ def compile_atomically(cc: str, args: list[str], so: Path,
     with tempfile.TemporaryDirectory(dir=so.parent) as tmp:
         out = Path(tmp) / so.name
         sources = [str(p) for p in write_sources(Path(tmp))] if write_sources else []
-        subprocess.run(
-            [cc, *sources, *(a.replace("{out}", str(out)) for a in args)],
-            check=True,
-            capture_output=True,
-            text=True,
-        )
+        cmd = [cc, *sources, *(a.replace("{out}", str(out)) for a in args)]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        with _RUNNING_LOCK:
+            _RUNNING.add(proc.pid)
+        try:
+            stdout, stderr = proc.communicate()
+        finally:
+            with _RUNNING_LOCK:
+                _RUNNING.discard(proc.pid)
+            if proc.poll() is None:  # interrupted (SystemExit from a signal handler)
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+        if proc.returncode != 0:
+            raise subprocess.CalledProcessError(proc.returncode, cmd, stdout, stderr)
         os.replace(out, so)
 
 

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
 
-from tests.app.helpers import near_goal, serve_process, wait_for
+from tests.app.helpers import near_goal, process_alive, serve_process, wait_for
 
 
 def _status(client: TestClient, goal_id: str) -> str:
@@ -93,16 +94,33 @@ def test_yaw_is_judged_only_for_controllers_that_control_it(client: TestClient) 
 
 
 @pytest.mark.slow
-def test_a_goal_on_a_cold_cache_is_answered_at_once_then_reached(
+def _compilers_in(path) -> list[str]:
+    """The command lines of the running processes that name ``path`` (a build's compilers)."""
+    out = []
+    for proc in Path("/proc").iterdir():
+        try:
+            cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if str(path) in cmd and process_alive(int(proc.name)):
+            out.append(cmd)
+    return out
+
+
+def test_a_goal_on_a_cold_cache_is_answered_at_once_while_its_controller_builds(
         tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A new user's first goal: nothing compiled yet (an empty NMPC code cache). The POST is
-    answered at once with the goal pending; telemetry says the controller is being prepared;
-    once it is built the goal starts and is reached."""
-    monkeypatch.setenv("SLOSHLESS_CACHE_DIR", str(tmp_path / "cold-cache"))
+    answered at once with the goal pending (and so are the goals posted after it); telemetry
+    says the controller is being prepared; the loop keeps its rate during the build; the goal
+    is canceled at once while it waits; and a service stopped mid-build leaves no compiler
+    running. (That a goal is reached once its controller is built, by the build worker or by
+    ``sloshless prepare``, every NMPC test of a cold run shows: CI runs from an empty cache.)"""
+    cache = tmp_path / "cold-cache"
+    monkeypatch.setenv("SLOSHLESS_CACHE_DIR", str(cache))
+    goal_json = {"position": [1.0, 0.0, 0.75], "yaw": 0.0, "timeout_s": 20.0}
     with serve_process() as http:
         t0 = time.perf_counter()
-        r = http.post("/api/goals", json={"position": [1.0, 0.0, 0.75], "yaw": 0.0,
-                                          "timeout_s": 20.0})
+        r = http.post("/api/goals", json=goal_json)
         answered_s = time.perf_counter() - t0
         assert r.status_code == 201, r.text
         goal = r.json()
@@ -118,7 +136,21 @@ def test_a_goal_on_a_cold_cache_is_answered_at_once_then_reached(
         rate = (health["loop"]["ticks"] - ticks0) / (time.perf_counter() - t0)
         assert http.get("/api/state").json()["controller"]["preparing"] == "nmpc"  # still
         assert rate > 0.6 * health["loop"]["rate_hz"], (rate, health["loop"])
-        done = wait_for(lambda: (g := http.get(f"/api/goals/{goal['id']}").json())["status"]
-                        not in ("pending", "active") and g, timeout=400.0, period=0.5)
-        assert done["status"] == "reached", done
-    assert any((tmp_path / "cold-cache" / "nmpc").glob("*.so"))  # it was compiled, cold
+        # goals posted meanwhile are answered within 100 ms (the median of five: the machine
+        # is shared)
+        posts = []
+        for _ in range(5):
+            t1 = time.perf_counter()
+            r = http.post("/api/goals", json=goal_json)
+            posts.append(time.perf_counter() - t1)
+            assert r.status_code == 201 and r.json()["status"] == "pending", r.text
+            time.sleep(0.2)
+        assert sorted(posts)[2] < 0.1 and max(posts) < 0.5, posts
+        last = r.json()["id"]
+        first = http.get(f"/api/goals/{goal['id']}").json()
+        assert first["status"] == "canceled" and "preempted" in first["message"], first
+        r = http.delete(f"/api/goals/{last}")
+        assert r.status_code == 200 and r.json()["status"] == "canceled", r.text
+        # stopped while gcc compiles the NMPC (after CasADi's graph: seconds more)
+        assert wait_for(lambda: _compilers_in(cache), timeout=300.0, period=0.2)
+    assert wait_for(lambda: not _compilers_in(cache), timeout=10.0), _compilers_in(cache)
