@@ -54,6 +54,7 @@ from app.errors import BridgeError
 from app.schemas import TrackHealth
 from app.settings import RosbridgeSettings
 from controller.interface import Command, RobotState
+from controller.robot_description import default_robot_description
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +63,9 @@ RECONNECT_MIN_S = 0.25
 RECONNECT_MAX_S = 5.0
 FAULT_HOLD_S = 1.0
 SEND_QUEUE = 64
+
+#: The arm's joints (the default robot's: the bridge's topics and names are its, issue 28).
+N_ARM = default_robot_description().n_arm
 
 
 class RosbridgeBridge(RobotBridge):
@@ -251,7 +255,8 @@ class RosbridgeBridge(RobotBridge):
     def _zero_messages(self) -> list[str]:
         c = self._cfg
         return [json.dumps(msgs.publish(c.cmd_vel_topic, msgs.twist(0.0, 0.0))),
-                json.dumps(msgs.publish(c.joint_velocity_topic, msgs.joint_velocity([0.0] * 6)))]
+                json.dumps(msgs.publish(c.joint_velocity_topic,
+                                        msgs.joint_velocity([0.0] * N_ARM)))]
 
     def _post(self, texts: list[str]) -> None:
         loop, box = self._loop, self._outbox
