@@ -63,3 +63,31 @@ def robot_file(value: str | None) -> Path:
     if not path.is_file():
         raise ValueError(f"{origin}: no robot description file at {value!r}")
     return path
+
+
+def robot_model(value: str | None, command: str):
+    """The :class:`~controller.kinematics.RobotModel` a command runs with (:func:`robot_file`:
+    ``--robot FILE``, ``$SLOSHLESS_ROBOT`` or the default robot, whose cached model it is); the
+    file's warnings (meshes not found) printed as ``sloshless COMMAND: warning: ...``.
+
+    Raises:
+        ValueError: no such file, or a bad one (one line naming the file and the field).
+    """
+    import warnings
+
+    from controller.kinematics import RobotModel, default_model
+    from controller.robot_description import (
+        DEFAULT_ROBOT_FILE,
+        RobotFileWarning,
+        load_robot_description,
+    )
+
+    path = robot_file(value)
+    if path == DEFAULT_ROBOT_FILE:
+        return default_model()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RobotFileWarning)
+        description = load_robot_description(path)
+    for w in caught:
+        print(f"sloshless {command}: warning: {w.message}", file=sys.stderr)
+    return RobotModel(description)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.commands._args import add_robot_option, error, robot_file
+from app.commands._args import add_robot_option, error, robot_model
 from controller.registry import CONTROLLERS
 
 
@@ -43,29 +43,6 @@ def _close_recorders(hooks: list) -> str:
     return ""
 
 
-def _robot(value: str | None):
-    """The robot model of ``--robot FILE`` / ``$SLOSHLESS_ROBOT`` (``None``: the default robot's
-    cached model); a bad file raises ValueError naming it and the field."""
-    import warnings
-
-    from controller.kinematics import RobotModel, default_model
-    from controller.robot_description import (
-        DEFAULT_ROBOT_FILE,
-        RobotFileWarning,
-        load_robot_description,
-    )
-
-    path = robot_file(value)
-    if path == DEFAULT_ROBOT_FILE:
-        return default_model()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", RobotFileWarning)
-        description = load_robot_description(path)
-    for w in caught:
-        print(f"sloshless sim run: warning: {w.message}", file=sys.stderr)
-    return RobotModel(description)
-
-
 def run(args: argparse.Namespace) -> int:
     from sims.runner import RunTrace, result_json, run_scenario
     from sims.scenario import ScenarioError, load_scenario
@@ -75,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         return error("sim run", str(exc))
     try:
-        robot = _robot(getattr(args, "robot", None))
+        robot = robot_model(getattr(args, "robot", None), "sim run")
     except ValueError as exc:
         return error("sim run", str(exc))
     name = args.controller or scenario.controller

@@ -50,3 +50,13 @@ def test_a_start_posture_of_the_wrong_length_names_the_field() -> None:
         update={"arm": (4.8, 2.9, 1.0, 4.2, 1.4, 1.3)})})
     with pytest.raises(ValueError, match=r"robot: arm: 6 joint angles, the robot has 7"):
         run_scenario(scenario, "baseline", robot=robot)
+
+
+@pytest.mark.parametrize("command", [["bench", "mpc", "--scenarios", "straight-2m"],
+                                     ["bench", "goals"]])
+def test_benches_take_the_robot_option(tmp_path, capsys, command) -> None:
+    code = main([*command, "--robot", str(tmp_path / "none.yaml")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith(f"sloshless {' '.join(command[:2])}: error: --robot: no robot "
+                          "description file at")

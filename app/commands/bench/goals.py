@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 
-from app.commands._args import error
+from app.commands._args import add_robot_option, error, robot_model
 from app.commands.bench._report import progress, report
 
 
@@ -19,6 +19,7 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
     gl.add_argument("--n", type=int, default=10, help="goals (default 10)")
     gl.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     gl.add_argument("--no-progress", action="store_true", help="no progress on stderr")
+    add_robot_option(gl)
     gl.set_defaults(func=run_goals)
 
 
@@ -29,8 +30,12 @@ def run_goals(args: argparse.Namespace) -> int:
 
     if args.n < 1:
         return error("bench goals", f"--n: give at least 1 goal, got {args.n}")
+    try:
+        robot = robot_model(getattr(args, "robot", None), "bench goals")
+    except ValueError as exc:
+        return error("bench goals", str(exc))
 
     def on_goal(name: str, ok: bool) -> None:
         progress(args, f"{name}: {'reached' if ok else 'NOT reached'}")
 
-    return report(goals_bench.run_goals(args.n, args.seed, progress=on_goal))
+    return report(goals_bench.run_goals(args.n, args.seed, robot=robot, progress=on_goal))

@@ -26,7 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from app.commands._args import error
+from app.commands._args import add_robot_option, error, robot_model
 from app.commands.bench._report import common_flags, load_scenarios, report, show_progress
 
 
@@ -46,6 +46,7 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
     mpc.add_argument("--qp-backend", choices=("auto", "native", "casadi"), default=None,
                      help="the NMPC's HPIPM backend (solver.hpipm_backend; default: the "
                      "scenario's, else auto)")
+    add_robot_option(mpc)
     mpc.set_defaults(func=run_mpc)
 
 
@@ -79,6 +80,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     try:
         scenarios = load_scenarios(args.scenarios)
         payload = bench_payload(args.payload) if args.payload else None
+        robot = robot_model(getattr(args, "robot", None), "bench mpc")
     except ValueError as exc:
         return error("bench mpc", str(exc))
     if args.ipopt_samples < 0:
@@ -90,7 +92,7 @@ def run_mpc(args: argparse.Namespace) -> int:
                                            "model": ModelOverride()}) for sc in scenarios]
     try:
         figures = run_mpc_bench(scenarios, args.ipopt_samples, qp_backend=args.qp_backend,
-                                progress=show_progress(args))
+                                robot=robot, progress=show_progress(args))
     except NativeUnavailableError as exc:
         return error("bench mpc", f"--qp-backend native: {exc}")
     return report(figures)
