@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import toppra
@@ -102,9 +102,6 @@ class RetimeOptions(StrictModel):
     max_iterations: int = Field(80, ge=1, le=500, description="TOPP-RA rounds at most")
     water_max: float = Field(3.0, gt=0.0, le=10.0, description="the greatest single water "
                              "allowance tried (times water_keep's budget, all along the path)")
-    coarse_points: int = Field(100, ge=0, le=5000, description="grid points of the first "
-                               "rounds on a coarser grid (every k-th point) where the grid has "
-                               "at least twice as many; 0: the full grid throughout")
     local_rounds: int = Field(20, ge=1, le=500, description="rounds of local tightening "
                               "before the single water allowance is tried")
     global_steps: int = Field(6, ge=0, le=30, description="rounds at most on the single "
@@ -288,72 +285,33 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
         used_ = rows.used(np.concatenate([sdd_, sdd_[-1:]]), sd_ * sd_)
         return _Candidate(g.copy(), sd_, times_, knot, sv_, used_)
 
-    def settle(ev, g: np.ndarray, fl: np.ndarray, budget: int, allow_global: bool,
-               kappa_top: float) -> tuple[_Candidate, int, float]:
-        """Steps 3 and 3b on one grid (``ev`` evaluates budgets ``g`` there, ``fl`` their
-        floor): the local tightening until the surrogate passes (``budget`` rounds at most,
-        ``local_rounds`` before the single allowance), then the single allowance (below
-        ``kappa_top``); the faster passing candidate, the rounds spent, the new top."""
-        spent = 0
-        while True:
-            spent += 1
-            cand = ev(g)
-            sv = cand.sv
-            if (not cand.dry and spent < budget
-                    and (not allow_global or spent < opts.local_rounds)):
-                changed = False
-                for i, t_hit in enumerate(sv.first_below_s):
-                    if t_hit is not None:
-                        want = 1.0 - (opts.margin + offsets[i])
-                        factor = float(np.clip(want / max(1.0 - sv.margins[i], 1e-6), 0.6,
-                                               0.97))
-                        # the first crossing only: the later ones are often the same
-                        # excitation ringing on
-                        changed |= _lower(g[:, 1 + i], fl[:, 1 + i], cand.used[:, 1 + i],
-                                          cand.times, t_hit, periods[i], factor,
-                                          opts.shrink_window)
-                if changed:
-                    continue
-            if allow_global:  # the one water allowance along the whole path
-                best, kappa, n_global = _global_water(ev, g, fl, kappa_top, opts.global_steps,
-                                                      opts.margin + offsets)
-                spent += n_global
-                if best is not None and (not cand.dry or best.duration < cand.duration):
-                    cand, kappa_top = best, kappa
-            return cand, spent, kappa_top
-
     kappa_hi = opts.water_max
     try_global = bool(liquids)
-    stride = s.size // opts.coarse_points if opts.coarse_points else 0
-    if stride > 1 and liquids:  # steps 3-3b on every stride-th grid point first
-        idx = np.unique(np.concatenate([np.arange(0, s.size, stride), [s.size - 1]]))
-        m_c = replace(motion, **{f.name: getattr(motion, f.name)[idx] for f in fields(motion)})
-        rows_c = replace(rows, La=rows.La[idx], Lb=rows.Lb[idx], Lc=rows.Lc[idx],
-                         fza=rows.fza[idx], fzb=rows.fzb[idx], fzc=rows.fzc[idx],
-                         x_max=rows.x_max[idx].copy())
-        sur_c = WaterSurrogate(m_c, pl, settle_s=check_opts.settle_s)
-        s_c = s[idx]
-
-        def evaluate_coarse(g: np.ndarray) -> _Candidate:
-            sd_ = _solve(path, s_c, rows_c, g)
-            times_, sdd_ = timing(s_c, sd_, t0)
-            knot = np.concatenate([[sdd_[0]], 0.5 * (sdd_[1:] + sdd_[:-1]), [sdd_[-1]]])
-            sv_ = sur_c.evaluate(times_, sd_, knot, list(opts.margin + offsets))
-            used_ = rows_c.used(np.concatenate([sdd_, sdd_[-1:]]), sd_ * sd_)
-            return _Candidate(g.copy(), sd_, times_, knot, sv_, used_)
-
-        coarse, spent, kappa_hi = settle(evaluate_coarse, gamma[idx].copy(), floor[idx],
-                                         opts.max_iterations, try_global, kappa_hi)
-        rounds += spent
-        gamma = np.maximum(floor, np.stack([np.interp(s, s_c, coarse.gamma[:, k])
-                                            for k in range(gamma.shape[1])], axis=1))
-        try_global = False
     while rounds < opts.max_iterations:
-        cand, spent, kappa_hi = settle(evaluate, gamma, floor, opts.max_iterations - rounds,
-                                       try_global, kappa_hi)
-        rounds += spent
-        try_global = False
-        gamma = cand.gamma.copy()
+        rounds += 1
+        cand = evaluate(gamma)
+        sv = cand.sv
+        local_left = (not try_global or rounds < opts.local_rounds)
+        if not cand.dry and rounds < opts.max_iterations and local_left:
+            changed = False
+            for i, t_hit in enumerate(sv.first_below_s):
+                if t_hit is not None:
+                    want = 1.0 - (opts.margin + offsets[i])
+                    factor = float(np.clip(want / max(1.0 - sv.margins[i], 1e-6), 0.6, 0.97))
+                    # the first crossing only: the later ones are often the same
+                    # excitation ringing on
+                    changed |= _lower(gamma[:, 1 + i], floor[:, 1 + i], cand.used[:, 1 + i],
+                                      cand.times, t_hit, periods[i], factor, opts.shrink_window)
+            if changed:
+                continue
+        if try_global:  # the one water allowance along the whole path, by bisection
+            try_global = False
+            best, kappa, spent = _global_water(evaluate, gamma, floor, kappa_hi,
+                                               opts.global_steps, opts.margin + offsets)
+            rounds += spent
+            if best is not None and (not cand.dry or best.duration < cand.duration):
+                cand, kappa_hi = best, kappa
+                gamma = best.gamma.copy()
         sd, times, sdd_knot, sv, used = cand.sd, cand.times, cand.sdd_knot, cand.sv, cand.used
         vel = motion.q_s * sd[:, None]
         acc = motion.q_s * sdd_knot[:, None] + motion.q_ss * (sd * sd)[:, None]
