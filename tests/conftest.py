@@ -6,7 +6,9 @@ for module- and session-scoped ones (subprocesses inherit it).
 On an empty NMPC code cache (a new machine, CI) the run starts ``sloshless prepare`` beside the
 tests, at a lower priority: it compiles the shipped scenarios' controllers on the CPU the tests
 leave idle, most used first, and a test that needs one meanwhile waits for that build instead of
-compiling it again (:func:`controller.nmpc.codegen.build_lock`)."""
+compiling it again (:func:`controller.nmpc.codegen.build_lock`). The modules with a ``slow`` test
+run last (:func:`pytest_collection_modifyitems`), so that the quick ones keep the other core busy
+while ``prepare`` compiles, instead of a service test waiting for a build at the start."""
 
 from __future__ import annotations
 
@@ -45,6 +47,13 @@ def pytest_configure(config: pytest.Config) -> None:
     os.environ["SLOSHLESS_DATA_DIR"] = _RUN_DIR
     if not hasattr(config, "workerinput"):
         _prepare = _start_prepare()
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Every module that has a ``slow`` test after the modules that have none, each module's
+    tests together and in their order (a module-scoped fixture is set up once)."""
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path in slow)  # stable: the order within each group kept
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
