@@ -10,7 +10,8 @@ whose bench has no stored run yet is a hand-written template (``legacy_*.md.j2``
 regenerated yet" on the page with the command that would produce it (:data:`SECTIONS`).
 
 ``--run NAMES`` first re-runs the named stored runs (``all``: every one) with their stored
-command lines and stores their new JSON; ``--check`` renders and compares with the page instead
+command lines and stores their new JSON; ``--add NAME COMMAND`` runs a new command line and
+stores its JSON as the run ``NAME``; ``--check`` renders and compares with the page instead
 of writing it (exit 1 when they differ), so the page cannot drift from the JSON.
 """
 
@@ -105,6 +106,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--run", metavar="NAMES",
                    help="comma-separated stored runs to re-run first with their stored command "
                    "lines, their new JSON stored (all: every stored run)")
+    p.add_argument("--add", nargs=2, metavar=("NAME", "COMMAND"),
+                   help="run COMMAND (one sloshless command line, quoted; VAR=value prefixes "
+                   "allowed) and store its JSON as a new run NAME, the machine recorded, then "
+                   "render")
     p.add_argument("--check", action="store_true",
                    help="write nothing: exit 1 when FILE differs from what the stored runs render")
     p.set_defaults(func=run_report)
@@ -228,12 +233,15 @@ def rerun(name: str, stored: StoredRun, results_dir: Path) -> StoredRun:
     if done.returncode == 2:  # a usage or input error (1 may be a verdict with its JSON)
         raise ReportError(f"--run {name}: {stored.command!r} exited 2 (bad input)")
     output = None
-    for line in reversed(done.stdout.splitlines()):
-        try:
-            output = json.loads(line)
-            break
-        except json.JSONDecodeError:
-            continue
+    try:  # the whole of stdout one JSON object (printed indented, e.g. rl eval --json) ...
+        output = json.loads(done.stdout)
+    except json.JSONDecodeError:  # ... or the last line that is one (a bench's)
+        for line in reversed(done.stdout.splitlines()):
+            try:
+                output = json.loads(line)
+                break
+            except json.JSONDecodeError:
+                continue
     if not isinstance(output, dict):
         raise ReportError(f"--run {name}: {stored.command!r} printed no JSON object (exit "
                           f"{done.returncode})")
@@ -251,6 +259,24 @@ def write_run(path: Path, run: StoredRun) -> None:
     """``run`` as compact JSON (one line, no spaces), a newline at the end."""
     path.write_text(json.dumps(run.model_dump(mode="json", exclude_none=True),
                                separators=(",", ":")) + "\n", encoding="utf-8")
+
+
+def add_run(name: str, command: str, runs: dict[str, StoredRun],
+            results_dir: Path) -> StoredRun:
+    """Run ``command`` and store its JSON as the new run ``results_dir/NAME.json`` (as
+    :func:`rerun` does, the machine recorded).
+
+    Raises:
+        ReportError: a name that is not a file stem (``[a-z0-9-]``) or is stored already (re-run
+            it with ``--run``), or what :func:`rerun` raises.
+    """
+    if not name or not all(c.islower() or c.isdigit() or c == "-" for c in name):
+        raise ReportError(f"--add: the name must be lower-case letters, digits and '-': {name!r}")
+    if name in runs:
+        raise ReportError(f"--add: {name!r} is stored already: re-run it with --run {name}")
+    placeholder = StoredRun(command=command, date=dt.datetime.now(dt.UTC).date(), output={},
+                            machine={"cpu": "to be recorded"})
+    return rerun(name, placeholder, results_dir)
 
 
 def run_names(spec: str, runs: dict[str, StoredRun]) -> list[str]:
@@ -278,9 +304,13 @@ def run_report(args: argparse.Namespace) -> int:
     results_dir, out = Path(args.results_dir), Path(args.out)
     try:
         runs = load_runs(results_dir)
+        if args.check and (args.run is not None or args.add is not None):
+            raise ReportError(f"{'--run' if args.run is not None else '--add'} and --check: "
+                              "give one")
+        if args.add is not None:
+            name, command = args.add
+            runs[name] = add_run(name, command, runs, results_dir)
         if args.run is not None:
-            if args.check:
-                raise ReportError("--run and --check: give one")
             for name in run_names(args.run, runs):
                 runs[name] = rerun(name, runs[name], results_dir)
         page = render(runs)

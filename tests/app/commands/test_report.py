@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from app.cli import main
+from app.commands import report as report_module
 from app.commands.report import StoredRun, load_runs, render
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -157,23 +158,40 @@ def test_run_reruns_a_stored_command_and_stores_its_json(results: Path, tmp_path
     assert (results / "slosh-2.json").read_text().count("\n") == 1
 
 
+def test_add_runs_a_new_command_and_stores_its_json(results: Path, tmp_path: Path) -> None:
+    out = tmp_path / "results.md"
+    assert report("--results-dir", str(results), "--out", str(out), "--add", "slosh-3",
+                  "sloshless slosh --accel 3 --json") == 0
+    stored = StoredRun.model_validate_json((results / "slosh-3.json").read_text())
+    assert stored.command == "sloshless slosh --accel 3 --json"
+    assert stored.machine and stored.machine["cores"] >= 1
+    assert stored.output["natural_frequency_hz"] == pytest.approx(3.613, abs=1e-3)
+    assert out.read_text() == PAGE.read_text()  # no section reads slosh-3
+
+
 @pytest.mark.parametrize(("setup", "argv", "needle"), [
     (None, ["--results-dir", "{tmp}/none"], "--results-dir"),
     ("broken", [], "not JSON"),
     ("no-output", [], "not a stored run"),
     (None, ["--run", "nonesuch"], "no stored run 'nonesuch'"),
     (None, ["--run", ","], "--run"),
-    ("no-template", [], "no template fallback.md.j2"),
+    ("no-template", [], "no template estop.md.j2"),
     (None, ["--run", "estop", "--check"], "--run and --check"),
+    (None, ["--add", "x", "sloshless slosh --json", "--check"], "--add and --check"),
+    (None, ["--add", "estop", "sloshless slosh --json"], "--run estop"),
+    (None, ["--add", "a/b", "sloshless slosh --json"], "--add: the name"),
+    (None, ["--add", "x", "ls -l"], "not a sloshless command"),
 ])
-def test_bad_input_exits_2_with_one_line(results: Path, tmp_path: Path, capsys, setup, argv,
-                                         needle) -> None:
+def test_bad_input_exits_2_with_one_line(results: Path, tmp_path: Path, capsys, monkeypatch,
+                                         setup, argv, needle) -> None:
+    if setup == "no-template":  # a run stored for a section with no template for it yet
+        templates = Path(shutil.copytree(report_module.TEMPLATES_DIR, tmp_path / "templates"))
+        (templates / "estop.md.j2").unlink()
+        monkeypatch.setattr(report_module, "TEMPLATES_DIR", templates)
     if setup == "broken":
         (results / "estop.json").write_text('{"command": ')
     elif setup == "no-output":
         edit(results, "estop", lambda d: d.pop("output"))
-    elif setup == "no-template":  # a run stored for a section with no template for it yet
-        shutil.copy(results / "estop.json", results / "fallback.json")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     code = report("--results-dir", str(results), "--out", str(tmp_path / "out.md"), *argv)
     err = capsys.readouterr().err.strip()
