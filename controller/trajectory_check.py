@@ -173,27 +173,33 @@ def tray_motion(robot: RobotModel, base: np.ndarray, dbase: np.ndarray, ddbase: 
     m, d = robot.model, robot.data
     fid = m.getFrameId(TRAY_FRAME)
     root = m.joints[m.getJointId("root_joint")]
-    arm_v = [m.joints[m.getJointId(n)].idx_v for n in robot.joint_names]
+    arm = [m.joints[m.getJointId(n)] for n in robot.joint_names]
     S = base.shape[0]
     out = {k: np.zeros((S, 3)) for k in ("p", "v", "w", "a", "alpha")}
     out["R"] = np.zeros((S, 3, 3))
-    v = np.zeros(m.nv)
-    a = np.zeros(m.nv)
+    # every sample's configuration, velocity and acceleration at once, as
+    # RobotModel.configuration lays them out (one at a time it was half of this function's time)
+    c, s = np.cos(base[:, 2]), np.sin(base[:, 2])
+    Q = np.tile(pin.neutral(m), (S, 1))
+    Q[:, root.idx_q:root.idx_q + 4] = np.stack([base[:, 0], base[:, 1], c, s], axis=1)
+    for i, j in enumerate(arm):
+        if j.nq == 2:  # a continuous joint: (cos, sin)
+            Q[:, j.idx_q], Q[:, j.idx_q + 1] = np.cos(q[:, i]), np.sin(q[:, i])
+        else:
+            Q[:, j.idx_q] = q[:, i]
+    # The planar root joint's velocity is (vx, vy, omega) in base_link axes; its acceleration
+    # is the time derivative of those components.
+    (dx, dy, dyaw), (ddx, ddy, ddyaw) = dbase.T, ddbase.T
+    vx, vy = c * dx + s * dy, -s * dx + c * dy
+    V, A = np.zeros((S, m.nv)), np.zeros((S, m.nv))
+    V[:, root.idx_v:root.idx_v + 3] = np.stack([vx, vy, dyaw], axis=1)
+    A[:, root.idx_v:root.idx_v + 3] = np.stack(
+        [c * ddx + s * ddy + dyaw * vy, -s * ddx + c * ddy - dyaw * vx, ddyaw], axis=1)
+    arm_v = [j.idx_v for j in arm]
+    V[:, arm_v], A[:, arm_v] = dq, ddq
     for k in range(S):
-        yaw, dyaw = base[k, 2], dbase[k, 2]
-        c, s = math.cos(yaw), math.sin(yaw)
-        (dx, dy), (ddx, ddy) = dbase[k, :2], ddbase[k, :2]
-        # The planar root joint's velocity is (vx, vy, omega) in base_link axes; its
-        # acceleration is the time derivative of those components.
-        vx, vy = c * dx + s * dy, -s * dx + c * dy
-        v[root.idx_v:root.idx_v + 3] = (vx, vy, dyaw)
-        a[root.idx_v:root.idx_v + 3] = (c * ddx + s * ddy + dyaw * vy,
-                                        -s * ddx + c * ddy - dyaw * vx, ddbase[k, 2])
-        v[arm_v] = dq[k]
-        a[arm_v] = ddq[k]
-        pin.forwardKinematics(m, d, robot.configuration(base[k], q[k]), v, a)
-        pin.updateFramePlacements(m, d)
-        T = d.oMf[fid]
+        pin.forwardKinematics(m, d, Q[k], V[k], A[k])
+        T = pin.updateFramePlacement(m, d, fid)
         vel = pin.getFrameVelocity(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
         acc = pin.getFrameClassicalAcceleration(m, d, fid, pin.LOCAL_WORLD_ALIGNED)
         out["p"][k], out["R"][k] = T.translation, T.rotation
