@@ -177,6 +177,36 @@ def _arm_link(source: ET.Element | None, name: str, next_origin, radius: float, 
     return link
 
 
+def _plain(element: ET.Element) -> ET.Element:
+    """``element`` without other tools' namespaced attributes and elements (Drake's
+    ``drake:acceleration``, ...), which URDF readers do not know."""
+    for el in element.iter():
+        for key in [k for k in el.attrib if k.startswith("{")]:
+            del el.attrib[key]
+        for child in [c for c in el if isinstance(c.tag, str) and c.tag.startswith("{")]:
+            el.remove(child)
+    return element
+
+
+def _apply_limits(joint: ET.Element, arm_joint) -> None:
+    """The file's limits on a copied joint (an :class:`~controller.robot_description.ArmJoint`):
+    a revolute joint the file treats as continuous becomes one, and a velocity limit the file
+    overrides is written (as the description's float reads back)."""
+    limit = joint.find("limit")
+    if arm_joint.continuous and joint.get("type") == "revolute":
+        joint.set("type", "continuous")
+        if limit is not None:
+            limit.attrib.pop("lower", None)
+            limit.attrib.pop("upper", None)
+    elif limit is not None and not arm_joint.continuous:
+        limit.set("lower", _fmt_exact([arm_joint.lower]))
+        limit.set("upper", _fmt_exact([arm_joint.upper]))
+    if limit is None:
+        limit = ET.SubElement(joint, "limit", effort="0")
+    if limit.get("velocity") is None or float(limit.get("velocity")) != arm_joint.velocity:
+        limit.set("velocity", _fmt_exact([arm_joint.velocity]))
+
+
 def _arm(robot: ET.Element, description: RobotDescription, names: dict[str, str]) -> None:
     """The arm chain out of the description's URDF, links renamed by ``names``: the root and
     every moving joint's child first, then the joints in order (a fixed joint's child just
@@ -189,24 +219,27 @@ def _arm(robot: ET.Element, description: RobotDescription, names: dict[str, str]
     fixed_children = {j.child for j in description.chain if j.kind == "fixed"}
     bodies = [link for link in description.links if link not in fixed_children]
     colour = {link: _ARM_COLOURS[i % 2] for i, link in enumerate(description.links)}
+    limits = {j.name: j for j in description.joints}
 
     def link_of(name: str) -> ET.Element:
         return _arm_link(links.get(name), names[name], next_origin.get(name), radius,
                          colour[name])
 
     for name in bodies:
-        robot.append(link_of(name))
+        robot.append(_plain(link_of(name)))
     for j in description.chain:
         if j.kind == "fixed":
-            robot.append(link_of(j.child))
+            robot.append(_plain(link_of(j.child)))
         joint = copy.deepcopy(joints[j.name])
+        if j.name in limits:
+            _apply_limits(joint, limits[j.name])
         for tag in ("parent", "child"):
             el = joint.find(tag)
             el.set("link", names[el.get("link")])
         for extra in [c for c in joint if c.tag not in ("origin", "parent", "child", "axis",
                                                          "limit")]:
             joint.remove(extra)  # dynamics, mimic, safety_controller, calibration
-        robot.append(joint)
+        robot.append(_plain(joint))
 
 
 def build_urdf(config: RobotConfig, description: RobotDescription | None = None) -> str:

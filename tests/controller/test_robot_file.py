@@ -247,3 +247,23 @@ def test_a_user_omni_file_with_defaults(tmp_path: Path) -> None:
     assert desc.continuous_joints == ()
     assert desc.upper[2] == pytest.approx(math.pi) and desc.velocity_limits == pytest.approx(
         [math.pi] * 6)
+
+
+def test_the_whole_robot_urdf_carries_the_files_limits(tmp_path: Path) -> None:
+    """A joint the file declares continuous is one in the model's URDF, an overridden velocity
+    limit is the file's, and the model's kinematics stay the description's."""
+    import xml.etree.ElementTree as ET
+
+    from controller.kinematics import RobotModel
+
+    path = _write(tmp_path, {"arm.continuous": ["j2n6s300_joint_2"],
+                             "arm.limits.joints": {"j2n6s300_joint_1": {"velocity": 0.5}}})
+    desc = load_robot_description(path)
+    model = RobotModel(desc)
+    joints = {j.get("name"): j for j in ET.fromstring(model.urdf).findall("joint")}
+    assert joints["j2n6s300_joint_2"].get("type") == "continuous"
+    assert "lower" not in joints["j2n6s300_joint_2"].find("limit").attrib
+    assert float(joints["j2n6s300_joint_1"].find("limit").get("velocity")) == 0.5
+    assert model.continuous_joints == desc.continuous_joints
+    q = desc.home + 0.2
+    assert np.allclose(model.link_poses([0.0, 0.0, 0.0], q)["tray"], desc.fk(q), atol=1e-12)
