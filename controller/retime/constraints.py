@@ -270,31 +270,38 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
 
     def add(row: Affine, kappa: float, fz: Affine | None, kind: tuple[str, str],
             group: int = 0) -> None:
-        groups.append(group)
-        La.append(row.a)
-        Lb.append(row.b)
-        Lc.append(row.c)
-        kap.append(kappa)
-        zero = np.zeros(n)
-        fa.append(fz.a if fz is not None else zero)
-        fb.append(fz.b if fz is not None else zero)
-        fc.append(fz.c if fz is not None else zero)
-        kinds.append(kind)
+        """Rows whose parts are (N,) or (N, k) (k rows of one kind, budget and group)."""
+        a, b, c = (np.asarray(v, float).reshape(n, -1) for v in (row.a, row.b, row.c))
+        k = a.shape[1]
+        groups.extend([group] * k)
+        La.append(a)
+        Lb.append(b)
+        Lc.append(c)
+        kap.extend([kappa] * k)
+        for out, part in zip((fa, fb, fc), ("a", "b", "c"), strict=True):
+            out.append(np.repeat(getattr(fz, part)[:, None], k, axis=1) if fz is not None
+                       else np.zeros((n, k)))
+        kinds.extend([kind] * k)
 
+    def polygon(x: Affine, y: Affine) -> Affine:
+        """``x cos + y sin`` for every side of the polygon (N, POLYGON)."""
+        return Affine(*(getattr(x, p)[:, None] * cx + getattr(y, p)[:, None] * sx
+                        for p in ("a", "b", "c")))
+
+    signs = np.array([1.0, -1.0])
     for ct in payload.contacts():
         f = contact_fields(m, ct)
         fz = f["fz"]
         add(Affine(-fz.a, -fz.b, fz_min - fz.c), 0.0, None, ("lift", ct.name))
         mu = (1.0 - mu_margin) * ct.friction
-        for c_, s_ in zip(cx, sx, strict=True):
-            along = f["fx"].scale(c_) + f["fy"].scale(s_)
-            for sign in (1.0, -1.0):
-                add(along + f["spin"].scale(sign), mu * shrink, fz, ("slip", ct.name))
+        # every direction of the polygon with the spin added and taken away (N, POLYGON, 2)
+        along, spin = polygon(f["fx"], f["fy"]), f["spin"]
+        add(Affine(*((getattr(along, p)[:, :, None] + getattr(spin, p)[:, None, None] * signs)
+                     .reshape(n, -1) for p in ("a", "b", "c"))), mu * shrink, fz,
+            ("slip", ct.name))
         shape = ct.footprint
         if shape[0] == "circle":
-            for c_, s_ in zip(cx, sx, strict=True):
-                add(f["zx"].scale(c_) + f["zy"].scale(s_), tip_keep * shape[1] * shrink, fz,
-                    ("tip", ct.name))
+            add(polygon(f["zx"], f["zy"]), tip_keep * shape[1] * shrink, fz, ("tip", ct.name))
         else:
             for key, half in (("zx", shape[1]), ("zy", shape[2])):
                 for sign in (1.0, -1.0):
@@ -302,8 +309,7 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
     for i, lq in enumerate(payload.liquids()):
         fx, fy, fz = point_force(m, lq.base)
         k = water_keep * lq.cup.freeboard / lq.cup.radius * shrink
-        for c_, s_ in zip(cx, sx, strict=True):
-            add(fx.scale(c_) + fy.scale(s_), k, fz, ("water", lq.name), 1 + i)
+        add(polygon(fx, fy), k, fz, ("water", lq.name), 1 + i)
     # accelerations of the arm joints and the base (fixed rows)
     for i, name in enumerate(arm):
         j = joint_names.index(name)
@@ -328,10 +334,10 @@ def build_rows(m: PathMotion, payload: Payload, *, mu_margin: float, tip_keep: f
             bounds += [(v_max / np.abs(m.fwd_s)) ** 2, (w_max / np.abs(m.yaw_s)) ** 2]
     x_max = np.minimum.reduce(bounds)
     x_max = np.minimum(x_max, 1e8)
-    stack = np.stack
-    return Rows(La=stack(La, axis=1), Lb=stack(Lb, axis=1), Lc=stack(Lc, axis=1),
-                kappa=np.array(kap), fza=stack(fa, axis=1), fzb=stack(fb, axis=1),
-                fzc=stack(fc, axis=1), kinds=kinds, x_max=x_max, group=np.array(groups))
+    cat = np.concatenate
+    return Rows(La=cat(La, axis=1), Lb=cat(Lb, axis=1), Lc=cat(Lc, axis=1),
+                kappa=np.array(kap), fza=cat(fa, axis=1), fzb=cat(fb, axis=1),
+                fzc=cat(fc, axis=1), kinds=kinds, x_max=x_max, group=np.array(groups))
 
 
 class RowsConstraint(LinearConstraint):
