@@ -119,6 +119,8 @@ def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory =
                 viewer.start()
                 runtime.viewer_health = viewer.health
             hub.start()
+            app.openapi()  # made now, not on the first GET /openapi.json: it takes the event
+            # loop for about half a second, which no request should wait behind
             app.state.runtime = runtime
             app.state.telemetry_hub = hub
             app.state.viewer = viewer
