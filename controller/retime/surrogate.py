@@ -39,6 +39,7 @@ class _Liquid:
     a: np.ndarray
     rise_per_tan: float  # R / freeboard
     period_s: float
+    zi: np.ndarray  # lfilter's state after a unit input forever (unit DC gain): times the level
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,8 @@ class WaterSurrogate:
             w, z = par.omega_n, par.damping_ratio
             b, a = _tustin(w, z, self.dt)
             self.liquids.append(_Liquid(lq.name, point_force(motion, lq.base), b, a,
-                                        lq.cup.radius / lq.cup.freeboard, par.period_s))
+                                        lq.cup.radius / lq.cup.freeboard, par.period_s,
+                                        lfilter_zi(b, a)))
 
     def evaluate(self, times: np.ndarray, sd: np.ndarray, sdd_knot: np.ndarray,
                  targets: list[float] | float = 0.0) -> SurrogateVerdict:
@@ -85,8 +87,7 @@ class WaterSurrogate:
             ty = np.arctan(np.interp(t, times, fy, right=lq.f[1].c[-1]) / fz_t)
             # calm before the first point, at rest there (u = x = 0: the static force)
             c = [f.c[0] for f in lq.f]
-            zi = (_rest_state(lq.b, lq.a, np.arctan(c[0] / c[2])),
-                  _rest_state(lq.b, lq.a, np.arctan(c[1] / c[2])))
+            zi = (lq.zi * np.arctan(c[0] / c[2]), lq.zi * np.arctan(c[1] / c[2]))
             thx = lfilter(lq.b, lq.a, tx, zi=zi[0])[0]
             thy = lfilter(lq.b, lq.a, ty, zi=zi[1])[0]
             tilt = np.minimum(np.hypot(thx, thy), 1.5)
@@ -109,6 +110,3 @@ def _tustin(w: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return b / a[0], a / a[0]
 
 
-def _rest_state(b: np.ndarray, a: np.ndarray, level: float) -> np.ndarray:
-    """lfilter's initial state for a filter that has seen ``level`` forever (unit DC gain)."""
-    return lfilter_zi(b, a) * level
