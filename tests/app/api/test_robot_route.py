@@ -56,7 +56,8 @@ def test_the_default_robot_is_described(served: httpx.Client) -> None:
     assert [j["velocity"] for j in arm["joints"]] == pytest.approx(kin.VELOCITY_LIMITS)
     tray = body["tray"]
     assert tray["at_home"]["position_m"] == pytest.approx(HOME_TRAY, abs=1e-4)
-    assert tray["tilt_at_home_deg"] == pytest.approx(0.0, abs=1e-6)
+    # robot.yaml's tray angles (6 decimals), as the model has them: level to 2e-5 deg
+    assert tray["tilt_at_home_deg"] == pytest.approx(0.0, abs=1e-4)
     assert body["spheres"] == 22 and body["warnings"] == []
 
 
