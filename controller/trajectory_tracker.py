@@ -26,7 +26,6 @@ import time
 
 import numpy as np
 
-from controller import kinova_j2n6s300 as kin
 from controller.angles import wrap_angle
 from controller.interface import Command, ControllerInfo, Goal, RobotState
 from controller.kinematics import TRAY_FRAME, RobotModel
@@ -58,7 +57,7 @@ class JointTrajectoryTracker:
         self.duration_s = traj.points[-1].t - self._t_first
         self._base_cols = tuple(traj.base_column(c) for c in range(3))
         self.has_base = any(c is not None for c in self._base_cols)
-        self._arm_cols = [traj.joint_names.index(n) for n in kin.ARM_JOINTS]
+        self._arm_cols = [traj.joint_names.index(n) for n in robot.joint_names]
         self._t0: float | None = None
         self._hold_pose: np.ndarray | None = None
         self._info = ControllerInfo()
