@@ -199,6 +199,9 @@ def _loads(data: bytes, shared: dict[str, object]) -> object:
     return unpickler.load()
 
 
+#: How many goals' own controllers (trajectory trackers) the pool keeps.
+GOAL_CONTROLLERS_KEPT = 8
+
 #: How many controllers' planners the plan worker keeps (one per payload and controller).
 PLANNERS_KEPT = 4
 
@@ -360,6 +363,8 @@ class ControllerPool:
         self._lock = threading.Lock()
         self._build_locks = {name: threading.Lock() for name in CONTROLLERS}
         self._instances: dict[str, Controller] = {}
+        #: controllers made for one goal each (trajectory trackers), oldest first
+        self._goal_controllers: dict[str, Controller] = {}
         self._availability: dict[str, ControllerAvailability] = {}
         self._building: set[str] = set()
         self._failures: dict[str, str] = {}
@@ -466,8 +471,11 @@ class ControllerPool:
         """Why the last background build of ``name`` failed (None: built, being built, or not
         asked for)."""
         with self._lock:
-            if name in self._instances or name in self._building:
+            if name in self._instances or name in self._building \
+                    or name in self._goal_controllers:
                 return None
+            if name not in CONTROLLERS:  # a goal's own controller, no longer held
+                return f"controller {name} is no longer held (post the goal again)"
             return self._failures.get(name)
 
     def plan(self, name: str, controller: Controller, inputs: Any) -> Future | None:
@@ -480,9 +488,20 @@ class ControllerPool:
         return self.planner.submit(planner, inputs)
 
     def cached(self, name: str) -> Controller | None:
-        """The instance of ``name`` if it is built (never builds: for the control loop)."""
+        """The instance of ``name`` if it is built (never builds: for the control loop), or the
+        goal's own controller of that name (:meth:`add_goal_controller`)."""
         with self._lock:
-            return self._instances.get(name)
+            inst = self._instances.get(name)
+            return inst if inst is not None else self._goal_controllers.get(name)
+
+    def add_goal_controller(self, name: str, controller: Controller) -> None:
+        """Hold ``controller``, made for one goal (a trajectory's tracker), under ``name`` (not a
+        registered controller's): the loop finds it as it finds built ones. The last
+        :data:`GOAL_CONTROLLERS_KEPT` are kept, whatever the payload."""
+        with self._lock:
+            self._goal_controllers[name] = controller
+            while len(self._goal_controllers) > GOAL_CONTROLLERS_KEPT:
+                self._goal_controllers.pop(next(iter(self._goal_controllers)))
 
     def set_scene(self, scene: Scene) -> None:
         """Use ``scene`` from now on: forget the instances built for the old one."""

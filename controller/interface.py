@@ -126,7 +126,9 @@ class Controller(Protocol):
     """A controller of the whole robot. Constructed as ``Cls(robot, cup, config=None)``.
 
     A controller that places the tray but does not control its yaw sets a class attribute
-    ``controls_yaw = False`` (absent: True); the runner then judges its goals on position.
+    ``controls_yaw = False`` (absent: True); the runner then judges its goals on position. One
+    with something to add to a finished goal's message has ``goal_note() -> str`` (a
+    trajectory's tracker: how closely it followed the plan).
     """
 
     name: str

@@ -33,6 +33,11 @@ from controller.replay import ReplayGains
 from controller.trajectory_check import _interpolant
 from controller.trajectory_schema import JointTrajectory
 
+#: How far the robot may stand from a file's first point for it to start: rad (each arm
+#: joint, the base's heading) and m (the base's position).
+START_TOLERANCE_RAD = 0.05
+START_TOLERANCE_M = 0.05
+
 
 class JointTrajectoryTracker:
     """Follows ``traj`` (module docstring).
@@ -89,11 +94,45 @@ class JointTrajectoryTracker:
         base, _, q, _ = self.reference(0.0)
         return base, q
 
-    def final_goal(self) -> Goal:
-        """The tray's pose at the file's last point, as a goal (position m, yaw rad)."""
+    def final_goal(self, base_pose: np.ndarray | None = None) -> Goal:
+        """The tray's pose at the file's last point, as a goal (position m, yaw rad, world);
+        ``base_pose``: where the base stands (x, y, yaw; m, rad), for a file without base joints
+        (the base holds; default the origin)."""
         base, _, q, _ = self.reference(self.duration_s)
+        if not self.has_base and base_pose is not None:
+            base = np.asarray(base_pose, float)
         p, R = self.robot.frame_pose(base, q, TRAY_FRAME)
         return Goal(position=tuple(float(v) for v in p), yaw=math.atan2(R[1, 0], R[0, 0]))
+
+    def start_error(self, state: RobotState) -> str | None:
+        """Why the file cannot start from ``state`` (one line naming the joint), or None: the
+        robot must stand within :data:`START_TOLERANCE_RAD` of the first point's arm joints
+        and, where the file has base joints, within :data:`START_TOLERANCE_M` and
+        :data:`START_TOLERANCE_RAD` of its base pose."""
+        base, q = self.start_state()
+        err = np.array([wrap_angle(float(e)) for e in np.asarray(state.q, float) - q])
+        worst = int(np.argmax(np.abs(err)))
+        if abs(err[worst]) > START_TOLERANCE_RAD:
+            return (f"the trajectory starts with {self.robot.joint_names[worst]} at "
+                    f"{q[worst]:.3f} rad, the robot's is at {state.q[worst]:.3f} rad (more than "
+                    f"{START_TOLERANCE_RAD:g} rad apart): plan it from where the robot stands")
+        if self.has_base:
+            pose = np.asarray(state.base_pose, float)
+            dist = math.hypot(pose[0] - base[0], pose[1] - base[1])
+            dyaw = abs(wrap_angle(float(pose[2] - base[2])))
+            if dist > START_TOLERANCE_M or dyaw > START_TOLERANCE_RAD:
+                return (f"the trajectory's base starts at ({base[0]:.3f}, {base[1]:.3f}, "
+                        f"{base[2]:.3f}), the robot's stands at ({pose[0]:.3f}, {pose[1]:.3f}, "
+                        f"{pose[2]:.3f}) (m, m, rad): plan it from where the robot stands")
+        return None
+
+    def goal_note(self) -> str:
+        """How closely the file was followed (the finished goal's message)."""
+        note = (f"followed the {self.duration_s:.2f} s trajectory within "
+                f"{math.degrees(self.max_joint_error_rad):.2f} deg (arm)")
+        if self.has_base:
+            note += f" and {self.max_base_error_m * 100:.1f} cm (base)"
+        return note
 
     def set_goal(self, goal: Goal | None, state: RobotState) -> None:
         """Start the file now (``goal``: where it ends, informational); ``None``: hold still

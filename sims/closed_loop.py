@@ -429,14 +429,16 @@ class ClosedLoop:
             return rec
         if check.verdict is None:
             return rec
+        note_fn = getattr(self.controller, "goal_note", None)  # e.g. a trajectory's tracking
+        note = f"; {note_fn()}" if note_fn is not None else ""
         if check.verdict == "reached":
             self.goals.finish(rec.id, "reached", None,
                               f"within {check.pos_err_m * 100:.1f} cm and "
-                              f"{check.yaw_err_deg:.1f} deg, at rest", self.t)
+                              f"{check.yaw_err_deg:.1f} deg, at rest{note}", self.t)
         else:
             self.goals.finish(rec.id, "failed", "timeout",
                               f"not reached within {rec.timeout_s:g} s "
-                              f"({check.pos_err_m:.3f} m away)", self.t)
+                              f"({check.pos_err_m:.3f} m away){note}", self.t)
         self.supervisor.clear()
         self.active_id = None
         nxt = self._start_next(state)
