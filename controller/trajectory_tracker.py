@@ -129,7 +129,7 @@ class JointTrajectoryTracker:
     def goal_note(self) -> str:
         """How closely the file was followed (the finished goal's message)."""
         note = (f"followed the {self.duration_s:.2f} s trajectory within "
-                f"{math.degrees(self.max_joint_error_rad):.2f} deg (arm)")
+                f"{math.degrees(self.max_joint_error_rad):.3g} deg (arm)")
         if self.has_base:
             note += f" and {self.max_base_error_m * 100:.1f} cm (base)"
         return note

@@ -66,7 +66,8 @@ EXIT_TIMEOUT_S = 15.0
 
 #: What the API process may call or read on the child's runtime (dotted from the runtime).
 CALLS = frozenset({
-    "submit_goal", "cancel_goal", "estop", "release_estop", "health", "obstacles_response",
+    "submit_goal", "execute_trajectory", "cancel_goal", "estop", "release_estop", "health",
+    "obstacles_response",
     "add_obstacle", "put_obstacle", "delete_obstacle", "tracked_obstacle_names", "reset",
     "set_payload", "scene", "goals.list", "goals.get", "recordings.list", "recordings.path_of",
     "stop",
@@ -499,6 +500,9 @@ class LoopProcess(TrajectoryChecks):
     # ----------------------------------------------------------------- the runtime's methods
     def submit_goal(self, req: Any) -> GoalRecord:
         return self._call("submit_goal", req)
+
+    def execute_trajectory(self, req: Any, timeout_s: float | None = None) -> GoalRecord:
+        return self._call("execute_trajectory", req, timeout_s)
 
     def cancel_goal(self, goal_id: str) -> GoalRecord:
         return self._call("cancel_goal", goal_id)

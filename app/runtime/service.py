@@ -20,6 +20,7 @@ The loop's thread runs at ``settings.loop_niceness``.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import threading
@@ -29,6 +30,8 @@ from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from queue import Empty, SimpleQueue
 from typing import Any, TypeVar
+
+import numpy as np
 
 from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
 from app.controllers import BuildWorker, ControllerPool, PlanWorker
@@ -60,9 +63,11 @@ from app.settings import Settings
 from app.telemetry import EncodedFrame, TelemetryBuilder
 from app.workspace import Workspace
 from controller.cup import CupConfig
-from controller.interface import Command, Goal
+from controller.interface import Command, Goal, RobotState
 from controller.kinematics import RobotModel
 from controller.robot_config import RobotConfig, default_robot_config
+from controller.trajectory_schema import TrajectoryCheckRequest
+from controller.trajectory_tracker import JointTrajectoryTracker
 from sims.closed_loop import ClosedLoop
 from sims.foxglove_scene import FoxgloveScene
 from sims.goal_queue import GoalRecord
@@ -75,6 +80,8 @@ T = TypeVar("T")
 REQUEST_TIMEOUT_S = 10.0
 RELEASE_WAIT_S = 3.0
 STOP_JOIN_S = 5.0
+#: An executed trajectory's goal times out this long after the file's end and settle time, s.
+EXECUTE_MARGIN_S = 10.0
 
 
 class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
@@ -131,6 +138,7 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         self._warm_enabled = True
         self._play: ScenarioPlay | None = None
         self._init_checks()
+        self._trajectory_ids = itertools.count(1)
 
     @property
     def scene(self) -> Scene:
@@ -269,6 +277,54 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         goal = Goal(position=(req.position[0], req.position[1], req.position[2]), yaw=req.yaw)
         timeout = req.timeout_s or self.settings.goals.timeout_s
         rec, _ = self.goals.add(goal, name, req.queue, timeout, self._t)
+        return rec
+
+    def execute_trajectory(self, req: TrajectoryCheckRequest,
+                           timeout_s: float | None = None) -> GoalRecord:
+        """Run ``req``'s trajectory on the robot through the loop, as a goal of its own: its
+        controller is a :class:`JointTrajectoryTracker` of the file (velocity commands with
+        feedback; supervised, e-stopped and recorded as every goal is), the goal where the
+        file ends. It starts at once; its finished message says how closely it was followed.
+        Nothing changes on an error.
+
+        Args:
+            req: the trajectory (checked for spills by the caller: ``POST
+                /api/trajectories/execute``).
+            timeout_s: the goal's timeout (default the file's duration, its settle time and
+                :data:`EXECUTE_MARGIN_S`).
+
+        Raises:
+            ConflictError: e-stop engaged, a goal active or pending, or the robot not standing
+                where the trajectory starts.
+            InfeasibleGoalError: where it ends is outside the workspace.
+        """
+        self._require_running()
+        if self.estopped:
+            raise ConflictError("e-stop engaged: POST /api/estop/release first")
+        busy = self.goals.active() or self.goals.next_pending()
+        if busy is not None:
+            raise ConflictError(f"goal {busy.id} is {busy.status}: cancel it first "
+                                f"(DELETE /api/goals/{busy.id})")
+        frame = self.latest_frame()
+        if frame is None:
+            raise ConflictError("no robot state yet: try again in a moment")
+        state = RobotState(frame.t, np.array([frame.base.x, frame.base.y, frame.base.yaw]),
+                           np.array([frame.base.v, frame.base.omega]), np.array(frame.arm.q),
+                           np.array(frame.arm.dq))
+        with self._check_lock:  # the checks' own robot model, never the loop's
+            if self._check_model is None:
+                self._check_model = RobotModel(self.robot.config)
+            tracker = JointTrajectoryTracker(self._check_model, req.joint_trajectory,
+                                             self.settings.control_period_s)
+            why = tracker.start_error(state)
+            goal = tracker.final_goal(state.base_pose)
+        if why is not None:
+            raise ConflictError(why)
+        self.workspace.check(goal.position, None)
+        name = f"trajectory-{next(self._trajectory_ids)}"
+        self.controllers.add_goal_controller(name, tracker)
+        timeout = timeout_s or tracker.duration_s + req.options.settle_s + EXECUTE_MARGIN_S
+        rec, _ = self.goals.add(goal, name, False, timeout, self._t)
         return rec
 
     def cancel_goal(self, goal_id: str) -> GoalRecord:

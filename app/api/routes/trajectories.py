@@ -1,11 +1,12 @@
 """``POST /api/trajectories/check``: the spill check of a posted joint trajectory;
 ``POST /api/trajectories/retime``: the same path retimed so that it passes
-(:mod:`controller.retime`).
+(:mod:`controller.retime`); ``POST /api/trajectories/execute``: one that passes run on the robot
+through the control loop, as a goal.
 
 The body is a MoveIt-style ``JointTrajectory`` (base as joints ``base_x``, ``base_y``,
 ``base_yaw`` plus the arm joints, by name), optionally with a cup and replay options; see
 :mod:`controller.trajectory_schema`. Without a cup the check uses the cup the service carries
-now. Nothing about the running robot changes.
+now. Only ``execute`` moves the robot.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from pydantic import BaseModel, Field
 from app.api.deps import AuthDep, RuntimeDep
 from app.api.routes.common import errors
 from app.errors import InvalidInputError
+from app.goals import goal_response
+from app.schemas import GoalResponse
 from controller.trajectory_schema import CheckResult, JointTrajectory, TrajectoryCheckRequest
 
 router = APIRouter(prefix="/trajectories", tags=["trajectories"], dependencies=[AuthDep])
@@ -77,3 +80,45 @@ def retime(body: TrajectoryCheckRequest, runtime: RuntimeDep) -> RetimeResponse:
         joint_trajectory=res.request.joint_trajectory, duration_s=res.duration_s,
         original_duration_s=res.original_duration_s, solve_ms=res.solve_ms,
         passes=res.passes, verdict=res.verdict, original=res.original)
+
+
+class TrajectoryExecuteRequest(TrajectoryCheckRequest):
+    """A trajectory to run (the check's body), and how.
+
+    Attributes:
+        timeout_s: the goal's timeout, s (default: the file's duration and settle time plus
+            10 s).
+        allow_spill: run it even when the check says it spills or breaks a limit (for a test
+            rig; never with water on the tray).
+    """
+
+    timeout_s: float | None = Field(None, gt=0.0, le=3600.0, description="s")
+    allow_spill: bool = False
+
+
+def _first_violation(verdict: CheckResult) -> str:
+    v = min(verdict.violations, key=lambda v: v.first_time_s, default=None)
+    if v is None:
+        return "it breaks a limit"
+    what = f"{v.kind} ({v.detail})" if v.detail else v.kind
+    return f"{what} at {v.first_time_s:.2f} s"
+
+
+@router.post("/execute", response_model=GoalResponse, status_code=201,
+             responses=errors(400, 401, 409, 413, 422),
+             summary="Run a trajectory on the robot (a goal)")
+def execute(body: TrajectoryExecuteRequest, runtime: RuntimeDep) -> GoalResponse:
+    """Check the trajectory (as ``/check``), then run it on the robot through the control loop:
+    the arm joints (and the base, given as ``base_x``, ``base_y``, ``base_yaw``) follow the
+    file's curve with feedback, supervised, e-stoppable and recorded like every goal; the goal
+    is the tray where the file ends, and its finished message says how closely the file was
+    followed. Refused with 422 when the check finds a violation (retime it first, ``/retime``)
+    unless ``allow_spill``; with 409 during an e-stop, while a goal is active or pending, or
+    when the robot does not stand where the trajectory starts (within 0.05 rad per joint and
+    0.05 m)."""
+    verdict = runtime.check_trajectory(body)
+    if verdict.spills and not body.allow_spill:
+        raise InvalidInputError(
+            f"the trajectory does not pass the check: {_first_violation(verdict)}; retime it "
+            "(POST /api/trajectories/retime) first", field="joint_trajectory")
+    return goal_response(runtime.execute_trajectory(body, body.timeout_s))
