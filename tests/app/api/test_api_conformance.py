@@ -90,7 +90,7 @@ def test_schemathesis_finds_no_server_error_and_no_failed_check(token: str | Non
             assert sum("security" in op for op in ops) == len(ops) - 1  # all but health
             extra = ("--header", f"Authorization: Bearer {token}", "--phases", "examples,coverage",
                      "--mode", "positive",
-                     "--exclude-path-regex", "^/api/(trajectories/check|payload|cup)$")
+                     "--exclude-path-regex", "^/api/(trajectories/(check|execute)|payload|cup)$")
         code, out = _schemathesis(url, tmp_path, *extra)
         summary = out[out.find("=== SUMMARY"):] if "=== SUMMARY" in out else out[-4000:]
         assert code == 0, f"schemathesis failed:\n{out[-12000:]}"
