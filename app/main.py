@@ -12,6 +12,7 @@ import os
 import time
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
@@ -72,6 +73,24 @@ def secure_openapi(app: FastAPI, settings: Settings) -> None:
     app.openapi = openapi  # type: ignore[method-assign]
 
 
+def _start_relay(settings: Settings, runtime: Any) -> Any:
+    """MoveIt's plans checked and retimed over rosbridge (``settings.moveit_relay``), or None:
+    in this process, for the payload the service carries when each plan comes."""
+    if not settings.moveit_relay.enabled:
+        return None
+    from app.bridges.moveit_relay import MoveItRelay
+    from controller.payload import as_payload
+    from controller.retime import retime
+
+    robot = RobotModel(runtime.robot.config)  # the relay's own model, never the loop's
+
+    def retime_plan(req):
+        scene = runtime.scene
+        return retime(req, robot=robot, payload=as_payload(scene.model))
+
+    return MoveItRelay(settings.rosbridge.url, settings.moveit_relay, retime_plan).start()
+
+
 def build_runtime(settings: Settings, bridge_factory: BridgeFactory = make_bridge) -> Runtime:
     """A runtime (not started) for ``settings``, its bridge made by ``bridge_factory``, with
     its records in the data directory: the goal database ``sloshless.db`` and (unless
@@ -109,7 +128,7 @@ def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory =
         if runtime is None:
             runtime = build_runtime(settings, bridge_factory)
             runtime.start(warm_controller=warm_controller)
-        viewer = None
+        viewer = relay = None
         hub = TelemetryHub(runtime, settings.telemetry_hz, settings.ws_send_timeout_s)
         try:
             if settings.viewer:
@@ -119,6 +138,7 @@ def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory =
                 viewer.start()
                 runtime.viewer_health = viewer.health
             hub.start()
+            relay = _start_relay(settings, runtime)
             app.openapi()  # made now, not on the first GET /openapi.json: it takes the event
             # loop for about half a second, which no request should wait behind
             app.state.runtime = runtime
@@ -128,6 +148,8 @@ def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory =
         finally:
             app.state.runtime = None
             app.state.telemetry_hub = None
+            if relay is not None:
+                relay.close()
             runtime.stop()
             await hub.stop()
             if viewer is not None:

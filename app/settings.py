@@ -181,6 +181,22 @@ class RosbridgeSettings(FiniteFrozenModel):
         return v
 
 
+class MoveItRelaySettings(FiniteFrozenModel):
+    """MoveIt's plans checked and retimed over rosbridge (:mod:`app.bridges.moveit_relay`): the
+    service subscribes to MoveIt's ``moveit_msgs/DisplayTrajectory`` topic on the rosbridge
+    server at ``rosbridge.url`` and answers each plan with a verdict and, where the retimed
+    plan passes, the retimed trajectory."""
+
+    enabled: bool = Field(False, description="run the relay (a connection of its own to "
+                          "rosbridge.url, with any bridge)")
+    display_topic: str = Field("/display_planned_path", description="where MoveIt publishes "
+                               "its plans (moveit_msgs/DisplayTrajectory)")
+    verdict_topic: str = Field("/sloshless/trajectory_verdict", description="each plan's "
+                               "verdict, std_msgs/String of JSON")
+    retimed_topic: str = Field("/sloshless/retimed_trajectory", description="each plan "
+                               "retimed, trajectory_msgs/JointTrajectory")
+
+
 class GoalSettings(ReachCriteria):
     """When a goal counts as reached (:class:`sims.loop.ReachCriteria`: the runner's definition,
     the same thresholds by default), and how long it may take."""
@@ -254,6 +270,7 @@ class Settings(BaseSettings):
     frontend_dir: Path | None = Field(None, description="operator page directory "
                                       "(default: the repo's frontend/)")
     rosbridge: RosbridgeSettings = RosbridgeSettings()
+    moveit_relay: MoveItRelaySettings = MoveItRelaySettings()
     gil_switch_interval_s: float = Field(
         0.0005, gt=0.0, le=0.1, description="sys.setswitchinterval of the service: how long "
         "another thread (the WebSocket fan-out, a writer) may hold the GIL before the control "
