@@ -366,6 +366,73 @@ $("goal-form").addEventListener("submit", async (ev) => {
   refreshGoals();
 });
 
+// ------------------------------------------------------------------ trajectories
+// A MoveIt trajectory file: checked (/check), retimed (/retime), run (/execute: the retimed one
+// where there is one that passes, else the file as it is).
+const traj = { body: null, retimed: null };
+
+function verdictText(v) {
+  if (!v.spills) return `passes · ${fmt(v.duration_s, 2)} s · spill margin ${fmt(v.min_spill_margin, 2)}`;
+  const first = v.violations.slice().sort((a, b) => a.first_time_s - b.first_time_s)[0];
+  const what = first ? `${first.kind}${first.object ? " of " + first.object : ""} at ${fmt(first.first_time_s, 2)} s` : "a violation";
+  return `spills · ${what} · ${fmt(v.duration_s, 2)} s`;
+}
+
+function setVerdict(id, text, ok) {
+  const el = $(id);
+  el.textContent = text;
+  el.className = ok === undefined ? "" : (ok ? "s-reached" : "s-failed");
+}
+
+$("traj-file").addEventListener("change", async (ev) => {
+  $("traj-error").textContent = "";
+  traj.body = traj.retimed = null;
+  setVerdict("traj-verdict", "–"); setVerdict("traj-retimed", "–");
+  const file = ev.target.files[0];
+  try {
+    traj.body = JSON.parse(await file.text());
+    const jt = traj.body.joint_trajectory || traj.body;
+    $("traj-loaded").textContent = `${file.name} · ${(jt.points || []).length} points · ${(jt.joint_names || []).length} joints`;
+  } catch (e) {
+    $("traj-loaded").textContent = "–";
+    $("traj-error").textContent = `${file.name}: not JSON (${e.message})`;
+  }
+  for (const id of ["traj-check", "traj-retime", "traj-run"]) $(id).disabled = traj.body === null;
+});
+
+$("traj-check").addEventListener("click", async () => {
+  $("traj-error").textContent = "";
+  try {
+    const v = await api("POST", "/api/trajectories/check", traj.body);
+    setVerdict("traj-verdict", verdictText(v), !v.spills);
+  } catch (e) { $("traj-error").textContent = e.message; }
+});
+
+$("traj-retime").addEventListener("click", async () => {
+  $("traj-error").textContent = "";
+  $("traj-retimed").textContent = "retiming…";
+  try {
+    const r = await api("POST", "/api/trajectories/retime", traj.body);
+    setVerdict("traj-verdict", verdictText(r.original), !r.original.spills);
+    const extra = {};
+    for (const k of ["payload", "cup", "options"]) if (traj.body[k] !== undefined) extra[k] = traj.body[k];
+    traj.retimed = r.passes ? { joint_trajectory: r.joint_trajectory, ...extra } : null;
+    setVerdict("traj-retimed", r.passes
+      ? `passes · ${fmt(r.duration_s, 2)} s (was ${fmt(r.original_duration_s, 2)} s) · ${fmt(r.solve_ms, 0)} ms`
+      : `still ${verdictText(r.verdict)}`, r.passes);
+  } catch (e) { $("traj-retimed").textContent = "–"; $("traj-error").textContent = e.message; }
+});
+
+$("traj-run").addEventListener("click", async () => {
+  $("traj-error").textContent = "";
+  try {
+    const g = await api("POST", "/api/trajectories/execute", traj.retimed || traj.body);
+    $("traj-error").textContent = "";
+    $("traj-loaded").textContent += ` · running as goal ${g.id}${traj.retimed ? " (retimed)" : ""}`;
+  } catch (e) { $("traj-error").textContent = e.message; }
+  refreshGoals();
+});
+
 async function command(path) {
   try { await api("POST", path); } catch (e) { $("goal-error").textContent = e.message; }
   refreshGoals();

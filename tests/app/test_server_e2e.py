@@ -18,6 +18,7 @@ import httpx
 import pytest
 from websockets.sync.client import connect as ws_connect
 
+from controller.kinematics import shipped_urdf_path
 from tests.app.helpers import near_goal, wait_for
 
 pytestmark = pytest.mark.slow
@@ -298,6 +299,38 @@ def test_one_operator_page_at_1280x760_and_on_a_phone(service: Service, browser,
     phone.screenshot(path=str(OUT / "operator_phone_390_full.png"), full_page=True)
     phone.close()
     assert not errors, errors
+
+
+def test_operator_page_checks_retimes_and_runs_a_trajectory(service: Service, browser,
+                                                           tmp_path: Path) -> None:
+    """The page's trajectory card: a MoveIt file loaded (violent_dash: it spills as timed),
+    checked, retimed (it passes), and the retimed one run on the twin as a goal, reached."""
+    _reset(service)
+    page = view_page(browser, service.viser_port, viewport={"width": 1280, "height": 760})
+    page.set_default_timeout(120_000)
+    page.goto(service.url + "/")
+    page.wait_for_selector("#conn.ok", timeout=30_000)
+    dash = shipped_urdf_path().parent / "examples" / "violent_dash.json"
+    page.set_input_files("#traj-file", str(dash))
+    page.wait_for_selector("#traj-loaded:has-text('4 points')", timeout=10_000)
+    page.click("#traj-check")
+    page.wait_for_selector("#traj-verdict.s-failed:has-text('spills')", timeout=60_000)
+    assert "spill" in page.locator("#traj-verdict").inner_text()
+    page.click("#traj-retime")
+    page.wait_for_selector("#traj-retimed.s-reached:has-text('passes')", timeout=120_000)
+    known = {g["id"] for g in service.http.get("/api/goals").json()}
+    page.click("#traj-run")
+    page.wait_for_selector("#traj-loaded:has-text('running as goal')", timeout=30_000)
+    new = wait_for(lambda: [g for g in service.http.get("/api/goals").json()
+                            if g["id"] not in known], timeout=10)
+    assert len(new) == 1 and new[0]["controller"].startswith("trajectory"), new
+    page.wait_for_selector(f"#goals tr[data-goal='{new[0]['id']}'] td[data-status='reached']",
+                           timeout=90_000)
+    done = service.http.get(f"/api/goals/{new[0]['id']}").json()
+    assert "followed the" in done["message"], done
+    assert not page.locator("#traj-error").inner_text()
+    _shot(page, tmp_path, "page-trajectory.png")
+    page.close()
 
 
 def test_sigterm_stops_the_robot_first_and_exits_cleanly(service: Service) -> None:
