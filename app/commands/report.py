@@ -52,7 +52,7 @@ SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("telemetry", ("telemetry",)),
     ("load", ("load-thread", "load-process")),
     ("models", ("slosh-2", "slosh-6", "check-gentle", "check-violent")),
-    ("rl", ("rl",)),
+    ("rl", ("rl", "rl-cup?")),
 )
 
 #: Commands a stored run may be re-run with (its first word after any ``VAR=value``).

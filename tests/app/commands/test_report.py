@@ -132,6 +132,13 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
             for k in ("tick_ms_p50", "tick_ms_p99", "tick_ms_max")]
     checks = table(page, "Models", 1)
     assert checks[0][1] == "none" and checks[1][1].startswith("spill at")
+    rl = [runs[n].output for n in ("rl", "rl-cup") if n in runs]
+    rows = table(page, "RL")
+    assert [r[0].strip("`") for r in rows] == [o["env"] for o in rl]
+    for row, o in zip(rows, rl, strict=True):
+        assert int(row[1]) == o["episodes"]
+        assert float(row[3]) == pytest.approx(o["success_rate"], abs=0.005)
+        assert float(row[5]) == pytest.approx(o["mean_final_distance_m"] * 1000, abs=0.05)
 
 
 def test_sections_without_a_stored_run_are_marked_not_regenerated(results: Path) -> None:
