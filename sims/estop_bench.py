@@ -67,10 +67,15 @@ class EstopResult:
     model_rest_time_s: float | None = None
 
 
-def rest_tolerance(criteria: ReachCriteria) -> np.ndarray:
-    """The loop's rest criteria per generalized velocity (8): base ``v`` below
-    ``rest_speed_mps``, ``omega`` and the joint rates below ``rest_rate_radps``."""
-    return np.array([criteria.rest_speed_mps] + [criteria.rest_rate_radps] * 7)
+def rest_tolerance(criteria: ReachCriteria, n_nu: int | None = None) -> np.ndarray:
+    """The loop's rest criteria per generalized velocity (``n_nu``; default: the default
+    robot's): base ``v`` below ``rest_speed_mps``, ``omega`` and the joint rates below
+    ``rest_rate_radps``."""
+    if n_nu is None:
+        from controller.nmpc.layout import STATE
+
+        n_nu = STATE.n_nu
+    return np.array([criteria.rest_speed_mps] + [criteria.rest_rate_radps] * (n_nu - 1))
 
 
 class _Estop:
@@ -147,7 +152,7 @@ def inject_estop(scenario: Scenario, at_s: float, *, watch_s: float = 4.0,
         # so a few more times are tried)
         t = t_opt or 1.0
         loose = _min_time(ctrl, hook.x0, (t, hook.stop_time or 1.0, 0.9 * t, 1.2 * t), warm=exact,
-                          rest_tol=rest_tolerance(criteria),
+                          rest_tol=rest_tolerance(criteria, ctrl.layout.n_nu),
                           tray_speed_tol=criteria.rest_speed_mps)
         t_rest = loose.time_s if loose else None
     return EstopResult(

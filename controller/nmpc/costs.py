@@ -161,7 +161,7 @@ def stage_params(
         terminal: scale for the terminal node (``S = terminal_scale * Q``, ending at rest).
         friction_scale: factor on every contact's friction coefficient (1.0: the payload's).
         frictions: each contact's friction coefficient (``Payload.contacts()`` order).
-        nu_ref: reference generalized velocity (8,), m/s and rad/s (default at rest).
+        nu_ref: reference generalized velocity (n_nu,), m/s and rad/s (default at rest).
     """
     w, Q = config.weights, params
     a = float(np.clip(phase, 0.0, 1.0))
@@ -230,7 +230,7 @@ def horizon_params(
     (N+1,), ``base_ref`` (N+1, 3), ``phase`` (N+1,); ``q_nominal`` (6,) or one per node
     (N+1, 6)); ``intervals``: the N shooting intervals, s
     (default ``config.intervals_s``); ``nu_ref``: the reference generalized velocity of each
-    node (N+1, 8), m/s and rad/s (default at rest; the terminal node's is rest whatever it
+    node (N+1, n_nu), m/s and rad/s (default at rest; the terminal node's is rest whatever it
     says: the horizon ends at rest); ``arrival``: how far each node's reference has arrived
     (N+1,) in [0, 1] (:meth:`controller.nmpc.guidance.Guidance.arrival`; default 0): there the
     stage's velocity weights grow by ``1 + weights.arrival_velocity_time * b_k t_k`` and its

@@ -37,9 +37,9 @@ class StopMode:
 
         Args:
             state: the measured state.
-            nu: the velocity last commanded (8; default: this controller's own command chain).
-            acc: its rate of change (8, per s; default: the chain's).
-            acc_limit: deceleration limits of this stop (8; m/s^2, rad/s^2), inside the
+            nu: the velocity last commanded (n_nu; default: this controller's own command chain).
+            acc: its rate of change (n_nu, per s; default: the chain's).
+            acc_limit: deceleration limits of this stop (n_nu; m/s^2, rad/s^2), inside the
                 configured acceleration limits (a deployment's braking limits).
         """
         self._goal, self._guidance = None, None

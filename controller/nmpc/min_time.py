@@ -40,7 +40,7 @@ class Transcription:
 
     Attributes:
         X: node states ``(nx, N + 1)`` (column ``k`` at ``k T / N``).
-        U: interval jerks ``(8, N)``.
+        U: interval jerks ``(n_nu, N)``.
         T: the interval's duration, s.
         w: the decision vector.
         g: the continuity gaps (``nx N``) then the path constraints (``ng N``, nodes 1..N).
@@ -73,7 +73,8 @@ class Transcription:
         nx = self.X.shape[0]
         n_x = nx * (self.N + 1)
         X = w[:n_x].reshape(self.N + 1, nx)
-        U = w[n_x:n_x + 8 * self.N].reshape(self.N, 8)
+        n_nu = self.U.shape[0]
+        U = w[n_x:n_x + n_nu * self.N].reshape(self.N, n_nu)
         return X, U, float(w[-1])
 
 
@@ -117,7 +118,7 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
                                       opt_flags=(("-O0",),))[0]
     lg, ug = constraints.bounds()
     X = ca.MX.sym("X", nx, N + 1)
-    U = ca.MX.sym("U", 8, N)
+    U = ca.MX.sym("U", model.layout.n_nu, N)
     T = ca.MX.sym("T")
     Xn = F.map(N)(X[:, :N], U, ca.repmat(T / N, 1, N))
     gaps = ca.vec(Xn - X[:, 1:])
@@ -218,7 +219,7 @@ def min_time_stop(model: PredictionModel, constraints: PathConstraints, config: 
         N: shooting intervals.
         t_guess: initial guess of the time, s.
         max_iter: IPOPT iterations at most.
-        rest_tol: the end's terminal set, per axis (8; m/s, rad/s): ``|nu| <= rest_tol`` with
+        rest_tol: the end's terminal set, per axis (n_nu; m/s, rad/s): ``|nu| <= rest_tol`` with
             the acceleration free (a loop's rest criteria); None: exact rest (velocity and
             acceleration zero).
         tray_speed_tol: with ``rest_tol``, the tray's world speed at the end is below it too

@@ -53,7 +53,8 @@ def test_a_start_posture_of_the_wrong_length_names_the_field() -> None:
 
 
 @pytest.mark.parametrize("command", [["bench", "mpc", "--scenarios", "straight-2m"],
-                                     ["bench", "goals"]])
+                                     ["bench", "goals"],
+                                     ["bench", "estop", "--scenarios", "straight-2m"]])
 def test_benches_take_the_robot_option(tmp_path, capsys, command) -> None:
     code = main([*command, "--robot", str(tmp_path / "none.yaml")])
     assert code == 2

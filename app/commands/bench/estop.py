@@ -7,7 +7,7 @@ import argparse
 
 import numpy as np
 
-from app.commands._args import error
+from app.commands._args import add_robot_option, error, robot_model
 from app.commands.bench._report import (
     common_flags,
     finite_or_none,
@@ -28,6 +28,7 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
     common_flags(es)
     es.add_argument("--at", default="1.0", metavar="SECONDS",
                     help="comma-separated e-stop times after the goal is given (default 1.0)")
+    add_robot_option(es)
     es.set_defaults(func=run_estop)
 
 
@@ -42,15 +43,14 @@ def run_estop(args: argparse.Namespace) -> int:
     the stop's time to exact rest of the command chain over the optimum to exact rest."""
     from dataclasses import asdict
 
-    from controller.kinematics import default_model
     from sims.estop_bench import inject_estop
 
     try:
         scenarios = load_scenarios(args.scenarios)
         times = injection_times(args.at, "e-stop")
+        robot = robot_model(getattr(args, "robot", None), "bench estop")
     except ValueError as exc:
         return error("bench estop", str(exc))
-    robot = default_model()
     stops = []
     for sc in scenarios:
         for t in times:
