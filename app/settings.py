@@ -163,10 +163,17 @@ class RosbridgeSettings(FiniteFrozenModel):
     """
 
     url: str = Field("ws://127.0.0.1:9090", description="rosbridge_server WebSocket URL")
-    cmd_vel_topic: str = "/cmd_vel"
-    joint_velocity_topic: str = "/j2n6s300_driver/in/joint_velocity"
-    joint_state_topic: str = "/j2n6s300_driver/out/joint_state"
-    odom_topic: str = "/odometry/filtered"
+    cmd_vel_topic: str | None = Field(None, description="the base's geometry_msgs/Twist "
+                                      "(default: the robot file's bridge.base_command)")
+    joint_velocity_topic: str | None = Field(None, description="the arm's velocity command "
+                                             "(default: the robot file's bridge.arm_command)")
+    arm_command_type: Literal["kinova_msgs/JointVelocity", "std_msgs/Float64MultiArray"] | None \
+        = Field(None, description="its type: kinova-ros JointVelocity (deg/s) or ros2_control's "
+                "forward_velocity_controller (rad/s) (default: the robot file's)")
+    joint_state_topic: str | None = Field(None, description="the arm's sensor_msgs/JointState "
+                                          "(default: the robot file's bridge.joint_state)")
+    odom_topic: str | None = Field(None, description="the base's nav_msgs/Odometry (default: "
+                                   "the robot file's bridge.odometry)")
     watchdog_s: PositiveFloat = Field(
         0.1, le=5.0, description="stop the robot when state or commands are older than this, s"
     )

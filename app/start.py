@@ -73,7 +73,7 @@ def make_bridge(settings: Settings, robot: RobotModel, start: Start) -> RobotBri
     if settings.bridge == "rosbridge":
         from app.bridges.rosbridge import RosbridgeBridge
 
-        return RosbridgeBridge(settings.rosbridge)
+        return RosbridgeBridge(settings.rosbridge, robot=robot)
     from app.bridges.sim import SimBridge
 
     return SimBridge(robot, start.payload, start.base_pose, start.q, settings.control_hz,

@@ -1,9 +1,12 @@
 """The real robot over rosbridge v2 (JSON over WebSocket, the ``websockets`` package).
 
-Publishes ``geometry_msgs/Twist`` (Jackal) and ``kinova_msgs/JointVelocity`` (deg/s, kinova-ros)
-on every control tick (100 Hz), subscribes to the arm's ``sensor_msgs/JointState`` and the base's
-``nav_msgs/Odometry``. The connection runs on its own thread and event loop, so the control loop
-never waits on the network.
+Publishes the base's ``geometry_msgs/Twist`` and the arm's joint velocities on every control tick
+(100 Hz): ``kinova_msgs/JointVelocity`` (deg/s, kinova-ros: the Jaco2) or
+``std_msgs/Float64MultiArray`` (rad/s, ros2_control's ``forward_velocity_controller``: Gen3, UR);
+subscribes to the arm's ``sensor_msgs/JointState`` (the robot's joints by name) and the base's
+``nav_msgs/Odometry``. Topics and the arm command's type come from the robot file's ``bridge:``
+section (:class:`BridgeTopics`), each overridden by its ``rosbridge.*`` setting where given. The
+connection runs on its own thread and event loop, so the control loop never waits on the network.
 
 The bridge *holds* the robot (it is not ok, and commands from the loop are not sent) while any of
 these stands; the one sender of zero velocities then is the watchdog task, at 100 Hz:
@@ -42,6 +45,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from websockets.asyncio.client import ClientConnection, connect
@@ -54,7 +58,8 @@ from app.errors import BridgeError
 from app.schemas import TrackHealth
 from app.settings import RosbridgeSettings
 from controller.interface import Command, RobotState
-from controller.robot_description import default_robot_description
+from controller.kinematics import RobotModel
+from controller.robot_description import RobotDescription, default_robot_description
 
 log = logging.getLogger(__name__)
 
@@ -64,8 +69,44 @@ RECONNECT_MAX_S = 5.0
 FAULT_HOLD_S = 1.0
 SEND_QUEUE = 64
 
-#: The arm's joints (the default robot's: the bridge's topics and names are its, issue 28).
-N_ARM = default_robot_description().n_arm
+
+
+@dataclass(frozen=True)
+class BridgeTopics:
+    """The topics of one robot: ``cmd_vel`` (Twist), ``arm_command`` of ``arm_command_type``,
+    ``joint_state`` and ``odom``."""
+
+    cmd_vel: str
+    arm_command: str
+    arm_command_type: str
+    joint_state: str
+    odom: str
+
+
+def resolve_topics(settings: RosbridgeSettings, robot: RobotDescription) -> BridgeTopics:
+    """The robot file's ``bridge:`` topics, each overridden by its setting where given.
+
+    Raises:
+        BridgeError: a topic neither the file nor the settings give, or a base the bridge cannot
+            drive yet (one line naming it).
+    """
+    if robot.base_kind != "diff_drive":
+        raise BridgeError(f"rosbridge: a {robot.base_kind} base is not supported by the bridge "
+                          f"yet (robot {robot.name}); only diff_drive")
+    spec = robot.spec.bridge
+    given = {"cmd_vel": (settings.cmd_vel_topic, spec and spec.base_command),
+             "arm_command": (settings.joint_velocity_topic, spec and spec.arm_command),
+             "joint_state": (settings.joint_state_topic, spec and spec.joint_state),
+             "odom": (settings.odom_topic, spec and spec.odometry)}
+    out: dict[str, str] = {}
+    for key, (setting, topic) in given.items():
+        value = setting or (topic.topic if topic else None)
+        if not value:
+            raise BridgeError(f"rosbridge: no {key} topic: robot {robot.name}'s file has no "
+                              f"bridge section for it and no rosbridge setting gives one")
+        out[key] = value
+    kind = settings.arm_command_type or (spec.arm_command.type if spec else msgs.JOINT_VELOCITY)
+    return BridgeTopics(arm_command_type=kind, **out)
 
 
 class RosbridgeBridge(RobotBridge):
@@ -82,8 +123,13 @@ class RosbridgeBridge(RobotBridge):
     simulated = False
 
     def __init__(self, settings: RosbridgeSettings,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 robot: RobotModel | None = None) -> None:
         self._cfg = settings
+        description = robot.description if robot is not None else default_robot_description()
+        self._topics = resolve_topics(settings, description)
+        self._joint_names = description.joint_names
+        self._n_arm = description.n_arm
         self._clock = clock
         self._lock = threading.Lock()
         self._ids = itertools.count(1)
@@ -131,21 +177,21 @@ class RosbridgeBridge(RobotBridge):
         deadline = self._clock() + self._cfg.connect_timeout_s
         while self._joint is None or self._odom is None:
             if self._clock() > deadline:
-                missing = [t for t, v in ((self._cfg.joint_state_topic, self._joint),
-                                          (self._cfg.odom_topic, self._odom)) if v is None]
+                missing = [t for t, v in ((self._topics.joint_state, self._joint),
+                                          (self._topics.odom, self._odom)) if v is None]
                 raise TimeoutError(f"no message on {', '.join(missing)} within "
                                    f"{self._cfg.connect_timeout_s:g} s")
             await asyncio.sleep(0.01)
 
     async def _open(self) -> None:
-        c = self._cfg
+        c, t = self._cfg, self._topics
         ws = await connect(c.url, open_timeout=c.connect_timeout_s, max_queue=64)
-        registered = {("advertise", c.cmd_vel_topic): self._id("advertise"),
-                      ("advertise", c.joint_velocity_topic): self._id("advertise"),
-                      ("subscribe", c.joint_state_topic): self._id("subscribe"),
-                      ("subscribe", c.odom_topic): self._id("subscribe")}
-        types = {c.cmd_vel_topic: msgs.TWIST, c.joint_velocity_topic: msgs.JOINT_VELOCITY,
-                 c.joint_state_topic: msgs.JOINT_STATE, c.odom_topic: msgs.ODOMETRY}
+        registered = {("advertise", t.cmd_vel): self._id("advertise"),
+                      ("advertise", t.arm_command): self._id("advertise"),
+                      ("subscribe", t.joint_state): self._id("subscribe"),
+                      ("subscribe", t.odom): self._id("subscribe")}
+        types = {t.cmd_vel: msgs.TWIST, t.arm_command: t.arm_command_type,
+                 t.joint_state: msgs.JOINT_STATE, t.odom: msgs.ODOMETRY}
         for topic in self._mocap.topics:
             registered[("subscribe", topic)] = self._id("subscribe")
             types[topic] = msgs.POSE_STAMPED
@@ -212,11 +258,10 @@ class RosbridgeBridge(RobotBridge):
         if not command.is_finite():
             self.stop()
             return
-        c = self._cfg
-        self._post([json.dumps(msgs.publish(c.cmd_vel_topic,
-                                            msgs.twist(command.v, command.omega))),
-                    json.dumps(msgs.publish(c.joint_velocity_topic,
-                                            msgs.joint_velocity(list(command.dq))))])
+        t = self._topics
+        self._post([json.dumps(msgs.publish(t.cmd_vel, msgs.twist(command.v, command.omega))),
+                    json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
+                        t.arm_command_type, list(command.dq))))])
 
     def stop(self) -> None:
         self._post(self._zero_messages())
@@ -245,18 +290,18 @@ class RosbridgeBridge(RobotBridge):
         return ""
 
     def _missing_topics(self) -> list[str]:
-        c = self._cfg
-        return [t for t in (c.joint_state_topic, c.odom_topic) if t not in self._fresh]
+        t = self._topics
+        return [topic for topic in (t.joint_state, t.odom) if topic not in self._fresh]
 
     # ----------------------------------------------------------------- event-loop side
     def _id(self, op: str) -> str:
         return f"sloshless:{op}:{next(self._ids)}"
 
     def _zero_messages(self) -> list[str]:
-        c = self._cfg
-        return [json.dumps(msgs.publish(c.cmd_vel_topic, msgs.twist(0.0, 0.0))),
-                json.dumps(msgs.publish(c.joint_velocity_topic,
-                                        msgs.joint_velocity([0.0] * N_ARM)))]
+        t = self._topics
+        return [json.dumps(msgs.publish(t.cmd_vel, msgs.twist(0.0, 0.0))),
+                json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
+                    t.arm_command_type, [0.0] * self._n_arm)))]
 
     def _post(self, texts: list[str]) -> None:
         loop, box = self._loop, self._outbox
@@ -326,15 +371,15 @@ class RosbridgeBridge(RobotBridge):
             if topic in self._mocap:  # refusals are the track's, not the robot's
                 self._mocap.on_message(topic, op.get("msg"), self._clock() - self._t0)
                 return
-            if topic not in (self._cfg.joint_state_topic, self._cfg.odom_topic):
+            if topic not in (self._topics.joint_state, self._topics.odom):
                 return
             now = self._clock()
             try:
                 msg = op.get("msg")
                 if not isinstance(msg, dict):
                     raise ValueError(f"the message is {type(msg).__name__}, not an object")
-                if topic == self._cfg.joint_state_topic:
-                    q, dq = msgs.parse_joint_state(msg)
+                if topic == self._topics.joint_state:
+                    q, dq = msgs.parse_joint_state(msg, self._joint_names)
                     with self._lock:
                         self._joint = (q, dq, now)
                         self._fresh.add(topic)
@@ -370,8 +415,8 @@ class RosbridgeBridge(RobotBridge):
             now = self._clock()
             with self._lock:
                 stale = []
-                for topic, last in ((self._cfg.joint_state_topic, self._joint),
-                                    (self._cfg.odom_topic, self._odom)):
+                for topic, last in ((self._topics.joint_state, self._joint),
+                                    (self._topics.odom, self._odom)):
                     if topic in self._fresh and last is not None and now - last[-1] > limit:
                         stale.append(f"{topic} silent for {now - last[-1]:.2f} s")
                 since = now - self._connected_t if self._connected_t is not None else 0.0

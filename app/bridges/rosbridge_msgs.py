@@ -71,6 +71,30 @@ def joint_velocity(dq: Sequence[float]) -> Json:
     return msg
 
 
+FLOAT64_MULTI_ARRAY = "std_msgs/Float64MultiArray"
+
+
+def float64_multi_array(values: Sequence[float]) -> Json:
+    """``std_msgs/Float64MultiArray`` of ``values`` (no layout: one flat vector), as ros2_control's
+    ``forward_velocity_controller`` takes its joints' rates (rad/s, in its joints' order)."""
+    return {"layout": {"dim": [], "data_offset": 0}, "data": [float(v) for v in values]}
+
+
+def arm_velocity(msg_type: str, dq: Sequence[float]) -> Json:
+    """The arm's joint rates (rad/s, root to tip) as a ``msg_type`` message
+    (:data:`JOINT_VELOCITY` in deg/s, or :data:`FLOAT64_MULTI_ARRAY` in rad/s).
+
+    Raises:
+        ValueError: another type.
+    """
+    if msg_type == JOINT_VELOCITY:
+        return joint_velocity(dq)
+    if msg_type == FLOAT64_MULTI_ARRAY:
+        return float64_multi_array(dq)
+    raise ValueError(f"arm command type {msg_type!r}: give {JOINT_VELOCITY} or "
+                     f"{FLOAT64_MULTI_ARRAY}")
+
+
 def parse_joint_state(msg: Mapping[str, Any], joint_names: Sequence[str] | None = None
                       ) -> tuple[list[float], list[float]]:
     """Arm angles (rad) and rates (rad/s) of ``joint_names`` (default: the default robot's),

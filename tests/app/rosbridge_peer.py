@@ -43,7 +43,8 @@ class RosbridgePeer:
 
     def __init__(self, joint_state_topic: str = "/j2n6s300_driver/out/joint_state",
                  odom_topic: str = "/odometry/filtered", cmd_vel_topic: str = "/cmd_vel",
-                 joint_velocity_topic: str = "/j2n6s300_driver/in/joint_velocity") -> None:
+                 joint_velocity_topic: str = "/j2n6s300_driver/in/joint_velocity",
+                 joint_names: list[str] | None = None) -> None:
         self.joint_state_topic = joint_state_topic
         self.odom_topic = odom_topic
         self.cmd_vel_topic = cmd_vel_topic
@@ -56,8 +57,11 @@ class RosbridgePeer:
         self.reject: dict[str, str] = {}
         self.poses: dict[str, Callable[[float], Any]] = {}
         self.connections = 0
-        self.q = [0.1 * (i + 1) for i in range(6)]  # arm joint i+1 -> 0.1 (i+1) rad
-        self.dq = [0.01 * (i + 1) for i in range(6)]
+        #: the arm's joints it publishes (default the Jaco2's, shuffled among its fingers)
+        self.joint_names = joint_names
+        n = len(joint_names) if joint_names else len(kin.ARM_JOINTS)
+        self.q = [0.1 * (i + 1) for i in range(n)]  # arm joint i+1 -> 0.1 (i+1) rad
+        self.dq = [0.01 * (i + 1) for i in range(n)]
         self.pose = (1.5, -0.5, 0.7)  # x, y, yaw
         self.twist = (0.25, -0.1)
         self._lock = threading.Lock()
@@ -145,11 +149,13 @@ class RosbridgePeer:
     def _command(self, topic: str, msg: dict[str, Any]) -> None:
         if topic == self.cmd_vel_topic:
             self._cmd_twist = (msg["linear"]["x"], msg["angular"]["z"])
+        elif topic == self.joint_velocity_topic and "data" in msg:  # Float64MultiArray, rad/s
+            self._cmd_dq = [float(v) for v in msg["data"]]
         elif topic == self.joint_velocity_topic:
-            self._cmd_dq = [math.radians(msg[f"joint{i}"]) for i in range(1, 7)]
+            self._cmd_dq = [math.radians(msg[f"joint{i}"]) for i in range(1, len(self.q) + 1)]
 
     async def _integrate(self) -> None:
-        self._cmd_twist, self._cmd_dq = (0.0, 0.0), [0.0] * 6
+        self._cmd_twist, self._cmd_dq = (0.0, 0.0), [0.0] * len(self.q)
         while True:
             await asyncio.sleep(PERIOD_S)
             if not self.integrate:
@@ -187,11 +193,13 @@ class RosbridgePeer:
         return {"secs": int(now), "nsecs": int((now % 1.0) * 1e9)}
 
     def _joint_state(self) -> dict[str, Any]:
-        by_name = dict(zip(kin.ARM_JOINTS, zip(self.q, self.dq, strict=True), strict=True))
-        pos = [by_name.get(n, (0.5, 0.0))[0] for n in JOINT_ORDER]
-        vel = [by_name.get(n, (0.0, 0.0))[1] for n in JOINT_ORDER]
+        names = self.joint_names or kin.ARM_JOINTS
+        order = self.joint_names or JOINT_ORDER
+        by_name = dict(zip(names, zip(self.q, self.dq, strict=True), strict=True))
+        pos = [by_name.get(n, (0.5, 0.0))[0] for n in order]
+        vel = [by_name.get(n, (0.0, 0.0))[1] for n in order]
         return {"header": {"seq": 0, "stamp": self._stamp(), "frame_id": ""},
-                "name": JOINT_ORDER, "position": pos, "velocity": vel, "effort": [0.0] * len(pos)}
+                "name": list(order), "position": pos, "velocity": vel, "effort": [0.0] * len(pos)}
 
     def _odometry(self) -> dict[str, Any]:
         x, y, yaw = self.pose

@@ -25,10 +25,8 @@ def test_defaults() -> None:
     assert s.token is None and s.cors_origins == []
     assert (s.control_hz, s.telemetry_hz) == (100.0, 50.0)
     assert s.scenario == "straight-2m"
-    assert s.rosbridge.cmd_vel_topic == "/cmd_vel"
-    assert s.rosbridge.joint_velocity_topic == "/j2n6s300_driver/in/joint_velocity"
-    assert s.rosbridge.joint_state_topic == "/j2n6s300_driver/out/joint_state"
-    assert s.rosbridge.odom_topic == "/odometry/filtered"
+    # the topics are the robot file's (app.bridges.rosbridge.resolve_topics) unless set
+    assert s.rosbridge.cmd_vel_topic is None and s.rosbridge.joint_state_topic is None
     assert s.resolved_frontend_dir() == Path(settings_mod.__file__).parent.parent / "frontend"
 
 

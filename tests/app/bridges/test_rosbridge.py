@@ -185,3 +185,54 @@ def test_service_drives_the_robot_through_rosbridge(peer: RosbridgePeer,
                      == "aborted" and x)
         assert "watchdog" in g["message"]
         assert client.get("/api/health").json()["bridge"]["ok"] is False
+
+
+def test_the_topics_and_the_arm_command_come_from_the_robot_file() -> None:
+    """The default robot's file gives kinova-ros's topics and JointVelocity; the Gen3's gives
+    ros2_control's forward_velocity_controller (Float64MultiArray, rad/s); a setting overrides
+    one topic; an omni base is refused in one line."""
+    from app.bridges import rosbridge_msgs as msgs
+    from app.bridges.rosbridge import BridgeTopics, resolve_topics
+    from controller.robot_description import ROBOTS_DIR, load_robot_description
+
+    default = resolve_topics(RosbridgeSettings(), load_robot_description())
+    assert default == BridgeTopics("/cmd_vel", "/j2n6s300_driver/in/joint_velocity",
+                                   "kinova_msgs/JointVelocity",
+                                   "/j2n6s300_driver/out/joint_state", "/odometry/filtered")
+    gen3 = resolve_topics(RosbridgeSettings(odom_topic="/odom"),
+                          load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml"))
+    assert (gen3.arm_command, gen3.arm_command_type, gen3.odom) == (
+        "/forward_velocity_controller/commands", "std_msgs/Float64MultiArray", "/odom")
+    assert msgs.arm_velocity(gen3.arm_command_type, [0.1] * 7)["data"] == [0.1] * 7
+    assert msgs.arm_velocity(default.arm_command_type, [0.1] * 6)["joint1"] == \
+        pytest.approx(5.729578, abs=1e-6)  # deg/s
+    with pytest.raises(BridgeError, match="omni base is not supported"):
+        resolve_topics(RosbridgeSettings(),
+                       load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml"))
+
+
+def test_a_gen3_bridge_sends_float64_multi_arrays_of_its_seven_joints() -> None:
+    """Through the peer: the Gen3 on the Jackal advertises Float64MultiArray on ros2_control's
+    topic and publishes its 7 joint rates in rad/s."""
+    from controller.kinematics import RobotModel
+    from controller.robot_description import ROBOTS_DIR, load_robot_description
+
+    robot = RobotModel(load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml"))
+    peer = RosbridgePeer(joint_state_topic="/joint_states",
+                         joint_names=list(robot.joint_names)).start()
+    try:
+        b = RosbridgeBridge(RosbridgeSettings(url=peer.url, connect_timeout_s=3.0), robot=robot)
+        b.connect()
+        try:
+            wait_for(lambda: b.status().ok, timeout=5.0)
+            b.send(Command(0.1, 0.0, np.full(7, 0.05)))
+            sent = wait_for(lambda: [op for op in peer.ops("publish",
+                                                           "/forward_velocity_controller/commands")
+                                     if op["msg"]["data"][0] != 0.0], timeout=5.0)
+            assert sent[0]["msg"]["data"] == pytest.approx([0.05] * 7)
+            adv = peer.ops("advertise", "/forward_velocity_controller/commands")
+            assert adv and adv[0]["type"] == "std_msgs/Float64MultiArray"
+        finally:
+            b.close()
+    finally:
+        peer.stop()
