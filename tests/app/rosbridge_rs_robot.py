@@ -3,7 +3,10 @@ the server's own venv: ``python rosbridge_rs_robot.py PORT SECONDS [mocap]``) th
 arm's joint state and the base's odometry at 100 Hz, at home and at rest, counts the commands it
 gets, and prints what it got as one JSON line when the time is up. With ``mocap`` it is the
 motion-capture system too: ``geometry_msgs/PoseStamped`` of a walker (``WALKER_V``, ROS 2 stamps
-from this clock, frame ``world``) on ``/vrpn_client_node/walker/pose``, as vrpn_client_ros."""
+from this clock, frame ``world``) on ``/vrpn_client_node/walker/pose``, as vrpn_client_ros. With
+``ros2_control NAMES HOME`` (comma-separated) it is an arm under ros2_control instead: those
+joints at HOME on ``/joint_states``, commanded on ``/forward_velocity_controller/commands``
+(``std_msgs/Float64MultiArray``)."""
 
 import json
 import sys
@@ -18,10 +21,18 @@ WALKER_V = (0.5, 0.2, 0.0)  # m/s
 def main() -> None:
     port, seconds = int(sys.argv[1]), float(sys.argv[2])
     mocap = sys.argv[3:] == ["mocap"]
+    ros2_control = sys.argv[3:4] == ["ros2_control"]
     ros = roslibpy.Ros(host="127.0.0.1", port=port)
     ros.run()
     names = [f"j2n6s300_joint_{i}" for i in range(1, 7)]
-    joints = roslibpy.Topic(ros, "/j2n6s300_driver/out/joint_state", "sensor_msgs/JointState")
+    home, state_topic = HOME, "/j2n6s300_driver/out/joint_state"
+    arm_topic, arm_type = "/j2n6s300_driver/in/joint_velocity", "kinova_msgs/JointVelocity"
+    if ros2_control:
+        names = sys.argv[4].split(",")
+        home = [float(v) for v in sys.argv[5].split(",")]
+        state_topic = "/joint_states"
+        arm_topic, arm_type = "/forward_velocity_controller/commands", "std_msgs/Float64MultiArray"
+    joints = roslibpy.Topic(ros, state_topic, "sensor_msgs/JointState")
     odom = roslibpy.Topic(ros, "/odometry/filtered", "nav_msgs/Odometry")
     joints.advertise()
     odom.advertise()
@@ -30,13 +41,13 @@ def main() -> None:
         walker.advertise()
     got: dict[str, list] = {"cmd_vel": [], "joint_velocity": []}
     roslibpy.Topic(ros, "/cmd_vel", "geometry_msgs/Twist").subscribe(got["cmd_vel"].append)
-    roslibpy.Topic(ros, "/j2n6s300_driver/in/joint_velocity", "kinova_msgs/JointVelocity"
-                   ).subscribe(got["joint_velocity"].append)
+    roslibpy.Topic(ros, arm_topic, arm_type).subscribe(got["joint_velocity"].append)
     zero3 = {"x": 0.0, "y": 0.0, "z": 0.0}
     t0 = time.time()
     while time.time() - t0 < seconds:
-        joints.publish(roslibpy.Message({"name": names, "position": HOME, "velocity": [0.0] * 6,
-                                         "effort": [0.0] * 6}))
+        joints.publish(roslibpy.Message({"name": names, "position": home,
+                                         "velocity": [0.0] * len(names),
+                                         "effort": [0.0] * len(names)}))
         odom.publish(roslibpy.Message({
             "header": {"frame_id": "odom"}, "child_frame_id": "base_link",
             "pose": {"pose": {"position": zero3,

@@ -106,6 +106,37 @@ def test_commands_reach_the_robot_and_close_unregisters_by_id(strict_server) -> 
     assert " ERROR " not in text, text
 
 
+def test_a_gen3_under_ros2_control_gets_float64_multi_arrays(strict_server) -> None:
+    """The Gen3 on the Jackal (its robot file: ros2_control's forward_velocity_controller): the
+    strict server converts our std_msgs/Float64MultiArray of its 7 joint rates (rad/s)."""
+    from controller.kinematics import RobotModel
+    from controller.robot_description import ROBOTS_DIR, load_robot_description
+
+    port, log = strict_server
+    gen3 = RobotModel(load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml"))
+    robot = _robot(port, 8.0, "ros2_control", ",".join(gen3.joint_names),
+                   ",".join(str(v) for v in gen3.home))
+    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
+                                               connect_timeout_s=20.0, watchdog_s=0.5),
+                             robot=gen3)
+    try:
+        bridge.connect()
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:
+            bridge.send(Command(0.2, 0.1, np.full(gen3.n_arm, 0.05)))
+            time.sleep(0.01)
+        assert bridge.status().ok, bridge.status()
+        assert bridge.read().state.q.tolist() == pytest.approx(list(gen3.home))
+    finally:
+        bridge.close()
+    out, _ = robot.communicate(timeout=60)
+    got = json.loads(out.strip().splitlines()[-1])
+    assert got["moving_cmd_vel"] > 50 and got["joint_velocity"] > 50, got
+    last = got["last_joint_velocity"]["data"]
+    assert len(last) == gen3.n_arm and set(last) <= {0.0, 0.05}, last  # rad/s, as sent
+    assert " ERROR " not in log.read_text(), log.read_text()
+
+
 def test_a_command_the_server_cannot_convert_holds_the_robot(strict_server) -> None:
     """The arm's JointVelocity sent on the base's Twist topic: the server refuses the advertise
     and every command with status errors; the bridge holds the robot and names the reason."""
