@@ -132,6 +132,15 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
             for k in ("tick_ms_p50", "tick_ms_p99", "tick_ms_max")]
     checks = table(page, "Models", 1)
     assert checks[0][1] == "none" and checks[1][1].startswith("spill at")
+    f = runs["fallback"].output
+    rows = table(page, "Solver failures")
+    assert len(rows) == f["runs_total"] == len(f["runs"])
+    for row, r in zip(rows, f["runs"], strict=True):
+        assert row[0] == r["scenario"]
+        assert float(row[1]) == pytest.approx(r["fail_at_s"], abs=0.05)
+        assert float(row[7]) == pytest.approx(r["max_cup_slip_m"] * 1000, abs=0.005)
+        assert row[9] == ("yes" if r["safe"] else "**no**")
+    assert f"**{f['runs_total'] - f['unsafe']} of {f['runs_total']} safe**" in page
     rl = [runs[n].output for n in ("rl", "rl-cup") if n in runs]
     rows = table(page, "RL")
     assert [r[0].strip("`") for r in rows] == [o["env"] for o in rl]
