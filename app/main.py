@@ -91,12 +91,26 @@ def _start_relay(settings: Settings, runtime: Any) -> Any:
     return MoveItRelay(settings.rosbridge.url, settings.moveit_relay, retime_plan).start()
 
 
+def robot_for(settings: Settings) -> RobotModel:
+    """The robot the service drives: ``settings.robot``'s description file, else the default
+    robot.
+
+    Raises:
+        ValueError: the file cannot be used (one line naming the file and the field).
+    """
+    if settings.robot is None:
+        return RobotModel()
+    from controller.robot_description import load_robot_description
+
+    return RobotModel(load_robot_description(settings.robot))
+
+
 def build_runtime(settings: Settings, bridge_factory: BridgeFactory = make_bridge) -> Runtime:
     """A runtime (not started) for ``settings``, its bridge made by ``bridge_factory``, with
     its records in the data directory: the goal database ``sloshless.db`` and (unless
     ``recording.enabled`` is false) the MCAP recordings in ``recordings/``."""
-    start = resolve_start(settings)
-    robot = RobotModel()
+    robot = robot_for(settings)
+    start = resolve_start(settings, robot)
     data = settings.resolved_data_dir()
     bridge = bridge_factory(settings, robot, start)
     recordings = (RecordingDirectory(data / "recordings", settings.recording)

@@ -263,6 +263,9 @@ class Settings(BaseSettings):
     viewer_hz: float = Field(30.0, gt=0.0, le=120.0, description="3D view update rate, Hz")
     plot_hz: float = Field(10.0, gt=0.0, le=60.0, description="viewer plot refresh rate, Hz")
     plot_window_s: PositiveFloat = Field(20.0, description="time span of the viewer plots, s")
+    robot: Path | None = Field(None, description="the robot description file (a URDF and its "
+                               "YAML: sloshless robot check FILE; $SLOSHLESS_ROBOT; default: "
+                               "controller/data/robots/jackal-j2n6s300.yaml)")
     controller: str = Field("nmpc", description="controller of goals that name none")
     scenario: str = Field("straight-2m", description="scenario (name or YAML path) whose start "
                           "the twin resets to")

@@ -50,12 +50,14 @@ def scenario_path(name: str) -> Path:
     return scenarios_dir() / f"{name}.yaml"
 
 
-def resolve_start(settings: Settings) -> Start:
+def resolve_start(settings: Settings, robot: RobotModel | None = None) -> Start:
     """The start the settings ask for: the scenario's robot start and payload, with
-    ``settings.start_pose`` overriding the base pose.
+    ``settings.start_pose`` overriding the base pose; the arm's angles those of ``robot``
+    (default: the default robot): its home, or the scenario's angles checked against it.
 
     Raises:
-        ValueError: the scenario cannot be loaded (the message names the file and field).
+        ValueError: the scenario cannot be loaded, or its arm angles do not fit the robot (the
+            message names the file and field).
     """
     from sims.loop import Scene
     from sims.scenario import load_scenario
@@ -63,7 +65,13 @@ def resolve_start(settings: Settings) -> Start:
     sc = load_scenario(scenario_path(settings.scenario))
     base = sc.robot.base
     pose = settings.start_pose or (base.x, base.y, base.yaw)
-    q = sc.robot.q  # on the default robot (its home, or the scenario's angles checked)
+    if robot is None:
+        q = sc.robot.q
+    else:
+        try:
+            q = sc.robot.q_for(robot.lower, robot.upper, robot.home)
+        except ValueError as exc:
+            raise ValueError(f"{sc.name}: robot.{exc}") from None
     return Start(base_pose=tuple(pose), q=tuple(q), payload=sc.payload, source=sc.name,
                  twin=sc.twin, scene=Scene.from_scenario(sc))
 

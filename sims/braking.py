@@ -68,6 +68,7 @@ class Brakes:
     def __init__(self, robot: RobotModel, payload: Payload, config: NmpcConfig,
                  limits: BrakeLimits | None = None) -> None:
         self.robot = robot
+        config = config.for_robot(robot.description)  # one limit per base input and joint
         acc = np.asarray(config.limits.acceleration, float)
         self.acc_limit = None if limits is None else limits.vector(robot.n_arm)
         if self.acc_limit is not None:

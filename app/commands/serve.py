@@ -37,6 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", help="scenario name or YAML whose start the twin uses "
                    "(default straight-2m)")
     p.add_argument("--controller", help="controller of goals that name none (default nmpc)")
+    p.add_argument("--robot", metavar="FILE", help="robot description file (default: "
+                   "$SLOSHLESS_ROBOT, else controller/data/robots/jackal-j2n6s300.yaml)")
     p.add_argument("--play", action="store_true", help="run the scenario's goals (and its "
                    "estop_at) from the start, as `sim run` does, once its controller is built")
     p.add_argument("--no-viewer", action="store_true", help="do not start the 3D view")
@@ -126,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     settings = load_settings(
         host=args.host, port=args.port, viser_port=args.viser_port, bridge=args.bridge,
         foxglove_port=args.foxglove_port,
-        scenario=args.scenario, controller=args.controller,
+        scenario=args.scenario, controller=args.controller, robot=args.robot,
         viewer=False if args.no_viewer else None)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     sys.setswitchinterval(settings.gil_switch_interval_s)  # the loop waits less for the GIL

@@ -11,7 +11,10 @@ Num = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Vec3 = Annotated[list[Num], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4, description="[w, x, y, z]")]
 Seconds = Annotated[float, Field(strict=True, gt=0.0, le=3600.0, allow_inf_nan=False)]
-Joints = Annotated[list[float], Field(min_length=6, max_length=6)]
+#: One value per arm joint of the robot the service drives, root to tip (GET /api/robot names
+#: them); at most :data:`MAX_ARM_JOINTS`.
+MAX_ARM_JOINTS = 20
+Joints = Annotated[list[float], Field(min_length=1, max_length=MAX_ARM_JOINTS)]
 
 
 

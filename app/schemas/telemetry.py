@@ -26,8 +26,8 @@ class BaseFrame(Response):
 
 
 class ArmFrame(Response):
-    q: Joints = Field(description="joint angles 1..6, rad")
-    dq: Joints = Field(description="joint rates 1..6, rad/s")
+    q: Joints = Field(description="joint angles, rad, root to tip (the joints of GET /api/robot)")
+    dq: Joints = Field(description="joint rates, rad/s, root to tip")
 
 
 class TrayFrame(Response):

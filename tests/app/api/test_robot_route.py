@@ -77,3 +77,27 @@ def test_the_route_needs_the_token(settings: Settings) -> None:
         assert client.get("/api/robot").status_code == 401
         r = client.get("/api/robot", headers={"Authorization": "Bearer robot-token-1"})
         assert r.status_code == 200 and r.json()["arm"]["n_joints"] == 6
+
+
+@pytest.mark.slow
+def test_serve_drives_the_robot_its_robot_file_names() -> None:
+    """``serve --robot`` with the Kinova Gen3 (7 joints) on the Jackal: GET /api/robot
+    describes it, the twin and telemetry carry its 7 joints at its home, and a goal is reached
+    with the baseline controller."""
+    from controller.robot_description import ROBOTS_DIR, load_robot_description
+    from tests.app.helpers import serve_process, wait_for
+
+    gen3 = load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml")
+    with serve_process("--robot", str(ROBOTS_DIR / "jackal-gen3.yaml"),
+                       "--controller", "baseline") as http:
+        desc = http.get("/api/robot").json()
+        assert desc["name"] == "jackal-gen3" and len(desc["arm"]["joints"]) == 7, desc
+        state = wait_for(lambda: http.get("/api/state").json(), timeout=30.0)
+        assert state["arm"]["q"] == pytest.approx(list(gen3.home), abs=1e-3)
+        tray = state["tray"]["position"]
+        goal = [tray[0] + 0.3, tray[1], tray[2]]
+        r = http.post("/api/goals", json={"position": goal, "yaw": 0.0})
+        assert r.status_code == 201, r.text
+        done = wait_for(lambda: (g := http.get(f"/api/goals/{r.json()['id']}").json())["status"]
+                        not in ("pending", "active") and g, timeout=120.0, period=0.2)
+        assert done["status"] == "reached", done
