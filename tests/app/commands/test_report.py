@@ -132,6 +132,15 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
             for k in ("tick_ms_p50", "tick_ms_p99", "tick_ms_max")]
     checks = table(page, "Models", 1)
     assert checks[0][1] == "none" and checks[1][1].startswith("spill at")
+    opt = runs["optimal"].output
+    rows = table(page, "Transport: time to the goal")
+    off = 1 if "transport" in runs else 0  # the baseline's column
+    assert [r[0] for r in rows] == [s["scenario"] for s in opt["scenarios"]]
+    for row, s in zip(rows, opt["scenarios"], strict=True):
+        assert float(row[2 + off]) == pytest.approx(s["nmpc_time_s"], abs=0.005)
+        assert float(row[3 + off]) == pytest.approx(s["optimal_time_s"], abs=0.005)
+        assert float(row[4 + off]) == pytest.approx(s["ratio"], abs=0.005)
+    assert f"**{opt['ratio_mean']:.3f}**" in page
     f = runs["fallback"].output
     rows = table(page, "Solver failures")
     assert len(rows) == f["runs_total"] == len(f["runs"])
