@@ -66,7 +66,8 @@ class StoredRun(BaseModel):
         command: the exact command line it ran with (``VAR=value`` prefixes allowed), e.g.
             ``sloshless bench goals --json --no-progress --n 100 --seed 1``.
         date: the day it ran, ``YYYY-MM-DD`` (UTC).
-        commit: the repository's commit it ran on (short hash), where known.
+        commit: the repository's commit when it started (short hash; ``-dirty`` appended
+            where the working tree's tracked files differed from it), where known.
         machine: the machine it ran on (``cpu``, ``cores``, ``machine``,
             ``load_average_1min``), as the benches print it; ``None`` for a command whose
             figures do not depend on the machine (a model's response).
@@ -202,12 +203,19 @@ def render(runs: dict[str, StoredRun]) -> str:
 
 
 def _git_commit() -> str | None:
+    """The short hash of HEAD, ``-dirty`` appended where tracked files differ from it (the run
+    then ran on code no commit holds); ``None`` outside a repository."""
     try:
         done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                               text=True, timeout=10)
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=30)
     except (OSError, subprocess.SubprocessError):
         return None
-    return done.stdout.strip() or None
+    commit = done.stdout.strip()
+    if not commit:
+        return None
+    return f"{commit}-dirty" if status.returncode == 0 and status.stdout.strip() else commit
 
 
 def rerun(name: str, stored: StoredRun, results_dir: Path) -> StoredRun:
@@ -227,6 +235,7 @@ def rerun(name: str, stored: StoredRun, results_dir: Path) -> StoredRun:
     if not words or words[0] != PROGRAM:
         raise ReportError(f"--run {name}: the stored command is not a {PROGRAM} command: "
                           f"{stored.command!r}")
+    commit = _git_commit()  # the code the command imports: HEAD as it starts
     print(f"report: running {stored.command}", file=sys.stderr)
     done = subprocess.run([sys.executable, "-m", "app.cli", *words[1:]], env=env,
                           stdout=subprocess.PIPE, text=True)
@@ -248,7 +257,7 @@ def rerun(name: str, stored: StoredRun, results_dir: Path) -> StoredRun:
     from app.commands.bench._report import machine
 
     new = StoredRun(command=stored.command, date=dt.datetime.now(dt.UTC).date(),
-                    commit=_git_commit(),
+                    commit=commit,
                     machine=(output.get("machine") or machine()) if stored.machine else None,
                     output=output)
     write_run(results_dir / f"{name}.json", new)
