@@ -173,12 +173,7 @@ class RobotModel:
         return np.array([j.continuous for j in self.description.joints])
 
     def _as_q(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
-        arr = np.asarray(q, dtype=float).reshape(-1)
-        if arr.shape != (self.n_arm,):
-            raise ValueError(f"expected {self.n_arm} arm joint angles, got {arr.size}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("arm joint angles must be finite")
-        return arr
+        return self.description.arm_angles(q)
 
     @property
     def n_arm(self) -> int:

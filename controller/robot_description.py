@@ -234,7 +234,12 @@ class RobotDescription:
             raise ValueError(f"frame {frame!r} is not a link of the chain nor the tray")
         return names.index(frame)
 
-    def _q(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+    def arm_angles(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
+        """``q`` as this arm's joint angles (rad, root to tip), checked.
+
+        Raises:
+            ValueError: not one finite angle per joint.
+        """
         arr = np.asarray(q, dtype=float).reshape(-1)
         if arr.shape != (self.n_arm,):
             raise ValueError(f"expected {self.n_arm} arm joint angles, got {arr.size}")
@@ -244,11 +249,11 @@ class RobotDescription:
 
     def fk(self, q: Sequence[float] | np.ndarray, frame: str = TRAY_FRAME) -> np.ndarray:
         """``frame`` (a chain link or ``tray``) in ``base_link`` at ``q`` (rad): a 4x4 transform."""
-        return np.array(self._link_fk(self._q(q))[self._frame_index(frame)])
+        return np.array(self._link_fk(self.arm_angles(q))[self._frame_index(frame)])
 
     def link_poses(self, q: Sequence[float] | np.ndarray) -> dict[str, np.ndarray]:
         """Every chain link and the tray in ``base_link`` at ``q`` (4x4 each), by name."""
-        outs = self._link_fk(self._q(q))
+        outs = self._link_fk(self.arm_angles(q))
         return {name: np.array(T) for name, T in zip([*self.links, TRAY_FRAME], outs,
                                                       strict=True)}
 
