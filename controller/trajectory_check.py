@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -79,8 +80,10 @@ _STEP_MARGIN_REL = 1e-3
 
 
 # ------------------------------------------------------------------------------ loading
-def load_trajectory(path: str | Path) -> TrajectoryCheckRequest:
-    """Read and validate a trajectory file (JSON).
+def load_trajectory(path: str | Path, arm: Sequence[str] | None = None
+                    ) -> TrajectoryCheckRequest:
+    """Read and validate a trajectory file (JSON) for an arm of the joints ``arm`` (default: the
+    default robot's).
 
     Raises:
         ValueError: unreadable, not JSON, or not a valid trajectory; the message names the file
@@ -93,7 +96,7 @@ def load_trajectory(path: str | Path) -> TrajectoryCheckRequest:
         raise ValueError(f"{path}: not a text (JSON) file") from None
     except OSError as exc:
         raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    return parse_request(decode_json(text, str(path)), source=str(path))
+    return parse_request(decode_json(text, str(path)), source=str(path), arm=arm)
 
 
 def decode_json(text: str, source: str) -> object:
@@ -107,16 +110,23 @@ def decode_json(text: str, source: str) -> object:
         raise ValueError(f"{source}: JSON nested too deeply") from None
 
 
-def parse_request(data: object, source: str = "trajectory") -> TrajectoryCheckRequest:
-    """Validate a decoded file or REST body; one-line :class:`ValueError` naming the field."""
+def parse_request(data: object, source: str = "trajectory",
+                  arm: Sequence[str] | None = None) -> TrajectoryCheckRequest:
+    """Validate a decoded file or REST body for a robot whose arm has the joints ``arm``
+    (default: the default robot's); one-line :class:`ValueError` naming the field."""
+    flat = isinstance(data, dict) and "joint_trajectory" not in data
     try:
-        return TrajectoryCheckRequest.model_validate(data)
+        req = TrajectoryCheckRequest.model_validate(data)
+        req.joint_trajectory.require_arm(default_model().joint_names if arm is None else arm)
+        return req
     except ValidationError as exc:
         message = format_validation_error(exc)
-        flat = isinstance(data, dict) and "joint_trajectory" not in data
         if flat:  # name the fields as the file spells them
             message = message.removeprefix("joint_trajectory.").removeprefix("joint_trajectory: ")
         raise ValueError(f"{source}: {message}") from None
+    except ValueError as exc:  # the joints (require_arm), named as the file spells them
+        prefix = "" if flat else "joint_trajectory."
+        raise ValueError(f"{source}: {prefix}{exc}") from None
 
 
 # ------------------------------------------------------------------------------ interpolation
@@ -340,12 +350,14 @@ def check_trajectory(
         ``time_from_start`` seconds.
 
     Raises:
-        ValueError: a payload that is invalid or off the robot's tray, a joint rate beyond
+        ValueError: joints that are not the robot's (``joint_names: ...``), a payload that is
+            invalid or off the robot's tray, a joint rate beyond
             :data:`MAX_JOINT_RATE` or a motion that is not finite (times or units wrong).
     """
     if isinstance(traj, JointTrajectory):
         traj = TrajectoryCheckRequest(joint_trajectory=traj)
     robot = robot or default_model()
+    traj.joint_trajectory.require_arm(robot.joint_names)
     try:
         pl = as_payload(payload if payload is not None else
                         cup if cup is not None else traj.payload or traj.cup or CupConfig())

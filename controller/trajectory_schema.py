@@ -30,6 +30,7 @@ a velocity step (violation ``velocity_step``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, Literal
 
 from pydantic import (
@@ -41,7 +42,6 @@ from pydantic import (
 
 from controller.cup import CupConfig
 from controller.payload import Payload
-from controller.robot_description import default_robot_description
 from controller.validation import StrictModel, format_validation_error
 
 BASE_JOINTS: tuple[str, str, str] = ("base_x", "base_y", "base_yaw")
@@ -145,21 +145,10 @@ class JointTrajectory(StrictModel):
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ValueError(f"joint_names: duplicated {dupes}")
-        arm = default_robot_description().joint_names  # the default robot's (issue 28: any)
-        known = set(arm) | set(BASE_JOINTS)
-        unknown = [n for n in names if n not in known and not n.endswith(PLANAR_SUFFIXES)]
-        if unknown:
-            raise ValueError(
-                f"joint_names: unknown joints {unknown}; expected {list(arm)} and "
-                f"optionally {list(BASE_JOINTS)} (or a planar joint's <name>/x, /y, /theta)"
-            )
         planar = {n.rsplit("/", 1)[0] for n in names if n.endswith(PLANAR_SUFFIXES)}
         if len(planar) > 1 or (planar and any(n in BASE_JOINTS for n in names)):
             raise ValueError("joint_names: give the base once: base_x/base_y/base_yaw or one "
                              "planar joint's /x, /y, /theta")
-        missing = [n for n in arm if n not in names]
-        if missing:
-            raise ValueError(f"joint_names: missing arm joints {missing}")
         n = len(names)
         prev = -math.inf
         for i, p in enumerate(self.points):
@@ -178,6 +167,25 @@ class JointTrajectory(StrictModel):
         if span > MAX_DURATION_S:
             raise ValueError(f"points: the trajectory lasts {span:.4g} s, more than "
                              f"{MAX_DURATION_S:.0f} s")
+        return self
+
+    def require_arm(self, arm: Sequence[str]) -> JointTrajectory:
+        """This trajectory, checked to name exactly ``arm``'s joints (the robot's, root to tip,
+        in any order) besides the base's.
+
+        Raises:
+            ValueError: ``joint_names: ...`` naming the unknown or missing joints.
+        """
+        known = set(arm) | set(BASE_JOINTS)
+        names = self.joint_names
+        unknown = [n for n in names if n not in known and not n.endswith(PLANAR_SUFFIXES)]
+        if unknown:
+            raise ValueError(
+                f"joint_names: unknown joints {unknown}; expected {list(arm)} and "
+                f"optionally {list(BASE_JOINTS)} (or a planar joint's <name>/x, /y, /theta)")
+        missing = [n for n in arm if n not in names]
+        if missing:
+            raise ValueError(f"joint_names: missing arm joints {missing}")
         return self
 
     def base_column(self, coordinate: int) -> int | None:

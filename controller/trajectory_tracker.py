@@ -62,7 +62,8 @@ class JointTrajectoryTracker:
         self.duration_s = traj.points[-1].t - self._t_first
         self._base_cols = tuple(traj.base_column(c) for c in range(3))
         self.has_base = any(c is not None for c in self._base_cols)
-        self._arm_cols = [traj.joint_names.index(n) for n in robot.joint_names]
+        self._arm_cols = [traj.require_arm(robot.joint_names).joint_names.index(n)
+                          for n in robot.joint_names]
         self._t0: float | None = None
         self._hold_pose: np.ndarray | None = None
         self._info = ControllerInfo()

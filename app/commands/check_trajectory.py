@@ -12,7 +12,7 @@ import sys
 
 from pydantic import ValidationError
 
-from app.commands._args import finite_number
+from app.commands._args import add_robot_option, finite_number, robot_model
 from controller.trajectory_check import (
     check_trajectory,
     decode_json,
@@ -42,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mu-margin", default=None, metavar="F",
                    help="fraction of the friction coefficient held back (default 0)")
     p.add_argument("--pretty", action="store_true", help="indent the JSON")
+    add_robot_option(p)
     p.set_defaults(func=run)
 
 
@@ -60,10 +61,12 @@ def field_attr(flag: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    robot = robot_model(args.robot, "check-trajectory")
     if args.file == "-":
-        request = parse_request(decode_json(sys.stdin.read(), "stdin"), source="stdin")
+        request = parse_request(decode_json(sys.stdin.read(), "stdin"), source="stdin",
+                                arm=robot.joint_names)
     else:
-        request = load_trajectory(args.file)
+        request = load_trajectory(args.file, arm=robot.joint_names)
     overrides = _overrides(args)
     options = request.options
     if overrides:
@@ -74,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
             flag = next(f for f, name in _OPTIONS.items() if name == field)
             raise ValueError(f"{flag}: {format_validation_error(exc)}") from None
     try:
-        result = check_trajectory(request, options=options)
+        result = check_trajectory(request, robot=robot, options=options)
     except ValueError as exc:  # the file validated but cannot be replayed: name it
         raise ValueError(f"{'stdin' if args.file == '-' else args.file}: {exc}") from None
     print(result.model_dump_json(indent=2 if args.pretty else None))

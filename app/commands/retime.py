@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from app.commands._args import add_robot_option, robot_model
 from controller.trajectory_check import decode_json, parse_request
 
 #: ``time_from_start`` written as the input wrote its first point's: seconds, ROS 1 or ROS 2.
@@ -54,6 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-uniform", action="store_true",
                    help="skip the uniform-scaling bisection (uniform_scaling_duration_s null)")
     p.add_argument("--pretty", action="store_true", help="indent the JSON")
+    add_robot_option(p)
     p.set_defaults(func=run)
 
 
@@ -128,8 +130,9 @@ def report(result, uniform_s: float | None, optimal_s: float | None) -> dict[str
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.kinematics import default_model
     from controller.retime import prefer_uniform, retime, uniform_scaling
+
+    robot = robot_model(args.robot, "retime")
 
     source = "stdin" if args.file == "-" else args.file
     if args.file == "-":
@@ -142,13 +145,12 @@ def run(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise ValueError(f"{source}: cannot read: {exc.strerror or exc}") from None
     raw = decode_json(text, source)
-    request = parse_request(raw, source=source)
+    request = parse_request(raw, source=source, arm=robot.joint_names)
     payload = None
     if args.payload:
         from app.commands.bench.mpc import bench_payload
 
         payload = bench_payload(args.payload)
-    robot = default_model()
     try:
         result = retime(request, robot=robot, payload=payload)
         uniform = None

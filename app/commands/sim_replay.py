@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.commands._args import error, finite_number
+from app.commands._args import add_robot_option, error, finite_number, robot_model
 
 
 def register(sim_sub: argparse._SubParsersAction) -> None:
@@ -34,6 +34,7 @@ def register(sim_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-slip-mm", default="5", metavar="MM",
                    help="slip above which an object fails, mm (default 5)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
+    add_robot_option(p)
     p.set_defaults(func=run)
 
 
@@ -57,13 +58,16 @@ def run(args: argparse.Namespace) -> int:
         slip = finite_number(args.max_slip_mm, "--max-slip-mm")
         if slip is None or slip <= 0:
             raise ValueError(f"--max-slip-mm must be positive, got {args.max_slip_mm!r}")
-        request = parse_request(decode_json(_read(args.file), source), source=source)
+        robot = robot_model(args.robot, "sim replay")
+        request = parse_request(decode_json(_read(args.file), source), source=source,
+                                arm=robot.joint_names)
         payload = None
         if args.payload:
             from app.commands.bench.mpc import bench_payload
 
             payload = bench_payload(args.payload)
-        report = replay_trajectory(request, payload=payload, max_slip_m=1e-3 * slip)
+        report = replay_trajectory(request, robot=robot, payload=payload,
+                                   max_slip_m=1e-3 * slip)
     except ValueError as exc:
         return error("sim replay", str(exc))
     if args.json:

@@ -19,6 +19,14 @@ if TYPE_CHECKING:
     from sims.loop import Scene
 
 
+def trajectory_error(msg: str) -> tuple[str, str]:
+    """``(message, field)`` of a check's or a retiming's refusal: the trajectory's joints
+    (``joint_names: ...``), the cup, else the body."""
+    if msg.startswith("joint_names: "):
+        return msg.removeprefix("joint_names: "), "joint_trajectory.joint_names"
+    return msg, "cup" if "cup" in msg else "body"
+
+
 class TrajectoryChecks:
     """``check_trajectory`` for a class with ``robot`` and ``scene``."""
 
@@ -52,5 +60,4 @@ class TrajectoryChecks:
                     field, reason = payload_error_field(msg, objects)
                     raise InvalidInputError(reason, field=field.replace("objects", "payload", 1))\
                         from None
-                raise InvalidInputError(str(exc), field="cup" if "cup" in str(exc) else "body") \
-                    from None
+                raise InvalidInputError(*trajectory_error(str(exc))) from None

@@ -231,6 +231,7 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
     """
     opts = options or RetimeOptions()
     robot = robot or default_model()
+    request.joint_trajectory.require_arm(robot.joint_names)
     pl = resolve_payload(request, payload, robot)
     check_opts: CheckOptions = request.options
     if original is None:
@@ -481,6 +482,7 @@ def prefer_uniform(result: RetimeResult, request: TrajectoryCheckRequest, factor
     if result.passes and duration >= result.duration_s:
         return result
     robot = robot or default_model()
+    request.joint_trajectory.require_arm(robot.joint_names)
     pl = resolve_payload(request, payload, robot)
     out = scaled(request, factor, pl)
     verdict = check_trajectory(out, robot, payload=pl, options=request.options)
@@ -499,6 +501,7 @@ def uniform_scaling(request: TrajectoryCheckRequest, robot: RobotModel | None = 
     bisection (below 1 where the original passes: it may be sped up), to ``rel_tol``; None when
     not even ``max_factor`` passes (the path's own fault: a joint limit, sideways motion)."""
     robot = robot or default_model()
+    request.joint_trajectory.require_arm(robot.joint_names)
     pl = resolve_payload(request, payload, robot)
 
     def passes(f: float) -> bool:

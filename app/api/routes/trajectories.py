@@ -20,6 +20,7 @@ from app.api.deps import AuthDep, RuntimeDep
 from app.api.routes.common import errors
 from app.errors import InvalidInputError
 from app.goals import goal_response
+from app.runtime.trajectories import trajectory_error
 from app.schemas import GoalResponse
 from controller.trajectory_schema import CheckResult, JointTrajectory, TrajectoryCheckRequest
 
@@ -75,7 +76,7 @@ def retime(body: TrajectoryCheckRequest, runtime: RuntimeDep) -> RetimeResponse:
                        as_payload(given).with_tray_friction(runtime.scene.tray_friction))
             res = retime_path(body, robot=RobotModel(runtime.robot.config), payload=payload)
         except ValueError as exc:
-            raise InvalidInputError(str(exc), field="body") from None
+            raise InvalidInputError(*trajectory_error(str(exc))) from None
     return RetimeResponse(
         joint_trajectory=res.request.joint_trajectory, duration_s=res.duration_s,
         original_duration_s=res.original_duration_s, solve_ms=res.solve_ms,

@@ -77,3 +77,29 @@ def test_a_dash_from_full_speed_is_a_verdict_exit_1(tmp_path, capsys) -> None:
     kinds = {v["kind"]: v for v in out["violations"]}
     assert kinds["velocity_step"]["first_time_s"] == 0.0
     assert 0.0 < kinds["spill"]["first_time_s"] < 0.05 and kinds["spill"]["object"] == "cup"
+
+
+def test_the_joints_are_the_robot_files(tmp_path, capsys) -> None:
+    """``--robot``: a Gen3 (7 joints) arm motion passes on the Gen3's file; the Jaco2's file on
+    the Gen3 is exit 2 naming the joints it does not have."""
+    from controller.kinematics import RobotModel
+    from controller.robot_description import ROBOTS_DIR, load_robot_description
+
+    gen3_file = ROBOTS_DIR / "jackal-gen3.yaml"
+    gen3 = RobotModel(load_robot_description(gen3_file))
+    q0 = list(gen3.home)
+    q1 = [q0[0] + 0.2, *q0[1:]]
+    traj = {"joint_names": list(gen3.joint_names),
+            "points": [{"positions": q0, "velocities": [0.0] * 7, "time_from_start": 0.0},
+                       {"positions": q1, "velocities": [0.0] * 7, "time_from_start": 3.0}]}
+    path = tmp_path / "gen3.json"
+    path.write_text(json.dumps(traj))
+    assert main(["check-trajectory", str(path), "--robot", str(gen3_file)]) == 0
+    assert json.loads(capsys.readouterr().out)["spills"] is False
+    assert main(["check-trajectory", str(EXAMPLES / "gentle_carry.json"),
+                 "--robot", str(gen3_file)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()  # (a warning first: no Gen3 meshes)
+    assert err[-1].startswith("sloshless check-trajectory: error: ") and \
+        "unknown joints ['j2n6s300_joint_1'" in err[-1]
+    assert main(["check-trajectory", str(path)]) == 2  # the default robot has no such joints
+    assert "joint_names: unknown joints" in capsys.readouterr().err
