@@ -150,6 +150,13 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
         assert float(row[7]) == pytest.approx(r["max_cup_slip_m"] * 1000, abs=0.005)
         assert row[9] == ("yes" if r["safe"] else "**no**")
     assert f"**{f['runs_total'] - f['unsafe']} of {f['runs_total']} safe**" in page
+    sw = runs["sweep"].output["by_controller"]
+    rows = table(page, "Robustness sweep")
+    assert [r[0].strip("`") for r in rows] == list(sw)
+    for row, c in zip(rows, sw.values(), strict=True):
+        assert int(row[1]) == c["n"]
+        assert float(row[2].split(" %")[0]) == pytest.approx(c["spill_rate"] * 100, abs=0.5)
+        assert float(row[6]) == pytest.approx(c["reach_time_s_median"], abs=0.005)
     rl = [runs[n].output for n in ("rl", "rl-cup") if n in runs]
     rows = table(page, "RL")
     assert [r[0].strip("`") for r in rows] == [o["env"] for o in rl]
