@@ -7,11 +7,11 @@ description: >
   noise up to 1 cm. Every sample runs both scenarios with every controller (paired runs).
   nmpc-robust is the NMPC made to hold up: it predicts the measured state forward by a known
   latency of 20 ms (the middle of the range), plans with the friction 30 % below the model's
-  (robust.friction) and keeps a spill margin of 0.7 instead of 0.45 (chosen from this sweep:
-  the default NMPC spilled once the true water stood 7.7 mm or more above the model's). The
-  NMPC runs without its wall-clock time budget here, so that a row does not depend on how
-  loaded the machine is. 12 samples x 2 scenarios x 3 controllers fit the 2-core VM (about
-  45 min while four others use it); a Ray cluster runs more samples of the same spec (--address).
+  (robust.friction) and keeps a spill margin of 0.7 instead of 0.45 (chosen from this sweep,
+  where the default NMPC spilled with the true water well above the model's: docs/results.md).
+  The NMPC runs without its wall-clock time budget here, so that a row does not depend on how
+  loaded the machine is. 12 samples x 2 scenarios x 3 controllers fit a 2-core machine; a Ray
+  cluster runs more samples of the same spec (--address).
 seed: 2026
 samples: 12
 scenarios: [full-cup, low-friction]
