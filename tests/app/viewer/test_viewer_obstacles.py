@@ -126,8 +126,15 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         assert max(zs) > zs[0] + 0.3 and zs[-1] < max(zs)  # up, then down
         tray0 = np.array(frames[0][0]["tray"]["position"][:2])
         assert along[0] == pytest.approx(float(np.dot(tray0, d)) - 2.0, abs=0.15)  # 2 m away
-        assert all(f["goal"]["id"] == goal_id and f["goal"]["status"] == "active"
-                   for f, b in frames if b in flight)  # the NMPC was driving all along
+        # the NMPC was driving when the ball was thrown, and its goal did not fail in the
+        # flight (it may be reached before the ball lands: the turn takes a second or two and
+        # the page's click as long on a busy machine's software WebGL)
+        during = [f["goal"] for f, b in frames if b in flight]
+        assert during[0]["id"] == goal_id and during[0]["status"] == "active", during[0]
+        assert all(g is None or (g["id"] == goal_id and g["status"] in ("active", "reached"))
+                   for g in during), during
+        assert wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"]
+                        == "reached", timeout=60)
         clearance = min(b["clearance_m"] for _, b in frames)
         assert clearance > 0.0, f"the ball hit the robot (clearance {clearance:.3f} m)"
         print(f"ball: closest {clearance:.3f} m to the moving robot, "
