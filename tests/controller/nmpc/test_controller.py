@@ -97,7 +97,8 @@ def test_plan_respects_the_constraints(fresh, robot, cup, model, home_q):
         assert robot.manipulability(x[ARM]) > 0.5 * lim.manipulability_min
     # multiple shooting: the gaps are closed to first order after the step
     gaps = [
-        np.abs(np.asarray(model.step(X[k], U[k, :8], h)).ravel() - X[k + 1]).max()
+        np.abs(np.asarray(model.step(X[k], U[k, fresh.solver.inputs.jerk], h)).ravel()
+               - X[k + 1]).max()
         for k, h in enumerate(fresh.config.intervals_s)
     ]
     assert max(gaps) < 1e-2

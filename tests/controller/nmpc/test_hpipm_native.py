@@ -94,7 +94,8 @@ def test_native_step_is_the_qp_solution(robot, cup, model, home_q):
         _, U_c = plugin.layout.split(w_c)
         if it == 0:  # later iterates' QPs are flat along some jerks (the objectives agree to
             # 1e-5 while a jerk differs by 0.1 m/s^3), so only the first pins the command
-            np.testing.assert_allclose(U_n[0, :8], U_c[0, :8],
+            jerk = native.inputs.jerk
+            np.testing.assert_allclose(U_n[0, jerk], U_c[0, jerk],
                                        atol=1e-4 * (1 + np.abs(U_c).max()))
         w = w_n
     assert np.isfinite(X_n).all()

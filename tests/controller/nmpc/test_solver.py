@@ -44,7 +44,8 @@ def test_iterated_rti_reaches_the_ipopt_optimum(robot, cup, model, home_q):
     X, U = solver.layout.split(w)
     Xi, Ui = solver.layout.split(w_ipopt)
     assert np.abs(X - Xi).max() < 2e-3
-    assert np.abs(U[:, :8] - Ui[:, :8]).max() < 0.05 * np.max(np.abs(Ui[:, :8])) + 1e-3
+    jerk = solver.inputs.jerk
+    assert np.abs(U[:, jerk] - Ui[:, jerk]).max() < 0.05 * np.max(np.abs(Ui[:, jerk])) + 1e-3
     assert X.shape == (n, model.nx)
 
 
