@@ -12,8 +12,11 @@ while ``prepare`` compiles, instead of a service test waiting for a build at the
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -26,20 +29,27 @@ _RUN_DIR = tempfile.mkdtemp(prefix="sloshless-test-data-")
 PREPARE_ORDER = ("straight-2m", "pillar", "waiter", "low-friction", "two-cups", "crossing",
                  "thrown-ball", "goal-side", "goal-behind", "two-goal")
 _prepare: subprocess.Popen | None = None
+#: A 7-DOF robot the suite also runs the NMPC on (tests/sims/test_runner_robots.py), prepared
+#: after the default robot's scenarios.
+GEN3_FILE = Path(__file__).resolve().parents[1] / "controller" / "data" / "robots" / \
+    "jackal-gen3.yaml"
 
 
 def _start_prepare() -> subprocess.Popen | None:
-    """``sloshless prepare`` of :data:`PREPARE_ORDER`, one build at a time at niceness 10, when
-    the NMPC code cache holds nothing yet (its log: ``prepare.log`` in the run's directory)."""
+    """``sloshless prepare`` of :data:`PREPARE_ORDER`, then straight-2m on :data:`GEN3_FILE`,
+    one build at a time at niceness 10, when the NMPC code cache holds nothing yet (its log:
+    ``prepare.log`` in the run's directory)."""
     from controller.nmpc.codegen import default_cache_dir
 
     cache = default_cache_dir()
     if cache.is_dir() and any(cache.glob("*.so")):
         return None
     log = open(Path(_RUN_DIR) / "prepare.log", "w")  # the child writes it
-    return subprocess.Popen(
-        [sys.executable, "-m", "app.cli", "prepare", "--jobs", "1", *PREPARE_ORDER],
-        stdout=log, stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(10))
+    cli = shlex.join([sys.executable, "-m", "app.cli", "prepare", "--jobs", "1"])
+    script = (f"{cli} {shlex.join(PREPARE_ORDER)}; "
+              f"{cli} --robot {shlex.quote(str(GEN3_FILE))} straight-2m")
+    return subprocess.Popen(["sh", "-c", script], stdout=log, stderr=subprocess.STDOUT,
+                            preexec_fn=lambda: os.nice(10), start_new_session=True)
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -57,12 +67,13 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:
-    if _prepare is not None and _prepare.poll() is None:
-        _prepare.terminate()
+    if _prepare is not None and _prepare.poll() is None:  # the shell and its prepare
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(_prepare.pid, signal.SIGTERM)
         try:
             _prepare.wait(10)
         except subprocess.TimeoutExpired:
-            _prepare.kill()
+            os.killpg(_prepare.pid, signal.SIGKILL)
     shutil.rmtree(_RUN_DIR, ignore_errors=True)
 
 

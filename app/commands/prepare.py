@@ -19,7 +19,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
-from app.commands._args import error
+from app.commands._args import add_robot_option, error, robot_file
 from controller.registry import CONTROLLERS
 
 
@@ -37,12 +37,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                    help="builds at a time, each in a process of its own (default: the CPUs)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_robot_option(p)
     p.set_defaults(func=run)
 
 
-def _build(path: str, controller: str | None) -> dict:
-    """Build ``path``'s controller (in a worker process); what happened, for the report."""
+def _build(path: str, controller: str | None, robot_path: str | None = None) -> dict:
+    """Build ``path``'s controller for the robot of ``robot_path`` (default: the default robot;
+    in a worker process); what happened, for the report."""
     from controller.kinematics import RobotModel
+    from controller.robot_description import load_robot_description
     from sims.loop import Scene, build_controller
     from sims.scenario import ScenarioError, load_scenario
 
@@ -50,7 +53,9 @@ def _build(path: str, controller: str | None) -> dict:
     try:
         scenario = load_scenario(path)
         name = controller or scenario.controller
-        build_controller(name, RobotModel(), Scene.from_scenario(scenario))
+        robot = RobotModel() if robot_path is None else \
+            RobotModel(load_robot_description(robot_path))
+        build_controller(name, robot, Scene.from_scenario(scenario))
     except (ScenarioError, ValueError, ImportError) as exc:
         return {"scenario": path, "ok": False, "error": str(exc).splitlines()[0],
                 "seconds": round(time.perf_counter() - t0, 2)}
@@ -60,10 +65,13 @@ def _build(path: str, controller: str | None) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from app.start import scenario_path
+    from controller.robot_description import DEFAULT_ROBOT_FILE
     from sims.scenario import shipped_scenarios
 
     if args.jobs < 1:
         return error("prepare", f"--jobs must be at least 1, got {args.jobs}")
+    robot = robot_file(args.robot)
+    robot_path = None if robot == DEFAULT_ROBOT_FILE else str(robot)
     paths = ([scenario_path(s) for s in args.scenarios] if args.scenarios
              else shipped_scenarios())
     missing = [str(p) for p in paths if not Path(p).is_file()]
@@ -82,11 +90,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.jobs == 1 or len(paths) == 1:  # in order, here
         for p in paths:
-            report(_build(str(p), args.controller))
+            report(_build(str(p), args.controller, robot_path))
     else:
         with ProcessPoolExecutor(max_workers=min(args.jobs, len(paths)),
                                  mp_context=get_context("spawn")) as pool:
-            for fut in as_completed([pool.submit(_build, str(p), args.controller)
+            for fut in as_completed([pool.submit(_build, str(p), args.controller, robot_path)
                                      for p in paths]):
                 report(fut.result())
     failed = [r for r in results if not r["ok"]]
