@@ -135,7 +135,12 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
                    for g in during), during
         assert wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"]
                         == "reached", timeout=60)
-        clearance = min(b["clearance_m"] for _, b in frames)
+        # while the NMPC drove, the ball never touched the robot (a robot that has reached its
+        # goal holds still and no controller dodges, as for the idle throw above)
+        driving = [b for f, b in frames if f["goal"] is not None and f["goal"]["id"] == goal_id
+                   and f["goal"]["status"] == "active"]
+        assert driving, "the goal was not active while the ball flew"
+        clearance = min(b["clearance_m"] for b in driving)
         assert clearance > 0.0, f"the ball hit the robot (clearance {clearance:.3f} m)"
         print(f"ball: closest {clearance:.3f} m to the moving robot, "
               f"{min(b['clearance_m'] for _, b in idle):.3f} m to the idle one")
