@@ -350,3 +350,11 @@ class CheckResult(StrictModel):
     max_tray_tilt_deg: float
     cup: CupConfig
     objects: list[ObjectVerdict] = Field(default_factory=list)
+
+    def first_violation(self) -> str:
+        """The earliest violation in words, ``kind (detail) at T s`` (``""``: none)."""
+        v = min(self.violations, key=lambda v: v.first_time_s, default=None)
+        if v is None:
+            return ""
+        what = f"{v.kind} ({v.detail})" if v.detail else v.kind
+        return f"{what} at {v.first_time_s:.2f} s"

@@ -264,12 +264,8 @@ class MoveItRelay:
         except Exception as exc:  # every plan gets an answer, never a dead relay
             line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             return RelayVerdict(seq=seq, error=line), None
-        first = min(res.original.violations, key=lambda v: v.first_time_s, default=None)
-        what = "" if first is None else (
-            f"{first.kind} ({first.detail}) at {first.first_time_s:.2f} s" if first.detail
-            else f"{first.kind} at {first.first_time_s:.2f} s")
         verdict = RelayVerdict(
             seq=seq, passes=not res.original.spills, retimed_passes=bool(res.passes),
             duration_s=res.original_duration_s, retimed_duration_s=res.duration_s,
-            first_violation=what, solve_ms=res.solve_ms)
+            first_violation=res.original.first_violation(), solve_ms=res.solve_ms)
         return verdict, (res.request.joint_trajectory if res.passes else None)

@@ -311,10 +311,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         state = RobotState(frame.t, np.array([frame.base.x, frame.base.y, frame.base.yaw]),
                            np.array([frame.base.v, frame.base.omega]), np.array(frame.arm.q),
                            np.array(frame.arm.dq))
-        with self._check_lock:  # the checks' own robot model, never the loop's
-            if self._check_model is None:
-                self._check_model = RobotModel(self.robot.config)
-            tracker = JointTrajectoryTracker(self._check_model, req.joint_trajectory,
+        with self.check_robot() as robot:
+            tracker = JointTrajectoryTracker(robot, req.joint_trajectory,
                                              self.settings.control_period_s)
             why = tracker.start_error(state)
             goal = tracker.final_goal(state.base_pose)

@@ -5,7 +5,9 @@ check runs where it is asked (one at a time, on a robot model of its own), never
 
 from __future__ import annotations
 
+import contextlib
 import threading
+from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
 from app.errors import InvalidInputError
@@ -37,6 +39,15 @@ class TrajectoryChecks:
         self._check_lock = threading.Lock()
         self._check_model: RobotModel | None = None
 
+    @contextlib.contextmanager
+    def check_robot(self) -> Iterator[RobotModel]:
+        """The trajectory work's own robot model (made on first use; never the control loop's,
+        whose pinocchio data the loop's telemetry uses), held by one caller at a time."""
+        with self._check_lock:
+            if self._check_model is None:
+                self._check_model = RobotModel(self.robot.config)
+            yield self._check_model
+
     def check_trajectory(self, req: TrajectoryCheckRequest) -> CheckResult:
         """The spill check of ``req`` with its payload (or cup), else the payload carried now, as
         the controllers model it (the tray contacts' friction scaled as the scene's, either way).
@@ -45,14 +56,12 @@ class TrajectoryChecks:
         Raises:
             InvalidInputError: the check refuses the input (e.g. a payload off the tray).
         """
-        with self._check_lock:
-            if self._check_model is None:
-                self._check_model = RobotModel(self.robot.config)
+        with self.check_robot() as robot:
             given = req.payload or req.cup
             try:
                 payload = (self.scene.model if given is None else
                            as_payload(given).with_tray_friction(self.scene.tray_friction))
-                return check_trajectory(req, robot=self._check_model, payload=payload)
+                return check_trajectory(req, robot=robot, payload=payload)
             except ValueError as exc:
                 msg = str(exc).removeprefix("payload: ")
                 if msg.startswith("payload["):

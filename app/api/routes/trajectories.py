@@ -97,14 +97,6 @@ class TrajectoryExecuteRequest(TrajectoryCheckRequest):
     allow_spill: bool = False
 
 
-def _first_violation(verdict: CheckResult) -> str:
-    v = min(verdict.violations, key=lambda v: v.first_time_s, default=None)
-    if v is None:
-        return "it breaks a limit"
-    what = f"{v.kind} ({v.detail})" if v.detail else v.kind
-    return f"{what} at {v.first_time_s:.2f} s"
-
-
 @router.post("/execute", response_model=GoalResponse, status_code=201,
              responses=errors(400, 401, 409, 413, 422),
              summary="Run a trajectory on the robot (a goal)")
@@ -120,6 +112,7 @@ def execute(body: TrajectoryExecuteRequest, runtime: RuntimeDep) -> GoalResponse
     verdict = runtime.check_trajectory(body)
     if verdict.spills and not body.allow_spill:
         raise InvalidInputError(
-            f"the trajectory does not pass the check: {_first_violation(verdict)}; retime it "
+            f"the trajectory does not pass the check: "
+            f"{verdict.first_violation() or 'it breaks a limit'}; retime it "
             "(POST /api/trajectories/retime) first", field="joint_trajectory")
     return goal_response(runtime.execute_trajectory(body, body.timeout_s))
