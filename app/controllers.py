@@ -21,6 +21,7 @@ Python), while the goal waits pending (:class:`sims.closed_loop.ControllerSource
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import io
 import logging
@@ -93,13 +94,48 @@ def _build_pickled(name: str, entry: str, robot_config: RobotConfig, scene: Scen
 
 
 
+#: How long a stopped worker has to end on SIGTERM before its process group is killed, s.
+WORKER_GRACE_S = 1.0
+
+
+def _lead_own_group() -> None:
+    """A worker's first step: lead a process group of its own, with the compilers it runs in it
+    (:func:`codegen.compilers_join_this_group`), so that :func:`_stop_worker` ends them all."""
+    os.setpgid(0, 0)
+    codegen.compilers_join_this_group()
+
+
+def _signal_group(proc, signum: int) -> None:
+    """``signum`` to the worker's process group, or to the worker alone while it has not made
+    its group yet (just started)."""
+    try:
+        os.killpg(proc.pid, signum)  # the group outlives its leader while a compiler runs
+    except ProcessLookupError:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(proc.pid, signum)
+
+
 def _stop_worker(proc, conn) -> None:
-    """Close a worker's pipe and end its process (waiting up to 5 s)."""
+    """Close a worker's pipe and end it with everything it runs: SIGTERM to its process group,
+    SIGKILL after :data:`WORKER_GRACE_S` if it still runs (a worker inside a long C call of
+    CasADi's cannot run its handler: left alone it would outlive the service, and the loop
+    process's exit, which joins it, would wait for it)."""
     if conn is not None:
         conn.close()
-    if proc is not None and proc.is_alive():
-        proc.terminate()
-        proc.join(5.0)
+    if proc is None or proc.pid is None:
+        return
+    if proc.is_alive():
+        _signal_group(proc, signal.SIGTERM)
+        proc.join(WORKER_GRACE_S)
+    if proc.is_alive():
+        log.info("%s did not end on SIGTERM within %.1f s: killing it", proc.name,
+                 WORKER_GRACE_S)
+    _signal_group(proc, signal.SIGKILL)  # its compilers too, even where it ended itself
+    proc.join(WORKER_GRACE_S)
+
+
+class WorkerClosedError(RuntimeError):
+    """A build that did not finish because its worker was closed (the service stopping)."""
 
 
 def _send_reply(conn, reply: tuple[bool, object]) -> None:
@@ -111,14 +147,14 @@ def _send_reply(conn, reply: tuple[bool, object]) -> None:
         conn.send((False, RuntimeError(f"{type(reply[1]).__name__}: {reply[1]}")))
 
 def _stop_on_sigterm(signum: int, frame: object) -> None:
-    """The build worker's SIGTERM (the service stopping it, :func:`_stop_worker`): the build in
-    progress ends with its compilers (:func:`codegen.stop_running_builds`), then the worker."""
-    codegen.stop_running_builds()
+    """A worker's SIGTERM (the service stopping it, :func:`_stop_worker`; its compilers have
+    the signal too): exit, leaving the temporary files of a build in progress cleaned up."""
     raise SystemExit(128 + signum)
 
 
 def _worker_main(conn: Connection) -> None:
     """The build worker: build what it is asked for until its pipe closes (or SIGTERM)."""
+    _lead_own_group()
     _lower_priority()
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     while True:
@@ -141,17 +177,22 @@ class BuildWorker:
         self._lock = threading.Lock()
         self._process: multiprocessing.process.BaseProcess | None = None
         self._conn: Connection | None = None
+        self._closed = False
+        self._spawn_lock = threading.Lock()  # a spawn and a close never interleave
 
     def _start(self) -> Connection:
-        if self._process is None or not self._process.is_alive():
-            ctx = multiprocessing.get_context("spawn")
-            here, there = ctx.Pipe()
-            self._process = ctx.Process(target=_worker_main, args=(there,),
-                                        name="sloshless-build", daemon=True)
-            self._process.start()
-            there.close()
-            self._conn = here
-        return self._conn
+        with self._spawn_lock:
+            if self._closed:
+                raise WorkerClosedError("the build worker is closed (the service is stopping)")
+            if self._process is None or not self._process.is_alive():
+                ctx = multiprocessing.get_context("spawn")
+                here, there = ctx.Pipe()
+                self._process = ctx.Process(target=_worker_main, args=(there,),
+                                            name="sloshless-build", daemon=True)
+                self._process.start()
+                there.close()
+                self._conn = here
+            return self._conn
 
     def build(self, name: str, robot_config: RobotConfig, scene: Scene) -> Controller:
         """``name`` built for ``scene`` in the worker (or here, if it cannot be pickled).
@@ -167,6 +208,9 @@ class BuildWorker:
                 ok, value = conn.recv()
             except (EOFError, OSError):
                 self._process = None
+                if self._closed:
+                    raise WorkerClosedError("the build was stopped (the service is stopping)") \
+                        from None
                 raise RuntimeError("the controller build process died") from None
         if not ok:
             raise value
@@ -175,9 +219,12 @@ class BuildWorker:
         return pickle.loads(value)
 
     def close(self) -> None:
-        """Stop the worker (a build in progress is abandoned)."""
-        proc, conn = self._process, self._conn
-        self._process = self._conn = None
+        """Stop the worker for good (a build in progress is abandoned, and no build starts
+        it again)."""
+        with self._spawn_lock:
+            self._closed = True
+            proc, conn = self._process, self._conn
+            self._process = self._conn = None
         _stop_worker(proc, conn)
 
 
@@ -211,7 +258,9 @@ def _planner_main(conn: Connection, robot_config: RobotConfig) -> None:
     ``("planner", key, bytes)`` (a planner, its robot this process's own model of
     ``robot_config``: no answer) and ``("plan", key, inputs)`` (answered ``(True, bytes)``, the
     plan pickled with the planner's shared objects by name, or ``(False, error)``)."""
+    _lead_own_group()
     _set_niceness(PLANNER_NICENESS)
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     robot = RobotModel(robot_config)
     planners: dict[int, Any] = {}
     while True:
@@ -254,6 +303,7 @@ class PlanWorker:
         self._process: multiprocessing.process.BaseProcess | None = None
         self._conn: Connection | None = None
         self._started = False
+        self._closed = False
         #: the planners sent, by key (kept alive so their keys stay theirs), oldest first
         self._sent: dict[int, Any] = {}
 
@@ -281,16 +331,19 @@ class PlanWorker:
         return future
 
     def _connection(self) -> Connection:
-        if self._process is None or not self._process.is_alive():
-            ctx = multiprocessing.get_context("spawn")
-            here, there = ctx.Pipe()
-            self._process = ctx.Process(target=_planner_main,
-                                        args=(there, self._robot_config),
-                                        name="sloshless-plan", daemon=True)
-            self._process.start()
-            there.close()
-            self._conn, self._sent = here, {}
-        return self._conn
+        with self._lock:  # never a new process once closed
+            if self._closed:
+                raise WorkerClosedError("the plan worker is closed (the service is stopping)")
+            if self._process is None or not self._process.is_alive():
+                ctx = multiprocessing.get_context("spawn")
+                here, there = ctx.Pipe()
+                self._process = ctx.Process(target=_planner_main,
+                                            args=(there, self._robot_config),
+                                            name="sloshless-plan", daemon=True)
+                self._process.start()
+                there.close()
+                self._conn, self._sent = here, {}
+            return self._conn
 
     def _run(self) -> None:
         try:  # not at the loop's priority, should the loop's thread have started this one
@@ -307,6 +360,8 @@ class PlanWorker:
             if future is None:  # start
                 try:
                     self._connection()
+                except WorkerClosedError:
+                    return
                 except Exception:
                     log.exception("starting the goal planning process")
                 continue
@@ -337,10 +392,12 @@ class PlanWorker:
         return _loads(value, shared)
 
     def close(self) -> None:
-        """Stop the worker (a plan in progress is abandoned)."""
+        """Stop the worker for good (a plan in progress is abandoned)."""
         self._jobs.put(None)
-        proc, conn = self._process, self._conn
-        self._process = self._conn = None
+        with self._lock:
+            self._closed = True
+            proc, conn = self._process, self._conn
+            self._process = self._conn = None
         _stop_worker(proc, conn)
 
 
@@ -427,6 +484,10 @@ class ControllerPool:
                     inst = self.worker.build(name, self._robot_config, scene)
                 else:
                     inst = build_controller(name, RobotModel(self._robot_config), scene)
+            except WorkerClosedError as exc:
+                log.info("controller %s not built: %s", name, exc)
+                raise UnavailableError(f"controller {name!r} not built: {exc}",
+                                       field="controller") from None
             except Exception as exc:
                 log.exception("building controller %s", name)
                 raise UnavailableError(f"controller {name!r} failed to start: {exc}",

@@ -390,6 +390,10 @@ class LoopProcess(TrajectoryChecks):
                           EXIT_TIMEOUT_S)
                 proc.terminate()
                 proc.join(EXIT_TIMEOUT_S)
+            if proc.is_alive():  # the API process's own exit would wait for it for ever
+                log.error("the loop process did not end on SIGTERM: killing it")
+                proc.kill()
+                proc.join(EXIT_TIMEOUT_S)
         for conn in (self._calls, self._frames):
             if conn is not None:
                 conn.close()

@@ -210,6 +210,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
             try:
                 self.controllers.get(name)
             except Exception as exc:  # reported through health and on the first goal
+                if self._stop.is_set():
+                    return
                 log.warning("controller %s not ready: %s", name, exc)
 
     def stop(self, brake_timeout_s: float = 2.0) -> None:

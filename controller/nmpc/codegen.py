@@ -28,7 +28,6 @@ import shutil
 import signal
 import subprocess
 import tempfile
-import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -43,21 +42,18 @@ OPT_FLAGS = (("-O2", "-march=native", "-ffp-contract=off"), ("-O1",))
 #: Environment variable whose flags (split on spaces) replace :data:`OPT_FLAGS`.
 ENV_FLAGS = "SLOSHLESS_CODEGEN_FLAGS"
 
-#: The process groups of the compilers this process runs now (each in a session of its own,
-#: with the compiler's own children: cc1, as, ld), for :func:`stop_running_builds`.
-_RUNNING: set[int] = set()
-_RUNNING_LOCK = threading.Lock()
+#: Whether each compiler runs in a session of its own (with its children: cc1, as, ld), out of
+#: reach of the terminal's Ctrl-C, which an interrupted compile answers by killing that session
+#: itself. A worker process that is stopped as a whole process group (the service's build
+#: worker) keeps its compilers in its group instead: :func:`compilers_join_this_group`.
+_OWN_SESSION = True
 
 
-def stop_running_builds() -> None:
-    """Kill every compiler this process is running now, with the programs it runs (a builder
-    that is stopped, e.g. the service's build worker on SIGTERM, leaves no compiler behind
-    burning a core for a minute)."""
-    with _RUNNING_LOCK:
-        groups = list(_RUNNING)
-    for group in groups:
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(group, signal.SIGKILL)
+def compilers_join_this_group() -> None:
+    """Run this process's compilers in its own process group from now on, so that a signal to
+    the group (a worker being stopped) ends them too."""
+    global _OWN_SESSION
+    _OWN_SESSION = False
 
 
 def opt_flags_default() -> tuple[tuple[str, ...], ...]:
@@ -214,18 +210,18 @@ def compile_atomically(cc: str, args: list[str], so: Path,
         out = Path(tmp) / so.name
         sources = [str(p) for p in write_sources(Path(tmp))] if write_sources else []
         cmd = [cc, *sources, *(a.replace("{out}", str(out)) for a in args)]
+        own_session = _OWN_SESSION
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)
-        with _RUNNING_LOCK:
-            _RUNNING.add(proc.pid)
+                                start_new_session=own_session)
         try:
             stdout, stderr = proc.communicate()
         finally:
-            with _RUNNING_LOCK:
-                _RUNNING.discard(proc.pid)
-            if proc.poll() is None:  # interrupted (SystemExit from a signal handler)
+            if proc.poll() is None:  # interrupted (KeyboardInterrupt, SystemExit)
                 with contextlib.suppress(ProcessLookupError, PermissionError):
-                    os.killpg(proc.pid, signal.SIGKILL)
+                    if own_session:
+                        os.killpg(proc.pid, signal.SIGKILL)
+                    else:
+                        proc.kill()
                 proc.wait()
         if proc.returncode != 0:
             raise subprocess.CalledProcessError(proc.returncode, cmd, stdout, stderr)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
 import subprocess
 import sys
 import time
+import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -45,6 +47,77 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+#: The environment variable that tags every process of a service a test starts (inherited
+#: by its loop process, workers and compilers), so that none can outlive the test unseen.
+TAG_VAR = "PYTEST_SLOSHLESS_SERVICE"
+
+
+def tagged_processes(tag: str) -> dict[int, str]:
+    """The running processes (zombies aside) whose environment has ``TAG_VAR=tag``, with their
+    command lines (``/proc``)."""
+    want = f"{TAG_VAR}={tag}".encode()
+    out = {}
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if want in (proc / "environ").read_bytes().split(b"\0") and \
+                    process_alive(int(proc.name)):
+                out[int(proc.name)] = (proc / "cmdline").read_bytes().replace(b"\0", b" ") \
+                    .decode(errors="replace")
+        except OSError:
+            continue
+    return out
+
+
+def spawn_service(args: list[str], env: dict[str, str]) -> tuple[subprocess.Popen, str]:
+    """``sloshless ARGS`` with ``env`` and a fresh :data:`TAG_VAR`, its output (stdout and
+    stderr) on a pipe; the process and its tag."""
+    tag = uuid.uuid4().hex
+    exe = Path(sys.executable).with_name("sloshless")
+    proc = subprocess.Popen([str(exe), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env={**env, TAG_VAR: tag})
+    return proc, tag
+
+
+def stop_service(proc: subprocess.Popen, tag: str, sig: int = signal.SIGTERM,
+                 timeout_s: float = 30.0) -> tuple[int | None, str]:
+    """Stop a service of :func:`spawn_service`: ``sig``, then up to ``timeout_s`` s for it to
+    exit; its exit code and output. Never waits for ever: a service that does not exit, and
+    whatever of its processes outlives it (holding its output pipe open), is killed, and then
+    the test fails naming them (a stopped service leaves nothing running)."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=timeout_s)
+        hung = False
+    except subprocess.TimeoutExpired:
+        hung = True
+    left = wait_for_value(lambda: tagged_processes(tag), lambda v: not v, timeout_s=5.0)
+    for pid in left:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    if hung or left:
+        proc.kill()
+        try:
+            out, _ = proc.communicate(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            out = "(its output pipe is still held open)"
+        raise AssertionError(
+            (f"serve did not exit within {timeout_s:.0f} s; " if hung else "")
+            + f"left running after it (killed now): {left}\nits output:\n{out}")
+    return proc.returncode, out
+
+
+def wait_for_value(fn: Callable[[], T], done: Callable[[T], bool], timeout_s: float,
+                   period: float = 0.1) -> T:
+    """Poll ``fn`` until ``done`` of its value holds or ``timeout_s`` s pass; the last value."""
+    deadline = time.monotonic() + timeout_s
+    while not done(value := fn()) and time.monotonic() < deadline:
+        time.sleep(period)
+    return value
+
+
 @contextmanager
 def serve_running(*args: str, ready_s: float = 120.0, viser_port: int | None = None,
                   env: dict[str, str] | None = None
@@ -53,25 +126,23 @@ def serve_running(*args: str, ready_s: float = 120.0, viser_port: int | None = N
     the service's own default settings (no ``SLOSHLESS_*`` from the environment but the shared
     NMPC code cache and the test's data directory, plus ``env``); yields the process, a client
     of it and the port once ``/api/health`` answers 200 (within ``ready_s`` s), stops it with
-    SIGTERM afterwards (if it still runs). With ``viser_port`` the 3D view runs, on that port
-    (``--viser-port``), instead of ``--no-viewer``.
+    SIGTERM afterwards (if it still runs: :func:`stop_service`, which fails the test should
+    the service hang or leave a process behind). With ``viser_port`` the 3D view runs, on that
+    port (``--viser-port``), instead of ``--no-viewer``.
     """
     port = free_port()
     view = ["--no-viewer"] if viser_port is None else ["--viser-port", str(viser_port)]
-    exe = Path(sys.executable).with_name("sloshless")
     keep = ("SLOSHLESS_CACHE_DIR", "SLOSHLESS_DATA_DIR")
     full_env = {k: v for k, v in os.environ.items()
                 if not k.startswith("SLOSHLESS_") or k in keep}
     full_env.update(env or {})
-    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), *view, *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=full_env)
+    proc, tag = spawn_service(["serve", "--port", str(port), *view, *args], full_env)
     http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=180.0)
     try:
         deadline = time.monotonic() + ready_s
         while True:
             if proc.poll() is not None:
-                raise AssertionError("serve exited:\n" + proc.stdout.read())
+                raise AssertionError("serve exited:\n" + stop_service(proc, tag)[1])
             try:
                 if http.get("/api/health").status_code == 200:
                     break
@@ -82,13 +153,7 @@ def serve_running(*args: str, ready_s: float = 120.0, viser_port: int | None = N
         yield proc, http, port
     finally:
         http.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.communicate(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.communicate()
+        stop_service(proc, tag)
 
 
 @contextmanager

@@ -10,8 +10,6 @@ import json
 import os
 import signal
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -21,7 +19,7 @@ from mcap.reader import make_reader
 
 from app.goal_store import RESTART_MESSAGE
 from sims.recording import is_finished, read_messages
-from tests.app.helpers import kill_service
+from tests.app.helpers import kill_service, spawn_service, stop_service
 
 pytestmark = pytest.mark.slow
 
@@ -41,10 +39,7 @@ class Serve:
         port = _free_port()
         env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_")}
         env |= {"SLOSHLESS_DATA_DIR": str(data_dir), "SLOSHLESS_CONTROLLER": "baseline"}
-        exe = Path(sys.executable).with_name("sloshless")
-        self.proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--no-viewer"],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, env=env)
+        self.proc, self.tag = spawn_service(["serve", "--port", str(port), "--no-viewer"], env)
         self.http = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0)
         deadline = time.monotonic() + 120.0
         while True:
@@ -66,12 +61,7 @@ class Serve:
 
     def close(self, sig: int = signal.SIGTERM) -> None:
         self.http.close()
-        self.proc.send_signal(sig)
-        try:
-            self.proc.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.communicate()
+        stop_service(self.proc, self.tag, sig)
 
 
 def test_sigkill_mid_goal_then_restart(tmp_path: Path) -> None:

@@ -7,10 +7,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -19,7 +16,7 @@ import pytest
 from websockets.sync.client import connect as ws_connect
 
 from controller.kinematics import shipped_urdf_path
-from tests.app.helpers import near_goal, wait_for
+from tests.app.helpers import near_goal, spawn_service, stop_service, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -78,13 +75,11 @@ def _free_port() -> int:
 class Service:
     def __init__(self) -> None:
         self.port, self.viser_port = _free_port(), _free_port()
-        exe = Path(sys.executable).with_name("sloshless")
         env = {k: v for k, v in os.environ.items()
                if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_DATA_DIR"}
-        self.proc = subprocess.Popen(
-            [str(exe), "serve", "--port", str(self.port), "--viser-port", str(self.viser_port),
-             "--controller", "baseline"],
-            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        self.proc, self.tag = spawn_service(
+            ["serve", "--port", str(self.port), "--viser-port", str(self.viser_port),
+             "--controller", "baseline"], env)
         self.url = f"http://127.0.0.1:{self.port}"
         self.http = httpx.Client(base_url=self.url, timeout=10.0)
 
@@ -101,13 +96,7 @@ class Service:
 
     def terminate(self) -> tuple[int, str]:
         self.http.close()
-        self.proc.send_signal(signal.SIGTERM)
-        try:
-            out, _ = self.proc.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            out, _ = self.proc.communicate()
-        return self.proc.returncode, out
+        return stop_service(self.proc, self.tag)
 
 
 @pytest.fixture(scope="module")

@@ -93,7 +93,6 @@ def test_yaw_is_judged_only_for_controllers_that_control_it(client: TestClient) 
     assert wait_for(lambda: _status(client, free["id"]) == "reached")
 
 
-@pytest.mark.slow
 def _compilers_in(path) -> list[str]:
     """The command lines of the running processes that name ``path`` (a build's compilers)."""
     out = []
@@ -107,6 +106,7 @@ def _compilers_in(path) -> list[str]:
     return out
 
 
+@pytest.mark.slow
 def test_a_goal_on_a_cold_cache_is_answered_at_once_while_its_controller_builds(
         tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A new user's first goal: nothing compiled yet (an empty NMPC code cache). The POST is
