@@ -3,7 +3,7 @@
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-$(shell cat pyproject.toml Makefile | sha1sum | cut -c1-12)
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml setup.py Makefile | sha1sum | cut -c1-12)
 # HPIPM + BLASFEO built for AVX2/FMA (with headers), from acados' PyPI distribution. It vendors a
 # slimmed casadi of its own, so it goes into its own directory (--target), never onto sys.path;
 # controller/nmpc/hpipm_native.py finds it there and compiles the NMPC's QP driver against it.
@@ -21,7 +21,7 @@ $(BIN)/python:
 
 # Runtime + rl (the run command serves the rl controller too) + scale (Ray sweeps) + test + docs
 # (the documentation site, built by the tests) extras, editable.
-$(STAMP): pyproject.toml Makefile | $(BIN)/python
+$(STAMP): pyproject.toml setup.py Makefile | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[rl,scale,test,docs]'
 	rm -rf $(HPIPM_DIR)
 	$(BIN)/pip install --quiet --no-deps --target $(HPIPM_DIR) '$(HPIPM_PKG)' || \

@@ -12,7 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from app.commands._args import error
+from sloshless.app.commands._args import error
 
 #: Modules under app.commands, in the order their commands appear in ``--help``.
 COMMANDS: tuple[str, ...] = (
@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
-        importlib.import_module(f"app.commands.{name}").register(sub)
+        importlib.import_module(f"sloshless.app.commands.{name}").register(sub)
     return parser
 
 

@@ -35,14 +35,14 @@ from multiprocessing.connection import Connection
 from queue import SimpleQueue
 from typing import Any
 
-from app.errors import ControllerUnavailableError, UnavailableError
-from app.schemas import ControllerAvailability
-from controller.interface import Controller
-from controller.kinematics import RobotModel
-from controller.nmpc import codegen
-from controller.registry import CONTROLLERS
-from controller.robot_config import RobotConfig
-from sims.loop import Scene, build_controller
+from sloshless.app.errors import ControllerUnavailableError, UnavailableError
+from sloshless.app.schemas import ControllerAvailability
+from sloshless.controller.interface import Controller
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.nmpc import codegen
+from sloshless.controller.registry import CONTROLLERS
+from sloshless.controller.robot_config import RobotConfig
+from sloshless.sims.loop import Scene, build_controller
 
 log = logging.getLogger(__name__)
 

@@ -31,9 +31,9 @@ import foxglove
 from foxglove.channels import FrameTransformsChannel, PosesInFrameChannel, SceneUpdateChannel
 from foxglove.websocket import ChannelView, Client, ServerListener
 
-from app.schemas import TelemetryFrame
-from sims import foxglove_scene as fox
-from sims.recording import model_schema
+from sloshless.app.schemas import TelemetryFrame
+from sloshless.sims import foxglove_scene as fox
+from sloshless.sims.recording import model_schema
 
 log = logging.getLogger(__name__)
 

@@ -19,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from app.schemas import GoalResponse
+from sloshless.app.schemas import GoalResponse
 
 log = logging.getLogger(__name__)
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from app.errors import ConflictError, NotFoundError
-from app.schemas import GoalResponse
-from controller.interface import Goal
-from sims.goal_queue import GoalFinishedError, GoalQueue, GoalRecord, UnknownGoalError
+from sloshless.app.errors import ConflictError, NotFoundError
+from sloshless.app.schemas import GoalResponse
+from sloshless.controller.interface import Goal
+from sloshless.sims.goal_queue import GoalFinishedError, GoalQueue, GoalRecord, UnknownGoalError
 
 Listener = Callable[[GoalResponse], None]
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from app.loop_stats import histogram_difference, histogram_quantile
+from sloshless.app.loop_stats import histogram_difference, histogram_quantile
 
 #: The issue's targets for a load run (4 REST clients, 50 WebSocket clients, 1 CPU hog).
 LATE_P99_MS_TARGET = 2.0

@@ -18,19 +18,19 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
-from app.api import api_router
-from app.api.handlers import install_handlers
-from app.api.middleware import BodySizeLimit
-from app.bridges.base import RobotBridge
-from app.controllers import BuildWorker
-from app.goal_store import GoalStore
-from app.recordings import RecordingDirectory
-from app.runtime import Runtime
-from app.settings import Settings, get_settings
-from app.start import Start, make_bridge, resolve_start
-from app.ws import TelemetryHub
-from app.ws import router as ws_router
-from controller.kinematics import RobotModel
+from sloshless.app.api import api_router
+from sloshless.app.api.handlers import install_handlers
+from sloshless.app.api.middleware import BodySizeLimit
+from sloshless.app.bridges.base import RobotBridge
+from sloshless.app.controllers import BuildWorker
+from sloshless.app.goal_store import GoalStore
+from sloshless.app.recordings import RecordingDirectory
+from sloshless.app.runtime import Runtime
+from sloshless.app.settings import Settings, get_settings
+from sloshless.app.start import Start, make_bridge, resolve_start
+from sloshless.app.ws import TelemetryHub
+from sloshless.app.ws import router as ws_router
+from sloshless.controller.kinematics import RobotModel
 
 log = logging.getLogger(__name__)
 
@@ -78,9 +78,9 @@ def _start_relay(settings: Settings, runtime: Any) -> Any:
     in this process, for the payload the service carries when each plan comes."""
     if not settings.moveit_relay.enabled:
         return None
-    from app.bridges.moveit_relay import MoveItRelay
-    from controller.payload import as_payload
-    from controller.retime import retime
+    from sloshless.app.bridges.moveit_relay import MoveItRelay
+    from sloshless.controller.payload import as_payload
+    from sloshless.controller.retime import retime
 
     robot = RobotModel(runtime.robot.config)  # the relay's own model, never the loop's
 
@@ -100,7 +100,7 @@ def robot_for(settings: Settings) -> RobotModel:
     """
     if settings.robot is None:
         return RobotModel()
-    from controller.robot_description import load_robot_description
+    from sloshless.controller.robot_description import load_robot_description
 
     return RobotModel(load_robot_description(settings.robot))
 
@@ -146,7 +146,7 @@ def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory =
         hub = TelemetryHub(runtime, settings.telemetry_hz, settings.ws_send_timeout_s)
         try:
             if settings.viewer:
-                from app.viewer import Viewer
+                from sloshless.app.viewer import Viewer
 
                 viewer = Viewer(runtime, settings)
                 viewer.start()

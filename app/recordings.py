@@ -23,12 +23,12 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from app.errors import InvalidInputError, NotFoundError
-from app.schemas import RecordingInfo
-from app.settings import RecordingSettings
-from sims import record_messages as topics
-from sims.foxglove_scene import FoxgloveScene
-from sims.recording import McapRecorder, is_finished, recover
+from sloshless.app.errors import InvalidInputError, NotFoundError
+from sloshless.app.schemas import RecordingInfo
+from sloshless.app.settings import RecordingSettings
+from sloshless.sims import record_messages as topics
+from sloshless.sims.foxglove_scene import FoxgloveScene
+from sloshless.sims.recording import McapRecorder, is_finished, recover
 
 log = logging.getLogger(__name__)
 

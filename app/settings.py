@@ -33,9 +33,9 @@ from pydantic_settings import (
     YamlConfigSettingsSource,
 )
 
-from controller.obstacles import MAX_SCENE_OBSTACLES, ObstacleShape
-from controller.validation import FiniteFrozenModel, error_line
-from sims.loop import BrakeLimits, ReachCriteria
+from sloshless.controller.obstacles import MAX_SCENE_OBSTACLES, ObstacleShape
+from sloshless.controller.validation import FiniteFrozenModel, error_line
+from sloshless.sims.loop import BrakeLimits, ReachCriteria
 
 ENV_PREFIX = "SLOSHLESS_"
 CONFIG_FILE_ENV = "SLOSHLESS_CONFIG_FILE"

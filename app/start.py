@@ -6,11 +6,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from app.bridges.base import RobotBridge
-from app.settings import Settings
-from controller.cup import CupConfig
-from controller.kinematics import RobotModel
-from controller.payload import Payload
+from sloshless.app.bridges.base import RobotBridge
+from sloshless.app.settings import Settings
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.payload import Payload
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ def scenario_path(name: str) -> Path:
     """A shipped scenario by name (``straight-2m``), or a YAML path."""
     if name.endswith((".yaml", ".yml")) or "/" in name:
         return Path(name)
-    from sims.scenario import scenarios_dir
+    from sloshless.sims.scenario import scenarios_dir
 
     return scenarios_dir() / f"{name}.yaml"
 
@@ -59,8 +59,8 @@ def resolve_start(settings: Settings, robot: RobotModel | None = None) -> Start:
         ValueError: the scenario cannot be loaded, or its arm angles do not fit the robot (the
             message names the file and field).
     """
-    from sims.loop import Scene
-    from sims.scenario import load_scenario
+    from sloshless.sims.loop import Scene
+    from sloshless.sims.scenario import load_scenario
 
     sc = load_scenario(scenario_path(settings.scenario))
     base = sc.robot.base
@@ -79,10 +79,10 @@ def resolve_start(settings: Settings, robot: RobotModel | None = None) -> Start:
 def make_bridge(settings: Settings, robot: RobotModel, start: Start) -> RobotBridge:
     """The bridge named by ``settings.bridge`` (not yet connected)."""
     if settings.bridge == "rosbridge":
-        from app.bridges.rosbridge import RosbridgeBridge
+        from sloshless.app.bridges.rosbridge import RosbridgeBridge
 
         return RosbridgeBridge(settings.rosbridge, robot=robot)
-    from app.bridges.sim import SimBridge
+    from sloshless.app.bridges.sim import SimBridge
 
     return SimBridge(robot, start.payload, start.base_pose, start.q, settings.control_hz,
                      twin_config=start.twin,

@@ -18,8 +18,8 @@ import threading
 
 import numpy as np
 
-from app.bridges.base import BridgeReading
-from app.schemas import (
+from sloshless.app.bridges.base import BridgeReading
+from sloshless.app.schemas import (
     ArmFrame,
     BaseFrame,
     BridgeHealth,
@@ -34,14 +34,14 @@ from app.schemas import (
     TrayFrame,
     WaterFrame,
 )
-from controller.angles import tilt_deg_of
-from controller.cup import CupConfig
-from controller.interface import ControllerInfo, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel, rotation_to_quat_wxyz
-from controller.payload import Payload, as_payload
-from controller.slosh import SloshParams
-from controller.water_drive import WaterDrive, container_motion, rise_azimuth_deg
-from sims.closed_loop import Preparing
+from sloshless.controller.angles import tilt_deg_of
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import ControllerInfo, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, rotation_to_quat_wxyz
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.slosh import SloshParams
+from sloshless.controller.water_drive import WaterDrive, container_motion, rise_azimuth_deg
+from sloshless.sims.closed_loop import Preparing
 
 
 def quat_wxyz_to_rotation(q: list[float] | np.ndarray) -> np.ndarray:

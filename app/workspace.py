@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.errors import InfeasibleGoalError
-from app.settings import ArenaBounds
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.urdf_builder import BASE_LINK
-from controller.urdf_chain import UrdfJoint, chain
+from sloshless.app.errors import InfeasibleGoalError
+from sloshless.app.settings import ArenaBounds
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.urdf_builder import BASE_LINK
+from sloshless.controller.urdf_chain import UrdfJoint, chain
 
 
 @dataclass(frozen=True)

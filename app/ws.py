@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from app.api.deps import token_matches, websocket_token
-from app.runtime import Runtime
+from sloshless.app.api.deps import token_matches, websocket_token
+from sloshless.app.runtime import Runtime
 
 log = logging.getLogger(__name__)
 

@@ -32,11 +32,11 @@ import numpy as np
 import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
-from controller.angles import rot_z, wrap_angle, yaw_of
-from controller.cup import CupConfig
-from controller.interface import Command, ControllerInfo, Goal, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel, damped_least_squares
-from controller.payload import Payload, as_payload
+from sloshless.controller.angles import rot_z, wrap_angle, yaw_of
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, damped_least_squares
+from sloshless.controller.payload import Payload, as_payload
 
 # Peak |ds/dtau|, |d2s/dtau2|, |d3s/dtau3| of the quintic time scaling.
 QUINTIC_PEAK_VEL = 1.875

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.urdf_chain import UrdfJoint, rpy_matrix
+from sloshless.controller.urdf_chain import UrdfJoint, rpy_matrix
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
-from controller.angles import wrap_angle
+from sloshless.controller.angles import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ class Command:
         """Standing still: no base motion, ``n_arm`` joint rates of zero (default: the default
         robot's arm)."""
         if n_arm is None:
-            from controller.robot_description import default_robot_description
+            from sloshless.controller.robot_description import default_robot_description
 
             n_arm = default_robot_description().n_arm
         return cls(0.0, 0.0, np.zeros(n_arm))

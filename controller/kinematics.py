@@ -25,20 +25,20 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from controller.robot_config import ArmMount, BaseConfig, RobotConfig, TrayConfig
-from controller.robot_description import (
+from sloshless.controller.robot_config import ArmMount, BaseConfig, RobotConfig, TrayConfig
+from sloshless.controller.robot_description import (
     RobotDescription,
     default_robot_description,
     load_robot_description,
 )
-from controller.urdf_builder import (
+from sloshless.controller.urdf_builder import (
     BASE_LINK,
     TRAY_LINK,
     WHEEL_JOINTS,
     arm_link_names,
     build_urdf,
 )
-from controller.urdf_chain import chain, chain_fk_casadi, homogeneous
+from sloshless.controller.urdf_chain import chain, chain_fk_casadi, homogeneous
 
 SHIPPED_URDF = "sloshless_robot.urdf"
 TRAY_FRAME = TRAY_LINK
@@ -51,7 +51,7 @@ ARM_BASE_FRAME = arm_link_names(default_robot_description())[
 
 def shipped_urdf_path() -> Path:
     """Path of the URDF shipped for the default robot."""
-    return Path(str(resources.files("controller.data").joinpath(SHIPPED_URDF)))
+    return Path(str(resources.files("sloshless.controller.data").joinpath(SHIPPED_URDF)))
 
 
 def config_of_description(description: RobotDescription,

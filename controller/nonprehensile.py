@@ -45,8 +45,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from controller.cup import CupConfig
-from controller.payload import Contact, Payload
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import Contact, Payload
 
 
 class ContactMargins(NamedTuple):

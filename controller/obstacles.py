@@ -39,8 +39,8 @@ from pydantic import (
     model_validator,
 )
 
-from controller.cup import GRAVITY
-from controller.validation import format_validation_error, shown_name
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.validation import format_validation_error, shown_name
 
 #: Obstacle slots of the NMPC (stage parameters): at most this many are avoided at once.
 MAX_OBSTACLES = 4

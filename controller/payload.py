@@ -44,10 +44,10 @@ from pydantic import (
     model_validator,
 )
 
-from controller.cup import WATER_DENSITY, CupConfig
-from controller.robot_config import default_robot_config
-from controller.slosh import SloshParams
-from controller.validation import error_message, error_path, shown_name
+from sloshless.controller.cup import WATER_DENSITY, CupConfig
+from sloshless.controller.robot_config import default_robot_config
+from sloshless.controller.slosh import SloshParams
+from sloshless.controller.validation import error_message, error_path, shown_name
 
 MAX_OBJECTS = 8
 _EPS = 1e-9

@@ -6,16 +6,16 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from controller.cup import CupConfig
-from controller.interface import Controller
-from controller.kinematics import RobotModel
-from controller.payload import Payload, as_payload
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Controller
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.payload import Payload, as_payload
 
 #: name -> "module:Class"; each class is constructed as ``Cls(robot, payload, config=None)``.
 CONTROLLERS: dict[str, str] = {
-    "nmpc": "controller.nmpc:NmpcController",
-    "baseline": "controller.baseline:BaselineController",
-    "rl": "controller.rl.policy:RlController",
+    "nmpc": "sloshless.controller.nmpc:NmpcController",
+    "baseline": "sloshless.controller.baseline:BaselineController",
+    "rl": "sloshless.controller.rl.policy:RlController",
 }
 
 

@@ -28,11 +28,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.angles import rot_z, wrap_angle
-from controller.interface import Command, ControllerInfo, Goal, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.nmpc.dynamics import ACC, ARM, NUV, POSE, integrate_jerk
-from controller.nmpc.time_optimal import Segment
+from sloshless.controller.angles import rot_z, wrap_angle
+from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.nmpc.dynamics import ACC, ARM, NUV, POSE, integrate_jerk
+from sloshless.controller.nmpc.time_optimal import Segment
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
 

@@ -15,7 +15,7 @@ from typing import Annotated
 import yaml
 from pydantic import Field, PositiveFloat, ValidationError
 
-from controller.validation import FiniteFrozenModel, format_validation_error
+from sloshless.controller.validation import FiniteFrozenModel, format_validation_error
 
 #: Bounds no mobile manipulator exceeds (a chassis of 10^300 m had infinite inertias, a wheel of
 #: 10^-323 m an infinite speed limit): sizes from 1 mm to 10 m, offsets within 10 m, angles
@@ -100,7 +100,7 @@ def load_robot_config(path: str | Path | None = None) -> RobotConfig:
     """
     if path is None:
         source = DEFAULT_ROBOT_YAML
-        text = resources.files("controller.data").joinpath(DEFAULT_ROBOT_YAML).read_text()
+        text = resources.files("sloshless.controller.data").joinpath(DEFAULT_ROBOT_YAML).read_text()
     else:
         source = str(path)
         try:

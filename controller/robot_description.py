@@ -35,10 +35,15 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
-from controller.collision_spheres import LinkSphere, SphereCover, body_spheres, cover_chain
-from controller.robot_file import ArmSpec, BaseLimits, JointLimitOverride, RobotFile
-from controller.urdf_chain import UrdfJoint, chain_fk_casadi, parse_joints, rpy_matrix
-from controller.validation import error_message, error_path
+from sloshless.controller.collision_spheres import (
+    LinkSphere,
+    SphereCover,
+    body_spheres,
+    cover_chain,
+)
+from sloshless.controller.robot_file import ArmSpec, BaseLimits, JointLimitOverride, RobotFile
+from sloshless.controller.urdf_chain import UrdfJoint, chain_fk_casadi, parse_joints, rpy_matrix
+from sloshless.controller.validation import error_message, error_path
 
 #: The shipped robot files (``controller/data/robots/``, package data: installed with the package).
 ROBOTS_DIR = Path(__file__).resolve().parent / "data" / "robots"

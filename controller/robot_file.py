@@ -21,7 +21,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, PositiveFloat, model_validator
 
-from controller.validation import FiniteFrozenModel
+from sloshless.controller.validation import FiniteFrozenModel
 
 #: Sizes from 1 mm to 10 m, offsets within 10 m, angles within 10 rad (as robot_config).
 MAX_LENGTH_M = 10.0

@@ -23,11 +23,11 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from controller.collision_spheres import LinkSphere
-from controller.kinematics import BASE_LINK, TRAY_FRAME, RobotModel
-from controller.obstacles import Obstacle
-from controller.payload import Payload, as_payload
-from controller.urdf_builder import arm_link_names
+from sloshless.controller.collision_spheres import LinkSphere
+from sloshless.controller.kinematics import BASE_LINK, TRAY_FRAME, RobotModel
+from sloshless.controller.obstacles import Obstacle
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.urdf_builder import arm_link_names
 
 #: The Jaco2 j2n6s300's hand-placed arm spheres: (name, link, radius m); ``upper_arm``'s centre
 #: is midway between its link and the next at home, the others' at their link's origin.

@@ -55,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.cup import GRAVITY, CupConfig
+from sloshless.controller.cup import GRAVITY, CupConfig
 
 XI11 = 1.84118  # first zero of J1' (first antisymmetric mode of a circular cylinder)
 WATER_KINEMATIC_VISCOSITY = 1.0e-6  # m^2/s, water at 20 C

@@ -50,13 +50,13 @@ import pinocchio as pin
 from pydantic import ValidationError
 from scipy.interpolate import BPoly, CubicHermiteSpline, CubicSpline
 
-from controller.angles import tilts_of
-from controller.cup import GRAVITY, CupConfig
-from controller.kinematics import TRAY_FRAME, RobotModel, default_model
-from controller.nonprehensile import support_margins
-from controller.payload import Payload, PayloadError, as_payload
-from controller.slosh import SloshDivergedError, SloshParams, bob_offset
-from controller.trajectory_schema import (
+from sloshless.controller.angles import tilts_of
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.nonprehensile import support_margins
+from sloshless.controller.payload import Payload, PayloadError, as_payload
+from sloshless.controller.slosh import SloshDivergedError, SloshParams, bob_offset
+from sloshless.controller.trajectory_schema import (
     CheckOptions,
     CheckResult,
     JointTrajectory,
@@ -64,8 +64,8 @@ from controller.trajectory_schema import (
     TrajectoryCheckRequest,
     Violation,
 )
-from controller.validation import format_validation_error
-from controller.water_drive import WaterDrive, container_drive
+from sloshless.controller.validation import format_validation_error
+from sloshless.controller.water_drive import WaterDrive, container_drive
 
 G_UP = np.array([0.0, 0.0, GRAVITY])  # -g_world, m/s^2
 SPILL_MARGIN_FLOOR = -1000.0  # reported instead of -inf once the surface has passed vertical

@@ -40,9 +40,9 @@ from pydantic import (
     model_validator,
 )
 
-from controller.cup import CupConfig
-from controller.payload import Payload
-from controller.validation import StrictModel, format_validation_error
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import Payload
+from sloshless.controller.validation import StrictModel, format_validation_error
 
 BASE_JOINTS: tuple[str, str, str] = ("base_x", "base_y", "base_yaw")
 #: MoveIt planar joint variable suffixes, in the order of :data:`BASE_JOINTS`.

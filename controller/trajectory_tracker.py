@@ -26,12 +26,12 @@ import time
 
 import numpy as np
 
-from controller.angles import wrap_angle
-from controller.interface import Command, ControllerInfo, Goal, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.replay import ReplayGains
-from controller.trajectory_check import _interpolant
-from controller.trajectory_schema import JointTrajectory
+from sloshless.controller.angles import wrap_angle
+from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.replay import ReplayGains
+from sloshless.controller.trajectory_check import _interpolant
+from sloshless.controller.trajectory_schema import JointTrajectory
 
 #: How far the robot may stand from a file's first point for it to start: rad (each arm
 #: joint, the base's heading) and m (the base's position).

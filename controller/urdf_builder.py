@@ -21,11 +21,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from controller.angles import tilt_of_cos
-from controller.robot_config import RobotConfig
+from sloshless.controller.angles import tilt_of_cos
+from sloshless.controller.robot_config import RobotConfig
 
 if TYPE_CHECKING:
-    from controller.robot_description import RobotDescription
+    from sloshless.controller.robot_description import RobotDescription
 
 BASE_LINK = "base_link"
 CHASSIS_LINK = "chassis_link"
@@ -248,7 +248,7 @@ def build_urdf(config: RobotConfig, description: RobotDescription | None = None)
     of ``description`` (default: the default robot's) mounted at ``config.arm_mount``, and the
     tray at ``config.tray`` in the chain's tip link."""
     if description is None:
-        from controller.robot_description import default_robot_description
+        from sloshless.controller.robot_description import default_robot_description
 
         description = default_robot_description()
     name = "sloshless_" + re.sub(r"\W", "_", description.name)

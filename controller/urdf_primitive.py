@@ -17,8 +17,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from controller.collision_spheres import resolve_mesh
-from controller.robot_description import RobotDescription
+from sloshless.controller.collision_spheres import resolve_mesh
+from sloshless.controller.robot_description import RobotDescription
 
 CAPSULE_RGBA = "0.6 0.62 0.68 1"
 

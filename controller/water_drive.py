@@ -38,8 +38,8 @@ import math
 
 import numpy as np
 
-from controller.cup import GRAVITY
-from controller.slosh import SloshParams, SloshSimulator
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.slosh import SloshParams, SloshSimulator
 
 G_WORLD = np.array([0.0, 0.0, -GRAVITY])
 

@@ -20,9 +20,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sims.plot import plot_run
-from sims.runner import RunTrace, run_scenario
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.sims.plot import plot_run
+from sloshless.sims.runner import RunTrace, run_scenario
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 
 
 def main() -> None:

@@ -25,10 +25,10 @@ import math
 
 from pydantic import ValidationError
 
-from controller.payload import Payload, PayloadObject
-from controller.slosh import SloshParams
-from sims.runner import run_scenario
-from sims.scenario import GoalSpec, Scenario, format_validation_error
+from sloshless.controller.payload import Payload, PayloadObject
+from sloshless.controller.slosh import SloshParams
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import GoalSpec, Scenario, format_validation_error
 
 
 def tea_tray() -> Payload:

@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import argparse
 
-from controller.cup import CupConfig
-from controller.obstacles import Obstacle
-from sims.runner import run_scenario
-from sims.scenario import GoalSpec, Scenario
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.obstacles import Obstacle
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import GoalSpec, Scenario
 
 
 def pillar_scene() -> Scenario:

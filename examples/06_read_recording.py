@@ -69,9 +69,9 @@ def _dependencies_first(files: Any) -> list[Any]:
 
 def record_a_run(path: Path) -> None:
     """The baseline carrying the cup of ``straight-2m``, recorded as ``sim run --record`` does."""
-    from sims.run_recording import RunRecorder
-    from sims.runner import run_scenario
-    from sims.scenario import load_scenario, scenarios_dir
+    from sloshless.sims.run_recording import RunRecorder
+    from sloshless.sims.runner import run_scenario
+    from sloshless.sims.scenario import load_scenario, scenarios_dir
 
     scenario = load_scenario(scenarios_dir() / "straight-2m.yaml")
     recorder = RunRecorder(path, scenario.name, "baseline")   # a loop hook

@@ -24,9 +24,9 @@ import json
 import tempfile
 from pathlib import Path
 
-from sims.sweep.execute import run_sweep
-from sims.sweep.report import plot, summarize
-from sims.sweep.spec import SweepSpec
+from sloshless.sims.sweep.execute import run_sweep
+from sloshless.sims.sweep.report import plot, summarize
+from sloshless.sims.sweep.spec import SweepSpec
 
 
 def main() -> None:

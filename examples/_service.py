@@ -82,7 +82,7 @@ def service(args: argparse.Namespace, ready_s: float = 120.0) -> Iterator[Servic
     with tempfile.TemporaryDirectory(prefix="sloshless-example-") as data:
         env = {**os.environ, "SLOSHLESS_TOKEN": token, "SLOSHLESS_DATA_DIR": data}
         exe = shutil.which("sloshless", path=str(Path(sys.executable).parent))
-        cmd = [exe] if exe else [sys.executable, "-m", "app.cli"]   # the console script
+        cmd = [exe] if exe else [sys.executable, "-m", "sloshless.app.cli"]   # the console script
         cmd += ["serve", "--port", str(port), "--no-viewer", "--controller", "baseline"]
         print(f"starting: sloshless {' '.join(cmd[cmd.index('serve'):])}", flush=True)
         log = Path(data) / "serve.log"                  # its output, shown if it fails

@@ -7,12 +7,11 @@ stage functions the first time it meets this payload (about a minute), then load
 ~/.cache/sloshless/nmpc.
 """
 
-from sims.runner import run_scenario
-from sims.scenario import load_scenario, scenarios_dir
+import sloshless
 
-scenario = load_scenario(scenarios_dir() / "waiter.yaml")  # or any scenario YAML of your own
-for name in ("baseline", "nmpc"):                           # controller.registry.CONTROLLERS
-    result = run_scenario(scenario, name)                   # the same closed loop as `sim run`
+scenario = sloshless.load_scenario(sloshless.scenarios_dir() / "waiter.yaml")  # or your own
+for name in ("baseline", "nmpc"):                            # sloshless.CONTROLLERS
+    result = sloshless.run_scenario(scenario, name)          # the same closed loop as `sim run`
     goal = result.goals[0]
     print(f"{name:>8}: reached {goal.reached} in {goal.time_s:.2f} s, "
           f"spilled {result.spilled}, min spill margin {result.min_spill_margin:.2f}, "

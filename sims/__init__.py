@@ -20,25 +20,25 @@ import importlib
 from typing import Any
 
 _EXPORTS = {
-    "Twin": "sims.twin",
-    "TwinConfig": "sims.config",
-    "TwinTelemetry": "sims.telemetry",
-    "TwinMetrics": "sims.telemetry",
-    "ObjectTelemetry": "sims.telemetry",
-    "ObjectMetrics": "sims.telemetry",
-    "Scene": "sims.loop",
-    "build_controller": "sims.loop",
-    "GoalSupervisor": "sims.loop",
-    "ReachCriteria": "sims.loop",
-    "RealtimePacer": "sims.pacing",
-    "Scenario": "sims.scenario",
-    "ScenarioError": "sims.scenario",
-    "load_scenario": "sims.scenario",
-    "shipped_scenarios": "sims.scenario",
-    "run_scenario": "sims.runner",
-    "RunResult": "sims.runner",
-    "RunTrace": "sims.runner",
-    "plot_run": "sims.plot",
+    "Twin": "sloshless.sims.twin",
+    "TwinConfig": "sloshless.sims.config",
+    "TwinTelemetry": "sloshless.sims.telemetry",
+    "TwinMetrics": "sloshless.sims.telemetry",
+    "ObjectTelemetry": "sloshless.sims.telemetry",
+    "ObjectMetrics": "sloshless.sims.telemetry",
+    "Scene": "sloshless.sims.loop",
+    "build_controller": "sloshless.sims.loop",
+    "GoalSupervisor": "sloshless.sims.loop",
+    "ReachCriteria": "sloshless.sims.loop",
+    "RealtimePacer": "sloshless.sims.pacing",
+    "Scenario": "sloshless.sims.scenario",
+    "ScenarioError": "sloshless.sims.scenario",
+    "load_scenario": "sloshless.sims.scenario",
+    "shipped_scenarios": "sloshless.sims.scenario",
+    "run_scenario": "sloshless.sims.runner",
+    "RunResult": "sloshless.sims.runner",
+    "RunTrace": "sloshless.sims.runner",
+    "plot_run": "sloshless.sims.plot",
 }
 
 __all__ = sorted(_EXPORTS)
@@ -47,4 +47,4 @@ __all__ = sorted(_EXPORTS)
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'sims' has no attribute {name!r}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

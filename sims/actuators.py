@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.interface import Command
+from sloshless.controller.interface import Command
 
 
 @dataclass

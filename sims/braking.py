@@ -20,13 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from controller.interface import Command, Controller, RobotState
-from controller.kinematics import RobotModel
-from controller.nmpc import NmpcController
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.safe_stop import SafeStop
-from controller.payload import Payload
-from sims.loop import BrakeLimits, one_line
+from sloshless.controller.interface import Command, Controller, RobotState
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.nmpc import NmpcController
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.safe_stop import SafeStop
+from sloshless.controller.payload import Payload
+from sloshless.sims.loop import BrakeLimits, one_line
 
 log = logging.getLogger(__name__)
 

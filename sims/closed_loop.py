@@ -41,12 +41,12 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from controller.interface import Command, Controller, ControllerInfo, RobotState
-from controller.kinematics import RobotModel
-from controller.obstacles import Obstacle
-from sims.braking import Brakes, command_nu, nmpc_config
-from sims.goal_queue import FailReason, GoalQueue, GoalRecord
-from sims.loop import (
+from sloshless.controller.interface import Command, Controller, ControllerInfo, RobotState
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.obstacles import Obstacle
+from sloshless.sims.braking import Brakes, command_nu, nmpc_config
+from sloshless.sims.goal_queue import FailReason, GoalQueue, GoalRecord
+from sloshless.sims.loop import (
     BrakeLimits,
     GoalCheck,
     GoalSupervisor,

@@ -12,7 +12,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
-from sims.realism import RealismConfig
+from sloshless.sims.realism import RealismConfig
 
 
 class TwinConfig(BaseModel):

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.cup import CupConfig
-from controller.payload import PayloadObject
-from controller.slosh import SloshParams
-from sims.bullet import BulletClient, cross3, quat_xyzw_from_rotation, rows_from_quat_xyzw
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import PayloadObject
+from sloshless.controller.slosh import SloshParams
+from sloshless.sims.bullet import BulletClient, cross3, quat_xyzw_from_rotation, rows_from_quat_xyzw
 
 
 @dataclass(frozen=True)

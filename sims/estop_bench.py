@@ -26,13 +26,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.kinematics import RobotModel
-from controller.nmpc.controller import NmpcController
-from controller.nmpc.min_time import MinTimeResult, min_time_stop
-from sims.closed_loop import ClosedLoop
-from sims.fault_injection import check_injection_times, run_first_goal
-from sims.loop import ReachCriteria, TrayObservation, at_rest
-from sims.scenario import Scenario
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.nmpc.controller import NmpcController
+from sloshless.controller.nmpc.min_time import MinTimeResult, min_time_stop
+from sloshless.sims.closed_loop import ClosedLoop
+from sloshless.sims.fault_injection import check_injection_times, run_first_goal
+from sloshless.sims.loop import ReachCriteria, TrayObservation, at_rest
+from sloshless.sims.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def rest_tolerance(criteria: ReachCriteria, n_nu: int | None = None) -> np.ndarr
     robot's): base ``v`` below ``rest_speed_mps``, ``omega`` and the joint rates below
     ``rest_rate_radps``."""
     if n_nu is None:
-        from controller.nmpc.layout import STATE
+        from sloshless.controller.nmpc.layout import STATE
 
         n_nu = STATE.n_nu
     return np.array([criteria.rest_speed_mps] + [criteria.rest_rate_radps] * (n_nu - 1))

@@ -14,12 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.interface import Controller
-from controller.kinematics import RobotModel, default_model
-from controller.nmpc import SolverFailedError
-from sims.loop import ReachCriteria, Scene, TrayObservation, at_rest, build_controller
-from sims.runner import LoopHook, RunResult, run_scenario
-from sims.scenario import Scenario
+from sloshless.controller.interface import Controller
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.nmpc import SolverFailedError
+from sloshless.sims.loop import ReachCriteria, Scene, TrayObservation, at_rest, build_controller
+from sloshless.sims.runner import LoopHook, RunResult, run_scenario
+from sloshless.sims.scenario import Scenario
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,8 @@ SDK (``foxglove.layouts``): a 3D panel in frame ``world`` with the robot (the UR
 ``/robot_description``, posed by ``/tf``), the payload, obstacles, goal and plan; beside it plots
 of the slosh (deg), the spill margin and the tray's acceleration, and the commands.
 
-``python -m sims.foxglove_layout > docs/foxglove-layout.json`` writes the shipped file (a test
-checks the two agree). The plots name both telemetry flavours: the service's
+``python -m sloshless.sims.foxglove_layout > docs/foxglove-layout.json`` writes the shipped
+file (a test checks the two agree). The plots name both telemetry flavours: the service's
 (``/telemetry.objects[0].water.slosh_deg``) and the runner's (``/telemetry.slosh_deg``); the one
 a file does not hold plots nothing.
 """
@@ -15,7 +15,7 @@ import json
 
 import foxglove.layouts as fl
 
-from sims import foxglove_scene as fox
+from sloshless.sims import foxglove_scene as fox
 
 
 def _series(*paths: tuple[str, str]) -> list[fl.PlotSeries]:

@@ -51,9 +51,9 @@ from foxglove.messages import (
     Vector3,
 )
 
-from controller.kinematics import RobotModel
-from controller.payload import Payload, PayloadObject
-from controller.urdf_builder import BASE_LINK
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.payload import Payload, PayloadObject
+from sloshless.controller.urdf_builder import BASE_LINK
 
 TF = "/tf"
 SCENE_PAYLOAD = "/scene/payload"

@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Literal
 
-from controller.interface import Goal
+from sloshless.controller.interface import Goal
 
 GoalStatus = Literal["pending", "active", "reached", "failed", "canceled", "aborted"]
 FailReason = Literal["unreachable", "timeout", "solver"]

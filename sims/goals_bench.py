@@ -14,9 +14,9 @@ import math
 
 import numpy as np
 
-from controller.kinematics import RobotModel, default_model
-from sims.runner import run_scenario
-from sims.scenario import Scenario
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import Scenario
 
 #: Half the arena's side, m.
 HALF_SIDE = 3.0

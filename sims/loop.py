@@ -31,14 +31,14 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
 
-from controller.angles import tilt_of, yaw_of
-from controller.cup import CupConfig
-from controller.interface import Controller, Goal, GoalTolerance, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.obstacles import Obstacle
-from controller.payload import Payload, as_payload
-from controller.registry import make_controller
-from controller.validation import format_validation_error
+from sloshless.controller.angles import tilt_of, yaw_of
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Controller, Goal, GoalTolerance, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.obstacles import Obstacle
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.registry import make_controller
+from sloshless.controller.validation import format_validation_error
 
 
 class ReachCriteria(BaseModel):

@@ -25,10 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from controller.kinematics import RobotModel, default_model
-from sims.loop import Scene, TrayObservation, build_controller
-from sims.runner import run_scenario
-from sims.scenario import Scenario
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.sims.loop import Scene, TrayObservation, build_controller
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import Scenario
 
 #: Every how many solves a problem is kept as a candidate for the IPOPT comparison.
 RECORD_EVERY = 25
@@ -124,7 +124,7 @@ def ipopt_reference(samples: Sequence[tuple[Any, tuple[np.ndarray, np.ndarray, n
     """Each ``(controller, (w, x0, P))`` of ``samples`` solved by IPOPT with the exact Hessian
     (the controller's NLP, :meth:`RtiSolver.build_ipopt`, uncompiled and on CasADi's HPIPM, one
     per payload and config) from ``w`` with node 0 at ``x0``, and the same RTI step uncompiled."""
-    from controller.nmpc.solver import RtiSolver
+    from sloshless.controller.nmpc.solver import RtiSolver
 
     ref = IpoptReference()
     nlps: dict[str, Any] = {}  # one IPOPT problem per (payload, config)

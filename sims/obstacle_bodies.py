@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.obstacles import Obstacle
+from sloshless.controller.obstacles import Obstacle
 
 #: Clearances beyond this (m) are reported as this.
 CLEARANCE_RANGE_M = 10.0

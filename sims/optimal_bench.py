@@ -25,15 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.interface import GoalTolerance
-from controller.kinematics import RobotModel, default_model
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.costs import obstacle_params
-from controller.nmpc.time_optimal import resample_guess, time_optimal_transport
-from controller.replay import TrajectoryReplay
-from sims.loop import ReachCriteria, Scene, TrayObservation, build_controller
-from sims.runner import run_scenario
-from sims.scenario import Scenario
+from sloshless.controller.interface import GoalTolerance
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.costs import obstacle_params
+from sloshless.controller.nmpc.time_optimal import resample_guess, time_optimal_transport
+from sloshless.controller.replay import TrajectoryReplay
+from sloshless.sims.loop import ReachCriteria, Scene, TrayObservation, build_controller
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import Scenario
 
 #: The optimum ends each goal within this fraction of the runner's tolerances. On the full
 #: tolerance it ends on all three edges at once (1.0000 cm, 2.00° yaw, 2.00° tilt on two-goal),

@@ -8,9 +8,9 @@ the service's loop, so the two run the same ticks from the same start
 
 from __future__ import annotations
 
-from sims.closed_loop import ClosedLoop
-from sims.goal_queue import GoalQueue, GoalRecord
-from sims.scenario import Scenario
+from sloshless.sims.closed_loop import ClosedLoop
+from sloshless.sims.goal_queue import GoalQueue, GoalRecord
+from sloshless.sims.scenario import Scenario
 
 
 class ScenarioPlay:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sims.runner import RunResult, RunTrace
+from sloshless.sims.runner import RunResult, RunTrace
 
 
 def plot_run(trace: RunTrace, result: RunResult, path: str | Path) -> Path:

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from controller.interface import RobotState
+from sloshless.controller.interface import RobotState
 
 
 class RealismConfig(BaseModel):

@@ -24,9 +24,9 @@ import numpy as np
 from foxglove.messages import PosesInFrame
 from pydantic import BaseModel, ConfigDict, Field
 
-from sims import foxglove_scene as fox
-from sims.foxglove_scene import FoxgloveScene, plan_message
-from sims.recording import McapRecorder, model_schema
+from sloshless.sims import foxglove_scene as fox
+from sloshless.sims.foxglove_scene import FoxgloveScene, plan_message
+from sloshless.sims.recording import McapRecorder, model_schema
 
 COMMANDS = "/commands"
 GOALS = "/goals"

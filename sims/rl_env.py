@@ -39,18 +39,18 @@ import pybullet as pb
 from gymnasium import spaces
 from pybullet_utils.bullet_client import BulletClient
 
-from controller import kinova_j2n6s300 as kin
-from controller.angles import tilt_of, tilt_of_cos
-from controller.kinematics import (
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.angles import tilt_of, tilt_of_cos
+from sloshless.controller.kinematics import (
     ARM_BASE_FRAME,
     TRAY_FRAME,
     RobotModel,
     default_model,
     shipped_urdf_path,
 )
-from controller.rl.config import ReachTaskConfig
-from controller.rl.servo import JointServo
-from controller.rl.spaces import (
+from sloshless.controller.rl.config import ReachTaskConfig
+from sloshless.controller.rl.servo import JointServo
+from sloshless.controller.rl.spaces import (
     GOAL_DIM,
     OBS_DIM,
     compute_reward,
@@ -58,7 +58,7 @@ from controller.rl.spaces import (
     goal_vector,
     observation_vector,
 )
-from controller.rl.workspace import Workspace
+from sloshless.controller.rl.workspace import Workspace
 
 
 @contextlib.contextmanager
@@ -115,7 +115,7 @@ class KinovaReachEnv(gym.Env):
         cup: Any = None,
         **overrides: Any,
     ) -> None:
-        from controller.cup import CupConfig
+        from sloshless.controller.cup import CupConfig
 
         if render_mode is not None:
             raise ValueError("render_mode: KinovaReachEnv renders nothing (use None)")
@@ -123,8 +123,8 @@ class KinovaReachEnv(gym.Env):
         self.cup = cup if isinstance(cup, CupConfig) else CupConfig.model_validate(cup or {})
         self._water = None
         if self.task.tilt_source == "water" and type(self) is KinovaReachEnv:
-            from controller.slosh import SloshParams
-            from controller.water_drive import WaterDrive
+            from sloshless.controller.slosh import SloshParams
+            from sloshless.controller.water_drive import WaterDrive
 
             self._water = WaterDrive(SloshParams.from_cup(self.cup))
         self.robot = robot or default_model()
@@ -434,8 +434,8 @@ class KinovaCupReachEnv(KinovaReachEnv):
         twin: dict[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
-        from sims.config import TwinConfig
-        from sims.twin import Twin
+        from sloshless.sims.config import TwinConfig
+        from sloshless.sims.twin import Twin
 
         overrides = _with_default_tilt_weight(config, overrides, self.DEFAULT_TILT_WEIGHT)
         super().__init__(config, robot, render_mode, cup=cup, **overrides)
@@ -456,7 +456,7 @@ class KinovaCupReachEnv(KinovaReachEnv):
         self._twin.reset((0.0, 0.0, 0.0), self._q)
 
     def _advance(self, action: np.ndarray) -> bool:
-        from controller.interface import Command
+        from sloshless.controller.interface import Command
 
         h = self.task.dt / self.task.substeps
         q, dq = self._q, self._dq

@@ -26,13 +26,13 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from controller.interface import Command, ControllerInfo
-from sims import record_messages as topics
-from sims.foxglove_scene import FoxgloveScene, ObjectPose
-from sims.loop import TrayObservation
-from sims.recording import McapRecorder
-from sims.scenario import GoalSpec
-from sims.telemetry import TwinTelemetry
+from sloshless.controller.interface import Command, ControllerInfo
+from sloshless.sims import record_messages as topics
+from sloshless.sims.foxglove_scene import FoxgloveScene, ObjectPose
+from sloshless.sims.loop import TrayObservation
+from sloshless.sims.recording import McapRecorder
+from sloshless.sims.scenario import GoalSpec
+from sloshless.sims.telemetry import TwinTelemetry
 
 
 def dataclass_schema(cls: type) -> dict[str, Any]:

@@ -24,11 +24,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 from tqdm import tqdm
 
-from controller.interface import Controller
-from controller.kinematics import RobotModel, default_model
-from sims.closed_loop import ClosedLoop, OneController
-from sims.goal_queue import GoalQueue, GoalRecord
-from sims.loop import (
+from sloshless.controller.interface import Controller
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.sims.closed_loop import ClosedLoop, OneController
+from sloshless.sims.goal_queue import GoalQueue, GoalRecord
+from sloshless.sims.loop import (
     MPC_CONTROLLERS,
     BrakeLimits,
     ReachCriteria,
@@ -37,10 +37,10 @@ from sims.loop import (
     build_controller,
     observe,
 )
-from sims.playback import ScenarioPlay
-from sims.scenario import Scenario, check_start_clear
-from sims.telemetry import TwinTelemetry
-from sims.twin import Twin
+from sloshless.sims.playback import ScenarioPlay
+from sloshless.sims.scenario import Scenario, check_start_clear
+from sloshless.sims.telemetry import TwinTelemetry
+from sloshless.sims.twin import Twin
 
 HOLD_AFTER_S = 1.0
 

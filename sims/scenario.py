@@ -60,12 +60,17 @@ from pydantic import (
     model_validator,
 )
 
-from controller.cup import CupConfig
-from controller.interface import Goal
-from controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
-from controller.payload import Payload
-from controller.validation import FiniteFrozenModel, error_message, more_errors, shown_name
-from sims.config import TwinConfig
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Goal
+from sloshless.controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
+from sloshless.controller.payload import Payload
+from sloshless.controller.validation import (
+    FiniteFrozenModel,
+    error_message,
+    more_errors,
+    shown_name,
+)
+from sloshless.sims.config import TwinConfig
 
 MAX_SCENARIO_BYTES = 256 * 1024
 ControllerName = Literal["nmpc", "baseline", "rl"]
@@ -99,7 +104,7 @@ class RobotStart(FiniteFrozenModel):
         robot the scenario runs on checks its own: :meth:`q_for`)."""
         if v == "home":
             return v
-        from controller.robot_description import default_robot_description
+        from sloshless.controller.robot_description import default_robot_description
 
         desc = default_robot_description()
         if len(v) == desc.n_arm:
@@ -123,7 +128,7 @@ class RobotStart(FiniteFrozenModel):
     @property
     def q(self) -> tuple[float, ...]:
         """The start joint angles on the default robot, rad."""
-        from controller.robot_description import default_robot_description
+        from sloshless.controller.robot_description import default_robot_description
 
         desc = default_robot_description()
         return self.q_for(desc.lower, desc.upper, desc.home)
@@ -262,8 +267,8 @@ def check_start_clear(obstacles: tuple[Obstacle, ...], start: RobotStart, payloa
     Raises:
         ObstacleError: ``obstacles[i] (name): position: the robot starts in collision ...``.
     """
-    from controller.kinematics import default_model
-    from controller.robot_spheres import robot_spheres, sphere_centres
+    from sloshless.controller.kinematics import default_model
+    from sloshless.controller.robot_spheres import robot_spheres, sphere_centres
 
     robot = robot or default_model()
     spheres = robot_spheres(robot, payload)
@@ -432,7 +437,7 @@ def load_payload(path: str | Path) -> Payload:
 
 def scenarios_dir() -> Path:
     """The folder of shipped scenarios."""
-    return Path(str(resources.files("sims").joinpath("scenarios")))
+    return Path(str(resources.files("sloshless.sims").joinpath("scenarios")))
 
 
 def shipped_scenarios() -> list[Path]:

@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from controller.kinematics import RobotModel, default_model
-from sims.loop import Scene, build_controller
-from sims.mpc_bench import pct
-from sims.runner import run_scenario
-from sims.scenario import Scenario
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.sims.loop import Scene, build_controller
+from sloshless.sims.mpc_bench import pct
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import Scenario
 
 #: The issue's targets on the 2-core VM: NMPC tick p50 / p99 (ms) and the real-time factors.
 TARGETS = {"tick_p50_ms": 1.5, "tick_p99_ms": 4.0, "realtime_factor_nmpc": 4.0,

@@ -14,8 +14,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.cup import GRAVITY
-from controller.obstacles import Obstacle
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.obstacles import Obstacle
 
 #: upright's launch velocity, m/s (world; thrown along +y).
 UPRIGHT_V0 = (0.0, 2.67, 3.68)

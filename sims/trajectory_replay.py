@@ -20,13 +20,13 @@ import math
 
 from pydantic import BaseModel, Field
 
-from controller.cup import CupConfig
-from controller.kinematics import RobotModel, default_model
-from controller.payload import Payload
-from controller.replay import ReplayGains
-from controller.trajectory_schema import TrajectoryCheckRequest
-from controller.trajectory_tracker import JointTrajectoryTracker
-from sims.config import TwinConfig
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.payload import Payload
+from sloshless.controller.replay import ReplayGains
+from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
+from sloshless.controller.trajectory_tracker import JointTrajectoryTracker
+from sloshless.sims.config import TwinConfig
 
 #: Peak slip above which a replay fails, m (issue 31: "without a spill or a slip over 5 mm").
 MAX_SLIP_M = 0.005
@@ -84,8 +84,8 @@ def replay_trajectory(request: TrajectoryCheckRequest, robot: RobotModel | None 
     Raises:
         ValueError: the payload does not fit, the first point is outside the joint limits.
     """
-    from controller.retime.retimer import resolve_payload
-    from sims.twin import Twin
+    from sloshless.controller.retime.retimer import resolve_payload
+    from sloshless.sims.twin import Twin
 
     robot = robot or default_model()
     pl = resolve_payload(request, payload, robot)

@@ -49,24 +49,24 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from controller.angles import tilt_of_cos
-from controller.cup import GRAVITY, CupConfig
-from controller.interface import Command, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel, integrate_unicycle
-from controller.obstacles import Obstacle, parse_obstacles
-from controller.payload import Payload, PayloadObject, as_payload
-from controller.slosh import SloshParams
-from controller.validation import finite_vector
-from sims import bullet
-from sims.actuators import ActuatorLimits, Actuators
-from sims.bullet import cross3
-from sims.config import TwinConfig
-from sims.cup_body import ObjectBody, object_mass_properties
-from sims.obstacle_bodies import ObstacleBodies
-from sims.pacing import RealtimePacer
-from sims.realism import CommandDelay, Jitter, Sensors, steps_of
-from sims.telemetry import ObjectMetrics, ObjectTelemetry, TwinMetrics, TwinTelemetry
-from sims.water import CupWater
+from sloshless.controller.angles import tilt_of_cos
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, integrate_unicycle
+from sloshless.controller.obstacles import Obstacle, parse_obstacles
+from sloshless.controller.payload import Payload, PayloadObject, as_payload
+from sloshless.controller.slosh import SloshParams
+from sloshless.controller.validation import finite_vector
+from sloshless.sims import bullet
+from sloshless.sims.actuators import ActuatorLimits, Actuators
+from sloshless.sims.bullet import cross3
+from sloshless.sims.config import TwinConfig
+from sloshless.sims.cup_body import ObjectBody, object_mass_properties
+from sloshless.sims.obstacle_bodies import ObstacleBodies
+from sloshless.sims.pacing import RealtimePacer
+from sloshless.sims.realism import CommandDelay, Jitter, Sensors, steps_of
+from sloshless.sims.telemetry import ObjectMetrics, ObjectTelemetry, TwinMetrics, TwinTelemetry
+from sloshless.sims.water import CupWater
 
 _MOTOR_FORCE = 1e6  # N m: arm velocity motors far stronger than any contact load
 

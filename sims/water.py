@@ -17,8 +17,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.slosh import SloshParams
-from controller.water_drive import WaterDrive
+from sloshless.controller.slosh import SloshParams
+from sloshless.controller.water_drive import WaterDrive
 
 
 class CupWater:

@@ -39,13 +39,13 @@ def _start_prepare() -> subprocess.Popen | None:
     """``sloshless prepare`` of :data:`PREPARE_ORDER`, then straight-2m on :data:`GEN3_FILE`,
     one build at a time at niceness 10, when the NMPC code cache holds nothing yet (its log:
     ``prepare.log`` in the run's directory)."""
-    from controller.nmpc.codegen import default_cache_dir
+    from sloshless.controller.nmpc.codegen import default_cache_dir
 
     cache = default_cache_dir()
     if cache.is_dir() and any(cache.glob("*.so")):
         return None
     log = open(Path(_RUN_DIR) / "prepare.log", "w")  # the child writes it
-    cli = shlex.join([sys.executable, "-m", "app.cli", "prepare", "--jobs", "1"])
+    cli = shlex.join([sys.executable, "-m", "sloshless.app.cli", "prepare", "--jobs", "1"])
     script = (f"{cli} {shlex.join(PREPARE_ORDER)}; "
               f"{cli} --robot {shlex.quote(str(GEN3_FILE))} straight-2m")
     return subprocess.Popen(["sh", "-c", script], stdout=log, stderr=subprocess.STDOUT,

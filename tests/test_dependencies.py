@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 FORBIDDEN = {
-    "controller": ("app", "sims", "fastapi", "pybullet", "viser", "uvicorn"),
-    "sims": ("app", "fastapi", "viser", "uvicorn"),
+    "sloshless.controller": ("sloshless.app", "sloshless.sims", "fastapi", "pybullet", "viser",
+                             "uvicorn"),
+    "sloshless.sims": ("sloshless.app", "fastapi", "viser", "uvicorn"),
 }
 
 
@@ -22,7 +23,8 @@ def test_package_does_not_import_upstream(package: str) -> None:
         f"pkg = importlib.import_module('{package}')\n"
         "for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
         "    importlib.import_module(m.name)\n"
-        f"bad = [m for m in sys.modules if m.split('.')[0] in {FORBIDDEN[package]!r}]\n"
+        f"bad = [m for m in sys.modules if any(m == f or m.startswith(f + '.') "
+        f"for f in {FORBIDDEN[package]!r})]\n"
         "print(','.join(sorted(bad)))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -37,7 +39,7 @@ def _module_imports(root: Path) -> dict[str, set[str]]:
     for pkg in ("app", "controller", "sims"):
         for f in (root / pkg).rglob("*.py"):
             parts = f.relative_to(root).with_suffix("").parts
-            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            name = "sloshless." + ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
             mods[name] = f
     graph: dict[str, set[str]] = {}
     for name, f in mods.items():

@@ -74,7 +74,7 @@ def test_the_site_builds_strictly_with_every_page(site: Path):
 
 
 def test_every_cli_command_and_option_is_in_the_reference(site: Path):
-    from app.cli import build_parser
+    from sloshless.app.cli import build_parser
 
     html = page(site, "reference/cli.md")
     commands = list(ref.cli_commands(build_parser()))
@@ -90,8 +90,8 @@ def test_every_cli_command_and_option_is_in_the_reference(site: Path):
 
 
 def test_every_rest_and_websocket_route_is_in_the_reference(site: Path):
-    from app.main import create_app
-    from app.settings import Settings
+    from sloshless.app.main import create_app
+    from sloshless.app.settings import Settings
 
     html = page(site, "reference/rest.md")
     app = create_app(Settings(viewer=False))
@@ -155,7 +155,7 @@ def field_paths(model: type[BaseModel], prefix: str = "", seen: set | None = Non
 
 
 def test_every_setting_is_in_the_reference_with_its_environment_variable(site: Path):
-    from app.settings import ENV_PREFIX, Settings
+    from sloshless.app.settings import ENV_PREFIX, Settings
 
     html = page(site, "reference/settings.md")
     paths = field_paths(Settings)
@@ -169,8 +169,8 @@ def test_every_setting_is_in_the_reference_with_its_environment_variable(site: P
 
 
 def test_every_scenario_field_is_in_the_reference(site: Path):
-    from controller.payload import Payload
-    from sims.scenario import Scenario, shipped_scenarios
+    from sloshless.controller.payload import Payload
+    from sloshless.sims.scenario import Scenario, shipped_scenarios
 
     html = page(site, "reference/scenario.md")
     paths = field_paths(Scenario, list_roots={Payload: "objects"})
@@ -183,7 +183,7 @@ def test_every_scenario_field_is_in_the_reference(site: Path):
 
 
 def test_every_nmpc_config_field_is_in_the_reference(site: Path):
-    from controller.nmpc.config import NmpcConfig
+    from sloshless.controller.nmpc.config import NmpcConfig
 
     html = page(site, "reference/nmpc-config.md")
     paths = field_paths(NmpcConfig)
@@ -193,9 +193,9 @@ def test_every_nmpc_config_field_is_in_the_reference(site: Path):
 
 
 def test_every_trajectory_file_and_verdict_field_is_in_the_reference(site: Path):
-    from controller.cup import CupConfig
-    from controller.payload import Payload, PayloadObject
-    from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.payload import Payload, PayloadObject
+    from sloshless.controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
     html = page(site, "reference/trajectory-file.md")
     # the payload and the cup are documented on the scenario page
@@ -240,10 +240,12 @@ def test_a_python_api_entry_that_is_gone_fails_the_build(tmp_path: Path):
     real = yaml.safe_load((ROOT / "mkdocs.yml").read_text(encoding="utf-8"))
     plugins = [p for p in real["plugins"] if isinstance(p, dict) and "mkdocstrings" in p]
     python = plugins[0]["mkdocstrings"]["handlers"]["python"]
-    python["paths"] = [str(ROOT)]
+    python["paths"] = [str(ref.package_view(ROOT, tmp_path / "view")), str(ROOT)]
     python["options"]["extensions"] = [str(ROOT / e) for e in python["options"]["extensions"]]
-    config = small_site(tmp_path, {"index.md": "# API\n\n::: sims.scenario.no_such_loader\n"},
+    config = small_site(tmp_path, {"index.md": "# API\n\n::: sloshless.sims.scenario.Scenario\n"
+                                   "\n::: sloshless.sims.scenario.no_such_loader\n"},
                         plugins=plugins)
     done = mkdocs_build(config, tmp_path / "site")
     assert done.returncode != 0
-    assert "sims.scenario.no_such_loader" in done.stderr
+    assert "sloshless.sims.scenario.no_such_loader" in done.stderr
+    assert "sloshless.sims.scenario.Scenario" not in done.stderr  # the real one is found

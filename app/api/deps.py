@@ -8,9 +8,9 @@ from typing import Annotated
 from fastapi import Depends, Request, WebSocket
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from app.errors import UnauthorizedError, UnavailableError
-from app.runtime import Runtime
-from app.settings import Settings
+from sloshless.app.errors import UnauthorizedError, UnavailableError
+from sloshless.app.runtime import Runtime
+from sloshless.app.settings import Settings
 
 _bearer = HTTPBearer(auto_error=False, description="the service's token (SLOSHLESS_TOKEN)")
 

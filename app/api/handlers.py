@@ -17,8 +17,8 @@ from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.errors import ServiceError
-from app.schemas import ErrorResponse, FieldError, object_error_field
+from sloshless.app.errors import ServiceError
+from sloshless.app.schemas import ErrorResponse, FieldError, object_error_field
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 from fastapi import APIRouter
 
-from app.api.routes import (
+from sloshless.app.api.routes import (
     estop,
     goals,
     health,

@@ -2,6 +2,6 @@
 rosbridge (``rosbridge``). Modules are imported lazily so the rosbridge bridge never loads
 pybullet."""
 
-from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
+from sloshless.app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
 
 __all__ = ["BridgeReading", "BridgeStatus", "RobotBridge"]

@@ -14,11 +14,11 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from app.schemas import CupFrame, ObjectFrame, TrackHealth, TrayFrame, WaterFrame
-from controller.cup import CupConfig
-from controller.interface import Command, RobotState
-from controller.obstacles import Obstacle
-from controller.payload import Payload
+from sloshless.app.schemas import CupFrame, ObjectFrame, TrackHealth, TrayFrame, WaterFrame
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.obstacles import Obstacle
+from sloshless.controller.payload import Payload
 
 
 @dataclass

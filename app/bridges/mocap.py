@@ -51,12 +51,12 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import ValidationError
 
-from app.bridges import rosbridge_msgs as msgs
-from app.schemas import TrackHealth
-from app.settings import MocapSettings, TrackedObstacle
-from controller.cup import GRAVITY
-from controller.obstacles import Obstacle, Vec3
-from controller.validation import format_validation_error
+from sloshless.app.bridges import rosbridge_msgs as msgs
+from sloshless.app.schemas import TrackHealth
+from sloshless.app.settings import MocapSettings, TrackedObstacle
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.obstacles import Obstacle, Vec3
+from sloshless.controller.validation import format_validation_error
 
 log = logging.getLogger(__name__)
 

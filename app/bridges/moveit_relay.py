@@ -36,9 +36,9 @@ from pydantic import BaseModel, Field, ValidationError
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, WebSocketException
 
-from app.bridges import rosbridge_msgs as msgs
-from controller.trajectory_schema import TrajectoryCheckRequest
-from controller.validation import format_validation_error
+from sloshless.app.bridges import rosbridge_msgs as msgs
+from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
+from sloshless.controller.validation import format_validation_error
 
 log = logging.getLogger(__name__)
 
@@ -251,10 +251,10 @@ class MoveItRelay:
                 continue
             verdict, retimed = self._answer(plan)
             self.verdicts = [*self.verdicts[-19:], verdict]
+            if retimed is not None:  # first: a verdict saying it passes finds it sent
+                self._publish(self.settings.retimed_topic, joint_trajectory_msg(retimed))
             self._publish(self.settings.verdict_topic,
                           {"data": verdict.model_dump_json()})
-            if retimed is not None:
-                self._publish(self.settings.retimed_topic, joint_trajectory_msg(retimed))
 
     def _answer(self, plan: Any) -> tuple[RelayVerdict, Any]:
         seq = next(self._seq)

@@ -51,15 +51,15 @@ import numpy as np
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, WebSocketException
 
-from app.bridges import rosbridge_msgs as msgs
-from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
-from app.bridges.mocap import MocapTracks
-from app.errors import BridgeError
-from app.schemas import TrackHealth
-from app.settings import RosbridgeSettings
-from controller.interface import Command, RobotState
-from controller.kinematics import RobotModel
-from controller.robot_description import RobotDescription, default_robot_description
+from sloshless.app.bridges import rosbridge_msgs as msgs
+from sloshless.app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
+from sloshless.app.bridges.mocap import MocapTracks
+from sloshless.app.errors import BridgeError
+from sloshless.app.schemas import TrackHealth
+from sloshless.app.settings import RosbridgeSettings
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.robot_description import RobotDescription, default_robot_description
 
 log = logging.getLogger(__name__)
 

@@ -21,7 +21,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from controller.robot_description import default_robot_description
+from sloshless.controller.robot_description import default_robot_description
 
 TWIST = "geometry_msgs/Twist"
 JOINT_VELOCITY = "kinova_msgs/JointVelocity"

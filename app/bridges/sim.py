@@ -12,18 +12,18 @@ from typing import Any
 
 import numpy as np
 
-from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
-from app.errors import BridgeError
-from app.schemas import CupFrame, ObjectFrame, ObjectWaterFrame, TrayFrame, WaterFrame
-from app.telemetry import quat_wxyz_to_rotation
-from controller.cup import CupConfig
-from controller.interface import Command, RobotState
-from controller.kinematics import RobotModel
-from controller.obstacles import Obstacle
-from controller.payload import Payload, as_payload
-from sims.config import TwinConfig
-from sims.telemetry import TwinTelemetry
-from sims.twin import Twin
+from sloshless.app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
+from sloshless.app.errors import BridgeError
+from sloshless.app.schemas import CupFrame, ObjectFrame, ObjectWaterFrame, TrayFrame, WaterFrame
+from sloshless.app.telemetry import quat_wxyz_to_rotation
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.obstacles import Obstacle
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.sims.config import TwinConfig
+from sloshless.sims.telemetry import TwinTelemetry
+from sloshless.sims.twin import Twin
 
 
 def object_frame(obj: Any, shape: str) -> ObjectFrame:

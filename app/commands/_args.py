@@ -51,7 +51,7 @@ def robot_file(value: str | None) -> Path:
     Raises:
         ValueError: the file named does not exist (the message names where it came from).
     """
-    from controller.robot_description import DEFAULT_ROBOT_FILE
+    from sloshless.controller.robot_description import DEFAULT_ROBOT_FILE
 
     if value is not None:
         origin = "--robot"
@@ -75,8 +75,8 @@ def robot_model(value: str | None, command: str):
     """
     import warnings
 
-    from controller.kinematics import RobotModel, default_model
-    from controller.robot_description import (
+    from sloshless.controller.kinematics import RobotModel, default_model
+    from sloshless.controller.robot_description import (
         DEFAULT_ROBOT_FILE,
         RobotFileWarning,
         load_robot_description,

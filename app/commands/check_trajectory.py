@@ -12,15 +12,15 @@ import sys
 
 from pydantic import ValidationError
 
-from app.commands._args import add_robot_option, finite_number, robot_model
-from controller.trajectory_check import (
+from sloshless.app.commands._args import add_robot_option, finite_number, robot_model
+from sloshless.controller.trajectory_check import (
     check_trajectory,
     decode_json,
     load_trajectory,
     parse_request,
 )
-from controller.trajectory_schema import CheckOptions
-from controller.validation import format_validation_error
+from sloshless.controller.trajectory_schema import CheckOptions
+from sloshless.controller.validation import format_validation_error
 
 #: option -> CheckOptions field
 _OPTIONS = {"--rate": "sample_rate_hz", "--settle": "settle_s", "--mu-margin": "mu_margin"}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from controller.kinematics import TRAY_FRAME, default_model, rotation_to_quat_wxyz
+from sloshless.controller.kinematics import TRAY_FRAME, default_model, rotation_to_quat_wxyz
 
 
 def register(sub: argparse._SubParsersAction) -> None:

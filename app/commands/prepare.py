@@ -19,8 +19,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
-from app.commands._args import add_robot_option, error, robot_file
-from controller.registry import CONTROLLERS
+from sloshless.app.commands._args import add_robot_option, error, robot_file
+from sloshless.controller.registry import CONTROLLERS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,10 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _build(path: str, controller: str | None, robot_path: str | None = None) -> dict:
     """Build ``path``'s controller for the robot of ``robot_path`` (default: the default robot;
     in a worker process); what happened, for the report."""
-    from controller.kinematics import RobotModel
-    from controller.robot_description import load_robot_description
-    from sims.loop import Scene, build_controller
-    from sims.scenario import ScenarioError, load_scenario
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import load_robot_description
+    from sloshless.sims.loop import Scene, build_controller
+    from sloshless.sims.scenario import ScenarioError, load_scenario
 
     t0 = time.perf_counter()
     try:
@@ -64,9 +64,9 @@ def _build(path: str, controller: str | None, robot_path: str | None = None) -> 
 
 
 def run(args: argparse.Namespace) -> int:
-    from app.start import scenario_path
-    from controller.robot_description import DEFAULT_ROBOT_FILE
-    from sims.scenario import shipped_scenarios
+    from sloshless.app.start import scenario_path
+    from sloshless.controller.robot_description import DEFAULT_ROBOT_FILE
+    from sloshless.sims.scenario import shipped_scenarios
 
     if args.jobs < 1:
         return error("prepare", f"--jobs must be at least 1, got {args.jobs}")

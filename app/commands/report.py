@@ -29,7 +29,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from app.commands._args import error
+from sloshless.app.commands._args import error
 
 #: Where the section templates live.
 TEMPLATES_DIR = Path(__file__).resolve().parent / "report_templates"
@@ -220,7 +220,7 @@ def _git_commit() -> str | None:
 
 def rerun(name: str, stored: StoredRun, results_dir: Path) -> StoredRun:
     """Run ``stored``'s command line again (``sloshless`` as this interpreter's
-    ``python -m app.cli``, ``VAR=value`` prefixes as environment), store its JSON as
+    ``python -m sloshless.app.cli``, ``VAR=value`` prefixes as environment), store its JSON as
     ``results_dir/NAME.json`` and return the new run.
 
     Raises:
@@ -237,7 +237,7 @@ def rerun(name: str, stored: StoredRun, results_dir: Path) -> StoredRun:
                           f"{stored.command!r}")
     commit = _git_commit()  # the code the command imports: HEAD as it starts
     print(f"report: running {stored.command}", file=sys.stderr)
-    done = subprocess.run([sys.executable, "-m", "app.cli", *words[1:]], env=env,
+    done = subprocess.run([sys.executable, "-m", "sloshless.app.cli", *words[1:]], env=env,
                           stdout=subprocess.PIPE, text=True)
     if done.returncode == 2:  # a usage or input error (1 may be a verdict with its JSON)
         raise ReportError(f"--run {name}: {stored.command!r} exited 2 (bad input)")
@@ -254,7 +254,7 @@ def rerun(name: str, stored: StoredRun, results_dir: Path) -> StoredRun:
     if not isinstance(output, dict):
         raise ReportError(f"--run {name}: {stored.command!r} printed no JSON object (exit "
                           f"{done.returncode})")
-    from app.commands.bench._report import machine
+    from sloshless.app.commands.bench._report import machine
 
     new = StoredRun(command=stored.command, date=dt.datetime.now(dt.UTC).date(),
                     commit=commit,

@@ -22,8 +22,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from app.commands._args import add_robot_option, robot_model
-from controller.trajectory_check import decode_json, parse_request
+from sloshless.app.commands._args import add_robot_option, robot_model
+from sloshless.controller.trajectory_check import decode_json, parse_request
 
 #: ``time_from_start`` written as the input wrote its first point's: seconds, ROS 1 or ROS 2.
 _TIME_STYLES = ("float", "ros1", "ros2")
@@ -130,7 +130,7 @@ def report(result, uniform_s: float | None, optimal_s: float | None) -> dict[str
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.retime import prefer_uniform, retime, uniform_scaling
+    from sloshless.controller.retime import prefer_uniform, retime, uniform_scaling
 
     robot = robot_model(args.robot, "retime")
 
@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     request = parse_request(raw, source=source, arm=robot.joint_names)
     payload = None
     if args.payload:
-        from app.commands.bench.mpc import bench_payload
+        from sloshless.app.commands.bench.mpc import bench_payload
 
         payload = bench_payload(args.payload)
     try:
@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
             uniform = None if factor is None else factor * result.original_duration_s
         optimal = None
         if args.optimal:
-            from controller.retime.optimal import optimal_duration
+            from sloshless.controller.retime.optimal import optimal_duration
 
             opt = optimal_duration(request, result, robot=robot)
             optimal = opt.duration_s if opt.success else None

@@ -19,7 +19,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
-from controller.validation import error_path
+from sloshless.controller.validation import error_path
 
 
 def _fmt(exc: ValidationError) -> str:
@@ -89,7 +89,7 @@ _TRAIN_FLAGS = {"steps": "total_steps", "eval_every": "eval_every",
 
 def train_config(args: argparse.Namespace) -> Any:
     """The :class:`TrainConfig` of a YAML file plus the command-line flags."""
-    from controller.rl.train import TrainConfig
+    from sloshless.controller.rl.train import TrainConfig
 
     data: dict[str, Any] = {}
     if getattr(args, "config", None) is not None:
@@ -119,8 +119,8 @@ def _command_line() -> str:
 
 # --------------------------------------------------------------------------- train
 def run_train(args: argparse.Namespace) -> int:
-    from controller.rl.policy import missing_extra, write_policy_meta
-    from controller.rl.train import train
+    from sloshless.controller.rl.policy import missing_extra, write_policy_meta
+    from sloshless.controller.rl.train import train
 
     cfg = train_config(args)
     missing = missing_extra()
@@ -150,8 +150,8 @@ def run_train(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- benchmark
 def run_benchmark(args: argparse.Namespace) -> int:
-    from controller.rl.benchmark import run_study, summarise_study
-    from controller.rl.policy import missing_extra
+    from sloshless.controller.rl.benchmark import run_study, summarise_study
+    from sloshless.controller.rl.policy import missing_extra
 
     cfg = train_config(args)
     if args.jobs < 1:
@@ -159,7 +159,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     if len(set(args.seeds)) != len(args.seeds) or any(s < 0 for s in args.seeds):
         raise ValueError("--seeds: distinct non-negative integers")
     if args.summarise_only:
-        from controller.rl.benchmark import run_path
+        from sloshless.controller.rl.benchmark import run_path
 
         paths = [run_path(args.out, m, s) for s in args.seeds for m in ("her", "sac")]
         lacking = [str(p) for p in paths if not p.exists()]
@@ -188,9 +188,9 @@ def run_eval(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm.auto import tqdm
 
-    from controller.rl.evaluate import THRESHOLDS, run_episode, summarise
-    from controller.rl.policy import load_policy, shipped_policy_path
-    from controller.rl.train import make_env, policy_fn
+    from sloshless.controller.rl.evaluate import THRESHOLDS, run_episode, summarise
+    from sloshless.controller.rl.policy import load_policy, shipped_policy_path
+    from sloshless.controller.rl.train import make_env, policy_fn
 
     if args.episodes < 1:
         raise ValueError("--episodes: must be at least 1")

@@ -14,7 +14,7 @@ import json
 import sys
 import warnings
 
-from app.commands._args import ROBOT_ENV, robot_file
+from sloshless.app.commands._args import ROBOT_ENV, robot_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -74,8 +74,8 @@ def _vec(values, digits: int = 4) -> str:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from app.schemas.robot import RobotResponse
-    from controller.robot_description import RobotFileWarning, load_robot_description
+    from sloshless.app.schemas.robot import RobotResponse
+    from sloshless.controller.robot_description import RobotFileWarning, load_robot_description
 
     path = args.file if args.file is not None else robot_file(None)
     with warnings.catch_warnings(record=True) as caught:

@@ -20,7 +20,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from types import FrameType
 
-from app.settings import CONFIG_FILE_ENV, Settings, load_settings
+from sloshless.app.settings import CONFIG_FILE_ENV, Settings, load_settings
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -109,20 +109,14 @@ def urls(settings: Settings, port: int, viser_port: int | None) -> list[str]:
 
 
 def _scenario_play(settings: Settings, controller: str | None):
-    from app.start import scenario_path
-    from sims.playback import ScenarioPlay
-    from sims.scenario import load_scenario
+    from sloshless.app.start import scenario_path
+    from sloshless.sims.playback import ScenarioPlay
+    from sloshless.sims.scenario import load_scenario
 
     return ScenarioPlay(load_scenario(scenario_path(settings.scenario)), controller)
 
 
 def run(args: argparse.Namespace) -> int:
-    import uvicorn
-
-    from app.errors import BridgeError, ServiceError
-    from app.main import build_runtime, create_app
-    from app.runtime.process import LoopProcess
-
     if args.config is not None:
         os.environ[CONFIG_FILE_ENV] = str(args.config)
     settings = load_settings(
@@ -131,9 +125,41 @@ def run(args: argparse.Namespace) -> int:
         scenario=args.scenario, controller=args.controller, robot=args.robot,
         viewer=False if args.no_viewer else None)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    return serve(settings, play=args.play, play_controller=args.controller,
+                 log_level=args.log_level)
+
+
+def serve(settings: Settings | None = None, *, play: bool = False,
+          play_controller: str | None = None, log_level: str = "info") -> int:
+    """Run the operator service until SIGINT or SIGTERM, as ``sloshless serve`` does: REST,
+    WebSocket and the page on ``settings.host:settings.port``, the 3D view, the control loop
+    (in a process of its own unless ``settings.loop_process`` is off) and the bridge; on the
+    signal the robot brakes first, then everything stops in order.
+
+    Args:
+        settings: the service's settings (default: :func:`load_settings`, from the environment
+            and ``$SLOSHLESS_CONFIG``).
+        play: run the scenario's goals from the start (``--play``).
+        play_controller: the controller those goals use (None: the scenario's own).
+        log_level: uvicorn's and the loop process's log level.
+
+    Returns:
+        the exit code: 0 stopped, 130 stopped by SIGINT, 1 the service did not start.
+
+    Raises:
+        ValueError: the bridge or the ``--play`` scenario's controller could not start, or the
+            port is taken (the message says which).
+    """
+    import uvicorn
+
+    from sloshless.app.errors import BridgeError, ServiceError
+    from sloshless.app.main import build_runtime, create_app
+    from sloshless.app.runtime.process import LoopProcess
+
+    settings = settings or load_settings()
     sys.setswitchinterval(settings.gil_switch_interval_s)  # the loop waits less for the GIL
     if settings.foxglove_port:  # taken: say so before the loop starts
-        from app.foxglove_live import HOST
+        from sloshless.app.foxglove_live import HOST
 
         try:
             bind(HOST, settings.foxglove_port).close()
@@ -142,10 +168,10 @@ def run(args: argparse.Namespace) -> int:
     sock = bind(settings.host, settings.port)
     port = sock.getsockname()[1]
     try:
-        runtime = (LoopProcess(settings, log_level=args.log_level)
+        runtime = (LoopProcess(settings, log_level=log_level)
                    if settings.loop_process else build_runtime(settings))
-        if args.play:
-            runtime.play(_scenario_play(settings, args.controller))
+        if play:
+            runtime.play(_scenario_play(settings, play_controller))
     except BaseException:
         sock.close()
         raise
@@ -164,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
         raise
     live = None
     if settings.foxglove_port is not None:
-        from app.foxglove_live import FoxgloveLive
+        from sloshless.app.foxglove_live import FoxgloveLive
 
         try:
             live = FoxgloveLive(runtime, settings.foxglove_port)
@@ -205,8 +231,8 @@ def run(args: argparse.Namespace) -> int:
     signals: list[int] = []
 
     # no permessage-deflate: it would compress every telemetry frame again for each client
-    config = uvicorn.Config(app, log_level=args.log_level, lifespan="on",
-                            access_log=args.log_level == "debug", timeout_graceful_shutdown=5,
+    config = uvicorn.Config(app, log_level=log_level, lifespan="on",
+                            access_log=log_level == "debug", timeout_graceful_shutdown=5,
                             ws_per_message_deflate=False)
     redact_tokens_in_logs()  # after Config, which (re)configures uvicorn's loggers
     server = Server(config)

@@ -6,8 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.commands._args import add_robot_option, error, robot_model
-from controller.registry import CONTROLLERS
+from sloshless.app.commands._args import add_robot_option, error, robot_model
+from sloshless.controller.registry import CONTROLLERS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     run_p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_robot_option(run_p)
     run_p.set_defaults(func=run)
-    from app.commands import sim_replay
+    from sloshless.app.commands import sim_replay
 
     sim_replay.register(sim_sub)
 
@@ -44,8 +44,8 @@ def _close_recorders(hooks: list) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sims.runner import RunTrace, result_json, run_scenario
-    from sims.scenario import ScenarioError, load_scenario
+    from sloshless.sims.runner import RunTrace, result_json, run_scenario
+    from sloshless.sims.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     trace = RunTrace() if args.plot else None
     hooks = []
     if args.record:
-        from sims.run_recording import RunRecorder
+        from sloshless.sims.run_recording import RunRecorder
 
         try:
             hooks.append(RunRecorder(Path(args.record), scenario.name, name))
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     if closed:
         return error("sim run", f"--record {args.record}: {closed}")
     if args.plot:
-        from sims.plot import plot_run
+        from sloshless.sims.plot import plot_run
 
         try:
             plot_run(trace, result, args.plot)

@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from app.commands._args import add_robot_option, error, finite_number, robot_model
+from sloshless.app.commands._args import add_robot_option, error, finite_number, robot_model
 
 
 def register(sim_sub: argparse._SubParsersAction) -> None:
@@ -50,8 +50,8 @@ def _read(source: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from controller.trajectory_check import decode_json, parse_request
-    from sims.trajectory_replay import replay_trajectory
+    from sloshless.controller.trajectory_check import decode_json, parse_request
+    from sloshless.sims.trajectory_replay import replay_trajectory
 
     source = "stdin" if args.file == "-" else args.file
     try:
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
                                 arm=robot.joint_names)
         payload = None
         if args.payload:
-            from app.commands.bench.mpc import bench_payload
+            from sloshless.app.commands.bench.mpc import bench_payload
 
             payload = bench_payload(args.payload)
         report = replay_trajectory(request, robot=robot, payload=payload,

@@ -16,11 +16,11 @@ import math
 import numpy as np
 from pydantic import ValidationError
 
-from app.commands._args import finite_number
-from controller.cup import GRAVITY, CupConfig
-from controller.nonprehensile import contact_margins
-from controller.slosh import SloshParams, SloshSimulator
-from controller.validation import error_message
+from sloshless.app.commands._args import finite_number
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.nonprehensile import contact_margins
+from sloshless.controller.slosh import SloshParams, SloshSimulator
+from sloshless.controller.validation import error_message
 
 #: CupConfig field -> the option that sets it (for error messages).
 _FLAGS = {"radius": "--radius", "height": "--height", "fill_height": "--fill", "mass": "--mass",

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from app.commands._args import error
+from sloshless.app.commands._args import error
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,9 +33,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from sims.sweep.execute import SweepError, run_sweep
-    from sims.sweep.report import plot, summarize
-    from sims.sweep.spec import SweepSpecError, load_spec
+    from sloshless.sims.sweep.execute import SweepError, run_sweep
+    from sloshless.sims.sweep.report import plot, summarize
+    from sloshless.sims.sweep.spec import SweepSpecError, load_spec
 
     try:
         spec = load_spec(args.spec)

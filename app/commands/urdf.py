@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from controller.kinematics import shipped_urdf_path
-from controller.robot_config import load_robot_config
-from controller.urdf_builder import build_urdf
+from sloshless.controller.kinematics import shipped_urdf_path
+from sloshless.controller.robot_config import load_robot_config
+from sloshless.controller.urdf_builder import build_urdf
 
 
 def register(sub: argparse._SubParsersAction) -> None:

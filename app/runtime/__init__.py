@@ -3,6 +3,6 @@
 (:mod:`~app.runtime.obstacle_book`), frames and records (:mod:`~app.runtime.publisher`), and
 payload, reset and trajectory check (:mod:`~app.runtime.cargo`)."""
 
-from app.runtime.service import Runtime
+from sloshless.app.runtime.service import Runtime
 
 __all__ = ["Runtime"]

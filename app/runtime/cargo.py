@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from app.errors import ConflictError, InvalidInputError
-from app.schemas import CupResponse, ResetResponse, payload_error_field
-from controller.cup import CupConfig
-from controller.payload import Payload
+from sloshless.app.errors import ConflictError, InvalidInputError
+from sloshless.app.schemas import CupResponse, ResetResponse, payload_error_field
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import Payload
 
 if TYPE_CHECKING:
-    from app.runtime.service import Runtime
+    from sloshless.app.runtime.service import Runtime
 
 
 class CargoMixin:

@@ -13,18 +13,23 @@ import logging
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from app.bridges.base import RobotBridge
-from app.errors import ConflictError, InvalidInputError, NotFoundError
-from app.schemas import ObstacleFrame, ObstaclesResponse
-from controller.interface import RobotState
-from controller.kinematics import RobotModel
-from controller.obstacles import MAX_SCENE_OBSTACLES, Obstacle, ObstacleError, parse_obstacles
-from controller.payload import Payload
-from controller.robot_spheres import robot_spheres, sphere_centres
-from sims.closed_loop import ClosedLoop
+from sloshless.app.bridges.base import RobotBridge
+from sloshless.app.errors import ConflictError, InvalidInputError, NotFoundError
+from sloshless.app.schemas import ObstacleFrame, ObstaclesResponse
+from sloshless.controller.interface import RobotState
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.obstacles import (
+    MAX_SCENE_OBSTACLES,
+    Obstacle,
+    ObstacleError,
+    parse_obstacles,
+)
+from sloshless.controller.payload import Payload
+from sloshless.controller.robot_spheres import robot_spheres, sphere_centres
+from sloshless.sims.closed_loop import ClosedLoop
 
 if TYPE_CHECKING:
-    from app.runtime.service import Runtime
+    from sloshless.app.runtime.service import Runtime
 
 log = logging.getLogger(__name__)
 

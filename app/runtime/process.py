@@ -35,11 +35,11 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
-from app.errors import BridgeError, ServiceError, UnavailableError
-from app.runtime.priority import run_at_niceness
-from app.runtime.publisher import Listeners
-from app.runtime.trajectories import TrajectoryChecks
-from app.schemas import (
+from sloshless.app.errors import BridgeError, ServiceError, UnavailableError
+from sloshless.app.runtime.priority import run_at_niceness
+from sloshless.app.runtime.publisher import Listeners
+from sloshless.app.runtime.trajectories import TrajectoryChecks
+from sloshless.app.schemas import (
     BridgeHealth,
     HealthResponse,
     LoopHealth,
@@ -47,13 +47,13 @@ from app.schemas import (
     TelemetryFrame,
     ViewerHealth,
 )
-from app.settings import Settings
-from app.workspace import Workspace
-from controller.kinematics import RobotModel
-from controller.payload import Payload
-from sims.goal_queue import GoalRecord
-from sims.loop import Scene
-from sims.playback import ScenarioPlay
+from sloshless.app.settings import Settings
+from sloshless.app.workspace import Workspace
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.payload import Payload
+from sloshless.sims.goal_queue import GoalRecord
+from sloshless.sims.loop import Scene
+from sloshless.sims.playback import ScenarioPlay
 
 log = logging.getLogger(__name__)
 
@@ -172,7 +172,7 @@ def _serve_calls(runtime: Any, conn: Connection, stopping: threading.Event) -> N
 
 def _child_main(spec: _Spec, calls: Connection, frames: Connection) -> None:
     """The loop process: build and start the runtime, report, then serve calls."""
-    from app.main import build_runtime
+    from sloshless.app.main import build_runtime
 
     logging.basicConfig(level=spec.log_level.upper(),
                         format="%(levelname)s %(name)s [loop]: %(message)s")

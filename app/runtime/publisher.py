@@ -16,12 +16,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from app.goal_store import GoalStore
-from app.schemas import GoalResponse, TelemetryFrame
-from app.telemetry import EncodedFrame
-from controller.interface import Command
-from sims import record_messages as topics
-from sims.recording import McapRecorder, model_schema
+from sloshless.app.goal_store import GoalStore
+from sloshless.app.schemas import GoalResponse, TelemetryFrame
+from sloshless.app.telemetry import EncodedFrame
+from sloshless.controller.interface import Command
+from sloshless.sims import record_messages as topics
+from sloshless.sims.recording import McapRecorder, model_schema
 
 log = logging.getLogger(__name__)
 

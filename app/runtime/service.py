@@ -33,19 +33,19 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
-from app.controllers import BuildWorker, ControllerPool, PlanWorker
-from app.errors import ConflictError, UnavailableError
-from app.goal_store import GoalStore
-from app.goals import GoalBook
-from app.loop_stats import LoopStats
-from app.recordings import RecordingDirectory
-from app.runtime.cargo import CargoMixin
-from app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
-from app.runtime.priority import run_at_niceness
-from app.runtime.publisher import Publisher
-from app.runtime.trajectories import TrajectoryChecks
-from app.schemas import (
+from sloshless.app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
+from sloshless.app.controllers import BuildWorker, ControllerPool, PlanWorker
+from sloshless.app.errors import ConflictError, UnavailableError
+from sloshless.app.goal_store import GoalStore
+from sloshless.app.goals import GoalBook
+from sloshless.app.loop_stats import LoopStats
+from sloshless.app.recordings import RecordingDirectory
+from sloshless.app.runtime.cargo import CargoMixin
+from sloshless.app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
+from sloshless.app.runtime.priority import run_at_niceness
+from sloshless.app.runtime.publisher import Publisher
+from sloshless.app.runtime.trajectories import TrajectoryChecks
+from sloshless.app.schemas import (
     BridgeHealth,
     ControllerAvailability,
     EstopResponse,
@@ -59,20 +59,20 @@ from app.schemas import (
     ViewerHealth,
     WaterFrame,
 )
-from app.settings import Settings
-from app.telemetry import EncodedFrame, TelemetryBuilder
-from app.workspace import Workspace
-from controller.cup import CupConfig
-from controller.interface import Command, Goal, RobotState
-from controller.kinematics import RobotModel
-from controller.robot_config import RobotConfig, default_robot_config
-from controller.trajectory_schema import TrajectoryCheckRequest
-from controller.trajectory_tracker import JointTrajectoryTracker
-from sims.closed_loop import ClosedLoop
-from sims.foxglove_scene import FoxgloveScene
-from sims.goal_queue import GoalRecord
-from sims.loop import Scene
-from sims.playback import ScenarioPlay
+from sloshless.app.settings import Settings
+from sloshless.app.telemetry import EncodedFrame, TelemetryBuilder
+from sloshless.app.workspace import Workspace
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, Goal, RobotState
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.robot_config import RobotConfig, default_robot_config
+from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
+from sloshless.controller.trajectory_tracker import JointTrajectoryTracker
+from sloshless.sims.closed_loop import ClosedLoop
+from sloshless.sims.foxglove_scene import FoxgloveScene
+from sloshless.sims.goal_queue import GoalRecord
+from sloshless.sims.loop import Scene
+from sloshless.sims.playback import ScenarioPlay
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")

@@ -10,15 +10,15 @@ import threading
 from collections.abc import Iterator
 from typing import TYPE_CHECKING
 
-from app.errors import InvalidInputError
-from app.schemas import payload_error_field
-from controller.kinematics import RobotModel
-from controller.payload import as_payload
-from controller.trajectory_check import check_trajectory
-from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+from sloshless.app.errors import InvalidInputError
+from sloshless.app.schemas import payload_error_field
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.payload import as_payload
+from sloshless.controller.trajectory_check import check_trajectory
+from sloshless.controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
 if TYPE_CHECKING:
-    from sims.loop import Scene
+    from sloshless.sims.loop import Scene
 
 
 def trajectory_error(msg: str) -> tuple[str, str]:

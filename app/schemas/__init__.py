@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel
 
-from app.schemas.base import (  # noqa: F401
+from sloshless.app.schemas.base import (  # noqa: F401
     ErrorResponse,
     FieldError,
     Joints,
@@ -31,12 +31,12 @@ from app.schemas.base import (  # noqa: F401
     Seconds,
     Vec3,
 )
-from app.schemas.goals import (  # noqa: F401
+from sloshless.app.schemas.goals import (  # noqa: F401
     EstopResponse,
     GoalRequest,
     GoalResponse,
 )
-from app.schemas.health import (  # noqa: F401
+from sloshless.app.schemas.health import (  # noqa: F401
     BridgeHealth,
     ControllerAvailability,
     HealthResponse,
@@ -44,7 +44,7 @@ from app.schemas.health import (  # noqa: F401
     TrackHealth,
     ViewerHealth,
 )
-from app.schemas.telemetry import (  # noqa: F401
+from sloshless.app.schemas.telemetry import (  # noqa: F401
     ArmFrame,
     BaseFrame,
     ControllerFrame,
@@ -61,7 +61,7 @@ from app.schemas.telemetry import (  # noqa: F401
     TrayFrame,
     WaterFrame,
 )
-from app.schemas.twin import (  # noqa: F401
+from sloshless.app.schemas.twin import (  # noqa: F401
     WAITER_PAYLOAD,
     CupRequest,
     CupResponse,
@@ -73,9 +73,9 @@ from app.schemas.twin import (  # noqa: F401
     object_error_field,
     payload_error_field,
 )
-from controller.payload import PayloadError  # noqa: F401
-from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest  # noqa: F401
-from sims.goal_queue import FailReason, GoalStatus  # noqa: F401
+from sloshless.controller.payload import PayloadError  # noqa: F401
+from sloshless.controller.trajectory_schema import CheckResult, TrajectoryCheckRequest  # noqa: F401
+from sloshless.sims.goal_queue import FailReason, GoalStatus  # noqa: F401
 
 #: Every message type, for the round-trip schema test and the docs.
 MESSAGES: tuple[type[BaseModel], ...] = (

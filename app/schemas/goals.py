@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from app.schemas.base import (
+from sloshless.app.schemas.base import (
     Num,
     Request,
     Response,
     Seconds,
     Vec3,
 )
-from sims.goal_queue import FailReason, GoalStatus
+from sloshless.sims.goal_queue import FailReason, GoalStatus
 
 
 class GoalRequest(Request):

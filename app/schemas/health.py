@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from app.schemas.base import (
+from sloshless.app.schemas.base import (
     Response,
 )
 

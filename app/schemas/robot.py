@@ -14,9 +14,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from app.schemas.base import Quat, Response
-from controller.kinematics import rotation_to_quat_wxyz
-from controller.robot_description import RobotDescription
+from sloshless.app.schemas.base import Quat, Response
+from sloshless.controller.kinematics import rotation_to_quat_wxyz
+from sloshless.controller.robot_description import RobotDescription
 
 
 class PlanarLimitsInfo(Response):

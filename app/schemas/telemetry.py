@@ -7,14 +7,14 @@ from typing import Literal
 
 from pydantic import Field
 
-from app.schemas.base import (
+from sloshless.app.schemas.base import (
     Joints,
     Quat,
     Response,
 )
-from app.schemas.health import BridgeHealth
-from controller.obstacles import Obstacle
-from sims.goal_queue import GoalStatus
+from sloshless.app.schemas.health import BridgeHealth
+from sloshless.controller.obstacles import Obstacle
+from sloshless.sims.goal_queue import GoalStatus
 
 
 class BaseFrame(Response):

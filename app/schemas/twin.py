@@ -8,13 +8,13 @@ from typing import Any, Literal
 
 from pydantic import ConfigDict, Field, ValidationError, model_validator
 
-from app.schemas.base import (
+from sloshless.app.schemas.base import (
     Request,
     Response,
 )
-from controller.cup import CupConfig
-from controller.payload import MAX_OBJECTS, Payload, PayloadError, PayloadObject
-from controller.validation import error_message
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import MAX_OBJECTS, Payload, PayloadError, PayloadObject
+from sloshless.controller.validation import error_message
 
 
 class ResetResponse(Response):

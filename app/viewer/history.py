@@ -7,7 +7,7 @@ from collections import deque
 
 import numpy as np
 
-from app.schemas import TelemetryFrame
+from sloshless.app.schemas import TelemetryFrame
 
 #: Plotted signals: key -> (label, unit).
 SIGNALS: dict[str, tuple[str, str]] = {

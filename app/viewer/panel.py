@@ -23,18 +23,18 @@ import viser
 import viser.uplot
 from pydantic import ValidationError
 
-from app.api.deps import token_matches
-from app.errors import InvalidInputError, ServiceError, UnauthorizedError
-from app.schemas import GoalRequest, TelemetryFrame
-from app.viewer.geometry import VIEW_FOV_RAD
-from app.viewer.history import SIGNALS, History
-from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
-from controller.payload import Payload
-from controller.validation import error_message
-from sims.throws import AIM_ABOVE_TRAY_M, BALL_RADIUS, aim_throw, upright_velocity
+from sloshless.app.api.deps import token_matches
+from sloshless.app.errors import InvalidInputError, ServiceError, UnauthorizedError
+from sloshless.app.schemas import GoalRequest, TelemetryFrame
+from sloshless.app.viewer.geometry import VIEW_FOV_RAD
+from sloshless.app.viewer.history import SIGNALS, History
+from sloshless.controller.obstacles import Obstacle, ObstacleError, parse_obstacles
+from sloshless.controller.payload import Payload
+from sloshless.controller.validation import error_message
+from sloshless.sims.throws import AIM_ABOVE_TRAY_M, BALL_RADIUS, aim_throw, upright_velocity
 
 if TYPE_CHECKING:
-    from app.viewer.server import Viewer
+    from sloshless.app.viewer.server import Viewer
 
 log = logging.getLogger(__name__)
 

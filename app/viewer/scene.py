@@ -28,10 +28,10 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
-from app.schemas import ObstacleFrame, TelemetryFrame
-from app.viewer.geometry import margin_color, quat_rotate, quat_z_to, yaw_quat
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.payload import Payload, PayloadObject
+from sloshless.app.schemas import ObstacleFrame, TelemetryFrame
+from sloshless.app.viewer.geometry import margin_color, quat_rotate, quat_z_to, yaw_quat
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.payload import Payload, PayloadObject
 
 PATH_COLOR = (255, 120, 0)
 GOAL_COLOR = (20, 200, 90)

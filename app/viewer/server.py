@@ -19,16 +19,16 @@ from collections import deque
 import numpy as np
 import viser
 
-from app.errors import NotFoundError
-from app.runtime import Runtime
-from app.schemas import TelemetryFrame, ViewerHealth
-from app.settings import Settings
-from app.viewer.geometry import VIEW_FOV_RAD, floor_hit, frame_points
-from app.viewer.history import History
-from app.viewer.panel import ClientPanel
-from app.viewer.scene import RobotScene, robot_points
-from controller.kinematics import TRAY_FRAME
-from controller.payload import Payload
+from sloshless.app.errors import NotFoundError
+from sloshless.app.runtime import Runtime
+from sloshless.app.schemas import TelemetryFrame, ViewerHealth
+from sloshless.app.settings import Settings
+from sloshless.app.viewer.geometry import VIEW_FOV_RAD, floor_hit, frame_points
+from sloshless.app.viewer.history import History
+from sloshless.app.viewer.panel import ClientPanel
+from sloshless.app.viewer.scene import RobotScene, robot_points
+from sloshless.controller.kinematics import TRAY_FRAME
+from sloshless.controller.payload import Payload
 
 log = logging.getLogger(__name__)
 

@@ -4,9 +4,9 @@ Public API: :class:`NmpcController` (the :class:`controller.interface.Controller
 :class:`NmpcConfig`, and the errors.
 """
 
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.controller import NmpcController
-from controller.nmpc.errors import InfeasibleGoalError, NmpcError, SolverFailedError
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.controller import NmpcController
+from sloshless.controller.nmpc.errors import InfeasibleGoalError, NmpcError, SolverFailedError
 
 __all__ = [
     "InfeasibleGoalError",

@@ -31,9 +31,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from controller.angles import wrap_angle, yaw_of
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.nmpc.constraints import joint_position_limits
+from sloshless.controller.angles import wrap_angle, yaw_of
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.nmpc.constraints import joint_position_limits
 
 #: Joint-1 turn (rad) of the postures :meth:`ShoulderCircle.fit` fits its circle through.
 SHOULDER_FIT = 0.5

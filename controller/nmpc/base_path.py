@@ -18,11 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.angles import wrap_angle
-from controller.nmpc.config import GuidanceConfig
-from controller.nmpc.detour import detour
-from controller.nmpc.profiles import TRACK_STEP, SmoothRamp, turn_profile
-from controller.nmpc.smooth_path import MOVING_MPS, SmoothPath
+from sloshless.controller.angles import wrap_angle
+from sloshless.controller.nmpc.config import GuidanceConfig
+from sloshless.controller.nmpc.detour import detour
+from sloshless.controller.nmpc.profiles import TRACK_STEP, SmoothRamp, turn_profile
+from sloshless.controller.nmpc.smooth_path import MOVING_MPS, SmoothPath
 
 #: A smooth path (lead-in, blended corner, lead-out) replaces turn-drive-turn where it is at
 #: least this much quicker, s.

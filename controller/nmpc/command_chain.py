@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from controller.interface import Command, RobotState
-from controller.nmpc.info import NmpcInfo
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.nmpc.info import NmpcInfo
 
 
 def _unwrap_to(angle: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -17,10 +17,10 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
 
-from controller.nmpc.guidance_config import GuidanceConfig
-from controller.nmpc.hpipm_native import IPM_OPTIONS
-from controller.robot_description import RobotDescription, default_robot_description
-from controller.validation import FiniteFrozenModel
+from sloshless.controller.nmpc.guidance_config import GuidanceConfig
+from sloshless.controller.nmpc.hpipm_native import IPM_OPTIONS
+from sloshless.controller.robot_description import RobotDescription, default_robot_description
+from sloshless.controller.validation import FiniteFrozenModel
 
 Vec3 = tuple[float, float, float]
 #: One number per axis of the generalized velocity: the base's inputs then the arm's joints.

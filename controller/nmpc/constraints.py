@@ -48,12 +48,12 @@ import math
 import casadi as ca
 import numpy as np
 
-from controller import nonprehensile, slosh
-from controller.cup import GRAVITY, CupConfig
-from controller.kinematics import RobotModel, default_model
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.dynamics import point_specific_force
-from controller.nmpc.layout import (
+from sloshless.controller import nonprehensile, slosh
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.dynamics import point_specific_force
+from sloshless.controller.nmpc.layout import (
     N_SLOSH,
     SLACKS,
     STATE,
@@ -64,8 +64,8 @@ from controller.nmpc.layout import (
     StateLayout,
     arm_joint_count,
 )
-from controller.payload import Payload, as_payload
-from controller.robot_spheres import casadi_sphere_centres, robot_spheres
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.robot_spheres import casadi_sphere_centres, robot_spheres
 
 __all__ = ["ConstraintLayout", "ContactRows", "PathConstraints", "input_bounds",
            "joint_position_limits", "slosh_limit_angle", "state_bounds"]

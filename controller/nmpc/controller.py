@@ -19,29 +19,29 @@ from collections import deque
 import casadi as ca
 import numpy as np
 
-from controller.cup import CupConfig
-from controller.interface import Command, Goal, GoalTolerance, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.nmpc import codegen
-from controller.nmpc.arm_turn import turn_postures
-from controller.nmpc.buffered import BufferedFunction
-from controller.nmpc.command_chain import CommandChain
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import HorizonParams, ObstacleParams
-from controller.nmpc.dynamics import PredictionModel
-from controller.nmpc.errors import SolverFailedError
-from controller.nmpc.estop import StopMode
-from controller.nmpc.fallback import SolverFallback
-from controller.nmpc.goal_tracking import GoalTracking
-from controller.nmpc.guidance import GoalPlanner, Guidance
-from controller.nmpc.hold import GoalHold
-from controller.nmpc.info import NmpcInfo
-from controller.nmpc.safe_stop import SafeStop
-from controller.nmpc.solver import RtiSolver
-from controller.obstacles import Obstacle
-from controller.payload import Payload, as_payload
-from controller.validation import finite_vector
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, Goal, GoalTolerance, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.nmpc import codegen
+from sloshless.controller.nmpc.arm_turn import turn_postures
+from sloshless.controller.nmpc.buffered import BufferedFunction
+from sloshless.controller.nmpc.command_chain import CommandChain
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import PathConstraints
+from sloshless.controller.nmpc.costs import HorizonParams, ObstacleParams
+from sloshless.controller.nmpc.dynamics import PredictionModel
+from sloshless.controller.nmpc.errors import SolverFailedError
+from sloshless.controller.nmpc.estop import StopMode
+from sloshless.controller.nmpc.fallback import SolverFallback
+from sloshless.controller.nmpc.goal_tracking import GoalTracking
+from sloshless.controller.nmpc.guidance import GoalPlanner, Guidance
+from sloshless.controller.nmpc.hold import GoalHold
+from sloshless.controller.nmpc.info import NmpcInfo
+from sloshless.controller.nmpc.safe_stop import SafeStop
+from sloshless.controller.nmpc.solver import RtiSolver
+from sloshless.controller.obstacles import Obstacle
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.validation import finite_vector
 
 __all__ = ["NmpcController", "NmpcInfo"]
 

@@ -31,10 +31,10 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
-from controller.nmpc.config import NmpcConfig, node_times
-from controller.nmpc.dynamics import yaw_rotation
-from controller.nmpc.layout import FAR_OBSTACLE as FAR_OBSTACLE  # re-exported
-from controller.nmpc.layout import (
+from sloshless.controller.nmpc.config import NmpcConfig, node_times
+from sloshless.controller.nmpc.dynamics import yaw_rotation
+from sloshless.controller.nmpc.layout import FAR_OBSTACLE as FAR_OBSTACLE  # re-exported
+from sloshless.controller.nmpc.layout import (
     N_BASE_INPUTS,
     OBSTACLE_STRIDE,
     PARAMS,
@@ -44,7 +44,7 @@ from controller.nmpc.layout import (
     SlackGroups,
     StateLayout,
 )
-from controller.obstacles import Obstacle
+from sloshless.controller.obstacles import Obstacle
 
 # The default robot's parameter slices (:data:`controller.nmpc.layout.PARAMS`; a model's own:
 # ``NmpcLayout.params``). ``P_MU`` scales the friction coefficient of every contact;

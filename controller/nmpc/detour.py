@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.obstacles import Obstacle
+from sloshless.controller.obstacles import Obstacle
 
 #: Corners of the polygon around each disc.
 POLYGON_SIDES = 16

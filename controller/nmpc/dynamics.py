@@ -30,11 +30,17 @@ import functools
 import casadi as ca
 import numpy as np
 
-from controller import slosh
-from controller.cup import GRAVITY, CupConfig
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.nmpc.layout import N_BASE_INPUTS, N_SLOSH, STATE, StateLayout, arm_joint_count
-from controller.payload import Payload, as_payload
+from sloshless.controller import slosh
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.nmpc.layout import (
+    N_BASE_INPUTS,
+    N_SLOSH,
+    STATE,
+    StateLayout,
+    arm_joint_count,
+)
+from sloshless.controller.payload import Payload, as_payload
 
 #: The state layout of a payload's liquids (:class:`controller.nmpc.layout.StateLayout`).
 ModelLayout = StateLayout

@@ -11,12 +11,12 @@ import time
 
 import numpy as np
 
-from controller.angles import yaw_of
-from controller.interface import Command, RobotState
-from controller.kinematics import TRAY_FRAME
-from controller.nmpc.costs import obstacle_params
-from controller.nmpc.errors import SolverFailedError
-from controller.nmpc.stop import (
+from sloshless.controller.angles import yaw_of
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME
+from sloshless.controller.nmpc.costs import obstacle_params
+from sloshless.controller.nmpc.errors import SolverFailedError
+from sloshless.controller.nmpc.stop import (
     BASE_AXES,
     motion_signs,
     no_reversal,

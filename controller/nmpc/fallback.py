@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.interface import Command
-from controller.nmpc.errors import SolverFailedError
-from controller.nmpc.stop import no_reversal
+from sloshless.controller.interface import Command
+from sloshless.controller.nmpc.errors import SolverFailedError
+from sloshless.controller.nmpc.stop import no_reversal
 
 
 class SolverFallback:

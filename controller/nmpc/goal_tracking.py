@@ -10,14 +10,14 @@ import math
 
 import numpy as np
 
-from controller.interface import Goal, RobotState
-from controller.kinematics import TRAY_FRAME
-from controller.nmpc.costs import HorizonParams
-from controller.nmpc.errors import InfeasibleGoalError
-from controller.nmpc.guidance import Guidance, PlanInputs
-from controller.nmpc.reference_clock import HorizonReferences
-from controller.obstacles import MAX_OBSTACLES, Obstacle
-from controller.validation import finite_vector
+from sloshless.controller.interface import Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME
+from sloshless.controller.nmpc.costs import HorizonParams
+from sloshless.controller.nmpc.errors import InfeasibleGoalError
+from sloshless.controller.nmpc.guidance import Guidance, PlanInputs
+from sloshless.controller.nmpc.reference_clock import HorizonReferences
+from sloshless.controller.obstacles import MAX_OBSTACLES, Obstacle
+from sloshless.controller.validation import finite_vector
 
 
 class GoalTracking:

@@ -29,17 +29,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.angles import wrap_angle
-from controller.interface import Goal
-from controller.kinematics import RobotModel
-from controller.nmpc.arm_turn import TurnPostures
-from controller.nmpc.base_path import BasePath, plan_base_path
-from controller.nmpc.config import GuidanceConfig, ObstacleAvoidanceConfig
-from controller.nmpc.detour import inflated_discs, points_clear
-from controller.nmpc.placement import PlacementPlan
-from controller.nmpc.profiles import TRACK_STEP, SmoothRamp
-from controller.nmpc.reference_clock import Reference, ReferenceClock
-from controller.obstacles import Obstacle
+from sloshless.controller.angles import wrap_angle
+from sloshless.controller.interface import Goal
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.nmpc.arm_turn import TurnPostures
+from sloshless.controller.nmpc.base_path import BasePath, plan_base_path
+from sloshless.controller.nmpc.config import GuidanceConfig, ObstacleAvoidanceConfig
+from sloshless.controller.nmpc.detour import inflated_discs, points_clear
+from sloshless.controller.nmpc.placement import PlacementPlan
+from sloshless.controller.nmpc.profiles import TRACK_STEP, SmoothRamp
+from sloshless.controller.nmpc.reference_clock import Reference, ReferenceClock
+from sloshless.controller.obstacles import Obstacle
 
 __all__ = [
     "BLOCKED_STEP_S",

@@ -8,7 +8,7 @@ from math import radians
 
 from pydantic import Field, PositiveFloat, model_validator
 
-from controller.validation import FiniteFrozenModel
+from sloshless.controller.validation import FiniteFrozenModel
 
 
 class GuidanceConfig(FiniteFrozenModel):

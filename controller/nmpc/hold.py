@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-from controller.angles import tilt_of, yaw_of
-from controller.interface import GoalTolerance
-from controller.nmpc.costs import hold_factor
+from sloshless.controller.angles import tilt_of, yaw_of
+from sloshless.controller.interface import GoalTolerance
+from sloshless.controller.nmpc.costs import hold_factor
 
 
 class GoalHold:

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.nmpc import codegen
+from sloshless.controller.nmpc import codegen
 
 log = logging.getLogger(__name__)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from controller.interface import ControllerInfo
+from sloshless.controller.interface import ControllerInfo
 
 
 @dataclass

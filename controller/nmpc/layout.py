@@ -23,10 +23,10 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.obstacles import MAX_OBSTACLES
-from controller.payload import MAX_OBJECTS, Payload
-from controller.robot_description import default_robot_description
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.obstacles import MAX_OBSTACLES
+from sloshless.controller.payload import MAX_OBJECTS, Payload
+from sloshless.controller.robot_description import default_robot_description
 
 #: Entries of the base pose ``(x, y, yaw)`` (m, m, rad).
 N_POSE = 3

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.nmpc import codegen
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import N_SLACK, PathConstraints, state_bounds
-from controller.nmpc.dynamics import PredictionModel, tray_velocity_function
-from controller.nmpc.stop import motion_signs, stop_bounds
+from sloshless.controller.nmpc import codegen
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import N_SLACK, PathConstraints, state_bounds
+from sloshless.controller.nmpc.dynamics import PredictionModel, tray_velocity_function
+from sloshless.controller.nmpc.stop import motion_signs, stop_bounds
 
 #: Bounds of the free final time, s.
 T_MIN_S, T_MAX_S = 0.05, 10.0

@@ -20,16 +20,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.angles import wrap_angle, yaw_of
-from controller.interface import Goal
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.nmpc.arm_turn import ShoulderCircle, TurnPostures, turn_postures
-from controller.nmpc.base_path import SMOOTH_GAIN_S, BasePath, plan_base_path
-from controller.nmpc.config import GuidanceConfig, LimitsConfig, ObstacleAvoidanceConfig
-from controller.nmpc.detour import detour, inflated_discs
-from controller.nmpc.smooth_path import SmoothPath
-from controller.obstacles import Obstacle
-from controller.robot_spheres import robot_spheres, sphere_centres
+from sloshless.controller.angles import wrap_angle, yaw_of
+from sloshless.controller.interface import Goal
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.nmpc.arm_turn import ShoulderCircle, TurnPostures, turn_postures
+from sloshless.controller.nmpc.base_path import SMOOTH_GAIN_S, BasePath, plan_base_path
+from sloshless.controller.nmpc.config import GuidanceConfig, LimitsConfig, ObstacleAvoidanceConfig
+from sloshless.controller.nmpc.detour import detour, inflated_discs
+from sloshless.controller.nmpc.smooth_path import SmoothPath
+from sloshless.controller.obstacles import Obstacle
+from sloshless.controller.robot_spheres import robot_spheres, sphere_centres
 
 #: Fraction of ``path_margin_m`` a detour's blended corners may cut into.
 CORNER_CUT = 0.5

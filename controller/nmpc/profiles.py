@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.nmpc.config import GuidanceConfig
+from sloshless.controller.nmpc.config import GuidanceConfig
 
 #: Time step (s) of the unicycle integration where a path's turn overlaps its drive.
 TRACK_STEP = 0.002

@@ -21,12 +21,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from controller.angles import wrap_angles
-from controller.interface import Goal
-from controller.nmpc.arm_turn import TurnPostures
-from controller.nmpc.base_path import BasePath
-from controller.nmpc.config import GuidanceConfig
-from controller.nmpc.smooth_path import SmoothPath
+from sloshless.controller.angles import wrap_angles
+from sloshless.controller.interface import Goal
+from sloshless.controller.nmpc.arm_turn import TurnPostures
+from sloshless.controller.nmpc.base_path import BasePath
+from sloshless.controller.nmpc.config import GuidanceConfig
+from sloshless.controller.nmpc.smooth_path import SmoothPath
 
 #: How far ahead (s) the reference looks to tell a tray ahead of it from one lagging behind.
 AHEAD_S = 0.25

@@ -28,11 +28,11 @@ import math
 
 import numpy as np
 
-from controller.angles import tilt_of
-from controller.cup import GRAVITY, CupConfig
-from controller.kinematics import TRAY_FRAME, RobotModel, damped_least_squares
-from controller.nmpc.config import NmpcConfig
-from controller.payload import Payload, as_payload
+from sloshless.controller.angles import tilt_of
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, damped_least_squares
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.payload import Payload, as_payload
 
 #: Least braking acceleration, as a fraction of each axis's acceleration limit.
 MIN_RATE_FRACTION = 0.02

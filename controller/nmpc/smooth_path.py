@@ -47,10 +47,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from controller.angles import wrap_angle
-from controller.nmpc.config import GuidanceConfig
-from controller.nmpc.detour import detour, points_clear, prepared_discs, segment_clear
-from controller.nmpc.profiles import TRACK_STEP, turn_profile
+from sloshless.controller.angles import wrap_angle
+from sloshless.controller.nmpc.config import GuidanceConfig
+from sloshless.controller.nmpc.detour import detour, points_clear, prepared_discs, segment_clear
+from sloshless.controller.nmpc.profiles import TRACK_STEP, turn_profile
 
 #: Lead-in/lead-out lengths tried, longest first, m.
 LEAD_M = (0.6, 0.3)

@@ -42,13 +42,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from controller.nmpc import codegen, hpipm_native
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import PathConstraints, input_bounds, state_bounds
-from controller.nmpc.dynamics import PredictionModel
-from controller.nmpc.errors import SolverFailedError
-from controller.nmpc.layout import INPUTS, InputLayout, OcpLayout
-from controller.nmpc.stage_functions import StageFunctions, build_stage_functions
+from sloshless.controller.nmpc import codegen, hpipm_native
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import PathConstraints, input_bounds, state_bounds
+from sloshless.controller.nmpc.dynamics import PredictionModel
+from sloshless.controller.nmpc.errors import SolverFailedError
+from sloshless.controller.nmpc.layout import INPUTS, InputLayout, OcpLayout
+from sloshless.controller.nmpc.stage_functions import StageFunctions, build_stage_functions
 
 __all__ = ["NU", "OcpLayout", "RtiSolver", "RtiStats", "StageFunctions",
            "build_stage_functions"]

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import slack_cost, stage_residual
-from controller.nmpc.dynamics import PredictionModel, advance_short, world_tray_pose
-from controller.nmpc.layout import InputLayout
+from sloshless.controller.nmpc.constraints import PathConstraints
+from sloshless.controller.nmpc.costs import slack_cost, stage_residual
+from sloshless.controller.nmpc.dynamics import PredictionModel, advance_short, world_tray_pose
+from sloshless.controller.nmpc.layout import InputLayout
 
 
 @dataclass(frozen=True)

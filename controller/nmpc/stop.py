@@ -33,9 +33,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from controller.nmpc.config import NmpcConfig, node_times
-from controller.nmpc.costs import horizon_params
-from controller.nmpc.layout import PARAMS, STATE, ParamLayout, StateLayout
+from sloshless.controller.nmpc.config import NmpcConfig, node_times
+from sloshless.controller.nmpc.costs import horizon_params
+from sloshless.controller.nmpc.layout import PARAMS, STATE, ParamLayout, StateLayout
 
 #: The base's axes (v, omega) in the generalized velocity: never reversed past rest.
 BASE_AXES = (0, 1)

@@ -24,13 +24,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.interface import Goal, GoalTolerance
-from controller.kinematics import TRAY_FRAME
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.dynamics import PredictionModel
-from controller.nmpc.layout import STATE, StateLayout
-from controller.nmpc.min_time import Transcription, free_time_transcription, ipopt_solve
+from sloshless.controller.interface import Goal, GoalTolerance
+from sloshless.controller.kinematics import TRAY_FRAME
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import PathConstraints
+from sloshless.controller.nmpc.dynamics import PredictionModel
+from sloshless.controller.nmpc.layout import STATE, StateLayout
+from sloshless.controller.nmpc.min_time import Transcription, free_time_transcription, ipopt_solve
 
 
 @dataclass(frozen=True)

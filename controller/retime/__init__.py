@@ -2,8 +2,8 @@
 check-trajectory (TOPP-RA on the quasi-static contact and water rows, then the pendulum's
 verdict and local tightening), and the uniform slow-down a user would do by hand."""
 
-from controller.retime.path import RetimeError, TrajectoryPath
-from controller.retime.retimer import (
+from sloshless.controller.retime.path import RetimeError, TrajectoryPath
+from sloshless.controller.retime.retimer import (
     RetimeOptions,
     RetimeResult,
     prefer_uniform,

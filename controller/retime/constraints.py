@@ -37,13 +37,13 @@ from dataclasses import dataclass
 import numpy as np
 from toppra.constraint import DiscretizationType, LinearConstraint
 
-from controller.cup import GRAVITY
-from controller.kinematics import RobotModel
-from controller.payload import Payload
-from controller.retime.path import TrajectoryPath
-from controller.robot_description import default_robot_description
-from controller.trajectory_check import tray_motion
-from controller.trajectory_schema import JointTrajectory
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.payload import Payload
+from sloshless.controller.retime.path import TrajectoryPath
+from sloshless.controller.robot_description import default_robot_description
+from sloshless.controller.trajectory_check import tray_motion
+from sloshless.controller.trajectory_schema import JointTrajectory
 
 #: Sides of the inner polygons that stand for the friction cone, the tipping disc and the
 #: water's circle (the polygon reaches ``cos(pi / POLYGON)`` = 98 % of the circle).

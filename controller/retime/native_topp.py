@@ -42,7 +42,7 @@ def _cache_dir() -> Path:
 @functools.cache
 def _library() -> ctypes.CDLL | None:
     """The compiled solver, or None (no compiler, the build failed)."""
-    from controller.nmpc import codegen
+    from sloshless.controller.nmpc import codegen
 
     cc = codegen.compiler()
     if cc is None:

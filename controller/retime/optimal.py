@@ -30,14 +30,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from controller.cup import GRAVITY
-from controller.kinematics import RobotModel, default_model
-from controller.nonprehensile import support_margins
-from controller.payload import Payload
-from controller.retime.constraints import build_rows, path_motion, point_force
-from controller.retime.path import TrajectoryPath
-from controller.slosh import SloshParams, slosh_rhs, spill_margin_sq
-from controller.trajectory_schema import TrajectoryCheckRequest
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.nonprehensile import support_margins
+from sloshless.controller.payload import Payload
+from sloshless.controller.retime.constraints import build_rows, path_motion, point_force
+from sloshless.controller.retime.path import TrajectoryPath
+from sloshless.controller.slosh import SloshParams, slosh_rhs, spill_margin_sq
+from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,9 @@ import math
 import numpy as np
 from toppra.interpolator import AbstractGeometricPath
 
-from controller.kinematics import RobotModel, default_model
-from controller.trajectory_check import _interpolant
-from controller.trajectory_schema import JointTrajectory
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.trajectory_check import _interpolant
+from sloshless.controller.trajectory_schema import JointTrajectory
 
 
 class RetimeError(ValueError):

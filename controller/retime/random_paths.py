@@ -16,10 +16,10 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import least_squares
 
-from controller.angles import tilts_of
-from controller.kinematics import RobotModel, default_model
-from controller.trajectory_check import tray_motion
-from controller.trajectory_schema import BASE_JOINTS
+from sloshless.controller.angles import tilts_of
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.trajectory_check import tray_motion
+from sloshless.controller.trajectory_schema import BASE_JOINTS
 
 #: Each arm joint's share of ``arm_step`` for a 6-joint arm (the shoulder and elbow tilt the
 #: tray the most; the last three are the wrist, which levels the tray).

@@ -44,23 +44,23 @@ import numpy as np
 import toppra
 from pydantic import Field
 
-from controller.cup import CupConfig
-from controller.kinematics import RobotModel, default_model
-from controller.payload import Payload, PayloadError, as_payload
-from controller.retime import native_topp
-from controller.retime.constraints import U_BOUND, RowsConstraint, build_rows, path_motion
-from controller.retime.path import RetimeError, TrajectoryPath, check_joint_limits, grid
-from controller.retime.surrogate import WaterSurrogate
-from controller.slosh import SloshParams
-from controller.trajectory_check import check_trajectory
-from controller.trajectory_schema import (
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.payload import Payload, PayloadError, as_payload
+from sloshless.controller.retime import native_topp
+from sloshless.controller.retime.constraints import U_BOUND, RowsConstraint, build_rows, path_motion
+from sloshless.controller.retime.path import RetimeError, TrajectoryPath, check_joint_limits, grid
+from sloshless.controller.retime.surrogate import WaterSurrogate
+from sloshless.controller.slosh import SloshParams
+from sloshless.controller.trajectory_check import check_trajectory
+from sloshless.controller.trajectory_schema import (
     CheckOptions,
     CheckResult,
     JointTrajectory,
     TrajectoryCheckRequest,
     TrajectoryPoint,
 )
-from controller.validation import StrictModel
+from sloshless.controller.validation import StrictModel
 
 #: Violations the budgets can answer (the others are the path's own: joint limits, sideways
 #: base motion).

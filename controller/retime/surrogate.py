@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter, lfilter_zi
 
-from controller.payload import Payload
-from controller.retime.constraints import Affine, PathMotion, point_force
-from controller.slosh import SloshParams
+from sloshless.controller.payload import Payload
+from sloshless.controller.retime.constraints import Affine, PathMotion, point_force
+from sloshless.controller.slosh import SloshParams
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ run; without them this package still imports, and :class:`RlController` says the
 
 from __future__ import annotations
 
-from controller.rl.config import ReachTaskConfig, ServoConfig, WorkspaceConfig
-from controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
+from sloshless.controller.rl.config import ReachTaskConfig, ServoConfig, WorkspaceConfig
+from sloshless.controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
 
 REACH_ENV_ID = "sloshless/KinovaReach-v0"
 CUP_ENV_ID = "sloshless/KinovaCupReach-v0"
@@ -26,9 +26,9 @@ def _register() -> None:
         return
     registered = gymnasium.envs.registry
     if REACH_ENV_ID not in registered:
-        gymnasium.register(id=REACH_ENV_ID, entry_point="sims.rl_env:KinovaReachEnv")
+        gymnasium.register(id=REACH_ENV_ID, entry_point="sloshless.sims.rl_env:KinovaReachEnv")
     if CUP_ENV_ID not in registered:
-        gymnasium.register(id=CUP_ENV_ID, entry_point="sims.rl_env:KinovaCupReachEnv")
+        gymnasium.register(id=CUP_ENV_ID, entry_point="sloshless.sims.rl_env:KinovaCupReachEnv")
 
 
 _register()

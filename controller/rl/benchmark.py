@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from controller.rl.evaluate import THRESHOLDS
-from controller.rl.train import TrainConfig, TrainResult, train
+from sloshless.controller.rl.evaluate import THRESHOLDS
+from sloshless.controller.rl.train import TrainConfig, TrainResult, train
 
 METHOD_LABELS = {"her": "GC-RL (SAC + HER)", "sac": "General RL (plain SAC)"}
 
@@ -35,7 +35,7 @@ def _run_one(args: tuple[dict[str, Any], str, str | None, int, str]) -> str:
         model_path = Path(model_dir) / f"{cfg.method}_seed{cfg.seed}.zip"
     result = train(cfg, model_path=model_path, progress=True, position=position)
     if model_path is not None:
-        from controller.rl.policy import write_policy_meta
+        from sloshless.controller.rl.policy import write_policy_meta
 
         write_policy_meta(model_path, {
             "task": cfg.task.model_dump(mode="json"), "train": cfg.model_dump(mode="json"),

@@ -13,8 +13,8 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
-from controller import kinova_j2n6s300 as kin
-from controller.validation import FrozenModel
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.validation import FrozenModel
 
 Vec6 = tuple[float, float, float, float, float, float]
 

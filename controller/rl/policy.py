@@ -30,16 +30,16 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
-from controller.angles import tilt_of
-from controller.cup import CupConfig
-from controller.interface import Command, ControllerInfo, Goal, RobotState
-from controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
-from controller.payload import Payload, as_payload
-from controller.rl.config import ReachTaskConfig
-from controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
-from controller.rl.servo import JointServo
-from controller.rl.spaces import goal_vector, observation_vector
-from controller.rl.workspace import Workspace
+from sloshless.controller.angles import tilt_of
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.rl.config import ReachTaskConfig
+from sloshless.controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
+from sloshless.controller.rl.servo import JointServo
+from sloshless.controller.rl.spaces import goal_vector, observation_vector
+from sloshless.controller.rl.workspace import Workspace
 
 #: The shipped policy, in ``controller/data/policies/``.
 SHIPPED_POLICY = "kinova_reach_her.zip"
@@ -49,7 +49,8 @@ META_NAME = "sloshless.json"
 
 def shipped_policy_path() -> Path:
     """Path of the shipped policy zip."""
-    return Path(str(resources.files("controller.data").joinpath("policies", SHIPPED_POLICY)))
+    data = resources.files("sloshless.controller.data")
+    return Path(str(data.joinpath("policies", SHIPPED_POLICY)))
 
 
 def missing_extra() -> str | None:
@@ -95,8 +96,16 @@ def load_policy(path: str | Path) -> tuple[Any, ReachTaskConfig]:
     torch.set_num_threads(1)
     custom = {"replay_buffer_class": None, "replay_buffer_kwargs": {}, "buffer_size": 1,
               "learning_rate": 0.0, "lr_schedule": lambda _: 0.0}
-    model = SAC.load(str(path), device="cpu", custom_objects=custom)
     meta = read_policy_meta(path)
+    train = meta.get("train")
+    if train:  # the policy's layers from its record, not unpickled by a module path
+        from sloshless.controller.rl.features import policy_kwargs
+        from sloshless.controller.rl.train import TrainConfig
+
+        config = TrainConfig.model_validate(train)
+        custom["policy_kwargs"] = policy_kwargs(config.net_arch, config.goal_error_features,
+                                                config.goal_error_scale)
+    model = SAC.load(str(path), device="cpu", custom_objects=custom)
     task = ReachTaskConfig.model_validate(meta.get("task", {}))
     return model, task
 

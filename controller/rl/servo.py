@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.angles import wrap_angles
-from controller.rl.config import ReachTaskConfig
+from sloshless.controller.angles import wrap_angles
+from sloshless.controller.rl.config import ReachTaskConfig
 
 #: Joints 1, 4, 5, 6 are continuous (indices into the six arm joints).
 CONTINUOUS = np.array([True, False, False, True, True, True])

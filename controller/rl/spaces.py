@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from controller.rl.config import ReachTaskConfig
+from sloshless.controller.rl.config import ReachTaskConfig
 
 OBS_DIM = 18
 GOAL_DIM = 4

@@ -21,8 +21,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt
 
-from controller.rl.config import ReachTaskConfig
-from controller.rl.evaluate import THRESHOLDS, EvalEpisode, evaluate, fixed_episodes
+from sloshless.controller.rl.config import ReachTaskConfig
+from sloshless.controller.rl.evaluate import THRESHOLDS, EvalEpisode, evaluate, fixed_episodes
 
 REACH_ENV = "controller.rl:sloshless/KinovaReach-v0"
 CUP_ENV = "controller.rl:sloshless/KinovaCupReach-v0"
@@ -86,7 +86,7 @@ def make_env(env: str, task: ReachTaskConfig) -> Any:
     """``gymnasium.make`` of the named task with these settings."""
     import gymnasium
 
-    import controller.rl  # noqa: F401  (registers the ids)
+    import sloshless.controller.rl  # noqa: F401  (registers the ids)
 
     return gymnasium.make(ENV_IDS[env], config=task)
 
@@ -111,6 +111,8 @@ def build_model(config: TrainConfig, env: Any) -> Any:
     """The SB3 SAC model of a run (HER buffer for ``method="her"``)."""
     from stable_baselines3 import SAC, HerReplayBuffer
 
+    from sloshless.controller.rl.features import policy_kwargs
+
     kwargs: dict[str, Any] = {}
     if config.method == "her":
         kwargs["replay_buffer_class"] = HerReplayBuffer
@@ -118,12 +120,6 @@ def build_model(config: TrainConfig, env: Any) -> Any:
             "n_sampled_goal": config.n_sampled_goal,
             "goal_selection_strategy": config.goal_selection_strategy,
         }
-    policy_kwargs: dict[str, Any] = {"net_arch": list(config.net_arch)}
-    if config.goal_error_features:
-        from controller.rl.features import GoalErrorExtractor
-
-        policy_kwargs["features_extractor_class"] = GoalErrorExtractor
-        policy_kwargs["features_extractor_kwargs"] = {"error_scale": config.goal_error_scale}
     return SAC(
         "MultiInputPolicy",
         env,
@@ -135,7 +131,8 @@ def build_model(config: TrainConfig, env: Any) -> Any:
         gamma=config.gamma,
         train_freq=config.train_freq,
         gradient_steps=config.gradient_steps,
-        policy_kwargs=policy_kwargs,
+        policy_kwargs=policy_kwargs(config.net_arch, config.goal_error_features,
+                                    config.goal_error_scale),
         seed=config.seed,
         device="cpu",
         verbose=0,

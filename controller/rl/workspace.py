@@ -18,9 +18,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
-from controller.angles import tilts_of
-from controller.kinematics import TRAY_FRAME, RobotModel, default_model
-from controller.rl.config import WorkspaceConfig
+from sloshless.controller.angles import tilts_of
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.rl.config import WorkspaceConfig
 
 _BATCH = 512
 

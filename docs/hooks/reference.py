@@ -40,6 +40,8 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+from mkdocs.plugins import event_priority
+
 ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # `mkdocs build` from a checkout without the package installed
     sys.path.insert(0, str(ROOT))
@@ -47,7 +49,7 @@ if str(ROOT) not in sys.path:  # `mkdocs build` from a checkout without the pack
 #: Where each WebSocket route's messages are described: path -> (direction, model path).
 WS_MESSAGES: dict[str, tuple[str, str]] = {
     "/ws/telemetry": ("server to client, one JSON text frame per telemetry period",
-                      "app.schemas.TelemetryFrame"),
+                      "sloshless.app.schemas.TelemetryFrame"),
 }
 
 #: The generated pages: site path -> the name of the function here that returns its Markdown.
@@ -130,7 +132,7 @@ def cli_commands(parser: argparse.ArgumentParser | None = None
     """Every command of the ``sloshless`` parser, depth first: ``(prog, help, parser)``, the
     top-level parser first (``prog`` is the full command line, ``sloshless sim run``)."""
     if parser is None:
-        from app.cli import build_parser
+        from sloshless.app.cli import build_parser
 
         parser = build_parser()
 
@@ -310,8 +312,8 @@ def _body_and_responses(op: dict[str, Any], link: Callable[[str], str]) -> list[
 def openapi_spec(token: str | None = None) -> dict[str, Any]:
     """The service's OpenAPI spec, from the app object (no server, no runtime started), for
     default settings with ``token`` (None: without one)."""
-    from app.main import create_app
-    from app.settings import Settings
+    from sloshless.app.main import create_app
+    from sloshless.app.settings import Settings
 
     return create_app(Settings(viewer=False, token=token)).openapi()
 
@@ -374,8 +376,8 @@ def _import(path: str) -> Any:
 
 def rest_reference() -> str:
     """The REST routes and WebSocket messages, from the app's OpenAPI spec and schemas."""
-    from app.main import create_app
-    from app.settings import Settings
+    from sloshless.app.main import create_app
+    from sloshless.app.settings import Settings
 
     app = create_app(Settings(viewer=False, token=None))
     spec = app.openapi()
@@ -607,7 +609,7 @@ class ModelDoc:
 
 def settings_reference() -> str:
     """The deployment settings, from :class:`app.settings.Settings`."""
-    from app.settings import CONFIG_FILE_ENV, ENV_PREFIX, Settings
+    from sloshless.app.settings import CONFIG_FILE_ENV, ENV_PREFIX, Settings
 
     doc = ModelDoc(env_prefix=ENV_PREFIX)
     body = doc.render(Settings, "", title="`Settings`")
@@ -623,9 +625,9 @@ def settings_reference() -> str:
 
 def scenario_reference() -> str:
     """The scenario file format, from :class:`sims.scenario.Scenario`."""
-    from controller.nmpc.config import NmpcConfig
-    from controller.payload import Payload
-    from sims.scenario import MAX_SCENARIO_BYTES, Scenario, read_yaml, shipped_scenarios
+    from sloshless.controller.nmpc.config import NmpcConfig
+    from sloshless.controller.payload import Payload
+    from sloshless.sims.scenario import MAX_SCENARIO_BYTES, Scenario, read_yaml, shipped_scenarios
 
     doc = ModelDoc(list_roots={Payload: "objects"},
                    elsewhere={NmpcConfig: "[NmpcConfig](nmpc-config.md)"})
@@ -652,7 +654,7 @@ def scenario_reference() -> str:
 
 def nmpc_config_reference() -> str:
     """The NMPC's settings, from :class:`controller.nmpc.config.NmpcConfig`."""
-    from controller.nmpc.config import NmpcConfig
+    from sloshless.controller.nmpc.config import NmpcConfig
 
     doc = ModelDoc()
     body = doc.render(NmpcConfig, "", title="`NmpcConfig`")
@@ -666,9 +668,9 @@ def nmpc_config_reference() -> str:
 
 def trajectory_file_reference() -> str:
     """The trajectory check's file and verdict, from :mod:`controller.trajectory_schema`."""
-    from controller.cup import CupConfig
-    from controller.payload import Payload, PayloadObject
-    from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.payload import Payload, PayloadObject
+    from sloshless.controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
     elsewhere = {PayloadObject: "[PayloadObject](scenario.md#payload)",
                  CupConfig: "[CupConfig](scenario.md#cup)"}
@@ -726,6 +728,35 @@ def rewrite_links(text: str, src_uri: str, page_dir: Path, docs_dir: Path) -> st
 
 
 # --- the MkDocs hook ---------------------------------------------------------------------------
+
+#: The folders that install as ``sloshless.<folder>`` (setup.py).
+LAYERS = ("app", "controller", "sims")
+
+
+def package_view(root: Path, into: Path) -> Path:
+    """A directory holding ``sloshless/`` as it installs: its ``__init__.py`` and the layer
+    folders (symbolic links into ``root``), for mkdocstrings to read statically (the checkout
+    keeps the layers beside ``sloshless/``, not in it); the directory to search."""
+    pkg = into / "sloshless"
+    pkg.mkdir(parents=True, exist_ok=True)
+    for name in ("__init__.py", *LAYERS):
+        link, target = pkg / name, (root / "sloshless" / name if name.endswith(".py")
+                                    else root / name)
+        if not link.is_symlink():
+            link.symlink_to(target)
+    return into
+
+
+@event_priority(100)  # before mkdocstrings' own on_config reads its handlers' options
+def on_config(config: Any) -> Any:
+    """mkdocstrings searches :func:`package_view` first, so ``::: sloshless.sims.x`` finds the
+    code of ``sims/x.py``."""
+    import tempfile
+
+    view = package_view(ROOT, Path(tempfile.mkdtemp(prefix="sloshless-docs-")))
+    handler = config["plugins"]["mkdocstrings"].config["handlers"].setdefault("python", {})
+    handler["paths"] = [str(view), *handler.get("paths", [])]
+    return config
 
 
 def on_files(files: Any, config: Any) -> Any:

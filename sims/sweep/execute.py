@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sims.sweep.spec import FACTORS, SweepSpec, draw_factors, resolve_scenario, run_seed
+from sloshless.sims.sweep.spec import FACTORS, SweepSpec, draw_factors, resolve_scenario, run_seed
 
 FLUSH_EVERY = 16
 FLUSH_S = 20.0
@@ -65,10 +65,10 @@ class Job:
 def run_job(spec: SweepSpec, job: Job, base_dir: str | None = None) -> dict[str, Any]:
     """The row of one run (the run's failure is a row with ``error`` set, never an exception
     here)."""
-    from controller.kinematics import default_model
-    from sims.loop import MPC_CONTROLLERS, Scene, build_controller
-    from sims.runner import run_scenario
-    from sims.sweep.spec import scenario_for
+    from sloshless.controller.kinematics import default_model
+    from sloshless.sims.loop import MPC_CONTROLLERS, Scene, build_controller
+    from sloshless.sims.runner import run_scenario
+    from sloshless.sims.sweep.spec import scenario_for
 
     entry = spec.controllers[job.controller]
     factors = draw_factors(spec, job.sample)
@@ -269,7 +269,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, address: str | None = None,
     import ray
     from tqdm import tqdm
 
-    from sims.scenario import ScenarioError
+    from sloshless.sims.scenario import ScenarioError
 
     for ref in spec.scenarios:  # fail before any run: one clear line
         try:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from sims.sweep.spec import SweepSpec
+from sloshless.sims.sweep.spec import SweepSpec
 
 BINS = 4
 SLIP_M = 0.005  # m: the fault bench's "safe" bound on a slide
@@ -103,7 +103,7 @@ def plot(spec: SweepSpec, rows: list[dict[str, Any]], summary: dict[str, Any],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sims.sweep.spec import total_latency
+    from sloshless.sims.sweep.spec import total_latency
 
     out_dir = Path(out_dir)
     rows = [r for r in rows if r["sample"] < spec.samples]

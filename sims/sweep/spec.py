@@ -51,11 +51,11 @@ from pydantic import (
     model_validator,
 )
 
-from controller.payload import Payload
-from controller.validation import FiniteFrozenModel
-from sims.loop import ReachCriteria
-from sims.realism import RealismConfig
-from sims.scenario import (
+from sloshless.controller.payload import Payload
+from sloshless.controller.validation import FiniteFrozenModel
+from sloshless.sims.loop import ReachCriteria
+from sloshless.sims.realism import RealismConfig
+from sloshless.sims.scenario import (
     ControllerName,
     Scenario,
     ScenarioError,
@@ -249,7 +249,7 @@ def _truth_payload(payload: Payload, f: dict[str, float]) -> Payload:
             upd["fill_height"] = float(np.clip(o.fill_height + f["fill_offset_m"], 0.005,
                                                o.height_m - 0.002))
         if o.liquid and "damping_scale" in f:
-            from controller.slosh import SloshParams
+            from sloshless.controller.slosh import SloshParams
 
             zeta = SloshParams.from_cup(o.as_cup()).damping_ratio
             upd["damping_ratio"] = float(np.clip(zeta * f["damping_scale"], 1e-4, 0.99))

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 from fastapi.testclient import TestClient
 
-from app.main import create_app
-from app.settings import Settings
-from controller import registry
+from sloshless.app.main import create_app
+from sloshless.app.settings import Settings
+from sloshless.controller import registry
 from tests.app.fakes import FakeBridge
 
 FAKE = "tests.app.fakes:ResolvedRateController"

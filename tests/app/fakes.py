@@ -11,12 +11,12 @@ import math
 
 import numpy as np
 
-from app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
-from controller import kinova_j2n6s300 as kin
-from controller.cup import CupConfig
-from controller.interface import Command, ControllerInfo, Goal, RobotState
-from controller.kinematics import TRAY_FRAME, RobotModel
-from controller.payload import Payload
+from sloshless.app.bridges.base import BridgeReading, BridgeStatus, RobotBridge
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.payload import Payload
 
 
 class FakeBridge(RobotBridge):

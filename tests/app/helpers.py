@@ -197,3 +197,21 @@ def kill_service(proc: subprocess.Popen) -> None:
             os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def expand_viser_panel(scope, control: str, timeout_s: float = 120.0) -> None:
+    """Expand the 3D view's minimised panel and wait for ``control`` in it; ``scope`` is a
+    Playwright page or frame locator. A click before the panel's handler is in place is lost
+    (the client starts slowly on software WebGL under load), so it clicks again while the
+    panel still offers to expand, until the control shows."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        expand = scope.get_by_label("Expand panel")
+        if expand.count():
+            expand.first.click(force=True)
+        try:
+            scope.get_by_text(control).first.wait_for(state="attached", timeout=5_000)
+            return
+        except Exception:  # Playwright's TimeoutError: the panel is still minimised
+            if time.monotonic() > deadline:
+                raise

@@ -30,7 +30,7 @@ from typing import Any
 
 from websockets.asyncio.server import Server, ServerConnection, serve
 
-from controller import kinova_j2n6s300 as kin
+from sloshless.controller import kinova_j2n6s300 as kin
 
 #: Published joint order: shuffled, with the three fingers, as a driver may send them.
 JOINT_ORDER = ["j2n6s300_joint_finger_1", *reversed(kin.ARM_JOINTS), "j2n6s300_joint_finger_2",

@@ -9,10 +9,10 @@ import time
 
 import pytest
 
-from app.controllers import BuildWorker, WorkerClosedError
-from controller.registry import CONTROLLERS
-from controller.robot_config import default_robot_config
-from sims.loop import Scene
+from sloshless.app.controllers import BuildWorker, WorkerClosedError
+from sloshless.controller.registry import CONTROLLERS
+from sloshless.controller.robot_config import default_robot_config
+from sloshless.sims.loop import Scene
 from tests.app.helpers import process_alive, wait_for
 
 

@@ -17,8 +17,8 @@ import httpx
 import pytest
 from mcap.reader import make_reader
 
-from app.goal_store import RESTART_MESSAGE
-from sims.recording import is_finished, read_messages
+from sloshless.app.goal_store import RESTART_MESSAGE
+from sloshless.sims.recording import is_finished, read_messages
 from tests.app.helpers import kill_service, spawn_service, stop_service
 
 pytestmark = pytest.mark.slow

@@ -7,15 +7,17 @@ from __future__ import annotations
 import json
 import re
 import shlex
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
 import pytest
 import yaml
 
-from app.cli import build_parser
-from app.main import create_app
-from app.settings import HEALTH_PATH, Settings, load_settings
+from sloshless.app.cli import build_parser
+from sloshless.app.main import create_app
+from sloshless.app.settings import HEALTH_PATH, Settings, load_settings
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCKERFILE = (ROOT / "Dockerfile").read_text()
@@ -62,7 +64,7 @@ def test_image_is_slim_python_and_non_root() -> None:
 
 def test_the_console_script_is_the_package_entry_point() -> None:
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    assert project["scripts"]["sloshless"] == "app.cli:main"
+    assert project["scripts"]["sloshless"] == "sloshless.app.cli:main"
     assert 'pip install ".${EXTRAS:+[$EXTRAS]}"' in DOCKERFILE  # the package, its extras
 
 
@@ -75,7 +77,7 @@ def test_records_go_to_a_volume() -> None:
 
 def test_cmd_is_the_serve_command_and_exposes_its_ports() -> None:
     args = _serve_args(_exec_form(_last("CMD")))
-    assert args.command == "serve" and args.func.__module__ == "app.commands.serve"
+    assert args.command == "serve" and args.func.__module__ == "sloshless.app.commands.serve"
     exposed = {int(p) for p in _last("EXPOSE").split()}
     assert {args.port, args.viser_port} == exposed
     assert args.host == "0.0.0.0"
@@ -129,18 +131,36 @@ def test_every_copied_path_exists_and_is_not_docker_ignored() -> None:
                 assert src not in ignored, f"COPY {src} is excluded by .dockerignore"
 
 
-def test_package_data_ships_every_data_file_of_the_packages() -> None:
-    """The image installs a wheel (not the source tree): a data file no package-data glob
-    matches would be missing there."""
-    import fnmatch
+def test_the_wheel_ships_one_package_with_every_data_file(tmp_path) -> None:
+    """The image installs a wheel (not the source tree), built here from a copy of the sources:
+    it holds one top-level package, ``sloshless`` (the layers under it, nothing called ``app``
+    beside a user's own), every data file of the layers (a file no package-data glob matches
+    would be missing there) and the console script."""
+    import shutil
+    import zipfile
 
-    globs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
-        "package-data"]
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE", "sloshless", "app",
+                 "controller", "sims"):
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, src / name,
+                            ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        elif (ROOT / name).exists():
+            shutil.copy(ROOT / name, src / name)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps",
+                    "--no-build-isolation", "-w", str(tmp_path / "dist"), str(src)],
+                   check=True, capture_output=True, text=True)
+    (wheel,) = (tmp_path / "dist").glob("sloshless-*.whl")
+    with zipfile.ZipFile(wheel) as zf:
+        names = set(zf.namelist())
+        entry_points = zf.read(next(n for n in names if n.endswith("entry_points.txt"))).decode()
+    assert {n.split("/")[0] for n in names} == {"sloshless", wheel.name.split("-py3")[0]
+                                                 + ".dist-info"}, sorted(names)[:20]
     data = [p.relative_to(ROOT).as_posix() for pkg in ("app", "controller", "sims")
             for p in sorted((ROOT / pkg).rglob("*"))
             if p.is_file() and p.suffix not in (".py", ".pyc") and "__pycache__" not in p.parts]
     assert data, "expected the shipped URDF, robot.yaml and scenarios"
-    for f in data:
-        pkg, rel = f.split("/", 1)
-        assert any(fnmatch.fnmatch(rel, g) for g in globs.get(pkg, [])), \
-            f"{f} is not in [tool.setuptools.package-data] {pkg}: the image would lack it"
+    missing = [f for f in data if f"sloshless/{f}" not in names]
+    assert not missing, f"not in the wheel (add to [tool.setuptools.package-data]): {missing}"
+    assert "sloshless = sloshless.app.cli:main" in entry_points, entry_points

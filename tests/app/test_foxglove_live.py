@@ -13,9 +13,9 @@ import struct
 import pytest
 import websockets
 
-from app.settings import Settings
-from controller.kinematics import RobotModel
-from sims import foxglove_scene as fox
+from sloshless.app.settings import Settings
+from sloshless.controller.kinematics import RobotModel
+from sloshless.sims import foxglove_scene as fox
 from tests.app.helpers import free_port, near_goal, serve_running
 from tests.foxglove_schemas import decode_strict, message_class
 

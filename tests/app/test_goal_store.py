@@ -6,10 +6,10 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
-from app.goal_store import RESTART_MESSAGE, GoalStore
-from app.goals import GoalBook
-from app.settings import Settings
-from controller.interface import Goal
+from sloshless.app.goal_store import RESTART_MESSAGE, GoalStore
+from sloshless.app.goals import GoalBook
+from sloshless.app.settings import Settings
+from sloshless.controller.interface import Goal
 from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for

@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from app.goal_store import GoalStore
-from app.load_probe import (
+from sloshless.app.goal_store import GoalStore
+from sloshless.app.load_probe import (
     Hogs,
     check_history,
     history_integrity,
@@ -23,10 +23,10 @@ from app.load_probe import (
     recordings_usage,
     resources,
 )
-from app.loop_stats import LoopStats
-from app.schemas import GoalResponse
-from sims.record_messages import FAULTS, FaultMsg, declare_event_channels
-from sims.recording import McapRecorder
+from sloshless.app.loop_stats import LoopStats
+from sloshless.app.schemas import GoalResponse
+from sloshless.sims.record_messages import FAULTS, FaultMsg, declare_event_channels
+from sloshless.sims.recording import McapRecorder
 
 
 def _report(**over) -> dict:

@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.loop_stats import (
+from sloshless.app.loop_stats import (
     EDGES_MS,
     LoopStats,
     bin_of,
     histogram_difference,
     histogram_quantile,
 )
-from app.schemas.health import LoopHealth, LoopTotals
+from sloshless.app.schemas.health import LoopHealth, LoopTotals
 
 
 def test_every_lateness_falls_in_the_bin_its_edges_bound() -> None:

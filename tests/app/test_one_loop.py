@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import yaml
 
-from app.settings import Settings
-from sims import record_messages as topics
-from sims.recording import read_messages
-from sims.runner import run_scenario
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.app.settings import Settings
+from sloshless.sims import record_messages as topics
+from sloshless.sims.recording import read_messages
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 from tests.app.helpers import serve_process, serve_running
 
 pytestmark = pytest.mark.slow

@@ -11,8 +11,8 @@ import threading
 import pytest
 import uvicorn
 
-from app.main import create_app
-from app.settings import Settings
+from sloshless.app.main import create_app
+from sloshless.app.settings import Settings
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
 from tests.app.test_server_e2e import browser  # noqa: F401 - the chromium fixture

@@ -7,18 +7,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.bridges.base import BridgeReading
-from app.bridges.sim import SimBridge
-from app.runtime import Runtime
-from app.schemas import WAITER_PAYLOAD
-from app.settings import Settings
-from app.telemetry import TelemetryBuilder
-from app.viewer import Viewer
-from controller import kinova_j2n6s300 as kin
-from controller.interface import Command, RobotState
-from controller.kinematics import RobotModel
-from controller.payload import Payload
-from sims.loop import Scene
+from sloshless.app.bridges.base import BridgeReading
+from sloshless.app.bridges.sim import SimBridge
+from sloshless.app.runtime import Runtime
+from sloshless.app.schemas import WAITER_PAYLOAD
+from sloshless.app.settings import Settings
+from sloshless.app.telemetry import TelemetryBuilder
+from sloshless.app.viewer import Viewer
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.payload import Payload
+from sloshless.sims.loop import Scene
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import wait_for
 

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from app.recordings import RecordingDirectory
-from app.settings import RecordingSettings, Settings
-from controller.kinematics import RobotModel
-from sims import foxglove_scene as fox
-from sims.recording import McapRecorder, is_finished, read_messages
+from sloshless.app.recordings import RecordingDirectory
+from sloshless.app.settings import RecordingSettings, Settings
+from sloshless.controller.kinematics import RobotModel
+from sloshless.sims import foxglove_scene as fox
+from sloshless.sims.recording import McapRecorder, is_finished, read_messages
 from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for

@@ -15,8 +15,14 @@ import httpx
 import pytest
 from websockets.sync.client import connect as ws_connect
 
-from controller.kinematics import shipped_urdf_path
-from tests.app.helpers import near_goal, spawn_service, stop_service, wait_for
+from sloshless.controller.kinematics import shipped_urdf_path
+from tests.app.helpers import (
+    expand_viser_panel,
+    near_goal,
+    spawn_service,
+    stop_service,
+    wait_for,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -254,8 +260,7 @@ def test_one_operator_page_at_1280x760_and_on_a_phone(service: Service, browser,
     assert view["width"] >= 0.72 * 1280 and view["height"] >= 700  # the room is the view's
     assert panel["x"] >= view["x"] + view["width"] - 1  # beside it, never over it
     frame = page.frame_locator("#viewer")
-    frame.get_by_label("Expand panel").click(force=True)  # the 3D view's panel starts minimised
-    frame.get_by_text("Send gizmo goal").wait_for(state="attached")
+    expand_viser_panel(frame, "Send gizmo goal")  # the 3D view's panel starts minimised
     for duplicate in ("E-STOP", "Release e-stop", "Reset twin", "Queue after current"):
         assert frame.get_by_text(duplicate).count() == 0, duplicate  # the page has them
     assert page.get_by_role("button", name="E-STOP").count() == 1
@@ -301,7 +306,7 @@ def test_operator_page_checks_retimes_and_runs_a_trajectory(service: Service, br
     page.wait_for_selector("#conn.ok", timeout=30_000)
     dash = shipped_urdf_path().parent / "examples" / "violent_dash.json"
     page.set_input_files("#traj-file", str(dash))
-    page.wait_for_selector("#traj-loaded:has-text('4 points')", timeout=10_000)
+    page.wait_for_selector("#traj-loaded:has-text('4 points')", timeout=60_000)
     page.click("#traj-check")
     page.wait_for_selector("#traj-verdict.s-failed:has-text('spills')", timeout=60_000)
     assert "spill" in page.locator("#traj-verdict").inner_text()

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from app import settings as settings_mod
-from app.settings import Settings, get_settings, load_settings
+from sloshless.app import settings as settings_mod
+from sloshless.app.settings import Settings, get_settings, load_settings
 
 
 @pytest.fixture(autouse=True)

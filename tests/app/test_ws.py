@@ -8,9 +8,9 @@ import threading
 
 from fastapi.testclient import TestClient
 
-from app.schemas import TelemetryFrame
-from app.telemetry import EncodedFrame
-from app.ws import ClientSlot, TelemetryHub
+from sloshless.app.schemas import TelemetryFrame
+from sloshless.app.telemetry import EncodedFrame
+from sloshless.app.ws import ClientSlot, TelemetryHub
 from tests.app.schemas.test_schemas import _frame
 
 FIELDS = {"t", "base", "arm", "tray", "cup", "water", "controller", "goal", "estop"}

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.baseline import (
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.baseline import (
     QUINTIC_PEAK_ACC,
     QUINTIC_PEAK_JERK,
     QUINTIC_PEAK_VEL,
@@ -19,10 +19,10 @@ from controller.baseline import (
     turn_duration,
     wrap_angle,
 )
-from controller.cup import CupConfig
-from controller.interface import Goal, RobotState
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.registry import make_controller
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.registry import make_controller
 
 DT = 0.01
 
@@ -178,7 +178,7 @@ def test_idle_without_goal_and_bad_goals(robot) -> None:
 
 def test_takes_a_payload_or_a_cup(robot) -> None:
     """``make_controller`` hands the baseline a Payload; a CupConfig becomes a one-cup payload."""
-    from controller.payload import Payload
+    from sloshless.controller.payload import Payload
 
     two = Payload.model_validate([
         {"name": "a", "radius": 0.03, "height": 0.1, "mass": 0.05, "friction": 0.5,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.kinematics import (
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.kinematics import (
     EE_FRAME,
     TRAY_FRAME,
     arm_fk,

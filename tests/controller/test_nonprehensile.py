@@ -8,8 +8,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.cup import GRAVITY, CupConfig
-from controller.nonprehensile import (
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.nonprehensile import (
     contact_margins,
     cup_inertia,
     sliding_angle,

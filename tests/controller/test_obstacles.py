@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from controller.cup import GRAVITY
-from controller.kinematics import default_model
-from controller.kinova_j2n6s300 import HOME_Q
-from controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
-from controller.robot_spheres import robot_spheres, sphere_centres
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.kinematics import default_model
+from sloshless.controller.kinova_j2n6s300 import HOME_Q
+from sloshless.controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
+from sloshless.controller.robot_spheres import robot_spheres, sphere_centres
 
 BALL = {"name": "ball", "shape": "sphere", "radius": 0.11, "position": [1.0, -2.0, 0.6],
         "velocity": [0.0, 2.67, 3.68], "ballistic": True, "launch_t": 1.0}

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from controller import nonprehensile
-from controller.cup import CupConfig
-from controller.payload import Payload, PayloadError
+from sloshless.controller import nonprehensile
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import Payload, PayloadError
 from tests.controller.waiter import WAITER
 
 
@@ -90,7 +90,7 @@ def test_tray_friction_scales_only_tray_contacts() -> None:
 
 
 def test_as_payload_takes_a_payload_a_cup_or_a_list() -> None:
-    from controller.payload import as_payload
+    from sloshless.controller.payload import as_payload
 
     p = Payload.model_validate(WAITER)
     assert as_payload(p) is p

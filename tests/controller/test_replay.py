@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.interface import Goal, RobotState
-from controller.kinematics import default_model
-from controller.nmpc.dynamics import ModelLayout
-from controller.nmpc.time_optimal import Segment
-from controller.replay import TrajectoryReplay
+from sloshless.controller.interface import Goal, RobotState
+from sloshless.controller.kinematics import default_model
+from sloshless.controller.nmpc.dynamics import ModelLayout
+from sloshless.controller.nmpc.time_optimal import Segment
+from sloshless.controller.replay import TrajectoryReplay
 
 TAU = 0.01
 

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.kinematics import default_model
-from controller.nonprehensile import support_margins
-from controller.payload import Payload
-from controller.retime import RetimeError, TrajectoryPath, retime, uniform_scaling
-from controller.retime.constraints import contact_fields, path_motion
-from controller.retime.path import grid
-from controller.trajectory_check import (
+from sloshless.controller.kinematics import default_model
+from sloshless.controller.nonprehensile import support_margins
+from sloshless.controller.payload import Payload
+from sloshless.controller.retime import RetimeError, TrajectoryPath, retime, uniform_scaling
+from sloshless.controller.retime.constraints import contact_fields, path_motion
+from sloshless.controller.retime.path import grid
+from sloshless.controller.trajectory_check import (
     G_UP,
     _interpolant,
     check_trajectory,
@@ -24,7 +24,7 @@ from controller.trajectory_check import (
     tray_motion,
 )
 
-EXAMPLES = Path(str(resources.files("controller.data").joinpath("examples")))
+EXAMPLES = Path(str(resources.files("sloshless.controller.data").joinpath("examples")))
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +133,7 @@ def test_a_path_outside_the_joint_limits_is_refused(robot) -> None:
 def test_the_optimum_along_the_path_is_below_the_retimed_duration(robot, dash, dash_retimed):
     """IPOPT on the path with the pendulum, from the retimed timing: it converges, and without
     the retimer's margins it is faster, though not by more than a third."""
-    from controller.retime.optimal import optimal_duration
+    from sloshless.controller.retime.optimal import optimal_duration
 
     opt = optimal_duration(dash, dash_retimed, robot=robot, intervals=30)
     assert opt.success, opt.status

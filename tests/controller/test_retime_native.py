@@ -7,16 +7,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.cup import CupConfig
-from controller.kinematics import default_model
-from controller.payload import as_payload
-from controller.retime import native_topp
-from controller.retime.constraints import U_BOUND, build_rows, path_motion
-from controller.retime.path import TrajectoryPath, grid
-from controller.retime.random_paths import random_trajectory
-from controller.retime.retimer import RetimeOptions, _solve, timing
-from controller.trajectory_check import parse_request
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import default_model
+from sloshless.controller.payload import as_payload
+from sloshless.controller.retime import native_topp
+from sloshless.controller.retime.constraints import U_BOUND, build_rows, path_motion
+from sloshless.controller.retime.path import TrajectoryPath, grid
+from sloshless.controller.retime.random_paths import random_trajectory
+from sloshless.controller.retime.retimer import RetimeOptions, _solve, timing
+from sloshless.controller.trajectory_check import parse_request
 
 pytestmark = pytest.mark.skipif(not native_topp.available(), reason="no C compiler")
 

@@ -9,10 +9,10 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.kinematics import default_model, shipped_urdf_path
-from controller.robot_config import default_robot_config, load_robot_config
-from controller.urdf_builder import build_urdf
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.kinematics import default_model, shipped_urdf_path
+from sloshless.controller.robot_config import default_robot_config, load_robot_config
+from sloshless.controller.urdf_builder import build_urdf
 
 
 def test_shipped_urdf_is_the_generated_one() -> None:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from controller.robot_description import (
+from sloshless.controller.robot_description import (
     DEFAULT_ROBOT_FILE,
     ROBOTS_DIR,
     RobotFileError,
@@ -254,7 +254,7 @@ def test_the_whole_robot_urdf_carries_the_files_limits(tmp_path: Path) -> None:
     limit is the file's, and the model's kinematics stay the description's."""
     import xml.etree.ElementTree as ET
 
-    from controller.kinematics import RobotModel
+    from sloshless.controller.kinematics import RobotModel
 
     path = _write(tmp_path, {"arm.continuous": ["j2n6s300_joint_2"],
                              "arm.limits.joints": {"j2n6s300_joint_1": {"velocity": 0.5}}})

@@ -11,18 +11,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.kinematics import RobotModel, shipped_urdf_path
-from controller.nmpc.config import LimitsConfig
-from controller.robot_config import default_robot_config
-from controller.robot_description import (
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.kinematics import RobotModel, shipped_urdf_path
+from sloshless.controller.nmpc.config import LimitsConfig
+from sloshless.controller.robot_config import default_robot_config
+from sloshless.controller.robot_description import (
     DEFAULT_ROBOT_FILE,
     ROBOTS_DIR,
     RobotFileWarning,
     default_robot_description,
     load_robot_description,
 )
-from controller.urdf_chain import parse_joints, rpy_matrix
+from sloshless.controller.urdf_chain import parse_joints, rpy_matrix
 
 SHIPPED = sorted(p.name for p in ROBOTS_DIR.glob("*.yaml"))
 

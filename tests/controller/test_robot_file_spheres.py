@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from controller.collision_spheres import body_spheres, resolve_mesh
-from controller.robot_description import (
+from sloshless.controller.collision_spheres import body_spheres, resolve_mesh
+from sloshless.controller.robot_description import (
     ROBOTS_DIR,
     RobotFileWarning,
     default_robot_description,
     load_robot_description,
 )
-from controller.urdf_chain import rpy_matrix
+from sloshless.controller.urdf_chain import rpy_matrix
 
 SHAPES_URDF = """<robot name="shapes">
   <link name="root"><collision><origin xyz="0 0 0.1" rpy="0.3 0 0"/>

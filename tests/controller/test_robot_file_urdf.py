@@ -13,8 +13,12 @@ import pinocchio as pin
 import pybullet as pb
 import pytest
 
-from controller.robot_description import ROBOTS_DIR, RobotFileWarning, load_robot_description
-from controller.urdf_primitive import primitive_arm_urdf
+from sloshless.controller.robot_description import (
+    ROBOTS_DIR,
+    RobotFileWarning,
+    load_robot_description,
+)
+from sloshless.controller.urdf_primitive import primitive_arm_urdf
 
 SHIPPED = sorted(p.name for p in ROBOTS_DIR.glob("*.yaml"))
 

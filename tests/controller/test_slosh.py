@@ -8,8 +8,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.cup import GRAVITY, CupConfig
-from controller.slosh import (
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.slosh import (
     XI11,
     SloshDivergedError,
     SloshParams,

@@ -11,18 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.trajectory_check import (
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.trajectory_check import (
     UNBOUNDED_MARGIN,
     check_trajectory,
     load_trajectory,
     parse_request,
     tray_motion,
 )
-from controller.trajectory_schema import CheckOptions
+from sloshless.controller.trajectory_schema import CheckOptions
 
-EXAMPLES = Path(str(resources.files("controller.data").joinpath("examples")))
+EXAMPLES = Path(str(resources.files("sloshless.controller.data").joinpath("examples")))
 NAMES = ["base_x", "base_y", "base_yaw", *kin.ARM_JOINTS]
 HOME = list(kin.HOME_Q)
 FAST = {"sample_rate_hz": 250.0, "settle_s": 1.0}

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.cup import CupConfig
-from controller.payload import Payload
-from controller.trajectory_check import check_trajectory, parse_request
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import Payload
+from sloshless.controller.trajectory_check import check_trajectory, parse_request
 
 NAMES = ["base_x", "base_y", "base_yaw", *kin.ARM_JOINTS]
 HOME = list(kin.HOME_Q)

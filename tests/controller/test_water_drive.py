@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from controller.cup import GRAVITY, CupConfig
-from controller.slosh import SloshParams
-from controller.water_drive import (
+from sloshless.controller.cup import GRAVITY, CupConfig
+from sloshless.controller.slosh import SloshParams
+from sloshless.controller.water_drive import (
     WaterDrive,
     container_drive,
     container_motion,

@@ -12,11 +12,11 @@ import pytest
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from app.bridges import rosbridge_msgs as msgs
-from app.bridges.mocap import MocapTracks
-from app.bridges.rosbridge import RosbridgeBridge
-from app.errors import BridgeError
-from app.settings import MocapSettings, RosbridgeSettings
+from sloshless.app.bridges import rosbridge_msgs as msgs
+from sloshless.app.bridges.mocap import MocapTracks
+from sloshless.app.bridges.rosbridge import RosbridgeBridge
+from sloshless.app.errors import BridgeError
+from sloshless.app.settings import MocapSettings, RosbridgeSettings
 from tests.app.rosbridge_peer import JOINT_ORDER, pose_stamped
 from tests.fuzz.strategies import FUZZ, assert_finite, assert_one_line, json_value, mutated
 

@@ -12,7 +12,7 @@ import yaml
 from hypothesis import given
 from hypothesis import strategies as st
 
-from app.cli import main
+from sloshless.app.cli import main
 from tests.fuzz.strategies import FUZZ, mutated, mutated_text
 from tests.fuzz.test_robot_config_fuzz import BASE as ROBOT
 from tests.fuzz.test_robot_config_fuzz import TEXT as ROBOT_TEXT

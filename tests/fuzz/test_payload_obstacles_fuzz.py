@@ -9,12 +9,12 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from app.api.handlers import validation_errors
-from app.schemas import CupRequest, PayloadRequest, payload_error_field
-from app.schemas.twin import WAITER_PAYLOAD
-from controller.obstacles import Obstacle, ObstacleError, parse_obstacles
-from controller.payload import Payload, PayloadError, as_payload
-from controller.slosh import SloshParams
+from sloshless.app.api.handlers import validation_errors
+from sloshless.app.schemas import CupRequest, PayloadRequest, payload_error_field
+from sloshless.app.schemas.twin import WAITER_PAYLOAD
+from sloshless.controller.obstacles import Obstacle, ObstacleError, parse_obstacles
+from sloshless.controller.payload import Payload, PayloadError, as_payload
+from sloshless.controller.slosh import SloshParams
 from tests.fuzz.strategies import (
     FUZZ,
     assert_finite,

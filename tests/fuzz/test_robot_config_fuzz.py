@@ -12,11 +12,11 @@ import yaml
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from controller.robot_config import RobotConfig, load_robot_config
-from controller.urdf_builder import build_urdf
+from sloshless.controller.robot_config import RobotConfig, load_robot_config
+from sloshless.controller.urdf_builder import build_urdf
 from tests.fuzz.strategies import FUZZ, assert_finite, assert_one_line, mutated, mutated_text
 
-TEXT = resources.files("controller.data").joinpath("robot.yaml").read_text()
+TEXT = resources.files("sloshless.controller.data").joinpath("robot.yaml").read_text()
 BASE = yaml.safe_load(TEXT)
 
 

@@ -9,8 +9,8 @@ import yaml
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from sims.loop import Scene
-from sims.scenario import (
+from sloshless.sims.loop import Scene
+from sloshless.sims.scenario import (
     Scenario,
     ScenarioError,
     load_payload,

@@ -12,9 +12,9 @@ from pathlib import Path
 from hypothesis import example, given
 from hypothesis import strategies as st
 
-from controller import kinova_j2n6s300 as kin
-from controller.trajectory_check import check_trajectory, decode_json, parse_request
-from controller.trajectory_schema import CheckOptions, TrajectoryCheckRequest
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.trajectory_check import check_trajectory, decode_json, parse_request
+from sloshless.controller.trajectory_schema import CheckOptions, TrajectoryCheckRequest
 from tests.fuzz.strategies import (
     FUZZ,
     assert_finite,
@@ -24,7 +24,7 @@ from tests.fuzz.strategies import (
     mutated_text,
 )
 
-EXAMPLES = Path(str(resources.files("controller.data").joinpath("examples")))
+EXAMPLES = Path(str(resources.files("sloshless.controller.data").joinpath("examples")))
 HOME = list(kin.HOME_Q)
 NAMES = ["base_x", "base_y", "base_yaw", *kin.ARM_JOINTS]
 #: A MoveIt-style plan: velocities and accelerations at every point, a payload of two cups,

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sims import runner
-from sims.runner import run_scenario
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.sims import runner
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 
 pytestmark = pytest.mark.slow
 

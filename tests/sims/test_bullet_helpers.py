@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 
-from sims import bullet
+from sloshless.sims import bullet
 
 
 def _random_rotations(n: int, seed: int = 0) -> list[np.ndarray]:

@@ -10,13 +10,13 @@ from concurrent.futures import Future
 import numpy as np
 import pytest
 
-from controller.interface import Command, ControllerInfo, Goal, RobotState
-from controller.kinematics import default_model
-from controller.kinova_j2n6s300 import HOME_Q
-from controller.nmpc.guidance import PLAN_FIT_M, PlanInputs
-from sims.closed_loop import PLAN_WAIT_S, ClosedLoop, OneController
-from sims.goal_queue import GoalQueue
-from sims.loop import Scene
+from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.kinematics import default_model
+from sloshless.controller.kinova_j2n6s300 import HOME_Q
+from sloshless.controller.nmpc.guidance import PLAN_FIT_M, PlanInputs
+from sloshless.sims.closed_loop import PLAN_WAIT_S, ClosedLoop, OneController
+from sloshless.sims.goal_queue import GoalQueue
+from sloshless.sims.loop import Scene
 
 GOAL = Goal(position=(1.5, 0.2, 0.8), yaw=0.0)
 
@@ -165,7 +165,7 @@ def test_a_source_that_does_not_plan_has_the_goal_planned_as_it_starts(robot) ->
 
 
 def test_a_plan_fits_a_robot_within_the_tolerances_and_obstacles_that_barely_moved() -> None:
-    from controller.obstacles import Obstacle
+    from sloshless.controller.obstacles import Obstacle
 
     pillar = Obstacle(name="pillar", shape="cylinder", radius=0.2, height=2.0,
                       position=(1.0, 0.1, 0.0))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sims.estop_bench import inject_estop
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.sims.estop_bench import inject_estop
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 
 pytestmark = pytest.mark.slow
 

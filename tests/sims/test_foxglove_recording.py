@@ -14,9 +14,9 @@ import pytest
 from mcap.reader import make_reader
 from scipy.spatial.transform import Rotation
 
-from app.cli import main
-from controller.kinematics import RobotModel
-from sims import foxglove_scene as fox
+from sloshless.app.cli import main
+from sloshless.controller.kinematics import RobotModel
+from sloshless.sims import foxglove_scene as fox
 from tests.foxglove_schemas import decode_strict, message_class
 
 SCENARIO = """
@@ -148,11 +148,12 @@ def test_the_goal_is_drawn_while_it_runs_and_the_plan_is_poses(recording: dict) 
 
 
 def test_the_shipped_layout_is_the_sdk_s_and_names_what_recordings_hold(recording: dict) -> None:
-    from app.schemas import TelemetryFrame
-    from sims.foxglove_layout import layout_json
+    from sloshless.app.schemas import TelemetryFrame
+    from sloshless.sims.foxglove_layout import layout_json
 
     shipped = Path(__file__).parents[2] / "docs" / "foxglove-layout.json"
-    assert shipped.read_text() == layout_json()  # python -m sims.foxglove_layout rewrites it
+    # python -m sloshless.sims.foxglove_layout rewrites it
+    assert shipped.read_text() == layout_json()
     text = json.loads(shipped.read_text())
     scene, plots = text["content"]["items"][0]["content"], text["content"]["items"][1]["content"]
     cfg = scene["config"]

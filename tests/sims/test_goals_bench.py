@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 
-from app.cli import main
-from sims.goals_bench import HALF_SIDE, MIN_DISTANCE, Z_RANGE, random_scenarios
+from sloshless.app.cli import main
+from sloshless.sims.goals_bench import HALF_SIDE, MIN_DISTANCE, Z_RANGE, random_scenarios
 
 
 def test_random_goals_are_seeded_and_inside_the_arena() -> None:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.interface import Goal, RobotState
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.kinova_j2n6s300 import HOME_Q
-from sims import loop
-from sims.scenario import load_scenario, parse_scenario, scenarios_dir
+from sloshless.controller.interface import Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.kinova_j2n6s300 import HOME_Q
+from sloshless.sims import loop
+from sloshless.sims.scenario import load_scenario, parse_scenario, scenarios_dir
 
 
 @pytest.fixture(scope="module")

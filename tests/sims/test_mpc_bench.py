@@ -6,8 +6,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from controller.nmpc.solver import RtiSolver
-from sims.mpc_bench import ProblemLog, StepLog, sample_evenly
+from sloshless.controller.nmpc.solver import RtiSolver
+from sloshless.sims.mpc_bench import ProblemLog, StepLog, sample_evenly
 
 
 class _Solver:

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from sims.runner import run_scenario
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 
 pytestmark = pytest.mark.slow
 

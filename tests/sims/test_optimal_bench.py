@@ -9,15 +9,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.nmpc.constraints import N_SLACK, state_bounds
-from controller.nmpc.dynamics import ACC, ARM, NUV, POSE
-from controller.nmpc.time_optimal import Segment
-from controller.replay import TrajectoryReplay
-from sims import optimal_bench
-from sims.loop import Scene, build_controller
-from sims.runner import run_scenario
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.nmpc.constraints import N_SLACK, state_bounds
+from sloshless.controller.nmpc.dynamics import ACC, ARM, NUV, POSE
+from sloshless.controller.nmpc.time_optimal import Segment
+from sloshless.controller.replay import TrajectoryReplay
+from sloshless.sims import optimal_bench
+from sloshless.sims.loop import Scene, build_controller
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 
 N = 16
 

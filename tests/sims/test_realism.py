@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from controller.cup import CupConfig
-from controller.interface import Command
-from controller.kinematics import default_model
-from sims.config import TwinConfig
-from sims.realism import RealismConfig
-from sims.scenario import ScenarioError, parse_scenario
-from sims.twin import Twin
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command
+from sloshless.controller.kinematics import default_model
+from sloshless.sims.config import TwinConfig
+from sloshless.sims.realism import RealismConfig
+from sloshless.sims.scenario import ScenarioError, parse_scenario
+from sloshless.sims.twin import Twin
 
 DQ = np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
 
@@ -168,7 +168,7 @@ def test_a_scenario_turns_them_on_and_bad_values_name_the_field() -> None:
 
 
 def test_the_runner_loop_sees_the_late_noisy_state(robot) -> None:
-    from sims.runner import run_scenario
+    from sloshless.sims.runner import run_scenario
 
     sc = parse_scenario({
         "name": "late", "controller": "baseline", "duration": 0.3,

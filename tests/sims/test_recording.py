@@ -13,8 +13,8 @@ import pytest
 from foxglove.messages import PosesInFrame
 from mcap.reader import make_reader
 
-from sims import record_messages as topics
-from sims.recording import McapRecorder, inline_refs, is_finished, read_messages, recover
+from sloshless.sims import record_messages as topics
+from sloshless.sims.recording import McapRecorder, inline_refs, is_finished, read_messages, recover
 from tests.foxglove_schemas import decode_strict, message_class
 
 SCHEMA = {"type": "object", "properties": {"i": {"type": "integer"}, "x": {"type": "number"}}}
@@ -160,8 +160,10 @@ def test_log_never_blocks_when_the_queue_is_full(tmp_path: Path) -> None:
 
 
 def test_channel_schemas_are_flat() -> None:
-    from app.schemas import TelemetryFrame  # the service's frame: the biggest schema recorded
-    from sims.recording import model_schema
+    from sloshless.app.schemas import (
+        TelemetryFrame,  # the service's frame: the biggest schema recorded
+    )
+    from sloshless.sims.recording import model_schema
 
     text = json.dumps(model_schema(TelemetryFrame))
     assert "$ref" not in text and "$defs" not in text
@@ -171,7 +173,7 @@ def test_channel_schemas_are_flat() -> None:
 
 
 def test_event_messages_encode(tmp_path: Path) -> None:
-    from controller.interface import Command
+    from sloshless.controller.interface import Command
 
     path = tmp_path / "e.mcap"
     with McapRecorder(path) as rec:

@@ -8,10 +8,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import controller.rl  # noqa: F401  (registers the ids)
-from controller import kinova_j2n6s300 as kin
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.rl.config import ReachTaskConfig
+import sloshless.controller.rl  # noqa: F401  (registers the ids)
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.rl.config import ReachTaskConfig
 
 REACH = "controller.rl:sloshless/KinovaReach-v0"
 CUP = "controller.rl:sloshless/KinovaCupReach-v0"

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from app.cli import main
-from sims.run_recording import dataclass_schema
-from sims.telemetry import TwinTelemetry
+from sloshless.app.cli import main
+from sloshless.sims.run_recording import dataclass_schema
+from sloshless.sims.telemetry import TwinTelemetry
 
 
 @pytest.mark.slow

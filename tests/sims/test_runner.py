@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
-from app.cli import main
-from sims.runner import RunResult, RunTrace, run_scenario
-from sims.scenario import parse_scenario
+from sloshless.app.cli import main
+from sloshless.sims.runner import RunResult, RunTrace, run_scenario
+from sloshless.sims.scenario import parse_scenario
 
 SHORT = """\
 name: short-hop
@@ -65,7 +65,7 @@ def test_bad_scenario_file_exits_2_with_one_line_and_no_traceback(tmp_path) -> N
     bad = tmp_path / "bad.yaml"
     bad.write_text(SHORT.replace("duration: 12.0", "duration: 12.0\nspeed: ludicrous"))
     proc = subprocess.run(
-        [sys.executable, "-m", "app.cli", "sim", "run", str(bad), "--json"],
+        [sys.executable, "-m", "sloshless.app.cli", "sim", "run", str(bad), "--json"],
         capture_output=True, text=True, timeout=120,
     )
     assert proc.returncode == 2
@@ -98,7 +98,7 @@ def test_a_cup_off_the_tray_and_a_bad_config_are_named(tmp_path, capsys) -> None
 
 def test_json_is_strict_when_the_wall_rise_is_infinite(tmp_path, monkeypatch, capsys) -> None:
     """A spill past vertical leaves an infinite wall rise: printed as null, not Infinity."""
-    import sims.runner as runner
+    import sloshless.sims.runner as runner
 
     real = runner.run_scenario
 
@@ -148,7 +148,7 @@ def test_leaving_the_arena_stops_the_run() -> None:
 
 
 def test_shipped_scenarios_dir_is_packaged() -> None:
-    import sims.scenario as sc
+    import sloshless.sims.scenario as sc
 
     assert Path(sc.scenarios_dir()).is_dir() and len(sc.shipped_scenarios()) >= 8
 
@@ -159,7 +159,7 @@ class _Hold:
     name = "hold"
 
     def __init__(self, controls_yaw: bool) -> None:
-        from controller.interface import ControllerInfo
+        from sloshless.controller.interface import ControllerInfo
 
         self.controls_yaw = controls_yaw
         self._info = ControllerInfo(status="ok")
@@ -170,7 +170,7 @@ class _Hold:
     def step(self, state):
         import numpy as np
 
-        from controller.interface import Command
+        from sloshless.controller.interface import Command
 
         return Command(0.0, 0.0, np.zeros(6))
 
@@ -181,8 +181,8 @@ class _Hold:
 
 @pytest.mark.parametrize("controls_yaw", [True, False])
 def test_yaw_is_judged_only_for_controllers_that_control_it(controls_yaw: bool) -> None:
-    from controller.kinematics import TRAY_FRAME, default_model
-    from controller.kinova_j2n6s300 import HOME_Q
+    from sloshless.controller.kinematics import TRAY_FRAME, default_model
+    from sloshless.controller.kinova_j2n6s300 import HOME_Q
 
     p, _ = default_model().frame_pose([0.0, 0.0, 0.0], HOME_Q, TRAY_FRAME)
     text = SHORT.replace("[1.0, -0.14, 0.78], yaw: 0.0, timeout: 10.0",
@@ -198,7 +198,7 @@ def test_yaw_is_judged_only_for_controllers_that_control_it(controls_yaw: bool) 
 def test_two_goal_reaches_both_goals_with_the_tray_level() -> None:
     """Issue 11: the second goal once stalled 17 mm short, then (undamped RTI steps after the
     new goal) diverged and dropped the cup."""
-    from sims.scenario import load_scenario, scenarios_dir
+    from sloshless.sims.scenario import load_scenario, scenarios_dir
 
     result = run_scenario(load_scenario(scenarios_dir() / "two-goal.yaml"))
     assert result.all_reached and result.stop_reason == "goals done", result.goals
@@ -221,7 +221,7 @@ def test_a_stall_is_detected_and_the_goal_replanned() -> None:
             lost["t"] = obs.t
             controller.set_goal(None, twin.state())
 
-    from sims.loop import ReachCriteria
+    from sloshless.sims.loop import ReachCriteria
 
     result = run_scenario(parse_scenario(data), hooks=[lose_goal],
                           criteria=ReachCriteria(stall_s=1.0))
@@ -258,8 +258,8 @@ def test_a_broken_command_fails_the_goal_and_brakes_as_in_the_service() -> None:
     """The loop's one behaviour on a broken command (``ClosedLoop``; the service's runtime test
     ``test_controller_failures_fail_the_goal[nan]`` sees the same): the goal fails, the robot
     brakes to rest, nothing broken reaches the twin."""
-    from controller.kinematics import default_model
-    from sims.loop import Scene, build_controller
+    from sloshless.controller.kinematics import default_model
+    from sloshless.sims.loop import Scene, build_controller
 
     data = yaml.safe_load(SHORT)
     data["controller"] = "baseline"

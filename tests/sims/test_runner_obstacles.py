@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from controller.nmpc.config import NmpcConfig
-from sims.runner import result_json, run_scenario
-from sims.scenario import parse_scenario
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.sims.runner import result_json, run_scenario
+from sloshless.sims.scenario import parse_scenario
 
 SCENARIO = {
     "name": "blocked", "controller": "baseline", "duration": 8.0,
@@ -43,7 +43,7 @@ PILLAR = {"name": "pillar", "shape": "cylinder", "radius": 0.15, "height": 2.0,
 
 def _appearing_pillar(t_appear: float):
     """A hook that puts the pillar in the twin's world at ``t_appear`` (s), mid-goal."""
-    from controller.obstacles import parse_obstacles
+    from sloshless.controller.obstacles import parse_obstacles
 
     def hook(obs, ctrl, twin) -> None:
         if obs.t >= t_appear and not twin.obstacles:

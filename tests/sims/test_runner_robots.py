@@ -7,11 +7,15 @@ import warnings
 
 import pytest
 
-from app.cli import main
-from controller.kinematics import RobotModel
-from controller.robot_description import ROBOTS_DIR, RobotFileWarning, load_robot_description
-from sims.runner import run_scenario
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.app.cli import main
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.robot_description import (
+    ROBOTS_DIR,
+    RobotFileWarning,
+    load_robot_description,
+)
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 
 GEN3 = ROBOTS_DIR / "jackal-gen3.yaml"
 STRAIGHT = scenarios_dir() / "straight-2m.yaml"

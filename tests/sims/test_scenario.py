@@ -9,10 +9,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.baseline import BaselineController
-from controller.kinematics import TRAY_FRAME, default_model
-from sims.scenario import (
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.baseline import BaselineController
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.sims.scenario import (
     MAX_SCENARIO_BYTES,
     ScenarioError,
     load_payload,
@@ -208,8 +208,8 @@ def test_bad_obstacles_name_the_obstacle_and_field(tmp_path, edit, expected) -> 
 def test_the_controller_tests_waiter_is_the_shipped_one() -> None:
     """tests/controller/waiter.py (the controller tests build it without sims) is waiter.yaml's
     payload, object for object."""
-    from controller.payload import Payload
-    from sims.scenario import load_payload
+    from sloshless.controller.payload import Payload
+    from sloshless.sims.scenario import load_payload
     from tests.controller.waiter import WAITER
 
     assert Payload.model_validate(WAITER) == \

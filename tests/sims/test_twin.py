@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.cup import CupConfig
-from controller.interface import Command
-from controller.kinematics import TRAY_FRAME, default_model, integrate_unicycle
-from sims.config import TwinConfig
-from sims.pacing import RealtimePacer
-from sims.twin import Twin
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command
+from sloshless.controller.kinematics import TRAY_FRAME, default_model, integrate_unicycle
+from sloshless.sims.config import TwinConfig
+from sloshless.sims.pacing import RealtimePacer
+from sloshless.sims.twin import Twin
 
 HOME = np.array(kin.HOME_Q)
 

@@ -8,11 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.interface import Goal
-from controller.nmpc import NmpcController, SolverFailedError
+from sloshless.controller.interface import Goal
+from sloshless.controller.nmpc import NmpcController, SolverFailedError
 
 pytest.importorskip("pybullet")
-from sims.twin import Twin  # noqa: E402
+from sloshless.sims.twin import Twin  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -62,8 +62,8 @@ def test_failure_on_a_slippery_tray_levels_it_and_keeps_the_cup(robot, monkeypat
     """low-friction (contact friction 0.15): the NMPC tilts the tray ~10 degrees into the turn,
     steeper than the friction angle, so braking with the tray frozen at that tilt slid the cup
     off even at 0.3 m/s. The fallback levels the tray while it brakes."""
-    from sims.loop import Scene, build_controller
-    from sims.scenario import load_scenario, scenarios_dir
+    from sloshless.sims.loop import Scene, build_controller
+    from sloshless.sims.scenario import load_scenario, scenarios_dir
 
     sc = load_scenario(scenarios_dir() / "low-friction.yaml")
     scene = Scene.from_scenario(sc)

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.cup import CupConfig
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.obstacles import Obstacle
-from sims.twin import Twin
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.obstacles import Obstacle
+from sloshless.sims.twin import Twin
 
 
 @pytest.fixture(scope="module")

@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from controller.cup import CupConfig
-from controller.interface import Command
-from controller.kinematics import default_model
-from controller.payload import Payload
-from sims.config import TwinConfig
-from sims.twin import Twin, body_friction
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command
+from sloshless.controller.kinematics import default_model
+from sloshless.controller.payload import Payload
+from sloshless.sims.config import TwinConfig
+from sloshless.sims.twin import Twin, body_friction
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from app.schemas import ErrorResponse
+from sloshless.app.schemas import ErrorResponse
 
 
 def errors(*codes: int) -> dict[int | str, dict[str, Any]]:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.schemas import EstopResponse
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.schemas import EstopResponse
 
 router = APIRouter(prefix="/estop", tags=["estop"], dependencies=[AuthDep])
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter, status
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.goals import goal_response
-from app.schemas import GoalRequest, GoalResponse
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.goals import goal_response
+from sloshless.app.schemas import GoalRequest, GoalResponse
 
 router = APIRouter(prefix="/goals", tags=["goals"], dependencies=[AuthDep])
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 
-from app.api.deps import RuntimeDep
-from app.api.routes.common import errors
-from app.schemas import HealthResponse
+from sloshless.app.api.deps import RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.schemas import HealthResponse
 
 router = APIRouter(tags=["health"])
 

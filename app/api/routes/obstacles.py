@@ -16,10 +16,10 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Path
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.schemas import ObstaclesResponse
-from controller.obstacles import Obstacle
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.schemas import ObstaclesResponse
+from sloshless.controller.obstacles import Obstacle
 
 router = APIRouter(tags=["obstacles"], dependencies=[AuthDep])
 

@@ -7,11 +7,11 @@ from collections.abc import Iterator
 from fastapi import APIRouter, Path
 from fastapi.responses import StreamingResponse
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.errors import UnavailableError
-from app.recordings import ID_PATTERN, RecordingDirectory
-from app.schemas import RecordingList
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.errors import UnavailableError
+from sloshless.app.recordings import ID_PATTERN, RecordingDirectory
+from sloshless.app.schemas import RecordingList
 
 router = APIRouter(prefix="/recordings", tags=["recordings"], dependencies=[AuthDep])
 

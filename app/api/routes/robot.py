@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.schemas.robot import RobotResponse
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.schemas.robot import RobotResponse
 
 router = APIRouter(tags=["robot"], dependencies=[AuthDep])
 

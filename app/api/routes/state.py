@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.errors import UnavailableError
-from app.schemas import TelemetryFrame
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.errors import UnavailableError
+from sloshless.app.schemas import TelemetryFrame
 
 router = APIRouter(tags=["telemetry"], dependencies=[AuthDep])
 

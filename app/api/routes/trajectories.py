@@ -16,13 +16,17 @@ import threading
 from fastapi import APIRouter
 from pydantic import BaseModel, Field
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.errors import InvalidInputError
-from app.goals import goal_response
-from app.runtime.trajectories import trajectory_error
-from app.schemas import GoalResponse
-from controller.trajectory_schema import CheckResult, JointTrajectory, TrajectoryCheckRequest
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.errors import InvalidInputError
+from sloshless.app.goals import goal_response
+from sloshless.app.runtime.trajectories import trajectory_error
+from sloshless.app.schemas import GoalResponse
+from sloshless.controller.trajectory_schema import (
+    CheckResult,
+    JointTrajectory,
+    TrajectoryCheckRequest,
+)
 
 router = APIRouter(prefix="/trajectories", tags=["trajectories"], dependencies=[AuthDep])
 
@@ -65,9 +69,9 @@ def retime(body: TrajectoryCheckRequest, runtime: RuntimeDep) -> RetimeResponse:
     """Retime the posted trajectory on the same path, as fast as the robot and every contact
     allow with the water kept in, for its payload (or cup), else the payload carried now as the
     controllers model it. One at a time, on a robot model of its own; the robot is not moved."""
-    from controller.kinematics import RobotModel
-    from controller.payload import as_payload
-    from controller.retime import retime as retime_path
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.payload import as_payload
+    from sloshless.controller.retime import retime as retime_path
 
     given = body.payload or body.cup
     with _retime_lock:

@@ -8,10 +8,10 @@ from typing import Annotated
 from fastapi import APIRouter, Body
 from pydantic import ValidationError
 
-from app.api.deps import AuthDep, RuntimeDep
-from app.api.routes.common import errors
-from app.errors import InvalidInputError
-from app.schemas import (
+from sloshless.app.api.deps import AuthDep, RuntimeDep
+from sloshless.app.api.routes.common import errors
+from sloshless.app.errors import InvalidInputError
+from sloshless.app.schemas import (
     WAITER_PAYLOAD,
     CupRequest,
     CupResponse,
@@ -20,9 +20,9 @@ from app.schemas import (
     ResetResponse,
     payload_error_field,
 )
-from controller.cup import CupConfig
-from controller.payload import Payload, PayloadError
-from controller.validation import error_message
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.payload import Payload, PayloadError
+from sloshless.controller.validation import error_message
 
 router = APIRouter(tags=["twin"], dependencies=[AuthDep])
 

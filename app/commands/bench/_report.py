@@ -29,7 +29,7 @@ def load_scenarios(names: str | None) -> list:
     Raises:
         ValueError: an unknown name, or none named (one line naming ``--scenarios``).
     """
-    from sims.scenario import load_scenario, scenarios_dir, shipped_scenarios
+    from sloshless.sims.scenario import load_scenario, scenarios_dir, shipped_scenarios
 
     if not names:
         return [load_scenario(p) for p in shipped_scenarios()]
@@ -51,7 +51,7 @@ def injection_times(at: str, what: str) -> list[float]:
     Raises:
         ValueError: one line naming ``--at`` and what is wrong.
     """
-    from app.commands._args import finite_number
+    from sloshless.app.commands._args import finite_number
 
     times = [finite_number(t.strip(), "--at") for t in at.split(",") if t.strip()]
     if not times or any(t < 0 for t in times):

@@ -7,8 +7,8 @@ import argparse
 
 import numpy as np
 
-from app.commands._args import add_robot_option, error, robot_model
-from app.commands.bench._report import (
+from sloshless.app.commands._args import add_robot_option, error, robot_model
+from sloshless.app.commands.bench._report import (
     common_flags,
     finite_or_none,
     injection_times,
@@ -43,7 +43,7 @@ def run_estop(args: argparse.Namespace) -> int:
     the stop's time to exact rest of the command chain over the optimum to exact rest."""
     from dataclasses import asdict
 
-    from sims.estop_bench import inject_estop
+    from sloshless.sims.estop_bench import inject_estop
 
     try:
         scenarios = load_scenarios(args.scenarios)

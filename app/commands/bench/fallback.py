@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import argparse
 
-from app.commands._args import error
-from app.commands.bench._report import (
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import (
     common_flags,
     finite_or_none,
     injection_times,
@@ -32,8 +32,8 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
 def run_fallback(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from controller.kinematics import default_model
-    from sims.fault_injection import inject_solver_failure
+    from sloshless.controller.kinematics import default_model
+    from sloshless.sims.fault_injection import inject_solver_failure
 
     try:
         scenarios = load_scenarios(args.scenarios)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import argparse
 
-from app.commands._args import add_robot_option, error, robot_model
-from app.commands.bench._report import progress, report
+from sloshless.app.commands._args import add_robot_option, error, robot_model
+from sloshless.app.commands.bench._report import progress, report
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
@@ -26,7 +26,7 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
 def run_goals(args: argparse.Namespace) -> int:
     """``bench goals``: ``{"n", "reached", "spilled", "stalls", "time_s_p50", "time_s_max",
     "failures"}`` (:mod:`sims.goals_bench`)."""
-    from sims import goals_bench
+    from sloshless.sims import goals_bench
 
     if args.n < 1:
         return error("bench goals", f"--n: give at least 1 goal, got {args.n}")

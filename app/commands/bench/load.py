@@ -37,9 +37,9 @@ from typing import Any, get_args
 
 import numpy as np
 
-from app.commands._args import error
-from app.commands.bench._report import load_scenarios, progress, report
-from app.commands.bench._service import GoalDriver, Service, ServiceError, WsClient, cpu_s
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import load_scenarios, progress, report
+from sloshless.app.commands.bench._service import GoalDriver, Service, ServiceError, WsClient, cpu_s
 
 COMMAND = "bench load"
 DEFAULT_SECONDS = 60.0
@@ -48,7 +48,7 @@ FOOTPRINT_WARMUP_MAX_S = 60.0
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
-    from sims.scenario import ControllerName
+    from sloshless.sims.scenario import ControllerName
 
     p = bench_sub.add_parser(
         "load", help="the service under load (goals, REST and WebSocket clients, CPU hogs): "
@@ -138,8 +138,8 @@ def run_load(args: argparse.Namespace) -> int:
         return error(COMMAND, str(exc))
     except ImportError:
         return error(COMMAND, "needs httpx: pip install 'sloshless[test]'")
-    from app.main import GOAL_DB  # the goal database's name in the data directory
-    from app.settings import RecordingSettings
+    from sloshless.app.main import GOAL_DB  # the goal database's name in the data directory
+    from sloshless.app.settings import RecordingSettings
 
     defaults = RecordingSettings()
     limits = {"max_file_bytes": round(args.recording_file_mb * 1e6) if args.recording_file_mb
@@ -169,7 +169,7 @@ def run_load(args: argparse.Namespace) -> int:
         return error(COMMAND, f"the service did not answer: {type(exc).__name__}: {exc}")
     except KeyboardInterrupt:
         return error(COMMAND, "interrupted")
-    from app.load_probe import missed_targets
+    from sloshless.app.load_probe import missed_targets
 
     missed = missed_targets(out, soak)
     out["targets"] = {"checked": bool(args.targets), "met": not missed, "missed": missed}
@@ -196,7 +196,7 @@ class _Plan:
 async def _measure(args: argparse.Namespace, plan: _Plan, svc: Service) -> dict[str, Any]:
     import httpx
 
-    from app.load_probe import Hogs, RestHammer, loop_window, quantiles
+    from sloshless.app.load_probe import Hogs, RestHammer, loop_window, quantiles
 
     async with httpx.AsyncClient(base_url=svc.base_url, timeout=30.0) as http:
         ready_s = await svc.wait_ready(http)
@@ -309,7 +309,7 @@ async def _sample_until(args: argparse.Namespace, plan: _Plan, svc: Service, htt
 
 
 def _sample_disk(svc: Service, plan: _Plan) -> dict[str, Any]:
-    from app.load_probe import history_integrity, recordings_usage, resources
+    from sloshless.app.load_probe import history_integrity, recordings_usage, resources
 
     return {**resources(svc.pid),
             "recordings": recordings_usage(svc.data_dir / "recordings"),
@@ -317,7 +317,7 @@ def _sample_disk(svc: Service, plan: _Plan) -> dict[str, Any]:
 
 
 def _tree_cpu_s(pid: int) -> float:
-    from app.load_probe import process_tree
+    from sloshless.app.load_probe import process_tree
 
     return sum(cpu_s(p) for p in process_tree(pid))
 
@@ -343,7 +343,12 @@ def _after(svc: Service, plan: _Plan, measured: dict[str, Any]) -> dict[str, Any
     """Once the load is off: the service stopped, then its footprint over the run, the
     recordings against their limits, the faults it recorded and the goal history (the
     figures of ``measured`` that only fed these are taken out)."""
-    from app.load_probe import check_history, recorded_faults, recordings_summary, recordings_usage
+    from sloshless.app.load_probe import (
+        check_history,
+        recorded_faults,
+        recordings_summary,
+        recordings_usage,
+    )
 
     samples, end = measured.pop("_samples"), measured.pop("_end_sample")
     posted = measured.pop("_posted")

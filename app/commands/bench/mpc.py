@@ -26,8 +26,8 @@ from __future__ import annotations
 import argparse
 import os
 
-from app.commands._args import add_robot_option, error, robot_model
-from app.commands.bench._report import common_flags, load_scenarios, report, show_progress
+from sloshless.app.commands._args import add_robot_option, error, robot_model
+from sloshless.app.commands.bench._report import common_flags, load_scenarios, report, show_progress
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
@@ -57,9 +57,9 @@ def bench_payload(spec: str):
     Raises:
         ValueError: neither, or a file that does not hold a valid payload (one line).
     """
-    from controller.cup import CupConfig
-    from controller.payload import Payload
-    from sims.scenario import ScenarioError, load_payload, scenarios_dir
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.payload import Payload
+    from sloshless.sims.scenario import ScenarioError, load_payload, scenarios_dir
 
     if spec == "cup":
         return Payload.from_cup(CupConfig())
@@ -74,8 +74,8 @@ def bench_payload(spec: str):
 
 
 def run_mpc(args: argparse.Namespace) -> int:
-    from controller.nmpc.hpipm_native import NativeUnavailableError
-    from sims.mpc_bench import run_mpc_bench
+    from sloshless.controller.nmpc.hpipm_native import NativeUnavailableError
+    from sloshless.sims.mpc_bench import run_mpc_bench
 
     try:
         scenarios = load_scenarios(args.scenarios)
@@ -86,7 +86,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     if args.ipopt_samples < 0:
         return error("bench mpc", "--ipopt-samples must be >= 0")
     if payload is not None:
-        from sims.scenario import ModelOverride
+        from sloshless.sims.scenario import ModelOverride
 
         scenarios = [sc.model_copy(update={"cup": None, "payload": payload,
                                            "model": ModelOverride()}) for sc in scenarios]

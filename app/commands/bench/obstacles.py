@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from app.commands._args import error
-from app.commands.bench._report import common_flags, load_scenarios, report, show_progress
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import common_flags, load_scenarios, report, show_progress
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
@@ -42,11 +42,11 @@ def run_obstacles(args: argparse.Namespace) -> int:
     reaches its goal with no contact between the ball and robot or payload; the throws are aimed
     (:func:`sims.throws.random_throws`) at the tray of the thrown-ball scenario carried without
     obstacles, hit times from 0.8 s to 2.0 s."""
-    from controller.kinematics import default_model
-    from sims.mpc_bench import nmpc_for
-    from sims.runner import RunTrace, run_scenario
-    from sims.scenario import load_scenario, scenarios_dir
-    from sims.throws import random_throws
+    from sloshless.controller.kinematics import default_model
+    from sloshless.sims.mpc_bench import nmpc_for
+    from sloshless.sims.runner import RunTrace, run_scenario
+    from sloshless.sims.scenario import load_scenario, scenarios_dir
+    from sloshless.sims.throws import random_throws
 
     if args.throws < 0:
         return error("bench obstacles", "--throws must be >= 0")

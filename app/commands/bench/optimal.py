@@ -8,8 +8,13 @@ import sys
 
 import numpy as np
 
-from app.commands._args import error
-from app.commands.bench._report import common_flags, finite_or_none, load_scenarios, report
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import (
+    common_flags,
+    finite_or_none,
+    load_scenarios,
+    report,
+)
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
@@ -35,8 +40,8 @@ def run_optimal(args: argparse.Namespace) -> int:
     stderr unless ``--no-progress`` (a terminal or not: the solves take minutes)."""
     from dataclasses import asdict
 
-    from controller.kinematics import default_model
-    from sims.optimal_bench import excluded_reason, optimal_reference
+    from sloshless.controller.kinematics import default_model
+    from sloshless.sims.optimal_bench import excluded_reason, optimal_reference
 
     if args.n < 2:
         return error("bench optimal", f"--n: at least 2, got {args.n}")

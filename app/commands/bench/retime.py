@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from app.commands._args import error
-from app.commands.bench._report import report
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import report
 
 #: The payloads: the default cup and every shipped scenario's own.
 PAYLOADS: tuple[str, ...] = ("cup", "full-cup", "two-cups", "waiter", "seven")
@@ -70,11 +70,11 @@ def _pct(values: list[float], q: float) -> float | None:
 
 
 def run_retime(args: argparse.Namespace) -> int:
-    from app.commands.bench.mpc import bench_payload
-    from controller.kinematics import default_model
-    from controller.retime import prefer_uniform, retime, uniform_scaling
-    from controller.retime.random_paths import random_trajectory
-    from controller.trajectory_check import check_trajectory, parse_request
+    from sloshless.app.commands.bench.mpc import bench_payload
+    from sloshless.controller.kinematics import default_model
+    from sloshless.controller.retime import prefer_uniform, retime, uniform_scaling
+    from sloshless.controller.retime.random_paths import random_trajectory
+    from sloshless.controller.trajectory_check import check_trajectory, parse_request
 
     if args.n < 1:
         return error("bench retime", f"--n: at least 1, got {args.n}")
@@ -113,14 +113,14 @@ def run_retime(args: argparse.Namespace) -> int:
         uniform = None if factor is None else factor * res.original_duration_s
         optimal = None
         if args.optimal:
-            from controller.retime.optimal import optimal_duration
+            from sloshless.controller.retime.optimal import optimal_duration
 
             opt = optimal_duration(request, res, robot=robot)
             optimal = opt.duration_s if opt.success else None
         res = prefer_uniform(res, request, factor, robot, payload=pl)
         twin = None
         if not args.no_replay:
-            from sims.trajectory_replay import replay_trajectory
+            from sloshless.sims.trajectory_replay import replay_trajectory
 
             twin = replay_trajectory(res.request, robot=robot, payload=pl)
         row = {

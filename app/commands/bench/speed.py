@@ -18,8 +18,8 @@ from __future__ import annotations
 import argparse
 import json
 
-from app.commands._args import error
-from app.commands.bench._report import common_flags, load_scenarios, report
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import common_flags, load_scenarios, report
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
@@ -65,7 +65,7 @@ def parse_variants(specs: list[str]) -> dict[str, dict]:
 
 
 def run_speed(args: argparse.Namespace) -> int:
-    from sims.speed_bench import run_speed_bench
+    from sloshless.sims.speed_bench import run_speed_bench
 
     try:
         scenarios = load_scenarios(args.scenarios)

@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from app.commands._args import error
-from app.commands.bench._report import report
-from app.commands.bench._service import GoalDriver, Service, ServiceError, WsClient, cpu_s
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import report
+from sloshless.app.commands.bench._service import GoalDriver, Service, ServiceError, WsClient, cpu_s
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:

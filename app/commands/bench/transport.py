@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from app.commands._args import error
-from app.commands.bench._report import common_flags, load_scenarios, report, show_progress
+from sloshless.app.commands._args import error
+from sloshless.app.commands.bench._report import common_flags, load_scenarios, report, show_progress
 
 
 def register(bench_sub: argparse._SubParsersAction) -> None:
@@ -38,9 +38,9 @@ def _summary(d: dict) -> dict[str, Any]:
 
 
 def run_transport(args: argparse.Namespace) -> int:
-    from controller.kinematics import default_model
-    from sims.mpc_bench import nmpc_for
-    from sims.runner import run_scenario
+    from sloshless.controller.kinematics import default_model
+    from sloshless.sims.mpc_bench import nmpc_for
+    from sloshless.sims.runner import run_scenario
 
     try:
         scenarios = load_scenarios(args.scenarios)

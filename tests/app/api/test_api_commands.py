@@ -7,7 +7,7 @@ import json
 import numpy as np
 from fastapi.testclient import TestClient
 
-from controller.kinematics import shipped_urdf_path
+from sloshless.controller.kinematics import shipped_urdf_path
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from controller.kinematics import default_model, shipped_urdf_path
+from sloshless.controller.kinematics import default_model, shipped_urdf_path
 from tests.app.helpers import serve_process, wait_for
 
 EXAMPLES = shipped_urdf_path().parent / "examples"

@@ -14,11 +14,11 @@ import pytest
 import uvicorn
 from websockets.sync.client import connect as ws_connect
 
-from app.bridges.sim import SimBridge
-from app.main import create_app
-from app.settings import Settings
-from controller.cup import CupConfig
-from controller.kinematics import RobotModel
+from sloshless.app.bridges.sim import SimBridge
+from sloshless.app.main import create_app
+from sloshless.app.settings import Settings
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import RobotModel
 from tests.app.helpers import wait_for
 
 PILLAR = {"name": "pillar", "shape": "cylinder", "radius": 0.15, "height": 2.0,

@@ -19,9 +19,9 @@ import pytest
 import uvicorn
 from websockets.sync.client import connect as ws_connect
 
-from app.main import create_app
-from app.schemas import WAITER_PAYLOAD
-from app.settings import Settings
+from sloshless.app.main import create_app
+from sloshless.app.schemas import WAITER_PAYLOAD
+from sloshless.app.settings import Settings
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
 from tests.app.test_server_e2e import OUT, browser  # noqa: F401 - the chromium fixture

@@ -6,7 +6,7 @@ import json
 
 from fastapi.testclient import TestClient
 
-from controller.kinematics import shipped_urdf_path
+from sloshless.controller.kinematics import shipped_urdf_path
 
 EXAMPLES = shipped_urdf_path().parent / "examples"
 

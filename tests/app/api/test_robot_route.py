@@ -11,9 +11,9 @@ import httpx
 import pytest
 import uvicorn
 
-from app.main import create_app
-from app.settings import Settings
-from controller import kinova_j2n6s300 as kin
+from sloshless.app.main import create_app
+from sloshless.app.settings import Settings
+from sloshless.controller import kinova_j2n6s300 as kin
 from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import HOME_TRAY, wait_for
@@ -84,7 +84,7 @@ def test_serve_drives_the_robot_its_robot_file_names() -> None:
     """``serve --robot`` with the Kinova Gen3 (7 joints) on the Jackal: GET /api/robot
     describes it, the twin and telemetry carry its 7 joints at its home, and a goal is reached
     with the baseline controller."""
-    from controller.robot_description import ROBOTS_DIR, load_robot_description
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
     from tests.app.helpers import serve_process, wait_for
 
     gen3 = load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml")

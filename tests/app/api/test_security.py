@@ -6,7 +6,7 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 
-from app.settings import Settings, load_settings
+from sloshless.app.settings import Settings, load_settings
 from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from app.bridges.mocap import MocapTracks
-from app.settings import MocapSettings, load_settings
-from controller.cup import GRAVITY
+from sloshless.app.bridges.mocap import MocapTracks
+from sloshless.app.settings import MocapSettings, load_settings
+from sloshless.controller.cup import GRAVITY
 from tests.app.rosbridge_peer import pose_stamped
 
 TOPIC = "/vrpn_client_node/walker/pose"

@@ -10,13 +10,13 @@ import json
 
 import pytest
 
-from app.bridges.moveit_relay import MoveItRelay, plan_request
-from app.settings import MoveItRelaySettings
-from controller.cup import CupConfig
-from controller.kinematics import RobotModel, shipped_urdf_path
-from controller.retime import retime
-from controller.trajectory_check import check_trajectory
-from controller.trajectory_schema import TrajectoryCheckRequest
+from sloshless.app.bridges.moveit_relay import MoveItRelay, plan_request
+from sloshless.app.settings import MoveItRelaySettings
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import RobotModel, shipped_urdf_path
+from sloshless.controller.retime import retime
+from sloshless.controller.trajectory_check import check_trajectory
+from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
 from tests.app.helpers import serve_running, wait_for
 from tests.app.rosbridge_peer import RosbridgePeer
 
@@ -135,4 +135,5 @@ def test_serve_runs_the_relay_beside_the_twin(peer) -> None:
         verdicts = wait_for(lambda: _published(peer, SETTINGS.verdict_topic), timeout=60.0)
         verdict = json.loads(verdicts[0]["data"])
         assert verdict["error"] == "" and verdict["retimed_passes"] is True, verdict
-        assert _published(peer, SETTINGS.retimed_topic)
+        # sent before the verdict; the peer may take a moment to record it
+        wait_for(lambda: _published(peer, SETTINGS.retimed_topic), timeout=5.0)

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from app.bridges.rosbridge import RosbridgeBridge
-from app.bridges.rosbridge_msgs import parse_joint_state, yaw_from_quaternion
-from app.errors import BridgeError
-from app.settings import RosbridgeSettings, Settings
-from controller import kinova_j2n6s300 as kin
-from controller.interface import Command
+from sloshless.app.bridges.rosbridge import RosbridgeBridge
+from sloshless.app.bridges.rosbridge_msgs import parse_joint_state, yaw_from_quaternion
+from sloshless.app.errors import BridgeError
+from sloshless.app.settings import RosbridgeSettings, Settings
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.interface import Command
 from tests.app.helpers import wait_for
 from tests.app.rosbridge_peer import RosbridgePeer
 
@@ -166,7 +166,7 @@ def test_service_drives_the_robot_through_rosbridge(peer: RosbridgePeer,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     from fastapi.testclient import TestClient
 
-    from app.main import create_app
+    from sloshless.app.main import create_app
 
     s = Settings(viewer=False, controller="fake", controller_builds="thread", bridge="rosbridge",
                  rosbridge=RosbridgeSettings(url=peer.url))
@@ -191,9 +191,9 @@ def test_the_topics_and_the_arm_command_come_from_the_robot_file() -> None:
     """The default robot's file gives kinova-ros's topics and JointVelocity; the Gen3's gives
     ros2_control's forward_velocity_controller (Float64MultiArray, rad/s); a setting overrides
     one topic; an omni base is refused in one line."""
-    from app.bridges import rosbridge_msgs as msgs
-    from app.bridges.rosbridge import BridgeTopics, resolve_topics
-    from controller.robot_description import ROBOTS_DIR, load_robot_description
+    from sloshless.app.bridges import rosbridge_msgs as msgs
+    from sloshless.app.bridges.rosbridge import BridgeTopics, resolve_topics
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
 
     default = resolve_topics(RosbridgeSettings(), load_robot_description())
     assert default == BridgeTopics("/cmd_vel", "/j2n6s300_driver/in/joint_velocity",
@@ -214,8 +214,8 @@ def test_the_topics_and_the_arm_command_come_from_the_robot_file() -> None:
 def test_a_gen3_bridge_sends_float64_multi_arrays_of_its_seven_joints() -> None:
     """Through the peer: the Gen3 on the Jackal advertises Float64MultiArray on ros2_control's
     topic and publishes its 7 joint rates in rad/s."""
-    from controller.kinematics import RobotModel
-    from controller.robot_description import ROBOTS_DIR, load_robot_description
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
 
     robot = RobotModel(load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml"))
     peer = RosbridgePeer(joint_state_topic="/joint_states",

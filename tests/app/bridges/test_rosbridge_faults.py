@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from app.bridges.rosbridge import RECONNECT_MIN_S, RosbridgeBridge
-from app.main import create_app
-from app.settings import RosbridgeSettings, Settings
-from controller import kinova_j2n6s300 as kin
-from controller.interface import Command
+from sloshless.app.bridges.rosbridge import RECONNECT_MIN_S, RosbridgeBridge
+from sloshless.app.main import create_app
+from sloshless.app.settings import RosbridgeSettings, Settings
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.interface import Command
 from tests.app.helpers import wait_for
 from tests.app.rosbridge_peer import RosbridgePeer
 

@@ -13,10 +13,10 @@ import time
 import pytest
 from fastapi.testclient import TestClient
 
-from app.main import create_app
-from app.settings import MocapSettings, RosbridgeSettings, Settings
-from controller import kinova_j2n6s300 as kin
-from controller import registry
+from sloshless.app.main import create_app
+from sloshless.app.settings import MocapSettings, RosbridgeSettings, Settings
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller import registry
 from tests.app.fakes import ResolvedRateController
 from tests.app.helpers import wait_for
 from tests.app.rosbridge_peer import RosbridgePeer, pose_stamped

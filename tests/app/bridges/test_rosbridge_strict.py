@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.bridges.rosbridge import RosbridgeBridge
-from app.settings import MocapSettings, RosbridgeSettings
-from controller.interface import Command
+from sloshless.app.bridges.rosbridge import RosbridgeBridge
+from sloshless.app.settings import MocapSettings, RosbridgeSettings
+from sloshless.controller.interface import Command
 from tests.app.helpers import wait_for
 from tests.app.test_server_e2e import _free_port
 
@@ -109,8 +109,8 @@ def test_commands_reach_the_robot_and_close_unregisters_by_id(strict_server) -> 
 def test_a_gen3_under_ros2_control_gets_float64_multi_arrays(strict_server) -> None:
     """The Gen3 on the Jackal (its robot file: ros2_control's forward_velocity_controller): the
     strict server converts our std_msgs/Float64MultiArray of its 7 joint rates (rad/s)."""
-    from controller.kinematics import RobotModel
-    from controller.robot_description import ROBOTS_DIR, load_robot_description
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
 
     port, log = strict_server
     gen3 = RobotModel(load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml"))

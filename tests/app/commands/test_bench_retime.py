@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from app.cli import main
+from sloshless.app.cli import main
 
 
 def test_one_trajectory_retimed_checked_and_replayed(capsys) -> None:

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
+from sloshless.app.cli import main
 
-EXAMPLES = Path(str(resources.files("controller.data").joinpath("examples")))
+EXAMPLES = Path(str(resources.files("sloshless.controller.data").joinpath("examples")))
 KEYS = {"spills", "min_spill_margin", "max_slosh_deg", "violations", "duration_s"}
 
 
@@ -49,7 +49,7 @@ def test_bad_input_exit_2_one_line(capsys, argv, needle) -> None:
 def test_bad_file_via_stdin_no_traceback() -> None:
     data = json.loads((EXAMPLES / "gentle_carry.json").read_text())
     data["points"][1]["positions"] = data["points"][1]["positions"][:-1]
-    proc = subprocess.run([sys.executable, "-m", "app.cli", "check-trajectory", "-"],
+    proc = subprocess.run([sys.executable, "-m", "sloshless.app.cli", "check-trajectory", "-"],
                           input=json.dumps(data), capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "stdin: points.1.positions" in proc.stderr and "Traceback" not in proc.stderr
@@ -82,8 +82,8 @@ def test_a_dash_from_full_speed_is_a_verdict_exit_1(tmp_path, capsys) -> None:
 def test_the_joints_are_the_robot_files(tmp_path, capsys) -> None:
     """``--robot``: a Gen3 (7 joints) arm motion passes on the Gen3's file; the Jaco2's file on
     the Gen3 is exit 2 naming the joints it does not have."""
-    from controller.kinematics import RobotModel
-    from controller.robot_description import ROBOTS_DIR, load_robot_description
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
 
     gen3_file = ROBOTS_DIR / "jackal-gen3.yaml"
     gen3 = RobotModel(load_robot_description(gen3_file))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from app.cli import main
+from sloshless.app.cli import main
 
 
 def test_prepare_builds_into_the_cache_and_reports(tmp_path, monkeypatch, capsys) -> None:

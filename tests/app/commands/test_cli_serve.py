@@ -6,7 +6,7 @@ import socket
 
 import pytest
 
-from app.cli import build_parser, main
+from sloshless.app.cli import build_parser, main
 
 
 @pytest.fixture(autouse=True)
@@ -72,7 +72,7 @@ def test_a_bad_nmpc_config_in_the_scenario_is_one_clear_line(
 def test_a_query_token_never_reaches_the_log(caplog: pytest.LogCaptureFixture) -> None:
     import logging
 
-    from app.commands.serve import redact_tokens_in_logs
+    from sloshless.app.commands.serve import redact_tokens_in_logs
 
     redact_tokens_in_logs()
     redact_tokens_in_logs()  # idempotent
@@ -93,7 +93,7 @@ def test_the_service_socket_answers_kept_alive_connections_without_nagle_delays(
     about 40 ms for the client's delayed ACK)."""
     import asyncio
 
-    from app.commands.serve import bind
+    from sloshless.app.commands.serve import bind
 
     sock = bind("127.0.0.1", 0)
     assert sock.proto == socket.IPPROTO_TCP

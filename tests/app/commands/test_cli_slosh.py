@@ -9,8 +9,8 @@ import sys
 
 import pytest
 
-from app.cli import main
-from controller.cup import GRAVITY
+from sloshless.app.cli import main
+from sloshless.controller.cup import GRAVITY
 
 KEYS = {"natural_frequency_hz", "damping_ratio", "static_tilt_deg", "peak_slosh_deg",
         "final_slosh_deg", "peak_wall_rise_m", "freeboard_m", "spilled"}
@@ -86,7 +86,7 @@ def test_bad_arguments_give_one_line_naming_the_argument(capsys, argv, flag) -> 
 
 
 def test_console_script_exit_code_without_traceback() -> None:
-    proc = subprocess.run([sys.executable, "-m", "app.cli", "slosh", "--fill", "0.2", "--json"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-m", "sloshless.app.cli", "slosh", "--fill", "0.2",
+                           "--json"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "--fill" in proc.stderr and "Traceback" not in proc.stderr

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
-from app.commands import report as report_module
-from app.commands.report import StoredRun, load_runs, render
+from sloshless.app.cli import main
+from sloshless.app.commands import report as report_module
+from sloshless.app.commands.report import StoredRun, load_runs, render
 
 ROOT = Path(__file__).resolve().parents[3]
 RESULTS = ROOT / "docs" / "results"

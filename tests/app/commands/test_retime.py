@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
+from sloshless.app.cli import main
 
-EXAMPLES = Path(str(resources.files("controller.data").joinpath("examples")))
+EXAMPLES = Path(str(resources.files("sloshless.controller.data").joinpath("examples")))
 KEYS = {"duration_s", "original_duration_s", "uniform_scaling_duration_s", "optimal_duration_s",
         "solve_ms", "passes", "objects"}
 

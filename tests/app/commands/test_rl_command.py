@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from app.cli import main
+from sloshless.app.cli import main
 
 
 @pytest.mark.slow
@@ -53,7 +53,7 @@ def test_bad_input_names_the_field(argv, message, capsys) -> None:
 def test_train_config_file_and_flags(tmp_path) -> None:
     import argparse
 
-    from app.commands.rl import train_config
+    from sloshless.app.commands.rl import train_config
 
     cfg_file = tmp_path / "run.yaml"
     cfg_file.write_text("total_steps: 1234\ntask:\n  reward_type: continuous\n")

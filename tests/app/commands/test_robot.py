@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
-from app.commands._args import ROBOT_ENV, add_robot_option, robot_file
-from controller import kinova_j2n6s300 as kin
-from controller.robot_description import DEFAULT_ROBOT_FILE, ROBOTS_DIR
+from sloshless.app.cli import main
+from sloshless.app.commands._args import ROBOT_ENV, add_robot_option, robot_file
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.robot_description import DEFAULT_ROBOT_FILE, ROBOTS_DIR
 
 
 def _json(capsys, *argv: str) -> tuple[dict, str]:
@@ -63,7 +63,7 @@ def test_a_bad_file_is_one_line_and_exit_2(tmp_path: Path) -> None:
     text = DEFAULT_ROBOT_FILE.read_text().replace("urdf: j2n6s300/j2n6s300.urdf",
                                                   f"urdf: {ROBOTS_DIR}/j2n6s300/j2n6s300.urdf")
     bad.write_text(text.replace("home: [4.8046852, 2.92482,", "home: [4.8046852, 0.1,"))
-    run = subprocess.run([sys.executable, "-m", "app.cli", "robot", "check", str(bad)],
+    run = subprocess.run([sys.executable, "-m", "sloshless.app.cli", "robot", "check", str(bad)],
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 2 and run.stdout == ""
     assert run.stderr == (f"sloshless robot: error: {bad}: arm.home.1: 0.1 rad is outside the "

@@ -7,9 +7,9 @@ import json
 from importlib import resources
 from pathlib import Path
 
-from app.cli import main
+from sloshless.app.cli import main
 
-EXAMPLES = Path(str(resources.files("controller.data").joinpath("examples")))
+EXAMPLES = Path(str(resources.files("sloshless.controller.data").joinpath("examples")))
 
 
 def test_retimed_violent_dash_replays_without_spill_or_slip(tmp_path, capsys) -> None:

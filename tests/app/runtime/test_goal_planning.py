@@ -8,11 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.controllers import ControllerPool
-from app.runtime import Runtime
-from app.schemas import GoalRequest
-from app.settings import Settings
-from controller.nmpc import guidance
+from sloshless.app.controllers import ControllerPool
+from sloshless.app.runtime import Runtime
+from sloshless.app.schemas import GoalRequest
+from sloshless.app.settings import Settings
+from sloshless.controller.nmpc import guidance
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import wait_for
 

@@ -9,8 +9,8 @@ import threading
 
 import pytest
 
-from app.runtime import Runtime, priority
-from app.settings import Settings
+from sloshless.app.runtime import Runtime, priority
+from sloshless.app.settings import Settings
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import wait_for
 
@@ -40,7 +40,7 @@ def test_a_niceness_not_permitted_is_warned_about_once_and_the_loop_runs(
     monkeypatch.setattr(os, "setpriority", refuse)
     monkeypatch.setattr(priority, "_warned", threading.Event())  # (this process warned before)
     mine = os.getpriority(os.PRIO_PROCESS, 0)
-    with caplog.at_level(logging.WARNING, logger="app.runtime.priority"):
+    with caplog.at_level(logging.WARNING, logger="sloshless.app.runtime.priority"):
         for _ in range(2):  # (a loop started again)
             rt = Runtime(Settings(viewer=False, loop_niceness=-10), FakeBridge())
             rt.start(warm_controller=False)

@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from app.runtime import Runtime
-from app.schemas import GoalRequest
-from app.settings import Settings
-from controller import registry
-from controller.interface import Command, ControllerInfo
+from sloshless.app.runtime import Runtime
+from sloshless.app.schemas import GoalRequest
+from sloshless.app.settings import Settings
+from sloshless.controller import registry
+from sloshless.controller.interface import Command, ControllerInfo
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
 
@@ -171,7 +171,7 @@ def test_tick_lateness_is_measured(runtime: Runtime) -> None:
 
 
 def test_requests_need_a_running_loop() -> None:
-    from app.errors import UnavailableError
+    from sloshless.app.errors import UnavailableError
 
     rt = Runtime(Settings(viewer=False), FakeBridge())
     with pytest.raises(UnavailableError):
@@ -184,8 +184,8 @@ def test_reset_starts_the_scenarios_obstacles_over_and_rebases_the_added_ones() 
     over (their launch_t is scenario time); one added while running keeps where it is and how it
     moves (a thrown ball that landed lies where it landed, a pending throw keeps its delay), and
     one the robot, back at its start, would be inside is removed and named."""
-    from controller.obstacles import Obstacle
-    from sims.loop import Scene
+    from sloshless.controller.obstacles import Obstacle
+    from sloshless.sims.loop import Scene
 
     thrown = Obstacle(name="thrown", shape="sphere", radius=0.11, position=(1.0, -2.0, 0.6),
                       velocity=(0.0, 2.67, 3.68), ballistic=True, launch_t=0.2)

@@ -7,11 +7,11 @@ import json
 import pytest
 from pydantic import BaseModel, ValidationError
 
-from app import schemas as s
-from controller.cup import CupConfig
-from controller.obstacles import Obstacle
-from controller.payload import Payload
-from controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
+from sloshless.app import schemas as s
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.obstacles import Obstacle
+from sloshless.controller.payload import Payload
+from sloshless.controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
 
 def _frame() -> s.TelemetryFrame:
@@ -172,7 +172,7 @@ def test_payload_response_places_the_stack_on_its_support() -> None:
 
 def test_the_payload_example_is_the_shipped_waiter() -> None:
     """The OpenAPI example of ``PUT /api/payload`` is ``sims/scenarios/waiter.yaml``'s payload."""
-    from sims.scenario import load_payload, scenarios_dir
+    from sloshless.sims.scenario import load_payload, scenarios_dir
 
     shipped = load_payload(scenarios_dir() / "waiter.yaml")
     assert Payload.model_validate(s.WAITER_PAYLOAD) == shipped

@@ -8,10 +8,10 @@ import socket
 import numpy as np
 import pytest
 
-from app.runtime import Runtime
-from app.settings import Settings
-from app.viewer import Viewer
-from app.viewer.geometry import floor_hit, margin_color, quat_rotate, quat_z_to, yaw_quat
+from sloshless.app.runtime import Runtime
+from sloshless.app.settings import Settings
+from sloshless.app.viewer import Viewer
+from sloshless.app.viewer.geometry import floor_hit, margin_color, quat_rotate, quat_z_to, yaw_quat
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import wait_for
 
@@ -70,11 +70,11 @@ def test_viewer_updates_from_telemetry_and_frees_its_port() -> None:
 def test_obstacles_are_drawn_where_the_frames_put_them() -> None:
     import viser
 
-    from app.schemas import ObstacleFrame
-    from app.viewer.scene import RobotScene
-    from controller.cup import CupConfig
-    from controller.kinematics import RobotModel
-    from controller.payload import Payload
+    from sloshless.app.schemas import ObstacleFrame
+    from sloshless.app.viewer.scene import RobotScene
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.payload import Payload
     from tests.app.schemas.test_schemas import _frame
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
@@ -151,7 +151,7 @@ def test_dragging_a_static_obstacles_gizmo_moves_it_through_the_runtime(token) -
     runtime's obstacles, the twin's); a drag into the robot is refused and the gizmo goes back;
     with a token set, a panel that has not entered it moves nothing. A moving obstacle has no
     gizmo."""
-    from controller.obstacles import Obstacle
+    from sloshless.controller.obstacles import Obstacle
 
     settings = Settings(viser_port=0, token=token)
     bridge = FakeBridge()
@@ -204,8 +204,8 @@ def test_floor_clicks_place_the_panels_shape_and_the_throw_is_aimed_at_the_tray(
     click's ray meets it (a sphere resting on it), named after the shape; 'does nothing' adds
     nothing; the throw is upright's, launched now from the robot's right, and passes 5 cm above
     the tray (where it is at the throw) after its 0.75 s flight."""
-    from app.viewer.panel import FLOOR_NOTHING, FLOOR_OBSTACLE
-    from sims.throws import AIM_ABOVE_TRAY_M
+    from sloshless.app.viewer.panel import FLOOR_NOTHING, FLOOR_OBSTACLE
+    from sloshless.sims.throws import AIM_ABOVE_TRAY_M
 
     settings = Settings(viser_port=0)
     rt = Runtime(settings, FakeBridge())

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from websockets.sync.client import connect as ws_connect
 
-from tests.app.helpers import HOME_TRAY, free_port, serve_process, wait_for
+from tests.app.helpers import HOME_TRAY, expand_viser_panel, free_port, serve_process, wait_for
 from tests.app.test_server_e2e import OUT, browser  # noqa: F401 - the browser fixture
 
 pytestmark = pytest.mark.slow
@@ -70,8 +70,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         page.goto(f"http://127.0.0.1:{viser_port}/")
         canvas = page.locator("canvas").first
         canvas.wait_for(timeout=30_000)
-        page.get_by_label("Expand panel").click(force=True)  # it starts minimised
-        page.get_by_text("Floor click").wait_for()
+        expand_viser_panel(page, "Floor click")  # it starts minimised
         _pick(page, "Floor click", "places an obstacle")
         page.get_by_text("Obstacles", exact=True).click(force=True)  # unfold the folder
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from app.runtime import Runtime
-from app.settings import Settings
-from app.viewer import Viewer
-from app.viewer.geometry import VIEW_FOV_RAD, camera_basis, frame_points, in_view
-from app.viewer.scene import (
+from sloshless.app.runtime import Runtime
+from sloshless.app.settings import Settings
+from sloshless.app.viewer import Viewer
+from sloshless.app.viewer.geometry import VIEW_FOV_RAD, camera_basis, frame_points, in_view
+from sloshless.app.viewer.scene import (
     ARM_RGBA,
     CHASSIS_RGBA,
     TRAY_RGBA,
@@ -23,9 +23,9 @@ from app.viewer.scene import (
     colored_urdf,
     robot_points,
 )
-from controller import kinova_j2n6s300 as kin
-from controller.kinematics import TRAY_FRAME, RobotModel
-from sims.scenario import load_scenario, scenarios_dir
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.sims.scenario import load_scenario, scenarios_dir
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import wait_for
 from tests.app.schemas.test_schemas import _frame

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.cup import CupConfig
-from controller.kinematics import default_model
-from controller.kinova_j2n6s300 import HOME_Q
-from controller.nmpc.dynamics import PredictionModel
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.kinematics import default_model
+from sloshless.controller.kinova_j2n6s300 import HOME_Q
+from sloshless.controller.nmpc.dynamics import PredictionModel
 
 
 @pytest.fixture(scope="session")

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller import nonprehensile
-from controller.interface import Command, RobotState
-from controller.slosh import SloshSimulator
+from sloshless.controller import nonprehensile
+from sloshless.controller.interface import Command, RobotState
+from sloshless.controller.slosh import SloshSimulator
 
 
 class KinematicPlant:

@@ -8,20 +8,20 @@ import math
 import numpy as np
 import pytest
 
-from controller.angles import yaw_of
-from controller.interface import Goal
-from controller.kinematics import EE_FRAME, TRAY_FRAME
-from controller.kinova_j2n6s300 import HOME_Q, VELOCITY_LIMITS
-from controller.nmpc.arm_turn import (
+from sloshless.controller.angles import yaw_of
+from sloshless.controller.interface import Goal
+from sloshless.controller.kinematics import EE_FRAME, TRAY_FRAME
+from sloshless.controller.kinova_j2n6s300 import HOME_Q, VELOCITY_LIMITS
+from sloshless.controller.nmpc.arm_turn import (
     ARM_TURN_STEP,
     MIN_MANIPULABILITY_RATIO,
     ArmTurn,
     ShoulderCircle,
     turn_postures,
 )
-from controller.nmpc.config import GuidanceConfig, LimitsConfig
-from controller.nmpc.constraints import joint_position_limits
-from controller.nmpc.guidance import Guidance
+from sloshless.controller.nmpc.config import GuidanceConfig, LimitsConfig
+from sloshless.controller.nmpc.constraints import joint_position_limits
+from sloshless.controller.nmpc.guidance import Guidance
 
 LIMITS = LimitsConfig()
 WORKSPACE = (LIMITS.workspace_lower, LIMITS.workspace_upper)

@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.nmpc.buffered import BufferedFunction
+from sloshless.controller.nmpc.buffered import BufferedFunction
 
 
 def _fn() -> ca.Function:

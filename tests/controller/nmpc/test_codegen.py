@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.nmpc import codegen
+from sloshless.controller.nmpc import codegen
 
 
 def _fn():

@@ -6,8 +6,8 @@ import warnings
 
 import pytest
 
-from controller.nmpc.config import NmpcConfig
-from controller.robot_description import (
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.robot_description import (
     ROBOTS_DIR,
     RobotFileWarning,
     default_robot_description,

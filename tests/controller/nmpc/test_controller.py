@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from controller import nonprehensile, slosh
-from controller.interface import Goal, RobotState
-from controller.nmpc import InfeasibleGoalError, NmpcController, SolverFailedError
-from controller.nmpc.constraints import input_bounds, state_bounds
-from controller.nmpc.dynamics import ACC, ARM, NUV
+from sloshless.controller import nonprehensile, slosh
+from sloshless.controller.interface import Goal, RobotState
+from sloshless.controller.nmpc import InfeasibleGoalError, NmpcController, SolverFailedError
+from sloshless.controller.nmpc.constraints import input_bounds, state_bounds
+from sloshless.controller.nmpc.dynamics import ACC, ARM, NUV
 
 from .plant import KinematicPlant, run
 
@@ -180,7 +180,7 @@ def test_waiter_payload_plans_within_every_contact_and_liquid(ctrl, robot, model
     """Four objects (two with water, a stack) in the same process as the one-cup controller
     (each payload its own compiled library): the plan mid-acceleration keeps every contact's
     margins (the espresso on the saucer too) and both liquids' water."""
-    from controller.payload import Payload
+    from sloshless.controller.payload import Payload
 
     from .test_payload_layout import WAITER
 
@@ -273,7 +273,7 @@ def test_the_hold_reads_the_trays_pose_against_the_goal_and_the_loops_tolerance(
     +-pi), half at 12 mm; a loop that judges at 5 mm (set_reach_tolerance) holds within 4 mm."""
     from scipy.spatial.transform import Rotation
 
-    from controller.interface import GoalTolerance
+    from sloshless.controller.interface import GoalTolerance
 
     p, R = robot.frame_pose([0.0, 0.0, math.pi - 0.01], home_q)
     yaw = math.atan2(R[1, 0], R[0, 0])
@@ -324,7 +324,7 @@ def test_the_stage_parameters_follow_a_friction_changed_on_the_built_controller(
         fresh, robot, cup, model, home_q):
     """The transport's stage parameters are set up once per controller (costs.HorizonParams);
     a friction factor or coefficient changed on the built controller still reaches them."""
-    from controller.nmpc.costs import P_FRICTION, P_MU
+    from sloshless.controller.nmpc.costs import P_FRICTION, P_MU
 
     plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
     fresh.set_goal(_goal_ahead(robot, home_q, 0.5), plant.state())

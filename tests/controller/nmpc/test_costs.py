@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.costs import (
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.costs import (
     NP,
     P_DT,
     P_NU_REF,
@@ -182,8 +182,8 @@ def test_each_liquids_slosh_weight_is_scaled_by_its_own_bound(robot):
     factor is 1, a cup filled to 1.5 cm below its rim (half the freeboard) about twice that."""
     import math
 
-    from controller.cup import CupConfig
-    from controller.nmpc.constraints import PathConstraints, slosh_limit_angle
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.nmpc.constraints import PathConstraints, slosh_limit_angle
 
     cfg = NmpcConfig()
     assert np.allclose(PathConstraints(robot, CupConfig(), cfg).slosh_weight_scale, 1.0)
@@ -198,9 +198,9 @@ def test_a_fuller_cup_gets_a_gentler_reference(robot):
     """The guidance's accelerations scale with the fullest liquid's bound over the default
     cup's (GuidanceConfig.liquid_scaling; the bound ratio is half for a cup filled to 1.5 cm
     below its rim), not at all for the default cup or a payload without liquid."""
-    from controller.cup import CupConfig
-    from controller.nmpc.config import GuidanceConfig
-    from controller.nmpc.constraints import PathConstraints
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.nmpc.config import GuidanceConfig
+    from sloshless.controller.nmpc.constraints import PathConstraints
 
     cfg = NmpcConfig()
     assert PathConstraints(robot, CupConfig(), cfg).liquid_bound_ratio == 1.0

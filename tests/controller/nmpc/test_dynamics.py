@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controller.cup import GRAVITY
-from controller.nmpc.dynamics import (
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.nmpc.dynamics import (
     ACC,
     ARM,
     NUV,

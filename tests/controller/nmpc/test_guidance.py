@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from controller.angles import wrap_angle
-from controller.interface import Goal
-from controller.nmpc.config import GuidanceConfig
-from controller.nmpc.guidance import BasePath, Guidance, SmoothRamp
+from sloshless.controller.angles import wrap_angle
+from sloshless.controller.interface import Goal
+from sloshless.controller.nmpc.config import GuidanceConfig
+from sloshless.controller.nmpc.guidance import BasePath, Guidance, SmoothRamp
 
 
 def test_smooth_ramp_respects_limits_and_arrives():
@@ -162,7 +162,7 @@ def test_a_goal_to_the_side_takes_the_quicker_smooth_path_and_a_nearby_one_stays
     arriving along the final heading) beats turn-drive-turn (its turns overlapping the drive by
     half at most: wholly, turn-drive-turn is the quicker) and is taken without any obstacle;
     the base still ends where the arm reaches the goal."""
-    from controller.nmpc.smooth_path import SmoothPath
+    from sloshless.controller.nmpc.smooth_path import SmoothPath
 
     p0 = np.array([0.55, -0.14, 0.8])
     goal = Goal((0.5, 1.5, 0.8), math.pi / 2)
@@ -269,19 +269,19 @@ def test_the_path_modules_do_not_import_the_guidance():
     import ast
     from pathlib import Path
 
-    from controller.nmpc import guidance, profiles, smooth_path
+    from sloshless.controller.nmpc import guidance, profiles, smooth_path
 
     for module in ("profiles", "smooth_path", "base_path", "placement", "reference_clock"):
         tree = ast.parse((Path(guidance.__file__).parent / f"{module}.py").read_text())
         imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
         imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        assert "controller.nmpc.guidance" not in imported, module
+        assert "sloshless.controller.nmpc.guidance" not in imported, module
     assert guidance.TRACK_STEP is profiles.TRACK_STEP is smooth_path.TRACK_STEP
     assert guidance.SmoothRamp is profiles.SmoothRamp
 
 
 def test_wrap_angles_is_wrap_angle_elementwise():
-    from controller.angles import wrap_angles
+    from sloshless.controller.angles import wrap_angles
 
     a = np.array([-7.0, -math.pi, -1.0, 0.0, 0.5, math.pi, 3.5, 10.0, 1e-12])
     assert np.allclose(wrap_angles(a), [wrap_angle(float(x)) for x in a], rtol=0, atol=1e-15)
@@ -295,8 +295,8 @@ def test_horizon_references_are_the_separate_methods_numbers(robot, home_q):
     gave its references (advance compares the tray with the reference the call kept)."""
     import copy
 
-    from controller.nmpc.config import NmpcConfig
-    from controller.nmpc.smooth_path import SmoothPath
+    from sloshless.controller.nmpc.config import NmpcConfig
+    from sloshless.controller.nmpc.smooth_path import SmoothPath
 
     p0 = np.array([0.55, -0.14, 0.8])
     times = NmpcConfig().node_times_s
@@ -324,7 +324,7 @@ def test_a_ramp_sampled_wholly_before_or_after_it_gives_its_end_values():
     """SmoothRamp.sample_many of times all before its start or after its end (a path's turns,
     most of the time) takes its two end values, bit for bit the full evaluation (the sign of a
     zero too); the turn profiles are kept, -0.0 and 0.0 apart."""
-    from controller.nmpc.profiles import turn_profile
+    from sloshless.controller.nmpc.profiles import turn_profile
 
     rng = np.random.default_rng(5)
     for d, jerk in ((1.3, None), (-0.7, None), (2.0, 30.0), (-0.2, 30.0), (-1e-12, None)):

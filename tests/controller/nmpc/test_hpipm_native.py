@@ -14,13 +14,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.nmpc import hpipm_native
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import horizon_params
-from controller.nmpc.dynamics import initial_state
-from controller.nmpc.errors import SolverFailedError
-from controller.nmpc.solver import NU, RtiSolver
+from sloshless.controller.nmpc import hpipm_native
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import PathConstraints
+from sloshless.controller.nmpc.costs import horizon_params
+from sloshless.controller.nmpc.dynamics import initial_state
+from sloshless.controller.nmpc.errors import SolverFailedError
+from sloshless.controller.nmpc.solver import NU, RtiSolver
 
 pytestmark = pytest.mark.slow
 
@@ -118,7 +118,7 @@ def test_missing_install_is_named_and_auto_falls_back(robot, cup, model, tmp_pat
     monkeypatch.setenv(hpipm_native.ENV_DIR, str(tmp_path))
     with pytest.raises(hpipm_native.NativeUnavailableError, match=str(tmp_path)):
         RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg(hpipm_backend="native"))
-    with caplog.at_level(logging.WARNING, logger="controller.nmpc.solver"):
+    with caplog.at_level(logging.WARNING, logger="sloshless.controller.nmpc.solver"):
         solver = RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg())
     assert solver.backend == "casadi-hpipm" and solver.native is None
     assert "native HPIPM unavailable" in caplog.text

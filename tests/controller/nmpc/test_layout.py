@@ -5,8 +5,8 @@ from __future__ import annotations
 import ast
 import pathlib
 
-from controller.nmpc import layout as lay
-from controller.payload import Payload
+from sloshless.controller.nmpc import layout as lay
+from sloshless.controller.payload import Payload
 
 NMPC = pathlib.Path(lay.__file__).parent
 
@@ -46,9 +46,9 @@ def test_no_import_cycle_in_nmpc():
         mods = set()
         for node in ast.walk(ast.parse(f.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module:
-                if node.module.startswith("controller.nmpc."):
+                if node.module.startswith("sloshless.controller.nmpc."):
                     mods.add(node.module.rsplit(".", 1)[1])
-                elif node.module == "controller.nmpc":
+                elif node.module == "sloshless.controller.nmpc":
                     mods.update(a.name for a in node.names)
         graph[f.stem] = {m for m in mods if (NMPC / f"{m}.py").exists()}
     done = set()

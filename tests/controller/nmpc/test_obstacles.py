@@ -8,17 +8,22 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.interface import Goal
-from controller.kinova_j2n6s300 import HOME_Q
-from controller.nmpc.config import GuidanceConfig, NmpcConfig, ObstacleAvoidanceConfig
-from controller.nmpc.constraints import CLEARANCE_CAP_M, PathConstraints
-from controller.nmpc.costs import FAR_OBSTACLE, OBSTACLE_STRIDE, ObstacleParams, obstacle_params
-from controller.nmpc.detour import detour, inflated_discs
-from controller.nmpc.dynamics import initial_state
-from controller.nmpc.guidance import Guidance
-from controller.nmpc.smooth_path import SmoothPath
-from controller.obstacles import MAX_OBSTACLES, Obstacle
-from controller.robot_spheres import robot_spheres, sphere_centres
+from sloshless.controller.interface import Goal
+from sloshless.controller.kinova_j2n6s300 import HOME_Q
+from sloshless.controller.nmpc.config import GuidanceConfig, NmpcConfig, ObstacleAvoidanceConfig
+from sloshless.controller.nmpc.constraints import CLEARANCE_CAP_M, PathConstraints
+from sloshless.controller.nmpc.costs import (
+    FAR_OBSTACLE,
+    OBSTACLE_STRIDE,
+    ObstacleParams,
+    obstacle_params,
+)
+from sloshless.controller.nmpc.detour import detour, inflated_discs
+from sloshless.controller.nmpc.dynamics import initial_state
+from sloshless.controller.nmpc.guidance import Guidance
+from sloshless.controller.nmpc.smooth_path import SmoothPath
+from sloshless.controller.obstacles import MAX_OBSTACLES, Obstacle
+from sloshless.controller.robot_spheres import robot_spheres, sphere_centres
 
 BALL = Obstacle(name="ball", shape="sphere", radius=0.11, position=(1.0, -2.0, 0.6),
                 velocity=(0.0, 2.67, 3.68), ballistic=True, launch_t=1.0)

@@ -9,18 +9,25 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controller import nonprehensile
-from controller.cup import GRAVITY
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import (
+from sloshless.controller import nonprehensile
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import (
     N_SLACK,
     ConstraintLayout,
     PathConstraints,
     state_bounds,
 )
-from controller.nmpc.dynamics import ARM, NUV, POSE, ModelLayout, PredictionModel, initial_state
-from controller.nmpc.safe_stop import SafeStop
-from controller.payload import Payload
+from sloshless.controller.nmpc.dynamics import (
+    ARM,
+    NUV,
+    POSE,
+    ModelLayout,
+    PredictionModel,
+    initial_state,
+)
+from sloshless.controller.nmpc.safe_stop import SafeStop
+from sloshless.controller.payload import Payload
 from tests.controller.waiter import WAITER
 
 
@@ -169,8 +176,8 @@ def test_safe_stop_budget_is_the_least_over_every_contact(robot, cup, waiter):
 
 def test_a_payload_without_water_has_no_slosh_state_and_solves(robot, home_q):
     """A bottle and a box: 25 states, no water rows; the (uncompiled) RTI step solves."""
-    from controller.nmpc.costs import horizon_params
-    from controller.nmpc.solver import NU, RtiSolver
+    from sloshless.controller.nmpc.costs import horizon_params
+    from sloshless.controller.nmpc.solver import NU, RtiSolver
 
     dry = Payload.model_validate([
         {"name": "bottle", "radius": 0.035, "height": 0.255, "mass": 0.827, "friction": 0.26,
@@ -197,8 +204,8 @@ def test_a_payload_without_water_has_no_slosh_state_and_solves(robot, home_q):
 @pytest.mark.slow
 def test_friction_is_a_parameter_not_compiled_in(robot):
     """Another friction (PUT /api/cup, a slippery tray) reuses the compiled stage function."""
-    from controller.cup import CupConfig
-    from controller.nmpc.solver import build_stage_functions
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.nmpc.solver import build_stage_functions
 
     cfg = NmpcConfig(horizon_s=0.4)
     fns = []

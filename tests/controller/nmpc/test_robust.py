@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.interface import Goal
-from controller.nmpc import NmpcController
-from controller.payload import Payload
+from sloshless.controller.interface import Goal
+from sloshless.controller.nmpc import NmpcController
+from sloshless.controller.payload import Payload
 
 from .plant import KinematicPlant
 
@@ -47,7 +47,7 @@ def test_robust_mode_plans_with_the_worst_case(robot, cup):
     c = NmpcController(robot, cup, {**NO_BUDGET, "robust": {"friction": 0.3}})
     assert c.friction_scale == pytest.approx(0.7)
     assert c.payload == c.model_payload == Payload.from_cup(cup)
-    from controller.nmpc.controller import _worst_case
+    from sloshless.controller.nmpc.controller import _worst_case
 
     full = _worst_case(Payload.from_cup(cup), 0.01).objects[0]
     assert full.fill_height == pytest.approx(cup.fill_height + 0.01)

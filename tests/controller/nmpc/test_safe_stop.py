@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import nonprehensile
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.safe_stop import SafeStop
+from sloshless.controller import nonprehensile
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.safe_stop import SafeStop
 
 
 def _brake(ss, nu, acc, q, steps=600, dt=0.01):
@@ -100,7 +100,7 @@ def test_a_tray_at_rest_is_levelled_only_where_its_tilt_would_not_hold(robot, ho
     """The stop leaves the tray as tilted as the constraints allowed; the hold levels it only
     beyond LEVEL_HOLD_MAX (10 deg) or the tilt whose tangent is half the payload's friction and
     tipping ratio."""
-    from controller.cup import CupConfig
+    from sloshless.controller.cup import CupConfig
 
     def tilted(dq):
         q = home_q.copy()

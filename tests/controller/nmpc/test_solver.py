@@ -8,11 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import PathConstraints
-from controller.nmpc.costs import horizon_params
-from controller.nmpc.dynamics import initial_state
-from controller.nmpc.solver import NU, RtiSolver
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import PathConstraints
+from sloshless.controller.nmpc.costs import horizon_params
+from sloshless.controller.nmpc.dynamics import initial_state
+from sloshless.controller.nmpc.solver import NU, RtiSolver
 
 
 @pytest.mark.slow

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.nmpc.config import NmpcConfig
-from controller.nmpc.constraints import PathConstraints, state_bounds
-from controller.nmpc.costs import P_DT, P_W_POS, P_W_SLOSH, P_W_TILT, P_W_VEL
-from controller.nmpc.dynamics import ACC, ARM, NUV, initial_state, tray_velocity_function
-from controller.nmpc.min_time import min_time_stop
-from controller.nmpc.stop import motion_signs, no_reversal, stop_bounds, stop_params
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.nmpc.constraints import PathConstraints, state_bounds
+from sloshless.controller.nmpc.costs import P_DT, P_W_POS, P_W_SLOSH, P_W_TILT, P_W_VEL
+from sloshless.controller.nmpc.dynamics import ACC, ARM, NUV, initial_state, tray_velocity_function
+from sloshless.controller.nmpc.min_time import min_time_stop
+from sloshless.controller.nmpc.stop import motion_signs, no_reversal, stop_bounds, stop_params
 
 
 def test_the_stop_objective_is_only_stage_parameters(home_q):

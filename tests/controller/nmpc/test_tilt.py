@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import nonprehensile
-from controller.cup import GRAVITY
-from controller.interface import Goal
-from controller.nmpc import NmpcController
+from sloshless.controller import nonprehensile
+from sloshless.controller.cup import GRAVITY
+from sloshless.controller.interface import Goal
+from sloshless.controller.nmpc import NmpcController
 
 from .plant import KinematicPlant, run
 

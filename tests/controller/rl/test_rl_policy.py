@@ -6,16 +6,16 @@ import gymnasium
 import numpy as np
 import pytest
 
-import controller.rl.policy as policy_mod
-from controller import kinova_j2n6s300 as kin
-from controller.cup import CupConfig
-from controller.interface import Goal, RobotState
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.registry import make_controller
-from controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
-from controller.rl.evaluate import run_episode
-from controller.rl.policy import load_policy, read_policy_meta, shipped_policy_path
-from controller.rl.train import policy_fn
+import sloshless.controller.rl.policy as policy_mod
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Goal, RobotState
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.registry import make_controller
+from sloshless.controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
+from sloshless.controller.rl.evaluate import run_episode
+from sloshless.controller.rl.policy import load_policy, read_policy_meta, shipped_policy_path
+from sloshless.controller.rl.train import policy_fn
 
 REACH = "controller.rl:sloshless/KinovaReach-v0"
 

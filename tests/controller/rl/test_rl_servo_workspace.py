@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller import kinova_j2n6s300 as kin
-from controller.kinematics import TRAY_FRAME, default_model
-from controller.rl.config import ReachTaskConfig, WorkspaceConfig
-from controller.rl.servo import JointServo
-from controller.rl.spaces import compute_reward, goal_vector, observation_vector
-from controller.rl.workspace import Workspace
+from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from sloshless.controller.rl.config import ReachTaskConfig, WorkspaceConfig
+from sloshless.controller.rl.servo import JointServo
+from sloshless.controller.rl.spaces import compute_reward, goal_vector, observation_vector
+from sloshless.controller.rl.workspace import Workspace
 
 
 @pytest.fixture(scope="module")

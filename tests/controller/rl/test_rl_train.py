@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.rl.config import ReachTaskConfig
-from controller.rl.evaluate import evaluate, fixed_episodes
-from controller.rl.train import TrainConfig, build_model, make_env, policy_fn, train
+from sloshless.controller.rl.config import ReachTaskConfig
+from sloshless.controller.rl.evaluate import evaluate, fixed_episodes
+from sloshless.controller.rl.train import TrainConfig, build_model, make_env, policy_fn, train
 
 pytestmark = pytest.mark.slow
 

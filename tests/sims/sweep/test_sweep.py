@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from app.cli import main
-from sims.scenario import ScenarioError
-from sims.sweep.execute import SweepError, run_sweep
-from sims.sweep.report import summarize
-from sims.sweep.spec import (
+from sloshless.app.cli import main
+from sloshless.sims.scenario import ScenarioError
+from sloshless.sims.sweep.execute import SweepError, run_sweep
+from sloshless.sims.sweep.report import summarize
+from sloshless.sims.sweep.spec import (
     SweepSpec,
     SweepSpecError,
     draw_factors,
@@ -140,7 +140,7 @@ def test_summary_rates_and_bins() -> None:
 @pytest.fixture(scope="module")
 def local_ray():
     ray = pytest.importorskip("ray", reason="the scale extra (Ray) is not installed")
-    from sims.sweep.execute import start_ray
+    from sloshless.sims.sweep.execute import start_ray
 
     start_ray(None, 2)
     yield ray
@@ -209,7 +209,7 @@ def test_the_cli_runs_a_spec_and_prints_the_summary(local_ray, tmp_path, capsys)
 
 
 def test_sweep_runs_of_the_nmpc_do_not_depend_on_the_machine_load() -> None:
-    from sims.sweep.execute import _without_time_budget
+    from sloshless.sims.sweep.execute import _without_time_budget
 
     assert _without_time_budget(None) == {"solver": {"time_budget_ms": None}}
     cfg = {"latency_s": 0.02, "solver": {"qp_max_iter": 30}}

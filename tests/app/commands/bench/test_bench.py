@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from app.cli import main
+from sloshless.app.cli import main
 
 
 def test_unknown_scenario_is_a_clear_error(capsys):

@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from app.cli import main
+from sloshless.app.cli import main
 
 
 def test_a_short_soak_reports_consistent_figures(capsys):

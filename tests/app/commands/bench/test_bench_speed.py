@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from app.cli import main
+from sloshless.app.cli import main
 
 
 @pytest.mark.parametrize("spec, words", [
