@@ -6,8 +6,8 @@ The results directory (default ``docs/results/``) holds one ``NAME.json`` per st
 the command printed). Each section of the page is a Jinja2 template under
 ``app/commands/report_templates/`` that reads the runs it names and prints their numbers; the
 prose (what a bench measures, how to read it) is in the templates, never a figure. A section
-whose bench has no stored run yet is a hand-written template (``legacy_*.md.j2``), marked "not
-regenerated yet" on the page with the command that would produce it (:data:`SECTIONS`).
+whose runs are not all stored is an error naming them (:data:`SECTIONS`): no figure is typed
+by hand.
 
 ``--run NAMES`` first re-runs the named stored runs (``all``: every one) with their stored
 command lines and stores their new JSON; ``--add NAME COMMAND`` runs a new command line and
@@ -35,10 +35,9 @@ from sloshless.app.commands._args import error
 TEMPLATES_DIR = Path(__file__).resolve().parent / "report_templates"
 
 #: The page's sections, in order: (section, the stored runs it reads; a trailing ``?`` marks
-#: one it reads where stored). With every run it needs stored, a section is ``SECTION.md.j2``
-#: rendered from them; without, it is ``legacy_SECTION.md.j2``: the figures typed by hand from an
-#: earlier run, marked "not regenerated yet" on the page, with the command that produces them.
-#: A template reads a run named ``a-b`` as ``a_b``.
+#: one it reads where stored). A section is ``SECTION.md.j2`` rendered from its runs; one
+#: whose runs are not all stored cannot be rendered. A template reads a run named ``a-b`` as
+#: ``a_b``.
 SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("header", ()),
     ("transport", ("optimal", "transport?")),
@@ -52,7 +51,7 @@ SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("telemetry", ("telemetry",)),
     ("load", ("load-thread", "load-process")),
     ("models", ("slosh-2", "slosh-6", "check-gentle", "check-violent")),
-    ("rl", ("rl", "rl-cup?")),
+    ("rl", ("rl", "rl-cup?", "rl-study?")),
 )
 
 #: Commands a stored run may be re-run with (its first word after any ``VAR=value``).
@@ -179,8 +178,8 @@ def render(runs: dict[str, StoredRun]) -> str:
     """The results page from ``runs`` (see :data:`SECTIONS`).
 
     Raises:
-        ReportError: a stored run whose output its template cannot read (a missing key), or a
-            section with its runs stored but no template to render them yet.
+        ReportError: a section whose runs are not all stored, a stored run whose output its
+            template cannot read (a missing key), or a section with no template yet.
     """
     import jinja2
 
@@ -188,8 +187,11 @@ def render(runs: dict[str, StoredRun]) -> str:
     parts = []
     for section, names in SECTIONS:
         keys = [n.rstrip("?") for n in names]
-        complete = all(n in runs for n in names if not n.endswith("?"))
-        template = f"{section}.md.j2" if complete else f"legacy_{section}.md.j2"
+        missing = [n for n in names if not n.endswith("?") and n not in runs]
+        if missing:
+            raise ReportError(f"section {section} needs the stored run(s) {', '.join(missing)}: "
+                              f"store one with `sloshless report --add NAME COMMAND`")
+        template = f"{section}.md.j2"
         if not (TEMPLATES_DIR / template).is_file():
             raise ReportError(f"no template {template} renders the stored runs "
                               f"{', '.join(keys)} yet")

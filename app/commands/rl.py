@@ -65,6 +65,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where each run's model zip goes (out/rl/models)")
     b.add_argument("--summarise-only", action="store_true",
                    help="only rebuild table, figure and JSON from the finished runs")
+    b.add_argument("--json", action="store_true", help="print the study's summary (study.json "
+                   "without its learning curves) as one JSON object instead of the table")
     b.set_defaults(func=run_benchmark)
 
     e = rl.add_parser("eval", help="evaluate a policy on fresh goals")
@@ -173,10 +175,14 @@ def run_benchmark(args: argparse.Namespace) -> int:
         paths = run_study(cfg, args.seeds, args.out, jobs=args.jobs, model_dir=args.models,
                           command=_command_line())
     summary = summarise_study(paths, args.out)
+    if args.json:
+        for method in summary["methods"].values():
+            method.pop("curves", None)  # in study.json and the figure
+        print(json.dumps(summary, indent=1))
+        return 0
     print((args.out / "table.md").read_text())
     print(f"wrote {args.out / 'study.json'}, {args.out / 'table.md'}, "
           f"{args.out / 'learning_curve.png'}")
-    del summary
     return 0
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from sloshless.app.cli import main
 from sloshless.app.commands import report as report_module
-from sloshless.app.commands.report import StoredRun, load_runs, render
+from sloshless.app.commands.report import ReportError, StoredRun, load_runs, render
 
 ROOT = Path(__file__).resolve().parents[3]
 RESULTS = ROOT / "docs" / "results"
@@ -166,12 +166,11 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
         assert float(row[5]) == pytest.approx(o["mean_final_distance_m"] * 1000, abs=0.05)
 
 
-def test_sections_without_a_stored_run_are_marked_not_regenerated(results: Path) -> None:
+def test_a_section_without_its_stored_run_is_an_error_naming_it(results: Path) -> None:
+    """No figure typed by hand stands in for a run that is not stored."""
     (results / "estop.json").unlink()
-    page = render(load_runs(results))
-    estop = page.split("## E-stop\n", 1)[1].split("\n## ", 1)[0]
-    assert "Not regenerated yet" in estop
-    assert "sloshless bench estop" in estop
+    with pytest.raises(ReportError, match="section estop needs the stored run.* estop"):
+        render(load_runs(results))
 
 
 def test_run_reruns_a_stored_command_and_stores_its_json(results: Path, tmp_path: Path) -> None:

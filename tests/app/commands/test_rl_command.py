@@ -69,3 +69,23 @@ def test_train_config_file_and_flags(tmp_path) -> None:
     cfg_file.write_text("total_step: 5\n")
     with pytest.raises(ValueError, match="total_step"):
         train_config(args)
+
+
+def test_benchmark_json_summarises_the_finished_runs(tmp_path, capsys) -> None:
+    """``rl benchmark --summarise-only --json``: the study's summary of the stored runs as one
+    JSON object (what docs/results/rl-study.json stores), without its learning curves, and the
+    same figures as docs/rl/study.json."""
+    import json
+    import shutil
+    from pathlib import Path
+
+    study = Path(__file__).resolve().parents[3] / "docs" / "rl"
+    shutil.copytree(study / "runs", tmp_path / "runs")
+    assert main(["rl", "benchmark", "--summarise-only", "--json", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    stored = json.loads((study / "study.json").read_text())
+    assert set(out["methods"]) == {"her", "sac"}
+    for method, m in out["methods"].items():
+        assert "curves" not in m
+        assert m["success_0.02"] == stored["methods"][method]["success_0.02"]
+    assert (tmp_path / "study.json").is_file() and (tmp_path / "table.md").is_file()
