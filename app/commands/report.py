@@ -49,7 +49,7 @@ SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("obstacles", ("obstacles",)),
     ("sweep", ("sweep",)),
     ("telemetry", ("telemetry",)),
-    ("load", ("load-thread", "load-process")),
+    ("load", ("load-thread", "load-process", "load-soak?")),
     ("models", ("slosh-2", "slosh-6", "check-gentle", "check-violent")),
     ("rl", ("rl", "rl-cup?", "rl-study?")),
 )
