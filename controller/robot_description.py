@@ -21,6 +21,7 @@ URDF's joint coordinates, rad, root to tip.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import warnings
@@ -468,16 +469,19 @@ def _tray_transform(spec: RobotFile, chain: list[UrdfJoint], joints: list[ArmJoi
 
 def _arm_spheres(arm: ArmSpec, root: ET.Element, chain: list[UrdfJoint], urdf_path: Path,
                  fail: _Failer) -> SphereCover:
-    """The file's spheres (their links checked), else those generated from the URDF."""
+    """The spheres generated from the URDF, or the file's in their place (their links checked;
+    what the URDF's geometry covers, and what it lacks, stays the URDF's)."""
+    cover = cover_chain(root, chain, arm.root_link, urdf_path.parent, arm.sphere_radius)
     if arm.spheres is None:
-        return cover_chain(root, chain, arm.root_link, urdf_path.parent, arm.sphere_radius)
+        return cover
     chain_links = {arm.root_link, *(j.child for j in chain)}
     for i, s in enumerate(arm.spheres):
         if s.link not in chain_links:
             raise fail(f"arm.spheres.{i}.link", f"no link {s.link!r} between root_link and "
                        "tip_link")
-    return SphereCover(tuple(LinkSphere(f"{s.link}/given/{i}", s.link, s.xyz, s.radius)
-                             for i, s in enumerate(arm.spheres)), (), (), ())
+    given = tuple(LinkSphere(s.name or f"{s.link}/given/{i}", s.link, s.xyz, s.radius)
+                  for i, s in enumerate(arm.spheres))
+    return dataclasses.replace(cover, spheres=given)
 
 
 def load_robot_description(path: str | Path | None = None) -> RobotDescription:

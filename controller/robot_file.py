@@ -152,6 +152,8 @@ class ArmLimits(FiniteFrozenModel):
 class SphereSpec(FiniteFrozenModel):
     """A collision sphere fixed in a link of the arm (replaces the generated ones)."""
 
+    name: Name | None = Field(None, description="what it covers, as clearances name it "
+                              "(default: LINK/given/INDEX)")
     link: Name
     xyz: Vec3 = Field((0.0, 0.0, 0.0), description="centre in the link frame, m")
     radius: Length = Field(description="m")

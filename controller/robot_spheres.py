@@ -4,10 +4,10 @@ Spheres (each a point fixed in a link frame and a radius, m), generated from the
 and the payload:
 
 - ``base_front``, ``base_rear``: the chassis box (a moving base's), two spheres along its length;
-- the arm: for the Jaco2 j2n6s300 (the default robot) three hand-placed ones, tuned with its
-  NMPC: ``upper_arm`` (midway between shoulder and elbow), ``elbow`` (``j2n6s300_link_3``),
-  ``wrist`` (``j2n6s300_link_5``); for any other arm, its robot description's spheres
-  (:attr:`controller.robot_description.RobotDescription.arm_spheres`, generated from its URDF);
+- the arm: its robot description's spheres
+  (:attr:`controller.robot_description.RobotDescription.arm_spheres`): the file's ``arm.spheres``
+  where it lists them (the default robot's three, tuned with its NMPC), else generated from the
+  arm's URDF;
 - ``tray``: the tray with everything standing on it (centre above the tray origin at half the
   payload's height, radius the half diagonal of tray and payload).
 
@@ -29,22 +29,9 @@ from sloshless.controller.obstacles import Obstacle
 from sloshless.controller.payload import Payload, as_payload
 from sloshless.controller.urdf_builder import arm_link_names
 
-#: The Jaco2 j2n6s300's hand-placed arm spheres: (name, link, radius m); ``upper_arm``'s centre
-#: is midway between its link and the next at home, the others' at their link's origin.
-JACO2_ARM_SPHERES = (("upper_arm", "j2n6s300_link_2", 0.09), ("elbow", "j2n6s300_link_3", 0.08),
-                     ("wrist", "j2n6s300_link_5", 0.08))
-
 
 def _arm_spheres(robot: RobotModel) -> tuple[LinkSphere, ...]:
     """The arm's spheres (module docstring), in the model's link names."""
-    links = {name for _, name, _ in JACO2_ARM_SPHERES}
-    if links <= set(robot.description.links):
-        poses = robot.link_poses([0.0, 0.0, 0.0], robot.home)
-        T2, T3 = poses["j2n6s300_link_2"], poses["j2n6s300_link_3"]
-        mid = np.linalg.solve(T2, np.append(0.5 * (T2[:3, 3] + T3[:3, 3]), 1.0))[:3]
-        offsets = {"upper_arm": tuple(float(c) for c in mid)}
-        return tuple(LinkSphere(name, link, offsets.get(name, (0.0, 0.0, 0.0)), radius)
-                     for name, link, radius in JACO2_ARM_SPHERES)
     names = arm_link_names(robot.description)
     return tuple(LinkSphere(s.name, names[s.frame], s.offset, s.radius)
                  for s in robot.description.arm_spheres.spheres)

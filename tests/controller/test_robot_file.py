@@ -38,6 +38,8 @@ def _write(tmp_path: Path, changes: dict | None = None, drop: tuple[str, ...] = 
     keys removed), its URDF by absolute path."""
     data = copy.deepcopy(BASE)
     data["arm"]["urdf"] = str(urdf)
+    if urdf != J2N6:  # the default file's spheres are the Jaco2's links
+        data["arm"].pop("spheres", None)
     for key, value in (changes or {}).items():
         *parents, last = key.split(".")
         node = data

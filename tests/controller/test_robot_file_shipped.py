@@ -112,7 +112,8 @@ def test_home_is_within_limits_and_the_tray_level(name: str) -> None:
     assert tilt_deg < (1e-6 if exact else 1e-4)
     assert np.allclose(T[:3, :3], np.eye(3), atol=1e-9 if exact else 1e-6)
     assert T[2, 3] > 0.3  # above the base (or the table)
-    assert len(desc.arm_spheres.spheres) >= desc.n_arm
+    if desc.spec.arm.spheres is None:  # generated: at least one a link
+        assert len(desc.arm_spheres.spheres) >= desc.n_arm
 
 
 def test_seven_dof_and_omni_files() -> None:

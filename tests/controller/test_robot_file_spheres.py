@@ -157,8 +157,38 @@ def test_links_with_missing_meshes_are_covered_along_their_frames() -> None:
             assert gaps.min(axis=1).max() <= -0.4 * r, (a, b)
 
 
-def test_the_j2n6s300_spheres_cover_its_collision_cylinders() -> None:
+def _generated_j2n6s300(tmp_path):
+    """The default robot with the spheres generated from its URDF (its file without the
+    ``arm.spheres`` it lists)."""
+    import yaml
+
+    from sloshless.controller.robot_description import DEFAULT_ROBOT_FILE, load_robot_description
+
+    spec = yaml.safe_load(DEFAULT_ROBOT_FILE.read_text())
+    del spec["arm"]["spheres"]
+    spec["arm"]["urdf"] = str(DEFAULT_ROBOT_FILE.parent / spec["arm"]["urdf"])
+    path = tmp_path / "generated.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return load_robot_description(path)
+
+
+def test_the_default_robot_uses_the_spheres_its_file_lists() -> None:
+    """The Jaco2's three spheres tuned with its NMPC, named as the clearances name them, at
+    their links; what its URDF's geometry covers stays the URDF's."""
     desc = default_robot_description()
+    assert [(s.name, s.frame, s.radius) for s in desc.arm_spheres.spheres] == [
+        ("upper_arm", "j2n6s300_link_2", 0.09), ("elbow", "j2n6s300_link_3", 0.08),
+        ("wrist", "j2n6s300_link_5", 0.08)]
+    # upper_arm midway between shoulder and elbow at home
+    poses = desc.link_poses(desc.home)
+    mid = 0.5 * (poses["j2n6s300_link_2"][:3, 3] + poses["j2n6s300_link_3"][:3, 3])
+    np.testing.assert_allclose(desc.sphere_centres(desc.home)[len(desc.base_spheres)], mid,
+                               atol=1e-12)
+    assert desc.arm_spheres.from_geometry == desc.links[:-1]
+
+
+def test_the_j2n6s300_spheres_cover_its_collision_cylinders(tmp_path) -> None:
+    desc = _generated_j2n6s300(tmp_path)
     assert desc.arm_spheres.from_geometry == desc.links[:-1]  # the end effector is a bare frame
     assert desc.arm_spheres.missing_meshes == ()
     import xml.etree.ElementTree as ET

@@ -21,6 +21,12 @@ arm:
   limits:
     acceleration: 3.0            # rad/s^2, every joint
     jerk: 30.0                   # rad/s^3, every joint
+  # three spheres tuned with the NMPC (not the ones generated from the URDF's meshes):
+  # upper_arm midway between shoulder and elbow (link_3's origin, at home, in link_2's frame)
+  spheres:
+    - {name: upper_arm, link: j2n6s300_link_2, xyz: [0.0, -0.205, 0.0], radius: 0.09}
+    - {name: elbow, link: j2n6s300_link_3, radius: 0.08}
+    - {name: wrist, link: j2n6s300_link_5, radius: 0.08}
 tray:
   xyz: [0.000771, 0.003922, 0.149856]   # centre 0.15 m beyond the end effector, m
   # level at home (to 2e-5 deg: robot.yaml's angles, written to 6 decimals, so that the model and

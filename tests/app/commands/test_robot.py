@@ -33,7 +33,7 @@ def test_the_default_robot(capsys, monkeypatch: pytest.MonkeyPatch) -> None:
     for name in kin.ARM_JOINTS:
         assert name in out
     assert "  j2n6s300_joint_2  revolute      0.8203    5.4629   0.6283" in out
-    assert "spheres: 22\n" in out
+    assert "spheres: 5\n" in out  # the chassis's two and the three its file lists
     assert "tray at home: [0.5535, -0.1376, 0.7956] m in base_link" in out
     assert "tilt 0.0000 deg" in out
 
