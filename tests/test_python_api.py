@@ -3,6 +3,7 @@ lightly, and which puts nothing called ``app``, ``controller`` or ``sims`` on a 
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -10,10 +11,11 @@ import sloshless
 
 
 def _python(code: str, cwd) -> str:
-    """``code`` run by this interpreter in ``cwd`` (not the checkout: what a user's script
-    sees); its stdout."""
+    """``code`` run by this interpreter in ``cwd`` (not the checkout, and with no
+    ``PYTHONPATH``: what a user's script sees); its stdout."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     done = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True,
-                          check=True)
+                          check=True, env=env)
     return done.stdout.strip()
 
 

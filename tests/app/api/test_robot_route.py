@@ -58,7 +58,7 @@ def test_the_default_robot_is_described(served: httpx.Client) -> None:
     assert tray["at_home"]["position_m"] == pytest.approx(HOME_TRAY, abs=1e-4)
     # robot.yaml's tray angles (6 decimals), as the model has them: level to 2e-5 deg
     assert tray["tilt_at_home_deg"] == pytest.approx(0.0, abs=1e-4)
-    assert body["spheres"] == 22 and body["warnings"] == []
+    assert body["spheres"] == 5 and body["warnings"] == []  # the chassis's two, its file's three
 
 
 def test_the_route_is_in_the_openapi_spec(served: httpx.Client) -> None:
