@@ -42,15 +42,3 @@ class GoalErrorExtractor(BaseFeaturesExtractor):  # type: ignore[misc]
         error = self.error_scale * (desired - achieved)
         return th.cat([observations["observation"], achieved, desired, error], dim=1)
 
-
-def policy_kwargs(net_arch: list[int] | tuple[int, ...], goal_error_features: bool,
-                  goal_error_scale: float) -> dict:
-    """SB3's ``policy_kwargs`` of a policy: the hidden layers and, with
-    ``goal_error_features``, :class:`GoalErrorExtractor` at ``goal_error_scale``. Training builds
-    its policy with it, and loading passes it again (SB3 otherwise unpickles the extractor class
-    by the module path it was saved under)."""
-    kwargs: dict = {"net_arch": list(net_arch)}
-    if goal_error_features:
-        kwargs["features_extractor_class"] = GoalErrorExtractor
-        kwargs["features_extractor_kwargs"] = {"error_scale": goal_error_scale}
-    return kwargs

@@ -99,12 +99,9 @@ def load_policy(path: str | Path) -> tuple[Any, ReachTaskConfig]:
     meta = read_policy_meta(path)
     train = meta.get("train")
     if train:  # the policy's layers from its record, not unpickled by a module path
-        from sloshless.controller.rl.features import policy_kwargs
         from sloshless.controller.rl.train import TrainConfig
 
-        config = TrainConfig.model_validate(train)
-        custom["policy_kwargs"] = policy_kwargs(config.net_arch, config.goal_error_features,
-                                                config.goal_error_scale)
+        custom["policy_kwargs"] = TrainConfig.model_validate(train).policy_kwargs()
     model = SAC.load(str(path), device="cpu", custom_objects=custom)
     task = ReachTaskConfig.model_validate(meta.get("task", {}))
     return model, task

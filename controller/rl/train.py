@@ -58,6 +58,19 @@ class TrainConfig(BaseModel):
     eval_episodes: PositiveInt = Field(50, description="size of the fixed evaluation set")
     eval_seed: NonNegativeInt = Field(10_000, description="seed of the fixed evaluation set")
 
+    def policy_kwargs(self) -> dict[str, Any]:
+        """SB3's ``policy_kwargs``: the hidden layers and, with ``goal_error_features``,
+        :class:`~controller.rl.features.GoalErrorExtractor` at ``goal_error_scale``. Training
+        builds its policy with them and loading passes them again (SB3 would otherwise unpickle
+        the extractor class by the module path the policy was saved under)."""
+        kwargs: dict[str, Any] = {"net_arch": list(self.net_arch)}
+        if self.goal_error_features:
+            from sloshless.controller.rl.features import GoalErrorExtractor
+
+            kwargs["features_extractor_class"] = GoalErrorExtractor
+            kwargs["features_extractor_kwargs"] = {"error_scale": self.goal_error_scale}
+        return kwargs
+
 
 @dataclass
 class TrainResult:
@@ -111,8 +124,6 @@ def build_model(config: TrainConfig, env: Any) -> Any:
     """The SB3 SAC model of a run (HER buffer for ``method="her"``)."""
     from stable_baselines3 import SAC, HerReplayBuffer
 
-    from sloshless.controller.rl.features import policy_kwargs
-
     kwargs: dict[str, Any] = {}
     if config.method == "her":
         kwargs["replay_buffer_class"] = HerReplayBuffer
@@ -131,8 +142,7 @@ def build_model(config: TrainConfig, env: Any) -> Any:
         gamma=config.gamma,
         train_freq=config.train_freq,
         gradient_steps=config.gradient_steps,
-        policy_kwargs=policy_kwargs(config.net_arch, config.goal_error_features,
-                                    config.goal_error_scale),
+        policy_kwargs=config.policy_kwargs(),
         seed=config.seed,
         device="cpu",
         verbose=0,

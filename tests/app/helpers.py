@@ -93,7 +93,11 @@ def stop_service(proc: subprocess.Popen, tag: str, sig: int = signal.SIGTERM,
         hung = False
     except subprocess.TimeoutExpired:
         hung = True
-    left = wait_for_value(lambda: tagged_processes(tag), lambda v: not v, timeout_s=5.0)
+    try:
+        wait_for(lambda: not tagged_processes(tag), timeout=5.0, period=0.1)
+        left: dict[int, str] = {}
+    except AssertionError:
+        left = tagged_processes(tag)
     for pid in left:
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
@@ -107,15 +111,6 @@ def stop_service(proc: subprocess.Popen, tag: str, sig: int = signal.SIGTERM,
             (f"serve did not exit within {timeout_s:.0f} s; " if hung else "")
             + f"left running after it (killed now): {left}\nits output:\n{out}")
     return proc.returncode, out
-
-
-def wait_for_value(fn: Callable[[], T], done: Callable[[T], bool], timeout_s: float,
-                   period: float = 0.1) -> T:
-    """Poll ``fn`` until ``done`` of its value holds or ``timeout_s`` s pass; the last value."""
-    deadline = time.monotonic() + timeout_s
-    while not done(value := fn()) and time.monotonic() < deadline:
-        time.sleep(period)
-    return value
 
 
 @contextmanager

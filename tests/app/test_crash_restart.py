@@ -9,7 +9,6 @@ import io
 import json
 import os
 import signal
-import socket
 import time
 from pathlib import Path
 
@@ -19,24 +18,18 @@ from mcap.reader import make_reader
 
 from sloshless.app.goal_store import RESTART_MESSAGE
 from sloshless.sims.recording import is_finished, read_messages
-from tests.app.helpers import kill_service, spawn_service, stop_service
+from tests.app.helpers import free_port, kill_service, spawn_service, stop_service
 
 pytestmark = pytest.mark.slow
 
 FLUSH_S = 0.5  # the default: what a kill may lose, besides what was queued
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Serve:
     """``sloshless serve`` on the twin, baseline controller (no NMPC build), on a free port."""
 
     def __init__(self, data_dir: Path) -> None:
-        port = _free_port()
+        port = free_port()
         env = {k: v for k, v in os.environ.items() if not k.startswith("SLOSHLESS_")}
         env |= {"SLOSHLESS_DATA_DIR": str(data_dir), "SLOSHLESS_CONTROLLER": "baseline"}
         self.proc, self.tag = spawn_service(["serve", "--port", str(port), "--no-viewer"], env)

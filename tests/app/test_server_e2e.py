@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
 import time
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from websockets.sync.client import connect as ws_connect
 from sloshless.controller.kinematics import shipped_urdf_path
 from tests.app.helpers import (
     expand_viser_panel,
+    free_port,
     near_goal,
     spawn_service,
     stop_service,
@@ -72,15 +72,9 @@ def view_page(browser, viser_port: int, **kwargs):
     return page
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Service:
     def __init__(self) -> None:
-        self.port, self.viser_port = _free_port(), _free_port()
+        self.port, self.viser_port = free_port(), free_port()
         env = {k: v for k, v in os.environ.items()
                if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_DATA_DIR"}
         self.proc, self.tag = spawn_service(
