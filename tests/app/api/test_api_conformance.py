@@ -30,8 +30,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.app.helpers import wait_for
-from tests.app.test_server_e2e import _free_port
+from tests.app.helpers import free_port, wait_for
 
 pytestmark = pytest.mark.slow
 
@@ -40,7 +39,7 @@ TOKEN = "conformance-token-42"
 
 
 def _serve(token: str | None, tmp_path: Path) -> tuple[subprocess.Popen, str]:
-    port = _free_port()
+    port = free_port()
     exe = Path(sys.executable).with_name("sloshless")
     env = {k: v for k, v in os.environ.items()
            if not k.startswith("SLOSHLESS_") or k == "SLOSHLESS_DATA_DIR"}

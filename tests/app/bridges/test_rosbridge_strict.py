@@ -24,8 +24,7 @@ import pytest
 from sloshless.app.bridges.rosbridge import RosbridgeBridge
 from sloshless.app.settings import MocapSettings, RosbridgeSettings
 from sloshless.controller.interface import Command
-from tests.app.helpers import wait_for
-from tests.app.test_server_e2e import _free_port
+from tests.app.helpers import free_port, wait_for
 
 CACHE = Path(os.environ.get("ROSBRIDGE_RS_CACHE",
                             Path.home() / ".cache" / "rosbridge-server-rs"))
@@ -41,7 +40,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.skipif(
 
 @pytest.fixture
 def strict_server(tmp_path: Path):
-    port = _free_port()
+    port = free_port()
     log_path = tmp_path / "server.log"
     with open(log_path, "w") as log:
         proc = subprocess.Popen(["bash", str(START), str(port), str(100 + port % 100)],
