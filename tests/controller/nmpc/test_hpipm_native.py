@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from sloshless.controller.nmpc import hpipm_native
+from sloshless.controller.nmpc import codegen, hpipm_native
 from sloshless.controller.nmpc.config import NmpcConfig
 from sloshless.controller.nmpc.constraints import PathConstraints
 from sloshless.controller.nmpc.costs import horizon_params
@@ -74,8 +74,10 @@ def _objective_and_violation(casadi_solver: RtiSolver, w, x0, P, dw) -> tuple[fl
 @needs_native
 def test_native_step_is_the_qp_solution(robot, cup, model, home_q):
     native = RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg(**CONVERGED))
+    # the reference runs the SX stage functions as they are (the same QP matrices, to rounding):
+    # compiled, they are a build of their own (about 40 s on a cold cache) nothing else needs
     plugin = RtiSolver(model, PathConstraints(robot, cup, _cfg()),
-                       _cfg(hpipm_backend="casadi", **CONVERGED))
+                       _cfg(hpipm_backend="casadi", codegen=False, **CONVERGED))
     assert native.backend == "native-hpipm" and native.native is not None
     assert plugin.backend == "casadi-hpipm"
     x0, P, w = _problem(robot, cup, native.config, native, home_q)
@@ -118,10 +120,13 @@ def test_missing_install_is_named_and_auto_falls_back(robot, cup, model, tmp_pat
     monkeypatch.setenv(hpipm_native.ENV_DIR, str(tmp_path))
     with pytest.raises(hpipm_native.NativeUnavailableError, match=str(tmp_path)):
         RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg(hpipm_backend="native"))
+    # the fallback's CasADi stage functions stay SX (compiling them is a build of its own, about
+    # 40 s on a cold cache, that nothing else needs and this test does not check)
+    monkeypatch.setattr(codegen, "compile_cached", lambda fn, *a, **k: (fn, False))
     with caplog.at_level(logging.WARNING, logger="sloshless.controller.nmpc.solver"):
         solver = RtiSolver(model, PathConstraints(robot, cup, _cfg()), _cfg())
     assert solver.backend == "casadi-hpipm" and solver.native is None
-    assert "native HPIPM unavailable" in caplog.text
+    assert "native HPIPM unavailable" in caplog.text and str(tmp_path) in caplog.text
 
 
 def test_find_install_names_the_missing_file(tmp_path):
