@@ -187,6 +187,7 @@ def _child_main(spec: _Spec, calls: Connection, frames: Connection) -> None:
             runtime.play(spec.play)
         runtime.start(warm_controller=spec.warm_controller)
     except Exception as exc:
+        log.debug("the control loop could not start", exc_info=True)
         frames.send(("error", _kind(exc), str(exc)))
         if runtime is not None:
             runtime.bridge.close()
@@ -203,9 +204,10 @@ def _child_main(spec: _Spec, calls: Connection, frames: Connection) -> None:
 
     signal.signal(signal.SIGUSR1, brake)
     signal.signal(signal.SIGTERM, terminate)
+    # "ready" first: the sender's thread writes to the same pipe from its first frame on
+    frames.send(("ready", runtime.robot.config, runtime.scene, runtime.recordings is not None))
     sender = _FrameSender(runtime, frames)
     runtime.subscribe_telemetry(sender.offer)
-    frames.send(("ready", runtime.robot.config, runtime.scene, runtime.recordings is not None))
     try:
         _serve_calls(runtime, calls, stopping)
     finally:
