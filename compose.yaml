@@ -13,6 +13,11 @@ services:
       - "8080:8080"   # viser 3D view
     volumes:
       - sloshless-data:/data   # recordings, goal database, NMPC code cache
+    # the control loop runs as a real-time task (loop_scheduling: fifo); without these it
+    # runs as an ordinary one and the service says so once
+    cap_add: [SYS_NICE]
+    ulimits:
+      rtprio: 60
     restart: unless-stopped
     stop_signal: SIGTERM
     stop_grace_period: 15s

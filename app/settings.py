@@ -306,6 +306,21 @@ class Settings(BaseSettings):
         -10, ge=-20, le=19, description="the control loop thread's CPU niceness (lower runs "
         "first; below 0 needs CAP_SYS_NICE, else a warning is logged once and the loop runs "
         "at the service's own); the build and plan workers run at 10 and 0 whatever it is")
+    twin_process: bool = Field(
+        True, description="the twin (bridge: sim) steps in a process of its own while the loop "
+        "computes, as a real robot moves while its controller does: a command then reaches its "
+        "actuators one control period after it is sent (the scenario's command latency, if "
+        "longer, is kept); false: the loop steps the twin itself, with no latency, as sim run "
+        "does")
+    loop_scheduling: Literal["fifo", "other"] = Field(
+        "fifo", description="fifo: the control loop's thread runs under SCHED_FIFO at "
+        "loop_rt_priority (a real-time task: it takes its CPU from every ordinary task the "
+        "moment a tick is due; needs CAP_SYS_NICE or an rtprio limit, else a warning is logged "
+        "once and it runs at loop_niceness); other: an ordinary task at loop_niceness")
+    loop_rt_priority: int = Field(
+        50, ge=2, le=98, description="the loop thread's SCHED_FIFO priority with loop_scheduling "
+        "fifo (1-99, higher first; ros2_control's controller manager uses 50); the twin's "
+        "process runs one below it")
     data_dir: Path | None = Field(None, description="recordings and the goal database "
                                   "(default: the user's data directory, ~/.local/share/sloshless)")
     recording: RecordingSettings = RecordingSettings()

@@ -82,8 +82,15 @@ def make_bridge(settings: Settings, robot: RobotModel, start: Start) -> RobotBri
         from sloshless.app.bridges.rosbridge import RosbridgeBridge
 
         return RosbridgeBridge(settings.rosbridge, robot=robot)
+    obstacles = getattr(start.scene, "obstacles", ()) if start.scene else ()
+    if settings.twin_process:
+        from sloshless.app.bridges.sim_process import SimProcessBridge
+
+        fifo = settings.loop_scheduling == "fifo"
+        return SimProcessBridge(robot, start.payload, start.base_pose, start.q,
+                                settings.control_hz, twin_config=start.twin, obstacles=obstacles,
+                                rt_priority=settings.loop_rt_priority - 1 if fifo else None)
     from sloshless.app.bridges.sim import SimBridge
 
     return SimBridge(robot, start.payload, start.base_pose, start.q, settings.control_hz,
-                     twin_config=start.twin,
-                     obstacles=getattr(start.scene, "obstacles", ()) if start.scene else ())
+                     twin_config=start.twin, obstacles=obstacles)

@@ -15,7 +15,8 @@ Thread model: only the loop thread touches the bridge and the controller instanc
 routes call the public methods from any thread. Controllers are built outside the loop
 (:class:`app.controllers.ControllerPool`), which hands the loop built ones and, with
 ``settings.goal_planning`` ``process``, the goals' plans (:class:`app.controllers.PlanWorker`).
-The loop's thread runs at ``settings.loop_niceness``.
+The loop's thread runs at ``settings.loop_niceness`` and, with ``settings.loop_scheduling``
+``fifo``, under SCHED_FIFO (:mod:`app.runtime.priority`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from queue import Empty, SimpleQueue
-from typing import Any, TypeVar
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
@@ -42,7 +43,7 @@ from sloshless.app.loop_stats import LoopStats
 from sloshless.app.recordings import RecordingDirectory
 from sloshless.app.runtime.cargo import CargoMixin
 from sloshless.app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
-from sloshless.app.runtime.priority import run_at_niceness
+from sloshless.app.runtime.priority import run_at_niceness, run_realtime
 from sloshless.app.runtime.publisher import Publisher
 from sloshless.app.runtime.trajectories import TrajectoryChecks
 from sloshless.app.schemas import (
@@ -80,6 +81,9 @@ T = TypeVar("T")
 REQUEST_TIMEOUT_S = 10.0
 RELEASE_WAIT_S = 3.0
 STOP_JOIN_S = 5.0
+#: With ``loop_scheduling: fifo``, the least the loop sleeps between two ticks, even when it
+#: overruns, s: a real-time thread that never sleeps would hold its CPU from every other task.
+MIN_REALTIME_SLEEP_S = 0.0005
 #: An executed trajectory's goal times out this long after the file's end and settle time, s.
 EXECUTE_MARGIN_S = 10.0
 
@@ -135,6 +139,7 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._fault = ""
+        self._scheduling: Literal["fifo", "other"] = "other"  # the loop thread's, once it runs
         self._warm_enabled = True
         self._play: ScenarioPlay | None = None
         self._init_checks()
@@ -368,7 +373,7 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
                           rate_hz=self.settings.control_hz, measured_hz=s["measured_hz"],
                           late_ms_p95=s["late_ms_p95"], late_ms_max=s["late_ms_max"],
                           overruns=self.stats.overruns, ticks=self.stats.count,
-                          since_start=self.stats.since_start())
+                          since_start=self.stats.since_start(), scheduling=self._scheduling)
         bs = self.bridge.status()
         bridge = BridgeHealth(name=self.bridge.name, connected=bs.connected, ok=bs.ok,
                               message=self._fault or bs.message)
@@ -399,6 +404,12 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
     # ----------------------------------------------------------------- the loop
     def _run(self) -> None:
         run_at_niceness(self.settings.loop_niceness)
+        realtime = (self.settings.loop_scheduling == "fifo"
+                    and run_realtime(self.settings.loop_rt_priority))
+        self._scheduling = "fifo" if realtime else "other"
+        # a real-time thread that overruns would hold its CPU from every ordinary task: it
+        # sleeps a little between ticks even then
+        least_sleep = MIN_REALTIME_SLEEP_S if realtime else 0.0
         period = self.settings.control_period_s
         deadline = time.perf_counter()
         try:
@@ -413,7 +424,7 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
                 except Exception as exc:
                     self._on_fault(exc)
                 deadline += period
-                self._stop.wait(max(0.0, deadline - time.perf_counter()))
+                self._stop.wait(max(least_sleep, deadline - time.perf_counter()))
         finally:
             try:
                 self.bridge.stop()

@@ -50,6 +50,9 @@ class LoopHealth(Response):
     ticks: int
     since_start: LoopTotals = Field(default_factory=LoopTotals, description="lateness over "
                                     "every tick since start")
+    scheduling: Literal["fifo", "other"] = Field(
+        "other", description="how the loop's thread is scheduled: fifo (SCHED_FIFO, a "
+        "real-time task) or other (an ordinary task at its niceness)")
 
 
 class BridgeHealth(Response):

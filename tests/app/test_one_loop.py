@@ -68,11 +68,16 @@ TICK_CASES = [("two-cups", {}), ("pillar", {}), ("straight-2m", {"estop_at": 1.0
 
 def _played(tmp_path: Path, name: str, extra: dict) -> Path:
     """The shipped scenario ``name`` with ``extra``, the NMPC's wall-clock solve budget off (a
-    budget makes the commands depend on the machine's load, not on the loop), as a file."""
+    budget makes the commands depend on the machine's load, not on the loop), and one control
+    period of command latency (what the service's twin, stepping in its own process while the
+    loop computes, has: ``settings.twin_process``), as a file."""
     data = yaml.safe_load((scenarios_dir() / f"{name}.yaml").read_text())
     cfg = data.get("controller_config") or {}
     cfg["solver"] = {**cfg.get("solver", {}), "time_budget_ms": None}
-    data.update(extra, controller_config=cfg, name=f"{name}-ticks")
+    twin = data.get("twin") or {}
+    period = 1.0 / float(twin.get("control_hz", 100.0))
+    twin["realism"] = {**(twin.get("realism") or {}), "command_latency_s": period}
+    data.update(extra, controller_config=cfg, twin=twin, name=f"{name}-ticks")
     path = tmp_path / f"{name}-ticks.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
