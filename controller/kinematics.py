@@ -65,8 +65,12 @@ def config_of_description(description: RobotDescription,
     if spec.base.footprint is not None:
         length, width = spec.base.footprint
         clearance = spec.base.ground_clearance
+        # rounded to the nanometre: 0.290 - 0.040 is 0.24999999999999997 in floats, and that
+        # last bit made the default robot's NMPC another compiled variant than the one of its
+        # config (0.250), which the service builds: prepare did not prepare the service's
+        height = round(spec.base.height - clearance, 9)
         base = base.model_copy(update={
-            "chassis_size": (length, width, spec.base.height - clearance),
+            "chassis_size": (length, width, height),
             "chassis_bottom_z": clearance})
     roll, pitch, yaw = spec.arm.mount.rpy
     tray = spec.tray

@@ -183,6 +183,16 @@ def test_default_file_kinematics_equal_todays_model() -> None:
             assert np.allclose(mine[link], poses[link], atol=1e-9), link
 
 
+def test_the_default_robot_is_its_config_to_the_last_digit() -> None:
+    """``RobotModel()`` (the runner, ``prepare``, ``serve``) and
+    ``RobotModel(default_robot_config())`` (a :class:`~app.runtime.Runtime` made without a
+    robot) are one robot to the last bit: any
+    difference (the chassis height was 0.24999999999999997 against 0.250) makes their NMPC
+    another compiled variant, tens of seconds of gcc on a new machine."""
+    config = RobotModel().config
+    assert config.model_copy(update={"robot_file": None}) == default_robot_config()
+
+
 def test_vendored_arm_urdf_is_the_shipped_urdfs_arm() -> None:
     desc = default_robot_description()
     shipped_text = shipped_urdf_path().read_text()
