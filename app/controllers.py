@@ -514,6 +514,9 @@ class ControllerPool:
                          name=f"build-{name}", daemon=True).start()
 
     def _build_in_background(self, name: str) -> None:
+        from sloshless.app.runtime.priority import stay_ordinary
+
+        stay_ordinary()  # a build on a thread computes for seconds
         try:
             self.get(name)
         except Exception as exc:

@@ -290,9 +290,11 @@ class Settings(BaseSettings):
         "recorder) in a process of its own, so that it never waits for the interpreter lock "
         "of the API, the WebSocket fan-out and the 3D view; false: a thread of the service")
     api_niceness: int = Field(
-        0, ge=0, le=19, description="with loop_process: how much lower the API process's CPU "
-        "priority is than the loop's (nice; raising one's own niceness needs no privilege), "
-        "so that on a busy machine requests and telemetry wait, not the control loop")
+        -5, ge=-20, le=19, description="with loop_process: the niceness of the API process "
+        "(REST, WebSocket, 3D view), below the machine's ordinary 0 so that requests and "
+        "telemetry are served before other work, above the loop's (which, with "
+        "loop_scheduling fifo, runs ahead of it anyway); below 0 needs CAP_SYS_NICE, else a "
+        "warning is logged once and the process runs at its own")
     controller_builds: Literal["process", "thread"] = Field(
         "process", description="where controllers are built: in a process of their own at a "
         "lower priority (CasADi holds the interpreter lock for seconds while it builds the "

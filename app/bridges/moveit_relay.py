@@ -243,6 +243,9 @@ class MoveItRelay:
 
     # ----------------------------------------------------------------- the retiming
     def _work(self) -> None:
+        from sloshless.app.runtime.priority import stay_ordinary
+
+        stay_ordinary()  # a retiming computes for long
         while not self._closing:
             self._wake.wait()
             self._wake.clear()

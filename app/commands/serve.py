@@ -154,6 +154,7 @@ def serve(settings: Settings | None = None, *, play: bool = False,
 
     from sloshless.app.errors import BridgeError, ServiceError
     from sloshless.app.main import build_runtime, create_app
+    from sloshless.app.runtime.priority import run_at_niceness
     from sloshless.app.runtime.process import LoopProcess
 
     settings = settings or load_settings()
@@ -198,8 +199,8 @@ def serve(settings: Settings | None = None, *, play: bool = False,
             sock.close()
             runtime.stop()
             raise
-    if settings.loop_process and settings.api_niceness:
-        os.nice(settings.api_niceness)  # the loop process keeps the priority it started with
+    if settings.loop_process:  # (the loop process keeps the priority it started with)
+        run_at_niceness(settings.api_niceness, whole_process=True, what="the API process")
     app = create_app(settings, runtime=runtime)
 
     class Server(uvicorn.Server):

@@ -13,10 +13,19 @@ its CPU from every ordinary task at once, so a busy machine delays its ticks by 
 by the scheduler's time slices. The policy is set with ``SCHED_RESET_ON_FORK``: a thread or
 process it starts runs as an ordinary task. Not permitted (CAP_SYS_NICE or an ``rtprio`` limit,
 which a container may lack), a warning is logged once and the loop runs at its niceness.
+
+In the loop's own process (``settings.loop_process``) the other Python threads (the frame sender,
+the recorder, the threads that answer the API's calls, the rosbridge client) become real-time
+tasks too, below the loop and the twin (:func:`promote_threads`): they share the loop's
+interpreter lock, and an ordinary task holding it while the machine's other work preempts it
+would keep the loop waiting for milliseconds (measured: the loop's wait for the twin p99 8.8 ms
+with one CPU hog, 2.0 ms with its process's threads real-time). A thread that computes for long
+(a controller built on a thread, a retiming) says so with :func:`stay_ordinary`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import threading
@@ -25,6 +34,8 @@ log = logging.getLogger(__name__)
 
 _warned = threading.Event()
 _warned_rt = threading.Event()
+#: native ids of the threads that said they stay ordinary tasks (:func:`stay_ordinary`)
+_ordinary: set[int] = set()
 
 
 def _threads() -> list[int]:
@@ -35,7 +46,8 @@ def _threads() -> list[int]:
         return [threading.get_native_id()]
 
 
-def run_at_niceness(niceness: int, whole_process: bool = False) -> bool:
+def run_at_niceness(niceness: int, whole_process: bool = False,
+                    what: str = "control loop") -> bool:
     """Run the calling thread (and the threads and processes it starts from now on) at
     ``niceness``, or with ``whole_process`` every thread this process has now (those that
     imports started: the BLAS workers); whether it does. Where that is not permitted (below
@@ -50,8 +62,8 @@ def run_at_niceness(niceness: int, whole_process: bool = False) -> bool:
     except OSError as exc:
         if not _warned.is_set():
             _warned.set()
-            log.warning("control loop: cannot run at niceness %d (%s; needs CAP_SYS_NICE): "
-                        "running at %d", niceness, exc.strerror or exc,
+            log.warning("%s: cannot run at niceness %d (%s; needs CAP_SYS_NICE): "
+                        "running at %d", what, niceness, exc.strerror or exc,
                         os.getpriority(os.PRIO_PROCESS, tid))
         return False
 
@@ -81,3 +93,31 @@ def is_realtime(native_id: int | None = None) -> bool:
     except (OSError, AttributeError):
         return False
     return policy & ~getattr(os, "SCHED_RESET_ON_FORK", 0) == os.SCHED_FIFO
+
+
+def stay_ordinary() -> None:
+    """Keep the calling thread an ordinary task: :func:`promote_threads` leaves it alone, and a
+    real-time policy it inherited is dropped (for threads that compute for long)."""
+    _ordinary.add(threading.get_native_id())
+    if is_realtime():
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def promote_threads(priority: int) -> int:
+    """Make every Python thread of this process that is not real-time yet (but the calling one
+    and those that :func:`stay_ordinary`) a SCHED_FIFO task at ``priority``, reset on fork; how
+    many it made so. Where that is not permitted, none (the loop's own warning said so)."""
+    me = threading.get_native_id()
+    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
+    done = 0
+    for thread in threading.enumerate():
+        tid = thread.native_id
+        if tid is None or tid == me or tid in _ordinary or is_realtime(tid):
+            continue
+        try:
+            os.sched_setscheduler(tid, policy, os.sched_param(priority))
+            done += 1
+        except (OSError, AttributeError):
+            continue  # ended meanwhile, or not permitted
+    return done

@@ -183,6 +183,7 @@ def _child_main(spec: _Spec, calls: Connection, frames: Connection) -> None:
     runtime = None
     try:
         runtime = build_runtime(spec.settings)
+        runtime.realtime_helpers = True  # this process is the loop's alone
         if spec.play is not None:
             runtime.play(spec.play)
         runtime.start(warm_controller=spec.warm_controller)

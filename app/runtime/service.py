@@ -43,7 +43,7 @@ from sloshless.app.loop_stats import LoopStats
 from sloshless.app.recordings import RecordingDirectory
 from sloshless.app.runtime.cargo import CargoMixin
 from sloshless.app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
-from sloshless.app.runtime.priority import run_at_niceness, run_realtime
+from sloshless.app.runtime.priority import promote_threads, run_at_niceness, run_realtime
 from sloshless.app.runtime.publisher import Publisher
 from sloshless.app.runtime.trajectories import TrajectoryChecks
 from sloshless.app.schemas import (
@@ -84,6 +84,9 @@ STOP_JOIN_S = 5.0
 #: With ``loop_scheduling: fifo``, the least the loop sleeps between two ticks, even when it
 #: overruns, s: a real-time thread that never sleeps would hold its CPU from every other task.
 MIN_REALTIME_SLEEP_S = 0.0005
+#: With :attr:`Runtime.realtime_helpers`, how often the loop makes the process's threads started
+#: since real-time tasks (:func:`app.runtime.priority.promote_threads`), ticks.
+PROMOTE_EVERY_TICKS = 100
 #: An executed trajectory's goal times out this long after the file's end and settle time, s.
 EXECUTE_MARGIN_S = 10.0
 
@@ -140,6 +143,9 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         self._thread: threading.Thread | None = None
         self._fault = ""
         self._scheduling: Literal["fifo", "other"] = "other"  # the loop thread's, once it runs
+        #: the loop has this process to itself (``settings.loop_process``): with fifo
+        #: scheduling its other Python threads run as real-time tasks too, below the loop's
+        self.realtime_helpers = False
         self._warm_enabled = True
         self._play: ScenarioPlay | None = None
         self._init_checks()
@@ -410,6 +416,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         # a real-time thread that overruns would hold its CPU from every ordinary task: it
         # sleeps a little between ticks even then
         least_sleep = MIN_REALTIME_SLEEP_S if realtime else 0.0
+        promote = realtime and self.realtime_helpers
+        ticks = 0
         period = self.settings.control_period_s
         deadline = time.perf_counter()
         try:
@@ -419,6 +427,9 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
                 self.stats.record(now, late)
                 if late >= period:  # skip the deadlines already missed, never burst
                     deadline += math.floor(late / period) * period
+                if promote and ticks % PROMOTE_EVERY_TICKS == 0:  # threads started since
+                    promote_threads(self.settings.loop_rt_priority - 2)
+                ticks += 1
                 try:
                     self._tick(late)
                 except Exception as exc:

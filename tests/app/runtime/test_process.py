@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from websockets.sync.client import connect
 
+from sloshless.app.runtime import priority
 from tests.app.helpers import child_pids, near_goal, process_alive, serve_running, wait_for
 
 
@@ -109,15 +110,60 @@ def _thread_niceness(pid: int) -> dict[str, int]:
 def test_every_thread_of_the_loop_process_runs_at_the_loop_niceness(tmp_path) -> None:
     """(Nicer than the test here: permitted without privileges.) The threads that answer the
     API's calls run at the loop's priority too, so an e-stop never waits behind the loop for the
-    CPU; the API process keeps its own."""
+    CPU; the API process runs at its own (``api_niceness``). (With ``loop_scheduling`` other:
+    with fifo the threads are real-time tasks, whose niceness does not count.)"""
     mine = os.getpriority(os.PRIO_PROCESS, 0)
     want = min(mine + 4, 19)
+    api_want = min(mine + 2, 19)
     with serve_running("--controller", "baseline",
                        env={"SLOSHLESS_DATA_DIR": str(tmp_path),
-                            "SLOSHLESS_LOOP_NICENESS": str(want)}) as (proc, http, _):
+                            "SLOSHLESS_LOOP_NICENESS": str(want),
+                            "SLOSHLESS_LOOP_SCHEDULING": "other",
+                            "SLOSHLESS_API_NICENESS": str(api_want)}) as (proc, http, _):
         assert http.post("/api/goals", json={"position": near_goal(),
                                              "controller": "baseline"}).status_code == 201
         loop = _thread_niceness(_loop_child(proc.pid))
         api = _thread_niceness(proc.pid)
     assert len(loop) > 3 and set(loop.values()) == {want}, loop
-    assert set(api.values()) == {mine}, api
+    assert set(api.values()) == {api_want}, api
+
+
+def _policies(pid: int) -> dict[int, tuple[bool, int]]:
+    """``tid -> (SCHED_FIFO?, real-time priority)`` of every thread of process ``pid``."""
+    out = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            out[int(task.name)] = (priority.is_realtime(int(task.name)),
+                                   os.sched_getparam(int(task.name)).sched_priority)
+        except OSError:
+            continue  # ended meanwhile
+    return out
+
+
+def test_with_fifo_the_loop_its_threads_and_the_twin_are_realtime_and_the_rest_ordinary(
+        tmp_path) -> None:
+    """The loop's thread at ``loop_rt_priority``, the twin's process one below, the loop
+    process's other Python threads two below (they share its interpreter lock); the API
+    process, the build and plan workers ordinary tasks."""
+    if not priority.run_realtime(1):  # (this test's own thread, put back below)
+        pytest.skip("this machine does not permit SCHED_FIFO (no CAP_SYS_NICE, rtprio 0)")
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    with serve_running("--scenario", "straight-2m",
+                       env={"SLOSHLESS_DATA_DIR": str(tmp_path),
+                            "SLOSHLESS_LOOP_RT_PRIORITY": "40"}) as (proc, http, _):
+        assert http.get("/api/health").json()["loop"]["scheduling"] == "fifo"
+        loop_pid = _loop_child(proc.pid)
+        wait_for(lambda: sum(p == (True, 38) for p in _policies(loop_pid).values()) >= 3,
+                 timeout=10.0)  # promoted once a second
+        loop = _policies(loop_pid)
+        assert sum(p == (True, 40) for p in loop.values()) == 1, loop
+        assert set(loop.values()) <= {(True, 40), (True, 38), (False, 0)}, loop
+        kids = {c: _cmdline(c) for c in child_pids(loop_pid)}
+        # (a process's main thread is the one whose id is the process's)
+        twin = [c for c in kids if _policies(c).get(c) == (True, 39)]
+        assert len(twin) == 1, {c: _policies(c) for c in kids}
+        others = [c for c in kids if c not in twin]
+        assert others, kids  # the build worker at least (the NMPC's warm-up)
+        for c in others:
+            assert not any(rt for rt, _ in _policies(c).values()), (kids[c], _policies(c))
+        assert not any(rt for rt, _ in _policies(proc.pid).values())
