@@ -105,13 +105,16 @@ def cpu_flags() -> frozenset[str]:
 
 
 def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0],
-                 jacobian: bool = False) -> str:
+                 jacobian: bool = False, cse: bool = False) -> str:
     """Hash of a function's graph, the CasADi version, the compiler flags and the CPU (and
-    whether the library holds the Jacobian too)."""
+    whether the library holds the Jacobian too, and whether it is built from ``fn``'s
+    :func:`with_cse`)."""
     h = hashlib.sha256()
     h.update(fn.serialize().encode())
     if jacobian:
         h.update(b"+jacobian")
+    if cse:
+        h.update(b"+cse")
     h.update(ca.__version__.encode())
     h.update(" ".join((*opt_flags, *BASE_FLAGS)).encode())
     if "-march=native" in opt_flags:
@@ -119,14 +122,26 @@ def function_key(fn: ca.Function, opt_flags: tuple[str, ...] = OPT_FLAGS[0],
     return h.hexdigest()[:20]
 
 
+def with_cse(fn: ca.Function) -> ca.Function:
+    """``fn`` (an SX function) with its outputs' common subexpressions merged
+    (:func:`casadi.cse`): the same operations on the same operands, fewer of them. Its inputs,
+    outputs and names are ``fn``'s."""
+    ins = fn.sx_in()
+    return ca.Function(fn.name(), ins, ca.cse(fn.call(ins)), fn.name_in(), fn.name_out())
+
+
 def compile_library(fn: ca.Function, cache_dir: Path | None = None, *, jacobian: bool = False,
-                    opt_flags: tuple[tuple[str, ...], ...] | None = None) -> Path | None:
+                    opt_flags: tuple[tuple[str, ...], ...] | None = None,
+                    cse: bool = False) -> Path | None:
     """The shared object of ``fn`` compiled to C (built and cached when missing).
 
     Args:
         jacobian: the library holds ``fn``'s Jacobian too (``jac_<name>``, which
             :func:`casadi.external` then uses for derivatives).
         opt_flags: the optimisation flags to try, in order (default :func:`opt_flags_default`).
+        cse: generate the code of :func:`with_cse` of ``fn``, and only when it is built: the
+            merge takes seconds on the NMPC's stage function, which a cached library (keyed on
+            ``fn`` as given) then no longer costs.
 
     Returns:
         Its path, or ``None`` without a compiler or when every build failed (logged).
@@ -140,13 +155,13 @@ def compile_library(fn: ca.Function, cache_dir: Path | None = None, *, jacobian:
     name = fn.name()
     detail = ""
     for opt in opt_flags:
-        so = cache / f"{name}_{function_key(fn, opt, jacobian)}.so"
+        so = cache / f"{name}_{function_key(fn, opt, jacobian, cse)}.so"
         if so.exists():
             return so
         try:
             with build_lock(so):
                 if not so.exists():  # not built meanwhile by whoever held the lock
-                    _build(fn, cc, opt, so, jacobian)
+                    _build(with_cse(fn) if cse else fn, cc, opt, so, jacobian)
             return so
         except (OSError, subprocess.CalledProcessError) as exc:
             detail = getattr(exc, "stderr", "") or str(exc)

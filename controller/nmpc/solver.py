@@ -191,8 +191,8 @@ class RtiSolver:
                 raise hpipm_native.NativeUnavailableError("the native backend needs codegen: true")
             if self._native_libs is None:
                 fns = fns or self._stage_functions()
-                libs = [codegen.compile_library(f, s.cache_dir) for f in (fns.qp_stage,
-                                                                          fns.qp_terminal)]
+                libs = [codegen.compile_library(f, s.cache_dir, cse=True)
+                        for f in (fns.qp_stage, fns.qp_terminal)]
                 if None in libs:
                     raise hpipm_native.NativeUnavailableError(
                         "the stage functions did not compile")

@@ -117,19 +117,21 @@ def build_stage_functions(
         ["b", "g", "cost", "cost_terminal"],
     )
     d = ca.densify
-    # ca.cse merges the subexpressions the blocks share (the tray motion, its Jacobians, every
-    # contact's and liquid's common terms are built more than once above): about 30 % fewer
-    # operations for seven objects, the same operations on the same operands (bit-identical).
+    # The solver compiles these two with ``codegen.compile_library(..., cse=True)``: ca.cse
+    # merges the subexpressions the blocks share (the tray motion, its Jacobians, every
+    # contact's and liquid's common terms are built more than once above), about 30 % fewer
+    # operations for seven objects, the same operations on the same operands (bit-identical),
+    # at the build only: the merge takes seconds, which a cached library no longer costs.
     qp_stage = ca.Function(
         "nmpc_qp_stage",
         [x, u, xn, p],
-        ca.cse([d(AB[:, :NX]), d(AB[:, NX:]), d(b), d(H[:NX, :NX]), d(H[NX:, :NX]),
-                d(H[NX:, NX:]), d(grad[:NX]), d(grad[NX:]), d(CD[:, :NX]), d(CD[:, NX:]), d(g)]),
+        [d(AB[:, :NX]), d(AB[:, NX:]), d(b), d(H[:NX, :NX]), d(H[NX:, :NX]),
+         d(H[NX:, NX:]), d(grad[:NX]), d(grad[NX:]), d(CD[:, :NX]), d(CD[:, NX:]), d(g)],
         ["x", "u", "xn", "p"],
         ["A", "B", "b", "Q", "S", "R", "q", "r", "C", "D", "g"],
     )
     qp_terminal = ca.Function(
-        "nmpc_qp_terminal", [x, p], ca.cse([d(J_N.T @ J_N), d(J_N.T @ r_N)]), ["x", "p"],
+        "nmpc_qp_terminal", [x, p], [d(J_N.T @ J_N), d(J_N.T @ r_N)], ["x", "p"],
         ["Q", "q"]
     )
     return StageFunctions(stage, terminal, terms, qp_stage, qp_terminal)
