@@ -158,9 +158,11 @@ def browser():
 
 
 def _shot(page, tmp_path: Path, name: str) -> None:
-    page.screenshot(path=str(tmp_path / name))
+    """One screenshot (seconds each with the view's software WebGL), in ``tmp_path`` and
+    ``out/``."""
+    png = page.screenshot(path=str(tmp_path / name))
     OUT.mkdir(exist_ok=True)
-    page.screenshot(path=str(OUT / name))
+    (OUT / name).write_bytes(png)
 
 
 def test_operator_page_sets_a_goal_and_sees_it_reached(service: Service, browser,
