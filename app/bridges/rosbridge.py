@@ -7,6 +7,8 @@ subscribes to the arm's ``sensor_msgs/JointState`` (the robot's joints by name) 
 ``nav_msgs/Odometry``. Topics and the arm command's type come from the robot file's ``bridge:``
 section (:class:`BridgeTopics`), each overridden by its ``rosbridge.*`` setting where given. The
 connection runs on its own thread and event loop, so the control loop never waits on the network.
+Commands are velocities: where the event loop finds several waiting for one topic (it ran late),
+it sends only the newest (``coalesced`` counts the others), never a burst of stale ones.
 
 The bridge *holds* the robot (it is not ok, and commands from the loop are not sent) while any of
 these stands; the one sender of zero velocities then is the watchdog task, at 100 Hz:
@@ -136,7 +138,10 @@ class RosbridgeBridge(RobotBridge):
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
         self._ws: ClientConnection | None = None
-        self._outbox: asyncio.Queue[str] | None = None
+        #: (topic, message) pairs for the writer; it sends the newest of each topic it finds
+        self._outbox: asyncio.Queue[tuple[str, str]] | None = None
+        #: commands never sent because a newer one for their topic was waiting with them
+        self.coalesced = 0
         self._tasks: list[asyncio.Task] = []
         self._closing = False
         self._t0 = clock()
@@ -226,7 +231,7 @@ class RosbridgeBridge(RobotBridge):
         if ws is None:
             return
         with contextlib.suppress(Exception):
-            for text in self._zero_messages():
+            for _topic, text in self._zero_messages():
                 await ws.send(text)
             for (op, topic), op_id in self._registered.items():
                 undo = msgs.unsubscribe if op == "subscribe" else msgs.unadvertise
@@ -259,9 +264,10 @@ class RosbridgeBridge(RobotBridge):
             self.stop()
             return
         t = self._topics
-        self._post([json.dumps(msgs.publish(t.cmd_vel, msgs.twist(command.v, command.omega))),
-                    json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
-                        t.arm_command_type, list(command.dq))))])
+        self._post([(t.cmd_vel, json.dumps(msgs.publish(
+                        t.cmd_vel, msgs.twist(command.v, command.omega)))),
+                    (t.arm_command, json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
+                        t.arm_command_type, list(command.dq)))))])
 
     def stop(self) -> None:
         self._post(self._zero_messages())
@@ -297,19 +303,19 @@ class RosbridgeBridge(RobotBridge):
     def _id(self, op: str) -> str:
         return f"sloshless:{op}:{next(self._ids)}"
 
-    def _zero_messages(self) -> list[str]:
+    def _zero_messages(self) -> list[tuple[str, str]]:
         t = self._topics
-        return [json.dumps(msgs.publish(t.cmd_vel, msgs.twist(0.0, 0.0))),
-                json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
-                    t.arm_command_type, [0.0] * self._n_arm)))]
+        return [(t.cmd_vel, json.dumps(msgs.publish(t.cmd_vel, msgs.twist(0.0, 0.0)))),
+                (t.arm_command, json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
+                    t.arm_command_type, [0.0] * self._n_arm))))]
 
-    def _post(self, texts: list[str]) -> None:
+    def _post(self, texts: list[tuple[str, str]]) -> None:
         loop, box = self._loop, self._outbox
         if loop is None or box is None or self._closing:
             return
         loop.call_soon_threadsafe(self._enqueue, texts)
 
-    def _enqueue(self, texts: list[str]) -> None:
+    def _enqueue(self, texts: list[tuple[str, str]]) -> None:
         assert self._outbox is not None
         for text in texts:
             if self._outbox.full():  # keep the newest commands
@@ -319,12 +325,19 @@ class RosbridgeBridge(RobotBridge):
     async def _writer(self) -> None:
         assert self._outbox is not None
         while True:
-            text = await self._outbox.get()
+            batch = [await self._outbox.get()]
+            while not self._outbox.empty():
+                batch.append(self._outbox.get_nowait())
+            # velocity commands: only the newest of each topic is worth sending, so a backlog
+            # the event loop could not send in time goes out as one command, never as a burst
+            newest = dict(batch)
+            self.coalesced += len(batch) - len(newest)
             ws = self._ws
             if ws is None:
                 continue
             with contextlib.suppress(ConnectionClosed):
-                await ws.send(text)
+                for text in newest.values():
+                    await ws.send(text)
 
     async def _reader(self) -> None:
         delay, attempt = RECONNECT_MIN_S, 0

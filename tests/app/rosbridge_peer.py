@@ -50,6 +50,8 @@ class RosbridgePeer:
         self.cmd_vel_topic = cmd_vel_topic
         self.joint_velocity_topic = joint_velocity_topic
         self.received: list[dict[str, Any]] = []
+        #: when each of ``received`` arrived (time.monotonic, s)
+        self.received_t: list[float] = []
         self.publishing = True
         self.integrate = False
         self.corrupt: Callable[[dict[str, Any]], Any] | None = None
@@ -98,6 +100,12 @@ class RosbridgePeer:
             return [m for m in self.received if m.get("op") == op
                     and (topic is None or m.get("topic") == topic)]
 
+    def arrivals(self, op: str, topic: str | None = None) -> list[float]:
+        """When each op ``op`` (on ``topic``) arrived (time.monotonic, s)."""
+        with self._lock:
+            return [t for m, t in zip(self.received, self.received_t, strict=True)
+                    if m.get("op") == op and (topic is None or m.get("topic") == topic)]
+
     # ----------------------------------------------------------------- server
     def _run(self) -> None:
         asyncio.set_event_loop(self._loop)
@@ -131,6 +139,7 @@ class RosbridgePeer:
                 msg = json.loads(raw)
                 with self._lock:
                     self.received.append(msg)
+                    self.received_t.append(time.monotonic())
                 op, topic = msg.get("op"), msg.get("topic")
                 if op == "subscribe":
                     subscribed.add(topic)

@@ -1,0 +1,63 @@
+"""``sloshless bench load`` over rosbridge: the service drives the project's rosbridge peer as the
+robot (it integrates the commands it receives) under REST, WebSocket and CPU load. The goals are
+reached, the commands go out at the control rate (never faster: no backlog burst) and the
+watchdog never trips. The bench runs in a process of its own, as a user runs it, so that its
+clients do not share the peer's interpreter."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sloshless.controller import kinova_j2n6s300 as kin
+from tests.app.rosbridge_peer import RosbridgePeer
+
+pytestmark = pytest.mark.slow
+
+SECONDS = 15.0
+
+
+@pytest.fixture
+def robot():
+    """The peer as a robot at home at the world's origin: its state follows the commands. Its
+    thread is a real-time task where permitted: it stands for the robot's own driver, which the
+    load on the service's machine does not starve."""
+    peer = RosbridgePeer().start()
+    with contextlib.suppress(OSError):
+        os.sched_setscheduler(peer._thread.native_id, os.SCHED_FIFO, os.sched_param(60))
+    peer.q, peer.dq = list(kin.HOME_Q), [0.0] * 6
+    peer.pose, peer.twist = (0.0, 0.0, 0.0), (0.0, 0.0)
+    peer.integrate = True
+    yield peer
+    peer.stop()
+
+
+def test_goals_are_reached_over_rosbridge_under_load_at_the_control_rate(robot) -> None:
+    env = {**os.environ, "SLOSHLESS_BRIDGE": "rosbridge", "SLOSHLESS_ROSBRIDGE__URL": robot.url}
+    run = subprocess.run(
+        [sys.executable, "-c", "from sloshless.app.cli import main; raise SystemExit(main())",
+         "bench", "load", "--json", "--no-progress", "--seconds", str(SECONDS),
+         "--rest-clients", "4", "--ws-clients", "20", "--hogs", "1", "--sample-s", "1"],
+        env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    out = json.loads(run.stdout)
+    goals = out["goals"]
+    assert goals["reached"] >= 2, goals
+    assert goals["aborted"] == goals["failed"] == goals["error"] == 0, goals["list"]
+    assert out["watchdog_trips"] == 0 and out["bridge_not_ok_samples"] == 0, out["faults"]
+    # the commands as the robot got them: one per tick, at 100 Hz over the run, never a burst
+    stamps = np.array(robot.arrivals("publish", "/cmd_vel"))
+    assert stamps.size > 100 * SECONDS
+    span = stamps[-1] - stamps[0]
+    rate = (stamps.size - 1) / span
+    # (the lower bound is loose: a loaded test machine delays ticks; the figure under the
+    # issue's load is `bench load`'s to report)
+    assert 90.0 <= rate <= 101.0, f"{rate:.1f} commands/s"
+    per_10ms = np.bincount(((stamps - stamps[0]) / 0.01).astype(int))
+    assert np.percentile(per_10ms, 99.9) <= 2, np.bincount(per_10ms)
