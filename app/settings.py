@@ -322,7 +322,7 @@ class Settings(BaseSettings):
     loop_rt_priority: int = Field(
         50, ge=2, le=98, description="the loop thread's SCHED_FIFO priority with loop_scheduling "
         "fifo (1-99, higher first; ros2_control's controller manager uses 50); the twin's "
-        "process runs one below it")
+        "process runs one below it, the loop process's other threads two below")
     data_dir: Path | None = Field(None, description="recordings and the goal database "
                                   "(default: the user's data directory, ~/.local/share/sloshless)")
     recording: RecordingSettings = RecordingSettings()

@@ -19,8 +19,9 @@ the recorder, the threads that answer the API's calls, the rosbridge client) bec
 tasks too, below the loop and the twin (:func:`promote_threads`): they share the loop's
 interpreter lock, and an ordinary task holding it while the machine's other work preempts it
 would keep the loop waiting for milliseconds (measured: the loop's wait for the twin p99 8.8 ms
-with one CPU hog, 2.0 ms with its process's threads real-time). A thread that computes for long
-(a controller built on a thread, a retiming) says so with :func:`stay_ordinary`.
+with one CPU hog, 2.0 ms with its process's threads real-time; put above the twin they did no
+better in three runs each). A thread that computes for long (a controller built on a thread, a
+retiming) says so with :func:`stay_ordinary`.
 """
 
 from __future__ import annotations
