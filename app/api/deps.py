@@ -15,7 +15,12 @@ from sloshless.app.settings import Settings
 _bearer = HTTPBearer(auto_error=False, description="the service's token (SLOSHLESS_TOKEN)")
 
 
-def get_runtime(request: Request) -> Runtime:
+# The dependencies are coroutines: they never block, and a plain function would cost each
+# request a hop to the thread pool and back (three per request: measured ~1.8 ms per GET
+# /api/state served on this VM before, with 4 clients queueing behind each other).
+
+
+async def get_runtime(request: Request) -> Runtime:
     """The runtime the app's lifespan started."""
     runtime = getattr(request.app.state, "runtime", None)
     if runtime is None:
@@ -23,7 +28,7 @@ def get_runtime(request: Request) -> Runtime:
     return runtime
 
 
-def get_settings_dep(request: Request) -> Settings:
+async def get_settings_dep(request: Request) -> Settings:
     return request.app.state.settings
 
 
@@ -40,7 +45,7 @@ def token_matches(settings: Settings, presented: str | None) -> bool:
     return hmac.compare_digest(presented.encode(), settings.token.get_secret_value().encode())
 
 
-def require_token(
+async def require_token(
     settings: SettingsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Response
 
 from sloshless.app.api.deps import AuthDep, RuntimeDep
 from sloshless.app.api.routes.common import errors
@@ -13,9 +13,10 @@ router = APIRouter(tags=["telemetry"], dependencies=[AuthDep])
 
 
 @router.get("/state", response_model=TelemetryFrame, responses=errors(401, 503))
-def state(runtime: RuntimeDep) -> TelemetryFrame:
-    """The latest telemetry frame, as the WebSocket sends it (503 before the first)."""
-    frame = runtime.latest_frame()
-    if frame is None:
+async def state(runtime: RuntimeDep) -> Response:
+    """The latest telemetry frame, as the WebSocket sends it: the same JSON text, encoded once
+    per frame by the loop (503 before the first)."""
+    packet = runtime.latest_packet()
+    if packet is None:
         raise UnavailableError("no telemetry yet")
-    return frame
+    return Response(packet.text, media_type="application/json")

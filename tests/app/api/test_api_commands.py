@@ -7,6 +7,7 @@ import json
 import numpy as np
 from fastapi.testclient import TestClient
 
+from sloshless.app.schemas import TelemetryFrame
 from sloshless.controller.kinematics import shipped_urdf_path
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
@@ -36,6 +37,18 @@ def test_state_is_the_telemetry_frame(client: TestClient) -> None:
     assert np.allclose(frame["tray"]["position"], [0.5535, -0.1376, 0.7956], atol=1e-3)
     assert frame["cup"] is None
     assert frame["water"]["spill_margin"] > 0.99
+
+
+def test_state_is_the_websockets_json_text_of_its_frame(client: TestClient) -> None:
+    """The route sends the frame's text as the loop encoded it, not a re-serialised model."""
+    runtime = client.app.state.runtime
+    for _ in range(50):  # (a new frame may come between the two reads)
+        packet = runtime.latest_packet()
+        body = client.get("/api/state").text
+        if json.loads(body)["seq"] == packet.seq:
+            break
+    assert body == packet.text
+    assert TelemetryFrame.model_validate_json(body).seq == packet.seq
 
 
 def test_estop_brakes_aborts_and_holds(client: TestClient, bridge: FakeBridge) -> None:
