@@ -200,6 +200,81 @@ class WsClient:
         return self.frames - self._mark
 
 
+@dataclass(frozen=True)
+class WsTally:
+    """What one :class:`WsClient` counted (its attributes of the same names)."""
+
+    frames: int
+    bytes: int
+    out_of_order: int
+    closed: bool
+    error: str
+
+
+def _crowd_main(url: str, n: int, conn: Any) -> None:
+    """A :class:`WsCrowd`'s process: ``n`` clients of ``url`` until told to stop, then their
+    tallies sent back."""
+    async def crowd() -> None:
+        clients = [WsClient(url) for _ in range(n)]
+        tasks = [asyncio.create_task(c.run()) for c in clients]
+        conn.send("started")
+        await asyncio.to_thread(conn.recv)  # the stop
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        conn.send([WsTally(c.frames, c.bytes, c.out_of_order, c.closed, c.error)
+                   for c in clients])
+
+    asyncio.run(crowd())
+
+
+class WsCrowd:
+    """``n`` :class:`WsClient` s of ``url`` in a process of their own, as that many browsers
+    would be: their frames never hold the interpreter of the bench's own REST and goal clients,
+    whose latencies it measures. :meth:`start`, then :meth:`stop` returns the tallies."""
+
+    def __init__(self, url: str, n: int) -> None:
+        self.url, self.n = url, n
+        self._proc: Any = None
+        self._conn: Any = None
+
+    def start(self, timeout_s: float = 60.0) -> None:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, there = ctx.Pipe()
+        self._proc = ctx.Process(target=_crowd_main, args=(self.url, self.n, there),
+                                 name="bench-ws-clients", daemon=True)
+        self._proc.start()
+        there.close()
+        if not self._conn.poll(timeout_s):
+            self.close()
+            raise ServiceError(f"the WebSocket clients did not start in {timeout_s:g} s")
+        self._conn.recv()
+
+    def stop(self, timeout_s: float = 30.0) -> list[WsTally]:
+        """Stop the clients; their tallies (none if their process is gone)."""
+        try:
+            self._conn.send("stop")
+            if not self._conn.poll(timeout_s):
+                return []
+            return self._conn.recv()
+        except (OSError, EOFError):
+            return []
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+        if self._proc is not None:
+            self._proc.join(5.0)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join(5.0)
+        self._conn = self._proc = None
+
+
 def cpu_s(pid: int) -> float:
     """CPU time (user + system) the process has used, s (Linux /proc; 0 elsewhere)."""
     try:

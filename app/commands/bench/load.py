@@ -10,7 +10,9 @@ except the token, host, port and config file) on a free loopback port, and:
      (``POST /api/goals``, each followed with ``GET`` to its end; ``--controller``, default
      nmpc), every outcome kept;
    - ``--rest-clients`` threads hammer ``GET /api/state`` (each request's latency kept);
-   - ``--ws-clients`` WebSocket clients on ``/ws/telemetry`` count their frames;
+   - ``--ws-clients`` WebSocket clients on ``/ws/telemetry`` count their frames (in a process
+     of their own, as browsers are, so that they never hold the interpreter of the bench's REST
+     and goal clients, whose latencies it measures);
    - ``--hogs`` processes spin a core each;
    - every ``--sample-s``: ``/api/health``, the service's resident memory, threads and open
      files (``/proc`` of the serve process and its children), the recordings directory, the
@@ -39,7 +41,14 @@ import numpy as np
 
 from sloshless.app.commands._args import error
 from sloshless.app.commands.bench._report import load_scenarios, progress, report
-from sloshless.app.commands.bench._service import GoalDriver, Service, ServiceError, WsClient, cpu_s
+from sloshless.app.commands.bench._service import (
+    GoalDriver,
+    Service,
+    ServiceError,
+    WsCrowd,
+    WsTally,
+    cpu_s,
+)
 
 COMMAND = "bench load"
 DEFAULT_SECONDS = 60.0
@@ -210,28 +219,27 @@ async def _measure(args: argparse.Namespace, plan: _Plan, svc: Service) -> dict[
                  f"load for {plan.seconds:g} s")
         hogs = Hogs(args.hogs)
         hammer = RestHammer(svc.base_url, args.rest_clients)
-        clients = [WsClient(f"{svc.ws_url}/ws/telemetry") for _ in range(args.ws_clients)]
-        tasks: list[asyncio.Task] = []
+        crowd = WsCrowd(f"{svc.ws_url}/ws/telemetry", args.ws_clients)
+        clients: list[WsTally] = []
         try:
             hogs.start()
+            await asyncio.to_thread(crowd.start)
             first = (await http.get("/api/health")).json()["loop"]
             t0 = time.monotonic()
             cpu0, bench_cpu0 = _tree_cpu_s(svc.pid), time.process_time()
             driver.start()
             hammer.start()
-            tasks = [asyncio.create_task(c.run()) for c in clients]
             samples = await _sample_until(args, plan, svc, http, t0)
             last = (await http.get("/api/health")).json()["loop"]
             elapsed = time.monotonic() - t0
+            clients = await asyncio.to_thread(crowd.stop)
             frames_each = [c.frames for c in clients]
             cpu = 100.0 * (_tree_cpu_s(svc.pid) - cpu0) / elapsed
             bench_cpu = 100.0 * (time.process_time() - bench_cpu0) / elapsed
             end_sample = await asyncio.to_thread(_sample_disk, svc, plan)
             end_sample["t_s"] = elapsed
         finally:
-            for t in tasks:
-                t.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
+            await asyncio.to_thread(crowd.close)
             await asyncio.to_thread(hammer.stop)
             await driver.stop()
             hogs.stop()
@@ -262,7 +270,7 @@ async def _measure(args: argparse.Namespace, plan: _Plan, svc: Service) -> dict[
             **quantiles([o["post_ms"] for o in outcomes], "post_ms"), "list": outcomes},
         "rest": hammer.figures(),
         "websocket": {
-            "clients": len(clients), "frames": frames,
+            "clients": args.ws_clients, "frames": frames,
             "per_client_hz_min": float(np.min(rates)) if rates else None,
             "per_client_hz_median": float(np.median(rates)) if rates else None,
             "per_client_hz_max": float(np.max(rates)) if rates else None,
