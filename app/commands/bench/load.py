@@ -232,12 +232,12 @@ async def _measure(args: argparse.Namespace, plan: _Plan, svc: Service) -> dict[
             samples = await _sample_until(args, plan, svc, http, t0)
             last = (await http.get("/api/health")).json()["loop"]
             elapsed = time.monotonic() - t0
-            clients = await asyncio.to_thread(crowd.stop)
-            frames_each = [c.frames for c in clients]
             cpu = 100.0 * (_tree_cpu_s(svc.pid) - cpu0) / elapsed
             bench_cpu = 100.0 * (time.process_time() - bench_cpu0) / elapsed
-            end_sample = await asyncio.to_thread(_sample_disk, svc, plan)
+            end_sample = await asyncio.to_thread(_sample_disk, svc, plan)  # clients connected
             end_sample["t_s"] = elapsed
+            clients = await asyncio.to_thread(crowd.stop)
+            frames_each = [c.frames for c in clients]
         finally:
             await asyncio.to_thread(crowd.close)
             await asyncio.to_thread(hammer.stop)
