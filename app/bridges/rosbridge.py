@@ -7,8 +7,9 @@ subscribes to the arm's ``sensor_msgs/JointState`` (the robot's joints by name) 
 ``nav_msgs/Odometry``. Topics and the arm command's type come from the robot file's ``bridge:``
 section (:class:`BridgeTopics`), each overridden by its ``rosbridge.*`` setting where given. The
 connection runs on its own thread and event loop, so the control loop never waits on the network.
-Commands are velocities: where the event loop finds several waiting for one topic (it ran late),
-it sends only the newest (``coalesced`` counts the others), never a burst of stale ones.
+Commands are velocities: where the event loop finds several waiting (it ran late),
+it sends only the newest of each (base, arm; ``coalesced`` counts the others), never a burst of
+stale ones.
 
 The bridge *holds* the robot (it is not ok, and commands from the loop are not sent) while any of
 these stands; the one sender of zero velocities then is the watchdog task, at 100 Hz:
@@ -138,8 +139,9 @@ class RosbridgeBridge(RobotBridge):
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
         self._ws: ClientConnection | None = None
-        #: (topic, message) pairs for the writer; it sends the newest of each topic it finds
-        self._outbox: asyncio.Queue[tuple[str, str]] | None = None
+        #: ((command, topic), message) pairs for the writer ("base" or "arm"); it sends the
+        #: newest of each command and topic it finds waiting
+        self._outbox: asyncio.Queue[tuple[tuple[str, str], str]] | None = None
         #: commands never sent because a newer one for their topic was waiting with them
         self.coalesced = 0
         self._tasks: list[asyncio.Task] = []
@@ -264,10 +266,11 @@ class RosbridgeBridge(RobotBridge):
             self.stop()
             return
         t = self._topics
-        self._post([(t.cmd_vel, json.dumps(msgs.publish(
+        self._post([(("base", t.cmd_vel), json.dumps(msgs.publish(
                         t.cmd_vel, msgs.twist(command.v, command.omega)))),
-                    (t.arm_command, json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
-                        t.arm_command_type, list(command.dq)))))])
+                    (("arm", t.arm_command), json.dumps(msgs.publish(
+                        t.arm_command, msgs.arm_velocity(t.arm_command_type,
+                                                         list(command.dq)))))])
 
     def stop(self) -> None:
         self._post(self._zero_messages())
@@ -303,19 +306,19 @@ class RosbridgeBridge(RobotBridge):
     def _id(self, op: str) -> str:
         return f"sloshless:{op}:{next(self._ids)}"
 
-    def _zero_messages(self) -> list[tuple[str, str]]:
+    def _zero_messages(self) -> list[tuple[tuple[str, str], str]]:
         t = self._topics
-        return [(t.cmd_vel, json.dumps(msgs.publish(t.cmd_vel, msgs.twist(0.0, 0.0)))),
-                (t.arm_command, json.dumps(msgs.publish(t.arm_command, msgs.arm_velocity(
-                    t.arm_command_type, [0.0] * self._n_arm))))]
+        return [(("base", t.cmd_vel), json.dumps(msgs.publish(t.cmd_vel, msgs.twist(0.0, 0.0)))),
+                (("arm", t.arm_command), json.dumps(msgs.publish(
+                    t.arm_command, msgs.arm_velocity(t.arm_command_type, [0.0] * self._n_arm))))]
 
-    def _post(self, texts: list[tuple[str, str]]) -> None:
+    def _post(self, texts: list[tuple[tuple[str, str], str]]) -> None:
         loop, box = self._loop, self._outbox
         if loop is None or box is None or self._closing:
             return
         loop.call_soon_threadsafe(self._enqueue, texts)
 
-    def _enqueue(self, texts: list[tuple[str, str]]) -> None:
+    def _enqueue(self, texts: list[tuple[tuple[str, str], str]]) -> None:
         assert self._outbox is not None
         for text in texts:
             if self._outbox.full():  # keep the newest commands
@@ -328,8 +331,8 @@ class RosbridgeBridge(RobotBridge):
             batch = [await self._outbox.get()]
             while not self._outbox.empty():
                 batch.append(self._outbox.get_nowait())
-            # velocity commands: only the newest of each topic is worth sending, so a backlog
-            # the event loop could not send in time goes out as one command, never as a burst
+            # velocity commands: only the newest of each (base, arm) is worth sending, so a
+            # backlog the event loop could not send in time goes out as one, never as a burst
             newest = dict(batch)
             self.coalesced += len(batch) - len(newest)
             ws = self._ws
