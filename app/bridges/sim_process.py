@@ -49,8 +49,10 @@ log = logging.getLogger(__name__)
 
 #: How long the twin's process may take to start (imports, the scene), s.
 START_TIMEOUT_S = 60.0
-#: How long one step or call may take before the twin counts as stalled, s.
+#: How long one step may take before the twin counts as stalled, s.
 STEP_TIMEOUT_S = 2.0
+#: How long a reset, a new payload or new obstacles may take (the twin rebuilds bodies), s.
+CALL_TIMEOUT_S = 30.0
 #: How long the process has to end after it is asked to, s (then it is killed).
 STOP_GRACE_S = 2.0
 
@@ -217,7 +219,7 @@ class SimProcessBridge(RobotBridge):
         with self._lock:
             self._settle()
             self._ask(op, *args)
-            result = self._answer(STEP_TIMEOUT_S, op)
+            result = self._answer(CALL_TIMEOUT_S, op)
             self._ask("step", self._command)
             return result
 
@@ -254,7 +256,7 @@ class SimProcessBridge(RobotBridge):
         with self._lock:
             self._settle()
             self._ask("reset")
-            self._current = self._answer(STEP_TIMEOUT_S, "reset")
+            self._current = self._answer(CALL_TIMEOUT_S, "reset")
             self._ask("step", self._command)
         return self._current.state
 
