@@ -85,11 +85,13 @@ def make_bridge(settings: Settings, robot: RobotModel, start: Start) -> RobotBri
     obstacles = getattr(start.scene, "obstacles", ()) if start.scene else ()
     if settings.twin_process:
         from sloshless.app.bridges.sim_process import SimProcessBridge
+        from sloshless.app.runtime.priority import TWIN_BELOW_LOOP
 
         fifo = settings.loop_scheduling == "fifo"
         return SimProcessBridge(robot, start.payload, start.base_pose, start.q,
                                 settings.control_hz, twin_config=start.twin, obstacles=obstacles,
-                                rt_priority=settings.loop_rt_priority - 1 if fifo else None)
+                                rt_priority=settings.loop_rt_priority - TWIN_BELOW_LOOP
+                                if fifo else None)
     from sloshless.app.bridges.sim import SimBridge
 
     return SimBridge(robot, start.payload, start.base_pose, start.q, settings.control_hz,

@@ -253,11 +253,7 @@ class SimProcessBridge(RobotBridge):
 
     def reset(self) -> RobotState:
         self._command = Command.zero(self._robot.n_arm)
-        with self._lock:
-            self._settle()
-            self._ask("reset")
-            self._current = self._answer(CALL_TIMEOUT_S, "reset")
-            self._ask("step", self._command)
+        self._current = self._call("reset")  # (the next step's answer is read at the advance)
         return self._current.state
 
     def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:

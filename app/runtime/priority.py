@@ -7,7 +7,7 @@ must not wait behind the loop for the CPU), while the API process keeps its own.
 plan workers set their own (``app.controllers``). With the loop on a thread of the API process
 (``settings.loop_process`` false) only the loop's thread is raised.
 
-With ``loop_scheduling: fifo`` the loop's thread (only it) also runs under ``SCHED_FIFO`` at
+With ``loop_scheduling: fifo`` the loop's thread also runs under ``SCHED_FIFO`` at
 ``loop_rt_priority``, as ros2_control's controller manager does: a ready real-time thread takes
 its CPU from every ordinary task at once, so a busy machine delays its ticks by microseconds, not
 by the scheduler's time slices. The policy is set with ``SCHED_RESET_ON_FORK``: a thread or
@@ -35,6 +35,12 @@ log = logging.getLogger(__name__)
 
 _warned = threading.Event()
 _warned_rt = threading.Event()
+#: How many priorities below the loop's thread the twin's process runs (``settings.twin_process``).
+TWIN_BELOW_LOOP = 1
+#: How many below it the loop process's other Python threads run (:func:`promote_threads`).
+HELPERS_BELOW_LOOP = 2
+#: SCHED_FIFO, reset on fork: what a thread or process a real-time thread starts does not inherit
+_FIFO = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0) if hasattr(os, "SCHED_FIFO") else 0
 #: native ids of the threads that said they stay ordinary tasks (:func:`stay_ordinary`)
 _ordinary: set[int] = set()
 
@@ -74,8 +80,7 @@ def run_realtime(priority: int) -> bool:
     and processes it starts run as ordinary tasks); whether it does. Where that is not
     permitted (or not Linux) a warning is logged, once per process, and it runs on as it was."""
     try:
-        policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
-        os.sched_setscheduler(0, policy, os.sched_param(priority))  # 0: this thread (Linux)
+        os.sched_setscheduler(0, _FIFO, os.sched_param(priority))  # 0: this thread (Linux)
         return True
     except (OSError, AttributeError) as exc:
         if not _warned_rt.is_set():
@@ -110,14 +115,13 @@ def promote_threads(priority: int) -> int:
     and those that :func:`stay_ordinary`) a SCHED_FIFO task at ``priority``, reset on fork; how
     many it made so. Where that is not permitted, none (the loop's own warning said so)."""
     me = threading.get_native_id()
-    policy = os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0)
     done = 0
     for thread in threading.enumerate():
         tid = thread.native_id
         if tid is None or tid == me or tid in _ordinary or is_realtime(tid):
             continue
         try:
-            os.sched_setscheduler(tid, policy, os.sched_param(priority))
+            os.sched_setscheduler(tid, _FIFO, os.sched_param(priority))
             done += 1
         except (OSError, AttributeError):
             continue  # ended meanwhile, or not permitted

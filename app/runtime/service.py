@@ -43,7 +43,12 @@ from sloshless.app.loop_stats import LoopStats
 from sloshless.app.recordings import RecordingDirectory
 from sloshless.app.runtime.cargo import CargoMixin
 from sloshless.app.runtime.obstacle_book import ObstacleBook, ObstacleRoutes
-from sloshless.app.runtime.priority import promote_threads, run_at_niceness, run_realtime
+from sloshless.app.runtime.priority import (
+    HELPERS_BELOW_LOOP,
+    promote_threads,
+    run_at_niceness,
+    run_realtime,
+)
 from sloshless.app.runtime.publisher import Publisher
 from sloshless.app.runtime.trajectories import TrajectoryChecks
 from sloshless.app.schemas import (
@@ -428,7 +433,7 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
                 if late >= period:  # skip the deadlines already missed, never burst
                     deadline += math.floor(late / period) * period
                 if promote and ticks % PROMOTE_EVERY_TICKS == 0:  # threads started since
-                    promote_threads(self.settings.loop_rt_priority - 2)
+                    promote_threads(self.settings.loop_rt_priority - HELPERS_BELOW_LOOP)
                 ticks += 1
                 try:
                     self._tick(late)

@@ -200,20 +200,9 @@ class WsClient:
         return self.frames - self._mark
 
 
-@dataclass(frozen=True)
-class WsTally:
-    """What one :class:`WsClient` counted (its attributes of the same names)."""
-
-    frames: int
-    bytes: int
-    out_of_order: int
-    closed: bool
-    error: str
-
-
 def _crowd_main(url: str, n: int, conn: Any) -> None:
     """A :class:`WsCrowd`'s process: ``n`` clients of ``url`` until told to stop, then their
-    tallies sent back."""
+    clients sent back (their counts)."""
     async def crowd() -> None:
         clients = [WsClient(url) for _ in range(n)]
         tasks = [asyncio.create_task(c.run()) for c in clients]
@@ -222,8 +211,7 @@ def _crowd_main(url: str, n: int, conn: Any) -> None:
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
-        conn.send([WsTally(c.frames, c.bytes, c.out_of_order, c.closed, c.error)
-                   for c in clients])
+        conn.send(clients)
 
     asyncio.run(crowd())
 
@@ -231,7 +219,7 @@ def _crowd_main(url: str, n: int, conn: Any) -> None:
 class WsCrowd:
     """``n`` :class:`WsClient` s of ``url`` in a process of their own, as that many browsers
     would be: their frames never hold the interpreter of the bench's own REST and goal clients,
-    whose latencies it measures. :meth:`start`, then :meth:`stop` returns the tallies."""
+    whose latencies it measures. :meth:`start`, then :meth:`stop` returns the clients."""
 
     def __init__(self, url: str, n: int) -> None:
         self.url, self.n = url, n
@@ -252,8 +240,8 @@ class WsCrowd:
             raise ServiceError(f"the WebSocket clients did not start in {timeout_s:g} s")
         self._conn.recv()
 
-    def stop(self, timeout_s: float = 30.0) -> list[WsTally]:
-        """Stop the clients; their tallies (none if their process is gone)."""
+    def stop(self, timeout_s: float = 30.0) -> list[WsClient]:
+        """Stop the clients; them, with their counts (none if their process is gone)."""
         try:
             self._conn.send("stop")
             if not self._conn.poll(timeout_s):

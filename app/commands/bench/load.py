@@ -45,8 +45,8 @@ from sloshless.app.commands.bench._service import (
     GoalDriver,
     Service,
     ServiceError,
+    WsClient,
     WsCrowd,
-    WsTally,
     cpu_s,
 )
 
@@ -220,7 +220,7 @@ async def _measure(args: argparse.Namespace, plan: _Plan, svc: Service) -> dict[
         hogs = Hogs(args.hogs)
         hammer = RestHammer(svc.base_url, args.rest_clients)
         crowd = WsCrowd(f"{svc.ws_url}/ws/telemetry", args.ws_clients)
-        clients: list[WsTally] = []
+        clients: list[WsClient] = []
         try:
             hogs.start()
             await asyncio.to_thread(crowd.start)
