@@ -59,6 +59,10 @@ def _throw(page, ws_url: str, shot: str | None = None) -> list[tuple[dict, dict]
     return frames
 
 
+def _goal_status(http, goal_id: str) -> str:
+    return http.get(f"/api/goals/{goal_id}").json()["status"]
+
+
 def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # noqa: F811
     viser_port = free_port()
     with serve_process(viser_port=viser_port) as http:
@@ -99,16 +103,26 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         assert min(b["clearance_m"] for _, b in idle) <= 0.0, "the throw missed a still tray"
         assert http.post("/api/reset").status_code == 200
 
-        # The NMPC turns the tray a quarter turn where it is (several seconds): the ball thrown
-        # meanwhile, at where the tray is, flies past it.
-        r = http.post("/api/goals", json={"position": list(HOME_TRAY), "yaw": math.pi / 2,
-                                          "controller": "nmpc"})
-        assert r.status_code == 201, r.text
-        goal_id = r.json()["id"]
-        # active once its NMPC is built (compiled first on a cold cache) and its path planned
-        wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"] == "active",
-                 timeout=400, period=0.1)
-        frames = _throw(page, ws_url, shot="page-obstacles-throw.png")
+        # The NMPC turns the tray a quarter turn where it is (a second or two): the ball thrown
+        # meanwhile, at where the tray is, flies past it. The page's click takes as long as the
+        # turn on a busy machine's software WebGL, so a throw that finds the goal already reached
+        # (and the still tray hit) is thrown again, from a reset, on a new turn.
+        for _ in range(3):
+            r = http.post("/api/goals", json={"position": list(HOME_TRAY), "yaw": math.pi / 2,
+                                              "controller": "nmpc"})
+            assert r.status_code == 201, r.text
+            goal_id = r.json()["id"]
+            # active once its NMPC is built (compiled first on a cold cache), its path planned
+            wait_for(lambda g=goal_id: _goal_status(http, g) == "active", timeout=400,
+                     period=0.1)
+            frames = _throw(page, ws_url, shot="page-obstacles-throw.png")
+            first = next(f["goal"] for f, b in frames if b["velocity"] != [0.0, 0.0, 0.0])
+            if first is not None and first["id"] == goal_id and first["status"] == "active":
+                break
+            assert wait_for(lambda g=goal_id: _goal_status(http, g) == "reached", timeout=60)
+            assert http.post("/api/reset").status_code == 200
+        else:
+            pytest.fail("each of three turns was over before the page's throw left")
         ball_ob = _obstacles(http)["ball"]
         assert ball_ob["ballistic"] and ball_ob["radius"] == 0.11
         vx, vy, vz = ball_ob["velocity"]
