@@ -23,6 +23,10 @@ period. In order, every tick:
    goal, or returns a broken command (not finite, or not one rate per arm joint) fails the goal
    (``solver``) and the robot brakes this tick: one behaviour, wherever the loop runs.
 
+Once the command is sent, the caller calls :meth:`ClosedLoop.prepare`: the controller's work for
+the next tick that needs no measurement (the NMPC's preparation phase), off the path from the
+measurement to the command.
+
 What each tick did is kept for the caller: ``info`` (the controller's report), ``source`` (who
 gave the command: the controller's name, ``hold``, ``zero`` or ``brake``) and counters
 (``stalls``, ``replans``, ``fallbacks``). The loop never builds a controller or waits:
@@ -246,6 +250,20 @@ class ClosedLoop:
         self._last_acc = (nu - last) / self.control_dt
         self.last_cmd = cmd
         return cmd
+
+    def prepare(self) -> None:
+        """Let the controller prepare the next tick now that this tick's command is out (the
+        NMPC's preparation phase, ``solver.rti_phases: split``: work that needs no
+        measurement); a no-op for controllers without one, while e-stopped, and never raises (a
+        failed preparation leaves the next tick to do all its work)."""
+        ctrl = self.controller
+        prepare = getattr(ctrl, "prepare", None)
+        if self._estop or prepare is None:
+            return
+        try:
+            prepare()
+        except Exception:
+            log.exception("controller %s prepare", self.controller_name)
 
     def _command(self, state: RobotState) -> Command:
         self.source = "zero"

@@ -368,6 +368,7 @@ def run_scenario(scenario: Scenario, controller_name: str | None = None, *,
             solve_ms.append(float(info.solve_ms))
             twin.apply(cmd)
             twin.step()
+            loop.prepare()
             steps += 1
             bar.update(dt)
         else:  # ran to the duration: the state after the last step is not recorded yet

@@ -10,11 +10,16 @@ scenarios in the same process, so before and after are measured on one machine i
 
 Per tick, from :class:`controller.nmpc.info.NmpcInfo`:
 
-- ``tick_ms``: the controller's whole step (``solve_ms``, wall clock);
+- ``tick_ms``: the controller's whole step (``solve_ms``, wall clock), from the measurement to
+  the command;
 - ``qp_ms``: HPIPM's interior-point solve;
 - ``stage_ms``: evaluating the compiled stage functions at every node and loading the QP
-  (``prepare_ms``);
-- ``python_ms``: the rest of the step (guidance, parameters, the shift, the command chain);
+  (``prepare_ms``); on a tick in two phases (``solver.rti_phases: split``, ``prepared``) it ran
+  before the tick, in ``ahead_ms``: the whole preparation (guidance, parameters, the shift and
+  the stage functions), after the last command went out;
+- ``python_ms``: the rest of the step (guidance, parameters, the shift, the command chain; on a
+  prepared tick the command chain alone);
+- ``prepared_share``: the share of solved ticks that fed back into a prepared QP;
 - ``cpu_ms``: the CPU time of the loop's thread over the step, which other work on the machine
   does not inflate the way it inflates the wall clock.
 
@@ -57,6 +62,7 @@ class TickClock:
     qp_ms: list[float] = field(default_factory=list)
     stage_ms: list[float] = field(default_factory=list)
     python_ms: list[float] = field(default_factory=list)
+    ahead_ms: list[float] = field(default_factory=list)
     iterations: list[int] = field(default_factory=list)
     outside_ms: list[float] = field(default_factory=list)
     _cpu0: float = 0.0
@@ -74,9 +80,12 @@ class TickClock:
         self.tick_ms.append(tick)
         if getattr(info, "status", None) == "ok" and hasattr(info, "qp_ms"):
             qp, stage = float(info.qp_ms), float(info.prepare_ms)
+            prepared = bool(getattr(info, "prepared", False))
             self.qp_ms.append(qp)
             self.stage_ms.append(stage)
-            self.python_ms.append(max(tick - qp - stage, 0.0))
+            self.python_ms.append(max(tick - qp - (0.0 if prepared else stage), 0.0))
+            if prepared:
+                self.ahead_ms.append(float(info.ahead_ms))
             self.iterations.append(int(info.qp_iterations))
         self._after = time.perf_counter()
 
@@ -112,6 +121,8 @@ def _nmpc_row(run: dict[str, Any]) -> dict[str, Any]:
         "cpu_ms_p50": pct(c.cpu_ms, 50), "cpu_ms_p99": pct(c.cpu_ms, 99),
         "qp_ms_p50": pct(c.qp_ms, 50), "stage_ms_p50": pct(c.stage_ms, 50),
         "python_ms_p50": pct(c.python_ms, 50),
+        "ahead_ms_p50": pct(c.ahead_ms, 50),
+        "prepared_share": len(c.ahead_ms) / max(len(c.qp_ms), 1),
         "qp_iterations_mean": float(np.mean(c.iterations)) if c.iterations else 0.0,
         "qp_iterations_p99": pct(c.iterations, 99),
         "twin_ms_per_sim_s": run["twin_ms_per_sim_s"],
@@ -133,6 +144,9 @@ def _summary(rows: list[dict[str, Any]], clocks: list[TickClock], failures: int)
         "qp_ms_p50": pct([t for c in clocks for t in c.qp_ms], 50),
         "stage_ms_p50": pct([t for c in clocks for t in c.stage_ms], 50),
         "python_ms_p50": pct([t for c in clocks for t in c.python_ms], 50),
+        "ahead_ms_p50": pct([t for c in clocks for t in c.ahead_ms], 50),
+        "prepared_share": (sum(len(c.ahead_ms) for c in clocks)
+                           / max(sum(len(c.qp_ms) for c in clocks), 1)),
         "qp_iterations_mean": float(np.mean(iters)) if iters else 0.0,
         "failures": failures,
         "realtime_factor_min": min((r["realtime_factor"] for r in rows), default=0.0),

@@ -499,6 +499,8 @@ class Runtime(CargoMixin, ObstacleRoutes, TrajectoryChecks):
         self.publisher.command(self._t, cmd, source)
         self._publish(reading, tray, water, bs, late_s)
         self.bridge.advance()
+        if bs.ok:
+            self.loop.prepare()  # the next tick's work that needs no measurement
 
     def _publish(self, reading: BridgeReading, tray: TrayFrame, water: WaterFrame | None,
                  bs: BridgeStatus, late_s: float) -> None:

@@ -104,6 +104,8 @@ class CommandChain:
         self._acc = np.clip(acc, -self._acc_max, self._acc_max)
         x_next = self._step_fn(x0, jerk, tau)
         self._keep_slosh(x_next)
+        #: the model's state one period on (pose, joints, water: where the next tick starts)
+        self._chain_next = x_next
         return {}
 
     def _keep_slosh(self, x_next: np.ndarray) -> None:

@@ -230,6 +230,13 @@ class SolverConfig(FiniteFrozenModel):
     hpipm_mode: Literal["speed_abs", "speed", "balance", "robust"] = Field(
         "speed_abs", description="HPIPM's interior-point mode"
     )
+    rti_phases: Literal["joint", "split"] = Field(
+        "joint",
+        description="'joint': each tick linearises at the measured state and solves; 'split': "
+        "the tick's preparation (guidance, parameters, the QP linearised at the predicted state) "
+        "runs after the command is sent and the next tick only folds its measurement into the "
+        "first stage and solves (controller.nmpc.prepared_tick)",
+    )
     qp_max_iter: PositiveInt = Field(
         20,
         description="interior-point iterations per RTI QP at most (a cap: HPIPM usually stops "

@@ -37,6 +37,7 @@ from sloshless.controller.nmpc.goal_tracking import GoalTracking
 from sloshless.controller.nmpc.guidance import GoalPlanner, Guidance
 from sloshless.controller.nmpc.hold import GoalHold
 from sloshless.controller.nmpc.info import NmpcInfo
+from sloshless.controller.nmpc.prepared_tick import PreparedTick
 from sloshless.controller.nmpc.safe_stop import SafeStop
 from sloshless.controller.nmpc.solver import RtiSolver
 from sloshless.controller.obstacles import Obstacle
@@ -56,7 +57,8 @@ def _worst_case(payload: Payload, fill_m: float) -> Payload:
     return Payload(objects=objs)
 
 
-class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopMode):
+class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopMode,
+                     PreparedTick):
     """Whole-body NMPC carrying objects standing free on the tray (cups of water, stacks).
 
     Args:
@@ -207,18 +209,25 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         # the measured velocity is the one commanded latency_s (and a tick) ago
         ref_nu = self._sent[0] if len(self._sent) == self._lat_ticks + 1 else self._nu
         gap = np.inf if self._nu is None else np.max(np.abs(ref_nu - nu_meas))
+        ahead = self._take_ahead(t)
+        self._x_next = None
         if gap > self.config.solver.resync_velocity:
             self._nu, self._acc = nu_meas.copy(), np.zeros(self.layout.n_nu)
+            ahead = False
         x0 = np.concatenate([base, q, self._nu, self._acc, self._slosh])
         if self._guidance is None:
             return self._brake(base, q, "no goal: holding", t0, idle=True, x0=x0)
-        p_tray, R_tray = self.robot.frame_pose(base, q, TRAY_FRAME)
-        self._guidance.advance(t, p_tray)
-        refs = self._guidance.horizon_references(self._node_times)
-        P = self._params(t, self._hold(p_tray, R_tray, refs.arrival[0]), refs)
-        w_guess = self._shifted_guess(x0)
+        if not ahead:
+            p_tray, R_tray = self.robot.frame_pose(base, q, TRAY_FRAME)
+            self._guidance.advance(t, p_tray)
+            refs = self._guidance.horizon_references(self._node_times)
+            P = self._params(t, self._hold(p_tray, R_tray, refs.arrival[0]), refs)
+            w_guess = self._shifted_guess(x0)
         try:
-            w, st = self.solver.solve(w_guess, x0, P)
+            if ahead:
+                w, st = self.solver.feedback(x0)
+            else:
+                w, st = self.solver.solve(w_guess, x0, P)
             elapsed = (time.perf_counter() - t0) * 1e3
             budget = self.config.solver.time_budget_ms
             if budget is not None and elapsed > budget:
@@ -232,6 +241,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         X, U = self.solver.layout.split(w)
         jerk = U[0, self.solver.inputs.jerk]
         info = self._advance_chain(x0, jerk, tau)
+        self._x_next, self._t_next = self._predicted_next(), t + tau
         info.update(
             status="ok",
             message="",
@@ -241,5 +251,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
             qp_ms=st.qp_ms,
             max_slack=st.max_slack,
             rti_step=st.step,
+            prepared=bool(ahead),
+            ahead_ms=self._ahead_ms if ahead else 0.0,
         )
         return self._finish(t0, info, X)

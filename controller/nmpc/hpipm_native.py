@@ -155,7 +155,7 @@ def build_driver(install: HpipmInstall, cache_dir: Path | None = None) -> Path:
 
 
 class _Driver:
-    """The driver's three entry points, loaded into a link-map namespace of their own.
+    """The driver's entry points, loaded into a link-map namespace of their own.
 
     CasADi's ``hpipm`` plugin links its own, older ``libhpipm.so`` (same SONAME, same symbol
     names, different structs). Loaded side by side in one namespace, whichever comes second
@@ -190,6 +190,8 @@ class _Driver:
                           _F64, _F64, _F64, _F64, _F64, _F64, i, i, d, i,
                           i, ctypes.POINTER(ctypes.c_char_p), _F64)
         self.solve = sym("sl_rti_solve", i, vp, _F64, _F64, _F64, _F64, _F64)
+        self.prepare = sym("sl_rti_prepare", i, vp, _F64, _F64)
+        self.feedback = sym("sl_rti_feedback", i, vp, _F64, _F64, _F64)
         self.free = sym("sl_rti_free", None, vp)
 
 
@@ -206,8 +208,8 @@ class NativeStep:
         dw: the step of the multiple-shooting vector.
         status: HPIPM's status (0 converged, 1 iteration cap, 2 minimum step, 3 NaN).
         iterations: interior-point iterations.
-        prepare_ms: evaluating the stage functions and loading the QP, ms.
-        qp_ms: HPIPM's solve, ms.
+        prepare_ms: evaluating the stage functions and loading the QP (the preparation), ms.
+        qp_ms: the feedback: the measured state folded into stage 0 and HPIPM's solve, ms.
         masked_rows: path rows left out as redundant, over all nodes (``mask_redundant``).
     """
 
@@ -288,22 +290,59 @@ class NativeRti:
         self._stats = np.zeros(5)
 
     def solve(self, w: np.ndarray, x0: np.ndarray, P: np.ndarray) -> NativeStep:
-        """Linearise at ``w`` for the state ``x0`` and parameters ``P (n_p, N+1)``; solve.
+        """Linearise at ``w`` for the state ``x0`` and parameters ``P (n_p, N+1)``; solve (both
+        phases, :meth:`prepare` then :meth:`feedback`, in one call).
 
         Raises:
             ValueError: wrong sizes.
             RuntimeError: a stage function failed.
         """
-        w = np.ascontiguousarray(w, dtype=float)
-        x0 = np.ascontiguousarray(x0, dtype=float)
-        Pn = np.ascontiguousarray(np.asarray(P, dtype=float).T)  # node k's parameters contiguous
-        if w.shape != (self.n_w,) or x0.shape != (self.nx,) or Pn.shape != (self.N + 1, self.n_p):
-            raise ValueError(
-                f"w {w.shape}, x0 {x0.shape}, P {np.shape(P)}: expected ({self.n_w},), "
-                f"({self.nx},), ({self.n_p}, {self.N + 1})"
-            )
+        w, Pn = self._checked(w, P)
+        x0 = self._checked_x0(x0)
         if self._lib.solve(self._handle, w, x0, Pn, self._dw, self._stats) != 0:
             raise RuntimeError("a CasADi stage function failed in the HPIPM driver")
+        return self._step()
+
+    def prepare(self, w: np.ndarray, P: np.ndarray) -> None:
+        """The preparation phase: linearise at ``w`` with parameters ``P (n_p, N+1)`` and load
+        the QP, all but the measured state's terms (:meth:`feedback` adds them). Node 0 of
+        ``w`` is the state the tick is expected to measure.
+
+        Raises:
+            ValueError: wrong sizes.
+            RuntimeError: a stage function failed (nothing is prepared then).
+        """
+        w, Pn = self._checked(w, P)
+        if self._lib.prepare(self._handle, w, Pn) != 0:
+            raise RuntimeError("a CasADi stage function failed in the HPIPM driver")
+
+    def feedback(self, x0: np.ndarray) -> NativeStep:
+        """The feedback phase: the measured state ``x0`` folded into the prepared QP, solved.
+
+        Raises:
+            ValueError: a wrong size.
+            RuntimeError: nothing prepared (no :meth:`prepare` succeeded on this workspace).
+        """
+        x0 = self._checked_x0(x0)
+        if self._lib.feedback(self._handle, x0, self._dw, self._stats) != 0:
+            raise RuntimeError("the HPIPM driver has no prepared QP to feed back into")
+        return self._step()
+
+    def _checked(self, w: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = np.ascontiguousarray(w, dtype=float)
+        Pn = np.ascontiguousarray(np.asarray(P, dtype=float).T)  # node k's parameters contiguous
+        if w.shape != (self.n_w,) or Pn.shape != (self.N + 1, self.n_p):
+            raise ValueError(f"w {w.shape}, P {np.shape(P)}: expected ({self.n_w},), "
+                             f"({self.n_p}, {self.N + 1})")
+        return w, Pn
+
+    def _checked_x0(self, x0: np.ndarray) -> np.ndarray:
+        x0 = np.ascontiguousarray(x0, dtype=float)
+        if x0.shape != (self.nx,):
+            raise ValueError(f"x0 {x0.shape}: expected ({self.nx},)")
+        return x0
+
+    def _step(self) -> NativeStep:
         s = self._stats
         return NativeStep(self._dw.copy(), int(s[0]), int(s[1]), float(s[2]), float(s[3]),
                           int(s[4]))

@@ -22,6 +22,10 @@ class NmpcInfo(ControllerInfo):
         dt_s: shooting interval, s.
         qp_backend: the QP backend (``native-hpipm`` or ``casadi-<plugin>``).
         rti_step: the step length of the last RTI step (1 full, < 1 damped).
+        prepared: the tick fed the measurement back into a QP prepared ahead
+            (``solver.rti_phases: split``, :mod:`controller.nmpc.prepared_tick`): its
+            ``solve_ms`` holds the feedback alone; ``prepare_ms`` was spent before it.
+        ahead_ms: the preparation's wall-clock time, ms (0 when not ``prepared``).
         stop: how it is stopping: ``mpc`` (the stopping MPC, :mod:`controller.nmpc.stop`),
             ``braking`` (its fallback, :class:`SafeStop`), ``rest`` (stopped, holding) or ``""``
             (not stopping).
@@ -37,4 +41,6 @@ class NmpcInfo(ControllerInfo):
     dt_s: float = 0.0
     qp_backend: str = ""
     rti_step: float = 1.0
+    prepared: bool = False
+    ahead_ms: float = 0.0
     stop: str = ""

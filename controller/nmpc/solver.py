@@ -84,13 +84,27 @@ class RtiStats:
     masked_rows: int = 0
 
 
+@dataclass
+class _Prepared:
+    """What :meth:`RtiSolver.prepare` left for :meth:`RtiSolver.feedback`."""
+
+    w: np.ndarray
+    P: np.ndarray
+    x_bounds: tuple[np.ndarray, np.ndarray] | None
+    native: hpipm_native.NativeRti | None
+    lbw: np.ndarray
+    ubw: np.ndarray
+    prepare_ms: float
+
+
 #: Sees each problem the solver is given: ``(w, x0, P, x_bounds)`` (:meth:`RtiSolver.observe`).
 ProblemObserver = Callable[
     [np.ndarray, np.ndarray, np.ndarray, "tuple[np.ndarray, np.ndarray] | None"], None]
 
 
 class RtiSolver:
-    """One Gauss-Newton SQP step per call on the multiple-shooting OCP.
+    """One Gauss-Newton SQP step per call on the multiple-shooting OCP (or in two phases:
+    :meth:`prepare` before the measurement, :meth:`feedback` once it is in).
 
     Args:
         model: the prediction model.
@@ -98,11 +112,14 @@ class RtiSolver:
         config: the NMPC configuration.
     """
 
+    _prepared: _Prepared | None = None
+
     def __init__(
         self, model: PredictionModel, constraints: PathConstraints, config: NmpcConfig
     ) -> None:
         self.config = config
         self._observers: list[ProblemObserver] = []
+        self._prepared: _Prepared | None = None
         self.N = N = config.horizon_steps
         self.nx = model.nx
         self.ng = constraints.ng
@@ -170,6 +187,7 @@ class RtiSolver:
             state["_fns"] = None
             state["_terms"] = None
         state["_observers"] = []
+        state["_prepared"] = None  # a copy's native workspace is a fresh one
         return state
 
     def _make_native(
@@ -325,7 +343,8 @@ class RtiSolver:
     def solve(self, w: np.ndarray, x0: np.ndarray, P: np.ndarray,
               x_bounds: tuple[np.ndarray, np.ndarray] | None = None
               ) -> tuple[np.ndarray, RtiStats]:
-        """One RTI step from the guess ``w`` (already shifted) for the measured state ``x0``.
+        """One RTI step from the guess ``w`` (already shifted) for the measured state ``x0``:
+        :meth:`prepare` then :meth:`feedback`.
 
         Args:
             w: the linearisation point / warm start (n_w,).
@@ -343,8 +362,21 @@ class RtiSolver:
             SolverFailedError: the QP failed or produced a non-finite step.
             ValueError: a contact's friction coefficient in ``P`` is not positive.
         """
-        for observer in self._observers:
-            observer(w, x0, P, x_bounds)
+        self.prepare(w, P, x_bounds)
+        return self.feedback(x0)
+
+    def prepare(self, w: np.ndarray, P: np.ndarray,
+                x_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """The preparation phase of an RTI step (Diehl's; acados' ``rti_phase`` 1): the QP
+        linearised at ``w`` with parameters ``P`` (arguments as :meth:`solve`'s), everything
+        but the measured state, which :meth:`feedback` folds into the first stage. Node 0 of
+        ``w`` is the state expected at the feedback; the step is exact for any other.
+
+        Raises:
+            SolverFailedError: a stage function failed (``stage_eval``; nothing is prepared).
+            ValueError: a contact's friction coefficient in ``P`` is not positive.
+        """
+        self._prepared = None
         t0 = time.perf_counter()
         mu = P[self.params.friction][: self.n_contacts]
         if not (mu > 0.0).all():
@@ -353,19 +385,50 @@ class RtiSolver:
         native, lbw, ubw = self.native, self.lbw, self.ubw
         if x_bounds is not None:
             native, lbw, ubw = self._bounded(x_bounds)
+        w = np.array(w, dtype=float)
         if native is not None:
             try:
-                step = native.solve(w, x0, P)
+                native.prepare(w, P)
             except RuntimeError as exc:  # a stage function failed (non-finite input, ...)
+                raise SolverFailedError("stage_eval", -1,
+                                        (time.perf_counter() - t0) * 1e3) from exc
+        self._prepared = _Prepared(w, P, x_bounds, native, lbw, ubw,
+                                   (time.perf_counter() - t0) * 1e3)
+
+    @property
+    def prepared(self) -> bool:
+        """Whether a :meth:`prepare` awaits its :meth:`feedback`."""
+        return self._prepared is not None
+
+    def feedback(self, x0: np.ndarray) -> tuple[np.ndarray, RtiStats]:
+        """The feedback phase (acados' ``rti_phase`` 2): the measured state ``x0`` folded into
+        the QP the last :meth:`prepare` made, solved; the new plan and the statistics, whose
+        ``total_ms`` is this phase's alone (``prepare_ms`` is the preparation's).
+
+        Raises:
+            SolverFailedError: the QP failed or produced a non-finite step.
+            RuntimeError: nothing is prepared.
+        """
+        pr = self._prepared
+        if pr is None:
+            raise RuntimeError("RtiSolver.feedback: nothing is prepared")
+        w, P = pr.w, pr.P
+        for observer in self._observers:
+            observer(w, x0, P, pr.x_bounds)
+        t0 = time.perf_counter()
+        if pr.native is not None:
+            try:
+                step = pr.native.feedback(x0)
+            except RuntimeError as exc:
                 raise SolverFailedError("stage_eval", -1, (time.perf_counter() - t0) * 1e3) from exc
             dw, status, iters = step.dw, step.status, step.iterations
             prepare_ms, qp_ms, masked = step.prepare_ms, step.qp_ms, step.masked_rows
         else:
-            data = self.qp_data(w, x0, P, lbw, ubw)
+            data = self.qp_data(w, x0, P, pr.lbw, pr.ubw)
             t1 = time.perf_counter()
             sol = self.qp(h=data[0], g=data[1], a=data[2], lba=data[3], uba=data[4],
                           lbx=data[5], ubx=data[6])
-            prepare_ms, qp_ms = (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
+            prepare_ms, qp_ms = pr.prepare_ms + (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
             st = self.qp.stats()
             iters = int(st.get("iter_count", -1))
             status = st.get("return_status", "")

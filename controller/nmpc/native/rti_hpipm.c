@@ -11,6 +11,10 @@
  *     w = [x_0, u_0, x_1, u_1, ..., x_N].
  * The measured initial state is eliminated (HPIPM's stage 0 has no state): dx_0 = x0 - w_x0 is
  * folded into b_0, r_0 and the path-constraint bounds of stage 0.
+ * A tick comes in two phases, as acados' real-time iteration does: sl_rti_prepare evaluates the
+ * stage functions and loads the QP from the linearisation point and the parameters alone (no
+ * measurement), keeping stage 0's blocks; sl_rti_feedback folds the measured state into stage 0
+ * and solves. sl_rti_solve is the two back to back.
  * Box bounds of the state and of the input are those with a finite side; an infinite side is
  * masked out (HPIPM's bound masks), so it costs nothing.
  * All memory is allocated once in sl_rti_create; sl_rti_solve allocates nothing.
@@ -43,6 +47,11 @@ typedef struct {
     /* stage blocks (column-major), reused at every node */
     double *A, *B, *b, *Q, *S, *R, *q, *r, *C, *D, *g;
     double *dx0;
+    /* stage 0's blocks and linearisation point, kept by sl_rti_prepare for sl_rti_feedback */
+    double *A0, *S0, *C0, *D0, *b0, *r0, *g0, *u0, *x0_lin;
+    int prepared;                 /* 1 between a prepare and its feedback */
+    double prepare_ms;            /* how long the last prepare took */
+    int masked_prepare;           /* rows the last prepare masked (stages 1..N-1) */
     /* bounds: constant per node type; indices of the finite boxes */
     int nbx, nbu;
     int *idxbx, *idxbu;
@@ -148,6 +157,15 @@ sl_rti *sl_rti_create(int N, int nx, int nu, int ng, int np, void *stage, void *
     s->D = calloc((size_t)ng * nu + 1, sizeof(double));
     s->g = calloc((size_t)ng + 1, sizeof(double));
     s->dx0 = calloc((size_t)nx, sizeof(double));
+    s->A0 = calloc((size_t)nx * nx, sizeof(double));
+    s->S0 = calloc((size_t)nu * nx, sizeof(double));
+    s->C0 = calloc((size_t)ng * nx + 1, sizeof(double));
+    s->D0 = calloc((size_t)ng * nu + 1, sizeof(double));
+    s->b0 = calloc((size_t)nx, sizeof(double));
+    s->r0 = calloc((size_t)nu, sizeof(double));
+    s->g0 = calloc((size_t)ng + 1, sizeof(double));
+    s->u0 = calloc((size_t)nu, sizeof(double));
+    s->x0_lin = calloc((size_t)nx, sizeof(double));
 
     int nmax = nx > nu ? nx : nu;
     nmax = nmax > ng ? nmax : ng;
@@ -167,7 +185,8 @@ sl_rti *sl_rti_create(int N, int nx, int nu, int ng, int np, void *stage, void *
         !s->R || !s->q || !s->r || !s->C || !s->D || !s->g || !s->dx0 || !s->idxbx ||
         !s->idxbu || !s->xlo || !s->xhi || !s->ulo || !s->uhi || !s->glo || !s->ghi ||
         !s->lbm_x || !s->ubm_x || !s->lbm_u || !s->ubm_u || !s->lbm_g || !s->ubm_g || !s->lb ||
-        !s->ub || !s->row_lm || !s->row_um) {
+        !s->ub || !s->row_lm || !s->row_um || !s->A0 || !s->S0 || !s->C0 || !s->D0 || !s->b0 ||
+        !s->r0 || !s->g0 || !s->u0 || !s->x0_lin) {
         sl_rti_free(s);
         return NULL;
     }
@@ -252,7 +271,7 @@ void sl_rti_free(sl_rti *s) {
         s->arg, s->res, s->iw, s->cw, s->A, s->B, s->b, s->Q, s->S, s->R, s->q, s->r, s->C, s->D,
         s->g, s->dx0, s->idxbx, s->idxbu, s->xlo, s->xhi, s->ulo, s->uhi, s->glo, s->ghi,
         s->lbm_x, s->ubm_x, s->lbm_u, s->ubm_u, s->lbm_g, s->ubm_g, s->lb, s->ub, s->row_lm,
-        s->row_um, s->nx_v,
+        s->row_um, s->A0, s->S0, s->C0, s->D0, s->b0, s->r0, s->g0, s->u0, s->x0_lin, s->nx_v,
         s->nu_v, s->nbx_v, s->nbu_v, s->ng_v, s->zero_v, s->mem_dim, s->mem_qp, s->mem_sol,
         s->mem_arg, s->mem_ws,
     };
@@ -285,15 +304,15 @@ static void box_bounds(int nb, const int *idx, const double *lo, const double *h
  * step (its C row zero; check_state 0 at node 0, whose state is eliminated) and, over the input
  * box du in [ulo - u, uhi - u], lo <= D_i du <= hi on the finite sides of its bounds.
  */
-static int row_redundant(const sl_rti *s, int i, const double *u, int check_state,
-                         double lo, double hi) {
+static int row_redundant(const sl_rti *s, const double *C, const double *D, int i,
+                         const double *u, int check_state, double lo, double hi) {
     const int ng = s->ng, nx = s->nx, nu = s->nu;
     if (check_state)
         for (int j = 0; j < nx; ++j)
-            if (s->C[i + (size_t)j * ng] != 0.0) return 0;
+            if (C[i + (size_t)j * ng] != 0.0) return 0;
     double dmin = 0.0, dmax = 0.0; /* range of D_i du over the input box */
     for (int j = 0; j < nu; ++j) {
-        const double d = s->D[i + (size_t)j * ng];
+        const double d = D[i + (size_t)j * ng];
         if (d == 0.0) continue;
         const double a = d * (s->ulo[j] - u[j]), b = d * (s->uhi[j] - u[j]);
         dmin += a < b ? a : b; /* -inf where the side is open */
@@ -314,19 +333,48 @@ static void set_state_box(sl_rti *s, int k, const double *xk) {
 }
 
 /*
- * One RTI QP: linearise at w (n_w = N*(nx+nu) + nx) for the measured state x0 and stage
- * parameters P (np x (N+1), column-major: the parameters of node k are contiguous), solve and
- * write the step dw (n_w).
- * stats (out, 5): HPIPM status (0 converged, 1 iteration cap, 2 minimum step, 3 NaN), iterations,
- * milliseconds building the QP, milliseconds solving it, path rows masked as redundant.
- * Returns 0, or -1 when a stage function failed.
+ * The path rows of stage k (blocks C, D and values g at its linearisation point, input u):
+ * bounds of the step on the finite sides, and their masks (the redundant rows masked out where
+ * asked). Returns how many rows it masked.
  */
-int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, double *dw,
-                 double *stats) {
+static int set_path_rows(sl_rti *s, int k, const double *C, const double *D, const double *g,
+                         const double *u) {
+    const int ng = s->ng;
+    int masked = 0;
+    for (int i = 0; i < ng; ++i) {
+        s->lb[i] = s->lbm_g[i] > 0.0 ? s->glo[i] - g[i] : 0.0;
+        s->ub[i] = s->ubm_g[i] > 0.0 ? s->ghi[i] - g[i] : 0.0;
+    }
+    d_ocp_qp_set_lg(k, s->lb, &s->qp);
+    d_ocp_qp_set_ug(k, s->ub, &s->qp);
+    const double *lm = s->lbm_g, *um = s->ubm_g;
+    if (s->mask_redundant) {
+        for (int i = 0; i < ng; ++i) {
+            const int off = row_redundant(s, C, D, i, u, k > 0, s->lb[i], s->ub[i]);
+            s->row_lm[i] = off ? 0.0 : s->lbm_g[i];
+            s->row_um[i] = off ? 0.0 : s->ubm_g[i];
+            masked += off;
+        }
+        lm = s->row_lm;
+        um = s->row_um;
+    }
+    d_ocp_qp_set_lg_mask(k, lm, &s->qp);
+    d_ocp_qp_set_ug_mask(k, um, &s->qp);
+    return masked;
+}
+
+/*
+ * The preparation phase of one RTI QP: linearise at w (n_w = N*(nx+nu) + nx) with stage
+ * parameters P (np x (N+1), column-major: the parameters of node k are contiguous) and load
+ * every stage of the QP but stage 0's measured-state terms, which sl_rti_feedback adds.
+ * Returns 0, or -1 when a stage function failed (nothing is then prepared).
+ */
+int sl_rti_prepare(sl_rti *s, const double *w, const double *P) {
     const int N = s->N, nx = s->nx, nu = s->nu, ng = s->ng, np = s->np, nz = s->nz;
     const double t0 = now_ms();
-    for (int i = 0; i < nx; ++i) s->dx0[i] = x0[i] - w[i];
-    s->masked = 0;
+    s->prepared = 0;
+    s->masked_prepare = 0;
+    memcpy(s->x0_lin, w, sizeof(double) * nx);
 
     for (int k = 0; k < N; ++k) {
         const double *xk = w + (size_t)k * nz;
@@ -339,10 +387,15 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
                                      s->g};
         for (int i = 0; i < N_STAGE_OUT; ++i) s->res[i] = outs[i];
         if (s->stage(s->arg, s->res, s->iw, s->cw, 0)) return -1;
-        if (k == 0) {
-            gemv_add(nx, nx, s->A, s->dx0, s->b);  /* b_0 += A_0 dx_0 */
-            gemv_add(nu, nx, s->S, s->dx0, s->r);  /* r_0 += S_0 dx_0 */
-            gemv_add(ng, nx, s->C, s->dx0, s->g);  /* C_0 dx_0 moves into the bounds */
+        if (k == 0) {  /* kept: the measured state enters b_0, r_0 and g_0 in the feedback */
+            memcpy(s->A0, s->A, sizeof(double) * nx * nx);
+            memcpy(s->S0, s->S, sizeof(double) * nu * nx);
+            memcpy(s->C0, s->C, sizeof(double) * ng * nx);
+            memcpy(s->D0, s->D, sizeof(double) * ng * nu);
+            memcpy(s->b0, s->b, sizeof(double) * nx);
+            memcpy(s->r0, s->r, sizeof(double) * nu);
+            memcpy(s->g0, s->g, sizeof(double) * ng);
+            memcpy(s->u0, uk, sizeof(double) * nu);
         } else {
             d_ocp_qp_set_A(k, s->A, &s->qp);
             d_ocp_qp_set_Q(k, s->Q, &s->qp);
@@ -350,11 +403,11 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
             d_ocp_qp_set_q(k, s->q, &s->qp);
             if (ng > 0) d_ocp_qp_set_C(k, s->C, &s->qp);
             set_state_box(s, k, xk);
+            d_ocp_qp_set_b(k, s->b, &s->qp);
+            d_ocp_qp_set_r(k, s->r, &s->qp);
         }
         d_ocp_qp_set_B(k, s->B, &s->qp);
-        d_ocp_qp_set_b(k, s->b, &s->qp);
         d_ocp_qp_set_R(k, s->R, &s->qp);
-        d_ocp_qp_set_r(k, s->r, &s->qp);
         box_bounds(s->nbu, s->idxbu, s->ulo, s->uhi, s->lbm_u, s->ubm_u, uk, s->lb, s->ub);
         d_ocp_qp_set_lbu(k, s->lb, &s->qp);
         d_ocp_qp_set_ubu(k, s->ub, &s->qp);
@@ -362,25 +415,7 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
         d_ocp_qp_set_ubu_mask(k, s->ubm_u, &s->qp);
         if (ng > 0) {
             d_ocp_qp_set_D(k, s->D, &s->qp);
-            for (int i = 0; i < ng; ++i) {
-                s->lb[i] = s->lbm_g[i] > 0.0 ? s->glo[i] - s->g[i] : 0.0;
-                s->ub[i] = s->ubm_g[i] > 0.0 ? s->ghi[i] - s->g[i] : 0.0;
-            }
-            d_ocp_qp_set_lg(k, s->lb, &s->qp);
-            d_ocp_qp_set_ug(k, s->ub, &s->qp);
-            const double *lm = s->lbm_g, *um = s->ubm_g;
-            if (s->mask_redundant) {
-                for (int i = 0; i < ng; ++i) {
-                    const int off = row_redundant(s, i, uk, k > 0, s->lb[i], s->ub[i]);
-                    s->row_lm[i] = off ? 0.0 : s->lbm_g[i];
-                    s->row_um[i] = off ? 0.0 : s->ubm_g[i];
-                    s->masked += off;
-                }
-                lm = s->row_lm;
-                um = s->row_um;
-            }
-            d_ocp_qp_set_lg_mask(k, lm, &s->qp);
-            d_ocp_qp_set_ug_mask(k, um, &s->qp);
+            if (k > 0) s->masked_prepare += set_path_rows(s, k, s->C, s->D, s->g, uk);
         }
     }
     /* terminal node */
@@ -393,8 +428,33 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
     d_ocp_qp_set_Q(N, s->Q, &s->qp);
     d_ocp_qp_set_q(N, s->q, &s->qp);
     set_state_box(s, N, xN);
+    s->prepare_ms = now_ms() - t0;
+    s->prepared = 1;
+    return 0;
+}
 
+/*
+ * The feedback phase: the measured state x0 (nx) folded into the prepared QP's stage 0, the QP
+ * solved and the step dw (n_w) written; the QP stays prepared (another x0 may be fed back).
+ * stats (out, 5): HPIPM status (0 converged, 1 iteration cap, 2 minimum step, 3 NaN), iterations,
+ * milliseconds of the preparation, milliseconds of the feedback (stage 0 and the solve), path
+ * rows masked as redundant. Returns 0, or -2 when nothing is prepared.
+ */
+int sl_rti_feedback(sl_rti *s, const double *x0, double *dw, double *stats) {
+    const int N = s->N, nx = s->nx, nu = s->nu, ng = s->ng, nz = s->nz;
+    if (!s->prepared) return -2;
     const double t1 = now_ms();
+    for (int i = 0; i < nx; ++i) s->dx0[i] = x0[i] - s->x0_lin[i];
+    memcpy(s->b, s->b0, sizeof(double) * nx);
+    memcpy(s->r, s->r0, sizeof(double) * nu);
+    memcpy(s->g, s->g0, sizeof(double) * ng);
+    gemv_add(nx, nx, s->A0, s->dx0, s->b);  /* b_0 += A_0 dx_0 */
+    gemv_add(nu, nx, s->S0, s->dx0, s->r);  /* r_0 += S_0 dx_0 */
+    gemv_add(ng, nx, s->C0, s->dx0, s->g);  /* C_0 dx_0 moves into the bounds */
+    d_ocp_qp_set_b(0, s->b, &s->qp);
+    d_ocp_qp_set_r(0, s->r, &s->qp);
+    s->masked = s->masked_prepare;
+    if (ng > 0) s->masked += set_path_rows(s, 0, s->C0, s->D0, s->g, s->u0);
     d_ocp_qp_ipm_solve(&s->qp, &s->sol, &s->ipm_arg, &s->ws);
     int status = 0, iters = 0;
     d_ocp_qp_ipm_get_status(&s->ws, &status);
@@ -408,8 +468,19 @@ int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, 
     }
     stats[0] = status;
     stats[1] = iters;
-    stats[2] = t1 - t0;
+    stats[2] = s->prepare_ms;
     stats[3] = t2 - t1;
     stats[4] = s->masked;
     return 0;
+}
+
+/*
+ * One RTI QP, both phases: linearise at w with parameters P for the measured state x0, solve
+ * and write the step dw (stats as sl_rti_feedback's). Returns 0, or -1 when a stage function
+ * failed.
+ */
+int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, double *dw,
+                 double *stats) {
+    if (sl_rti_prepare(s, w, P)) return -1;
+    return sl_rti_feedback(s, x0, dw, stats);
 }

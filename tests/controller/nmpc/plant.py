@@ -54,7 +54,8 @@ class KinematicPlant:
 
 
 def run(controller, plant, seconds, on_step=None):
-    """Closed loop for ``seconds``; returns the list of infos."""
+    """Closed loop for ``seconds`` as the project's loop runs it (step, send, prepare); returns
+    the list of infos."""
     infos = []
     for k in range(int(round(seconds / plant.dt))):
         if on_step is not None:
@@ -62,4 +63,5 @@ def run(controller, plant, seconds, on_step=None):
         cmd = controller.step(plant.state())
         infos.append(controller.info)
         plant.apply(cmd)
+        controller.prepare()  # the next tick's preparation, once the command is out
     return infos
