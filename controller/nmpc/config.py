@@ -231,7 +231,7 @@ class SolverConfig(FiniteFrozenModel):
         "speed_abs", description="HPIPM's interior-point mode"
     )
     rti_phases: Literal["joint", "split"] = Field(
-        "joint",
+        "split",
         description="'joint': each tick linearises at the measured state and solves; 'split': "
         "the tick's preparation (guidance, parameters, the QP linearised at the predicted state) "
         "runs after the command is sent and the next tick only folds its measurement into the "

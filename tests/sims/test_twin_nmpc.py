@@ -24,6 +24,7 @@ def _loop(twin, ctrl, seconds, on_step=None):
             on_step(k)
         twin.apply(ctrl.step(twin.state()))
         twin.step()
+        ctrl.prepare()  # as the project's loop does once the command is out
         tels.append(twin.telemetry())
     return tels
 
@@ -41,7 +42,8 @@ def test_failure_mid_transport_on_the_twin(robot, cup, home_q, monkeypatch):
         def broken(*args, **kwargs):
             raise SolverFailedError("injected", 0, 0.0)
 
-        monkeypatch.setattr(ctrl.solver, "solve", broken)
+        monkeypatch.setattr(ctrl.solver, "solve", broken)  # in either phase of a tick
+        monkeypatch.setattr(ctrl.solver, "feedback", broken)
         tels = _loop(twin, ctrl, 3.5)
         assert ctrl.info.status == "fallback" and "injected" in ctrl.info.message
         last = tels[-1]
@@ -77,7 +79,8 @@ def test_failure_on_a_slippery_tray_levels_it_and_keeps_the_cup(robot, monkeypat
         def broken(*args, **kwargs):
             raise SolverFailedError("injected", 0, 0.0)
 
-        monkeypatch.setattr(ctrl.solver, "solve", broken)
+        monkeypatch.setattr(ctrl.solver, "solve", broken)  # in either phase of a tick
+        monkeypatch.setattr(ctrl.solver, "feedback", broken)
         tels = _loop(twin, ctrl, 3.0)
         last = tels[-1]
         assert ctrl.info.status == "fallback"

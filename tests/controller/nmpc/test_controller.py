@@ -113,12 +113,14 @@ def test_solver_failure_mid_run_stops_safely_and_recovers(fresh, robot, cup, mod
     run(fresh, plant, 1.2)
     speed_before = abs(plant.nu[0])
     assert speed_before > 0.2  # moving when the solver breaks
-    real_solve = fresh.solver.solve
+    real_solve, real_feedback = fresh.solver.solve, fresh.solver.feedback
 
     def broken(*args, **kwargs):
         raise SolverFailedError("injected", 3, 1.0)
 
+    # the QP fails in a joint tick and in the feedback into a prepared one alike
     monkeypatch.setattr(fresh.solver, "solve", broken)
+    monkeypatch.setattr(fresh.solver, "feedback", broken)
     infos = run(fresh, plant, 4.0)
     assert all(i.status == "fallback" for i in infos)
     assert "safe stop" in infos[-1].message and "injected" in infos[-1].message
@@ -131,6 +133,7 @@ def test_solver_failure_mid_run_stops_safely_and_recovers(fresh, robot, cup, mod
     assert infos[-1].failures >= len(infos)
     # the solver works again: the controller resumes and reaches the goal
     monkeypatch.setattr(fresh.solver, "solve", real_solve)
+    monkeypatch.setattr(fresh.solver, "feedback", real_feedback)
     infos = run(fresh, plant, 6.0)
     assert infos[-1].status == "ok"
     assert np.linalg.norm(plant.tray()[0] - goal.position) < 0.02
