@@ -47,6 +47,7 @@ SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("speed", ("speed",)),
     ("mpc", ("mpc",)),
     ("obstacles", ("obstacles",)),
+    ("robots", ("goals-gen3?", "mpc-gen3?")),
     ("sweep", ("sweep",)),
     ("telemetry", ("telemetry",)),
     ("load", ("load-thread", "load-process", "load-soak?")),

@@ -57,7 +57,8 @@ class PreparedTick:
     _ahead_ms: float = 0.0
 
     def _ahead_key(self) -> tuple:
-        return (id(self._guidance), self.friction_scale, tuple(self.frictions),
+        # the guidance itself (compared by identity; held, so that no new one takes its id)
+        return (self._guidance, self.friction_scale, tuple(self.frictions),
                 obstacle_kinds(self.obstacles), self._reach_tolerance)
 
     def _predicted_next(self) -> np.ndarray:
