@@ -174,6 +174,7 @@ class Twin:
         self._at_rest = [0.0] * (2 + robot.n_arm)
         self._motor_forces = [_MOTOR_FORCE] * len(self._arm)
         self._tray = links[TRAY_FRAME]
+        self._link_names = {i: name for name, i in links.items()}
         self._ee = links[robot.ee_frame]
         self._tray_ee = [self._tray, self._ee]  # read together (getLinkStates)
         self._setup_robot_dynamics()
@@ -309,6 +310,7 @@ class Twin:
                     f"q[{i}] = {q[i]:.4f} rad is outside the joint limits "
                     f"[{lim.q_lower[i]:.4f}, {lim.q_upper[i]:.4f}]"
                 )
+        old_payload = self._payload
         if payload is not None:
             self._payload = self._checked(payload)
         self._pose, self._q = pose, q.tolist()  # arm angles as floats (the hot path)
@@ -317,7 +319,7 @@ class Twin:
         self._k = 0
         self._metrics = TwinMetrics()
         self._set_robot(self._pose, self._q, self._at_rest)
-        self._spawn_payload()
+        self._spawn_payload(restore=old_payload)
         for _ in range(round(self.config.settle_s / self._dt)):
             self._set_robot(self._pose, self._q, self._at_rest)
             self._apply_payload_forces()
@@ -368,8 +370,9 @@ class Twin:
         Raises:
             ValueError: the payload is invalid or does not fit on the tray (nothing changes).
         """
+        old = self._payload
         self._payload = self._checked(payload)
-        self._spawn_payload()
+        self._spawn_payload(restore=old)
         self._zero_references()
 
     def set_cup(self, cup: CupConfig) -> None:
@@ -494,9 +497,36 @@ class Twin:
         payload.check((self._tray_size[0], self._tray_size[1]))
         return payload
 
-    def _spawn_payload(self) -> None:
+    def _spawn_payload(self, restore: Payload | None = None) -> None:
         """Remove the old bodies; spawn every object at its place on the tray (stacks on top
-        of their supports), moving with the tray, its water calm."""
+        of their supports), moving with the tray, its water calm.
+
+        Raises:
+            ValueError: an object would stand in the robot (:meth:`_overlap`); ``restore`` (the
+                payload before, where given) is spawned again first.
+        """
+        self._spawn_bodies()
+        overlap = self._overlap()
+        if overlap is not None:
+            if restore is not None:
+                self._payload = restore
+                self._spawn_bodies()
+            raise ValueError(f"payload: {overlap}")
+
+    def _overlap(self) -> str | None:
+        """The first object that stands in one of the robot's links (other than the tray) by
+        more than :data:`OVERLAP_M` where it is placed, in words; None when none does (it would
+        be knocked off the tray as the twin settles)."""
+        c = self._client
+        for it in self._items:
+            for pt in c.getClosestPoints(self._robot, it.body.body, 0.0):
+                if pt[3] != self._tray and pt[8] < -OVERLAP_M:
+                    return (f"{it.obj.name!r} stands {-pt[8] * 1e3:.0f} mm deep in the robot's "
+                            f"link {self._link_names.get(pt[3], pt[3])} where it is placed on "
+                            "the tray (move it on the tray, or the tray away from the arm)")
+        return None
+
+    def _spawn_bodies(self) -> None:
         for it in self._items:
             it.body.remove()
         self._items = []
@@ -706,6 +736,10 @@ class Twin:
         self._update_payload()
         if self._record_steps:
             self._record_truth()
+
+
+#: How deep an object may stand in a robot link at its place on the tray, m (less is a touch).
+OVERLAP_M = 1e-3
 
 
 def _on_top(support: PayloadObject, x: float, y: float) -> bool:

@@ -165,3 +165,38 @@ def test_set_payload_and_bad_payloads(robot) -> None:
         assert [o.name for o in twin.telemetry().objects] == ["saucer", "espresso"]
         twin.reset((0.0, 0.0, 0.0), twin.state().q, payload=CupConfig(fill_height=0.05))
         assert twin.payload.names == ["cup"] and twin.cup.fill_height == 0.05
+
+
+def test_an_object_placed_inside_the_arm_is_refused_naming_it_and_nothing_changes(
+        tmp_path) -> None:
+    """The Gen3 with its tray 5 cm beyond the flange (instead of the shipped 15 cm): the
+    waiter's glass stands in the wrist. Reset and set_payload say so in one line and keep the
+    payload there was, instead of the glass being knocked off as the twin settles."""
+    import warnings
+
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import (
+        ROBOTS_DIR,
+        RobotFileWarning,
+        load_robot_description,
+    )
+    from sloshless.sims.scenario import load_scenario, scenarios_dir
+
+    text = (ROBOTS_DIR / "jackal-gen3.yaml").read_text()
+    assert "xyz: [0.0, 0.0, 0.15]" in text
+    text = text.replace("xyz: [0.0, 0.0, 0.15]", "xyz: [0.0, 0.0, 0.05]").replace(
+        "urdf: gen3/", f"urdf: {ROBOTS_DIR / 'gen3'}/")
+    (tmp_path / "gen3-short.yaml").write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)  # its meshes are not vendored
+        gen3 = RobotModel(load_robot_description(tmp_path / "gen3-short.yaml"))
+    waiter = load_scenario(scenarios_dir() / "waiter.yaml").payload
+    with Twin(gen3, CupConfig()) as twin:
+        twin.reset((0.0, 0.0, 0.0), gen3.home)
+        with pytest.raises(ValueError, match=r"payload: 'left' stands \d+ mm deep in the "
+                                             r"robot's link \w+ where it is placed"):
+            twin.set_payload(waiter)
+        assert [o.name for o in twin.metrics().objects] == ["cup"]  # the one cup, still
+        with pytest.raises(ValueError, match="'left' stands"):
+            twin.reset((0.0, 0.0, 0.0), gen3.home, payload=waiter)
+        assert [o.name for o in twin.metrics().objects] == ["cup"]

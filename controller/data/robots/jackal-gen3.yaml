@@ -15,7 +15,10 @@ arm:
   home: [0.0, 0.26, 3.14, -2.27, 0.0, 0.96, 1.57]          # Kinova's home, rad, root to tip
   limits: {acceleration: 3.0, jerk: 30.0}                  # rad/s^2, rad/s^3, every joint
 tray:
-  xyz: [0.0, 0.0, 0.05]          # tray centre in EndEffector_Link, m
+  # tray centre in EndEffector_Link, m: on a 15 cm bracket beyond the flange, as the Jaco2's,
+  # so that a payload's back row clears the wrist (at 5 cm the waiter's glass and bottle stood
+  # in the bracelet and fell as the twin settled)
+  xyz: [0.0, 0.0, 0.15]
   level_at_home: true
   size: [0.28, 0.22, 0.008]      # m
   mass: 0.25                     # kg
