@@ -19,7 +19,7 @@ class KinematicPlant:
         self.friction = friction or cup.friction
         self.base = np.asarray(base_pose, float).copy()
         self.q = np.asarray(q, float).copy()
-        self.nu = np.zeros(8)
+        self.nu = np.zeros(robot.n_base_inputs + robot.n_arm)  # (v, omega, dq)
         self.t = 0.0
         self.water = SloshSimulator.from_cup(cup)
         self.margins: list[tuple[float, float, float]] = []

@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.robot_description import default_robot_description
 from tests.app.rosbridge_peer import RosbridgePeer
 
 pytestmark = pytest.mark.slow
@@ -31,7 +31,8 @@ def robot():
     peer = RosbridgePeer().start()
     with contextlib.suppress(OSError):
         os.sched_setscheduler(peer._thread.native_id, os.SCHED_FIFO, os.sched_param(60))
-    peer.q, peer.dq = list(kin.HOME_Q), [0.0] * 6
+    robot_file = default_robot_description()
+    peer.q, peer.dq = list(robot_file.home), [0.0] * robot_file.n_arm
     peer.pose, peer.twist = (0.0, 0.0, 0.0), (0.0, 0.0)
     peer.integrate = True
     yield peer
