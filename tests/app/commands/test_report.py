@@ -157,6 +157,19 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
         assert int(row[1]) == c["n"]
         assert float(row[2].split(" %")[0]) == pytest.approx(c["spill_rate"] * 100, abs=0.5)
         assert float(row[6]) == pytest.approx(c["reach_time_s_median"], abs=0.005)
+    gen3 = "Another robot: a Kinova Gen3 (7 joints) on the Jackal"
+    g3 = runs["goals-gen3"].output
+    [row] = table(page, gen3, 0)
+    assert [int(row[0]), int(row[1].strip("*")), int(row[2])] == [
+        g3["n"], g3["reached"], g3["spilled"]]
+    if "mpc-gen3" in runs:
+        m3 = runs["mpc-gen3"].output
+        rows = table(page, gen3, 1 if not g3["failures"] else 2)
+        assert [r[0] for r in rows] == [s["scenario"] for s in m3["scenarios"]]
+        assert [r[4] for r in rows] == ["yes" if s["all_reached"] else "no"
+                                        for s in m3["scenarios"]]
+        assert [float(r[6]) for r in rows] == [
+            pytest.approx(s["max_cup_slip_m"] * 1000, abs=0.005) for s in m3["scenarios"]]
     rl = [runs[n].output for n in ("rl", "rl-cup") if n in runs]
     rows = table(page, "RL")
     assert [r[0].strip("`") for r in rows] == [o["env"] for o in rl]
