@@ -42,9 +42,12 @@ def test_bench_speed_splits_the_tick_and_measures_both_variants(capsys):
         assert row["scenario"] == "straight-2m" and row["all_reached"] and not row["spilled"]
         assert row["ticks"] > 100 and row["qp_iterations_mean"] > 0
         assert 0 < row["tick_ms_p50"] <= row["tick_ms_p99"] <= row["tick_ms_max"]
-        # each part of the split is part of its tick (tick by tick, so in the medians too)
-        assert 0 < row["qp_ms_p50"] <= row["tick_ms_p50"]
-        assert 0 < row["stage_ms_p50"] <= row["tick_ms_p50"] and row["python_ms_p50"] >= 0
+        # the QP is part of a solved tick (the tick's percentiles also count the ticks that
+        # only hold at the goal, shorter); the tick runs in two phases: its stage functions in
+        # the preparation before it
+        assert 0 < row["qp_ms_p50"] <= row["tick_ms_max"] and row["python_ms_p50"] >= 0
+        assert row["prepared_share"] > 0.9
+        assert 0 < row["stage_ms_p50"] <= row["ahead_ms_p50"]
         assert row["twin_ms_per_sim_s"] > 0 and row["realtime_factor"] > 0
         assert v["summary"]["failures"] == 0 and v["summary"]["all_ok"]
     assert out["variants"]["hpipm-defaults"]["solver"] == {"qp_mu0": 10, "qp_mu_tol": 1e-8}
