@@ -325,6 +325,8 @@ def run_report(args: argparse.Namespace) -> int:
         if args.run is not None:
             for name in run_names(args.run, runs):
                 runs[name] = rerun(name, runs[name], results_dir)
+        if args.add is not None or args.run is not None:
+            runs = load_runs(results_dir)  # with any run stored beside this one meanwhile
         page = render(runs)
     except ReportError as exc:
         return error("report", str(exc))
