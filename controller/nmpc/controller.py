@@ -210,24 +210,19 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         ref_nu = self._sent[0] if len(self._sent) == self._lat_ticks + 1 else self._nu
         gap = np.inf if self._nu is None else np.max(np.abs(ref_nu - nu_meas))
         ahead = self._take_ahead(t)
-        self._x_next = None
+        self._t_next = None
         if gap > self.config.solver.resync_velocity:
             self._nu, self._acc = nu_meas.copy(), np.zeros(self.layout.n_nu)
             ahead = False
         x0 = np.concatenate([base, q, self._nu, self._acc, self._slosh])
         if self._guidance is None:
             return self._brake(base, q, "no goal: holding", t0, idle=True, x0=x0)
-        if not ahead:
-            p_tray, R_tray = self.robot.frame_pose(base, q, TRAY_FRAME)
-            self._guidance.advance(t, p_tray)
-            refs = self._guidance.horizon_references(self._node_times)
-            P = self._params(t, self._hold(p_tray, R_tray, refs.arrival[0]), refs)
-            w_guess = self._shifted_guess(x0)
         try:
             if ahead:
                 w, st = self.solver.feedback(x0)
             else:
-                w, st = self.solver.solve(w_guess, x0, P)
+                P = self._tick_params(t, x0)
+                w, st = self.solver.solve(self._shifted_guess(x0), x0, P)
             elapsed = (time.perf_counter() - t0) * 1e3
             budget = self.config.solver.time_budget_ms
             if budget is not None and elapsed > budget:
@@ -241,7 +236,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         X, U = self.solver.layout.split(w)
         jerk = U[0, self.solver.inputs.jerk]
         info = self._advance_chain(x0, jerk, tau)
-        self._x_next, self._t_next = self._predicted_next(), t + tau
+        self._t_next = t + tau
         info.update(
             status="ok",
             message="",

@@ -189,7 +189,6 @@ class _Driver:
         self.create = sym("sl_rti_create", vp, i, i, i, i, i, vp, vp, vp, vp,
                           _F64, _F64, _F64, _F64, _F64, _F64, i, i, d, i,
                           i, ctypes.POINTER(ctypes.c_char_p), _F64)
-        self.solve = sym("sl_rti_solve", i, vp, _F64, _F64, _F64, _F64, _F64)
         self.prepare = sym("sl_rti_prepare", i, vp, _F64, _F64)
         self.feedback = sym("sl_rti_feedback", i, vp, _F64, _F64, _F64)
         self.free = sym("sl_rti_free", None, vp)
@@ -289,20 +288,6 @@ class NativeRti:
         self._dw = np.zeros(self.n_w)
         self._stats = np.zeros(5)
 
-    def solve(self, w: np.ndarray, x0: np.ndarray, P: np.ndarray) -> NativeStep:
-        """Linearise at ``w`` for the state ``x0`` and parameters ``P (n_p, N+1)``; solve (both
-        phases, :meth:`prepare` then :meth:`feedback`, in one call).
-
-        Raises:
-            ValueError: wrong sizes.
-            RuntimeError: a stage function failed.
-        """
-        w, Pn = self._checked(w, P)
-        x0 = self._checked_x0(x0)
-        if self._lib.solve(self._handle, w, x0, Pn, self._dw, self._stats) != 0:
-            raise RuntimeError("a CasADi stage function failed in the HPIPM driver")
-        return self._step()
-
     def prepare(self, w: np.ndarray, P: np.ndarray) -> None:
         """The preparation phase: linearise at ``w`` with parameters ``P (n_p, N+1)`` and load
         the QP, all but the measured state's terms (:meth:`feedback` adds them). Node 0 of
@@ -312,7 +297,11 @@ class NativeRti:
             ValueError: wrong sizes.
             RuntimeError: a stage function failed (nothing is prepared then).
         """
-        w, Pn = self._checked(w, P)
+        w = np.ascontiguousarray(w, dtype=float)
+        Pn = np.ascontiguousarray(np.asarray(P, dtype=float).T)  # node k's parameters contiguous
+        if w.shape != (self.n_w,) or Pn.shape != (self.N + 1, self.n_p):
+            raise ValueError(f"w {w.shape}, P {np.shape(P)}: expected ({self.n_w},), "
+                             f"({self.n_p}, {self.N + 1})")
         if self._lib.prepare(self._handle, w, Pn) != 0:
             raise RuntimeError("a CasADi stage function failed in the HPIPM driver")
 
@@ -323,26 +312,11 @@ class NativeRti:
             ValueError: a wrong size.
             RuntimeError: nothing prepared (no :meth:`prepare` succeeded on this workspace).
         """
-        x0 = self._checked_x0(x0)
-        if self._lib.feedback(self._handle, x0, self._dw, self._stats) != 0:
-            raise RuntimeError("the HPIPM driver has no prepared QP to feed back into")
-        return self._step()
-
-    def _checked(self, w: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        w = np.ascontiguousarray(w, dtype=float)
-        Pn = np.ascontiguousarray(np.asarray(P, dtype=float).T)  # node k's parameters contiguous
-        if w.shape != (self.n_w,) or Pn.shape != (self.N + 1, self.n_p):
-            raise ValueError(f"w {w.shape}, P {np.shape(P)}: expected ({self.n_w},), "
-                             f"({self.n_p}, {self.N + 1})")
-        return w, Pn
-
-    def _checked_x0(self, x0: np.ndarray) -> np.ndarray:
         x0 = np.ascontiguousarray(x0, dtype=float)
         if x0.shape != (self.nx,):
             raise ValueError(f"x0 {x0.shape}: expected ({self.nx},)")
-        return x0
-
-    def _step(self) -> NativeStep:
+        if self._lib.feedback(self._handle, x0, self._dw, self._stats) != 0:
+            raise RuntimeError("the HPIPM driver has no prepared QP to feed back into")
         s = self._stats
         return NativeStep(self._dw.copy(), int(s[0]), int(s[1]), float(s[2]), float(s[3]),
                           int(s[4]))

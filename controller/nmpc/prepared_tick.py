@@ -49,10 +49,8 @@ class PreparedTick:
     """Mixin of :class:`controller.nmpc.controller.NmpcController`: the preparation phase."""
 
     _ahead: _Ahead | None = None
-    #: the state the next tick's command is expected to act from, and when (s): set by an ok
-    #: tick of the transport, else None
-    _x_next: np.ndarray | None = None
-    _t_next: float = 0.0
+    #: when the next tick's command acts (s): set by a tick that followed the plan, else None
+    _t_next: float | None = None
     #: wall-clock ms of the last preparation (0 when none ran)
     _ahead_ms: float = 0.0
 
@@ -69,22 +67,29 @@ class PreparedTick:
         x[L.nu], x[L.acc], x[L.slosh_all] = self._nu, self._acc, self._slosh
         return x
 
+    def _tick_params(self, t: float, x0: np.ndarray) -> np.ndarray:
+        """The stage parameters of the tick whose command acts at ``t`` (s) from the state
+        ``x0``: the guidance moved on to ``t`` with the tray where ``x0`` puts it, and the hold
+        at the goal judged there. Both phases of a tick make them so (the joint tick from the
+        measured state, the preparation from the predicted one)."""
+        L = self.layout
+        p_tray, R_tray = self.robot.frame_pose(x0[L.pose], x0[L.arm], TRAY_FRAME)
+        self._guidance.advance(t, p_tray)
+        refs = self._guidance.horizon_references(self._node_times)
+        return self._params(t, self._hold(p_tray, R_tray, refs.arrival[0]), refs)
+
     def prepare(self) -> None:
         """Prepare the next tick's QP now (module docstring); a no-op unless the controller
         runs its tick in two phases and the last tick followed the plan. Never raises: a
         preparation that fails leaves the next tick to be the joint one."""
         self._ahead = None
         self._ahead_ms = 0.0
-        x = self._x_next
-        if self.config.solver.rti_phases != "split" or x is None or self._guidance is None:
+        t = self._t_next
+        if self.config.solver.rti_phases != "split" or t is None or self._guidance is None:
             return
         t0 = time.perf_counter()
-        L, t = self.layout, self._t_next
-        base, q = x[L.pose], x[L.arm]
-        p_tray, R_tray = self.robot.frame_pose(base, q, TRAY_FRAME)
-        self._guidance.advance(t, p_tray)
-        refs = self._guidance.horizon_references(self._node_times)
-        P = self._params(t, self._hold(p_tray, R_tray, refs.arrival[0]), refs)
+        x = self._predicted_next()
+        P = self._tick_params(t, x)
         try:
             self.solver.prepare(self._shifted_guess(x), P)
         except (SolverFailedError, ValueError):

@@ -112,8 +112,6 @@ class RtiSolver:
         config: the NMPC configuration.
     """
 
-    _prepared: _Prepared | None = None
-
     def __init__(
         self, model: PredictionModel, constraints: PathConstraints, config: NmpcConfig
     ) -> None:

@@ -14,10 +14,10 @@
  * A tick comes in two phases, as acados' real-time iteration does: sl_rti_prepare evaluates the
  * stage functions and loads the QP from the linearisation point and the parameters alone (no
  * measurement), keeping stage 0's blocks; sl_rti_feedback folds the measured state into stage 0
- * and solves. sl_rti_solve is the two back to back.
+ * and solves (RtiSolver.solve calls the two back to back).
  * Box bounds of the state and of the input are those with a finite side; an infinite side is
  * masked out (HPIPM's bound masks), so it costs nothing.
- * All memory is allocated once in sl_rti_create; sl_rti_solve allocates nothing.
+ * All memory is allocated once in sl_rti_create; a prepare or a feedback allocates nothing.
  */
 #define _POSIX_C_SOURCE 200809L /* clock_gettime */
 #include <math.h>
@@ -472,15 +472,4 @@ int sl_rti_feedback(sl_rti *s, const double *x0, double *dw, double *stats) {
     stats[3] = t2 - t1;
     stats[4] = s->masked;
     return 0;
-}
-
-/*
- * One RTI QP, both phases: linearise at w with parameters P for the measured state x0, solve
- * and write the step dw (stats as sl_rti_feedback's). Returns 0, or -1 when a stage function
- * failed.
- */
-int sl_rti_solve(sl_rti *s, const double *w, const double *x0, const double *P, double *dw,
-                 double *stats) {
-    if (sl_rti_prepare(s, w, P)) return -1;
-    return sl_rti_feedback(s, x0, dw, stats);
 }
