@@ -59,7 +59,7 @@ def test_estop_brakes_aborts_and_holds(client: TestClient, bridge: FakeBridge) -
     goal = client.get(f"/api/goals/{g['id']}").json()
     assert goal["status"] == "aborted" and goal["message"] == "e-stop"
     wait_for(lambda: bridge.cmd.v == 0.0 and bridge.cmd.omega == 0.0 and not np.any(bridge.cmd.dq))
-    assert client.get("/api/state").json()["estop"] is True
+    assert wait_for(lambda: client.get("/api/state").json()["estop"] is True, timeout=2.0)
     assert client.post("/api/estop/release").json() == {"estop": False, "aborted": []}
     assert client.post("/api/goals", json={"position": near_goal()}).status_code == 201
 

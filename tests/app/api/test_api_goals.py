@@ -26,8 +26,10 @@ def test_post_goal_is_created_and_reached(client: TestClient) -> None:
     assert done["status"] == "reached", done
     assert done["distance_m"] < 0.03
     assert done["finished_t"] >= done["started_t"] >= done["created_t"]
-    frame = client.get("/api/state").json()
-    assert frame["goal"] == {"id": body["id"], "status": "reached"}
+    # the frame follows within a telemetry period or two (it is encoded at the telemetry rate,
+    # in the loop's process)
+    assert wait_for(lambda: client.get("/api/state").json()["goal"]
+                    == {"id": body["id"], "status": "reached"}, timeout=2.0)
 
 
 def test_new_goal_preempts_unless_queued(client: TestClient) -> None:
