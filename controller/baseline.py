@@ -360,7 +360,8 @@ class BaselineController:
         p, R = self.robot.frame_pose(state.base_pose, state.q, TRAY_FRAME)
         e_rot = pin.log3(rot_z(yaw_ref) @ R.T)  # world axes
         twist = np.concatenate([v_ff + cfg.k_pos * (p_ref - p), w_ff + cfg.k_rot * e_rot])
-        J = self.robot.whole_body_jacobian(state.base_pose, state.q, TRAY_FRAME)[:, 2:]
+        J = self.robot.whole_body_jacobian(state.base_pose, state.q, TRAY_FRAME)
+        J = J[:, self.robot.n_base_inputs:]
         dq = damped_least_squares(J, twist, cfg.damping)
         scale = float(np.max(np.abs(dq) / self._max_dq))
         if scale > 1.0:

@@ -1,8 +1,9 @@
 """What every controller takes and returns, and what every robot bridge reports.
 
-All controllers map (state, goal) to commands at the control rate: base twist (v, omega) and one
-velocity per arm joint (root to tip), what a velocity-controlled diff-drive base and arm accept
-(the default robot: a Jackal and a Jaco2). Units: m, rad, s.
+All controllers map (state, goal) to commands at the control rate: the base's velocity (``v``,
+``omega``, and ``vy`` for an omni base) and one velocity per arm joint (root to tip), what a
+velocity-controlled base and arm accept (the default robot: a Jackal and a Jaco2). The base's
+velocity inputs are its kind's (:mod:`controller.base_motion`). Units: m, rad, s.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from sloshless.controller.angles import wrap_angle
+from sloshless.controller.base_motion import BaseMotion
 
 
 @dataclass(frozen=True)
@@ -44,7 +46,10 @@ class RobotState:
     Attributes:
         t: time, s.
         base_pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
-        base_twist: ``(v, omega)``: forward speed (m/s) and yaw rate (rad/s).
+        base_twist: the base's velocity inputs (:class:`~controller.base_motion.BaseMotion`):
+            ``(v, omega)`` of a diff-drive base, forward speed (m/s) and yaw rate (rad/s);
+            ``(vx, vy, omega)`` of an omni one (m/s in ``base_link`` axes, rad/s); none of a
+            fixed one.
         q: the arm's joint angles, rad, root to tip (the URDF's joint coordinates).
         dq: the arm's joint rates, rad/s, root to tip.
     """
@@ -61,14 +66,26 @@ class Command:
     """A velocity command, held until the next one.
 
     Attributes:
-        v: base forward speed, m/s.
+        v: base forward speed, m/s (``base_link`` x).
         omega: base yaw rate, rad/s.
         dq: the arm's joint rates, rad/s, root to tip.
+        vy: base sideways speed, m/s (``base_link`` y; an omni base's, else 0).
     """
 
     v: float
     omega: float
     dq: np.ndarray
+    vy: float = 0.0
+
+    @classmethod
+    def of_inputs(cls, base: BaseMotion, nu_base, dq) -> Command:
+        """The command of a ``base``'s velocity inputs ``nu_base`` and joint rates ``dq``."""
+        v, vy, omega = base.to_command(nu_base)
+        return cls(v, omega, np.asarray(dq, float), vy)
+
+    def base_inputs(self, base: BaseMotion) -> list[float]:
+        """This command's velocity inputs of a ``base`` (what its ``base_twist`` reads)."""
+        return base.of_command(self.v, self.vy, self.omega)
 
     @classmethod
     def zero(cls, n_arm: int | None = None) -> Command:
@@ -81,7 +98,8 @@ class Command:
         return cls(0.0, 0.0, np.zeros(n_arm))
 
     def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite([self.v, self.omega, *np.asarray(self.dq).ravel()])))
+        return bool(np.all(np.isfinite([self.v, self.omega, self.vy,
+                                        *np.asarray(self.dq).ravel()])))
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,6 @@ joints by name, never by index.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from functools import lru_cache
 from importlib import resources
@@ -25,6 +24,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from sloshless.controller.base_motion import BaseMotion, integrate_twist
 from sloshless.controller.robot_config import ArmMount, BaseConfig, RobotConfig, TrayConfig
 from sloshless.controller.robot_description import (
     RobotDescription,
@@ -267,7 +267,12 @@ class RobotModel:
     def n_base_inputs(self) -> int:
         """The base's velocity inputs: 2 ``(v, omega)`` for ``diff_drive``, 3 ``(vx, vy, omega)``
         for ``omni``, 0 for ``fixed``."""
-        return {"diff_drive": 2, "omni": 3, "fixed": 0}[self.base_kind]
+        return self.base_motion.n
+
+    @property
+    def base_motion(self) -> BaseMotion:
+        """How the base moves (:mod:`controller.base_motion`)."""
+        return self.description.base_motion
 
     def whole_body_jacobian(
         self, base_pose: Sequence[float], q: Sequence[float], frame: str = TRAY_FRAME
@@ -357,28 +362,10 @@ def manipulability(q: Sequence[float] | np.ndarray) -> float:
 
 
 def integrate_unicycle(pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:
-    """Exact pose after ``dt`` s at constant forward speed ``v`` and yaw rate ``omega``.
-
-    Args:
-        pose: ``(x, y, yaw)`` of ``base_link`` in the world, m, m, rad.
-        v: forward speed, m/s.
-        omega: yaw rate, rad/s.
-        dt: duration, s.
-
-    Returns:
-        The new pose ``(x, y, yaw)`` (the robot moves along a circular arc, or straight).
-    """
-    x, y, yaw = (float(c) for c in pose)
-    dyaw = omega * dt
-    if abs(dyaw) < 1e-9:  # straight (second-order term of the arc kept)
-        mid = yaw + 0.5 * dyaw
-        return np.array([x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), yaw + dyaw])
-    r = v / omega
-    return np.array([
-        x + r * (math.sin(yaw + dyaw) - math.sin(yaw)),
-        y - r * (math.cos(yaw + dyaw) - math.cos(yaw)),
-        yaw + dyaw,
-    ])
+    """Exact pose ``(x, y, yaw)`` (world, m, m, rad) after ``dt`` s at constant forward speed
+    ``v`` (m/s) and yaw rate ``omega`` (rad/s): a circular arc, or straight
+    (:func:`controller.base_motion.integrate_twist` without sideways speed)."""
+    return integrate_twist(pose, v, 0.0, omega, dt)
 
 
 def damped_least_squares(J: np.ndarray, twist: np.ndarray, damping: float) -> np.ndarray:

@@ -190,5 +190,5 @@ class TrajectoryReplay:
         E = R_goal @ R.T
         rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
         err = np.concatenate([np.asarray(self.goal.position, float) - p, rot])
-        J = self.robot.whole_body_jacobian(pose, q, TRAY_FRAME)[:, 2:]
+        J = self.robot.whole_body_jacobian(pose, q, TRAY_FRAME)[:, self.robot.n_base_inputs:]
         return self.gains.goal * (np.linalg.pinv(J, rcond=1e-3) @ err)

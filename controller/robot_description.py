@@ -36,6 +36,7 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
+from sloshless.controller.base_motion import BaseMotion, base_motion
 from sloshless.controller.collision_spheres import (
     LinkSphere,
     SphereCover,
@@ -145,6 +146,11 @@ class RobotDescription:
     def base_kind(self) -> str:
         """``diff_drive``, ``omni`` or ``fixed``."""
         return self.spec.base.kind
+
+    @property
+    def base_motion(self) -> BaseMotion:
+        """How the base moves: its velocity inputs (:mod:`controller.base_motion`)."""
+        return base_motion(self.spec.base.kind)
 
     @property
     def base_limits(self) -> BaseLimits | None:

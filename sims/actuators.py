@@ -1,10 +1,12 @@
 """The robot's actuators in the twin: velocity commands in, exact kinematic motion out.
 
-The Jackal takes ``(v, omega)``: forward speed of ``base_link`` along its heading (m/s) and yaw
-rate (rad/s); it cannot move sideways. The Jaco2 takes six joint rates (rad/s). Both are
-clamped to their limits, follow a new command either at once or along a linear ramp over one
-control period, and are integrated exactly: the unicycle along its arc, the joints linearly.
-Pure NumPy; pybullet only sees the result.
+The base takes its kind's velocity inputs (:mod:`controller.base_motion`): a diff-drive base
+such as the Jackal ``(v, omega)``, forward speed of ``base_link`` along its heading (m/s) and yaw
+rate (rad/s), never sideways; an omni base ``(vx, vy, omega)``; a fixed base none. The arm takes
+one rate per joint (rad/s). All are clamped to their limits (linear inputs to the speed limit,
+the yaw rate to its own), follow a new command either at once or along a linear ramp over one
+control period, and are integrated exactly: the base along its arc, the joints linearly. Pure
+NumPy; pybullet only sees the result.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sloshless.controller.base_motion import BaseMotion, base_motion
 from sloshless.controller.interface import Command
 
 
@@ -22,7 +25,7 @@ class ActuatorLimits:
     """Limits of the velocity-controlled robot.
 
     Attributes:
-        max_v: |v| limit, m/s.
+        max_v: |v| limit (and |vy| of an omni base), m/s.
         max_omega: |omega| limit, rad/s.
         max_base_acc: |dv/dt| limit, m/s^2.
         max_base_alpha: |domega/dt| limit, rad/s^2.
@@ -64,14 +67,19 @@ class Actuators:
             command with, s (0: none).
         arm_lag_s: the same for the joint rates, s.
         dt: the physics step the lag is discretised for, s (needed with a lag).
+        base: the base's kind of motion (its inputs); default diff drive.
     """
 
     def __init__(self, limits: ActuatorLimits, ramp_steps: int, base_lag_s: float = 0.0,
-                 arm_lag_s: float = 0.0, dt: float | None = None) -> None:
+                 arm_lag_s: float = 0.0, dt: float | None = None,
+                 base: BaseMotion | None = None) -> None:
         self.limits = limits
+        self.base = base or base_motion("diff_drive")
         self.ramp_steps = max(1, int(ramp_steps))
         self.n_arm = n_arm = len(limits.max_dq)
-        lags = np.array([base_lag_s, base_lag_s] + [arm_lag_s] * n_arm, dtype=float)
+        #: the base's inputs (the first entries of every velocity vector)
+        self.n_base = nb = self.base.n
+        lags = np.array([base_lag_s] * nb + [arm_lag_s] * n_arm, dtype=float)
         if np.any(lags > 0) and not dt:
             raise ValueError("Actuators: a lag needs the physics step dt")
         # exact discretisation of dy/dt = (ref - y) / tau over one step (1: no lag)
@@ -91,9 +99,9 @@ class Actuators:
 
     def reset(self) -> None:
         """Standing still, no command."""
-        n = 2 + self.n_arm
-        self._vel = [0.0] * n  # (v, omega, dq...) now
-        self.target = np.zeros(n)  # clamped command (v, omega, dq...)
+        n = self.n_base + self.n_arm
+        self._vel = [0.0] * n  # (base inputs..., dq...) now
+        self.target = np.zeros(n)  # clamped command (base inputs..., dq...)
         self._target = [0.0] * n
         self._start = [0.0] * n
         self._ref = [0.0] * n  # the lag's input (the ramped command) at the last step
@@ -102,38 +110,45 @@ class Actuators:
 
     @property
     def twist(self) -> np.ndarray:
-        """``(v, omega)`` now, m/s and rad/s (a new array)."""
-        return np.array(self._vel[:2])
+        """The base's inputs now (``(v, omega)`` of a diff-drive base), m/s and rad/s (a new
+        array)."""
+        return np.array(self._vel[:self.n_base])
 
     @property
     def dq(self) -> np.ndarray:
         """The arm's joint rates now, rad/s (a new array)."""
-        return np.array(self._vel[2:])
+        return np.array(self._vel[self.n_base:])
 
     @property
     def velocity(self) -> list[float]:
-        """``(v, omega, dq...)`` now as floats (a new list)."""
+        """``(base inputs..., dq...)`` now as floats (a new list)."""
         return list(self._vel)
 
     def clamp(self, cmd: Command) -> np.ndarray:
-        """``(v, omega, dq...)`` of ``cmd`` within the velocity limits (joint rates scaled
-        jointly, so the direction of the arm's motion is kept).
+        """``(base inputs..., dq...)`` of ``cmd`` within the velocity limits (joint rates
+        scaled jointly, so the direction of the arm's motion is kept).
 
         Raises:
-            ValueError: the command is not finite or ``dq`` does not have 6 entries.
+            ValueError: the command is not finite, ``dq`` does not have one rate per joint, or
+                it moves a base sideways (or at all) that cannot.
         """
         dq = np.asarray(cmd.dq, dtype=float).reshape(-1)
         if dq.shape != (self.n_arm,):
             raise ValueError(f"Command.dq: expected {self.n_arm} joint rates, got {dq.size}")
         if not cmd.is_finite():
-            raise ValueError("Command: v, omega and dq must be finite")
+            raise ValueError("Command: v, vy, omega and dq must be finite")
+        if cmd.vy != 0.0 and not self.base.holonomic:
+            raise ValueError(f"Command.vy: a {self.base.kind} base cannot move sideways")
+        if not self.base.moves and (cmd.v != 0.0 or cmd.omega != 0.0):
+            raise ValueError("Command: a fixed base does not move (v and omega must be 0)")
         lim = self.limits
-        v = float(np.clip(cmd.v, -lim.max_v, lim.max_v))
-        omega = float(np.clip(cmd.omega, -lim.max_omega, lim.max_omega))
-        scale = np.max(np.abs(dq) / lim.max_dq)
+        caps = {"linear": lim.max_v, "angular": lim.max_omega}
+        base = [float(np.clip(u, -caps[a], caps[a]))
+                for u, a in zip(cmd.base_inputs(self.base), self.base.axes, strict=True)]
+        scale = np.max(np.abs(dq) / lim.max_dq) if dq.size else 0.0
         if scale > 1.0:
             dq = dq / scale
-        return np.concatenate([[v, omega], dq])
+        return np.concatenate([base, dq])
 
     def command(self, cmd: Command) -> None:
         """Hold ``cmd`` (clamped) from now on; the ramp restarts from the current velocities
@@ -145,11 +160,11 @@ class Actuators:
         self._k = 0
 
     def advance(self, dt: float, q) -> list[float]:
-        """Velocities over the next physics step of ``dt`` s, from arm angles ``q`` (rad, six
-        numbers).
+        """Velocities over the next physics step of ``dt`` s, from arm angles ``q`` (rad, one
+        per joint).
 
         Returns:
-            ``(v, omega, dq...)`` held over the step, floats (the mean of the step's start and
+            ``(base inputs..., dq...)`` held over the step, floats (the mean of the step's start and
             end velocities, so integrating it is exact for a linear ramp). Joints moving into a
             position limit are stopped at it.
         """
@@ -167,12 +182,13 @@ class Actuators:
         caps = self._caps(dt)
         new = [p + min(max(g - p, -c), c) for p, g, c in zip(prev, goal, caps, strict=True)]
         mean = [0.5 * (p + n) for p, n in zip(prev, new, strict=True)]
+        nb = self.n_base
         for i, lo, hi in self._bounded:  # joint position limits: never integrate past them
             qi = q[i]
-            q_next = qi + mean[2 + i] * dt
+            q_next = qi + mean[nb + i] * dt
             if q_next > hi or q_next < lo:
-                mean[2 + i] = (min(max(q_next, lo), hi) - qi) / dt
-                new[2 + i] = 0.0
+                mean[nb + i] = (min(max(q_next, lo), hi) - qi) / dt
+                new[nb + i] = 0.0
         self._vel = new
         return mean
 
@@ -181,6 +197,7 @@ class Actuators:
         if dt != self._caps_dt:
             lim = self.limits
             arm = math.inf if lim.max_ddq is None else lim.max_ddq * dt
-            self._caps_l = [lim.max_base_acc * dt, lim.max_base_alpha * dt] + [arm] * self.n_arm
+            caps = {"linear": lim.max_base_acc * dt, "angular": lim.max_base_alpha * dt}
+            self._caps_l = [caps[a] for a in self.base.axes] + [arm] * self.n_arm
             self._caps_dt = dt
         return self._caps_l

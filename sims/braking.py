@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from sloshless.controller.base_motion import BaseMotion
 from sloshless.controller.interface import Command, Controller, RobotState
 from sloshless.controller.kinematics import RobotModel
 from sloshless.controller.nmpc import NmpcController
@@ -31,14 +32,15 @@ from sloshless.sims.loop import BrakeLimits, one_line
 log = logging.getLogger(__name__)
 
 
-def command_nu(cmd: Command) -> np.ndarray:
-    """The generalized velocity ``(v, omega, dq_1..dq_n)`` of a command."""
-    return np.array([cmd.v, cmd.omega, *np.asarray(cmd.dq, float).ravel()], dtype=float)
+def command_nu(cmd: Command, base: BaseMotion) -> np.ndarray:
+    """The generalized velocity ``(base inputs..., dq_1..dq_n)`` of a command to a robot whose
+    base moves as ``base``."""
+    return np.array([*cmd.base_inputs(base), *np.asarray(cmd.dq, float).ravel()], dtype=float)
 
 
-def nu_command(nu: np.ndarray) -> Command:
+def nu_command(nu: np.ndarray, base: BaseMotion) -> Command:
     """The command of a generalized velocity (:func:`command_nu`)."""
-    return Command(float(nu[0]), float(nu[1]), np.asarray(nu[2:], float))
+    return Command.of_inputs(base, nu[:base.n], np.asarray(nu[base.n:], float))
 
 
 def nmpc_config(config: Any | None) -> NmpcConfig:
@@ -68,9 +70,10 @@ class Brakes:
     def __init__(self, robot: RobotModel, payload: Payload, config: NmpcConfig,
                  limits: BrakeLimits | None = None) -> None:
         self.robot = robot
+        self._base = robot.base_motion
         config = config.for_robot(robot.description)  # one limit per base input and joint
         acc = np.asarray(config.limits.acceleration, float)
-        self.acc_limit = None if limits is None else limits.vector(robot.n_arm)
+        self.acc_limit = None if limits is None else limits.vector(robot)
         if self.acc_limit is not None:
             acc = np.minimum(acc, self.acc_limit)
         self._safe_stop = SafeStop(robot, payload, config.model_copy(update={
@@ -116,11 +119,12 @@ class Brakes:
         stop from the last command ``last_nu`` (its rate ``last_acc``, per s)."""
         if self._stopper is not None:
             try:
-                nu = command_nu(self._stopper.step(state))
+                nu = command_nu(self._stopper.step(state), self._base)
                 if np.all(np.isfinite(nu)):
                     # the base never reverses past rest (the stop's own rule, again here)
-                    nu[:2] = np.where(nu[:2] * last_nu[:2] < 0.0, 0.0, nu[:2])
-                    return nu_command(nu)
+                    b = self._base.n
+                    nu[:b] = np.where(nu[:b] * last_nu[:b] < 0.0, 0.0, nu[:b])
+                    return nu_command(nu, self._base)
             except Exception:
                 log.exception("stopping MPC step")
             self._stopper = None  # the proportional braking takes over
@@ -130,4 +134,4 @@ class Brakes:
         # overshoot zero by a few mm/s, which an e-stop must not turn into motion.
         nu = np.where(nu * last_nu <= 0.0, 0.0,
                       np.sign(last_nu) * np.minimum(np.abs(nu), np.abs(last_nu)))
-        return nu_command(nu)
+        return nu_command(nu, self._base)

@@ -183,7 +183,11 @@ class ClosedLoop:
     def _rest(self) -> None:
         """The last command is standing still, and it is not changing."""
         self.last_cmd = Command.zero(self._n_arm)
-        self._last_acc = np.zeros_like(command_nu(self.last_cmd))
+        self._last_acc = np.zeros_like(self._nu(self.last_cmd))
+
+    def _nu(self, cmd: Command) -> np.ndarray:
+        """The generalized velocity of ``cmd`` (:func:`sims.braking.command_nu`)."""
+        return command_nu(cmd, self.robot.base_motion)
 
     def _brakes(self, scene: Scene) -> Brakes:
         return Brakes(self.robot, scene.model, nmpc_config(scene.config_for("nmpc")),
@@ -246,7 +250,7 @@ class ClosedLoop:
         docstring); never raises for a controller's failure."""
         self.t = float(state.t)
         cmd = self._command(state)
-        nu, last = command_nu(cmd), command_nu(self.last_cmd)
+        nu, last = self._nu(cmd), self._nu(self.last_cmd)
         self._last_acc = (nu - last) / self.control_dt
         self.last_cmd = cmd
         return cmd
@@ -270,7 +274,7 @@ class ClosedLoop:
         if self._estop:
             self._wait(None)  # every goal was aborted
             self.brakes.start(state, self.controller, self.controllers.cached("nmpc"),
-                              command_nu(self.last_cmd), self._last_acc)
+                              self._nu(self.last_cmd), self._last_acc)
             self.drop_controller()
             cmd = self._brake(state)
             if not (cmd.v or cmd.omega or np.any(cmd.dq)):
@@ -316,7 +320,7 @@ class ClosedLoop:
 
     def _brake(self, state: RobotState) -> Command:
         self.source = "brake"
-        return self.brakes.command(state, command_nu(self.last_cmd), self._last_acc,
+        return self.brakes.command(state, self._nu(self.last_cmd), self._last_acc,
                                    self.control_dt)
 
     def _sync_active(self, state: RobotState) -> GoalRecord | None:

@@ -73,10 +73,12 @@ class BrakeLimits(BaseModel):
     base_angular_radps2: PositiveFloat = Field(3.0, description="rad/s^2")
     arm_radps2: PositiveFloat = Field(2.0, description="rad/s^2, each joint")
 
-    def vector(self, n_arm: int) -> np.ndarray:
-        """Per axis of the generalized velocity ``(v, omega, dq_1..dq_n_arm)``."""
-        return np.array([self.base_linear_mps2, self.base_angular_radps2,
-                         *([self.arm_radps2] * n_arm)], dtype=float)
+    def vector(self, robot: RobotModel) -> np.ndarray:
+        """Per axis of ``robot``'s generalized velocity (its base's inputs, linear or angular,
+        then one per arm joint)."""
+        base = {"linear": self.base_linear_mps2, "angular": self.base_angular_radps2}
+        return np.array([*(base[a] for a in robot.base_motion.axes),
+                         *([self.arm_radps2] * robot.n_arm)], dtype=float)
 
 
 #: Controllers whose ``solve_ms`` is an optimiser's solve time.
@@ -203,7 +205,7 @@ class TrayObservation:
         R_world_tray: tray orientation.
         v_world_tray: velocity of the tray origin, m/s.
         omega_world_tray: angular velocity of the tray, rad/s.
-        base_v: forward speed, m/s.
+        base_v: the base's speed, m/s (forward; in any direction for an omni base).
         base_omega: yaw rate, rad/s.
         dq: joint rates, rad/s.
     """
@@ -239,11 +241,13 @@ def observe(robot: RobotModel, state: RobotState) -> TrayObservation:
     q = np.asarray(state.q, float)
     p, R = robot.frame_pose(base, q, TRAY_FRAME)
     J = robot.whole_body_jacobian(base, q, TRAY_FRAME)
-    nu = np.concatenate([np.asarray(state.base_twist, float), np.asarray(state.dq, float)])
+    nu_base = np.asarray(state.base_twist, float)
+    nu = np.concatenate([nu_base, np.asarray(state.dq, float)])
     twist = J @ nu
+    v, vy, omega = robot.base_motion.to_command(nu_base)
     return TrayObservation(t=float(state.t), p_world_tray=p, R_world_tray=R,
                            v_world_tray=twist[:3], omega_world_tray=twist[3:],
-                           base_v=float(nu[0]), base_omega=float(nu[1]),
+                           base_v=float(np.hypot(v, vy)), base_omega=omega,
                            dq=np.asarray(state.dq, float))
 
 

@@ -120,6 +120,7 @@ class GoalResult(BaseModel):
         yaw_err_deg: tray yaw error then, deg.
         tilt_deg: tray tilt from level then, deg.
         stalls: times it stalled and was re-planned (:class:`sims.loop.GoalSupervisor`).
+        message: what the loop said when it finished (why a goal was refused or failed).
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -133,6 +134,7 @@ class GoalResult(BaseModel):
     yaw_err_deg: float | None
     tilt_deg: float | None = None
     stalls: int = 0
+    message: str = ""
 
 
 class RunResult(BaseModel):
@@ -416,11 +418,12 @@ def _goal_result(index: int, spec, rec: GoalRecord, loop: ClosedLoop,
         check = loop.supervisor.check(obs)
     if check is None:  # never given (or refused before its first check)
         return GoalResult(index=index, position=spec.position, yaw=spec.yaw, reached=False,
-                          time_s=None, pos_err_m=None, yaw_err_deg=None, tilt_deg=None)
+                          time_s=None, pos_err_m=None, yaw_err_deg=None, tilt_deg=None,
+                          message=rec.message)
     return GoalResult(index=index, position=spec.position, yaw=spec.yaw,
                       reached=rec.status == "reached", time_s=check.elapsed_s,
                       pos_err_m=check.pos_err_m, yaw_err_deg=check.yaw_err_deg,
-                      tilt_deg=check.tilt_deg, stalls=check.stalls)
+                      tilt_deg=check.tilt_deg, stalls=check.stalls, message=rec.message)
 
 
 def result_json(result: RunResult, **dump: Any) -> str:

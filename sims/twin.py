@@ -52,7 +52,7 @@ import numpy as np
 from sloshless.controller.angles import tilt_of_cos
 from sloshless.controller.cup import GRAVITY, CupConfig
 from sloshless.controller.interface import Command, RobotState
-from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, integrate_unicycle
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
 from sloshless.controller.obstacles import Obstacle, parse_obstacles
 from sloshless.controller.payload import Payload, PayloadObject, as_payload
 from sloshless.controller.slosh import SloshParams
@@ -170,8 +170,11 @@ class Twin:
         joints = bullet.joint_indices(c, self._robot)
         links = bullet.link_indices(c, self._robot)
         self._arm = [joints[n] for n in robot.joint_names]
-        #: (v, omega, dq...) of a robot standing still
-        self._at_rest = [0.0] * (2 + robot.n_arm)
+        #: how the base moves (its velocity inputs: controller.base_motion)
+        self._base = robot.base_motion
+        self._nb = self._base.n
+        #: (base inputs..., dq...) of a robot standing still
+        self._at_rest = [0.0] * (self._nb + robot.n_arm)
         self._motor_forces = [_MOTOR_FORCE] * len(self._arm)
         self._tray = links[TRAY_FRAME]
         self._link_names = {i: name for name, i in links.items()}
@@ -181,7 +184,8 @@ class Twin:
         real = self.config.realism
         self._act = Actuators(self._limits(), self.config.substeps
                               if self.config.actuation == "ramp" else 1,
-                              base_lag_s=real.base_lag_s, arm_lag_s=real.arm_lag_s, dt=self._dt)
+                              base_lag_s=real.base_lag_s, arm_lag_s=real.arm_lag_s, dt=self._dt,
+                              base=self._base)
         latency = steps_of(real.command_latency_s, self._dt)
         self._cmd_delay = CommandDelay(latency) if latency > 0 else None
         self._sensors = (Sensors(real, self._dt)
@@ -261,15 +265,16 @@ class Twin:
 
     # ------------------------------------------------------------------ robot pose in pybullet
     def _set_robot(self, pose: np.ndarray, q: list[float], u: list[float]) -> None:
-        """Put the robot at ``pose``/``q`` moving with ``u = (v, omega, dq)`` over the step
-        (m, rad; m/s, rad/s)."""
+        """Put the robot at ``pose``/``q`` moving with ``u = (base inputs..., dq)`` over the
+        step (m, rad; m/s, rad/s)."""
         c, body = self._client, self._robot
         x, y, yaw = pose.tolist()
-        v, omega, dq = u[0], u[1], u[2:]
+        v, vy, omega = self._base.to_command(u)
+        dq = u[self._nb:]
         yaw_mid = yaw + 0.5 * omega * self._dt
+        cm, sm = math.cos(yaw_mid), math.sin(yaw_mid)
         c.resetBasePositionAndOrientation(body, [x, y, 0.0], bullet.yaw_quat_xyzw(yaw))
-        c.resetBaseVelocity(body, [v * math.cos(yaw_mid), v * math.sin(yaw_mid), 0.0],
-                            [0.0, 0.0, omega])
+        c.resetBaseVelocity(body, [v * cm - vy * sm, v * sm + vy * cm, 0.0], [0.0, 0.0, omega])
         # one call per joint, in this order: resetJointStatesMultiDof sets the same state ~6x
         # faster, but updates the links' bounding boxes in another order, which reorders the
         # broadphase's pairs and so the contact solver's rows (round-off, chaotic in a stack)
@@ -439,10 +444,11 @@ class Twin:
         first = objects[0]
         self._aggregate_spills()
         m = self._metrics
+        v, _, omega = self._base.to_command(self._act.twist)
         return TwinTelemetry(
             t=self._t, base_x=float(self._pose[0]), base_y=float(self._pose[1]),
-            base_yaw=float(self._pose[2]), base_v=float(self._act.twist[0]),
-            base_omega=float(self._act.twist[1]), q=np.array(self._q), dq=self._act.dq,
+            base_yaw=float(self._pose[2]), base_v=v,
+            base_omega=omega, q=np.array(self._q), dq=self._act.dq,
             p_world_tray=np.array(self._p_tray),
             quat_world_tray_wxyz=bullet.quat_xyzw_to_wxyz(self._quat_tray_xyzw),
             tray_tilt_deg=self._tray_tilt_deg, tray_speed_mps=self._tray_speed,
@@ -717,8 +723,8 @@ class Twin:
         self._obstacles.move(self._t)
         self._client.stepSimulation()
         self._obstacles.detect_contacts(self._targets, self._t + dt)
-        self._pose = integrate_unicycle(self._pose, u[0], u[1], dt)
-        self._q = [qj + dqj * dt for qj, dqj in zip(self._q, u[2:], strict=True)]
+        self._pose = self._base.integrate(self._pose, u, dt)
+        self._q = [qj + dqj * dt for qj, dqj in zip(self._q, u[self._nb:], strict=True)]
         self._k += 1
         self._t = self._k * dt
         # tray pose at the end of the step (pybullet moved the robot along with the payload; it

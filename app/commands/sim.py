@@ -101,7 +101,9 @@ def _summary(r) -> str:
         when = f"{g.time_s:.2f} s" if g.time_s is not None else "not given"
         err = (f", error {1e3 * g.pos_err_m:.1f} mm / {g.yaw_err_deg:.2f} deg"
                if g.pos_err_m is not None else "")
-        lines.append(f"  goal {g.index}: {'reached' if g.reached else 'missed'} after {when}{err}")
+        why = f": {g.message}" if g.message and not g.reached else ""
+        lines.append(f"  goal {g.index}: {'reached' if g.reached else 'missed'} after {when}{err}"
+                     f"{why}")
     lines.append(f"  min spill margin {r.min_spill_margin:.3f}, "
                  f"max slosh {r.max_slosh_deg:.1f} deg, cup slip {1e3 * r.max_cup_slip_m:.2f} mm, "
                  f"tilt {r.max_cup_tilt_deg:.2f} deg"

@@ -245,7 +245,7 @@ def _solve(robot: RobotModel, q_nominal: np.ndarray, guess: np.ndarray, R_target
         return np.concatenate([wq * (q - q_nominal), w_r * e_r, [w_z * e_z]])
 
     def jacobian(q: np.ndarray) -> np.ndarray:
-        J = robot.whole_body_jacobian([0.0, 0.0, 0.0], q, TRAY_FRAME)[:, 2:]
+        J = robot.whole_body_jacobian([0.0, 0.0, 0.0], q, TRAY_FRAME)[:, robot.n_base_inputs:]
         return np.vstack([np.diag(wq), w_r * J[3:], w_z * J[2:3]])
 
     sol = least_squares(residual, guess, jac=jacobian, xtol=1e-10, ftol=1e-10, gtol=1e-10)

@@ -178,9 +178,58 @@ class BasePath:
         )
 
 
+@dataclass(frozen=True)
+class OmniPath:
+    """An omnidirectional base's path from ``start`` (x, y, yaw) to ``end``: a straight drive
+    towards it and the turn to its heading at once, each its own profile
+    (:class:`~controller.nmpc.profiles.SmoothRamp`: ``GuidanceConfig.speed``, ``acceleration``,
+    ``jerk`` along the line; the turn's rate, acceleration and jerk), both from the start. The
+    base drives sideways where the line is not its heading.
+
+    Attributes:
+        start: initial base pose, m, m, rad.
+        end: final base pose (the placement).
+        drive: the distance along the line, m.
+        turn: the heading's change, rad.
+    """
+
+    start: tuple[float, float, float]
+    end: tuple[float, float, float]
+    drive: SmoothRamp
+    turn: SmoothRamp
+
+    @classmethod
+    def plan(cls, start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig) -> OmniPath:
+        """The path between two base poses (m, m, rad)."""
+        start, end = np.asarray(start, float), np.asarray(end, float)
+        dist = float(math.hypot(end[0] - start[0], end[1] - start[1]))
+        drive = SmoothRamp.plan(dist, cfg.speed, cfg.acceleration, cfg.jerk)
+        return cls(tuple(start), tuple(end), drive,
+                   turn_profile(wrap_angle(end[2] - start[2]), cfg))
+
+    @property
+    def duration(self) -> float:
+        """Total time, s."""
+        return max(self.drive.duration, self.turn.duration)
+
+    def sample(self, t: float) -> np.ndarray:
+        """Base pose ``(x, y, yaw)`` at time ``t`` (s, clamped to the path)."""
+        return self.sample_many(np.array([t]))[0]
+
+    def sample_many(self, t: np.ndarray) -> np.ndarray:
+        """Base poses ``(len(t), 3)`` at the times ``t`` (s, clamped to the path)."""
+        t = np.asarray(t, dtype=float)
+        x0, y0, yaw0 = self.start
+        dx, dy = self.end[0] - x0, self.end[1] - y0
+        dist = math.hypot(dx, dy)
+        s = self.drive.sample_many(t) / dist if dist > 0.0 else np.zeros_like(t)
+        return np.column_stack([x0 + s * dx, y0 + s * dy, yaw0 + self.turn.sample_many(t)])
+
+
 def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
                    discs: list[tuple[float, float, float]] | None = None, lever_m: float = 0.0,
-                   slack_m: float = 0.0, speed: float = 0.0) -> BasePath | SmoothPath:
+                   slack_m: float = 0.0, speed: float = 0.0, holonomic: bool = False
+                   ) -> BasePath | SmoothPath | OmniPath:
     """The base path from ``start`` to ``end`` (poses, m, m, rad): where the line between them
     is clear of the ``discs``, turn, drive, turn, or the smooth path (leaving along the start's
     heading, one blended corner, arriving along the end's) where that is at least
@@ -188,12 +237,16 @@ def plan_base_path(start: np.ndarray, end: np.ndarray, cfg: GuidanceConfig,
     (:mod:`controller.nmpc.smooth_path`; ``lever_m``, the tray's distance from the
     base's centre, m, counts in its lateral acceleration; its corners may cut ``slack_m`` m into
     the discs; it starts at the base's forward ``speed``, m/s). Where no detour exists the
-    plain path is planned and the NMPC is left to keep clear on its own."""
+    plain path is planned and the NMPC is left to keep clear on its own. A ``holonomic`` base's
+    plain path is the :class:`OmniPath` (a detour round discs is the smooth path, which it
+    drives as a diff-drive base would)."""
     start, end = np.asarray(start, float), np.asarray(end, float)
     if discs and detour(start[:2], end[:2], discs):
         path = SmoothPath.plan(start, end, discs, cfg, lever_m, slack_m, speed)
         if path is not None:
             return path
+    if holonomic:
+        return OmniPath.plan(start, end, cfg)
     plain = BasePath.plan(start, end, cfg, speed)
     smooth = SmoothPath.plan(start, end, discs or [], cfg, lever_m, slack_m, speed)
     if smooth is not None and smooth.duration < plain.duration - SMOOTH_GAIN_S:

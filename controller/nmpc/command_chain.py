@@ -50,17 +50,18 @@ class CommandChain:
 
     def _predict_latency(self, base: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The measured pose and joints moved on by the commands of the last ``latency_s``:
-        where the robot will be when this tick's command acts (unicycle at the midpoint yaw,
-        joints linear)."""
+        where the robot will be when this tick's command acts (the base's pose rate at the
+        midpoint yaw, joints linear)."""
         n = min(self._lat_ticks, len(self._sent))
         if n == 0:
             return base, q
         tau = self.config.control_period_s
         base, q = base.copy(), q.copy()
+        motion, w = self.layout.base, self.layout.base.yaw_rate
         for nu in list(self._sent)[-n:]:
-            mid = base[2] + 0.5 * nu[1] * tau
-            base += np.array([nu[0] * math.cos(mid) * tau, nu[0] * math.sin(mid) * tau,
-                              nu[1] * tau])
+            mid = base[2] + 0.5 * nu[w] * tau if w is not None else base[2]
+            dx, dy, dyaw = motion.pose_rate(mid, nu, math)
+            base += np.array([dx * tau, dy * tau, dyaw * tau])
             q += nu[self.layout.n_base:] * tau
         return base, q
 
@@ -133,7 +134,8 @@ class CommandChain:
             qp_backend=self.solver.backend,
             **extra,
         )
-        return Command(float(nu[0]), float(nu[1]), nu[self.layout.n_base:].copy())
+        b = self.layout.n_base
+        return Command.of_inputs(self.layout.base, nu[:b], nu[b:].copy())
 
 
 def _interpolate_rows(A: np.ndarray, t: np.ndarray, s: np.ndarray) -> np.ndarray:

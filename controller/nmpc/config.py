@@ -27,8 +27,9 @@ Vec3 = tuple[float, float, float]
 AxisVec = tuple[float, ...]
 
 _DEFAULT_ROBOT = default_robot_description()
-#: The default robot's base inputs ``(v, omega)`` and arm joints.
-_N_BASE = 2
+#: The default robot's base inputs ``(v, omega)``, their axes, and its arm joints.
+_DEFAULT_AXES = _DEFAULT_ROBOT.base_motion.axes
+_N_BASE = len(_DEFAULT_AXES)
 _N_ARM = _DEFAULT_ROBOT.n_arm
 
 
@@ -39,14 +40,20 @@ def _v8(base: tuple[float, float], arm: tuple[float, ...] | float) -> AxisVec:
     return (*base, *arm)
 
 
+def _base_part(planar: Any, axes: tuple[str, ...]) -> tuple[float, ...]:
+    """One number per base input of a base whose inputs move along ``axes`` (``linear``,
+    ``angular``), from ``planar``'s ``linear`` and ``angular`` numbers."""
+    return tuple(float(getattr(planar, a)) for a in axes)
+
+
 def _robot_limits(description: RobotDescription) -> dict[str, AxisVec]:
     """A robot's velocity, acceleration and jerk limits per axis (its file's)."""
-    lim = description.base_limits
+    lim, axes = description.base_limits, description.base_motion.axes
     out = {
-        "velocity": (lim.speed.linear, lim.speed.angular, *description.velocity_limits),
-        "acceleration": (lim.acceleration.linear, lim.acceleration.angular,
+        "velocity": (*_base_part(lim and lim.speed, axes), *description.velocity_limits),
+        "acceleration": (*_base_part(lim and lim.acceleration, axes),
                          *description.acceleration_limits),
-        "jerk": (lim.jerk.linear, lim.jerk.angular, *description.jerk_limits),
+        "jerk": (*_base_part(lim and lim.jerk, axes), *description.jerk_limits),
     }
     return {k: tuple(float(x) for x in v) for k, v in out.items()}
 
@@ -445,17 +452,17 @@ class NmpcConfig(FiniteFrozenModel):
 
     def for_robot(self, description: RobotDescription) -> NmpcConfig:
         """This config sized for a robot: every per-axis vector with one entry per base input
-        and arm joint. Limits the config does not set are the robot file's; weights it does not
-        set keep their base entries and give every joint the default's (uniform) arm weight.
+        (:class:`~controller.base_motion.BaseMotion`) and arm joint. Limits the config does not
+        set are the robot file's; weights it does not set give each base input the default
+        robot's entry for its axis (linear or angular) and every joint the default's (uniform)
+        arm weight.
 
         Raises:
-            ValueError: a vector the config sets with the wrong length (names the field), or a
-                base the NMPC does not drive (it plans a diff-drive base).
+            ValueError: a vector the config sets with the wrong length (names the field).
         """
-        if description.base_kind != "diff_drive":
-            raise ValueError(f"base.kind: the NMPC plans diff_drive bases only, "
-                             f"{description.name} is {description.base_kind}")
-        n = _N_BASE + description.n_arm
+        axes = description.base_motion.axes
+        n_base = len(axes)
+        n = n_base + description.n_arm
 
         def sized(model: FiniteFrozenModel, name: str, where: str, own: dict[str, AxisVec]
                   ) -> AxisVec | None:
@@ -463,24 +470,26 @@ class NmpcConfig(FiniteFrozenModel):
             if name in model.model_fields_set:
                 if len(values) != n:
                     raise ValueError(
-                        f"{where}.{name}: {len(values)} values, the robot has {_N_BASE} base "
+                        f"{where}.{name}: {len(values)} values, the robot has {n_base} base "
                         f"inputs and {description.n_arm} arm joints ({n})")
                 return None
             if name in own:
                 return own[name] if own[name] != values else None
-            if len(values) == n:
+            if len(values) == n and axes == _DEFAULT_AXES:
                 return None
-            return (*values[:_N_BASE], *(values[_N_BASE],) * description.n_arm)
+            # the default robot's (linear, angular) base entries, its first arm joint's for all
+            default = {"linear": values[0], "angular": values[1]}
+            return (*(default[a] for a in axes), *(values[_N_BASE],) * description.n_arm)
 
         def resized(model: FiniteFrozenModel, names: tuple[str, ...], where: str,
                     own: dict[str, AxisVec]) -> FiniteFrozenModel:
             update = {k: v for k in names if (v := sized(model, k, where, own)) is not None}
             return model.model_copy(update=update) if update else model
 
-        axes = ("velocity", "acceleration", "jerk")
+        vectors = ("velocity", "acceleration", "jerk")
         update = {
-            "limits": resized(self.limits, axes, "limits", _robot_limits(description)),
-            "weights": resized(self.weights, axes, "weights", {}),
+            "limits": resized(self.limits, vectors, "limits", _robot_limits(description)),
+            "weights": resized(self.weights, vectors, "weights", {}),
             "stop": resized(self.stop, ("velocity",), "stop", {}),
         }
         if all(update[k] is getattr(self, k) for k in update):

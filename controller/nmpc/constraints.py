@@ -62,7 +62,6 @@ from sloshless.controller.nmpc.layout import (
     InputLayout,
     ParamLayout,
     StateLayout,
-    arm_joint_count,
 )
 from sloshless.controller.payload import Payload, as_payload
 from sloshless.controller.robot_spheres import casadi_sphere_centres, robot_spheres
@@ -100,10 +99,9 @@ class PathConstraints:
         self.robot = robot
         self.payload = as_payload(payload)
         self.config = config
-        n_arm = arm_joint_count(robot)
-        self.model_layout = StateLayout.from_payload(self.payload, n_arm)
+        self.model_layout = StateLayout.for_robot(robot, self.payload)
         self.param_layout = (params if params is not None
-                             else ParamLayout.for_state(StateLayout(0, n_arm=n_arm)))
+                             else ParamLayout.for_state(StateLayout.for_robot(robot)))
         self.slacks = SLACKS
         self.layout = ConstraintLayout.from_payload(self.payload, self.param_layout.n_obstacles)
         self.ng = self.layout.ng

@@ -196,7 +196,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
             base = finite_vector(state.base_pose, 3, "state.base_pose")
             q = finite_vector(state.q, self.layout.n_arm, "state.q")
             nu_meas = np.concatenate(
-                [finite_vector(state.base_twist, 2, "state.base_twist"),
+                [finite_vector(state.base_twist, self.layout.n_base, "state.base_twist"),
                  finite_vector(state.dq, self.layout.n_arm, "state.dq")]
             )
             t = float(state.t)

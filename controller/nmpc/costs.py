@@ -35,7 +35,6 @@ from sloshless.controller.nmpc.config import NmpcConfig, node_times
 from sloshless.controller.nmpc.dynamics import yaw_rotation
 from sloshless.controller.nmpc.layout import FAR_OBSTACLE as FAR_OBSTACLE  # re-exported
 from sloshless.controller.nmpc.layout import (
-    N_BASE_INPUTS,
     OBSTACLE_STRIDE,
     PARAMS,
     SLACKS,
@@ -124,16 +123,16 @@ def slack_cost(slack: ca.SX, p: ca.SX, params: ParamLayout = PARAMS,
     return p[params.rho] * others + p[params.rho_obstacle] * slack[slacks.obstacle]
 
 
-def _velocity_weights(w, a):
+def _velocity_weights(w, a, n_arm: int):
     """The velocity weights (n_nu,) or (n_nu, n) at phase ``a`` (scalar or (n,)): ``velocity``
-    with the arm's blended to ``velocity_goal_scale`` times it, the base's (v, omega) to
+    with the arm's ``n_arm`` blended to ``velocity_goal_scale`` times it, the base's inputs' to
     ``base_velocity_goal_scale`` times it."""
     a = np.asarray(a, dtype=float)
     arm = 1.0 + a * (w.velocity_goal_scale - 1.0)
     base = 1.0 + a * (w.base_velocity_goal_scale - 1.0)
     n_nu = len(w.velocity)
     v = np.asarray(w.velocity, dtype=float).reshape((n_nu,) + (1,) * a.ndim)
-    return v * np.stack([base, base, *([arm] * (n_nu - N_BASE_INPUTS))])
+    return v * np.stack([*([base] * (n_nu - n_arm)), *([arm] * n_arm)])
 
 
 def stage_params(
@@ -184,7 +183,7 @@ def stage_params(
         p[Q.w_vel] = w.terminal_rest
         p[Q.w_acc] = w.terminal_rest
     else:
-        p[Q.w_vel] = _velocity_weights(w, a)
+        p[Q.w_vel] = _velocity_weights(w, a, Q.n_arm)
         p[Q.w_acc] = np.asarray(w.acceleration) * blend(1.0, w.smoothing_goal_scale)
     p[Q.w_jerk] = np.asarray(w.jerk) * blend(1.0, w.smoothing_goal_scale)
     p[Q.w_slosh] = blend(w.slosh, w.slosh_goal) * (3.0 if terminal else 1.0)

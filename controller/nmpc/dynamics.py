@@ -1,13 +1,16 @@
-"""The NMPC's prediction model: nonholonomic base + six arm joints as a triple integrator, and one
-slosh pendulum per liquid container, each driven by its own container's motion.
+"""The NMPC's prediction model: the base (:mod:`controller.base_motion`) and the arm's joints as a
+triple integrator, and one slosh pendulum per liquid container, each driven by its own
+container's motion.
 
-State ``x`` (:class:`ModelLayout`, ``25 + 4 n_liquids``): ``[pose (x, y, yaw), q (6), nu (8),
-acc (8), slosh (4) x n_liquids]`` where the pose is ``base_link`` in the world (m, m, rad), ``q``
-the arm joint angles (rad), ``nu = (v, omega, dq1..dq6)`` the generalized velocity (m/s, rad/s,
-rad/s), ``acc`` its time derivative and ``slosh`` each liquid's pendulum state
-(:mod:`controller.slosh`), in the order of :meth:`controller.payload.Payload.liquids`. Input ``u``
-(8): the jerk of ``nu``. The base moves only along its heading: ``d(x, y)/dt = v (cos yaw, sin
-yaw)``.
+State ``x`` (:class:`ModelLayout`): ``[pose (x, y, yaw), q (n_arm), nu (n_nu), acc (n_nu),
+slosh (4) x n_liquids]`` where the pose is ``base_link`` in the world (m, m, rad), ``q`` the arm
+joint angles (rad), ``nu = (base inputs, dq)`` the generalized velocity (the base's inputs:
+``(v, omega)`` of a diff-drive base, ``(vx, vy, omega)`` in ``base_link`` axes of an omni one,
+none of a fixed one; m/s, rad/s, then rad/s), ``acc`` its time derivative and ``slosh`` each
+liquid's pendulum state (:mod:`controller.slosh`), in the order of
+:meth:`controller.payload.Payload.liquids`. Input ``u`` (n_nu): the jerk of ``nu``. The pose
+moves at :meth:`~controller.base_motion.BaseMotion.pose_rate` (a diff-drive base only along its
+heading).
 
 Discretisation over one interval ``h`` with piecewise-constant jerk: ``nu``, ``acc``, ``q`` and
 ``yaw`` are integrated exactly (they are polynomials of time); ``(x, y)`` and the slosh states with
@@ -34,11 +37,9 @@ from sloshless.controller import slosh
 from sloshless.controller.cup import GRAVITY, CupConfig
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
 from sloshless.controller.nmpc.layout import (
-    N_BASE_INPUTS,
     N_SLOSH,
     STATE,
     StateLayout,
-    arm_joint_count,
 )
 from sloshless.controller.payload import Payload, as_payload
 
@@ -107,16 +108,18 @@ def tray_velocity_function(robot: RobotModel) -> ca.Function:
 
 
 def _tray_world_velocity(robot: RobotModel) -> tuple[ca.SX, ...]:
-    """Symbols ``pose`` (3), ``q`` (6), ``nu`` (8) and the expressions the tray's motion is
-    built from: its world pose ``p``, ``R``, the configuration ``s = (pose, q)``, its rate
-    ``sdot`` (the unicycle's) and the tray origin's world velocity ``v_w`` (m/s)."""
+    """Symbols ``pose`` (3), ``q`` (n_arm), ``nu`` (n_nu) and the expressions the tray's motion
+    is built from: its world pose ``p``, ``R``, the configuration ``s = (pose, q)``, its rate
+    ``sdot`` (the base's, :meth:`~controller.base_motion.BaseMotion.pose_rate`) and the tray
+    origin's world velocity ``v_w`` (m/s)."""
     fk = robot.casadi_world_fk(TRAY_FRAME)
+    base = robot.base_motion
     pose = ca.SX.sym("pose", fk.size1_in(0))
     q = ca.SX.sym("q", fk.size1_in(1))
-    nu = ca.SX.sym("nu", N_BASE_INPUTS + q.shape[0])
+    nu = ca.SX.sym("nu", base.n + q.shape[0])
     p, R = fk(pose, q)
     s = ca.vertcat(pose, q)
-    sdot = ca.vertcat(nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[2:])
+    sdot = ca.vertcat(*base.pose_rate(pose[2], nu, ca), nu[base.n:])
     return pose, q, nu, p, R, s, sdot, ca.jtimes(p, s, sdot)
 
 
@@ -125,11 +128,11 @@ def integrate_jerk(x, u, t, layout: StateLayout | None = None):
     the state ``x`` (the triple integrator; CasADi or NumPy)."""
     L = layout or STATE
     nu, acc, q, yaw = x[L.nu], x[L.acc], x[L.arm], x[L.pose][2]
-    b = L.n_base
+    b, w = L.n_base, L.base.yaw_rate
     acc_t = acc + u * t
     nu_t = nu + acc * t + u * t**2 / 2
     q_t = q + nu[b:] * t + acc[b:] * t**2 / 2 + u[b:] * t**3 / 6
-    yaw_t = yaw + nu[1] * t + acc[1] * t**2 / 2 + u[1] * t**3 / 6
+    yaw_t = yaw if w is None else yaw + nu[w] * t + acc[w] * t**2 / 2 + u[w] * t**3 / 6
     return nu_t, acc_t, q_t, yaw_t
 
 
@@ -142,12 +145,16 @@ def advance_short(x: ca.SX, u: ca.SX, tau: float, layout: StateLayout | None = N
     """
     L = layout or STATE
     pose, nu, acc, xs = x[L.pose], x[L.nu], x[L.acc], x[L.n_rigid:]
-    v_mid = nu[0] + acc[0] * tau / 2 + u[0] * tau**2 / 8
-    yaw_mid = pose[2] + nu[1] * tau / 2 + acc[1] * tau**2 / 8 + u[1] * tau**3 / 48
+    b = L.n_base
+    nu_mid = nu[:b] + acc[:b] * tau / 2 + u[:b] * tau**2 / 8
+    w = L.base.yaw_rate
+    yaw_mid = (pose[2] if w is None else
+               pose[2] + nu[w] * tau / 2 + acc[w] * tau**2 / 8 + u[w] * tau**3 / 48)
+    dx, dy, _ = L.base.pose_rate(yaw_mid, nu_mid, ca)
     nu_1, acc_1, q_1, yaw_1 = integrate_jerk(x, u, tau, L)
     return ca.vertcat(
-        pose[0] + tau * v_mid * ca.cos(yaw_mid),
-        pose[1] + tau * v_mid * ca.sin(yaw_mid),
+        pose[0] + tau * dx,
+        pose[1] + tau * dy,
         yaw_1,
         q_1,
         nu_1,
@@ -187,7 +194,7 @@ class PredictionModel:
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig, substeps: int = 4) -> None:
         self.robot = robot
         self.payload = as_payload(payload)
-        self.layout = StateLayout.from_payload(self.payload, arm_joint_count(robot))
+        self.layout = StateLayout.for_robot(robot, self.payload)
         self.nx = self.layout.nx
         self.liquids = self.payload.liquids()
         self.slosh_params = [slosh.SloshParams.from_cup(lq.cup) for lq in self.liquids]
@@ -271,10 +278,13 @@ class PredictionModel:
             s = t / h
             return d0 * (2 * s - 1) * (s - 1) + dm * 4 * s * (1 - s) + d1 * s * (2 * s - 1)
 
+        base = self.layout.base
+
         def rhs(t, y):
             nu_t, _, _, yaw_t = at(t)
             dxs = self.slosh_rates(y[2:], drive_at(t)) if self.liquids else ca.SX(0, 1)
-            return ca.vertcat(nu_t[0] * ca.cos(yaw_t), nu_t[0] * ca.sin(yaw_t), dxs)
+            dx, dy, _ = base.pose_rate(yaw_t, nu_t, ca)
+            return ca.vertcat(dx, dy, dxs)
 
         y = ca.vertcat(pose[0], pose[1], xs)
         dt = h / self.substeps
@@ -295,9 +305,7 @@ class PredictionModel:
         pose, q, nu, acc = x[L.pose], x[L.arm], x[L.nu], x[L.acc]
         xs = x[self.layout.slosh_all]
         dxs = self.slosh_rates(xs, self.drive(q, nu, acc)) if self.liquids else ca.SX(0, 1)
-        dx = ca.vertcat(
-            nu[0] * ca.cos(pose[2]), nu[0] * ca.sin(pose[2]), nu[1], nu[L.n_base:], acc, u, dxs
-        )
+        dx = ca.vertcat(*L.base.pose_rate(pose[2], nu, ca), nu[L.n_base:], acc, u, dxs)
         return ca.Function("nmpc_rhs", [x, u], [dx], ["x", "u"], ["dx"])
 
 

@@ -48,7 +48,8 @@ class GoalTracking:
         the robot's pose, posture and speed, the static obstacles as last observed); cheap.
 
         Raises:
-            InfeasibleGoalError: the goal's position or yaw is not finite.
+            InfeasibleGoalError: the goal's position or yaw is not finite, or a fixed base's
+                arm cannot reach it (:meth:`_within_reach`).
         """
         try:
             p = finite_vector(goal.position, 3, "goal.position")
@@ -58,10 +59,33 @@ class GoalTracking:
             q = finite_vector(state.q, self.layout.n_arm, "state.q")
         except (TypeError, ValueError) as exc:
             raise InfeasibleGoalError(str(exc)) from None
+        if not self.layout.base.moves:
+            self._within_reach(p, base)
         p_tray, _ = self.robot.frame_pose(base, q, TRAY_FRAME)
-        speed = float(state.base_twist[0]) if np.isfinite(state.base_twist[0]) else 0.0
+        twist = np.asarray(state.base_twist, float)  # (a fixed base has none)
+        speed = float(twist[0]) if twist.size and np.isfinite(twist[0]) else 0.0
         return PlanInputs(Goal(tuple(p), float(goal.yaw)), base, np.asarray(p_tray, float), q,
                           speed, tuple(o for o in self.obstacles if not o.moving))
+
+    def _within_reach(self, p: np.ndarray, base: np.ndarray) -> None:
+        """Refuse a goal whose tray position ``p`` (m, world) lies outside the box the NMPC
+        keeps the tray in (``limits.workspace_lower``, ``workspace_upper``, in ``base_link``)
+        around a base fixed at ``base`` (x, y, yaw): the arm alone cannot bring it there.
+
+        Raises:
+            InfeasibleGoalError: out of reach (names the goal in ``base_link`` and the box).
+        """
+        c, s = math.cos(base[2]), math.sin(base[2])
+        dx, dy = p[0] - base[0], p[1] - base[1]
+        p_b = np.array([c * dx + s * dy, -s * dx + c * dy, p[2]])
+        lim = self.config.limits
+        lo, hi = np.asarray(lim.workspace_lower, float), np.asarray(lim.workspace_upper, float)
+        if np.any(p_b < lo) or np.any(p_b > hi):
+            raise InfeasibleGoalError(
+                f"goal.position: out of reach of the arm on its fixed base: the tray would be "
+                f"at ({p_b[0]:.3f}, {p_b[1]:.3f}, {p_b[2]:.3f}) m in base_link, outside the "
+                f"workspace box {lim.workspace_lower} to {lim.workspace_upper} m "
+                f"(limits.workspace_lower, workspace_upper)")
 
     def set_goal(self, goal: Goal | None, state: RobotState, plan: Guidance | None = None
                  ) -> None:
@@ -107,7 +131,7 @@ class GoalTracking:
         if refs is None:
             refs = self._guidance.horizon_references(times)
         L = self.layout
-        nu_ref = np.zeros((times.size, L.n_nu))  # (v, omega, dq): the arm's at rest
+        nu_ref = np.zeros((times.size, L.n_nu))  # (base inputs, dq): the arm's at rest
         nu_ref[:, :L.n_base] = refs.base_velocities
         hp = self._horizon_params
         if hp.friction_scale != self.friction_scale or hp.frictions != tuple(self.frictions):

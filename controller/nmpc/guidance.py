@@ -100,9 +100,9 @@ class Guidance(ReferenceClock):
                              obstacle_config, base_speed, postures, q_start)
         #: the placement, the arm's turn and the base path, as planned
         self.plan = plan
-        super().__init__(config, goal, plan.path, plan.placement, plan.start_tray,
-                         plan.arm_offset, plan.postures, plan.arm_yaw_start, plan.arm_yaw,
-                         plan.direct)
+        super().__init__(config, robot.base_motion, goal, plan.path, plan.placement,
+                         plan.start_tray, plan.arm_offset, plan.postures, plan.arm_yaw_start,
+                         plan.arm_yaw, plan.direct)
 
     @property
     def families(self) -> tuple[TurnPostures, ...]:

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from sloshless.controller.base_motion import BaseMotion, base_motion
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
 from sloshless.controller.obstacles import MAX_OBSTACLES
 from sloshless.controller.payload import MAX_OBJECTS, Payload
@@ -30,8 +31,10 @@ from sloshless.controller.robot_description import default_robot_description
 
 #: Entries of the base pose ``(x, y, yaw)`` (m, m, rad).
 N_POSE = 3
-#: Inputs of the (differential-drive) base: ``(v, omega)``, m/s and rad/s.
-N_BASE_INPUTS = 2
+#: The default robot's base (differential drive) and its inputs ``(v, omega)``, m/s and
+#: rad/s; :func:`base_input_count` reads a model's own (:mod:`controller.base_motion`).
+DEFAULT_BASE_KIND = default_robot_description().base_kind
+N_BASE_INPUTS = base_motion(DEFAULT_BASE_KIND).n
 #: Entries of a liquid's slosh state ``(a, b, da, db)``.
 N_SLOSH = 4
 #: Arm joints of the default robot (its description file); :func:`arm_joint_count` reads a
@@ -72,6 +75,11 @@ def arm_joint_count(robot: RobotModel) -> int:
     return int(robot.casadi_world_fk(TRAY_FRAME).size1_in(1))
 
 
+def base_input_count(robot: RobotModel) -> int:
+    """The base's velocity inputs of ``robot`` (2 diff-drive, 3 omni, 0 fixed)."""
+    return robot.n_base_inputs
+
+
 @dataclass(frozen=True)
 class StateLayout:
     """The state vector of a robot with ``n_arm`` arm joints carrying ``n_liquids`` liquids.
@@ -79,7 +87,9 @@ class StateLayout:
     Attributes:
         n_liquids: number of slosh pendulums (one per container of water).
         n_arm: arm joints.
-        n_base: base inputs (``(v, omega)``).
+        base_kind: the base's kind (``diff_drive``, ``omni``, ``fixed``).
+        base: how it moves (:class:`controller.base_motion.BaseMotion`).
+        n_base: its velocity inputs (``(v, omega)``, ``(vx, vy, omega)`` or none).
         pose, arm, nu, acc: the base pose, the joint angles, the generalized velocity and its
             rate (slices).
         slosh_all: every liquid's slosh state, stacked (``4 n_liquids``).
@@ -88,7 +98,7 @@ class StateLayout:
 
     n_liquids: int
     n_arm: int = DEFAULT_N_ARM
-    n_base: int = N_BASE_INPUTS
+    base_kind: str = DEFAULT_BASE_KIND
     pose: slice = _part(N_POSE)
     arm: slice = _part("n_arm")
     nu: slice = _part("n_nu")
@@ -102,8 +112,26 @@ class StateLayout:
         object.__setattr__(self, "nx", _count(self))
 
     @classmethod
-    def from_payload(cls, payload: Payload, n_arm: int = DEFAULT_N_ARM) -> StateLayout:
-        return cls(len(payload.liquids()), n_arm)
+    def from_payload(cls, payload: Payload, n_arm: int = DEFAULT_N_ARM,
+                     base_kind: str = DEFAULT_BASE_KIND) -> StateLayout:
+        return cls(len(payload.liquids()), n_arm, base_kind)
+
+    @classmethod
+    def for_robot(cls, robot: RobotModel, payload: Payload | None = None) -> StateLayout:
+        """The state of ``robot`` (its arm's joints, its base's inputs) carrying ``payload``
+        (``None``: no liquid)."""
+        n_liquids = 0 if payload is None else len(payload.liquids())
+        return cls(n_liquids, arm_joint_count(robot), robot.base_kind)
+
+    @property
+    def base(self) -> BaseMotion:
+        """How the base moves."""
+        return base_motion(self.base_kind)
+
+    @property
+    def n_base(self) -> int:
+        """The base's velocity inputs."""
+        return self.base.n
 
     @property
     def n_nu(self) -> int:
@@ -392,7 +420,7 @@ class NmpcLayout:
     def build(cls, robot: RobotModel, payload: Payload, n_objects: int = MAX_OBJECTS,
               n_obstacles: int = MAX_OBSTACLES) -> NmpcLayout:
         """The layout for ``robot`` (its arm's joint count) carrying ``payload``."""
-        state = StateLayout.from_payload(payload, arm_joint_count(robot))
+        state = StateLayout.for_robot(robot, payload)
         return cls(state, InputLayout(state.n_nu), SLACKS,
                    ParamLayout.for_state(state, n_objects, n_obstacles),
                    ConstraintLayout.from_payload(payload, n_obstacles))

@@ -10,7 +10,10 @@ the base stays on that line and the arm takes up the small lateral offset (``lat
 so the base need not turn twice for a few centimetres. The path there
 (:func:`controller.nmpc.base_path.plan_base_path`) keeps clear of the static obstacles by the
 robot's half-width in the postures it passes through (:attr:`PlacementPlan.clearance`,
-``inflate``, ``blocking``). Units: m, rad, s; world frame.
+``inflate``, ``blocking``). An omnidirectional base goes to the placement itself, driving and
+turning at once (:class:`~controller.nmpc.base_path.OmniPath`; no arm turn to save a turn in
+place); a fixed base stays where it is and the arm alone reaches the goal (a direct goal).
+Units: m, rad, s; world frame.
 """
 
 from __future__ import annotations
@@ -100,8 +103,14 @@ class PlacementPlan:
         self.arm_yaw = self.arm_yaw_start
         self.goal_position = np.asarray(goal.position, dtype=float)
         base_pose = np.asarray(base_pose, dtype=float)
-        self.placement = self._on_heading_line(self.placement_for(goal, self.arm_yaw),
-                                               base_pose)
+        motion = robot.base_motion
+        if not motion.moves:  # an arm on a table reaches from where it stands
+            self.placement = base_pose.copy()
+        elif motion.holonomic:  # it drives sideways onto the placement itself
+            self.placement = self.placement_for(goal, self.arm_yaw)
+        else:
+            self.placement = self._on_heading_line(self.placement_for(goal, self.arm_yaw),
+                                                   base_pose)
         self.start_tray = np.asarray(p_world_tray, dtype=float)
         d = np.hypot(*(self.placement[:2] - base_pose[:2]))
         dyaw = abs(wrap_angle(self.placement[2] - base_pose[2]))
@@ -112,10 +121,11 @@ class PlacementPlan:
         slack = CORNER_CUT * oc.path_margin_m
         lever = float(np.hypot(*self.p_base_tray_nominal[:2]))
         self.path = plan_base_path(base_pose, self.placement, config, discs,
-                                   lever, slack, base_speed)
+                                   lever, slack, base_speed, motion.holonomic)
         around = bool(discs) and bool(detour(base_pose[:2], self.placement[:2], discs))
-        self.direct = d <= config.direct_radius and dyaw <= config.direct_yaw and not around
-        if not self.direct:
+        self.direct = (not motion.moves or d <= config.direct_radius
+                       and dyaw <= config.direct_yaw and not around)
+        if not self.direct and not motion.holonomic:  # (a turn in place it does not need)
             self._turn_arm(base_pose, list(obstacles), lever, slack, base_speed)
         # what the arm adds to the posture at the path's end (height, a lateral offset; a smooth
         # path ends a little off the placement, its drift while turning and driving at once)

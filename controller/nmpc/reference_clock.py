@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from sloshless.controller.angles import wrap_angles
+from sloshless.controller.base_motion import BaseMotion
 from sloshless.controller.interface import Goal
 from sloshless.controller.nmpc.arm_turn import TurnPostures
 from sloshless.controller.nmpc.base_path import BasePath
@@ -61,8 +62,8 @@ class HorizonReferences(NamedTuple):
         yaw: tray headings ``(n,)``, rad.
         base_pose: base poses ``(n, 3)``, m, m, rad.
         phase: ``(n,)``, 0 transporting ... 1 at the goal.
-        posture: nominal postures ``(n, 6)``, rad (:meth:`ReferenceClock.posture`).
-        base_velocities: forward speed and yaw rate ``(n, 2)``, m/s, rad/s
+        posture: nominal postures ``(n, n_arm)``, rad (:meth:`ReferenceClock.posture`).
+        base_velocities: the base's velocity inputs ``(n, n_base)``, m/s, rad/s
             (:meth:`ReferenceClock.base_velocities`).
         arrival: ``(n,)`` in [0, 1] (:meth:`ReferenceClock.arrival`).
     """
@@ -82,6 +83,7 @@ class ReferenceClock:
     Args:
         config: guidance settings (``lag_start``, ``lag_stop``, ``settle_time``,
             ``arrive_time``, ``near_goal``, ``far_goal``).
+        base: how the base moves (its velocity inputs, :mod:`controller.base_motion`).
         goal: the tray goal.
         path: the base path to the placement.
         placement: the base pose at the path's end (m, m, rad).
@@ -97,6 +99,7 @@ class ReferenceClock:
     def __init__(
         self,
         config: GuidanceConfig,
+        base: BaseMotion,
         goal: Goal,
         path: BasePath | SmoothPath,
         placement: np.ndarray,
@@ -108,6 +111,7 @@ class ReferenceClock:
         direct: bool = False,
     ) -> None:
         self.config = config
+        self.base = base
         self.goal = goal
         self.goal_position = np.asarray(goal.position, dtype=float)
         self.path = path
@@ -146,7 +150,8 @@ class ReferenceClock:
         if self.direct:
             p, yaw, base, phase = self._references(taus)
             out = HorizonReferences(p, yaw, base, phase, self.posture(offsets),
-                                    np.zeros((offsets.size, 2)), self.arrival(offsets))
+                                    np.zeros((offsets.size, self.base.n)),
+                                    self.arrival(offsets))
         else:
             T, h, n = self.path.duration, VELOCITY_STEP_S, taus.size
             t_ahead, t_behind = np.minimum(taus + h, T), np.clip(taus - h, 0.0, T)
@@ -218,12 +223,13 @@ class ReferenceClock:
         return self._references(self.tau + np.asarray(offsets, float))
 
     def base_velocities(self, offsets: np.ndarray) -> np.ndarray:
-        """The base path's forward speed and yaw rate ``(n, 2)`` (m/s, rad/s) at the nodes
-        ``offsets`` (s) after the current reference time (central differences of the path over
-        :data:`VELOCITY_STEP_S`; zero for a direct goal and once the path has ended)."""
+        """The base path's velocity inputs ``(n, base.n)`` (forward speed and yaw rate of a
+        diff-drive base; m/s, rad/s) at the nodes ``offsets`` (s) after the current reference
+        time (central differences of the path over :data:`VELOCITY_STEP_S`; zero for a direct
+        goal and once the path has ended)."""
         offsets = np.asarray(offsets, float)
         if self.direct:
-            return np.zeros((offsets.size, 2))
+            return np.zeros((offsets.size, self.base.n))
         taus = self.tau + offsets
         h = VELOCITY_STEP_S
         T = self.path.duration
@@ -238,13 +244,10 @@ class ReferenceClock:
         """:meth:`base_velocities` at the clock times ``taus`` (s) from the path's poses
         ``ahead``, ``behind`` and ``mid`` (``(n, 3)``) at ``t_ahead``, ``t_behind`` and ``taus``
         (clamped to the path)."""
-        mid = mid[:, 2]
         span = np.maximum(t_ahead - t_behind, 1e-12)
         dx, dy = ahead[:, 0] - behind[:, 0], ahead[:, 1] - behind[:, 1]
-        v = (np.cos(mid) * dx + np.sin(mid) * dy) / span
-        dyaw = ahead[:, 2] - behind[:, 2]
-        w = wrap_angles(dyaw) / span
-        out = np.column_stack([v, w])
+        w = wrap_angles(ahead[:, 2] - behind[:, 2])
+        out = self.base.inputs_of_rate(mid[:, 2], dx / span, dy / span, w / span)
         out[taus >= self.path.duration] = 0.0
         return out
 

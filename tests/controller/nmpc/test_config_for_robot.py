@@ -42,9 +42,23 @@ def test_a_vector_given_for_another_robot_names_the_field() -> None:
         config.for_robot(_gen3())
 
 
-def test_the_nmpc_refuses_a_base_it_does_not_plan() -> None:
+def _robot(name: str):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RobotFileWarning)
-        omni = load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml")
-    with pytest.raises(ValueError, match=r"^base\.kind: the NMPC plans diff_drive bases only"):
-        NmpcConfig().for_robot(omni)
+        return load_robot_description(ROBOTS_DIR / f"{name}.yaml")
+
+
+def test_an_omni_base_gets_a_sideways_axis_and_a_fixed_one_none() -> None:
+    omni, fixed = _robot("ridgeback-ur5e"), _robot("table-ur5e")
+    sized = NmpcConfig().for_robot(omni)
+    lim = omni.base_limits
+    assert sized.limits.velocity == (lim.speed.linear, lim.speed.linear, lim.speed.angular,
+                                     *omni.velocity_limits)
+    assert sized.weights.velocity == (0.05, 0.05, 0.05) + (0.1,) * 6
+    assert sized.stop.velocity == (4.0, 4.0, 2.0) + (1.0,) * 6
+    table = NmpcConfig().for_robot(fixed)
+    assert table.limits.velocity == tuple(fixed.velocity_limits)
+    assert table.weights.jerk == NmpcConfig().weights.jerk[2:3] * 6
+    with pytest.raises(ValueError, match=r"^limits\.velocity: 8 values, the robot has 0 base "
+                       r"inputs and 6 arm joints \(6\)$"):
+        NmpcConfig.model_validate({"limits": {"velocity": [1.0] * 8}}).for_robot(fixed)

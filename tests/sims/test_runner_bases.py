@@ -1,0 +1,77 @@
+"""Scenarios on an omnidirectional and on a fixed base (issue 28): the NMPC, the guidance and the
+twin driven by the base's own velocity inputs (:mod:`controller.base_motion`). One cold NMPC
+compile per robot (cached after)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.robot_description import (
+    ROBOTS_DIR,
+    RobotFileWarning,
+    load_robot_description,
+)
+from sloshless.sims.runner import run_scenario
+from sloshless.sims.scenario import load_scenario, scenarios_dir
+
+pytestmark = pytest.mark.slow
+
+
+def _robot(name: str) -> RobotModel:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)  # its meshes are not vendored
+        return RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
+
+
+class _PoseLog:
+    """A loop hook keeping the base pose of every tick (m, m, rad)."""
+
+    def __init__(self, poses: list[np.ndarray]) -> None:
+        self.poses = poses
+
+    def __call__(self, obs, controller, twin) -> None:
+        self.poses.append(np.asarray(twin.state().base_pose, float).copy())
+
+
+def _carried(result) -> None:
+    assert result.all_reached, [g.message for g in result.goals]
+    assert not result.spilled and not result.cup_fell
+    assert result.max_cup_slip_m < 5e-3
+    assert result.controller_fallbacks == 0
+
+
+def test_an_omni_base_drives_sideways_to_a_goal_beside_it() -> None:
+    """The UR5e on the Ridgeback-class base takes goal-side (the goal 1.5 m to the left) by
+    driving sideways while it turns (a diff-drive base turns in place first, then drives along
+    its heading); the cup carried, not spilled."""
+    robot = _robot("ridgeback-ur5e")
+    scenario = load_scenario(scenarios_dir() / "goal-side.yaml")
+    poses: list[np.ndarray] = []
+    result = run_scenario(scenario, "nmpc", robot=robot, hooks=[_PoseLog(poses)])
+    _carried(result)
+    poses = np.array(poses)
+    moved = np.hypot(poses[:, 0], poses[:, 1])
+    first = poses[np.argmax(moved > 0.05)]  # 5 cm from the start
+    assert first[1] > 0.04  # to the left
+    # its way so far points well off its heading: it moved sideways
+    off = math.atan2(first[1], first[0]) - first[2]
+    assert abs(math.atan2(math.sin(off), math.cos(off))) > math.radians(45)
+
+
+def test_a_fixed_arm_reaches_goals_within_its_reach_and_refuses_one_beyond() -> None:
+    robot = _robot("table-ur5e")
+    poses: list[np.ndarray] = []
+    result = run_scenario(load_scenario(scenarios_dir() / "table-reach.yaml"), "nmpc",
+                          robot=robot, hooks=[_PoseLog(poses)])
+    _carried(result)
+    assert np.all(np.array(poses) == 0.0)  # the base never moved
+    far = run_scenario(load_scenario(scenarios_dir() / "straight-2m.yaml"), "nmpc", robot=robot)
+    assert not far.all_reached and far.goals[0].time_s is None
+    assert "out of reach of the arm on its fixed base" in far.goals[0].message
+    p, _ = robot.frame_pose([0.0, 0.0, 0.0], robot.home, TRAY_FRAME)
+    assert far.max_tray_speed_mps < 1e-3 and p[2] > 0.0  # it stayed at home
