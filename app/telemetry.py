@@ -138,12 +138,12 @@ class TelemetryBuilder:
         s = reading.state
         self.seq += 1
         path = np.asarray(info.predicted_tray_path, float).reshape(-1, 3)
+        v, vy, omega = self.robot.base_motion.to_command(s.base_twist)
         return TelemetryFrame(
             seq=self.seq,
             t=float(s.t),
             base=BaseFrame(x=float(s.base_pose[0]), y=float(s.base_pose[1]),
-                           yaw=float(s.base_pose[2]), v=float(s.base_twist[0]),
-                           omega=float(s.base_twist[1])),
+                           yaw=float(s.base_pose[2]), v=v, omega=omega, vy=vy),
             arm=ArmFrame(q=[float(v) for v in s.q], dq=[float(v) for v in s.dq]),
             tray=tray,
             cup=reading.cup,

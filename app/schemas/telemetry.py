@@ -21,8 +21,9 @@ class BaseFrame(Response):
     x: float = Field(description="m, world")
     y: float = Field(description="m, world")
     yaw: float = Field(description="rad")
-    v: float = Field(description="forward speed, m/s")
+    v: float = Field(description="forward speed, m/s (base_link x)")
     omega: float = Field(description="yaw rate, rad/s")
+    vy: float = Field(0.0, description="sideways speed, m/s (base_link y; an omni base's, else 0)")
 
 
 class ArmFrame(Response):
