@@ -7,8 +7,9 @@ top surface, so it may not go lower than the tray's thickness above the ground);
 highest point the tray frame can reach: the shoulder's height above the ground plus the summed
 link offsets from the shoulder to the tray (an upper bound on the arm's reach, read from the URDF
 chain). A goal inside the chassis box of the base where it stands now (its footprint, from the
-ground to the top plate) is refused too: the tray would have to be inside the robot. World frame,
-z up, m.
+ground to the top plate) is refused too: the tray would have to be inside the robot. An arm on a
+fixed base reaches no farther from its shoulder than that bound in any direction. World frame, z
+up, m.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ class Workspace:
         z_min: the lowest tray origin: the ground plus the tray's thickness, m.
         base_half: half length and half width of the chassis footprint, m (``base_link`` x, y).
         base_top: height of the chassis top plate above the ground, m.
+        fixed_reach: a fixed base's arm: its shoulder in ``base_link`` (m) and how far from it
+            the tray origin can be (m, the same bound as ``z_max``); ``None``: the base moves.
     """
 
     arena: ArenaBounds
@@ -43,6 +46,7 @@ class Workspace:
     z_min: float = 0.0
     base_half: tuple[float, float] = (0.0, 0.0)
     base_top: float = 0.0
+    fixed_reach: tuple[tuple[float, float, float], float] | None = None
 
     @classmethod
     def for_robot(cls, robot: RobotModel, arena: ArenaBounds) -> Workspace:
@@ -52,13 +56,15 @@ class Workspace:
         i = names.index(robot.joint_names[1])  # the shoulder's (pitch) joint
         shoulder_link = joints[i].child
         poses = robot.link_poses((0.0, 0.0, 0.0), robot.home)
-        shoulder_z = float(poses[shoulder_link][2, 3])
+        shoulder = poses[shoulder_link][:3, 3]
         reach = float(sum(np.linalg.norm(j.xyz) for j in joints[i + 1:]))
         base = robot.config.base
-        return cls(arena=arena, z_max=shoulder_z + reach,
+        fixed = (None if robot.base_motion.moves
+                 else (tuple(float(c) for c in shoulder), reach))
+        return cls(arena=arena, z_max=float(shoulder[2]) + reach,
                    z_min=arena.z_min + float(robot.config.tray.size[2]),
                    base_half=(base.chassis_size[0] / 2, base.chassis_size[1] / 2),
-                   base_top=base.chassis_bottom_z + base.chassis_size[2])
+                   base_top=base.chassis_bottom_z + base.chassis_size[2], fixed_reach=fixed)
 
     def check(self, position: Sequence[float],
               base_pose: Sequence[float] | None = None) -> None:
@@ -97,6 +103,15 @@ class Workspace:
             raise InfeasibleGoalError(
                 f"z = {z:g} m is above the arm's reach over the base ({self.z_max:.3f} m)",
                 field="position.2")
+        if base_pose is not None and self.fixed_reach is not None:
+            (sx, sy, sz), reach = self.fixed_reach
+            bx, by, byaw = (float(v) for v in base_pose)
+            c, s = math.cos(byaw), math.sin(byaw)
+            d = math.dist((x, y, z), (bx + c * sx - s * sy, by + s * sx + c * sy, sz))
+            if d > reach:
+                raise InfeasibleGoalError(
+                    f"({x:g}, {y:g}, {z:g}) m is beyond the reach of the arm on its fixed base: "
+                    f"{d:.3f} m from its shoulder, which reaches {reach:.3f} m", field="position")
 
     def inside_base(self, position: Sequence[float], base_pose: Sequence[float]) -> bool:
         """Whether ``position`` (world, m) lies in the chassis box of the base at ``base_pose``."""
