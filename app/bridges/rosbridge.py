@@ -77,31 +77,36 @@ SEND_QUEUE = 64
 @dataclass(frozen=True)
 class BridgeTopics:
     """The topics of one robot: ``cmd_vel`` (Twist), ``arm_command`` of ``arm_command_type``,
-    ``joint_state`` and ``odom``."""
+    ``joint_state`` and ``odom`` (``cmd_vel`` and ``odom`` ``None`` for a fixed base: it stands
+    at the world's origin, the frame its arm's goals are given in)."""
 
-    cmd_vel: str
+    cmd_vel: str | None
     arm_command: str
     arm_command_type: str
     joint_state: str
-    odom: str
+    odom: str | None
+
+    @property
+    def state(self) -> tuple[str, ...]:
+        """The topics the robot's state comes from."""
+        return (self.joint_state,) if self.odom is None else (self.joint_state, self.odom)
 
 
 def resolve_topics(settings: RosbridgeSettings, robot: RobotDescription) -> BridgeTopics:
     """The robot file's ``bridge:`` topics, each overridden by its setting where given.
 
+    A fixed base has no ``cmd_vel`` or ``odom`` (a setting naming one is ignored).
+
     Raises:
-        BridgeError: a topic neither the file nor the settings give, or a base the bridge cannot
-            drive yet (one line naming it).
+        BridgeError: a topic neither the file nor the settings give (one line naming it).
     """
-    if robot.base_kind != "diff_drive":
-        raise BridgeError(f"rosbridge: a {robot.base_kind} base is not supported by the bridge "
-                          f"yet (robot {robot.name}); only diff_drive")
     spec = robot.spec.bridge
-    given = {"cmd_vel": (settings.cmd_vel_topic, spec and spec.base_command),
-             "arm_command": (settings.joint_velocity_topic, spec and spec.arm_command),
-             "joint_state": (settings.joint_state_topic, spec and spec.joint_state),
-             "odom": (settings.odom_topic, spec and spec.odometry)}
-    out: dict[str, str] = {}
+    given = {"arm_command": (settings.joint_velocity_topic, spec and spec.arm_command),
+             "joint_state": (settings.joint_state_topic, spec and spec.joint_state)}
+    out: dict[str, str | None] = {"cmd_vel": None, "odom": None}
+    if robot.base_motion.moves:
+        given.update({"cmd_vel": (settings.cmd_vel_topic, spec and spec.base_command),
+                      "odom": (settings.odom_topic, spec and spec.odometry)})
     for key, (setting, topic) in given.items():
         value = setting or (topic.topic if topic else None)
         if not value:
@@ -113,7 +118,9 @@ def resolve_topics(settings: RosbridgeSettings, robot: RobotDescription) -> Brid
 
 
 class RosbridgeBridge(RobotBridge):
-    """A Jackal + j2n6s300 driven through a rosbridge_server.
+    """A robot (default: a Jackal + j2n6s300) driven through a rosbridge_server: its base by
+    ``cmd_vel`` (``linear.y`` too on an omni base; none for a fixed one), its arm by the robot
+    file's arm command.
 
     Attributes:
         trips: how often the watchdog has tripped.
@@ -131,6 +138,7 @@ class RosbridgeBridge(RobotBridge):
         self._cfg = settings
         description = robot.description if robot is not None else default_robot_description()
         self._topics = resolve_topics(settings, description)
+        self._base = description.base_motion
         self._joint_names = description.joint_names
         self._n_arm = description.n_arm
         self._clock = clock
@@ -149,7 +157,9 @@ class RosbridgeBridge(RobotBridge):
         self._t0 = clock()
         self._mocap = MocapTracks(settings.mocap)
         self._joint: tuple[list[float], list[float], float] | None = None
-        self._odom: tuple[tuple[float, float, float, float, float], float] | None = None
+        #: ``((x, y, yaw, v, vy, omega), arrival time)``; a fixed base's stands at the origin
+        self._odom: tuple[tuple[float, ...], float] | None = (
+            None if self._topics.odom is not None else ((0.0,) * 6, clock()))
         self._last_send_t: float | None = None
         self._registered: dict[tuple[str, str], str] = {}  # (op, topic) -> the id it was sent with
         self._connected_t: float | None = None  # when the current connection opened
@@ -185,7 +195,8 @@ class RosbridgeBridge(RobotBridge):
         while self._joint is None or self._odom is None:
             if self._clock() > deadline:
                 missing = [t for t, v in ((self._topics.joint_state, self._joint),
-                                          (self._topics.odom, self._odom)) if v is None]
+                                          (self._topics.odom, self._odom))
+                           if v is None and t is not None]
                 raise TimeoutError(f"no message on {', '.join(missing)} within "
                                    f"{self._cfg.connect_timeout_s:g} s")
             await asyncio.sleep(0.01)
@@ -197,6 +208,7 @@ class RosbridgeBridge(RobotBridge):
                       ("advertise", t.arm_command): self._id("advertise"),
                       ("subscribe", t.joint_state): self._id("subscribe"),
                       ("subscribe", t.odom): self._id("subscribe")}
+        registered = {k: v for k, v in registered.items() if k[1] is not None}  # (a fixed base)
         types = {t.cmd_vel: msgs.TWIST, t.arm_command: t.arm_command_type,
                  t.joint_state: msgs.JOINT_STATE, t.odom: msgs.ODOMETRY}
         for topic in self._mocap.topics:
@@ -246,11 +258,12 @@ class RosbridgeBridge(RobotBridge):
             joint, odom = self._joint, self._odom
         if joint is None or odom is None:
             raise BridgeError("no robot state received yet")
-        (x, y, yaw, v, omega), _ = odom
+        (x, y, yaw, v, vy, omega), _ = odom
         q, dq, _ = joint
         t = self._clock() - self._t0
         state = RobotState(t=t, base_pose=np.array([x, y, yaw]),
-                           base_twist=np.array([v, omega]), q=np.array(q), dq=np.array(dq))
+                           base_twist=np.array(self._base.of_command(v, vy, omega)),
+                           q=np.array(q), dq=np.array(dq))
         return BridgeReading(state=state,
                              obstacles=self._mocap.obstacles(t) if self._mocap else None)
 
@@ -266,9 +279,9 @@ class RosbridgeBridge(RobotBridge):
             self.stop()
             return
         t = self._topics
-        self._post([(("base", t.cmd_vel), json.dumps(msgs.publish(
-                        t.cmd_vel, msgs.twist(command.v, command.omega)))),
-                    (("arm", t.arm_command), json.dumps(msgs.publish(
+        base = [] if t.cmd_vel is None else [(("base", t.cmd_vel), json.dumps(msgs.publish(
+            t.cmd_vel, msgs.twist(command.v, command.omega, command.vy))))]
+        self._post([*base, (("arm", t.arm_command), json.dumps(msgs.publish(
                         t.arm_command, msgs.arm_velocity(t.arm_command_type,
                                                          list(command.dq)))))])
 
@@ -299,8 +312,7 @@ class RosbridgeBridge(RobotBridge):
         return ""
 
     def _missing_topics(self) -> list[str]:
-        t = self._topics
-        return [topic for topic in (t.joint_state, t.odom) if topic not in self._fresh]
+        return [topic for topic in self._topics.state if topic not in self._fresh]
 
     # ----------------------------------------------------------------- event-loop side
     def _id(self, op: str) -> str:
@@ -308,8 +320,9 @@ class RosbridgeBridge(RobotBridge):
 
     def _zero_messages(self) -> list[tuple[tuple[str, str], str]]:
         t = self._topics
-        return [(("base", t.cmd_vel), json.dumps(msgs.publish(t.cmd_vel, msgs.twist(0.0, 0.0)))),
-                (("arm", t.arm_command), json.dumps(msgs.publish(
+        base = [] if t.cmd_vel is None else [
+            (("base", t.cmd_vel), json.dumps(msgs.publish(t.cmd_vel, msgs.twist(0.0, 0.0))))]
+        return [*base, (("arm", t.arm_command), json.dumps(msgs.publish(
                     t.arm_command, msgs.arm_velocity(t.arm_command_type, [0.0] * self._n_arm))))]
 
     def _post(self, texts: list[tuple[tuple[str, str], str]]) -> None:
@@ -387,7 +400,7 @@ class RosbridgeBridge(RobotBridge):
             if topic in self._mocap:  # refusals are the track's, not the robot's
                 self._mocap.on_message(topic, op.get("msg"), self._clock() - self._t0)
                 return
-            if topic not in (self._topics.joint_state, self._topics.odom):
+            if topic not in self._topics.state:
                 return
             now = self._clock()
             try:
@@ -431,8 +444,9 @@ class RosbridgeBridge(RobotBridge):
             now = self._clock()
             with self._lock:
                 stale = []
-                for topic, last in ((self._topics.joint_state, self._joint),
-                                    (self._topics.odom, self._odom)):
+                last_of = {self._topics.joint_state: self._joint, self._topics.odom: self._odom}
+                for topic in self._topics.state:
+                    last = last_of[topic]
                     if topic in self._fresh and last is not None and now - last[-1] > limit:
                         stale.append(f"{topic} silent for {now - last[-1]:.2f} s")
                 since = now - self._connected_t if self._connected_t is not None else 0.0

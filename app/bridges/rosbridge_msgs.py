@@ -3,7 +3,8 @@
 Protocol: RobotWebTools rosbridge_suite ``ROSBRIDGE_PROTOCOL.md`` (v2.0), ops ``advertise``,
 ``unadvertise``, ``publish``, ``subscribe``, ``unsubscribe``. Messages:
 
-- ``geometry_msgs/Twist`` on the Jackal's ``/cmd_vel``: ``linear.x`` m/s, ``angular.z`` rad/s.
+- ``geometry_msgs/Twist`` on the Jackal's ``/cmd_vel``: ``linear.x`` m/s, ``angular.z`` rad/s
+  (and ``linear.y`` m/s on an omnidirectional base).
 - ``kinova_msgs/JointVelocity`` on kinova-ros's ``/j2n6s300_driver/in/joint_velocity``: fields
   ``joint1`` .. ``joint7`` in deg/s (``joint7`` unused on a 6-joint arm), to be sent at 100 Hz.
 - ``sensor_msgs/JointState`` from ``/j2n6s300_driver/out/joint_state``: joints BY NAME, rad and
@@ -55,9 +56,10 @@ def publish(topic: str, msg: Json) -> Json:
     return {"op": "publish", "topic": topic, "msg": msg}
 
 
-def twist(v: float, omega: float) -> Json:
-    """``geometry_msgs/Twist`` of a differential-drive base: forward m/s, yaw rate rad/s."""
-    return {"linear": {"x": float(v), "y": 0.0, "z": 0.0},
+def twist(v: float, omega: float, vy: float = 0.0) -> Json:
+    """``geometry_msgs/Twist`` of a base: forward m/s (``linear.x``), yaw rate rad/s
+    (``angular.z``) and, for an omnidirectional base, sideways m/s (``linear.y``)."""
+    return {"linear": {"x": float(v), "y": float(vy), "z": 0.0},
             "angular": {"x": 0.0, "y": 0.0, "z": float(omega)}}
 
 
@@ -125,8 +127,9 @@ def parse_joint_state(msg: Mapping[str, Any], joint_names: Sequence[str] | None 
     return q, dq
 
 
-def parse_odometry(msg: Mapping[str, Any]) -> tuple[float, float, float, float, float]:
-    """``(x, y, yaw, v, omega)`` from ``nav_msgs/Odometry``: m, m, rad, m/s, rad/s.
+def parse_odometry(msg: Mapping[str, Any]) -> tuple[float, float, float, float, float, float]:
+    """``(x, y, yaw, v, vy, omega)`` from ``nav_msgs/Odometry``: m, m, rad, m/s (``linear.x``,
+    ``linear.y``: the base's own axes, ROS's child frame), rad/s.
 
     Raises:
         ValueError: a field is missing or not a finite number.
@@ -139,9 +142,10 @@ def parse_odometry(msg: Mapping[str, Any]) -> tuple[float, float, float, float, 
         x, y = _finite(p["x"], "x"), _finite(p["y"], "y")
         qx, qy, qz, qw = (_finite(o[k], f"orientation.{k}") for k in "xyzw")
         v, omega = _finite(lin["x"], "linear.x"), _finite(ang["z"], "angular.z")
-    except (KeyError, TypeError) as exc:
+        vy = _finite(lin.get("y", 0.0), "linear.y")
+    except (KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f"odometry message lacks {exc}") from None
-    return x, y, yaw_from_quaternion(qw, qx, qy, qz), v, omega
+    return x, y, yaw_from_quaternion(qw, qx, qy, qz), v, vy, omega
 
 
 def parse_pose_stamped(msg: Any) -> tuple[float, str, tuple[float, float, float]]:

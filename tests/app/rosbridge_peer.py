@@ -66,6 +66,7 @@ class RosbridgePeer:
         self.dq = [0.01 * (i + 1) for i in range(n)]
         self.pose = (1.5, -0.5, 0.7)  # x, y, yaw
         self.twist = (0.25, -0.1)
+        self.twist_y = 0.0  # sideways speed in the odometry, m/s (an omni base's)
         self._lock = threading.Lock()
         self._loop = asyncio.new_event_loop()
         self._ready = threading.Event()
@@ -158,22 +159,24 @@ class RosbridgePeer:
     def _command(self, topic: str, msg: dict[str, Any]) -> None:
         if topic == self.cmd_vel_topic:
             self._cmd_twist = (msg["linear"]["x"], msg["angular"]["z"])
+            self._cmd_vy = msg["linear"]["y"]
         elif topic == self.joint_velocity_topic and "data" in msg:  # Float64MultiArray, rad/s
             self._cmd_dq = [float(v) for v in msg["data"]]
         elif topic == self.joint_velocity_topic:
             self._cmd_dq = [math.radians(msg[f"joint{i}"]) for i in range(1, len(self.q) + 1)]
 
     async def _integrate(self) -> None:
-        self._cmd_twist, self._cmd_dq = (0.0, 0.0), [0.0] * len(self.q)
+        self._cmd_twist, self._cmd_dq, self._cmd_vy = (0.0, 0.0), [0.0] * len(self.q), 0.0
         while True:
             await asyncio.sleep(PERIOD_S)
             if not self.integrate:
                 continue
-            v, w = self._cmd_twist
+            (v, w), vy = self._cmd_twist, self._cmd_vy
             x, y, yaw = self.pose
-            self.pose = (x + v * math.cos(yaw) * PERIOD_S, y + v * math.sin(yaw) * PERIOD_S,
+            c, s = math.cos(yaw), math.sin(yaw)
+            self.pose = (x + (v * c - vy * s) * PERIOD_S, y + (v * s + vy * c) * PERIOD_S,
                          yaw + w * PERIOD_S)
-            self.twist = (v, w)
+            self.twist, self.twist_y = (v, w), vy
             self.dq = list(self._cmd_dq)
             self.q = [q + dq * PERIOD_S for q, dq in zip(self.q, self.dq, strict=True)]
 
@@ -218,7 +221,7 @@ class RosbridgePeer:
                                   "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2),
                                                   "w": math.cos(yaw / 2)}},
                          "covariance": [0.0] * 36},
-                "twist": {"twist": {"linear": {"x": self.twist[0], "y": 0.0, "z": 0.0},
+                "twist": {"twist": {"linear": {"x": self.twist[0], "y": self.twist_y, "z": 0.0},
                                     "angular": {"x": 0.0, "y": 0.0, "z": self.twist[1]}},
                           "covariance": [0.0] * 36}}
 

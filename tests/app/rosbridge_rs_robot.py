@@ -64,6 +64,7 @@ def main() -> None:
         time.sleep(0.01)
     moving = [m for m in got["cmd_vel"] if m["linear"]["x"] != 0.0]
     print(json.dumps({"cmd_vel": len(got["cmd_vel"]), "moving_cmd_vel": len(moving),
+                      "last_moving_cmd_vel": (moving or [None])[-1],
                       "joint_velocity": len(got["joint_velocity"]),
                       "last_joint_velocity": (got["joint_velocity"] or [None])[-1]}), flush=True)
     ros.terminate()

@@ -190,7 +190,7 @@ def test_service_drives_the_robot_through_rosbridge(peer: RosbridgePeer,
 def test_the_topics_and_the_arm_command_come_from_the_robot_file() -> None:
     """The default robot's file gives kinova-ros's topics and JointVelocity; the Gen3's gives
     ros2_control's forward_velocity_controller (Float64MultiArray, rad/s); a setting overrides
-    one topic; an omni base is refused in one line."""
+    one topic; an omni base has the same base topics, a fixed one none."""
     from sloshless.app.bridges import rosbridge_msgs as msgs
     from sloshless.app.bridges.rosbridge import BridgeTopics, resolve_topics
     from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
@@ -206,9 +206,12 @@ def test_the_topics_and_the_arm_command_come_from_the_robot_file() -> None:
     assert msgs.arm_velocity(gen3.arm_command_type, [0.1] * 7)["data"] == [0.1] * 7
     assert msgs.arm_velocity(default.arm_command_type, [0.1] * 6)["joint1"] == \
         pytest.approx(5.729578, abs=1e-6)  # deg/s
-    with pytest.raises(BridgeError, match="omni base is not supported"):
-        resolve_topics(RosbridgeSettings(),
-                       load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml"))
+    omni = resolve_topics(RosbridgeSettings(),
+                          load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml"))
+    assert (omni.cmd_vel, omni.odom) == ("/cmd_vel", "/odometry/filtered")
+    table = resolve_topics(RosbridgeSettings(cmd_vel_topic="/cmd_vel"),
+                           load_robot_description(ROBOTS_DIR / "table-ur5e.yaml"))
+    assert (table.cmd_vel, table.odom, table.state) == (None, None, ("/joint_states",))
 
 
 def test_a_gen3_bridge_sends_float64_multi_arrays_of_its_seven_joints() -> None:
@@ -234,5 +237,71 @@ def test_a_gen3_bridge_sends_float64_multi_arrays_of_its_seven_joints() -> None:
             assert adv and adv[0]["type"] == "std_msgs/Float64MultiArray"
         finally:
             b.close()
+    finally:
+        peer.stop()
+
+
+def _ur5e(name: str):
+    import warnings
+
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import (
+        ROBOTS_DIR,
+        RobotFileWarning,
+        load_robot_description,
+    )
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)
+        return RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
+
+
+def test_an_omni_base_gets_its_sideways_speed_in_linear_y_both_ways() -> None:
+    """Through the peer: the UR5e on an omni base publishes ``linear.y`` on cmd_vel and reads
+    the odometry's ``linear.y`` into its state's ``(vx, vy, omega)``."""
+    robot = _ur5e("ridgeback-ur5e")
+    peer = RosbridgePeer(joint_state_topic="/joint_states",
+                         joint_velocity_topic="/forward_velocity_controller/commands",
+                         joint_names=list(robot.joint_names)).start()
+    peer.twist_y = -0.15
+    try:
+        b = RosbridgeBridge(RosbridgeSettings(url=peer.url, connect_timeout_s=3.0), robot=robot)
+        b.connect()
+        try:
+            wait_for(lambda: b.status().ok, timeout=5.0)
+            assert b.read().state.base_twist.tolist() == [0.25, -0.15, -0.1]
+            b.send(Command(0.2, 0.3, np.zeros(6), vy=-0.4))
+            sent = wait_for(lambda: [op["msg"] for op in peer.ops("publish", "/cmd_vel")
+                                     if op["msg"]["linear"]["x"] != 0.0], timeout=5.0)
+            assert sent[0] == {"linear": {"x": 0.2, "y": -0.4, "z": 0.0},
+                               "angular": {"x": 0.0, "y": 0.0, "z": 0.3}}
+        finally:
+            b.close()
+    finally:
+        peer.stop()
+
+
+def test_a_fixed_base_neither_commands_a_base_nor_waits_for_odometry() -> None:
+    """Through the peer: the UR5e on a table advertises only its arm's command and subscribes
+    only its joint states; it stands at the origin, with no base velocity."""
+    robot = _ur5e("table-ur5e")
+    peer = RosbridgePeer(joint_state_topic="/joint_states",
+                         joint_velocity_topic="/forward_velocity_controller/commands",
+                         joint_names=list(robot.joint_names)).start()
+    try:
+        b = RosbridgeBridge(RosbridgeSettings(url=peer.url, connect_timeout_s=3.0), robot=robot)
+        b.connect()
+        try:
+            wait_for(lambda: b.status().ok, timeout=5.0)
+            state = b.read().state
+            assert state.base_pose.tolist() == [0.0, 0.0, 0.0] and state.base_twist.size == 0
+            b.send(Command(0.0, 0.0, np.full(6, 0.05)))
+            wait_for(lambda: peer.ops("publish", "/forward_velocity_controller/commands"),
+                     timeout=5.0)
+            assert not peer.ops("advertise", "/cmd_vel") and not peer.ops("publish", "/cmd_vel")
+            assert not peer.ops("subscribe", "/odometry/filtered")
+        finally:
+            b.close()
+        assert not peer.ops("publish", "/cmd_vel")  # not even the zeros of a stop
     finally:
         peer.stop()

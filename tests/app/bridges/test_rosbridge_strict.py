@@ -136,6 +136,44 @@ def test_a_gen3_under_ros2_control_gets_float64_multi_arrays(strict_server) -> N
     assert " ERROR " not in log.read_text(), log.read_text()
 
 
+def test_an_omni_base_gets_linear_y_through_the_strict_server(strict_server) -> None:
+    """The UR5e on an omni base (ros2_control's arm command): the strict server converts our
+    Twist with its sideways speed in ``linear.y``."""
+    import warnings
+
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import (
+        ROBOTS_DIR,
+        RobotFileWarning,
+        load_robot_description,
+    )
+
+    port, log = strict_server
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)
+        ur5e = RobotModel(load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml"))
+    robot = _robot(port, 8.0, "ros2_control", ",".join(ur5e.joint_names),
+                   ",".join(str(v) for v in ur5e.home))
+    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
+                                               connect_timeout_s=20.0, watchdog_s=0.5),
+                             robot=ur5e)
+    try:
+        bridge.connect()
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:
+            bridge.send(Command(0.2, 0.1, np.full(ur5e.n_arm, 0.05), vy=-0.3))
+            time.sleep(0.01)
+        assert bridge.status().ok, bridge.status()
+        assert bridge.read().state.base_twist.tolist() == [0.0, 0.0, 0.0]
+    finally:
+        bridge.close()
+    out, _ = robot.communicate(timeout=60)
+    got = json.loads(out.strip().splitlines()[-1])
+    assert got["moving_cmd_vel"] > 50, got
+    assert got["last_moving_cmd_vel"]["linear"] == {"x": 0.2, "y": -0.3, "z": 0.0}, got
+    assert " ERROR " not in log.read_text(), log.read_text()
+
+
 def test_a_command_the_server_cannot_convert_holds_the_robot(strict_server) -> None:
     """The arm's JointVelocity sent on the base's Twist topic: the server refuses the advertise
     and every command with status errors; the bridge holds the robot and names the reason."""
