@@ -18,13 +18,9 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 from sloshless.app.errors import InfeasibleGoalError
 from sloshless.app.settings import ArenaBounds
-from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
-from sloshless.controller.urdf_builder import BASE_LINK
-from sloshless.controller.urdf_chain import UrdfJoint, chain
+from sloshless.controller.kinematics import RobotModel
 
 
 @dataclass(frozen=True)
@@ -51,13 +47,7 @@ class Workspace:
     @classmethod
     def for_robot(cls, robot: RobotModel, arena: ArenaBounds) -> Workspace:
         """The workspace of ``robot`` in ``arena``."""
-        joints = chain_to_tray(robot)
-        names = [j.name for j in joints]
-        i = names.index(robot.joint_names[1])  # the shoulder's (pitch) joint
-        shoulder_link = joints[i].child
-        poses = robot.link_poses((0.0, 0.0, 0.0), robot.home)
-        shoulder = poses[shoulder_link][:3, 3]
-        reach = float(sum(np.linalg.norm(j.xyz) for j in joints[i + 1:]))
+        shoulder, reach = robot.arm_reach()
         base = robot.config.base
         fixed = (None if robot.base_motion.moves
                  else (tuple(float(c) for c in shoulder), reach))
@@ -122,8 +112,3 @@ class Workspace:
         fwd, left = c * dx + s * dy, -s * dx + c * dy  # in base_link
         return (abs(fwd) <= self.base_half[0] and abs(left) <= self.base_half[1]
                 and z <= self.base_top)
-
-
-def chain_to_tray(robot: RobotModel) -> list[UrdfJoint]:
-    """URDF joints from ``base_link`` to the tray frame."""
-    return list(chain(robot.urdf, BASE_LINK, TRAY_FRAME))

@@ -231,6 +231,18 @@ class RobotModel:
         T = self.data.oMf[self.model.getFrameId(frame)]
         return T.translation.copy(), T.rotation.copy()
 
+    def arm_reach(self) -> tuple[np.ndarray, float]:
+        """``(shoulder, reach)``: the origin of the shoulder's (second joint's) link in
+        ``base_link`` (m, in the home posture; the first joint turns about it) and the summed
+        link offsets from there to the tray frame (m): no tray origin lies farther than
+        ``reach`` from ``shoulder`` (an upper bound on the arm's reach, read from the URDF
+        chain)."""
+        joints = list(chain(self.urdf, BASE_LINK, TRAY_FRAME))
+        names = [j.name for j in joints]
+        i = names.index(self.joint_names[1])
+        shoulder = self.link_poses((0.0, 0.0, 0.0), self.home)[joints[i].child][:3, 3]
+        return np.array(shoulder, float), float(sum(np.linalg.norm(j.xyz) for j in joints[i + 1:]))
+
     def link_poses(self, base_pose: Sequence[float], q: Sequence[float]) -> dict[str, np.ndarray]:
         """World pose (4x4) of every link frame, by name (for the twin checks and the viewer)."""
         pin.framesForwardKinematics(self.model, self.data, self.configuration(base_pose, q))

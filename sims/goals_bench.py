@@ -3,7 +3,8 @@
 :func:`random_scenarios` draws ``n`` one-goal scenarios (seeded): a start anywhere in a 6 x 6 m
 arena (base x, y in [-3, 3] m, any heading, arm home) and a goal there too (tray x, y in
 [-3, 3] m, height in :data:`Z_RANGE`, any yaw), at least :data:`MIN_DISTANCE` from the start's
-base so it is never inside the chassis; the default cup. :func:`run_goals` runs them with
+base so it is never inside the chassis; the default cup. A fixed base stands at the origin and
+its goals lie where its arm reaches (:func:`_fixed_goal`). :func:`run_goals` runs them with
 ``nmpc`` through the runner's loop (:func:`sims.runner.run_scenario`, the one supervisor:
 reached, level, stalls) and sums up what ``sloshless bench goals`` prints.
 """
@@ -14,7 +15,8 @@ import math
 
 import numpy as np
 
-from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.nmpc.config import LimitsConfig
 from sloshless.sims.runner import run_scenario
 from sloshless.sims.scenario import Scenario
 
@@ -26,24 +28,39 @@ Z_RANGE = (0.65, 0.95)
 MIN_DISTANCE = 0.6
 #: Time allowed per goal, s.
 TIMEOUT_S = 25.0
+#: A fixed base's goals: within this fraction of the arm's reach bound from its shoulder
+#: (:meth:`RobotModel.arm_reach`) and beyond :data:`FIXED_AXIS_FRACTION` of it from the
+#: vertical through the shoulder (where the first joint's axis makes the arm singular), at
+#: least :data:`FIXED_MIN_MOVE` m from the tray at home, turned by at most
+#: :data:`FIXED_MAX_TURN` rad from its heading there.
+FIXED_REACH_FRACTION = 0.8
+FIXED_AXIS_FRACTION = 0.25
+FIXED_MIN_MOVE = 0.1
+FIXED_MAX_TURN = 0.8
 
 
-def random_scenarios(n: int, seed: int) -> list[Scenario]:
-    """``n`` seeded one-goal scenarios (module docstring).
+def random_scenarios(n: int, seed: int, robot: RobotModel | None = None) -> list[Scenario]:
+    """``n`` seeded one-goal scenarios (module docstring) for ``robot`` (default: the shipped
+    one).
 
     Raises:
         ValueError: ``n`` < 1.
     """
     if n < 1:
         raise ValueError("n must be >= 1")
+    robot = robot or default_model()
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < n:
-        bx, by, gx, gy = rng.uniform(-HALF_SIDE, HALF_SIDE, 4)
-        if math.hypot(gx - bx, gy - by) < MIN_DISTANCE:
-            continue
-        byaw, gyaw = rng.uniform(-math.pi, math.pi, 2)
-        gz = rng.uniform(*Z_RANGE)
+        if not robot.base_motion.moves:
+            bx = by = byaw = 0.0
+            (gx, gy, gz), gyaw = _fixed_goal(robot, rng)
+        else:
+            bx, by, gx, gy = rng.uniform(-HALF_SIDE, HALF_SIDE, 4)
+            if math.hypot(gx - bx, gy - by) < MIN_DISTANCE:
+                continue
+            byaw, gyaw = rng.uniform(-math.pi, math.pi, 2)
+            gz = rng.uniform(*Z_RANGE)
         out.append(Scenario.model_validate({
             "name": f"random-{seed}-{len(out)}",
             "robot": {"base": {"x": bx, "y": by, "yaw": byaw}, "arm": "home"},
@@ -58,13 +75,34 @@ def random_scenarios(n: int, seed: int) -> list[Scenario]:
     return out
 
 
+def _fixed_goal(robot: RobotModel, rng: np.random.Generator
+                ) -> tuple[tuple[float, float, float], float]:
+    """A goal ``(position m, yaw rad)`` for an arm on a fixed base at the origin: uniform in the
+    box the NMPC keeps the tray in (its default ``limits.workspace_*``, ``base_link``), within
+    :data:`FIXED_REACH_FRACTION` of the arm's reach of its shoulder and away from the vertical
+    through it (:data:`FIXED_AXIS_FRACTION`), at least :data:`FIXED_MIN_MOVE` from the tray at
+    home, its heading within :data:`FIXED_MAX_TURN` of the home tray's."""
+    lim = LimitsConfig()
+    lo, hi = np.asarray(lim.workspace_lower, float), np.asarray(lim.workspace_upper, float)
+    shoulder, reach = robot.arm_reach()
+    p_home, R_home = robot.frame_pose((0.0, 0.0, 0.0), robot.home, TRAY_FRAME)
+    yaw_home = math.atan2(R_home[1, 0], R_home[0, 0])
+    while True:
+        p = rng.uniform(lo, hi)
+        if (np.linalg.norm(p - shoulder) <= FIXED_REACH_FRACTION * reach
+                and np.linalg.norm(p[:2] - shoulder[:2]) >= FIXED_AXIS_FRACTION * reach
+                and np.linalg.norm(p - p_home) >= FIXED_MIN_MOVE):
+            yaw = yaw_home + float(rng.uniform(-FIXED_MAX_TURN, FIXED_MAX_TURN))
+            return (float(p[0]), float(p[1]), float(p[2])), yaw
+
+
 def run_goals(n: int, seed: int, robot: RobotModel | None = None, progress=None) -> dict:
     """``{"n", "reached", "spilled", "stalls", "time_s_p50", "time_s_max", "failures"}``:
     goals reached, runs that spilled, stalls detected (and re-planned), the reach times of the
     reached goals (s) and, for each goal not reached, spilled or stalled, what happened."""
     robot = robot or default_model()
     reached, spilled, stalls, times, failures = 0, 0, 0, [], []
-    for sc in random_scenarios(n, seed):
+    for sc in random_scenarios(n, seed, robot):
         r = run_scenario(sc, robot=robot)
         g = r.goals[0]
         reached += g.reached

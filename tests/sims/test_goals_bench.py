@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from sloshless.app.cli import main
 from sloshless.sims.goals_bench import HALF_SIDE, MIN_DISTANCE, Z_RANGE, random_scenarios
 
@@ -25,3 +27,26 @@ def test_bench_goals_needs_a_goal(capsys) -> None:
     assert main(["bench", "goals", "--n", "0"]) == 2
     err = capsys.readouterr().err
     assert "--n" in err and "Traceback" not in err
+
+
+def test_a_fixed_bases_goals_lie_within_its_arms_reach() -> None:
+    """An arm on a table stays at the origin; its goals lie within its reach bound of the
+    shoulder, away from the vertical through it."""
+    import warnings
+
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import (
+        ROBOTS_DIR,
+        RobotFileWarning,
+        load_robot_description,
+    )
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)
+        robot = RobotModel(load_robot_description(ROBOTS_DIR / "table-ur5e.yaml"))
+    shoulder, reach = robot.arm_reach()
+    for sc in random_scenarios(30, seed=1, robot=robot):
+        assert sc.robot.base.model_dump() == {"x": 0.0, "y": 0.0, "yaw": 0.0}
+        p = np.array(sc.goals[0].position)
+        assert np.linalg.norm(p - shoulder) <= 0.8 * reach
+        assert np.linalg.norm(p[:2] - shoulder[:2]) >= 0.25 * reach
