@@ -65,3 +65,27 @@ def test_benches_take_the_robot_option(tmp_path, capsys, command) -> None:
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith(f"sloshless {' '.join(command[:2])}: error: --robot: no robot "
                           "description file at")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shipped, urdf_dir", [("jackal-gen3", "gen3"),
+                                               ("ridgeback-ur5e", "ur5e")])
+def test_a_users_own_robot_file_runs_straight_2m(tmp_path, capsys, shipped, urdf_dir) -> None:
+    """A robot that is not shipped: its URDF and robot file in the user's own folder under a
+    name of its own (a 7-DOF arm on a diff-drive base; a 6-DOF one on an omni base), run by
+    ``sim run --robot FILE`` with no code change: reached, nothing spilled."""
+    import json
+    import shutil
+
+    (tmp_path / urdf_dir).mkdir()
+    for f in (ROBOTS_DIR / urdf_dir).glob("*.urdf"):
+        shutil.copy(f, tmp_path / urdf_dir / f.name)
+    text = (ROBOTS_DIR / f"{shipped}.yaml").read_text()
+    (tmp_path / "lab-robot.yaml").write_text(text.replace(f"name: {shipped}", "name: lab-robot"))
+    code = main(["sim", "run", str(STRAIGHT), "--robot", str(tmp_path / "lab-robot.yaml"),
+                 "--json"])
+    out = capsys.readouterr().out.strip().splitlines()[-1]
+    assert code == 0, out
+    result = json.loads(out)
+    assert result["all_reached"] and not result["spilled"] and not result["cup_fell"]
+    assert result["max_cup_slip_m"] < 5e-3
