@@ -258,9 +258,14 @@ def _limit_violations(robot: RobotModel, t: np.ndarray, dt: float, q: np.ndarray
     found.append(_violation("velocity_limit", rate > opts.base_max_yaw_rate * (1 + tol), t, dt,
                             rate, "max", opts.base_max_yaw_rate, "rad/s", "base yaw rate"))
     lat = np.abs(base_lat)
-    found.append(_violation("nonholonomic", lat > opts.lateral_speed_tolerance, t, dt, lat,
-                            "max", opts.lateral_speed_tolerance, "m/s",
-                            "sideways base speed (the Jackal cannot move sideways)"))
+    if robot.base_motion.holonomic:  # it moves sideways, within the same speed limit
+        found.append(_violation("velocity_limit", lat > opts.base_max_speed * (1 + tol), t, dt,
+                                lat, "max", opts.base_max_speed, "m/s", "base sideways speed"))
+    else:
+        found.append(_violation("nonholonomic", lat > opts.lateral_speed_tolerance, t, dt, lat,
+                                "max", opts.lateral_speed_tolerance, "m/s",
+                                f"sideways base speed (a {robot.base_kind} base cannot move "
+                                "sideways)"))
     return found
 
 

@@ -10,8 +10,9 @@ trapezoid of the reference's velocities) plus proportional feedback on the track
 along-track, cross-track and heading errors in its own frame, the cross-track term scaled by the
 speed as a nonholonomic base needs). The base's forward speed and yaw rate come from the file's
 ``base_x``, ``base_y``, ``base_yaw`` (world, m, rad): the velocity along the reference heading
-(a sideways component is what check-trajectory calls ``nonholonomic``; the base cannot follow
-it). Without base joints the base holds where it stands. Past the file's end it holds the last
+(a sideways component is what check-trajectory calls ``nonholonomic``: a diff-drive base cannot
+follow it; an omni base follows it and closes its cross-track error sideways; a fixed base none
+of it). Without base joints the base holds where it stands. Past the file's end it holds the last
 point (the feedback alone). The file's clock starts at :meth:`set_goal` (the goal itself is
 where the file ends: :meth:`JointTrajectoryTracker.final_goal`).
 
@@ -160,17 +161,25 @@ class JointTrajectoryTracker:
         pose = np.asarray(state.base_pose, float)
         g = self.gains
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        v = math.cos(base_next[2]) * dbase_next[0] + math.sin(base_next[2]) * dbase_next[1]
+        motion = self.robot.base_motion
+        c_ref, s_ref = math.cos(base_next[2]), math.sin(base_next[2])
+        v = c_ref * dbase_next[0] + s_ref * dbase_next[1]
+        vy = -s_ref * dbase_next[0] + c_ref * dbase_next[1]
         omega = float(dbase_next[2])
         if self.has_base:
             dx, dy = base_now[0] - pose[0], base_now[1] - pose[1]
             e_along, e_cross = c * dx + s * dy, -s * dx + c * dy
             e_head = wrap_angle(float(base_now[2] - pose[2]))
             v += g.along * e_along
-            omega += g.heading * e_head + g.cross * v * e_cross
+            if motion.holonomic:  # it closes the cross-track error sideways
+                vy += g.along * e_cross
+                omega += g.heading * e_head
+            else:
+                omega += g.heading * e_head + g.cross * v * e_cross
             self.max_base_error_m = max(self.max_base_error_m, math.hypot(dx, dy))
+        v, vy, omega = motion.to_command(motion.of_command(v, vy, omega))  # what it can take
         q = np.asarray(state.q, float)
         e_q = np.array([wrap_angle(float(e)) for e in q_now - q])
         self.max_joint_error_rad = max(self.max_joint_error_rad, float(np.abs(e_q).max()))
         self._info = ControllerInfo(status="ok", solve_ms=(time.perf_counter() - started) * 1e3)
-        return Command(float(v), float(omega), dq_next + g.joints * e_q)
+        return Command(float(v), float(omega), dq_next + g.joints * e_q, float(vy))

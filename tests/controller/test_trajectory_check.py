@@ -339,3 +339,33 @@ def test_a_diverging_pendulum_is_a_spill_at_its_time_not_an_error() -> None:
     f_cup = float(spill.detail.split("|f_cup| = ")[1].split(" ")[0])
     assert f_cup > 1000.0  # the violent drive that spilled it, not gravity
     assert spill.worst == r.min_spill_margin == -1000.0 and r.max_slosh_deg == 180.0
+
+
+def test_an_omni_base_may_slide_sideways_and_its_tracker_follows() -> None:
+    """The same sideways slide on the UR5e's omni base is no violation; the tracker sends it
+    as the base's sideways speed."""
+    import warnings
+
+    from sloshless.controller.interface import RobotState
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import (
+        ROBOTS_DIR,
+        RobotFileWarning,
+        load_robot_description,
+    )
+    from sloshless.controller.trajectory_tracker import JointTrajectoryTracker
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RobotFileWarning)
+        omni = RobotModel(load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml"))
+    names = ["base_x", "base_y", "base_yaw", *omni.joint_names]
+    side = [(t, [0.0, p[0], 0.0, *omni.home]) for t, p in _move(dx=0.3)]
+    req = parse_request(_traj(side, names, options=FAST), arm=omni.joint_names)
+    assert "nonholonomic" not in _kinds(check_trajectory(req, robot=omni))
+    tracker = JointTrajectoryTracker(omni, req.joint_trajectory)
+    state = RobotState(t=0.0, base_pose=np.zeros(3), base_twist=np.zeros(3),
+                       q=np.array(omni.home), dq=np.zeros(6))
+    tracker.set_goal(tracker.final_goal(), state)
+    state.t = 1.5  # mid-slide: sideways at the reference's speed, not forward
+    cmd = tracker.step(state)
+    assert cmd.vy > 0.1 and abs(cmd.v) < 1e-6 and abs(cmd.omega) < 1e-6
