@@ -30,7 +30,7 @@ def test_state_is_the_telemetry_frame(client: TestClient) -> None:
     frame = wait_for(lambda: client.get("/api/state").json())
     for key in ("t", "base", "arm", "tray", "cup", "water", "controller", "goal", "estop"):
         assert key in frame
-    assert set(frame["base"]) == {"x", "y", "yaw", "v", "omega"}
+    assert set(frame["base"]) == {"x", "y", "yaw", "v", "omega", "vy"}
     assert len(frame["arm"]["q"]) == 6 and len(frame["tray"]["quaternion"]) == 4
     # The fake robot reports joints only: the tray comes from the kinematics, the water from
     # the slosh model, the cup is unobserved.

@@ -48,7 +48,8 @@ def _track(client: TestClient, name: str) -> dict:
 def _fed(client: TestClient, ready) -> list:
     """What the controller is fed once ``ready(fed)``: it is stepped (fed) while it has a goal
     or holds after one; a goal aborted meanwhile (a watchdog trip on a loaded machine drops the
-    controller) is posted again."""
+    controller) is posted again. The first goal builds the NMPC (compiled first on a cold cache:
+    a minute or more on a loaded 2-core machine)."""
     def check():
         if ObstacleRecorder.fed and ready(ObstacleRecorder.fed):
             return ObstacleRecorder.fed
@@ -58,7 +59,7 @@ def _fed(client: TestClient, ready) -> list:
             p = frame["tray"]["position"]
             client.post("/api/goals", json={"position": [p[0] + 0.05, p[1], p[2] - 0.02]})
         return None
-    return wait_for(check, timeout=30.0)
+    return wait_for(check, timeout=180.0, period=0.1)
 
 
 def _obstacle(client: TestClient, name: str) -> dict | None:
