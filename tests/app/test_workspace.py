@@ -3,29 +3,17 @@ shoulder, one line naming the distance beyond it (issue 28)."""
 
 from __future__ import annotations
 
-import warnings
-
 import pytest
 
 from sloshless.app.errors import InfeasibleGoalError
 from sloshless.app.settings import ArenaBounds
 from sloshless.app.workspace import Workspace
-from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
-from sloshless.controller.robot_description import (
-    ROBOTS_DIR,
-    RobotFileWarning,
-    load_robot_description,
-)
-
-
-def _table() -> RobotModel:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RobotFileWarning)
-        return RobotModel(load_robot_description(ROBOTS_DIR / "table-ur5e.yaml"))
+from sloshless.controller.kinematics import TRAY_FRAME, default_model
+from tests.robots import shipped_robot
 
 
 def test_a_fixed_arm_takes_goals_within_its_reach_and_refuses_one_beyond() -> None:
-    robot = _table()
+    robot = shipped_robot("table-ur5e")
     ws = Workspace.for_robot(robot, ArenaBounds())
     assert ws.fixed_reach is not None
     home, _ = robot.frame_pose([0.0, 0.0, 0.0], robot.home, TRAY_FRAME)

@@ -344,20 +344,11 @@ def test_a_diverging_pendulum_is_a_spill_at_its_time_not_an_error() -> None:
 def test_an_omni_base_may_slide_sideways_and_its_tracker_follows() -> None:
     """The same sideways slide on the UR5e's omni base is no violation; the tracker sends it
     as the base's sideways speed."""
-    import warnings
-
     from sloshless.controller.interface import RobotState
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import (
-        ROBOTS_DIR,
-        RobotFileWarning,
-        load_robot_description,
-    )
     from sloshless.controller.trajectory_tracker import JointTrajectoryTracker
+    from tests.robots import shipped_robot
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RobotFileWarning)
-        omni = RobotModel(load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml"))
+    omni = shipped_robot("ridgeback-ur5e")
     names = ["base_x", "base_y", "base_yaw", *omni.joint_names]
     side = [(t, [0.0, p[0], 0.0, *omni.home]) for t, p in _move(dx=0.3)]
     req = parse_request(_traj(side, names, options=FAST), arm=omni.joint_names)

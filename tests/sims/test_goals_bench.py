@@ -32,18 +32,9 @@ def test_bench_goals_needs_a_goal(capsys) -> None:
 def test_a_fixed_bases_goals_lie_within_its_arms_reach() -> None:
     """An arm on a table stays at the origin; its goals lie within its reach bound of the
     shoulder, away from the vertical through it."""
-    import warnings
+    from tests.robots import shipped_robot
 
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import (
-        ROBOTS_DIR,
-        RobotFileWarning,
-        load_robot_description,
-    )
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RobotFileWarning)
-        robot = RobotModel(load_robot_description(ROBOTS_DIR / "table-ur5e.yaml"))
+    robot = shipped_robot("table-ur5e")
     shoulder, reach = robot.arm_reach()
     for sc in random_scenarios(30, seed=1, robot=robot):
         assert sc.robot.base.model_dump() == {"x": 0.0, "y": 0.0, "yaw": 0.0}

@@ -5,27 +5,16 @@ compile per robot (cached after)."""
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import pytest
 
-from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
-from sloshless.controller.robot_description import (
-    ROBOTS_DIR,
-    RobotFileWarning,
-    load_robot_description,
-)
+from sloshless.controller.kinematics import TRAY_FRAME
 from sloshless.sims.runner import run_scenario
 from sloshless.sims.scenario import load_scenario, scenarios_dir
+from tests.robots import shipped_robot
 
 pytestmark = pytest.mark.slow
-
-
-def _robot(name: str) -> RobotModel:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RobotFileWarning)  # its meshes are not vendored
-        return RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
 
 
 class _PoseLog:
@@ -49,7 +38,7 @@ def test_an_omni_base_drives_sideways_to_a_goal_beside_it() -> None:
     """The UR5e on the Ridgeback-class base takes goal-side (the goal 1.5 m to the left) by
     driving sideways while it turns (a diff-drive base turns in place first, then drives along
     its heading); the cup carried, not spilled."""
-    robot = _robot("ridgeback-ur5e")
+    robot = shipped_robot("ridgeback-ur5e")
     scenario = load_scenario(scenarios_dir() / "goal-side.yaml")
     poses: list[np.ndarray] = []
     result = run_scenario(scenario, "nmpc", robot=robot, hooks=[_PoseLog(poses)])
@@ -64,7 +53,7 @@ def test_an_omni_base_drives_sideways_to_a_goal_beside_it() -> None:
 
 
 def test_a_fixed_arm_reaches_goals_within_its_reach_and_refuses_one_beyond() -> None:
-    robot = _robot("table-ur5e")
+    robot = shipped_robot("table-ur5e")
     poses: list[np.ndarray] = []
     result = run_scenario(load_scenario(scenarios_dir() / "table-reach.yaml"), "nmpc",
                           robot=robot, hooks=[_PoseLog(poses)])

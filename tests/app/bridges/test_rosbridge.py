@@ -16,6 +16,7 @@ from sloshless.controller import kinova_j2n6s300 as kin
 from sloshless.controller.interface import Command
 from tests.app.helpers import wait_for
 from tests.app.rosbridge_peer import RosbridgePeer
+from tests.robots import shipped_robot
 
 JV_TOPIC = "/j2n6s300_driver/in/joint_velocity"
 ZERO_TWIST = {"linear": {"x": 0.0, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
@@ -241,25 +242,10 @@ def test_a_gen3_bridge_sends_float64_multi_arrays_of_its_seven_joints() -> None:
         peer.stop()
 
 
-def _ur5e(name: str):
-    import warnings
-
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import (
-        ROBOTS_DIR,
-        RobotFileWarning,
-        load_robot_description,
-    )
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RobotFileWarning)
-        return RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
-
-
 def test_an_omni_base_gets_its_sideways_speed_in_linear_y_both_ways() -> None:
     """Through the peer: the UR5e on an omni base publishes ``linear.y`` on cmd_vel and reads
     the odometry's ``linear.y`` into its state's ``(vx, vy, omega)``."""
-    robot = _ur5e("ridgeback-ur5e")
+    robot = shipped_robot("ridgeback-ur5e")
     peer = RosbridgePeer(joint_state_topic="/joint_states",
                          joint_velocity_topic="/forward_velocity_controller/commands",
                          joint_names=list(robot.joint_names)).start()
@@ -284,7 +270,7 @@ def test_an_omni_base_gets_its_sideways_speed_in_linear_y_both_ways() -> None:
 def test_a_fixed_base_neither_commands_a_base_nor_waits_for_odometry() -> None:
     """Through the peer: the UR5e on a table advertises only its arm's command and subscribes
     only its joint states; it stands at the origin, with no base velocity."""
-    robot = _ur5e("table-ur5e")
+    robot = shipped_robot("table-ur5e")
     peer = RosbridgePeer(joint_state_topic="/joint_states",
                          joint_velocity_topic="/forward_velocity_controller/commands",
                          joint_names=list(robot.joint_names)).start()

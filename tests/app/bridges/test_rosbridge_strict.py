@@ -139,19 +139,10 @@ def test_a_gen3_under_ros2_control_gets_float64_multi_arrays(strict_server) -> N
 def test_an_omni_base_gets_linear_y_through_the_strict_server(strict_server) -> None:
     """The UR5e on an omni base (ros2_control's arm command): the strict server converts our
     Twist with its sideways speed in ``linear.y``."""
-    import warnings
-
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import (
-        ROBOTS_DIR,
-        RobotFileWarning,
-        load_robot_description,
-    )
+    from tests.robots import shipped_robot
 
     port, log = strict_server
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RobotFileWarning)
-        ur5e = RobotModel(load_robot_description(ROBOTS_DIR / "ridgeback-ur5e.yaml"))
+    ur5e = shipped_robot("ridgeback-ur5e")
     robot = _robot(port, 8.0, "ros2_control", ",".join(ur5e.joint_names),
                    ",".join(str(v) for v in ur5e.home))
     bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
