@@ -3,6 +3,7 @@ name, the watchdog, and the whole service driving it."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -215,79 +216,61 @@ def test_the_topics_and_the_arm_command_come_from_the_robot_file() -> None:
     assert (table.cmd_vel, table.odom, table.state) == (None, None, ("/joint_states",))
 
 
-def test_a_gen3_bridge_sends_float64_multi_arrays_of_its_seven_joints() -> None:
-    """Through the peer: the Gen3 on the Jackal advertises Float64MultiArray on ros2_control's
-    topic and publishes its 7 joint rates in rad/s."""
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
-
-    robot = RobotModel(load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml"))
-    peer = RosbridgePeer(joint_state_topic="/joint_states",
-                         joint_names=list(robot.joint_names)).start()
+@contextlib.contextmanager
+def _robot_peer(robot, **peer_kwargs):
+    """A peer publishing ``robot``'s joints (``/joint_states``, ros2_control's arm command
+    unless given) and a connected bridge of ``robot`` to it, ready: ``(peer, bridge)``."""
+    peer_kwargs.setdefault("joint_velocity_topic", "/forward_velocity_controller/commands")
+    peer = RosbridgePeer(joint_state_topic="/joint_states", joint_names=list(robot.joint_names),
+                         **peer_kwargs).start()
     try:
         b = RosbridgeBridge(RosbridgeSettings(url=peer.url, connect_timeout_s=3.0), robot=robot)
         b.connect()
         try:
             wait_for(lambda: b.status().ok, timeout=5.0)
-            b.send(Command(0.1, 0.0, np.full(7, 0.05)))
-            sent = wait_for(lambda: [op for op in peer.ops("publish",
-                                                           "/forward_velocity_controller/commands")
-                                     if op["msg"]["data"][0] != 0.0], timeout=5.0)
-            assert sent[0]["msg"]["data"] == pytest.approx([0.05] * 7)
-            adv = peer.ops("advertise", "/forward_velocity_controller/commands")
-            assert adv and adv[0]["type"] == "std_msgs/Float64MultiArray"
+            yield peer, b
         finally:
             b.close()
     finally:
         peer.stop()
+
+
+def test_a_gen3_bridge_sends_float64_multi_arrays_of_its_seven_joints() -> None:
+    """Through the peer: the Gen3 on the Jackal advertises Float64MultiArray on ros2_control's
+    topic and publishes its 7 joint rates in rad/s."""
+    with _robot_peer(shipped_robot("jackal-gen3")) as (peer, b):
+        b.send(Command(0.1, 0.0, np.full(7, 0.05)))
+        sent = wait_for(lambda: [op for op in peer.ops("publish",
+                                                       "/forward_velocity_controller/commands")
+                                 if op["msg"]["data"][0] != 0.0], timeout=5.0)
+        assert sent[0]["msg"]["data"] == pytest.approx([0.05] * 7)
+        adv = peer.ops("advertise", "/forward_velocity_controller/commands")
+        assert adv and adv[0]["type"] == "std_msgs/Float64MultiArray"
 
 
 def test_an_omni_base_gets_its_sideways_speed_in_linear_y_both_ways() -> None:
     """Through the peer: the UR5e on an omni base publishes ``linear.y`` on cmd_vel and reads
     the odometry's ``linear.y`` into its state's ``(vx, vy, omega)``."""
-    robot = shipped_robot("ridgeback-ur5e")
-    peer = RosbridgePeer(joint_state_topic="/joint_states",
-                         joint_velocity_topic="/forward_velocity_controller/commands",
-                         joint_names=list(robot.joint_names)).start()
-    peer.twist_y = -0.15
-    try:
-        b = RosbridgeBridge(RosbridgeSettings(url=peer.url, connect_timeout_s=3.0), robot=robot)
-        b.connect()
-        try:
-            wait_for(lambda: b.status().ok, timeout=5.0)
-            assert b.read().state.base_twist.tolist() == [0.25, -0.15, -0.1]
-            b.send(Command(0.2, 0.3, np.zeros(6), vy=-0.4))
-            sent = wait_for(lambda: [op["msg"] for op in peer.ops("publish", "/cmd_vel")
-                                     if op["msg"]["linear"]["x"] != 0.0], timeout=5.0)
-            assert sent[0] == {"linear": {"x": 0.2, "y": -0.4, "z": 0.0},
-                               "angular": {"x": 0.0, "y": 0.0, "z": 0.3}}
-        finally:
-            b.close()
-    finally:
-        peer.stop()
+    with _robot_peer(shipped_robot("ridgeback-ur5e")) as (peer, b):
+        peer.twist_y = -0.15
+        wait_for(lambda: b.read().state.base_twist[1] == -0.15, timeout=5.0)
+        assert b.read().state.base_twist.tolist() == [0.25, -0.15, -0.1]
+        b.send(Command(0.2, 0.3, np.zeros(6), vy=-0.4))
+        sent = wait_for(lambda: [op["msg"] for op in peer.ops("publish", "/cmd_vel")
+                                 if op["msg"]["linear"]["x"] != 0.0], timeout=5.0)
+        assert sent[0] == {"linear": {"x": 0.2, "y": -0.4, "z": 0.0},
+                           "angular": {"x": 0.0, "y": 0.0, "z": 0.3}}
 
 
 def test_a_fixed_base_neither_commands_a_base_nor_waits_for_odometry() -> None:
     """Through the peer: the UR5e on a table advertises only its arm's command and subscribes
     only its joint states; it stands at the origin, with no base velocity."""
-    robot = shipped_robot("table-ur5e")
-    peer = RosbridgePeer(joint_state_topic="/joint_states",
-                         joint_velocity_topic="/forward_velocity_controller/commands",
-                         joint_names=list(robot.joint_names)).start()
-    try:
-        b = RosbridgeBridge(RosbridgeSettings(url=peer.url, connect_timeout_s=3.0), robot=robot)
-        b.connect()
-        try:
-            wait_for(lambda: b.status().ok, timeout=5.0)
-            state = b.read().state
-            assert state.base_pose.tolist() == [0.0, 0.0, 0.0] and state.base_twist.size == 0
-            b.send(Command(0.0, 0.0, np.full(6, 0.05)))
-            wait_for(lambda: peer.ops("publish", "/forward_velocity_controller/commands"),
-                     timeout=5.0)
-            assert not peer.ops("advertise", "/cmd_vel") and not peer.ops("publish", "/cmd_vel")
-            assert not peer.ops("subscribe", "/odometry/filtered")
-        finally:
-            b.close()
-        assert not peer.ops("publish", "/cmd_vel")  # not even the zeros of a stop
-    finally:
-        peer.stop()
+    with _robot_peer(shipped_robot("table-ur5e")) as (peer, b):
+        state = b.read().state
+        assert state.base_pose.tolist() == [0.0, 0.0, 0.0] and state.base_twist.size == 0
+        b.send(Command(0.0, 0.0, np.full(6, 0.05)))
+        wait_for(lambda: peer.ops("publish", "/forward_velocity_controller/commands"),
+                 timeout=5.0)
+        assert not peer.ops("advertise", "/cmd_vel") and not peer.ops("publish", "/cmd_vel")
+        assert not peer.ops("subscribe", "/odometry/filtered")
+    assert not peer.ops("publish", "/cmd_vel")  # not even the zeros of a stop
