@@ -4,7 +4,7 @@
 
 const $ = (id) => document.getElementById(id);
 const state = { token: localStorage.getItem("sloshless-token") || "", auth: false, frame: null,
-                dirty: false, goals: [], ws: null, retry: 500 };
+                dirty: false, goals: [], ws: null, retry: 500, baseKind: null, goalSeeded: false };
 
 function headers(json) {
   const h = {};
@@ -64,6 +64,8 @@ async function init() {
     $("viewer-off").hidden = false;
   }
   renderHealth(health);
+  try { state.baseKind = (await api("GET", "/api/robot")).base.kind; } catch (_) { /* later */ }
+  for (const id of ["gx", "gy", "gz"]) $(id).addEventListener("input", () => { state.goalSeeded = true; });
   connect();
   refreshGoals();
   refreshRecordings();
@@ -204,6 +206,19 @@ function setConn(on) {
   c.className = "pill " + (on ? "ok" : "off");
 }
 
+// The goal the form offers first, from where the tray is (until the operator types one): 0.45 m
+// ahead along the base's heading and 2 cm lower for a base that drives there, 0.15 m ahead for
+// an arm on a fixed base (within its reach).
+function seedGoal(f) {
+  if (state.goalSeeded || !state.baseKind) return;
+  state.goalSeeded = true;
+  const ahead = state.baseKind === "fixed" ? 0.15 : 0.45;
+  const [x, y, z] = f.tray.position;
+  $("gx").value = fmt(x + ahead * Math.cos(f.base.yaw), 2);
+  $("gy").value = fmt(y + ahead * Math.sin(f.base.yaw), 2);
+  $("gz").value = fmt(z - 0.02, 2);
+}
+
 function showBanner(text) {
   const b = $("banner");
   b.hidden = !text;
@@ -215,9 +230,12 @@ function render() {
   if (!state.dirty || !state.frame) return;
   state.dirty = false;
   const f = state.frame;
+  seedGoal(f);
   $("t-t").textContent = `${fmt(f.t, 2)} s`;
   $("t-base").textContent = `${fmt(f.base.x)}, ${fmt(f.base.y)} m, ${fmt(deg(f.base.yaw), 1)}°`;
-  $("t-twist").textContent = `${fmt(f.base.v)} m/s, ${fmt(f.base.omega)} rad/s`;
+  $("t-twist").textContent = state.baseKind === "omni"
+    ? `${fmt(f.base.v)}, ${fmt(f.base.vy)} m/s, ${fmt(f.base.omega)} rad/s`
+    : `${fmt(f.base.v)} m/s, ${fmt(f.base.omega)} rad/s`;
   $("t-tray").textContent = f.tray.position.map((v) => fmt(v, 3)).join(", ") + " m";
   $("t-traymotion").textContent = `${fmt(f.tray.speed_mps)} m/s, ${fmt(f.tray.acc_mps2)} m/s²`;
   $("t-traytilt").textContent = `${fmt(f.tray.tilt_deg, 2)}°`;

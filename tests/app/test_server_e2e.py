@@ -251,6 +251,9 @@ def test_one_operator_page_at_1280x760_and_on_a_phone(service: Service, browser,
     page.wait_for_function("document.querySelector('#h-loop').textContent.includes('Hz')")
     assert page.locator("#h-status").inner_text() in ("ok", "degraded")  # degraded: loop late
     assert page.locator("#h-bridge").inner_text().startswith("sim: ok")
+    # the form offers a first goal ahead of the tray where it stands (0.45 m, 2 cm lower)
+    page.wait_for_function("document.querySelector('#gx').value === '1.00'")
+    assert page.locator("#gz").input_value() == "0.78"
     assert page.locator("#rec-summary").inner_text().startswith("1 ·")
     view, panel = _boxes(page, "#view", "#panel")
     assert view["width"] >= 0.72 * 1280 and view["height"] >= 700  # the room is the view's
