@@ -42,7 +42,11 @@ def _throw(page, ws_url: str, shot: str | None = None) -> list[tuple[dict, dict]
     """Click "Throw ball at tray"; the telemetry frames (and the ball in each) until it lands."""
     frames: list[tuple[dict, dict]] = []
     with ws_connect(ws_url, open_timeout=10) as ws:
-        page.locator("button", has_text="Throw ball at tray").click(force=True)
+        # a click dispatched in the page at once: Playwright's own click first waits for the
+        # element over animation frames, one or two seconds with a busy machine's software
+        # WebGL, as long as the NMPC's turn the ball is thrown during
+        page.evaluate("""[...document.querySelectorAll("button")]
+            .find((b) => b.textContent.includes("Throw ball at tray")).click()""")
         page.mouse.move(5, 400)  # no tooltip over the view
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline:
@@ -103,29 +107,25 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         assert min(b["clearance_m"] for _, b in idle) <= 0.0, "the throw missed a still tray"
         assert http.post("/api/reset").status_code == 200
 
-        # The NMPC turns the tray a quarter turn where it is and back, twice (queued goals, two
-        # seconds each): the ball thrown meanwhile, at where the tray is, flies past it. The
-        # page's click alone takes one or two seconds with a busy machine's software WebGL, so
-        # one turn can be over before the ball leaves. If all four are, they run again from a
-        # reset.
-        for _ in range(3):
-            ids = []
-            for k, yaw in enumerate((math.pi / 2, 0.0, math.pi / 2, 0.0)):
-                r = http.post("/api/goals", json={"position": list(HOME_TRAY), "yaw": yaw,
-                                                  "controller": "nmpc", "queue": k > 0})
-                assert r.status_code == 201, r.text
-                ids.append(r.json()["id"])
+        # The NMPC turns the tray a quarter turn where it is (a second or two): the ball thrown
+        # meanwhile, at where the tray is, flies past it. A throw that finds the goal already
+        # reached (and the still tray hit) is thrown again, from a reset, on a new turn.
+        for _ in range(5):
+            r = http.post("/api/goals", json={"position": list(HOME_TRAY), "yaw": math.pi / 2,
+                                              "controller": "nmpc"})
+            assert r.status_code == 201, r.text
+            goal_id = r.json()["id"]
             # active once its NMPC is built (compiled first on a cold cache), its path planned
-            wait_for(lambda g=ids[0]: _goal_status(http, g) == "active", timeout=400,
+            wait_for(lambda g=goal_id: _goal_status(http, g) == "active", timeout=400,
                      period=0.1)
             frames = _throw(page, ws_url, shot="page-obstacles-throw.png")
             first = next(f["goal"] for f, b in frames if b["velocity"] != [0.0, 0.0, 0.0])
-            if first is not None and first["id"] in ids and first["status"] == "active":
+            if first is not None and first["id"] == goal_id and first["status"] == "active":
                 break
-            assert wait_for(lambda g=ids[-1]: _goal_status(http, g) == "reached", timeout=60)
+            assert wait_for(lambda g=goal_id: _goal_status(http, g) == "reached", timeout=60)
             assert http.post("/api/reset").status_code == 200
         else:
-            pytest.fail("all four turns were over before the page's throw left, three times")
+            pytest.fail("each of five turns was over before the page's throw left")
         ball_ob = _obstacles(http)["ball"]
         assert ball_ob["ballistic"] and ball_ob["radius"] == 0.11
         vx, vy, vz = ball_ob["velocity"]
@@ -142,17 +142,18 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         assert max(zs) > zs[0] + 0.3 and zs[-1] < max(zs)  # up, then down
         tray0 = np.array(frames[0][0]["tray"]["position"][:2])
         assert along[0] == pytest.approx(float(np.dot(tray0, d)) - 2.0, abs=0.15)  # 2 m away
-        # the NMPC was driving when the ball was thrown, and no turn failed in the flight (one
-        # may be reached and the next begun before the ball lands)
+        # the NMPC was driving when the ball was thrown, and its goal did not fail in the
+        # flight (it may be reached before the ball lands: the turn takes a second or two and
+        # the page's click as long on a busy machine's software WebGL)
         during = [f["goal"] for f, b in frames if b in flight]
-        assert during[0]["id"] in ids and during[0]["status"] == "active", during[0]
-        assert all(g is None or (g["id"] in ids and g["status"] in ("active", "reached"))
+        assert during[0]["id"] == goal_id and during[0]["status"] == "active", during[0]
+        assert all(g is None or (g["id"] == goal_id and g["status"] in ("active", "reached"))
                    for g in during), during
-        assert wait_for(lambda: _goal_status(http, ids[-1]) == "reached", timeout=60)
-        assert all(_goal_status(http, g) == "reached" for g in ids)
+        assert wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"]
+                        == "reached", timeout=60)
         # while the NMPC drove, the ball never touched the robot (a robot that has reached its
         # goal holds still and no controller dodges, as for the idle throw above)
-        driving = [b for f, b in frames if f["goal"] is not None and f["goal"]["id"] in ids
+        driving = [b for f, b in frames if f["goal"] is not None and f["goal"]["id"] == goal_id
                    and f["goal"]["status"] == "active"]
         assert driving, "the goal was not active while the ball flew"
         clearance = min(b["clearance_m"] for b in driving)
