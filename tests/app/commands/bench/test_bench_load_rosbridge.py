@@ -50,7 +50,8 @@ def test_goals_are_reached_over_rosbridge_under_load_at_the_control_rate(robot) 
     out = json.loads(run.stdout)
     goals = out["goals"]
     assert goals["reached"] >= 2, goals
-    assert goals["aborted"] == goals["failed"] == goals["error"] == 0, goals["list"]
+    assert goals["aborted"] == goals["failed"] == goals["error"] == 0, [
+        g for g in goals["list"] if g["status"] != "reached"]
     assert out["watchdog_trips"] == 0 and out["bridge_not_ok_samples"] == 0, out["faults"]
     # the commands as the robot got them: one per tick, at 100 Hz over the run, never a burst
     stamps = np.array(robot.arrivals("publish", "/cmd_vel"))
@@ -62,4 +63,7 @@ def test_goals_are_reached_over_rosbridge_under_load_at_the_control_rate(robot) 
     # load`'s to report)
     assert 75.0 <= rate <= 101.0, f"{rate:.1f} commands/s"
     per_10ms = np.bincount(((stamps - stamps[0]) / 0.01).astype(int))
-    assert np.percentile(per_10ms, 99.9) <= 2, np.bincount(per_10ms)
+    # never a backlog sent at once (4 in 10 ms before the writer sent only the newest per
+    # topic); a late tick and the next one on time put 3 in a 10 ms bin now and then (2 bins
+    # of 1,985 in one cold full run)
+    assert per_10ms.max() <= 3 and np.mean(per_10ms >= 3) <= 0.005, np.bincount(per_10ms)
