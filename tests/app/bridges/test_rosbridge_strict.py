@@ -81,6 +81,29 @@ def _drive(bridge: RosbridgeBridge, seconds: float) -> list[tuple[bool, str]]:
     return seen
 
 
+def _ros2_control_run(port: int, robot, command: Command) -> tuple[object, dict]:
+    """``robot`` (its joints under ros2_control) behind the strict server on ``port``, sent
+    ``command`` at 100 Hz for 3 s by the bridge: the bridge's last state and what the robot
+    got (its summary line)."""
+    node = _robot(port, 8.0, "ros2_control", ",".join(robot.joint_names),
+                  ",".join(str(v) for v in robot.home))
+    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
+                                               connect_timeout_s=20.0, watchdog_s=0.5),
+                             robot=robot)
+    try:
+        bridge.connect()
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end:
+            bridge.send(command)
+            time.sleep(0.01)
+        assert bridge.status().ok, bridge.status()
+        state = bridge.read().state
+    finally:
+        bridge.close()
+    out, _ = node.communicate(timeout=60)
+    return state, json.loads(out.strip().splitlines()[-1])
+
+
 def test_commands_reach_the_robot_and_close_unregisters_by_id(strict_server) -> None:
     port, log = strict_server
     robot = _robot(port, 10.0)
@@ -108,28 +131,12 @@ def test_commands_reach_the_robot_and_close_unregisters_by_id(strict_server) -> 
 def test_a_gen3_under_ros2_control_gets_float64_multi_arrays(strict_server) -> None:
     """The Gen3 on the Jackal (its robot file: ros2_control's forward_velocity_controller): the
     strict server converts our std_msgs/Float64MultiArray of its 7 joint rates (rad/s)."""
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
+    from tests.robots import shipped_robot
 
     port, log = strict_server
-    gen3 = RobotModel(load_robot_description(ROBOTS_DIR / "jackal-gen3.yaml"))
-    robot = _robot(port, 8.0, "ros2_control", ",".join(gen3.joint_names),
-                   ",".join(str(v) for v in gen3.home))
-    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
-                                               connect_timeout_s=20.0, watchdog_s=0.5),
-                             robot=gen3)
-    try:
-        bridge.connect()
-        t_end = time.monotonic() + 3.0
-        while time.monotonic() < t_end:
-            bridge.send(Command(0.2, 0.1, np.full(gen3.n_arm, 0.05)))
-            time.sleep(0.01)
-        assert bridge.status().ok, bridge.status()
-        assert bridge.read().state.q.tolist() == pytest.approx(list(gen3.home))
-    finally:
-        bridge.close()
-    out, _ = robot.communicate(timeout=60)
-    got = json.loads(out.strip().splitlines()[-1])
+    gen3 = shipped_robot("jackal-gen3")
+    state, got = _ros2_control_run(port, gen3, Command(0.2, 0.1, np.full(gen3.n_arm, 0.05)))
+    assert state.q.tolist() == pytest.approx(list(gen3.home))
     assert got["moving_cmd_vel"] > 50 and got["joint_velocity"] > 50, got
     last = got["last_joint_velocity"]["data"]
     assert len(last) == gen3.n_arm and set(last) <= {0.0, 0.05}, last  # rad/s, as sent
@@ -143,23 +150,9 @@ def test_an_omni_base_gets_linear_y_through_the_strict_server(strict_server) -> 
 
     port, log = strict_server
     ur5e = shipped_robot("ridgeback-ur5e")
-    robot = _robot(port, 8.0, "ros2_control", ",".join(ur5e.joint_names),
-                   ",".join(str(v) for v in ur5e.home))
-    bridge = RosbridgeBridge(RosbridgeSettings(url=f"ws://127.0.0.1:{port}",
-                                               connect_timeout_s=20.0, watchdog_s=0.5),
-                             robot=ur5e)
-    try:
-        bridge.connect()
-        t_end = time.monotonic() + 3.0
-        while time.monotonic() < t_end:
-            bridge.send(Command(0.2, 0.1, np.full(ur5e.n_arm, 0.05), vy=-0.3))
-            time.sleep(0.01)
-        assert bridge.status().ok, bridge.status()
-        assert bridge.read().state.base_twist.tolist() == [0.0, 0.0, 0.0]
-    finally:
-        bridge.close()
-    out, _ = robot.communicate(timeout=60)
-    got = json.loads(out.strip().splitlines()[-1])
+    state, got = _ros2_control_run(port, ur5e,
+                                   Command(0.2, 0.1, np.full(ur5e.n_arm, 0.05), vy=-0.3))
+    assert state.base_twist.tolist() == [0.0, 0.0, 0.0]
     assert got["moving_cmd_vel"] > 50, got
     assert got["last_moving_cmd_vel"]["linear"] == {"x": 0.2, "y": -0.3, "z": 0.0}, got
     assert " ERROR " not in log.read_text(), log.read_text()
