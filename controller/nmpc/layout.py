@@ -32,7 +32,7 @@ from sloshless.controller.robot_description import default_robot_description
 #: Entries of the base pose ``(x, y, yaw)`` (m, m, rad).
 N_POSE = 3
 #: The default robot's base (differential drive) and its inputs ``(v, omega)``, m/s and
-#: rad/s; :func:`base_input_count` reads a model's own (:mod:`controller.base_motion`).
+#: rad/s; :meth:`StateLayout.for_robot` reads a model's own (:mod:`controller.base_motion`).
 DEFAULT_BASE_KIND = default_robot_description().base_kind
 N_BASE_INPUTS = base_motion(DEFAULT_BASE_KIND).n
 #: Entries of a liquid's slosh state ``(a, b, da, db)``.
@@ -73,11 +73,6 @@ def _count(layout) -> int:
 def arm_joint_count(robot: RobotModel) -> int:
     """The arm joints of ``robot``: the size of the joint vector its symbolic kinematics take."""
     return int(robot.casadi_world_fk(TRAY_FRAME).size1_in(1))
-
-
-def base_input_count(robot: RobotModel) -> int:
-    """The base's velocity inputs of ``robot`` (2 diff-drive, 3 omni, 0 fixed)."""
-    return robot.n_base_inputs
 
 
 @dataclass(frozen=True)
