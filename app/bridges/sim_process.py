@@ -184,7 +184,7 @@ class SimProcessBridge(RobotBridge):
         try:
             self._conn.send((op, args))
         except (OSError, ValueError) as exc:
-            raise self._fail(f"the twin's process is gone ({exc})") from None
+            raise self._lost(str(exc)) from None
         if op == "step":
             self._in_flight = True
 
@@ -197,12 +197,21 @@ class SimProcessBridge(RobotBridge):
             if not self._conn.poll(timeout_s):
                 raise self._fail(f"the twin did not answer a {what} within {timeout_s:g} s")
             ok, result = self._conn.recv()
-        except (EOFError, OSError):
-            code = self._process.exitcode if self._process is not None else None
-            raise self._fail(f"the twin's process exited (code {code})") from None
+        except (EOFError, OSError) as exc:
+            raise self._lost(str(exc) or type(exc).__name__) from None
         if not ok:
             raise result
         return result
+
+    def _lost(self, detail: str) -> BridgeError:
+        """The error for a pipe to the process that broke, whichever end noticed first: the
+        process's exit code once it has one."""
+        if self._process is not None:
+            self._process.join(0.5)  # a killed process is reaped within a moment
+        code = self._process.exitcode if self._process is not None else None
+        if code is not None:
+            return self._fail(f"the twin's process exited (code {code})")
+        return self._fail(f"the twin's process is gone ({detail})")
 
     def _fail(self, message: str) -> BridgeError:
         self._failed = message

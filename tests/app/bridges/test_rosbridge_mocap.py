@@ -113,7 +113,10 @@ def test_tracked_obstacles_reach_obstacles_telemetry_controller_and_health(
     assert walker["shape"] == "cylinder" and walker["position"][2] == 0.0
     assert walker["position"][0] > 4.0 and walker["launch_t"] <= service.get(
         "/api/obstacles").json()["t"]
-    frame = wait_for(lambda: (f := service.get("/api/state").json())["obstacles"] and f)
+    # the frame is encoded at the telemetry rate in the loop's process: it may show the walker
+    # a period before its velocity is estimated
+    frame = wait_for(lambda: (f := service.get("/api/state").json())["obstacles"]
+                     and any(f["obstacles"][0]["velocity"]) and f)
     (drawn,) = frame["obstacles"]  # the bad and the missing ones are no obstacles
     assert drawn["name"] == "walker" and drawn["velocity"] == pytest.approx(WALKER_V, abs=0.02)
     assert drawn["clearance_m"] > 3.0 and frame["min_clearance_m"] == drawn["clearance_m"]
