@@ -29,15 +29,18 @@ _RUN_DIR = tempfile.mkdtemp(prefix="sloshless-test-data-")
 PREPARE_ORDER = ("straight-2m", "pillar", "waiter", "low-friction", "two-cups", "crossing",
                  "thrown-ball", "goal-side", "goal-behind", "two-goal")
 _prepare: subprocess.Popen | None = None
-#: A 7-DOF robot the suite also runs the NMPC on (tests/sims/test_runner_robots.py), prepared
-#: after the default robot's scenarios.
-GEN3_FILE = Path(__file__).resolve().parents[1] / "controller" / "data" / "robots" / \
-    "jackal-gen3.yaml"
+ROBOTS = Path(__file__).resolve().parents[1] / "controller" / "data" / "robots"
+#: The other robots the suite runs the NMPC on, with a scenario each, prepared after the default
+#: robot's scenarios: a 7-DOF arm (tests/sims/test_runner_robots.py), an omnidirectional and a
+#: fixed base (tests/sims/test_runner_bases.py).
+OTHER_ROBOTS = ((ROBOTS / "jackal-gen3.yaml", "straight-2m"),
+                (ROBOTS / "ridgeback-ur5e.yaml", "goal-side"),
+                (ROBOTS / "table-ur5e.yaml", "table-reach"))
 
 
 def _start_prepare() -> subprocess.Popen | None:
-    """``sloshless prepare`` of :data:`PREPARE_ORDER`, then straight-2m on :data:`GEN3_FILE`,
-    one build at a time at niceness 10, when the NMPC code cache holds nothing yet (its log:
+    """``sloshless prepare`` of :data:`PREPARE_ORDER`, then of :data:`OTHER_ROBOTS`, one build
+    at a time at niceness 10, when the NMPC code cache holds nothing yet (its log:
     ``prepare.log`` in the run's directory)."""
     from sloshless.controller.nmpc.codegen import default_cache_dir
 
@@ -46,8 +49,9 @@ def _start_prepare() -> subprocess.Popen | None:
         return None
     log = open(Path(_RUN_DIR) / "prepare.log", "w")  # the child writes it
     cli = shlex.join([sys.executable, "-m", "sloshless.app.cli", "prepare", "--jobs", "1"])
-    script = (f"{cli} {shlex.join(PREPARE_ORDER)}; "
-              f"{cli} --robot {shlex.quote(str(GEN3_FILE))} straight-2m")
+    script = "; ".join([f"{cli} {shlex.join(PREPARE_ORDER)}"] + [
+        f"{cli} --robot {shlex.quote(str(path))} {shlex.quote(name)}"
+        for path, name in OTHER_ROBOTS])
     return subprocess.Popen(["sh", "-c", script], stdout=log, stderr=subprocess.STDOUT,
                             preexec_fn=lambda: os.nice(10), start_new_session=True)
 
@@ -59,11 +63,46 @@ def pytest_configure(config: pytest.Config) -> None:
         _prepare = _start_prepare()
 
 
+@pytest.hookimpl(tryfirst=True)  # before xdist names the groups in the test ids
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Every module that has a ``slow`` test after the modules that have none, each module's
-    tests together and in their order (a module-scoped fixture is set up once)."""
+    tests together and in their order (a module-scoped fixture is set up once); the tests that
+    run in wall-clock time (:data:`WALL_CLOCK`) in the xdist group ``wall-clock``."""
     slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
     items.sort(key=lambda item: item.path in slow)  # stable: the order within each group kept
+    for item in items:
+        if (any(item.path.is_relative_to(path) for path in WALL_CLOCK)
+                and item.get_closest_marker("no_deadline") is None):
+            item.add_marker(pytest.mark.xdist_group(WALL_CLOCK_GROUP))
+
+
+#: The tests that run a service, a control loop at its rate, a browser or a robot peer in
+#: wall-clock time, and measure rates and latencies (the modules here marked ``no_deadline``
+#: assert none, and are left out): ``make test`` (``-n 2 --dist loadgroup``)
+#: runs them one after the other on one pytest-xdist worker, while the other worker runs the rest
+#: (computation: the NMPC on the twin as fast as it computes, RL, the docs, the fuzzers). Each
+#: then shares the machine with one busy process at most, as the service is meant to (the load
+#: bench's one CPU hog); two of them side by side, each with its loop, twin and browser, missed
+#: their deadlines.
+WALL_CLOCK = (Path(__file__).parent / "app", Path(__file__).parent / "test_examples.py",
+              Path(__file__).parent / "test_container.py")
+WALL_CLOCK_GROUP = "wall-clock"
+
+
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """With ``--dist loadgroup``: a group's tests on one worker, in collection order, and every
+    other test with the rest of its module (xdist's own loadgroup sends each such test on its
+    own, so a module-scoped service would start once per worker)."""
+    if config.getoption("dist") != "loadgroup":
+        return None
+    from xdist.scheduler import LoadGroupScheduling
+
+    class ModuleOrGroupScheduling(LoadGroupScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            scope = super()._split_scope(nodeid)
+            return nodeid.split("::", 1)[0] if scope == nodeid else scope
+
+    return ModuleOrGroupScheduling(config, log)
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

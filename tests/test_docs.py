@@ -15,7 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
-README_MAX_LINES = 220
+README_MAX_LINES = 200
 
 #: ``[text](target)`` and ``![alt](target)``; the target up to the first space or ``)``.
 LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")

@@ -1,8 +1,8 @@
 """The e-stop in the real service (issue 11): ``sloshless serve`` on a free port with the twin and
-the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped 1 s after it started, while the base
-drives and turns. The stopping MPC
-brings the robot to rest within 1.5 s (twin time) with nothing spilled or slid, never reversing
-the base, and the release then succeeds."""
+the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped while the base drives and turns (both
+faster than 0.3 m/s and 0.3 rad/s, within 3 s of the start). The stopping MPC brings the robot
+to rest within 1.5 s (twin time) with nothing spilled or slid, never reversing the base, and the
+release then succeeds."""
 
 from __future__ import annotations
 
@@ -35,12 +35,16 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
             time.sleep(0.05)
         assert goal["status"] == "active", goal
         t_goal = goal["started_t"]
-        while (frame := http.get("/api/state").json())["t"] < t_goal + 1.0:
+        # the e-stop is sent while the base drives and turns, both fast (judged on the frame
+        # before the POST: on a loaded machine the POST, or a read, can take long enough for the
+        # turn to end meanwhile)
+        while True:
+            frame = http.get("/api/state").json()
+            v0, w0 = frame["base"]["v"], frame["base"]["omega"]
+            if abs(v0) > 0.3 and abs(w0) > 0.3:
+                break
+            assert frame["t"] < t_goal + 3.0, ("it never drove and turned at once", frame["base"])
             time.sleep(0.01)
-        # driving and turning when the e-stop is sent (judged on the frame before the POST: on a
-        # loaded machine the POST itself can take long enough for the turn to end meanwhile)
-        v0, w0 = frame["base"]["v"], frame["base"]["omega"]
-        assert abs(v0) > 0.3 and abs(w0) > 0.3, frame["base"]
         assert http.post("/api/estop").status_code == 200
         at_stop = http.get("/api/state").json()
         max_slip, reversed_by, rest_t = 0.0, 0.0, None

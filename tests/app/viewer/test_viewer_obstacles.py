@@ -129,9 +129,12 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         ball_ob = _obstacles(http)["ball"]
         assert ball_ob["ballistic"] and ball_ob["radius"] == 0.11
         vx, vy, vz = ball_ob["velocity"]
-        yaw = frames[0][0]["base"]["yaw"]  # thrown from the robot's right: across it, leftwards
+        # thrown from the robot's right: across it, leftwards. Aimed from the state the service
+        # had at the click; the first frame of the flight may come a few periods later on a
+        # loaded machine, with the base turned further (0.23 rad once): 0.35 rad
+        yaw = frames[0][0]["base"]["yaw"]
         across = math.atan2(vy, vx) - (yaw + math.pi / 2)
-        assert abs(math.atan2(math.sin(across), math.cos(across))) < 0.15
+        assert abs(math.atan2(math.sin(across), math.cos(across))) < 0.35
         assert (math.hypot(vx, vy), vz) == pytest.approx((2.67, 3.68), abs=1e-6)  # upright's
         flight = [b for _, b in frames if b["velocity"] != [0.0, 0.0, 0.0]]
         assert len(flight) >= 10, "the ball did not fly"
