@@ -19,8 +19,6 @@ from sloshless.sims import foxglove_scene as fox
 from tests.app.helpers import free_port, near_goal, serve_running
 from tests.foxglove_schemas import decode_strict, message_class
 
-pytestmark = pytest.mark.no_deadline  # a real service, no rate or latency asserted
-
 SUBPROTOCOL = "foxglove.sdk.v1"  # what the SDK's server speaks (its JSON + binary opcodes)
 MESSAGE_DATA = 0x01  # binary opcode: subscription id (u32), log time (u64), payload
 

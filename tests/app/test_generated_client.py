@@ -20,8 +20,6 @@ import pytest
 
 from tests.app.helpers import near_goal, serve_running, wait_for
 
-pytestmark = pytest.mark.no_deadline  # a real service, no rate or latency asserted
-
 TOKEN = "generated-client-token"
 PACKAGE = "sloshless_client"
 

@@ -18,7 +18,7 @@ from sloshless.sims.runner import run_scenario
 from sloshless.sims.scenario import load_scenario, scenarios_dir
 from tests.app.helpers import serve_process, serve_running
 
-pytestmark = [pytest.mark.slow, pytest.mark.no_deadline]
+pytestmark = pytest.mark.slow
 
 GOAL = [2.0, 0.3, 0.8]  # low-friction's goal, as the issue sent it to the service
 

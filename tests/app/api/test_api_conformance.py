@@ -32,7 +32,7 @@ import pytest
 
 from tests.app.helpers import free_port, wait_for
 
-pytestmark = [pytest.mark.slow, pytest.mark.no_deadline]
+pytestmark = pytest.mark.slow
 
 CONFIG = Path(__file__).parents[1] / "schemathesis.toml"
 TOKEN = "conformance-token-42"

@@ -21,8 +21,6 @@ from sloshless.controller.cup import CupConfig
 from sloshless.controller.kinematics import RobotModel
 from tests.app.helpers import wait_for
 
-pytestmark = pytest.mark.no_deadline  # a real service, no rate or latency asserted
-
 PILLAR = {"name": "pillar", "shape": "cylinder", "radius": 0.15, "height": 2.0,
           "position": [1.6, 0.0, 0.0]}
 WALKER = {"name": "walker", "shape": "cylinder", "radius": 0.25, "height": 1.8,

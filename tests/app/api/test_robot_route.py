@@ -18,8 +18,6 @@ from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import HOME_TRAY, wait_for
 
-pytestmark = pytest.mark.no_deadline  # a real service, no rate or latency asserted
-
 
 @pytest.fixture
 def served(settings: Settings, bridge: FakeBridge):

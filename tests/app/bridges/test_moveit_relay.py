@@ -20,8 +20,6 @@ from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
 from tests.app.helpers import serve_running, wait_for
 from tests.app.rosbridge_peer import RosbridgePeer
 
-pytestmark = pytest.mark.no_deadline  # a real service, no rate or latency asserted
-
 EXAMPLES = shipped_urdf_path().parent / "examples"
 SETTINGS = MoveItRelaySettings(enabled=True)
 
