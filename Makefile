@@ -40,7 +40,7 @@ run: $(STAMP)
 	$(BIN)/sloshless serve --host $(HOST) --port $(PORT)
 
 test: $(STAMP) system-deps
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
+	$(BIN)/python -m pytest -q
 
 # The results page (docs/results.md): every stored bench run re-run, the page rendered from the JSON.
 results: $(STAMP)

@@ -70,47 +70,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     items.sort(key=lambda item: item.path in slow)  # stable: the order within each group kept
 
 
-_TESTS = Path(__file__).parent
-#: The tests that run a service, a control loop at its rate, a browser or a robot peer in
-#: wall-clock time and measure rates and latencies. ``make test`` (``-n 2 --dist loadfile``)
-#: runs them one module after another on one pytest-xdist worker, while the other worker runs
-#: the rest (computation: the NMPC on the twin as fast as it computes, RL, the docs, the
-#: fuzzers, and the :data:`NO_DEADLINE` modules). Each then shares the machine with one busy
-#: process at most, as the service is meant to (the load bench's one CPU hog); run side by side,
-#: two of them, each with its loop, twin or browser, missed their deadlines.
-WALL_CLOCK = (_TESTS / "app", _TESTS / "test_examples.py", _TESTS / "test_container.py")
-#: Modules under :data:`WALL_CLOCK` that run a real service but assert no rate, latency or
-#: deadline (the spec fuzzed, tick-for-tick equality with a twin that waits for the loop, a
-#: generated client, the robot route, the MoveIt relay, Foxglove's live server, a pillar put
-#: over REST): on either worker.
-NO_DEADLINE = tuple(_TESTS / "app" / name for name in (
-    "api/test_api_conformance.py", "test_one_loop.py", "test_generated_client.py",
-    "api/test_robot_route.py", "bridges/test_moveit_relay.py", "test_foxglove_live.py",
-    "api/test_api_obstacles.py"))
-WALL_CLOCK_GROUP = "wall-clock"
-
-
-def wall_clock(module: Path) -> bool:
-    """Whether the test module ``module`` belongs to the :data:`WALL_CLOCK` group."""
-    return module not in NO_DEADLINE and any(module.is_relative_to(p) for p in WALL_CLOCK)
-
-
-def pytest_xdist_make_scheduler(config: pytest.Config, log):
-    """``--dist loadfile``, with the :func:`wall_clock` modules one work unit (on one worker, in
-    collection order). By path: xdist's own ``xdist_group`` marks are lost on pytest 9.2
-    (pytest-xdist issue 1386)."""
-    if config.getoption("dist") != "loadfile":
-        return None
-    from xdist.scheduler import LoadFileScheduling
-
-    class WallClockScheduling(LoadFileScheduling):
-        def _split_scope(self, nodeid: str) -> str:
-            module = super()._split_scope(nodeid)
-            return WALL_CLOCK_GROUP if wall_clock(config.rootpath / module) else module
-
-    return WallClockScheduling(config, log)
-
-
 def pytest_unconfigure(config: pytest.Config) -> None:
     if _prepare is not None and _prepare.poll() is None:  # the shell and its prepare
         with contextlib.suppress(ProcessLookupError):

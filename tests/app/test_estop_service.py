@@ -1,8 +1,8 @@
 """The e-stop in the real service (issue 11): ``sloshless serve`` on a free port with the twin and
-the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped while the base drives and turns (both
-faster than 0.3 m/s and 0.3 rad/s, within 3 s of the start). The stopping MPC brings the robot
-to rest within 1.5 s (twin time) with nothing spilled or slid, never reversing the base, and the
-release then succeeds."""
+the NMPC; the goal [0, -1.5, 0.7], yaw -1.5, e-stopped 1 s after it started, on the first frame
+from then on that drives and turns (both faster than 0.3 m/s and 0.3 rad/s). The stopping MPC
+brings the robot to rest within 1.5 s (twin time) with nothing spilled or slid, never reversing
+the base, and the release then succeeds."""
 
 from __future__ import annotations
 
@@ -41,12 +41,11 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
         while True:
             frame = http.get("/api/state").json()
             v0, w0 = frame["base"]["v"], frame["base"]["omega"]
-            if abs(v0) > 0.3 and abs(w0) > 0.3:
+            if frame["t"] >= t_goal + 1.0 and abs(v0) > 0.3 and abs(w0) > 0.3:
                 break
             assert frame["t"] < t_goal + 3.0, ("it never drove and turned at once", frame["base"])
             time.sleep(0.01)
         assert http.post("/api/estop").status_code == 200
-        at_stop = http.get("/api/state").json()
         max_slip, reversed_by, rest_t = 0.0, 0.0, None
         deadline = time.monotonic() + 30.0
         while rest_t is None:
@@ -58,11 +57,15 @@ def test_estop_during_a_turning_goal_stops_within_1_5_s_and_releases() -> None:
                 rest_t = frame["t"]
             assert time.monotonic() < deadline, "never came to rest"
             time.sleep(0.02)
-        assert rest_t - at_stop["t"] <= 1.5, (rest_t - at_stop["t"], frame["base"])
+        # from when the loop took the e-stop (the goal aborted then; a frame read after the
+        # POST can be a telemetry period or more older on a loaded machine)
+        stopped = http.get(f"/api/goals/{goal_id}").json()
+        assert stopped["status"] == "aborted", stopped
+        assert rest_t - stopped["finished_t"] <= 1.5, (rest_t - stopped["finished_t"],
+                                                       frame["base"])
         assert not frame["water"]["spilled"] and frame["water"]["spill_margin"] > 0.0
         assert max_slip < 0.005 and not frame["cup"]["fell"]
         assert reversed_by < 0.02  # the base never turned or drove back past rest
-        assert http.get(f"/api/goals/{goal_id}").json()["status"] == "aborted"
         release = http.post("/api/estop/release")
         assert release.status_code == 200, release.text
         assert http.get("/api/health").json()["estop"] is False

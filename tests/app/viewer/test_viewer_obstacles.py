@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 
 import numpy as np
@@ -39,26 +40,46 @@ def _pick(page, label: str, option: str) -> None:
 
 
 def _throw(page, ws_url: str, shot: str | None = None) -> list[tuple[dict, dict]]:
-    """Click "Throw ball at tray"; the telemetry frames (and the ball in each) until it lands."""
+    """Click "Throw ball at tray"; the telemetry frames (and the ball in each) until it lands,
+    read on a thread of their own (a screenshot takes seconds with software WebGL, and the
+    telemetry keeps only a client's latest frame meanwhile)."""
     frames: list[tuple[dict, dict]] = []
+    flying, done = threading.Event(), threading.Event()
+    failure: list[BaseException] = []
+
+    def read(ws) -> None:
+        try:
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline:
+                f = json.loads(ws.recv(timeout=5))
+                ball = next((o for o in f["obstacles"] if o["name"] == "ball"), None)
+                if ball is None or (frames == [] and ball["velocity"] == [0.0, 0.0, 0.0]):
+                    continue  # not thrown yet (or the last throw's ball, landed)
+                frames.append((f, ball))
+                flying.set()
+                if ball["velocity"] == [0.0, 0.0, 0.0]:
+                    break  # landed
+        except BaseException as exc:  # re-raised on the test's thread
+            failure.append(exc)
+        finally:
+            flying.set()
+            done.set()
+
     with ws_connect(ws_url, open_timeout=10) as ws:
+        reader = threading.Thread(target=read, args=(ws,), daemon=True)
+        reader.start()
         # a click dispatched in the page at once: Playwright's own click first waits for the
         # element over animation frames, one or two seconds with a busy machine's software
         # WebGL, as long as the NMPC's turn the ball is thrown during
         page.evaluate("""[...document.querySelectorAll("button")]
             .find((b) => b.textContent.includes("Throw ball at tray")).click()""")
         page.mouse.move(5, 400)  # no tooltip over the view
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            f = json.loads(ws.recv(timeout=5))
-            ball = next((o for o in f["obstacles"] if o["name"] == "ball"), None)
-            if ball is None or (frames == [] and ball["velocity"] == [0.0, 0.0, 0.0]):
-                continue  # not thrown yet (or the last throw's ball, landed)
-            frames.append((f, ball))
-            if shot is not None and len(frames) == 1:  # the browser draws it later: mid-flight
-                _shot(page, shot)
-            if ball["velocity"] == [0.0, 0.0, 0.0]:
-                break  # landed
+        if shot is not None and flying.wait(30) and frames:  # the browser draws it later
+            _shot(page, shot)
+        done.wait(40)
+        reader.join(5)
+    if failure:
+        raise failure[0]
     assert frames, "the thrown ball never appeared in the telemetry"
     return frames
 
