@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sloshless.controller.base_motion import BaseMotion, base_motion
+from sloshless.controller.base_motion import BaseMotion
 from sloshless.controller.interface import Command
 
 
@@ -67,14 +67,14 @@ class Actuators:
             command with, s (0: none).
         arm_lag_s: the same for the joint rates, s.
         dt: the physics step the lag is discretised for, s (needed with a lag).
-        base: the base's kind of motion (its inputs); default diff drive.
+        base: the base's kind of motion (its inputs): the robot description's.
     """
 
-    def __init__(self, limits: ActuatorLimits, ramp_steps: int, base_lag_s: float = 0.0,
-                 arm_lag_s: float = 0.0, dt: float | None = None,
-                 base: BaseMotion | None = None) -> None:
+    def __init__(self, limits: ActuatorLimits, ramp_steps: int, *, base: BaseMotion,
+                 base_lag_s: float = 0.0, arm_lag_s: float = 0.0,
+                 dt: float | None = None) -> None:
         self.limits = limits
-        self.base = base or base_motion("diff_drive")
+        self.base = base
         self.ramp_steps = max(1, int(ramp_steps))
         self.n_arm = n_arm = len(limits.max_dq)
         #: the base's inputs (the first entries of every velocity vector)

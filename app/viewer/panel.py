@@ -279,9 +279,9 @@ class ClientPanel:
         frame = self.viewer.runtime.latest_frame()
         position, look_at = self.viewer.framing(frame, aspect)
         base = np.array([frame.base.x, frame.base.y, 0.0]) if frame is not None else np.zeros(3)
-        self._view = (position - base, look_at - base)
         self._followed = (float(base[0]), float(base[1]))
         self._set_camera(position, look_at)
+        self._view = (position - base, look_at - base)  # last: set, the camera is on the robot
 
     def _set_camera(self, position: np.ndarray, look_at: np.ndarray) -> None:
         cam = self.client.camera
