@@ -205,9 +205,8 @@ class SimProcessBridge(RobotBridge):
 
     def _lost(self, detail: str) -> BridgeError:
         """The error for a pipe to the process that broke, whichever end noticed first: the
-        process's exit code once it has one."""
-        if self._process is not None:
-            self._process.join(0.5)  # a killed process is reaped within a moment
+        process's exit code once it has one (``exitcode`` polls without waiting, on the loop's
+        thread)."""
         code = self._process.exitcode if self._process is not None else None
         if code is not None:
             return self._fail(f"the twin's process exited (code {code})")

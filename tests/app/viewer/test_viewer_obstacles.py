@@ -173,8 +173,7 @@ def test_place_throw_and_remove_obstacles_from_the_3d_view(browser) -> None:  # 
         assert during[0]["id"] == goal_id and during[0]["status"] == "active", during[0]
         assert all(g is None or (g["id"] == goal_id and g["status"] in ("active", "reached"))
                    for g in during), during
-        assert wait_for(lambda: http.get(f"/api/goals/{goal_id}").json()["status"]
-                        == "reached", timeout=60)
+        assert wait_for(lambda: _goal_status(http, goal_id) == "reached", timeout=60)
         # while the NMPC drove, the ball never touched the robot (a robot that has reached its
         # goal holds still and no controller dodges, as for the idle throw above)
         driving = [b for f, b in frames if f["goal"] is not None and f["goal"]["id"] == goal_id
