@@ -91,6 +91,7 @@ nav:
   - Results:
       - Results: results.md
       - The RL study: rl/README.md
+      - "RL: the waiter task": rl/water.md
       - RL study table: rl/table.md
       - RL study, continuous reward: rl/continuous/table.md
   - Development notes: notes.md

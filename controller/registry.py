@@ -16,6 +16,7 @@ CONTROLLERS: dict[str, str] = {
     "nmpc": "sloshless.controller.nmpc:NmpcController",
     "baseline": "sloshless.controller.baseline:BaselineController",
     "rl": "sloshless.controller.rl.policy:RlController",
+    "rl-water": "sloshless.controller.rl.water_controller:WaterRlController",
 }
 
 

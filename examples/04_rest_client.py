@@ -30,7 +30,8 @@ def main() -> None:
     add_arguments(parser)
     parser.add_argument("--dx", type=float, default=0.5,
                         help="how far ahead of where the tray is now to send it, m (world x)")
-    parser.add_argument("--controller", help="nmpc, baseline or rl (default: the service's)")
+    parser.add_argument("--controller",
+                        help="nmpc, baseline, rl or rl-water (default: the service's)")
     args = parser.parse_args()
 
     with service(args) as svc, httpx.Client(base_url=svc.url, headers=svc.headers,

@@ -77,13 +77,14 @@ def quiet_stdio() -> Iterator[None]:
             os.close(fd)
 
 
-def _task(config: ReachTaskConfig | dict | None, overrides: dict[str, Any]) -> ReachTaskConfig:
+def _task(config: ReachTaskConfig | dict | None, overrides: dict[str, Any],
+          cls: type[ReachTaskConfig] = ReachTaskConfig) -> ReachTaskConfig:
     if isinstance(config, ReachTaskConfig):
         base = config.model_dump()
     else:
         base = dict(config or {})
     base.update(overrides)
-    return ReachTaskConfig.model_validate(base)
+    return cls.model_validate(base)
 
 
 class KinovaReachEnv(gym.Env):
@@ -106,6 +107,8 @@ class KinovaReachEnv(gym.Env):
     """
 
     metadata = {"render_modes": [], "render_fps": 0}
+    #: The settings class of the task.
+    task_class: type[ReachTaskConfig] = ReachTaskConfig
 
     def __init__(
         self,
@@ -118,8 +121,8 @@ class KinovaReachEnv(gym.Env):
         from sloshless.controller.cup import CupConfig
 
         if render_mode is not None:
-            raise ValueError("render_mode: KinovaReachEnv renders nothing (use None)")
-        self.task = _task(config, overrides)
+            raise ValueError(f"render_mode: {type(self).__name__} renders nothing (use None)")
+        self.task = _task(config, overrides, self.task_class)
         self.cup = cup if isinstance(cup, CupConfig) else CupConfig.model_validate(cup or {})
         self._water = None
         if self.task.tilt_source == "water" and type(self) is KinovaReachEnv:
@@ -341,7 +344,8 @@ class KinovaReachEnv(gym.Env):
     def step(
         self, action: np.ndarray
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        action = np.clip(np.asarray(action, dtype=float).reshape(6), -1.0, 1.0)
+        action = np.clip(np.asarray(action, dtype=float).reshape(self.action_space.shape),
+                         -1.0, 1.0)
         collision = self._advance(action)
         self._steps += 1
         achieved = self._achieved()
@@ -349,10 +353,22 @@ class KinovaReachEnv(gym.Env):
         info = self._info(achieved, collision)
         self._extra_info(info)
         reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
-        terminated = bool(self.task.terminate_on_success and info["is_success"])
-        terminated = terminated or self._failed(info)
+        failed = self._failed(info)
+        if failed:
+            reward -= self._failure_penalty()
+        terminated = bool(self.task.terminate_on_success and self._succeeded(info))
+        terminated = terminated or failed
         truncated = self._steps >= self.task.max_steps
         return obs, reward, terminated, truncated, info
+
+    def _succeeded(self, info: dict[str, Any]) -> bool:
+        """Hook for subclasses: whether the step counts as success (ends the episode with
+        ``terminate_on_success``)."""
+        return bool(info["is_success"])
+
+    def _failure_penalty(self) -> float:
+        """Hook for subclasses: what a failed episode's last step costs, besides its reward."""
+        return 0.0
 
     def _extra_info(self, info: dict[str, Any]) -> None:
         """Add the water's state to ``info`` (water source; subclasses add more)."""

@@ -73,7 +73,7 @@ from sloshless.controller.validation import (
 from sloshless.sims.config import TwinConfig
 
 MAX_SCENARIO_BYTES = 256 * 1024
-ControllerName = Literal["nmpc", "baseline", "rl"]
+ControllerName = Literal["nmpc", "baseline", "rl", "rl-water"]
 
 
 class ScenarioError(ValueError):

@@ -4,7 +4,10 @@
   ``KinovaReach-v0``; saves an SB3 zip (no replay buffer) with its task settings inside.
 - ``sloshless rl benchmark``: the study, both methods x several seeds at equal steps; writes the
   table, the learning-curve PNG and the JSON of all numbers (default into ``docs/rl/``).
+- ``sloshless rl distill``: DAgger from the waiter teacher on ``WaterCarry-v0``; saves the water
+  policy ``.npz`` (the ``rl-water`` controller's) with its settings inside.
 - ``sloshless rl eval``: the shipped (or a given) policy on fresh seeded goals; ``--json``.
+  ``--env water`` evaluates the water policy (rl-water) through the one loop, beside the NMPC.
 """
 
 from __future__ import annotations
@@ -69,11 +72,26 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "without its learning curves) as one JSON object instead of the table")
     b.set_defaults(func=run_benchmark)
 
+    d = rl.add_parser("distill", help="DAgger: the water policy from the waiter teacher")
+    d.add_argument("--rounds", type=int, help="DAgger rounds after the teacher's (8)")
+    d.add_argument("--episodes", type=int, help="episodes per round (40)")
+    d.add_argument("--epochs", type=int, help="passes over the data per round (30)")
+    d.add_argument("--seed", type=int, help="random seed (0)")
+    d.add_argument("--out", type=Path, default=Path("out/rl/water_carry_dagger.npz"),
+                   help="policy file (out/rl/water_carry_dagger.npz)")
+    d.add_argument("--json", action="store_true", help="print the rounds as JSON")
+    d.set_defaults(func=run_distill)
+
     e = rl.add_parser("eval", help="evaluate a policy on fresh goals")
     e.add_argument("--episodes", type=int, default=50, help="episodes (50)")
-    e.add_argument("--env", choices=["reach", "cup"], default="reach",
-                   help="reach: KinovaReach-v0 (default); cup: KinovaCupReach-v0")
-    e.add_argument("--policy", type=Path, help="SB3 zip (default: the shipped policy)")
+    e.add_argument("--env", choices=["reach", "cup", "water"], default="reach",
+                   help="reach: KinovaReach-v0 (default); cup: KinovaCupReach-v0; water: the "
+                   "water policy on WaterCarry-v0 (twin) and through the loop, beside the NMPC")
+    e.add_argument("--policy", type=Path,
+                   help="SB3 zip, or the water policy .npz (default: the shipped one)")
+    e.add_argument("--fill-height", type=float,
+                   help="water env: the cup's water depth, m (default 0.07: 3 cm freeboard)")
+    e.add_argument("--no-nmpc", action="store_true", help="water env: skip the NMPC's runs")
     e.add_argument("--seed", type=int, default=20_000, help="seed of the fresh goals (20000)")
     e.add_argument("--threshold", type=float, help="success radius, m (default: the policy's)")
     e.add_argument("--json", action="store_true", help="print JSON")
@@ -190,6 +208,65 @@ def run_benchmark(args: argparse.Namespace) -> int:
 ENV_NAMES = {"reach": "sloshless/KinovaReach-v0", "cup": "sloshless/KinovaCupReach-v0"}
 
 
+def run_distill(args: argparse.Namespace) -> int:
+    from sloshless.controller.rl.distill import DistillConfig, distill
+    from sloshless.controller.rl.policy import missing_extra
+
+    if missing_extra() is not None:
+        raise ValueError(f"the 'rl' extra is not installed ({missing_extra()} is missing): "
+                         "pip install 'sloshless[rl]'")
+    if args.out.suffix != ".npz":
+        raise ValueError(f"--out: {args.out} must end in .npz")
+    fields = {k: getattr(args, k) for k in ("rounds", "episodes", "epochs", "seed")
+              if getattr(args, k) is not None}
+    try:
+        cfg = DistillConfig.model_validate(fields)
+    except ValidationError as exc:
+        raise ValueError(_fmt(exc)) from None
+    log = (lambda _: None) if args.json else (lambda m: print(m, file=sys.stderr))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    # Each round's student is saved as it comes (a stopped run keeps its last round).
+    policy, history = distill(cfg, log=log, meta={"command": _command_line()},
+                              checkpoint=lambda p: p.save(args.out))
+    policy.save(args.out)
+    if args.json:
+        print(json.dumps({"out": str(args.out), "rounds": history}, indent=1))
+    else:
+        print(f"water policy {args.out}: {history[-1]['samples']} samples, "
+              f"{history[-1]['wall_s']} s")
+    return 0
+
+
+def run_water_eval_command(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.rl.water_policy import shipped_water_policy_path
+    from sloshless.sims.water_eval import run_water_eval
+
+    path = args.policy or shipped_water_policy_path()
+    if Path(path).suffix != ".npz":
+        raise ValueError(f"--policy: {path} is not a water policy (.npz); --env water "
+                         "evaluates the rl-water controller's policy")
+    cup = CupConfig() if args.fill_height is None else CupConfig(fill_height=args.fill_height)
+    bar = tqdm(total=args.episodes, desc="eval water", disable=args.json, leave=False)
+    try:
+        out = run_water_eval(str(path), args.episodes, args.seed, cup, nmpc=not args.no_nmpc,
+                             progress=lambda i, ep: bar.update())
+    finally:
+        bar.close()
+    out = {"env": "sloshless/WaterCarry-v0", "policy": str(path), "seed": args.seed,
+           "fill_height_m": cup.fill_height, "freeboard_m": cup.height - cup.fill_height, **out}
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        for k, v in out.items():
+            if k not in ("per_episode", "failures"):
+                print(f"{k}: {v}")
+        print(f"failures: {len(out['failures'])}")
+    return 0
+
+
 def run_eval(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm.auto import tqdm
@@ -200,6 +277,10 @@ def run_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise ValueError("--episodes: must be at least 1")
+    if args.env == "water":
+        return run_water_eval_command(args)
+    if args.fill_height is not None or args.no_nmpc:
+        raise ValueError("--fill-height and --no-nmpc: only with --env water")
     if args.threshold is not None and args.threshold <= 0:
         raise ValueError("--threshold: must be positive (m)")
     path = args.policy or shipped_policy_path()

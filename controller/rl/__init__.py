@@ -5,6 +5,7 @@ so nothing here imports pybullet)::
 
     gymnasium.make("controller.rl:sloshless/KinovaReach-v0")
     gymnasium.make("controller.rl:sloshless/KinovaCupReach-v0")
+    gymnasium.make("controller.rl:sloshless/WaterCarry-v0")  # the waiter task
 
 Torch and Stable-Baselines3 (the ``rl`` extra) are imported only where a policy is trained or
 run; without them this package still imports, and :class:`RlController` says the extra is missing.
@@ -17,6 +18,7 @@ from sloshless.controller.rl.errors import GoalOutOfReachError, RlExtraMissingEr
 
 REACH_ENV_ID = "sloshless/KinovaReach-v0"
 CUP_ENV_ID = "sloshless/KinovaCupReach-v0"
+WATER_ENV_ID = "sloshless/WaterCarry-v0"
 
 
 def _register() -> None:
@@ -29,6 +31,9 @@ def _register() -> None:
         gymnasium.register(id=REACH_ENV_ID, entry_point="sloshless.sims.rl_env:KinovaReachEnv")
     if CUP_ENV_ID not in registered:
         gymnasium.register(id=CUP_ENV_ID, entry_point="sloshless.sims.rl_env:KinovaCupReachEnv")
+    if WATER_ENV_ID not in registered:
+        gymnasium.register(id=WATER_ENV_ID,
+                           entry_point="sloshless.sims.rl_water_env:WaterCarryEnv")
 
 
 _register()
@@ -36,6 +41,7 @@ _register()
 __all__ = [
     "CUP_ENV_ID",
     "REACH_ENV_ID",
+    "WATER_ENV_ID",
     "GoalOutOfReachError",
     "ReachTaskConfig",
     "RlExtraMissingError",

@@ -73,6 +73,9 @@ class ServoConfig(FrozenModel):
     velocity_scale: float = Field(
         1.0, gt=0.0, le=1.0, description="fraction of the URDF velocity limits used"
     )
+    jerk_limit: PositiveFloat | None = Field(
+        None, description="joint jerk limit of the acceleration servo (water task), rad/s^3; "
+        "None: the robot's")
 
     def velocity_limits(self) -> np.ndarray:
         """Per-joint rate limits, rad/s."""

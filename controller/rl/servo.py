@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from sloshless.controller.angles import wrap_angles
+from sloshless.controller.kinematics import RobotModel
 from sloshless.controller.rl.config import ReachTaskConfig
 
 #: Joints 1, 4, 5, 6 are continuous (indices into the six arm joints).
@@ -79,3 +80,61 @@ class JointServo:
         q_new = np.clip(q_new, self.lower, self.upper)
         dq_new = np.where(low | high, 0.0, dq_new)
         return q_new, dq_new
+
+
+class AccelerationServo:
+    """Jerk-limited joint acceleration integrator: the water task's action space.
+
+    An action ``a`` in [-1, 1]^n asks for the joint acceleration ``a * a_max``; the commanded
+    acceleration moves towards it by at most ``j_max * dt`` per update (the robot's jerk limits
+    or the task's lower ``servo.jerk_limit``), the rate integrates it within the velocity limits,
+    and the joints stop at the faces of the workspace joint box. This is how the NMPC moves the
+    arm too (accelerations as inputs, jerk bounded), so a policy's motion is smooth by
+    construction instead of jumping to full speed.
+
+    Args:
+        task: the task (its joint box and servo limits).
+        robot: the robot whose velocity, acceleration and jerk limits bound the motion.
+
+    Joint values in rad (Kinova physical angles, inside the box), rates rad/s, accelerations
+    rad/s^2, jerks rad/s^3, times s.
+    """
+
+    def __init__(self, task: ReachTaskConfig, robot: RobotModel) -> None:
+        self.lower, self.upper = task.workspace.joint_box()
+        self.v_max = task.servo.velocity_scale * robot.velocity_limits
+        self.a_max = np.minimum(task.servo.acceleration_limit, robot.acceleration_limits)
+        self.j_max = np.asarray(robot.jerk_limits, dtype=float)
+        if task.servo.jerk_limit is not None:
+            self.j_max = np.minimum(self.j_max, task.servo.jerk_limit)
+        self.continuous = robot.continuous_mask
+
+    def centre(self) -> np.ndarray:
+        """Middle of the joint box, rad."""
+        return 0.5 * (self.lower + self.upper)
+
+    def unwrap(self, q: np.ndarray) -> np.ndarray:
+        """Shift continuous joints by whole turns to the copy nearest the box centre, rad."""
+        q = np.asarray(q, dtype=float).copy()
+        c, m = self.centre(), self.continuous
+        q[m] = c[m] + wrap_angles(q[m] - c[m])
+        return q
+
+    def update(
+        self, action: np.ndarray, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One update of length ``dt``: the new ``(q, dq, ddq)``; ``dq`` is the rate command."""
+        a_des = np.clip(np.asarray(action, dtype=float), -1.0, 1.0) * self.a_max
+        step = self.j_max * dt
+        ddq_new = ddq + np.clip(a_des - ddq, -step, step)
+        dq_new = dq + ddq_new * dt
+        over = np.abs(dq_new) > self.v_max
+        dq_new = np.clip(dq_new, -self.v_max, self.v_max)
+        ddq_new = np.where(over, (dq_new - dq) / dt, ddq_new)
+        q_new = q + 0.5 * (dq + dq_new) * dt
+        low, high = q_new < self.lower, q_new > self.upper
+        q_new = np.clip(q_new, self.lower, self.upper)
+        stop = low | high
+        dq_new = np.where(stop, 0.0, dq_new)
+        ddq_new = np.where(stop, 0.0, ddq_new)
+        return q_new, dq_new, ddq_new

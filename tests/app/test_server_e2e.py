@@ -144,6 +144,31 @@ def test_goal_followed_over_the_websocket_until_reached(service: Service) -> Non
     assert goal["status"] == "reached" and goal["distance_m"] < 0.03
 
 
+def test_the_water_policy_carries_the_cup_through_the_service(service: Service) -> None:
+    """``rl-water``, picked by name like on the page: the goal is reached, the water stays in."""
+    _reset(service)
+    names = {c["name"]: c for c in service.http.get("/api/health").json()["controllers"]}
+    assert names["rl-water"]["available"], names["rl-water"]
+    r = service.http.post("/api/goals", json={"position": near_goal(0.12, -0.03),
+                                               "controller": "rl-water"})
+    assert r.status_code == 201, r.text
+    goal_id = r.json()["id"]
+    spilled, fell = False, False
+    with ws_connect(f"ws://127.0.0.1:{service.port}/ws/telemetry", open_timeout=10) as ws:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            frame = json.loads(ws.recv(timeout=5))
+            spilled = spilled or frame["water"]["spilled"]
+            fell = fell or bool(frame["cup"] and frame["cup"]["fell"])
+            if frame["goal"] and frame["goal"]["id"] == goal_id and \
+                    frame["goal"]["status"] not in ("pending", "active"):
+                break
+    goal = service.http.get(f"/api/goals/{goal_id}").json()
+    assert goal["status"] == "reached", goal
+    assert goal["controller"] == "rl-water" and goal["distance_m"] < 0.01
+    assert not spilled and not fell
+
+
 @pytest.fixture(scope="module")
 def browser():
     if not Path(CHROMIUM).exists() or shutil.which("chromium") is None:

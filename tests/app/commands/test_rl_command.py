@@ -31,12 +31,46 @@ def test_rl_eval_cup_variant_reports_spills(capsys) -> None:
     assert out["spilled_rate"] in (0.0, 1.0)
 
 
+@pytest.mark.slow
+def test_rl_eval_water_runs_the_policy_through_the_loop_beside_the_nmpc(capsys) -> None:
+    assert main(["rl", "eval", "--env", "water", "--episodes", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["env"] == "sloshless/WaterCarry-v0" and out["episodes"] == 1
+    assert out["freeboard_m"] == pytest.approx(0.03)
+    ep = out["per_episode"][0]
+    assert out["reached_rate"] == float(ep["loop_reached"])
+    assert set(out["success_rate_by_threshold"]) == {"0.05", "0.02"}
+    assert out["nmpc"]["reached_rate"] == 1.0 and ep["nmpc_time_s"] > 0.0
+    if ep["loop_reached"]:
+        assert out["time_ratio_to_nmpc_p50"] == pytest.approx(
+            ep["loop_time_s"] / ep["nmpc_time_s"])
+
+
+def test_rl_distill_writes_a_policy_that_runs(tmp_path, capsys) -> None:
+    from sloshless.controller.rl.water_policy import MlpPolicy
+
+    out = tmp_path / "p.npz"
+    assert main(["rl", "distill", "--rounds", "1", "--episodes", "1", "--epochs", "1",
+                 "--out", str(out), "--json"]) == 0
+    rounds = json.loads(capsys.readouterr().out)["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1] and rounds[0]["teacher_share"] == 1.0
+    pol = MlpPolicy.load(out)
+    assert pol.meta["command"].startswith("sloshless ")
+    assert pol.meta["history"] == rounds
+    assert pol(pytest.importorskip("numpy").zeros(pol.n_inputs)).shape == (6,)
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["rl", "eval", "--episodes", "0"], "--episodes"),
         (["rl", "eval", "--threshold", "-1"], "--threshold"),
         (["rl", "eval", "--policy", "/nonexistent/p.zip"], "no such file"),
+        (["rl", "eval", "--env", "water", "--policy", "p.zip"], "not a water policy"),
+        (["rl", "eval", "--fill-height", "0.08"], "only with --env water"),
+        (["rl", "eval", "--env", "water", "--fill-height", "0.2"], "fill_height"),
+        (["rl", "distill", "--rounds", "0"], "rounds"),
+        (["rl", "distill", "--out", "p.zip"], "--out"),
         (["rl", "train", "--steps", "0"], "total_steps"),
         (["rl", "train", "--threshold", "0", "--steps", "10"], "distance_threshold"),
         (["rl", "train", "--out", "model.pt", "--steps", "10"], "--out"),

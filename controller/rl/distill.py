@@ -1,0 +1,163 @@
+"""DAgger: distil the waiter teacher into the water policy on the water environment.
+
+Round 0 rolls the teacher (:class:`controller.rl.waiter_teacher.WaiterTeacher`) out on seeded
+episodes of the kinematic water environment and records ``(observation, teacher action)``.
+Every later round rolls the *student* out (the teacher takes over each step with probability
+``beta ** round``), labels every state the student visited with the teacher's action, adds them
+to the data and refits the network on all of it (Ross et al., "A Reduction of Imitation Learning
+and Structured Prediction to No-Regret Online Learning", AISTATS 2011). The student is judged by
+its own rollouts: the teacher is never inside the shipped policy.
+
+Torch (the ``rl`` extra) fits the network, one thread; the result is an
+:class:`controller.rl.water_policy.MlpPolicy`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from pydantic import Field, PositiveFloat, PositiveInt
+
+from sloshless.controller.rl.waiter_teacher import WaiterGains, WaiterTeacher
+from sloshless.controller.rl.water_policy import MlpPolicy
+from sloshless.controller.rl.water_task import WaterTaskConfig
+from sloshless.controller.validation import FrozenModel
+
+
+class DistillConfig(FrozenModel):
+    """Settings of a DAgger run."""
+
+    rounds: PositiveInt = Field(8, le=100, description="DAgger rounds after the teacher's")
+    episodes: PositiveInt = Field(40, description="episodes rolled out per round")
+    episode_steps: PositiveInt = Field(
+        300, description="steps per training episode (6 s at 0.02 s: the move and the hold)")
+    beta: float = Field(0.7, ge=0.0, le=1.0,
+                        description="teacher's share in round k is beta ** k")
+    hidden: tuple[PositiveInt, ...] = Field((256, 256), description="hidden layer widths")
+    epochs: PositiveInt = Field(30, description="passes over the data per round")
+    batch_size: PositiveInt = Field(512, description="minibatch size")
+    learning_rate: PositiveFloat = Field(1e-3, description="Adam step size")
+    seed: int = Field(0, description="seeds the episodes, the network and the batches")
+    task: WaterTaskConfig = Field(WaterTaskConfig(), description="the water task")
+    teacher: WaiterGains = Field(WaiterGains(), description="the teacher's gains")
+
+
+def _fit(net: Any, X: np.ndarray, Y: np.ndarray, config: DistillConfig,
+         rng: np.random.Generator) -> float:
+    import torch
+
+    opt = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
+    Xt, Yt = torch.as_tensor(X), torch.as_tensor(Y)
+    loss = torch.tensor(0.0)
+    for _ in range(config.epochs):
+        order = rng.permutation(len(X))
+        for i in range(0, len(X), config.batch_size):
+            idx = torch.as_tensor(order[i:i + config.batch_size])
+            loss = torch.mean((net(Xt[idx]) - Yt[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    return float(loss.item())
+
+
+def _network(n_in: int, n_out: int, hidden: tuple[int, ...]) -> Any:
+    import torch
+
+    layers: list[Any] = []
+    width = n_in
+    for h in hidden:
+        layers += [torch.nn.Linear(width, h), torch.nn.ReLU()]
+        width = h
+    layers += [torch.nn.Linear(width, n_out), torch.nn.Tanh()]
+    return torch.nn.Sequential(*layers).double()
+
+
+def _as_policy(net: Any, meta: dict[str, Any]) -> MlpPolicy:
+    linear = [m for m in net if hasattr(m, "weight")]
+    return MlpPolicy([(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy())
+                      for m in linear], meta)
+
+
+def rollout(env: Any, teacher: WaiterTeacher, student: MlpPolicy | None, share: float,
+            seed: int, rng: np.random.Generator) -> tuple[list[np.ndarray], list[np.ndarray],
+                                                          dict[str, Any]]:
+    """One episode driven by the student (the teacher with probability ``share`` per step);
+    every state visited labelled with the teacher's action. Returns the observations, the
+    labels and the last ``info``."""
+    obs, info = env.reset(seed=seed)
+    X, Y = [], []
+    done = False
+    while not done:
+        q, dq = env.joint_state
+        label = teacher.action(q, dq, env.joint_acceleration, env.goal)
+        X.append(obs["observation"].astype(np.float64))
+        Y.append(label)
+        use_teacher = student is None or rng.random() < share
+        action = label if use_teacher else student(obs["observation"])
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    return X, Y, info
+
+
+def distill(config: DistillConfig, log: Callable[[str], None] = print,
+            meta: dict[str, Any] | None = None,
+            checkpoint: Callable[[MlpPolicy], None] | None = None
+            ) -> tuple[MlpPolicy, list[dict[str, Any]]]:
+    """Run DAgger; the student after the last round and one record per round.
+    ``checkpoint`` is given the student after every round."""
+    import torch
+
+    from sloshless.sims.rl_water_env import WaterCarryEnv
+
+    torch.set_num_threads(1)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    task = config.task.model_copy(update={"max_steps": config.episode_steps,
+                                          "terminate_on_success": False, "physics": "kinematic"})
+    env = WaterCarryEnv(task)
+    teacher = WaiterTeacher(env.robot, env.servo, env.workspace, config.teacher, task.dt)
+    n_in = env.observation_space["observation"].shape[0]
+    n_out = env.action_space.shape[0]
+    net = _network(n_in, n_out, config.hidden)
+    record = {"task": config.task.model_dump(mode="json"),
+              "distill": config.model_dump(mode="json"), **(meta or {})}
+    X: list[np.ndarray] = []
+    Y: list[np.ndarray] = []
+    student: MlpPolicy | None = None
+    history = []
+    seed = config.seed * 1_000_000
+    t0 = time.perf_counter()
+    try:
+        for k in range(config.rounds + 1):
+            share = 1.0 if k == 0 else config.beta ** k
+            arrived = spilled = 0
+            final = []
+            for _ in range(config.episodes):
+                xs, ys, info = rollout(env, teacher, student, share, seed, rng)
+                seed += 1
+                X += xs
+                Y += ys
+                arrived += bool(info["arrived"])
+                spilled += bool(info["spilled"])
+                final.append(info["distance"])
+            loss = _fit(net, np.array(X), np.array(Y), config, rng)
+            student = _as_policy(net, record)
+            row = {"round": k, "teacher_share": share, "samples": len(X),
+                   "rollout_arrived": arrived / config.episodes,
+                   "rollout_spilled": spilled / config.episodes,
+                   "rollout_final_distance_p50_m": float(np.median(final)), "loss": loss,
+                   "wall_s": round(time.perf_counter() - t0, 1)}
+            history.append(row)
+            student.meta["history"] = list(history)
+            if checkpoint is not None:
+                checkpoint(student)
+            log(f"round {k}: teacher {share:.2f}, {len(X)} samples, arrived {arrived}/"
+                f"{config.episodes}, spilled {spilled}, final distance p50 "
+                f"{row['rollout_final_distance_p50_m']:.3f} m, loss {loss:.2e}, {row['wall_s']} s")
+    finally:
+        env.close()
+    assert student is not None
+    return student, history

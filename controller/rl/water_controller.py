@@ -1,0 +1,211 @@
+"""The ``rl-water`` controller: the water policy carrying the cup with the arm, base still.
+
+The policy (:class:`controller.rl.water_policy.MlpPolicy`, a network distilled by DAgger) decides
+every ``task.dt`` (0.02 s) of state time, as in training; between decisions the controller runs
+the same jerk-limited acceleration servo (:class:`controller.rl.servo.AccelerationServo`) at the
+control rate, and sends its joint rates. The base is commanded still.
+
+The policy sees the water as the service does: a :class:`controller.water_drive.WaterDrive` of
+the first liquid on the tray, driven by the measured arm motion through the kinematics (the
+estimate the service shows for a real robot).
+
+It refuses what it was not trained for, and says so (it never drives blind):
+
+- goals the arm cannot reach with the tray level and the base still
+  (:class:`controller.rl.errors.GoalOutOfReachError`, nothing changes);
+- a base that moves under it (status ``fallback``, the arm stops);
+- an arm posture outside the task's joint box (status ``fallback``, the arm stops).
+
+Goals are tray positions in the world (converted to the arm base frame with the base where it
+stands); the goal's yaw is not controlled. Inference is numpy (no torch at run time).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
+
+from sloshless.controller.cup import CupConfig
+from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
+from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.rl.errors import GoalOutOfReachError
+from sloshless.controller.rl.level_ik import LevelIk
+from sloshless.controller.rl.servo import AccelerationServo
+from sloshless.controller.rl.water_policy import MlpPolicy, shipped_water_policy_path
+from sloshless.controller.rl.water_task import water_observation
+from sloshless.controller.rl.workspace import Workspace
+from sloshless.controller.slosh import SloshParams
+from sloshless.controller.water_drive import WaterDrive
+
+
+class WaterRlConfig(BaseModel):
+    """Settings of the ``rl-water`` controller."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    policy_path: str | None = Field(None, description="water policy .npz; None: the shipped one")
+    reach_tolerance: PositiveFloat = Field(
+        0.005, description="largest gap between a goal and the reachable set accepted, m")
+    box_tolerance: PositiveFloat = Field(
+        0.05, description="how far outside the task's joint box the arm may be, rad")
+
+
+def _load(path: str) -> MlpPolicy:
+    return MlpPolicy.load(path)
+
+
+class WaterRlController:
+    """The water policy as a controller (see the module).
+
+    Args:
+        robot: the robot's kinematics.
+        payload: the objects on the tray; the first liquid's water is estimated for the policy
+            (a payload without one: the default cup's).
+        config: :class:`WaterRlConfig` or its dict.
+    """
+
+    name = "rl-water"
+    #: The policy places the tray origin; the goal's yaw is not controlled.
+    controls_yaw = False
+
+    def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
+                 config: Any | None = None) -> None:
+        if isinstance(config, WaterRlConfig):
+            self.config = config
+        else:
+            self.config = WaterRlConfig.model_validate(config or {})
+        self.robot = robot
+        self.payload = as_payload(payload)
+        path = self.config.policy_path or str(shipped_water_policy_path())
+        self.policy = _load(str(Path(path).resolve()))
+        self.task = self.policy.task
+        self.servo = AccelerationServo(self.task, robot)
+        self.workspace = Workspace(self.task.workspace, robot)
+        self.ik = LevelIk(robot, self.servo.lower, self.servo.upper, self.workspace)
+        liquids = self.payload.liquids()
+        cup = liquids[0].cup if liquids else CupConfig()
+        self._cup_xy = (np.asarray(liquids[0].base[:2], dtype=float) / cup.radius
+                        if liquids else np.zeros(2))
+        self.params = SloshParams.from_cup(cup)
+        self.water = WaterDrive(self.params)
+        n = robot.n_arm
+        if self.policy.n_outputs != n:
+            raise ValueError(f"policy: it drives {self.policy.n_outputs} joints, the robot's arm "
+                             f"has {n}")
+        self._info = ControllerInfo(status="idle", message="no goal")
+        self._goal: Goal | None = None
+        self._dq = np.zeros(n)
+        self._ddq = np.zeros(n)
+        self._action = np.zeros(n)
+        self._t_next = -np.inf
+        self._t_last: float | None = None
+
+    # ------------------------------------------------------------------ frames
+    def goal_in_arm_base(self, goal: Goal, base_pose: np.ndarray) -> np.ndarray:
+        """The goal's tray position in the arm base frame with the base at ``base_pose``, m."""
+        n = self.robot.n_arm
+        p, R = self.robot.frame_pose(np.asarray(base_pose, dtype=float), np.zeros(n),
+                                     ARM_BASE_FRAME)
+        return R.T @ (np.asarray(goal.position, dtype=float) - p)
+
+    def _tray_motion(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
+        p, R = self.robot.arm_fk(q, TRAY_FRAME)
+        J = self.robot.arm_jacobian(q, TRAY_FRAME)
+        return p, R, J[:3] @ dq, J[3:] @ dq
+
+    # ------------------------------------------------------------------ protocol
+    def set_goal(self, goal: Goal | None, state: RobotState) -> None:
+        """Carry the tray to ``goal`` (tray origin, world) from ``state``; ``None`` holds still.
+
+        Raises:
+            GoalOutOfReachError: the arm alone cannot put the tray there level (nothing changes).
+        """
+        if goal is None:
+            self._goal = None
+            self._info = ControllerInfo(status="idle", message="no goal")
+            return
+        p_ab = self.goal_in_arm_base(goal, state.base_pose)
+        reach = self.workspace.reachability(p_ab, self.config.reach_tolerance)
+        if not reach.reachable:
+            raise GoalOutOfReachError(
+                f"{reach.reason} (the rl-water controller moves the arm only; goal is "
+                f"({p_ab[0]:.3f}, {p_ab[1]:.3f}, {p_ab[2]:.3f}) m in {ARM_BASE_FRAME})",
+                tuple(float(v) for v in goal.position),
+            )
+        self._goal = goal
+        self._p_goal = p_ab
+        self._base_pose = np.asarray(state.base_pose, dtype=float).copy()
+        q = self.servo.unwrap(np.asarray(state.q, dtype=float))
+        self._dq = np.asarray(state.dq, dtype=float).copy()
+        self._ddq = np.zeros(self.robot.n_arm)
+        _, R, v, w = self._tray_motion(q, self._dq)
+        self.water.reset(R, v, w)
+        self._t_next = -np.inf
+        self._t_last = None
+        self._info = ControllerInfo(status="ok", message="goal set")
+
+    def step(self, state: RobotState) -> Command:
+        """Joint-rate command for the next control period; the base is commanded still."""
+        if self._goal is None:
+            self._info = ControllerInfo(status="idle", message="no goal")
+            return self._still()
+        t0 = time.perf_counter()
+        try:
+            return self._step(state, t0)
+        except Exception as exc:  # never raise from the loop: stop and say why
+            self._dq = np.zeros(self.robot.n_arm)
+            self._info = ControllerInfo(status="failed", message=f"{type(exc).__name__}: {exc}",
+                                        solve_ms=1e3 * (time.perf_counter() - t0))
+            return self._still()
+
+    def _still(self) -> Command:
+        base = self.robot.base_motion
+        return Command.of_inputs(base, np.zeros(base.n), np.zeros(self.robot.n_arm))
+
+    def _refuse(self, message: str) -> Command:
+        self._dq = np.zeros(self.robot.n_arm)
+        self._ddq = np.zeros(self.robot.n_arm)
+        self._info = ControllerInfo(status="fallback", message=message)
+        return self._still()
+
+    def _step(self, state: RobotState, t0: float) -> Command:
+        q = self.servo.unwrap(np.asarray(state.q, dtype=float))
+        moved = float(np.linalg.norm(np.asarray(state.base_pose)[:2] - self._base_pose[:2]))
+        if moved > 0.02:
+            return self._refuse(f"base moved {moved:.3f} m since the goal was set; the rl "
+                                "controller needs the base still (set the goal again)")
+        tol = self.config.box_tolerance
+        outside = (q < self.servo.lower - tol) | (q > self.servo.upper + tol)
+        if outside.any():
+            joints = ", ".join(str(i + 1) for i in np.flatnonzero(outside))
+            return self._refuse(f"joint(s) {joints} outside the posture box the policy was "
+                                "trained in; the rl-water controller stops (use nmpc)")
+        h = 0.01 if self._t_last is None else float(np.clip(state.t - self._t_last, 1e-3, 0.05))
+        self._t_last = float(state.t)
+        p, R, v, w = self._tray_motion(q, np.asarray(state.dq, dtype=float))
+        self.water.update(float(state.t), h, R, v, w)
+        dist = float(np.linalg.norm(p - self._p_goal))
+        if state.t >= self._t_next - 1e-9:
+            obs = water_observation(q, self._dq, self._ddq, self.servo.v_max, self.servo.a_max,
+                                    self.water.sim.x, self.params.omega_n, self._cup_xy, p,
+                                    self._p_goal, self.ik.solve(q, self._p_goal) - q)
+            self._action = self.policy(obs)
+            self._t_next = (state.t if np.isinf(self._t_next) else self._t_next) + self.task.dt
+        _, self._dq, self._ddq = self.servo.update(self._action, q, self._dq, self._ddq, h)
+        arrived = dist <= self.task.arrive_distance
+        self._info = ControllerInfo(
+            status="ok", solve_ms=1e3 * (time.perf_counter() - t0),
+            message=f"{'arrived' if arrived else 'carrying'}: tray {dist:.3f} m from the goal, "
+            f"water {self.water.sim.angle_deg:.1f} deg (yaw not controlled by rl-water)")
+        base = self.robot.base_motion
+        return Command.of_inputs(base, np.zeros(base.n), self._dq.copy())
+
+    @property
+    def info(self) -> ControllerInfo:
+        """Status of the last step."""
+        return self._info
