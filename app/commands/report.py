@@ -53,7 +53,7 @@ SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("telemetry", ("telemetry",)),
     ("load", ("load-thread", "load-process", "load-soak?")),
     ("models", ("slosh-2", "slosh-6", "check-gentle", "check-violent")),
-    ("rl", ("rl", "rl-cup?", "rl-study?")),
+    ("rl", ("rl", "rl-cup?", "rl-water?", "rl-study?")),
 )
 
 #: Commands a stored run may be re-run with (its first word after any ``VAR=value``).

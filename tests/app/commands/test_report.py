@@ -177,6 +177,15 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
         assert int(row[1]) == o["episodes"]
         assert float(row[3]) == pytest.approx(o["success_rate"], abs=0.005)
         assert float(row[5]) == pytest.approx(o["mean_final_distance_m"] * 1000, abs=0.05)
+    if "rl-water" in runs:
+        w = runs["rl-water"].output
+        rows = table(page, "The waiter task: `rl-water`")
+        assert [r[0] for r in rows][0].startswith("reached")
+        assert float(rows[0][1]) == pytest.approx(w["reached_rate"], abs=0.005)
+        assert float(rows[2][1]) == pytest.approx(w["spilled_rate"], abs=0.005)
+        assert float(rows[4][1]) == pytest.approx(w["time_s_p50"], abs=0.005)
+        assert float(rows[4][2]) == pytest.approx(w["nmpc"]["time_s_p50"], abs=0.005)
+        assert float(rows[5][1]) == pytest.approx(w["time_ratio_to_nmpc_p50"], abs=0.005)
 
 
 def test_a_section_without_its_stored_run_is_an_error_naming_it(results: Path) -> None:
