@@ -12,7 +12,8 @@ Two plants (``physics``):
 
 - ``kinematic`` (training): the arm follows the servo exactly (pybullet screens postures for
   collisions, as in :class:`sims.rl_env.KinovaReachEnv`) and the water is the slosh pendulum of a
-  cup standing at the tray origin, driven by the tray's motion. About 0.2 ms a step.
+  cup standing at the tray origin, driven by the tray's motion. About 2 ms a step (mostly the
+  observation's IK).
 - ``twin`` (evaluation): the project's pybullet twin (:class:`sims.twin.Twin`), the cup a free
   body on the tray by friction (it can slide, tip and fall) with the twin's water. The policy
   sees the water as the service does: a :class:`controller.water_drive.WaterDrive` driven by the
