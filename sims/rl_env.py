@@ -310,6 +310,7 @@ class KinovaReachEnv(gym.Env):
         else:
             q0 = self.workspace.sample_postures(rng, 1, accept=self._posture_free)[0]
         self._q, self._dq = q0.copy(), np.zeros(6)
+        self._q_start = q0.copy()
         self._steps = 0
         self._reset_sim()
         achieved = self._achieved()
@@ -387,6 +388,11 @@ class KinovaReachEnv(gym.Env):
         return self._goal[:3].astype(float)
 
     @property
+    def start_posture(self) -> np.ndarray:
+        """The arm's joint angles when the episode began, rad."""
+        return self._q_start.copy()
+
+    @property
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Arm joint angles (rad) and rates (rad/s)."""
         return self._q.copy(), self._dq.copy()
@@ -412,6 +418,28 @@ def _with_default_tilt_weight(config: ReachTaskConfig | dict | None, overrides: 
     if not given and "tilt_weight" not in overrides:
         overrides = {**overrides, "tilt_weight": weight}
     return overrides
+
+
+def twin_config(task: ReachTaskConfig, extra: dict[str, Any] | None = None) -> Any:
+    """The :class:`sims.config.TwinConfig` of an environment on the twin: one servo update per
+    control period (``substeps / dt``), physics at 10 times that, the water at a quarter of the
+    physics rate, commands held; ``extra`` fields on top."""
+    from sloshless.sims.config import TwinConfig
+
+    control_hz = task.substeps / task.dt
+    physics_hz = 10.0 * control_hz
+    rates = {"physics_hz": physics_hz, "control_hz": control_hz,
+             "water_hz": physics_hz / 4.0, "actuation": "hold"}
+    return TwinConfig.model_validate({**rates, **(extra or {})})
+
+
+def twin_info(tel: Any) -> dict[str, Any]:
+    """The ``info`` entries of the twin's telemetry (:class:`sims.telemetry.TwinTelemetry`): the
+    water (``spilled`` latched, ``spill_margin``, ``slosh_deg``) and the cup (``cup_slip_m``,
+    ``cup_fell``)."""
+    return {"spilled": bool(tel.spilled), "spill_margin": float(tel.spill_margin),
+            "slosh_deg": float(tel.slosh_deg), "cup_slip_m": float(tel.cup_slip_m),
+            "cup_fell": bool(tel.cup_fell)}
 
 
 class KinovaCupReachEnv(KinovaReachEnv):
@@ -450,16 +478,11 @@ class KinovaCupReachEnv(KinovaReachEnv):
         twin: dict[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
-        from sloshless.sims.config import TwinConfig
         from sloshless.sims.twin import Twin
 
         overrides = _with_default_tilt_weight(config, overrides, self.DEFAULT_TILT_WEIGHT)
         super().__init__(config, robot, render_mode, cup=cup, **overrides)
-        control_hz = self.task.substeps / self.task.dt
-        physics_hz = 10.0 * control_hz
-        rates = {"physics_hz": physics_hz, "control_hz": control_hz,
-                 "water_hz": physics_hz / 4.0, "actuation": "hold"}
-        self.twin_config = TwinConfig.model_validate({**rates, **(twin or {})})
+        self.twin_config = twin_config(self.task, twin)
         self._make_twin = lambda: Twin(self.robot, self.cup, self.twin_config)
         self._twin = self._make_twin()
 
@@ -504,14 +527,7 @@ class KinovaCupReachEnv(KinovaReachEnv):
         return goal_vector(p_armbase, tilt_of_cos(cos_tilt))
 
     def _extra_info(self, info: dict[str, Any]) -> None:
-        tel = self._telemetry
-        info.update(
-            spilled=bool(tel.spilled),
-            spill_margin=float(tel.spill_margin),
-            slosh_deg=float(tel.slosh_deg),
-            cup_slip_m=float(tel.cup_slip_m),
-            cup_fell=bool(tel.cup_fell),
-        )
+        info.update(twin_info(self._telemetry))
 
     def _failed(self, info: dict[str, Any]) -> bool:
         return bool(info["cup_fell"])

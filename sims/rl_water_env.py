@@ -45,7 +45,7 @@ from sloshless.controller.rl.water_task import (
 )
 from sloshless.controller.slosh import SloshParams
 from sloshless.controller.water_drive import WaterDrive
-from sloshless.sims.rl_env import KinovaReachEnv
+from sloshless.sims.rl_env import KinovaReachEnv, twin_config, twin_info
 
 
 class WaterCarryEnv(KinovaReachEnv):
@@ -85,22 +85,16 @@ class WaterCarryEnv(KinovaReachEnv):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self._twin = None
         if self.task.physics == "twin":
-            from sloshless.sims.config import TwinConfig
             from sloshless.sims.twin import Twin
 
-            control_hz = self.task.substeps / self.task.dt
-            rates = {"physics_hz": 10.0 * control_hz, "control_hz": control_hz,
-                     "water_hz": 2.5 * control_hz, "actuation": "hold"}
-            self.twin_config = TwinConfig.model_validate({**rates, **(twin or {})})
+            self.twin_config = twin_config(self.task, twin)
             self._make_twin = lambda: Twin(self.robot, self.cup, self.twin_config)
         self._telemetry = None
 
     # ------------------------------------------------------------------ plant
     def _reset_sim(self) -> None:
         self._ddq = np.zeros(self.robot.n_arm)
-        self._set_arm(self._q, self._dq)
-        self._reset_water()
-        self._lost_water = False
+        super()._reset_sim()  # the arm in the screening world, calm water
         if self.task.physics == "twin":
             # A fresh pybullet world per episode (see KinovaCupReachEnv._reset_sim).
             if self._twin is not None:
@@ -176,10 +170,7 @@ class WaterCarryEnv(KinovaReachEnv):
         info.update(at_rest=rest,
                     arrived=rest and info["distance"] <= self.task.arrive_distance)
         if self._twin is not None:
-            tel = self._telemetry
-            info.update(spilled=bool(tel.spilled), spill_margin=float(tel.spill_margin),
-                        slosh_deg=float(tel.slosh_deg), cup_slip_m=float(tel.cup_slip_m),
-                        cup_fell=bool(tel.cup_fell))
+            info.update(twin_info(self._telemetry))
         else:
             sim = self._water.sim
             info.update(spilled=bool(sim.spilled or self._water_lost),
@@ -195,11 +186,6 @@ class WaterCarryEnv(KinovaReachEnv):
 
     def _failure_penalty(self) -> float:
         return float(self.task.spill_penalty)
-
-    @property
-    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """Arm joint angles (rad) and rates (rad/s)."""
-        return self._q.copy(), self._dq.copy()
 
     @property
     def joint_acceleration(self) -> np.ndarray:

@@ -24,6 +24,7 @@ import numpy as np
 
 from sloshless.controller.cup import CupConfig
 from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.rl.evaluate import run_episode
 from sloshless.controller.rl.water_policy import MlpPolicy
 from sloshless.sims.runner import run_scenario
 from sloshless.sims.scenario import Scenario
@@ -87,28 +88,24 @@ def run_water_eval(policy_path: str, episodes: int, seed: int, cup: CupConfig | 
                         terminate_on_success=False, max_steps=int(round(TIMEOUT_S
                                                                         / policy.task.dt)))
     p_ab, R_ab = robot.frame_pose(np.zeros(3), np.zeros(robot.n_arm), ARM_BASE_FRAME)
+    # One controller for every goal: set_goal starts each afresh (and its workspace's reach
+    # cloud is built once).
+    ctrl = WaterRlController(robot, cup, {"policy_path": policy_path})
     out: list[WaterEpisode] = []
     try:
         for i in range(episodes):
-            obs, info = env.reset(seed=seed + i)
-            goal, (q0, _) = env.goal.copy(), env.joint_state
-            hits: dict[str, float | None] = {f"{t:g}": None for t in THRESHOLDS}
-            done = False
-            while not done:
-                obs, _, terminated, truncated, info = env.step(policy(obs["observation"]))
-                for t in THRESHOLDS:
-                    if hits[f"{t:g}"] is None and info["distance"] <= t:
-                        hits[f"{t:g}"] = info["t"]
-                done = terminated or truncated
+            res = run_episode(lambda o: policy(o["observation"]), env, seed=seed + i,
+                              thresholds=THRESHOLDS)
+            goal = env.goal.copy()
+            q0 = env.start_posture
             goal_world = p_ab + R_ab @ goal
-            ctrl = WaterRlController(robot, cup, {"policy_path": policy_path})
             sc = _scenario(f"water-{seed + i}", robot, q0, goal_world, 0.0, cup, "rl-water")
             r = run_scenario(sc, robot=robot, controller=ctrl)
             g = r.goals[0]
             ep = WaterEpisode(
                 goal=tuple(float(v) for v in goal), q0=tuple(float(v) for v in q0),
-                env_first_hit_s=hits, env_spilled=bool(info["spilled"]),
-                env_cup_slip_m=float(info["cup_slip_m"]), env_cup_fell=bool(info["cup_fell"]),
+                env_first_hit_s=res.first_hit_s, env_spilled=res.spilled,
+                env_cup_slip_m=res.cup_slip_m, env_cup_fell=res.cup_fell,
                 loop_reached=bool(g.reached), loop_time_s=g.time_s, loop_spilled=r.spilled,
                 loop_cup_slip_m=r.max_cup_slip_m, loop_message=g.message)
             if nmpc:

@@ -133,20 +133,27 @@ def train_config(args: argparse.Namespace) -> Any:
         raise ValueError(_fmt(exc)) from None
 
 
+def _require_rl_extra() -> None:
+    """Raises ValueError naming the missing package of the ``rl`` extra, if one is."""
+    from sloshless.controller.rl.policy import missing_extra
+
+    missing = missing_extra()
+    if missing is not None:
+        raise ValueError(f"the 'rl' extra is not installed ({missing} is missing): "
+                         "pip install 'sloshless[rl]'")
+
+
 def _command_line() -> str:
     return "sloshless " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
 # --------------------------------------------------------------------------- train
 def run_train(args: argparse.Namespace) -> int:
-    from sloshless.controller.rl.policy import missing_extra, write_policy_meta
+    from sloshless.controller.rl.policy import write_policy_meta
     from sloshless.controller.rl.train import train
 
     cfg = train_config(args)
-    missing = missing_extra()
-    if missing is not None:
-        raise ValueError(f"the 'rl' extra is not installed ({missing} is missing): "
-                         "pip install 'sloshless[rl]'")
+    _require_rl_extra()
     out = args.out or Path("out/rl") / f"{cfg.method}_seed{cfg.seed}.zip"
     if out.suffix != ".zip":
         raise ValueError(f"--out: {out} must end in .zip")
@@ -171,7 +178,6 @@ def run_train(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- benchmark
 def run_benchmark(args: argparse.Namespace) -> int:
     from sloshless.controller.rl.benchmark import run_study, summarise_study
-    from sloshless.controller.rl.policy import missing_extra
 
     cfg = train_config(args)
     if args.jobs < 1:
@@ -186,10 +192,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
         if lacking:
             raise FileNotFoundError(f"--summarise-only: runs not finished: {', '.join(lacking)}")
     else:
-        missing = missing_extra()
-        if missing is not None:
-            raise ValueError(f"the 'rl' extra is not installed ({missing} is missing): "
-                             "pip install 'sloshless[rl]'")
+        _require_rl_extra()
         paths = run_study(cfg, args.seeds, args.out, jobs=args.jobs, model_dir=args.models,
                           command=_command_line())
     summary = summarise_study(paths, args.out)
@@ -210,11 +213,8 @@ ENV_NAMES = {"reach": "sloshless/KinovaReach-v0", "cup": "sloshless/KinovaCupRea
 
 def run_distill(args: argparse.Namespace) -> int:
     from sloshless.controller.rl.distill import DistillConfig, distill
-    from sloshless.controller.rl.policy import missing_extra
 
-    if missing_extra() is not None:
-        raise ValueError(f"the 'rl' extra is not installed ({missing_extra()} is missing): "
-                         "pip install 'sloshless[rl]'")
+    _require_rl_extra()
     if args.out.suffix != ".npz":
         raise ValueError(f"--out: {args.out} must end in .npz")
     fields = {k: getattr(args, k) for k in ("rounds", "episodes", "epochs", "seed")

@@ -132,7 +132,7 @@ def distill(config: DistillConfig, log: Callable[[str], None] = print,
     t0 = time.perf_counter()
     try:
         for k in range(config.rounds + 1):
-            share = 1.0 if k == 0 else config.beta ** k
+            share = config.beta ** k  # 1 in round 0: the teacher's own rollouts
             arrived = spilled = 0
             final = []
             for _ in range(config.episodes):

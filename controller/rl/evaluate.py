@@ -57,6 +57,8 @@ class EpisodeResult:
         steps: steps run.
         spilled: water spilled at some point (cup task), else False.
         collisions: steps undone because of a collision.
+        cup_slip_m: how far the cup had slid on the tray at the end, m (cup tasks; else 0).
+        cup_fell: the cup fell (cup tasks; else False).
     """
 
     first_hit_s: dict[str, float | None]
@@ -66,6 +68,8 @@ class EpisodeResult:
     steps: int
     spilled: bool = False
     collisions: int = 0
+    cup_slip_m: float = 0.0
+    cup_fell: bool = False
 
 
 def run_episode(policy: PolicyFn, env: Any, episode: EvalEpisode | None = None,
@@ -98,7 +102,8 @@ def run_episode(policy: PolicyFn, env: Any, episode: EvalEpisode | None = None,
                 hits[key] = steps * dt
         done = terminated or truncated
     return EpisodeResult(hits, float(info["distance"]), float(info["tilt"]), total, steps,
-                         spilled, collisions)
+                         spilled, collisions, float(info.get("cup_slip_m", 0.0)),
+                         bool(info.get("cup_fell", False)))
 
 
 @dataclass

@@ -33,10 +33,10 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 from sloshless.controller.angles import tilt_of
 from sloshless.controller.cup import CupConfig
 from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
-from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
 from sloshless.controller.payload import Payload, as_payload
 from sloshless.controller.rl.config import ReachTaskConfig
-from sloshless.controller.rl.errors import GoalOutOfReachError, RlExtraMissingError
+from sloshless.controller.rl.errors import RlExtraMissingError
 from sloshless.controller.rl.servo import JointServo
 from sloshless.controller.rl.spaces import goal_vector, observation_vector
 from sloshless.controller.rl.workspace import Workspace
@@ -168,14 +168,9 @@ class _RlController:
         self._holding = False
 
     # ------------------------------------------------------------------ frames
-    def _pose_world_armbase(self, base_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p, R = self.robot.frame_pose(base_pose, np.zeros(6), ARM_BASE_FRAME)
-        return p, R
-
     def goal_in_arm_base(self, goal: Goal, base_pose: np.ndarray) -> np.ndarray:
-        """The goal's tray position in ``j2n6s300_link_base`` with the base at ``base_pose``, m."""
-        p, R = self._pose_world_armbase(np.asarray(base_pose, dtype=float))
-        return R.T @ (np.asarray(goal.position, dtype=float) - p)
+        """The goal's tray position in the arm base frame with the base at ``base_pose``, m."""
+        return self.workspace.goal_in_arm_base(goal.position, base_pose)
 
     # ------------------------------------------------------------------ protocol
     def set_goal(self, goal: Goal | None, state: RobotState) -> None:
@@ -188,14 +183,8 @@ class _RlController:
             self._goal = None
             self._info = ControllerInfo(status="idle", message="no goal")
             return
-        p_ab = self.goal_in_arm_base(goal, state.base_pose)
-        reach = self.workspace.reachability(p_ab, self.config.reach_tolerance)
-        if not reach.reachable:
-            raise GoalOutOfReachError(
-                f"{reach.reason} (the rl controller moves the arm only; goal is "
-                f"({p_ab[0]:.3f}, {p_ab[1]:.3f}, {p_ab[2]:.3f}) m in {ARM_BASE_FRAME})",
-                tuple(float(v) for v in goal.position),
-            )
+        p_ab = self.workspace.arm_goal(goal.position, state.base_pose,
+                                       self.config.reach_tolerance, self.name)
         self._goal = goal
         self._p_goal = p_ab
         self._base_pose = np.asarray(state.base_pose, dtype=float).copy()

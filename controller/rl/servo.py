@@ -20,7 +20,27 @@ from sloshless.controller.rl.config import ReachTaskConfig
 CONTINUOUS = np.array([True, False, False, True, True, True])
 
 
-class JointServo:
+class _BoxServo:
+    """What both servos share: the workspace joint box (``lower``, ``upper``, rad) and the mask
+    of continuous joints (``continuous``), set by the subclass."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    continuous: np.ndarray
+
+    def centre(self) -> np.ndarray:
+        """Middle of the joint box, rad."""
+        return 0.5 * (self.lower + self.upper)
+
+    def unwrap(self, q: np.ndarray) -> np.ndarray:
+        """Shift continuous joints by whole turns to the copy nearest the box centre, rad."""
+        q = np.asarray(q, dtype=float).copy()
+        c, m = self.centre(), self.continuous
+        q[m] = c[m] + wrap_angles(q[m] - c[m])
+        return q
+
+
+class JointServo(_BoxServo):
     """Velocity-, acceleration- and box-limited joint servo.
 
     Position mode: an action ``a`` in [-1, 1]^6 is the target ``lower + (a + 1) / 2 (upper -
@@ -36,17 +56,7 @@ class JointServo:
         self.v_max = task.servo.velocity_limits()
         self.a_max = float(task.servo.acceleration_limit)
         self.kp = float(task.servo.kp)
-
-    def centre(self) -> np.ndarray:
-        """Middle of the joint box, rad."""
-        return 0.5 * (self.lower + self.upper)
-
-    def unwrap(self, q: np.ndarray) -> np.ndarray:
-        """Shift continuous joints by whole turns to the copy nearest the box centre, rad."""
-        q = np.asarray(q, dtype=float).copy()
-        c = self.centre()
-        q[CONTINUOUS] = c[CONTINUOUS] + wrap_angles(q[CONTINUOUS] - c[CONTINUOUS])
-        return q
+        self.continuous = CONTINUOUS
 
     def target(self, action: np.ndarray) -> np.ndarray:
         """Joint target of a position-mode action, rad."""
@@ -82,7 +92,7 @@ class JointServo:
         return q_new, dq_new
 
 
-class AccelerationServo:
+class AccelerationServo(_BoxServo):
     """Jerk-limited joint acceleration integrator: the water task's action space.
 
     An action ``a`` in [-1, 1]^n asks for the joint acceleration ``a * a_max``; the commanded
@@ -108,17 +118,6 @@ class AccelerationServo:
         if task.servo.jerk_limit is not None:
             self.j_max = np.minimum(self.j_max, task.servo.jerk_limit)
         self.continuous = robot.continuous_mask
-
-    def centre(self) -> np.ndarray:
-        """Middle of the joint box, rad."""
-        return 0.5 * (self.lower + self.upper)
-
-    def unwrap(self, q: np.ndarray) -> np.ndarray:
-        """Shift continuous joints by whole turns to the copy nearest the box centre, rad."""
-        q = np.asarray(q, dtype=float).copy()
-        c, m = self.centre(), self.continuous
-        q[m] = c[m] + wrap_angles(q[m] - c[m])
-        return q
 
     def update(
         self, action: np.ndarray, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dt: float

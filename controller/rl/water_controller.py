@@ -31,9 +31,8 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
 from sloshless.controller.cup import CupConfig
 from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
-from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
 from sloshless.controller.payload import Payload, as_payload
-from sloshless.controller.rl.errors import GoalOutOfReachError
 from sloshless.controller.rl.level_ik import LevelIk
 from sloshless.controller.rl.servo import AccelerationServo
 from sloshless.controller.rl.water_policy import MlpPolicy, shipped_water_policy_path
@@ -53,10 +52,6 @@ class WaterRlConfig(BaseModel):
         0.005, description="largest gap between a goal and the reachable set accepted, m")
     box_tolerance: PositiveFloat = Field(
         0.05, description="how far outside the task's joint box the arm may be, rad")
-
-
-def _load(path: str) -> MlpPolicy:
-    return MlpPolicy.load(path)
 
 
 class WaterRlController:
@@ -82,7 +77,7 @@ class WaterRlController:
         self.robot = robot
         self.payload = as_payload(payload)
         path = self.config.policy_path or str(shipped_water_policy_path())
-        self.policy = _load(str(Path(path).resolve()))
+        self.policy = MlpPolicy.load(Path(path).resolve())
         self.task = self.policy.task
         self.servo = AccelerationServo(self.task, robot)
         self.workspace = Workspace(self.task.workspace, robot)
@@ -108,10 +103,7 @@ class WaterRlController:
     # ------------------------------------------------------------------ frames
     def goal_in_arm_base(self, goal: Goal, base_pose: np.ndarray) -> np.ndarray:
         """The goal's tray position in the arm base frame with the base at ``base_pose``, m."""
-        n = self.robot.n_arm
-        p, R = self.robot.frame_pose(np.asarray(base_pose, dtype=float), np.zeros(n),
-                                     ARM_BASE_FRAME)
-        return R.T @ (np.asarray(goal.position, dtype=float) - p)
+        return self.workspace.goal_in_arm_base(goal.position, base_pose)
 
     def _tray_motion(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
         p, R = self.robot.arm_fk(q, TRAY_FRAME)
@@ -129,14 +121,8 @@ class WaterRlController:
             self._goal = None
             self._info = ControllerInfo(status="idle", message="no goal")
             return
-        p_ab = self.goal_in_arm_base(goal, state.base_pose)
-        reach = self.workspace.reachability(p_ab, self.config.reach_tolerance)
-        if not reach.reachable:
-            raise GoalOutOfReachError(
-                f"{reach.reason} (the rl-water controller moves the arm only; goal is "
-                f"({p_ab[0]:.3f}, {p_ab[1]:.3f}, {p_ab[2]:.3f}) m in {ARM_BASE_FRAME})",
-                tuple(float(v) for v in goal.position),
-            )
+        p_ab = self.workspace.arm_goal(goal.position, state.base_pose,
+                                       self.config.reach_tolerance, self.name)
         self._goal = goal
         self._p_goal = p_ab
         self._base_pose = np.asarray(state.base_pose, dtype=float).copy()
@@ -177,14 +163,15 @@ class WaterRlController:
         q = self.servo.unwrap(np.asarray(state.q, dtype=float))
         moved = float(np.linalg.norm(np.asarray(state.base_pose)[:2] - self._base_pose[:2]))
         if moved > 0.02:
-            return self._refuse(f"base moved {moved:.3f} m since the goal was set; the rl "
-                                "controller needs the base still (set the goal again)")
+            return self._refuse(f"base moved {moved:.3f} m since the goal was set; the "
+                                f"{self.name} controller needs the base still (set the goal "
+                                "again)")
         tol = self.config.box_tolerance
         outside = (q < self.servo.lower - tol) | (q > self.servo.upper + tol)
         if outside.any():
             joints = ", ".join(str(i + 1) for i in np.flatnonzero(outside))
             return self._refuse(f"joint(s) {joints} outside the posture box the policy was "
-                                "trained in; the rl-water controller stops (use nmpc)")
+                                f"trained in; the {self.name} controller stops (use nmpc)")
         h = 0.01 if self._t_last is None else float(np.clip(state.t - self._t_last, 1e-3, 0.05))
         self._t_last = float(state.t)
         p, R, v, w = self._tray_motion(q, np.asarray(state.dq, dtype=float))

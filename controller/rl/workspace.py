@@ -19,8 +19,9 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from sloshless.controller.angles import tilts_of
-from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel, default_model
 from sloshless.controller.rl.config import WorkspaceConfig
+from sloshless.controller.rl.errors import GoalOutOfReachError
 
 _BATCH = 512
 
@@ -51,6 +52,31 @@ class Workspace:
         self.lower, self.upper = self.config.joint_box()
         self._fk = self.robot.casadi_arm_fk(TRAY_FRAME)
         self._fk_batch = self._fk.map(_BATCH)
+
+    def goal_in_arm_base(self, position: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
+        """A world tray position (m) in the arm base frame with the base at ``base_pose``
+        (``x, y, yaw``), m."""
+        p, R = self.robot.frame_pose(np.asarray(base_pose, dtype=float),
+                                     np.zeros(self.robot.n_arm), ARM_BASE_FRAME)
+        return R.T @ (np.asarray(position, dtype=float) - p)
+
+    def arm_goal(self, position: np.ndarray, base_pose: np.ndarray, tolerance: float,
+                 controller: str) -> np.ndarray:
+        """:meth:`goal_in_arm_base` of a goal an arm-only ``controller`` (its name, for the
+        message) is given, checked by :meth:`reachability` within ``tolerance`` (m).
+
+        Raises:
+            GoalOutOfReachError: the arm alone cannot put the tray there level, base still.
+        """
+        p_ab = self.goal_in_arm_base(position, base_pose)
+        reach = self.reachability(p_ab, tolerance)
+        if not reach.reachable:
+            raise GoalOutOfReachError(
+                f"{reach.reason} (the {controller} controller moves the arm only; goal is "
+                f"({p_ab[0]:.3f}, {p_ab[1]:.3f}, {p_ab[2]:.3f}) m in {ARM_BASE_FRAME})",
+                tuple(float(v) for v in position),
+            )
+        return p_ab
 
     def tray_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Tray positions (n, 3), m, and rotations (n, 3, 3) in the arm base frame for q (n, 6)."""
