@@ -57,7 +57,9 @@ def test_rl_distill_writes_a_policy_that_runs(tmp_path, capsys) -> None:
     pol = MlpPolicy.load(out)
     assert pol.meta["command"].startswith("sloshless ")
     assert pol.meta["history"] == rounds
-    assert pol(pytest.importorskip("numpy").zeros(pol.n_inputs)).shape == (6,)
+    from sloshless.controller.kinematics import default_model
+
+    assert pol(pytest.importorskip("numpy").zeros(pol.n_inputs)).shape == (default_model().n_arm,)
 
 
 @pytest.mark.parametrize(

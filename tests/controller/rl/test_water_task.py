@@ -152,7 +152,7 @@ def test_policy_file_round_trip_and_errors(tmp_path) -> None:
 
 
 def test_water_observation_resolves_the_last_centimetres() -> None:
-    n = 6
+    n = default_model().n_arm
     z = np.zeros(n)
     one = np.ones(n)
     near = water_observation(z, z, z, one, one, np.zeros(4), 10.0, np.zeros(2),
