@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.level_reach import level_reach
 from sloshless.controller.nmpc.config import LimitsConfig
 from sloshless.sims.runner import run_scenario
 from sloshless.sims.scenario import Scenario
@@ -81,7 +82,9 @@ def _fixed_goal(robot: RobotModel, rng: np.random.Generator
     box the NMPC keeps the tray in (its default ``limits.workspace_*``, ``base_link``), within
     :data:`FIXED_REACH_FRACTION` of the arm's reach of its shoulder and away from the vertical
     through it (:data:`FIXED_AXIS_FRACTION`), at least :data:`FIXED_MIN_MOVE` from the tray at
-    home, its heading within :data:`FIXED_MAX_TURN` of the home tray's."""
+    home, its heading within :data:`FIXED_MAX_TURN` of the home tray's, and the arm able to
+    carry the tray there level from home (:func:`controller.level_reach.level_reach`: the NMPC
+    refuses a goal it cannot)."""
     lim = LimitsConfig()
     lo, hi = np.asarray(lim.workspace_lower, float), np.asarray(lim.workspace_upper, float)
     shoulder, reach = robot.arm_reach()
@@ -93,7 +96,9 @@ def _fixed_goal(robot: RobotModel, rng: np.random.Generator
                 and np.linalg.norm(p[:2] - shoulder[:2]) >= FIXED_AXIS_FRACTION * reach
                 and np.linalg.norm(p - p_home) >= FIXED_MIN_MOVE):
             yaw = yaw_home + float(rng.uniform(-FIXED_MAX_TURN, FIXED_MAX_TURN))
-            return (float(p[0]), float(p[1]), float(p[2])), yaw
+            if level_reach(robot, (0.0, 0.0, 0.0), robot.home, p, yaw,
+                           lim.manipulability_min).reached:
+                return (float(p[0]), float(p[1]), float(p[2])), yaw
 
 
 def run_goals(n: int, seed: int, robot: RobotModel | None = None, progress=None) -> dict:

@@ -139,7 +139,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
             lim.velocity[self.layout.n_base:])
         #: plans goals (the guidance: placement, arm turn, base path; ``set_goal``)
         self.planner = GoalPlanner(robot, self.q_nominal, self.guidance_config, config.obstacles,
-                                   self.turn_postures)
+                                   self.turn_postures, config.limits.manipulability_min)
         fk = robot.casadi_world_fk(TRAY_FRAME)
         X = ca.SX.sym("X", self.model.nx, self.N + 1)
         pos = fk.map(self.N + 1)(X[self.layout.pose, :], X[self.layout.arm, :])[0]

@@ -65,7 +65,8 @@ class GoalTracking:
         twist = np.asarray(state.base_twist, float)  # (a fixed base has none)
         speed = float(twist[0]) if twist.size and np.isfinite(twist[0]) else 0.0
         return PlanInputs(Goal(tuple(p), float(goal.yaw)), base, np.asarray(p_tray, float), q,
-                          speed, tuple(o for o in self.obstacles if not o.moving))
+                          speed, tuple(o for o in self.obstacles if not o.moving),
+                          self._reach_tolerance)
 
     def _within_reach(self, p: np.ndarray, base: np.ndarray) -> None:
         """Refuse a goal whose tray position ``p`` (m, world) lies outside the box the NMPC

@@ -30,11 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from sloshless.controller.angles import wrap_angle
-from sloshless.controller.interface import Goal
+from sloshless.controller.interface import Goal, GoalTolerance
 from sloshless.controller.kinematics import RobotModel
 from sloshless.controller.nmpc.arm_turn import TurnPostures
 from sloshless.controller.nmpc.base_path import BasePath, plan_base_path
-from sloshless.controller.nmpc.config import GuidanceConfig, ObstacleAvoidanceConfig
+from sloshless.controller.nmpc.config import GuidanceConfig, LimitsConfig, ObstacleAvoidanceConfig
 from sloshless.controller.nmpc.detour import inflated_discs, points_clear
 from sloshless.controller.nmpc.placement import PlacementPlan
 from sloshless.controller.nmpc.profiles import TRACK_STEP, SmoothRamp
@@ -80,6 +80,8 @@ class Guidance(ReferenceClock):
             (:func:`controller.nmpc.arm_turn.turn_postures`); None: those of ``config``.
         q_start: the arm's posture when the goal was set, rad (the turn goes on from there);
             None: from the nominal posture.
+        manipulability_min, tolerance: a fixed base's reach of the goal
+            (:class:`~controller.nmpc.placement.PlacementPlan`).
     """
 
     def __init__(
@@ -95,14 +97,17 @@ class Guidance(ReferenceClock):
         base_speed: float = 0.0,
         postures: Sequence[TurnPostures] | None = None,
         q_start: np.ndarray | None = None,
+        manipulability_min: float = LimitsConfig().manipulability_min,
+        tolerance: GoalTolerance | None = None,
     ) -> None:
         plan = PlacementPlan(robot, goal, base_pose, p_world_tray, q_nominal, config, obstacles,
-                             obstacle_config, base_speed, postures, q_start)
+                             obstacle_config, base_speed, postures, q_start,
+                             manipulability_min, tolerance)
         #: the placement, the arm's turn and the base path, as planned
         self.plan = plan
         super().__init__(config, robot.base_motion, goal, plan.path, plan.placement,
                          plan.start_tray, plan.arm_offset, plan.postures, plan.arm_yaw_start,
-                         plan.arm_yaw, plan.direct)
+                         plan.arm_yaw, plan.direct, plan.goal_posture)
 
     @property
     def families(self) -> tuple[TurnPostures, ...]:
@@ -188,6 +193,8 @@ class PlanInputs:
         q: the arm's posture, rad.
         base_speed: the base's forward speed, m/s.
         obstacles: the static obstacles the base path goes around (m, world).
+        tolerance: when the loop counts the tray at the goal (a fixed base's arm must reach
+            it within that, :func:`controller.level_reach.level_reach`).
     """
 
     goal: Goal
@@ -196,6 +203,7 @@ class PlanInputs:
     q: np.ndarray
     base_speed: float
     obstacles: tuple[Obstacle, ...] = ()
+    tolerance: GoalTolerance = GoalTolerance()
 
     def close_to(self, other: PlanInputs) -> bool:
         """Whether ``other`` (the robot now) is within :data:`PLAN_FIT_M`, :data:`PLAN_FIT_RAD`
@@ -240,23 +248,28 @@ class GoalPlanner:
         config: guidance settings.
         obstacle_config: the obstacles' inflation.
         postures: the families of postures that may turn the tray.
+        manipulability_min: the NMPC's bound on det J J^T (``limits.manipulability_min``): a
+            fixed base's posture at the goal keeps it.
     """
 
     def __init__(self, robot: RobotModel, q_nominal: np.ndarray, config: GuidanceConfig,
                  obstacle_config: ObstacleAvoidanceConfig,
-                 postures: Sequence[TurnPostures]) -> None:
+                 postures: Sequence[TurnPostures],
+                 manipulability_min: float = LimitsConfig().manipulability_min) -> None:
         self.robot = robot
         self.q_nominal = q_nominal
         self.config = config
         self.obstacle_config = obstacle_config
         self.postures = tuple(postures)
+        self.manipulability_min = float(manipulability_min)
 
     def plan(self, inputs: PlanInputs) -> Guidance:
         """The goal's guidance from ``inputs``."""
         return Guidance(
             self.robot, inputs.goal, inputs.base_pose, inputs.p_world_tray, self.q_nominal,
             self.config, obstacles=list(inputs.obstacles), obstacle_config=self.obstacle_config,
-            base_speed=inputs.base_speed, postures=self.postures, q_start=inputs.q)
+            base_speed=inputs.base_speed, postures=self.postures, q_start=inputs.q,
+            manipulability_min=self.manipulability_min, tolerance=inputs.tolerance)
 
     def shared(self) -> dict[str, object]:
         """The objects a plan refers to that both sides of a process boundary hold, by name."""

@@ -24,12 +24,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from sloshless.controller.angles import wrap_angle, yaw_of
-from sloshless.controller.interface import Goal
+from sloshless.controller.interface import Goal, GoalTolerance
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.level_reach import level_reach
 from sloshless.controller.nmpc.arm_turn import ShoulderCircle, TurnPostures, turn_postures
 from sloshless.controller.nmpc.base_path import SMOOTH_GAIN_S, BasePath, plan_base_path
 from sloshless.controller.nmpc.config import GuidanceConfig, LimitsConfig, ObstacleAvoidanceConfig
 from sloshless.controller.nmpc.detour import detour, inflated_discs
+from sloshless.controller.nmpc.errors import InfeasibleGoalError
 from sloshless.controller.nmpc.smooth_path import SmoothPath
 from sloshless.controller.obstacles import Obstacle
 from sloshless.controller.robot_spheres import robot_spheres, sphere_centres
@@ -66,6 +68,18 @@ class PlacementPlan:
         q_start: the arm's posture when the goal was set, rad: where it turns the tray (the
             last goal left it turned), the turn goes on from there, in the family whose
             posture is nearest (:meth:`_start_turn`); None: from the nominal posture.
+        manipulability_min: the NMPC's bound on det J J^T (``limits.manipulability_min``).
+        tolerance: when the loop counts the tray at the goal (default
+            :class:`~controller.interface.GoalTolerance`'s).
+
+    A fixed base's arm must carry the tray level from where it is to the goal, within
+    ``tolerance``, and hold it there clear of a singularity
+    (:func:`controller.level_reach.level_reach`): that posture is :attr:`goal_posture`, the
+    NMPC's posture reference for the goal. Otherwise the goal is refused.
+
+    Raises:
+        InfeasibleGoalError: a fixed base's arm cannot reach the goal so (the message says
+            why and how far short).
     """
 
     def __init__(
@@ -81,6 +95,8 @@ class PlacementPlan:
         base_speed: float = 0.0,
         postures: Sequence[TurnPostures] | None = None,
         q_start: np.ndarray | None = None,
+        manipulability_min: float = LimitsConfig().manipulability_min,
+        tolerance: GoalTolerance | None = None,
     ) -> None:
         self.goal = goal
         self.config = config
@@ -104,8 +120,13 @@ class PlacementPlan:
         self.goal_position = np.asarray(goal.position, dtype=float)
         base_pose = np.asarray(base_pose, dtype=float)
         motion = robot.base_motion
+        #: the posture holding the tray level on the goal, rad (a fixed base's; else None)
+        self.goal_posture: np.ndarray | None = None
         if not motion.moves:  # an arm on a table reaches from where it stands
             self.placement = base_pose.copy()
+            self.goal_posture = self._reach(base_pose, self.q_nominal if q_start is None
+                                            else np.asarray(q_start, float),
+                                            manipulability_min, tolerance)
         elif motion.holonomic:  # it drives sideways onto the placement itself
             self.placement = self.placement_for(goal, self.arm_yaw)
         else:
@@ -131,6 +152,24 @@ class PlacementPlan:
         # path ends a little off the placement, its drift while turning and driving at once)
         end = np.asarray(self.path.end) if isinstance(self.path, SmoothPath) else self.placement
         self.arm_offset = self.goal_position - self._nominal_tray(end, self.arm_yaw)
+
+    def _reach(self, base_pose: np.ndarray, q: np.ndarray, manipulability_min: float,
+               tolerance: GoalTolerance | None) -> np.ndarray:
+        """The posture holding the tray level on the goal, reached from ``q`` (rad) by a
+        fixed base's arm (:func:`~controller.level_reach.level_reach`).
+
+        Raises:
+            InfeasibleGoalError: the arm cannot carry the tray there level.
+        """
+        goal = self.goal
+        r = level_reach(self._robot, base_pose, q, goal.position, goal.yaw, manipulability_min,
+                        tolerance)
+        if not r.reached:
+            raise InfeasibleGoalError(
+                f"goal: out of the reach of the arm on its fixed base with the tray level from "
+                f"its posture now: {r.reason}, {100 * r.fraction:.0f} % of the way, "
+                f"{r.short_m:.3f} m from the goal")
+        return r.q
 
     def _start_turn(self, q: np.ndarray) -> tuple[TurnPostures, float]:
         """The family and turn (rad) the arm in posture ``q`` starts from: the tray's heading

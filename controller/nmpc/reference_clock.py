@@ -94,6 +94,9 @@ class ReferenceClock:
             start, rad.
         arm_yaw: the same at the path's end, rad.
         direct: a goal within reach without a base path: the reference is the goal itself.
+        goal_posture: a direct goal's posture reference, the arm holding the tray level on it
+            (rad; a fixed base's, :attr:`PlacementPlan.goal_posture`); None: the start's
+            posture of :attr:`postures`.
     """
 
     def __init__(
@@ -109,6 +112,7 @@ class ReferenceClock:
         arm_yaw_start: float = 0.0,
         arm_yaw: float = 0.0,
         direct: bool = False,
+        goal_posture: np.ndarray | None = None,
     ) -> None:
         self.config = config
         self.base = base
@@ -122,6 +126,8 @@ class ReferenceClock:
         self.arm_yaw_start = arm_yaw_start
         self.arm_yaw = arm_yaw
         self.direct = direct
+        self._direct_posture = (postures.q(arm_yaw_start)[0] if goal_posture is None
+                                else np.asarray(goal_posture, float))
         self.tau = 0.0  # the reference clock, s
         self._t_last: float | None = None
         #: ``(tau, tray reference at tau)`` of the last :meth:`horizon_references` (its first
@@ -130,13 +136,13 @@ class ReferenceClock:
         self.goal_distance = float(np.linalg.norm(self.start_tray - self.goal_position))
 
     def posture(self, offsets: np.ndarray) -> np.ndarray:
-        """The nominal posture ``(n, 6)`` of the nodes ``offsets`` (s) after the current
+        """The nominal posture ``(n, n_arm)`` of the nodes ``offsets`` (s) after the current
         reference time: the posture of :attr:`postures` turning the tray from
         :attr:`arm_yaw_start` to :attr:`arm_yaw` as far as the path has blended it in
-        (:meth:`blend`; a direct goal keeps the start's), rad."""
+        (:meth:`blend`; a direct goal keeps the start's, or its ``goal_posture``), rad."""
         offsets = np.asarray(offsets, float)
         if self.direct:
-            return np.tile(self.postures.q(self.arm_yaw_start)[0], (offsets.size, 1))
+            return np.tile(self._direct_posture, (offsets.size, 1))
         return self.postures.q(self._turn(self.blend(self.tau + offsets)))
 
     def horizon_references(self, offsets: np.ndarray) -> HorizonReferences:
