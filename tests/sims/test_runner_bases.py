@@ -11,7 +11,7 @@ import pytest
 
 from sloshless.controller.kinematics import TRAY_FRAME
 from sloshless.sims.runner import run_scenario
-from sloshless.sims.scenario import load_scenario, scenarios_dir
+from sloshless.sims.scenario import GoalSpec, load_scenario, scenarios_dir
 from tests.robots import shipped_robot
 
 pytestmark = pytest.mark.slow
@@ -64,3 +64,18 @@ def test_a_fixed_arm_reaches_goals_within_its_reach_and_refuses_one_beyond() -> 
     assert "out of reach of the arm on its fixed base" in far.goals[0].message
     p, _ = robot.frame_pose([0.0, 0.0, 0.0], robot.home, TRAY_FRAME)
     assert far.max_tray_speed_mps < 1e-3 and p[2] > 0.0  # it stayed at home
+
+
+def test_a_fixed_arm_refuses_a_goal_in_reach_that_needs_its_wrist_the_other_way_round() -> None:
+    """0.83 m high, 0.46 m from the shoulder's axis: inside the reach sphere, but the tray is
+    held level there only with the wrist half a turn from home's (issue 28's missed goals)."""
+    robot = shipped_robot("table-ur5e")
+    sc = load_scenario(scenarios_dir() / "table-reach.yaml")
+    sc = sc.model_copy(update={"duration": 3.0, "goals": [
+        GoalSpec(position=(0.386, 0.249, 0.828), yaw=-0.5615, timeout=2.0)]})
+    result = run_scenario(sc, "nmpc", robot=robot)
+    g = result.goals[0]
+    assert not result.all_reached and g.time_s is None
+    assert "with the tray level from its posture now" in g.message
+    assert "m from the goal" in g.message
+    assert result.max_tray_speed_mps < 1e-3  # it never moved
