@@ -78,7 +78,7 @@ def service(args: argparse.Namespace, ready_s: float = 120.0) -> Iterator[Servic
             sys.exit(f"no sloshless serve at {url} ({exc}); start one, or pass --start")
         yield Service(url, args.token)
         return
-    port, token = _free_port(), secrets.token_urlsafe(16)
+    port, token = _free_port(), secrets.token_hex(16)  # hex: never a leading "-" (argparse)
     with tempfile.TemporaryDirectory(prefix="sloshless-example-") as data:
         env = {**os.environ, "SLOSHLESS_TOKEN": token, "SLOSHLESS_DATA_DIR": data}
         exe = shutil.which("sloshless", path=str(Path(sys.executable).parent))
