@@ -39,10 +39,8 @@ system-deps:
 run: $(STAMP)
 	$(BIN)/sloshless serve --host $(HOST) --port $(PORT)
 
-# The suite on every core (at most 4 workers; -n 0 runs it in one process), each worker taking
-# the next test when it is free.
 test: $(STAMP) system-deps
-	$(BIN)/python -m pytest -q -n auto --maxprocesses 4 --dist worksteal
+	$(BIN)/python -m pytest -q
 
 # The results page (docs/results.md): every stored bench run re-run, the page rendered from the JSON.
 results: $(STAMP)
