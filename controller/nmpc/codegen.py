@@ -37,8 +37,11 @@ log = logging.getLogger(__name__)
 
 #: Flags of every build.
 BASE_FLAGS = ("-fPIC", "-shared", "-fno-math-errno")
-#: Optimisation flags, tried in order (the first that builds is used).
-OPT_FLAGS = (("-O2", "-march=native", "-ffp-contract=off"), ("-O1",))
+#: Optimisation flags, tried in order (the first that builds is used). ``-O1``: the stage
+#: functions' library (straight-2m, one cup) compiles in 8 s of gcc where ``-O2`` takes 31 s
+#: on a 2-core AMD EPYC VM, and runs 7 % slower (2.20 against 2.06 ms per tick, in the phase
+#: after the command is sent); the closed loop is the same bit for bit (no FMA either way).
+OPT_FLAGS = (("-O1", "-march=native", "-ffp-contract=off"), ("-O1",))
 #: Environment variable whose flags (split on spaces) replace :data:`OPT_FLAGS`.
 ENV_FLAGS = "SLOSHLESS_CODEGEN_FLAGS"
 
