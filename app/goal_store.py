@@ -6,8 +6,14 @@ each one (WAL with ``synchronous=NORMAL``: a committed row survives the process 
 only a power loss can take the last few). Reads open their own connection (WAL lets them run
 beside the writer).
 
-At start-up :meth:`GoalStore.abort_unfinished` marks every goal still pending or active, left by a
-service that died, as ``aborted`` with the message ``service restart``.
+Each row names the robot the service ran (its robot file's ``name``): a service lists, aborts
+and counts e-stops of its own robot's goals only, so a data directory shared by services of
+different robots keeps their histories apart. Goal ids stay unique across robots (they
+continue from the highest stored). Rows of a database made before the robot was stored keep
+the robot ``""``.
+
+At start-up :meth:`GoalStore.abort_unfinished` marks every goal of the robot still pending or
+active, left by a service that died, as ``aborted`` with the message ``service restart``.
 """
 
 from __future__ import annotations
@@ -32,7 +38,8 @@ CREATE TABLE IF NOT EXISTS goals (
     run TEXT NOT NULL,
     status TEXT NOT NULL,
     body TEXT NOT NULL,
-    updated_at REAL NOT NULL
+    updated_at REAL NOT NULL,
+    robot TEXT NOT NULL DEFAULT ''
 );
 CREATE INDEX IF NOT EXISTS goals_seq ON goals (seq);
 CREATE TABLE IF NOT EXISTS estop_events (
@@ -41,9 +48,12 @@ CREATE TABLE IF NOT EXISTS estop_events (
     at REAL NOT NULL,
     t REAL NOT NULL,
     engaged INTEGER NOT NULL,
-    reason TEXT NOT NULL
+    reason TEXT NOT NULL,
+    robot TEXT NOT NULL DEFAULT ''
 );
 """
+#: The tables that name their robot, for a database made before they did (a column added).
+_ROBOT_TABLES = ("goals", "estop_events")
 
 
 def goal_seq(goal_id: str) -> int:
@@ -57,15 +67,21 @@ class GoalStore:
     Args:
         path: the SQLite file (created, with its directory).
         run: this service run's id (stored with each row).
+        robot: the robot's name (stored with each row; what is read is this robot's).
     """
 
-    def __init__(self, path: Path, run: str) -> None:
+    def __init__(self, path: Path, run: str, robot: str = "") -> None:
         self.path = Path(path)
         self.run = run
+        self.robot = robot
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with self._connect() as db:
             db.execute("PRAGMA journal_mode=WAL")
             db.executescript(_SCHEMA)
+            for table in _ROBOT_TABLES:
+                columns = {row[1] for row in db.execute(f"PRAGMA table_info({table})")}
+                if "robot" not in columns:
+                    db.execute(f"ALTER TABLE {table} ADD COLUMN robot TEXT NOT NULL DEFAULT ''")
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._closed = False
         self.error = ""
@@ -79,11 +95,12 @@ class GoalStore:
 
     # ----------------------------------------------------------------- start-up (synchronous)
     def abort_unfinished(self, message: str = RESTART_MESSAGE) -> list[str]:
-        """Mark every pending or active goal ``aborted`` with ``message``; their ids."""
+        """Mark every pending or active goal of the robot ``aborted`` with ``message``; their
+        ids."""
         ids = []
         with self._connect() as db:
-            rows = db.execute("SELECT id, body FROM goals WHERE status IN ('pending', 'active')"
-                              ).fetchall()
+            rows = db.execute("SELECT id, body FROM goals WHERE status IN ('pending', 'active') "
+                              "AND robot = ?", (self.robot,)).fetchall()
             for goal_id, body in rows:
                 resp = GoalResponse.model_validate_json(body)
                 resp = resp.model_copy(update={"status": "aborted", "reason": None,
@@ -97,24 +114,25 @@ class GoalStore:
         return ids
 
     def load_goals(self, limit: int) -> list[GoalResponse]:
-        """The last ``limit`` goals, oldest first."""
+        """The robot's last ``limit`` goals, oldest first."""
         with self._connect() as db:
-            rows = db.execute("SELECT body FROM goals ORDER BY seq DESC LIMIT ?",
-                              (limit,)).fetchall()
+            rows = db.execute("SELECT body FROM goals WHERE robot = ? ORDER BY seq DESC LIMIT ?",
+                              (self.robot, limit)).fetchall()
         return [GoalResponse.model_validate_json(b) for (b,) in reversed(rows)]
 
     def max_seq(self) -> int:
-        """The highest goal number stored (0: none)."""
+        """The highest goal number stored, of any robot (0: none): ids stay unique."""
         with self._connect() as db:
             (n,) = db.execute("SELECT COALESCE(MAX(seq), 0) FROM goals").fetchone()
         return int(n)
 
     def estop_events(self, limit: int = 100) -> list[dict]:
-        """The last ``limit`` e-stop events, oldest first: ``at`` (Unix time, s), ``t`` (robot
-        clock, s), ``engaged``, ``reason``, ``run``."""
+        """The robot's last ``limit`` e-stop events, oldest first: ``at`` (Unix time, s), ``t``
+        (robot clock, s), ``engaged``, ``reason``, ``run``."""
         with self._connect() as db:
             rows = db.execute("SELECT run, at, t, engaged, reason FROM estop_events "
-                              "ORDER BY n DESC LIMIT ?", (limit,)).fetchall()
+                              "WHERE robot = ? ORDER BY n DESC LIMIT ?",
+                              (self.robot, limit)).fetchall()
         return [{"run": r, "at": at, "t": t, "engaged": bool(e), "reason": why}
                 for r, at, t, e, why in reversed(rows)]
 
@@ -162,15 +180,16 @@ class GoalStore:
         kind = item[0]
         if kind == "goal":
             g: GoalResponse = item[1]
-            db.execute("INSERT INTO goals (id, seq, run, status, body, updated_at) "
-                       "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT(id) DO UPDATE SET "
+            db.execute("INSERT INTO goals (id, seq, run, status, body, updated_at, robot) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?) ON CONFLICT(id) DO UPDATE SET "
                        "status = excluded.status, body = excluded.body, "
                        "updated_at = excluded.updated_at",
                        (g.id, goal_seq(g.id), self.run, g.status, g.model_dump_json(),
-                        time.time()))
+                        time.time(), self.robot))
         elif kind == "estop":
             _, engaged, reason, t, at = item
-            db.execute("INSERT INTO estop_events (run, at, t, engaged, reason) "
-                       "VALUES (?, ?, ?, ?, ?)", (self.run, at, t, int(engaged), reason))
+            db.execute("INSERT INTO estop_events (run, at, t, engaged, reason, robot) "
+                       "VALUES (?, ?, ?, ?, ?, ?)",
+                       (self.run, at, t, int(engaged), reason, self.robot))
         elif kind == "sync":
             item[1].set()

@@ -115,7 +115,8 @@ def build_runtime(settings: Settings, bridge_factory: BridgeFactory = make_bridg
     bridge = bridge_factory(settings, robot, start)
     recordings = (RecordingDirectory(data / "recordings", settings.recording)
                   if settings.recording.enabled else None)
-    store = GoalStore(data / GOAL_DB, run=f"{os.getpid()}-{int(time.time())}")
+    store = GoalStore(data / GOAL_DB, run=f"{os.getpid()}-{int(time.time())}",
+                      robot=robot.description.name)
     worker = BuildWorker() if settings.controller_builds == "process" else None
     return Runtime(settings, bridge, scene=start.scene, robot_config=robot.config,
                    recordings=recordings, store=store, build_worker=worker)

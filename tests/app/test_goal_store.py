@@ -10,6 +10,7 @@ from sloshless.app.goal_store import RESTART_MESSAGE, GoalStore
 from sloshless.app.goals import GoalBook
 from sloshless.app.settings import Settings
 from sloshless.controller.interface import Goal
+from sloshless.controller.robot_description import default_robot_description
 from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import near_goal, wait_for
@@ -56,7 +57,50 @@ def test_the_api_lists_goals_of_the_run_before(tmp_path: Path) -> None:
         assert [(x["id"], x["status"]) for x in goals] == [(g["id"], "reached")]
         g2 = client.post("/api/goals", json={"position": near_goal()}).json()
         assert g2["id"] != g["id"]
-    store = GoalStore(tmp_path / "sloshless.db", run="x")
+    store = GoalStore(tmp_path / "sloshless.db", run="x",
+                      robot=default_robot_description().name)
     events = store.estop_events()
     store.close()
     assert [(e["engaged"], e["reason"]) for e in events] == [(True, "e-stop")]
+
+
+def test_robots_sharing_a_data_directory_keep_their_histories_apart(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    jaco = GoalStore(db, run="a", robot="jackal-j2n6s300")
+    book = GoalBook(listener=jaco.save_goal)
+    g1, _ = book.add(Goal((1.0, 0.0, 0.8)), "nmpc", False, 60.0, 0.0)
+    book.activate_next(0.1)  # left active: the Jaco's service dies
+    jaco.add_estop(True, "e-stop", 0.5)
+    jaco.flush()
+    ur = GoalStore(db, run="b", robot="table-ur5e")
+    assert ur.abort_unfinished() == [] and ur.load_goals(200) == []
+    assert ur.estop_events() == []
+    book2 = GoalBook(listener=ur.save_goal, earlier=ur.load_goals(200),
+                     first_id=ur.max_seq() + 1)
+    g2, _ = book2.add(Goal((0.5, 0.1, 0.6)), "nmpc", False, 60.0, 0.0)
+    assert g2.id != g1.id  # ids unique across robots
+    ur.flush()
+    again = GoalStore(db, run="c", robot="jackal-j2n6s300")
+    assert again.abort_unfinished() == [g1.id]
+    assert [g.id for g in again.load_goals(200)] == [g1.id]
+    assert [e["reason"] for e in again.estop_events()] == ["e-stop"]
+    assert [g.id for g in GoalStore(db, run="d", robot="table-ur5e").load_goals(200)] == [g2.id]
+    for s in (jaco, ur, again):
+        s.close()
+
+
+def test_a_database_from_before_the_robot_column_gets_it(tmp_path: Path) -> None:
+    db = tmp_path / "old.db"
+    with sqlite3.connect(db) as c:
+        c.executescript(
+            "CREATE TABLE goals (id TEXT PRIMARY KEY, seq INTEGER NOT NULL, run TEXT NOT NULL, "
+            "status TEXT NOT NULL, body TEXT NOT NULL, updated_at REAL NOT NULL);"
+            "CREATE TABLE estop_events (n INTEGER PRIMARY KEY AUTOINCREMENT, run TEXT NOT NULL, "
+            "at REAL NOT NULL, t REAL NOT NULL, engaged INTEGER NOT NULL, reason TEXT NOT NULL);"
+            "INSERT INTO estop_events (run, at, t, engaged, reason) VALUES ('r', 1, 2, 1, 'old');")
+    store = GoalStore(db, run="new", robot="jackal-j2n6s300")
+    store.add_estop(False, "released", 3.0)
+    store.flush()
+    assert [e["reason"] for e in store.estop_events()] == ["released"]
+    assert [e["reason"] for e in GoalStore(db, run="x").estop_events()] == ["old"]
+    store.close()
