@@ -12,7 +12,7 @@ HPIPM_DIR := $(VENV)/opt/acados
 HOST ?= 127.0.0.1
 PORT ?= 8000
 
-.PHONY: run test lint bench system-deps clean results
+.PHONY: run test lint bench system-deps rosbridge-rs clean results
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH"; exit 1; }
@@ -29,6 +29,19 @@ $(STAMP): pyproject.toml setup.py Makefile | $(BIN)/python
 	rm -f $(VENV)/.installed-*
 	touch $@
 
+# The strict third-party rosbridge server (rosbridge-server-rs on pip-installed ROS 2 Jazzy) that
+# tests/app/bridges/test_rosbridge_strict.py drives, built by the shared tool where this checkout
+# has one beside it (into ~/.cache/rosbridge-server-rs: about 40 s and 356 MB the first time, then
+# nothing); without it those tests skip.
+ROSBRIDGE_RS_SETUP ?= $(firstword $(wildcard shared/tools/rosbridge-server-rs/setup.sh \
+                                              ../shared/tools/rosbridge-server-rs/setup.sh))
+rosbridge-rs:
+	@if [ -z "$(ROSBRIDGE_RS_SETUP)" ]; then \
+	  echo "no shared/tools/rosbridge-server-rs here: the strict rosbridge tests will skip"; \
+	elif ! bash $(ROSBRIDGE_RS_SETUP) >/dev/null 2>.rosbridge-rs-setup.log; then \
+	  echo "rosbridge-server-rs did not build (.rosbridge-rs-setup.log): its tests will skip"; \
+	else rm -f .rosbridge-rs-setup.log; fi
+
 # Debian's chromium for the browser test (Playwright drives it; its own download is unreachable).
 system-deps:
 	@command -v chromium >/dev/null 2>&1 || { \
@@ -39,7 +52,7 @@ system-deps:
 run: $(STAMP)
 	$(BIN)/sloshless serve --host $(HOST) --port $(PORT)
 
-test: $(STAMP) system-deps
+test: $(STAMP) system-deps rosbridge-rs
 	$(BIN)/python -m pytest -q
 
 # The results page (docs/results.md): every stored bench run re-run, the page rendered from the JSON.
