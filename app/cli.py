@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shlex
 import sys
 from collections.abc import Sequence
 
@@ -47,7 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``sloshless`` console script; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(words)
+    #: the command line as given, for what a command records of how it was run
+    args.command_line = "sloshless " + " ".join(shlex.quote(w) for w in words)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

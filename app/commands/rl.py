@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -143,8 +142,14 @@ def _require_rl_extra() -> None:
                          "pip install 'sloshless[rl]'")
 
 
-def _command_line() -> str:
-    return "sloshless " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+def _command_line(args: argparse.Namespace) -> str:
+    """The command line ``args`` were parsed from (:func:`sloshless.app.cli.main`), or, for a
+    namespace made in Python, the command and its options as parsed."""
+    given = getattr(args, "command_line", None)
+    if given:
+        return given
+    options = {k: v for k, v in sorted(vars(args).items()) if k not in ("func", "command")}
+    return f"{getattr(args, 'command', 'sloshless')} (from Python: {options})"
 
 
 # --------------------------------------------------------------------------- train
@@ -161,7 +166,7 @@ def run_train(args: argparse.Namespace) -> int:
     write_policy_meta(out, {
         "task": cfg.task.model_dump(mode="json"),
         "train": cfg.model_dump(mode="json"),
-        "command": _command_line(),
+        "command": _command_line(args),
         "final_eval": result.final,
         "wall_s": result.wall_s,
     })
@@ -194,7 +199,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     else:
         _require_rl_extra()
         paths = run_study(cfg, args.seeds, args.out, jobs=args.jobs, model_dir=args.models,
-                          command=_command_line())
+                          command=_command_line(args))
     summary = summarise_study(paths, args.out)
     if args.json:
         for method in summary["methods"].values():
@@ -226,7 +231,7 @@ def run_distill(args: argparse.Namespace) -> int:
     log = (lambda _: None) if args.json else (lambda m: print(m, file=sys.stderr))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     # Each round's student is saved as it comes (a stopped run keeps its last round).
-    policy, history = distill(cfg, log=log, meta={"command": _command_line()},
+    policy, history = distill(cfg, log=log, meta={"command": _command_line(args)},
                               checkpoint=lambda p: p.save(args.out))
     policy.save(args.out)
     if args.json:

@@ -55,7 +55,9 @@ def test_rl_distill_writes_a_policy_that_runs(tmp_path, capsys) -> None:
     rounds = json.loads(capsys.readouterr().out)["rounds"]
     assert [r["round"] for r in rounds] == [0, 1] and rounds[0]["teacher_share"] == 1.0
     pol = MlpPolicy.load(out)
-    assert pol.meta["command"].startswith("sloshless ")
+    # the command as given, not the test runner's own command line
+    assert pol.meta["command"] == ("sloshless rl distill --rounds 1 --episodes 1 --epochs 1 "
+                                   f"--out {out} --json")
     assert pol.meta["history"] == rounds
     from sloshless.controller.kinematics import default_model
 
