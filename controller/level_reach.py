@@ -2,9 +2,10 @@
 
 An arm on a fixed base reaches a goal only within the branch of inverse kinematics it is in: a
 six-joint arm has up to eight postures holding the tray at one pose (shoulder, elbow and wrist
-each one way or the other), and going from one to another passes a singularity, which the NMPC
-(a local method) keeps away from. So a goal inside the arm's reach sphere may still be out of its
-reach: the table UR5e's high goals need its wrist the other way round.
+each one way or the other), and going from one to another with the tray level means passing
+through a singular posture, which the NMPC, a local method, does not plan. So a goal inside the
+arm's reach sphere may still be out of its reach: the table UR5e's high goals need its wrist the
+other way round.
 
 :func:`level_reach` follows the straight line from the tray's pose now to the goal's (position,
 and heading about world z, the tray level all along) with the arm's inverse kinematics, each
