@@ -37,6 +37,7 @@ ROSBRIDGE_RS_SETUP ?= $(firstword $(wildcard shared/tools/rosbridge-server-rs/se
                                               ../shared/tools/rosbridge-server-rs/setup.sh))
 rosbridge-rs:
 	@if [ -z "$(ROSBRIDGE_RS_SETUP)" ]; then \
+	  [ -x "$${ROSBRIDGE_RS_CACHE:-$${XDG_CACHE_HOME:-$$HOME/.cache}/rosbridge-server-rs}/start_server.sh" ] || \
 	  echo "no shared/tools/rosbridge-server-rs here: the strict rosbridge tests will skip"; \
 	elif ! bash $(ROSBRIDGE_RS_SETUP) >/dev/null 2>.rosbridge-rs-setup.log; then \
 	  echo "rosbridge-server-rs did not build (.rosbridge-rs-setup.log): its tests will skip"; \
