@@ -32,14 +32,14 @@ $(STAMP): pyproject.toml setup.py Makefile | $(BIN)/python
 # The strict third-party rosbridge server (rosbridge-server-rs on pip-installed ROS 2 Jazzy) that
 # tests/app/bridges/test_rosbridge_strict.py drives, built by the shared tool where this checkout
 # has one beside it (into ~/.cache/rosbridge-server-rs: about 40 s and 356 MB the first time, then
-# nothing); without it those tests skip.
+# nothing; given up after 15 min); without it those tests skip.
 ROSBRIDGE_RS_SETUP ?= $(firstword $(wildcard shared/tools/rosbridge-server-rs/setup.sh \
                                               ../shared/tools/rosbridge-server-rs/setup.sh))
 rosbridge-rs:
 	@if [ -z "$(ROSBRIDGE_RS_SETUP)" ]; then \
 	  [ -x "$${ROSBRIDGE_RS_CACHE:-$${XDG_CACHE_HOME:-$$HOME/.cache}/rosbridge-server-rs}/start_server.sh" ] || \
 	  echo "no shared/tools/rosbridge-server-rs here: the strict rosbridge tests will skip"; \
-	elif ! bash $(ROSBRIDGE_RS_SETUP) >/dev/null 2>.rosbridge-rs-setup.log; then \
+	elif ! timeout 900 bash $(ROSBRIDGE_RS_SETUP) >/dev/null 2>.rosbridge-rs-setup.log; then \
 	  echo "rosbridge-server-rs did not build (.rosbridge-rs-setup.log): its tests will skip"; \
 	else rm -f .rosbridge-rs-setup.log; fi
 
