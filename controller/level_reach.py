@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from sloshless.controller.angles import wrap_angle, yaw_of
 from sloshless.controller.interface import GoalTolerance
-from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, damped_least_squares
 
 #: Longest step along the line: of the tray's position (m) and of its heading (rad).
 STEP_M = 0.02
@@ -38,8 +38,6 @@ ITERATIONS = 12
 FINAL_ITERATIONS = 40
 #: A step has converged within this pose error (m; rad).
 CONVERGED = 1e-6
-#: Axes of a position (and of a rotation vector).
-TASK_AXES = 3
 #: Damping of the least-squares steps (m, rad): it carries the arm through a singularity on the
 #: line (a wrist passing straight) at the cost of a pose error there, as the NMPC's own soft
 #: tracking does.
@@ -96,20 +94,24 @@ def level_reach(robot: RobotModel, base_pose: Sequence[float], q: Sequence[float
     turn = wrap_angle(float(goal_yaw) - yaw0)
     n = max(1, math.ceil(max(np.linalg.norm(goal - p0) / STEP_M, abs(turn) / STEP_RAD)))
     nb = robot.n_base_inputs
-    damping = DAMPING ** 2 * np.eye(2 * TASK_AXES)  # the pose's error: position, rotation
+
+    def error(q: np.ndarray, p_t: np.ndarray, R_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tray's pose error at ``q`` (position m, rotation vector rad) and its position."""
+        p, R = robot.frame_pose(base, q, TRAY_FRAME)
+        return np.concatenate([p_t - p, Rotation.from_matrix(R_t @ R.T).as_rotvec()]), p
+
     for k in range(1, n + 1):
         f = k / n
         p_t, R_t = p0 + f * (goal - p0), _level(yaw0 + f * turn)
         for _ in range(ITERATIONS if k < n else FINAL_ITERATIONS):
-            p, R = robot.frame_pose(base, q, TRAY_FRAME)
-            err = np.concatenate([p_t - p, Rotation.from_matrix(R_t @ R.T).as_rotvec()])
+            err, p = error(q, p_t, R_t)
             if np.max(np.abs(err)) < CONVERGED:
                 break
             J = robot.whole_body_jacobian(base, q, TRAY_FRAME)[:, nb:]
-            q = np.clip(q + J.T @ np.linalg.solve(J @ J.T + damping, err), lo, hi)
-        p, R = robot.frame_pose(base, q, TRAY_FRAME)
-        e_p = float(np.linalg.norm(p_t - p))
-        e_r = float(np.linalg.norm(Rotation.from_matrix(R_t @ R.T).as_rotvec()))
+            q = np.clip(q + damped_least_squares(J, err, DAMPING), lo, hi)
+        else:  # the last step's posture, not yet measured
+            err, p = error(q, p_t, R_t)
+        e_p, e_r = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
         if e_p > tol_p or e_r > tol_r:
             at_limit = [robot.joint_names[i] for i in np.flatnonzero((q <= lo) | (q >= hi))]
             if at_limit:
