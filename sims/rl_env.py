@@ -131,7 +131,7 @@ class KinovaReachEnv(gym.Env):
 
             self._water = WaterDrive(SloshParams.from_cup(self.cup))
         self.robot = robot or default_model()
-        self.servo = JointServo(self.task)
+        self.servo = JointServo(self.task, self.robot)
         self.workspace = Workspace(self.task.workspace, self.robot)
         # Tray positions lie within the arm's ~1 m reach; tilt is in [0, pi].
         lim = np.array([2.0, 2.0, 2.0, np.pi], dtype=np.float32)

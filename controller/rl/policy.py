@@ -156,7 +156,7 @@ class _RlController:
         self.payload = as_payload(payload)
         path = self.config.policy_path or str(shipped_policy_path())
         self.model, self.task = _cached_policy(str(Path(path).resolve()))
-        self.servo = JointServo(self.task)
+        self.servo = JointServo(self.task, robot)
         self.workspace = Workspace(self.task.workspace, robot)
         self._arrived = self.config.arrived_distance or self.task.distance_threshold
         self._info = ControllerInfo(status="idle", message="no goal")

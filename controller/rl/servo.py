@@ -13,11 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from sloshless.controller.angles import wrap_angles
-from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.kinematics import RobotModel, default_model
 from sloshless.controller.rl.config import ReachTaskConfig
-
-#: Joints 1, 4, 5, 6 are continuous (indices into the six arm joints).
-CONTINUOUS = np.array([True, False, False, True, True, True])
 
 
 class _BoxServo:
@@ -50,13 +47,14 @@ class JointServo(_BoxServo):
     ``a_max dt`` per update and the joints stop at the box faces.
     """
 
-    def __init__(self, task: ReachTaskConfig) -> None:
+    def __init__(self, task: ReachTaskConfig, robot: RobotModel | None = None) -> None:
         self.mode = task.action_mode
         self.lower, self.upper = task.workspace.joint_box()
         self.v_max = task.servo.velocity_limits()
         self.a_max = float(task.servo.acceleration_limit)
         self.kp = float(task.servo.kp)
-        self.continuous = CONTINUOUS
+        #: the joints without position limits (``robot``'s, default the shipped robot's)
+        self.continuous = (robot or default_model()).continuous_mask
 
     def target(self, action: np.ndarray) -> np.ndarray:
         """Joint target of a position-mode action, rad."""
