@@ -1,4 +1,4 @@
-"""Gymnasium environments of the arm-reaching task on pybullet (the project's robot, base fixed).
+"""Gymnasium environments of the arm-reaching task on pybullet (any robot's arm, its base still).
 
 ``KinovaReachEnv`` (``sloshless/KinovaReach-v0``): the tray frame origin must reach a 3D goal.
 ``KinovaCupReachEnv`` (``sloshless/KinovaCupReach-v0``): the same with a free cup of water standing
@@ -15,14 +15,18 @@ the joint servo (:class:`controller.rl.servo.JointServo`) runs ``substeps`` time
 truncated after ``max_steps`` (128) and end early at success only with
 ``terminate_on_success=True`` (off by default: HER wants fixed-length episodes).
 
-Reach env arm model: kinematic. The Jaco2 is velocity-controlled and its driver tracks joint-rate
-commands closely, so the arm follows the servo's rate commands exactly (``resetJointState``), and
-pybullet supplies forward kinematics and collision detection. A step whose end posture collides
-(arm with itself, the base or the ground) is undone and the arm stops (``info["collision"]``).
-This makes a step about 30 us of pybullet instead of ~40 rigid-body substeps. The cup env uses
+Every size, joint name, limit and posture comes from the robot (:class:`RobotModel`, its robot
+file): the observation has three entries per arm joint, the action one.
+
+Reach env arm model: kinematic. The arm is velocity-controlled (the Jaco2's driver, ros2_control's
+forward velocity controller) and tracks joint-rate commands closely, so the arm follows the
+servo's rate commands exactly (``resetJointState``), and pybullet supplies forward kinematics and
+collision detection. A step whose end posture collides (arm with itself, the base or the ground)
+is undone and the arm stops (``info["collision"]``). This makes a step about 30 us of pybullet
+instead of ~40 rigid-body substeps. The cup env uses
 real dynamics (see :class:`KinovaCupReachEnv`).
 
-Frames: goals are tray positions in the arm base frame ``j2n6s300_link_base``; the base sits at
+Frames: goals are tray positions in the arm base frame (``arm.root_link``); the base sits at
 the world origin, so the world frame is ``base_link``.
 """
 
@@ -39,10 +43,8 @@ import pybullet as pb
 from gymnasium import spaces
 from pybullet_utils.bullet_client import BulletClient
 
-from sloshless.controller import kinova_j2n6s300 as kin
 from sloshless.controller.angles import tilt_of, tilt_of_cos
 from sloshless.controller.kinematics import (
-    ARM_BASE_FRAME,
     TRAY_FRAME,
     RobotModel,
     default_model,
@@ -52,10 +54,10 @@ from sloshless.controller.rl.config import ReachTaskConfig
 from sloshless.controller.rl.servo import JointServo
 from sloshless.controller.rl.spaces import (
     GOAL_DIM,
-    OBS_DIM,
     compute_reward,
     goal_distance,
     goal_vector,
+    observation_dim,
     observation_vector,
 )
 from sloshless.controller.rl.workspace import Workspace
@@ -88,7 +90,7 @@ def _task(config: ReachTaskConfig | dict | None, overrides: dict[str, Any],
 
 
 class KinovaReachEnv(gym.Env):
-    """Reach a tray goal with the Jaco2 on the still Jackal (goal-conditioned, pybullet).
+    """Reach a tray goal with the robot's arm, its base still (goal-conditioned, pybullet).
 
     Args:
         config: task settings (a :class:`ReachTaskConfig` or its dict); keyword arguments override
@@ -97,7 +99,8 @@ class KinovaReachEnv(gym.Env):
         render_mode: only ``None`` (headless).
 
     ``reset(options=...)`` accepts ``{"goal": (x, y, z)}`` (tray goal in the arm base frame, m)
-    and ``{"q": six angles}`` (start posture, rad) to replay fixed evaluation episodes.
+    and ``{"q": angles}`` (start posture, one per arm joint, rad) to replay fixed evaluation
+    episodes.
 
     With ``tilt_source="water"`` a slosh model of ``cup``
     (:class:`controller.water_drive.WaterDrive`, a cup standing at the tray origin, no cup body)
@@ -131,23 +134,25 @@ class KinovaReachEnv(gym.Env):
 
             self._water = WaterDrive(SloshParams.from_cup(self.cup))
         self.robot = robot or default_model()
+        n = self.robot.n_arm
         self.servo = JointServo(self.task, self.robot)
         self.workspace = Workspace(self.task.workspace, self.robot)
         # Tray positions lie within the arm's ~1 m reach; tilt is in [0, pi].
         lim = np.array([2.0, 2.0, 2.0, np.pi], dtype=np.float32)
         self.observation_space = spaces.Dict(
             {
-                "observation": spaces.Box(-1.0, 1.0, shape=(OBS_DIM,), dtype=np.float32),
+                "observation": spaces.Box(-1.0, 1.0, shape=(observation_dim(n),),
+                                          dtype=np.float32),
                 "achieved_goal": spaces.Box(-lim, lim, dtype=np.float32),
                 "desired_goal": spaces.Box(-lim, lim, dtype=np.float32),
             }
         )
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         with quiet_stdio():
             self._sim = BulletClient(connection_mode=pb.DIRECT)
         self._load_world()
-        self._q = np.asarray(kin.HOME_Q, dtype=float)
-        self._dq = np.zeros(6)
+        self._q = np.asarray(self.robot.home, dtype=float)
+        self._dq = np.zeros(n)
         self._goal = np.zeros(GOAL_DIM, dtype=np.float32)
         self._steps = 0
 
@@ -167,17 +172,20 @@ class KinovaReachEnv(gym.Env):
             info = sim.getJointInfo(self._robot_id, j)
             by_name[info[1].decode()] = j
             link_of[info[12].decode()] = j
-        self._arm_idx = [by_name[n] for n in kin.ARM_JOINTS]
+        self._arm_idx = [by_name[n] for n in self.robot.joint_names]
         self._tray_idx = link_of[TRAY_FRAME]
-        base_idx = link_of[ARM_BASE_FRAME]
-        # Links that move with the arm: descendants of the arm base link.
-        parent = {j: sim.getJointInfo(self._robot_id, j)[16] for j in link_of.values()}
+        base_idx = link_of[self.robot.arm_base_frame]
+        # Links that move with the arm: descendants of the arm base link below an arm joint
+        # (not those fixed to the arm base, e.g. the UR's base_link_inertia on its mount).
+        info = {j: sim.getJointInfo(self._robot_id, j) for j in link_of.values()}
+        arm = set(self._arm_idx)
         moving = set()
         for j in link_of.values():
-            k = j
+            k, below_joint = j, False
             while k != -1 and k != base_idx:
-                k = parent[k]
-            if k == base_idx and j != base_idx:
+                below_joint = below_joint or k in arm
+                k = info[k][16]
+            if k == base_idx and below_joint:
                 moving.add(j)
         self._moving_links = frozenset(moving)
         state = sim.getLinkState(self._robot_id, base_idx, computeForwardKinematics=True)
@@ -200,7 +208,7 @@ class KinovaReachEnv(gym.Env):
         return self._tmp.name
 
     def _set_arm(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
-        dq = np.zeros(6) if dq is None else dq
+        dq = np.zeros(self.robot.n_arm) if dq is None else dq
         for j, qi, dqi in zip(self._arm_idx, q, dq, strict=True):
             self._sim.resetJointState(self._robot_id, j, float(qi), float(dqi))
 
@@ -303,13 +311,13 @@ class KinovaReachEnv(gym.Env):
             p_goal = self.workspace.tray_poses(q_goal)[0][0]
         self._goal = goal_vector(p_goal, 0.0)
         if "q" in options:
-            q0 = np.asarray(options["q"], dtype=float).reshape(6)
+            q0 = np.asarray(options["q"], dtype=float).reshape(self.robot.n_arm)
             q0 = np.clip(self.servo.unwrap(q0), self.servo.lower, self.servo.upper)
         elif self.task.start == "home":
-            q0 = np.asarray(kin.HOME_Q, dtype=float)
+            q0 = np.asarray(self.robot.home, dtype=float)
         else:
             q0 = self.workspace.sample_postures(rng, 1, accept=self._posture_free)[0]
-        self._q, self._dq = q0.copy(), np.zeros(6)
+        self._q, self._dq = q0.copy(), np.zeros(self.robot.n_arm)
         self._q_start = q0.copy()
         self._steps = 0
         self._reset_sim()
@@ -334,8 +342,9 @@ class KinovaReachEnv(gym.Env):
         self._set_arm(q, dq)
         collision = self._in_collision()
         if collision:  # undone: the arm stops where it was (the water feels the stop)
-            path = [(self._q, np.zeros(6))] * self.task.substeps
-            self._set_arm(self._q, np.zeros(6))
+            still = np.zeros(self.robot.n_arm)
+            path = [(self._q, still)] * self.task.substeps
+            self._set_arm(self._q, still)
         if self._water is not None:
             for qk, dqk in path:
                 self._step_water(qk, dqk, h)
@@ -506,7 +515,7 @@ class KinovaCupReachEnv(KinovaReachEnv):
         self._set_arm(q)
         collision = self._in_collision()
         if collision:
-            rates = [np.zeros(6)] * self.task.substeps
+            rates = [np.zeros(self.robot.n_arm)] * self.task.substeps
         for rate in rates:
             self._twin.apply(Command(0.0, 0.0, rate))
             self._twin.step()

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from sloshless.controller.cup import CupConfig
-from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from sloshless.controller.rl.evaluate import run_episode
 from sloshless.controller.rl.water_policy import MlpPolicy
 from sloshless.sims.runner import run_scenario
@@ -87,7 +87,7 @@ def run_water_eval(policy_path: str, episodes: int, seed: int, cup: CupConfig | 
     env = WaterCarryEnv(policy.task, robot, cup=cup.model_dump(), physics="twin",
                         terminate_on_success=False, max_steps=int(round(TIMEOUT_S
                                                                         / policy.task.dt)))
-    p_ab, R_ab = robot.frame_pose(np.zeros(3), np.zeros(robot.n_arm), ARM_BASE_FRAME)
+    p_ab, R_ab = robot.frame_pose(np.zeros(3), np.zeros(robot.n_arm), robot.arm_base_frame)
     # One controller for every goal: set_goal starts each afresh (and its workspace's reach
     # cloud is built once).
     ctrl = WaterRlController(robot, cup, {"policy_path": policy_path})

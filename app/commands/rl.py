@@ -21,6 +21,7 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
+from sloshless.app.commands._args import add_robot_option, robot_file, robot_model
 from sloshless.controller.validation import error_path
 
 
@@ -48,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         q.add_argument("--gradient-steps", type=int, help="gradient steps per update (1)")
         q.add_argument("--train-freq", type=int, help="env steps between updates (1)")
         q.add_argument("--batch-size", type=int, help="minibatch size (256)")
+        add_robot_option(q)
 
     t = rl.add_parser("train", help="train one SAC run (with or without HER)")
     task_args(t)
@@ -79,6 +81,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--out", type=Path, default=Path("out/rl/water_carry_dagger.npz"),
                    help="policy file (out/rl/water_carry_dagger.npz)")
     d.add_argument("--json", action="store_true", help="print the rounds as JSON")
+    add_robot_option(d)
     d.set_defaults(func=run_distill)
 
     e = rl.add_parser("eval", help="evaluate a policy on fresh goals")
@@ -94,6 +97,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--seed", type=int, default=20_000, help="seed of the fresh goals (20000)")
     e.add_argument("--threshold", type=float, help="success radius, m (default: the policy's)")
     e.add_argument("--json", action="store_true", help="print JSON")
+    add_robot_option(e)
     e.set_defaults(func=run_eval)
 
 
@@ -126,6 +130,11 @@ def train_config(args: argparse.Namespace) -> Any:
     for flag, field in _TRAIN_FLAGS.items():
         if getattr(args, flag, None) is not None:
             data[field] = getattr(args, flag)
+    if getattr(args, "robot", None) is not None or "robot" not in data:
+        from sloshless.controller.robot_description import DEFAULT_ROBOT_FILE
+
+        path = robot_file(getattr(args, "robot", None))
+        data["robot"] = None if path == DEFAULT_ROBOT_FILE else str(path.resolve())
     try:
         return TrainConfig.model_validate(data)
     except ValidationError as exc:
@@ -155,9 +164,11 @@ def _command_line(args: argparse.Namespace) -> str:
 # --------------------------------------------------------------------------- train
 def run_train(args: argparse.Namespace) -> int:
     from sloshless.controller.rl.policy import write_policy_meta
-    from sloshless.controller.rl.train import train
+    from sloshless.controller.rl.train import robot_of, train
+    from sloshless.controller.rl.trained_robot import robot_record
 
     cfg = train_config(args)
+    robot = robot_of(cfg)
     _require_rl_extra()
     out = args.out or Path("out/rl") / f"{cfg.method}_seed{cfg.seed}.zip"
     if out.suffix != ".zip":
@@ -166,6 +177,7 @@ def run_train(args: argparse.Namespace) -> int:
     write_policy_meta(out, {
         "task": cfg.task.model_dump(mode="json"),
         "train": cfg.model_dump(mode="json"),
+        "robot": robot_record(robot),
         "command": _command_line(args),
         "final_eval": result.final,
         "wall_s": result.wall_s,
@@ -231,8 +243,9 @@ def run_distill(args: argparse.Namespace) -> int:
     log = (lambda _: None) if args.json else (lambda m: print(m, file=sys.stderr))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     # Each round's student is saved as it comes (a stopped run keeps its last round).
+    robot = robot_model(args.robot, "rl distill")
     policy, history = distill(cfg, log=log, meta={"command": _command_line(args)},
-                              checkpoint=lambda p: p.save(args.out))
+                              checkpoint=lambda p: p.save(args.out), robot=robot)
     policy.save(args.out)
     if args.json:
         print(json.dumps({"out": str(args.out), "rounds": history}, indent=1))
@@ -257,6 +270,7 @@ def run_water_eval_command(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.episodes, desc="eval water", disable=args.json, leave=False)
     try:
         out = run_water_eval(str(path), args.episodes, args.seed, cup, nmpc=not args.no_nmpc,
+                             robot=robot_model(getattr(args, "robot", None), "rl eval"),
                              progress=lambda i, ep: bar.update())
     finally:
         bar.close()
@@ -279,6 +293,7 @@ def run_eval(args: argparse.Namespace) -> int:
     from sloshless.controller.rl.evaluate import THRESHOLDS, run_episode, summarise
     from sloshless.controller.rl.policy import load_policy, shipped_policy_path
     from sloshless.controller.rl.train import make_env, policy_fn
+    from sloshless.controller.rl.trained_robot import check_trained_robot
 
     if args.episodes < 1:
         raise ValueError("--episodes: must be at least 1")
@@ -289,13 +304,16 @@ def run_eval(args: argparse.Namespace) -> int:
     if args.threshold is not None and args.threshold <= 0:
         raise ValueError("--threshold: must be positive (m)")
     path = args.policy or shipped_policy_path()
-    model, task = load_policy(path)
+    robot = robot_model(getattr(args, "robot", None), "rl eval")
+    model, task, trained_on = load_policy(path)
+    check_trained_robot(trained_on, robot, int(np.prod(model.action_space.shape)),
+                        f"policy {path}", "sloshless rl train --robot FILE")
     if args.threshold is not None:
         task = task.model_copy(update={"distance_threshold": args.threshold})
     thr = task.distance_threshold
     key = f"{thr:g}"
     thresholds = tuple(sorted(set(THRESHOLDS) | {thr}, reverse=True))
-    env = make_env(args.env, task)
+    env = make_env(args.env, task, robot)
     try:
         pol = policy_fn(model)
         results = [run_episode(pol, env, seed=args.seed + i, thresholds=thresholds)

@@ -1,41 +1,47 @@
 """Settings of the arm-reaching RL task, shared by the environments, the trainer and the controller.
 
 Frames: goals and the achieved goal are positions of the ``tray`` frame origin in the arm base
-frame ``j2n6s300_link_base`` (m; z up, since the arm is mounted level on the base). Angles in rad
-except fields named ``*_deg``. Times in s.
+frame (the robot file's ``arm.root_link``; m, z up, since the arm is mounted level on the base).
+Angles in rad except fields named ``*_deg``. Times in s. Every joint count, limit and posture
+comes from the robot (:class:`controller.kinematics.RobotModel`).
 """
 
 from __future__ import annotations
 
-from math import radians
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
-from sloshless.controller import kinova_j2n6s300 as kin
 from sloshless.controller.validation import FrozenModel
 
-Vec6 = tuple[float, float, float, float, float, float]
+if TYPE_CHECKING:
+    from sloshless.controller.kinematics import RobotModel
 
-#: Hardware position limits of joints 2 and 3, rad (the others are continuous).
-_REVOLUTE_LIMITS: dict[int, tuple[float, float]] = {
-    1: (radians(47.0), radians(313.0)),
-    2: (radians(19.0), radians(341.0)),
-}
+#: The joint box's default half-widths, deg: the arm's turn about its root (the first joint),
+#: the shoulder that lifts it (the second, narrower: it moves the tray most), every other joint.
+DEFAULT_SPANS_DEG = (90.0, 40.0, 60.0)
+
+
+def default_spans_deg(n_arm: int) -> tuple[float, ...]:
+    """:data:`DEFAULT_SPANS_DEG` for an arm of ``n_arm`` joints, root to tip."""
+    first, second, rest = DEFAULT_SPANS_DEG
+    return ((first, second) + (rest,) * max(n_arm - 2, 0))[:n_arm]
 
 
 class WorkspaceConfig(FrozenModel):
     """The carrying-posture region: where the arm may be and where goals come from.
 
-    The joint box is ``HOME_Q ± span_deg`` clipped to the hardware limits; the arm is kept inside
-    it, position-mode actions span it, and goals and random starts are configurations inside it
-    whose tray is roughly level and above the base.
+    The joint box is the robot's home ``± span_deg`` clipped to the joints' position limits (its
+    URDF's; continuous joints have none); the arm is kept inside it, position-mode actions span
+    it, and goals and random starts are configurations inside it whose tray is roughly level and
+    above the base.
     """
 
-    span_deg: Vec6 = Field(
-        (90.0, 40.0, 60.0, 60.0, 60.0, 60.0),
-        description="half-width of the joint box around HOME_Q per joint, deg",
+    span_deg: tuple[float, ...] | None = Field(
+        None,
+        description="half-width of the joint box around the robot's home per joint, root to tip, "
+        "deg; None: 90 for the first joint, 40 for the second, 60 for every other",
     )
     max_tilt_deg: float = Field(
         15.0, gt=0.0, le=90.0, description="largest tray tilt from level of a goal posture, deg"
@@ -49,22 +55,37 @@ class WorkspaceConfig(FrozenModel):
 
     @model_validator(mode="after")
     def _spans_positive(self) -> WorkspaceConfig:
-        if any(s <= 0.0 or s > 180.0 for s in self.span_deg):
+        if self.span_deg is not None and (
+                not self.span_deg or any(s <= 0.0 or s > 180.0 for s in self.span_deg)):
             raise ValueError("span_deg: every half-width must be in (0, 180] deg")
         return self
 
-    def joint_box(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(lower, upper)`` joint bounds, rad (Kinova physical angles, not wrapped)."""
-        home = np.asarray(kin.HOME_Q, dtype=float)
-        span = np.radians(np.asarray(self.span_deg, dtype=float))
-        lower, upper = home - span, home + span
-        for i, (lo, hi) in _REVOLUTE_LIMITS.items():
-            lower[i], upper[i] = max(lower[i], lo), min(upper[i], hi)
-        return lower, upper
+    def spans_deg(self, n_arm: int) -> tuple[float, ...]:
+        """The half-widths of an arm of ``n_arm`` joints, deg.
+
+        Raises:
+            ValueError: ``span_deg`` given with another number of joints.
+        """
+        if self.span_deg is None:
+            return default_spans_deg(n_arm)
+        if len(self.span_deg) != n_arm:
+            raise ValueError(f"workspace.span_deg: {len(self.span_deg)} half-widths for an arm "
+                             f"of {n_arm} joints")
+        return self.span_deg
+
+    def joint_box(self, robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+        """``(lower, upper)`` joint bounds of ``robot``, rad (its joint angles, not wrapped).
+
+        Raises:
+            ValueError: ``span_deg`` of another number of joints than the robot's arm.
+        """
+        home = np.asarray(robot.home, dtype=float)
+        span = np.radians(np.asarray(self.spans_deg(robot.n_arm), dtype=float))
+        return np.maximum(home - span, robot.lower), np.minimum(home + span, robot.upper)
 
 
 class ServoConfig(FrozenModel):
-    """How joint commands turn into joint motion (the Jaco2's velocity-controlled joints)."""
+    """How joint commands turn into joint motion (velocity-controlled joints)."""
 
     kp: PositiveFloat = Field(10.0, description="position-mode gain from angle error to rate, 1/s")
     acceleration_limit: PositiveFloat = Field(
@@ -77,9 +98,9 @@ class ServoConfig(FrozenModel):
         None, description="joint jerk limit of the acceleration servo (water task), rad/s^3; "
         "None: the robot's")
 
-    def velocity_limits(self) -> np.ndarray:
-        """Per-joint rate limits, rad/s."""
-        return self.velocity_scale * np.asarray(kin.VELOCITY_LIMITS, dtype=float)
+    def velocity_limits(self, robot: RobotModel) -> np.ndarray:
+        """Per-joint rate limits of ``robot``, rad/s (its URDF's, scaled)."""
+        return self.velocity_scale * np.asarray(robot.velocity_limits, dtype=float)
 
 
 class ReachTaskConfig(FrozenModel):
@@ -115,7 +136,7 @@ class ReachTaskConfig(FrozenModel):
         False, description="end the episode at the first step within the threshold"
     )
     start: Literal["home", "random"] = Field(
-        "random", description="initial posture: HOME_Q or a random workspace posture"
+        "random", description="initial posture: the robot's home or a random workspace posture"
     )
     workspace: WorkspaceConfig = WorkspaceConfig()
     servo: ServoConfig = ServoConfig()

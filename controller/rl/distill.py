@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 from pydantic import Field, PositiveFloat, PositiveInt
 
+from sloshless.controller.kinematics import RobotModel
+from sloshless.controller.rl.trained_robot import robot_record
 from sloshless.controller.rl.waiter_teacher import WaiterGains, WaiterTeacher
 from sloshless.controller.rl.water_policy import MlpPolicy
 from sloshless.controller.rl.water_task import WaterTaskConfig
@@ -104,10 +106,12 @@ def rollout(env: Any, teacher: WaiterTeacher, student: MlpPolicy | None, share: 
 
 def distill(config: DistillConfig, log: Callable[[str], None] = print,
             meta: dict[str, Any] | None = None,
-            checkpoint: Callable[[MlpPolicy], None] | None = None
-            ) -> tuple[MlpPolicy, list[dict[str, Any]]]:
-    """Run DAgger; the student after the last round and one record per round.
-    ``checkpoint`` is given the student after every round."""
+            checkpoint: Callable[[MlpPolicy], None] | None = None,
+            robot: RobotModel | None = None) -> tuple[MlpPolicy, list[dict[str, Any]]]:
+    """Run DAgger on ``robot`` (default: the default robot); the student after the last round
+    and one record per round (the student's record names the robot,
+    :mod:`controller.rl.trained_robot`). ``checkpoint`` is given the student after every
+    round."""
     import torch
 
     from sloshless.sims.rl_water_env import WaterCarryEnv
@@ -117,13 +121,14 @@ def distill(config: DistillConfig, log: Callable[[str], None] = print,
     rng = np.random.default_rng(config.seed)
     task = config.task.model_copy(update={"max_steps": config.episode_steps,
                                           "terminate_on_success": False, "physics": "kinematic"})
-    env = WaterCarryEnv(task)
+    env = WaterCarryEnv(task, robot)
     teacher = WaiterTeacher(env.robot, env.servo, env.workspace, config.teacher, task.dt)
     n_in = env.observation_space["observation"].shape[0]
     n_out = env.action_space.shape[0]
     net = _network(n_in, n_out, config.hidden)
     record = {"task": config.task.model_dump(mode="json"),
-              "distill": config.model_dump(mode="json"), **(meta or {})}
+              "distill": config.model_dump(mode="json"), "robot": robot_record(env.robot),
+              **(meta or {})}
     X: list[np.ndarray] = []
     Y: list[np.ndarray] = []
     student: MlpPolicy | None = None

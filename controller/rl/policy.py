@@ -39,6 +39,7 @@ from sloshless.controller.rl.config import ReachTaskConfig
 from sloshless.controller.rl.errors import RlExtraMissingError
 from sloshless.controller.rl.servo import JointServo
 from sloshless.controller.rl.spaces import goal_vector, observation_vector
+from sloshless.controller.rl.trained_robot import check_trained_robot
 from sloshless.controller.rl.workspace import Workspace
 
 #: The shipped policy, in ``controller/data/policies/``.
@@ -77,8 +78,10 @@ def read_policy_meta(path: str | Path) -> dict[str, Any]:
         return json.loads(zf.read(META_NAME))
 
 
-def load_policy(path: str | Path) -> tuple[Any, ReachTaskConfig]:
-    """Load an SB3 SAC zip for inference (CPU, no replay buffer) and the task it was trained on.
+def load_policy(path: str | Path) -> tuple[Any, ReachTaskConfig, dict[str, Any] | None]:
+    """Load an SB3 SAC zip for inference (CPU, no replay buffer), the task it was trained on
+    and the record of the robot it was trained on (``None``: none recorded,
+    :mod:`controller.rl.trained_robot`).
 
     Raises:
         RlExtraMissingError: torch / SB3 are not installed.
@@ -104,11 +107,11 @@ def load_policy(path: str | Path) -> tuple[Any, ReachTaskConfig]:
         custom["policy_kwargs"] = TrainConfig.model_validate(train).policy_kwargs()
     model = SAC.load(str(path), device="cpu", custom_objects=custom)
     task = ReachTaskConfig.model_validate(meta.get("task", {}))
-    return model, task
+    return model, task, meta.get("robot")
 
 
 @lru_cache(maxsize=4)
-def _cached_policy(path: str) -> tuple[Any, ReachTaskConfig]:
+def _cached_policy(path: str) -> tuple[Any, ReachTaskConfig, dict[str, Any] | None]:
     return load_policy(path)
 
 
@@ -155,14 +158,17 @@ class _RlController:
         self.robot = robot
         self.payload = as_payload(payload)
         path = self.config.policy_path or str(shipped_policy_path())
-        self.model, self.task = _cached_policy(str(Path(path).resolve()))
+        self.model, self.task, trained_on = _cached_policy(str(Path(path).resolve()))
+        check_trained_robot(trained_on, robot, int(np.prod(self.model.action_space.shape)),
+                            f"policy {path}", "sloshless rl train --robot FILE")
         self.servo = JointServo(self.task, robot)
         self.workspace = Workspace(self.task.workspace, robot)
         self._arrived = self.config.arrived_distance or self.task.distance_threshold
         self._info = ControllerInfo(status="idle", message="no goal")
         self._goal: Goal | None = None
-        self._action = np.zeros(6)
-        self._dq = np.zeros(6)
+        n = robot.n_arm
+        self._action = np.zeros(n)
+        self._dq = np.zeros(n)
         self._t_next = -np.inf
         self._t_last: float | None = None
         self._holding = False
@@ -207,25 +213,29 @@ class _RlController:
         """Joint-rate command for the next control period; the base is commanded still."""
         if self._goal is None:
             self._info = ControllerInfo(status="idle", message="no goal")
-            return Command.zero()
+            return self._still()
         t0 = time.perf_counter()
         try:
             return self._step(state, t0)
         except Exception as exc:  # never raise from the loop: stop and say why
-            self._dq = np.zeros(6)
+            self._dq = np.zeros(self.robot.n_arm)
             self._info = ControllerInfo(status="failed", message=f"{type(exc).__name__}: {exc}",
                                         solve_ms=1e3 * (time.perf_counter() - t0))
-            return Command.zero()
+            return self._still()
+
+    def _still(self) -> Command:
+        """Standing still: the base's inputs and the joint rates all zero."""
+        return Command.zero(self.robot.n_arm)
 
     def _step(self, state: RobotState, t0: float) -> Command:
         q = self.servo.unwrap(np.asarray(state.q, dtype=float))
         moved = float(np.linalg.norm(np.asarray(state.base_pose)[:2] - self._base_pose[:2]))
         if moved > 0.02:
-            self._dq = np.zeros(6)
+            self._dq = np.zeros(self.robot.n_arm)
             self._info = ControllerInfo(
                 status="fallback", message=f"base moved {moved:.3f} m since the goal was set; "
                 "the rl controller needs the base still (set the goal again)")
-            return Command.zero()
+            return self._still()
         h = 0.01 if self._t_last is None else float(np.clip(state.t - self._t_last, 1e-3, 0.05))
         self._t_last = float(state.t)
         obs = self.observation(q, self._dq)

@@ -4,7 +4,7 @@ run it.
 Both the training environments (``sims.rl_env``) and :class:`controller.rl.policy.RlController` go
 through this one class, so a policy sees the same closed loop in training and in service.
 
-Joint values are Kinova physical angles in rad, kept inside the workspace joint box (not wrapped);
+Joint values are the robot's joint angles in rad, kept inside the workspace joint box (not wrapped);
 rates in rad/s, accelerations in rad/s^2, times in s.
 """
 
@@ -40,21 +40,22 @@ class _BoxServo:
 class JointServo(_BoxServo):
     """Velocity-, acceleration- and box-limited joint servo.
 
-    Position mode: an action ``a`` in [-1, 1]^6 is the target ``lower + (a + 1) / 2 (upper -
-    lower)``; the desired rate is ``sign(e) min(v_max, kp |e|, sqrt(2 a_max |e|))`` for the error
-    ``e`` (the last term brakes in time under the acceleration limit). Velocity mode: the desired
-    rate is ``a v_max``. Either way the commanded rate moves towards the desired one by at most
-    ``a_max dt`` per update and the joints stop at the box faces.
+    Position mode: an action ``a`` in [-1, 1]^n (one per joint) is the target ``lower + (a + 1)
+    / 2 (upper - lower)``; the desired rate is ``sign(e) min(v_max, kp |e|, sqrt(2 a_max |e|))``
+    for the error ``e`` (the last term brakes in time under the acceleration limit). Velocity
+    mode: the desired rate is ``a v_max``. Either way the commanded rate moves towards the desired
+    one by at most ``a_max dt`` per update and the joints stop at the box faces.
     """
 
     def __init__(self, task: ReachTaskConfig, robot: RobotModel | None = None) -> None:
+        robot = robot or default_model()
         self.mode = task.action_mode
-        self.lower, self.upper = task.workspace.joint_box()
-        self.v_max = task.servo.velocity_limits()
+        self.lower, self.upper = task.workspace.joint_box(robot)
+        self.v_max = task.servo.velocity_limits(robot)
         self.a_max = float(task.servo.acceleration_limit)
         self.kp = float(task.servo.kp)
         #: the joints without position limits (``robot``'s, default the shipped robot's)
-        self.continuous = (robot or default_model()).continuous_mask
+        self.continuous = robot.continuous_mask
 
     def target(self, action: np.ndarray) -> np.ndarray:
         """Joint target of a position-mode action, rad."""
@@ -104,12 +105,12 @@ class AccelerationServo(_BoxServo):
         task: the task (its joint box and servo limits).
         robot: the robot whose velocity, acceleration and jerk limits bound the motion.
 
-    Joint values in rad (Kinova physical angles, inside the box), rates rad/s, accelerations
+    Joint values in rad (the robot's joint angles, inside the box), rates rad/s, accelerations
     rad/s^2, jerks rad/s^3, times s.
     """
 
     def __init__(self, task: ReachTaskConfig, robot: RobotModel) -> None:
-        self.lower, self.upper = task.workspace.joint_box()
+        self.lower, self.upper = task.workspace.joint_box(robot)
         self.v_max = task.servo.velocity_scale * robot.velocity_limits
         self.a_max = np.minimum(task.servo.acceleration_limit, robot.acceleration_limits)
         self.j_max = np.asarray(robot.jerk_limits, dtype=float)

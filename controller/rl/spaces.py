@@ -2,16 +2,17 @@
 
 The dict observation follows gymnasium's goal-env convention (SB3's ``HerReplayBuffer`` needs it):
 
-- ``observation`` (18, float32): ``sin q`` (6), ``cos q`` (6), ``dq / v_max`` (6). Joint angles
-  are Kinova physical angles; sin/cos makes the four continuous joints (1, 4, 5, 6) seamless and is
-  unique for the revolute ones too. ``v_max`` are the servo's velocity limits, so rates lie in
-  [-1, 1].
-- ``achieved_goal`` (4, float32): tray frame origin in ``j2n6s300_link_base`` (m, 3) and the tilt
+- ``observation`` (``3 n``, float32, :func:`observation_dim`, for an arm of ``n`` joints):
+  ``sin q`` (n), ``cos q`` (n), ``dq / v_max`` (n). sin/cos makes the continuous joints seamless
+  and is unique for the revolute ones too. ``v_max`` are the servo's velocity limits, so rates lie
+  in [-1, 1].
+- ``achieved_goal`` (4, float32): tray frame origin in the arm base frame (m, 3) and the tilt
   (rad, 1): the tray's in the reach task, the cup's in the cup task (its axis from vertical).
 - ``desired_goal`` (4, float32): target tray position (m, 3) and target tilt (rad), 0 at run time.
 
-Together these are the seed's 16 numbers (six angles, six rates, target position, cup tilt), with
-the angles as sin/cos and the achieved tray position added so that hindsight relabelling can work.
+For the Jaco2 these are the seed's 16 numbers (six angles, six rates, target position, cup
+tilt), with the angles as sin/cos and the achieved tray position added so that hindsight
+relabelling can work.
 The tilt lives in the goals, not in ``observation``, because the reward depends on it: SB3's HER
 recomputes rewards from (achieved_goal, desired_goal) only.
 """
@@ -24,8 +25,14 @@ import numpy as np
 
 from sloshless.controller.rl.config import ReachTaskConfig
 
-OBS_DIM = 18
+#: Entries per arm joint in ``observation``: its angle's sine and cosine, and its rate.
+OBS_PER_JOINT = 3
 GOAL_DIM = 4
+
+
+def observation_dim(n_arm: int) -> int:
+    """Size of ``observation`` for an arm of ``n_arm`` joints."""
+    return OBS_PER_JOINT * n_arm
 
 
 def observation_vector(q: np.ndarray, dq: np.ndarray, v_max: np.ndarray) -> np.ndarray:

@@ -17,12 +17,15 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt
 
 from sloshless.controller.rl.config import ReachTaskConfig
 from sloshless.controller.rl.evaluate import THRESHOLDS, EvalEpisode, evaluate, fixed_episodes
+
+if TYPE_CHECKING:
+    from sloshless.controller.kinematics import RobotModel
 
 REACH_ENV = "controller.rl:sloshless/KinovaReach-v0"
 CUP_ENV = "controller.rl:sloshless/KinovaCupReach-v0"
@@ -36,6 +39,8 @@ class TrainConfig(BaseModel):
 
     method: Literal["her", "sac"] = Field("her", description="her: SAC + HER; sac: plain SAC")
     env: Literal["reach", "cup"] = Field("reach", description="KinovaReach-v0 or KinovaCupReach-v0")
+    robot: str | None = Field(
+        None, description="robot description file the arm is trained on; None: the default robot")
     task: ReachTaskConfig = ReachTaskConfig()
     total_steps: PositiveInt = Field(40_000, description="environment steps")
     seed: NonNegativeInt = 0
@@ -95,13 +100,28 @@ class TrainResult:
         return json.dumps(self.__dict__, indent=1)
 
 
-def make_env(env: str, task: ReachTaskConfig) -> Any:
-    """``gymnasium.make`` of the named task with these settings."""
+def robot_of(config: TrainConfig) -> RobotModel:
+    """The robot a run trains on (``config.robot``; the default robot's cached model).
+
+    Raises:
+        ValueError: no such robot file, or a bad one (the message names the field).
+    """
+    from sloshless.controller.kinematics import RobotModel, default_model
+    from sloshless.controller.robot_description import load_robot_description
+
+    if config.robot is None:
+        return default_model()
+    return RobotModel(load_robot_description(config.robot))
+
+
+def make_env(env: str, task: ReachTaskConfig, robot: RobotModel | None = None) -> Any:
+    """``gymnasium.make`` of the named task with these settings, on ``robot`` (default: the
+    default robot)."""
     import gymnasium
 
     import sloshless.controller.rl  # noqa: F401  (registers the ids)
 
-    return gymnasium.make(ENV_IDS[env], config=task)
+    return gymnasium.make(ENV_IDS[env], config=task, robot=robot)
 
 
 def policy_fn(model: Any):
@@ -170,8 +190,9 @@ def train(
     from tqdm.auto import tqdm
 
     torch.set_num_threads(1)
-    env = make_env(config.env, config.task)
-    eval_env = make_env(config.env, config.task)
+    robot = robot_of(config)
+    env = make_env(config.env, config.task, robot)
+    eval_env = make_env(config.env, config.task, robot)
     episodes: list[EvalEpisode] = fixed_episodes(eval_env, config.eval_episodes, config.eval_seed)
     model = build_model(config, env)
     result = TrainResult(config=config.model_dump(mode="json"))

@@ -35,6 +35,7 @@ from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
 from sloshless.controller.payload import Payload, as_payload
 from sloshless.controller.rl.level_ik import LevelIk
 from sloshless.controller.rl.servo import AccelerationServo
+from sloshless.controller.rl.trained_robot import check_trained_robot
 from sloshless.controller.rl.water_policy import MlpPolicy, shipped_water_policy_path
 from sloshless.controller.rl.water_task import water_observation
 from sloshless.controller.rl.workspace import Workspace
@@ -78,6 +79,8 @@ class WaterRlController:
         self.payload = as_payload(payload)
         path = self.config.policy_path or str(shipped_water_policy_path())
         self.policy = MlpPolicy.load(Path(path).resolve())
+        check_trained_robot(self.policy.meta.get("robot"), robot, self.policy.n_outputs,
+                            f"water policy {path}", "sloshless rl distill --robot FILE")
         self.task = self.policy.task
         self.servo = AccelerationServo(self.task, robot)
         self.workspace = Workspace(self.task.workspace, robot)
@@ -89,9 +92,6 @@ class WaterRlController:
         self.params = SloshParams.from_cup(cup)
         self.water = WaterDrive(self.params)
         n = robot.n_arm
-        if self.policy.n_outputs != n:
-            raise ValueError(f"policy: it drives {self.policy.n_outputs} joints, the robot's arm "
-                             f"has {n}")
         self._info = ControllerInfo(status="idle", message="no goal")
         self._goal: Goal | None = None
         self._dq = np.zeros(n)

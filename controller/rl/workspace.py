@@ -5,7 +5,8 @@ whose tray is tilted at most ``max_tilt_deg`` from level, at least ``min_height`
 base frame origin and at least ``min_radius`` from the arm's vertical axis. Goals are the tray
 positions of such postures, so every goal is reachable with the tray level.
 
-Positions are tray frame origins in ``j2n6s300_link_base`` (m); joint angles in rad.
+Positions are tray frame origins in the arm base frame (the robot file's ``arm.root_link``, m);
+joint angles in rad.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from sloshless.controller.angles import tilts_of
-from sloshless.controller.kinematics import ARM_BASE_FRAME, TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from sloshless.controller.rl.config import WorkspaceConfig
 from sloshless.controller.rl.errors import GoalOutOfReachError
 
@@ -49,7 +50,7 @@ class Workspace:
     def __init__(self, config: WorkspaceConfig | None = None, robot: RobotModel | None = None):
         self.config = config or WorkspaceConfig()
         self.robot = robot or default_model()
-        self.lower, self.upper = self.config.joint_box()
+        self.lower, self.upper = self.config.joint_box(self.robot)
         self._fk = self.robot.casadi_arm_fk(TRAY_FRAME)
         self._fk_batch = self._fk.map(_BATCH)
 
@@ -57,7 +58,7 @@ class Workspace:
         """A world tray position (m) in the arm base frame with the base at ``base_pose``
         (``x, y, yaw``), m."""
         p, R = self.robot.frame_pose(np.asarray(base_pose, dtype=float),
-                                     np.zeros(self.robot.n_arm), ARM_BASE_FRAME)
+                                     np.zeros(self.robot.n_arm), self.robot.arm_base_frame)
         return R.T @ (np.asarray(position, dtype=float) - p)
 
     def arm_goal(self, position: np.ndarray, base_pose: np.ndarray, tolerance: float,
@@ -73,13 +74,14 @@ class Workspace:
         if not reach.reachable:
             raise GoalOutOfReachError(
                 f"{reach.reason} (the {controller} controller moves the arm only; goal is "
-                f"({p_ab[0]:.3f}, {p_ab[1]:.3f}, {p_ab[2]:.3f}) m in {ARM_BASE_FRAME})",
+                f"({p_ab[0]:.3f}, {p_ab[1]:.3f}, {p_ab[2]:.3f}) m in {self.robot.arm_base_frame})",
                 tuple(float(v) for v in position),
             )
         return p_ab
 
     def tray_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tray positions (n, 3), m, and rotations (n, 3, 3) in the arm base frame for q (n, 6)."""
+        """Tray positions (n, 3), m, and rotations (n, 3, 3) in the arm base frame for q (n,
+        n_arm)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         n = q.shape[0]
         pad = (-n) % _BATCH
@@ -107,7 +109,7 @@ class Workspace:
         accept: Callable[[np.ndarray], bool] | None = None,
         max_batches: int = 1000,
     ) -> np.ndarray:
-        """``n`` workspace postures (n, 6), rad, drawn uniformly from the box and filtered.
+        """``n`` workspace postures (n, n_arm), rad, drawn uniformly from the box and filtered.
 
         Args:
             rng: random generator (the environment's, for reproducible episodes).
@@ -117,7 +119,7 @@ class Workspace:
         """
         out: list[np.ndarray] = []
         for _ in range(max_batches):
-            Q = rng.uniform(self.lower, self.upper, size=(_BATCH, 6))
+            Q = rng.uniform(self.lower, self.upper, size=(_BATCH, self.robot.n_arm))
             p, R = self.tray_poses(Q)
             for q in Q[self.valid(p, R)]:
                 if accept is None or accept(q):
@@ -129,7 +131,7 @@ class Workspace:
     @cached_property
     def _cloud(self) -> tuple[cKDTree, np.ndarray]:
         rng = np.random.default_rng(12345)
-        Q = rng.uniform(self.lower, self.upper, size=(_BATCH * 400, 6))
+        Q = rng.uniform(self.lower, self.upper, size=(_BATCH * 400, self.robot.n_arm))
         p, R = self.tray_poses(Q)
         keep = self.valid(p, R)
         return cKDTree(p[keep]), Q[keep]
@@ -144,17 +146,17 @@ class Workspace:
         cfg = self.config
         radius = float(np.hypot(p_goal[0], p_goal[1]))
         if p_goal[2] < cfg.min_height:
-            return Reachability(False, np.inf, np.full(6, np.nan),
+            return Reachability(False, np.inf, np.full(self.robot.n_arm, np.nan),
                                 f"goal is {p_goal[2]:.3f} m above the arm base; the rl workspace "
                                 f"starts at {cfg.min_height:.3f} m")
         if radius < cfg.min_radius:
-            return Reachability(False, np.inf, np.full(6, np.nan),
+            return Reachability(False, np.inf, np.full(self.robot.n_arm, np.nan),
                                 f"goal is {radius:.3f} m from the arm's axis; the rl workspace "
                                 f"starts at {cfg.min_radius:.3f} m")
         tree, Q = self._cloud
         _, idx = tree.query(p_goal, k=min(5, len(Q)))
         max_tilt = np.radians(cfg.max_tilt_deg)
-        best = (np.inf, np.full(6, np.nan))
+        best = (np.inf, np.full(self.robot.n_arm, np.nan))
 
         def residual(q: np.ndarray) -> np.ndarray:
             p, R = self._fk(q)

@@ -291,3 +291,36 @@ def test_water_model_divergence_counts_as_spilled_and_does_not_crash(monkeypatch
         assert not info["spilled"]
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("name", ["jackal-gen3", "ridgeback-ur5e"])
+def test_another_robot_sizes_the_env_from_its_file(name: str) -> None:
+    """A 7-joint Gen3 and a UR5e on an omni base: the spaces, joints, home and tray pose are the
+    robot's own (its file), and the env passes both checkers."""
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
+
+    with pytest.warns(UserWarning):  # the shipped arms' meshes are not vendored
+        robot = RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
+    env = gymnasium.make(REACH, robot=robot, start="home")
+    try:
+        n = robot.n_arm
+        assert env.observation_space["observation"].shape == (3 * n,)
+        assert env.action_space.shape == (n,)
+        gym_check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped, warn=False)
+        obs, info = env.reset(seed=4)
+        q, _ = env.unwrapped.joint_state
+        np.testing.assert_allclose(q, robot.home)
+        np.testing.assert_allclose(obs["observation"][:n], np.sin(robot.home), atol=1e-6)
+        p_pin, _ = robot.arm_fk(q, TRAY_FRAME)
+        np.testing.assert_allclose(obs["achieved_goal"][:3], p_pin, atol=1e-5)
+        a = np.zeros(n, dtype=np.float32)
+        a[0] = 0.5  # the first joint asks for half its rate limit (within the servo's ramp)
+        obs, _, _, _, info = env.step(a)
+        _, dq1 = env.unwrapped.joint_state
+        ramp = env.unwrapped.servo.a_max * env.unwrapped.task.dt
+        assert dq1[0] == pytest.approx(min(0.5 * robot.velocity_limits[0], ramp), rel=1e-6)
+        assert np.all(dq1[1:] == 0.0) and not info["collision"]
+    finally:
+        env.close()

@@ -127,3 +127,46 @@ def test_benchmark_json_summarises_the_finished_runs(tmp_path, capsys) -> None:
         assert "curves" not in m
         assert m["success_0.02"] == stored["methods"][method]["success_0.02"]
     assert (tmp_path / "study.json").is_file() and (tmp_path / "table.md").is_file()
+
+
+@pytest.mark.slow
+def test_rl_train_on_another_robot_records_it_and_runs_only_there(tmp_path, capsys) -> None:
+    """``rl train --robot``: a 7-joint Gen3's policy, its robot in the record; ``rl eval`` and
+    the ``rl`` controller run it on the Gen3 and refuse it on the Jaco2 (and the Jaco2's
+    shipped policy on the Gen3), naming both robots."""
+    import numpy as np
+
+    from sloshless.controller.cup import CupConfig
+    from sloshless.controller.interface import Goal, RobotState
+    from sloshless.controller.kinematics import RobotModel, default_model
+    from sloshless.controller.rl.policy import _RlController, read_policy_meta
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
+
+    gen3 = ROBOTS_DIR / "jackal-gen3.yaml"
+    out = tmp_path / "gen3.zip"
+    assert main(["rl", "train", "--robot", str(gen3), "--steps", "200", "--eval-every", "200",
+                 "--eval-episodes", "2", "--start", "home", "--out", str(out),
+                 "--no-progress", "--json"]) == 0
+    capsys.readouterr()
+    meta = read_policy_meta(out)
+    assert meta["robot"]["name"] == "jackal-gen3" and len(meta["robot"]["joints"]) == 7
+    assert meta["train"]["robot"] == str(gen3.resolve())
+    assert main(["rl", "eval", "--robot", str(gen3), "--policy", str(out), "--episodes", "1",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1
+    assert main(["rl", "eval", "--policy", str(out), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "trained on robot 'jackal-gen3' (7 joints" in err and "'jackal-j2n6s300'" in err
+
+    with pytest.warns(UserWarning):
+        robot = RobotModel(load_robot_description(gen3))
+    ctrl = _RlController(robot, CupConfig(), {"policy_path": str(out)})
+    state = RobotState(t=0.0, base_pose=np.zeros(3), base_twist=np.zeros(2), q=robot.home.copy(),
+                       dq=np.zeros(7))
+    p, _ = robot.frame_pose(np.zeros(3), robot.home, "tray")
+    ctrl.set_goal(Goal(position=tuple(p + [0.0, 0.0, 0.03])), state)
+    assert ctrl.step(state).dq.shape == (7,) and ctrl.info.status == "ok"
+    with pytest.raises(ValueError, match="trained on robot 'jackal-j2n6s300'"):
+        _RlController(robot, CupConfig())  # the shipped policy
+    with pytest.raises(ValueError, match="trained on robot 'jackal-gen3'"):
+        _RlController(default_model(), CupConfig(), {"policy_path": str(out)})

@@ -35,7 +35,7 @@ def test_shipped_policy_is_small_and_says_where_it_came_from() -> None:
 
 
 def test_shipped_policy_reaches_fixed_goals(shipped) -> None:
-    model, task = shipped
+    model, task, _ = shipped
     env = gymnasium.make(REACH, config=task)
     try:
         pol = policy_fn(model)

@@ -70,7 +70,7 @@ def test_unwrap_shifts_continuous_joints_only() -> None:
 
 
 def test_joint_box_respects_the_hardware_limits() -> None:
-    lower, upper = WorkspaceConfig(span_deg=(180, 180, 180, 180, 180, 180)).joint_box()
+    lower, upper = WorkspaceConfig(span_deg=(180, 180, 180, 180, 180, 180)).joint_box(default_model())
     assert lower[1] == pytest.approx(np.radians(47)) and upper[1] == pytest.approx(np.radians(313))
     assert lower[2] == pytest.approx(np.radians(19))  # home 57.4 deg - 180 is below the limit
     assert upper[2] == pytest.approx(kin.HOME_Q[2] + np.pi)
@@ -144,3 +144,27 @@ def test_observation_encoding() -> None:
     np.testing.assert_allclose(obs[12:], 0.5)
     np.testing.assert_allclose(observation_vector(q + 2 * np.pi, 0 * q, v_max)[:12], obs[:12],
                                atol=1e-5)
+
+
+def _robot(name: str):
+    from sloshless.controller.kinematics import RobotModel
+    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
+
+    with pytest.warns(UserWarning):  # the shipped Gen3's meshes are not vendored
+        return RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
+
+
+def test_a_seven_joint_arm_gets_its_own_joint_box_and_limits() -> None:
+    robot = _robot("jackal-gen3")
+    lower, upper = WorkspaceConfig().joint_box(robot)
+    span = np.radians([90, 40, 60, 60, 60, 60, 60])  # the default half-widths, root to tip
+    np.testing.assert_allclose(lower, np.maximum(robot.home - span, robot.lower))
+    np.testing.assert_allclose(upper, np.minimum(robot.home + span, robot.upper))
+    assert np.any(lower > robot.home - span)  # a joint limit of the Gen3's URDF clips the box
+    servo = JointServo(ReachTaskConfig(), robot)
+    np.testing.assert_allclose(servo.v_max, robot.velocity_limits)
+    np.testing.assert_array_equal(servo.continuous, robot.continuous_mask)
+    q = Workspace(WorkspaceConfig(), robot).sample_postures(np.random.default_rng(0), 3)
+    assert q.shape == (3, 7) and np.all((q >= lower) & (q <= upper))
+    with pytest.raises(ValueError, match="workspace.span_deg: 6 half-widths for an arm of 7"):
+        WorkspaceConfig(span_deg=(60.0,) * 6).joint_box(robot)
