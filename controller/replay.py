@@ -8,14 +8,17 @@ within ``clock_slack_s`` after it, else at the state's time), so the water, whic
 sloshing, is where the plan has it when the next segment starts. Each :meth:`step` sends the
 generalized velocity the segment reaches at the end of the tick (exact: the jerk integrated), as
 the NMPC does, plus light proportional feedback on the tracking error (the arm joints against
-the reference angles; the base's along-track, cross-track and heading errors in its own frame,
-the cross-track term scaled by the reference speed as a nonholonomic base needs), so small
-integration differences do not add up. Past a segment's end the base holds the segment's last
-pose and the arm servos the tray onto the goal itself (resolved rate: the arm's tray Jacobian's
-pseudo-inverse on the position and level-and-heading error, ``ReplayGains.goal``), for an
-optimum that ends on the edge of the goal's tolerance, where the twin's last tenth of a
-millimetre would decide (the servo takes about 0.7 s to come to rest, and the next segment then
-starts off the trajectory's clock). It never plans: it is open loop but for that feedback; a
+the reference angles; the base's along-track, cross-track and heading errors in its own frame:
+a differential-drive base steers out the cross-track error, the term scaled by the commanded
+speed as a nonholonomic base needs, an omnidirectional one drives it out sideways, a fixed one
+has none), so small integration differences do not add up. Every size and slice comes from the
+robot (:class:`controller.nmpc.layout.StateLayout`, :mod:`controller.base_motion`). Past a
+segment's end the base holds the segment's last pose and the arm servos the tray onto the goal
+itself (resolved rate: the arm's tray Jacobian's pseudo-inverse on the position and
+level-and-heading error, ``ReplayGains.goal``), for an optimum that ends on the edge of the
+goal's tolerance, where the twin's last tenth of a millimetre would decide (the servo takes
+about 0.7 s to come to rest, and the next segment then starts off the trajectory's clock). It
+never plans: it is open loop but for that feedback; a
 stall's re-plan (:func:`sims.loop.replan`) changes nothing.
 """
 
@@ -31,7 +34,8 @@ import numpy as np
 from sloshless.controller.angles import rot_z, wrap_angle
 from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
-from sloshless.controller.nmpc.dynamics import ACC, ARM, NUV, POSE, integrate_jerk
+from sloshless.controller.nmpc.dynamics import integrate_jerk
+from sloshless.controller.nmpc.layout import StateLayout
 from sloshless.controller.nmpc.time_optimal import Segment
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
@@ -45,7 +49,8 @@ class ReplayGains:
         joints: on the joint angle errors.
         along: on the base's along-track error.
         heading: on the base's heading error.
-        cross: on the cross-track error times the reference speed (rad/s per m and m/s).
+        cross: a differential-drive base's, on the cross-track error times the reference speed
+            (rad/s per m and m/s); an omnidirectional base takes ``along`` on it too.
         goal: on the tray's error to the goal past a segment's end.
     """
 
@@ -76,6 +81,7 @@ class TrajectoryReplay:
         if not segments:
             raise ValueError("segments: at least one")
         self.robot = robot
+        self.layout = StateLayout.for_robot(robot)
         self.goal: Goal | None = None
         self.segments = tuple(segments)
         self.tau = float(control_period_s)
@@ -139,56 +145,79 @@ class TrajectoryReplay:
         k = min(int(max(s, 0.0) / h), seg.N - 1)
         t = max(s, 0.0) - k * h
         x, u = seg.X[k], seg.U[k]
+        L = self.layout
+        xy = L.pose.start + np.arange(2)
         out = x + (seg.X[k + 1] - x) * (t / h)
-        out[NUV], out[ACC], out[ARM], out[2] = integrate_jerk(x, u, t)
-        miss = seg.X[k + 1][0:2] - x[0:2] - self._travel(x, u, h)
-        out[0:2] = x[0:2] + self._travel(x, u, t) + miss * (t / h)
+        out[L.nu], out[L.acc], out[L.arm], out[L.pose.start + 2] = integrate_jerk(x, u, t, L)
+        miss = seg.X[k + 1][xy] - x[xy] - self._travel(x, u, h)
+        out[xy] = x[xy] + self._travel(x, u, t) + miss * (t / h)
         return out
 
-    @staticmethod
-    def _travel(x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+    def _travel(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
         """The base's ``(dx, dy)`` (m, world) over ``t`` s from the node state ``x`` under the
-        jerk ``u`` (Gauss-Legendre quadrature of its speed along its heading)."""
+        jerk ``u`` (Gauss-Legendre quadrature of its pose rate, :meth:`BaseMotion.pose_rate`)."""
+        L = self.layout
+        b, w_idx = L.n_base, L.base.yaw_rate
         tau = 0.5 * t * (_GL_NODES + 1.0)
-        nu, acc = x[NUV], x[ACC]
-        v = nu[0] + acc[0] * tau + u[0] * tau**2 / 2
-        yaw = x[2] + nu[1] * tau + acc[1] * tau**2 / 2 + u[1] * tau**3 / 6
+        nu, acc = x[L.nu][:b], x[L.acc][:b]
+        nu_t = [nu[i] + acc[i] * tau + u[i] * tau**2 / 2 for i in range(b)]
+        yaw = x[L.pose.start + 2] + (0.0 if w_idx is None else nu[w_idx] * tau
+                                     + acc[w_idx] * tau**2 / 2 + u[w_idx] * tau**3 / 6)
+        dx, dy, _ = L.base.pose_rate(yaw, nu_t)
         w = 0.5 * t * _GL_WEIGHTS
-        return np.array([np.sum(w * v * np.cos(yaw)), np.sum(w * v * np.sin(yaw))])
+        return np.array([np.sum(w * dx), np.sum(w * dy)])
 
     def step(self, state: RobotState) -> Command:
         """The velocity the reference reaches at the end of this tick, plus the feedback."""
         t0 = time.perf_counter()
+        L = self.layout
         if self._index < 0:
             self._info = ControllerInfo(status="idle", solve_ms=0.0)
-            return Command.zero()
+            return Command.zero(L.n_arm)
         s = float(state.t) - self._t0
         ref_now = self.reference(s)
-        nu = self.reference(s + self.tau)[NUV].copy()
-        g = self.gains
+        nu = self.reference(s + self.tau)[L.nu].copy()
         pose = np.asarray(state.base_pose, float)
-        dx, dy = ref_now[POSE][0] - pose[0], ref_now[POSE][1] - pose[1]
-        c, sn = math.cos(pose[2]), math.sin(pose[2])
-        e_along, e_cross = c * dx + sn * dy, -sn * dx + c * dy
-        e_head = wrap_angle(float(ref_now[2] - pose[2]))
-        nu[0] += g.along * e_along
-        nu[1] += g.heading * e_head + g.cross * nu[0] * e_cross
+        b = L.n_base
+        nu[:b] += self._base_feedback(ref_now[L.pose], pose, nu[:b])
         q = np.asarray(state.q, float)
         seg = self.segments[self._index]
         if s >= seg.T and self.goal is not None:
-            nu[2:] = self._servo(pose, q)
+            nu[b:] = self._servo(pose, q)
         else:
-            dq_err = np.array([wrap_angle(float(e)) for e in ref_now[ARM] - q])
-            nu[2:] += g.joints * dq_err
+            dq_err = np.array([wrap_angle(float(e)) for e in ref_now[L.arm] - q])
+            nu[b:] += self.gains.joints * dq_err
         self._info = ControllerInfo(status="ok", solve_ms=(time.perf_counter() - t0) * 1e3)
-        return Command(float(nu[0]), float(nu[1]), nu[2:].copy())
+        return Command.of_inputs(L.base, nu[:b], nu[b:].copy())
+
+    def _base_feedback(self, ref_pose: np.ndarray, pose: np.ndarray,
+                       nu_ref: np.ndarray) -> np.ndarray:
+        """What the feedback adds to the base's inputs (module docstring), from the reference
+        pose and the pose now (``(x, y, yaw)``, world) and the reference inputs."""
+        base, g = self.layout.base, self.gains
+        add = np.zeros(base.n)
+        if not base.moves:
+            return add
+        dx, dy = ref_pose[0] - pose[0], ref_pose[1] - pose[1]
+        c, sn = math.cos(pose[2]), math.sin(pose[2])
+        e_along, e_cross = c * dx + sn * dy, -sn * dx + c * dy
+        e_head = wrap_angle(float(ref_pose[2] - pose[2]))
+        w = base.yaw_rate
+        add[0] = g.along * e_along
+        if base.holonomic:
+            add[1] = g.along * e_cross
+            add[w] = g.heading * e_head
+        else:
+            add[w] = g.heading * e_head + g.cross * (nu_ref[0] + add[0]) * e_cross
+        return add
 
     def _servo(self, pose: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """Joint rates (6, rad/s) that move the tray onto the goal, level, at the goal's yaw."""
+        """Joint rates (``n_arm``, rad/s) that move the tray onto the goal, level, at the goal's
+        yaw."""
         p, R = self.robot.frame_pose(pose, q, TRAY_FRAME)
         R_goal = rot_z(self.goal.yaw)
         E = R_goal @ R.T
         rot = 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
         err = np.concatenate([np.asarray(self.goal.position, float) - p, rot])
-        J = self.robot.whole_body_jacobian(pose, q, TRAY_FRAME)[:, self.robot.n_base_inputs:]
+        J = self.robot.whole_body_jacobian(pose, q, TRAY_FRAME)[:, self.layout.n_base:]
         return self.gains.goal * (np.linalg.pinv(J, rcond=1e-3) @ err)

@@ -115,3 +115,23 @@ def test_moving_obstacles_are_excluded_with_the_reason():
     with pytest.raises(ValueError, match="moving obstacles"):
         optimal_bench.optimal_reference(sc, N)
     assert run_scenario  # the replay goes through the one loop (sims.runner)
+
+
+@pytest.mark.slow
+def test_an_omni_base_has_its_optimum_and_replay(capsys):
+    """``bench optimal --robot``: the UR5e on its omnidirectional base; the optimum replayed
+    with the omni base's own motion reaches the goal at the optimum's end, without a spill."""
+    import json
+
+    from sloshless.app.cli import main
+    from sloshless.controller.robot_description import ROBOTS_DIR
+
+    assert main(["bench", "optimal", "--robot", str(ROBOTS_DIR / "ridgeback-ur5e.yaml"),
+                 "--scenarios", "straight-2m", "--n", str(N), "--no-progress", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["robot"] == "ridgeback-ur5e"
+    (r,) = out["scenarios"]
+    assert r["ipopt_status"] == "Solve_Succeeded" and r["optimal_time_s"] < r["nmpc_time_s"]
+    assert r["replay_reached"] is True and r["replay_spilled"] is False
+    assert r["replay_fell"] is False and r["replay_max_slip_m"] < 0.005
+    assert r["replay_time_s"] <= r["optimal_time_s"] + 0.03

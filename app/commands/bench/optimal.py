@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from sloshless.app.commands._args import error
+from sloshless.app.commands._args import add_robot_option, error, robot_model
 from sloshless.app.commands.bench._report import (
     common_flags,
     finite_or_none,
@@ -27,6 +27,7 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
         "their ratio and the replay's outcome. Scenarios with moving obstacles are excluded.",
     )
     common_flags(op)
+    add_robot_option(op)
     op.add_argument("--n", type=int, default=100, metavar="N",
                     help="shooting intervals per goal (default 100: on straight-2m the optimal "
                     "time at 100 is within 0.03%% of 200's)")
@@ -40,16 +41,15 @@ def run_optimal(args: argparse.Namespace) -> int:
     stderr unless ``--no-progress`` (a terminal or not: the solves take minutes)."""
     from dataclasses import asdict
 
-    from sloshless.controller.kinematics import default_model
     from sloshless.sims.optimal_bench import excluded_reason, optimal_reference
 
     if args.n < 2:
         return error("bench optimal", f"--n: at least 2, got {args.n}")
     try:
         scenarios = load_scenarios(args.scenarios)
+        robot = robot_model(getattr(args, "robot", None), "bench optimal")
     except ValueError as exc:
         return error("bench optimal", str(exc))
-    robot = default_model()
     rows, excluded = [], []
     for sc in scenarios:
         reason = excluded_reason(sc)
@@ -68,4 +68,5 @@ def run_optimal(args: argparse.Namespace) -> int:
         "excluded": excluded,
         "ratio_mean": float(np.mean(ratios)) if ratios else None,
         "n_intervals": args.n,
+        "robot": robot.description.name,
     })
