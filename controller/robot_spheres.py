@@ -13,12 +13,19 @@ and the payload:
 
 The NMPC keeps each sphere ``margin`` (m) clear of every obstacle (:mod:`controller.nmpc.
 constraints`); the twin measures clearances on the real geometry.
+
+The arm must also keep clear of its own payload: :func:`payload_cores` gives each object on the
+tray as a vertical segment (its axis, from its base to its top, in the tray frame) and a radius
+(its footprint's circumscribed one), :func:`tray_relative_spheres` the arm's spheres that move
+relative to the tray (those on the links before the last joint that moves the tray), and
+:func:`payload_clearances` their clearance, which the NMPC keeps above a margin.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -90,3 +97,67 @@ def sphere_clearance(spheres: Sequence[LinkSphere], centres: np.ndarray,
     """Smallest distance between the spheres (centres ``(n, 3)``, m) and ``obstacle`` at ``t``,
     m (negative: they overlap)."""
     return min(obstacle.distance(c, t) - s.radius for s, c in zip(spheres, centres, strict=True))
+
+
+@dataclass(frozen=True)
+class PayloadCore:
+    """An object on the tray as the arm must keep clear of it: a vertical segment and a radius.
+
+    Attributes:
+        name: the object's name.
+        base: the centre of its base in the tray frame, m.
+        height: the segment's length along the tray's z, m (the object's height).
+        radius: its footprint's circumscribed radius, m.
+    """
+
+    name: str
+    base: tuple[float, float, float]
+    height: float
+    radius: float
+
+
+def payload_cores(payload: Payload) -> tuple[PayloadCore, ...]:
+    """Every object of ``payload`` as a :class:`PayloadCore`, in payload order."""
+    pl = as_payload(payload)
+    return tuple(
+        PayloadCore(o.name, tuple(float(v) for v in base), float(o.height_m),
+                    float(math.hypot(*o.half_extents)))
+        for o, base in zip(pl.objects, pl.placements(), strict=True))
+
+
+def tray_relative_spheres(robot: RobotModel, spheres: Sequence[LinkSphere]) -> tuple[int, ...]:
+    """The indices of the arm's spheres among ``spheres`` that move relative to the tray: those
+    of the arm's links (not the base's, not the tray's) that the last joint moving the tray does
+    not carry with it (a link after it is fixed to the tray: the UR's wrist 3, a flange)."""
+    model = robot.model
+    tray_joint = model.frames[model.getFrameId(TRAY_FRAME)].parentJoint
+    arm = {s.name for s in _arm_spheres(robot)}
+    return tuple(i for i, s in enumerate(spheres) if s.name in arm
+                 and model.frames[model.getFrameId(s.frame)].parentJoint != tray_joint)
+
+
+def segment_distance(c, a, u, h: float, lib=np):
+    """Distance from the point ``c`` to the segment from ``a`` along the unit vector ``u`` for
+    ``h`` (m; NumPy, or CasADi with ``lib=casadi``, whose distance is smoothed by 1e-12 m^2)."""
+    d = c - a
+    if lib is np:
+        t = float(np.clip(d @ u, 0.0, h))
+        return float(np.linalg.norm(d - t * u))
+    t = lib.fmin(lib.fmax(lib.dot(d, u), 0.0), h)
+    return lib.sqrt(lib.sumsqr(d - t * u) + 1e-12)
+
+
+def payload_clearances(robot: RobotModel, spheres: Sequence[LinkSphere], payload: Payload,
+                       base_pose, q) -> np.ndarray:
+    """The smallest clearance (m; negative: they overlap) between each object of ``payload`` and
+    the arm's spheres that move relative to the tray (:func:`tray_relative_spheres`), at base
+    pose ``(x, y, yaw)`` and arm ``q``; ``inf`` where the arm has none."""
+    centres = sphere_centres(robot, spheres, base_pose, q)
+    p, R = robot.frame_pose(np.asarray(base_pose, float), np.asarray(q, float), TRAY_FRAME)
+    free = tray_relative_spheres(robot, spheres)
+    out = []
+    for core in payload_cores(payload):
+        a = p + R @ np.asarray(core.base)
+        out.append(min((segment_distance(centres[i], a, R[:, 2], core.height) - core.radius
+                        - spheres[i].radius for i in free), default=math.inf))
+    return np.array(out)

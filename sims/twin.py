@@ -364,6 +364,14 @@ class Twin:
         """Each obstacle's distance to the robot and payload at the last control tick, m."""
         return self._obstacles.clearances
 
+    def arm_payload_contacts(self) -> list[tuple[str, str]]:
+        """``(object, link)`` of every payload object touching one of the robot's links other
+        than the tray, now (pybullet's contact points of the last step)."""
+        c = self._client
+        return [(it.obj.name, self._link_names.get(pt[3], str(pt[3])))
+                for it in self._items for pt in c.getContactPoints(self._robot, it.body.body)
+                if pt[3] != self._tray]
+
     def _collision_targets(self) -> list[int]:
         """The robot and the payload bodies (what an obstacle collides with)."""
         return [self._robot] + [it.body.body for it in self._items]

@@ -330,6 +330,14 @@ class ObstacleAvoidanceConfig(FiniteFrozenModel):
     path_margin_m: float = Field(
         0.25, ge=0.0, le=2.0,
         description="extra clearance of the guidance's base path around static obstacles, m")
+    payload_margin_m: float = Field(
+        0.02, ge=0.0, le=0.5,
+        description="clearance the arm's covering spheres keep from every object on the tray, m "
+        "(the spheres of the links that move relative to the tray; a sphere closer than this "
+        "at the robot's home keeps its home clearance less 1 cm)")
+    payload_sharpness: PositiveFloat = Field(
+        150.0, description="1/m of the smooth minimum of the payload's clearance rows (one row "
+        "per object over the arm's spheres)")
 
 
 class StopConfig(FiniteFrozenModel):

@@ -39,6 +39,16 @@ payload) of ``dist(sphere centre, capsule core) - rounding - sphere radius - mar
 ``row_scale_m``, ``>= 0``; clearances beyond :data:`CLEARANCE_CAP_M` count as that. ``dist``
 to the core (a vertical disc of radius ``rho`` over ``+-half_height``) is
 ``sqrt(max(d_xy - rho, 0)^2 + max(|d_z| - half_height, 0)^2)``.
+
+Group 3 also holds the arm's clearance from its own payload, one row per object
+(:func:`controller.robot_spheres.payload_cores`: the object's axis as a segment and its
+circumscribed radius): the smooth minimum over the arm's spheres that move relative to the tray
+(:func:`controller.robot_spheres.tray_relative_spheres`) of ``dist(sphere centre, axis) - radius
+- sphere radius - margin``, ``margin`` the smaller of ``obstacles.payload_margin_m`` and that
+pair's clearance at the robot's home less :data:`HOME_SLACK_M` (the covering spheres are coarse
+next to the tray: at home the UR5e's wrist spheres reach 25 mm into the waiter's rear glasses,
+which its links do not touch), divided by ``row_scale_m``, ``>= 0``. Without it the omni UR5e's
+forearm swept into the cup on 6 of 50 random goals.
 """
 
 from __future__ import annotations
@@ -50,7 +60,7 @@ import numpy as np
 
 from sloshless.controller import nonprehensile, slosh
 from sloshless.controller.cup import GRAVITY, CupConfig
-from sloshless.controller.kinematics import RobotModel, default_model
+from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from sloshless.controller.nmpc.config import NmpcConfig
 from sloshless.controller.nmpc.dynamics import point_specific_force
 from sloshless.controller.nmpc.layout import (
@@ -64,7 +74,14 @@ from sloshless.controller.nmpc.layout import (
     StateLayout,
 )
 from sloshless.controller.payload import Payload, as_payload
-from sloshless.controller.robot_spheres import casadi_sphere_centres, robot_spheres
+from sloshless.controller.robot_spheres import (
+    casadi_sphere_centres,
+    payload_cores,
+    robot_spheres,
+    segment_distance,
+    sphere_centres,
+    tray_relative_spheres,
+)
 
 __all__ = ["ConstraintLayout", "ContactRows", "PathConstraints", "input_bounds",
            "joint_position_limits", "slosh_limit_angle", "state_bounds"]
@@ -76,6 +93,18 @@ SLACK_ARM, SLACK_OBSTACLE = SLACKS.arm, SLACKS.obstacle
 SLACK_BIG = 1e3
 #: Clearances beyond this (m) are all the same to the obstacle rows.
 CLEARANCE_CAP_M = 1.0
+#: A payload object and an arm sphere closer than the margin at the robot's home keep at least
+#: their home clearance less this, m.
+HOME_SLACK_M = 0.01
+
+
+def _soft_min(ds: list, sharpness: float) -> ca.SX:
+    """The smooth minimum (log-sum-exp) of ``ds``: at most ``ln(len(ds)) / sharpness`` below the
+    true one."""
+    m = ds[0]
+    for d in ds[1:]:
+        m = ca.fmin(m, d)
+    return m - ca.log(sum(ca.exp(-sharpness * (d - m)) for d in ds)) / sharpness
 
 
 def slosh_limit_angle(cup: CupConfig, spill_margin_min: float) -> float:
@@ -124,6 +153,26 @@ class PathConstraints:
         self.liquid_bound_ratio = min([1.0] + [1.0 / f for f in factors])
         self.spheres = robot_spheres(robot, self.payload)
         self.sphere_centres = casadi_sphere_centres(robot, self.spheres)
+        #: the payload's objects as the arm keeps clear of them, the arm's spheres that do,
+        #: and each pair's margin (objects x those spheres, m; module docstring)
+        self.payload_cores = payload_cores(self.payload)
+        self.tray_relative = tray_relative_spheres(robot, self.spheres)
+        self.payload_margins = self._payload_margins(robot)
+
+    def _payload_margins(self, robot: RobotModel) -> np.ndarray:
+        """Each (object, tray-relative sphere) pair's margin (module docstring), m."""
+        base = np.zeros(3)
+        centres = sphere_centres(robot, self.spheres, base, robot.home)
+        p, R = robot.frame_pose(base, robot.home, TRAY_FRAME)
+        margin = self.config.obstacles.payload_margin_m
+        out = np.zeros((len(self.payload_cores), len(self.tray_relative)))
+        for k, core in enumerate(self.payload_cores):
+            a = p + R @ np.asarray(core.base)
+            for j, i in enumerate(self.tray_relative):
+                home = (segment_distance(centres[i], a, R[:, 2], core.height) - core.radius
+                        - self.spheres[i].radius)
+                out[k, j] = min(margin, home - HOME_SLACK_M)
+        return out
 
     def expression(self, x: ca.SX, slack: ca.SX, motion: tuple, friction_scale: ca.SX = 1.0,
                    frictions: ca.SX | None = None, obstacles: ca.SX | None = None) -> ca.SX:
@@ -174,16 +223,40 @@ class PathConstraints:
             rows.append(1.0 - 2.0 * (ca.sumsqr(e) + osc) / self.theta_max[i] ** 2 + s1)
         manip = self.manip(x[ml.arm]) / self.manip_ref
         rows += [p_b - s2, p_b + s2, manip + s2]
-        rows += [r + slack[G.obstacle] for r in self.obstacle_rows(x, obstacles)]
+        C = self.sphere_centres(x[ml.pose], x[ml.arm])
+        rows += [r + slack[G.obstacle] for r in self.obstacle_rows(x, obstacles, C)]
+        rows += [r + slack[G.obstacle] for r in self.payload_rows(x, p_b, _R_b, C)]
         return ca.vertcat(*rows)
 
-    def obstacle_rows(self, x: ca.SX, obstacles: ca.SX | None) -> list[ca.SX]:
-        """The clearance rows (group 3, module docstring), one per obstacle slot."""
+    def payload_rows(self, x: ca.SX, p_base_tray: ca.SX, R_base_tray: ca.SX,
+                     centres: ca.SX) -> list[ca.SX]:
+        """The arm's clearance from each payload object (group 3, module docstring), given the
+        tray's pose in ``base_link`` and the spheres' world ``centres`` (3, n) at ``x``."""
+        oc, ml = self.config.obstacles, self.model_layout
+        pose = x[ml.pose]
+        c, sn = ca.cos(pose[2]), ca.sin(pose[2])
+        Rz = ca.vertcat(ca.horzcat(c, -sn, 0), ca.horzcat(sn, c, 0), ca.horzcat(0, 0, 1))
+        p = ca.vertcat(pose[0], pose[1], 0) + Rz @ p_base_tray
+        R = Rz @ R_base_tray
+        out = []
+        for k, core in enumerate(self.payload_cores):
+            a = p + R @ ca.DM(core.base)
+            ds = [segment_distance(centres[:, i], a, R[:, 2], core.height, lib=ca) - core.radius
+                  - self.spheres[i].radius - self.payload_margins[k, j]
+                  for j, i in enumerate(self.tray_relative)]
+            soft = _soft_min(ds, oc.payload_sharpness) if ds else ca.SX(CLEARANCE_CAP_M)
+            out.append(ca.fmin(soft, CLEARANCE_CAP_M) / oc.row_scale_m)
+        return out
+
+    def obstacle_rows(self, x: ca.SX, obstacles: ca.SX | None,
+                      centres: ca.SX | None = None) -> list[ca.SX]:
+        """The clearance rows (group 3, module docstring), one per obstacle slot; ``centres``:
+        the spheres' world centres (3, n) at ``x`` where the caller has them."""
         Q, ml = self.param_layout, self.model_layout
         if obstacles is None:
             obstacles = ca.DM(Q.far_obstacles)
         oc = self.config.obstacles
-        C = self.sphere_centres(x[ml.pose], x[ml.arm])
+        C = self.sphere_centres(x[ml.pose], x[ml.arm]) if centres is None else centres
         eps = 1e-6
         out = []
         for j in range(Q.n_obstacles):
@@ -194,11 +267,7 @@ class PathConstraints:
                 a = ca.fmax(ca.sqrt(d[0] ** 2 + d[1] ** 2 + eps) - o[3], 0.0)
                 b = ca.fmax(ca.sqrt(d[2] ** 2 + eps) - o[4], 0.0)
                 ds.append(ca.sqrt(a * a + b * b + eps) - o[5] - (sp.radius + oc.margin_m))
-            m = ds[0]
-            for d in ds[1:]:
-                m = ca.fmin(m, d)
-            k = oc.sharpness
-            soft = m - ca.log(sum(ca.exp(-k * (d - m)) for d in ds)) / k
+            soft = _soft_min(ds, oc.sharpness)
             # capped: a far (or empty) slot is a constant row, which keeps the QP well scaled
             out.append(ca.fmin(soft, CLEARANCE_CAP_M) / oc.row_scale_m)
         return out
@@ -217,6 +286,7 @@ class PathConstraints:
         lo[L.ws_lower] = lim.workspace_lower
         lo[L.manip] = lim.manipulability_min / self.manip_ref
         lo[L.obstacles] = 0.0
+        lo[L.payload] = 0.0
         return lo, hi
 
 

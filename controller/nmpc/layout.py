@@ -320,8 +320,8 @@ def _shift(s: slice | int, k: int) -> slice | int:
 
 @dataclass(frozen=True)
 class ConstraintLayout:
-    """Row layout of the path constraints of one payload: contacts, water, arm, obstacles (in
-    that order; :mod:`controller.nmpc.constraints`).
+    """Row layout of the path constraints of one payload: contacts, water, arm, obstacles, the
+    payload's clearance from the arm (in that order; :mod:`controller.nmpc.constraints`).
 
     Attributes:
         contacts: one :class:`ContactRows` per contact (:meth:`Payload.contacts` order).
@@ -329,6 +329,7 @@ class ConstraintLayout:
         ws_upper, ws_lower: the workspace box rows (3 each).
         manip: the manipulability row.
         obstacles: the obstacle rows (one per slot).
+        payload: the arm's clearance from each payload object (one per object, payload order).
         ng: number of rows.
     """
 
@@ -338,6 +339,7 @@ class ConstraintLayout:
     ws_lower: slice
     manip: int
     obstacles: slice
+    payload: slice
     ng: int
 
     @classmethod
@@ -352,9 +354,11 @@ class ConstraintLayout:
         k += len(water)
         arm = ArmRows()
         k_obs = k + arm.n
+        k_pay = k_obs + n_obstacles
+        n_pay = len(payload.objects)
         return cls(tuple(rows), water, _shift(arm.ws_upper, k), _shift(arm.ws_lower, k),
-                   _shift(arm.manip, k), slice(k_obs, k_obs + n_obstacles),
-                   k_obs + n_obstacles)
+                   _shift(arm.manip, k), slice(k_obs, k_pay), slice(k_pay, k_pay + n_pay),
+                   k_pay + n_pay)
 
     def contact(self, name: str) -> ContactRows:
         """The rows of the contact of object ``name``.

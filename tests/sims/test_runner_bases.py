@@ -79,3 +79,27 @@ def test_a_fixed_arm_refuses_a_goal_in_reach_that_needs_its_wrist_the_other_way_
     assert "with the tray level from its posture now" in g.message
     assert "m from the goal" in g.message
     assert result.max_tray_speed_mps < 1e-3  # it never moved
+
+
+def test_an_omni_base_keeps_its_forearm_clear_of_the_cup() -> None:
+    """Random goal 14 of ``bench goals --seed 1`` on the UR5e on its omni base: a high goal
+    behind and to the side, where the forearm used to sweep into the cup and knock it over
+    (before the NMPC kept the arm clear of its payload). Carried, nothing touched the cup."""
+    from sloshless.sims.goals_bench import random_scenarios
+
+    robot = shipped_robot("ridgeback-ur5e")
+    scenario = random_scenarios(15, 1, robot)[14]
+
+    class _ArmOnCup:
+        """A loop hook: the arm's links touching a payload object (the twin's contacts)."""
+
+        def __init__(self) -> None:
+            self.touches: list[tuple[str, str]] = []
+
+        def __call__(self, obs, controller, twin) -> None:
+            self.touches += twin.arm_payload_contacts()
+
+    touches = _ArmOnCup()
+    result = run_scenario(scenario, "nmpc", robot=robot, hooks=[touches])
+    assert result.all_reached and not result.spilled and not result.cup_fell
+    assert touches.touches == []

@@ -54,8 +54,9 @@ def test_one_cup_keeps_the_old_layout(robot, cup):
     layout = ConstraintLayout.from_payload(Payload.from_cup(cup))
     (c,) = layout.contacts
     assert (c.normal, c.slip, c.tips, layout.water) == (0, 1, slice(2, 3), (3,))
-    assert (layout.ws_upper, layout.ws_lower, layout.manip, layout.obstacles, layout.ng) == (
-        slice(4, 7), slice(7, 10), 10, slice(11, 15), 15)
+    assert (layout.ws_upper, layout.ws_lower, layout.manip, layout.obstacles) == (
+        slice(4, 7), slice(7, 10), 10, slice(11, 15))
+    assert (layout.payload, layout.ng) == (slice(15, 16), 16)  # the arm's clearance from it
     assert ModelLayout.from_payload(Payload.from_cup(cup)).nx == 29
 
 
@@ -82,7 +83,7 @@ def test_waiter_layout_has_every_object_liquid_and_contact(robot, waiter, waiter
     L = pc.layout
     assert [c.name for c in L.contacts] == ["left", "bottle", "saucer", "espresso"]
     assert L.contact("espresso").support == "saucer"
-    assert pc.ng == 4 * 3 + 2 + 7 + 4 == len(_rows(pc, [0, 0, GRAVITY]))
+    assert pc.ng == 4 * 3 + 2 + 7 + 4 + 4 == len(_rows(pc, [0, 0, GRAVITY]))
     lo, hi = pc.bounds()
     assert lo.shape == hi.shape == (pc.ng,)
     xlo, xhi = state_bounds(NmpcConfig(), waiter_model.layout)
@@ -188,7 +189,7 @@ def test_a_payload_without_water_has_no_slosh_state_and_solves(robot, home_q):
     cfg = NmpcConfig(horizon_s=0.4, solver={"codegen": False, "hpipm_backend": "casadi"})
     model = PredictionModel(robot, dry)
     pc = PathConstraints(robot, dry, cfg)
-    assert model.nx == 25 and pc.layout.water == () and pc.ng == 3 + 4 + 7 + 4
+    assert model.nx == 25 and pc.layout.water == () and pc.ng == 3 + 4 + 7 + 4 + 2
     solver = RtiSolver(model, pc, cfg)
     n = solver.N + 1
     x0 = initial_state(np.zeros(3), home_q, nu=np.r_[0.3, 0.0, np.zeros(6)], n_liquids=0)
