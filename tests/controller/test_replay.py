@@ -12,6 +12,7 @@ from sloshless.controller.nmpc.dynamics import ModelLayout
 from sloshless.controller.nmpc.layout import StateLayout
 from sloshless.controller.nmpc.time_optimal import Segment
 from sloshless.controller.replay import ReplayGains, TrajectoryReplay
+from tests.robots import shipped_robot
 
 TAU = 0.01
 
@@ -61,13 +62,6 @@ def test_no_goal_holds_the_current_segment(replay):
     assert replay.reference(5.0)[0] == pytest.approx(1.0)
 
 
-def _robot(name: str):
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
-
-    return RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
-
-
 def _moving_segment(L: StateLayout, vel: np.ndarray, T: float = 1.0, n: int = 10) -> Segment:
     """A segment at the constant generalized velocity ``vel`` (``n_nu``) from the origin."""
     X = np.zeros((n + 1, L.nx))
@@ -85,7 +79,7 @@ def _state_on(L: StateLayout, x: np.ndarray, t: float) -> RobotState:
 
 
 def test_an_omni_base_is_replayed_sideways_with_its_own_arm():
-    robot = _robot("ridgeback-ur5e")
+    robot = shipped_robot("ridgeback-ur5e")
     L = StateLayout.for_robot(robot)
     vel = np.zeros(L.n_nu)
     vel[1], vel[2] = 0.3, 0.2  # sideways 0.3 m/s, turning 0.2 rad/s
@@ -111,7 +105,7 @@ def test_an_omni_base_is_replayed_sideways_with_its_own_arm():
 
 
 def test_a_fixed_base_replays_only_its_arm():
-    robot = _robot("table-ur5e")
+    robot = shipped_robot("table-ur5e")
     L = StateLayout.for_robot(robot)
     assert L.n_base == 0
     vel = np.full(L.n_nu, 0.05)

@@ -297,11 +297,9 @@ def test_water_model_divergence_counts_as_spilled_and_does_not_crash(monkeypatch
 def test_another_robot_sizes_the_env_from_its_file(name: str) -> None:
     """A 7-joint Gen3 and a UR5e on an omni base: the spaces, joints, home and tray pose are the
     robot's own (its file), and the env passes both checkers."""
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
+    from tests.robots import shipped_robot
 
-    with pytest.warns(UserWarning):  # the shipped arms' meshes are not vendored
-        robot = RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
+    robot = shipped_robot(name)
     env = gymnasium.make(REACH, robot=robot, start="home")
     try:
         n = robot.n_arm

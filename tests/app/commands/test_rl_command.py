@@ -138,9 +138,10 @@ def test_rl_train_on_another_robot_records_it_and_runs_only_there(tmp_path, caps
 
     from sloshless.controller.cup import CupConfig
     from sloshless.controller.interface import Goal, RobotState
-    from sloshless.controller.kinematics import RobotModel, default_model
+    from sloshless.controller.kinematics import default_model
     from sloshless.controller.rl.policy import _RlController, read_policy_meta
-    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
+    from sloshless.controller.robot_description import ROBOTS_DIR
+    from tests.robots import shipped_robot
 
     gen3 = ROBOTS_DIR / "jackal-gen3.yaml"
     out = tmp_path / "gen3.zip"
@@ -158,8 +159,7 @@ def test_rl_train_on_another_robot_records_it_and_runs_only_there(tmp_path, caps
     err = capsys.readouterr().err
     assert "trained on robot 'jackal-gen3' (7 joints" in err and "'jackal-j2n6s300'" in err
 
-    with pytest.warns(UserWarning):
-        robot = RobotModel(load_robot_description(gen3))
+    robot = shipped_robot("jackal-gen3")
     ctrl = _RlController(robot, CupConfig(), {"policy_path": str(out)})
     state = RobotState(t=0.0, base_pose=np.zeros(3), base_twist=np.zeros(2), q=robot.home.copy(),
                        dq=np.zeros(7))

@@ -11,6 +11,7 @@ from sloshless.controller.rl.config import ReachTaskConfig, WorkspaceConfig
 from sloshless.controller.rl.servo import JointServo
 from sloshless.controller.rl.spaces import compute_reward, goal_vector, observation_vector
 from sloshless.controller.rl.workspace import Workspace
+from tests.robots import shipped_robot
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +71,7 @@ def test_unwrap_shifts_continuous_joints_only() -> None:
 
 
 def test_joint_box_respects_the_hardware_limits() -> None:
-    lower, upper = WorkspaceConfig(span_deg=(180, 180, 180, 180, 180, 180)).joint_box(default_model())
+    lower, upper = WorkspaceConfig(span_deg=(180.0,) * 6).joint_box(default_model())
     assert lower[1] == pytest.approx(np.radians(47)) and upper[1] == pytest.approx(np.radians(313))
     assert lower[2] == pytest.approx(np.radians(19))  # home 57.4 deg - 180 is below the limit
     assert upper[2] == pytest.approx(kin.HOME_Q[2] + np.pi)
@@ -146,16 +147,8 @@ def test_observation_encoding() -> None:
                                atol=1e-5)
 
 
-def _robot(name: str):
-    from sloshless.controller.kinematics import RobotModel
-    from sloshless.controller.robot_description import ROBOTS_DIR, load_robot_description
-
-    with pytest.warns(UserWarning):  # the shipped Gen3's meshes are not vendored
-        return RobotModel(load_robot_description(ROBOTS_DIR / f"{name}.yaml"))
-
-
 def test_a_seven_joint_arm_gets_its_own_joint_box_and_limits() -> None:
-    robot = _robot("jackal-gen3")
+    robot = shipped_robot("jackal-gen3")
     lower, upper = WorkspaceConfig().joint_box(robot)
     span = np.radians([90, 40, 60, 60, 60, 60, 60])  # the default half-widths, root to tip
     np.testing.assert_allclose(lower, np.maximum(robot.home - span, robot.lower))
