@@ -266,8 +266,9 @@ function render() {
   showBanner(alerts.join(" · "));
   $("estop").classList.toggle("engaged", f.estop);
   if (f.goal) {
-    const g = state.goals.find((x) => x.id === f.goal.id);
-    if (g && g.status !== f.goal.status) refreshGoals();
+    // a new goal (another client's too) or a new status: the table again, once for each
+    const key = `${f.goal.id}:${f.goal.status}`;
+    if (key !== state.goalKey) { state.goalKey = key; refreshGoals(); }
   }
   // a goal waits, pending, while its controller is built (the NMPC compiles once per payload)
   // or its path is planned (tenths of a second)
@@ -343,7 +344,7 @@ function renderObjects(objects) {
 async function refreshGoals() {
   try { state.goals = await api("GET", "/api/goals"); } catch (_) { return; }
   const body = $("goals").querySelector("tbody");
-  const rows = state.goals.slice(-12).reverse().map((g) => {
+  const rows = state.goals.slice(-12).reverse().flatMap((g) => {
     const tr = document.createElement("tr");
     tr.dataset.goal = g.id;
     const live = g.status === "pending" || g.status === "active";
@@ -351,7 +352,16 @@ async function refreshGoals() {
     tr.innerHTML = `<td>${g.id}</td><td class="s-${g.status}" data-status="${g.status}" title="${escapeHtml(g.message)}">${g.status}${why}</td>` +
       `<td>${g.position.map((v) => fmt(v, 2)).join(", ")}</td><td>${g.distance_m === null ? "–" : fmt(g.distance_m, 3)}</td>` +
       `<td>${live ? `<button type="button" data-cancel="${g.id}">cancel</button>` : ""}</td>`;
-    return tr;
+    if (!(g.status === "failed" || g.status === "aborted") || !g.message) return [tr];
+    // why it failed, in the service's words, under its row (the operator's next step)
+    const msg = document.createElement("tr");
+    msg.className = "goal-why";
+    msg.dataset.why = g.id;
+    const td = document.createElement("td");
+    td.colSpan = 5;
+    td.textContent = g.message;
+    msg.append(td);
+    return [tr, msg];
   });
   body.replaceChildren(...rows);
 }

@@ -15,15 +15,19 @@ class RlExtraMissingError(ImportError):
 
 
 class GoalOutOfReachError(ValueError):
-    """A goal the ``rl`` controller cannot serve: the arm alone cannot reach it, base still.
+    """A goal an arm-only learned controller (``rl``, ``rl-water``) cannot serve: the arm alone
+    cannot reach it, base still.
 
     Attributes:
         reason: why, for the operator.
         goal: the goal in the world, m.
+        controller: the controller's name.
     """
 
-    def __init__(self, reason: str, goal: tuple[float, float, float]) -> None:
-        super().__init__(f"rl controller cannot serve goal {tuple(round(g, 3) for g in goal)}: "
-                         f"{reason}")
+    def __init__(self, reason: str, goal: tuple[float, float, float],
+                 controller: str = "rl") -> None:
+        super().__init__(f"the {controller} controller cannot serve goal "
+                         f"{tuple(round(g, 3) for g in goal)}: {reason}")
         self.reason = reason
         self.goal = goal
+        self.controller = controller

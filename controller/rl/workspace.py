@@ -73,9 +73,9 @@ class Workspace:
         reach = self.reachability(p_ab, tolerance)
         if not reach.reachable:
             raise GoalOutOfReachError(
-                f"{reach.reason} (the {controller} controller moves the arm only; goal is "
+                f"{reach.reason} (it moves the arm only; the goal is "
                 f"({p_ab[0]:.3f}, {p_ab[1]:.3f}, {p_ab[2]:.3f}) m in {self.robot.arm_base_frame})",
-                tuple(float(v) for v in position),
+                tuple(float(v) for v in position), controller,
             )
         return p_ab
 

@@ -219,6 +219,17 @@ def test_operator_page_sets_a_goal_and_sees_it_reached(service: Service, browser
     page.fill("#gz", "5")
     page.click("#gsend")
     page.wait_for_selector("#goal-error:has-text('above the arm')", timeout=10_000)
+    # A goal accepted and then failed shows why under its row: the arm-only water policy given
+    # a goal 2 m away says it is out of its reach.
+    r = service.http.post("/api/goals", json={"position": [2.0, 0.0, 0.8],
+                                               "controller": "rl-water"})
+    assert r.status_code == 201, r.text
+    failed = r.json()["id"]
+    why = page.locator(f"#goals tr[data-why='{failed}']")
+    why.wait_for(timeout=60_000)
+    goal = service.http.get(f"/api/goals/{failed}").json()
+    assert goal["status"] == "failed" and goal["message"]
+    assert why.inner_text().strip() == goal["message"].strip()
     page.close()
 
 
