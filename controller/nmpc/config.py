@@ -58,6 +58,35 @@ def _robot_limits(description: RobotDescription) -> dict[str, AxisVec]:
     return {k: tuple(float(x) for x in v) for k, v in out.items()}
 
 
+#: The guidance's base reference limits and the base limit each is tuned against: (the limit's
+#: kind, its axis).
+_GUIDANCE_BASE_LIMITS = {
+    "speed": ("speed", "linear"), "acceleration": ("acceleration", "linear"),
+    "jerk": ("jerk", "linear"), "turn_rate": ("speed", "angular"),
+    "turn_acceleration": ("acceleration", "angular"), "turn_jerk": ("jerk", "angular"),
+}
+
+
+def _guidance_for_base(guidance: GuidanceConfig, description: RobotDescription
+                       ) -> GuidanceConfig:
+    """``guidance`` for a robot's base: each base reference limit the config does not set
+    (:data:`_GUIDANCE_BASE_LIMITS`) times the robot's limit over the default robot's on the same
+    axis, so the reference keeps the proportions tuned on the default robot (the default robot's
+    own: unchanged)."""
+    lim, ref = description.base_limits, _DEFAULT_ROBOT.base_limits
+    if lim is None or ref is None or not description.base_motion.moves:
+        return guidance
+    update = {}
+    for name, (kind, axis) in _GUIDANCE_BASE_LIMITS.items():
+        value = getattr(guidance, name)
+        if name in guidance.model_fields_set or value is None:
+            continue
+        ratio = getattr(getattr(lim, kind), axis) / getattr(getattr(ref, kind), axis)
+        if ratio != 1.0:
+            update[name] = value * ratio
+    return guidance.model_copy(update=update) if update else guidance
+
+
 class LimitsConfig(FiniteFrozenModel):
     """Box limits of the generalized velocity, acceleration and jerk (planning limits).
 
@@ -463,7 +492,9 @@ class NmpcConfig(FiniteFrozenModel):
         (:class:`~controller.base_motion.BaseMotion`) and arm joint. Limits the config does not
         set are the robot file's; weights it does not set give each base input the default
         robot's entry for its axis (linear or angular) and every joint the default's (uniform)
-        arm weight.
+        arm weight; the guidance's base reference (speed, acceleration, jerk, turn rate,
+        acceleration and jerk) it does not set is the default's scaled by the robot's base
+        limits over the default robot's, axis by axis (:func:`_guidance_for_base`).
 
         Raises:
             ValueError: a vector the config sets with the wrong length (names the field).
@@ -499,6 +530,7 @@ class NmpcConfig(FiniteFrozenModel):
             "limits": resized(self.limits, vectors, "limits", _robot_limits(description)),
             "weights": resized(self.weights, vectors, "weights", {}),
             "stop": resized(self.stop, ("velocity",), "stop", {}),
+            "guidance": _guidance_for_base(self.guidance, description),
         }
         if all(update[k] is getattr(self, k) for k in update):
             return self
