@@ -15,7 +15,14 @@ from __future__ import annotations
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, PositiveFloat, PositiveInt, field_validator, model_validator
+from pydantic import (
+    Field,
+    NonNegativeFloat,
+    PositiveFloat,
+    PositiveInt,
+    field_validator,
+    model_validator,
+)
 
 from sloshless.controller.nmpc.guidance_config import GuidanceConfig
 from sloshless.controller.nmpc.hpipm_native import IPM_OPTIONS
@@ -340,6 +347,13 @@ class SolverConfig(FiniteFrozenModel):
         "the safe stop engages (>= 1); None: as long as that plan lasts (horizon_s - dt_s). "
         "The plan keeps the cup and water constraints over its whole horizon, so following it "
         "is the safer stop",
+    )
+    follow_max_slack: NonNegativeFloat = Field(
+        3.0,
+        description="the last plan is followed after a failed tick only where the largest slack "
+        "its soft constraints needed is at most this (each row is scaled so that 1 is about its "
+        "whole margin; the shipped scenarios' plans need at most 1.5, a diverged one 15); a plan "
+        "that broke them more is no safe way on, and the safe stop brakes at once",
     )
 
 

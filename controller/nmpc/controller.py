@@ -174,6 +174,8 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         self._last_base = np.zeros(3)
         self._t_prev: float | None = None
         self._fails_in_row = 0
+        #: the largest slack the last accepted plan needed (SolverConfig.follow_max_slack)
+        self._plan_slack = 0.0
         self._failures = 0
         self._fallback = False
         #: ticks of the known latency
@@ -230,6 +232,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         except SolverFailedError as exc:
             return self._on_failure(exc, base, q, x0, t0)
         self._w, self._w_times = w, self._node_times
+        self._plan_slack = st.max_slack
         self._fails_in_row = 0
         self._fallback = False
         self._end_stop()

@@ -1,6 +1,8 @@
 """The NMPC's fallback: after a failed solve the last plan is followed for a few ticks, then the
 safe stop (:class:`controller.nmpc.safe_stop.SafeStop`, jerk-limited braking within every
-contact's limits) brakes and holds until the solver works again.
+contact's limits) brakes and holds until the solver works again. A last plan that needed more
+slack than ``solver.follow_max_slack`` (it broke its own constraints) is not followed: the safe
+stop brakes at once.
 
 A mixin of :class:`controller.nmpc.controller.NmpcController`.
 """
@@ -27,6 +29,7 @@ class SolverFallback:
             not self._fallback
             and self._w is not None
             and self._fails_in_row < self._follow_ticks
+            and self._plan_slack <= self.config.solver.follow_max_slack
         ):
             # follow the last good plan for a moment
             self._w, self._w_times = self._shifted_guess(x0), self.config.node_times_s

@@ -340,3 +340,42 @@ def test_the_stage_parameters_follow_a_friction_changed_on_the_built_controller(
     finally:
         fresh.friction_scale, fresh.frictions = scale, frictions
     assert np.all(fresh._params(0.0)[P_MU] == scale)
+
+
+@pytest.mark.slow
+def test_a_plan_that_broke_its_constraints_is_not_followed(fresh, robot, cup, model, home_q,
+                                                           monkeypatch):
+    """A failed tick after a plan whose soft constraints needed more slack than
+    ``solver.follow_max_slack`` (a diverged plan) brakes at once instead of following it."""
+    import dataclasses
+
+    plant = KinematicPlant(robot, cup, model, [0, 0, 0], home_q)
+    fresh.set_goal(_goal_ahead(robot, home_q, 1.2), plant.state())
+    run(fresh, plant, 0.8)
+    real_solve, real_feedback = fresh.solver.solve, fresh.solver.feedback
+    limit = fresh.config.solver.follow_max_slack
+
+    def slack(real):
+        def wrapped(*args, **kwargs):
+            w, st = real(*args, **kwargs)
+            return w, dataclasses.replace(st, max_slack=limit + 1.0)
+        return wrapped
+
+    def broken(*args, **kwargs):
+        raise SolverFailedError("injected", 3, 1.0)
+
+    monkeypatch.setattr(fresh.solver, "solve", slack(real_solve))
+    monkeypatch.setattr(fresh.solver, "feedback", slack(real_feedback))
+    run(fresh, plant, 0.05)
+    monkeypatch.setattr(fresh.solver, "solve", broken)
+    monkeypatch.setattr(fresh.solver, "feedback", broken)
+    (info,) = run(fresh, plant, plant.dt)
+    assert info.status == "fallback" and "safe stop" in info.message
+    # a plan within the bound is followed, as before
+    monkeypatch.setattr(fresh.solver, "solve", real_solve)
+    monkeypatch.setattr(fresh.solver, "feedback", real_feedback)
+    run(fresh, plant, 0.5)
+    monkeypatch.setattr(fresh.solver, "solve", broken)
+    monkeypatch.setattr(fresh.solver, "feedback", broken)
+    (info,) = run(fresh, plant, plant.dt)
+    assert info.status == "fallback" and "following the last plan" in info.message
