@@ -65,20 +65,22 @@ def _robot_limits(description: RobotDescription) -> dict[str, AxisVec]:
     return {k: tuple(float(x) for x in v) for k, v in out.items()}
 
 
-#: The guidance's base reference limits and the base limit each is tuned against: (the limit's
-#: kind, its axis).
+#: The guidance's limits of the base's turn and the base limit each is tuned against: (the
+#: limit's kind, its axis). The reference's speed, acceleration and jerk along the path are the
+#: tray's (what the cup takes, GuidanceConfig.liquid_scaling), not the base's: a reference
+#: ahead of a slower base waits for it (lag_start, lag_stop) while the NMPC drives the base at
+#: its own limits; a turn ahead of the base is taken up by the arm swinging the tray round.
 _GUIDANCE_BASE_LIMITS = {
-    "speed": ("speed", "linear"), "acceleration": ("acceleration", "linear"),
-    "jerk": ("jerk", "linear"), "turn_rate": ("speed", "angular"),
-    "turn_acceleration": ("acceleration", "angular"), "turn_jerk": ("jerk", "angular"),
+    "turn_rate": ("speed", "angular"), "turn_acceleration": ("acceleration", "angular"),
+    "turn_jerk": ("jerk", "angular"),
 }
 
 
 def _guidance_for_base(guidance: GuidanceConfig, description: RobotDescription
                        ) -> GuidanceConfig:
-    """``guidance`` for a robot's base: each base reference limit the config does not set
+    """``guidance`` for a robot's base: each limit of the base's turn the config does not set
     (:data:`_GUIDANCE_BASE_LIMITS`) times the robot's limit over the default robot's on the same
-    axis, so the reference keeps the proportions tuned on the default robot (the default robot's
+    axis, so the turn keeps the proportions tuned on the default robot (the default robot's
     own: unchanged)."""
     lim, ref = description.base_limits, _DEFAULT_ROBOT.base_limits
     if lim is None or ref is None or not description.base_motion.moves:
@@ -506,9 +508,9 @@ class NmpcConfig(FiniteFrozenModel):
         (:class:`~controller.base_motion.BaseMotion`) and arm joint. Limits the config does not
         set are the robot file's; weights it does not set give each base input the default
         robot's entry for its axis (linear or angular) and every joint the default's (uniform)
-        arm weight; the guidance's base reference (speed, acceleration, jerk, turn rate,
-        acceleration and jerk) it does not set is the default's scaled by the robot's base
-        limits over the default robot's, axis by axis (:func:`_guidance_for_base`).
+        arm weight; the guidance's turn (rate, acceleration and jerk) it does not set is the
+        default's scaled by the robot's angular base limits over the default robot's
+        (:func:`_guidance_for_base`).
 
         Raises:
             ValueError: a vector the config sets with the wrong length (names the field).

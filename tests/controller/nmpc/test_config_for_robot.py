@@ -64,21 +64,20 @@ def test_an_omni_base_gets_a_sideways_axis_and_a_fixed_one_none() -> None:
         NmpcConfig.model_validate({"limits": {"velocity": [1.0] * 8}}).for_robot(fixed)
 
 
-def test_the_guidance_reference_follows_the_base_limits() -> None:
-    """The Ridgeback-class base is half as quick as the Jackal in speed, acceleration and
-    jerk (and 0.6 of its turn rate): its reference is the default's in the same proportions; a
-    value the config sets stays; the Jackal's, with any arm, is the default."""
+def test_the_guidance_turn_follows_the_base_limits() -> None:
+    """The Ridgeback-class base turns at 0.6 and accelerates its turn at half the Jackal's: the
+    reference's turn is the default's in the same proportions; the speed, acceleration and jerk
+    along the path (the tray's) stay; a value the config sets stays; the Jackal's, with any arm,
+    is the default."""
     from tests.robots import shipped_description
 
     default = NmpcConfig().guidance
     omni = NmpcConfig().for_robot(shipped_description("ridgeback-ur5e")).guidance
-    assert omni.speed == pytest.approx(default.speed * 1.0 / 1.9)
-    assert omni.acceleration == pytest.approx(default.acceleration * 1.5 / 3.0)
-    assert omni.jerk == pytest.approx(default.jerk * 15.0 / 30.0)
     assert omni.turn_rate == pytest.approx(default.turn_rate * 1.5 / 2.5)
     assert omni.turn_acceleration == pytest.approx(default.turn_acceleration * 3.0 / 6.0)
     assert omni.turn_jerk == pytest.approx(default.turn_jerk * 30.0 / 50.0)
-    assert omni.lateral_acceleration == default.lateral_acceleration  # the tray's, not the base's
-    given = NmpcConfig.model_validate({"guidance": {"speed": 0.7}})
-    assert given.for_robot(shipped_description("ridgeback-ur5e")).guidance.speed == 0.7
+    assert (omni.speed, omni.acceleration, omni.jerk, omni.lateral_acceleration) == (
+        default.speed, default.acceleration, default.jerk, default.lateral_acceleration)
+    given = NmpcConfig.model_validate({"guidance": {"turn_rate": 0.7}})
+    assert given.for_robot(shipped_description("ridgeback-ur5e")).guidance.turn_rate == 0.7
     assert NmpcConfig().for_robot(_gen3()).guidance == default
