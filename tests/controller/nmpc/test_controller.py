@@ -189,7 +189,8 @@ def test_waiter_payload_plans_within_every_contact_and_liquid(ctrl, robot, model
 
     waiter = Payload.model_validate(WAITER)
     c = NmpcController(robot, waiter, NO_BUDGET)
-    assert c.solver.nx == 33 and c.solver.ng == 21 + 4  # + the obstacle slots
+    assert c.solver.nx == 33 and c.solver.ng == 21 + 4 + 4  # + the obstacle slots, the arm's
+    # clearance from each of the 4 objects
     lq = waiter.liquids()[0].cup
     plant = KinematicPlant(robot, lq, model, [0, 0, 0], home_q)  # integrates the commands
     c.set_goal(_goal_ahead(robot, home_q, 1.2, 0.2), plant.state())

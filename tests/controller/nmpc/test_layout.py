@@ -36,7 +36,8 @@ def test_layouts_follow_the_sizes_they_depend_on():
 def test_nmpc_layout_of_a_robot_and_payload(robot, cup):
     L = lay.NmpcLayout.build(robot, Payload.from_cup(cup))
     assert L.state.n_arm == 6 and L.state.nx == 29 and L.inputs.nu == 12
-    assert L.params == lay.PARAMS and L.rows.ng == 15  # 3 contact, 1 water, 7 arm, 4 obstacle
+    # 3 contact, 1 water, 7 arm, 4 obstacle, 1 the arm's clearance from the cup
+    assert L.params == lay.PARAMS and L.rows.ng == 16
     assert L.horizon(5).n_w == 6 * 29 + 5 * 12
 
 
