@@ -16,15 +16,16 @@ Instead of ``cup`` a ``payload`` lists the objects on the tray (:mod:`controller
     "payload": [{"name": "left", "radius": 0.035, "height": 0.10, "mass": 0.05,
                  "friction": 0.5, "position": [0.0, 0.07], "fill_height": 0.07}, ...]
 
-Joints are mapped by name. Required: the six arm joints ``j2n6s300_joint_1`` .. ``_6`` (Kinova's
-physical angles, rad, unwrapped). Optional base joints: ``base_x``, ``base_y`` (m) and
-``base_yaw`` (rad) of ``base_link`` in the world, or MoveIt's planar virtual-joint variables
-``<joint>/x``, ``<joint>/y``, ``<joint>/theta``; a missing base coordinate stays 0 (no base: the
-base stands at the origin). ``time_from_start`` is seconds, ROS 1 ``{secs, nsecs}`` or ROS 2
-``{sec, nanosec}``; it must increase strictly. ``velocities`` and ``accelerations`` are optional
-(empty lists count as absent) and, when every point has them, shape the interpolation. The robot
-is at rest before the first point and after the last: a first or last point with velocities is
-a velocity step (violation ``velocity_step``).
+Joints are mapped by name. Required: the robot's arm joints (its URDF's names, root to tip: the
+default robot's ``j2n6s300_joint_1`` .. ``_6``; its joint angles, rad, unwrapped). Optional
+base joints: ``base_x``, ``base_y`` (m) and ``base_yaw`` (rad) of ``base_link`` in the world, or
+MoveIt's planar virtual-joint variables ``<joint>/x``, ``<joint>/y``, ``<joint>/theta``; a
+missing base coordinate stays 0 (no base: the base stands at the origin). ``time_from_start`` is
+seconds, ROS 1 ``{secs, nsecs}`` or ROS 2 ``{sec, nanosec}``; it must increase strictly.
+``velocities`` and ``accelerations`` are optional (empty lists count as absent) and, when every
+point has them, shape the interpolation. The robot is at rest before the first point and after
+the last: a first or last point with velocities is a velocity step (violation
+``velocity_step``).
 """
 
 from __future__ import annotations

@@ -118,7 +118,7 @@ class TwinTelemetry:
         tray_tilt_deg: angle between the tray normal and world z, deg.
         tray_speed_mps: speed of the tray frame origin, m/s.
         tray_acc_mps2: magnitude of its acceleration (gravity excluded), m/s^2.
-        ee_speed_mps: speed of ``j2n6s300_end_effector``, m/s.
+        ee_speed_mps: speed of the arm's tip link (``arm.tip_link``), m/s.
         ee_acc_mps2: magnitude of its acceleration, m/s^2.
         p_world_cup: cup frame origin (centre of the bottom) in the world (3), m.
         quat_world_cup_wxyz: cup orientation in the world (4), ``[w, x, y, z]``.
