@@ -164,16 +164,16 @@ def _command_line(args: argparse.Namespace) -> str:
 # --------------------------------------------------------------------------- train
 def run_train(args: argparse.Namespace) -> int:
     from sloshless.controller.rl.policy import write_policy_meta
-    from sloshless.controller.rl.train import robot_of, train
+    from sloshless.controller.rl.train import train
     from sloshless.controller.rl.trained_robot import robot_record
 
     cfg = train_config(args)
-    robot = robot_of(cfg)
+    robot = robot_model(cfg.robot, "rl train")  # its file's warnings as the command's
     _require_rl_extra()
     out = args.out or Path("out/rl") / f"{cfg.method}_seed{cfg.seed}.zip"
     if out.suffix != ".zip":
         raise ValueError(f"--out: {out} must end in .zip")
-    result = train(cfg, model_path=out, progress=not args.no_progress)
+    result = train(cfg, model_path=out, progress=not args.no_progress, robot=robot)
     write_policy_meta(out, {
         "task": cfg.task.model_dump(mode="json"),
         "train": cfg.model_dump(mode="json"),

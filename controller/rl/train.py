@@ -175,11 +175,14 @@ def train(
     model_path: str | Path | None = None,
     progress: bool = True,
     position: int = 0,
+    robot: RobotModel | None = None,
 ) -> TrainResult:
     """Train one run, evaluating on the fixed goal set every ``eval_every`` steps.
 
     Args:
         config: the run.
+        robot: the model of ``config.robot`` where the caller has it (default: loaded,
+            :func:`robot_of`).
         model_path: where to save the SB3 zip for inference (no replay buffer, no optimiser
             state); None: not saved.
         progress: show a tqdm progress bar.
@@ -190,7 +193,7 @@ def train(
     from tqdm.auto import tqdm
 
     torch.set_num_threads(1)
-    robot = robot_of(config)
+    robot = robot or robot_of(config)
     env = make_env(config.env, config.task, robot)
     eval_env = make_env(config.env, config.task, robot)
     episodes: list[EvalEpisode] = fixed_episodes(eval_env, config.eval_episodes, config.eval_seed)
