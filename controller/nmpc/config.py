@@ -78,10 +78,11 @@ _GUIDANCE_BASE_LIMITS = {
 
 def _guidance_for_base(guidance: GuidanceConfig, description: RobotDescription
                        ) -> GuidanceConfig:
-    """``guidance`` for a robot's base: each limit of the base's turn the config does not set
-    (:data:`_GUIDANCE_BASE_LIMITS`) times the robot's limit over the default robot's on the same
-    axis, so the turn keeps the proportions tuned on the default robot (the default robot's
-    own: unchanged)."""
+    """``guidance`` for a robot's base and arm: each limit of the base's turn the config does
+    not set (:data:`_GUIDANCE_BASE_LIMITS`) times the robot's limit over the default robot's on
+    the same axis, and the shoulder's turn rate (``shoulder_rate``) times the ratio of the arm's
+    first joints' rate limits, so the turns keep the proportions tuned on the default robot (the
+    default robot's own: unchanged)."""
     lim, ref = description.base_limits, _DEFAULT_ROBOT.base_limits
     if lim is None or ref is None or not description.base_motion.moves:
         return guidance
@@ -93,6 +94,10 @@ def _guidance_for_base(guidance: GuidanceConfig, description: RobotDescription
         ratio = getattr(getattr(lim, kind), axis) / getattr(getattr(ref, kind), axis)
         if ratio != 1.0:
             update[name] = value * ratio
+    # the shoulder's turn: the same fraction of the arm's first joint's rate limit
+    ratio = description.velocity_limits[0] / _DEFAULT_ROBOT.velocity_limits[0]
+    if "shoulder_rate" not in guidance.model_fields_set and ratio != 1.0:
+        update["shoulder_rate"] = guidance.shoulder_rate * ratio
     return guidance.model_copy(update=update) if update else guidance
 
 
@@ -508,9 +513,9 @@ class NmpcConfig(FiniteFrozenModel):
         (:class:`~controller.base_motion.BaseMotion`) and arm joint. Limits the config does not
         set are the robot file's; weights it does not set give each base input the default
         robot's entry for its axis (linear or angular) and every joint the default's (uniform)
-        arm weight; the guidance's turn (rate, acceleration and jerk) it does not set is the
-        default's scaled by the robot's angular base limits over the default robot's
-        (:func:`_guidance_for_base`).
+        arm weight; the guidance's turn (rate, acceleration and jerk) and the shoulder's turn
+        rate it does not set are the default's scaled by the robot's angular base limits and
+        first joint's rate limit over the default robot's (:func:`_guidance_for_base`).
 
         Raises:
             ValueError: a vector the config sets with the wrong length (names the field).

@@ -66,8 +66,9 @@ class GuidanceConfig(FiniteFrozenModel):
         "arm_turn.ShoulderCircle); 0: not the shoulder alone")
     shoulder_rate: PositiveFloat = Field(
         0.6, description="rad/s: the peak joint-1 rate the shoulder turn asks for (blended in "
-        "along the path's raised cosine; Kinova's limit is 0.63 rad/s, the NMPC needs the rest "
-        "for the tray's own motion)")
+        "along the path's raised cosine; the default robot's limit is 0.63 rad/s, the NMPC "
+        "needs the rest for the tray's own motion; another arm's is scaled by its joint-1 rate "
+        "limit, NmpcConfig.for_robot)")
     arm_turn: float = Field(
         1.4, ge=0.0, le=1.6, description="rad: the whole arm may turn the tray by up to this "
         "much, level at its nominal height, every joint moving (arm_turn.ArmTurn: joints 1 and "

@@ -80,4 +80,10 @@ def test_the_guidance_turn_follows_the_base_limits() -> None:
         default.speed, default.acceleration, default.jerk, default.lateral_acceleration)
     given = NmpcConfig.model_validate({"guidance": {"turn_rate": 0.7}})
     assert given.for_robot(shipped_description("ridgeback-ur5e")).guidance.turn_rate == 0.7
-    assert NmpcConfig().for_robot(_gen3()).guidance == default
+    # the Gen3 on the Jackal: the base's turn as the default; the shoulder's turn the same
+    # fraction of its joint 1's rate limit (0.87 rad/s against the Jaco2's 0.63)
+    gen3 = NmpcConfig().for_robot(_gen3()).guidance
+    jaco1 = default_robot_description().velocity_limits[0]
+    assert gen3.shoulder_rate == pytest.approx(
+        default.shoulder_rate * _gen3().velocity_limits[0] / jaco1)
+    assert gen3.model_copy(update={"shoulder_rate": default.shoulder_rate}) == default
