@@ -62,7 +62,7 @@ from sloshless.controller import nonprehensile, slosh
 from sloshless.controller.cup import GRAVITY, CupConfig
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from sloshless.controller.nmpc.config import NmpcConfig
-from sloshless.controller.nmpc.dynamics import point_specific_force
+from sloshless.controller.nmpc.dynamics import point_specific_force, world_tray_pose
 from sloshless.controller.nmpc.layout import (
     N_SLOSH,
     SLACKS,
@@ -191,7 +191,7 @@ class PathConstraints:
         if frictions is None:
             frictions = [c.friction for c in self.contacts]
         m = self.config.margins
-        p_b, _R_b, f_o, w, al = motion
+        p_b, R_b, f_o, w, al = motion
         ml = self.model_layout
         G = self.slacks
         s0, s1, s2 = slack[G.contact], slack[G.water], slack[G.arm]
@@ -225,19 +225,15 @@ class PathConstraints:
         rows += [p_b - s2, p_b + s2, manip + s2]
         C = self.sphere_centres(x[ml.pose], x[ml.arm])
         rows += [r + slack[G.obstacle] for r in self.obstacle_rows(x, obstacles, C)]
-        rows += [r + slack[G.obstacle] for r in self.payload_rows(x, p_b, _R_b, C)]
+        rows += [r + slack[G.obstacle] for r in self.payload_rows(x, p_b, R_b, C)]
         return ca.vertcat(*rows)
 
     def payload_rows(self, x: ca.SX, p_base_tray: ca.SX, R_base_tray: ca.SX,
                      centres: ca.SX) -> list[ca.SX]:
         """The arm's clearance from each payload object (group 3, module docstring), given the
         tray's pose in ``base_link`` and the spheres' world ``centres`` (3, n) at ``x``."""
-        oc, ml = self.config.obstacles, self.model_layout
-        pose = x[ml.pose]
-        c, sn = ca.cos(pose[2]), ca.sin(pose[2])
-        Rz = ca.vertcat(ca.horzcat(c, -sn, 0), ca.horzcat(sn, c, 0), ca.horzcat(0, 0, 1))
-        p = ca.vertcat(pose[0], pose[1], 0) + Rz @ p_base_tray
-        R = Rz @ R_base_tray
+        oc = self.config.obstacles
+        p, R = world_tray_pose(x[self.model_layout.pose], p_base_tray, R_base_tray)
         out = []
         for k, core in enumerate(self.payload_cores):
             a = p + R @ ca.DM(core.base)
