@@ -147,17 +147,28 @@ def segment_distance(c, a, u, h: float, lib=np):
     return lib.sqrt(lib.sumsqr(d - t * u) + 1e-12)
 
 
-def payload_clearances(robot: RobotModel, spheres: Sequence[LinkSphere], payload: Payload,
-                       base_pose, q) -> np.ndarray:
-    """The smallest clearance (m; negative: they overlap) between each object of ``payload`` and
-    the arm's spheres that move relative to the tray (:func:`tray_relative_spheres`), at base
-    pose ``(x, y, yaw)`` and arm ``q``; ``inf`` where the arm has none."""
+def pair_clearances(robot: RobotModel, spheres: Sequence[LinkSphere], payload: Payload,
+                    base_pose, q) -> np.ndarray:
+    """The clearance (m; negative: they overlap) between each object of ``payload`` and each of
+    the arm's spheres that move relative to the tray (:func:`tray_relative_spheres`, in that
+    order), ``(n_objects, n_spheres)``, at base pose ``(x, y, yaw)`` and arm ``q``."""
     centres = sphere_centres(robot, spheres, base_pose, q)
     p, R = robot.frame_pose(np.asarray(base_pose, float), np.asarray(q, float), TRAY_FRAME)
     free = tray_relative_spheres(robot, spheres)
-    out = []
-    for core in payload_cores(payload):
+    cores = payload_cores(payload)
+    out = np.zeros((len(cores), len(free)))
+    for k, core in enumerate(cores):
         a = p + R @ np.asarray(core.base)
-        out.append(min((segment_distance(centres[i], a, R[:, 2], core.height) - core.radius
-                        - spheres[i].radius for i in free), default=math.inf))
-    return np.array(out)
+        for j, i in enumerate(free):
+            out[k, j] = (segment_distance(centres[i], a, R[:, 2], core.height) - core.radius
+                         - spheres[i].radius)
+    return out
+
+
+def payload_clearances(robot: RobotModel, spheres: Sequence[LinkSphere], payload: Payload,
+                       base_pose, q) -> np.ndarray:
+    """The smallest clearance of each object of ``payload`` from the arm
+    (:func:`pair_clearances`), m; ``inf`` where the arm has no sphere that moves relative to
+    the tray."""
+    pairs = pair_clearances(robot, spheres, payload, base_pose, q)
+    return pairs.min(axis=1) if pairs.shape[1] else np.full(pairs.shape[0], math.inf)

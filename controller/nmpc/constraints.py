@@ -60,7 +60,7 @@ import numpy as np
 
 from sloshless.controller import nonprehensile, slosh
 from sloshless.controller.cup import GRAVITY, CupConfig
-from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
+from sloshless.controller.kinematics import RobotModel, default_model
 from sloshless.controller.nmpc.config import NmpcConfig
 from sloshless.controller.nmpc.dynamics import point_specific_force, world_tray_pose
 from sloshless.controller.nmpc.layout import (
@@ -76,10 +76,10 @@ from sloshless.controller.nmpc.layout import (
 from sloshless.controller.payload import Payload, as_payload
 from sloshless.controller.robot_spheres import (
     casadi_sphere_centres,
+    pair_clearances,
     payload_cores,
     robot_spheres,
     segment_distance,
-    sphere_centres,
     tray_relative_spheres,
 )
 
@@ -161,18 +161,8 @@ class PathConstraints:
 
     def _payload_margins(self, robot: RobotModel) -> np.ndarray:
         """Each (object, tray-relative sphere) pair's margin (module docstring), m."""
-        base = np.zeros(3)
-        centres = sphere_centres(robot, self.spheres, base, robot.home)
-        p, R = robot.frame_pose(base, robot.home, TRAY_FRAME)
-        margin = self.config.obstacles.payload_margin_m
-        out = np.zeros((len(self.payload_cores), len(self.tray_relative)))
-        for k, core in enumerate(self.payload_cores):
-            a = p + R @ np.asarray(core.base)
-            for j, i in enumerate(self.tray_relative):
-                home = (segment_distance(centres[i], a, R[:, 2], core.height) - core.radius
-                        - self.spheres[i].radius)
-                out[k, j] = min(margin, home - HOME_SLACK_M)
-        return out
+        home = pair_clearances(robot, self.spheres, self.payload, np.zeros(3), robot.home)
+        return np.minimum(self.config.obstacles.payload_margin_m, home - HOME_SLACK_M)
 
     def expression(self, x: ca.SX, slack: ca.SX, motion: tuple, friction_scale: ca.SX = 1.0,
                    frictions: ca.SX | None = None, obstacles: ca.SX | None = None) -> ca.SX:
