@@ -111,7 +111,7 @@ class AccelerationServo(_BoxServo):
 
     def __init__(self, task: ReachTaskConfig, robot: RobotModel) -> None:
         self.lower, self.upper = task.workspace.joint_box(robot)
-        self.v_max = task.servo.velocity_scale * robot.velocity_limits
+        self.v_max = task.servo.velocity_limits(robot)
         self.a_max = np.minimum(task.servo.acceleration_limit, robot.acceleration_limits)
         self.j_max = np.asarray(robot.jerk_limits, dtype=float)
         if task.servo.jerk_limit is not None:
