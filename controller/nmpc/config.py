@@ -76,7 +76,7 @@ _GUIDANCE_BASE_LIMITS = {
 }
 
 
-def _guidance_for_base(guidance: GuidanceConfig, description: RobotDescription
+def _guidance_for_robot(guidance: GuidanceConfig, description: RobotDescription
                        ) -> GuidanceConfig:
     """``guidance`` for a robot's base and arm: each limit of the base's turn the config does
     not set (:data:`_GUIDANCE_BASE_LIMITS`) times the robot's limit over the default robot's on
@@ -515,7 +515,7 @@ class NmpcConfig(FiniteFrozenModel):
         robot's entry for its axis (linear or angular) and every joint the default's (uniform)
         arm weight; the guidance's turn (rate, acceleration and jerk) and the shoulder's turn
         rate it does not set are the default's scaled by the robot's angular base limits and
-        first joint's rate limit over the default robot's (:func:`_guidance_for_base`).
+        first joint's rate limit over the default robot's (:func:`_guidance_for_robot`).
 
         Raises:
             ValueError: a vector the config sets with the wrong length (names the field).
@@ -551,7 +551,7 @@ class NmpcConfig(FiniteFrozenModel):
             "limits": resized(self.limits, vectors, "limits", _robot_limits(description)),
             "weights": resized(self.weights, vectors, "weights", {}),
             "stop": resized(self.stop, ("velocity",), "stop", {}),
-            "guidance": _guidance_for_base(self.guidance, description),
+            "guidance": _guidance_for_robot(self.guidance, description),
         }
         if all(update[k] is getattr(self, k) for k in update):
             return self
