@@ -32,16 +32,27 @@ $(STAMP): pyproject.toml setup.py Makefile | $(BIN)/python
 # The strict third-party rosbridge server (rosbridge-server-rs on pip-installed ROS 2 Jazzy) that
 # tests/app/bridges/test_rosbridge_strict.py drives, built by the shared tool where this checkout
 # has one beside it (into ~/.cache/rosbridge-server-rs: about 40 s and 356 MB the first time, then
-# nothing; given up after 15 min); without it those tests skip.
+# nothing; given up after 15 min); without it those tests skip. Then, on that server, the message
+# packages the MoveIt relay's strict test needs (trajectory_msgs, moveit_msgs: MOVEIT_OVERLAY, into
+# its sloshless_overlay/: about 70 s and 19 MB the first time, then nothing; given up after
+# 10 min); without them that test skips.
 ROSBRIDGE_RS_SETUP ?= $(firstword $(wildcard shared/tools/rosbridge-server-rs/setup.sh \
                                               ../shared/tools/rosbridge-server-rs/setup.sh))
+MOVEIT_OVERLAY := tests/app/bridges/ros_interfaces/setup_overlay.sh
 rosbridge-rs:
-	@if [ -z "$(ROSBRIDGE_RS_SETUP)" ]; then \
-	  [ -x "$${ROSBRIDGE_RS_CACHE:-$${XDG_CACHE_HOME:-$$HOME/.cache}/rosbridge-server-rs}/start_server.sh" ] || \
+	@cache="$${ROSBRIDGE_RS_CACHE:-$${XDG_CACHE_HOME:-$$HOME/.cache}/rosbridge-server-rs}"; \
+	if [ -z "$(ROSBRIDGE_RS_SETUP)" ]; then \
+	  [ -x "$$cache/start_server.sh" ] || \
 	  echo "no shared/tools/rosbridge-server-rs here: the strict rosbridge tests will skip"; \
-	elif ! timeout 900 bash $(ROSBRIDGE_RS_SETUP) >/dev/null 2>.rosbridge-rs-setup.log; then \
+	elif ! out=$$(timeout 900 bash $(ROSBRIDGE_RS_SETUP) 2>.rosbridge-rs-setup.log); then \
 	  echo "rosbridge-server-rs did not build (.rosbridge-rs-setup.log): its tests will skip"; \
-	else rm -f .rosbridge-rs-setup.log; fi
+	else rm -f .rosbridge-rs-setup.log; cache=$$(printf '%s\n' "$$out" | tail -n 1); fi; \
+	if [ -x "$$cache/start_server.sh" ]; then \
+	  if timeout 600 bash $(MOVEIT_OVERLAY) "$$cache" >/dev/null 2>.moveit-overlay-setup.log; \
+	  then rm -f .moveit-overlay-setup.log; \
+	  else echo "the moveit_msgs overlay did not build (.moveit-overlay-setup.log): its test will skip"; \
+	  fi; \
+	fi
 
 # Debian's chromium for the browser test (Playwright drives it; its own download is unreachable).
 system-deps:
