@@ -43,6 +43,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +56,12 @@ from sloshless.controller.cup import GRAVITY, CupConfig
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from sloshless.controller.nonprehensile import support_margins
 from sloshless.controller.payload import Payload, PayloadError, as_payload
-from sloshless.controller.slosh import SloshDivergedError, SloshParams, bob_offset
+from sloshless.controller.slosh import (
+    SloshDivergedError,
+    SloshParams,
+    bob_offset,
+    surface_normal,
+)
 from sloshless.controller.trajectory_schema import (
     CheckOptions,
     CheckResult,
@@ -332,6 +338,35 @@ def _break_by_step(ct, R: np.ndarray, com: np.ndarray, com_offset: np.ndarray, d
             arr[k] = UNBOUNDED_MARGIN
 
 
+@dataclass(frozen=True)
+class CheckTrack:
+    """What the check replayed, sample by sample: the robot, the tray and every liquid's water
+    (for drawing a trajectory as the check sees it, e.g. the 3D view's playback).
+
+    Attributes:
+        t: (S,) sample times, s (``time_from_start``; the settling samples after the last point
+            included).
+        base: (S, 3) base pose ``(x, y, yaw)`` in the world, m and rad.
+        q: (S, n_arm) arm joint angles in the robot's order, rad.
+        tray_position: (S, 3) tray origin in the world, m.
+        tray_rotation: (S, 3, 3) ``R_world_tray``.
+        payload: the objects the check judged.
+        liquids: the payload's liquids, by object index.
+        surface_normals: (L, S, 3) each liquid's free-surface upward normal, tray axes.
+        spill_margins: (L, S) each liquid's spill margin (1 calm, <= 0 at the rim).
+    """
+
+    t: np.ndarray
+    base: np.ndarray
+    q: np.ndarray
+    tray_position: np.ndarray
+    tray_rotation: np.ndarray
+    payload: Payload
+    liquids: tuple[int, ...]
+    surface_normals: np.ndarray
+    spill_margins: np.ndarray
+
+
 def check_trajectory(
     traj: TrajectoryCheckRequest | JointTrajectory,
     robot: RobotModel | None = None,
@@ -359,6 +394,18 @@ def check_trajectory(
             invalid or off the robot's tray, a joint rate beyond
             :data:`MAX_JOINT_RATE` or a motion that is not finite (times or units wrong).
     """
+    return check_with_track(traj, robot, cup, options, payload)[0]
+
+
+def check_with_track(
+    traj: TrajectoryCheckRequest | JointTrajectory,
+    robot: RobotModel | None = None,
+    cup: CupConfig | None = None,
+    options: CheckOptions | None = None,
+    payload: Payload | CupConfig | list | None = None,
+) -> tuple[CheckResult, CheckTrack]:
+    """:func:`check_trajectory`'s verdict and what it replayed (:class:`CheckTrack`); the same
+    arguments and errors."""
     if isinstance(traj, JointTrajectory):
         traj = TrajectoryCheckRequest(joint_trajectory=traj)
     robot = robot or default_model()
@@ -421,7 +468,7 @@ def check_trajectory(
     # 4. Water of each liquid, driven by its own container's motion: one RK4 step per sample
     # interval, inputs averaged over its ends; kicked at a velocity step.
     S = t_all.size
-    margins, angles, bob_shift, spilled, spill_notes = [], [], [], [], []
+    margins, angles, bob_shift, spilled, spill_notes, normals = [], [], [], [], [], []
     for lq, par in zip(liquids, params, strict=True):
         f_cup, _, _ = container_drive(R, a_w, w_w, al_w, lq.base)
         drive = WaterDrive(par)
@@ -445,6 +492,7 @@ def check_trajectory(
                 break
             xs[k + 1], margin[k + 1], angle[k + 1] = sim.x, sim.spill_margin, sim.angle_deg
         margins.append(np.maximum(margin, SPILL_MARGIN_FLOOR))
+        normals.append(surface_normal(xs.T).T)
         angles.append(angle)
         bob_shift.append(par.slosh_mass * bob_offset(xs.T, par))  # kg m, (3, S), tray axes
         spilled.append(bool(sim.spilled) or diverged_t is not None)
@@ -508,6 +556,14 @@ def check_trajectory(
             min_slip_margin=float(slip.min()), min_tip_margin=float(tip.min()),
             min_normal_mps2=float(normal.min()),
             violations=sorted({v.kind for v in own})))
+    def hold(a: np.ndarray) -> np.ndarray:  # the last point held for the settling samples
+        return np.concatenate([a, np.repeat(a[-1:], n_settle, axis=0)])
+
+    track = CheckTrack(
+        t=t_all, base=hold(base), q=hold(q), tray_position=hold(mot["p"]), tray_rotation=R,
+        payload=pl, liquids=tuple(lq.object_index for lq in liquids),
+        surface_normals=np.array(normals).reshape(len(liquids), S, 3),
+        spill_margins=np.array(margins).reshape(len(liquids), S))
     return CheckResult(
         spills=bool(found),
         water_spilled=any(spilled),
@@ -525,7 +581,7 @@ def check_trajectory(
         max_tray_tilt_deg=float(tilt.max()),
         cup=pl.first_cup(),
         objects=objects,
-    )
+    ), track
 
 
 def _spill_note(margin: np.ndarray, f_cup: np.ndarray, w_cup: np.ndarray,

@@ -88,3 +88,34 @@ def test_payload_argument_and_bad_payloads() -> None:
         parse_request({**body, "payload": bad})
     with pytest.raises(ValueError, match=r"\(espresso\): on: no object named 'plate'"):
         check_trajectory(parse_request(body), payload=bad)
+
+
+def test_the_track_is_what_the_verdict_judged() -> None:
+    """``check_with_track``: the same verdict as ``check_trajectory``, and per sample the robot
+    where the file puts it, the tray where the kinematics put it, each liquid's surface and
+    margin (the least margin is the verdict's, the slosh angle the verdict's peak)."""
+    from sloshless.controller.kinematics import TRAY_FRAME, default_model
+    from sloshless.controller.trajectory_check import check_with_track
+
+    body = parse_request(_body(_dash(0.6, 1.2), payload=[*STACK, TWO_CUPS[1]]))
+    result, track = check_with_track(body)
+    assert result == check_trajectory(body)
+    S, robot = result.samples, default_model()
+    assert track.t.shape == (S,) and track.t[-1] == pytest.approx(result.checked_s)
+    assert track.base.shape == (S, 3) and track.q.shape == (S, len(robot.joint_names))
+    assert track.liquids == (1, 2)  # the espresso (on the saucer) and the inner cup
+    assert track.surface_normals.shape == (2, S, 3) and track.spill_margins.shape == (2, S)
+    assert track.spill_margins.min() == pytest.approx(result.min_spill_margin)
+    for k in (0, S // 3, S - 1):
+        p, R = robot.frame_pose(tuple(track.base[k]), track.q[k], TRAY_FRAME)
+        assert track.tray_position[k] == pytest.approx(p, abs=1e-9)
+        assert track.tray_rotation[k] == pytest.approx(R, abs=1e-9)
+    assert track.base[0, 0] == pytest.approx(0.0) and track.base[-1, 0] == pytest.approx(0.6)
+    n = track.surface_normals
+    assert np.linalg.norm(n, axis=2) == pytest.approx(np.ones((2, S)))
+    assert n[:, 0] == pytest.approx(np.array([[0, 0, 1], [0, 0, 1]]))  # calm at the start
+    tilt = np.degrees(np.arccos(np.clip(n[..., 2], -1, 1))).max(axis=1)
+    by = {o.name: o for o in result.objects}
+    assert tilt == pytest.approx([by["espresso"].max_slosh_deg, by["inner"].max_slosh_deg],
+                                 rel=1e-6)
+    assert track.payload.objects[1].name == "espresso"
