@@ -26,7 +26,7 @@ from pydantic import ValidationError
 from sloshless.app.api.deps import token_matches
 from sloshless.app.errors import InvalidInputError, ServiceError, UnauthorizedError
 from sloshless.app.schemas import GoalRequest, TelemetryFrame
-from sloshless.app.viewer.geometry import VIEW_FOV_RAD
+from sloshless.app.viewer.geometry import VIEW_FOV_RAD, frame_points
 from sloshless.app.viewer.history import SIGNALS, History
 from sloshless.controller.obstacles import Obstacle, ObstacleError, parse_obstacles
 from sloshless.controller.payload import Payload
@@ -282,6 +282,19 @@ class ClientPanel:
         self._followed = (float(base[0]), float(base[1]))
         self._set_camera(position, look_at)
         self._view = (position - base, look_at - base)  # last: set, the camera is on the robot
+
+    def view_points(self, points: np.ndarray, yaw: float) -> None:
+        """The camera on ``points`` (N x 3, world, m), looking as "View robot" does from a
+        base turned by ``yaw`` (rad), framed for this client's view size (a trajectory played
+        in the view: its ghost's poses and the robot's)."""
+        cam = self.client.camera
+        aspect = cam.aspect if cam.image_height > 0 else 1.0
+        position, look_at = frame_points(points, yaw, VIEW_FOV_RAD, aspect)
+        frame = self.viewer.runtime.latest_frame()
+        base = np.array([frame.base.x, frame.base.y, 0.0]) if frame is not None else np.zeros(3)
+        self._followed = (float(base[0]), float(base[1]))
+        self._set_camera(position, look_at)
+        self._view = (position - base, look_at - base)
 
     def _set_camera(self, position: np.ndarray, look_at: np.ndarray) -> None:
         cam = self.client.camera

@@ -20,7 +20,7 @@ from __future__ import annotations
 import asyncio
 import io
 import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import trimesh
@@ -53,6 +53,10 @@ OBJECT_COLORS = ((20, 160, 150), (150, 80, 220), (60, 175, 80), (225, 70, 160), 
                  (90, 200, 240), (240, 140, 40))
 #: Colour of obstacles: warning amber.
 OBSTACLE_COLOR = (255, 170, 0)
+#: A ghost (a trajectory played in the view): the robot and its objects pale violet,
+#: translucent; its water keeps the margin colours.
+GHOST_COLOR, GHOST_OPACITY = (170, 140, 255), 0.4
+GHOST_RGBA = (*(c / 255 for c in GHOST_COLOR), GHOST_OPACITY)
 
 
 def colored_urdf(urdf: str, tray_link: str = TRAY_FRAME) -> str:
@@ -116,19 +120,24 @@ class ObjectNodes:
         scene: the viser scene.
         obj: the object.
         index: its index in the payload (picks a colour).
+        prefix: the scene path its nodes go under (``""``: the scene's root).
+        ghost: drawn as a ghost (:data:`GHOST_COLOR`, translucent), its water surface still
+            coloured by its spill margin.
     """
 
-    def __init__(self, scene: viser.SceneApi, obj: PayloadObject, index: int) -> None:
+    def __init__(self, scene: viser.SceneApi, obj: PayloadObject, index: int,
+                 prefix: str = "", ghost: bool = False) -> None:
         self.obj = obj
-        root = f"/objects/{obj.name}"
+        root = f"{prefix}/objects/{obj.name}"
         self.frame = scene.add_frame(root, show_axes=False)
         self.handles: list = []
         h = obj.height_m
-        color = OBJECT_COLORS[index % len(OBJECT_COLORS)]
+        color = GHOST_COLOR if ghost else OBJECT_COLORS[index % len(OBJECT_COLORS)]
+        solid = GHOST_OPACITY if ghost else 1.0
         if obj.shape == "box":
             self.handles.append(scene.add_box(
                 f"{root}/body", color=color, dimensions=tuple(float(v) for v in obj.size),
-                position=(0.0, 0.0, h / 2)))
+                opacity=solid, position=(0.0, 0.0, h / 2)))
         elif obj.fill_height is not None:  # an open container, maybe empty: glass, coloured rim
             r = float(obj.radius)
             self.handles.append(scene.add_cylinder(
@@ -137,18 +146,18 @@ class ObjectNodes:
             rim = trimesh.creation.annulus(r_min=r * 1.06, r_max=r * 1.2, height=min(0.008, h))
             self.handles.append(scene.add_mesh_simple(
                 f"{root}/rim", vertices=rim.vertices, faces=rim.faces, color=color,
-                position=(0.0, 0.0, h - min(0.008, h) / 2)))
+                opacity=solid, position=(0.0, 0.0, h - min(0.008, h) / 2)))
         else:
             self.handles.append(scene.add_cylinder(
-                f"{root}/body", radius=obj.radius, height=h, color=color,
+                f"{root}/body", radius=obj.radius, height=h, color=color, opacity=solid,
                 position=(0.0, 0.0, h / 2)))
         self.surface = None
         if obj.liquid:
             fill = float(obj.fill_height)
             self.handles.append(scene.add_cylinder(
                 f"{root}/water", radius=obj.radius, height=fill, color=WATER_COLOR,
-                opacity=WATER_OPACITY, position=(0.0, 0.0, fill / 2)))
-            self.surface = scene.add_cylinder(f"/water_surface/{obj.name}",
+                opacity=WATER_OPACITY * solid, position=(0.0, 0.0, fill / 2)))
+            self.surface = scene.add_cylinder(f"{prefix}/water_surface/{obj.name}",
                                               radius=obj.radius * 1.04, height=0.004,
                                               color=margin_color(1.0), side="double")
 
@@ -236,6 +245,85 @@ class ObstacleNodes:
         self.root.remove()
 
 
+class RobotNodes:
+    """The robot drawn from its URDF (its links set by joint name), its tray's outline and its
+    payload, under ``prefix``: the live robot at the scene's root, a ghost (a trajectory played
+    in the view) under a node of its own.
+
+    Args:
+        server: the viser server.
+        robot: the robot whose URDF is drawn.
+        payload: the objects on the tray.
+        prefix: the scene path the nodes go under (``""``: the root; else a frame that shows or
+            hides them all, hidden at first).
+        ghost: drawn translucent in :data:`GHOST_COLOR`.
+    """
+
+    def __init__(self, server: viser.ViserServer, robot: RobotModel, payload: Payload,
+                 prefix: str = "", ghost: bool = False) -> None:
+        self.server = server
+        self.prefix = prefix
+        self.ghost = ghost
+        scene = server.scene
+        self.root = scene.add_frame(prefix, show_axes=False, visible=False) if prefix else None
+        self._base = scene.add_frame(f"{prefix}/robot", show_axes=False)
+        urdf = yourdfpy.URDF.load(io.StringIO(colored_urdf(robot.urdf)), build_scene_graph=True,
+                                  load_meshes=True)
+        self._urdf = ViserUrdf(server, urdf, root_node_name=f"{prefix}/robot",
+                               mesh_color_override=GHOST_RGBA if ghost else None)
+        self._joint_names = self._urdf.get_actuated_joint_names()
+        self._cfg = np.zeros(len(self._joint_names))
+        self._arm_index = [self._joint_names.index(n) for n in robot.joint_names]
+        self._tray = scene.add_frame(f"{prefix}/tray_outline", show_axes=False)
+        lx, ly = (float(v) / 2 for v in robot.config.tray.size[:2])
+        corners = np.array([[lx, ly, 0.001], [-lx, ly, 0.001], [-lx, -ly, 0.001],
+                            [lx, -ly, 0.001]], np.float32)
+        scene.add_line_segments(
+            f"{prefix}/tray_outline/edge",
+            points=np.stack([corners, np.roll(corners, -1, axis=0)], 1),
+            colors=GHOST_COLOR if ghost else TRAY_EDGE_COLOR, thickness=2.0,
+            thickness_units="screen")
+        self.objects: list[ObjectNodes] = []
+        self.set_payload(payload)
+
+    def set_payload(self, payload: Payload) -> None:
+        """(Re)build the object and water nodes for ``payload``."""
+        for nodes in self.objects:
+            nodes.remove()
+        self.payload = payload
+        self.places = payload.placements()
+        self.objects = [ObjectNodes(self.server.scene, o, i, self.prefix, self.ghost)
+                        for i, o in enumerate(payload.objects)]
+
+    def place_robot(self, base: tuple[float, float, float], q: Sequence[float],
+                    tray_position: Sequence[float], tray_wxyz: Sequence[float]) -> None:
+        """The base at ``(x, y, yaw)`` (world, m, rad), the arm at ``q`` (rad, the robot's
+        joint order), the tray outline at its pose (world)."""
+        self._base.position = (float(base[0]), float(base[1]), 0.0)
+        self._base.wxyz = yaw_quat(float(base[2]))
+        self._cfg[self._arm_index] = q
+        self._urdf.update_cfg(self._cfg)
+        self._tray.position = tuple(float(v) for v in tray_position)
+        self._tray.wxyz = tuple(float(v) for v in tray_wxyz)
+
+    def place_on_tray(self, index: int, tray_position: np.ndarray,
+                      tray_wxyz: Sequence[float], normal: Sequence[float] | None = None,
+                      margin: float | None = None) -> None:
+        """Object ``index`` at its place on the tray (stacked ones on their support), its water
+        surface along ``normal`` (world; None: calm) coloured by ``margin``."""
+        self.objects[index].place(tray_position + quat_rotate(tray_wxyz, self.places[index]),
+                                  tray_wxyz, normal, margin)
+
+    @property
+    def visible(self) -> bool:
+        return self.root is None or self.root.visible
+
+    @visible.setter
+    def visible(self, on: bool) -> None:
+        if self.root is not None:
+            self.root.visible = on
+
+
 class RobotScene:
     """Scene nodes of one server, updated from frames (call from one thread).
 
@@ -256,49 +344,30 @@ class RobotScene:
                        plane_color=FLOOR_COLOR, plane_opacity=1.0, cell_color=CELL_COLOR,
                        section_color=SECTION_COLOR, section_thickness=1.5,
                        shadow_opacity=0.35, position=(0.0, 0.0, 0.0))
-        self._base = scene.add_frame("/robot", show_axes=False)
-        urdf = yourdfpy.URDF.load(io.StringIO(colored_urdf(robot.urdf)), build_scene_graph=True,
-                                  load_meshes=True)
-        self._urdf = ViserUrdf(server, urdf, root_node_name="/robot")
-        self._joint_names = self._urdf.get_actuated_joint_names()
-        self._cfg = np.zeros(len(self._joint_names))
-        self._arm_index = [self._joint_names.index(n) for n in robot.joint_names]
+        self.robot = RobotNodes(server, robot, payload)
         self._goal = scene.add_frame("/goal", axes_length=0.15, axes_radius=0.006, visible=False)
         scene.add_icosphere("/goal/marker", radius=0.03, color=GOAL_COLOR, opacity=0.8)
         self._path = scene.add_line_segments(
             "/predicted_tray_path", points=np.zeros((1, 2, 3), np.float32), colors=PATH_COLOR,
             thickness=3.0, thickness_units="screen", visible=False)
-        self._tray = scene.add_frame("/tray_outline", show_axes=False)
-        lx, ly = (float(v) / 2 for v in robot.config.tray.size[:2])
-        corners = np.array([[lx, ly, 0.001], [-lx, ly, 0.001], [-lx, -ly, 0.001],
-                            [lx, -ly, 0.001]], np.float32)
-        scene.add_line_segments(
-            "/tray_outline/edge", points=np.stack([corners, np.roll(corners, -1, axis=0)], 1),
-            colors=TRAY_EDGE_COLOR, thickness=2.0, thickness_units="screen")
-        self.objects: list[ObjectNodes] = []
         self.obstacles: dict[str, ObstacleNodes] = {}
-        self.set_payload(payload)
+
+    @property
+    def objects(self) -> list[ObjectNodes]:
+        """The live robot's object nodes, in payload order."""
+        return self.robot.objects
 
     def set_payload(self, payload: Payload) -> None:
         """(Re)build the object and water nodes for ``payload``."""
-        for nodes in self.objects:
-            nodes.remove()
-        self.payload = payload
-        self._places = payload.placements()
-        self.objects = [ObjectNodes(self.server.scene, o, i)
-                        for i, o in enumerate(payload.objects)]
+        self.robot.set_payload(payload)
 
     def update(self, frame: TelemetryFrame, goal_position: list[float] | None,
                goal_yaw: float, draggable: frozenset[str] = frozenset()) -> None:
         """Move every node to ``frame`` (batch the call in ``server.atomic()``); the obstacles
         named in ``draggable`` (the static ones) get a gizmo."""
         b = frame.base
-        self._base.position = (b.x, b.y, 0.0)
-        self._base.wxyz = yaw_quat(b.yaw)
-        self._cfg[self._arm_index] = frame.arm.q
-        self._urdf.update_cfg(self._cfg)
-        self._tray.position = tuple(float(v) for v in frame.tray.position)
-        self._tray.wxyz = tuple(float(v) for v in frame.tray.quaternion)
+        self.robot.place_robot((b.x, b.y, b.yaw), frame.arm.q, frame.tray.position,
+                               frame.tray.quaternion)
         self._place_objects(frame)
         self._place_obstacles(frame, draggable)
         if goal_position is not None:
@@ -340,4 +409,4 @@ class RobotScene:
                             w.normal if w is not None else None,
                             w.spill_margin if w is not None else None)
             else:
-                nodes.place(p_tray + quat_rotate(q_tray, self._places[i]), q_tray, None, None)
+                self.robot.place_on_tray(i, p_tray, q_tray)

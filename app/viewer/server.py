@@ -26,9 +26,11 @@ from sloshless.app.settings import Settings
 from sloshless.app.viewer.geometry import VIEW_FOV_RAD, floor_hit, frame_points
 from sloshless.app.viewer.history import History
 from sloshless.app.viewer.panel import ClientPanel
-from sloshless.app.viewer.scene import RobotScene, robot_points
+from sloshless.app.viewer.scene import RobotNodes, RobotScene, robot_points
+from sloshless.app.viewer.trajectory_playback import PlaybackFrames, Playing, TrajectoryPlayer
 from sloshless.controller.kinematics import TRAY_FRAME
 from sloshless.controller.payload import Payload
+from sloshless.controller.trajectory_check import CheckTrack
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +64,8 @@ class Viewer:
         self._thread: threading.Thread | None = None
         self._updates: deque[float] = deque(maxlen=1000)
         self.payload: Payload = runtime.payload
+        self.player: TrajectoryPlayer | None = None
+        self._player_lock = threading.Lock()
         p, _ = runtime.robot.frame_pose((0.0, 0.0, 0.0), runtime.robot.home, TRAY_FRAME)
         self.home_tray_z = round(float(p[2]), 3)
 
@@ -122,6 +126,62 @@ class Viewer:
         if self.server is not None:
             self.server.stop()
             self.server = None
+        self.player = None
+
+    # ----------------------------------------------------------------- trajectory playback
+    def play_trajectory(self, track: CheckTrack, label: str = "", speed: float = 1.0,
+                        loop: bool = False, verdict: object = None) -> Playing:
+        """Play a checked trajectory (``track``, :func:`check_with_track`) as a ghost in the
+        view from now, at ``speed`` times real time (:mod:`app.viewer.trajectory_playback`);
+        the ghost carries the payload the check judged. Replaces what plays.
+
+        Raises:
+            RuntimeError: the view is not running.
+        """
+        with self._player_lock:
+            if self.server is None:
+                raise RuntimeError("the 3D view is not running")
+            if self.player is None:  # made on first use: a second URDF's meshes
+                self.player = TrajectoryPlayer(RobotNodes(
+                    self.server, self.runtime.robot, track.payload, prefix="/playback",
+                    ghost=True))
+            elif (self.player.ghost.payload.model_dump(mode="json")
+                  != track.payload.model_dump(mode="json")):  # (its fields hold arrays)
+                with self.server.atomic():
+                    self.player.ghost.set_payload(track.payload)
+            frames = PlaybackFrames.from_track(track, self.settings.viewer_hz, label)
+            playing = self.player.play(frames, speed, loop, verdict)
+        self._frame_playback(frames, track.payload)
+        return playing
+
+    def _frame_playback(self, frames: PlaybackFrames, payload: Payload) -> None:
+        """Every client's camera on the played trajectory: its ghost at the start, halfway and
+        at the end, and the robot where it stands."""
+        with self.runtime.check_robot() as robot:
+            pts = [robot_points(robot, tuple(frames.base[k]), list(frames.q[k]), payload)
+                   for k in (0, frames.t.size // 2, frames.t.size - 1)]
+            live = self.runtime.latest_frame()
+            if live is not None:
+                pts.append(robot_points(robot, (live.base.x, live.base.y, live.base.yaw),
+                                        list(live.arm.q), self.payload))
+        with self._panels_lock:
+            panels = list(self.panels.values())
+        for panel in panels:
+            try:
+                panel.view_points(np.concatenate(pts), float(frames.base[0, 2]))
+            except Exception:  # a client gone meanwhile
+                log.debug("framing a playback", exc_info=True)
+
+    def stop_playback(self) -> None:
+        """Hide the ghost; nothing plays."""
+        with self._player_lock:
+            if self.player is not None:
+                self.player.stop()
+
+    def playback_status(self) -> tuple[Playing | None, float]:
+        """What plays (None: nothing) and its time now, s from its start."""
+        player = self.player
+        return player.status() if player is not None else (None, 0.0)
 
     def health(self) -> ViewerHealth:
         now = time.perf_counter()
@@ -187,6 +247,13 @@ class Viewer:
                 except Exception:
                     log.exception("viewer update")
                 k += 1
+            player = self.player
+            if player is not None and self.server is not None:
+                try:
+                    with self.server.atomic():
+                        player.step()
+                except Exception:
+                    log.exception("trajectory playback")
             deadline += period
             now = time.perf_counter()
             if deadline < now - period:
