@@ -14,7 +14,7 @@ from sloshless.app.errors import InvalidInputError
 from sloshless.app.schemas import payload_error_field
 from sloshless.controller.kinematics import RobotModel
 from sloshless.controller.payload import as_payload
-from sloshless.controller.trajectory_check import check_trajectory
+from sloshless.controller.trajectory_check import CheckTrack, check_with_track
 from sloshless.controller.trajectory_schema import CheckResult, TrajectoryCheckRequest
 
 if TYPE_CHECKING:
@@ -56,12 +56,17 @@ class TrajectoryChecks:
         Raises:
             InvalidInputError: the check refuses the input (e.g. a payload off the tray).
         """
+        return self.check_with_track(req)[0]
+
+    def check_with_track(self, req: TrajectoryCheckRequest) -> tuple[CheckResult, CheckTrack]:
+        """:meth:`check_trajectory`'s verdict and what the check replayed (its robot, tray and
+        water, sample by sample: :class:`CheckTrack`)."""
         with self.check_robot() as robot:
             given = req.payload or req.cup
             try:
                 payload = (self.scene.model if given is None else
                            as_payload(given).with_tray_friction(self.scene.tray_friction))
-                return check_trajectory(req, robot=robot, payload=payload)
+                return check_with_track(req, robot=robot, payload=payload)
             except ValueError as exc:
                 msg = str(exc).removeprefix("payload: ")
                 if msg.startswith("payload["):

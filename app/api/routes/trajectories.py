@@ -1,7 +1,8 @@
 """``POST /api/trajectories/check``: the spill check of a posted joint trajectory;
 ``POST /api/trajectories/retime``: the same path retimed so that it passes
 (:mod:`controller.retime`); ``POST /api/trajectories/execute``: one that passes run on the robot
-through the control loop, as a goal.
+through the control loop, as a goal; ``/api/trajectories/playback``: one played in the 3D view
+as the check sees it (a ghost of the robot, the water tilting), started, followed and stopped.
 
 The body is a MoveIt-style ``JointTrajectory`` (base as joints ``base_x``, ``base_y``,
 ``base_yaw`` plus the arm joints, by name), optionally with a cup and replay options; see
@@ -13,12 +14,12 @@ from __future__ import annotations
 
 import threading
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from pydantic import BaseModel, Field
 
 from sloshless.app.api.deps import AuthDep, RuntimeDep
 from sloshless.app.api.routes.common import errors
-from sloshless.app.errors import InvalidInputError
+from sloshless.app.errors import ConflictError, InvalidInputError
 from sloshless.app.goals import goal_response
 from sloshless.app.runtime.trajectories import trajectory_error
 from sloshless.app.schemas import GoalResponse
@@ -120,3 +121,86 @@ def execute(body: TrajectoryExecuteRequest, runtime: RuntimeDep) -> GoalResponse
             f"{verdict.first_violation() or 'it breaks a limit'}; retime it "
             "(POST /api/trajectories/retime) first", field="joint_trajectory")
     return goal_response(runtime.execute_trajectory(body, body.timeout_s))
+
+
+class TrajectoryPlayRequest(TrajectoryCheckRequest):
+    """A trajectory to play in the 3D view (the check's body), and how.
+
+    Attributes:
+        speed: playback speed, times real time.
+        loop: play it again and again until stopped.
+        label: what to call it (the page: the file's name, "retimed").
+    """
+
+    speed: float = Field(1.0, ge=0.05, le=10.0, description="times real time")
+    loop: bool = False
+    label: str = Field("", max_length=120)
+
+
+class PlaybackStatus(BaseModel):
+    """What the 3D view plays.
+
+    Attributes:
+        playing: a trajectory is shown (playing, or holding its last frame).
+        label: its label.
+        t_s: where it is, s from its start.
+        played_s: its length as played: the trajectory and the check's settling time, s.
+        frames: frames drawn at the view's rate.
+        speed: times real time.
+        loop: it loops.
+        verdict: the check's verdict on it (None when nothing plays).
+    """
+
+    playing: bool
+    label: str = ""
+    t_s: float = Field(0.0, description="s")
+    played_s: float = Field(0.0, description="s")
+    frames: int = 0
+    speed: float = 1.0
+    loop: bool = False
+    verdict: CheckResult | None = None
+
+
+def _viewer(request: Request):
+    viewer = getattr(request.app.state, "viewer", None)
+    if viewer is None or viewer.server is None:
+        raise ConflictError("the 3D view is off (settings.viewer): nothing can be played",
+                            field="viewer")
+    return viewer
+
+
+def _status(viewer) -> PlaybackStatus:
+    p, t = viewer.playback_status()
+    if p is None:
+        return PlaybackStatus(playing=False)
+    return PlaybackStatus(playing=True, label=p.frames.label, t_s=t,
+                          played_s=p.frames.duration_s, frames=int(p.frames.t.size),
+                          speed=p.speed, loop=p.loop, verdict=p.verdict)
+
+
+@router.post("/playback", response_model=PlaybackStatus, responses=errors(400, 401, 409, 413, 422),
+             summary="Play a trajectory in the 3D view")
+def play(body: TrajectoryPlayRequest, request: Request, runtime: RuntimeDep) -> PlaybackStatus:
+    """Check the trajectory (as ``/check``) and play it in the 3D view from now: a translucent
+    ghost of the robot follows it with the payload the check judged, each liquid's surface
+    tilted as the check's pendulum has it and coloured by its spill margin (red at the rim),
+    then holds the last frame. The robot is not moved. Replaces what plays; 409 when the 3D
+    view is off."""
+    viewer = _viewer(request)
+    verdict, track = runtime.check_with_track(body)
+    viewer.play_trajectory(track, body.label, body.speed, body.loop, verdict)
+    return _status(viewer)
+
+
+@router.get("/playback", response_model=PlaybackStatus, responses=errors(401, 409))
+def playback(request: Request) -> PlaybackStatus:
+    """What the 3D view plays, and where it is."""
+    return _status(_viewer(request))
+
+
+@router.delete("/playback", response_model=PlaybackStatus, responses=errors(401, 409))
+def stop_playback(request: Request) -> PlaybackStatus:
+    """Hide the played trajectory's ghost: nothing plays."""
+    viewer = _viewer(request)
+    viewer.stop_playback()
+    return _status(viewer)

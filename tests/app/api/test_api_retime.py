@@ -30,3 +30,15 @@ def test_retime_refuses_a_path_outside_the_joint_limits(client: TestClient) -> N
     r = client.post("/api/trajectories/retime", json=data)
     assert r.status_code in (400, 422), r.text
     assert "j2n6s300_joint_2" in r.text
+
+
+def test_playback_needs_the_3d_view_and_a_valid_body(client: TestClient) -> None:
+    """Without the viewer (this client's settings) nothing can be played: 409 naming why; a
+    bad speed is refused before that (422 naming the field)."""
+    dash = json.loads((EXAMPLES / "violent_dash.json").read_text())
+    r = client.post("/api/trajectories/playback", json=dash)
+    assert r.status_code == 409 and "3D view is off" in r.text, r.text
+    for method in ("GET", "DELETE"):
+        assert client.request(method, "/api/trajectories/playback").status_code == 409
+    r = client.post("/api/trajectories/playback", json={**dash, "speed": 0.0})
+    assert r.status_code == 422 and "speed" in r.text, r.text
