@@ -425,7 +425,8 @@ $("traj-file").addEventListener("change", async (ev) => {
     $("traj-loaded").textContent = "–";
     $("traj-error").textContent = `${file.name}: not JSON (${e.message})`;
   }
-  for (const id of ["traj-check", "traj-retime", "traj-run"]) $(id).disabled = traj.body === null;
+  for (const id of ["traj-check", "traj-retime", "traj-run", "traj-play"]) $(id).disabled = traj.body === null;
+  $("traj-play-retimed").disabled = true;
 });
 
 $("traj-check").addEventListener("click", async () => {
@@ -448,7 +449,41 @@ $("traj-retime").addEventListener("click", async () => {
     setVerdict("traj-retimed", r.passes
       ? `passes · ${fmt(r.duration_s, 2)} s (was ${fmt(r.original_duration_s, 2)} s) · ${fmt(r.solve_ms, 0)} ms`
       : `still ${verdictText(r.verdict)}`, r.passes);
+    $("traj-play-retimed").disabled = traj.retimed === null;
   } catch (e) { $("traj-retimed").textContent = "–"; $("traj-error").textContent = e.message; }
+});
+
+// Played in the 3D view (/playback): a ghost of the robot, the water tilting as the check sees
+// it; its progress polled while it plays.
+let playPoll = null;
+function showPlayback(p) {
+  if (!p.playing) { $("traj-playing").textContent = "–"; $("traj-stop").disabled = true; return false; }
+  const v = p.verdict;
+  const what = v ? (v.spills ? "spills" : "passes") : "";
+  setVerdict("traj-playing", `${p.label} · ${fmt(p.t_s, 2)} / ${fmt(p.played_s, 2)} s · ${p.speed}× · ${what}`,
+    v ? !v.spills : undefined);
+  $("traj-stop").disabled = false;
+  return p.loop || p.t_s < p.played_s;
+}
+async function pollPlayback() {
+  try {
+    if (!showPlayback(await api("GET", "/api/trajectories/playback"))) { clearInterval(playPoll); playPoll = null; }
+  } catch (e) { clearInterval(playPoll); playPoll = null; }
+}
+async function play(body, label) {
+  $("traj-error").textContent = "";
+  try {
+    const p = await api("POST", "/api/trajectories/playback",
+      { ...body, label, speed: Number($("traj-speed").value) });
+    showPlayback(p);
+    if (playPoll === null) playPoll = setInterval(pollPlayback, 200);
+  } catch (e) { $("traj-error").textContent = e.message; }
+}
+$("traj-play").addEventListener("click", () => play(traj.body, $("traj-file").files[0]?.name || "trajectory"));
+$("traj-play-retimed").addEventListener("click", () => play(traj.retimed, "retimed"));
+$("traj-stop").addEventListener("click", async () => {
+  try { await api("DELETE", "/api/trajectories/playback"); } catch (e) { $("traj-error").textContent = e.message; }
+  showPlayback({ playing: false });
 });
 
 $("traj-run").addEventListener("click", async () => {

@@ -333,7 +333,8 @@ def test_one_operator_page_at_1280x760_and_on_a_phone(service: Service, browser,
 def test_operator_page_checks_retimes_and_runs_a_trajectory(service: Service, browser,
                                                            tmp_path: Path) -> None:
     """The page's trajectory card: a MoveIt file loaded (violent_dash: it spills as timed),
-    checked, retimed (it passes), and the retimed one run on the twin as a goal, reached."""
+    checked, retimed (it passes), both played in the 3D view, and the retimed one run on the
+    twin as a goal, reached."""
     _reset(service)
     page = view_page(browser, service.viser_port, viewport={"width": 1280, "height": 760})
     page.set_default_timeout(120_000)
@@ -347,6 +348,25 @@ def test_operator_page_checks_retimes_and_runs_a_trajectory(service: Service, br
     assert "spill" in page.locator("#traj-verdict").inner_text()
     page.click("#traj-retime")
     page.wait_for_selector("#traj-retimed.s-reached:has-text('passes')", timeout=120_000)
+    # both played in the 3D view: a ghost of the robot, the water as the check sees it
+    page.click("#traj-play")
+    page.wait_for_selector("#traj-playing.s-failed:has-text('violent_dash.json')")
+    page.select_option("#traj-speed", "0.25")
+    page.click("#traj-play-retimed")
+    page.wait_for_selector("#traj-playing.s-reached:has-text('retimed')")
+    shown = service.http.get("/api/trajectories/playback").json()
+    assert shown["playing"] and shown["label"] == "retimed" and shown["speed"] == 0.25, shown
+    assert shown["verdict"]["spills"] is False and shown["frames"] > 30
+    assert 0.0 <= shown["t_s"] <= shown["played_s"] == pytest.approx(
+        shown["verdict"]["checked_s"], abs=1e-6)
+    page.wait_for_timeout(2500)  # the ghost under way, in the screenshot
+    _shot(page, tmp_path, "page-trajectory-playback.png")
+    bad = service.http.post("/api/trajectories/playback",
+                            json={**json.loads(dash.read_text()), "speed": -1})
+    assert bad.status_code == 422 and "speed" in bad.text
+    assert service.http.get("/api/trajectories/playback").json()["label"] == "retimed"
+    page.click("#traj-stop")
+    wait_for(lambda: not service.http.get("/api/trajectories/playback").json()["playing"])
     known = {g["id"] for g in service.http.get("/api/goals").json()}
     page.click("#traj-run")
     page.wait_for_selector("#traj-loaded:has-text('running as goal')", timeout=30_000)
