@@ -23,9 +23,9 @@ The seed checks each MoveIt plan this way and re-plans when it spills. Steps:
 5. Contact margins (:func:`controller.nonprehensile.support_margins`) of every contact
    (``Payload.contacts``: each object with all stacked on it, on its support) at the assembly's
    centre of mass, with the horizontal shift of that centre by its liquids' slosh bobs (their
-   vertical shift, second order in the slosh angle, is left out); joint position and rate
-   limits of the j2n6s300, Jackal speed limits and its nonholonomic constraint (no sideways
-   motion).
+   vertical shift, second order in the slosh angle, is left out); the robot's joint position
+   and rate limits, its base's speed limits (:func:`base_speed_limits`) and, for a
+   differential drive, its nonholonomic constraint (no sideways motion).
 
 The robot is taken to be at rest before the first point and after the last (the water starts
 calm and settles with the robot standing still). A first point whose given velocities are not
@@ -240,6 +240,18 @@ def _violation(kind: str, mask: np.ndarray, t: np.ndarray, dt: float, values: np
                      worst=value, limit=float(limit), unit=unit)
 
 
+def base_speed_limits(robot: RobotModel, opts: CheckOptions) -> tuple[float, float]:
+    """``(speed m/s, yaw rate rad/s)`` the check holds the base to: the options' where they
+    give them, else the robot description's base speed limits (0 for a fixed base: it does
+    not move)."""
+    lim = robot.description.base_limits
+    v = opts.base_max_speed if opts.base_max_speed is not None else \
+        (float(lim.speed.linear) if lim is not None else 0.0)
+    w = opts.base_max_yaw_rate if opts.base_max_yaw_rate is not None else \
+        (float(lim.speed.angular) if lim is not None else 0.0)
+    return v, w
+
+
 def _limit_violations(robot: RobotModel, t: np.ndarray, dt: float, q: np.ndarray,
                       dq: np.ndarray, base_v: np.ndarray, base_lat: np.ndarray,
                       base_w: np.ndarray, opts: CheckOptions) -> list[Violation | None]:
@@ -257,16 +269,17 @@ def _limit_violations(robot: RobotModel, t: np.ndarray, dt: float, q: np.ndarray
         speed = np.abs(dq[:, i])
         found.append(_violation("velocity_limit", speed > lim * (1 + tol), t, dt, speed, "max",
                                 lim, "rad/s", name))
+    v_max, w_max = base_speed_limits(robot, opts)
     speed = np.abs(base_v)
-    found.append(_violation("velocity_limit", speed > opts.base_max_speed * (1 + tol), t, dt,
-                            speed, "max", opts.base_max_speed, "m/s", "base forward speed"))
+    found.append(_violation("velocity_limit", speed > v_max * (1 + tol), t, dt,
+                            speed, "max", v_max, "m/s", "base forward speed"))
     rate = np.abs(base_w)
-    found.append(_violation("velocity_limit", rate > opts.base_max_yaw_rate * (1 + tol), t, dt,
-                            rate, "max", opts.base_max_yaw_rate, "rad/s", "base yaw rate"))
+    found.append(_violation("velocity_limit", rate > w_max * (1 + tol), t, dt,
+                            rate, "max", w_max, "rad/s", "base yaw rate"))
     lat = np.abs(base_lat)
     if robot.base_motion.holonomic:  # it moves sideways, within the same speed limit
-        found.append(_violation("velocity_limit", lat > opts.base_max_speed * (1 + tol), t, dt,
-                                lat, "max", opts.base_max_speed, "m/s", "base sideways speed"))
+        found.append(_violation("velocity_limit", lat > v_max * (1 + tol), t, dt,
+                                lat, "max", v_max, "m/s", "base sideways speed"))
     else:
         found.append(_violation("nonholonomic", lat > opts.lateral_speed_tolerance, t, dt, lat,
                                 "max", opts.lateral_speed_tolerance, "m/s",

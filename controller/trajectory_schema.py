@@ -208,8 +208,12 @@ class CheckOptions(StrictModel):
                              description="fraction of the friction coefficient held back")
     limit_tolerance: float = Field(1e-3, ge=0.0, le=0.2,
                                    description="relative slack on joint position/velocity limits")
-    base_max_speed: float = Field(2.0, gt=0.0, description="Jackal forward speed limit, m/s")
-    base_max_yaw_rate: float = Field(4.0, gt=0.0, description="Jackal yaw-rate limit, rad/s")
+    base_max_speed: float | None = Field(
+        None, gt=0.0, description="base speed limit (forward; an omni base's sideways too), "
+        "m/s; default the robot description's (base.limits.speed.linear)")
+    base_max_yaw_rate: float | None = Field(
+        None, gt=0.0, description="base yaw-rate limit, rad/s; default the robot "
+        "description's (base.limits.speed.angular)")
     lateral_speed_tolerance: float = Field(
         0.01, ge=0.0, description="sideways base speed tolerated before 'nonholonomic', m/s")
     velocity_step_tolerance: float = Field(

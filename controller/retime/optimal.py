@@ -37,6 +37,7 @@ from sloshless.controller.payload import Payload
 from sloshless.controller.retime.constraints import build_rows, path_motion, point_force
 from sloshless.controller.retime.path import TrajectoryPath
 from sloshless.controller.slosh import SloshParams, slosh_rhs, spill_margin_sq
+from sloshless.controller.trajectory_check import base_speed_limits
 from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
 
 
@@ -116,7 +117,7 @@ def optimal_along_path(request: TrajectoryCheckRequest, payload: Payload,
                                     "mass": 0.01, "friction": 1.0}]),
         mu_margin=0.0, tip_keep=1.0, water_keep=1.0, fz_min=0.0,
         rate_limits=np.asarray(robot.velocity_limits), acc_limits=np.full(robot.n_arm, 10.0),
-        base_limits=(opts.base_max_speed, opts.base_max_yaw_rate, 20.0, 25.0),
+        base_limits=(*base_speed_limits(robot, opts), 20.0, 25.0),
         joint_names=list(jt.joint_names), base_cols=tuple(jt.base_column(c) for c in range(3)),
         arm_joints=robot.joint_names)
     accel = np.array([k == "accel" for k, _ in rows.kinds])

@@ -1,13 +1,13 @@
 """Seeded random MoveIt-style trajectories for ``sloshless bench retime``.
 
 A path through 2-6 joint-space waypoints from the arm's home (the arm joints moved at random
-up to ``arm_step`` rad per waypoint, joints 2 and 3 kept well inside their limits, then the wrist
-moved the least to bring the tray level: a carrying plan keeps it so), optionally with the
-base driving straight ahead or back along its heading (``base_x`` only: a Jackal cannot move
-sideways, and a path that does is no timing's to fix). Timed as a planner's time
-parameterisation would (each segment at a nominal fraction of the joint rate limits, a cubic
-spline through the waypoints, at rest at both ends) and sampled at ``points`` instants with
-positions and velocities, as a ``JointTrajectory`` file.
+up to ``arm_step`` rad per waypoint, kept well inside their limits, then the wrist, the last
+three joints, moved the least to bring the tray level: a carrying plan keeps it so), optionally
+with a mobile base driving straight ahead or back along its heading (``base_x`` only: a
+differential drive cannot move sideways, and a path that does is no timing's to fix). Timed as
+a planner's time parameterisation would (each segment at a nominal fraction of the robot's joint
+rate and base speed limits, a cubic spline through the waypoints, at rest at both ends) and
+sampled at ``points`` instants with positions and velocities, as a ``JointTrajectory`` file.
 """
 
 from __future__ import annotations
@@ -21,9 +21,20 @@ from sloshless.controller.kinematics import RobotModel, default_model
 from sloshless.controller.trajectory_check import tray_motion
 from sloshless.controller.trajectory_schema import BASE_JOINTS
 
-#: Each arm joint's share of ``arm_step`` for a 6-joint arm (the shoulder and elbow tilt the
-#: tray the most; the last three are the wrist, which levels the tray).
-_STEP = np.array([1.0, 0.6, 0.6, 0.3, 0.3, 0.3])
+#: The wrist: the last joints, which level the tray after each random move.
+WRIST_JOINTS = 3
+#: Shares of ``arm_step``: the first joint (the arm's turn), the joints between it and the
+#: wrist (they tilt the tray the most), the wrist.
+_TURN_SHARE, _MID_SHARE, _WRIST_SHARE = 1.0, 0.6, 0.3
+
+
+def step_shares(n_arm: int) -> np.ndarray:
+    """Each arm joint's share of ``arm_step`` (root to tip) for an arm of ``n_arm`` joints."""
+    if n_arm < WRIST_JOINTS + 1:
+        raise ValueError(f"random paths need an arm of at least {WRIST_JOINTS + 1} joints (a "
+                         f"wrist of {WRIST_JOINTS} to level the tray), the robot has {n_arm}")
+    return np.array([_TURN_SHARE] + [_MID_SHARE] * (n_arm - 1 - WRIST_JOINTS)
+                    + [_WRIST_SHARE] * WRIST_JOINTS)
 
 
 def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
@@ -41,17 +52,18 @@ def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, wit
         with_base: the base joints too (``base_x`` moving, ``base_y``, ``base_yaw`` at 0).
         arm_step: largest move of an arm joint between waypoints, rad.
         base_step: largest base move between waypoints, m.
-        nominal: fraction of the rate limits (arm: Kinova's; base: 2 m/s) the segments are
-            timed at.
-        robot: the robot model for the tilt (default :func:`default_model`).
+        nominal: fraction of the robot's rate limits (each arm joint's; the base's speed) the
+            segments are timed at.
+        robot: the robot model (default :func:`default_model`).
 
     Raises:
         RuntimeError: no level path in ``tries`` draws.
+        ValueError: ``with_base`` for a fixed base, or an arm without a wrist to level with.
     """
     robot = robot or default_model()
-    if robot.n_arm != _STEP.size:
-        raise ValueError(f"random paths are drawn for {_STEP.size}-joint arms, the robot has "
-                         f"{robot.n_arm}")
+    step_shares(robot.n_arm)
+    if with_base and robot.description.base_limits is None:
+        raise ValueError(f"with_base: the robot's base is {robot.base_kind}: it does not move")
     for _ in range(tries):
         data = _draw(rng, points, waypoints, with_base, arm_step, base_step, nominal, robot)
         if _max_tilt_deg(robot, data) <= max_tilt_deg:
@@ -76,12 +88,15 @@ def _tray_normal(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 def _levelled(robot: RobotModel, q: np.ndarray) -> np.ndarray:
-    """``q`` with the wrist (joints 4-6) moved the least to bring the tray level."""
-    def tilt(wrist: np.ndarray) -> np.ndarray:
-        return _tray_normal(robot, np.concatenate([q[:3], wrist]))[:2]
+    """``q`` with the wrist (the last :data:`WRIST_JOINTS`) moved the least to bring the tray
+    level."""
+    k = q.size - WRIST_JOINTS
 
-    sol = least_squares(tilt, q[3:], xtol=1e-10, ftol=1e-10)
-    return np.concatenate([q[:3], sol.x])
+    def tilt(wrist: np.ndarray) -> np.ndarray:
+        return _tray_normal(robot, np.concatenate([q[:k], wrist]))[:2]
+
+    sol = least_squares(tilt, q[k:], xtol=1e-10, ftol=1e-10)
+    return np.concatenate([q[:k], sol.x])
 
 
 def _draw(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
@@ -89,7 +104,7 @@ def _draw(rng: np.random.Generator, points: int, waypoints: int, with_base: bool
     W = [np.array(robot.home, dtype=float)]
     base = [0.0]
     for _ in range(waypoints - 1):
-        q = W[-1] + rng.uniform(-1.0, 1.0, robot.n_arm) * arm_step * _STEP
+        q = W[-1] + rng.uniform(-1.0, 1.0, robot.n_arm) * arm_step * step_shares(robot.n_arm)
         for i, (lower, upper) in enumerate(zip(robot.lower, robot.upper, strict=True)):
             if np.isfinite(lower) and np.isfinite(upper):
                 pad = 0.15 * (upper - lower)
@@ -101,7 +116,8 @@ def _draw(rng: np.random.Generator, points: int, waypoints: int, with_base: bool
     rates = nominal * np.asarray(robot.velocity_limits)
     seg = np.max(np.abs(np.diff(W, axis=0)) / rates, axis=1)
     if with_base:
-        seg = np.maximum(seg, np.abs(np.diff(B)) / (nominal * 2.0))
+        speed = float(robot.description.base_limits.speed.linear)
+        seg = np.maximum(seg, np.abs(np.diff(B)) / (nominal * speed))
     seg = np.maximum(seg, 0.2) * 1.5  # room to speed up and slow down in each
     t = np.concatenate([[0.0], np.cumsum(seg)])
     cols = np.column_stack([B, np.zeros_like(B), np.zeros_like(B), W]) if with_base else W

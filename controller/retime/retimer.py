@@ -52,7 +52,7 @@ from sloshless.controller.retime.constraints import U_BOUND, RowsConstraint, bui
 from sloshless.controller.retime.path import RetimeError, TrajectoryPath, check_joint_limits, grid
 from sloshless.controller.retime.surrogate import WaterSurrogate
 from sloshless.controller.slosh import SloshParams
-from sloshless.controller.trajectory_check import check_trajectory
+from sloshless.controller.trajectory_check import base_speed_limits, check_trajectory
 from sloshless.controller.trajectory_schema import (
     CheckOptions,
     CheckResult,
@@ -249,7 +249,7 @@ def retime(request: TrajectoryCheckRequest, robot: RobotModel | None = None,
         water_keep=opts.water_keep, fz_min=opts.fz_min,
         rate_limits=keep * np.asarray(robot.velocity_limits),
         acc_limits=np.full(robot.n_arm, opts.arm_acceleration),
-        base_limits=(keep * check_opts.base_max_speed, keep * check_opts.base_max_yaw_rate,
+        base_limits=(*(keep * v for v in base_speed_limits(robot, check_opts)),
                      opts.base_acceleration, opts.base_yaw_acceleration),
         joint_names=list(jt.joint_names), base_cols=tuple(jt.base_column(c) for c in range(3)),
         arm_joints=robot.joint_names)

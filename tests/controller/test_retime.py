@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sloshless.controller.cup import CupConfig
 from sloshless.controller.kinematics import default_model
 from sloshless.controller.nonprehensile import support_margins
 from sloshless.controller.payload import Payload
@@ -139,3 +140,42 @@ def test_the_optimum_along_the_path_is_below_the_retimed_duration(robot, dash, d
     assert opt.success, opt.status
     assert 0.66 * dash_retimed.duration_s < opt.duration_s < dash_retimed.duration_s
     assert opt.sd[0] == 0.0 and opt.sd[-1] == 0.0 and np.all(opt.sd[1:-1] > 0)
+
+
+@pytest.mark.parametrize(("name", "with_base"), [("jackal-gen3", True), ("ridgeback-ur5e", True),
+                                                 ("table-ur5e", False)])
+def test_random_paths_are_drawn_for_any_arm_and_retimed(name: str, with_base: bool) -> None:
+    """``bench retime --robot``'s paths: the robot's own joints (a 7-joint Gen3 too), the tray
+    level within 8 deg along them, the base moving only where it can, timed within the robot's
+    rate limits; and they retime to a timing that passes."""
+    from sloshless.controller.angles import tilts_of
+    from sloshless.controller.retime.random_paths import random_trajectory, step_shares
+    from sloshless.controller.trajectory_check import tray_motion
+    from tests.robots import shipped_robot
+
+    robot = shipped_robot(name)
+    data = random_trajectory(np.random.default_rng(3), 80, 4, with_base, robot=robot)
+    req = parse_request(data, arm=robot.joint_names)
+    jt = req.joint_trajectory
+    assert jt.joint_names[-robot.n_arm:] == list(robot.joint_names)
+    assert (jt.base_column(0) is not None) == with_base
+    q = np.array([p.positions for p in jt.points])[:, -robot.n_arm:]
+    z = np.zeros((len(q), 3))
+    R = tray_motion(robot, z, z, z, q, np.zeros_like(q), np.zeros_like(q))["R"]
+    assert np.degrees(tilts_of(R)).max() <= 8.0
+    shares = step_shares(robot.n_arm)
+    assert shares.size == robot.n_arm and shares[-3:].tolist() == [0.3] * 3
+    original = check_trajectory(req, robot, payload=Payload.from_cup(CupConfig()))
+    assert "velocity_limit" not in {v.kind for v in original.violations}
+    res = retime(req, robot=robot, payload=Payload.from_cup(CupConfig()), original=original)
+    assert res.passes
+
+
+def test_random_paths_refuse_what_the_robot_cannot_do() -> None:
+    from sloshless.controller.retime.random_paths import random_trajectory, step_shares
+    from tests.robots import shipped_robot
+
+    with pytest.raises(ValueError, match="fixed: it does not move"):
+        random_trajectory(np.random.default_rng(0), 50, 3, True, robot=shipped_robot("table-ur5e"))
+    with pytest.raises(ValueError, match="at least 4 joints"):
+        step_shares(3)

@@ -288,14 +288,25 @@ def test_a_dash_from_full_speed_is_a_velocity_step_and_spills_at_its_start(n) ->
     assert "velocity_step" not in _kinds(plain) and plain.water_spilled
 
 
+def test_the_base_is_held_to_the_robot_files_speed_limits() -> None:
+    """The Jackal's 1.9 m/s (base.limits.speed.linear), unless the options say otherwise."""
+    d = _dash(11, 1.0, v=1.95)
+    r = check_trajectory(parse_request(d))
+    limit = _by_kind(r, "velocity_limit")
+    assert [v.detail for v in limit] == ["base forward speed"] and limit[0].limit == 1.9
+    d["options"] = {"base_max_speed": 2.0}
+    assert not _by_kind(check_trajectory(parse_request(d)), "velocity_limit")
+
+
 def test_end_velocities_given_without_the_others_clamp_the_spline() -> None:
     """Velocities only at the first and last points: the spline starts and ends at them (it
-    was clamped at rest, which let the dash overshoot 2 m/s between the points instead)."""
-    d = _dash(11, 1.0, velocities=False)
+    was clamped at rest, which let the dash overshoot 1.8 m/s between the points instead, past
+    the Jackal's 1.9 m/s)."""
+    d = _dash(11, 1.0, v=1.8, velocities=False)
     for p in (d["points"][0], d["points"][-1]):
-        p["velocities"] = [2.0] + [0.0] * 8
+        p["velocities"] = [1.8] + [0.0] * 8
     r = check_trajectory(parse_request(d))
-    assert r.max_tray_speed_mps == pytest.approx(2.0, abs=1e-6)  # a straight 2 m/s line
+    assert r.max_tray_speed_mps == pytest.approx(1.8, abs=1e-6)  # a straight 1.8 m/s line
     assert "velocity_limit" not in _kinds(r)
     assert _by_kind(r, "velocity_step")[0].count == 2
 

@@ -1,11 +1,12 @@
 """``sloshless bench retime``: retime seeded random MoveIt-style trajectories
 (:mod:`controller.retime.random_paths`: 2-6 waypoints, 50-1000 points, arm only and with the
-base) for each shipped payload; per trajectory and in summary: ``solve_ms`` (p50/p99, and at 200
-points; ``solve_cpu_ms`` the process's CPU time, what ``solve_ms`` is on an idle core), the
-duration's ratio to the uniform scaling (``ratio_to_uniform``: what ``sloshless retime``
-returns, never above 1 as it falls back on the uniform scaling; ``retimed_ratio_to_uniform``:
-TOPP-RA's own), passes, and the twin's replay of the returned trajectory (``sloshless sim
-replay``: spilled, peak slip, fell; ``--no-replay`` skips it)."""
+base, for the robot of ``--robot``: a fixed one's arm only) for each shipped payload; per
+trajectory and in summary: ``solve_ms`` (p50/p99, and at 200 points; ``solve_cpu_ms`` the
+process's CPU time, what ``solve_ms`` is on an idle core), the duration's ratio to the uniform
+scaling (``ratio_to_uniform``: what ``sloshless retime`` returns, never above 1 as it falls back
+on the uniform scaling; ``retimed_ratio_to_uniform``: TOPP-RA's own), passes, and the twin's
+replay of the returned trajectory (``sloshless sim replay``: spilled, peak slip, fell;
+``--no-replay`` skips it)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import time
 
 import numpy as np
 
-from sloshless.app.commands._args import error
+from sloshless.app.commands._args import add_robot_option, error, robot_model
 from sloshless.app.commands.bench._report import report
 
 #: The payloads: the default cup and every shipped scenario's own.
@@ -50,6 +51,7 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
                    help="do not play the retimed trajectories on the twin (sloshless sim "
                    "replay: spills, slip over 5 mm, falls)")
     p.add_argument("--no-progress", action="store_true", help="no line per trajectory on stderr")
+    add_robot_option(p)
     p.set_defaults(func=run_retime)
 
 
@@ -71,7 +73,6 @@ def _pct(values: list[float], q: float) -> float | None:
 
 def run_retime(args: argparse.Namespace) -> int:
     from sloshless.app.commands.bench.mpc import bench_payload
-    from sloshless.controller.kinematics import default_model
     from sloshless.controller.retime import prefer_uniform, retime, uniform_scaling
     from sloshless.controller.retime.random_paths import random_trajectory
     from sloshless.controller.trajectory_check import check_trajectory, parse_request
@@ -87,16 +88,20 @@ def run_retime(args: argparse.Namespace) -> int:
         return error("bench retime", str(exc))
     if not payloads:
         return error("bench retime", "--payloads: none named")
-    robot = default_model()
+    try:
+        robot = robot_model(args.robot, "bench retime")
+    except ValueError as exc:
+        return error("bench retime", str(exc))
+    mobile = robot.base_motion.moves
     rng = np.random.default_rng(args.seed)
     rows = []
     for i in range(args.n):
         name = names[i % len(names)]
-        with_base = (i // len(names)) % 2 == 1
+        with_base = mobile and (i // len(names)) % 2 == 1
         n_points = points[(i // (2 * len(names))) % len(points)]
         waypoints = int(rng.integers(2, 7))
         data = random_trajectory(rng, n_points, waypoints, with_base, robot=robot)
-        request = parse_request(data, source=f"trajectory {i}")
+        request = parse_request(data, source=f"trajectory {i}", arm=robot.joint_names)
         pl = payloads[name]
         original = check_trajectory(request, robot, payload=pl)
         t0 = time.perf_counter()
