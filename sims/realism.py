@@ -127,10 +127,17 @@ class Sensors:
     Args:
         config: the effects.
         physics_dt: physics step, s.
+        base_axes: ``linear`` or ``angular`` for each of the base's velocity inputs
+            (:attr:`controller.base_motion.BaseMotion.axes`: a differential drive's ``(v,
+            omega)``); the odometry's speed noise is ``odom_v_noise_mps`` on each linear one,
+            ``odom_omega_noise_radps`` on the yaw rate.
     """
 
-    def __init__(self, config: RealismConfig, physics_dt: float) -> None:
+    def __init__(self, config: RealismConfig, physics_dt: float,
+                 base_axes: tuple[str, ...] = ("linear", "angular")) -> None:
         self.config = config
+        self._twist_noise = np.array([config.odom_v_noise_mps if a == "linear"
+                                      else config.odom_omega_noise_radps for a in base_axes])
         self._delay = steps_of(config.state_latency_s, physics_dt)
         self._history: deque[_Snapshot] = deque(maxlen=self._delay + 1)
         self.reset()
@@ -150,7 +157,8 @@ class Sensors:
 
     def record(self, t: float, pose: np.ndarray, twist: np.ndarray, q: np.ndarray,
                dq: np.ndarray) -> None:
-        """The true state at time ``t`` (s): base pose (x, y, yaw), twist (v, omega), joints."""
+        """The true state at time ``t`` (s): base pose (x, y, yaw), twist (the base's velocity
+        inputs), joints."""
         self._history.append(_Snapshot(t, pose.copy(), twist.copy(), q.copy(), dq.copy()))
 
     def measure(self) -> RobotState:
@@ -172,11 +180,10 @@ class Sensors:
             self._last_pose = s.pose.copy()
             pose += self._drift + rng.normal(0.0, 1.0, 3) * np.array([
                 c.odom_pos_noise_m, c.odom_pos_noise_m, c.odom_yaw_noise_rad])
-            twist += rng.normal(0.0, 1.0, 2) * np.array([c.odom_v_noise_mps,
-                                                          c.odom_omega_noise_radps])
-            q += rng.normal(0.0, c.joint_noise_rad, 6) if c.joint_noise_rad else 0.0
-            dq += rng.normal(0.0, c.joint_rate_noise_radps, 6) if c.joint_rate_noise_radps \
-                else 0.0
+            twist += rng.normal(0.0, 1.0, twist.size) * self._twist_noise
+            q += rng.normal(0.0, c.joint_noise_rad, q.size) if c.joint_noise_rad else 0.0
+            dq += rng.normal(0.0, c.joint_rate_noise_radps, dq.size) \
+                if c.joint_rate_noise_radps else 0.0
         return RobotState(t=s.t, base_pose=pose, base_twist=twist, q=q, dq=dq)
 
     @property

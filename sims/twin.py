@@ -188,7 +188,7 @@ class Twin:
                               base=self._base)
         latency = steps_of(real.command_latency_s, self._dt)
         self._cmd_delay = CommandDelay(latency) if latency > 0 else None
-        self._sensors = (Sensors(real, self._dt)
+        self._sensors = (Sensors(real, self._dt, self._base.axes)
                          if real.noisy or steps_of(real.state_latency_s, self._dt) > 0 else None)
         # with a state latency the sensors keep every physics step's truth; without, only the
         # last one (each control tick's) is ever measured

@@ -113,6 +113,26 @@ def test_sensor_noise_has_its_spread_and_is_seeded(robot) -> None:
         assert np.array_equal(a.telemetry().q, exact.telemetry().q)  # the truth is exact
 
 
+@pytest.mark.parametrize("name", ["jackal-gen3", "ridgeback-ur5e"])
+def test_sensor_noise_is_sized_by_the_robot(name: str) -> None:
+    """The Gen3's seven joints, the omni base's three velocity inputs (vx, vy: the speed noise;
+    omega: the yaw-rate noise)."""
+    from tests.robots import shipped_robot
+
+    other = shipped_robot(name)
+    sig = dict(joint_noise_rad=0.002, odom_v_noise_mps=0.02, odom_omega_noise_radps=0.001)
+    with Twin(other, CupConfig(), TwinConfig(realism=RealismConfig(seed=1, **sig),
+                                             water=False)) as twin:
+        states = drive(twin, Command.zero(other.n_arm), 200)
+        q = np.array([s.q for s in states])
+        twist = np.array([s.base_twist for s in states])
+    assert q.shape[1] == other.n_arm and np.std(q - q.mean(axis=0)) == pytest.approx(0.002,
+                                                                                   rel=0.15)
+    assert twist.shape[1] == other.n_base_inputs
+    assert np.std(twist[:, :-1]) == pytest.approx(0.02, rel=0.15)
+    assert np.std(twist[:, -1]) == pytest.approx(0.001, rel=0.2)
+
+
 def test_odometry_drifts_with_distance_only(robot) -> None:
     with twin_with(robot, odom_drift_m_per_sqrt_m=0.02, odom_yaw_drift_rad_per_sqrt_m=0.01,
                    seed=1) as twin:
