@@ -53,6 +53,7 @@ SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("telemetry", ("telemetry",)),
     ("load", ("load-thread", "load-process", "load-soak?")),
     ("models", ("slosh-2", "slosh-6", "check-gentle", "check-violent")),
+    ("retime", ("retime", "retime-gen3?", "retime-omni?")),
     ("rl", ("rl", "rl-cup?", "rl-water?", "rl-study?")),
 )
 
