@@ -7,6 +7,7 @@ loop thread, the bridge, the view and its port.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import os
 import time
@@ -73,20 +74,33 @@ def secure_openapi(app: FastAPI, settings: Settings) -> None:
     app.openapi = openapi  # type: ignore[method-assign]
 
 
-def _start_relay(settings: Settings, runtime: Any) -> Any:
+def _start_relay(settings: Settings, runtime: Any, viewer: Any = None) -> Any:
     """MoveIt's plans checked and retimed over rosbridge (``settings.moveit_relay``), or None:
-    in this process, for the payload the service carries when each plan comes."""
+    in this process, for the payload the service carries when each plan comes; each plan
+    played in the 3D view (``viewer``, where it runs and ``show_in_view``)."""
     if not settings.moveit_relay.enabled:
         return None
     from sloshless.app.bridges.moveit_relay import MoveItRelay
     from sloshless.controller.payload import as_payload
     from sloshless.controller.retime import retime
+    from sloshless.controller.trajectory_check import check_with_track
 
     robot = RobotModel(runtime.robot.config)  # the relay's own model, never the loop's
+    count = itertools.count(1)
 
     def retime_plan(req):
-        scene = runtime.scene
-        return retime(req, robot=robot, payload=as_payload(scene.model))
+        payload = as_payload(runtime.scene.model)
+        res = retime(req, robot=robot, payload=payload)
+        if viewer is not None and settings.moveit_relay.show_in_view:
+            shown = res.request if res.passes else req
+            try:
+                verdict, track = check_with_track(shown, robot, payload=payload)
+                viewer.play_trajectory(
+                    track, f"MoveIt plan {next(count)}"
+                    + (" (retimed)" if res.passes else " (as planned)"), 1.0, False, verdict)
+            except (ValueError, RuntimeError):  # the view went, or the plan cannot be drawn
+                log.warning("a MoveIt plan could not be shown in the 3D view", exc_info=True)
+        return res
 
     return MoveItRelay(settings.rosbridge.url, settings.moveit_relay, retime_plan).start()
 
@@ -153,7 +167,7 @@ def create_app(settings: Settings | None = None, bridge_factory: BridgeFactory =
                 viewer.start()
                 runtime.viewer_health = viewer.health
             hub.start()
-            relay = _start_relay(settings, runtime)
+            relay = _start_relay(settings, runtime, viewer)
             app.openapi()  # made now, not on the first GET /openapi.json: it takes the event
             # loop for about half a second, which no request should wait behind
             app.state.runtime = runtime

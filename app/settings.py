@@ -202,6 +202,9 @@ class MoveItRelaySettings(FiniteFrozenModel):
                                "verdict, std_msgs/String of JSON")
     retimed_topic: str = Field("/sloshless/retimed_trajectory", description="each plan "
                                "retimed, trajectory_msgs/JointTrajectory")
+    show_in_view: bool = Field(True, description="play each plan in the 3D view as it comes "
+                               "(the retimed one where it passes, else the plan as timed), as "
+                               "RViz shows MoveIt's planned path")
 
 
 class GoalSettings(ReachCriteria):

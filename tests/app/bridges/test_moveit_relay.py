@@ -17,7 +17,7 @@ from sloshless.controller.kinematics import RobotModel, shipped_urdf_path
 from sloshless.controller.retime import retime
 from sloshless.controller.trajectory_check import check_trajectory
 from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
-from tests.app.helpers import serve_running, wait_for
+from tests.app.helpers import free_port, serve_running, wait_for
 from tests.app.rosbridge_peer import RosbridgePeer
 
 EXAMPLES = shipped_urdf_path().parent / "examples"
@@ -128,8 +128,9 @@ def test_the_relay_answers_a_spilling_plan_with_its_verdict_and_the_retimed_one(
 
 @pytest.mark.slow
 def test_serve_runs_the_relay_beside_the_twin(peer) -> None:
+    """The relay in ``serve``, its plans answered over rosbridge and played in the 3D view."""
     env = {"SLOSHLESS_MOVEIT_RELAY__ENABLED": "true", "SLOSHLESS_ROSBRIDGE__URL": peer.url}
-    with serve_running(env=env):
+    with serve_running(env=env, viser_port=free_port()) as (_, http, _port):
         wait_for(lambda: peer.ops("subscribe", SETTINGS.display_topic), timeout=30.0)
         peer.poses[SETTINGS.display_topic] = _once(_display("gentle_carry.json"))
         verdicts = wait_for(lambda: _published(peer, SETTINGS.verdict_topic), timeout=60.0)
@@ -137,3 +138,7 @@ def test_serve_runs_the_relay_beside_the_twin(peer) -> None:
         assert verdict["error"] == "" and verdict["retimed_passes"] is True, verdict
         # sent before the verdict; the peer may take a moment to record it
         wait_for(lambda: _published(peer, SETTINGS.retimed_topic), timeout=5.0)
+        shown = http.get("/api/trajectories/playback").json()
+        assert shown["playing"] and shown["label"] == "MoveIt plan 1 (retimed)", shown
+        assert shown["verdict"]["spills"] is False
+        assert shown["played_s"] == pytest.approx(verdict["retimed_duration_s"] + 2.0, abs=0.01)
