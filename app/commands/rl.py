@@ -1,7 +1,8 @@
 """``sloshless rl``: train, benchmark and evaluate the goal-conditioned arm policy.
 
 - ``sloshless rl train``: one SAC run (``--method her`` for SAC + HER, ``sac`` for plain SAC) on
-  ``KinovaReach-v0``; saves an SB3 zip (no replay buffer) with its task settings inside.
+  ``KinovaReach-v0`` (``--env cup``: ``KinovaCupReach-v0``; ``--env water``: ``WaterCarry-v0``,
+  the waiter task); saves an SB3 zip (no replay buffer) with its task settings inside.
 - ``sloshless rl benchmark``: the study, both methods x several seeds at equal steps; writes the
   table, the learning-curve PNG and the JSON of all numbers (default into ``docs/rl/``).
 - ``sloshless rl distill``: DAgger from the waiter teacher on ``WaterCarry-v0``; saves the water
@@ -26,7 +27,12 @@ from sloshless.controller.validation import error_path
 
 
 def _fmt(exc: ValidationError) -> str:
-    return "; ".join(f"{error_path(e['loc']) or 'config'}: {e['msg']}" for e in exc.errors())
+    def one(e: Any) -> str:
+        if not e["loc"] and e["type"] == "value_error":  # a model validator's: names its fields
+            return str(e["msg"]).removeprefix("Value error, ")
+        return f"{error_path(e['loc']) or 'config'}: {e['msg']}"
+
+    return "; ".join(one(e) for e in exc.errors())
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,6 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     def task_args(q: argparse.ArgumentParser) -> None:
         q.add_argument("--config", type=Path, help="YAML of TrainConfig fields (flags override)")
+        q.add_argument("--env", choices=["reach", "cup", "water"],
+                       help="reach: KinovaReach-v0 (default); cup: KinovaCupReach-v0; water: "
+                       "WaterCarry-v0, the waiter task (its kinematic plant; evaluations count "
+                       "spills)")
+        q.add_argument("--max-steps", type=int,
+                       help="steps per episode (reach 128 of 0.15625 s; water 1000 of 0.02 s)")
         q.add_argument("--steps", type=int, help="environment steps per run (default 40000)")
         q.add_argument("--action-mode", choices=["position", "velocity"])
         q.add_argument("--reward", choices=["sparse", "continuous"], dest="reward_type")
@@ -103,8 +115,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 # --------------------------------------------------------------------------- config
 _TASK_FLAGS = ("action_mode", "reward_type", "distance_threshold", "tilt_weight", "tilt_source",
-               "start")
-_TRAIN_FLAGS = {"steps": "total_steps", "eval_every": "eval_every",
+               "start", "max_steps")
+_TRAIN_FLAGS = {"env": "env", "steps": "total_steps", "eval_every": "eval_every",
                 "eval_episodes": "eval_episodes", "gradient_steps": "gradient_steps",
                 "train_freq": "train_freq", "batch_size": "batch_size", "method": "method",
                 "seed": "seed"}
@@ -186,9 +198,11 @@ def run_train(args: argparse.Namespace) -> int:
         print(result.to_json())
     else:
         s = result.final["success"]
+        spills = ("" if cfg.env == "reach" else
+                  f"; spilled {result.final['spills']} of {result.final['episodes']}")
         print(f"{cfg.method} seed {cfg.seed}: {cfg.total_steps} steps in {result.wall_s:.0f} s; "
               f"success within {cfg.task.episode_seconds:g} s: {s['0.05']:.2f} at 0.05 m, "
-              f"{s['0.02']:.2f} at 0.02 m; model {out}")
+              f"{s['0.02']:.2f} at 0.02 m{spills}; model {out}")
     return 0
 
 

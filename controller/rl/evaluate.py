@@ -116,7 +116,10 @@ class EvalSummary:
         mean_time_s: per threshold, mean first-arrival time of the successful episodes, s.
         mean_final_distance_m: mean final distance, m.
         mean_return: mean episode return.
-        spilled_rate: fraction of episodes that spilled (cup task; 0 otherwise).
+        spilled_rate: fraction of episodes that spilled (cup and water tasks; 0 otherwise).
+        spills: number of episodes that spilled.
+        clean_success: per threshold, fraction reached within the episode without a spill in
+            it (the waiter task's success; equal to ``success`` where nothing spilled).
         collision_rate: fraction of episodes with a collision.
         episodes: number of episodes.
         per_episode: the episodes' results.
@@ -130,6 +133,8 @@ class EvalSummary:
     spilled_rate: float
     collision_rate: float
     episodes: int
+    spills: int = 0
+    clean_success: dict[str, float] = field(default_factory=dict)
     per_episode: list[EpisodeResult] = field(default_factory=list, repr=False)
 
     def to_dict(self, per_episode: bool = False) -> dict[str, Any]:
@@ -143,11 +148,13 @@ def summarise(results: list[EpisodeResult]) -> EvalSummary:
     """Aggregate episode results."""
     if not results:
         raise ValueError("episodes: need at least one")
-    success, final, times = {}, {}, {}
+    success, final, times, clean = {}, {}, {}, {}
     for key in results[0].first_hit_s:
         t = float(key)
         hit = [r.first_hit_s[key] for r in results if r.first_hit_s[key] is not None]
         success[key] = len(hit) / len(results)
+        clean[key] = float(np.mean([r.first_hit_s[key] is not None and not r.spilled
+                                    for r in results]))
         final[key] = float(np.mean([r.final_distance <= t for r in results]))
         times[key] = float(np.mean(hit)) if hit else None
     return EvalSummary(
@@ -159,6 +166,8 @@ def summarise(results: list[EpisodeResult]) -> EvalSummary:
         spilled_rate=float(np.mean([r.spilled for r in results])),
         collision_rate=float(np.mean([r.collisions > 0 for r in results])),
         episodes=len(results),
+        spills=int(sum(r.spilled for r in results)),
+        clean_success=clean,
         per_episode=results,
     )
 

@@ -1,4 +1,5 @@
-"""Training SAC on the reaching task, with hindsight experience replay (GC-RL) or without.
+"""Training SAC on the reaching or the water task, with hindsight experience replay (GC-RL) or
+without.
 
 ``method="her"``: SB3 SAC with ``HerReplayBuffer`` (goal relabelling, strategy ``future``).
 ``method="sac"``: the same SAC on the same environment and the same dict observation (the goal is
@@ -9,6 +10,10 @@ Defaults follow rl-baselines3-zoo's SAC+HER settings for FetchReach (gamma 0.95,
 1e-3, batch 256, 1000 random warm-up steps, one gradient step per environment step) with the
 larger [256, 256] networks. Torch runs on one thread: on these 2-core machines SB3 is ~15x slower
 with two. Torch and SB3 are imported inside the functions (the ``rl`` extra).
+
+``env="water"`` trains on ``WaterCarry-v0`` (the waiter task, its kinematic plant): the task is
+then a :class:`~controller.rl.water_task.WaterTaskConfig` (a ``task`` mapping is read as one;
+none given: its defaults), and each evaluation also reports the spills.
 """
 
 from __future__ import annotations
@@ -19,17 +24,28 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeInt, PositiveInt
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    NonNegativeInt,
+    PositiveInt,
+    SerializeAsAny,
+    ValidationError,
+    model_validator,
+)
 
 from sloshless.controller.rl.config import ReachTaskConfig
 from sloshless.controller.rl.evaluate import THRESHOLDS, EvalEpisode, evaluate, fixed_episodes
+from sloshless.controller.rl.water_task import WaterTaskConfig
 
 if TYPE_CHECKING:
     from sloshless.controller.kinematics import RobotModel
 
 REACH_ENV = "controller.rl:sloshless/KinovaReach-v0"
 CUP_ENV = "controller.rl:sloshless/KinovaCupReach-v0"
-ENV_IDS = {"reach": REACH_ENV, "cup": CUP_ENV}
+WATER_ENV = "controller.rl:sloshless/WaterCarry-v0"
+ENV_IDS = {"reach": REACH_ENV, "cup": CUP_ENV, "water": WATER_ENV}
 
 
 class TrainConfig(BaseModel):
@@ -38,10 +54,12 @@ class TrainConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     method: Literal["her", "sac"] = Field("her", description="her: SAC + HER; sac: plain SAC")
-    env: Literal["reach", "cup"] = Field("reach", description="KinovaReach-v0 or KinovaCupReach-v0")
+    env: Literal["reach", "cup", "water"] = Field(
+        "reach", description="KinovaReach-v0, KinovaCupReach-v0 or WaterCarry-v0 (the waiter task)")
     robot: str | None = Field(
         None, description="robot description file the arm is trained on; None: the default robot")
-    task: ReachTaskConfig = ReachTaskConfig()
+    task: SerializeAsAny[ReachTaskConfig] = Field(
+        ReachTaskConfig(), description="the task's settings (env water: a WaterTaskConfig)")
     total_steps: PositiveInt = Field(40_000, description="environment steps")
     seed: NonNegativeInt = 0
     learning_starts: NonNegativeInt = Field(1000, description="random-action warm-up steps")
@@ -62,6 +80,30 @@ class TrainConfig(BaseModel):
     eval_every: PositiveInt = Field(2500, description="steps between evaluations")
     eval_episodes: PositiveInt = Field(50, description="size of the fixed evaluation set")
     eval_seed: NonNegativeInt = Field(10_000, description="seed of the fixed evaluation set")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _task_of_env(cls, data: Any) -> Any:
+        """The water env's task is a :class:`WaterTaskConfig`: a mapping is read as one and no
+        task (or the reach task's defaults) means its defaults."""
+        if not isinstance(data, dict):
+            return data
+        task = data.get("task")
+        if data.get("env") == "water":
+            if task is None or (type(task) is ReachTaskConfig and task == ReachTaskConfig()):
+                data = {**data, "task": WaterTaskConfig()}
+            elif isinstance(task, dict):
+                try:
+                    data = {**data, "task": WaterTaskConfig.model_validate(task)}
+                except ValidationError as exc:  # one line that names the fields
+                    raise ValueError("; ".join(
+                        "task." + ".".join(str(x) for x in e["loc"]) + f": {e['msg']}"
+                        for e in exc.errors())) from None
+            elif not isinstance(task, WaterTaskConfig):
+                raise ValueError("task: env water needs a WaterTaskConfig")
+        elif isinstance(task, WaterTaskConfig):
+            raise ValueError(f"task: a WaterTaskConfig is for env water, not {data.get('env')}")
+        return data
 
     def policy_kwargs(self) -> dict[str, Any]:
         """SB3's ``policy_kwargs``: the hidden layers and, with ``goal_error_features``,
@@ -84,7 +126,8 @@ class TrainResult:
     Attributes:
         config: the run's settings (JSON-able).
         history: evaluations, one dict per evaluation (``steps``, ``success_<thr>``,
-            ``final_success_<thr>``, ``mean_return``, ``mean_final_distance_m``, ``wall_s``).
+            ``final_success_<thr>``, ``mean_return``, ``mean_final_distance_m``, ``wall_s``;
+            cup and water envs also ``clean_success_<thr>``, ``spilled_rate``, ``spills``).
         final: the last evaluation's summary.
         wall_s: training wall time, s.
         steps_per_s: environment steps per second of wall time (evaluations included).
@@ -121,7 +164,9 @@ def make_env(env: str, task: ReachTaskConfig, robot: RobotModel | None = None) -
 
     import sloshless.controller.rl  # noqa: F401  (registers the ids)
 
-    return gymnasium.make(ENV_IDS[env], config=task, robot=robot)
+    # The registered id without its "controller.rl:" module prefix: the import above registered
+    # it, and the prefix names a top-level ``controller`` that only the repository root has.
+    return gymnasium.make(ENV_IDS[env].split(":", 1)[-1], config=task, robot=robot)
 
 
 def policy_fn(model: Any):
@@ -129,14 +174,21 @@ def policy_fn(model: Any):
     return lambda obs: model.predict(obs, deterministic=True)[0]
 
 
-def _history_row(steps: int, summary: Any, wall: float) -> dict[str, Any]:
+def _history_row(steps: int, summary: Any, wall: float, spills: bool = False) -> dict[str, Any]:
+    """One evaluation's row; ``spills`` (cup and water envs) adds the spill rate and count and,
+    per threshold, the success without a spill (``clean_success_<thr>``)."""
     row: dict[str, Any] = {"steps": steps, "wall_s": round(wall, 1)}
     for t in THRESHOLDS:
         key = f"{t:g}"
         row[f"success_{key}"] = summary.success[key]
         row[f"final_success_{key}"] = summary.final_success[key]
+        if spills:
+            row[f"clean_success_{key}"] = summary.clean_success[key]
     row["mean_return"] = summary.mean_return
     row["mean_final_distance_m"] = summary.mean_final_distance_m
+    if spills:
+        row["spilled_rate"] = summary.spilled_rate
+        row["spills"] = summary.spills
     return row
 
 
@@ -206,9 +258,13 @@ def train(
 
     def do_eval(steps: int) -> None:
         summary = evaluate(policy_fn(model), eval_env, episodes)
-        result.history.append(_history_row(steps, summary, time.perf_counter() - start))
-        bar.set_postfix({"succ@0.02": f"{summary.success['0.02']:.2f}",
-                         "succ@0.05": f"{summary.success['0.05']:.2f}"})
+        result.history.append(_history_row(steps, summary, time.perf_counter() - start,
+                                           spills=config.env != "reach"))
+        postfix = {"succ@0.02": f"{summary.success['0.02']:.2f}",
+                   "succ@0.05": f"{summary.success['0.05']:.2f}"}
+        if config.env != "reach":
+            postfix["spills"] = f"{summary.spills}/{summary.episodes}"
+        bar.set_postfix(postfix)
         result.final = summary.to_dict()
 
     class _Loop(BaseCallback):
