@@ -11,12 +11,14 @@ with ``theta`` the surface's tilt (the rod's deviation from the container axis, 
 so the rise at the wall is ``R tan |theta|`` and the margin ``1 - R tan |theta| / freeboard``
 (check-trajectory's ``spill_margin``). Linear, it under-predicts large swings (the verdict on
 the violent dash's own timing: margin -0.18, the surrogate's about 0.1): the retimer asks it for
-a margin to spare. The drive comes from the path's affine fields (:func:`controller.retime.
-constraints.point_force`) at the grid's ``s'`` and ``s''``, linearly interpolated in time and
-held at rest for ``settle_s`` after the end; the oscillator is discretised (Tustin) at
-``rate_hz`` and run by ``scipy.signal.lfilter`` (C speed: a few hundred microseconds per liquid
-for seconds of motion). The container's rotation (the tray's angular velocity and acceleration
-terms of the full pendulum) is left out: it is the verdict's business.
+a margin to spare. The drive is the specific force where the pendulum's bob hangs when calm
+(the container's base point raised by the bob's rest height: the tray's angular acceleration and
+centrifugal terms at the bob, as the full pendulum has them), from the path's affine fields
+(:func:`controller.retime.constraints.point_force`) at the grid's ``s'`` and ``s''``, linearly
+interpolated in time and held at rest for ``settle_s`` after the end; the oscillator is
+discretised (Tustin) at ``rate_hz`` and run by ``scipy.signal.lfilter`` (C speed: a few hundred
+microseconds per liquid for seconds of motion). The Coriolis term and the large-swing
+nonlinearity are left out: they are the verdict's business.
 """
 
 from __future__ import annotations
@@ -65,7 +67,8 @@ class WaterSurrogate:
             par = SloshParams.from_cup(lq.cup)
             w, z = par.omega_n, par.damping_ratio
             b, a = _tustin(w, z, self.dt)
-            self.liquids.append(_Liquid(lq.name, point_force(motion, lq.base), b, a,
+            bob = np.asarray(lq.base, float) + np.array([0.0, 0.0, par.bob_rest_height])
+            self.liquids.append(_Liquid(lq.name, point_force(motion, bob), b, a,
                                         lq.cup.radius / lq.cup.freeboard, par.period_s,
                                         lfilter_zi(b, a)))
 
