@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import copy
 import json
-import os
-import socket
 import subprocess
 from pathlib import Path
 
@@ -28,14 +26,11 @@ from sloshless.controller.kinematics import RobotModel
 from sloshless.controller.retime import retime
 from sloshless.controller.trajectory_check import check_trajectory
 from sloshless.controller.trajectory_schema import TrajectoryCheckRequest
+from tests.app.bridges.strict_server import OVERLAY_START, ROS_PYTHON, strict_server
 from tests.app.bridges.test_moveit_relay import EXAMPLES, SETTINGS, _display
-from tests.app.helpers import free_port, wait_for
+from tests.app.helpers import wait_for
 
-CACHE = Path(os.environ.get("ROSBRIDGE_RS_CACHE",
-                            Path.home() / ".cache" / "rosbridge-server-rs"))
-OVERLAY = CACHE / "sloshless_overlay"
-START = OVERLAY / "start_server.sh"
-ROS_PYTHON = CACHE / "venv" / "bin" / "python"
+START = OVERLAY_START
 MOVEIT = Path(__file__).parents[1] / "moveit_rs_client.py"
 SETUP = Path(__file__).parent / "ros_interfaces" / "setup_overlay.sh"
 
@@ -49,27 +44,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.skipif(
 @pytest.fixture
 def moveit_server(tmp_path: Path):
     """The overlay's server on a free port (its own DDS domain): ``(port, log path)``."""
-    port = free_port()
     log_path = tmp_path / "server.log"
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen(["bash", str(START), str(port), str(100 + port % 100)],
-                                stdout=log, stderr=subprocess.STDOUT)
-
-    def listening() -> bool:
-        if proc.poll() is not None:
-            raise AssertionError("rosbridge-server-rs exited:\n" + log_path.read_text())
-        with socket.socket() as s:
-            return s.connect_ex(("127.0.0.1", port)) == 0
-
-    try:
-        wait_for(listening, timeout=30.0, period=0.1)
+    with strict_server(START, log_path) as port:
         yield port, log_path
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
 
 
 def _plan(example: str) -> dict:

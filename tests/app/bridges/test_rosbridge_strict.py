@@ -12,8 +12,6 @@ was refused)."""
 from __future__ import annotations
 
 import json
-import os
-import socket
 import subprocess
 import time
 from pathlib import Path
@@ -24,12 +22,9 @@ import pytest
 from sloshless.app.bridges.rosbridge import RosbridgeBridge
 from sloshless.app.settings import MocapSettings, RosbridgeSettings
 from sloshless.controller.interface import Command
-from tests.app.helpers import free_port, wait_for
+from tests.app.bridges.strict_server import ROS_PYTHON, START, strict_server
+from tests.app.helpers import wait_for
 
-CACHE = Path(os.environ.get("ROSBRIDGE_RS_CACHE",
-                            Path.home() / ".cache" / "rosbridge-server-rs"))
-START = CACHE / "start_server.sh"
-ROS_PYTHON = CACHE / "venv" / "bin" / "python"
 ROBOT = Path(__file__).parents[1] / "rosbridge_rs_robot.py"
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(
@@ -38,29 +33,12 @@ pytestmark = [pytest.mark.slow, pytest.mark.skipif(
            "shared/tools/rosbridge-server-rs/setup.sh to build it")]
 
 
-@pytest.fixture
-def strict_server(tmp_path: Path):
-    port = free_port()
+@pytest.fixture(name="strict_server")
+def strict_server_fixture(tmp_path: Path):
+    """The shared set-up's server on a free port (its own DDS domain): ``(port, log path)``."""
     log_path = tmp_path / "server.log"
-    with open(log_path, "w") as log:
-        proc = subprocess.Popen(["bash", str(START), str(port), str(100 + port % 100)],
-                                stdout=log, stderr=subprocess.STDOUT)
-
-    def listening() -> bool:
-        if proc.poll() is not None:
-            raise AssertionError("rosbridge-server-rs exited:\n" + log_path.read_text())
-        with socket.socket() as s:
-            return s.connect_ex(("127.0.0.1", port)) == 0
-
-    try:
-        wait_for(listening, timeout=30.0, period=0.1)
+    with strict_server(START, log_path) as port:
         yield port, log_path
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
 
 
 def _robot(port: int, seconds: float, *extra: str) -> subprocess.Popen:
