@@ -32,9 +32,10 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
 from sloshless.controller.angles import tilt_of
 from sloshless.controller.cup import CupConfig
-from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.interface import Command, ControllerInfo, RobotState
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
-from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.payload import Payload
+from sloshless.controller.rl.arm_controller import ArmPolicyController
 from sloshless.controller.rl.config import ReachTaskConfig
 from sloshless.controller.rl.errors import RlExtraMissingError
 from sloshless.controller.rl.servo import JointServo
@@ -135,7 +136,7 @@ class RlControllerConfig(BaseModel):
     )
 
 
-class _RlController:
+class _RlController(ArmPolicyController):
     """Goal-conditioned SAC policy for the arm; the base stays still.
 
     Args:
@@ -146,17 +147,11 @@ class _RlController:
     """
 
     name = "rl"
-    #: The policy places the tray origin; the goal's yaw is not controlled.
-    controls_yaw = False
+    config_class = RlControllerConfig
 
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
                  config: Any | None = None) -> None:
-        if isinstance(config, RlControllerConfig):
-            self.config = config
-        else:
-            self.config = RlControllerConfig.model_validate(config or {})
-        self.robot = robot
-        self.payload = as_payload(payload)
+        super().__init__(robot, payload, config)
         path = self.config.policy_path or str(shipped_policy_path())
         self.model, self.task, trained_on = _cached_policy(str(Path(path).resolve()))
         check_trained_robot(trained_on, robot, int(np.prod(self.model.action_space.shape)),
@@ -164,41 +159,11 @@ class _RlController:
         self.servo = JointServo(self.task, robot)
         self.workspace = Workspace(self.task.workspace, robot)
         self._arrived = self.config.arrived_distance or self.task.distance_threshold
-        self._info = ControllerInfo(status="idle", message="no goal")
-        self._goal: Goal | None = None
-        n = robot.n_arm
-        self._action = np.zeros(n)
-        self._dq = np.zeros(n)
-        self._t_next = -np.inf
-        self._t_last: float | None = None
+        self._action = np.zeros(robot.n_arm)
         self._holding = False
 
-    # ------------------------------------------------------------------ frames
-    def goal_in_arm_base(self, goal: Goal, base_pose: np.ndarray) -> np.ndarray:
-        """The goal's tray position in the arm base frame with the base at ``base_pose``, m."""
-        return self.workspace.goal_in_arm_base(goal.position, base_pose)
-
-    # ------------------------------------------------------------------ protocol
-    def set_goal(self, goal: Goal | None, state: RobotState) -> None:
-        """Track ``goal`` (tray origin, world) from ``state``; ``None`` holds still.
-
-        Raises:
-            GoalOutOfReachError: the arm alone cannot put the tray there (nothing changes).
-        """
-        if goal is None:
-            self._goal = None
-            self._info = ControllerInfo(status="idle", message="no goal")
-            return
-        p_ab = self.workspace.arm_goal(goal.position, state.base_pose,
-                                       self.config.reach_tolerance, self.name)
-        self._goal = goal
-        self._p_goal = p_ab
-        self._base_pose = np.asarray(state.base_pose, dtype=float).copy()
-        self._dq = np.asarray(state.dq, dtype=float).copy()
-        self._t_next = -np.inf
-        self._t_last = None
+    def _start(self, state: RobotState) -> None:
         self._holding = False
-        self._info = ControllerInfo(status="ok", message="goal set")
 
     def observation(self, q: np.ndarray, dq: np.ndarray) -> dict[str, np.ndarray]:
         """The policy's observation at arm state ``q`` (rad), ``dq`` (rad/s) for the goal."""
@@ -209,35 +174,12 @@ class _RlController:
             "desired_goal": goal_vector(self._p_goal, 0.0),
         }
 
-    def step(self, state: RobotState) -> Command:
-        """Joint-rate command for the next control period; the base is commanded still."""
-        if self._goal is None:
-            self._info = ControllerInfo(status="idle", message="no goal")
-            return self._still()
-        t0 = time.perf_counter()
-        try:
-            return self._step(state, t0)
-        except Exception as exc:  # never raise from the loop: stop and say why
-            self._dq = np.zeros(self.robot.n_arm)
-            self._info = ControllerInfo(status="failed", message=f"{type(exc).__name__}: {exc}",
-                                        solve_ms=1e3 * (time.perf_counter() - t0))
-            return self._still()
-
-    def _still(self) -> Command:
-        """Standing still: the base's inputs and the joint rates all zero."""
-        return Command.zero(self.robot.n_arm)
-
     def _step(self, state: RobotState, t0: float) -> Command:
         q = self.servo.unwrap(np.asarray(state.q, dtype=float))
-        moved = float(np.linalg.norm(np.asarray(state.base_pose)[:2] - self._base_pose[:2]))
-        if moved > 0.02:
-            self._dq = np.zeros(self.robot.n_arm)
-            self._info = ControllerInfo(
-                status="fallback", message=f"base moved {moved:.3f} m since the goal was set; "
-                "the rl controller needs the base still (set the goal again)")
-            return self._still()
-        h = 0.01 if self._t_last is None else float(np.clip(state.t - self._t_last, 1e-3, 0.05))
-        self._t_last = float(state.t)
+        refused = self._base_moved(state)
+        if refused is not None:
+            return refused
+        h = self._period(state)
         obs = self.observation(q, self._dq)
         dist = float(np.linalg.norm(obs["achieved_goal"][:3] - obs["desired_goal"][:3]))
         hold = self.config.hold_distance
@@ -262,12 +204,7 @@ class _RlController:
             message=f"{'holding' if self._holding else 'arrived' if arrived else 'reaching'}: "
             f"tray {dist:.3f} m from the goal (yaw not controlled by rl)",
         )
-        return Command(0.0, 0.0, self._dq.copy())
-
-    @property
-    def info(self) -> ControllerInfo:
-        """Status of the last step."""
-        return self._info
+        return self._command(self._dq)
 
 
 def __getattr__(name: str) -> Any:

@@ -30,9 +30,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
 
 from sloshless.controller.cup import CupConfig
-from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
+from sloshless.controller.interface import Command, ControllerInfo, RobotState
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
-from sloshless.controller.payload import Payload, as_payload
+from sloshless.controller.payload import Payload
+from sloshless.controller.rl.arm_controller import ArmPolicyController
 from sloshless.controller.rl.level_ik import LevelIk
 from sloshless.controller.rl.servo import AccelerationServo
 from sloshless.controller.rl.trained_robot import check_trained_robot
@@ -55,7 +56,7 @@ class WaterRlConfig(BaseModel):
         0.05, description="how far outside the task's joint box the arm may be, rad")
 
 
-class WaterRlController:
+class WaterRlController(ArmPolicyController):
     """The water policy as a controller (see the module).
 
     Args:
@@ -66,17 +67,11 @@ class WaterRlController:
     """
 
     name = "rl-water"
-    #: The policy places the tray origin; the goal's yaw is not controlled.
-    controls_yaw = False
+    config_class = WaterRlConfig
 
     def __init__(self, robot: RobotModel, payload: Payload | CupConfig,
                  config: Any | None = None) -> None:
-        if isinstance(config, WaterRlConfig):
-            self.config = config
-        else:
-            self.config = WaterRlConfig.model_validate(config or {})
-        self.robot = robot
-        self.payload = as_payload(payload)
+        super().__init__(robot, payload, config)
         path = self.config.policy_path or str(shipped_water_policy_path())
         self.policy = MlpPolicy.load(Path(path).resolve())
         check_trained_robot(self.policy.meta.get("robot"), robot, self.policy.n_outputs,
@@ -91,89 +86,36 @@ class WaterRlController:
                         if liquids else np.zeros(2))
         self.params = SloshParams.from_cup(cup)
         self.water = WaterDrive(self.params)
-        n = robot.n_arm
-        self._info = ControllerInfo(status="idle", message="no goal")
-        self._goal: Goal | None = None
-        self._dq = np.zeros(n)
-        self._ddq = np.zeros(n)
-        self._action = np.zeros(n)
-        self._t_next = -np.inf
-        self._t_last: float | None = None
-
-    # ------------------------------------------------------------------ frames
-    def goal_in_arm_base(self, goal: Goal, base_pose: np.ndarray) -> np.ndarray:
-        """The goal's tray position in the arm base frame with the base at ``base_pose``, m."""
-        return self.workspace.goal_in_arm_base(goal.position, base_pose)
+        self._ddq = np.zeros(robot.n_arm)
+        self._action = np.zeros(robot.n_arm)
 
     def _tray_motion(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, ...]:
         p, R = self.robot.arm_fk(q, TRAY_FRAME)
         J = self.robot.arm_jacobian(q, TRAY_FRAME)
         return p, R, J[:3] @ dq, J[3:] @ dq
 
-    # ------------------------------------------------------------------ protocol
-    def set_goal(self, goal: Goal | None, state: RobotState) -> None:
-        """Carry the tray to ``goal`` (tray origin, world) from ``state``; ``None`` holds still.
-
-        Raises:
-            GoalOutOfReachError: the arm alone cannot put the tray there level (nothing changes).
-        """
-        if goal is None:
-            self._goal = None
-            self._info = ControllerInfo(status="idle", message="no goal")
-            return
-        p_ab = self.workspace.arm_goal(goal.position, state.base_pose,
-                                       self.config.reach_tolerance, self.name)
-        self._goal = goal
-        self._p_goal = p_ab
-        self._base_pose = np.asarray(state.base_pose, dtype=float).copy()
+    def _start(self, state: RobotState) -> None:
         q = self.servo.unwrap(np.asarray(state.q, dtype=float))
-        self._dq = np.asarray(state.dq, dtype=float).copy()
         self._ddq = np.zeros(self.robot.n_arm)
         _, R, v, w = self._tray_motion(q, self._dq)
         self.water.reset(R, v, w)
-        self._t_next = -np.inf
-        self._t_last = None
-        self._info = ControllerInfo(status="ok", message="goal set")
 
-    def step(self, state: RobotState) -> Command:
-        """Joint-rate command for the next control period; the base is commanded still."""
-        if self._goal is None:
-            self._info = ControllerInfo(status="idle", message="no goal")
-            return self._still()
-        t0 = time.perf_counter()
-        try:
-            return self._step(state, t0)
-        except Exception as exc:  # never raise from the loop: stop and say why
-            self._dq = np.zeros(self.robot.n_arm)
-            self._info = ControllerInfo(status="failed", message=f"{type(exc).__name__}: {exc}",
-                                        solve_ms=1e3 * (time.perf_counter() - t0))
-            return self._still()
-
-    def _still(self) -> Command:
-        base = self.robot.base_motion
-        return Command.of_inputs(base, np.zeros(base.n), np.zeros(self.robot.n_arm))
-
-    def _refuse(self, message: str) -> Command:
-        self._dq = np.zeros(self.robot.n_arm)
+    def _halt(self) -> None:
+        super()._halt()
         self._ddq = np.zeros(self.robot.n_arm)
-        self._info = ControllerInfo(status="fallback", message=message)
-        return self._still()
 
     def _step(self, state: RobotState, t0: float) -> Command:
         q = self.servo.unwrap(np.asarray(state.q, dtype=float))
-        moved = float(np.linalg.norm(np.asarray(state.base_pose)[:2] - self._base_pose[:2]))
-        if moved > 0.02:
-            return self._refuse(f"base moved {moved:.3f} m since the goal was set; the "
-                                f"{self.name} controller needs the base still (set the goal "
-                                "again)")
+        refused = self._base_moved(state)
+        if refused is not None:
+            return refused
         tol = self.config.box_tolerance
         outside = (q < self.servo.lower - tol) | (q > self.servo.upper + tol)
         if outside.any():
             joints = ", ".join(str(i + 1) for i in np.flatnonzero(outside))
             return self._refuse(f"joint(s) {joints} outside the posture box the policy was "
                                 f"trained in; the {self.name} controller stops (use nmpc)")
-        h = 0.01 if self._t_last is None else float(np.clip(state.t - self._t_last, 1e-3, 0.05))
-        self._t_last = float(state.t)
+        h = self._period(state)
         p, R, v, w = self._tray_motion(q, np.asarray(state.dq, dtype=float))
         self.water.update(float(state.t), h, R, v, w)
         dist = float(np.linalg.norm(p - self._p_goal))
@@ -189,10 +131,4 @@ class WaterRlController:
             status="ok", solve_ms=1e3 * (time.perf_counter() - t0),
             message=f"{'arrived' if arrived else 'carrying'}: tray {dist:.3f} m from the goal, "
             f"water {self.water.sim.angle_deg:.1f} deg (yaw not controlled by rl-water)")
-        base = self.robot.base_motion
-        return Command.of_inputs(base, np.zeros(base.n), self._dq.copy())
-
-    @property
-    def info(self) -> ControllerInfo:
-        """Status of the last step."""
-        return self._info
+        return self._command(self._dq)
