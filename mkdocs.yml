@@ -94,4 +94,5 @@ nav:
       - "RL: the waiter task": rl/water.md
       - RL study table: rl/table.md
       - RL study, continuous reward: rl/continuous/table.md
+      - "RL study on the waiter task: table": rl/water-study/table.md
   - Development notes: notes.md

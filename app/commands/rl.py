@@ -226,7 +226,9 @@ def run_benchmark(args: argparse.Namespace) -> int:
         _require_rl_extra()
         paths = run_study(cfg, args.seeds, args.out, jobs=args.jobs, model_dir=args.models,
                           command=_command_line(args))
-    summary = summarise_study(paths, args.out)
+    # the training command (a --summarise-only run keeps the one study.json records)
+    summary = summarise_study(paths, args.out,
+                              command=None if args.summarise_only else _command_line(args))
     if args.json:
         for method in summary["methods"].values():
             method.pop("curves", None)  # in study.json and the figure

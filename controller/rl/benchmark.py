@@ -103,9 +103,18 @@ def _curves(runs: list[TrainResult], key: str) -> tuple[np.ndarray, np.ndarray]:
     return steps, vals
 
 
-def summarise_study(paths: list[Path], out: Path) -> dict[str, Any]:
+def summarise_study(paths: list[Path], out: Path, command: str | None = None) -> dict[str, Any]:
     """Write ``study.json``, ``table.md`` and ``learning_curve.png`` into ``out``; return the
-    summary."""
+    summary.
+
+    Args:
+        paths: the run files.
+        out: the folder.
+        command: the command line that trained the runs, recorded in ``study.json`` and under
+            the table; None: the one ``out/study.json`` already records, if any.
+    """
+    if command is None and (out / "study.json").is_file():
+        command = json.loads((out / "study.json").read_text()).get("command")
     runs = load_runs(paths)
     by_method: dict[str, list[TrainResult]] = {}
     for r in runs:
@@ -125,6 +134,8 @@ def summarise_study(paths: list[Path], out: Path) -> dict[str, Any]:
         "task": task,
         "methods": {},
     }
+    if command:
+        summary["command"] = command
     for method, rs in by_method.items():
         m: dict[str, Any] = {"seeds": [r.config["seed"] for r in rs],
                              "wall_s": [r.wall_s for r in rs],
@@ -235,6 +246,8 @@ def markdown_table(summary: dict[str, Any]) -> str:
     if "total_env_steps" in summary:
         note += (f"\nTotal environment steps, all {len(methods) * n_seeds} runs: "
                  f"{summary['total_env_steps']:,} (evaluations not counted).\n")
+    if summary.get("command"):
+        note += f"\nMade by `{summary['command']}`.\n"
     return "\n".join(rows) + "\n" + note
 
 

@@ -1,5 +1,6 @@
 """Training on the waiter task (``env="water"``): both methods run on a tiny budget and their
-evaluations report the spills; the study's table has them; bad input fails in one line."""
+evaluations report the spills; the study's table has them and the command; bad input fails in
+one line."""
 
 from __future__ import annotations
 
@@ -80,6 +81,13 @@ def test_water_benchmark_table_has_spills_and_steps_to_09(tmp_path, capsys) -> N
     assert (out / "learning_curve.png").stat().st_size > 0
     assert sorted(p.name for p in (out / "runs").iterdir()) == ["her_seed0.json",
                                                                  "sac_seed0.json"]
+    command = "sloshless " + " ".join(argv)
+    assert study["command"] == command and f"Made by `{command}`." in table
+    # rebuilt from the runs, the table keeps the command that trained them
+    assert main(["rl", "benchmark", "--summarise-only", "--seeds", "0", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert json.loads((out / "study.json").read_text()) == study
+    assert (out / "table.md").read_text() == table
 
 
 @pytest.mark.parametrize(
