@@ -5,12 +5,15 @@ point (the tray where it will be) at a chosen time: :func:`aim_throw` works its 
 from the hit point along the ballistic path. :func:`random_throws` aims at the tray of a nominal
 run (the scenario carried without obstacles): hit times while the tray moves, from either side,
 launch velocities around upright's v0 = [0, 2.67, 3.68] m/s (Heins & Schoellig 2023), aim points
-scattered by a few centimetres. World frame, SI units.
+scattered by a few centimetres, and either 2 m of horizontal travel (about 0.75 s of warning)
+or a warning time drawn from a range (the shorter, the nearer the launch). World frame, SI
+units.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,6 +26,8 @@ UPRIGHT_V0 = (0.0, 2.67, 3.68)
 BALL_RADIUS = 0.11
 #: Height above the tray origin a throw is aimed at, m (the middle of a cup).
 AIM_ABOVE_TRAY_M = 0.05
+#: A throw with a given warning time leaves a hand at a height drawn in this range, m.
+LAUNCH_HEIGHT_M = (0.8, 1.6)
 
 
 def upright_velocity(heading: float) -> tuple[float, float, float]:
@@ -59,8 +64,24 @@ def aim_throw(p_hit: Sequence[float], t_hit: float, velocity: Sequence[float],
                     velocity=tuple(v), ballistic=True, launch_t=launch)
 
 
+@dataclass(frozen=True)
+class Throw:
+    """One random throw.
+
+    Attributes:
+        ball: the ball (a ballistic obstacle).
+        t_hit: when it reaches the point it was aimed at (above the nominal run's tray), s.
+        warning_s: from its launch to then, s: the time the robot has to react.
+    """
+
+    ball: Obstacle
+    t_hit: float
+    warning_s: float
+
+
 def random_throws(n: int, seed: int, t: np.ndarray, p_tray: np.ndarray,
-                  hit_window: tuple[float, float]) -> list[Obstacle]:
+                  hit_window: tuple[float, float],
+                  warning: tuple[float, float] | None = None) -> list[Throw]:
     """``n`` seeded throws at the tray of a nominal run.
 
     Args:
@@ -68,17 +89,30 @@ def random_throws(n: int, seed: int, t: np.ndarray, p_tray: np.ndarray,
         seed: the random seed.
         t: the nominal run's times, s.
         p_tray: its tray origin at those times, ``(len(t), 3)``, m.
-        hit_window: the hit times are drawn uniformly in this interval, s.
+        hit_window: the hit times are drawn uniformly in this interval, s (from the flight
+            time on, where ``warning`` is given: the launch is never before the run).
+        warning: the time from launch to the hit is drawn uniformly in this interval, s (the
+            ball thrown from nearer the shorter it is, from a hand :data:`LAUNCH_HEIGHT_M`
+            high); default: 2 m of horizontal travel (about 0.75 s) at upright's velocity.
     """
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(n):
-        t_hit = float(rng.uniform(*hit_window))
+        flight = None if warning is None else float(rng.uniform(*warning))
+        lo = hit_window[0] if flight is None else max(hit_window[0], flight)
+        t_hit = float(rng.uniform(lo, max(lo, hit_window[1])))
         side = 1.0 if rng.random() < 0.5 else -1.0
         v = np.array([rng.uniform(-0.3, 0.3), side * UPRIGHT_V0[1] * rng.uniform(0.85, 1.15),
                       UPRIGHT_V0[2] * rng.uniform(0.9, 1.1)])
         p = np.array([np.interp(t_hit, t, p_tray[:, k]) for k in range(3)])
         p[:2] += rng.uniform(-0.05, 0.05, 2)
         p[2] += AIM_ABOVE_TRAY_M
-        out.append(aim_throw(p, t_hit, v))
+        if flight is not None:  # from a hand LAUNCH_HEIGHT_M high: the vertical speed that
+            # takes it there in the warning time (upright's 3.68 m/s up would launch a short
+            # throw from below the floor)
+            h0 = float(rng.uniform(*LAUNCH_HEIGHT_M))
+            v[2] = (p[2] - h0 + 0.5 * GRAVITY * flight * flight) / flight
+        ball = aim_throw(p, t_hit, v, flight_s=flight)
+        out.append(Throw(ball, t_hit, t_hit - float(ball.launch_t)))
     return out
+

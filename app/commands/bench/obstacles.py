@@ -23,6 +23,12 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
     ob.add_argument("--throws", type=int, default=10, metavar="N",
                     help="random throws (default 10; 0: none)")
     ob.add_argument("--seed", type=int, default=0, help="their random seed (default 0)")
+    ob.add_argument("--warning", metavar="LO:HI",
+                    help="draw each throw's warning (launch to hit, s) uniformly in LO:HI, "
+                    "e.g. 0.3:1.5, and report the dodges per warning bin (default: 2 m of "
+                    "flight, about 0.75 s)")
+    ob.add_argument("--bins", type=int, default=4, metavar="K",
+                    help="warning bins of equal width (default 4; with --warning)")
     ob.add_argument("--blind", action="store_true",
                     help="the NMPC is not told about the obstacles (what they would do to it "
                     "without avoidance)")
@@ -36,12 +42,39 @@ def _obstacle_row(r) -> dict[str, Any]:
             "time_s": float(sum(times)) if r.all_reached else None}
 
 
+def _warning(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--warning: LO:HI in seconds, e.g. 0.3:1.5, got {text!r}") from None
+    if not 0.05 <= lo < hi <= 5.0:
+        raise ValueError(f"--warning: 0.05 <= LO < HI <= 5 s, got {text!r}")
+    return lo, hi
+
+
+def _bins(throws: list[dict[str, Any]], lo: float, hi: float, k: int) -> list[dict[str, Any]]:
+    """Per warning bin (``k`` of equal width on ``[lo, hi]``): throws, dodged, spilled."""
+    edges = np.linspace(lo, hi, k + 1)
+    out = []
+    for i in range(k):
+        inside = [t for t in throws if edges[i] <= t["warning_s"] < edges[i + 1]
+                  or (i == k - 1 and t["warning_s"] == edges[-1])]
+        out.append({"warning_s": [round(float(edges[i]), 6), round(float(edges[i + 1]), 6)],
+                    "n": len(inside),
+                    "dodged": sum(t["dodged"] for t in inside),
+                    "spilled": sum(t["spilled"] for t in inside)})
+    return out
+
+
 def run_obstacles(args: argparse.Namespace) -> int:
     """``bench obstacles``: ``{"scenarios": [{scenario, reached, collisions, min_clearance_m,
     spilled, time_s}], "throws": {"n", "dodged", "spilled"}}``. A throw is *dodged* when the run
     reaches its goal with no contact between the ball and robot or payload; the throws are aimed
     (:func:`sims.throws.random_throws`) at the tray of the thrown-ball scenario carried without
-    obstacles, hit times from 0.8 s to 2.0 s."""
+    obstacles, hit times from 0.8 s to 2.0 s. With ``--warning LO:HI`` each throw's warning (its
+    flight from launch to the hit) is drawn in that range, and ``throws`` adds ``runs`` (per
+    throw: ``warning_s``, ``dodged``, ``collisions``, ``spilled``) and ``by_warning`` (per bin:
+    ``warning_s``, ``n``, ``dodged``, ``spilled``)."""
     from sloshless.controller.kinematics import default_model
     from sloshless.sims.mpc_bench import nmpc_for
     from sloshless.sims.runner import RunTrace, run_scenario
@@ -50,7 +83,10 @@ def run_obstacles(args: argparse.Namespace) -> int:
 
     if args.throws < 0:
         return error("bench obstacles", "--throws must be >= 0")
+    if not 1 <= args.bins <= 50:
+        return error("bench obstacles", f"--bins: 1 to 50, got {args.bins}")
     try:
+        warning = _warning(args.warning) if args.warning else None
         scenarios = [sc for sc in load_scenarios(args.scenarios) if sc.obstacles]
     except ValueError as exc:
         return error("bench obstacles", str(exc))
@@ -70,10 +106,17 @@ def run_obstacles(args: argparse.Namespace) -> int:
         base = load_scenario(scenarios_dir() / "thrown-ball.yaml")
         trace = RunTrace()
         run(base.model_copy(update={"obstacles": ()}), trace=trace)
-        balls = random_throws(args.throws, args.seed, np.asarray(trace.t),
-                              np.asarray(trace.p_tray), (0.8, 2.0))
-        for ball in balls:
-            r = run(base.model_copy(update={"obstacles": (ball,)}))
-            throws["dodged"] += int(r.all_reached and r.collisions == 0)
+        drawn = random_throws(args.throws, args.seed, np.asarray(trace.t),
+                              np.asarray(trace.p_tray), (0.8, 2.0), warning)
+        runs = []
+        for throw in drawn:
+            r = run(base.model_copy(update={"obstacles": (throw.ball,)}))
+            dodged = bool(r.all_reached and r.collisions == 0)
+            throws["dodged"] += int(dodged)
             throws["spilled"] += int(r.spilled)
+            runs.append({"warning_s": throw.warning_s, "dodged": dodged,
+                         "collisions": r.collisions, "spilled": bool(r.spilled)})
+        if warning is not None:
+            throws["runs"] = runs
+            throws["by_warning"] = _bins(runs, *warning, args.bins)
     return report({"scenarios": rows, "throws": throws}, with_machine=False)

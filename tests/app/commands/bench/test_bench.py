@@ -105,6 +105,34 @@ def test_bench_obstacles_prints_the_issue_keys(capsys):
 def test_bench_obstacles_bad_throws_is_a_clear_error(capsys):
     assert main(["bench", "obstacles", "--throws", "-2"]) == 2
     assert "--throws" in capsys.readouterr().err
+    for bad in ("1.5:0.3", "0.3", "a:b", "0:1"):
+        assert main(["bench", "obstacles", "--warning", bad]) == 2
+        assert "--warning" in capsys.readouterr().err
+    assert main(["bench", "obstacles", "--bins", "0"]) == 2
+    assert "--bins" in capsys.readouterr().err
+
+
+def test_random_throws_with_a_warning_leave_a_hand_and_reach_their_aim_in_it() -> None:
+    """Each throw's flight is its warning, drawn in the range; it leaves a hand 0.8-1.6 m up
+    (a short throw with upright's upward speed would start below the floor) and passes its aim
+    point at its hit time; without a warning, the default throws are unchanged."""
+    import numpy as np
+
+    from sloshless.sims.throws import LAUNCH_HEIGHT_M, random_throws
+
+    t = np.linspace(0.0, 3.0, 31)
+    p_tray = np.column_stack([np.linspace(0.0, 2.0, 31), np.zeros(31), np.full(31, 0.8)])
+    throws = random_throws(12, 5, t, p_tray, (0.8, 2.0), warning=(0.3, 0.6))
+    for th in throws:
+        b = th.ball
+        assert 0.3 <= th.warning_s <= 0.6 and th.t_hit >= th.warning_s
+        assert LAUNCH_HEIGHT_M[0] <= b.position[2] <= LAUNCH_HEIGHT_M[1]
+        dt = th.t_hit - b.launch_t
+        z = b.position[2] + b.velocity[2] * dt - 0.5 * 9.81 * dt * dt
+        assert z == pytest.approx(0.8 + 0.05, abs=1e-6)  # the aim: 5 cm above the tray
+    plain = random_throws(3, 5, t, p_tray, (0.8, 2.0))
+    assert [round(th.warning_s, 3) for th in plain] == [
+        round(2.0 / float(np.hypot(*th.ball.velocity[:2])), 3) for th in plain]
 
 
 def test_bench_estop_bad_input_is_a_clear_error(capsys):
