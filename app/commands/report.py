@@ -46,7 +46,7 @@ SECTIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("fallback", ("fallback",)),
     ("speed", ("speed",)),
     ("mpc", ("mpc",)),
-    ("obstacles", ("obstacles",)),
+    ("obstacles", ("obstacles", "obstacles-warning?")),
     ("robots", ("goals-gen3?", "mpc-gen3?", "estop-gen3?", "goals-omni?", "mpc-omni?",
                 "estop-omni?", "goals-table?", "mpc-table?")),
     ("sweep", ("sweep",)),
