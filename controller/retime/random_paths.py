@@ -5,9 +5,12 @@ up to ``arm_step`` rad per waypoint, kept well inside their limits, then the wri
 three joints, moved the least to bring the tray level: a carrying plan keeps it so), optionally
 with a mobile base driving straight ahead or back along its heading (``base_x`` only: a
 differential drive cannot move sideways, and a path that does is no timing's to fix). Timed as
-a planner's time parameterisation would (each segment at a nominal fraction of the robot's joint
-rate and base speed limits, a cubic spline through the waypoints, at rest at both ends) and
-sampled at ``points`` instants with positions and velocities, as a ``JointTrajectory`` file.
+a planner's time parameterisation would, at rest at both ends (:data:`TIMINGS`): each segment at
+a nominal fraction of the robot's joint rate and base speed limits along a cubic spline through
+the waypoints (``spline``), or time-optimally along that curve within that fraction of the
+rate and acceleration limits, as MoveIt's default parameterisation (TOTG) does with its scaling
+factors (``totg``); sampled at ``points`` instants with positions and velocities, as a
+``JointTrajectory`` file.
 """
 
 from __future__ import annotations
@@ -37,10 +40,18 @@ def step_shares(n_arm: int) -> np.ndarray:
                     + [_WRIST_SHARE] * WRIST_JOINTS)
 
 
+#: How the original trajectory is timed: ``spline`` (each segment at a nominal fraction of the
+#: rate limits, a cubic spline through the waypoints) or ``totg`` (MoveIt's default time
+#: parameterisation, time-optimal along the path under the joints' rate and acceleration limits
+#: scaled by ``nominal``, as MoveIt's velocity and acceleration scaling factors do).
+TIMINGS = ("spline", "totg")
+
+
 def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
                       arm_step: float = 0.5, base_step: float = 0.8,
                       nominal: float = 0.6, robot: RobotModel | None = None,
-                      max_tilt_deg: float = 8.0, tries: int = 500) -> dict:
+                      max_tilt_deg: float = 8.0, tries: int = 500,
+                      timing: str = "spline") -> dict:
     """One trajectory file (a dict: ``joint_names``, ``points``) whose tray stays within
     ``max_tilt_deg`` of level along the whole path (a planner's orientation constraint for a
     tray that carries cups; drawn again until it does).
@@ -55,17 +66,22 @@ def random_trajectory(rng: np.random.Generator, points: int, waypoints: int, wit
         nominal: fraction of the robot's rate limits (each arm joint's; the base's speed) the
             segments are timed at.
         robot: the robot model (default :func:`default_model`).
+        timing: one of :data:`TIMINGS`.
 
     Raises:
         RuntimeError: no level path in ``tries`` draws.
-        ValueError: ``with_base`` for a fixed base, or an arm without a wrist to level with.
+        ValueError: ``with_base`` for a fixed base, an arm without a wrist to level with, or
+            an unknown ``timing``.
     """
     robot = robot or default_model()
     step_shares(robot.n_arm)
     if with_base and robot.description.base_limits is None:
         raise ValueError(f"with_base: the robot's base is {robot.base_kind}: it does not move")
+    if timing not in TIMINGS:
+        raise ValueError(f"timing: one of {', '.join(TIMINGS)}, got {timing!r}")
     for _ in range(tries):
-        data = _draw(rng, points, waypoints, with_base, arm_step, base_step, nominal, robot)
+        data = _draw(rng, points, waypoints, with_base, arm_step, base_step, nominal, robot,
+                     timing)
         if _max_tilt_deg(robot, data) <= max_tilt_deg:
             return data
     raise RuntimeError(f"no path within {max_tilt_deg} deg of level in {tries} draws")
@@ -100,7 +116,8 @@ def _levelled(robot: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 def _draw(rng: np.random.Generator, points: int, waypoints: int, with_base: bool,
-          arm_step: float, base_step: float, nominal: float, robot: RobotModel) -> dict:
+          arm_step: float, base_step: float, nominal: float, robot: RobotModel,
+          timing: str = "spline") -> dict:
     W = [np.array(robot.home, dtype=float)]
     base = [0.0]
     for _ in range(waypoints - 1):
@@ -123,9 +140,44 @@ def _draw(rng: np.random.Generator, points: int, waypoints: int, with_base: bool
     cols = np.column_stack([B, np.zeros_like(B), np.zeros_like(B), W]) if with_base else W
     names = (list(BASE_JOINTS) if with_base else []) + list(robot.joint_names)
     spline = CubicSpline(t, cols, axis=0, bc_type="clamped")
-    ts = np.linspace(0.0, t[-1], points)
-    pos, vel = spline(ts), spline(ts, 1)
+    if timing == "totg":
+        pos, vel, ts = _time_optimal(spline, t[-1], points, nominal, robot, with_base)
+    else:
+        ts = np.linspace(0.0, t[-1], points)
+        pos, vel = spline(ts), spline(ts, 1)
     vel[0] = vel[-1] = 0.0
     return {"joint_names": names,
             "points": [{"positions": pos[k].tolist(), "velocities": vel[k].tolist(),
                         "time_from_start": float(ts[k])} for k in range(points)]}
+
+
+def _time_optimal(spline: CubicSpline, length: float, points: int, nominal: float,
+                  robot: RobotModel, with_base: bool) -> tuple[np.ndarray, ...]:
+    """The curve of ``spline`` (parameter 0 to ``length``) timed time-optimally, rest to rest,
+    within ``nominal`` times the joints' rate and acceleration limits (the base's speed and
+    acceleration for ``base_x``; ``base_y``, ``base_yaw`` stand still), as MoveIt's default
+    time parameterisation does: ``(positions, velocities, times)`` at ``points`` instants."""
+    import toppra
+    from toppra.constraint import JointAccelerationConstraint, JointVelocityConstraint
+
+    d = robot.description
+    vmax = list(robot.velocity_limits)
+    amax = list(d.acceleration_limits)
+    if with_base:
+        lim = d.base_limits
+        big = 1e3  # base_y, base_yaw: they do not move
+        vmax = [float(lim.speed.linear), big, big, *vmax]
+        amax = [float(lim.acceleration.linear), big, big, *amax]
+    v = nominal * np.asarray(vmax, float)
+    a = nominal * np.asarray(amax, float)
+    ss = np.linspace(0.0, length, 200)
+    path = toppra.SplineInterpolator(ss, spline(ss))
+    algo = toppra.algorithm.TOPPRA(
+        [JointVelocityConstraint(np.column_stack([-v, v])),
+         JointAccelerationConstraint(np.column_stack([-a, a]))], path,
+        gridpoints=np.linspace(0.0, length, 400), solver_wrapper="seidel")
+    traj = algo.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise RuntimeError("toppra found no timing of the random path")
+    ts = np.linspace(0.0, traj.duration, points)
+    return traj(ts), traj(ts, 1), ts

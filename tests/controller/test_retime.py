@@ -179,3 +179,23 @@ def test_random_paths_refuse_what_the_robot_cannot_do() -> None:
         random_trajectory(np.random.default_rng(0), 50, 3, True, robot=shipped_robot("table-ur5e"))
     with pytest.raises(ValueError, match="at least 4 joints"):
         step_shares(3)
+
+
+def test_totg_timed_random_paths_use_the_scaled_limits_along_the_same_curve() -> None:
+    """``timing="totg"``: the same waypoints' curve, timed within 0.6 of the rate and
+    acceleration limits (the rate reached somewhere: time-optimal), at rest at both ends."""
+    from sloshless.controller.retime.random_paths import random_trajectory
+
+    robot = default_model()
+    spline = random_trajectory(np.random.default_rng(4), 120, 3, False, robot=robot)
+    totg = random_trajectory(np.random.default_rng(4), 120, 3, False, robot=robot,
+                             timing="totg")
+    q_s = np.array([p["positions"] for p in spline["points"]])
+    q_t = np.array([p["positions"] for p in totg["points"]])
+    assert q_t[0] == pytest.approx(q_s[0]) and q_t[-1] == pytest.approx(q_s[-1], abs=1e-6)
+    v = np.array([p["velocities"] for p in totg["points"]])
+    share = np.abs(v) / (0.6 * np.asarray(robot.velocity_limits))
+    assert share.max() <= 1.0 + 1e-3 and share.max() > 0.95
+    assert np.abs(v[0]).max() == 0.0 and np.abs(v[-1]).max() == 0.0
+    with pytest.raises(ValueError, match="timing"):
+        random_trajectory(np.random.default_rng(4), 50, 3, False, robot=robot, timing="fast")

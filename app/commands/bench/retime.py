@@ -50,6 +50,11 @@ def register(bench_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-replay", action="store_true",
                    help="do not play the retimed trajectories on the twin (sloshless sim "
                    "replay: spills, slip over 5 mm, falls)")
+    p.add_argument("--timing", choices=["spline", "totg"], default="spline",
+                   help="how the original trajectories are timed: spline (each segment at 0.6 "
+                   "of the rate limits, a cubic spline; default) or totg (time-optimal within "
+                   "0.6 of the rate and acceleration limits, as MoveIt's default "
+                   "parameterisation with its scaling factors)")
     p.add_argument("--no-progress", action="store_true", help="no line per trajectory on stderr")
     add_robot_option(p)
     p.set_defaults(func=run_retime)
@@ -100,7 +105,8 @@ def run_retime(args: argparse.Namespace) -> int:
         with_base = mobile and (i // len(names)) % 2 == 1
         n_points = points[(i // (2 * len(names))) % len(points)]
         waypoints = int(rng.integers(2, 7))
-        data = random_trajectory(rng, n_points, waypoints, with_base, robot=robot)
+        data = random_trajectory(rng, n_points, waypoints, with_base, robot=robot,
+                                 timing=args.timing)
         request = parse_request(data, source=f"trajectory {i}", arm=robot.joint_names)
         pl = payloads[name]
         original = check_trajectory(request, robot, payload=pl)
@@ -194,5 +200,6 @@ def run_retime(args: argparse.Namespace) -> int:
             "ratio_to_optimal_mean": float(np.mean(to_opt)) if to_opt else None,
             "optimal_computed": len(to_opt),
             "seed": args.seed,
+            "timing": args.timing,
         },
     })
