@@ -91,7 +91,9 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
         N: shooting intervals.
         x0: the start (``model.nx``), fixed; None: free within ``x_bounds`` (the caller links it).
         x_bounds: the nodes' state box (default :func:`state_bounds`).
-        obstacles: obstacle slots (``P_OBSTACLES`` rows, one column: static obstacles), or None.
+        obstacles: obstacle slots (``P_OBSTACLES`` rows): one column (static obstacles), or
+            one per node ``1..N`` (``N`` columns: where moving obstacles are at each node), or
+            None.
         t_bounds: bounds of ``T``, s.
         name: prefix of the CasADi functions.
         compiled: the node functions (step, path constraints) and their Jacobians compiled to C
@@ -106,8 +108,19 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
     F = ca.Function(f"{name}_step", [x, u, h], [model.step_expression(x, u, h)]).expand()
     L = model.layout
     motion = model.motion(x[L.arm], x[L.nu], x[L.acc])
-    obs = None if obstacles is None else ca.DM(np.asarray(obstacles, float).reshape(-1))
-    g_fn = ca.Function(f"{name}_g", [x], [constraints.expression(
+    per_node = obstacles is not None and np.ndim(obstacles) == 2 and np.shape(obstacles)[1] > 1
+    if per_node:
+        O = np.asarray(obstacles, float)
+        if O.shape[1] != N:
+            raise ValueError(f"obstacles: {O.shape[1]} columns, one per node 1..{N} expected")
+        if compiled:
+            raise ValueError("obstacles per node: the compiled node functions take none")
+        o = ca.SX.sym("o", O.shape[0])
+        g_node = ca.Function(f"{name}_g", [x, o], [constraints.expression(
+            x, ca.DM.zeros(N_SLACK), motion, obstacles=o)]).expand()
+    obs = None if obstacles is None or per_node else \
+        ca.DM(np.asarray(obstacles, float).reshape(-1))
+    g_fn = None if per_node else ca.Function(f"{name}_g", [x], [constraints.expression(
         x, ca.DM.zeros(N_SLACK), motion, obstacles=obs)]).expand()
     if compiled:
         F = codegen.compile_cached(ca.Function(f"{name}_step", [x, u, h], [ca.cse(
@@ -122,7 +135,7 @@ def free_time_transcription(model: PredictionModel, constraints: PathConstraints
     T = ca.MX.sym("T")
     Xn = F.map(N)(X[:, :N], U, ca.repmat(T / N, 1, N))
     gaps = ca.vec(Xn - X[:, 1:])
-    path = ca.vec(g_fn.map(N)(X[:, 1:]))
+    path = ca.vec(g_node.map(N)(X[:, 1:], ca.DM(O)) if per_node else g_fn.map(N)(X[:, 1:]))
     lbg = np.concatenate([np.zeros(nx * N), np.tile(lg, N)])
     ubg = np.concatenate([np.zeros(nx * N), np.tile(ug, N)])
     xlo, xhi = x_bounds if x_bounds is not None else state_bounds(config, model.layout,

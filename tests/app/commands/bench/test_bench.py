@@ -110,6 +110,8 @@ def test_bench_obstacles_bad_throws_is_a_clear_error(capsys):
         assert "--warning" in capsys.readouterr().err
     assert main(["bench", "obstacles", "--bins", "0"]) == 2
     assert "--bins" in capsys.readouterr().err
+    assert main(["bench", "obstacles", "--feasibility"]) == 2
+    assert "--feasibility: only with --warning" in capsys.readouterr().err
 
 
 def test_random_throws_with_a_warning_leave_a_hand_and_reach_their_aim_in_it() -> None:
