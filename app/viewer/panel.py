@@ -274,27 +274,27 @@ class ClientPanel:
     def view_robot(self) -> None:
         """The camera on the robot and its tray where they are now (framed for this client's
         view size, from the robot's right side); "Follow robot" keeps it there."""
-        cam = self.client.camera
-        aspect = cam.aspect if cam.image_height > 0 else 1.0
-        frame = self.viewer.runtime.latest_frame()
-        position, look_at = self.viewer.framing(frame, aspect)
-        base = np.array([frame.base.x, frame.base.y, 0.0]) if frame is not None else np.zeros(3)
-        self._followed = (float(base[0]), float(base[1]))
-        self._set_camera(position, look_at)
-        self._view = (position - base, look_at - base)  # last: set, the camera is on the robot
+        self._aim(self.viewer.framing)
 
     def view_points(self, points: np.ndarray, yaw: float) -> None:
         """The camera on ``points`` (N x 3, world, m), looking as "View robot" does from a
         base turned by ``yaw`` (rad), framed for this client's view size (a trajectory played
         in the view: its ghost's poses and the robot's)."""
+        self._aim(lambda _frame, aspect: frame_points(points, yaw, VIEW_FOV_RAD, aspect))
+
+    def _aim(self, framing: Callable[[TelemetryFrame | None, float],
+                                     tuple[np.ndarray, np.ndarray]]) -> None:
+        """The camera where ``framing(frame, aspect)`` (the latest telemetry frame, this
+        client's view's width / height) puts it, ``(position, look_at)``; "Follow robot" then
+        keeps it so relative to the base."""
         cam = self.client.camera
         aspect = cam.aspect if cam.image_height > 0 else 1.0
-        position, look_at = frame_points(points, yaw, VIEW_FOV_RAD, aspect)
         frame = self.viewer.runtime.latest_frame()
+        position, look_at = framing(frame, aspect)
         base = np.array([frame.base.x, frame.base.y, 0.0]) if frame is not None else np.zeros(3)
         self._followed = (float(base[0]), float(base[1]))
         self._set_camera(position, look_at)
-        self._view = (position - base, look_at - base)
+        self._view = (position - base, look_at - base)  # last: set, the camera is on the robot
 
     def _set_camera(self, position: np.ndarray, look_at: np.ndarray) -> None:
         cam = self.client.camera

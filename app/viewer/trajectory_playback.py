@@ -58,8 +58,7 @@ class PlaybackFrames:
         idx = np.minimum(idx, t.size - 1)
         R = track.tray_rotation[idx]
         margins = np.array([np.minimum.reduceat(m, np.append(0, idx[:-1] + 1))
-                            if m.size else m for m in track.spill_margins]) \
-            .reshape(len(track.liquids), idx.size)
+                            for m in track.spill_margins]).reshape(len(track.liquids), idx.size)
         return cls(t=t[idx], base=track.base[idx], q=track.q[idx],
                    tray_position=track.tray_position[idx],
                    tray_wxyz=np.array([rotation_to_quat_wxyz(r) for r in R]),
