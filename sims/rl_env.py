@@ -5,7 +5,8 @@
 on the tray (pybullet rigid-body contact plus the equivalent-pendulum water model), a tilt
 penalty and ``spilled`` in ``info``. Both are registered by importing :mod:`controller.rl`::
 
-    env = gymnasium.make("controller.rl:sloshless/KinovaReach-v0")
+    import sloshless.controller.rl
+    env = gymnasium.make("sloshless/KinovaReach-v0")
 
 Spaces and rewards are defined in :mod:`controller.rl.spaces`; the task settings
 (:class:`controller.rl.config.ReachTaskConfig`) are keyword arguments of ``gymnasium.make``.

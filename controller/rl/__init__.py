@@ -3,9 +3,13 @@
 Importing this package registers the pybullet environments with gymnasium (string entry points,
 so nothing here imports pybullet)::
 
-    gymnasium.make("controller.rl:sloshless/KinovaReach-v0")
-    gymnasium.make("controller.rl:sloshless/KinovaCupReach-v0")
-    gymnasium.make("controller.rl:sloshless/WaterCarry-v0")  # the waiter task
+    import sloshless.controller.rl
+    gymnasium.make("sloshless/KinovaReach-v0")
+    gymnasium.make("sloshless/KinovaCupReach-v0")
+    gymnasium.make("sloshless/WaterCarry-v0")  # the waiter task
+
+(``gymnasium.make("controller.rl:sloshless/KinovaReach-v0")`` imports a top-level
+``controller`` first, which only a checkout's root has, not the installed package.)
 
 Torch and Stable-Baselines3 (the ``rl`` extra) are imported only where a policy is trained or
 run; without them this package still imports, and :class:`RlController` says the extra is missing.

@@ -35,6 +35,7 @@ from pydantic import (
     model_validator,
 )
 
+from sloshless.controller.rl import CUP_ENV_ID, REACH_ENV_ID, WATER_ENV_ID
 from sloshless.controller.rl.config import ReachTaskConfig
 from sloshless.controller.rl.evaluate import THRESHOLDS, EvalEpisode, evaluate, fixed_episodes
 from sloshless.controller.rl.water_task import WaterTaskConfig
@@ -42,10 +43,8 @@ from sloshless.controller.rl.water_task import WaterTaskConfig
 if TYPE_CHECKING:
     from sloshless.controller.kinematics import RobotModel
 
-REACH_ENV = "controller.rl:sloshless/KinovaReach-v0"
-CUP_ENV = "controller.rl:sloshless/KinovaCupReach-v0"
-WATER_ENV = "controller.rl:sloshless/WaterCarry-v0"
-ENV_IDS = {"reach": REACH_ENV, "cup": CUP_ENV, "water": WATER_ENV}
+#: The gymnasium id of each task (registered by importing :mod:`controller.rl`).
+ENV_IDS = {"reach": REACH_ENV_ID, "cup": CUP_ENV_ID, "water": WATER_ENV_ID}
 
 
 class TrainConfig(BaseModel):
@@ -162,11 +161,7 @@ def make_env(env: str, task: ReachTaskConfig, robot: RobotModel | None = None) -
     default robot)."""
     import gymnasium
 
-    import sloshless.controller.rl  # noqa: F401  (registers the ids)
-
-    # The registered id without its "controller.rl:" module prefix: the import above registered
-    # it, and the prefix names a top-level ``controller`` that only the repository root has.
-    return gymnasium.make(ENV_IDS[env].split(":", 1)[-1], config=task, robot=robot)
+    return gymnasium.make(ENV_IDS[env], config=task, robot=robot)
 
 
 def policy_fn(model: Any):
