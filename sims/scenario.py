@@ -64,6 +64,7 @@ from sloshless.controller.cup import CupConfig
 from sloshless.controller.interface import Goal
 from sloshless.controller.obstacles import Obstacle, ObstacleError, check_goals, parse_obstacles
 from sloshless.controller.payload import Payload
+from sloshless.controller.registry import CONTROLLERS
 from sloshless.controller.validation import (
     FiniteFrozenModel,
     error_message,
@@ -73,7 +74,8 @@ from sloshless.controller.validation import (
 from sloshless.sims.config import TwinConfig
 
 MAX_SCENARIO_BYTES = 256 * 1024
-ControllerName = Literal["nmpc", "baseline", "rl", "rl-water"]
+#: A controller's name: one of the registry's (:data:`controller.registry.CONTROLLERS`).
+ControllerName = Literal[tuple(CONTROLLERS)]  # type: ignore[valid-type]
 
 
 class ScenarioError(ValueError):
@@ -237,7 +239,8 @@ class Scenario(FiniteFrozenModel):
     def _start_in_arena(self) -> Scenario:
         if not self.arena.contains(self.robot.base.x, self.robot.base.y):
             raise ValueError("robot.base must start inside the arena")
-        if self.cup is not None and self.payload is not None:
+        if self.cup is not None and self.payload is not None and \
+                self.payload != Payload.from_cup(self.cup):  # a dump holds the cup's own
             raise ValueError("give either cup or payload, not both")
         if self.payload is None:  # frozen: fill the derived field once, here
             object.__setattr__(self, "payload", Payload.from_cup(self.cup or CupConfig()))

@@ -222,3 +222,18 @@ def test_a_start_posture_is_checked_against_the_robot_it_runs_on(tmp_path) -> No
     sc = load_scenario(write(tmp_path, ISSUE_EXAMPLE.replace("arm: home", "arm: [1, 2, 3]")))
     with pytest.raises(ValueError, match=r"^arm: 3 joint angles, the robot has 6$"):
         sc.robot.q  # noqa: B018 (the default robot's start)
+
+
+def test_a_scenario_validates_again_from_its_own_dump() -> None:
+    """A cup scenario's dump holds the cup and the payload derived from it: it reads back the
+    same; a payload that is not the cup's is still refused beside a cup."""
+    from sloshless.sims.scenario import Scenario
+
+    for path in shipped_scenarios():
+        sc = load_scenario(path)
+        again = Scenario.model_validate(sc.model_dump(mode="json"))
+        assert again == sc, path.name
+    data = load_scenario(scenarios_dir() / "straight-2m.yaml").model_dump(mode="json")
+    data["payload"]["objects"][0]["fill_height"] = 0.05
+    with pytest.raises(ValueError, match="give either cup or payload, not both"):
+        Scenario.model_validate(data)
