@@ -17,6 +17,7 @@ CONTROLLERS: dict[str, str] = {
     "baseline": "sloshless.controller.baseline:BaselineController",
     "rl": "sloshless.controller.rl.policy:RlController",
     "rl-water": "sloshless.controller.rl.water_controller:WaterRlController",
+    "rl-wholebody": "sloshless.controller.rl.wholebody_controller:WholeBodyRlController",
 }
 
 

@@ -40,9 +40,10 @@ FIXED_MIN_MOVE = 0.1
 FIXED_MAX_TURN = 0.8
 
 
-def random_scenarios(n: int, seed: int, robot: RobotModel | None = None) -> list[Scenario]:
+def random_scenarios(n: int, seed: int, robot: RobotModel | None = None,
+                     timeout_s: float = TIMEOUT_S) -> list[Scenario]:
     """``n`` seeded one-goal scenarios (module docstring) for ``robot`` (default: the shipped
-    one).
+    one), ``timeout_s`` per goal (the scenario lasts 2 s more).
 
     Raises:
         ValueError: ``n`` < 1.
@@ -68,8 +69,8 @@ def random_scenarios(n: int, seed: int, robot: RobotModel | None = None) -> list
             "cup": {"radius": 0.035, "height": 0.10, "fill_height": 0.07, "mass": 0.05,
                     "friction": 0.5},
             "controller": "nmpc",
-            "goals": [{"position": [gx, gy, gz], "yaw": gyaw, "timeout": TIMEOUT_S}],
-            "duration": TIMEOUT_S + 2.0,
+            "goals": [{"position": [gx, gy, gz], "yaw": gyaw, "timeout": timeout_s}],
+            "duration": timeout_s + 2.0,
             "arena": {"x": [-HALF_SIDE - 1.5, HALF_SIDE + 1.5],
                       "y": [-HALF_SIDE - 1.5, HALF_SIDE + 1.5]},
         }))

@@ -85,28 +85,35 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "without its learning curves) as one JSON object instead of the table")
     b.set_defaults(func=run_benchmark)
 
-    d = rl.add_parser("distill", help="DAgger: the water policy from the waiter teacher")
-    d.add_argument("--rounds", type=int, help="DAgger rounds after the teacher's (8)")
-    d.add_argument("--episodes", type=int, help="episodes per round (40)")
-    d.add_argument("--epochs", type=int, help="passes over the data per round (30)")
+    d = rl.add_parser("distill", help="DAgger: the water policy from the waiter teacher, or "
+                      "the whole-body policy from the NMPC (--env wholebody)")
+    d.add_argument("--env", choices=["water", "wholebody"], default="water",
+                   help="water: the arm carries the cup (rl-water, default); wholebody: base "
+                   "and arm from the NMPC on the twin (rl-wholebody)")
+    d.add_argument("--rounds", type=int, help="DAgger rounds after the teacher's (water 8, "
+                   "wholebody 6)")
+    d.add_argument("--episodes", type=int, help="episodes per round (water 40, wholebody 30)")
+    d.add_argument("--epochs", type=int, help="passes over the data per round (30, 20)")
     d.add_argument("--seed", type=int, help="random seed (0)")
-    d.add_argument("--out", type=Path, default=Path("out/rl/water_carry_dagger.npz"),
-                   help="policy file (out/rl/water_carry_dagger.npz)")
+    d.add_argument("--out", type=Path, help="policy file (out/rl/water_carry_dagger.npz, "
+                   "out/rl/wholebody_dagger.npz)")
     d.add_argument("--json", action="store_true", help="print the rounds as JSON")
     add_robot_option(d)
     d.set_defaults(func=run_distill)
 
     e = rl.add_parser("eval", help="evaluate a policy on fresh goals")
     e.add_argument("--episodes", type=int, default=50, help="episodes (50)")
-    e.add_argument("--env", choices=["reach", "cup", "water"], default="reach",
+    e.add_argument("--env", choices=["reach", "cup", "water", "wholebody"], default="reach",
                    help="reach: KinovaReach-v0 (default); cup: KinovaCupReach-v0; water: the "
-                   "water policy on WaterCarry-v0 (twin) and through the loop, beside the NMPC")
+                   "water policy on WaterCarry-v0 (twin) and through the loop, beside the NMPC; "
+                   "wholebody: the whole-body policy on bench goals' random goals through the "
+                   "loop, beside the NMPC (--seed 1 by default)")
     e.add_argument("--policy", type=Path,
                    help="SB3 zip, or the water policy .npz (default: the shipped one)")
     e.add_argument("--fill-height", type=float,
                    help="water env: the cup's water depth, m (default 0.07: 3 cm freeboard)")
     e.add_argument("--no-nmpc", action="store_true", help="water env: skip the NMPC's runs")
-    e.add_argument("--seed", type=int, default=20_000, help="seed of the fresh goals (20000)")
+    e.add_argument("--seed", type=int, help="seed of the fresh goals (20000; wholebody 1)")
     e.add_argument("--threshold", type=float, help="success radius, m (default: the policy's)")
     e.add_argument("--json", action="store_true", help="print JSON")
     add_robot_option(e)
@@ -247,27 +254,66 @@ ENV_NAMES = {"reach": "sloshless/KinovaReach-v0", "cup": "sloshless/KinovaCupRea
 def run_distill(args: argparse.Namespace) -> int:
     from sloshless.controller.rl.distill import DistillConfig, distill
 
+    wholebody = getattr(args, "env", "water") == "wholebody"
     _require_rl_extra()
-    if args.out.suffix != ".npz":
-        raise ValueError(f"--out: {args.out} must end in .npz")
+    out = args.out or Path("out/rl") / ("wholebody_dagger.npz" if wholebody
+                                        else "water_carry_dagger.npz")
+    if out.suffix != ".npz":
+        raise ValueError(f"--out: {out} must end in .npz")
     fields = {k: getattr(args, k) for k in ("rounds", "episodes", "epochs", "seed")
               if getattr(args, k) is not None}
+    robot = robot_model(args.robot, "rl distill")
+    if wholebody:
+        from sloshless.sims.wholebody_distill import WholeBodyDistillConfig, distill_wholebody
+
+        config_class, run = WholeBodyDistillConfig, distill_wholebody
+    else:
+        config_class, run = DistillConfig, distill
     try:
-        cfg = DistillConfig.model_validate(fields)
+        cfg = config_class.model_validate(fields)
     except ValidationError as exc:
         raise ValueError(_fmt(exc)) from None
     log = (lambda _: None) if args.json else (lambda m: print(m, file=sys.stderr))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     # Each round's student is saved as it comes (a stopped run keeps its last round).
-    robot = robot_model(args.robot, "rl distill")
-    policy, history = distill(cfg, log=log, meta={"command": _command_line(args)},
-                              checkpoint=lambda p: p.save(args.out), robot=robot)
-    policy.save(args.out)
+    policy, history = run(cfg, log=log, meta={"command": _command_line(args)},
+                          checkpoint=lambda p: p.save(out), robot=robot)
+    policy.save(out)
     if args.json:
-        print(json.dumps({"out": str(args.out), "rounds": history}, indent=1))
+        print(json.dumps({"out": str(out), "rounds": history}, indent=1))
     else:
-        print(f"water policy {args.out}: {history[-1]['samples']} samples, "
-              f"{history[-1]['wall_s']} s")
+        print(f"{'whole-body' if wholebody else 'water'} policy {out}: "
+              f"{history[-1]['samples']} samples, {history[-1]['wall_s']} s")
+    return 0
+
+
+def run_wholebody_eval_command(args: argparse.Namespace) -> int:
+    from tqdm.auto import tqdm
+
+    from sloshless.controller.rl.wholebody_controller import shipped_wholebody_policy_path
+    from sloshless.sims.wholebody_distill import evaluate_wholebody
+
+    if args.fill_height is not None or args.threshold is not None:
+        raise ValueError("--fill-height and --threshold: not with --env wholebody (the default "
+                         "cup, the loop's own criterion)")
+    path = args.policy or shipped_wholebody_policy_path()
+    if Path(path).suffix != ".npz":
+        raise ValueError(f"--policy: {path} is not a whole-body policy (.npz)")
+    seed = 1 if args.seed is None else args.seed
+    bar = tqdm(total=args.episodes, desc="eval wholebody", disable=args.json, leave=False)
+    try:
+        out = evaluate_wholebody(str(path), args.episodes, seed,
+                                 robot=robot_model(getattr(args, "robot", None), "rl eval"),
+                                 nmpc=not args.no_nmpc, progress=lambda i, r: bar.update())
+    finally:
+        bar.close()
+    out = {"env": "wholebody (bench goals' random goals)", "policy": str(path), **out}
+    if args.json:
+        print(json.dumps(out, indent=1))
+    else:
+        for k, v in out.items():
+            if k != "per_goal":
+                print(f"{k}: {v}")
     return 0
 
 
@@ -313,6 +359,10 @@ def run_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise ValueError("--episodes: must be at least 1")
+    if args.env == "wholebody":
+        return run_wholebody_eval_command(args)
+    if args.seed is None:
+        args.seed = 20_000
     if args.env == "water":
         return run_water_eval_command(args)
     if args.fill_height is not None or args.no_nmpc:

@@ -19,7 +19,8 @@ class GoalRequest(Request):
 
     position: Vec3 = Field(description="tray frame origin in the world, m")
     yaw: Num = Field(0.0, description="tray heading about world z, rad")
-    controller: str | None = Field(None, description="nmpc, baseline, rl or rl-water (GET "
+    controller: str | None = Field(None, description="nmpc, baseline, rl, rl-water or "
+                                   "rl-wholebody (GET "
                                    "/api/health lists them); default: the service's")
     queue: bool = Field(False, strict=True, description="run after the current goals instead "
                         "of preempting them")

@@ -99,6 +99,8 @@ class CommandChain:
         return out
 
     def _advance_chain(self, x0: np.ndarray, jerk: np.ndarray, tau: float) -> dict:
+        #: where this period's chain started (follow_jerk redoes the period from there)
+        self._chain_from = (x0, self._nu, self._acc, tau)
         nu = self._nu + self._acc * tau + 0.5 * jerk * tau * tau
         acc = self._acc + jerk * tau
         self._nu = np.clip(nu, -self._nu_max, self._nu_max)
@@ -108,6 +110,23 @@ class CommandChain:
         #: the model's state one period on (pose, joints, water: where the next tick starts)
         self._chain_next = x_next
         return {}
+
+    def follow_jerk(self, jerk: np.ndarray) -> bool:
+        """The last period driven by ``jerk`` (one per velocity input, m/s^3, rad/s^3) instead
+        of this controller's own: what was sent was another controller's (a DAgger student's,
+        :mod:`sims.wholebody_distill`). The chain's velocity, acceleration and predicted water,
+        the next tick's start and the command of the known latency continue from what was sent,
+        so the next tick answers from the robot's state as it is. False (nothing changed) when
+        the last step did not advance the chain (no goal, a brake)."""
+        start = getattr(self, "_chain_from", None)
+        if start is None:
+            return False
+        x0, nu, acc, tau = start
+        self._nu, self._acc = nu, acc
+        self._advance_chain(x0, np.asarray(jerk, float), tau)
+        if self._sent:
+            self._sent[-1] = self._nu.copy()
+        return True
 
     def _keep_slosh(self, x_next: np.ndarray) -> None:
         """Take the predicted water states of ``x_next`` (zero where not finite)."""

@@ -174,6 +174,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         self._last_base = np.zeros(3)
         self._t_prev: float | None = None
         self._fails_in_row = 0
+        self._chain_from = None
         #: the largest slack the last accepted plan needed (SolverConfig.follow_max_slack)
         self._plan_slack = 0.0
         self._failures = 0
@@ -194,6 +195,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         """The command for the next control period. Never raises for a bad solve: falls back."""
         t0 = time.perf_counter()
         tau = self.config.control_period_s
+        self._chain_from = None  # set where this tick advances the chain (follow_jerk)
         try:
             base = finite_vector(state.base_pose, 3, "state.base_pose")
             q = finite_vector(state.q, self.layout.n_arm, "state.q")

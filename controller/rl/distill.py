@@ -47,8 +47,10 @@ class DistillConfig(FrozenModel):
     teacher: WaiterGains = Field(WaiterGains(), description="the teacher's gains")
 
 
-def _fit(net: Any, X: np.ndarray, Y: np.ndarray, config: DistillConfig,
-         rng: np.random.Generator) -> float:
+def fit_network(net: Any, X: np.ndarray, Y: np.ndarray, config: Any,
+                rng: np.random.Generator) -> float:
+    """Fit ``net`` to ``(X, Y)`` by MSE with Adam: ``config.epochs`` passes of minibatches of
+    ``config.batch_size`` at ``config.learning_rate``; the last minibatch's loss."""
     import torch
 
     opt = torch.optim.Adam(net.parameters(), lr=config.learning_rate)
@@ -65,7 +67,8 @@ def _fit(net: Any, X: np.ndarray, Y: np.ndarray, config: DistillConfig,
     return float(loss.item())
 
 
-def _network(n_in: int, n_out: int, hidden: tuple[int, ...]) -> Any:
+def network(n_in: int, n_out: int, hidden: tuple[int, ...]) -> Any:
+    """A torch MLP: ReLU hidden layers of the widths ``hidden``, a tanh output (float64)."""
     import torch
 
     layers: list[Any] = []
@@ -77,7 +80,8 @@ def _network(n_in: int, n_out: int, hidden: tuple[int, ...]) -> Any:
     return torch.nn.Sequential(*layers).double()
 
 
-def _as_policy(net: Any, meta: dict[str, Any]) -> MlpPolicy:
+def as_policy(net: Any, meta: dict[str, Any]) -> MlpPolicy:
+    """The numpy policy of a :func:`network`, with its record ``meta``."""
     linear = [m for m in net if hasattr(m, "weight")]
     return MlpPolicy([(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy())
                       for m in linear], meta)
@@ -125,7 +129,7 @@ def distill(config: DistillConfig, log: Callable[[str], None] = print,
     teacher = WaiterTeacher(env.robot, env.servo, env.workspace, config.teacher, task.dt)
     n_in = env.observation_space["observation"].shape[0]
     n_out = env.action_space.shape[0]
-    net = _network(n_in, n_out, config.hidden)
+    net = network(n_in, n_out, config.hidden)
     record = {"task": config.task.model_dump(mode="json"),
               "distill": config.model_dump(mode="json"), "robot": robot_record(env.robot),
               **(meta or {})}
@@ -148,8 +152,8 @@ def distill(config: DistillConfig, log: Callable[[str], None] = print,
                 arrived += bool(info["arrived"])
                 spilled += bool(info["spilled"])
                 final.append(info["distance"])
-            loss = _fit(net, np.array(X), np.array(Y), config, rng)
-            student = _as_policy(net, record)
+            loss = fit_network(net, np.array(X), np.array(Y), config, rng)
+            student = as_policy(net, record)
             row = {"round": k, "teacher_share": share, "samples": len(X),
                    "rollout_arrived": arrived / config.episodes,
                    "rollout_spilled": spilled / config.episodes,
