@@ -18,7 +18,8 @@ import pytest
 from sloshless.controller.robot_description import default_robot_description
 from tests.app.rosbridge_peer import RosbridgePeer
 
-pytestmark = pytest.mark.slow
+#: Measures the machine's timing: run alone, after the parallel part of `make test`.
+pytestmark = [pytest.mark.slow, pytest.mark.serial]
 
 SECONDS = 15.0
 
