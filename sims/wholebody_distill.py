@@ -3,7 +3,8 @@
 Every round rolls seeded random goals out on the twin through the one loop
 (:func:`sims.runner.run_scenario`), as ``sloshless bench goals`` does: starts and goals anywhere
 in the 6 x 6 m arena (:func:`sims.goals_bench.random_scenarios`), the default cup. The
-controller in the loop is a :class:`DaggerMix`: each tick the NMPC (the teacher) decides from
+controller in the loop is a :class:`DaggerMix`: each tick the NMPC (the teacher, planning
+with a margin for the student's errors: :attr:`WholeBodyDistillConfig.teacher`) decides from
 the state as it is; what is sent is its command in round 0 and, in round ``k``, with
 probability ``beta ** k``, else the student's; the teacher's command chain then follows what
 was sent (:meth:`NmpcController.follow_jerk`), so its next decision is again from the robot's
@@ -40,7 +41,6 @@ from sloshless.controller.validation import FrozenModel
 from sloshless.sims.goals_bench import HALF_SIDE, Z_RANGE, random_scenarios
 from sloshless.sims.loop import Scene, build_controller
 from sloshless.sims.runner import RunResult, run_scenario
-from sloshless.sims.scenario import Scenario
 
 
 class WholeBodyDistillConfig(FrozenModel):
@@ -57,6 +57,11 @@ class WholeBodyDistillConfig(FrozenModel):
     batch_size: PositiveInt = Field(512, description="minibatch size")
     learning_rate: PositiveFloat = Field(1e-3, description="Adam step size")
     seed: int = Field(0, description="seeds the goals, the mixing and the network")
+    teacher: dict[str, Any] = Field(
+        {"robust": {"fill_m": 0.01}},
+        description="the NMPC teacher's settings (NmpcConfig fields): by default it plans "
+        "every cup 1 cm fuller than it is, so that the student's errors have room before the "
+        "water reaches the rim")
 
 
 class DaggerMix:
@@ -163,7 +168,8 @@ def distill_wholebody(config: WholeBodyDistillConfig, robot: RobotModel | None =
         for sc in random_scenarios(config.episodes, 1_000 * (config.seed + 1) + k, robot,
                                    config.timeout_s):
             if teacher is None:
-                teacher = _teacher(sc, robot)
+                teacher = build_controller("nmpc", robot, Scene.from_scenario(sc),
+                                           config.teacher)
             mix = DaggerMix(teacher, student, share, chain, features, rng)
             r = run_scenario(sc, robot=robot, controller=mix)
             X += mix.X
@@ -187,11 +193,6 @@ def distill_wholebody(config: WholeBodyDistillConfig, robot: RobotModel | None =
             f"{config.episodes}, spilled {spilled}, loss {loss:.2e}, {row['wall_s']} s")
     assert student is not None
     return student, history
-
-
-def _teacher(scenario: Scenario, robot: RobotModel) -> Any:
-    """The NMPC for the training scenarios (all carry the same cup, no obstacles)."""
-    return build_controller("nmpc", robot, Scene.from_scenario(scenario))
 
 
 def evaluate_wholebody(policy_path: str, n: int, seed: int, robot: RobotModel | None = None,

@@ -15,9 +15,10 @@ drives the base and the arm together, as the NMPC does, and is distilled from it
   stands: the tray's error to the goal at two scales (m, and ``tanh`` of it over 5 cm), the
   tray's heading error (sin, cos), the tray's position on the robot (m), the goal's distance
   (``tanh`` over 1 m and over 5 cm), the joints (sin, cos), the chain's velocity and
-  acceleration over their limits, and the water of the first liquid (its pendulum angles, rad,
+  acceleration over their limits, the water of the first liquid (its pendulum angles, rad,
   and rates over the natural frequency, the estimate the service makes from the robot's motion:
-  :class:`controller.water_drive.WaterDrive`).
+  :class:`controller.water_drive.WaterDrive`) and the time since the goal was set (``tanh`` over
+  :data:`TIME_SCALE_S`: the NMPC's reference moves on with time).
 
 Units: m, rad, s; the world frame z up.
 """
@@ -40,6 +41,8 @@ from sloshless.controller.water_drive import WaterDrive, container_motion
 FINE_M = 0.05
 #: Scale of the coarse distance, m.
 COARSE_M = 1.0
+#: Scale of the time since the goal was set, s.
+TIME_SCALE_S = 2.0
 
 
 class AccelerationChain:
@@ -112,18 +115,19 @@ class WholeBodyObservation:
         self.params = SloshParams.from_cup(cup)
         self.water = WaterDrive(self.params)
         self.cup_base = np.array([cup_xy[0], cup_xy[1], 0.0])
-        self.size = 3 + 3 + 2 + 3 + 2 + 2 * robot.n_arm + 2 * chain.n + 4
+        self.size = 3 + 3 + 2 + 3 + 2 + 2 * robot.n_arm + 2 * chain.n + 4 + 1
         self._t: float | None = None
+        self._t_goal = 0.0
 
     def tray(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """The tray frame's pose ``(p, R)`` in the world."""
         return self.robot.frame_pose(state.base_pose, state.q, TRAY_FRAME)
 
     def reset(self, state: RobotState) -> None:
-        """Calm water at the tray's orientation now."""
+        """A goal set at ``state``: calm water at the tray's orientation now."""
         _, R = self.tray(state)
         self.water.reset(R)
-        self._t = float(state.t)
+        self._t = self._t_goal = float(state.t)
 
     def update_water(self, state: RobotState) -> None:
         """Step the water estimate to ``state`` (the tray's measured motion)."""
@@ -163,4 +167,5 @@ class WholeBodyObservation:
             err, np.tanh(err / FINE_M), [math.sin(dyaw), math.cos(dyaw)], tray_b,
             [math.tanh(d / COARSE_M), math.tanh(d / FINE_M)], np.sin(q), np.cos(q),
             ch.nu / ch.nu_max, ch.acc / ch.acc_max, [a, b, da / w, db / w],
+            [math.tanh((float(state.t) - self._t_goal) / TIME_SCALE_S)],
         ])
