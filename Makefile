@@ -64,12 +64,8 @@ system-deps:
 run: $(STAMP)
 	$(BIN)/sloshless serve --host $(HOST) --port $(PORT)
 
-# The suite on every core (pytest-xdist, a test file per worker: TEST_JOBS, default 2; 0: in
-# this process), then the tests marked serial alone (they measure the machine's timing).
-TEST_JOBS ?= 2
 test: $(STAMP) system-deps rosbridge-rs
-	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile -m "not serial"
-	$(BIN)/python -m pytest -q -m serial
+	$(BIN)/python -m pytest -q
 
 # The results page (docs/results.md): every stored bench run re-run, the page rendered from the JSON.
 results: $(STAMP)

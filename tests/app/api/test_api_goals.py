@@ -109,7 +109,6 @@ def _compilers_in(path) -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.serial  # the loop's tick rate during a build: measured alone
 def test_a_goal_on_a_cold_cache_is_answered_at_once_while_its_controller_builds(
         tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A new user's first goal: nothing compiled yet (an empty NMPC code cache). The POST is

@@ -15,9 +15,6 @@ from websockets.sync.client import connect
 from sloshless.app.runtime import priority
 from tests.app.helpers import child_pids, near_goal, process_alive, serve_running, wait_for
 
-#: Measures the machine's timing: run alone, after the parallel part of `make test`.
-pytestmark = pytest.mark.serial
-
 
 def _cmdline(pid: int) -> str:
     try:

@@ -10,9 +10,6 @@ import pytest
 
 from sloshless.app.cli import main
 
-#: Measures the machine's timing: run alone, after the parallel part of `make test`.
-pytestmark = pytest.mark.serial
-
 
 def test_a_short_soak_reports_consistent_figures(capsys):
     code = main(["bench", "load", "--json", "--minutes", "0.06", "--controller", "baseline",

@@ -18,8 +18,7 @@ import pytest
 from sloshless.controller.robot_description import default_robot_description
 from tests.app.rosbridge_peer import RosbridgePeer
 
-#: Measures the machine's timing: run alone, after the parallel part of `make test`.
-pytestmark = [pytest.mark.slow, pytest.mark.serial]
+pytestmark = pytest.mark.slow
 
 SECONDS = 15.0
 
