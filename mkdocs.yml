@@ -92,6 +92,7 @@ nav:
       - Results: results.md
       - The RL study: rl/README.md
       - "RL: the waiter task": rl/water.md
+      - "RL: a whole-body student of the NMPC": rl/wholebody.md
       - RL study table: rl/table.md
       - RL study, continuous reward: rl/continuous/table.md
       - "RL study on the waiter task: table": rl/water-study/table.md

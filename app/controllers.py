@@ -441,8 +441,11 @@ class ControllerPool:
             return known
         module, cls = CONTROLLERS[name].split(":")
         try:
-            getattr(importlib.import_module(module), cls)
-            out = ControllerAvailability(name=name, available=True)
+            mod = importlib.import_module(module)
+            getattr(mod, cls)
+            # a controller module may say why it cannot serve here (e.g. no trained policy)
+            why = getattr(mod, "unavailable_reason", lambda: None)()
+            out = ControllerAvailability(name=name, available=why is None, reason=why or "")
         except ImportError as exc:
             reason = INSTALL_HINTS.get(name, f"cannot import {module}: {exc}")
             out = ControllerAvailability(name=name, available=False, reason=reason)

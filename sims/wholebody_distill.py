@@ -28,40 +28,43 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from pydantic import Field, PositiveFloat, PositiveInt
+from pydantic import Field, PositiveFloat, PositiveInt, field_validator
 
 from sloshless.controller.cup import CupConfig
 from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
 from sloshless.controller.kinematics import RobotModel, default_model
-from sloshless.controller.rl.distill import as_policy, fit_network, network
+from sloshless.controller.nmpc.config import NmpcConfig
+from sloshless.controller.rl.distill import DaggerConfig, as_policy, fit_network, network
 from sloshless.controller.rl.trained_robot import robot_record
 from sloshless.controller.rl.water_policy import MlpPolicy
 from sloshless.controller.rl.wholebody import AccelerationChain, WholeBodyObservation
-from sloshless.controller.validation import FrozenModel
 from sloshless.sims.goals_bench import HALF_SIDE, Z_RANGE, random_scenarios
 from sloshless.sims.loop import Scene, build_controller
 from sloshless.sims.runner import RunResult, run_scenario
 
 
-class WholeBodyDistillConfig(FrozenModel):
+class WholeBodyDistillConfig(DaggerConfig):
     """Settings of a whole-body DAgger run."""
 
     rounds: PositiveInt = Field(6, le=100, description="DAgger rounds after the teacher's")
     episodes: PositiveInt = Field(30, description="random goals rolled out per round")
-    timeout_s: PositiveFloat = Field(
-        8.0, description="time per training goal, s (the NMPC's longest is under 5 s)")
     beta: float = Field(0.6, ge=0.0, le=1.0,
                         description="teacher's share in round k is beta ** k")
-    hidden: tuple[PositiveInt, ...] = Field((256, 256), description="hidden layer widths")
     epochs: PositiveInt = Field(20, description="passes over the data per round")
-    batch_size: PositiveInt = Field(512, description="minibatch size")
-    learning_rate: PositiveFloat = Field(1e-3, description="Adam step size")
-    seed: int = Field(0, description="seeds the goals, the mixing and the network")
+    timeout_s: PositiveFloat = Field(
+        8.0, description="time per training goal, s (the NMPC's longest is under 5 s)")
     teacher: dict[str, Any] = Field(
         {"robust": {"fill_m": 0.01}},
         description="the NMPC teacher's settings (NmpcConfig fields): by default it plans "
         "every cup 1 cm fuller than it is, so that the student's errors have room before the "
         "water reaches the rim")
+
+
+    @field_validator("teacher")
+    @classmethod
+    def _teacher_is_an_nmpc_config(cls, v: dict[str, Any]) -> dict[str, Any]:
+        NmpcConfig.model_validate(v)  # its error names the field
+        return v
 
 
 class DaggerMix:

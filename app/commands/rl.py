@@ -95,6 +95,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--episodes", type=int, help="episodes per round (water 40, wholebody 30)")
     d.add_argument("--epochs", type=int, help="passes over the data per round (30, 20)")
     d.add_argument("--seed", type=int, help="random seed (0)")
+    d.add_argument("--timeout", type=float, dest="timeout_s",
+                   help="wholebody: time per training goal, s (8)")
+    d.add_argument("--teacher-fill", type=float,
+                   help="wholebody: the NMPC teacher plans each cup this much fuller, m (0.01: "
+                   "room for the student's errors; 0: the plain NMPC)")
     d.add_argument("--out", type=Path, help="policy file (out/rl/water_carry_dagger.npz, "
                    "out/rl/wholebody_dagger.npz)")
     d.add_argument("--json", action="store_true", help="print the rounds as JSON")
@@ -260,8 +265,14 @@ def run_distill(args: argparse.Namespace) -> int:
                                         else "water_carry_dagger.npz")
     if out.suffix != ".npz":
         raise ValueError(f"--out: {out} must end in .npz")
-    fields = {k: getattr(args, k) for k in ("rounds", "episodes", "epochs", "seed")
-              if getattr(args, k) is not None}
+    names = ("rounds", "episodes", "epochs", "seed") + (("timeout_s",) if wholebody else ())
+    for flag in ("timeout_s", "teacher_fill"):
+        if not wholebody and getattr(args, flag, None) is not None:
+            raise ValueError(f"--{flag.removesuffix('_s').replace('_', '-')}: only with --env "
+                             "wholebody")
+    fields = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
+    if wholebody and getattr(args, "teacher_fill", None) is not None:
+        fields["teacher"] = {"robust": {"fill_m": args.teacher_fill}}
     robot = robot_model(args.robot, "rl distill")
     if wholebody:
         from sloshless.sims.wholebody_distill import WholeBodyDistillConfig, distill_wholebody

@@ -29,13 +29,12 @@ from sloshless.controller.rl.water_task import WaterTaskConfig
 from sloshless.controller.validation import FrozenModel
 
 
-class DistillConfig(FrozenModel):
-    """Settings of a DAgger run."""
+class DaggerConfig(FrozenModel):
+    """What every DAgger run sets: its rounds, the teacher's share and how the network is fitted
+    (:func:`fit_network`). The water's and the whole body's runs extend it."""
 
     rounds: PositiveInt = Field(8, le=100, description="DAgger rounds after the teacher's")
     episodes: PositiveInt = Field(40, description="episodes rolled out per round")
-    episode_steps: PositiveInt = Field(
-        300, description="steps per training episode (6 s at 0.02 s: the move and the hold)")
     beta: float = Field(0.7, ge=0.0, le=1.0,
                         description="teacher's share in round k is beta ** k")
     hidden: tuple[PositiveInt, ...] = Field((256, 256), description="hidden layer widths")
@@ -43,11 +42,18 @@ class DistillConfig(FrozenModel):
     batch_size: PositiveInt = Field(512, description="minibatch size")
     learning_rate: PositiveFloat = Field(1e-3, description="Adam step size")
     seed: int = Field(0, description="seeds the episodes, the network and the batches")
+
+
+class DistillConfig(DaggerConfig):
+    """Settings of the water policy's DAgger run."""
+
+    episode_steps: PositiveInt = Field(
+        300, description="steps per training episode (6 s at 0.02 s: the move and the hold)")
     task: WaterTaskConfig = Field(WaterTaskConfig(), description="the water task")
     teacher: WaiterGains = Field(WaiterGains(), description="the teacher's gains")
 
 
-def fit_network(net: Any, X: np.ndarray, Y: np.ndarray, config: Any,
+def fit_network(net: Any, X: np.ndarray, Y: np.ndarray, config: DaggerConfig,
                 rng: np.random.Generator) -> float:
     """Fit ``net`` to ``(X, Y)`` by MSE with Adam: ``config.epochs`` passes of minibatches of
     ``config.batch_size`` at ``config.learning_rate``; the last minibatch's loss."""

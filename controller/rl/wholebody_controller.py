@@ -52,6 +52,16 @@ def shipped_wholebody_policy_path() -> Path:
     return Path(str(data.joinpath("policies", SHIPPED_WHOLEBODY_POLICY)))
 
 
+def unavailable_reason() -> str | None:
+    """Why ``rl-wholebody`` cannot serve with its defaults here (None: it can): no shipped
+    policy yet. A policy of one's own still runs (``policy_path``)."""
+    if shipped_wholebody_policy_path().is_file():
+        return None
+    return ("no whole-body policy is shipped yet (the distilled ones still spill: "
+            "docs/rl/wholebody.md); train one with `sloshless rl distill --env wholebody` and "
+            "give it as the controller's policy_path")
+
+
 class Envelope(BaseModel):
     """What a whole-body policy was trained on (stored in its ``meta["envelope"]``)."""
 
@@ -106,6 +116,8 @@ class WholeBodyRlController:
                  config: Any | None = None) -> None:
         self.config = (config if isinstance(config, WholeBodyRlConfig)
                        else WholeBodyRlConfig.model_validate(config or {}))
+        if self.config.policy_path is None and unavailable_reason() is not None:
+            raise FileNotFoundError(f"rl-wholebody: {unavailable_reason()}")
         path = self.config.policy_path or str(shipped_wholebody_policy_path())
         self.policy = MlpPolicy.load(Path(path).resolve())
         meta = self.policy.meta

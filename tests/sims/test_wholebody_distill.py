@@ -20,11 +20,7 @@ from sloshless.controller.rl.wholebody import AccelerationChain, WholeBodyObserv
 from sloshless.sims.goals_bench import random_scenarios
 from sloshless.sims.loop import Scene, build_controller
 from sloshless.sims.runner import run_scenario
-from sloshless.sims.wholebody_distill import (
-    DaggerMix,
-    WholeBodyDistillConfig,
-    distill_wholebody,
-)
+from sloshless.sims.wholebody_distill import DaggerMix
 
 pytestmark = pytest.mark.slow
 
@@ -41,13 +37,19 @@ def nmpc(scenario):
 
 @pytest.fixture(scope="module")
 def tiny_policy(tmp_path_factory):
-    """One teacher round and one mixed round of two goals: a policy that loads and runs."""
+    """``sloshless rl distill --env wholebody`` with one teacher round and one mixed round of two
+    goals (the plain NMPC teacher, whose build the suite has cached): a policy that loads and
+    runs, and the rounds' records."""
     pytest.importorskip("torch")
+    from sloshless.app.cli import main
+
     path = tmp_path_factory.mktemp("wb") / "wb.npz"
-    cfg = WholeBodyDistillConfig(rounds=1, episodes=2, epochs=2, timeout_s=4.0)
-    policy, history = distill_wholebody(cfg, log=lambda _: None)
-    policy.save(path)
-    return path, history
+    assert main(["rl", "distill", "--env", "wholebody", "--rounds", "1", "--episodes", "2",
+                 "--epochs", "2", "--timeout", "4", "--teacher-fill", "0", "--out", str(path),
+                 "--json"]) == 0
+    from sloshless.controller.rl.water_policy import MlpPolicy
+
+    return path, MlpPolicy.load(path).meta["history"]
 
 
 def _rest(robot, base=(0.0, 0.0, 0.0), t=0.0) -> RobotState:
@@ -116,7 +118,7 @@ def test_a_tiny_dagger_run_makes_a_policy_that_drives(tiny_policy, scenario) -> 
     from sloshless.controller.rl.water_policy import MlpPolicy
 
     path, history = tiny_policy
-    assert [h["round"] for h in history] == [0, 1]
+    assert path.is_file() and [h["round"] for h in history] == [0, 1]
     assert history[0]["student_ticks"] == 0.0 and 0.0 < history[1]["student_ticks"] < 1.0
     assert history[1]["samples"] > history[0]["samples"] > 100
     policy = MlpPolicy.load(path)
@@ -174,16 +176,6 @@ def test_the_controller_refuses_what_it_was_not_trained_for(tiny_policy) -> None
     assert speeds[-1] < 1e-3 and max(speeds) <= 0.5 + 1e-9
 
 
-def test_the_cli_distils_and_evaluates(tmp_path) -> None:
-    pytest.importorskip("torch")
-    from sloshless.app.cli import main
-
-    out = tmp_path / "wb.npz"
-    assert main(["rl", "distill", "--env", "wholebody", "--rounds", "1", "--episodes", "1",
-                 "--epochs", "1", "--out", str(out), "--json"]) == 0
-    assert out.is_file()
-
-
 def test_the_cli_eval_says_what_is_wrong(capsys) -> None:
     from sloshless.app.cli import main
 
@@ -191,6 +183,10 @@ def test_the_cli_eval_says_what_is_wrong(capsys) -> None:
     assert "not a whole-body policy" in capsys.readouterr().err
     assert main(["rl", "eval", "--env", "wholebody", "--fill-height", "0.08"]) == 2
     assert "not with --env wholebody" in capsys.readouterr().err
+    assert main(["rl", "distill", "--timeout", "3"]) == 2
+    assert "--timeout: only with --env wholebody" in capsys.readouterr().err
+    assert main(["rl", "distill", "--env", "wholebody", "--teacher-fill", "0.2"]) == 2
+    assert "fill_m" in capsys.readouterr().err
 
 
 def test_the_eval_reports_json(tmp_path, tiny_policy, capsys) -> None:
@@ -202,3 +198,22 @@ def test_the_eval_reports_json(tmp_path, tiny_policy, capsys) -> None:
     out = json.loads(capsys.readouterr().out)
     assert out["n"] == 1 and set(out) >= {"reached", "spilled", "inference_ms_p50", "per_goal"}
     assert 0.0 < out["inference_ms_p50"] < 50.0
+
+
+def test_without_a_shipped_policy_it_says_so(monkeypatch, tmp_path) -> None:
+    """No policy shipped: the service lists rl-wholebody as unavailable with the reason, and
+    building it without a policy_path says the same in one line."""
+    from sloshless.controller.registry import make_controller
+    from sloshless.controller.rl import wholebody_controller as wc
+
+    monkeypatch.setattr(wc, "shipped_wholebody_policy_path", lambda: tmp_path / "none.npz")
+    assert "sloshless rl distill --env wholebody" in wc.unavailable_reason()
+    with pytest.raises(FileNotFoundError, match="no whole-body policy is shipped yet"):
+        make_controller("rl-wholebody", default_model(), CupConfig())
+    from sloshless.app.controllers import ControllerPool
+
+    pool = ControllerPool(default_model().config, Scene.from_scenario(random_scenarios(1, 7)[0]))
+    avail = {a.name: a for a in pool.availability()}
+    assert not avail["rl-wholebody"].available
+    assert "no whole-body policy is shipped yet" in avail["rl-wholebody"].reason
+    assert avail["nmpc"].available and avail["baseline"].available
