@@ -115,7 +115,11 @@ class WholeBodyObservation:
         self.params = SloshParams.from_cup(cup)
         self.water = WaterDrive(self.params)
         self.cup_base = np.array([cup_xy[0], cup_xy[1], 0.0])
-        self.size = 3 + 3 + 2 + 3 + 2 + 2 * robot.n_arm + 2 * chain.n + 4 + 1
+        #: the observation's length: position error (3, at two scales), heading (2), tray on
+        #: the robot (3), distance (2), joints (sin, cos), chain (velocity, acceleration),
+        #: water (the pendulum's state), time (1)
+        self.size = (3 * 2 + 2 + 3 + 2 + 2 * robot.n_arm + 2 * chain.n
+                     + self.water.sim.x.size + 1)
         self._t: float | None = None
         self._t_goal = 0.0
 

@@ -217,3 +217,19 @@ def test_without_a_shipped_policy_it_says_so(monkeypatch, tmp_path) -> None:
     assert not avail["rl-wholebody"].available
     assert "no whole-body policy is shipped yet" in avail["rl-wholebody"].reason
     assert avail["nmpc"].available and avail["baseline"].available
+
+
+@pytest.mark.parametrize("name", ["jackal-gen3", "ridgeback-ur5e", "table-ur5e"])
+def test_the_observation_and_the_chain_are_sized_by_the_robot(name) -> None:
+    from tests.robots import shipped_robot
+
+    robot = shipped_robot(name)
+    chain = AccelerationChain(robot)
+    assert chain.n == robot.n_base_inputs + robot.n_arm
+    features = WholeBodyObservation(robot, chain, CupConfig())
+    state = _rest(robot)
+    features.reset(state)
+    obs = features(state, Goal((0.5, 0.0, 0.8), 0.0))
+    assert obs.shape == (features.size,) and np.all(np.isfinite(obs))
+    cmd = chain.command()
+    assert len(cmd.dq) == robot.n_arm
