@@ -110,29 +110,30 @@ class DaggerMix:
     def step(self, state: RobotState) -> Command:
         self.features.update_water(state)
         cmd = self.teacher.step(state)
-        start = self.teacher._chain_from
-        if self._goal is None or start is None or self.teacher.info.status != "ok":
+        period = self.teacher.last_period()
+        if self._goal is None or period is None or self.teacher.info.status != "ok":
             return cmd
-        _, nu0, acc0, tau = start
+        nu0, acc0, _, acc1, tau = period
         ch = self.chain
-        ch.nu, ch.acc = np.array(nu0, float), np.array(acc0, float)
+        ch.nu, ch.acc = nu0, acc0
         obs = self.features(state, self._goal)
         self.X.append(obs)
-        self.Y.append(ch.action_of(self.teacher._acc))
+        self.Y.append(ch.action_of(acc1))
         if self.student is None or self.rng.random() < self.share:
             return cmd
         self.student_ticks += 1
         jerk = ch.jerk_towards(self.student(obs) * ch.acc_max, tau)
         self.teacher.follow_jerk(jerk)
-        ch.nu, ch.acc = self.teacher._nu.copy(), self.teacher._acc.copy()
+        _, _, ch.nu, ch.acc, _ = self.teacher.last_period()
         return ch.command()
 
 
 def envelope_of(robot: RobotModel) -> dict[str, Any]:
     """The goals the training draws (:func:`sims.goals_bench.random_scenarios`): within the
     arena's diagonal of the base, at the shelves' heights, with the default cup."""
+    shoulder, reach = robot.arm_reach()
     far = math.hypot(2 * HALF_SIDE, 2 * HALF_SIDE) if robot.base_motion.moves else \
-        float(sum(robot.arm_reach()[1:]))
+        float(math.hypot(shoulder[0], shoulder[1]) + reach)
     return {"max_distance_m": far, "z_range": list(Z_RANGE),
             "cup": CupConfig().model_dump(mode="json")}
 

@@ -111,6 +111,16 @@ class CommandChain:
         self._chain_next = x_next
         return {}
 
+    def last_period(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float] | None:
+        """The chain over the last step: ``(nu, acc)`` where it started, ``(nu, acc)`` where it
+        ends (one per velocity input: m/s, rad/s; m/s^2, rad/s^2) and the period (s); None when
+        the last step did not advance the chain (no goal, a brake)."""
+        start = getattr(self, "_chain_from", None)
+        if start is None:
+            return None
+        _, nu0, acc0, tau = start
+        return nu0.copy(), acc0.copy(), self._nu.copy(), self._acc.copy(), tau
+
     def follow_jerk(self, jerk: np.ndarray) -> bool:
         """The last period driven by ``jerk`` (one per velocity input, m/s^3, rad/s^3) instead
         of this controller's own: what was sent was another controller's (a DAgger student's,

@@ -64,18 +64,21 @@ def test_the_chain_integrates_as_the_nmpcs(nmpc, scenario) -> None:
     state = _rest(robot, (scenario.robot.base.x, scenario.robot.base.y, scenario.robot.base.yaw))
     nmpc.reset()
     nmpc.set_goal(Goal(tuple(scenario.goals[0].position), scenario.goals[0].yaw), state)
-    for _ in range(3):
-        nmpc.step(state)
-        state = RobotState(state.t + 0.01, state.base_pose, nmpc._nu[:2].copy(), state.q,
-                           nmpc._nu[2:].copy())
-    _, nu0, acc0, tau = nmpc._chain_from
+    for _ in range(3):  # the robot at the commanded velocity each tick
+        cmd = nmpc.step(state)
+        state = RobotState(state.t + 0.01, state.base_pose,
+                           np.array(cmd.base_inputs(robot.base_motion)), state.q, cmd.dq)
+    nu0, acc0, nu1, acc1, tau = nmpc.last_period()
+    b = robot.n_base_inputs
+    assert np.allclose(nu1[b:], cmd.dq) and np.allclose(nu1[:b], cmd.base_inputs(
+        robot.base_motion))  # the command sent is where the chain ends
     ch = AccelerationChain(robot)
-    ch.nu, ch.acc = nu0.copy(), acc0.copy()
-    jerk = ch.jerk_towards(ch.action_of(nmpc._acc) * ch.acc_max, tau)
+    ch.nu, ch.acc = nu0, acc0
+    jerk = ch.jerk_towards(ch.action_of(acc1) * ch.acc_max, tau)
     ch.advance(jerk, tau)
-    assert np.allclose(ch.acc, nmpc._acc, atol=1e-9)
-    assert np.allclose(ch.nu, nmpc._nu, atol=1e-9)
-    assert np.any(np.abs(nmpc._acc) > 1e-3)  # it is moving off
+    assert np.allclose(ch.acc, acc1, atol=1e-9)
+    assert np.allclose(ch.nu, nu1, atol=1e-9)
+    assert nmpc.info.status == "ok" and np.any(np.abs(acc1) > 1e-3)  # it is moving off
 
 
 def test_the_nmpc_follows_the_jerk_that_was_sent(nmpc, scenario) -> None:
@@ -84,16 +87,19 @@ def test_the_nmpc_follows_the_jerk_that_was_sent(nmpc, scenario) -> None:
     nmpc.reset()
     nmpc.set_goal(Goal(tuple(scenario.goals[0].position), scenario.goals[0].yaw), state)
     nmpc.step(state)
-    _, nu0, acc0, tau = nmpc._chain_from
+    nu0, acc0, _, _, tau = nmpc.last_period()
     other = np.full(len(nu0), 0.5) * AccelerationChain(robot).jerk_max
     assert nmpc.follow_jerk(other)
     ch = AccelerationChain(robot)
-    ch.nu, ch.acc = nu0.copy(), acc0.copy()
+    ch.nu, ch.acc = nu0, acc0
     ch.advance(other, tau)
-    assert np.allclose(nmpc._nu, ch.nu) and np.allclose(nmpc._acc, ch.acc)
-    assert np.allclose(nmpc._sent[-1], ch.nu) if nmpc._sent.maxlen else True
+    _, _, nu1, acc1, _ = nmpc.last_period()
+    assert np.allclose(nu1, ch.nu) and np.allclose(acc1, ch.acc)
+    if nmpc._sent.maxlen:  # the command of the known latency is what was sent
+        assert np.allclose(nmpc._sent[-1], ch.nu)
     nmpc.set_goal(None, state)
     nmpc.step(state)
+    assert nmpc.last_period() is None
     assert not nmpc.follow_jerk(other)  # a tick that held still did not advance the chain
 
 
