@@ -206,12 +206,15 @@ def evaluate_wholebody(policy_path: str, n: int, seed: int, robot: RobotModel | 
     """The whole-body policy on ``n`` seeded random goals (:func:`sims.goals_bench.
     random_scenarios`, ``bench goals``' own) through the one loop, and the NMPC on the same
     goals: reached (the loop's criterion), spills, slip, the reach times and their ratio, the
-    policy's inference time (its forward pass, p50 over every tick, ms)."""
+    policy's inference time (:func:`inference_ms`). The policy is one controller for every goal
+    (all carry the default cup; each goal resets its chain and water)."""
     robot = robot or default_model()
     rows = []
+    student = None
     for i, sc in enumerate(random_scenarios(n, seed, robot)):
-        student = build_controller("rl-wholebody", robot, Scene.from_scenario(sc),
-                                   {"policy_path": policy_path})
+        if student is None:
+            student = build_controller("rl-wholebody", robot, Scene.from_scenario(sc),
+                                       {"policy_path": policy_path})
         r = run_scenario(sc, "rl-wholebody", robot=robot, controller=student)
         row = {"scenario": sc.name, "reached": r.goals[0].reached, "time_s": r.goals[0].time_s,
                "spilled": r.spilled, "slip_m": r.max_cup_slip_m, "fell": r.cup_fell,
@@ -231,7 +234,7 @@ def evaluate_wholebody(policy_path: str, n: int, seed: int, robot: RobotModel | 
         "spilled": sum(r["spilled"] for r in rows), "fell": sum(r["fell"] for r in rows),
         "max_slip_m": max(r["slip_m"] for r in rows),
         "time_s_p50": float(np.median(times)) if times else None,
-        "inference_ms_p50": inference_ms(policy_path, robot),
+        "inference_ms_p50": inference_ms(student.policy),
     }
     if nmpc:
         out["nmpc_reached"] = sum(bool(r["nmpc_reached"]) for r in rows)
@@ -246,9 +249,9 @@ def evaluate_wholebody(policy_path: str, n: int, seed: int, robot: RobotModel | 
     return out
 
 
-def inference_ms(policy_path: str, robot: RobotModel, calls: int = 2000) -> float:
-    """The policy's forward pass on one observation, p50 over ``calls`` (ms, this CPU)."""
-    policy = MlpPolicy.load(policy_path)
+def inference_ms(policy: MlpPolicy, calls: int = 2000) -> float:
+    """The policy's forward pass on one observation (seeded normal numbers), p50 over
+    ``calls`` (ms, this CPU)."""
     rng = np.random.default_rng(0)
     x = rng.standard_normal(policy.n_inputs)
     times = []

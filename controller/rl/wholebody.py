@@ -122,6 +122,8 @@ class WholeBodyObservation:
                      + self.water.sim.x.size + 1)
         self._t: float | None = None
         self._t_goal = 0.0
+        #: the tray's distance from the goal at the last observation, m
+        self.distance_m = float("nan")
 
     def tray(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
         """The tray frame's pose ``(p, R)`` in the world."""
@@ -147,12 +149,6 @@ class WholeBodyObservation:
         _, Rc, vc, wc = container_motion(p, R, twist[:3], twist[3:], self.cup_base)
         self.water.update(t, h, Rc, vc, wc)
 
-    def errors(self, state: RobotState, goal: Goal) -> tuple[float, float]:
-        """``(position error m, heading error rad)`` of the tray against ``goal``."""
-        p, R = self.tray(state)
-        return (float(np.linalg.norm(p - np.asarray(goal.position, float))),
-                float(wrap_angle(yaw_of(R) - goal.yaw)))
-
     def __call__(self, state: RobotState, goal: Goal) -> np.ndarray:
         """The observation at ``state`` for ``goal`` (the water as last updated)."""
         p, R = self.tray(state)
@@ -162,7 +158,7 @@ class WholeBodyObservation:
         err = to_base @ (p - np.asarray(goal.position, float))
         tray_b = to_base @ (p - np.array([x, y, 0.0]))
         dyaw = wrap_angle(yaw_of(R) - goal.yaw)
-        d = float(np.linalg.norm(err))
+        d = self.distance_m = float(np.linalg.norm(err))
         q = np.asarray(state.q, float)
         a, b, da, db = self.water.sim.x
         w = self.params.omega_n

@@ -205,10 +205,9 @@ class WholeBodyRlController:
             obs = self.features(state, self._goal)
             acc = self.policy(obs) * self.chain.acc_max
             self.chain.advance(self.chain.jerk_towards(acc, h), h)
-            dist, _ = self.features.errors(state, self._goal)
             self._info = ControllerInfo(
                 status="ok", solve_ms=1e3 * (time.perf_counter() - t0),
-                message=f"carrying: tray {dist:.3f} m from the goal, water "
+                message=f"carrying: tray {self.features.distance_m:.3f} m from the goal, water "
                 f"{self.features.water.sim.angle_deg:.1f} deg")
             return self.chain.command()
         except Exception as exc:  # never raise from the loop: brake and say why
