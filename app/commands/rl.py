@@ -266,10 +266,9 @@ def run_distill(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise ValueError(f"--out: {out} must end in .npz")
     names = ("rounds", "episodes", "epochs", "seed") + (("timeout_s",) if wholebody else ())
-    for flag in ("timeout_s", "teacher_fill"):
-        if not wholebody and getattr(args, flag, None) is not None:
-            raise ValueError(f"--{flag.removesuffix('_s').replace('_', '-')}: only with --env "
-                             "wholebody")
+    for dest, flag in (("timeout_s", "--timeout"), ("teacher_fill", "--teacher-fill")):
+        if not wholebody and getattr(args, dest, None) is not None:
+            raise ValueError(f"{flag}: only with --env wholebody")
     fields = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     if wholebody and getattr(args, "teacher_fill", None) is not None:
         fields["teacher"] = {"robust": {"fill_m": args.teacher_fill}}
@@ -301,12 +300,17 @@ def run_distill(args: argparse.Namespace) -> int:
 def run_wholebody_eval_command(args: argparse.Namespace) -> int:
     from tqdm.auto import tqdm
 
-    from sloshless.controller.rl.wholebody_controller import shipped_wholebody_policy_path
+    from sloshless.controller.rl.wholebody_controller import (
+        shipped_wholebody_policy_path,
+        unavailable_reason,
+    )
     from sloshless.sims.wholebody_distill import evaluate_wholebody
 
     if args.fill_height is not None or args.threshold is not None:
         raise ValueError("--fill-height and --threshold: not with --env wholebody (the default "
                          "cup, the loop's own criterion)")
+    if args.policy is None and unavailable_reason() is not None:
+        raise ValueError(f"--policy: {unavailable_reason()}")
     path = args.policy or shipped_wholebody_policy_path()
     if Path(path).suffix != ".npz":
         raise ValueError(f"--policy: {path} is not a whole-body policy (.npz)")

@@ -206,9 +206,10 @@ def test_the_eval_reports_json(tmp_path, tiny_policy, capsys) -> None:
     assert 0.0 < out["inference_ms_p50"] < 50.0
 
 
-def test_without_a_shipped_policy_it_says_so(monkeypatch, tmp_path) -> None:
+def test_without_a_shipped_policy_it_says_so(monkeypatch, tmp_path, capsys) -> None:
     """No policy shipped: the service lists rl-wholebody as unavailable with the reason, and
-    building it without a policy_path says the same in one line."""
+    building it without a policy_path, or evaluating it without --policy, says the same in one
+    line."""
     from sloshless.controller.registry import make_controller
     from sloshless.controller.rl import wholebody_controller as wc
 
@@ -216,6 +217,10 @@ def test_without_a_shipped_policy_it_says_so(monkeypatch, tmp_path) -> None:
     assert "sloshless rl distill --env wholebody" in wc.unavailable_reason()
     with pytest.raises(FileNotFoundError, match="no whole-body policy is shipped yet"):
         make_controller("rl-wholebody", default_model(), CupConfig())
+    from sloshless.app.cli import main
+
+    assert main(["rl", "eval", "--env", "wholebody", "--episodes", "1"]) == 2
+    assert "--policy: no whole-body policy is shipped yet" in capsys.readouterr().err
     from sloshless.app.controllers import ControllerPool
 
     pool = ControllerPool(default_model().config, Scene.from_scenario(random_scenarios(1, 7)[0]))
