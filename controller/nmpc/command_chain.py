@@ -115,7 +115,7 @@ class CommandChain:
         """The chain over the last step: ``(nu, acc)`` where it started, ``(nu, acc)`` where it
         ends (one per velocity input: m/s, rad/s; m/s^2, rad/s^2) and the period (s); None when
         the last step did not advance the chain (no goal, a brake)."""
-        start = getattr(self, "_chain_from", None)
+        start = self._chain_from
         if start is None:
             return None
         _, nu0, acc0, tau = start
@@ -128,7 +128,7 @@ class CommandChain:
         the next tick's start and the command of the known latency continue from what was sent,
         so the next tick answers from the robot's state as it is. False (nothing changed) when
         the last step did not advance the chain (no goal, a brake)."""
-        start = getattr(self, "_chain_from", None)
+        start = self._chain_from
         if start is None:
             return False
         x0, nu, acc, tau = start
