@@ -34,7 +34,7 @@ from sloshless.controller.cup import CupConfig
 from sloshless.controller.interface import Command, ControllerInfo, Goal, RobotState
 from sloshless.controller.kinematics import RobotModel, default_model
 from sloshless.controller.nmpc.config import NmpcConfig
-from sloshless.controller.rl.distill import DaggerConfig, as_policy, fit_network, network
+from sloshless.controller.rl.distill import DaggerConfig, close_round, network
 from sloshless.controller.rl.trained_robot import robot_record
 from sloshless.controller.rl.water_policy import MlpPolicy
 from sloshless.controller.rl.wholebody import AccelerationChain, WholeBodyObservation
@@ -182,19 +182,13 @@ def distill_wholebody(config: WholeBodyDistillConfig, robot: RobotModel | None =
             student_ticks += mix.student_ticks
             reached += bool(r.goals[0].reached)
             spilled += bool(r.spilled)
-        loss = fit_network(net, np.array(X), np.array(Y), config, rng)
-        student = as_policy(net, record)
         row = {"round": k, "teacher_share": share, "samples": len(X),
                "student_ticks": student_ticks / max(ticks, 1),
                "rollout_reached": reached / config.episodes,
-               "rollout_spilled": spilled / config.episodes, "loss": loss,
-               "wall_s": round(time.perf_counter() - t0, 1)}
-        history.append(row)
-        student.meta["history"] = list(history)
-        if checkpoint is not None:
-            checkpoint(student)
+               "rollout_spilled": spilled / config.episodes}
+        student = close_round(net, X, Y, config, rng, record, row, history, t0, checkpoint)
         log(f"round {k}: teacher {share:.2f}, {len(X)} samples, reached {reached}/"
-            f"{config.episodes}, spilled {spilled}, loss {loss:.2e}, {row['wall_s']} s")
+            f"{config.episodes}, spilled {spilled}, loss {row['loss']:.2e}, {row['wall_s']} s")
     assert student is not None
     return student, history
 

@@ -93,6 +93,24 @@ def as_policy(net: Any, meta: dict[str, Any]) -> MlpPolicy:
                       for m in linear], meta)
 
 
+def close_round(net: Any, X: list[np.ndarray], Y: list[np.ndarray], config: DaggerConfig,
+                rng: np.random.Generator, record: dict[str, Any], row: dict[str, Any],
+                history: list[dict[str, Any]], t0: float,
+                checkpoint: Callable[[MlpPolicy], None] | None) -> MlpPolicy:
+    """End a DAgger round: refit ``net`` on all the data ``(X, Y)``; ``row`` (the round's own
+    figures) gains the last minibatch's ``loss`` and the ``wall_s`` since ``t0``
+    (``time.perf_counter``) and joins ``history``; the student, with ``record`` and the
+    history as its meta, is given to ``checkpoint`` and returned."""
+    row["loss"] = fit_network(net, np.array(X), np.array(Y), config, rng)
+    row["wall_s"] = round(time.perf_counter() - t0, 1)
+    history.append(row)
+    student = as_policy(net, record)
+    student.meta["history"] = list(history)
+    if checkpoint is not None:
+        checkpoint(student)
+    return student
+
+
 def rollout(env: Any, teacher: WaiterTeacher, student: MlpPolicy | None, share: float,
             seed: int, rng: np.random.Generator) -> tuple[list[np.ndarray], list[np.ndarray],
                                                           dict[str, Any]]:
@@ -158,20 +176,15 @@ def distill(config: DistillConfig, log: Callable[[str], None] = print,
                 arrived += bool(info["arrived"])
                 spilled += bool(info["spilled"])
                 final.append(info["distance"])
-            loss = fit_network(net, np.array(X), np.array(Y), config, rng)
-            student = as_policy(net, record)
             row = {"round": k, "teacher_share": share, "samples": len(X),
                    "rollout_arrived": arrived / config.episodes,
                    "rollout_spilled": spilled / config.episodes,
-                   "rollout_final_distance_p50_m": float(np.median(final)), "loss": loss,
-                   "wall_s": round(time.perf_counter() - t0, 1)}
-            history.append(row)
-            student.meta["history"] = list(history)
-            if checkpoint is not None:
-                checkpoint(student)
+                   "rollout_final_distance_p50_m": float(np.median(final))}
+            student = close_round(net, X, Y, config, rng, record, row, history, t0, checkpoint)
             log(f"round {k}: teacher {share:.2f}, {len(X)} samples, arrived {arrived}/"
                 f"{config.episodes}, spilled {spilled}, final distance p50 "
-                f"{row['rollout_final_distance_p50_m']:.3f} m, loss {loss:.2e}, {row['wall_s']} s")
+                f"{row['rollout_final_distance_p50_m']:.3f} m, loss {row['loss']:.2e}, "
+                f"{row['wall_s']} s")
     finally:
         env.close()
     assert student is not None
