@@ -237,6 +237,7 @@ def train(
     """
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from tqdm.auto import tqdm
 
     torch.set_num_threads(1)
@@ -269,6 +270,8 @@ def train(
                 do_eval(self.num_timesteps)
             return True
 
+    # no log outputs: SB3's default logger makes a directory in the system's temp dir per run
+    model.set_logger(Logger(folder=None, output_formats=[]))
     try:
         do_eval(0)
         model.learn(total_timesteps=config.total_steps, callback=_Loop())

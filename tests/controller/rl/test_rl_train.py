@@ -23,8 +23,14 @@ EASY = TrainConfig(
 )
 
 
-def test_short_her_run_learns_to_reach(tmp_path) -> None:
+def test_short_her_run_learns_to_reach(tmp_path, monkeypatch) -> None:
+    import tempfile
+
     import torch
+
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
 
     torch.set_num_threads(1)
     env = make_env("reach", EASY.task)
@@ -40,6 +46,8 @@ def test_short_her_run_learns_to_reach(tmp_path) -> None:
     assert trained["mean_final_distance_m"] < 0.5 * untrained.mean_final_distance_m
     assert trained["success"]["0.05"] >= untrained.success["0.05"] + 0.4
     assert (tmp_path / "her.zip").stat().st_size > 0
+    # no SB3 log directory left in the system's temp dir
+    assert [p.name for p in scratch.iterdir() if p.name.startswith("SB3-")] == []
     # Same seed, same numbers: the run is deterministic.
     again = train(EASY.model_copy(update={"total_steps": 1000}), progress=False)
     np.testing.assert_allclose(again.history[-1]["mean_final_distance_m"],
