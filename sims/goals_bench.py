@@ -17,7 +17,8 @@ import numpy as np
 
 from sloshless.controller.kinematics import TRAY_FRAME, RobotModel, default_model
 from sloshless.controller.level_reach import level_reach
-from sloshless.controller.nmpc.config import LimitsConfig
+from sloshless.controller.nmpc.config import MANIPULABILITY_MIN
+from sloshless.controller.tray_workspace import tray_workspace
 from sloshless.sims.runner import run_scenario
 from sloshless.sims.scenario import Scenario
 
@@ -80,14 +81,15 @@ def random_scenarios(n: int, seed: int, robot: RobotModel | None = None,
 def _fixed_goal(robot: RobotModel, rng: np.random.Generator
                 ) -> tuple[tuple[float, float, float], float]:
     """A goal ``(position m, yaw rad)`` for an arm on a fixed base at the origin: uniform in the
-    box the NMPC keeps the tray in (its default ``limits.workspace_*``, ``base_link``), within
+    box the NMPC keeps the tray in (the robot's :func:`controller.tray_workspace.tray_workspace`,
+    ``base_link``), within
     :data:`FIXED_REACH_FRACTION` of the arm's reach of its shoulder and away from the vertical
     through it (:data:`FIXED_AXIS_FRACTION`), at least :data:`FIXED_MIN_MOVE` from the tray at
     home, its heading within :data:`FIXED_MAX_TURN` of the home tray's, and the arm able to
     carry the tray there level from home (:func:`controller.level_reach.level_reach`: the NMPC
     refuses a goal it cannot)."""
-    lim = LimitsConfig()
-    lo, hi = np.asarray(lim.workspace_lower, float), np.asarray(lim.workspace_upper, float)
+    box = tray_workspace(robot.description)
+    lo, hi = np.asarray(box.lower, float), np.asarray(box.upper, float)
     shoulder, reach = robot.arm_reach()
     p_home, R_home = robot.frame_pose((0.0, 0.0, 0.0), robot.home, TRAY_FRAME)
     yaw_home = math.atan2(R_home[1, 0], R_home[0, 0])
@@ -98,7 +100,7 @@ def _fixed_goal(robot: RobotModel, rng: np.random.Generator
                 and np.linalg.norm(p - p_home) >= FIXED_MIN_MOVE):
             yaw = yaw_home + float(rng.uniform(-FIXED_MAX_TURN, FIXED_MAX_TURN))
             if level_reach(robot, (0.0, 0.0, 0.0), robot.home, p, yaw,
-                           lim.manipulability_min).reached:
+                           MANIPULABILITY_MIN).reached:
                 return (float(p[0]), float(p[1]), float(p[2])), yaw
 
 

@@ -1,10 +1,10 @@
 """``sloshless robot check [FILE] [--json]``: load a robot description file and say what it is.
 
 Prints the robot's name, base kind and limits, the arm's joints root to tip with their limits and
-home, the collision spheres and the tray's pose at home (``--json``: one object, the body of
-``GET /api/robot`` and the ``file`` read). A bad file: one line naming the file and the field on
-stderr, exit 2. A file that loads with a warning (meshes not found) prints the warning on stderr
-and exits 0.
+home, the collision spheres, the tray's pose at home and the box it can be carried in
+(``--json``: one object, the body of ``GET /api/robot`` and the ``file`` read). A bad file: one
+line naming the file and the field on stderr, exit 2. A file that loads with a warning (meshes
+not found) prints the warning on stderr and exits 0.
 """
 
 from __future__ import annotations
@@ -66,6 +66,9 @@ def _text(body: dict) -> str:
     lines.append(f"tray at home: {_vec(home['position_m'])} m in base_link, quaternion wxyz "
                  f"{_vec(home['quaternion_wxyz'])}, tilt {tray['tilt_at_home_deg']:.4f} deg; "
                  f"size {_vec(tray['size_m'], 3)} m, {tray['mass_kg']:g} kg")
+    reach = tray["reach"]
+    lines.append(f"tray reach: {_vec(reach['lower_m'], 3)} to {_vec(reach['upper_m'], 3)} m in "
+                 "base_link (level, ahead of the arm's root, above the base)")
     return "\n".join(lines)
 
 

@@ -17,6 +17,7 @@ from pydantic import Field
 from sloshless.app.schemas.base import Quat, Response
 from sloshless.controller.kinematics import rotation_to_quat_wxyz
 from sloshless.controller.robot_description import RobotDescription
+from sloshless.controller.tray_workspace import tray_workspace
 
 
 class PlanarLimitsInfo(Response):
@@ -77,6 +78,15 @@ class RobotArmInfo(Response):
     mount: PoseInfo = Field(description="root_link in base_link")
 
 
+class TrayBoxInfo(Response):
+    """The box the tray's origin may occupy, in ``base_link``: the arm's level-tray reach ahead
+    of its root and above the base (the NMPC's default ``limits.workspace_lower``/``upper``;
+    a fixed base refuses goals outside it)."""
+
+    lower_m: list[float] = Field(description="lower corner (x, y, z), m")
+    upper_m: list[float] = Field(description="upper corner (x, y, z), m")
+
+
 class RobotTrayInfo(Response):
     """The tray held at the tip."""
 
@@ -86,6 +96,7 @@ class RobotTrayInfo(Response):
     at_home: PoseInfo = Field(description="the tray frame in base_link at home")
     tilt_at_home_deg: float = Field(description="angle of the tray's normal from vertical at "
                                     "home, deg")
+    reach: TrayBoxInfo = Field(description="where the tray can be carried, in base_link")
 
 
 class RobotResponse(Response):
@@ -106,6 +117,7 @@ class RobotResponse(Response):
         limits = desc.base_limits
         T_home = desc.home_tray_pose()
         normal = T_home[:3, 2]
+        box = tray_workspace(desc)
         return cls(
             name=desc.name,
             base=RobotBaseInfo(
@@ -126,7 +138,8 @@ class RobotResponse(Response):
                 in_tip=_pose(desc.tip_link, desc.T_tip_tray),
                 at_home=_pose("base_link", T_home),
                 tilt_at_home_deg=math.degrees(math.atan2(float(np.linalg.norm(normal[:2])),
-                                                         float(normal[2])))),
+                                                         float(normal[2]))),
+                reach=TrayBoxInfo(lower_m=list(box.lower), upper_m=list(box.upper))),
             spheres=len(desc.spheres),
             warnings=list(desc.warnings),
         )

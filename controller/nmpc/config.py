@@ -27,6 +27,7 @@ from pydantic import (
 from sloshless.controller.nmpc.guidance_config import GuidanceConfig
 from sloshless.controller.nmpc.hpipm_native import IPM_OPTIONS
 from sloshless.controller.robot_description import RobotDescription, default_robot_description
+from sloshless.controller.tray_workspace import TrayWorkspace, tray_workspace
 from sloshless.controller.validation import FiniteFrozenModel
 
 Vec3 = tuple[float, float, float]
@@ -63,6 +64,11 @@ def _robot_limits(description: RobotDescription) -> dict[str, AxisVec]:
         "jerk": (*_base_part(lim and lim.jerk, axes), *description.jerk_limits),
     }
     return {k: tuple(float(x) for x in v) for k, v in out.items()}
+
+
+def _default_workspace() -> TrayWorkspace:
+    """The default robot's tray box (computed on first use, not at import)."""
+    return tray_workspace(_DEFAULT_ROBOT)
 
 
 #: The guidance's limits of the base's turn and the base limit each is tuned against: (the
@@ -119,11 +125,13 @@ class LimitsConfig(FiniteFrozenModel):
         _robot_limits(_DEFAULT_ROBOT)["jerk"], min_length=3,
         description="m/s^3, rad/s^3, rad/s^3 (one per joint); default: the robot file's")
     workspace_lower: Vec3 = Field(
-        (0.15, -0.75, 0.25), description="tray origin box in base_link, lower corner, m"
-    )
+        default_factory=lambda: _default_workspace().lower,
+        description="tray origin box in base_link, lower corner, m; default: the robot's "
+        "level-tray reach above its base (controller.tray_workspace)")
     workspace_upper: Vec3 = Field(
-        (0.95, 0.55, 1.35), description="tray origin box in base_link, upper corner, m"
-    )
+        default_factory=lambda: _default_workspace().upper,
+        description="tray origin box in base_link, upper corner, m; default: the robot's "
+        "level-tray reach above its base (controller.tray_workspace)")
     manipulability_min: float = Field(
         2e-6,
         ge=0.0,
@@ -138,6 +146,11 @@ class LimitsConfig(FiniteFrozenModel):
         if any(lo >= hi for lo, hi in zip(self.workspace_lower, self.workspace_upper, strict=True)):
             raise ValueError("workspace_lower must be below workspace_upper on every axis")
         return self
+
+
+#: the default of ``limits.manipulability_min`` (a default argument's, without building a
+#: LimitsConfig, whose tray box is computed on first use)
+MANIPULABILITY_MIN: float = LimitsConfig.model_fields["manipulability_min"].default
 
 
 class MarginsConfig(FiniteFrozenModel):
@@ -483,7 +496,7 @@ class NmpcConfig(FiniteFrozenModel):
         description="the loop's known latency (age of the measured state + delay of the "
         "command), s: the measured pose and joints are predicted forward by it with the "
         "velocities this controller commanded over that time (0: none)")
-    limits: LimitsConfig = LimitsConfig()
+    limits: LimitsConfig = Field(default_factory=LimitsConfig)
     margins: MarginsConfig = MarginsConfig()
     robust: RobustConfig = RobustConfig()
     weights: WeightsConfig = WeightsConfig()
@@ -515,7 +528,9 @@ class NmpcConfig(FiniteFrozenModel):
         robot's entry for its axis (linear or angular) and every joint the default's (uniform)
         arm weight; the guidance's turn (rate, acceleration and jerk) and the shoulder's turn
         rate it does not set are the default's scaled by the robot's angular base limits and
-        first joint's rate limit over the default robot's (:func:`_guidance_for_robot`).
+        first joint's rate limit over the default robot's (:func:`_guidance_for_robot`). A tray
+        box (``limits.workspace_lower``, ``workspace_upper``) it does not set is the robot's
+        (:func:`controller.tray_workspace.tray_workspace`).
 
         Raises:
             ValueError: a vector the config sets with the wrong length (names the field).
@@ -547,8 +562,12 @@ class NmpcConfig(FiniteFrozenModel):
             return model.model_copy(update=update) if update else model
 
         vectors = ("velocity", "acceleration", "jerk")
+        limits = resized(self.limits, vectors, "limits", _robot_limits(description))
+        box = tray_workspace(description)
+        corners = {k: v for k, v in (("workspace_lower", box.lower), ("workspace_upper", box.upper))
+                   if k not in self.limits.model_fields_set and getattr(limits, k) != v}
         update = {
-            "limits": resized(self.limits, vectors, "limits", _robot_limits(description)),
+            "limits": limits.model_copy(update=corners) if corners else limits,
             "weights": resized(self.weights, vectors, "weights", {}),
             "stop": resized(self.stop, ("velocity",), "stop", {}),
             "guidance": _guidance_for_robot(self.guidance, description),

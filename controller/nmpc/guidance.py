@@ -34,7 +34,11 @@ from sloshless.controller.interface import Goal, GoalTolerance
 from sloshless.controller.kinematics import RobotModel
 from sloshless.controller.nmpc.arm_turn import TurnPostures
 from sloshless.controller.nmpc.base_path import BasePath, plan_base_path
-from sloshless.controller.nmpc.config import GuidanceConfig, LimitsConfig, ObstacleAvoidanceConfig
+from sloshless.controller.nmpc.config import (
+    MANIPULABILITY_MIN,
+    GuidanceConfig,
+    ObstacleAvoidanceConfig,
+)
 from sloshless.controller.nmpc.detour import inflated_discs, points_clear
 from sloshless.controller.nmpc.placement import PlacementPlan
 from sloshless.controller.nmpc.profiles import TRACK_STEP, SmoothRamp
@@ -97,7 +101,7 @@ class Guidance(ReferenceClock):
         base_speed: float = 0.0,
         postures: Sequence[TurnPostures] | None = None,
         q_start: np.ndarray | None = None,
-        manipulability_min: float = LimitsConfig().manipulability_min,
+        manipulability_min: float = MANIPULABILITY_MIN,
         tolerance: GoalTolerance | None = None,
     ) -> None:
         plan = PlacementPlan(robot, goal, base_pose, p_world_tray, q_nominal, config, obstacles,
@@ -255,7 +259,7 @@ class GoalPlanner:
     def __init__(self, robot: RobotModel, q_nominal: np.ndarray, config: GuidanceConfig,
                  obstacle_config: ObstacleAvoidanceConfig,
                  postures: Sequence[TurnPostures],
-                 manipulability_min: float = LimitsConfig().manipulability_min) -> None:
+                 manipulability_min: float = MANIPULABILITY_MIN) -> None:
         self.robot = robot
         self.q_nominal = q_nominal
         self.config = config

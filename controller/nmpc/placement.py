@@ -29,12 +29,17 @@ from sloshless.controller.kinematics import TRAY_FRAME, RobotModel
 from sloshless.controller.level_reach import level_reach
 from sloshless.controller.nmpc.arm_turn import ShoulderCircle, TurnPostures, turn_postures
 from sloshless.controller.nmpc.base_path import SMOOTH_GAIN_S, BasePath, plan_base_path
-from sloshless.controller.nmpc.config import GuidanceConfig, LimitsConfig, ObstacleAvoidanceConfig
+from sloshless.controller.nmpc.config import (
+    MANIPULABILITY_MIN,
+    GuidanceConfig,
+    ObstacleAvoidanceConfig,
+)
 from sloshless.controller.nmpc.detour import detour, inflated_discs
 from sloshless.controller.nmpc.errors import InfeasibleGoalError
 from sloshless.controller.nmpc.smooth_path import SmoothPath
 from sloshless.controller.obstacles import Obstacle
 from sloshless.controller.robot_spheres import robot_spheres, sphere_centres
+from sloshless.controller.tray_workspace import tray_workspace
 
 #: Fraction of ``path_margin_m`` a detour's blended corners may cut into.
 CORNER_CUT = 0.5
@@ -64,7 +69,7 @@ class PlacementPlan:
             while driving starts at it).
         postures: the families of postures that may turn the tray
             (:func:`controller.nmpc.arm_turn.turn_postures`); None: those of ``config``, the
-            tray's workspace the default :class:`LimitsConfig`'s.
+            tray's box the robot's (:func:`controller.tray_workspace.tray_workspace`).
         q_start: the arm's posture when the goal was set, rad: where it turns the tray (the
             last goal left it turned), the turn goes on from there, in the family whose
             posture is nearest (:meth:`_start_turn`); None: from the nominal posture.
@@ -95,17 +100,17 @@ class PlacementPlan:
         base_speed: float = 0.0,
         postures: Sequence[TurnPostures] | None = None,
         q_start: np.ndarray | None = None,
-        manipulability_min: float = LimitsConfig().manipulability_min,
+        manipulability_min: float = MANIPULABILITY_MIN,
         tolerance: GoalTolerance | None = None,
     ) -> None:
         self.goal = goal
         self.config = config
         self.q_nominal = np.asarray(q_nominal, dtype=float)
         if postures is None:
-            limits = LimitsConfig()
+            box = tray_workspace(robot.description)
             postures = turn_postures(robot, self.q_nominal, config.shoulder_turn,
                                      config.shoulder_rate, config.arm_turn, config.arm_turn_rate,
-                                     (limits.workspace_lower, limits.workspace_upper))
+                                     (box.lower, box.upper))
         self.families = tuple(postures)
         #: the family of postures the arm turns the tray with (the nominal posture at 0)
         self.postures: TurnPostures = ShoulderCircle.fit(robot, self.q_nominal, 0.0, 0.0)

@@ -14,6 +14,8 @@ import uvicorn
 from sloshless.app.main import create_app
 from sloshless.app.settings import Settings
 from sloshless.controller import kinova_j2n6s300 as kin
+from sloshless.controller.robot_description import default_robot_description
+from sloshless.controller.tray_workspace import tray_workspace
 from tests.app.conftest import make_client
 from tests.app.fakes import FakeBridge
 from tests.app.helpers import HOME_TRAY, wait_for
@@ -58,6 +60,9 @@ def test_the_default_robot_is_described(served: httpx.Client) -> None:
     assert tray["at_home"]["position_m"] == pytest.approx(HOME_TRAY, abs=1e-4)
     # robot.yaml's tray angles (6 decimals), as the model has them: level to 2e-5 deg
     assert tray["tilt_at_home_deg"] == pytest.approx(0.0, abs=1e-4)
+    box = tray_workspace(default_robot_description())
+    assert (tray["reach"]["lower_m"], tray["reach"]["upper_m"]) == (list(box.lower),
+                                                                    list(box.upper))
     assert body["spheres"] == 5 and body["warnings"] == []  # the chassis's two, its file's three
 
 

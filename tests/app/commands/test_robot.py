@@ -36,6 +36,7 @@ def test_the_default_robot(capsys, monkeypatch: pytest.MonkeyPatch) -> None:
     assert "spheres: 5\n" in out  # the chassis's two and the three its file lists
     assert "tray at home: [0.5535, -0.1376, 0.7956] m in base_link" in out
     assert "tilt 0.0000 deg" in out
+    assert "tray reach: [0.10" in out and "m in base_link (level, ahead of the arm's root" in out
 
 
 def test_seven_dof_json_with_the_mesh_warning(capsys) -> None:
@@ -56,6 +57,9 @@ def test_omni_and_fixed_bases(capsys) -> None:
     fixed, _ = _json(capsys, str(ROBOTS_DIR / "table-ur5e.yaml"))
     assert fixed["base"] == {"kind": "fixed", "footprint": None, "height": 0.0, "limits": None}
     assert fixed["spheres"] < omni["spheres"]  # no base body
+    # the arm on its table carries the tray down near the table top; on the base, above its top
+    assert fixed["tray"]["reach"]["lower_m"][2] < 0.1 < omni["base"]["height"] < omni["tray"][
+        "reach"]["lower_m"][2]
 
 
 def test_a_bad_file_is_one_line_and_exit_2(tmp_path: Path) -> None:
