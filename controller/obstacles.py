@@ -188,6 +188,26 @@ class Obstacle(ObstacleShape):
             p[:, 2] = np.maximum(p[:, 2] - 0.5 * GRAVITY * tau * tau, self.bottom_offset)
         return p
 
+    def swept_capsules(self, times: Sequence[float] | np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """``(centres (n, 3), capsules (n, 3))``: for each of the sorted ``times`` (s), the
+        capsule (:meth:`capsule`'s form) that holds the obstacle over the whole interval to the
+        next time (the last: at its time), centred at the chord's midpoint (m, world). A ball in
+        flight covers its chord horizontally (``rho``) and vertically (``half_height``, with the
+        parabola's sag ``g h^2 / 8``), rounded by its radius: a fast ball cannot pass between
+        two of a plan's nodes unseen. A static obstacle's is :meth:`capsule` at its place."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        h = np.append(np.diff(times), 0.0)
+        p0, p1 = self.positions_at(times), self.positions_at(times + h)
+        centres = 0.5 * (p0 + p1) + self.centre_offset
+        rho0, half0, rounding = self.capsule()
+        chord = p1 - p0
+        sag = np.where(h > 0.0, GRAVITY * h * h / 8.0, 0.0) if self.ballistic else 0.0 * h
+        capsules = np.column_stack([
+            rho0 + 0.5 * np.hypot(chord[:, 0], chord[:, 1]),
+            half0 + 0.5 * np.abs(chord[:, 2]) + sag, np.full(times.size, rounding)])
+        return centres, capsules
+
     def in_flight(self, t: float) -> bool:
         """A ballistic obstacle between its launch and its landing."""
         return self.ballistic and self.launch_t <= t < self.landing_time()

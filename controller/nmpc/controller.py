@@ -118,7 +118,7 @@ class NmpcController(CommandChain, GoalTracking, GoalHold, SolverFallback, StopM
         self._horizon_params = HorizonParams(config, self.friction_scale, self.frictions,
                                              params=self.solver.params)
         #: the obstacle slots of a tick (costs.obstacle_params, the static ones kept)
-        self._obstacle_params = ObstacleParams(self.solver.params)
+        self._obstacle_params = ObstacleParams(self.solver.params, swept=True)
         #: the velocity and acceleration limits (n_nu each; m/s, rad/s; m/s^2, rad/s^2)
         self._nu_max = np.asarray(config.limits.velocity, float)
         self._acc_max = np.asarray(config.limits.acceleration, float)

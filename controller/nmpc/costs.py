@@ -399,16 +399,17 @@ def interval_weights(intervals: np.ndarray) -> np.ndarray:
 
 
 def obstacle_params(obstacles: Sequence[Obstacle], times: np.ndarray,
-                    params: ParamLayout = PARAMS) -> np.ndarray:
+                    params: ParamLayout = PARAMS, swept: bool = False) -> np.ndarray:
     """The obstacle slots ``(OBSTACLE_STRIDE * params.n_obstacles, len(times))``: each obstacle's
     predicted centre at each time (s; :meth:`Obstacle.position_at` of what the tracker reported)
-    and its capsule; empty slots far away. (A controller that builds them every tick keeps an
-    :class:`ObstacleParams`.)
+    and its capsule; empty slots far away. With ``swept``, a ball in flight's slot holds it over
+    the whole interval to the next time (:meth:`Obstacle.swept_capsules`). (A controller that
+    builds them every tick keeps an :class:`ObstacleParams`.)
 
     Raises:
         ValueError: more than ``params.n_obstacles`` obstacles.
     """
-    return ObstacleParams(params)(obstacles, times)
+    return ObstacleParams(params, swept)(obstacles, times)
 
 
 class ObstacleParams:
@@ -419,13 +420,17 @@ class ObstacleParams:
 
     Args:
         params: the parameter layout.
+        swept: a ball in flight's slot at each time holds it over the interval to the next
+            (:meth:`Obstacle.swept_capsules`: what the NMPC plans with, so that a fast ball
+            cannot pass between two nodes); else where it is at that time.
     """
 
     #: static obstacles' slots kept at most (the oldest dropped first)
     MAX_KEPT = 64
 
-    def __init__(self, params: ParamLayout = PARAMS) -> None:
+    def __init__(self, params: ParamLayout = PARAMS, swept: bool = False) -> None:
         self.params = params
+        self.swept = swept
         self._far = np.asarray(params.far_obstacles)[:, None]
         self._static: dict[tuple, np.ndarray] = {}
 
@@ -458,6 +463,10 @@ class ObstacleParams:
     def _slot(self, ob: Obstacle, times: np.ndarray) -> np.ndarray:
         """One obstacle's slot ``(OBSTACLE_STRIDE, len(times))``."""
         slot = np.tile(self._far[:OBSTACLE_STRIDE], (1, times.size))
+        if self.swept and ob.ballistic:
+            centres, capsules = ob.swept_capsules(times)
+            slot[:3], slot[3:6] = centres.T, capsules.T
+            return slot
         slot[:3] = (ob.positions_at(times) + ob.centre_offset).T
         slot[3:6] = np.asarray(ob.capsule())[:, None]
         return slot

@@ -97,7 +97,7 @@ class StopMode:
         if self.obstacles:  # the stop keeps its clearance too
             P[self.solver.params.obstacles] = obstacle_params(
                 self.obstacles, self._t_now + self.config.control_period_s + times,
-                self.solver.params)
+                self.solver.params, swept=True)
         try:
             w, st = self.solver.solve(self._shifted_guess(x0, times), x0, P, self._stop_box)
             elapsed = (time.perf_counter() - t0) * 1e3

@@ -137,3 +137,41 @@ def test_positions_at_is_position_at_at_each_time():
                         velocity=(0.5, 0.1, 0.0), launch_t=1.0),
                Obstacle(name="s", shape="sphere", radius=0.2, position=(1, 1, 1))):
         assert np.allclose(ob.positions_at(times), [ob.position_at(t) for t in times])
+
+
+def _in_capsule(p: np.ndarray, centre: np.ndarray, capsule: np.ndarray, tol: float = 1e-9
+                ) -> bool:
+    """Whether the point ``p`` lies within the capsule ``(rho, half_height, rounding)`` about
+    ``centre`` (the NMPC's obstacle model)."""
+    rho, half, rounding = capsule
+    d = p - centre
+    a = max(math.hypot(d[0], d[1]) - rho, 0.0)
+    b = max(abs(d[2]) - half, 0.0)
+    return math.hypot(a, b) <= rounding + tol
+
+
+def test_a_swept_capsule_holds_a_falling_ball_over_each_interval():
+    """A steep lob falls 0.35 m between two nodes 50 ms apart (more than a tray and a cup):
+    the swept capsule of each node holds the whole ball over the interval to the next node,
+    so it cannot pass between them unseen; at the last node it is the ball itself."""
+    ball = Obstacle(name="ball", shape="sphere", radius=0.11, position=(3.0, -2.0, 3.6),
+                    velocity=(0.2, 3.0, 0.0), ballistic=True, launch_t=1.0)
+    times = np.array([1.60, 1.65, 1.70, 1.80, 2.00])
+    centres, capsules = ball.swept_capsules(times)
+    assert centres.shape == capsules.shape == (5, 3)
+    for k in range(4):
+        for t in np.linspace(times[k], times[k + 1], 21):
+            c = ball.position_at(t)
+            # every point of the ball's surface within the capsule: its centre within the
+            # capsule's core by the radius
+            assert _in_capsule(c, centres[k], capsules[k] - (0.0, 0.0, ball.radius))
+    falls = -np.diff(ball.positions_at(times[:2])[:, 2])[0]
+    assert falls > 0.3
+    assert capsules[-1] == pytest.approx((0.0, 0.0, 0.11))
+    assert centres[-1] == pytest.approx(ball.position_at(times[-1]))
+    # a static obstacle is its own capsule at every time
+    pillar = Obstacle(name="pillar", shape="cylinder", radius=0.15, height=2.0,
+                      position=(1.0, 0.0, 0.0))
+    c, caps = pillar.swept_capsules(times)
+    assert caps == pytest.approx(np.tile(pillar.capsule(), (5, 1)))
+    assert c == pytest.approx(np.tile(pillar.position_at(0.0) + pillar.centre_offset, (5, 1)))

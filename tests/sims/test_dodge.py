@@ -57,3 +57,21 @@ def test_a_ball_a_metre_wide_needs_no_dodge(carried) -> None:
     check = _check(carried, 1.0, 0.3, max_iter=150)
     assert check.possible is True and check.clearance_m == pytest.approx(
         CLEARANCE_SOUGHT_M, abs=1e-3), check
+
+
+def test_a_steep_lob_falling_between_two_nodes_is_dodged() -> None:
+    """A lob from 4.3 m beside the path, 3.6 m high at its top, falling 7 m/s onto the tray near
+    the goal with 1.4 s of warning (one of `bench obstacles --warning 0.3:1.5`'s throws). It
+    falls farther between two 50 ms nodes than a tray and a cup are tall: planned with the ball
+    where it is at each node, the tray stepped 4 cm aside and the ball struck it (a dodge was
+    possible: `--feasibility`). The NMPC plans with each node's swept ball
+    (:meth:`Obstacle.swept_capsules`) and takes it clear."""
+    robot = default_model()
+    base = load_scenario(scenarios_dir() / "thrown-ball.yaml")
+    ball = base.obstacles[0].model_copy(update={
+        "position": (2.8423, -4.2707, 1.5119), "velocity": (0.2182, 3.0554, 6.4268),
+        "launch_t": 0.5683, "ballistic": True})
+    sc = base.model_copy(update={"obstacles": (ball,)})
+    r = run_scenario(sc, "nmpc", robot=robot, controller=nmpc_for(sc, robot))
+    assert r.all_reached and not r.spilled, r.stop_reason
+    assert r.collisions == 0 and r.min_clearance_m > 0.0, r.min_clearance_m
