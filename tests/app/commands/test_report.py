@@ -138,6 +138,9 @@ def test_the_generated_tables_hold_the_stored_numbers() -> None:
     assert [r[0] for r in rows] == [s["scenario"] for s in opt["scenarios"]]
     for row, s in zip(rows, opt["scenarios"], strict=True):
         assert float(row[2 + off]) == pytest.approx(s["nmpc_time_s"], abs=0.005)
+        if s["optimal_time_s"] is None:  # IPOPT did not settle: no optimum, no ratio
+            assert row[3 + off] == row[4 + off] == "—" and s["ratio"] is None
+            continue
         assert float(row[3 + off]) == pytest.approx(s["optimal_time_s"], abs=0.005)
         assert float(row[4 + off]) == pytest.approx(s["ratio"], abs=0.005)
     assert f"**{opt['ratio_mean']:.3f}**" in page
