@@ -202,7 +202,7 @@ class Obstacle(ObstacleShape):
         centres = 0.5 * (p0 + p1) + self.centre_offset
         rho0, half0, rounding = self.capsule()
         chord = p1 - p0
-        sag = np.where(h > 0.0, GRAVITY * h * h / 8.0, 0.0) if self.ballistic else 0.0 * h
+        sag = GRAVITY * h * h / 8.0 if self.ballistic else np.zeros_like(h)
         capsules = np.column_stack([
             rho0 + 0.5 * np.hypot(chord[:, 0], chord[:, 1]),
             half0 + 0.5 * np.abs(chord[:, 2]) + sag, np.full(times.size, rounding)])

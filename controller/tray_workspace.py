@@ -18,8 +18,8 @@ The derivation, the same for every arm:
 4. The box holds :data:`COVERAGE` of them on each axis (the quantiles either side), and the
    tray at home.
 
-On the default robot (Jackal + Jaco2) this gives about x 0.10-1.05, y -0.86-0.87,
-z 0.34-1.29 m, containing every posture its arm turns the tray through.
+On the default robot (Jackal + Jaco2) this gives about x 0.105-1.09, y -0.94-0.95,
+z 0.355-1.25 m, containing every posture its arm turns the tray through.
 """
 
 from __future__ import annotations
@@ -78,12 +78,6 @@ def _joint_box(description: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def _base_top(description: RobotDescription) -> float:
-    """The height the tray must stay above, m: the base body's top (a fixed base: its table,
-    ``base_link``'s plane, unless the file gives a height)."""
-    return float(description.spec.base.height)
-
-
 def _levelled(description: RobotDescription, Q: np.ndarray, lo: np.ndarray, hi: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
     """``(p, tilt)``: the tray origins (m, ``base_link``, one row per posture) and tilts (rad)
@@ -122,7 +116,9 @@ def tray_workspace(description: RobotDescription) -> TrayWorkspace:
     root = description.T_base_root[:3, 3]
     forward = 1.0 if home[0] >= root[0] else -1.0
     length, width, thickness = description.spec.tray.size
-    floor = (_base_top(description) + thickness
+    # the base body's top (a fixed base: its table, base_link's plane, unless the file gives a
+    # height), cleared by the tray's thickness and its corner's drop at the carrying tilt
+    floor = (float(description.spec.base.height) + thickness
              + 0.5 * math.hypot(length, width) * math.sin(math.radians(CARRY_TILT_DEG)))
     keep = ((tilt <= math.radians(LEVEL_TOLERANCE_DEG)) & (forward * (p[:, 0] - root[0]) >= 0.0)
             & (p[:, 2] >= floor))

@@ -82,12 +82,11 @@ def _fixed_goal(robot: RobotModel, rng: np.random.Generator
                 ) -> tuple[tuple[float, float, float], float]:
     """A goal ``(position m, yaw rad)`` for an arm on a fixed base at the origin: uniform in the
     box the NMPC keeps the tray in (the robot's :func:`controller.tray_workspace.tray_workspace`,
-    ``base_link``), within
-    :data:`FIXED_REACH_FRACTION` of the arm's reach of its shoulder and away from the vertical
-    through it (:data:`FIXED_AXIS_FRACTION`), at least :data:`FIXED_MIN_MOVE` from the tray at
-    home, its heading within :data:`FIXED_MAX_TURN` of the home tray's, and the arm able to
-    carry the tray there level from home (:func:`controller.level_reach.level_reach`: the NMPC
-    refuses a goal it cannot)."""
+    ``base_link``), within :data:`FIXED_REACH_FRACTION` of the arm's reach of its shoulder and
+    away from the vertical through it (:data:`FIXED_AXIS_FRACTION`), at least
+    :data:`FIXED_MIN_MOVE` from the tray at home, its heading within :data:`FIXED_MAX_TURN` of
+    the home tray's, and the arm able to carry the tray there level from home
+    (:func:`controller.level_reach.level_reach`: the NMPC refuses a goal it cannot)."""
     box = tray_workspace(robot.description)
     lo, hi = np.asarray(box.lower, float), np.asarray(box.upper, float)
     shoulder, reach = robot.arm_reach()
